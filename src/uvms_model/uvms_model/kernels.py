@@ -1,0 +1,734 @@
+"""Compiled (numba) kernels of the vehicle-manipulator model.
+
+Everything on the hot path of the plant and of the controller lives here:
+kinematics, the composite-rigid-body algorithm (CRBA) for ``M(q)``, the recursive
+Newton-Euler algorithm (RNEA) for ``xi(q, w)``, forward dynamics and one RK4 step.
+The algorithms are Featherstone's (Rigid Body Dynamics Algorithms, 2008, ch. 4-6),
+written for general symmetric 6x6 body inertias so that the added mass of every body
+enters exactly as in Kirchhoff's equations (Fossen 2011, Sec. 6.3; McMillan, Orin and
+McGhee 1995 for the vehicle-manipulator case).
+
+Conventions (see ``docs/model.md``)
+-----------------------------------
+* Spatial vectors are ordered ``[linear; angular]`` (Fossen's ``nu = [nu1; nu2]``),
+  expressed in the frame of the body they belong to; body 0 is the vehicle, its frame is
+  ``base_link_frd``; the world frame is ``world_ned``.
+* Body ``i`` (``i >= 1``) is link ``i``; its frame is the frame of joint ``i``: the fixed
+  transform ``tree[i]`` from the parent frame followed by a rotation ``q_i`` about
+  ``axes[i]``. A link's cylinder runs along its frame's x axis.
+* Generalized coordinates ``q = [x, y, z, roll, pitch, yaw, q_1..q_n]``; quasi-velocities
+  ``w = [u, v, w, p, q, r, qdot_1..qdot_n]`` (Eq. 11 of the paper: ``qdot = B(q) w``).
+
+Packed parameters (built by :mod:`uvms_model.model`)
+----------------------------------------------------
+``tree``      (nb, 4, 3)  rows 0-2: rotation parent->joint frame, row 3: origin in parent (m)
+``axes``      (nb, 3)     joint axis in the joint frame (unit)
+``inertia``   (nb, 6, 6)  rigid-body + added-mass inertia at the body origin (kg, kg m, kg m^2)
+``restoring`` (nb, 8)     [m g (N), r_g (m, 3), rho V g (N), r_b (m, 3)]
+``drag6``     (nb, 12)    linear (6) and quadratic (6) diagonal drag at the body origin
+``strip``     (nb, ns, 3) cross-flow quadrature nodes [s (m), c_normal (N s^2/m^2),
+                          c_axial (N s^2/m^2)] along the body x axis (zeros: unused)
+``ee``        (4, 3)      end-effector frame in the last link frame, same layout as ``tree``
+``E``         (6+n, p)    actuator matrix (Eq. 9)
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+# Term selection for the bias ``xi`` (bit mask): lets the planner and the tests take
+# ``C w``, ``D w`` and ``G`` apart without a second implementation.
+TERM_CORIOLIS = 1
+TERM_DRAG = 2
+TERM_RESTORING = 4
+TERM_ALL = TERM_CORIOLIS | TERM_DRAG | TERM_RESTORING
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rotation ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (body -> world), Fossen Eq. 2.18."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    r = np.empty((3, 3))
+    r[0, 0] = cy * cp
+    r[0, 1] = -sy * cr + cy * sp * sr
+    r[0, 2] = sy * sr + cy * cr * sp
+    r[1, 0] = sy * cp
+    r[1, 1] = cy * cr + sr * sp * sy
+    r[1, 2] = -cy * sr + sp * sy * cr
+    r[2, 0] = -sp
+    r[2, 1] = cp * sr
+    r[2, 2] = cp * cr
+    return r
+
+
+@_jit
+def euler_rate_matrix(roll: float, pitch: float) -> np.ndarray:
+    """``T(Theta)`` with ``Theta_dot = T omega_body`` (Fossen Eq. 2.29); singular at +-90 deg."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, tp = np.cos(pitch), np.tan(pitch)
+    t = np.zeros((3, 3))
+    t[0, 0] = 1.0
+    t[0, 1] = sr * tp
+    t[0, 2] = cr * tp
+    t[1, 1] = cr
+    t[1, 2] = -sr
+    t[2, 1] = sr / cp
+    t[2, 2] = cr / cp
+    return t
+
+
+@_jit
+def euler_rate_matrix_dot(roll: float, pitch: float, roll_dot: float,
+                          pitch_dot: float) -> np.ndarray:
+    """Time derivative of :func:`euler_rate_matrix` for given Euler-angle rates."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp, tp = np.cos(pitch), np.sin(pitch), np.tan(pitch)
+    sec2 = 1.0 / (cp * cp)
+    td = np.zeros((3, 3))
+    td[0, 1] = cr * tp * roll_dot + sr * sec2 * pitch_dot
+    td[0, 2] = -sr * tp * roll_dot + cr * sec2 * pitch_dot
+    td[1, 1] = -sr * roll_dot
+    td[1, 2] = -cr * roll_dot
+    td[2, 1] = cr / cp * roll_dot + sr * sp * sec2 * pitch_dot
+    td[2, 2] = -sr / cp * roll_dot + cr * sp * sec2 * pitch_dot
+    return td
+
+
+@_jit
+def rpy_from_rotation(r: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles ``[roll, pitch, yaw]`` of a rotation matrix (pitch in [-pi/2, pi/2])."""
+    out = np.empty(3)
+    out[0] = np.arctan2(r[2, 1], r[2, 2])
+    out[1] = -np.arcsin(min(1.0, max(-1.0, r[2, 0])))
+    out[2] = np.arctan2(r[1, 0], r[0, 0])
+    return out
+
+
+@_jit
+def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues' formula: rotation by ``angle`` (rad) about the unit vector ``axis``."""
+    c, s = np.cos(angle), np.sin(angle)
+    x, y, z = axis[0], axis[1], axis[2]
+    v = 1.0 - c
+    r = np.empty((3, 3))
+    r[0, 0] = c + x * x * v
+    r[0, 1] = x * y * v - z * s
+    r[0, 2] = x * z * v + y * s
+    r[1, 0] = y * x * v + z * s
+    r[1, 1] = c + y * y * v
+    r[1, 2] = y * z * v - x * s
+    r[2, 0] = z * x * v - y * s
+    r[2, 1] = z * y * v + x * s
+    r[2, 2] = c + z * z * v
+    return r
+
+
+@_jit
+def _motion_transform(rot: np.ndarray, pos: np.ndarray, out: np.ndarray) -> None:
+    """6x6 motion transform parent -> child: ``[[R^T, -R^T S(p)], [0, R^T]]``.
+
+    ``rot`` is the child frame's orientation in the parent, ``pos`` its origin (parent).
+    """
+    for i in range(6):
+        for j in range(6):
+            out[i, j] = 0.0
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = rot[j, i]
+            out[3 + i, 3 + j] = rot[j, i]
+    # -R^T S(p): row i is -(R^T)_i x p ... written as (R^T S(p))_ij = sum_k R_ki S(p)_kj
+    px, py, pz = pos[0], pos[1], pos[2]
+    for i in range(3):
+        a0, a1, a2 = rot[0, i], rot[1, i], rot[2, i]
+        # S(p) = [[0,-pz,py],[pz,0,-px],[-py,px,0]]
+        out[i, 3] = -(a1 * pz - a2 * py)
+        out[i, 4] = -(-a0 * pz + a2 * px)
+        out[i, 5] = -(a0 * py - a1 * px)
+
+
+@_jit
+def _cross_motion(v: np.ndarray, m: np.ndarray, out: np.ndarray) -> None:
+    """Spatial motion cross product ``v x m`` for ``[lin; ang]`` vectors."""
+    vx, vy, vz, wx, wy, wz = v[0], v[1], v[2], v[3], v[4], v[5]
+    mx, my, mz, nx, ny, nz = m[0], m[1], m[2], m[3], m[4], m[5]
+    out[0] = wy * mz - wz * my + vy * nz - vz * ny
+    out[1] = wz * mx - wx * mz + vz * nx - vx * nz
+    out[2] = wx * my - wy * mx + vx * ny - vy * nx
+    out[3] = wy * nz - wz * ny
+    out[4] = wz * nx - wx * nz
+    out[5] = wx * ny - wy * nx
+
+
+@_jit
+def _cross_force(v: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
+    """Spatial force cross product ``v x* f`` for ``[lin; ang]`` vectors.
+
+    ``[omega x f_lin; v_lin x f_lin + omega x f_ang]``: applied to the momentum ``I v``
+    this gives the Coriolis-centripetal terms, Munk moment included (Fossen Eq. 6.43).
+    """
+    vx, vy, vz, wx, wy, wz = v[0], v[1], v[2], v[3], v[4], v[5]
+    fx, fy, fz, nx, ny, nz = f[0], f[1], f[2], f[3], f[4], f[5]
+    out[0] = wy * fz - wz * fy
+    out[1] = wz * fx - wx * fz
+    out[2] = wx * fy - wy * fx
+    out[3] = vy * fz - vz * fy + wy * nz - wz * ny
+    out[4] = vz * fx - vx * fz + wz * nx - wx * nz
+    out[5] = vx * fy - vy * fx + wx * ny - wy * nx
+
+
+@_jit
+def _mv(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out = a @ x`` for a small dense matrix (loops beat BLAS calls at this size)."""
+    for i in range(a.shape[0]):
+        s = 0.0
+        for j in range(a.shape[1]):
+            s += a[i, j] * x[j]
+        out[i] = s
+
+
+@_jit
+def _mtv_add(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out += a.T @ x``."""
+    for j in range(a.shape[1]):
+        s = 0.0
+        for i in range(a.shape[0]):
+            s += a[i, j] * x[i]
+        out[j] += s
+
+
+@_jit
+def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = a @ b`` for 3x3 matrices."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
+
+
+@_jit
+def _congruence_add(x: np.ndarray, inertia: np.ndarray, out: np.ndarray) -> None:
+    """``out += x.T @ inertia @ x`` for 6x6 matrices (inertia moved to the parent frame)."""
+    tmp = np.empty((6, 6))
+    for i in range(6):
+        for j in range(6):
+            s = 0.0
+            for k in range(6):
+                s += inertia[i, k] * x[k, j]
+            tmp[i, j] = s
+    for i in range(6):
+        for j in range(6):
+            s = 0.0
+            for k in range(6):
+                s += x[k, i] * tmp[k, j]
+            out[i, j] += s
+
+
+@_jit
+def kinematics(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, ee: np.ndarray,
+               xforms: np.ndarray, rot_world: np.ndarray, pos_world: np.ndarray) -> None:
+    """Forward kinematics of every body and of the end effector.
+
+    Fills ``xforms[i]`` (motion transform parent -> body i, 6x6), ``rot_world[i]`` and
+    ``pos_world[i]`` (orientation and origin of frame i in ``world_ned``); index ``nb``
+    of ``rot_world``/``pos_world`` and of ``xforms`` is the end-effector frame.
+    """
+    nb = tree.shape[0]
+    rot_world[0] = rotation_rpy(q[3], q[4], q[5])
+    pos_world[0, 0] = q[0]
+    pos_world[0, 1] = q[1]
+    pos_world[0, 2] = q[2]
+    for i in range(6):
+        for j in range(6):
+            xforms[0, i, j] = 1.0 if i == j else 0.0
+    rel = np.empty((3, 3))
+    for b in range(1, nb + 1):
+        if b < nb:
+            _mm3(tree[b, 0:3, :], _axis_rotation(axes[b], q[5 + b]), rel)
+            pos = tree[b, 3, :]
+        else:
+            rel[:, :] = ee[0:3, :]
+            pos = ee[3, :]
+        parent = b - 1
+        _motion_transform(rel, pos, xforms[b])
+        _mm3(rot_world[parent], rel, rot_world[b])
+        for i in range(3):
+            pos_world[b, i] = pos_world[parent, i] + rot_world[parent, i, 0] * pos[0] + \
+                rot_world[parent, i, 1] * pos[1] + rot_world[parent, i, 2] * pos[2]
+
+
+@_jit
+def _external_wrench(b: int, v: np.ndarray, rot_world_b: np.ndarray, restoring: np.ndarray,
+                     drag6: np.ndarray, strip: np.ndarray, gravity_dir: np.ndarray,
+                     terms: int, out: np.ndarray) -> None:
+    """Hydrostatic and hydrodynamic wrench on body ``b`` at its origin, body frame (N, N m).
+
+    Restoring: weight ``m g`` at ``r_g`` and buoyancy ``rho V g`` at ``r_b`` along the
+    world down axis (Fossen Eq. 4.5-4.6). Drag: diagonal linear + quadratic terms at the
+    origin (Fossen Eq. 6.61) and, for slender links, strip-theory cross-flow drag
+    ``-1/2 rho C_D d |v_n| v_n`` per unit length plus an axial term, integrated by the
+    quadrature nodes in ``strip`` (Morison-type, Faltinsen 1990 ch. 4).
+    """
+    for k in range(6):
+        out[k] = 0.0
+    if terms & TERM_RESTORING:
+        # gravity direction (world unit vector) in body coordinates: R^T g_dir
+        g0 = rot_world_b[0, 0] * gravity_dir[0] + rot_world_b[1, 0] * gravity_dir[1] + \
+            rot_world_b[2, 0] * gravity_dir[2]
+        g1 = rot_world_b[0, 1] * gravity_dir[0] + rot_world_b[1, 1] * gravity_dir[1] + \
+            rot_world_b[2, 1] * gravity_dir[2]
+        g2 = rot_world_b[0, 2] * gravity_dir[0] + rot_world_b[1, 2] * gravity_dir[1] + \
+            rot_world_b[2, 2] * gravity_dir[2]
+        net = restoring[b, 0] - restoring[b, 4]
+        out[0] += net * g0
+        out[1] += net * g1
+        out[2] += net * g2
+        for src in range(2):
+            mag = restoring[b, 0] if src == 0 else -restoring[b, 4]
+            rx = restoring[b, 1 + 4 * src]
+            ry = restoring[b, 2 + 4 * src]
+            rz = restoring[b, 3 + 4 * src]
+            fx, fy, fz = mag * g0, mag * g1, mag * g2
+            out[3] += ry * fz - rz * fy
+            out[4] += rz * fx - rx * fz
+            out[5] += rx * fy - ry * fx
+    if terms & TERM_DRAG:
+        for k in range(6):
+            out[k] -= (drag6[b, k] + drag6[b, 6 + k] * abs(v[k])) * v[k]
+        for k in range(strip.shape[1]):
+            s = strip[b, k, 0]
+            cn = strip[b, k, 1]
+            ca = strip[b, k, 2]
+            if cn == 0.0 and ca == 0.0:
+                continue
+            # velocity of the point (s, 0, 0): v_lin + omega x (s e_x)
+            vx = v[0]
+            vy = v[1] + s * v[5]
+            vz = v[2] - s * v[4]
+            vn = np.sqrt(vy * vy + vz * vz)
+            fx = -ca * abs(vx) * vx
+            fy = -cn * vn * vy
+            fz = -cn * vn * vz
+            out[0] += fx
+            out[1] += fy
+            out[2] += fz
+            out[4] += -s * fz
+            out[5] += s * fy
+
+
+@_jit
+def rnea(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
+         axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
+         strip: np.ndarray, gravity_dir: np.ndarray, xforms: np.ndarray,
+         rot_world: np.ndarray, terms: int, inertial: bool) -> np.ndarray:
+    """Recursive Newton-Euler: ``tau = M wdot + xi`` with the selected terms of ``xi``.
+
+    ``inertial=False`` drops ``M wdot`` (then ``wdot`` is ignored) and returns the bias
+    ``xi = C w + D w + G`` of Eq. 8/10, as selected by ``terms``. Kinematics
+    (``xforms``, ``rot_world``) must already be computed for ``q``.
+    """
+    nb = tree.shape[0]
+    dof = w.shape[0]
+    vel = np.zeros((nb, 6))
+    acc = np.zeros((nb, 6))
+    force = np.zeros((nb, 6))
+    tmp = np.empty(6)
+    tmp2 = np.empty(6)
+    mom = np.empty(6)
+    fext = np.empty(6)
+    vel[0] = w[0:6]
+    if inertial:
+        acc[0] = wdot[0:6]
+    for b in range(1, nb):
+        qd = w[5 + b]
+        _mv(xforms[b], vel[b - 1], vel[b])
+        vel[b, 3] += axes[b, 0] * qd
+        vel[b, 4] += axes[b, 1] * qd
+        vel[b, 5] += axes[b, 2] * qd
+        _mv(xforms[b], acc[b - 1], acc[b])
+        if inertial:
+            qdd = wdot[5 + b]
+            acc[b, 3] += axes[b, 0] * qdd
+            acc[b, 4] += axes[b, 1] * qdd
+            acc[b, 5] += axes[b, 2] * qdd
+        if terms & TERM_CORIOLIS:
+            tmp[0:3] = 0.0
+            tmp[3] = axes[b, 0] * qd
+            tmp[4] = axes[b, 1] * qd
+            tmp[5] = axes[b, 2] * qd
+            _cross_motion(vel[b], tmp, tmp2)
+            for k in range(6):
+                acc[b, k] += tmp2[k]
+    for b in range(nb):
+        if inertial or (terms & TERM_CORIOLIS):
+            _mv(inertia[b], acc[b], force[b])
+        if terms & TERM_CORIOLIS:
+            _mv(inertia[b], vel[b], mom)
+            _cross_force(vel[b], mom, tmp)
+            for k in range(6):
+                force[b, k] += tmp[k]
+        if terms & (TERM_DRAG | TERM_RESTORING):
+            _external_wrench(b, vel[b], rot_world[b], restoring, drag6, strip, gravity_dir,
+                             terms, fext)
+            for k in range(6):
+                force[b, k] -= fext[k]
+    tau = np.zeros(dof)
+    for b in range(nb - 1, 0, -1):
+        tau[5 + b] = axes[b, 0] * force[b, 3] + axes[b, 1] * force[b, 4] + \
+            axes[b, 2] * force[b, 5]
+        _mtv_add(xforms[b], force[b], force[b - 1])
+    tau[0:6] = force[0]
+    return tau
+
+
+@_jit
+def crba(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
+         xforms: np.ndarray) -> np.ndarray:
+    """Composite-rigid-body algorithm: the generalized inertia ``M(q_m)`` of Eq. 8.
+
+    Floating base: the 6x6 block of the vehicle is its composite inertia (Featherstone
+    2008, Sec. 9.2). Kinematics (``xforms``) must already be computed.
+    """
+    nb = tree.shape[0]
+    dof = nb + 5
+    comp = inertia.copy()
+    for b in range(nb - 1, 0, -1):
+        _congruence_add(xforms[b], comp[b], comp[b - 1])
+    m = np.zeros((dof, dof))
+    m[0:6, 0:6] = comp[0]
+    col = np.empty(6)
+    nxt = np.empty(6)
+    for b in range(1, nb):
+        i = 5 + b
+        for r in range(6):
+            col[r] = comp[b, r, 3] * axes[b, 0] + comp[b, r, 4] * axes[b, 1] + \
+                comp[b, r, 5] * axes[b, 2]
+        m[i, i] = axes[b, 0] * col[3] + axes[b, 1] * col[4] + axes[b, 2] * col[5]
+        j = b
+        while j > 0:
+            nxt[:] = 0.0
+            _mtv_add(xforms[j], col, nxt)
+            col[:] = nxt
+            j -= 1
+            if j > 0:
+                k = 5 + j
+                m[i, k] = axes[j, 0] * col[3] + axes[j, 1] * col[4] + axes[j, 2] * col[5]
+                m[k, i] = m[i, k]
+            else:
+                m[0:6, i] = col
+                m[i, 0:6] = col
+    return m
+
+
+@_jit
+def _cholesky_solve(m: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve ``m x = rhs`` for symmetric positive definite ``m`` (in-place Cholesky)."""
+    n = m.shape[0]
+    low = np.zeros((n, n))
+    for j in range(n):
+        s = m[j, j]
+        for k in range(j):
+            s -= low[j, k] * low[j, k]
+        if s <= 0.0:
+            raise ValueError("mass matrix is not positive definite")
+        d = np.sqrt(s)
+        low[j, j] = d
+        for i in range(j + 1, n):
+            s = m[i, j]
+            for k in range(j):
+                s -= low[i, k] * low[j, k]
+            low[i, j] = s / d
+    y = np.empty(n)
+    for i in range(n):
+        s = rhs[i]
+        for k in range(i):
+            s -= low[i, k] * y[k]
+        y[i] = s / low[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= low[k, i] * x[k]
+        x[i] = s / low[i, i]
+    return x
+
+
+@_jit
+def velocity_transform(q: np.ndarray) -> np.ndarray:
+    """``B(q)`` of Eq. 11: ``qdot = B w``, ``B = diag(R(Theta), T(Theta), I_n)``."""
+    dof = q.shape[0]
+    b = np.eye(dof)
+    b[0:3, 0:3] = rotation_rpy(q[3], q[4], q[5])
+    b[3:6, 3:6] = euler_rate_matrix(q[3], q[4])
+    return b
+
+
+@_jit
+def velocity_transform_dot(q: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``Bdot(q, w)`` of Eq. 12: ``diag(R S(omega), Tdot, 0)``."""
+    dof = q.shape[0]
+    bd = np.zeros((dof, dof))
+    rot = rotation_rpy(q[3], q[4], q[5])
+    p, qq, r = w[3], w[4], w[5]
+    # R S(omega), S(omega) = [[0,-r,q],[r,0,-p],[-q,p,0]]
+    for i in range(3):
+        bd[i, 0] = rot[i, 1] * r - rot[i, 2] * qq
+        bd[i, 1] = -rot[i, 0] * r + rot[i, 2] * p
+        bd[i, 2] = rot[i, 0] * qq - rot[i, 1] * p
+    t = euler_rate_matrix(q[3], q[4])
+    rates = t @ w[3:6]
+    bd[3:6, 3:6] = euler_rate_matrix_dot(q[3], q[4], rates[0], rates[1])
+    return bd
+
+
+@_jit
+def velocity_transform_inverse(q: np.ndarray) -> np.ndarray:
+    """``B(q)^-1``: ``w = B^-1 qdot``, ``diag(R^T, T^-1, I_n)`` (Fossen Eq. 2.28)."""
+    dof = q.shape[0]
+    binv = np.eye(dof)
+    binv[0:3, 0:3] = rotation_rpy(q[3], q[4], q[5]).T
+    cr, sr = np.cos(q[3]), np.sin(q[3])
+    cp, sp = np.cos(q[4]), np.sin(q[4])
+    binv[3, 3] = 1.0
+    binv[3, 4] = 0.0
+    binv[3, 5] = -sp
+    binv[4, 3] = 0.0
+    binv[4, 4] = cr
+    binv[4, 5] = sr * cp
+    binv[5, 3] = 0.0
+    binv[5, 4] = -sr
+    binv[5, 5] = cr * cp
+    return binv
+
+
+@_jit
+def forward_dynamics(q: np.ndarray, w: np.ndarray, forces: np.ndarray, tree: np.ndarray,
+                     axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
+                     drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
+                     gravity_dir: np.ndarray, act: np.ndarray) -> np.ndarray:
+    """Eq. 10: ``wdot = M^-1 (E F - xi)`` (m/s^2, rad/s^2)."""
+    nb = tree.shape[0]
+    xforms = np.empty((nb + 1, 6, 6))
+    rot_world = np.empty((nb + 1, 3, 3))
+    pos_world = np.empty((nb + 1, 3))
+    kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
+    xi = rnea(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
+              rot_world, TERM_ALL, False)
+    m = crba(tree, axes, inertia, xforms)
+    rhs = np.empty(xi.shape[0])
+    _mv(act, forces, rhs)
+    for i in range(rhs.shape[0]):
+        rhs[i] -= xi[i]
+    return _cholesky_solve(m, rhs)
+
+
+@_jit
+def _qdot(q: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``qdot = B(q) w`` (Eq. 11) without forming ``B``."""
+    out = w.copy()
+    rot = rotation_rpy(q[3], q[4], q[5])
+    t = euler_rate_matrix(q[3], q[4])
+    for i in range(3):
+        out[i] = rot[i, 0] * w[0] + rot[i, 1] * w[1] + rot[i, 2] * w[2]
+        out[3 + i] = t[i, 0] * w[3] + t[i, 1] * w[4] + t[i, 2] * w[5]
+    return out
+
+
+@_jit
+def rk4_step(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, tree: np.ndarray,
+             axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
+             drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
+             act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One classical Runge-Kutta step of ``qdot = B(q) w``, Eq. 10, forces held constant."""
+    k1q = _qdot(q, w)
+    k1w = forward_dynamics(q, w, forces, tree, axes, inertia, restoring, drag6, strip, ee,
+                           gravity_dir, act)
+    q2 = q + 0.5 * dt * k1q
+    w2 = w + 0.5 * dt * k1w
+    k2q = _qdot(q2, w2)
+    k2w = forward_dynamics(q2, w2, forces, tree, axes, inertia, restoring, drag6, strip, ee,
+                           gravity_dir, act)
+    q3 = q + 0.5 * dt * k2q
+    w3 = w + 0.5 * dt * k2w
+    k3q = _qdot(q3, w3)
+    k3w = forward_dynamics(q3, w3, forces, tree, axes, inertia, restoring, drag6, strip, ee,
+                           gravity_dir, act)
+    q4 = q + dt * k3q
+    w4 = w + dt * k3w
+    k4q = _qdot(q4, w4)
+    k4w = forward_dynamics(q4, w4, forces, tree, axes, inertia, restoring, drag6, strip, ee,
+                           gravity_dir, act)
+    qn = q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
+    wn = w + dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+    return qn, wn
+
+
+@_jit
+def evaluate(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
+             inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
+             strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
+             act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Everything the controller needs per period: ``M``, ``xi``, ``eta``, ``lambda_dot``.
+
+    ``eta = B M^-1 E`` and ``lambda_dot = Bdot w - B M^-1 xi`` (Eq. 13).
+    """
+    nb = tree.shape[0]
+    xforms = np.empty((nb + 1, 6, 6))
+    rot_world = np.empty((nb + 1, 3, 3))
+    pos_world = np.empty((nb + 1, 3))
+    kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
+    xi = rnea(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
+              rot_world, TERM_ALL, False)
+    m = crba(tree, axes, inertia, xforms)
+    bmat = velocity_transform(q)
+    minv = np.linalg.inv(m)
+    minv_e = minv @ act
+    eta = bmat @ minv_e
+    lam_dot = velocity_transform_dot(q, w) @ w - bmat @ (minv @ xi)
+    return m, xi, eta, lam_dot
+
+
+@_jit
+def end_effector_kinematics(q: np.ndarray, qdot: np.ndarray, tree: np.ndarray,
+                            axes: np.ndarray, ee: np.ndarray
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """End-effector pose, task-space Jacobian ``J(q)`` and ``Jdot qdot``.
+
+    Task coordinates ``x = [p_ee (world_ned, m); roll, pitch, yaw of the end-effector
+    frame w.r.t. world_ned (rad)]``; ``J = dx/dq`` (6 x (6+n)) maps the derivative of the
+    generalized coordinates, as Eqs. 3-4 and 24-25 use it.
+
+    Returns
+    -------
+    position, rotation, jacobian, jdot_qdot
+        ``p_ee`` (3,), ``R_ee`` (3, 3), ``J`` (6, 6+n), ``Jdot qdot`` (6,).
+    """
+    nb = tree.shape[0]
+    dof = nb + 5
+    xforms = np.empty((nb + 1, 6, 6))
+    rot_world = np.empty((nb + 1, 3, 3))
+    pos_world = np.empty((nb + 1, 3))
+    kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
+    p_ee = pos_world[nb]
+    r_ee = rot_world[nb]
+    # geometric Jacobian in world_ned w.r.t. the quasi-velocities w
+    jg = np.zeros((6, dof))
+    r0 = rot_world[0]
+    d0 = p_ee - pos_world[0]
+    for k in range(3):
+        for i in range(3):
+            jg[i, k] = r0[i, k]
+            jg[3 + i, 3 + k] = r0[i, k]
+        # linear velocity from base rotation: omega_w x d0 = -S(d0) R0 e_k
+        ax = r0[:, k]
+        jg[0, 3 + k] = ax[1] * d0[2] - ax[2] * d0[1]
+        jg[1, 3 + k] = ax[2] * d0[0] - ax[0] * d0[2]
+        jg[2, 3 + k] = ax[0] * d0[1] - ax[1] * d0[0]
+    for b in range(1, nb):
+        ax = rot_world[b] @ axes[b]
+        d = p_ee - pos_world[b]
+        c = 5 + b
+        jg[0, c] = ax[1] * d[2] - ax[2] * d[1]
+        jg[1, c] = ax[2] * d[0] - ax[0] * d[2]
+        jg[2, c] = ax[0] * d[1] - ax[1] * d[0]
+        jg[3:6, c] = ax
+    rpy = rpy_from_rotation(r_ee)
+    t_ee = euler_rate_matrix(rpy[0], rpy[1])
+    a = t_ee @ r_ee.T
+    binv = velocity_transform_inverse(q)
+    jw = np.empty((6, dof))
+    jw[0:3] = jg[0:3]
+    jw[3:6] = a @ jg[3:6]
+    jac = jw @ binv
+    # Jdot qdot: the task acceleration with qddot = 0, i.e. wdot = -B^-1 Bdot w.
+    w = binv @ qdot
+    wdot = -(binv @ (velocity_transform_dot(q, w) @ w))
+    vel = np.empty(6)
+    acc = np.empty(6)
+    tmp = np.zeros(6)
+    tmp2 = np.empty(6)
+    vel[:] = w[0:6]
+    acc[:] = wdot[0:6]
+    for b in range(1, nb + 1):
+        vel_new = xforms[b] @ vel
+        acc_new = xforms[b] @ acc
+        if b < nb:
+            qd = w[5 + b]
+            qdd = wdot[5 + b]
+            for k in range(3):
+                vel_new[3 + k] += axes[b, k] * qd
+                acc_new[3 + k] += axes[b, k] * qdd
+                tmp[3 + k] = axes[b, k] * qd
+            _cross_motion(vel_new, tmp, tmp2)
+            acc_new += tmp2
+        vel[:] = vel_new
+        acc[:] = acc_new
+    # classical acceleration of the origin: R (a_lin + omega x v_lin)
+    om = vel[3:6]
+    vl = vel[0:3]
+    cl = np.empty(3)
+    cl[0] = acc[0] + om[1] * vl[2] - om[2] * vl[1]
+    cl[1] = acc[1] + om[2] * vl[0] - om[0] * vl[2]
+    cl[2] = acc[2] + om[0] * vl[1] - om[1] * vl[0]
+    jdqd = np.empty(6)
+    jdqd[0:3] = r_ee @ cl
+    rates = t_ee @ om
+    t_dot = euler_rate_matrix_dot(rpy[0], rpy[1], rates[0], rates[1])
+    jdqd[3:6] = t_dot @ om + t_ee @ acc[3:6]
+    return p_ee.copy(), r_ee.copy(), jac, jdqd
+
+
+@_jit
+def link_poses(q: np.ndarray, tree: np.ndarray, axes: np.ndarray,
+               ee: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World poses of every body frame and of the end effector (index ``nb``)."""
+    nb = tree.shape[0]
+    xforms = np.empty((nb + 1, 6, 6))
+    rot_world = np.empty((nb + 1, 3, 3))
+    pos_world = np.empty((nb + 1, 3))
+    kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
+    return pos_world, rot_world
+
+
+@_jit
+def mass_matrix(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
+                ee: np.ndarray) -> np.ndarray:
+    """``M(q)`` of Eq. 8 (depends only on the joint angles)."""
+    nb = tree.shape[0]
+    xforms = np.empty((nb + 1, 6, 6))
+    rot_world = np.empty((nb + 1, 3, 3))
+    pos_world = np.empty((nb + 1, 3))
+    kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
+    return crba(tree, axes, inertia, xforms)
+
+
+@_jit
+def bias(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
+         inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray, strip: np.ndarray,
+         ee: np.ndarray, gravity_dir: np.ndarray, terms: int) -> np.ndarray:
+    """``xi = C w + D w + G`` of Eq. 10, restricted to ``terms`` (bit mask)."""
+    nb = tree.shape[0]
+    xforms = np.empty((nb + 1, 6, 6))
+    rot_world = np.empty((nb + 1, 3, 3))
+    pos_world = np.empty((nb + 1, 3))
+    kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
+    return rnea(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
+                rot_world, terms, False)
+
+
+@_jit
+def inverse_dynamics(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
+                     axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
+                     drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
+                     gravity_dir: np.ndarray) -> np.ndarray:
+    """``tau = M wdot + xi`` (Eq. 8), the generalized force that produces ``wdot``."""
+    nb = tree.shape[0]
+    xforms = np.empty((nb + 1, 6, 6))
+    rot_world = np.empty((nb + 1, 3, 3))
+    pos_world = np.empty((nb + 1, 3))
+    kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
+    return rnea(q, w, wdot, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
+                rot_world, TERM_ALL, True)

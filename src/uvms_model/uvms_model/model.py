@@ -1,0 +1,379 @@
+"""The vehicle-manipulator model: public API over the compiled kernels.
+
+``UvmsModel`` is built once from a validated :class:`~uvms_model.config.ModelConfig`;
+it packs the bodies into flat arrays and every query runs one compiled kernel
+(:mod:`uvms_model.kernels`). Equation numbers refer to the UDMP paper
+(``shared/paper/udmp-uvms-paper.txt``); conventions are stated in ``docs/model.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+import math
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from uvms_model import hydrodynamics as hydro
+from uvms_model import kernels as k
+from uvms_model.config import as_vec6, load_config, ModelConfig
+
+FloatArray = NDArray[np.float64]
+
+VEHICLE_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
+VEHICLE_VELOCITIES = ("u", "v", "w", "p", "q", "r")
+
+
+@dataclass(frozen=True)
+class ControlTerms:
+    """Model terms of one control period (Eq. 13).
+
+    Attributes
+    ----------
+    mass_matrix : (6+n, 6+n) ``M(q)``
+    bias : (6+n,) ``xi = C w + D w + G`` (N, N m)
+    eta : (6+n, p) ``B M^-1 E``
+    lambda_dot : (6+n,) ``Bdot w - B M^-1 xi``
+    """
+
+    mass_matrix: FloatArray
+    bias: FloatArray
+    eta: FloatArray
+    lambda_dot: FloatArray
+
+
+@dataclass(frozen=True)
+class EndEffectorKinematics:
+    """End-effector pose (``world_ned``), ``J(q)`` and ``Jdot qdot`` for the task space."""
+
+    position: FloatArray  # (3,) m
+    rotation: FloatArray  # (3, 3) end-effector frame -> world_ned
+    jacobian: FloatArray  # (6, 6+n)
+    jdot_qdot: FloatArray  # (6,)
+
+
+class UvmsModel:
+    """Kinematics and dynamics of a 6-dof vehicle carrying an n-link revolute arm.
+
+    Coordinates ``q = [x, y, z, roll, pitch, yaw, q_1..q_n]`` (``world_ned``, ZYX Euler
+    angles, joint angles; m and rad); quasi-velocities
+    ``w = [u, v, w, p, q, r, qdot_1..qdot_n]`` (``base_link_frd``; m/s, rad/s).
+    Actuators: the thrusters in config order, then one torque per joint.
+    """
+
+    def __init__(self, config: ModelConfig) -> None:
+        self.config = config
+        self._pack()
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> UvmsModel:
+        """Load, validate and build the model of a YAML file (``config/uvms.yaml``)."""
+        return cls(load_config(path))
+
+    def _pack(self) -> None:
+        cfg = self.config
+        env = cfg.environment
+        rho, g = env.water_density, env.gravity
+        links = cfg.links
+        nb = 1 + len(links)
+        self.n_joints = len(links)
+        self.dof = 6 + self.n_joints
+        nodes = max([lk.quadrature_nodes for lk in links], default=1)
+        tree = np.zeros((nb, 4, 3))
+        axes = np.zeros((nb, 3))
+        inertia = np.zeros((nb, 6, 6))
+        restoring = np.zeros((nb, 8))
+        drag6 = np.zeros((nb, 12))
+        strip = np.zeros((nb, nodes, 3))
+        tree[0, 0:3] = np.eye(3)
+        veh = cfg.vehicle
+        inertia[0] = hydro.rigid_body_inertia(veh.mass, veh.center_of_gravity, veh.inertia)
+        if cfg.added_mass_enabled:
+            inertia[0] += np.diag(veh.added_mass)
+        restoring[0] = [veh.mass * g, *veh.center_of_gravity,
+                        rho * veh.displaced_volume * g, *veh.center_of_buoyancy]
+        drag6[0, 0:6] = veh.linear_drag
+        drag6[0, 6:12] = veh.quadratic_drag
+        for b, lk in enumerate(links, start=1):
+            jt = lk.joint
+            tree[b, 0:3] = k.rotation_rpy(*jt.origin_rpy)
+            tree[b, 3] = jt.origin_xyz
+            axes[b] = jt.axis
+            inertia[b] = hydro.rigid_body_inertia(lk.mass, lk.center_of_gravity, lk.inertia)
+            if cfg.added_mass_enabled:
+                inertia[b] += hydro.cylinder_strip_added_mass(
+                    lk.radius, lk.length, rho, lk.added_mass_coefficient)
+            restoring[b] = [lk.mass * g, *lk.center_of_gravity,
+                            rho * lk.displaced_volume * g, *lk.center_of_buoyancy]
+            strip[b, : lk.quadrature_nodes] = hydro.strip_drag_nodes(
+                lk.radius, lk.length, rho, lk.normal_drag_coefficient,
+                lk.axial_drag_coefficient, lk.quadrature_nodes)
+        ee = np.zeros((4, 3))
+        ee[0:3] = k.rotation_rpy(*cfg.end_effector_rpy)
+        ee[3] = cfg.end_effector_xyz
+        p = len(cfg.thrusters) + self.n_joints
+        act = np.zeros((self.dof, p))
+        for i, th in enumerate(cfg.thrusters):
+            d = np.asarray(th.direction)
+            act[0:3, i] = d
+            act[3:6, i] = np.cross(np.asarray(th.position), d)
+        for j in range(self.n_joints):
+            act[6 + j, len(cfg.thrusters) + j] = 1.0
+        self._tree, self._axes, self._inertia = tree, axes, inertia
+        self._restoring, self._drag6, self._strip, self._ee = restoring, drag6, strip, ee
+        self._gravity_dir = np.array([0.0, 0.0, 1.0])  # world_ned: gravity points down (+z)
+        self._act = act
+        for arr in (tree, axes, inertia, restoring, drag6, strip, ee, act):
+            arr.setflags(write=False)
+        self.n_actuators = p
+        self.actuator_names: tuple[str, ...] = tuple(
+            [t.name for t in cfg.thrusters] + [lk.joint.name for lk in links])
+        self.coordinate_names: tuple[str, ...] = VEHICLE_COORDINATES + tuple(
+            lk.joint.name for lk in links)
+        self.velocity_names: tuple[str, ...] = VEHICLE_VELOCITIES + tuple(
+            lk.joint.name for lk in links)
+        self.body_names: tuple[str, ...] = ("vehicle",) + tuple(lk.name for lk in links)
+        self.actuator_min = np.array([t.force_min for t in cfg.thrusters]
+                                     + [lk.joint.effort_min for lk in links])
+        self.actuator_max = np.array([t.force_max for t in cfg.thrusters]
+                                     + [lk.joint.effort_max for lk in links])
+        self.n_thrusters = len(cfg.thrusters)
+
+    # ------------------------------------------------------------------ helpers
+    def _vec(self, x: ArrayLike, size: int, name: str) -> FloatArray:
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.shape != (size,):
+            raise ValueError(f"{name}: expected shape ({size},), got {arr.shape}")
+        return arr
+
+    # ------------------------------------------------------------------ kinematics
+    def velocity_transform(self, q: ArrayLike) -> FloatArray:
+        """``B(q)`` of Eq. 11, ``qdot = B w``."""
+        return k.velocity_transform(self._vec(q, self.dof, "q"))
+
+    def velocity_transform_dot(self, q: ArrayLike, w: ArrayLike) -> FloatArray:
+        """``Bdot(q, w)`` of Eq. 12."""
+        return k.velocity_transform_dot(self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"))
+
+    def velocity_transform_inverse(self, q: ArrayLike) -> FloatArray:
+        """``B(q)^-1``, ``w = B^-1 qdot`` (singular at pitch = +-90 deg)."""
+        return k.velocity_transform_inverse(self._vec(q, self.dof, "q"))
+
+    def link_poses(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """World positions (nb+1, 3) and rotations (nb+1, 3, 3) of every body frame.
+
+        Index 0 is the vehicle (``base_link_frd``), 1..n the joint/link frames, the last
+        one the end effector.
+        """
+        return k.link_poses(self._vec(q, self.dof, "q"), self._tree, self._axes, self._ee)
+
+    def end_effector_pose(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """End-effector position (m) and rotation matrix (to ``world_ned``)."""
+        pos, rot = self.link_poses(q)
+        return pos[-1].copy(), rot[-1].copy()
+
+    def task_coordinates(self, q: ArrayLike) -> FloatArray:
+        """Task-space coordinates ``x = [p_ee; roll, pitch, yaw of the end effector]``."""
+        pos, rot = self.end_effector_pose(q)
+        return np.concatenate((pos, k.rpy_from_rotation(rot)))
+
+    def end_effector_kinematics(self, q: ArrayLike,
+                                qdot: ArrayLike | None = None) -> EndEffectorKinematics:
+        """Pose, ``J(q) = dx/dq`` and ``Jdot qdot`` in one kernel call."""
+        qv = self._vec(q, self.dof, "q")
+        qd = np.zeros(self.dof) if qdot is None else self._vec(qdot, self.dof, "qdot")
+        pos, rot, jac, jdqd = k.end_effector_kinematics(qv, qd, self._tree, self._axes,
+                                                       self._ee)
+        return EndEffectorKinematics(pos, rot, jac, jdqd)
+
+    def jacobian(self, q: ArrayLike) -> FloatArray:
+        """Task-space Jacobian ``J(q) = dx/dq``, 6 x (6+n) (Eqs. 3-4)."""
+        return self.end_effector_kinematics(q).jacobian
+
+    def jacobian_dot_times_qdot(self, q: ArrayLike, qdot: ArrayLike) -> FloatArray:
+        """``Jdot(q, qdot) qdot`` (Eqs. 4, 24, 25), so ``xddot = J qddot + Jdot qdot``."""
+        return self.end_effector_kinematics(q, qdot).jdot_qdot
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: ArrayLike) -> FloatArray:
+        """``M(q)`` of Eq. 8, rigid-body plus added mass, (6+n) x (6+n)."""
+        return k.mass_matrix(self._vec(q, self.dof, "q"), self._tree, self._axes,
+                             self._inertia, self._ee)
+
+    def bias(self, q: ArrayLike, w: ArrayLike, terms: int = k.TERM_ALL) -> FloatArray:
+        """``xi(q, w) = C(q, w) w + D(q, w) w + G(q)`` of Eq. 10 (N, N m).
+
+        ``terms`` selects parts by the bit mask of :mod:`uvms_model.kernels`
+        (``TERM_CORIOLIS``, ``TERM_DRAG``, ``TERM_RESTORING``).
+        """
+        return k.bias(self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"), self._tree,
+                      self._axes, self._inertia, self._restoring, self._drag6, self._strip,
+                      self._ee, self._gravity_dir, terms)
+
+    def coriolis(self, q: ArrayLike, w: ArrayLike) -> FloatArray:
+        """``C(q, w) w``, rigid-body and added-mass Coriolis-centripetal terms."""
+        return self.bias(q, w, k.TERM_CORIOLIS)
+
+    def drag(self, q: ArrayLike, w: ArrayLike) -> FloatArray:
+        """``D(q, w) w``: the generalized drag force (dissipative, ``w . Dw >= 0``)."""
+        return self.bias(q, w, k.TERM_DRAG)
+
+    def restoring(self, q: ArrayLike) -> FloatArray:
+        """``G(q)``: gravity and buoyancy as generalized forces."""
+        return self.bias(q, np.zeros(self.dof), k.TERM_RESTORING)
+
+    def actuator_matrix(self, q: ArrayLike | None = None) -> FloatArray:
+        """``E`` of Eq. 9, (6+n) x p; constant in the body-frame formulation.
+
+        Thruster ``i`` contributes ``[d_i; r_i x d_i]`` to the vehicle rows, joint
+        actuator ``j`` a unit torque on joint ``j``. ``q`` is accepted for the API's
+        symmetry and ignored: thrusters are fixed to the hull.
+        """
+        if q is not None:
+            self._vec(q, self.dof, "q")
+        return np.array(self._act)
+
+    def forward_dynamics(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike) -> FloatArray:
+        """Eq. 10: ``wdot = M^-1 (E F - xi)`` for actuator forces ``F`` (N, N m)."""
+        return k.forward_dynamics(
+            self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
+            self._vec(forces, self.n_actuators, "forces"), self._tree, self._axes,
+            self._inertia, self._restoring, self._drag6, self._strip, self._ee,
+            self._gravity_dir, self._act)
+
+    def inverse_dynamics(self, q: ArrayLike, w: ArrayLike, wdot: ArrayLike) -> FloatArray:
+        """Eq. 8: generalized force ``tau = M wdot + xi``."""
+        return k.inverse_dynamics(
+            self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
+            self._vec(wdot, self.dof, "wdot"), self._tree, self._axes, self._inertia,
+            self._restoring, self._drag6, self._strip, self._ee, self._gravity_dir)
+
+    def rk4_step(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike,
+                 dt: float) -> tuple[FloatArray, FloatArray]:
+        """One RK4 step of ``qdot = B w`` and Eq. 10 with ``F`` held over ``dt`` (s)."""
+        return k.rk4_step(
+            self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
+            self._vec(forces, self.n_actuators, "forces"), float(dt), self._tree,
+            self._axes, self._inertia, self._restoring, self._drag6, self._strip, self._ee,
+            self._gravity_dir, self._act)
+
+    def control_terms(self, q: ArrayLike, w: ArrayLike) -> ControlTerms:
+        """``M``, ``xi``, ``eta = B M^-1 E`` and ``lambda_dot`` (Eq. 13) in one call."""
+        m, xi, eta, lam = k.evaluate(
+            self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"), self._tree,
+            self._axes, self._inertia, self._restoring, self._drag6, self._strip, self._ee,
+            self._gravity_dir, self._act)
+        return ControlTerms(m, xi, eta, lam)
+
+    def eta(self, q: ArrayLike) -> FloatArray:
+        """``eta = B M^-1 E`` of Eq. 13, (6+n) x p."""
+        return self.control_terms(q, np.zeros(self.dof)).eta
+
+    def lambda_dot(self, q: ArrayLike, w: ArrayLike) -> FloatArray:
+        """``lambda_dot = Bdot w - B M^-1 xi`` of Eq. 13, so ``qddot = eta F + lambda_dot``."""
+        return self.control_terms(q, w).lambda_dot
+
+    # ------------------------------------------------------------------ energy
+    def kinetic_energy(self, q: ArrayLike, w: ArrayLike) -> float:
+        """``T = 1/2 w^T M w`` (J), including the fluid's kinetic energy (added mass)."""
+        wv = self._vec(w, self.dof, "w")
+        return 0.5 * float(wv @ self.mass_matrix(q) @ wv)
+
+    def potential_energy(self, q: ArrayLike) -> float:
+        """Potential of weight and buoyancy (J): ``sum(-W z_g + B z_b)``, z down (NED)."""
+        pos, rot = self.link_poses(q)
+        total = 0.0
+        for b in range(len(self.body_names)):
+            zg = pos[b, 2] + rot[b, 2] @ self._restoring[b, 1:4]
+            zb = pos[b, 2] + rot[b, 2] @ self._restoring[b, 5:8]
+            total += -self._restoring[b, 0] * zg + self._restoring[b, 4] * zb
+        return total
+
+    def buoyancy_margins(self) -> dict[str, float]:
+        """Relative net buoyancy ``(rho V - m) / m`` of each body (0: neutral)."""
+        rho = self.config.environment.water_density
+        out = {"vehicle": (rho * self.config.vehicle.displaced_volume
+                           - self.config.vehicle.mass) / self.config.vehicle.mass}
+        for lk in self.config.links:
+            out[lk.name] = (rho * lk.displaced_volume - lk.mass) / lk.mass
+        return out
+
+    # ------------------------------------------------------------------ model error
+    def perturbed(self, scale: float = 0.1, seed: int = 0, *,
+                  preserve_trim: bool = True) -> UvmsModel:
+        """Return a copy with physical parameters scaled by random factors in ``[1-s, 1+s]``.
+
+        Per body, independent factors scale the mass (and its inertia tensor, so the
+        body stays physical), the added mass, the drag coefficients and the displaced
+        volume (buoyancy). With ``preserve_trim`` (default) the buoyancy of a body takes
+        the factor of its mass, so a trimmed vehicle stays trimmed in the perturbed model:
+        a literal 10 % on the hull's buoyancy alone is about 1 kN, more than the vertical
+        thrusters of the paper's vehicle can produce (see ``docs/model.md``). Geometry,
+        thruster layout and limits are not perturbed.
+        """
+        if not 0.0 <= scale < 1.0:
+            raise ValueError(f"scale must be in [0, 1) (got {scale})")
+        rng = np.random.default_rng(seed)
+        cfg = self.config
+
+        def factor() -> float:
+            return float(1.0 + rng.uniform(-scale, scale))
+
+        def scaled(v: tuple[float, ...], f: float
+                   ) -> tuple[float, float, float, float, float, float]:
+            return as_vec6([f * x for x in v])
+
+        veh = cfg.vehicle
+        fm, fa, fd, fb = factor(), factor(), factor(), factor()
+        if preserve_trim:
+            fb = fm
+        vehicle = dataclasses.replace(
+            veh, mass=fm * veh.mass, inertia=scaled(veh.inertia, fm),
+            added_mass=scaled(veh.added_mass, fa),
+            linear_drag=scaled(veh.linear_drag, fd),
+            quadratic_drag=scaled(veh.quadratic_drag, fd),
+            displaced_volume=fb * veh.displaced_volume)
+        links = []
+        for lk in cfg.links:
+            fm, fa, fd, fb = factor(), factor(), factor(), factor()
+            if preserve_trim:
+                fb = fm
+            links.append(dataclasses.replace(
+                lk, mass=fm * lk.mass, inertia=scaled(lk.inertia, fm),
+                added_mass_coefficient=fa * lk.added_mass_coefficient,
+                normal_drag_coefficient=fd * lk.normal_drag_coefficient,
+                axial_drag_coefficient=fd * lk.axial_drag_coefficient,
+                displaced_volume=fb * lk.displaced_volume))
+        return UvmsModel(dataclasses.replace(cfg, vehicle=vehicle, links=tuple(links)))
+
+    def with_terms(self, *, added_mass: bool = True, drag: bool = True,
+                   buoyancy: bool = True) -> UvmsModel:
+        """Return a copy with added mass, drag or buoyancy switched off (tests, analysis)."""
+        cfg = self.config
+        veh = cfg.vehicle
+        zero6 = (0.0,) * 6
+        vehicle = dataclasses.replace(
+            veh,
+            linear_drag=veh.linear_drag if drag else zero6,
+            quadratic_drag=veh.quadratic_drag if drag else zero6,
+            displaced_volume=veh.displaced_volume if buoyancy else 0.0)
+        links = tuple(dataclasses.replace(
+            lk,
+            normal_drag_coefficient=lk.normal_drag_coefficient if drag else 0.0,
+            axial_drag_coefficient=lk.axial_drag_coefficient if drag else 0.0,
+            displaced_volume=lk.displaced_volume if buoyancy else 0.0) for lk in cfg.links)
+        return UvmsModel(dataclasses.replace(
+            cfg, vehicle=vehicle, links=links,
+            added_mass_enabled=added_mass and cfg.added_mass_enabled))
+
+    def __repr__(self) -> str:
+        return (f"UvmsModel(dof={self.dof}, actuators={self.n_actuators}, "
+                f"source={self.config.source!r})")
+
+
+def wrap_angle(angle: float) -> float:
+    """Wrap an angle to ``(-pi, pi]`` (rad)."""
+    return math.atan2(math.sin(angle), math.cos(angle))

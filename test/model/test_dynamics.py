@@ -1,0 +1,285 @@
+"""Dynamics: M(q), xi(q, w), forward dynamics, against Pinocchio, energy and closed forms."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+from conftest import neutral_dict, random_state
+import numpy as np
+import pinocchio as pin  # test-only oracle (requirements-dev.txt); a missing one fails
+import pytest
+
+from uvms_model import config_from_dict, TERM_CORIOLIS, TERM_DRAG, UvmsModel
+from uvms_model import kernels as k
+
+SEEDS = range(10)
+
+
+# ----------------------------------------------------------------- structure of M
+@pytest.mark.parametrize("seed", range(50))
+def test_mass_matrix_is_symmetric_positive_definite(paper_model: UvmsModel,
+                                                    seed: int) -> None:
+    q, _ = random_state(paper_model, np.random.default_rng(seed))
+    m = paper_model.mass_matrix(q)
+    np.testing.assert_allclose(m, m.T, atol=1e-12)
+    assert np.linalg.eigvalsh(m).min() > 0.0
+
+
+def test_mass_matrix_depends_only_on_the_joint_angles(paper_model: UvmsModel) -> None:
+    rng = np.random.default_rng(7)
+    q, _ = random_state(paper_model, rng)
+    q2 = q.copy()
+    q2[0:6] = rng.uniform(-1, 1, 6)
+    np.testing.assert_allclose(paper_model.mass_matrix(q), paper_model.mass_matrix(q2),
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_coriolis_power_identity(paper_model: UvmsModel, seed: int) -> None:
+    # With T = 1/2 w^T M w and no external forces, dT/dt = 0 gives
+    # w^T (C(q, w) w) = 1/2 w^T Mdot w, Mdot along qdot = B w (skew-symmetry of
+    # Mdot - 2C in the quadratic form, valid for quasi-velocities too).
+    q, w = random_state(paper_model, np.random.default_rng(seed))
+    qdot = paper_model.velocity_transform(q) @ w
+    h = 1e-6
+    mdot = (paper_model.mass_matrix(q + h * qdot) - paper_model.mass_matrix(q - h * qdot)) / (
+        2 * h)
+    cw = paper_model.coriolis(q, w)
+    scale = float(w @ paper_model.mass_matrix(q) @ w)
+    assert float(w @ cw) == pytest.approx(0.5 * float(w @ mdot @ w), abs=1e-7 * scale)
+
+
+# ----------------------------------------------------------------- Pinocchio oracle
+def _pinocchio_chain(model: UvmsModel) -> Any:
+    cfg = model.config
+    pm = pin.Model()
+    pm.gravity = pin.Motion(np.array([0.0, 0.0, cfg.environment.gravity, 0.0, 0.0, 0.0]))
+
+    def inertia(mass: float, com: tuple[float, ...], i6: tuple[float, ...]) -> Any:
+        ixx, iyy, izz, ixy, ixz, iyz = i6
+        tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        return pin.Inertia(mass, np.array(com), tensor)
+
+    parent = pm.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "vehicle")
+    veh = cfg.vehicle
+    pm.appendBodyToJoint(parent, inertia(veh.mass, veh.center_of_gravity, veh.inertia),
+                         pin.SE3.Identity())
+    for lk in cfg.links:
+        jt = lk.joint
+        placement = pin.SE3(k.rotation_rpy(*jt.origin_rpy), np.array(jt.origin_xyz))
+        parent = pm.addJoint(parent, pin.JointModelRevoluteUnaligned(np.array(jt.axis)),
+                             placement, jt.name)
+        pm.appendBodyToJoint(parent, inertia(lk.mass, lk.center_of_gravity, lk.inertia),
+                             pin.SE3.Identity())
+    return pm
+
+
+def _pinocchio_q(q: np.ndarray) -> np.ndarray:
+    quat = pin.Quaternion(k.rotation_rpy(*q[3:6])).coeffs()  # x, y, z, w
+    return np.concatenate((q[0:3], quat, q[6:]))
+
+
+@pytest.fixture(scope="module")
+def rigid_model(paper_dict: dict[str, Any]) -> UvmsModel:
+    # An asymmetric arm (tilted joints, offsets, products of inertia) exercises every
+    # term that the planar paper arm leaves at zero.
+    data = copy.deepcopy(paper_dict)
+    links = data["uvms_model"]["arm"]["links"]
+    links[1]["joint"]["axis"] = [0.0, 0.6, 0.8]
+    links[1]["joint"]["origin_rpy"] = [0.2, -0.1, 0.3]
+    links[2]["joint"]["axis"] = [1.0, 0.0, 0.0]
+    links[2]["joint"]["origin_xyz"] = [1.0, 0.05, -0.02]
+    links[0]["center_of_gravity"] = [0.45, 0.01, -0.02]
+    links[0]["inertia"] = [0.2, 2.7, 2.8, 0.05, -0.03, 0.02]
+    data["uvms_model"]["vehicle"]["inertia"] = [110.0, 270.0, 265.0, 3.0, -5.0, 1.0]
+    data["uvms_model"]["vehicle"]["center_of_gravity"] = [0.02, -0.01, 0.05]
+    full = UvmsModel(config_from_dict(data))
+    return full.with_terms(added_mass=False, drag=False, buoyancy=False)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_rigid_body_mass_matrix_matches_pinocchio(rigid_model: UvmsModel, seed: int) -> None:
+    pm = _pinocchio_chain(rigid_model)
+    data = pm.createData()
+    q, _ = random_state(rigid_model, np.random.default_rng(seed))
+    m_pin = pin.crba(pm, data, _pinocchio_q(q))
+    m_pin = np.triu(m_pin) + np.triu(m_pin, 1).T
+    m = rigid_model.mass_matrix(q)
+    np.testing.assert_allclose(m, m_pin, rtol=0, atol=1e-11 * np.abs(m_pin).max())
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_rigid_body_bias_matches_pinocchio(rigid_model: UvmsModel, seed: int) -> None:
+    # Pinocchio's free-flyer velocity is [v; omega] in the body (LOCAL) frame: our w.
+    pm = _pinocchio_chain(rigid_model)
+    data = pm.createData()
+    q, w = random_state(rigid_model, np.random.default_rng(seed), speed=1.5)
+    nle = pin.nonLinearEffects(pm, data, _pinocchio_q(q), w)
+    xi = rigid_model.bias(q, w)
+    np.testing.assert_allclose(xi, nle, rtol=0, atol=1e-11 * np.abs(nle).max())
+    # and the full inverse dynamics with an acceleration
+    wdot = np.random.default_rng(seed + 50).uniform(-1, 1, rigid_model.dof)
+    tau_pin = pin.rnea(pm, data, _pinocchio_q(q), w, wdot)
+    np.testing.assert_allclose(rigid_model.inverse_dynamics(q, w, wdot), tau_pin, rtol=0,
+                               atol=1e-11 * np.abs(tau_pin).max())
+
+
+# ----------------------------------------------------------------- energy and rest
+def _energy_run(model: UvmsModel, q: np.ndarray, w: np.ndarray, dt: float,
+                steps: int) -> np.ndarray:
+    forces = np.zeros(model.n_actuators)
+    energy = np.empty(steps + 1)
+    energy[0] = model.kinetic_energy(q, w) + model.potential_energy(q)
+    for i in range(steps):
+        q, w = model.rk4_step(q, w, forces, dt)
+        energy[i + 1] = model.kinetic_energy(q, w) + model.potential_energy(q)
+    return energy
+
+
+def test_energy_is_conserved_without_drag_and_actuators(neutral_model: UvmsModel) -> None:
+    # Buoyancy equals weight body by body, drag off, zero actuation: T + U is a constant
+    # of motion (Kirchhoff's equations in ideal fluid, added mass included). RK4 with
+    # dt = 1 ms has a local error O(dt^5): the drift stays far below 1e-6.
+    model = neutral_model.with_terms(drag=False)
+    rng = np.random.default_rng(11)
+    q, w = random_state(model, rng, speed=0.6)
+    q[4] = 0.2
+    energy = _energy_run(model, q, w, 1e-3, 10_000)
+    kinetic0 = model.kinetic_energy(q, w)
+    drift = np.abs(energy - energy[0]).max() / kinetic0
+    assert drift < 1e-8, f"relative energy drift {drift:.3g}"
+
+
+def test_drag_only_dissipates(paper_model: UvmsModel) -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q, w = random_state(paper_model, rng, speed=2.0)
+        assert float(w @ paper_model.drag(q, w)) >= 0.0
+    model = paper_model.with_terms(buoyancy=False)
+    q, w = random_state(model, rng, speed=0.5)
+    # with drag, the kinetic energy of a coasting system decays (buoyancy off: weight only
+    # would add energy, so compare T + U)
+    energy = _energy_run(paper_model, q, w, 1e-3, 2000)
+    assert energy[-1] < energy[0]
+
+
+def test_neutrally_buoyant_system_at_rest_stays_at_rest(neutral_model: UvmsModel) -> None:
+    q = np.concatenate((np.array([2.0, -1.0, 10.0, 0.0, 0.0, 0.8]), [-0.4, 0.9, 0.3]))
+    w = np.zeros(neutral_model.dof)
+    forces = np.zeros(neutral_model.n_actuators)
+    wdot = neutral_model.forward_dynamics(q, w, forces)
+    np.testing.assert_allclose(wdot, 0.0, atol=1e-12)
+    q1, w1 = q, w
+    for _ in range(10_000):  # 10 s
+        q1, w1 = neutral_model.rk4_step(q1, w1, forces, 1e-3)
+    np.testing.assert_allclose(w1, 0.0, atol=1e-10)
+    np.testing.assert_allclose(q1, q, atol=1e-10)
+
+
+def test_paper_system_is_close_to_neutrally_buoyant(paper_model: UvmsModel) -> None:
+    # Paper Sec. 3.2: hull 1073 kg (rho V = 1073.4 kg), oil-filled links 32/21/16 kg
+    # (rho pi r^2 L = 32.2/20.6/15.8 kg). The paper's masses are whole kilograms, so the
+    # links are neutral to within 2 %; the hull to 0.05 %.
+    margins = paper_model.buoyancy_margins()
+    assert abs(margins["vehicle"]) < 5e-4
+    for name in ("link_1", "link_2", "link_3"):
+        assert abs(margins[name]) < 0.02, name
+    # so at rest the paper's system barely moves: accelerations below 0.02 g
+    q = np.concatenate((np.zeros(6), [-0.4, 0.9, 0.3]))
+    wdot = paper_model.forward_dynamics(q, np.zeros(9), np.zeros(11))
+    assert np.abs(wdot[0:3]).max() < 0.02 * 9.81
+
+
+# ----------------------------------------------------------------- closed forms
+def _hull_only(paper_dict: dict[str, Any], **vehicle: Any) -> UvmsModel:
+    data = copy.deepcopy(paper_dict)
+    data["uvms_model"]["arm"] = {"links": [], "end_effector": {}}
+    data["uvms_model"]["vehicle"].update(vehicle)
+    return UvmsModel(config_from_dict(data))
+
+
+def test_munk_moment_of_the_hull(paper_dict: dict[str, Any]) -> None:
+    # Pure translation (u, w): the added-mass Coriolis term gives the pitch moment
+    # (m11 - m33) u w in xi (Fossen 2011 Eq. 6.45; destabilizing Munk moment).
+    model = _hull_only(paper_dict, quadratic_drag=[0.0] * 6)
+    u, wv = 1.2, -0.4
+    xi = model.coriolis(np.zeros(6), np.array([u, 0.0, wv, 0.0, 0.0, 0.0]))
+    added = model.config.vehicle.added_mass
+    # rigid-body part vanishes for omega = 0
+    np.testing.assert_allclose(xi[[0, 1, 2, 3, 5]], 0.0, atol=1e-12)
+    assert xi[4] == pytest.approx((added[0] - added[2]) * u * wv, rel=1e-12)
+
+
+def test_restoring_moment_of_the_hull(paper_dict: dict[str, Any]) -> None:
+    # Neutral hull, CG below CB by zg: G = [0, 0, 0, W zg cos(theta) sin(phi),
+    # W zg sin(theta), 0] (Fossen 2011 Eq. 4.6 with W = B, x_g = y_g = 0).
+    model = _hull_only(paper_dict, displaced_volume=1073.0 / 1025.0)
+    weight = 1073.0 * 9.81
+    zg = 0.05
+    for roll, pitch in [(0.3, 0.0), (0.0, -0.4), (0.2, 0.5)]:
+        g = model.restoring(np.array([0, 0, 5.0, roll, pitch, 1.0]))
+        expected = [0, 0, 0, weight * zg * np.cos(pitch) * np.sin(roll),
+                    weight * zg * np.sin(pitch), 0]
+        np.testing.assert_allclose(g, expected, atol=1e-9)
+
+
+def test_hull_quadratic_drag_is_diagonal(paper_dict: dict[str, Any]) -> None:
+    model = _hull_only(paper_dict)
+    w = np.array([0.5, -0.2, 0.1, 0.3, -0.1, 0.2])
+    quad = np.array(model.config.vehicle.quadratic_drag)
+    np.testing.assert_allclose(model.drag(np.zeros(6), w), quad * np.abs(w) * w, atol=1e-12)
+
+
+def test_link_strip_drag_against_quadrature(paper_model: UvmsModel) -> None:
+    # Link 3 alone rotating about its joint at rate r3 with the vehicle and the other
+    # joints still: cross-flow speed s |r3| at s; joint torque = c int_0^L s^3 ds r3|r3|
+    # with c = 1/2 rho C_D d (Gauss-Legendre with 8 nodes integrates s^3 exactly).
+    q = np.concatenate((np.zeros(6), [0.3, -0.5, 0.2]))
+    rate = 0.8
+    w = np.zeros(9)
+    w[8] = rate
+    lk = paper_model.config.links[2]
+    c = 0.5 * 1025.0 * lk.normal_drag_coefficient * 2 * lk.radius
+    torque = paper_model.drag(q, w)[8]
+    assert torque == pytest.approx(c * lk.length**4 / 4 * rate * abs(rate), rel=1e-12)
+
+
+def test_forward_and_inverse_dynamics_agree(paper_model: UvmsModel) -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q, w = random_state(paper_model, rng)
+        forces = rng.uniform(-100, 100, paper_model.n_actuators)
+        wdot = paper_model.forward_dynamics(q, w, forces)
+        tau = paper_model.inverse_dynamics(q, w, wdot)
+        np.testing.assert_allclose(tau, paper_model.actuator_matrix() @ forces, atol=1e-9)
+
+
+def test_bias_is_the_sum_of_its_terms(paper_model: UvmsModel) -> None:
+    rng = np.random.default_rng(9)
+    q, w = random_state(paper_model, rng)
+    total = paper_model.bias(q, w)
+    parts = (paper_model.bias(q, w, TERM_CORIOLIS) + paper_model.bias(q, w, TERM_DRAG)
+             + paper_model.restoring(q))
+    np.testing.assert_allclose(total, parts, atol=1e-10)
+
+
+def test_control_terms_satisfy_eq13(paper_model: UvmsModel) -> None:
+    # qddot = eta F + lambda_dot must equal d/dt(B w) = B wdot + Bdot w (Eq. 12).
+    rng = np.random.default_rng(21)
+    q, w = random_state(paper_model, rng)
+    forces = rng.uniform(-50, 50, paper_model.n_actuators)
+    terms = paper_model.control_terms(q, w)
+    wdot = paper_model.forward_dynamics(q, w, forces)
+    qddot = paper_model.velocity_transform(q) @ wdot + \
+        paper_model.velocity_transform_dot(q, w) @ w
+    np.testing.assert_allclose(terms.eta @ forces + terms.lambda_dot, qddot, atol=1e-10)
+    np.testing.assert_allclose(terms.mass_matrix, paper_model.mass_matrix(q), atol=1e-12)
+    np.testing.assert_allclose(terms.bias, paper_model.bias(q, w), atol=1e-12)
+    np.testing.assert_allclose(paper_model.eta(q), terms.eta, atol=1e-12)
+    np.testing.assert_allclose(paper_model.lambda_dot(q, w), terms.lambda_dot, atol=1e-12)
+
+
+def test_neutral_dict_is_neutral(paper_dict: dict[str, Any]) -> None:
+    model = UvmsModel(config_from_dict(neutral_dict(paper_dict)))
+    assert max(abs(v) for v in model.buoyancy_margins().values()) < 1e-12
