@@ -1,0 +1,99 @@
+# UVMS workspace: one-command setup, lint, tests and benchmarks.
+#   make test    set up everything needed (first time ~1 min), lint, run the test suite
+#   make setup   .venv with pinned dependencies + colcon build of src/ into install/
+#   make lint    ruff + mypy          make bench   benchmarks -> benchmarks/RESULTS.md
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+MAKEFLAGS += --no-builtin-rules
+
+# Every process the project starts discovers peers on the loopback interface only.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+
+PYTHON ?= python3
+VENV := .venv
+VPY := $(VENV)/bin/python
+BIN := $(VENV)/bin
+
+# The venv stamp is keyed on the content of the requirement files: editing one (or a
+# fresh clone) reinstalls; touching one does not.
+REQUIREMENTS := requirements.txt requirements-dev.txt constraints.txt
+REQ_HASH := $(shell cat $(REQUIREMENTS) | sha256sum | cut -c1-16)
+VENV_STAMP := $(VENV)/.uvms-requirements-$(REQ_HASH)
+
+# The build stamp depends on every file under src/ and config/ (mtime), and its name on
+# the list of those files: adding, removing or renaming one rebuilds install/ from scratch
+# (colcon never deletes stale installed files).
+SRC_FILES := $(shell find src config -type f ! -path '*/__pycache__/*' ! -name '*.py[co]' \
+	! -path '*.egg-info/*' 2>/dev/null | LC_ALL=C sort)
+SRC_HASH := $(shell printf '%s\n' $(SRC_FILES) | sha256sum | cut -c1-16)
+BUILD_STAMP := install/.uvms-build-$(SRC_HASH)
+COLCON_BUILD := $(BIN)/colcon build --base-paths src --build-base build --install-base install \
+	--event-handlers console_direct-
+
+# Environment of the built install tree, as a user gets it: `source install/setup.bash`.
+IN_INSTALL := set +u; source install/setup.bash; set -u; export PATH="$(CURDIR)/$(BIN):$$PATH";
+
+# Modules type-checked by mypy: the math (no ROS) modules. Node modules (*_node.py) and
+# ROS-side helpers are excluded in pyproject.toml ([tool.mypy] exclude).
+MYPY_TARGETS := $(wildcard src/uvms_model/uvms_model src/uvms_planner/uvms_planner \
+	src/uvms_allocator/uvms_allocator src/uvms_sim/uvms_sim) \
+	src/uvms_msgs_py/uvms_msgs_py/names.py src/uvms_msgs_py/uvms_msgs_py/frames.py
+
+PYTEST_ARGS ?=
+
+.PHONY: help setup venv build lint test test-fast bench lock clean distclean
+
+help:
+	@sed -n '2,4p' Makefile | sed 's/^# *//'
+
+setup: $(BUILD_STAMP)
+
+venv: $(VENV_STAMP)
+
+$(VENV_STAMP):
+	@echo "== creating $(VENV) and installing pinned requirements"
+	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	{ $(VPY) -m pip install --disable-pip-version-check -q -r requirements-dev.txt \
+	    -c constraints.txt 2>&1; } | { grep -v 'is ignored: it is neither a file nor' || true; }
+	rm -f $(VENV)/.uvms-requirements-*
+	touch $@
+
+$(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
+	@echo "== colcon build src/ -> install/"
+	@if ! ls install/.uvms-build-* >/dev/null 2>&1 || [ -n "$$(ls install/.uvms-build-* 2>/dev/null | grep -v '$(SRC_HASH)$$')" ]; then \
+	    echo "   file list changed (or first build): clean build"; rm -rf build install; fi
+	$(COLCON_BUILD)
+	touch $@
+
+build: setup
+
+lint: $(VENV_STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/mypy $(MYPY_TARGETS)
+
+test: setup lint
+	$(IN_INSTALL) $(VPY) -m pytest $(PYTEST_ARGS)
+
+# Unit tests only (no ROS graph, no colcon): seconds.
+test-fast: setup
+	$(IN_INSTALL) $(VPY) -m pytest -m 'not slow' $(PYTEST_ARGS)
+
+bench: setup
+	$(IN_INSTALL) $(VPY) benchmarks/run.py
+
+# Re-resolve the full lock after editing requirements*.txt (needs network to the registry).
+lock:
+	rm -rf .venv-lock && $(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/pip install --disable-pip-version-check -q -r requirements-dev.txt
+	{ echo '# Full lock of the .venv resolved from requirements-dev.txt on this machine (pip freeze --all).'; \
+	  echo '# make setup installs with -c constraints.txt so transitive versions are reproducible.'; \
+	  echo '# Regenerate after changing a requirements file: make lock'; \
+	  .venv-lock/bin/pip freeze --all | grep -v '^pip=='; } > constraints.txt
+	rm -rf .venv-lock
+
+clean:
+	rm -rf build install log .pytest_cache .mypy_cache .ruff_cache
+
+distclean: clean
+	rm -rf $(VENV)

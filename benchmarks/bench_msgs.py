@@ -1,0 +1,77 @@
+"""Throughput of the numpy <-> message conversions of uvms_msgs_py (message boundary)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import time
+from typing import Any
+
+import numpy as np
+
+
+def _per_call_us(func: Callable[[], Any], min_time_s: float = 0.3) -> float:
+    """Median over 5 repeats of the mean time per call (us), each repeat >= min_time_s/5."""
+    n = 1
+    while True:  # calibrate the loop count
+        t0 = time.perf_counter()
+        for _ in range(n):
+            func()
+        dt = time.perf_counter() - t0
+        if dt > min_time_s / 5:
+            break
+        n *= 2
+    samples = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            func()
+        samples.append((time.perf_counter() - t0) / n * 1e6)
+    return float(np.median(samples))
+
+
+def run() -> list[dict[str, Any]]:
+    from rclpy.serialization import serialize_message
+
+    from uvms_msgs_py import convert, names
+
+    stamp = convert.time_to_msg(1.0)
+    eta = np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3])
+    nu = np.array([0.5, 0.1, 0.0, 0.01, 0.02, 0.03])
+    odom = convert.odometry_to_msg(eta, nu, stamp)
+    actuators = names.actuator_names(3)
+    effort = np.linspace(-100, 100, len(actuators))
+    act = convert.actuators_to_msg(actuators, effort, stamp)
+    coords = names.coordinate_names(3)
+    k = len(coords)
+    q = np.zeros(k)
+    setpoint = convert.setpoint_to_msg(coords, q, q, q, stamp)
+    n_traj = 1000
+    traj_arrays = np.zeros((3, n_traj, k))
+    times = np.linspace(0, 10, n_traj)
+    traj = convert.trajectory_to_msg(coords, times, *traj_arrays, stamp)
+
+    rows = [
+        ('odometry_to_msg', lambda: convert.odometry_to_msg(eta, nu, stamp)),
+        ('odometry_from_msg', lambda: convert.odometry_from_msg(odom)),
+        ('actuators_to_msg (11 actuators)', lambda: convert.actuators_to_msg(actuators, effort,
+                                                                             stamp)),
+        ('actuators_from_msg (11 actuators)', lambda: convert.actuators_from_msg(act)),
+        ('setpoint_to_msg (9 coordinates)', lambda: convert.setpoint_to_msg(coords, q, q, q,
+                                                                            stamp)),
+        ('setpoint_from_msg (9 coordinates)', lambda: convert.setpoint_from_msg(setpoint)),
+        ('serialize_message(setpoint) (rclpy CDR, reference)',
+         lambda: serialize_message(setpoint)),
+    ]
+    out: list[dict[str, Any]] = [
+        {'name': name, 'value': _per_call_us(func), 'unit': 'us/call', 'note': ''}
+        for name, func in rows
+    ]
+    for name, func in [
+        (f'trajectory_to_msg ({n_traj} points x {k})',
+         lambda: convert.trajectory_to_msg(coords, times, *traj_arrays, stamp)),
+        (f'trajectory_from_msg ({n_traj} points x {k})',
+         lambda: convert.trajectory_from_msg(traj)),
+    ]:
+        out.append({'name': name, 'value': _per_call_us(func) / 1e3, 'unit': 'ms/call',
+                    'note': 'once per plan (transient-local topic)'})
+    return out

@@ -1,0 +1,1 @@
+"""UVMS controller and fault-tolerant thrust allocation."""

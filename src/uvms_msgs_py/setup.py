@@ -1,0 +1,40 @@
+"""Build script of the uvms_msgs_py package (ament_python, built by colcon)."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'uvms_msgs_py'
+
+# Files of the workspace's top-level config/ that this package installs into
+# share/uvms_msgs_py/config/, so a node started by `ros2 run` finds its defaults without the
+# source tree. Patterns are globbed: a file that does not exist (yet) is skipped.
+CONFIG_PATTERNS: list[str] = []
+CONFIG_DIR = os.path.join('..', '..', 'config')
+CONFIG_FILES = sorted(
+    {path for pattern in CONFIG_PATTERNS for path in glob(os.path.join(CONFIG_DIR, pattern))}
+)
+
+data_files = [
+    ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+    (f'share/{PACKAGE}', ['package.xml']),
+]
+if CONFIG_FILES:
+    data_files.append((f'share/{PACKAGE}/config', CONFIG_FILES))
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=data_files,
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='UVMS maintainers',
+    maintainer_email='uvms-maintainers@users.noreply.github.com',
+    description=(
+        'Interface contract of the UVMS: topic and service names, QoS profiles, frame '
+        'conventions and numpy<->message conversions (standard ROS interfaces only).'
+    ),
+    license='Apache-2.0',
+)

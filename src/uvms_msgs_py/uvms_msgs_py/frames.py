@@ -1,0 +1,216 @@
+"""Frame conventions: model (NED/FRD, Fossen) <-> ROS (ENU/FLU, REP-103/105). Numpy only.
+
+The math of the project uses Fossen's marine convention [1]_: the world frame
+``world_ned`` (x North, y East, z Down) and the body frame ``base_link_frd``
+(x Forward, y Right, z Down); the vehicle attitude is given by ZYX Euler angles
+``(roll, pitch, yaw)`` with ``R_ned_frd = Rz(yaw) Ry(pitch) Rx(roll)`` (Fossen Eq. 2.18).
+ROS messages use ``world`` (x East, y North, z Up) and ``base_link`` (x Forward,
+y Left, z Up).
+
+The two fixed changes of basis are proper rotations and their own inverses:
+
+- ``T_ENU_NED`` swaps x and y and flips z: ``p_enu = T_ENU_NED @ p_ned``.
+- ``T_FLU_FRD = diag(1, -1, -1)``: ``v_flu = T_FLU_FRD @ v_frd`` (any body vector:
+  linear and angular velocity, force, torque).
+
+so ``R_enu_flu = T_ENU_NED @ R_ned_frd @ T_FLU_FRD``. Known values: north in NED is
+``+y`` in ENU; a vehicle with yaw 0 (facing north) in NED has ENU yaw ``+pi/2``.
+
+Quaternions are ``(x, y, z, w)`` (ROS / ``geometry_msgs`` order), unit norm, ``w >= 0``.
+
+References
+----------
+.. [1] T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control,
+   2nd ed., Wiley, 2021, Ch. 2.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: NED -> ENU change of basis (world frames); symmetric and its own inverse.
+T_ENU_NED: FloatArray = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+#: FRD -> FLU change of basis (body frames); symmetric and its own inverse.
+T_FLU_FRD: FloatArray = np.diag([1.0, -1.0, -1.0])
+
+
+def _vec(name: str, value: ArrayLike, n: int) -> FloatArray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape[-1:] != (n,):
+        raise ValueError(f'{name} must have shape (..., {n}), got {arr.shape}')
+    return arr
+
+
+def _mat3(name: str, value: ArrayLike) -> FloatArray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape[-2:] != (3, 3):
+        raise ValueError(f'{name} must have shape (..., 3, 3), got {arr.shape}')
+    return arr
+
+
+# --- vectors ----------------------------------------------------------------------------
+def ned_to_enu(p_ned: ArrayLike) -> FloatArray:
+    """Convert world vectors (positions, velocities) from NED to ENU, shape ``(..., 3)``."""
+    p = _vec('p_ned', p_ned, 3)
+    return np.stack((p[..., 1], p[..., 0], -p[..., 2]), axis=-1)
+
+
+def enu_to_ned(p_enu: ArrayLike) -> FloatArray:
+    """Convert world vectors from ENU to NED (the same map: it is an involution)."""
+    return ned_to_enu(_vec('p_enu', p_enu, 3))
+
+
+def frd_to_flu(v_frd: ArrayLike) -> FloatArray:
+    """Convert body vectors (velocity, rate, force, torque) from FRD to FLU, ``(..., 3)``."""
+    v = _vec('v_frd', v_frd, 3)
+    return v * np.array([1.0, -1.0, -1.0])
+
+
+def flu_to_frd(v_flu: ArrayLike) -> FloatArray:
+    """Convert body vectors from FLU to FRD (the same map: it is an involution)."""
+    return frd_to_flu(_vec('v_flu', v_flu, 3))
+
+
+def body6_frd_to_flu(nu_frd: ArrayLike) -> FloatArray:
+    """Convert a body 6-vector ``[linear, angular]`` (twist or wrench) from FRD to FLU."""
+    nu = _vec('nu_frd', nu_frd, 6)
+    return nu * np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])
+
+
+def body6_flu_to_frd(nu_flu: ArrayLike) -> FloatArray:
+    """Convert a body 6-vector ``[linear, angular]`` from FLU to FRD."""
+    return body6_frd_to_flu(_vec('nu_flu', nu_flu, 6))
+
+
+# --- rotations --------------------------------------------------------------------------
+def rotation_from_euler(roll: float, pitch: float, yaw: float) -> FloatArray:
+    """Return ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (ZYX convention, Fossen Eq. 2.18).
+
+    ``R`` maps body coordinates to world coordinates: ``v_world = R @ v_body``.
+    """
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    return np.array(
+        [
+            [cy * cp, -sy * cr + cy * sp * sr, sy * sr + cy * cr * sp],
+            [sy * cp, cy * cr + sr * sp * sy, -cy * sr + sp * sy * cr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def euler_from_rotation(R: ArrayLike) -> FloatArray:
+    """Return ``[roll, pitch, yaw]`` (rad) of a rotation matrix, ZYX convention.
+
+    Angles are in ``(-pi, pi]``, pitch in ``[-pi/2, pi/2]``. At ``|pitch| = pi/2``
+    (gimbal lock) roll and yaw are not unique; this returns one valid pair.
+    """
+    Rm = _mat3('R', R)
+    roll = np.arctan2(Rm[2, 1], Rm[2, 2])
+    pitch = -np.arcsin(np.clip(Rm[2, 0], -1.0, 1.0))
+    yaw = np.arctan2(Rm[1, 0], Rm[0, 0])
+    return np.array([roll, pitch, yaw])
+
+
+def quaternion_from_rotation(R: ArrayLike) -> FloatArray:
+    """Return the unit quaternion ``(x, y, z, w)``, ``w >= 0``, of a rotation matrix."""
+    Rm = _mat3('R', R)
+    m00, m11, m22 = Rm[0, 0], Rm[1, 1], Rm[2, 2]
+    trace = m00 + m11 + m22
+    # Shepperd's method: pick the largest diagonal term for numerical stability.
+    if trace > max(m00, m11, m22):
+        s = 2.0 * np.sqrt(1.0 + trace)
+        q = [(Rm[2, 1] - Rm[1, 2]) / s, (Rm[0, 2] - Rm[2, 0]) / s,
+             (Rm[1, 0] - Rm[0, 1]) / s, 0.25 * s]
+    elif m00 >= m11 and m00 >= m22:
+        s = 2.0 * np.sqrt(1.0 + m00 - m11 - m22)
+        q = [0.25 * s, (Rm[0, 1] + Rm[1, 0]) / s, (Rm[0, 2] + Rm[2, 0]) / s,
+             (Rm[2, 1] - Rm[1, 2]) / s]
+    elif m11 >= m22:
+        s = 2.0 * np.sqrt(1.0 - m00 + m11 - m22)
+        q = [(Rm[0, 1] + Rm[1, 0]) / s, 0.25 * s, (Rm[1, 2] + Rm[2, 1]) / s,
+             (Rm[0, 2] - Rm[2, 0]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 - m00 - m11 + m22)
+        q = [(Rm[0, 2] + Rm[2, 0]) / s, (Rm[1, 2] + Rm[2, 1]) / s, 0.25 * s,
+             (Rm[1, 0] - Rm[0, 1]) / s]
+    quat = np.asarray(q, dtype=np.float64)
+    quat /= np.linalg.norm(quat)
+    return -quat if quat[3] < 0.0 else quat
+
+
+def rotation_from_quaternion(q_xyzw: ArrayLike) -> FloatArray:
+    """Return the rotation matrix of a quaternion ``(x, y, z, w)`` (normalized first)."""
+    q = _vec('q_xyzw', q_xyzw, 4)
+    norm = float(np.linalg.norm(q))
+    if not np.isfinite(norm) or norm < 1e-12:
+        raise ValueError(f'q_xyzw must be a non-zero finite quaternion, got {q}')
+    x, y, z, w = q / norm
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def rotation_ned_frd_to_enu_flu(R_ned_frd: ArrayLike) -> FloatArray:
+    """Convert a body attitude ``R_ned_frd`` to ``R_enu_flu`` (both world and body change)."""
+    return T_ENU_NED @ _mat3('R_ned_frd', R_ned_frd) @ T_FLU_FRD
+
+
+def rotation_enu_flu_to_ned_frd(R_enu_flu: ArrayLike) -> FloatArray:
+    """Convert a body attitude ``R_enu_flu`` to ``R_ned_frd``."""
+    return T_ENU_NED @ _mat3('R_enu_flu', R_enu_flu) @ T_FLU_FRD
+
+
+def rotation_ned_to_enu(R_ned_x: ArrayLike) -> FloatArray:
+    """Re-express an orientation ``R_ned_x`` of any frame x in ENU: ``T_ENU_NED @ R``.
+
+    Only the world frame changes; the axes of frame x stay as they are (used for the
+    end-effector frame, whose axes the model defines).
+    """
+    return T_ENU_NED @ _mat3('R_ned_x', R_ned_x)
+
+
+def rotation_enu_to_ned(R_enu_x: ArrayLike) -> FloatArray:
+    """Inverse of :func:`rotation_ned_to_enu`."""
+    return T_ENU_NED @ _mat3('R_enu_x', R_enu_x)
+
+
+# --- vehicle pose and twist ---------------------------------------------------------------
+def pose_ned_to_enu(eta: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Convert the vehicle pose ``eta = [x, y, z, roll, pitch, yaw]`` (NED/FRD).
+
+    Returns
+    -------
+    position : ndarray, shape (3,)
+        Body origin in ``world`` (ENU), m.
+    quaternion : ndarray, shape (4,)
+        Orientation of ``base_link`` (FLU) in ``world`` (ENU), ``(x, y, z, w)``.
+    """
+    e = _vec('eta', eta, 6)
+    if e.shape != (6,):
+        raise ValueError(f'eta must have shape (6,), got {e.shape}')
+    R = rotation_ned_frd_to_enu_flu(rotation_from_euler(e[3], e[4], e[5]))
+    return ned_to_enu(e[:3]), quaternion_from_rotation(R)
+
+
+def pose_enu_to_ned(position_enu: ArrayLike, q_xyzw: ArrayLike) -> FloatArray:
+    """Inverse of :func:`pose_ned_to_enu`: return ``eta = [x, y, z, roll, pitch, yaw]``."""
+    p = _vec('position_enu', position_enu, 3)
+    R = rotation_enu_flu_to_ned_frd(rotation_from_quaternion(q_xyzw))
+    return np.concatenate((enu_to_ned(p), euler_from_rotation(R)))
+
+
+def wrap_angle(angle: Any) -> Any:
+    """Wrap angles (rad) to ``(-pi, pi]``."""
+    wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=np.float64), 2.0 * np.pi)
+    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped

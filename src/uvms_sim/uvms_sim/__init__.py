@@ -1,0 +1,1 @@
+"""UVMS simulator: the plant (vehicle-manipulator dynamics, actuators, sensors) and /clock."""

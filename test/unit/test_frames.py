@@ -1,0 +1,126 @@
+"""NED/FRD <-> ENU/FLU conversions: known values and round trips (no ROS graph)."""
+
+import numpy as np
+import pytest
+
+from uvms_msgs_py import frames
+
+RNG = np.random.default_rng(20240602)
+
+
+def random_eta(n: int) -> np.ndarray:
+    eta = np.empty((n, 6))
+    eta[:, :3] = RNG.uniform(-50, 50, (n, 3))
+    eta[:, 3] = RNG.uniform(-np.pi + 1e-6, np.pi, n)
+    eta[:, 4] = RNG.uniform(-np.pi / 2 + 1e-3, np.pi / 2 - 1e-3, n)
+    eta[:, 5] = RNG.uniform(-np.pi + 1e-6, np.pi, n)
+    return eta
+
+
+def test_north_is_enu_plus_y_and_down_is_enu_minus_z():
+    np.testing.assert_array_equal(frames.ned_to_enu([1.0, 0.0, 0.0]), [0.0, 1.0, 0.0])
+    np.testing.assert_array_equal(frames.ned_to_enu([0.0, 1.0, 0.0]), [1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(frames.ned_to_enu([0.0, 0.0, 1.0]), [0.0, 0.0, -1.0])
+
+
+def test_body_right_is_flu_minus_y_and_down_is_minus_z():
+    np.testing.assert_array_equal(frames.frd_to_flu([1.0, 2.0, 3.0]), [1.0, -2.0, -3.0])
+    np.testing.assert_array_equal(
+        frames.body6_frd_to_flu([1, 2, 3, 4, 5, 6]), [1, -2, -3, 4, -5, -6]
+    )
+
+
+@pytest.mark.parametrize(
+    ('yaw_ned', 'yaw_enu'),
+    [(0.0, np.pi / 2), (np.pi / 2, 0.0), (np.pi, -np.pi / 2), (-np.pi / 2, np.pi)],
+)
+def test_heading_known_values(yaw_ned, yaw_enu):
+    # NED yaw 0 faces north, which is ENU yaw +pi/2; NED yaw +pi/2 (east) is ENU yaw 0.
+    _, q = frames.pose_ned_to_enu([0, 0, 0, 0, 0, yaw_ned])
+    rpy_enu = frames.euler_from_rotation(frames.rotation_from_quaternion(q))
+    assert rpy_enu[:2] == pytest.approx([0.0, 0.0], abs=1e-12)
+    assert frames.wrap_angle(rpy_enu[2] - yaw_enu) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_pitch_up_in_ned_is_pitch_up_in_enu():
+    # Positive pitch (Fossen) raises the bow: forward axis points up, i.e. ENU z > 0.
+    _, q = frames.pose_ned_to_enu([0, 0, 0, 0, 0.3, 0])
+    forward_enu = frames.rotation_from_quaternion(q)[:, 0]
+    assert forward_enu[2] == pytest.approx(np.sin(0.3))
+    assert forward_enu[1] == pytest.approx(np.cos(0.3))  # still heading north
+
+
+def test_starboard_roll_known_value():
+    # Positive roll (Fossen) lowers the starboard side: the FRD y axis gets +down.
+    R = frames.rotation_from_euler(0.2, 0.0, 0.0)
+    assert R[2, 1] == pytest.approx(np.sin(0.2))
+
+
+def test_rotation_from_euler_matches_scipy_zyx():
+    from scipy.spatial.transform import Rotation
+
+    for roll, pitch, yaw in random_eta(50)[:, 3:]:
+        expected = Rotation.from_euler('ZYX', [yaw, pitch, roll]).as_matrix()
+        np.testing.assert_allclose(frames.rotation_from_euler(roll, pitch, yaw), expected,
+                                   atol=1e-14)
+
+
+def test_change_of_basis_matrices_are_proper_involutions():
+    for T in (frames.T_ENU_NED, frames.T_FLU_FRD):
+        np.testing.assert_array_equal(T @ T, np.eye(3))
+        assert np.linalg.det(T) == pytest.approx(1.0)
+
+
+def test_vector_round_trips():
+    p = RNG.normal(size=(20, 3))
+    np.testing.assert_array_equal(frames.enu_to_ned(frames.ned_to_enu(p)), p)
+    np.testing.assert_array_equal(frames.flu_to_frd(frames.frd_to_flu(p)), p)
+    nu = RNG.normal(size=(20, 6))
+    np.testing.assert_array_equal(frames.body6_flu_to_frd(frames.body6_frd_to_flu(nu)), nu)
+
+
+def test_pose_round_trip():
+    for eta in random_eta(200):
+        p, q = frames.pose_ned_to_enu(eta)
+        assert np.linalg.norm(q) == pytest.approx(1.0)
+        assert q[3] >= 0.0
+        back = frames.pose_enu_to_ned(p, q)
+        np.testing.assert_allclose(back[:3], eta[:3], atol=1e-12)
+        np.testing.assert_allclose(frames.wrap_angle(back[3:] - eta[3:]), 0.0, atol=1e-9)
+
+
+def test_quaternion_round_trip_all_branches():
+    # Rotations near pi about each axis exercise every branch of Shepperd's method.
+    angles = [(0.0, 0.0, 0.0), (np.pi - 1e-3, 0, 0), (0, np.pi / 2 - 1e-3, 0),
+              (0, 0, np.pi - 1e-3), (3.0, 1.2, -2.9)]
+    for roll, pitch, yaw in [*angles, *random_eta(100)[:, 3:]]:
+        R = frames.rotation_from_euler(roll, pitch, yaw)
+        q = frames.quaternion_from_rotation(R)
+        np.testing.assert_allclose(frames.rotation_from_quaternion(q), R, atol=1e-12)
+
+
+def test_attitude_conversion_maps_vectors_consistently():
+    # R_enu_flu @ v_flu must equal T @ (R_ned_frd @ v_frd) for any body vector.
+    for eta in random_eta(20):
+        R_ned = frames.rotation_from_euler(*eta[3:])
+        R_enu = frames.rotation_ned_frd_to_enu_flu(R_ned)
+        v_frd = RNG.normal(size=3)
+        np.testing.assert_allclose(
+            R_enu @ frames.frd_to_flu(v_frd), frames.ned_to_enu(R_ned @ v_frd), atol=1e-12
+        )
+        np.testing.assert_allclose(frames.rotation_enu_flu_to_ned_frd(R_enu), R_ned, atol=1e-15)
+
+
+def test_bad_shapes_name_the_argument():
+    with pytest.raises(ValueError, match='p_ned'):
+        frames.ned_to_enu([1.0, 2.0])
+    with pytest.raises(ValueError, match='eta'):
+        frames.pose_ned_to_enu([0.0] * 5)
+    with pytest.raises(ValueError, match='q_xyzw'):
+        frames.rotation_from_quaternion([0.0, 0.0, 0.0, 0.0])
+
+
+def test_wrap_angle():
+    assert frames.wrap_angle(3 * np.pi) == pytest.approx(np.pi)
+    assert frames.wrap_angle(-np.pi) == pytest.approx(np.pi)
+    np.testing.assert_allclose(frames.wrap_angle(np.array([0.1, 2 * np.pi + 0.1])), [0.1, 0.1])
