@@ -45,15 +45,24 @@ TERM_RESTORING = 4
 TERM_ALL = TERM_CORIOLIS | TERM_DRAG | TERM_RESTORING
 
 _jit = numba.njit(cache=True, nogil=True)
+# small helpers are inlined at the numba IR level: no call overhead, no array-view refcounts
+_jit_inline = numba.njit(cache=True, nogil=True, inline="always")
 
 
 @_jit
 def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Rotation ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (body -> world), Fossen Eq. 2.18."""
+    r = np.empty((3, 3))
+    _rotation_rpy_into(roll, pitch, yaw, r)
+    return r
+
+
+@_jit_inline
+def _rotation_rpy_into(roll: float, pitch: float, yaw: float, r: np.ndarray) -> None:
+    """:func:`rotation_rpy` written into ``r`` (no allocation on the hot path)."""
     cr, sr = np.cos(roll), np.sin(roll)
     cp, sp = np.cos(pitch), np.sin(pitch)
     cy, sy = np.cos(yaw), np.sin(yaw)
-    r = np.empty((3, 3))
     r[0, 0] = cy * cp
     r[0, 1] = -sy * cr + cy * sp * sr
     r[0, 2] = sy * sr + cy * cr * sp
@@ -63,7 +72,6 @@ def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     r[2, 0] = -sp
     r[2, 1] = cp * sr
     r[2, 2] = cp * cr
-    return r
 
 
 @_jit
@@ -109,13 +117,12 @@ def rpy_from_rotation(r: np.ndarray) -> np.ndarray:
     return out
 
 
-@_jit
-def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rodrigues' formula: rotation by ``angle`` (rad) about the unit vector ``axis``."""
+@_jit_inline
+def _axis_rotation(axis: np.ndarray, angle: float, r: np.ndarray) -> None:
+    """Rodrigues' formula: rotation by ``angle`` (rad) about the unit ``axis``, into ``r``."""
     c, s = np.cos(angle), np.sin(angle)
     x, y, z = axis[0], axis[1], axis[2]
     v = 1.0 - c
-    r = np.empty((3, 3))
     r[0, 0] = c + x * x * v
     r[0, 1] = x * y * v - z * s
     r[0, 2] = x * z * v + y * s
@@ -125,10 +132,9 @@ def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     r[2, 0] = z * x * v - y * s
     r[2, 1] = z * y * v + x * s
     r[2, 2] = c + z * z * v
-    return r
 
 
-@_jit
+@_jit_inline
 def _motion_transform(rot: np.ndarray, pos: np.ndarray, out: np.ndarray) -> None:
     """6x6 motion transform parent -> child: ``[[R^T, -R^T S(p)], [0, R^T]]``.
 
@@ -151,7 +157,7 @@ def _motion_transform(rot: np.ndarray, pos: np.ndarray, out: np.ndarray) -> None
         out[i, 5] = -(a0 * py - a1 * px)
 
 
-@_jit
+@_jit_inline
 def _cross_motion(v: np.ndarray, m: np.ndarray, out: np.ndarray) -> None:
     """Spatial motion cross product ``v x m`` for ``[lin; ang]`` vectors."""
     vx, vy, vz, wx, wy, wz = v[0], v[1], v[2], v[3], v[4], v[5]
@@ -164,7 +170,7 @@ def _cross_motion(v: np.ndarray, m: np.ndarray, out: np.ndarray) -> None:
     out[5] = wx * ny - wy * nx
 
 
-@_jit
+@_jit_inline
 def _cross_force(v: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
     """Spatial force cross product ``v x* f`` for ``[lin; ang]`` vectors.
 
@@ -181,7 +187,7 @@ def _cross_force(v: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
     out[5] = vx * fy - vy * fx + wx * ny - wy * nx
 
 
-@_jit
+@_jit_inline
 def _mv(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """``out = a @ x`` for a small dense matrix (loops beat BLAS calls at this size)."""
     for i in range(a.shape[0]):
@@ -191,7 +197,7 @@ def _mv(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
         out[i] = s
 
 
-@_jit
+@_jit_inline
 def _mtv_add(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """``out += a.T @ x``."""
     for j in range(a.shape[1]):
@@ -201,7 +207,7 @@ def _mtv_add(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
         out[j] += s
 
 
-@_jit
+@_jit_inline
 def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """``out = a @ b`` for 3x3 matrices."""
     for i in range(3):
@@ -210,9 +216,12 @@ def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
 
 
 @_jit
-def _congruence_add(x: np.ndarray, inertia: np.ndarray, out: np.ndarray) -> None:
-    """``out += x.T @ inertia @ x`` for 6x6 matrices (inertia moved to the parent frame)."""
-    tmp = np.empty((6, 6))
+def _congruence_add(x: np.ndarray, inertia: np.ndarray, out: np.ndarray,
+                    tmp: np.ndarray) -> None:
+    """``out += x.T @ inertia @ x`` for 6x6 matrices (inertia moved to the parent frame).
+
+    ``tmp`` is a 6x6 scratch array.
+    """
     for i in range(6):
         for j in range(6):
             s = 0.0
@@ -237,7 +246,7 @@ def kinematics(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, ee: np.ndarray
     of ``rot_world``/``pos_world`` and of ``xforms`` is the end-effector frame.
     """
     nb = tree.shape[0]
-    rot_world[0] = rotation_rpy(q[3], q[4], q[5])
+    _rotation_rpy_into(q[3], q[4], q[5], rot_world[0])
     pos_world[0, 0] = q[0]
     pos_world[0, 1] = q[1]
     pos_world[0, 2] = q[2]
@@ -245,9 +254,11 @@ def kinematics(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, ee: np.ndarray
         for j in range(6):
             xforms[0, i, j] = 1.0 if i == j else 0.0
     rel = np.empty((3, 3))
+    joint_rot = np.empty((3, 3))
     for b in range(1, nb + 1):
         if b < nb:
-            _mm3(tree[b, 0:3, :], _axis_rotation(axes[b], q[5 + b]), rel)
+            _axis_rotation(axes[b], q[5 + b], joint_rot)
+            _mm3(tree[b, 0:3, :], joint_rot, rel)
             pos = tree[b, 3, :]
         else:
             rel[:, :] = ee[0:3, :]
@@ -332,13 +343,10 @@ def rnea(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
     """
     nb = tree.shape[0]
     dof = w.shape[0]
-    vel = np.zeros((nb, 6))
-    acc = np.zeros((nb, 6))
-    force = np.zeros((nb, 6))
-    tmp = np.empty(6)
-    tmp2 = np.empty(6)
-    mom = np.empty(6)
-    fext = np.empty(6)
+    work = np.zeros((3, nb, 6))
+    vel, acc, force = work[0], work[1], work[2]
+    small = np.zeros((4, 6))
+    tmp, tmp2, mom, fext = small[0], small[1], small[2], small[3]
     vel[0] = w[0:6]
     if inertial:
         acc[0] = wdot[0:6]
@@ -394,13 +402,14 @@ def crba(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
     """
     nb = tree.shape[0]
     dof = nb + 5
-    comp = inertia.copy()
+    comp = np.empty((nb + 1, 6, 6))  # composite inertias; last slot is scratch
+    comp[0:nb] = inertia
     for b in range(nb - 1, 0, -1):
-        _congruence_add(xforms[b], comp[b], comp[b - 1])
+        _congruence_add(xforms[b], comp[b], comp[b - 1], comp[nb])
     m = np.zeros((dof, dof))
     m[0:6, 0:6] = comp[0]
-    col = np.empty(6)
-    nxt = np.empty(6)
+    vecs = np.empty((2, 6))
+    col, nxt = vecs[0], vecs[1]
     for b in range(1, nb):
         i = 5 + b
         for r in range(6):
@@ -424,10 +433,10 @@ def crba(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
 
 
 @_jit
-def _cholesky_solve(m: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve ``m x = rhs`` for symmetric positive definite ``m`` (in-place Cholesky)."""
+def _cholesky_solve_inplace(m: np.ndarray, x: np.ndarray) -> None:
+    """Solve ``m x = b`` with ``b`` given in ``x``; ``m`` is overwritten by its factor."""
     n = m.shape[0]
-    low = np.zeros((n, n))
+    low = m  # the lower triangle of m becomes L (reads of m[i, j], i >= j, come first)
     for j in range(n):
         s = m[j, j]
         for k in range(j):
@@ -441,19 +450,16 @@ def _cholesky_solve(m: np.ndarray, rhs: np.ndarray) -> np.ndarray:
             for k in range(j):
                 s -= low[i, k] * low[j, k]
             low[i, j] = s / d
-    y = np.empty(n)
     for i in range(n):
-        s = rhs[i]
+        s = x[i]
         for k in range(i):
-            s -= low[i, k] * y[k]
-        y[i] = s / low[i, i]
-    x = np.empty(n)
+            s -= low[i, k] * x[k]
+        x[i] = s / low[i, i]
     for i in range(n - 1, -1, -1):
-        s = y[i]
+        s = x[i]
         for k in range(i + 1, n):
             s -= low[k, i] * x[k]
         x[i] = s / low[i, i]
-    return x
 
 
 @_jit
@@ -518,11 +524,14 @@ def forward_dynamics(q: np.ndarray, w: np.ndarray, forces: np.ndarray, tree: np.
     xi = rnea(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
               rot_world, TERM_ALL, False)
     m = crba(tree, axes, inertia, xforms)
-    rhs = np.empty(xi.shape[0])
-    _mv(act, forces, rhs)
-    for i in range(rhs.shape[0]):
-        rhs[i] -= xi[i]
-    return _cholesky_solve(m, rhs)
+    # xi is ours: reuse it as the right-hand side and the solution
+    for i in range(xi.shape[0]):
+        s = -xi[i]
+        for j in range(forces.shape[0]):
+            s += act[i, j] * forces[j]
+        xi[i] = s
+    _cholesky_solve_inplace(m, xi)
+    return xi
 
 
 @_jit
