@@ -369,6 +369,27 @@ class UvmsModel:
             cfg, vehicle=vehicle, links=links,
             added_mass_enabled=added_mass and cfg.added_mass_enabled))
 
+    def warm_up(self) -> None:
+        """Call every kernel once so that numba compiles (or loads from its cache) now.
+
+        The first process after an install compiles for about 30 s and writes the cache
+        next to the modules (or to ``NUMBA_CACHE_DIR``); later processes load it in well
+        under a second. ``make setup`` calls this so that nodes start fast.
+        """
+        q = np.zeros(self.dof)
+        w = np.zeros(self.dof)
+        forces = np.zeros(self.n_actuators)
+        self.forward_dynamics(q, w, forces)
+        self.inverse_dynamics(q, w, w)
+        self.rk4_step(q, w, forces, 1e-3)
+        self.control_terms(q, w)
+        self.end_effector_kinematics(q, w)
+        self.link_poses(q)
+        self.mass_matrix(q)
+        self.bias(q, w)
+        self.velocity_transform_dot(q, w)
+        self.velocity_transform_inverse(q)
+
     def __repr__(self) -> str:
         return (f"UvmsModel(dof={self.dof}, actuators={self.n_actuators}, "
                 f"source={self.config.source!r})")
