@@ -25,7 +25,7 @@ VENV_STAMP := $(VENV)/.uvms-requirements-$(REQ_HASH)
 # the list of those files: adding, removing or renaming one rebuilds install/ from scratch
 # (colcon never deletes stale installed files).
 SRC_FILES := $(shell find src config -type f ! -path '*/__pycache__/*' ! -name '*.py[co]' \
-	! -path '*.egg-info/*' 2>/dev/null | LC_ALL=C sort)
+	! -path '*.egg-info/*' ! -name '*.nb[ic]' 2>/dev/null | LC_ALL=C sort)
 SRC_HASH := $(shell printf '%s\n' $(SRC_FILES) | sha256sum | cut -c1-16)
 BUILD_STAMP := install/.uvms-build-$(SRC_HASH)
 COLCON_BUILD := $(BIN)/colcon build --base-paths src --build-base build --install-base install \

@@ -124,3 +124,16 @@ def test_wrap_angle():
     assert frames.wrap_angle(3 * np.pi) == pytest.approx(np.pi)
     assert frames.wrap_angle(-np.pi) == pytest.approx(np.pi)
     np.testing.assert_allclose(frames.wrap_angle(np.array([0.1, 2 * np.pi + 0.1])), [0.1, 0.1])
+
+
+def test_scalar_quaternion_path_matches_matrix_path():
+    for roll, pitch, yaw in random_eta(100)[:, 3:]:
+        R = frames.rotation_from_euler(roll, pitch, yaw)
+        q = np.array(frames.quaternion_from_euler(roll, pitch, yaw))
+        q_matrix = frames.quaternion_from_rotation(R)
+        np.testing.assert_allclose(q * np.sign(q[3]), q_matrix, atol=1e-12)
+        np.testing.assert_allclose(frames.euler_from_quaternion(tuple(q)),
+                                   frames.euler_from_rotation(R), atol=1e-9)
+        _, q_enu = frames.pose_ned_to_enu([0, 0, 0, roll, pitch, yaw])
+        np.testing.assert_allclose(frames.rotation_from_quaternion(q_enu),
+                                   frames.rotation_ned_frd_to_enu_flu(R), atol=1e-12)

@@ -26,6 +26,7 @@ References
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -185,6 +186,59 @@ def rotation_enu_to_ned(R_enu_x: ArrayLike) -> FloatArray:
     return T_ENU_NED @ _mat3('R_enu_x', R_enu_x)
 
 
+# --- quaternions (scalar math: the per-message path) ---------------------------------------
+_S = math.sqrt(0.5)
+#: Rotation of ``T_ENU_NED`` (pi about (1, 1, 0)/sqrt(2)) and of ``T_FLU_FRD`` (pi about x).
+Q_ENU_NED = (_S, _S, 0.0, 0.0)
+Q_FLU_FRD = (1.0, 0.0, 0.0, 0.0)
+
+
+def quaternion_multiply(
+    a: tuple[float, float, float, float], b: tuple[float, float, float, float]
+) -> tuple[float, float, float, float]:
+    """Return the Hamilton product ``a * b`` of quaternions ``(x, y, z, w)``."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
+
+
+def quaternion_from_euler(
+    roll: float, pitch: float, yaw: float
+) -> tuple[float, float, float, float]:
+    """Return ``(x, y, z, w)`` of ``Rz(yaw) Ry(pitch) Rx(roll)`` (ZYX, as Fossen Eq. 2.18)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
+
+
+def euler_from_quaternion(q_xyzw: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    """Return ``(roll, pitch, yaw)`` (ZYX) of a unit quaternion ``(x, y, z, w)``."""
+    x, y, z, w = q_xyzw
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def _canonical(q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if not math.isfinite(norm) or norm < 1e-12:
+        raise ValueError(f'q_xyzw must be a non-zero finite quaternion, got {q}')
+    k = (-1.0 if q[3] < 0.0 else 1.0) / norm
+    return (q[0] * k, q[1] * k, q[2] * k, q[3] * k)
+
+
 # --- vehicle pose and twist ---------------------------------------------------------------
 def pose_ned_to_enu(eta: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Convert the vehicle pose ``eta = [x, y, z, roll, pitch, yaw]`` (NED/FRD).
@@ -194,20 +248,36 @@ def pose_ned_to_enu(eta: ArrayLike) -> tuple[FloatArray, FloatArray]:
     position : ndarray, shape (3,)
         Body origin in ``world`` (ENU), m.
     quaternion : ndarray, shape (4,)
-        Orientation of ``base_link`` (FLU) in ``world`` (ENU), ``(x, y, z, w)``.
+        Orientation of ``base_link`` (FLU) in ``world`` (ENU), ``(x, y, z, w)``, ``w >= 0``.
+
+    Notes
+    -----
+    ``q_enu_flu = Q_ENU_NED * q_ned_frd * Q_FLU_FRD``, the quaternion form of
+    ``R_enu_flu = T_ENU_NED R_ned_frd T_FLU_FRD``.
     """
-    e = _vec('eta', eta, 6)
+    e = np.asarray(eta, dtype=np.float64)
     if e.shape != (6,):
         raise ValueError(f'eta must have shape (6,), got {e.shape}')
-    R = rotation_ned_frd_to_enu_flu(rotation_from_euler(e[3], e[4], e[5]))
-    return ned_to_enu(e[:3]), quaternion_from_rotation(R)
+    x, y, z, roll, pitch, yaw = e.tolist()
+    q_ned = quaternion_from_euler(roll, pitch, yaw)
+    q = _canonical(quaternion_multiply(quaternion_multiply(Q_ENU_NED, q_ned), Q_FLU_FRD))
+    return np.array([y, x, -z]), np.array(q)
 
 
 def pose_enu_to_ned(position_enu: ArrayLike, q_xyzw: ArrayLike) -> FloatArray:
     """Inverse of :func:`pose_ned_to_enu`: return ``eta = [x, y, z, roll, pitch, yaw]``."""
-    p = _vec('position_enu', position_enu, 3)
-    R = rotation_enu_flu_to_ned_frd(rotation_from_quaternion(q_xyzw))
-    return np.concatenate((enu_to_ned(p), euler_from_rotation(R)))
+    p = np.asarray(position_enu, dtype=np.float64)
+    qa = np.asarray(q_xyzw, dtype=np.float64)
+    if p.shape != (3,):
+        raise ValueError(f'position_enu must have shape (3,), got {p.shape}')
+    if qa.shape != (4,):
+        raise ValueError(f'q_xyzw must have shape (4,), got {qa.shape}')
+    qx, qy, qz, qw = qa.tolist()
+    q_enu = _canonical((qx, qy, qz, qw))
+    # Both fixed rotations are by pi: their inverses are their negatives (same rotation).
+    q_ned = quaternion_multiply(quaternion_multiply(Q_ENU_NED, q_enu), Q_FLU_FRD)
+    roll, pitch, yaw = euler_from_quaternion(_canonical(q_ned))
+    return np.array([p[1], p[0], -p[2], roll, pitch, yaw])
 
 
 def wrap_angle(angle: Any) -> Any:
