@@ -5,13 +5,19 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-from conftest import neutral_dict, random_state
+from conftest import (
+    neutral_dict,
+    pinocchio_chain,
+    pinocchio_mass_matrix,
+    pinocchio_q,
+    random_state,
+    tilted_dict,
+)
 import numpy as np
 import pinocchio as pin  # test-only oracle (requirements-dev.txt); a missing one fails
 import pytest
 
 from uvms_model import config_from_dict, TERM_CORIOLIS, TERM_DRAG, UvmsModel
-from uvms_model import kernels as k
 
 SEEDS = range(10)
 
@@ -51,60 +57,20 @@ def test_coriolis_power_identity(paper_model: UvmsModel, seed: int) -> None:
 
 
 # ----------------------------------------------------------------- Pinocchio oracle
-def _pinocchio_chain(model: UvmsModel) -> Any:
-    cfg = model.config
-    pm = pin.Model()
-    pm.gravity = pin.Motion(np.array([0.0, 0.0, cfg.environment.gravity, 0.0, 0.0, 0.0]))
-
-    def inertia(mass: float, com: tuple[float, ...], i6: tuple[float, ...]) -> Any:
-        ixx, iyy, izz, ixy, ixz, iyz = i6
-        tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        return pin.Inertia(mass, np.array(com), tensor)
-
-    parent = pm.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "vehicle")
-    veh = cfg.vehicle
-    pm.appendBodyToJoint(parent, inertia(veh.mass, veh.center_of_gravity, veh.inertia),
-                         pin.SE3.Identity())
-    for lk in cfg.links:
-        jt = lk.joint
-        placement = pin.SE3(k.rotation_rpy(*jt.origin_rpy), np.array(jt.origin_xyz))
-        parent = pm.addJoint(parent, pin.JointModelRevoluteUnaligned(np.array(jt.axis)),
-                             placement, jt.name)
-        pm.appendBodyToJoint(parent, inertia(lk.mass, lk.center_of_gravity, lk.inertia),
-                             pin.SE3.Identity())
-    return pm
-
-
-def _pinocchio_q(q: np.ndarray) -> np.ndarray:
-    quat = pin.Quaternion(k.rotation_rpy(*q[3:6])).coeffs()  # x, y, z, w
-    return np.concatenate((q[0:3], quat, q[6:]))
-
-
 @pytest.fixture(scope="module")
 def rigid_model(paper_dict: dict[str, Any]) -> UvmsModel:
     # An asymmetric arm (tilted joints, offsets, products of inertia) exercises every
     # term that the planar paper arm leaves at zero.
-    data = copy.deepcopy(paper_dict)
-    links = data["uvms_model"]["arm"]["links"]
-    links[1]["joint"]["axis"] = [0.0, 0.6, 0.8]
-    links[1]["joint"]["origin_rpy"] = [0.2, -0.1, 0.3]
-    links[2]["joint"]["axis"] = [1.0, 0.0, 0.0]
-    links[2]["joint"]["origin_xyz"] = [1.0, 0.05, -0.02]
-    links[0]["center_of_gravity"] = [0.45, 0.01, -0.02]
-    links[0]["inertia"] = [0.2, 2.7, 2.8, 0.05, -0.03, 0.02]
-    data["uvms_model"]["vehicle"]["inertia"] = [110.0, 270.0, 265.0, 3.0, -5.0, 1.0]
-    data["uvms_model"]["vehicle"]["center_of_gravity"] = [0.02, -0.01, 0.05]
-    full = UvmsModel(config_from_dict(data))
+    full = UvmsModel(config_from_dict(tilted_dict(paper_dict)))
     return full.with_terms(added_mass=False, drag=False, buoyancy=False)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_rigid_body_mass_matrix_matches_pinocchio(rigid_model: UvmsModel, seed: int) -> None:
-    pm = _pinocchio_chain(rigid_model)
+    pm = pinocchio_chain(rigid_model)
     data = pm.createData()
     q, _ = random_state(rigid_model, np.random.default_rng(seed))
-    m_pin = pin.crba(pm, data, _pinocchio_q(q))
-    m_pin = np.triu(m_pin) + np.triu(m_pin, 1).T
+    m_pin = pinocchio_mass_matrix(pm, data, q)
     m = rigid_model.mass_matrix(q)
     np.testing.assert_allclose(m, m_pin, rtol=0, atol=1e-11 * np.abs(m_pin).max())
 
@@ -112,15 +78,15 @@ def test_rigid_body_mass_matrix_matches_pinocchio(rigid_model: UvmsModel, seed: 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_rigid_body_bias_matches_pinocchio(rigid_model: UvmsModel, seed: int) -> None:
     # Pinocchio's free-flyer velocity is [v; omega] in the body (LOCAL) frame: our w.
-    pm = _pinocchio_chain(rigid_model)
+    pm = pinocchio_chain(rigid_model)
     data = pm.createData()
     q, w = random_state(rigid_model, np.random.default_rng(seed), speed=1.5)
-    nle = pin.nonLinearEffects(pm, data, _pinocchio_q(q), w)
+    nle = pin.nonLinearEffects(pm, data, pinocchio_q(q), w)
     xi = rigid_model.bias(q, w)
     np.testing.assert_allclose(xi, nle, rtol=0, atol=1e-11 * np.abs(nle).max())
     # and the full inverse dynamics with an acceleration
     wdot = np.random.default_rng(seed + 50).uniform(-1, 1, rigid_model.dof)
-    tau_pin = pin.rnea(pm, data, _pinocchio_q(q), w, wdot)
+    tau_pin = pin.rnea(pm, data, pinocchio_q(q), w, wdot)
     np.testing.assert_allclose(rigid_model.inverse_dynamics(q, w, wdot), tau_pin, rtol=0,
                                atol=1e-11 * np.abs(tau_pin).max())
 

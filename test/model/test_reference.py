@@ -9,16 +9,14 @@ rigid-body part that the Pinocchio tests cover.
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
-from conftest import random_state
+from conftest import pinocchio_chain, pinocchio_mass_matrix, pinocchio_q, random_state, tilted_dict
 import numpy as np
-import pinocchio as pin  # test-only oracle (requirements-dev.txt), as in test_dynamics
+import pinocchio as pin  # test-only oracle (requirements-dev.txt); a missing one fails
 import pytest
 
 from uvms_model import config_from_dict, UvmsModel
-from uvms_model import kernels as k
 from uvms_model.reference import ReferenceModel
 
 SEEDS = range(10)
@@ -28,18 +26,7 @@ SEEDS = range(10)
 def tilted_model(paper_dict: dict[str, Any]) -> UvmsModel:
     # Tilted joint axes, offsets, products of inertia, an off-axis CG/CB and a rotated
     # end effector, with added mass, drag and buoyancy all ON.
-    data = copy.deepcopy(paper_dict)
-    root = data["uvms_model"]
-    links = root["arm"]["links"]
-    links[1]["joint"]["axis"] = [0.0, 0.6, 0.8]
-    links[1]["joint"]["origin_rpy"] = [0.2, -0.1, 0.3]
-    links[2]["joint"]["axis"] = [1.0, 0.0, 0.0]
-    links[2]["joint"]["origin_xyz"] = [1.0, 0.05, -0.02]
-    links[0]["center_of_gravity"] = [0.45, 0.01, -0.02]
-    links[0]["inertia"] = [0.2, 2.7, 2.8, 0.05, -0.03, 0.02]
-    root["vehicle"]["inertia"] = [110.0, 270.0, 265.0, 3.0, -5.0, 1.0]
-    root["vehicle"]["center_of_gravity"] = [0.02, -0.01, 0.05]
-    root["arm"]["end_effector"]["origin_rpy"] = [0.3, -0.2, 0.5]
+    data = tilted_dict(paper_dict)
     model = UvmsModel(config_from_dict(data))
     assert model.config.added_mass_enabled
     assert np.abs(model._strip).max() > 0.0 and np.abs(model._drag6).max() > 0.0
@@ -141,36 +128,14 @@ def test_reference_rigid_body_part_matches_pinocchio(tilted_model: UvmsModel) ->
     # The reference is only a cross-check if it is right on its own: with added mass,
     # drag and buoyancy off, its M and xi must be Pinocchio's.
     rigid = tilted_model.with_terms(added_mass=False, drag=False, buoyancy=False)
-    cfg = rigid.config
-    pm = pin.Model()
-    pm.gravity = pin.Motion(np.array([0.0, 0.0, cfg.environment.gravity, 0.0, 0.0, 0.0]))
-
-    def inertia(mass: float, com: tuple[float, ...], i6: tuple[float, ...]) -> Any:
-        ixx, iyy, izz, ixy, ixz, iyz = i6
-        tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        return pin.Inertia(mass, np.array(com), tensor)
-
-    parent = pm.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "vehicle")
-    veh = cfg.vehicle
-    pm.appendBodyToJoint(parent, inertia(veh.mass, veh.center_of_gravity, veh.inertia),
-                         pin.SE3.Identity())
-    for lk in cfg.links:
-        jt = lk.joint
-        placement = pin.SE3(k.rotation_rpy(*jt.origin_rpy), np.array(jt.origin_xyz))
-        parent = pm.addJoint(parent, pin.JointModelRevoluteUnaligned(np.array(jt.axis)),
-                             placement, jt.name)
-        pm.appendBodyToJoint(parent, inertia(lk.mass, lk.center_of_gravity, lk.inertia),
-                             pin.SE3.Identity())
+    pm = pinocchio_chain(rigid)
     data = pm.createData()
     ref = ReferenceModel(rigid)
     for seed in SEEDS:
         q, w, _ = _states(rigid, seed, speed=1.5)
-        quat = pin.Quaternion(k.rotation_rpy(*q[3:6])).coeffs()
-        qp = np.concatenate((q[0:3], quat, q[6:]))
-        m_pin = pin.crba(pm, data, qp)
-        m_pin = np.triu(m_pin) + np.triu(m_pin, 1).T
+        m_pin = pinocchio_mass_matrix(pm, data, q)
         _close(ref.mass_matrix(q), m_pin, 1e-11)
-        _close(ref.bias(q, w), pin.nonLinearEffects(pm, data, qp, w), 1e-11)
+        _close(ref.bias(q, w), pin.nonLinearEffects(pm, data, pinocchio_q(q), w), 1e-11)
 
 
 def test_reference_jacobian_matches_central_differences(tilted_model: UvmsModel) -> None:

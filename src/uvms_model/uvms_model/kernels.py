@@ -342,10 +342,23 @@ def rnea(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
     (``xforms``, ``rot_world``) must already be computed for ``q``.
     """
     nb = tree.shape[0]
-    dof = w.shape[0]
-    work = np.zeros((3, nb, 6))
+    tau = np.empty(w.shape[0])
+    _rnea_into(q, w, wdot, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
+               rot_world, terms, inertial, np.empty((3, nb, 6)), np.empty((4, 6)), tau)
+    return tau
+
+
+@_jit
+def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
+               axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
+               drag6: np.ndarray, strip: np.ndarray, gravity_dir: np.ndarray,
+               xforms: np.ndarray, rot_world: np.ndarray, terms: int, inertial: bool,
+               work: np.ndarray, small: np.ndarray, tau: np.ndarray) -> None:
+    """:func:`rnea` into ``tau`` with scratch ``work`` (3, nb, 6) and ``small`` (4, 6)."""
+    nb = tree.shape[0]
+    work[:] = 0.0
+    small[:] = 0.0
     vel, acc, force = work[0], work[1], work[2]
-    small = np.zeros((4, 6))
     tmp, tmp2, mom, fext = small[0], small[1], small[2], small[3]
     vel[0] = w[0:6]
     if inertial:
@@ -383,13 +396,11 @@ def rnea(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
                              terms, fext)
             for k in range(6):
                 force[b, k] -= fext[k]
-    tau = np.zeros(dof)
     for b in range(nb - 1, 0, -1):
         tau[5 + b] = axes[b, 0] * force[b, 3] + axes[b, 1] * force[b, 4] + \
             axes[b, 2] * force[b, 5]
         _mtv_add(xforms[b], force[b], force[b - 1])
     tau[0:6] = force[0]
-    return tau
 
 
 @_jit
@@ -401,15 +412,22 @@ def crba(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
     2008, Sec. 9.2). Kinematics (``xforms``) must already be computed.
     """
     nb = tree.shape[0]
-    dof = nb + 5
-    comp = np.empty((nb + 1, 6, 6))  # composite inertias; last slot is scratch
-    comp[0:nb] = inertia
+    m = np.empty((nb + 5, nb + 5))
+    _crba_into(tree, axes, inertia, xforms, np.empty((nb + 2, 6, 6)), m)
+    return m
+
+
+@_jit
+def _crba_into(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
+               xforms: np.ndarray, comp: np.ndarray, m: np.ndarray) -> None:
+    """:func:`crba` into ``m`` with scratch ``comp`` (nb + 2, 6, 6)."""
+    nb = tree.shape[0]
+    comp[0:nb] = inertia  # composite inertias; slot nb is scratch, nb + 1 holds 2 vectors
     for b in range(nb - 1, 0, -1):
         _congruence_add(xforms[b], comp[b], comp[b - 1], comp[nb])
-    m = np.zeros((dof, dof))
+    m[:, :] = 0.0
     m[0:6, 0:6] = comp[0]
-    vecs = np.empty((2, 6))
-    col, nxt = vecs[0], vecs[1]
+    col, nxt = comp[nb + 1, 0], comp[nb + 1, 1]
     for b in range(1, nb):
         i = 5 + b
         for r in range(6):
@@ -429,7 +447,6 @@ def crba(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
             else:
                 m[0:6, i] = col
                 m[i, 0:6] = col
-    return m
 
 
 @_jit
@@ -516,34 +533,59 @@ def forward_dynamics(q: np.ndarray, w: np.ndarray, forces: np.ndarray, tree: np.
                      drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
                      gravity_dir: np.ndarray, act: np.ndarray) -> np.ndarray:
     """Eq. 10: ``wdot = M^-1 (E F - xi)`` (m/s^2, rad/s^2)."""
-    nb = tree.shape[0]
-    xforms = np.empty((nb + 1, 6, 6))
-    rot_world = np.empty((nb + 1, 3, 3))
-    pos_world = np.empty((nb + 1, 3))
-    kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
-    xi = rnea(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
-              rot_world, TERM_ALL, False)
-    m = crba(tree, axes, inertia, xforms)
-    # xi is ours: reuse it as the right-hand side and the solution
-    for i in range(xi.shape[0]):
-        s = -xi[i]
-        for j in range(forces.shape[0]):
-            s += act[i, j] * forces[j]
-        xi[i] = s
-    _cholesky_solve_inplace(m, xi)
-    return xi
+    out = np.empty(w.shape[0])
+    _forward_dynamics_into(q, w, forces, tree, axes, inertia, restoring, drag6, strip, ee,
+                           gravity_dir, act, _fd_work(tree.shape[0]), out)
+    return out
 
 
 @_jit
-def _qdot(q: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``qdot = B(q) w`` (Eq. 11) without forming ``B``."""
-    out = w.copy()
-    rot = rotation_rpy(q[3], q[4], q[5])
-    t = euler_rate_matrix(q[3], q[4])
+def _fd_work(nb: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                               np.ndarray, np.ndarray]:
+    """Scratch arrays of one forward-dynamics evaluation, reused across RK4 stages.
+
+    ``(xforms, rot_world, pos_world, work, small, comp, m)``; a tuple (not a jitclass)
+    so that the kernels stay cacheable.
+    """
+    return (np.empty((nb + 1, 6, 6)), np.empty((nb + 1, 3, 3)), np.empty((nb + 1, 3)),
+            np.empty((3, nb, 6)), np.empty((4, 6)), np.empty((nb + 2, 6, 6)),
+            np.empty((nb + 5, nb + 5)))
+
+
+@_jit
+def _forward_dynamics_into(q: np.ndarray, w: np.ndarray, forces: np.ndarray,
+                           tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
+                           restoring: np.ndarray, drag6: np.ndarray, strip: np.ndarray,
+                           ee: np.ndarray, gravity_dir: np.ndarray, act: np.ndarray,
+                           ws: tuple, out: np.ndarray) -> None:
+    """Eq. 10 into ``out`` using the scratch arrays ``ws`` of :func:`_fd_work`."""
+    xforms, rot_world, pos_world, work, small, comp, m = ws
+    kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
+    _rnea_into(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
+               rot_world, TERM_ALL, False, work, small, out)
+    _crba_into(tree, axes, inertia, xforms, comp, m)
+    for i in range(out.shape[0]):
+        s = -out[i]
+        for j in range(forces.shape[0]):
+            s += act[i, j] * forces[j]
+        out[i] = s
+    _cholesky_solve_inplace(m, out)
+
+
+@_jit
+def _qdot_into(q: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """``qdot = B(q) w`` (Eq. 11) into ``out``, without forming ``B``."""
+    rot = np.empty((3, 3))
+    _rotation_rpy_into(q[3], q[4], q[5], rot)
+    cr, sr = np.cos(q[3]), np.sin(q[3])
+    cp, tp = np.cos(q[4]), np.tan(q[4])
     for i in range(3):
         out[i] = rot[i, 0] * w[0] + rot[i, 1] * w[1] + rot[i, 2] * w[2]
-        out[3 + i] = t[i, 0] * w[3] + t[i, 1] * w[4] + t[i, 2] * w[5]
-    return out
+    out[3] = w[3] + sr * tp * w[4] + cr * tp * w[5]
+    out[4] = cr * w[4] - sr * w[5]
+    out[5] = (sr * w[4] + cr * w[5]) / cp
+    for i in range(6, q.shape[0]):
+        out[i] = w[i]
 
 
 @_jit
@@ -552,26 +594,30 @@ def rk4_step(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, tree: 
              drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
              act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One classical Runge-Kutta step of ``qdot = B(q) w``, Eq. 10, forces held constant."""
-    k1q = _qdot(q, w)
-    k1w = forward_dynamics(q, w, forces, tree, axes, inertia, restoring, drag6, strip, ee,
-                           gravity_dir, act)
-    q2 = q + 0.5 * dt * k1q
-    w2 = w + 0.5 * dt * k1w
-    k2q = _qdot(q2, w2)
-    k2w = forward_dynamics(q2, w2, forces, tree, axes, inertia, restoring, drag6, strip, ee,
-                           gravity_dir, act)
-    q3 = q + 0.5 * dt * k2q
-    w3 = w + 0.5 * dt * k2w
-    k3q = _qdot(q3, w3)
-    k3w = forward_dynamics(q3, w3, forces, tree, axes, inertia, restoring, drag6, strip, ee,
-                           gravity_dir, act)
-    q4 = q + dt * k3q
-    w4 = w + dt * k3w
-    k4q = _qdot(q4, w4)
-    k4w = forward_dynamics(q4, w4, forces, tree, axes, inertia, restoring, drag6, strip, ee,
-                           gravity_dir, act)
-    qn = q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
-    wn = w + dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+    n = q.shape[0]
+    ws = _fd_work(tree.shape[0])
+    kq = np.empty((4, n))  # stage derivatives of q and w
+    kw = np.empty((4, n))
+    stage = np.empty((2, n))  # stage state (q, w)
+    qs, wsv = stage[0], stage[1]
+    qs[:] = q
+    wsv[:] = w
+    weights = (0.5, 0.5, 1.0)
+    for i in range(4):
+        _qdot_into(qs, wsv, kq[i])
+        _forward_dynamics_into(qs, wsv, forces, tree, axes, inertia, restoring, drag6, strip,
+                               ee, gravity_dir, act, ws, kw[i])
+        if i < 3:
+            h = weights[i] * dt
+            for j in range(n):
+                qs[j] = q[j] + h * kq[i, j]
+                wsv[j] = w[j] + h * kw[i, j]
+    qn = np.empty(n)
+    wn = np.empty(n)
+    c = dt / 6.0
+    for j in range(n):
+        qn[j] = q[j] + c * (kq[0, j] + 2.0 * kq[1, j] + 2.0 * kq[2, j] + kq[3, j])
+        wn[j] = w[j] + c * (kw[0, j] + 2.0 * kw[1, j] + 2.0 * kw[2, j] + kw[3, j])
     return qn, wn
 
 
