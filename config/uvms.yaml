@@ -50,7 +50,7 @@ uvms_model:
         added_mass_coefficient: 1.0    # -, circular section C_a (Newman 1977, Table 4.2)
         normal_drag_coefficient: 1.1   # -, circular cylinder, subcritical Re (Hoerner 1965)
         axial_drag_coefficient: 0.004  # -, turbulent skin friction at Re ~ 1e6 (ITTC 1957)
-        quadrature_nodes: 8            # Gauss-Legendre nodes of the strip integrals
+        quadrature_nodes: 6            # Gauss-Legendre nodes, strip drag (docs/model.md)
       - name: link_2
         length: 1.0          # m, paper
         radius: 0.08         # m, paper
@@ -63,7 +63,7 @@ uvms_model:
         added_mass_coefficient: 1.0
         normal_drag_coefficient: 1.1
         axial_drag_coefficient: 0.004
-        quadrature_nodes: 8
+        quadrature_nodes: 6
       - name: link_3
         length: 1.0          # m, paper
         radius: 0.07         # m, paper
@@ -76,7 +76,7 @@ uvms_model:
         added_mass_coefficient: 1.0
         normal_drag_coefficient: 1.1
         axial_drag_coefficient: 0.004
-        quadrature_nodes: 8
+        quadrature_nodes: 6
     end_effector:
       origin_xyz: [1.0, 0.0, 0.0]      # m, tip of link_3
       origin_rpy: [0.0, 0.0, 0.0]      # rad

@@ -200,7 +200,7 @@ def test_hull_quadratic_drag_is_diagonal(paper_dict: dict[str, Any]) -> None:
 def test_link_strip_drag_against_quadrature(paper_model: UvmsModel) -> None:
     # Link 3 alone rotating about its joint at rate r3 with the vehicle and the other
     # joints still: cross-flow speed s |r3| at s; joint torque = c int_0^L s^3 ds r3|r3|
-    # with c = 1/2 rho C_D d (Gauss-Legendre with 8 nodes integrates s^3 exactly).
+    # with c = 1/2 rho C_D d (Gauss-Legendre with n >= 2 nodes integrates s^3 exactly).
     q = np.concatenate((np.zeros(6), [0.3, -0.5, 0.2]))
     rate = 0.8
     w = np.zeros(9)
@@ -249,3 +249,39 @@ def test_control_terms_satisfy_eq13(paper_model: UvmsModel) -> None:
 def test_neutral_dict_is_neutral(paper_dict: dict[str, Any]) -> None:
     model = UvmsModel(config_from_dict(neutral_dict(paper_dict)))
     assert max(abs(v) for v in model.buoyancy_margins().values()) < 1e-12
+
+
+def test_strip_drag_quadrature_error_is_small(paper_dict: dict[str, Any]) -> None:
+    # |v_n| v_n has a kink where the cross-flow changes sign, so Gauss-Legendre is not
+    # exact; the paper config's 6 nodes stay within 0.5 % of a 64-node integral on the
+    # joint torques (measured: median 3e-9, p95 8e-5, max 1.2e-3 over random states).
+    fine = copy.deepcopy(paper_dict)
+    for link in fine["uvms_model"]["arm"]["links"]:
+        link["quadrature_nodes"] = 64
+    reference = UvmsModel(config_from_dict(fine))
+    model = UvmsModel(config_from_dict(paper_dict))
+    assert {lk.quadrature_nodes for lk in model.config.links} == {6}
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(200):
+        q, w = random_state(model, rng, speed=1.0)
+        exact = reference.drag(q, w)
+        worst = max(worst, float(np.abs(model.drag(q, w) - exact)[6:].max()
+                                 / np.abs(exact[6:]).max()))
+    assert worst < 5e-3
+
+
+def test_rk4_steps_equals_repeated_steps(paper_model: UvmsModel) -> None:
+    rng = np.random.default_rng(8)
+    q, w = random_state(paper_model, rng)
+    forces = rng.uniform(-100, 100, paper_model.n_actuators)
+    q1, w1 = q, w
+    for _ in range(7):
+        q1, w1 = paper_model.rk4_step(q1, w1, forces, 2e-3)
+    q2, w2 = paper_model.rk4_steps(q, w, forces, 2e-3, 7)
+    np.testing.assert_allclose(q2, q1, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(w2, w1, rtol=0, atol=1e-14)
+    q0, w0 = paper_model.rk4_steps(q, w, forces, 2e-3, 0)
+    np.testing.assert_array_equal(q0, q)
+    with pytest.raises(ValueError, match="steps"):
+        paper_model.rk4_steps(q, w, forces, 2e-3, -1)

@@ -307,7 +307,7 @@ def _read_link(sec: _Section, index: int, previous: Link | None,
                                            nonnegative=True),
         axial_drag_coefficient=sec.number("axial_drag_coefficient", default=0.0,
                                           nonnegative=True),
-        quadrature_nodes=sec.integer("quadrature_nodes", default=8, minimum=1))
+        quadrature_nodes=sec.integer("quadrature_nodes", default=6, minimum=1))
     sec.done()
     return link
 

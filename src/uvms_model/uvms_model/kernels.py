@@ -135,29 +135,6 @@ def _axis_rotation(axis: np.ndarray, angle: float, r: np.ndarray) -> None:
 
 
 @_jit_inline
-def _motion_transform(rot: np.ndarray, pos: np.ndarray, out: np.ndarray) -> None:
-    """6x6 motion transform parent -> child: ``[[R^T, -R^T S(p)], [0, R^T]]``.
-
-    ``rot`` is the child frame's orientation in the parent, ``pos`` its origin (parent).
-    """
-    for i in range(6):
-        for j in range(6):
-            out[i, j] = 0.0
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = rot[j, i]
-            out[3 + i, 3 + j] = rot[j, i]
-    # -R^T S(p): row i is -(R^T)_i x p ... written as (R^T S(p))_ij = sum_k R_ki S(p)_kj
-    px, py, pz = pos[0], pos[1], pos[2]
-    for i in range(3):
-        a0, a1, a2 = rot[0, i], rot[1, i], rot[2, i]
-        # S(p) = [[0,-pz,py],[pz,0,-px],[-py,px,0]]
-        out[i, 3] = -(a1 * pz - a2 * py)
-        out[i, 4] = -(-a0 * pz + a2 * px)
-        out[i, 5] = -(a0 * py - a1 * px)
-
-
-@_jit_inline
 def _cross_motion(v: np.ndarray, m: np.ndarray, out: np.ndarray) -> None:
     """Spatial motion cross product ``v x m`` for ``[lin; ang]`` vectors."""
     vx, vy, vz, wx, wy, wz = v[0], v[1], v[2], v[3], v[4], v[5]
@@ -198,16 +175,6 @@ def _mv(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
 
 
 @_jit_inline
-def _mtv_add(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
-    """``out += a.T @ x``."""
-    for j in range(a.shape[1]):
-        s = 0.0
-        for i in range(a.shape[0]):
-            s += a[i, j] * x[i]
-        out[j] += s
-
-
-@_jit_inline
 def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """``out = a @ b`` for 3x3 matrices."""
     for i in range(3):
@@ -215,25 +182,88 @@ def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
             out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
 
 
-@_jit
-def _congruence_add(x: np.ndarray, inertia: np.ndarray, out: np.ndarray,
-                    tmp: np.ndarray) -> None:
-    """``out += x.T @ inertia @ x`` for 6x6 matrices (inertia moved to the parent frame).
+@_jit_inline
+def _to_child(xf: np.ndarray, m: np.ndarray, out: np.ndarray) -> None:
+    """Motion vector from the parent frame to the child: ``out = X m`` (no aliasing).
 
-    ``tmp`` is a 6x6 scratch array.
+    ``xf`` holds the child frame in the parent (rows 0-2: rotation ``R``, row 3: origin
+    ``p``); ``X m = [R^T (m_lin + m_ang x p); R^T m_ang]`` (Featherstone Eq. 2.24).
     """
-    for i in range(6):
-        for j in range(6):
-            s = 0.0
-            for k in range(6):
-                s += inertia[i, k] * x[k, j]
-            tmp[i, j] = s
-    for i in range(6):
-        for j in range(6):
-            s = 0.0
-            for k in range(6):
-                s += x[k, i] * tmp[k, j]
-            out[i, j] += s
+    px, py, pz = xf[3, 0], xf[3, 1], xf[3, 2]
+    ax = m[0] + m[4] * pz - m[5] * py
+    ay = m[1] + m[5] * px - m[3] * pz
+    az = m[2] + m[3] * py - m[4] * px
+    for i in range(3):
+        out[i] = xf[0, i] * ax + xf[1, i] * ay + xf[2, i] * az
+        out[3 + i] = xf[0, i] * m[3] + xf[1, i] * m[4] + xf[2, i] * m[5]
+
+
+@_jit_inline
+def _to_parent_add(xf: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
+    """Force vector from the child frame to the parent, accumulated: ``out += X^T f``.
+
+    ``X^T f = [R f_lin; R f_ang + p x (R f_lin)]``.
+    """
+    fx = xf[0, 0] * f[0] + xf[0, 1] * f[1] + xf[0, 2] * f[2]
+    fy = xf[1, 0] * f[0] + xf[1, 1] * f[1] + xf[1, 2] * f[2]
+    fz = xf[2, 0] * f[0] + xf[2, 1] * f[1] + xf[2, 2] * f[2]
+    px, py, pz = xf[3, 0], xf[3, 1], xf[3, 2]
+    out[0] += fx
+    out[1] += fy
+    out[2] += fz
+    out[3] += xf[0, 0] * f[3] + xf[0, 1] * f[4] + xf[0, 2] * f[5] + py * fz - pz * fy
+    out[4] += xf[1, 0] * f[3] + xf[1, 1] * f[4] + xf[1, 2] * f[5] + pz * fx - px * fz
+    out[5] += xf[2, 0] * f[3] + xf[2, 1] * f[4] + xf[2, 2] * f[5] + px * fy - py * fx
+
+
+@_jit
+def _inertia_to_parent_add(xf: np.ndarray, inertia: np.ndarray, out: np.ndarray,
+                           blocks: np.ndarray) -> None:
+    """Body inertia moved to the parent frame, accumulated: ``out += X^T I X``.
+
+    With ``I = [[A, B], [B^T, C]]`` rotated to the parent (``A1 = R A R^T`` ...) and
+    ``S = S(p)``: ``[[A1, B1 - A1 S], [., C1 - S A1 S + S B1 - B1^T S]]`` (the
+    block form of Featherstone Eq. 2.66; a third of the work of the 6x6 product).
+    ``blocks`` is a (6, 3, 3) scratch array.
+    """
+    rot = xf[0:3, :]
+    tmp = blocks[3]
+    for blk in range(3):
+        r0 = 0 if blk < 2 else 3
+        c0 = 0 if blk == 0 else 3
+        # tmp = block R^T (right), then R tmp (left)
+        for i in range(3):
+            for j in range(3):
+                tmp[i, j] = inertia[r0 + i, c0] * rot[j, 0] + \
+                    inertia[r0 + i, c0 + 1] * rot[j, 1] + inertia[r0 + i, c0 + 2] * rot[j, 2]
+        for i in range(3):
+            for j in range(3):
+                blocks[blk, i, j] = rot[i, 0] * tmp[0, j] + rot[i, 1] * tmp[1, j] + \
+                    rot[i, 2] * tmp[2, j]
+    a1, b1, c1 = blocks[0], blocks[1], blocks[2]
+    px, py, pz = xf[3, 0], xf[3, 1], xf[3, 2]
+    sk = blocks[4]
+    sk[0, 0] = 0.0
+    sk[0, 1] = -pz
+    sk[0, 2] = py
+    sk[1, 0] = pz
+    sk[1, 1] = 0.0
+    sk[1, 2] = -px
+    sk[2, 0] = -py
+    sk[2, 1] = px
+    sk[2, 2] = 0.0
+    a1s = blocks[5]
+    _mm3(a1, sk, a1s)
+    for i in range(3):
+        for j in range(3):
+            bp = b1[i, j] - a1s[i, j]
+            sa1s = sk[i, 0] * a1s[0, j] + sk[i, 1] * a1s[1, j] + sk[i, 2] * a1s[2, j]
+            sb1 = sk[i, 0] * b1[0, j] + sk[i, 1] * b1[1, j] + sk[i, 2] * b1[2, j]
+            b1ts = b1[0, i] * sk[0, j] + b1[1, i] * sk[1, j] + b1[2, i] * sk[2, j]
+            out[i, j] += a1[i, j]
+            out[i, 3 + j] += bp
+            out[3 + j, i] += bp
+            out[3 + i, 3 + j] += c1[i, j] - sa1s + sb1 - b1ts
 
 
 @_jit
@@ -241,30 +271,27 @@ def kinematics(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, ee: np.ndarray
                xforms: np.ndarray, rot_world: np.ndarray, pos_world: np.ndarray) -> None:
     """Forward kinematics of every body and of the end effector.
 
-    Fills ``xforms[i]`` (motion transform parent -> body i, 6x6), ``rot_world[i]`` and
+    Fills ``xforms[i]`` (frame i in its parent: rows 0-2 rotation, row 3 origin; the
+    parent -> child transform of :func:`_to_child`), ``rot_world[i]`` and
     ``pos_world[i]`` (orientation and origin of frame i in ``world_ned``); index ``nb``
-    of ``rot_world``/``pos_world`` and of ``xforms`` is the end-effector frame.
+    is the end-effector frame. ``xforms[0]`` is unused.
     """
     nb = tree.shape[0]
     _rotation_rpy_into(q[3], q[4], q[5], rot_world[0])
     pos_world[0, 0] = q[0]
     pos_world[0, 1] = q[1]
     pos_world[0, 2] = q[2]
-    for i in range(6):
-        for j in range(6):
-            xforms[0, i, j] = 1.0 if i == j else 0.0
-    rel = np.empty((3, 3))
     joint_rot = np.empty((3, 3))
     for b in range(1, nb + 1):
+        rel = xforms[b, 0:3, :]
         if b < nb:
             _axis_rotation(axes[b], q[5 + b], joint_rot)
             _mm3(tree[b, 0:3, :], joint_rot, rel)
-            pos = tree[b, 3, :]
+            xforms[b, 3, :] = tree[b, 3, :]
         else:
-            rel[:, :] = ee[0:3, :]
-            pos = ee[3, :]
+            xforms[b] = ee
+        pos = xforms[b, 3, :]
         parent = b - 1
-        _motion_transform(rel, pos, xforms[b])
         _mm3(rot_world[parent], rel, rot_world[b])
         for i in range(3):
             pos_world[b, i] = pos_world[parent, i] + rot_world[parent, i, 0] * pos[0] + \
@@ -365,11 +392,11 @@ def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
         acc[0] = wdot[0:6]
     for b in range(1, nb):
         qd = w[5 + b]
-        _mv(xforms[b], vel[b - 1], vel[b])
+        _to_child(xforms[b], vel[b - 1], vel[b])
         vel[b, 3] += axes[b, 0] * qd
         vel[b, 4] += axes[b, 1] * qd
         vel[b, 5] += axes[b, 2] * qd
-        _mv(xforms[b], acc[b - 1], acc[b])
+        _to_child(xforms[b], acc[b - 1], acc[b])
         if inertial:
             qdd = wdot[5 + b]
             acc[b, 3] += axes[b, 0] * qdd
@@ -399,7 +426,7 @@ def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
     for b in range(nb - 1, 0, -1):
         tau[5 + b] = axes[b, 0] * force[b, 3] + axes[b, 1] * force[b, 4] + \
             axes[b, 2] * force[b, 5]
-        _mtv_add(xforms[b], force[b], force[b - 1])
+        _to_parent_add(xforms[b], force[b], force[b - 1])
     tau[0:6] = force[0]
 
 
@@ -413,21 +440,22 @@ def crba(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
     """
     nb = tree.shape[0]
     m = np.empty((nb + 5, nb + 5))
-    _crba_into(tree, axes, inertia, xforms, np.empty((nb + 2, 6, 6)), m)
+    _crba_into(tree, axes, inertia, xforms, np.empty((nb + 3, 6, 6)), m)
     return m
 
 
 @_jit
 def _crba_into(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                xforms: np.ndarray, comp: np.ndarray, m: np.ndarray) -> None:
-    """:func:`crba` into ``m`` with scratch ``comp`` (nb + 2, 6, 6)."""
+    """:func:`crba` into ``m`` with scratch ``comp`` (nb + 3, 6, 6)."""
     nb = tree.shape[0]
-    comp[0:nb] = inertia  # composite inertias; slot nb is scratch, nb + 1 holds 2 vectors
+    comp[0:nb] = inertia  # composite inertias; slots nb, nb + 1: 3x3 blocks, nb + 2: vectors
+    blocks = comp[nb:nb + 2].reshape((8, 3, 3))
     for b in range(nb - 1, 0, -1):
-        _congruence_add(xforms[b], comp[b], comp[b - 1], comp[nb])
+        _inertia_to_parent_add(xforms[b], comp[b], comp[b - 1], blocks)
     m[:, :] = 0.0
     m[0:6, 0:6] = comp[0]
-    col, nxt = comp[nb + 1, 0], comp[nb + 1, 1]
+    col, nxt = comp[nb + 2, 0], comp[nb + 2, 1]
     for b in range(1, nb):
         i = 5 + b
         for r in range(6):
@@ -437,7 +465,7 @@ def _crba_into(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
         j = b
         while j > 0:
             nxt[:] = 0.0
-            _mtv_add(xforms[j], col, nxt)
+            _to_parent_add(xforms[j], col, nxt)
             col[:] = nxt
             j -= 1
             if j > 0:
@@ -547,8 +575,8 @@ def _fd_work(nb: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
     ``(xforms, rot_world, pos_world, work, small, comp, m)``; a tuple (not a jitclass)
     so that the kernels stay cacheable.
     """
-    return (np.empty((nb + 1, 6, 6)), np.empty((nb + 1, 3, 3)), np.empty((nb + 1, 3)),
-            np.empty((3, nb, 6)), np.empty((4, 6)), np.empty((nb + 2, 6, 6)),
+    return (np.empty((nb + 1, 4, 3)), np.empty((nb + 1, 3, 3)), np.empty((nb + 1, 3)),
+            np.empty((3, nb, 6)), np.empty((4, 6)), np.empty((nb + 3, 6, 6)),
             np.empty((nb + 5, nb + 5)))
 
 
@@ -622,6 +650,18 @@ def rk4_step(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, tree: 
 
 
 @_jit
+def rk4_steps(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, steps: int,
+              tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
+              drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
+              act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``steps`` RK4 steps with the forces held (a zero-order hold over ``steps dt``)."""
+    for _ in range(steps):
+        q, w = rk4_step(q, w, forces, dt, tree, axes, inertia, restoring, drag6, strip, ee,
+                        gravity_dir, act)
+    return q, w
+
+
+@_jit
 def evaluate(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
              inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
              strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
@@ -631,7 +671,7 @@ def evaluate(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
     ``eta = B M^-1 E`` and ``lambda_dot = Bdot w - B M^-1 xi`` (Eq. 13).
     """
     nb = tree.shape[0]
-    xforms = np.empty((nb + 1, 6, 6))
+    xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
@@ -663,7 +703,7 @@ def end_effector_kinematics(q: np.ndarray, qdot: np.ndarray, tree: np.ndarray,
     """
     nb = tree.shape[0]
     dof = nb + 5
-    xforms = np.empty((nb + 1, 6, 6))
+    xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
@@ -708,8 +748,10 @@ def end_effector_kinematics(q: np.ndarray, qdot: np.ndarray, tree: np.ndarray,
     vel[:] = w[0:6]
     acc[:] = wdot[0:6]
     for b in range(1, nb + 1):
-        vel_new = xforms[b] @ vel
-        acc_new = xforms[b] @ acc
+        vel_new = np.empty(6)
+        acc_new = np.empty(6)
+        _to_child(xforms[b], vel, vel_new)
+        _to_child(xforms[b], acc, acc_new)
         if b < nb:
             qd = w[5 + b]
             qdd = wdot[5 + b]
@@ -741,7 +783,7 @@ def link_poses(q: np.ndarray, tree: np.ndarray, axes: np.ndarray,
                ee: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World poses of every body frame and of the end effector (index ``nb``)."""
     nb = tree.shape[0]
-    xforms = np.empty((nb + 1, 6, 6))
+    xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
@@ -753,7 +795,7 @@ def mass_matrix(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, inertia: np.n
                 ee: np.ndarray) -> np.ndarray:
     """``M(q)`` of Eq. 8 (depends only on the joint angles)."""
     nb = tree.shape[0]
-    xforms = np.empty((nb + 1, 6, 6))
+    xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
@@ -766,7 +808,7 @@ def bias(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
          ee: np.ndarray, gravity_dir: np.ndarray, terms: int) -> np.ndarray:
     """``xi = C w + D w + G`` of Eq. 10, restricted to ``terms`` (bit mask)."""
     nb = tree.shape[0]
-    xforms = np.empty((nb + 1, 6, 6))
+    xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
@@ -781,7 +823,7 @@ def inverse_dynamics(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.nd
                      gravity_dir: np.ndarray) -> np.ndarray:
     """``tau = M wdot + xi`` (Eq. 8), the generalized force that produces ``wdot``."""
     nb = tree.shape[0]
-    xforms = np.empty((nb + 1, 6, 6))
+    xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)

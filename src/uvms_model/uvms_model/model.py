@@ -260,6 +260,17 @@ class UvmsModel:
             self._axes, self._inertia, self._restoring, self._drag6, self._strip, self._ee,
             self._gravity_dir, self._act)
 
+    def rk4_steps(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike, dt: float,
+                  steps: int) -> tuple[FloatArray, FloatArray]:
+        """``steps`` RK4 steps of ``dt`` with ``F`` held (one call: no per-step overhead)."""
+        if steps < 0:
+            raise ValueError(f"steps must be >= 0 (got {steps})")
+        return k.rk4_steps(
+            self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
+            self._vec(forces, self.n_actuators, "forces"), float(dt), int(steps),
+            self._tree, self._axes, self._inertia, self._restoring, self._drag6, self._strip,
+            self._ee, self._gravity_dir, self._act)
+
     def control_terms(self, q: ArrayLike, w: ArrayLike) -> ControlTerms:
         """``M``, ``xi``, ``eta = B M^-1 E`` and ``lambda_dot`` (Eq. 13) in one call."""
         m, xi, eta, lam = k.evaluate(
@@ -382,6 +393,7 @@ class UvmsModel:
         self.forward_dynamics(q, w, forces)
         self.inverse_dynamics(q, w, w)
         self.rk4_step(q, w, forces, 1e-3)
+        self.rk4_steps(q, w, forces, 1e-3, 1)
         self.control_terms(q, w)
         self.end_effector_kinematics(q, w)
         self.link_poses(q)
