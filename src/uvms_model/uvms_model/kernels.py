@@ -654,7 +654,7 @@ def rk4_steps(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, steps
               tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
               drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
               act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``steps`` RK4 steps with the forces held (a zero-order hold over ``steps dt``)."""
+    """Take ``steps`` RK4 steps with the forces held (zero-order hold over ``steps dt``)."""
     for _ in range(steps):
         q, w = rk4_step(q, w, forces, dt, tree, axes, inertia, restoring, drag6, strip, ee,
                         gravity_dir, act)

@@ -262,7 +262,7 @@ class UvmsModel:
 
     def rk4_steps(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike, dt: float,
                   steps: int) -> tuple[FloatArray, FloatArray]:
-        """``steps`` RK4 steps of ``dt`` with ``F`` held (one call: no per-step overhead)."""
+        """Take ``steps`` RK4 steps of ``dt`` with ``F`` held, in one kernel call."""
         if steps < 0:
             raise ValueError(f"steps must be >= 0 (got {steps})")
         return k.rk4_steps(
