@@ -64,6 +64,10 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
 	@if ! ls install/.uvms-build-* >/dev/null 2>&1 || [ -n "$$(ls install/.uvms-build-* 2>/dev/null | grep -v '$(SRC_HASH)$$')" ]; then \
 	    echo "   file list changed (or first build): clean build"; rm -rf build install; fi
 	$(COLCON_BUILD)
+	@echo "== compiling the model kernels into numba's cache (about 30 s after a kernel change)"
+	$(IN_INSTALL) $(VPY) -c 'from uvms_model import UvmsModel; \
+	    from uvms_msgs_py.paths import model_config_path; \
+	    UvmsModel.from_yaml(model_config_path()).warm_up()'
 	touch $@
 
 build: setup

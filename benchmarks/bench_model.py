@@ -47,7 +47,11 @@ print(json.dumps({"numpy": t1 - t0, "import": t2 - t1, "build": t3 - t2,
 
 
 def _per_call_us(func: Callable[[], Any], min_time_s: float = 0.25) -> float:
-    """Median over 5 repeats of the mean time per call (us), each repeat >= min_time_s/5."""
+    """Minimum over 9 repeats of the mean time per call (us), each repeat >= min_time_s/5.
+
+    The minimum, as ``timeit`` recommends: on these shared 2-core hosts other load only
+    ever adds time, and the median of repeats drifts by tens of percent between runs.
+    """
     n = 1
     while True:  # calibrate the loop count
         t0 = time.perf_counter()
@@ -58,12 +62,12 @@ def _per_call_us(func: Callable[[], Any], min_time_s: float = 0.25) -> float:
             break
         n *= 2
     samples = []
-    for _ in range(5):
+    for _ in range(9):
         t0 = time.perf_counter()
         for _ in range(n):
             func()
         samples.append((time.perf_counter() - t0) / n * 1e6)
-    return float(np.median(samples))
+    return float(np.min(samples))
 
 
 def _dir_size_mb(path: Path) -> float:
@@ -146,6 +150,8 @@ def run() -> list[dict[str, Any]]:
                 f"({t_slow / t_fast:.0f}x slower)")
         if label.startswith("end_effector"):
             note += "; reference computes pose + J only"
+        if label.startswith("control_terms"):
+            note += "; goal <= 50 us"
         if label.startswith("rk4_step"):
             note += ("; compare Fossen's PythonVehicleSimulator REMUS 100: ~76 us per step "
                      "(6 dof, explicit Euler)")
@@ -157,7 +163,14 @@ def run() -> list[dict[str, Any]]:
                      "note": "uvms_model.reference (pure numpy, test/benchmark oracle)"})
     rows.insert(4, {"name": "rk4_step real-time factor (dt = 1 ms)",
                     "value": DT * 1e6 / step_us, "unit": "x real time",
-                    "note": "simulated time / wall time of one compiled RK4 step (4 fd calls)"})
+                    "note": "simulated time / wall time of one compiled RK4 step (4 fd calls); "
+                            "goal >= 100x (<= 10 us/step)"})
+    batch = 100
+    t_batch = _per_call_us(lambda: model.rk4_steps(q, w, forces, DT, batch)) / batch
+    rows.insert(5, {"name": f"rk4_steps, {batch} steps per call (dt = 1 ms)",
+                    "value": t_batch, "unit": "us/step",
+                    "note": f"UvmsModel.rk4_steps, forces held over the batch: "
+                            f"{DT * 1e6 / t_batch:.0f}x real time without per-call overhead"})
 
     # Python -> kernel call overhead
     args = (q, w, forces, model._tree, model._axes, model._inertia, model._restoring,
