@@ -58,11 +58,11 @@ uvms_model:
         joint:
           name: joint_2
           origin_xyz: [1.0, 0.0, 0.0]  # m, tip of link_1
-          axis: [0.0, 1.0, 0.0]
+          axis: [0.0, 1.0, 0.0]        # body y, planar arm
           effort_limits: [-100.0, 100.0]  # N m, paper
-        added_mass_coefficient: 1.0
-        normal_drag_coefficient: 1.1
-        axial_drag_coefficient: 0.004
+        added_mass_coefficient: 1.0    # -, as link_1
+        normal_drag_coefficient: 1.1   # -, as link_1
+        axial_drag_coefficient: 0.004  # -, as link_1
         quadrature_nodes: 6
       - name: link_3
         length: 1.0          # m, paper
@@ -71,11 +71,11 @@ uvms_model:
         joint:
           name: joint_3
           origin_xyz: [1.0, 0.0, 0.0]  # m, tip of link_2
-          axis: [0.0, 1.0, 0.0]
+          axis: [0.0, 1.0, 0.0]        # body y, planar arm
           effort_limits: [-50.0, 50.0]    # N m, paper
-        added_mass_coefficient: 1.0
-        normal_drag_coefficient: 1.1
-        axial_drag_coefficient: 0.004
+        added_mass_coefficient: 1.0    # -, as link_1
+        normal_drag_coefficient: 1.1   # -, as link_1
+        axial_drag_coefficient: 0.004  # -, as link_1
         quadrature_nodes: 6
     end_effector:
       origin_xyz: [1.0, 0.0, 0.0]      # m, tip of link_3
@@ -89,34 +89,34 @@ uvms_model:
   # both groups with full rank (tested). Positive thrust pushes along `direction`.
   thrusters:
     - name: thruster_1   # bracket 1, front right, horizontal
-      position: [0.6, 0.45, 0.0]
-      direction: [0.7071067811865476, -0.7071067811865476, 0.0]
-      force_limits: [-400.0, 400.0]   # N, paper
+      position: [0.6, 0.45, 0.0]          # m, base_link_frd (layout above)
+      direction: [0.7071067811865476, -0.7071067811865476, 0.0]  # unit, 45 deg
+      force_limits: [-400.0, 400.0]       # N, paper Sec. 3.2
     - name: thruster_2   # bracket 2, front left, horizontal
-      position: [0.6, -0.45, 0.0]
-      direction: [0.7071067811865476, 0.7071067811865476, 0.0]
-      force_limits: [-400.0, 400.0]
+      position: [0.6, -0.45, 0.0]         # m, base_link_frd (layout above)
+      direction: [0.7071067811865476, 0.7071067811865476, 0.0]  # unit, 45 deg
+      force_limits: [-400.0, 400.0]       # N, paper Sec. 3.2
     - name: thruster_3   # bracket 3, rear right, horizontal
-      position: [-0.6, 0.45, 0.0]
-      direction: [0.7071067811865476, 0.7071067811865476, 0.0]
-      force_limits: [-400.0, 400.0]
+      position: [-0.6, 0.45, 0.0]         # m, base_link_frd (layout above)
+      direction: [0.7071067811865476, 0.7071067811865476, 0.0]  # unit, 45 deg
+      force_limits: [-400.0, 400.0]       # N, paper Sec. 3.2
     - name: thruster_4   # bracket 4, rear left, horizontal
-      position: [-0.6, -0.45, 0.0]
-      direction: [0.7071067811865476, -0.7071067811865476, 0.0]
-      force_limits: [-400.0, 400.0]
+      position: [-0.6, -0.45, 0.0]        # m, base_link_frd (layout above)
+      direction: [0.7071067811865476, -0.7071067811865476, 0.0]  # unit, 45 deg
+      force_limits: [-400.0, 400.0]       # N, paper Sec. 3.2
     - name: thruster_5   # bracket 1, front right, vertical
-      position: [0.6, 0.45, 0.0]
-      direction: [0.0, 0.0, 1.0]
-      force_limits: [-200.0, 200.0]   # N, paper
+      position: [0.6, 0.45, 0.0]          # m, base_link_frd (layout above)
+      direction: [0.0, 0.0, 1.0]          # unit, thrust down (+z FRD)
+      force_limits: [-200.0, 200.0]       # N, paper Sec. 3.2
     - name: thruster_6   # bracket 2, front left, vertical
-      position: [0.6, -0.45, 0.0]
-      direction: [0.0, 0.0, 1.0]
-      force_limits: [-200.0, 200.0]
+      position: [0.6, -0.45, 0.0]         # m, base_link_frd (layout above)
+      direction: [0.0, 0.0, 1.0]          # unit, thrust down (+z FRD)
+      force_limits: [-200.0, 200.0]       # N, paper Sec. 3.2
     - name: thruster_7   # bracket 3, rear right, vertical
-      position: [-0.6, 0.45, 0.0]
-      direction: [0.0, 0.0, 1.0]
-      force_limits: [-200.0, 200.0]
+      position: [-0.6, 0.45, 0.0]         # m, base_link_frd (layout above)
+      direction: [0.0, 0.0, 1.0]          # unit, thrust down (+z FRD)
+      force_limits: [-200.0, 200.0]       # N, paper Sec. 3.2
     - name: thruster_8   # bracket 4, rear left, vertical
-      position: [-0.6, -0.45, 0.0]
-      direction: [0.0, 0.0, 1.0]
-      force_limits: [-200.0, 200.0]
+      position: [-0.6, -0.45, 0.0]        # m, base_link_frd (layout above)
+      direction: [0.0, 0.0, 1.0]          # unit, thrust down (+z FRD)
+      force_limits: [-200.0, 200.0]       # N, paper Sec. 3.2

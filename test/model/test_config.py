@@ -189,3 +189,13 @@ def test_perturbed_model_is_bounded_and_reproducible(paper_model: UvmsModel) -> 
     assert not np.allclose(a.mass_matrix(q), paper_model.mass_matrix(q))
     with pytest.raises(ValueError, match="scale"):
         paper_model.perturbed(1.5)
+
+
+def test_paper_model_names_follow_the_interface_contract(paper_model: UvmsModel) -> None:
+    # uvms_msgs_py.names is the contract the nodes publish with (docs/interfaces.md)
+    from uvms_msgs_py import names
+
+    n = paper_model.n_joints
+    assert paper_model.coordinate_names == names.coordinate_names(n)
+    assert paper_model.velocity_names == names.velocity_names(n)
+    assert paper_model.actuator_names == names.actuator_names(n)

@@ -134,7 +134,7 @@ class UvmsModel:
         self.coordinate_names: tuple[str, ...] = VEHICLE_COORDINATES + tuple(
             lk.joint.name for lk in links)
         self.velocity_names: tuple[str, ...] = VEHICLE_VELOCITIES + tuple(
-            lk.joint.name for lk in links)
+            f"{lk.joint.name}_rate" for lk in links)
         self.body_names: tuple[str, ...] = ("vehicle",) + tuple(lk.name for lk in links)
         self.actuator_min = np.array([t.force_min for t in cfg.thrusters]
                                      + [lk.joint.effort_min for lk in links])
