@@ -134,3 +134,20 @@ def test_shape_errors_name_the_argument(paper_model: UvmsModel) -> None:
         paper_model.jacobian(np.zeros(8))
     with pytest.raises(ValueError, match="forces"):
         paper_model.forward_dynamics(np.zeros(9), np.zeros(9), np.zeros(9))
+
+
+def test_inputs_of_any_layout_give_the_same_result(paper_model: UvmsModel) -> None:
+    # strided, read-only, integer and list inputs are copied to the compiled layout
+    rng = np.random.default_rng(4)
+    q, w = random_state(paper_model, rng)
+    expected = paper_model.forward_dynamics(q, w, np.zeros(11))
+    compiled = list(k.forward_dynamics.signatures)
+    strided = np.zeros(18)
+    strided[::2] = q
+    frozen = q.copy()
+    frozen.setflags(write=False)
+    for variant in (strided[::2], frozen, list(q)):
+        np.testing.assert_array_equal(
+            paper_model.forward_dynamics(variant, w, np.zeros(11)), expected)
+    np.testing.assert_array_equal(paper_model.forward_dynamics(q, w, [0] * 11), expected)
+    assert list(k.forward_dynamics.signatures) == compiled  # no run-time recompilation

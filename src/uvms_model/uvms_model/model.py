@@ -22,6 +22,7 @@ from uvms_model.config import as_vec6, load_config, ModelConfig
 
 FloatArray = NDArray[np.float64]
 
+_FLOAT64 = np.dtype(np.float64)
 VEHICLE_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 VEHICLE_VELOCITIES = ("u", "v", "w", "p", "q", "r")
 
@@ -144,7 +145,16 @@ class UvmsModel:
 
     # ------------------------------------------------------------------ helpers
     def _vec(self, x: ArrayLike, size: int, name: str) -> FloatArray:
-        arr = np.asarray(x, dtype=np.float64)
+        """``x`` as the contiguous, writeable float64 vector the kernels are compiled for.
+
+        Any other layout (a strided view, a read-only array, another dtype) would make
+        numba compile a new specialization at run time (tens of seconds), so it is copied.
+        """
+        if type(x) is np.ndarray and x.dtype is _FLOAT64 and x.shape == (size,):
+            flags = x.flags
+            if flags.c_contiguous and flags.writeable:
+                return x
+        arr = np.array(x, dtype=np.float64)
         if arr.shape != (size,):
             raise ValueError(f"{name}: expected shape ({size},), got {arr.shape}")
         return arr
