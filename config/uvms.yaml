@@ -22,7 +22,7 @@ uvms_model:
     center_of_gravity: [0.0, 0.0, 0.05]    # m, base_link_frd
     # Omitted: inertia -> uniform solid ellipsoid, m (b^2 + c^2) / 5 ... (kg m^2);
     # displaced_volume -> spheroid 4/3 pi a b^2 = 1.0472 m^3 (rho V = 1073.4 kg: neutral).
-    added_mass: lamb        # Lamb's k-factors of the 2:1 spheroid (k1 0.210, k2 0.704, k' 0.240)
+    added_mass: lamb        # Lamb's k-factors of the 2:1 spheroid (k1 0.210, k2 0.704, k' 0.239)
     # Quadratic drag 1/2 rho C_D A (Fossen 2011, Eq. 6.61):
     #   surge: C_D 0.2 (streamlined 2:1 spheroid, Hoerner 1965 Fig. 6-23), A = pi b^2 = 0.785 m^2
     #   sway/heave: cross-flow C_D 0.6 (spheroid broadside, Hoerner 1965), A = pi a b = 1.571 m^2

@@ -115,13 +115,31 @@ INVALID = [
     ("negative drag", _set("uvms_model.arm.links.0.normal_drag_coefficient", -1.0),
      r"normal_drag_coefficient: must be >= 0"),
     ("non-physical inertia", _set("uvms_model.vehicle.inertia", [1, 1, 5, 0, 0, 0]),
-     r"uvms_model\.vehicle\.inertia: violates the triangle inequality"),
+     r"uvms_model\.vehicle\.inertia: principal moments \[1\.0, 1\.0, 5\.0\] violate"),
     ("duplicate actuator name", _set("uvms_model.thrusters.1.name", "thruster_1"),
      r"actuator name 'thruster_1' is not unique"),
     ("oblate hull", _set("uvms_model.vehicle.diameter", 3.0),
      r"uvms_model\.vehicle\.diameter: a prolate hull"),
     ("quadrature nodes zero", _set("uvms_model.arm.links.0.quadrature_nodes", 0),
      r"quadrature_nodes: must be >= 1"),
+    # diagonal 100/100/100 passes the diagonal test; principal moments 10/100/190 do not
+    ("inertia products break the triangle inequality",
+     _set("uvms_model.vehicle.inertia", [100, 100, 100, 90, 0, 0]),
+     r"uvms_model\.vehicle\.inertia: principal moments .* triangle inequality"),
+    ("inertia not positive definite", _set("uvms_model.arm.links.0.inertia", [1, 1, 1, 2, 0, 0]),
+     r"uvms_model\.arm\.links\[0\]\.inertia: inertia tensor must be positive definite"),
+    ("hull CG outside the hull", _set("uvms_model.vehicle.center_of_gravity", [10.0, 0, 0]),
+     r"uvms_model\.vehicle\.center_of_gravity: must lie inside the hull"),
+    ("hull CB outside the hull", _set("uvms_model.vehicle.center_of_buoyancy", [0, 0, 0.6]),
+     r"uvms_model\.vehicle\.center_of_buoyancy: must lie inside the hull"),
+    ("link CB outside the link", _set("uvms_model.arm.links.1.center_of_buoyancy", [1.2, 0, 0]),
+     r"uvms_model\.arm\.links\[1\]\.center_of_buoyancy: must lie inside the link"),
+    ("effort limits exclude zero", _set("uvms_model.arm.links.0.joint.effort_limits", [10, 20]),
+     r"effort_limits: the range must contain 0"),
+    ("duplicate link name", _set("uvms_model.arm.links.2.name", "link_1"),
+     r"uvms_model\.arm\.links: link name 'link_1' is not unique"),
+    ("mount without links", _set("uvms_model.arm.links", []),
+     r"uvms_model\.arm\.mount: given, but arm\.links is empty"),
 ]
 
 
@@ -199,3 +217,21 @@ def test_paper_model_names_follow_the_interface_contract(paper_model: UvmsModel)
     assert paper_model.coordinate_names == names.coordinate_names(n)
     assert paper_model.velocity_names == names.velocity_names(n)
     assert paper_model.actuator_names == names.actuator_names(n)
+
+
+def test_duplicate_yaml_keys_are_refused(tmp_path: Path) -> None:
+    text = PAPER_CONFIG.read_text().replace(
+        "    mass: 1073.0            # kg, paper Sec. 3.2\n",
+        "    mass: 1073.0            # kg, paper Sec. 3.2\n    mass: 10.0\n", 1)
+    assert "mass: 10.0" in text
+    bad = tmp_path / "dupe.yaml"
+    bad.write_text(text)
+    with pytest.raises(ModelConfigError, match="key 'mass' given twice"):
+        load_config(bad)
+
+
+def test_nearly_unit_axis_is_normalized(paper_dict: dict[str, Any]) -> None:
+    data = copy.deepcopy(paper_dict)
+    data["uvms_model"]["arm"]["links"][0]["joint"]["axis"] = [0.0, 1.0 + 5e-7, 0.0]
+    cfg = config_from_dict(data)
+    assert cfg.links[0].joint.axis == (0.0, 1.0, 0.0)

@@ -117,17 +117,15 @@ def test_energy_is_conserved_without_drag_and_actuators(neutral_model: UvmsModel
     assert drift < 1e-8, f"relative energy drift {drift:.3g}"
 
 
-def test_drag_only_dissipates(paper_model: UvmsModel) -> None:
+def test_drag_only_dissipates(paper_model: UvmsModel, neutral_model: UvmsModel) -> None:
     rng = np.random.default_rng(3)
     for _ in range(50):
         q, w = random_state(paper_model, rng, speed=2.0)
         assert float(w @ paper_model.drag(q, w)) >= 0.0
-    model = paper_model.with_terms(buoyancy=False)
-    q, w = random_state(model, rng, speed=0.5)
-    # with drag, the kinetic energy of a coasting system decays (buoyancy off: weight only
-    # would add energy, so compare T + U)
-    energy = _energy_run(paper_model, q, w, 1e-3, 2000)
-    assert energy[-1] < energy[0]
+    # with drag on and no thrust, T + U of a coasting system decreases monotonically
+    q, w = random_state(neutral_model, rng, speed=0.5)
+    energy = _energy_run(neutral_model, q, w, 1e-3, 2000)
+    assert np.all(np.diff(energy) <= 1e-9 * energy[0]) and energy[-1] < energy[0]
 
 
 def test_neutrally_buoyant_system_at_rest_stays_at_rest(neutral_model: UvmsModel) -> None:
@@ -285,3 +283,117 @@ def test_rk4_steps_equals_repeated_steps(paper_model: UvmsModel) -> None:
     np.testing.assert_array_equal(q0, q)
     with pytest.raises(ValueError, match="steps"):
         paper_model.rk4_steps(q, w, forces, 2e-3, -1)
+
+
+def test_inverse_dynamics_matches_euler_lagrange(paper_dict: dict[str, Any]) -> None:
+    # Independent of the RNEA: Lagrange's equations in the generalized coordinates q,
+    # T(q, qdot) = 1/2 qdot^T B^-T M B^-1 qdot (added mass included), U(q), by central
+    # differences: tau_q = M_q qddot + Mdot_q qdot - dT/dq + dU/dq, mapped to the
+    # quasi-velocities as tau_w = B^T tau_q (power: tau_w . w = tau_q . qdot).
+    for data in (paper_dict, tilted_dict(paper_dict)):
+        model = UvmsModel(config_from_dict(data)).with_terms(drag=False)
+        rng = np.random.default_rng(1)
+        for _ in range(3):
+            q, _ = random_state(model, rng)
+            qd = rng.uniform(-1, 1, model.dof)
+            qdd = rng.uniform(-1, 1, model.dof)
+
+            def mass_q(qq: np.ndarray, model: UvmsModel = model) -> np.ndarray:
+                binv = model.velocity_transform_inverse(qq)
+                return binv.T @ model.mass_matrix(qq) @ binv
+
+            h = 1e-5
+            eye = np.eye(model.dof)
+            mdot = (mass_q(q + h * qd) - mass_q(q - h * qd)) / (2 * h)
+            dtdq = np.array([0.5 * qd @ (mass_q(q + h * e) - mass_q(q - h * e)) @ qd
+                             / (2 * h) for e in eye])
+            dudq = np.array([(model.potential_energy(q + h * e)
+                              - model.potential_energy(q - h * e)) / (2 * h) for e in eye])
+            tau_q = mass_q(q) @ qdd + mdot @ qd - dtdq + dudq
+            b = model.velocity_transform(q)
+            binv = np.linalg.inv(b)
+            w = binv @ qd
+            wdot = binv @ (qdd - model.velocity_transform_dot(q, w) @ w)
+            tau_w = model.inverse_dynamics(q, w, wdot)
+            np.testing.assert_allclose(b.T @ tau_q, tau_w, rtol=0,
+                                       atol=1e-7 * np.abs(tau_w).max())
+            np.testing.assert_allclose(b.T @ dudq, model.restoring(q), rtol=0,
+                                       atol=1e-7 * max(1.0, np.abs(dudq).max()))
+
+
+def test_arm_mass_matrix_closed_form_with_added_mass(paper_model: UvmsModel) -> None:
+    # Parallel joint axes (body y), straight arm (q_m = 0): each entry is the rigid
+    # inertia about the joint axes plus the strip-theory fluid inertia
+    # m' int d1 d2 ds (m' = rho pi r^2, d = distance of the section from each axis).
+    cfg = paper_model.config
+    rho = cfg.environment.water_density
+    (_, l2, l3) = [lk.length for lk in cfg.links]
+    (_, m2, m3) = [lk.mass for lk in cfg.links]
+    (_, r2, r3) = [lk.radius for lk in cfg.links]
+    ic2 = m2 * (3 * r2**2 + l2**2) / 12
+    ic3 = m3 * (3 * r3**2 + l3**2) / 12
+    a2, a3 = rho * np.pi * r2**2, rho * np.pi * r3**2
+    q = np.zeros(9)
+    m = paper_model.mass_matrix(q)
+    m33 = ic3 + m3 * (l3 / 2) ** 2 + a3 * l3**3 / 3
+    m22 = (ic2 + m2 * (l2 / 2) ** 2 + a2 * l2**3 / 3
+           + ic3 + m3 * (l2 + l3 / 2) ** 2 + a3 * ((l2 + l3) ** 3 - l2**3) / 3)
+    m23 = ic3 + m3 * (l3 / 2) * (l2 + l3 / 2) + a3 * (l2 * l3**2 / 2 + l3**3 / 3)
+    assert m[8, 8] == pytest.approx(m33, rel=1e-12)
+    assert m[7, 7] == pytest.approx(m22, rel=1e-12)
+    assert m[7, 8] == pytest.approx(m23, rel=1e-12)
+    # the last joint's entry does not depend on the configuration
+    q[6:] = [0.4, -0.9, 1.3]
+    assert paper_model.mass_matrix(q)[8, 8] == pytest.approx(m33, rel=1e-12)
+
+
+def test_link_buoyancy_acts_at_its_centre(paper_dict: dict[str, Any]) -> None:
+    # Neutral bodies; link 3's CB 0.1 m beyond its CG: with the vehicle level and the arm
+    # straight, the pure couple 0.1 W3 about body y (tip up) loads every joint and the
+    # vehicle's pitch equally: G = -0.1 W3 in rows pitch, joint_1..3.
+    data = neutral_dict(paper_dict)
+    data["uvms_model"]["vehicle"]["center_of_gravity"] = [0.0, 0.0, 0.0]
+    link3 = data["uvms_model"]["arm"]["links"][2]
+    link3["center_of_gravity"] = [0.5, 0.0, 0.0]
+    link3["center_of_buoyancy"] = [0.6, 0.0, 0.0]
+    model = UvmsModel(config_from_dict(data))
+    w3 = link3["mass"] * model.config.environment.gravity
+    expected = np.zeros(9)
+    expected[[4, 6, 7, 8]] = -0.1 * w3
+    np.testing.assert_allclose(model.restoring(np.zeros(9)), expected, atol=1e-10)
+
+
+def test_bad_numbers_are_refused(paper_model: UvmsModel) -> None:
+    q = np.zeros(9)
+    w = np.zeros(9)
+    f = np.zeros(11)
+    bad = q.copy()
+    bad[6] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        paper_model.forward_dynamics(bad, w, f)
+    with pytest.raises(ValueError, match="finite"):
+        paper_model.rk4_step(q, w, np.full(11, np.inf), 1e-3)
+    for call in (paper_model.mass_matrix, paper_model.jacobian, paper_model.restoring):
+        with pytest.raises(ValueError, match="finite"):
+            call(bad)
+    with pytest.raises(ValueError, match="finite"):
+        paper_model.control_terms(q, bad)
+    for dt in (0.0, -1e-3, np.nan):
+        with pytest.raises(ValueError, match="dt"):
+            paper_model.rk4_step(q, w, f, dt)
+    with pytest.raises(ValueError, match="steps"):
+        paper_model.rk4_steps(q, w, f, 1e-3, 2.7)  # type: ignore[arg-type]
+    for terms in (0, 8, True):
+        with pytest.raises(ValueError, match="terms"):
+            paper_model.bias(q, w, terms)
+    # the Euler-angle singularity of B(q) is refused, not stepped through
+    singular = q.copy()
+    singular[4] = np.pi / 2
+    with pytest.raises(ValueError, match="singularity"):
+        paper_model.rk4_step(singular, np.full(9, 0.1), f, 1e-3)
+    near = q.copy()
+    near[4] = np.pi / 2 - 1.5e-3  # |cos| 1.5e-3: accepted as input
+    pitching = np.zeros(9)
+    pitching[4] = 1.5  # rad/s nose up: reaches 90 deg within the 1 ms step
+    with pytest.raises(ValueError, match="singularity"):
+        paper_model.rk4_step(near, pitching, f, 1e-3)

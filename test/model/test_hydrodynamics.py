@@ -12,11 +12,11 @@ from uvms_model import hydrodynamics as hydro
 
 
 def test_lamb_factors_of_the_2_to_1_spheroid_match_lamb_table() -> None:
-    # Lamb (1932) Sec. 373 table for a/b = 2: k1 = 0.210, k2 = 0.704, k' = 0.240.
+    # Lamb (1932) Sec. 373 for a/b = 2: k1 = 0.210, k2 = 0.704, k' = 0.239 (3 digits).
     k1, k2, kr = hydro.lamb_factors(1.0, 0.5)
     assert k1 == pytest.approx(0.210, abs=5e-4)
     assert k2 == pytest.approx(0.704, abs=5e-4)
-    assert kr == pytest.approx(0.240, abs=1e-3)
+    assert kr == pytest.approx(0.239, abs=5e-4)
 
 
 @pytest.mark.parametrize("ratio", [1.2, 2.0, 4.0, 8.0])
@@ -29,20 +29,27 @@ def test_lamb_factors_match_the_defining_integrals(ratio: float) -> None:
         lambda lam: 1.0 / ((a * a + lam) ** 1.5 * (b * b + lam)), 0, np.inf)[0]
     beta0 = a * b * b * integrate.quad(
         lambda lam: 1.0 / ((a * a + lam) ** 0.5 * (b * b + lam) ** 2), 0, np.inf)[0]
-    e2 = 1.0 - (b / a) ** 2
     k1, k2, kr = hydro.lamb_factors(a, b)
     assert k1 == pytest.approx(alpha0 / (2 - alpha0), rel=1e-8)
     assert k2 == pytest.approx(beta0 / (2 - beta0), rel=1e-8)
-    expected_kr = e2**2 * (beta0 - alpha0) / (
-        (2 - e2) * (2 * e2 - (2 - e2) * (beta0 - alpha0)))
-    assert kr == pytest.approx(expected_kr, rel=1e-7)
+    # k' by another route: the rotational added inertia of a general ellipsoid (Lamb
+    # Sec. 115) about y, with c = b, divided by the displaced fluid's inertia
+    # (m/5)(a^2 + b^2):  lambda_55 = (m/5) (c^2 - a^2)^2 (alpha0 - gamma0)
+    #                    / (2 (c^2 - a^2) + (c^2 + a^2)(gamma0 - alpha0)),  gamma0 = beta0
+    lam55 = (b * b - a * a) ** 2 * (alpha0 - beta0) / (
+        2 * (b * b - a * a) + (b * b + a * a) * (beta0 - alpha0))
+    assert kr == pytest.approx(lam55 / (a * a + b * b), rel=1e-7)
 
 
-def test_lamb_factors_tend_to_the_sphere() -> None:
-    k1, k2, kr = hydro.lamb_factors(1.0, 1.0 - 1e-9)
-    assert (k1, k2, kr) == pytest.approx((0.5, 0.5, 0.0), abs=1e-6)
-    k1, k2, kr = hydro.lamb_factors(1.0, 0.995)
-    assert k1 == pytest.approx(0.5, abs=5e-3) and k2 == pytest.approx(0.5, abs=5e-3)
+def test_lamb_factors_tend_to_the_sphere_and_the_slender_body() -> None:
+    # near a sphere through the general formula (e = 0.014, not the e < 1e-3 branch)
+    k1, k2, kr = hydro.lamb_factors(1.0, 0.9999)
+    assert (k1, k2, kr) == pytest.approx((0.5, 0.5, 0.0), abs=1e-4)
+    # the branch for e -> 0 continues it
+    assert hydro.lamb_factors(1.0, 1.0 - 1e-9) == pytest.approx((0.5, 0.5, 0.0), abs=1e-6)
+    # slender limit: no axial added mass, transverse and rotational factors -> 1
+    k1, k2, kr = hydro.lamb_factors(1.0, 1e-3)
+    assert k1 < 1e-4 and k2 > 0.999 and kr > 0.99
 
 
 def test_lamb_factors_reject_oblate_input() -> None:

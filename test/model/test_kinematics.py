@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from conftest import random_state
+from typing import Any
+
+from conftest import random_state, tilted_dict
 import numpy as np
 import pytest
 
+from uvms_model import config_from_dict, UvmsModel
 from uvms_model import kernels as k
-from uvms_model import UvmsModel
 
 SEEDS = range(8)
 
@@ -18,8 +20,18 @@ def _task_difference(x1: np.ndarray, x0: np.ndarray) -> np.ndarray:
     return d
 
 
+@pytest.fixture(params=["paper", "tilted"], scope="module")
+def any_model(request: pytest.FixtureRequest, paper_model: UvmsModel,
+              paper_dict: dict[str, Any]) -> UvmsModel:
+    """The planar paper arm, and one with general joint axes and a rotated end effector."""
+    if request.param == "paper":
+        return paper_model
+    return UvmsModel(config_from_dict(tilted_dict(paper_dict)))
+
+
 @pytest.mark.parametrize("seed", SEEDS)
-def test_jacobian_matches_central_differences(paper_model: UvmsModel, seed: int) -> None:
+def test_jacobian_matches_central_differences(any_model: UvmsModel, seed: int) -> None:
+    paper_model = any_model
     rng = np.random.default_rng(seed)
     q, _ = random_state(paper_model, rng)
     jac = paper_model.jacobian(q)
@@ -35,8 +47,9 @@ def test_jacobian_matches_central_differences(paper_model: UvmsModel, seed: int)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_jdot_qdot_matches_central_differences(paper_model: UvmsModel, seed: int) -> None:
+def test_jdot_qdot_matches_central_differences(any_model: UvmsModel, seed: int) -> None:
     # Along q(t) = q + t qdot (qddot = 0): d/dt [J(q(t)) qdot] = Jdot qdot.
+    paper_model = any_model
     rng = np.random.default_rng(100 + seed)
     q, _ = random_state(paper_model, rng)
     qdot = rng.uniform(-0.7, 0.7, paper_model.dof)
@@ -48,8 +61,9 @@ def test_jdot_qdot_matches_central_differences(paper_model: UvmsModel, seed: int
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_task_acceleration_identity(paper_model: UvmsModel, seed: int) -> None:
+def test_task_acceleration_identity(any_model: UvmsModel, seed: int) -> None:
     # xddot = J qddot + Jdot qdot, with xddot from the second difference of x(q(t)).
+    paper_model = any_model
     rng = np.random.default_rng(200 + seed)
     q, _ = random_state(paper_model, rng)
     qdot = rng.uniform(-0.5, 0.5, paper_model.dof)

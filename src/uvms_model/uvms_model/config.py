@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 ROOT_KEY = "uvms_model"
@@ -167,6 +168,7 @@ class _Section:
             norm = math.sqrt(sum(x * x for x in values))
             if abs(norm - 1.0) > 1e-6:
                 raise ModelConfigError(f"{where}: must be a unit vector (norm {norm:.6g})")
+            values = tuple(x / norm for x in values)  # exact unit length for the kernels
         if nonnegative and any(x < 0.0 for x in values):
             raise ModelConfigError(f"{where}: entries must be >= 0 (got {list(values)})")
         return values
@@ -176,6 +178,10 @@ class _Section:
         if not lo < hi:
             raise ModelConfigError(
                 f"{self.path}.{key}: min must be < max (got min {lo}, max {hi})")
+        if not lo <= 0.0 <= hi:
+            # an actuator that cannot be off (zero) is a configuration error
+            raise ModelConfigError(
+                f"{self.path}.{key}: the range must contain 0 (got min {lo}, max {hi})")
         return lo, hi
 
     def text(self, key: str, default: str | None = None) -> str:
@@ -224,20 +230,30 @@ def _to_float(raw: Any, where: str) -> float:
 
 
 def _check_inertia(values: tuple[float, ...], where: str) -> None:
+    """Positive definite, and the triangle inequality on the principal moments."""
     ixx, iyy, izz, ixy, ixz, iyz = values
-    tensor = ((ixx, ixy, ixz), (ixy, iyy, iyz), (ixz, iyz, izz))
-    # positive definite and the triangle inequality of principal moments (physical body)
-    minors = (ixx, ixx * iyy - ixy * ixy, _det3(tensor))
-    if any(m <= 0.0 for m in minors):
-        raise ModelConfigError(f"{where}: inertia tensor must be positive definite")
-    if ixx + iyy < izz or iyy + izz < ixx or ixx + izz < iyy:
-        raise ModelConfigError(f"{where}: violates the triangle inequality of inertia")
+    tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    principal = np.linalg.eigvalsh(tensor)  # ascending
+    if principal[0] <= 0.0:
+        raise ModelConfigError(f"{where}: inertia tensor must be positive definite "
+                               f"(principal moments {principal.round(6).tolist()})")
+    # a real mass distribution has I1 + I2 >= I3 (tolerance: rounding of thin bodies)
+    if principal[0] + principal[1] < principal[2] * (1.0 - 1e-9):
+        raise ModelConfigError(f"{where}: principal moments {principal.round(6).tolist()} "
+                               "violate the triangle inequality of inertia")
 
 
-def _det3(m: tuple[tuple[float, ...], ...]) -> float:
-    return (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
+def _check_inside_ellipsoid(point: tuple[float, ...], semi_axes: tuple[float, float, float],
+                            where: str) -> None:
+    if sum((p / a) ** 2 for p, a in zip(point, semi_axes, strict=True)) > 1.0:
+        raise ModelConfigError(f"{where}: must lie inside the hull (got {list(point)})")
+
+
+def _check_inside_cylinder(point: tuple[float, ...], length: float, radius: float,
+                           where: str) -> None:
+    if not (0.0 <= point[0] <= length and math.hypot(point[1], point[2]) <= radius):
+        raise ModelConfigError(f"{where}: must lie inside the link cylinder "
+                               f"(0 <= x <= {length}, radius {radius}; got {list(point)})")
 
 
 def _read_vehicle(sec: _Section, env: Environment) -> Vehicle:
@@ -251,6 +267,8 @@ def _read_vehicle(sec: _Section, env: Environment) -> Vehicle:
     a, b = 0.5 * length, 0.5 * diameter
     cg = sec.vector("center_of_gravity", 3, default=(0.0, 0.0, 0.0))
     cb = sec.vector("center_of_buoyancy", 3, default=(0.0, 0.0, 0.0))
+    _check_inside_ellipsoid(cg, (a, b, b), f"{sec.path}.center_of_gravity")
+    _check_inside_ellipsoid(cb, (a, b, b), f"{sec.path}.center_of_buoyancy")
     inertia = sec.vector("inertia", 6, default=hydro.ellipsoid_inertia(mass, a, b, b))
     _check_inertia(inertia, f"{sec.path}.inertia")
     volume = sec.number("displaced_volume", default=hydro.spheroid_volume(a, b),
@@ -293,6 +311,8 @@ def _read_link(sec: _Section, index: int, previous: Link | None,
     mid = (0.5 * length, 0.0, 0.0)
     cg = sec.vector("center_of_gravity", 3, default=mid)
     cb = sec.vector("center_of_buoyancy", 3, default=mid)
+    _check_inside_cylinder(cg, length, radius, f"{sec.path}.center_of_gravity")
+    _check_inside_cylinder(cb, length, radius, f"{sec.path}.center_of_buoyancy")
     inertia = sec.vector("inertia", 6, default=hydro.cylinder_inertia(mass, radius, length))
     _check_inertia(inertia, f"{sec.path}.inertia")
     volume = sec.number("displaced_volume", default=math.pi * radius**2 * length,
@@ -342,12 +362,14 @@ def config_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> ModelCo
     links: list[Link] = []
     raw_links = asec.raw("links")
     if raw_links is not None and raw_links != []:
-        # an empty list is a vehicle without an arm (the end effector rides on the hull)
         mount_sec = asec.section("mount")
         mount = _v3(mount_sec.vector("origin_xyz", 3))
         mount_sec.done()
         for i, lsec in enumerate(asec.items("links")):
             links.append(_read_link(lsec, i, links[-1] if links else None, mount))
+    elif asec.raw("mount") is not None:
+        # an empty list is a vehicle without an arm (the end effector rides on the hull)
+        raise ModelConfigError(f"{asec.path}.mount: given, but arm.links is empty")
     esec2 = asec.section("end_effector")
     default_ee = (links[-1].length, 0.0, 0.0) if links else (0.0, 0.0, 0.0)
     ee_xyz = esec2.vector("origin_xyz", 3, default=default_ee)
@@ -361,9 +383,36 @@ def config_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> ModelCo
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise ModelConfigError(f"{ROOT_KEY}: actuator name {dupes[0]!r} is not unique")
+    link_names = [lk.name for lk in links]
+    dupes = sorted({n for n in link_names if link_names.count(n) > 1} | (
+        {"vehicle"} & set(link_names)))
+    if dupes:
+        raise ModelConfigError(f"{ROOT_KEY}.arm.links: link name {dupes[0]!r} is not unique")
     return ModelConfig(environment=env, vehicle=vehicle, links=tuple(links),
                        end_effector_xyz=_v3(ee_xyz), end_effector_rpy=_v3(ee_rpy),
                        thrusters=thrusters, added_mass_enabled=added_on, source=source)
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A safe YAML loader that rejects a key given twice in one mapping.
+
+    Plain YAML keeps the last value silently: a second ``mass:`` would win unseen.
+    """
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> Any:
+        seen: set[Any] = set()
+        for key_node, _value in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} given twice", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def parse_yaml(text: str) -> Any:
+    """Parse YAML as :func:`yaml.safe_load` does, but reject duplicate keys."""
+    return yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader subclass: safe
 
 
 def load_config(path: str | Path) -> ModelConfig:
@@ -374,7 +423,7 @@ def load_config(path: str | Path) -> ModelConfig:
     except OSError as err:
         raise ModelConfigError(f"{path}: cannot read model file ({err})") from err
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
     except yaml.YAMLError as err:
         raise ModelConfigError(f"{path}: not valid YAML ({err})") from err
     try:

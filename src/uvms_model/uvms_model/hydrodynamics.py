@@ -3,7 +3,7 @@
 Sources
 -------
 * Lamb, H., *Hydrodynamics*, 6th ed., 1932, Sec. 373: added mass of a prolate spheroid
-  (the k-factors ``k1``, ``k2``, ``k'``); tabulated for 2:1 as 0.210, 0.704, 0.240.
+  (the k-factors ``k1``, ``k2``, ``k'``); for 2:1: 0.210, 0.704, 0.239.
 * Newman, J. N., *Marine Hydrodynamics*, 1977, Sec. 4.13 (strip theory for slender bodies)
   and Table 4.2 (section added mass of a circle: ``rho pi r^2``).
 * Fossen, T. I., *Handbook of Marine Craft Hydrodynamics and Motion Control*, 2011,

@@ -44,6 +44,9 @@ TERM_DRAG = 2
 TERM_RESTORING = 4
 TERM_ALL = TERM_CORIOLIS | TERM_DRAG | TERM_RESTORING
 
+# |cos(pitch)| below this: the Euler-rate matrix T(Theta) of B(q) is singular (0.08 deg)
+_PITCH_SINGULAR_COS = 1e-3
+
 _jit = numba.njit(cache=True, nogil=True)
 # small helpers are inlined at the numba IR level: no call overhead, no array-view refcounts
 _jit_inline = numba.njit(cache=True, nogil=True, inline="always")
@@ -162,6 +165,15 @@ def _cross_force(v: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
     out[3] = vy * fz - vz * fy + wy * nz - wz * ny
     out[4] = vz * fx - vx * fz + wz * nx - wx * nz
     out[5] = vx * fy - vy * fx + wx * ny - wy * nx
+
+
+@_jit_inline
+def _finite(x: np.ndarray) -> bool:
+    """Tell whether every entry of the vector is finite (no NaN, no inf)."""
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+    return True
 
 
 @_jit_inline
@@ -486,8 +498,8 @@ def _cholesky_solve_inplace(m: np.ndarray, x: np.ndarray) -> None:
         s = m[j, j]
         for k in range(j):
             s -= low[j, k] * low[j, k]
-        if s <= 0.0:
-            raise ValueError("mass matrix is not positive definite")
+        if not s > 0.0:  # also catches NaN
+            raise ValueError("mass matrix is not positive definite (or not finite)")
         d = np.sqrt(s)
         low[j, j] = d
         for i in range(j + 1, n):
@@ -561,6 +573,8 @@ def forward_dynamics(q: np.ndarray, w: np.ndarray, forces: np.ndarray, tree: np.
                      drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
                      gravity_dir: np.ndarray, act: np.ndarray) -> np.ndarray:
     """Eq. 10: ``wdot = M^-1 (E F - xi)`` (m/s^2, rad/s^2)."""
+    if not (_finite(q) and _finite(w) and _finite(forces)):
+        raise ValueError("forward_dynamics: q, w and forces must be finite")
     out = np.empty(w.shape[0])
     _forward_dynamics_into(q, w, forces, tree, axes, inertia, restoring, drag6, strip, ee,
                            gravity_dir, act, _fd_work(tree.shape[0]), out)
@@ -621,7 +635,17 @@ def rk4_step(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, tree: 
              axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
              drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
              act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One classical Runge-Kutta step of ``qdot = B(q) w``, Eq. 10, forces held constant."""
+    """One classical Runge-Kutta step of ``qdot = B(q) w``, Eq. 10, forces held constant.
+
+    Raises ``ValueError`` on non-finite input or a non-finite result (e.g. a step through
+    the Euler-angle singularity at pitch +-90 deg).
+    """
+    if not (_finite(q) and _finite(w) and _finite(forces)):
+        raise ValueError("rk4_step: q, w and forces must be finite")
+    if not (dt > 0.0 and np.isfinite(dt)):
+        raise ValueError("rk4_step: dt must be positive and finite")
+    if abs(np.cos(q[4])) < _PITCH_SINGULAR_COS:
+        raise ValueError("rk4_step: pitch at +-90 deg, the Euler-angle singularity of B(q)")
     n = q.shape[0]
     ws = _fd_work(tree.shape[0])
     kq = np.empty((4, n))  # stage derivatives of q and w
@@ -646,6 +670,10 @@ def rk4_step(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, tree: 
     for j in range(n):
         qn[j] = q[j] + c * (kq[0, j] + 2.0 * kq[1, j] + 2.0 * kq[2, j] + kq[3, j])
         wn[j] = w[j] + c * (kw[0, j] + 2.0 * kw[1, j] + 2.0 * kw[2, j] + kw[3, j])
+    if not (_finite(qn) and _finite(wn)):
+        raise ValueError("rk4_step: the step produced a non-finite state")
+    if abs(np.cos(qn[4])) < _PITCH_SINGULAR_COS:
+        raise ValueError("rk4_step: pitch reached +-90 deg, the Euler-angle singularity")
     return qn, wn
 
 
@@ -670,6 +698,8 @@ def evaluate(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
 
     ``eta = B M^-1 E`` and ``lambda_dot = Bdot w - B M^-1 xi`` (Eq. 13).
     """
+    if not (_finite(q) and _finite(w)):
+        raise ValueError("evaluate: q and w must be finite")
     nb = tree.shape[0]
     xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))
@@ -701,6 +731,8 @@ def end_effector_kinematics(q: np.ndarray, qdot: np.ndarray, tree: np.ndarray,
     position, rotation, jacobian, jdot_qdot
         ``p_ee`` (3,), ``R_ee`` (3, 3), ``J`` (6, 6+n), ``Jdot qdot`` (6,).
     """
+    if not (_finite(q) and _finite(qdot)):
+        raise ValueError("end_effector_kinematics: q and qdot must be finite")
     nb = tree.shape[0]
     dof = nb + 5
     xforms = np.empty((nb + 1, 4, 3))
@@ -782,6 +814,8 @@ def end_effector_kinematics(q: np.ndarray, qdot: np.ndarray, tree: np.ndarray,
 def link_poses(q: np.ndarray, tree: np.ndarray, axes: np.ndarray,
                ee: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World poses of every body frame and of the end effector (index ``nb``)."""
+    if not (_finite(q)):
+        raise ValueError("link_poses: q must be finite")
     nb = tree.shape[0]
     xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))
@@ -794,6 +828,8 @@ def link_poses(q: np.ndarray, tree: np.ndarray, axes: np.ndarray,
 def mass_matrix(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                 ee: np.ndarray) -> np.ndarray:
     """``M(q)`` of Eq. 8 (depends only on the joint angles)."""
+    if not (_finite(q)):
+        raise ValueError("mass_matrix: q must be finite")
     nb = tree.shape[0]
     xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))
@@ -807,6 +843,8 @@ def bias(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
          inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray, strip: np.ndarray,
          ee: np.ndarray, gravity_dir: np.ndarray, terms: int) -> np.ndarray:
     """``xi = C w + D w + G`` of Eq. 10, restricted to ``terms`` (bit mask)."""
+    if not (_finite(q) and _finite(w)):
+        raise ValueError("bias: q and w must be finite")
     nb = tree.shape[0]
     xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))
@@ -822,6 +860,8 @@ def inverse_dynamics(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.nd
                      drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
                      gravity_dir: np.ndarray) -> np.ndarray:
     """``tau = M wdot + xi`` (Eq. 8), the generalized force that produces ``wdot``."""
+    if not (_finite(q) and _finite(w) and _finite(wdot)):
+        raise ValueError("inverse_dynamics: q, w and wdot must be finite")
     nb = tree.shape[0]
     xforms = np.empty((nb + 1, 4, 3))
     rot_world = np.empty((nb + 1, 3, 3))

@@ -219,6 +219,10 @@ class UvmsModel:
         ``terms`` selects parts by the bit mask of :mod:`uvms_model.kernels`
         (``TERM_CORIOLIS``, ``TERM_DRAG``, ``TERM_RESTORING``).
         """
+        if isinstance(terms, bool) or not isinstance(terms, int) or not (
+                0 < terms <= k.TERM_ALL):
+            raise ValueError(f"terms: a non-empty combination of the TERM_* bits "
+                             f"(1..{k.TERM_ALL}), got {terms!r}")
         return k.bias(self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"), self._tree,
                       self._axes, self._inertia, self._restoring, self._drag6, self._strip,
                       self._ee, self._gravity_dir, terms)
@@ -273,8 +277,8 @@ class UvmsModel:
     def rk4_steps(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike, dt: float,
                   steps: int) -> tuple[FloatArray, FloatArray]:
         """Take ``steps`` RK4 steps of ``dt`` with ``F`` held, in one kernel call."""
-        if steps < 0:
-            raise ValueError(f"steps must be >= 0 (got {steps})")
+        if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
+            raise ValueError(f"steps must be an integer >= 0 (got {steps!r})")
         return k.rk4_steps(
             self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
             self._vec(forces, self.n_actuators, "forces"), float(dt), int(steps),
