@@ -3,8 +3,9 @@
 The reference builds M(q) as sum_b J_b^T I_b J_b from body Jacobians (not CRBA), the
 task Jacobian from world-frame Euler axes w.r.t. qdot (not via B^-1), and the bias by a
 plain RNEA with 6x6 operators; agreement to ~1e-11 relative is a cross-check of the
-kernels' index bookkeeping, added mass, drag and buoyancy terms, not only of the
-rigid-body part that the Pinocchio tests cover.
+kernels' algorithms with added mass, drag and buoyancy on, not only of the rigid-body part
+that the Pinocchio tests cover. It reads the same packed parameters (``UvmsModel._pack``),
+so their assembly is checked elsewhere: closed forms and Euler-Lagrange in test_dynamics.
 """
 
 from __future__ import annotations
