@@ -44,7 +44,7 @@ TERM_DRAG = 2
 TERM_RESTORING = 4
 TERM_ALL = TERM_CORIOLIS | TERM_DRAG | TERM_RESTORING
 
-# |cos(pitch)| below this: the Euler-rate matrix T(Theta) of B(q) is singular (0.08 deg)
+# |cos(pitch)| below this (within 0.06 deg of +-90 deg): T(Theta) of B(q) is singular
 _PITCH_SINGULAR_COS = 1e-3
 
 _jit = numba.njit(cache=True, nogil=True)
