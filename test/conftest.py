@@ -46,12 +46,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 
     src = (ut.REPO / 'src').resolve()
     for pkg in ut.PACKAGES:
-        try:
-            mod = importlib.import_module(pkg)
-        except ImportError:
-            if pkg == 'uvms_model':  # may have no Python package yet
-                continue
-            raise
+        mod = importlib.import_module(pkg)
         where = Path(mod.__file__ or '').resolve()
         if src in where.parents or _INSTALL not in where.parents:
             raise pytest.UsageError(f'{pkg} imports from {where}, not from {_INSTALL}')

@@ -41,8 +41,7 @@ def test_every_executable_resolves_from_the_temp_prefix(temp_install, monkeypatc
         assert path == temp_install / pkg / 'lib' / pkg / exe
     config = temp_install / 'uvms_sim' / 'share' / 'uvms_sim' / 'config' / 'sim.yaml'
     assert config.is_file()
-    if (ut.REPO / 'config' / 'uvms.yaml').is_file():
-        assert (temp_install / 'uvms_model/share/uvms_model/config/uvms.yaml').is_file()
+    assert (temp_install / 'uvms_model/share/uvms_model/config/uvms.yaml').is_file()
 
 
 def test_node_from_temp_prefix_joins_the_graph(temp_install, ros_domain, tmp_path, probe,

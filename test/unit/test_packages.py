@@ -64,15 +64,15 @@ def test_node_config_installed_to_share(pkg, cfg):
     assert paths.resolve_config(cfg, pkg) == installed
 
 
-def test_model_config_installed_when_present():
+def test_model_config_installed_and_loadable():
+    from uvms_model import UvmsModel
+
     source = ut.REPO / 'config' / 'uvms.yaml'
-    if not source.is_file():
-        with pytest.raises(paths.ConfigNotFoundError, match=r'uvms\.yaml'):
-            paths.model_config_path()
-        return
     installed = paths.model_config_path()
     assert installed == INSTALL / 'uvms_model' / 'share' / 'uvms_model' / 'config' / 'uvms.yaml'
     assert installed.read_bytes() == source.read_bytes()
+    model = UvmsModel.from_yaml(installed)  # what a node started by `ros2 run` loads
+    assert (model.dof, model.n_actuators) == (9, 11)
 
 
 def test_config_errors_are_explicit(tmp_path):
