@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-import math
 from pathlib import Path
 
 import numpy as np
@@ -142,6 +141,8 @@ class UvmsModel:
         self.actuator_max = np.array([t.force_max for t in cfg.thrusters]
                                      + [lk.joint.effort_max for lk in links])
         self.n_thrusters = len(cfg.thrusters)
+        self.actuator_min.setflags(write=False)  # limits of the model: not to be edited
+        self.actuator_max.setflags(write=False)
 
     # ------------------------------------------------------------------ helpers
     def _vec(self, x: ArrayLike, size: int, name: str) -> FloatArray:
@@ -420,7 +421,3 @@ class UvmsModel:
         return (f"UvmsModel(dof={self.dof}, actuators={self.n_actuators}, "
                 f"source={self.config.source!r})")
 
-
-def wrap_angle(angle: float) -> float:
-    """Wrap an angle to ``(-pi, pi]`` (rad)."""
-    return math.atan2(math.sin(angle), math.cos(angle))
