@@ -50,6 +50,7 @@ uvms_model:
         added_mass_coefficient: 1.0    # -, circular section C_a (Newman 1977, Table 4.2)
         normal_drag_coefficient: 1.1   # -, circular cylinder, subcritical Re (Hoerner 1965)
         axial_drag_coefficient: 0.004  # -, turbulent skin friction at Re ~ 1e6 (ITTC 1957)
+        linear_drag_coefficient: 0.0   # N s/m^2 per unit length, optional (paper: quadratic)
         quadrature_nodes: 6            # Gauss-Legendre nodes, strip drag (docs/model.md)
       - name: link_2
         length: 1.0          # m, paper
@@ -63,6 +64,7 @@ uvms_model:
         added_mass_coefficient: 1.0    # -, as link_1
         normal_drag_coefficient: 1.1   # -, as link_1
         axial_drag_coefficient: 0.004  # -, as link_1
+        linear_drag_coefficient: 0.0   # N s/m^2, as link_1
         quadrature_nodes: 6
       - name: link_3
         length: 1.0          # m, paper
@@ -76,6 +78,7 @@ uvms_model:
         added_mass_coefficient: 1.0    # -, as link_1
         normal_drag_coefficient: 1.1   # -, as link_1
         axial_drag_coefficient: 0.004  # -, as link_1
+        linear_drag_coefficient: 0.0   # N s/m^2, as link_1
         quadrature_nodes: 6
     end_effector:
       origin_xyz: [1.0, 0.0, 0.0]      # m, tip of link_3

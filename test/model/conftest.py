@@ -75,6 +75,8 @@ def tilted_dict(base: dict[str, Any]) -> dict[str, Any]:
     root["vehicle"]["inertia"] = [110.0, 270.0, 265.0, 3.0, -5.0, 1.0]
     root["vehicle"]["center_of_gravity"] = [0.02, -0.01, 0.05]
     root["arm"]["end_effector"]["origin_rpy"] = [0.3, -0.2, 0.5]
+    links[1]["linear_drag_coefficient"] = 4.0  # exercise the optional linear strip drag
+    root["vehicle"]["linear_drag"] = [30.0, 60.0, 60.0, 10.0, 20.0, 20.0]
     return data
 
 

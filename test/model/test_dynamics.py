@@ -397,3 +397,29 @@ def test_bad_numbers_are_refused(paper_model: UvmsModel) -> None:
     pitching[4] = 1.5  # rad/s nose up: reaches 90 deg within the 1 ms step
     with pytest.raises(ValueError, match="singularity"):
         paper_model.rk4_step(near, pitching, f, 1e-3)
+
+
+def test_link_linear_drag_closed_form(paper_dict: dict[str, Any]) -> None:
+    # Only link 3 has drag, linear b' per unit length (N s/m^2). Rotating joint 3 at rate
+    # r: torque b' int_0^L s^2 ds r = b' L^3/3 r. Surging the level vehicle with a
+    # straight arm (link 3 along body x): axial force -b' L u on the vehicle's surge row.
+    data = copy.deepcopy(paper_dict)
+    root = data["uvms_model"]
+    root["vehicle"]["quadratic_drag"] = [0.0] * 6
+    for link in root["arm"]["links"]:
+        link["normal_drag_coefficient"] = 0.0
+        link["axial_drag_coefficient"] = 0.0
+    root["arm"]["links"][2]["linear_drag_coefficient"] = 6.0
+    model = UvmsModel(config_from_dict(data))
+    length = model.config.links[2].length
+    w = np.zeros(9)
+    w[8] = 0.7
+    q = np.concatenate((np.zeros(6), [0.2, -0.4, 0.3]))
+    drag = model.drag(q, w)
+    assert drag[8] == pytest.approx(6.0 * length**3 / 3 * 0.7, rel=1e-12)
+    w = np.zeros(9)
+    w[0] = 0.5
+    drag = model.drag(np.zeros(9), w)
+    assert drag[0] == pytest.approx(6.0 * length * 0.5, rel=1e-12)
+    # and it is linear: doubling the speed doubles the force
+    np.testing.assert_allclose(model.drag(np.zeros(9), 2 * w), 2 * drag, rtol=1e-12)

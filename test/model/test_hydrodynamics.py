@@ -89,7 +89,10 @@ def test_strip_added_mass_is_the_hessian_of_the_fluid_kinetic_energy() -> None:
 
 
 def test_strip_drag_nodes_integrate_polynomials_exactly() -> None:
-    nodes = hydro.strip_drag_nodes(0.1, 1.5, 1025.0, 1.0, 0.0, 6)
+    nodes = hydro.strip_drag_nodes(0.1, 1.5, 1025.0, 1.0, 0.0, 6, linear=3.0)
+    assert nodes.shape == (6, 4)
+    assert nodes[:, 3].sum() == pytest.approx(3.0 * 1.5, rel=1e-12)
+    assert np.all(nodes[:, 2] == 0.0)
     per_length = 0.5 * 1025.0 * 1.0 * 0.2  # 1/2 rho C_D d
     assert nodes[:, 1].sum() == pytest.approx(per_length * 1.5, rel=1e-12)
     assert (nodes[:, 1] * nodes[:, 0] ** 3).sum() == pytest.approx(

@@ -80,6 +80,7 @@ class Link:
     added_mass_coefficient: float  # -, transverse C_a of the section (strip theory)
     normal_drag_coefficient: float  # -, cross-flow C_D of the section
     axial_drag_coefficient: float  # -, skin-friction C_f on the wetted surface
+    linear_drag_coefficient: float  # N s/m^2, optional linear drag per unit length
     quadrature_nodes: int  # Gauss-Legendre nodes of the strip integrals
 
 
@@ -327,6 +328,8 @@ def _read_link(sec: _Section, index: int, previous: Link | None,
                                            nonnegative=True),
         axial_drag_coefficient=sec.number("axial_drag_coefficient", default=0.0,
                                           nonnegative=True),
+        linear_drag_coefficient=sec.number("linear_drag_coefficient", default=0.0,
+                                           nonnegative=True),
         quadrature_nodes=sec.integer("quadrature_nodes", default=6, minimum=1))
     sec.done()
     return link

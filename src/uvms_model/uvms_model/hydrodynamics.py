@@ -107,21 +107,24 @@ def cylinder_strip_added_mass(radius: float, length: float, rho: float,
 
 
 def strip_drag_nodes(radius: float, length: float, rho: float, normal_cd: float,
-                     axial_cf: float, nodes: int) -> FloatArray:
+                     axial_cf: float, nodes: int, linear: float = 0.0) -> FloatArray:
     """Gauss-Legendre nodes of the strip drag integral of a cylindrical link.
 
-    Rows ``[s (m), c_normal (N s^2/m^2), c_axial (N s^2/m^2)]``: the force on the strip
-    at ``s`` is ``-c_normal |v_n| v_n`` across the axis (cross-flow drag of the section,
-    ``1/2 rho C_D 2 r`` per unit length) and ``-c_axial |v_x| v_x`` along it (skin
-    friction ``1/2 rho C_f 2 pi r`` per unit length), each times the node weight.
+    Rows ``[s (m), c_normal (N s^2/m^2), c_axial (N s^2/m^2), c_linear (N s/m)]``: the
+    force on the strip at ``s`` is ``-c_normal |v_n| v_n`` across the axis (cross-flow
+    drag of the section, ``1/2 rho C_D 2 r`` per unit length), ``-c_axial |v_x| v_x``
+    along it (skin friction ``1/2 rho C_f 2 pi r`` per unit length) and, optionally,
+    ``-c_linear v`` (linear drag ``linear`` per unit length, N s/m^2), each times the
+    node weight.
     """
     x, wts = np.polynomial.legendre.leggauss(nodes)
     s = 0.5 * length * (x + 1.0)
     wts = 0.5 * length * wts
-    out = np.empty((nodes, 3))
+    out = np.empty((nodes, 4))
     out[:, 0] = s
     out[:, 1] = 0.5 * rho * normal_cd * 2.0 * radius * wts
     out[:, 2] = 0.5 * rho * axial_cf * 2.0 * math.pi * radius * wts
+    out[:, 3] = linear * wts
     return out
 
 

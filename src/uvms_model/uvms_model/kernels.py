@@ -26,8 +26,9 @@ Packed parameters (built by :mod:`uvms_model.model`)
 ``inertia``   (nb, 6, 6)  rigid-body + added-mass inertia at the body origin (kg, kg m, kg m^2)
 ``restoring`` (nb, 8)     [m g (N), r_g (m, 3), rho V g (N), r_b (m, 3)]
 ``drag6``     (nb, 12)    linear (6) and quadratic (6) diagonal drag at the body origin
-``strip``     (nb, ns, 3) cross-flow quadrature nodes [s (m), c_normal (N s^2/m^2),
-                          c_axial (N s^2/m^2)] along the body x axis (zeros: unused)
+``strip``     (nb, ns, 4) strip-drag quadrature nodes [s (m), c_normal (N s^2/m^2),
+                          c_axial (N s^2/m^2), c_linear (N s/m)] along the body x axis
+                          (zeros: unused)
 ``ee``        (4, 3)      end-effector frame in the last link frame, same layout as ``tree``
 ``E``         (6+n, p)    actuator matrix (Eq. 9)
 """
@@ -352,16 +353,17 @@ def _external_wrench(b: int, v: np.ndarray, rot_world_b: np.ndarray, restoring: 
             s = strip[b, k, 0]
             cn = strip[b, k, 1]
             ca = strip[b, k, 2]
-            if cn == 0.0 and ca == 0.0:
+            cl = strip[b, k, 3]
+            if cn == 0.0 and ca == 0.0 and cl == 0.0:
                 continue
             # velocity of the point (s, 0, 0): v_lin + omega x (s e_x)
             vx = v[0]
             vy = v[1] + s * v[5]
             vz = v[2] - s * v[4]
             vn = np.sqrt(vy * vy + vz * vz)
-            fx = -ca * abs(vx) * vx
-            fy = -cn * vn * vy
-            fz = -cn * vn * vz
+            fx = -(ca * abs(vx) + cl) * vx
+            fy = -(cn * vn + cl) * vy
+            fz = -(cn * vn + cl) * vz
             out[0] += fx
             out[1] += fy
             out[2] += fz

@@ -87,7 +87,7 @@ class UvmsModel:
         inertia = np.zeros((nb, 6, 6))
         restoring = np.zeros((nb, 8))
         drag6 = np.zeros((nb, 12))
-        strip = np.zeros((nb, nodes, 3))
+        strip = np.zeros((nb, nodes, 4))
         tree[0, 0:3] = np.eye(3)
         veh = cfg.vehicle
         inertia[0] = hydro.rigid_body_inertia(veh.mass, veh.center_of_gravity, veh.inertia)
@@ -110,7 +110,7 @@ class UvmsModel:
                             rho * lk.displaced_volume * g, *lk.center_of_buoyancy]
             strip[b, : lk.quadrature_nodes] = hydro.strip_drag_nodes(
                 lk.radius, lk.length, rho, lk.normal_drag_coefficient,
-                lk.axial_drag_coefficient, lk.quadrature_nodes)
+                lk.axial_drag_coefficient, lk.quadrature_nodes, lk.linear_drag_coefficient)
         ee = np.zeros((4, 3))
         ee[0:3] = k.rotation_rpy(*cfg.end_effector_rpy)
         ee[3] = cfg.end_effector_xyz
@@ -372,6 +372,7 @@ class UvmsModel:
                 added_mass_coefficient=fa * lk.added_mass_coefficient,
                 normal_drag_coefficient=fd * lk.normal_drag_coefficient,
                 axial_drag_coefficient=fd * lk.axial_drag_coefficient,
+                linear_drag_coefficient=fd * lk.linear_drag_coefficient,
                 displaced_volume=fb * lk.displaced_volume))
         return UvmsModel(dataclasses.replace(cfg, vehicle=vehicle, links=tuple(links)))
 
@@ -390,6 +391,7 @@ class UvmsModel:
             lk,
             normal_drag_coefficient=lk.normal_drag_coefficient if drag else 0.0,
             axial_drag_coefficient=lk.axial_drag_coefficient if drag else 0.0,
+            linear_drag_coefficient=lk.linear_drag_coefficient if drag else 0.0,
             displaced_volume=lk.displaced_volume if buoyancy else 0.0) for lk in cfg.links)
         return UvmsModel(dataclasses.replace(
             cfg, vehicle=vehicle, links=links,

@@ -342,7 +342,7 @@ class ReferenceModel:
         (6,) array
             ``[force; moment]`` (N, N m): weight at ``r_g`` and buoyancy at ``r_b`` along
             the world gravity direction, diagonal linear + quadratic drag, and strip drag
-            ``[-c_a |u| u, -c_n |v_n| v_n]`` of the points ``s e_x`` of a slender link.
+            ``[-c_a |u| u, -c_n |v_n| v_n] - c_l v`` of the points ``s e_x`` of a link.
         """
         par = self.restoring_params[b]
         g_body = rot_world.T @ self.gravity_dir
@@ -351,12 +351,12 @@ class ReferenceModel:
         out[0:3] = weight + buoy
         out[3:6] = np.cross(par[1:4], weight) + np.cross(par[5:8], buoy)
         out -= (self.drag6[b, 0:6] + self.drag6[b, 6:12] * np.abs(v)) * v
-        for s, c_normal, c_axial in self.strip[b]:
+        for s, c_normal, c_axial, c_linear in self.strip[b]:
             point = np.array([s, 0.0, 0.0])
             vp = v[0:3] + np.cross(v[3:6], point)
             vn = np.hypot(vp[1], vp[2])
             f = np.array([-c_axial * abs(vp[0]) * vp[0], -c_normal * vn * vp[1],
-                          -c_normal * vn * vp[2]])
+                          -c_normal * vn * vp[2]]) - c_linear * vp
             out[0:3] += f
             out[3:6] += np.cross(point, f)
         return out
