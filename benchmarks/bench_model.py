@@ -17,6 +17,7 @@ import sys
 import time
 from typing import Any
 
+from benchtools import per_call_us  # benchmarks/benchtools.py: run.py's directory
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
@@ -44,30 +45,6 @@ t5 = time.perf_counter()
 print(json.dumps({"numpy": t1 - t0, "import": t2 - t1, "build": t3 - t2,
                   "first_fd": t4 - t3, "first_rest": t5 - t4}))
 """
-
-
-def _per_call_us(func: Callable[[], Any], min_time_s: float = 0.25) -> float:
-    """Minimum over 9 repeats of the mean time per call (us), each repeat >= min_time_s/5.
-
-    The minimum, as ``timeit`` recommends: on these shared 2-core hosts other load only
-    ever adds time, and the median of repeats drifts by tens of percent between runs.
-    """
-    n = 1
-    while True:  # calibrate the loop count
-        t0 = time.perf_counter()
-        for _ in range(n):
-            func()
-        dt = time.perf_counter() - t0
-        if dt > min_time_s / 5:
-            break
-        n *= 2
-    samples = []
-    for _ in range(9):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            func()
-        samples.append((time.perf_counter() - t0) / n * 1e6)
-    return float(np.min(samples))
 
 
 def _dir_size_mb(path: Path) -> float:
@@ -142,8 +119,8 @@ def run() -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     step_us = 0.0
     for label, api, fast, slow in ops:
-        t_fast = _per_call_us(fast)
-        t_slow = _per_call_us(slow, min_time_s=0.15)
+        t_fast = per_call_us(fast)
+        t_slow = per_call_us(slow, min_time_s=0.15)
         if label.startswith("rk4_step"):
             step_us = t_fast
         note = (f"{api}, numba; naive numpy reference {t_slow:.0f} us "
@@ -166,7 +143,7 @@ def run() -> list[dict[str, Any]]:
                     "note": "simulated time / wall time of one compiled RK4 step (4 fd calls); "
                             "goal >= 100x (<= 10 us/step)"})
     batch = 100
-    t_batch = _per_call_us(lambda: model.rk4_steps(q, w, forces, DT, batch)) / batch
+    t_batch = per_call_us(lambda: model.rk4_steps(q, w, forces, DT, batch)) / batch
     rows.insert(5, {"name": f"rk4_steps, {batch} steps per call (dt = 1 ms)",
                     "value": t_batch, "unit": "us/step",
                     "note": f"UvmsModel.rk4_steps, forces held over the batch: "
@@ -179,8 +156,8 @@ def run() -> list[dict[str, Any]]:
     # difference (~1 us) is below the run-to-run drift of either number on a busy host
     pairs = []
     for _ in range(7):
-        t_direct = _per_call_us(lambda: k.forward_dynamics(*args), min_time_s=0.05)
-        t_api = _per_call_us(lambda: model.forward_dynamics(q, w, forces), min_time_s=0.05)
+        t_direct = per_call_us(lambda: k.forward_dynamics(*args), min_time_s=0.05)
+        t_api = per_call_us(lambda: model.forward_dynamics(q, w, forces), min_time_s=0.05)
         pairs.append((t_api, t_direct))
     t_api = float(np.median([p[0] for p in pairs]))
     t_direct = float(np.median([p[1] for p in pairs]))
@@ -192,7 +169,7 @@ def run() -> list[dict[str, Any]]:
         return 0.0
 
     _empty(*args)
-    t_dispatch = _per_call_us(lambda: _empty(*args))
+    t_dispatch = per_call_us(lambda: _empty(*args))
     rows.append({"name": "numba dispatch, empty kernel with forward_dynamics' 12 array args",
                  "value": t_dispatch, "unit": "us/call",
                  "note": "type-dispatch + argument unboxing floor of any kernel call"})

@@ -2,31 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-import time
 from typing import Any
 
+from benchtools import per_call_us  # benchmarks/benchtools.py: run.py's directory
 import numpy as np
-
-
-def _per_call_us(func: Callable[[], Any], min_time_s: float = 0.3) -> float:
-    """Median over 5 repeats of the mean time per call (us), each repeat >= min_time_s/5."""
-    n = 1
-    while True:  # calibrate the loop count
-        t0 = time.perf_counter()
-        for _ in range(n):
-            func()
-        dt = time.perf_counter() - t0
-        if dt > min_time_s / 5:
-            break
-        n *= 2
-    samples = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            func()
-        samples.append((time.perf_counter() - t0) / n * 1e6)
-    return float(np.median(samples))
 
 
 def run() -> list[dict[str, Any]]:
@@ -63,7 +42,7 @@ def run() -> list[dict[str, Any]]:
          lambda: serialize_message(setpoint)),
     ]
     out: list[dict[str, Any]] = [
-        {'name': name, 'value': _per_call_us(func), 'unit': 'us/call', 'note': ''}
+        {'name': name, 'value': per_call_us(func), 'unit': 'us/call', 'note': ''}
         for name, func in rows
     ]
     for name, func in [
@@ -72,6 +51,6 @@ def run() -> list[dict[str, Any]]:
         (f'trajectory_from_msg ({n_traj} points x {k})',
          lambda: convert.trajectory_from_msg(traj)),
     ]:
-        out.append({'name': name, 'value': _per_call_us(func) / 1e3, 'unit': 'ms/call',
+        out.append({'name': name, 'value': per_call_us(func) / 1e3, 'unit': 'ms/call',
                     'note': 'once per plan (transient-local topic)'})
     return out
