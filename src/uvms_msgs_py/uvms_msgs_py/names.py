@@ -81,10 +81,15 @@ REFERENCE_SETPOINT_TOPIC = '/uvms/reference/setpoint'
 ACTUATORS_COMMAND_TOPIC = '/uvms/actuators/command'
 ACTUATORS_APPLIED_TOPIC = '/uvms/actuators/applied'
 WRENCH_TOPIC = '/uvms/wrench'
+VISUALIZATION_MARKERS_TOPIC = '/uvms/visualization/markers'
 
 # --- services -------------------------------------------------------------------------
 SIM_FAULT_INJECT_PATTERN = '/uvms/sim/faults/{actuator}/inject'
 ALLOCATOR_FAULT_REPORT_PATTERN = '/uvms/allocator/faults/{actuator}/report'
+# Node-private services (``~/<name>``), written out with the default node names.
+SIM_RESET_SERVICE = '/sim_node/reset'  # std_srvs/Trigger: restore the initial state
+SIM_RESUME_SERVICE = '/sim_node/resume'  # std_srvs/Trigger: leave a lockstep pause
+PLANNER_REPLAN_SERVICE = '/planner_node/replan'  # std_srvs/Trigger: plan from the state now
 
 _NAME_TOKEN = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 
@@ -195,8 +200,9 @@ TOPICS: tuple[Topic, ...] = (
           'desired end-effector path'),
     Topic(REFERENCE_SETPOINT_TOPIC, 'trajectory_msgs/msg/JointTrajectory', 'QOS_STREAM',
           'generalized coordinates (model convention, NED/FRD)',
-          'm, rad; m/s, rad/s; m/s^2, rad/s^2', PLANNER_NODE,
-          'current setpoint: one point, time_from_start 0, stamped with the time it is for'),
+          'm, rad; m/s, rad/s; m/s^2, rad/s^2', ALLOCATOR_NODE,
+          'what the allocator tracks now (the plan sampled at its control time): one point, '
+          'time_from_start 0, stamped with the time it is for'),
     Topic(ACTUATORS_COMMAND_TOPIC, 'sensor_msgs/msg/JointState', 'QOS_STREAM',
           'per actuator (name)', 'effort: N (thrusters), N m (joints)', ALLOCATOR_NODE,
           'commanded thrusts and joint torques'),
@@ -206,6 +212,9 @@ TOPICS: tuple[Topic, ...] = (
     Topic(WRENCH_TOPIC, 'geometry_msgs/msg/WrenchStamped', 'QOS_STREAM', BASE_FRAME,
           'N, N m', ALLOCATOR_NODE,
           'net body wrench of the commanded thrusts on the vehicle'),
+    Topic(VISUALIZATION_MARKERS_TOPIC, 'visualization_msgs/msg/MarkerArray', 'QOS_STREAM',
+          WORLD_FRAME, 'm', SIM_NODE,
+          'hull, links and thrusters (coloured by load and fault) for RViz / Foxglove'),
 )
 
 SERVICES: tuple[Service, ...] = (
@@ -214,4 +223,10 @@ SERVICES: tuple[Service, ...] = (
     Service(ALLOCATOR_FAULT_REPORT_PATTERN, 'std_srvs/srv/SetBool', ALLOCATOR_NODE,
             'data=true: a fault of the actuator is reported (the allocator acts on it); '
             'false: the fault is cleared'),
+    Service(SIM_RESET_SERVICE, 'std_srvs/srv/Trigger', SIM_NODE,
+            'restore the initial state of the plant (from config), time and faults kept'),
+    Service(SIM_RESUME_SERVICE, 'std_srvs/srv/Trigger', SIM_NODE,
+            'lockstep: continue after a configured pause time (scenario events)'),
+    Service(PLANNER_REPLAN_SERVICE, 'std_srvs/srv/Trigger', PLANNER_NODE,
+            'plan again from the current measured state with the current parameters'),
 )
