@@ -1,7 +1,7 @@
-# UVMS workspace: one-command setup, lint, tests and benchmarks.
-#   make test    set up everything needed (first time ~1 min), lint, run the test suite
-#   make setup   .venv with pinned dependencies + colcon build of src/ into install/
-#   make lint    ruff + mypy          make bench   benchmarks -> benchmarks/RESULTS.md
+# UVMS workspace: one-command setup, demo, lint, tests and benchmarks.
+#   make demo    set up everything (first time ~4 min), run the paper's Sec. 3 -> runs/demo/
+#   make test    set up everything needed (first time ~4 min), lint, run the test suite
+#   make setup   .venv + colcon build of src/ into install/   make bench  -> benchmarks/RESULTS.md
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 .DEFAULT_GOAL := help
@@ -42,7 +42,7 @@ MYPY_TARGETS := $(wildcard src/uvms_model/uvms_model src/uvms_planner/uvms_plann
 
 PYTEST_ARGS ?=
 
-.PHONY: help setup venv build lint test test-fast bench lock clean distclean
+.PHONY: help setup venv build lint test test-fast bench demo lock clean distclean
 
 help:
 	@sed -n '2,4p' Makefile | sed 's/^# *//'
@@ -85,6 +85,17 @@ test-fast: setup
 
 bench: setup
 	$(IN_INSTALL) $(VPY) benchmarks/run.py
+
+# The paper's Section 3: both paper scenarios x (UDMP Case I, Case II, CMP) as ROS graphs
+# (lockstep), then the report: runs/demo/report.md, runs/demo/metrics.json, figures.
+DEMO_OUT := runs/demo
+DEMO_SCENARIOS := config/scenarios/paper_square.yaml config/scenarios/paper_square_feasible.yaml
+demo: setup
+	rm -rf $(DEMO_OUT)
+	@for s in $(DEMO_SCENARIOS); do \
+	    $(IN_INSTALL) uvms run $$s --out $(DEMO_OUT) || exit 1; done
+	$(IN_INSTALL) uvms report $(DEMO_OUT) --json $(DEMO_OUT)/metrics.json \
+	    --plots $(DEMO_OUT)/figures --markdown $(DEMO_OUT)/report.md
 
 # Re-resolve the full lock after editing requirements*.txt (needs network to the registry).
 lock:

@@ -22,6 +22,13 @@ data_files = [
 ]
 if CONFIG_FILES:
     data_files.append((f'share/{PACKAGE}/config', CONFIG_FILES))
+# Scenarios: `uvms run <name>` finds share/uvms_bringup/config/scenarios/<name>.yaml.
+SCENARIOS = sorted(glob(os.path.join(CONFIG_DIR, 'scenarios', '*.yaml')))
+if SCENARIOS:
+    data_files.append((f'share/{PACKAGE}/config/scenarios', SCENARIOS))
+# `uvms` on PATH after `source install/setup.bash` (colcon puts <prefix>/bin on PATH;
+# ros2 run executables live in lib/<pkg>, which is not on PATH).
+data_files.append(('bin', ['scripts/uvms']))
 
 setup(
     name=PACKAGE,

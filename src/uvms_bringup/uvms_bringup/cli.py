@@ -1,4 +1,4 @@
-"""The ``uvms`` command line: ``uvms --version``, ``uvms info``.
+"""The ``uvms`` command line: ``uvms --version``, ``uvms info``, ``uvms run``, ``uvms report``.
 
 Each verb is a thin argparse shell over :mod:`uvms_bringup.api`; a verb returns ``None``
 on success or an error string, which ``main`` prints and turns into exit code 1.
@@ -39,8 +39,54 @@ def _info(_args: argparse.Namespace) -> str | None:
     return None
 
 
+def _run(args: argparse.Namespace) -> str | None:
+    from uvms_bringup import run as run_api
+
+    return run_api.run_cli(args)
+
+
+def _report(args: argparse.Namespace) -> str | None:
+    from uvms_bringup import report
+
+    argv = [*args.bags]
+    if args.json:
+        argv += ['--json', args.json]
+    if args.plots:
+        argv += ['--plots', args.plots]
+    if args.markdown:
+        argv += ['--markdown', args.markdown]
+    rc = report.report_main(argv)
+    return None if rc == 0 else f'failed (exit {rc})'
+
+
+def _add_run(p: argparse.ArgumentParser) -> None:
+    p.add_argument('scenario', help='scenario file, or the name of an installed one '
+                   '(share/uvms_bringup/config/scenarios/<name>.yaml)')
+    p.add_argument('--method', action='append', choices=['udmp_partial', 'udmp_total', 'cmp'],
+                   help="planner method (repeatable); default: the scenario's methods")
+    p.add_argument('--out', default='runs', help='output folder: <out>/<scenario>/<method>/ '
+                   '(default: runs)')
+    p.add_argument('--in-process', action='store_true',
+                   help='step the cores in this process (no DDS), same bag layout')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def _add_report(p: argparse.ArgumentParser) -> None:
+    p.add_argument('bags', nargs='+', help='bag directories (or run directories)')
+    p.add_argument('--json', help='write the numbers to this JSON file')
+    p.add_argument('--plots', help='write PNG figures into this folder')
+    p.add_argument('--markdown', help='write the tables (and figure links) as Markdown')
+
+
 VERBS: dict[str, tuple[str, Callable[[argparse.Namespace], str | None]]] = {
     'info': ('print where each UVMS package, executable and config file is installed', _info),
+    'run': ('run a scenario: planner, allocator, simulator and recorder as a ROS graph '
+            '(or --in-process), one bag per method', _run),
+    'report': ('analyse bags into the numbers and figures of the paper (Sec. 3)', _report),
+}
+ARGUMENTS: dict[str, Callable[[argparse.ArgumentParser], None]] = {
+    'run': _add_run,
+    'report': _add_report,
 }
 
 
@@ -52,7 +98,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--version', action='version', version=f'uvms {api.version()}')
     sub = parser.add_subparsers(dest='verb', metavar='VERB')
     for verb, (help_text, func) in VERBS.items():
-        sub.add_parser(verb, help=help_text, description=help_text).set_defaults(func=func)
+        verb_parser = sub.add_parser(verb, help=help_text, description=help_text)
+        verb_parser.set_defaults(func=func)
+        if verb in ARGUMENTS:
+            ARGUMENTS[verb](verb_parser)
     return parser
 
 

@@ -1,0 +1,24 @@
+# A short run for tests and a first look: 2 s of the feasible square with one fault,
+# one restore and a partial fault, no noise. Schema: docs/scenarios.md.
+scenario:
+  description: Short smoke run (tests), fault, restore and partial efficiency events.
+  model: uvms.yaml
+  methods: [udmp_partial]
+  path:
+    preset: square
+    size_m: 2.0
+    period_s: 10.0
+    harmonics: 30
+  time_scaling: auto
+  allocation: fault_saturation
+  duration_periods: 0.05
+  timing: lockstep
+  noise: {enabled: true, seed: 3}
+  model_error: {scale: 0.0, seed: 7}
+  rates: {control_hz: 100.0, plant_hz: 1000.0}
+  fault_detection_delay_s: 0.0
+  events:
+    - {at: 0.5, inject_fault: thruster_1}
+    - {at: 1.0, efficiency: {actuator: thruster_2, value: 0.5}}
+    - {at: 1.0, report_efficiency: {actuator: thruster_2, value: 0.5}}
+    - {at: 1.5, restore: thruster_1}

@@ -1,0 +1,495 @@
+"""``uvms run``: the scripted multi-node harness.
+
+Starts the recorder, simulator, planner and allocator as separate processes (the
+executables ``ros2 run`` starts, with params files written from the scenario) in a
+``ROS_DOMAIN_ID`` of their own, waits until the graph is complete (matched endpoints,
+never sleeps), plays the scenario's timeline through the real services at sim time,
+stops at the scenario's end and shuts every process down (SIGINT, then SIGKILL for any
+that hang). A node that dies or never comes up fails the run with its name; the
+recorder is still closed cleanly, so the bag up to that point stays readable.
+
+Lockstep determinism: the simulator pauses at every event time (``lockstep`` pause times
+written into its parameters) before it publishes the state of that instant; the harness
+calls the fault services while it waits, then ``/sim_node/resume``. The events thus take
+effect at exactly that control instant, as in the in-process run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+import contextlib
+from dataclasses import dataclass, field
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import threading
+import time
+from typing import Any
+
+import yaml
+
+from uvms_bringup.domain import lease_domain
+from uvms_msgs_py import names
+from uvms_msgs_py.env import DISCOVERY_RANGE_DEFAULT, DISCOVERY_RANGE_VAR
+
+GRAPH_TIMEOUT_S = 60.0  # discovery is usually 0.1 s, sometimes 2.3 s; plans take seconds
+STOP_TIMEOUT_S = 15.0  # SIGINT -> exit; then SIGKILL
+
+# Start order: the recorder first, so it matches every publisher before data flows.
+NODES: tuple[tuple[str, str], ...] = (
+    ('uvms_bringup', names.RECORDER_NODE),
+    ('uvms_sim', names.SIM_NODE),
+    ('uvms_planner', names.PLANNER_NODE),
+    ('uvms_allocator', names.ALLOCATOR_NODE),
+)
+
+# Subscriptions the loop needs besides the recorder's (topic -> subscriber nodes).
+REQUIRED_SUBSCRIBERS: dict[str, tuple[str, ...]] = {
+    names.STATE_ODOMETRY_TOPIC: (names.ALLOCATOR_NODE,),
+    names.STATE_JOINTS_TOPIC: (names.ALLOCATOR_NODE,),
+    names.ACTUATORS_COMMAND_TOPIC: (names.SIM_NODE,),
+    names.REFERENCE_TRAJECTORY_TOPIC: (names.ALLOCATOR_NODE,),
+}
+
+
+class RunError(RuntimeError):
+    """The run failed; the message names the node or step."""
+
+
+@dataclass
+class NodeProc:
+    """One node process (own session) with its log file."""
+
+    name: str
+    args: list[str]
+    log_path: Path
+    proc: subprocess.Popen[bytes]
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def tail(self, lines: int = 25) -> str:
+        try:
+            text = self.log_path.read_text(errors='replace')
+        except OSError:
+            return ''
+        return '\n'.join(text.splitlines()[-lines:])
+
+    def signal(self, sig: int) -> None:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.proc.pid, sig)
+
+    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> tuple[int, bool]:
+        """SIGINT the process group, SIGKILL it after ``timeout_s``; return (rc, killed)."""
+        killed = False
+        if self.proc.poll() is None:
+            self.signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                killed = True
+        self.signal(signal.SIGKILL)  # also children that outlived the leader
+        return self.proc.wait(timeout_s), killed
+
+
+def resolve_executable(package: str, executable: str) -> Path:
+    """Resolve ``ros2 run <package> <executable>`` as ros2cli does (ament index)."""
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+
+    try:
+        prefix = Path(get_package_prefix(package))
+    except PackageNotFoundError as exc:
+        raise RunError(f'package {package} not found: source install/setup.bash') from exc
+    path = prefix / 'lib' / package / executable
+    if not os.access(path, os.X_OK):
+        raise RunError(f'{package} {executable}: no executable {path}')
+    return path
+
+
+def write_params(path: Path, node: str, params: Mapping[str, Any]) -> None:
+    """Write a ROS 2 params file ``{node: {ros__parameters: params}}``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump({node: {'ros__parameters': dict(params)}}, sort_keys=False))
+
+
+@dataclass
+class _Watch:
+    """What the harness node has seen (written by callbacks, read by the main thread)."""
+
+    clock: float = -1.0
+    plan_end: float | None = None
+    statuses: dict[str, tuple[str, dict[str, str]]] = field(default_factory=dict)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+class _HarnessNode:
+    """The harness's own rclpy node in a private context, spun in a background thread."""
+
+    def __init__(self, domain_id: int) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rosgraph_msgs.msg import Clock
+        from trajectory_msgs.msg import JointTrajectory
+
+        from uvms_msgs_py import convert
+        from uvms_msgs_py.qos import QOS_CLOCK, QOS_DIAGNOSTICS, QOS_LATCHED
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('uvms_harness', context=self.context)
+        self.watch = _Watch()
+        self._convert = convert
+
+        def on_clock(msg: Clock) -> None:
+            with self.watch.lock:
+                self.watch.clock = convert.clock_from_msg(msg)
+
+        def on_plan(msg: JointTrajectory) -> None:
+            if msg.points:
+                end = convert.time_from_msg(msg.header.stamp) + convert.time_from_msg(
+                    msg.points[-1].time_from_start)
+                with self.watch.lock:
+                    self.watch.plan_end = end
+
+        def on_diag(msg: DiagnosticArray) -> None:
+            with self.watch.lock:
+                for st in msg.status:
+                    self.watch.statuses[st.name.lstrip('/')] = (
+                        st.message, {kv.key: kv.value for kv in st.values})
+
+        self.node.create_subscription(Clock, names.CLOCK_TOPIC, on_clock, QOS_CLOCK)
+        self.node.create_subscription(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
+                                      on_plan, QOS_LATCHED)
+        self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS_TOPIC, on_diag,
+                                      QOS_DIAGNOSTICS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+    # --- graph queries -------------------------------------------------------------
+    def node_names(self) -> set[str]:
+        return {n for n, _ns in self.node.get_node_names_and_namespaces()}
+
+    def publishers(self, topic: str) -> set[str]:
+        return {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
+
+    def subscribers(self, topic: str) -> set[str]:
+        return {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
+
+    def status(self, node: str) -> tuple[str, dict[str, str]] | None:
+        with self.watch.lock:
+            return self.watch.statuses.get(node)
+
+    def clock(self) -> float:
+        with self.watch.lock:
+            return self.watch.clock
+
+    # --- services --------------------------------------------------------------------
+    def call(self, srv_type: Any, name: str, request: Any, timeout_s: float,
+             check: Callable[[], None]) -> Any:
+        client = self.node.create_client(srv_type, name)
+        try:
+            deadline = time.monotonic() + timeout_s
+            while not client.service_is_ready():
+                check()
+                if time.monotonic() > deadline:
+                    raise RunError(f'service {name} not available after {timeout_s:.0f} s')
+                time.sleep(0.01)
+            future = client.call_async(request)
+            while not future.done():
+                check()
+                if time.monotonic() > deadline:
+                    raise RunError(f'no answer from {name} after {timeout_s:.0f} s')
+                time.sleep(0.001)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def set_bool(self, name: str, value: bool, check: Callable[[], None]) -> str:
+        from std_srvs.srv import SetBool
+
+        res = self.call(SetBool, name, SetBool.Request(data=value), 20.0, check)
+        if not res.success:
+            raise RunError(f'{name} refused: {res.message}')
+        return str(res.message)
+
+    def trigger(self, name: str, check: Callable[[], None]) -> str:
+        from std_srvs.srv import Trigger
+
+        res = self.call(Trigger, name, Trigger.Request(), 20.0, check)
+        if not res.success:
+            raise RunError(f'{name} refused: {res.message}')
+        return str(res.message)
+
+    def set_double_array(self, node: str, param: str, values: list[float],
+                         check: Callable[[], None]) -> None:
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                               double_array_value=[float(v) for v in values])
+        req = SetParameters.Request(parameters=[Parameter(name=param, value=value)])
+        res = self.call(SetParameters, f'/{node}/set_parameters', req, 20.0, check)
+        result = res.results[0]
+        if not result.successful:
+            raise RunError(f'/{node} refused {param}={values}: {result.reason}')
+
+
+@dataclass
+class GraphRunResult:
+    """Outcome of one graph run."""
+
+    run_dir: Path
+    bag_dir: Path
+    wall_time_s: float
+    sim_time_s: float
+    exit_codes: dict[str, int]
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float('nan')
+
+
+def paused_at(status: tuple[str, dict[str, str]] | None) -> float | None:
+    """Return the sim time the simulator says it is paused at, or None."""
+    if status is None:
+        return None
+    _msg, values = status
+    raw = values.get('paused_at_s')
+    if raw in (None, '', 'none', 'no'):
+        return None
+    try:
+        return float(raw)
+    except ValueError:
+        return None
+
+
+def run_graph(
+    run_dir: Path,
+    params: Mapping[str, Mapping[str, Any]],
+    events: list[Any],
+    end_time_s: float | None,
+    efficiency_names: tuple[str, ...],
+    lockstep: bool,
+    progress: Callable[[float, float], None] | None = None,
+    log: Callable[[str], None] = print,
+) -> GraphRunResult:
+    """Run the four-node graph once.
+
+    Parameters
+    ----------
+    run_dir : Path
+        Output folder: ``params/``, ``logs/``, the bag (``bag/``), ``run.json``.
+    params : mapping
+        ``ros__parameters`` per node name.
+    events : list of scenario.Event
+        The timeline (sim time).
+    end_time_s : float or None
+        Sim time at which the run ends; None: the end of the plan (read from the latched
+        trajectory).
+    efficiency_names : tuple of str
+        Actuator order of the ``actuator_efficiency`` / ``reported_efficiency`` arrays.
+    lockstep : bool
+        Whether the simulator runs in lockstep (pauses at event times) or real time.
+    progress : callable, optional
+        Called with ``(sim_time, end_time)``.
+    """
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / 'logs').mkdir(exist_ok=True)
+    lease = lease_domain()
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(lease.domain_id)
+    env.setdefault(DISCOVERY_RANGE_VAR, DISCOVERY_RANGE_DEFAULT)
+    env['PYTHONUNBUFFERED'] = '1'
+    procs: dict[str, NodeProc] = {}
+    harness: _HarnessNode | None = None
+    wall0 = time.monotonic()
+    sim_end = 0.0
+    exit_codes: dict[str, int] = {}
+    failure: BaseException | None = None
+    try:
+        for package, node in NODES:
+            exe = resolve_executable(package, node)
+            params_file = run_dir / 'params' / f'{node}.yaml'
+            write_params(params_file, node, params[node])
+            args = [str(exe), '--ros-args', '--params-file', str(params_file)]
+            log_path = run_dir / 'logs' / f'{node}.log'
+            with open(log_path, 'wb') as out:
+                proc = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL, stdout=out,
+                                        stderr=subprocess.STDOUT, start_new_session=True)
+            procs[node] = NodeProc(node, args, log_path, proc)
+        harness = _HarnessNode(lease.domain_id)
+
+        def check() -> None:
+            for p in procs.values():
+                if not p.alive():
+                    raise RunError(f'node {p.name} exited with status {p.proc.returncode} '
+                                   f'during the run; last lines of {p.log_path}:\n{p.tail()}')
+
+        def wait(predicate: Callable[[], Any], what: str, timeout_s: float = GRAPH_TIMEOUT_S,
+                 poll_s: float = 0.01) -> Any:
+            deadline = time.monotonic() + timeout_s
+            while True:
+                check()
+                value = predicate()
+                if value:
+                    return value
+                if time.monotonic() > deadline:
+                    raise RunError(f'timed out after {timeout_s:.0f} s waiting for {what}')
+                time.sleep(poll_s)
+
+        h = harness
+        for _pkg, node in NODES:
+            wait(lambda n=node: n in h.node_names(), f'node {node} to come up')
+        for topic in names.TOPICS:
+            if topic.name == names.DIAGNOSTICS_TOPIC:
+                continue
+            wait(lambda t=topic: names.RECORDER_NODE in h.subscribers(t.name),
+                 f'{names.RECORDER_NODE} to subscribe to {topic.name}')
+            wait(lambda t=topic: t.publisher in h.publishers(t.name),
+                 f'{topic.publisher} to publish {topic.name}')
+        for topic_name, subs in REQUIRED_SUBSCRIBERS.items():
+            for sub in subs:
+                wait(lambda t=topic_name, s=sub: s in h.subscribers(t),
+                     f'{sub} to subscribe to {topic_name}')
+        plan_end = wait(lambda: h.watch.plan_end, 'the plan on '
+                        f'{names.REFERENCE_TRAJECTORY_TOPIC}')
+        end = float(end_time_s if end_time_s is not None else plan_end)
+        wait(lambda: _allocator_has_plan(h.status(names.ALLOCATOR_NODE)),
+             f'{names.ALLOCATOR_NODE} to hold the plan')
+        efficiency = {'sim': [1.0] * len(efficiency_names),
+                      'allocator': [1.0] * len(efficiency_names)}
+        pending = sorted(events, key=lambda e: e.at)
+        stops = sorted({0.0, *[e.at for e in pending], end}) if lockstep else []
+        log(f'graph complete in {time.monotonic() - wall0:.1f} s (domain {lease.domain_id}); '
+            f'running to t = {end:.3f} s')
+        wall0 = time.monotonic()
+
+        def apply(event: Any) -> None:
+            msg = _apply_event(h, event, efficiency, efficiency_names, check)
+            log(f'  {event.describe()}: {msg}')
+
+        if lockstep:
+            for stop in stops:
+                wait(lambda s=stop: _at(paused_at(h.status(names.SIM_NODE)), s),
+                     f'{names.SIM_NODE} to pause at t = {stop:.3f} s', timeout_s=600.0,
+                     poll_s=0.002)
+                if progress:
+                    progress(stop, end)
+                for event in [e for e in pending if _at(e.at, stop)]:
+                    apply(event)
+                if stop >= end - 1e-9:
+                    break
+                h.trigger(names.SIM_RESUME_SERVICE, check)
+                # Progress between stops comes from /clock.
+                nxt = _next(stops, stop)
+                while progress and not _at(paused_at(h.status(names.SIM_NODE)), nxt):
+                    check()
+                    progress(max(h.clock(), 0.0), end)
+                    time.sleep(0.05)
+            sim_end = end
+        else:
+            while h.clock() < end:
+                check()
+                now = h.clock()
+                while pending and pending[0].at <= now:
+                    apply(pending.pop(0))
+                if progress:
+                    progress(max(now, 0.0), end)
+                time.sleep(0.005)
+            sim_end = h.clock()
+        wall = time.monotonic() - wall0
+    except BaseException as exc:  # noqa: B036 - record, shut down, re-raise
+        failure = exc
+        wall = time.monotonic() - wall0
+        sim_end = harness.clock() if harness is not None else 0.0
+    finally:
+        if harness is not None:
+            harness.close()
+        # Data producers first, the recorder last, so it writes everything and closes.
+        for name in (names.SIM_NODE, names.ALLOCATOR_NODE, names.PLANNER_NODE):
+            if name in procs:
+                procs[name].signal(signal.SIGINT)
+        hung = []
+        for name in (names.SIM_NODE, names.ALLOCATOR_NODE, names.PLANNER_NODE,
+                     names.RECORDER_NODE):
+            if name in procs:
+                rc, killed = procs[name].stop()
+                exit_codes[name] = rc
+                if killed:
+                    hung.append(name)
+        lease.release()
+    summary = {
+        'wall_time_s': wall,
+        'sim_time_s': sim_end,
+        'real_time_factor': sim_end / wall if wall > 0 else None,
+        'exit_codes': exit_codes,
+        'hung_and_killed': hung,
+        'domain_id': lease.domain_id,
+        'error': None if failure is None else str(failure),
+    }
+    (run_dir / 'run.json').write_text(json.dumps(summary, indent=2))
+    if failure is not None:
+        if isinstance(failure, RunError):
+            raise failure
+        raise failure
+    bad = {n: rc for n, rc in exit_codes.items() if rc != 0}
+    if bad or hung:
+        details = '; '.join(f'{n} exit {rc}: {procs[n].tail(8)}' for n, rc in bad.items())
+        raise RunError(f'unclean shutdown (hung: {hung or "none"}): {details}')
+    return GraphRunResult(run_dir, run_dir / 'bag', wall, sim_end, exit_codes)
+
+
+def _at(value: float | None, target: float) -> bool:
+    return value is not None and abs(value - target) < 1e-6
+
+
+def _next(stops: list[float], stop: float) -> float:
+    later = [s for s in stops if s > stop + 1e-9]
+    return later[0] if later else stop
+
+
+def _allocator_has_plan(status: tuple[str, dict[str, str]] | None) -> bool:
+    if status is None:
+        return False
+    message, values = status
+    points = values.get('plan_points') or values.get('trajectory_points')
+    if points is not None:
+        with contextlib.suppress(ValueError):
+            return int(points) > 0
+    return 'waiting for plan' not in message.lower() and 'starting' not in message.lower()
+
+
+def _apply_event(h: _HarnessNode, event: Any, efficiency: dict[str, list[float]],
+                 order: tuple[str, ...], check: Callable[[], None]) -> str:
+    kind, actuator = event.kind, event.actuator
+    if kind == 'inject_fault':
+        return h.set_bool(names.sim_fault_inject_service(actuator), True, check)
+    if kind == 'restore':
+        return h.set_bool(names.sim_fault_inject_service(actuator), False, check)
+    if kind == 'report_fault':
+        return h.set_bool(names.allocator_fault_report_service(actuator), True, check)
+    if kind == 'clear_report':
+        return h.set_bool(names.allocator_fault_report_service(actuator), False, check)
+    side, node, param = (('sim', names.SIM_NODE, 'actuator_efficiency') if kind == 'efficiency'
+                         else ('allocator', names.ALLOCATOR_NODE, 'reported_efficiency'))
+    efficiency[side][order.index(actuator)] = event.value
+    h.set_double_array(node, param, efficiency[side], check)
+    return f'/{node} {param}[{actuator}] = {event.value:g}'

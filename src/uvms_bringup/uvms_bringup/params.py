@@ -1,0 +1,227 @@
+"""Scenario -> node parameters, and the cores built from those parameters.
+
+:func:`node_parameters` writes the ``ros__parameters`` of every node for one scenario and
+planner method: the harness dumps them into params files, the in-process run builds its
+cores from the same dicts (:func:`build_planner`, :func:`build_allocator`,
+:func:`build_plant`, each as its node does it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from uvms_bringup.scenario import deep_merge, Scenario, ScenarioError
+from uvms_msgs_py import names, paths
+
+# Scenario `path:` keys with a name of their own; every other key goes to the planner's
+# `path.<key>` parameter unchanged (preset geometry, anchor, offset, waypoints...).
+_PATH_KEYS = {'period_s': 'path.period', 'harmonics': 'harmonics', 'preset': 'path.preset'}
+
+
+def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, name + '.'))
+        else:
+            out[name] = value
+    return out
+
+
+def model_path(value: str) -> Path:
+    """Resolve a model file: a path, or a name in ``share/uvms_model/config/``."""
+    return paths.resolve_config(value, 'uvms_model')
+
+
+def model_actuators_for(scenario_file: Path) -> tuple[str, ...] | None:
+    """Actuator names of the model a scenario file names (None if it cannot be read)."""
+    from uvms_model import load_config
+
+    try:
+        data = yaml.safe_load(Path(scenario_file).read_text())
+        model = data['scenario'].get('model', 'uvms.yaml')
+        cfg = load_config(model_path(model))
+    except Exception:  # noqa: BLE001 - the scenario validator reports the real problem
+        return None
+    return tuple([t.name for t in cfg.thrusters] + [lk.joint.name for lk in cfg.links])
+
+
+def planner_parameters(scenario: Scenario, method: str) -> dict[str, Any]:
+    """``ros__parameters`` of planner_node (flat, dotted)."""
+    p: dict[str, Any] = {
+        'use_sim_time': True,
+        'method': method,
+        'model_config': scenario.model,
+        'initial_state_source': 'configured',
+        'start_time': 0.0,
+        'periods': max(1, math.ceil(scenario.duration_periods - 1e-9)),
+        'time_scaling.mode': scenario.time_scaling,
+    }
+    for key, value in scenario.path.items():
+        if key == 'size_m':
+            p['path.size'] = float(value) / 2.0  # side 2k -> k (Eqs. 26-27)
+        elif key in _PATH_KEYS:
+            p[_PATH_KEYS[key]] = value
+        elif isinstance(value, Mapping):
+            p.update(_flatten(value, f'path.{key}.'))
+        else:
+            p[f'path.{key}'] = value
+    if scenario.initial_joints is not None:
+        p['initial_q'] = [0.0] * 6 + list(scenario.initial_joints)
+    return p
+
+
+def allocator_parameters(scenario: Scenario) -> dict[str, Any]:
+    """``ros__parameters`` of allocator_node."""
+    p: dict[str, Any] = {
+        'use_sim_time': True,
+        'model_config': scenario.model,
+        'control_rate_hz': scenario.control_rate_hz,
+        'allocation': scenario.allocation,
+        'model_error.scale': scenario.model_error_scale,
+        'model_error.seed': scenario.model_error_seed,
+    }
+    return p
+
+
+def sim_parameters(scenario: Scenario, pause_times: list[float]) -> dict[str, Any]:
+    """``ros__parameters`` of sim_node."""
+    p: dict[str, Any] = {
+        'use_sim_time': False,
+        'model_config': scenario.model,
+        'control_rate_hz': scenario.control_rate_hz,
+        'plant_rate_hz': scenario.plant_rate_hz,
+        'timing.mode': scenario.timing,
+        'noise.enabled': scenario.noise_enabled,
+        'noise.seed': scenario.noise_seed,
+        'lockstep.pause_times_s': [float(t) for t in pause_times],
+        'fault_detection.enabled': scenario.fault_detection_delay_s is not None,
+        'fault_detection.delay_s': float(scenario.fault_detection_delay_s or 0.0),
+    }
+    if scenario.initial_joints is not None:
+        p['initial_q'] = [0.0] * 6 + list(scenario.initial_joints)
+    return p
+
+
+def recorder_parameters(scenario: Scenario, method: str, run_dir: Path,
+                        revision: str) -> dict[str, Any]:
+    """``ros__parameters`` of recorder_node."""
+    return {
+        'use_sim_time': True,
+        'output_dir': str(run_dir / 'bag'),
+        'metadata.scenario': scenario.name,
+        'metadata.method': method,
+        'metadata.seed': scenario.noise_seed,
+        'metadata.git_revision': revision,
+        'metadata.events': [e.describe() for e in scenario.events] or ['none'],
+    }
+
+
+def run_metadata(scenario: Scenario, method: str, revision: str) -> dict[str, Any]:
+    """Return the custom metadata of a run's bag (scenario, method, seed, revision, timeline)."""
+    return {
+        'scenario': scenario.name,
+        'method': method,
+        'seed': scenario.noise_seed,
+        'git_revision': revision,
+        'events': [e.describe() for e in scenario.events],
+    }
+
+
+def node_parameters(scenario: Scenario, method: str, run_dir: Path,
+                    revision: str) -> dict[str, dict[str, Any]]:
+    """``ros__parameters`` of every node for one run; scenario overrides applied last.
+
+    The plan is computed here once (the planner core, as planner_node will compute it)
+    to validate the planner parameters before any node starts and to know the run's end
+    (with ``time_scaling: auto`` the period is the planner's choice).
+    """
+    planner = planner_parameters(scenario, method)
+    planner = deep_merge(planner, _flatten(scenario.overrides.get('planner', {})))
+    plan, _traj, _path = build_planner(planner)
+    end = plan.start_time + scenario.duration_periods * _plan_period(plan)
+    end = round(end * scenario.control_rate_hz) / scenario.control_rate_hz
+    late = [e for e in scenario.events if e.at > end + 1e-9]
+    if late:
+        raise ScenarioError(f'scenario.events: {late[0].describe()} is after the run ends '
+                            f'at t = {end:.3f} s')
+    stops = sorted({0.0, *scenario.event_times(), end})
+    out = {
+        names.PLANNER_NODE: planner,
+        names.ALLOCATOR_NODE: deep_merge(allocator_parameters(scenario),
+                                         _flatten(scenario.overrides.get('allocator', {}))),
+        names.SIM_NODE: deep_merge(sim_parameters(scenario, stops),
+                                   _flatten(scenario.overrides.get('sim', {}))),
+        names.RECORDER_NODE: deep_merge(recorder_parameters(scenario, method, run_dir,
+                                                            revision),
+                                        _flatten(scenario.overrides.get('recorder', {}))),
+    }
+    out['_run'] = {'end_time_s': end}
+    return out
+
+
+def end_time(scenario: Scenario, node_params: Mapping[str, Any]) -> float:
+    """Sim time at which the run ends (s)."""
+    del scenario
+    return float(node_params['_run']['end_time_s'])
+
+
+def actuator_order(node_params: Mapping[str, Any]) -> tuple[str, ...]:
+    """Actuator order of the efficiency parameter arrays (the model's)."""
+    from uvms_model import load_config
+
+    cfg = load_config(model_path(node_params[names.SIM_NODE].get('model_config', 'uvms.yaml')))
+    return tuple([t.name for t in cfg.thrusters] + [lk.joint.name for lk in cfg.links])
+
+
+def _plan_period(plan: Any) -> float:
+    period = getattr(plan, 'period', None)
+    if period is None:
+        raise ScenarioError('the planner did not report its period')
+    return float(period)
+
+
+def finish_bag_metadata(bag_dir: Path, wall_time_s: float, sim_time_s: float) -> None:
+    """Add the harness's timing to the bag's ``metadata.yaml`` custom data."""
+    meta = bag_dir / 'metadata.yaml'
+    if not meta.is_file():
+        return
+    data = yaml.safe_load(meta.read_text())
+    info = data.get('rosbag2_bagfile_information', {})
+    custom = info.setdefault('custom_data', {}) or {}
+    custom.update({'wall_time_s': f'{wall_time_s:.6f}', 'sim_time_s': f'{sim_time_s:.6f}',
+                   'real_time_factor': f'{sim_time_s / wall_time_s:.6f}'
+                   if wall_time_s > 0 else 'nan'})
+    info['custom_data'] = custom
+    meta.write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+# --- cores, built as the nodes build them ---------------------------------------------------
+def build_planner(params: Mapping[str, Any]) -> tuple[Any, Any, Any]:
+    """Return ``(plan, trajectory_msg, task_path_msg)`` as planner_node computes them."""
+    import uvms_planner
+    from uvms_planner import planner_node
+
+    config = uvms_planner.PlannerConfig.from_parameters(
+        {k: v for k, v in params.items() if k != 'use_sim_time'})
+    return planner_node.plan_messages(config)
+
+
+def build_allocator(params: Mapping[str, Any]) -> tuple[Any, Any]:
+    """Return ``(allocator, controller_model)`` as allocator_node builds them."""
+    from uvms_allocator import allocator_node
+
+    return allocator_node.build_core(dict(params))
+
+
+def build_plant(params: Mapping[str, Any]) -> tuple[Any, Any]:
+    """Return ``(plant, plant_model)`` as sim_node builds them."""
+    from uvms_sim import sim_node
+
+    return sim_node.build_core(dict(params))

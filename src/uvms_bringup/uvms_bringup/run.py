@@ -1,0 +1,161 @@
+"""What ``uvms run`` does, as functions: resolve a scenario, run each method, summarize."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Iterator, Sequence
+import contextlib
+from dataclasses import dataclass
+import json
+from pathlib import Path
+import subprocess
+import sys
+from typing import Any
+
+from uvms_bringup import params as params_mod
+from uvms_bringup.scenario import load_scenario, Scenario, ScenarioError
+from uvms_msgs_py import names, paths
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """One finished run (one scenario, one method)."""
+
+    scenario: str
+    method: str
+    mode: str
+    run_dir: Path
+    wall_time_s: float
+    sim_time_s: float
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float('nan')
+
+
+def resolve_scenario(value: str) -> Path:
+    """Return the scenario file: a path, or an installed scenario's name."""
+    candidate = Path(value)
+    if candidate.suffix in ('.yaml', '.yml') or candidate.exists():
+        if not candidate.is_file():
+            raise ScenarioError(f'{value}: no such scenario file')
+        return candidate
+    try:
+        installed = paths.package_config_dir('uvms_bringup') / 'scenarios' / f'{value}.yaml'
+    except paths.ConfigNotFoundError as exc:
+        raise ScenarioError(f'{value}: not a file, and uvms_bringup is not installed '
+                            f'({exc})') from exc
+    if not installed.is_file():
+        known = sorted(p.stem for p in installed.parent.glob('*.yaml'))
+        raise ScenarioError(f'{value}: not a file nor an installed scenario '
+                            f'(installed: {", ".join(known) or "none"})')
+    return installed
+
+
+def git_revision() -> str:
+    """Return the project's git revision (``unknown`` outside a checkout)."""
+    here = Path(__file__).resolve()
+    for base in (Path.cwd(), *here.parents):
+        if (base / '.git').exists():
+            try:
+                rev = subprocess.run(['git', 'rev-parse', 'HEAD'], cwd=base, capture_output=True,
+                                     text=True, timeout=10, check=True).stdout.strip()
+                dirty = subprocess.run(['git', 'status', '--porcelain', '--untracked-files=no'],
+                                       cwd=base, capture_output=True, text=True,
+                                       timeout=10).stdout.strip()
+                return rev + ('-dirty' if dirty else '')
+            except (OSError, subprocess.SubprocessError):
+                return 'unknown'
+    return 'unknown'
+
+
+@contextlib.contextmanager
+def progress_bar(enabled: bool, label: str) -> Iterator[Callable[[float, float], None]]:
+    """Yield a ``(sim_time, end_time)`` callback that drives a rich progress bar."""
+    if not enabled:
+        yield lambda _t, _end: None
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    columns = (TextColumn('[bold]{task.description}'), BarColumn(),
+               TextColumn('sim {task.completed:7.2f} / {task.total:.2f} s'),
+               TimeElapsedColumn())
+    with Progress(*columns, transient=False) as bar:
+        task = bar.add_task(label, total=None)
+
+        def update(t: float, end: float) -> None:
+            bar.update(task, completed=min(t, end), total=end)
+
+        yield update
+
+
+def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_process: bool,
+                 show_progress: bool = True, log: Callable[[str], None] = print
+                 ) -> list[RunSummary]:
+    """Run ``scenario`` once per method; return the summaries (raises on failure)."""
+    from uvms_bringup import harness, inprocess
+
+    revision = git_revision()
+    summaries = []
+    for method in methods:
+        run_dir = out / scenario.name / method
+        node_params = params_mod.node_parameters(scenario, method, run_dir, revision)
+        metadata = params_mod.run_metadata(scenario, method, revision)
+        end = params_mod.end_time(scenario, node_params)
+        label = f'{scenario.name}/{method}'
+        mode = 'in_process' if in_process else scenario.timing
+        log(f'== {label} ({mode}) -> {run_dir}')
+        _clear_bag(run_dir)
+        with progress_bar(show_progress, label) as update:
+            if in_process:
+                res: Any = inprocess.run_in_process(run_dir, node_params, list(scenario.events),
+                                                    end, metadata, update)
+            else:
+                res = harness.run_graph(run_dir, node_params, list(scenario.events), end,
+                                        params_mod.actuator_order(node_params),
+                                        scenario.timing == 'lockstep', update, log)
+                params_mod.finish_bag_metadata(run_dir / 'bag', res.wall_time_s,
+                                               res.sim_time_s)
+        summary = RunSummary(scenario.name, method, mode, run_dir, res.wall_time_s,
+                             res.sim_time_s)
+        log(f'   {summary.sim_time_s:.2f} s simulated in {summary.wall_time_s:.2f} s wall: '
+            f'{summary.real_time_factor:.1f}x real time')
+        summaries.append(summary)
+    return summaries
+
+
+def _clear_bag(run_dir: Path) -> None:
+    import shutil
+
+    bag = run_dir / 'bag'
+    if bag.exists():
+        shutil.rmtree(bag)
+
+
+def run_cli(args: argparse.Namespace) -> str | None:
+    """``uvms run``: returns an error string or None."""
+    from uvms_bringup.harness import RunError
+
+    try:
+        path = resolve_scenario(args.scenario)
+        scenario = load_scenario(path, params_mod.model_actuators_for(path))
+    except ScenarioError as exc:
+        return str(exc)
+    methods = args.method or list(scenario.methods)
+    try:
+        summaries = run_scenario(scenario, methods, Path(args.out), args.in_process,
+                                 show_progress=not args.no_progress and sys.stderr.isatty())
+    except (RunError, ScenarioError, ValueError) as exc:
+        return str(exc)
+    for s in summaries:
+        print(f'{s.scenario}/{s.method}: wall {s.wall_time_s:.2f} s, sim {s.sim_time_s:.2f} s, '
+              f'real-time factor {s.real_time_factor:.1f}x, bag {s.run_dir / "bag"}')
+    index = Path(args.out) / scenario.name / 'runs.json'
+    index.write_text(json.dumps([{
+        'scenario': s.scenario, 'method': s.method, 'mode': s.mode, 'run_dir': str(s.run_dir),
+        'wall_time_s': s.wall_time_s, 'sim_time_s': s.sim_time_s,
+        'real_time_factor': s.real_time_factor} for s in summaries], indent=2))
+    return None
+
+
+__all__ = ['RunSummary', 'names', 'resolve_scenario', 'run_cli', 'run_scenario']

@@ -1,0 +1,320 @@
+"""Scenarios: one YAML file describes a run (path, methods, timing, noise, faults, events).
+
+The schema is documented in ``docs/scenarios.md``. :func:`load_scenario` validates a file
+and raises :class:`ScenarioError` naming the offending field (``scenario.events[2].at``)
+before any node starts. :func:`node_parameters` turns a scenario and one planner method
+into the ``ros__parameters`` of every node (what the harness writes into params files and
+what the in-process run builds its cores from), so both runs see the same configuration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+import copy
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from uvms_msgs_py import names
+
+METHODS: tuple[str, ...] = ('udmp_partial', 'udmp_total', 'cmp')
+ALLOCATIONS: tuple[str, ...] = ('fault_saturation', 'baseline')
+TIMINGS: tuple[str, ...] = ('lockstep', 'realtime')
+TIME_SCALINGS: tuple[str, ...] = ('none', 'auto')
+EVENT_KINDS: tuple[str, ...] = (
+    'inject_fault',  # the plant's actuator fails (simulator service)
+    'restore',  # the plant's actuator recovers (simulator service)
+    'report_fault',  # the allocator is told the actuator failed (allocator service)
+    'clear_report',  # the allocator is told it recovered (allocator service)
+    'efficiency',  # {actuator, value}: partial fault of the plant (simulator parameter)
+    'report_efficiency',  # {actuator, value}: partial fault told to the allocator
+)
+NODE_SECTIONS: tuple[str, ...] = ('planner', 'allocator', 'sim', 'recorder')
+_TOP_KEYS = frozenset({
+    'description', 'model', 'methods', 'path', 'time_scaling', 'allocation',
+    'duration_periods', 'timing', 'noise', 'model_error', 'rates',
+    'fault_detection_delay_s', 'events', 'initial_joints', *NODE_SECTIONS,
+})
+
+
+class ScenarioError(ValueError):
+    """A scenario file is invalid; the message names the field."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """One timeline event at sim time ``at`` (s)."""
+
+    at: float
+    kind: str
+    actuator: str
+    value: float = 0.0  # efficiency for 'efficiency' / 'report_efficiency' (0..1)
+
+    def describe(self) -> str:
+        """Return a one-line description, e.g. ``t=6.000 s inject_fault thruster_1``."""
+        extra = f' {self.value:g}' if self.kind in ('efficiency', 'report_efficiency') else ''
+        return f't={self.at:.3f} s {self.kind} {self.actuator}{extra}'
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario (see ``docs/scenarios.md`` for every field)."""
+
+    name: str
+    source: str
+    description: str
+    model: str
+    methods: tuple[str, ...]
+    path: dict[str, Any]
+    time_scaling: str
+    allocation: str
+    duration_periods: float
+    timing: str
+    noise_enabled: bool
+    noise_seed: int
+    model_error_scale: float
+    model_error_seed: int
+    control_rate_hz: float
+    plant_rate_hz: float
+    fault_detection_delay_s: float | None  # None: the simulator never reports
+    events: tuple[Event, ...]
+    initial_joints: tuple[float, ...] | None
+    overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def control_period_s(self) -> float:
+        """Control period (s)."""
+        return 1.0 / self.control_rate_hz
+
+    def event_times(self) -> tuple[float, ...]:
+        """Distinct event times, sorted (s)."""
+        return tuple(sorted({e.at for e in self.events}))
+
+    def to_metadata(self) -> dict[str, Any]:
+        """Return the scenario as plain data for a bag's metadata."""
+        return {
+            'scenario': self.name,
+            'scenario_source': self.source,
+            'events': [e.describe() for e in self.events],
+            'timing': self.timing,
+            'allocation': self.allocation,
+            'noise_seed': self.noise_seed if self.noise_enabled else 'off',
+            'model_error_scale': self.model_error_scale,
+        }
+
+
+def _fail(where: str, what: str) -> ScenarioError:
+    return ScenarioError(f'{where}: {what}')
+
+
+def _number(data: Mapping[str, Any], key: str, where: str, default: float | None = None,
+            low: float | None = None, high: float | None = None,
+            low_open: bool = False) -> float:
+    if key not in data:
+        if default is None:
+            raise _fail(f'{where}.{key}', 'is required')
+        return default
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _fail(f'{where}.{key}', f'must be a number, got {value!r}')
+    value = float(value)
+    if not math.isfinite(value):
+        raise _fail(f'{where}.{key}', f'must be finite, got {value!r}')
+    if low is not None and (value < low or (low_open and value == low)):
+        raise _fail(f'{where}.{key}', f'must be {">" if low_open else ">="} {low}, got {value}')
+    if high is not None and value > high:
+        raise _fail(f'{where}.{key}', f'must be <= {high}, got {value}')
+    return value
+
+
+def _int(data: Mapping[str, Any], key: str, where: str, default: int) -> int:
+    value = data.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise _fail(f'{where}.{key}', f'must be a non-negative integer, got {value!r}')
+    return value
+
+
+def _choice(data: Mapping[str, Any], key: str, where: str, choices: tuple[str, ...],
+            default: str) -> str:
+    value = data.get(key, default)
+    if value not in choices:
+        raise _fail(f'{where}.{key}', f'must be one of {", ".join(choices)}, got {value!r}')
+    return str(value)
+
+
+def _mapping(data: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
+    value = data.get(key, {})
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise _fail(f'{where}.{key}', f'must be a mapping, got {type(value).__name__}')
+    return dict(value)
+
+
+def _events(raw: Any, actuators: tuple[str, ...] | None) -> tuple[Event, ...]:
+    where = 'scenario.events'
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        raise _fail(where, f'must be a list of events, got {type(raw).__name__}')
+    events = []
+    for i, item in enumerate(raw):
+        here = f'{where}[{i}]'
+        if not isinstance(item, Mapping):
+            raise _fail(here, f'must be a mapping like {{at: 6.0, inject_fault: thruster_1}}, '
+                        f'got {item!r}')
+        at = _number(item, 'at', here, low=0.0)
+        kinds = [k for k in item if k != 'at']
+        if len(kinds) != 1 or kinds[0] not in EVENT_KINDS:
+            raise _fail(here, f'needs `at` and exactly one of {", ".join(EVENT_KINDS)}, '
+                        f'got keys {sorted(item)}')
+        kind = kinds[0]
+        body = item[kind]
+        value = 0.0
+        if kind in ('efficiency', 'report_efficiency'):
+            if not isinstance(body, Mapping) or set(body) != {'actuator', 'value'}:
+                raise _fail(f'{here}.{kind}', 'must be {actuator: <name>, value: <0..1>}')
+            actuator = body['actuator']
+            value = _number(body, 'value', f'{here}.{kind}', low=0.0, high=1.0)
+        else:
+            actuator = body
+        if not isinstance(actuator, str) or (actuators is not None and actuator not in actuators):
+            known = ', '.join(actuators) if actuators else 'an actuator name'
+            raise _fail(f'{here}.{kind}', f'unknown actuator {actuator!r} (known: {known})')
+        events.append(Event(at, kind, actuator, value))
+    return tuple(sorted(events, key=lambda e: e.at))
+
+
+def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
+                       actuators: tuple[str, ...] | None = None) -> Scenario:
+    """Validate the content of a scenario file (the mapping under ``scenario:``).
+
+    Parameters
+    ----------
+    data : mapping
+        The file's YAML content, with a top-level ``scenario:`` key.
+    name : str
+        Scenario name (the file's stem).
+    source : str
+        Where it came from (for messages and metadata).
+    actuators : tuple of str, optional
+        Known actuator names (from the model); events naming others are refused.
+    """
+    if not isinstance(data, Mapping) or set(data) != {'scenario'}:
+        raise _fail('scenario', f'the file must hold one top-level key `scenario`, got '
+                    f'{sorted(data) if isinstance(data, Mapping) else type(data).__name__}')
+    s = data['scenario']
+    where = 'scenario'
+    if not isinstance(s, Mapping):
+        raise _fail(where, 'must be a mapping')
+    unknown = sorted(set(s) - _TOP_KEYS)
+    if unknown:
+        known = ', '.join(sorted(_TOP_KEYS))
+        raise _fail(f'{where}.{unknown[0]}', f'unknown field (known: {known})')
+    methods_raw = s.get('methods', list(METHODS))
+    if isinstance(methods_raw, str):
+        methods_raw = [methods_raw]
+    if not isinstance(methods_raw, list) or not methods_raw or any(
+            m not in METHODS for m in methods_raw):
+        raise _fail(f'{where}.methods', f'must be a non-empty list of {", ".join(METHODS)}, '
+                    f'got {methods_raw!r}')
+    path = _mapping(s, 'path', where)
+    if not path:
+        raise _fail(f'{where}.path', 'is required (preset or waypoints, period_s, harmonics)')
+    if 'preset' not in path and 'waypoints' not in path:
+        raise _fail(f'{where}.path', 'needs `preset` or `waypoints`')
+    period = _number(path, 'period_s', f'{where}.path', low=0.0, low_open=True)
+    _int(path, 'harmonics', f'{where}.path', 30)
+    del period
+    noise = _mapping(s, 'noise', where)
+    model_error = _mapping(s, 'model_error', where)
+    rates = _mapping(s, 'rates', where)
+    control_hz = _number(rates, 'control_hz', f'{where}.rates', 100.0, low=10.0, high=2000.0)
+    plant_hz = _number(rates, 'plant_hz', f'{where}.rates', 1000.0, low=10.0, high=20000.0)
+    ratio = plant_hz / control_hz
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise _fail(f'{where}.rates', f'plant_hz / control_hz must be a whole number >= 1, '
+                    f'got {plant_hz} / {control_hz}')
+    delay_raw = s.get('fault_detection_delay_s', 0.0)
+    delay: float | None
+    if delay_raw == 'off':
+        delay = None
+    else:
+        delay = _number(s, 'fault_detection_delay_s', where, 0.0, low=0.0)
+    events = _events(s.get('events'), actuators)
+    period_grid = 1.0 / control_hz
+    for i, e in enumerate(events):
+        k = e.at / period_grid
+        if abs(k - round(k)) > 1e-6:
+            raise _fail(f'{where}.events[{i}].at', f'{e.at} s is not on the control grid '
+                        f'({period_grid:g} s)')
+    joints = s.get('initial_joints')
+    if joints is not None:
+        if not isinstance(joints, list) or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in joints):
+            raise _fail(f'{where}.initial_joints', 'must be a list of joint angles (rad)')
+        joints = tuple(float(v) for v in joints)
+    overrides = {sec: _mapping(s, sec, where) for sec in NODE_SECTIONS}
+    model = s.get('model', 'uvms.yaml')
+    if not isinstance(model, str) or not model:
+        raise _fail(f'{where}.model', 'must be a model file name or path')
+    description = s.get('description', '')
+    if not isinstance(description, str):
+        raise _fail(f'{where}.description', 'must be a string')
+    return Scenario(
+        name=name,
+        source=source,
+        description=description.strip(),
+        model=model,
+        methods=tuple(methods_raw),
+        path=path,
+        time_scaling=_choice(s, 'time_scaling', where, TIME_SCALINGS, 'none'),
+        allocation=_choice(s, 'allocation', where, ALLOCATIONS, 'fault_saturation'),
+        duration_periods=_number(s, 'duration_periods', where, 1.0, low=0.0, low_open=True),
+        timing=_choice(s, 'timing', where, TIMINGS, 'lockstep'),
+        noise_enabled=bool(noise.get('enabled', True)),
+        noise_seed=_int(noise, 'seed', f'{where}.noise', 1),
+        model_error_scale=_number(model_error, 'scale', f'{where}.model_error', 0.0,
+                                  low=0.0, high=0.5),
+        model_error_seed=_int(model_error, 'seed', f'{where}.model_error', 7),
+        control_rate_hz=control_hz,
+        plant_rate_hz=plant_hz,
+        fault_detection_delay_s=delay,
+        events=events,
+        initial_joints=joints,
+        overrides=overrides,
+    )
+
+
+def load_scenario(path: str | Path, actuators: tuple[str, ...] | None = None) -> Scenario:
+    """Read and validate a scenario file (raises :class:`ScenarioError` naming the field)."""
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise ScenarioError(f'{p}: cannot read: {exc.strerror}') from exc
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'{p}: not valid YAML: {exc}') from exc
+    try:
+        return scenario_from_dict(data, p.stem, str(p), actuators)
+    except ScenarioError as exc:
+        raise ScenarioError(f'{p}: {exc}') from None
+
+
+def deep_merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    """Return ``base`` updated recursively with ``extra`` (neither is modified)."""
+    out = copy.deepcopy(base)
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def default_actuators() -> tuple[str, ...]:
+    """Return the paper's actuator names (used when no model is at hand)."""
+    return names.actuator_names(names.PAPER_NUM_JOINTS)
