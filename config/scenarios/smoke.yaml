@@ -1,5 +1,6 @@
-# A short run for tests and a first look: 2 s of the feasible square with one fault,
-# one restore and a partial fault, no noise. Schema: docs/scenarios.md.
+# A short run for tests and a first look: the first 2 s of the square at a slow period
+# (40 s, within the limits), with a fault, a partial fault and a restore. Schema:
+# docs/scenarios.md.
 scenario:
   description: Short smoke run (tests), fault, restore and partial efficiency events.
   model: uvms.yaml
@@ -7,9 +8,9 @@ scenario:
   path:
     preset: square
     size_m: 2.0
-    period_s: 10.0
+    period_s: 40.0
     harmonics: 30
-  time_scaling: auto
+  time_scaling: none
   allocation: fault_saturation
   duration_periods: 0.05
   timing: lockstep

@@ -154,7 +154,7 @@ def _mapping(data: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
     return dict(value)
 
 
-def _events(raw: Any, actuators: tuple[str, ...] | None) -> tuple[Event, ...]:
+def _events(raw: Any, actuators: tuple[str, ...] | None, grid_s: float) -> tuple[Event, ...]:
     where = 'scenario.events'
     if raw is None:
         return ()
@@ -167,6 +167,9 @@ def _events(raw: Any, actuators: tuple[str, ...] | None) -> tuple[Event, ...]:
             raise _fail(here, f'must be a mapping like {{at: 6.0, inject_fault: thruster_1}}, '
                         f'got {item!r}')
         at = _number(item, 'at', here, low=0.0)
+        k = at / grid_s
+        if abs(k - round(k)) > 1e-6:
+            raise _fail(f'{here}.at', f'{at} s is not on the control grid ({grid_s:g} s)')
         kinds = [k for k in item if k != 'at']
         if len(kinds) != 1 or kinds[0] not in EVENT_KINDS:
             raise _fail(here, f'needs `at` and exactly one of {", ".join(EVENT_KINDS)}, '
@@ -244,13 +247,7 @@ def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
         delay = None
     else:
         delay = _number(s, 'fault_detection_delay_s', where, 0.0, low=0.0)
-    events = _events(s.get('events'), actuators)
-    period_grid = 1.0 / control_hz
-    for i, e in enumerate(events):
-        k = e.at / period_grid
-        if abs(k - round(k)) > 1e-6:
-            raise _fail(f'{where}.events[{i}].at', f'{e.at} s is not on the control grid '
-                        f'({period_grid:g} s)')
+    events = _events(s.get('events'), actuators, 1.0 / control_hz)
     joints = s.get('initial_joints')
     if joints is not None:
         if not isinstance(joints, list) or not all(
