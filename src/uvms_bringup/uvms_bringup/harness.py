@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import json
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import threading
@@ -267,18 +268,15 @@ class GraphRunResult:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float('nan')
 
 
+_PAUSED_RE = re.compile(r'paused at t = ([-+0-9.eE]+) s')
+
+
 def paused_at(status: tuple[str, dict[str, str]] | None) -> float | None:
-    """Return the sim time the simulator says it is paused at, or None."""
+    """Return the sim time the simulator says (on /diagnostics) it is paused at, or None."""
     if status is None:
         return None
-    _msg, values = status
-    raw = values.get('paused_at_s')
-    if raw in (None, '', 'none', 'no'):
-        return None
-    try:
-        return float(raw)
-    except ValueError:
-        return None
+    match = _PAUSED_RE.search(status[0])
+    return float(match.group(1)) if match else None
 
 
 def run_graph(

@@ -83,7 +83,8 @@ def allocator_parameters(scenario: Scenario) -> dict[str, Any]:
         'use_sim_time': True,
         'model_config': scenario.model,
         'control_rate_hz': scenario.control_rate_hz,
-        'allocation': scenario.allocation,
+        'allocation': {'fault_saturation': 'weighted', 'baseline': 'baseline'}[
+            scenario.allocation],
         'model_error.scale': scenario.model_error_scale,
         'model_error.seed': scenario.model_error_seed,
     }
@@ -97,12 +98,13 @@ def sim_parameters(scenario: Scenario, pause_times: list[float]) -> dict[str, An
         'model_config': scenario.model,
         'control_rate_hz': scenario.control_rate_hz,
         'plant_rate_hz': scenario.plant_rate_hz,
-        'timing.mode': scenario.timing,
+        'timing_mode': scenario.timing,
         'noise.enabled': scenario.noise_enabled,
         'noise.seed': scenario.noise_seed,
+        'model_error.mode': 'nominal',  # the plant is the truth; the controller's model errs
         'lockstep.pause_times_s': [float(t) for t in pause_times],
-        'fault_detection.enabled': scenario.fault_detection_delay_s is not None,
-        'fault_detection.delay_s': float(scenario.fault_detection_delay_s or 0.0),
+        'fault_report': scenario.fault_detection_delay_s is not None,
+        'fault_detection_delay_s': float(scenario.fault_detection_delay_s or 0.0),
     }
     if scenario.initial_joints is not None:
         p['initial_q'] = [0.0] * 6 + list(scenario.initial_joints)
