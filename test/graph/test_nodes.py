@@ -47,7 +47,7 @@ def test_node_starts_reports_and_uses_installed_params(processes, probe, pkg, ex
                           GetParameters.Request(names=['use_sim_time']))
     assert response.values[0].bool_value is sim_time
     assert proc.alive(), processes.report()
-    assert proc.stop() in (0, -2), proc.output()
+    assert proc.stop() == 0, proc.output()
 
 
 def test_allocator_fault_report_services(processes, probe):

@@ -28,7 +28,9 @@ def status_values(array_msgs, node):
 def test_sim_node_clock_topic_and_fault_service(processes, probe):
     clock = probe.collect(Clock, names.CLOCK_TOPIC, qos.QOS_CLOCK)
     diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
-    sim = processes.start([str(ut.ros2_run_resolve('uvms_sim', 'sim_node'))])
+    # real-time mode: sim time advances with the wall clock without a controller
+    sim = processes.start([str(ut.ros2_run_resolve('uvms_sim', 'sim_node')), '--ros-args',
+                           '-p', 'timing_mode:=realtime'])
     probe.wait_for_node(names.SIM_NODE)
 
     # Topic: /clock ticks arrive and sim time advances monotonically.
@@ -40,7 +42,7 @@ def test_sim_node_clock_topic_and_fault_service(processes, probe):
     found = ut.wait_for(lambda: status_values(diag, names.SIM_NODE), what='sim status')
     status, values = found
     assert status.level == convert_level_ok()
-    assert status.message == 'clock running, no plant model loaded'
+    assert status.message == 'realtime: running'
     assert 'role' in values and values['failed_actuators'] == 'none'
 
     # Service: inject a fault, see it in the status, inject again, recover.
@@ -60,7 +62,7 @@ def test_sim_node_clock_topic_and_fault_service(processes, probe):
         assert names.sim_fault_inject_service(actuator) in service_names
 
     assert sim.alive(), processes.report()
-    assert sim.stop() in (0, -2), sim.output()  # clean exit on SIGINT
+    assert sim.stop() == 0, sim.output()  # clean exit on SIGINT: status 0 only
 
 
 def convert_level_ok():

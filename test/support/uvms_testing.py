@@ -161,11 +161,12 @@ class NodeProcess:
         """Return whether the process still runs."""
         return self.proc.poll() is None
 
-    def stop(self, timeout_s: float = 10.0) -> int:
-        """SIGINT the process group, then SIGKILL it if it is still there; return rc."""
+    def stop(self, timeout_s: float = 10.0, sig: int = signal.SIGINT) -> int:
+        """Signal the process group (SIGINT, as a terminal's Ctrl-C), then SIGKILL it if it
+        is still there; return rc (0 is the only clean exit; -9 means it had to be killed)."""
         if self.proc.poll() is None:
             with contextlib.suppress(ProcessLookupError):
-                os.killpg(self.proc.pid, signal.SIGINT)
+                os.killpg(self.proc.pid, sig)
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:

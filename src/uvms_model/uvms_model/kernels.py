@@ -375,17 +375,21 @@ def _external_wrench(b: int, v: np.ndarray, rot_world_b: np.ndarray, restoring: 
 def rnea(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
          axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
          strip: np.ndarray, gravity_dir: np.ndarray, xforms: np.ndarray,
-         rot_world: np.ndarray, terms: int, inertial: bool) -> np.ndarray:
+         rot_world: np.ndarray, terms: int, inertial: bool, added: np.ndarray,
+         current: np.ndarray) -> np.ndarray:
     """Recursive Newton-Euler: ``tau = M wdot + xi`` with the selected terms of ``xi``.
 
     ``inertial=False`` drops ``M wdot`` (then ``wdot`` is ignored) and returns the bias
     ``xi = C w + D w + G`` of Eq. 8/10, as selected by ``terms``. Kinematics
-    (``xforms``, ``rot_world``) must already be computed for ``q``.
+    (``xforms``, ``rot_world``) must already be computed for ``q``. ``added`` (nb, 6, 6)
+    is the added-mass part of ``inertia`` and ``current`` the water velocity
+    (``world_ned``, m/s), see :func:`_rnea_into`.
     """
     nb = tree.shape[0]
     tau = np.empty(w.shape[0])
     _rnea_into(q, w, wdot, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
-               rot_world, terms, inertial, np.empty((3, nb, 6)), np.empty((4, 6)), tau)
+               rot_world, terms, inertial, np.empty((3, nb, 6)), np.empty((6, 6)), tau,
+               added, current)
     return tau
 
 
@@ -394,13 +398,27 @@ def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
                axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
                drag6: np.ndarray, strip: np.ndarray, gravity_dir: np.ndarray,
                xforms: np.ndarray, rot_world: np.ndarray, terms: int, inertial: bool,
-               work: np.ndarray, small: np.ndarray, tau: np.ndarray) -> None:
-    """:func:`rnea` into ``tau`` with scratch ``work`` (3, nb, 6) and ``small`` (4, 6)."""
+               work: np.ndarray, small: np.ndarray, tau: np.ndarray, added: np.ndarray,
+               current: np.ndarray) -> None:
+    """:func:`rnea` into ``tau`` with scratch ``work`` (3, nb, 6) and ``small`` (6, 6).
+
+    Water current (``current``: uniform, steady flow velocity ``v_c`` in ``world_ned``,
+    m/s). Each body ``b`` moves through the water with the relative velocity
+    ``v_r = v - [R_b^T v_c; 0]`` (body frame). Drag takes ``v_r``; the added-mass
+    (fluid) part of the inertia obeys Kirchhoff's equations in the frame that moves with
+    the water (inertial for a steady current; Fossen 2011, Sec. 10.3, Property 10.1):
+    ``f_A = M_A (a + [omega x v_c^b; 0]) + v_r x* (M_A v_r)`` with
+    ``d/dt v_c^b = -omega x v_c^b``. The rigid-body terms keep the inertial ``v``, so
+    ``M`` is unchanged and the current enters ``xi`` only. A zero current takes the exact
+    code path of the current-free model.
+    """
     nb = tree.shape[0]
     work[:] = 0.0
     small[:] = 0.0
     vel, acc, force = work[0], work[1], work[2]
     tmp, tmp2, mom, fext = small[0], small[1], small[2], small[3]
+    vrel, vcw = small[4], small[5]
+    has_current = current[0] != 0.0 or current[1] != 0.0 or current[2] != 0.0
     vel[0] = w[0:6]
     if inertial:
         acc[0] = wdot[0:6]
@@ -425,6 +443,13 @@ def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
             for k in range(6):
                 acc[b, k] += tmp2[k]
     for b in range(nb):
+        if has_current:
+            rw = rot_world[b]
+            for i in range(3):
+                vcw[i] = rw[0, i] * current[0] + rw[1, i] * current[1] + \
+                    rw[2, i] * current[2]  # v_c in body b's frame
+                vrel[i] = vel[b, i] - vcw[i]
+                vrel[3 + i] = vel[b, 3 + i]
         if inertial or (terms & TERM_CORIOLIS):
             _mv(inertia[b], acc[b], force[b])
         if terms & TERM_CORIOLIS:
@@ -432,9 +457,30 @@ def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
             _cross_force(vel[b], mom, tmp)
             for k in range(6):
                 force[b, k] += tmp[k]
+            if has_current:
+                # added mass in the water's frame: + M_A [omega x v_c; 0]
+                # + v_r x* M_A v_r - v x* M_A v (the last undoes it in the line above)
+                wx, wy, wz = vel[b, 3], vel[b, 4], vel[b, 5]
+                tmp2[0] = wy * vcw[2] - wz * vcw[1]
+                tmp2[1] = wz * vcw[0] - wx * vcw[2]
+                tmp2[2] = wx * vcw[1] - wy * vcw[0]
+                tmp2[3] = 0.0
+                tmp2[4] = 0.0
+                tmp2[5] = 0.0
+                _mv(added[b], tmp2, mom)
+                for k in range(6):
+                    force[b, k] += mom[k]
+                _mv(added[b], vrel, mom)
+                _cross_force(vrel, mom, tmp)
+                for k in range(6):
+                    force[b, k] += tmp[k]
+                _mv(added[b], vel[b], mom)
+                _cross_force(vel[b], mom, tmp)
+                for k in range(6):
+                    force[b, k] -= tmp[k]
         if terms & (TERM_DRAG | TERM_RESTORING):
-            _external_wrench(b, vel[b], rot_world[b], restoring, drag6, strip, gravity_dir,
-                             terms, fext)
+            _external_wrench(b, vrel if has_current else vel[b], rot_world[b], restoring,
+                             drag6, strip, gravity_dir, terms, fext)
             for k in range(6):
                 force[b, k] -= fext[k]
     for b in range(nb - 1, 0, -1):
@@ -573,13 +619,14 @@ def velocity_transform_inverse(q: np.ndarray) -> np.ndarray:
 def forward_dynamics(q: np.ndarray, w: np.ndarray, forces: np.ndarray, tree: np.ndarray,
                      axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
                      drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
-                     gravity_dir: np.ndarray, act: np.ndarray) -> np.ndarray:
-    """Eq. 10: ``wdot = M^-1 (E F - xi)`` (m/s^2, rad/s^2)."""
-    if not (_finite(q) and _finite(w) and _finite(forces)):
-        raise ValueError("forward_dynamics: q, w and forces must be finite")
+                     gravity_dir: np.ndarray, act: np.ndarray, added: np.ndarray,
+                     current: np.ndarray) -> np.ndarray:
+    """Eq. 10: ``wdot = M^-1 (E F - xi)`` (m/s^2, rad/s^2), water current ``current``."""
+    if not (_finite(q) and _finite(w) and _finite(forces) and _finite(current)):
+        raise ValueError("forward_dynamics: q, w, forces and current must be finite")
     out = np.empty(w.shape[0])
     _forward_dynamics_into(q, w, forces, tree, axes, inertia, restoring, drag6, strip, ee,
-                           gravity_dir, act, _fd_work(tree.shape[0]), out)
+                           gravity_dir, act, _fd_work(tree.shape[0]), out, added, current)
     return out
 
 
@@ -592,7 +639,7 @@ def _fd_work(nb: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
     so that the kernels stay cacheable.
     """
     return (np.empty((nb + 1, 4, 3)), np.empty((nb + 1, 3, 3)), np.empty((nb + 1, 3)),
-            np.empty((3, nb, 6)), np.empty((4, 6)), np.empty((nb + 3, 6, 6)),
+            np.empty((3, nb, 6)), np.empty((6, 6)), np.empty((nb + 3, 6, 6)),
             np.empty((nb + 5, nb + 5)))
 
 
@@ -601,12 +648,13 @@ def _forward_dynamics_into(q: np.ndarray, w: np.ndarray, forces: np.ndarray,
                            tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                            restoring: np.ndarray, drag6: np.ndarray, strip: np.ndarray,
                            ee: np.ndarray, gravity_dir: np.ndarray, act: np.ndarray,
-                           ws: tuple, out: np.ndarray) -> None:
+                           ws: tuple, out: np.ndarray, added: np.ndarray,
+                           current: np.ndarray) -> None:
     """Eq. 10 into ``out`` using the scratch arrays ``ws`` of :func:`_fd_work`."""
     xforms, rot_world, pos_world, work, small, comp, m = ws
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
     _rnea_into(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
-               rot_world, TERM_ALL, False, work, small, out)
+               rot_world, TERM_ALL, False, work, small, out, added, current)
     _crba_into(tree, axes, inertia, xforms, comp, m)
     for i in range(out.shape[0]):
         s = -out[i]
@@ -636,7 +684,8 @@ def _qdot_into(q: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
 def rk4_step(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, tree: np.ndarray,
              axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
              drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
-             act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+             act: np.ndarray, added: np.ndarray,
+             current: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One classical Runge-Kutta step of ``qdot = B(q) w``, Eq. 10, forces held constant.
 
     Raises ``ValueError`` on non-finite input or a non-finite result (e.g. a step through
@@ -660,7 +709,7 @@ def rk4_step(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, tree: 
     for i in range(4):
         _qdot_into(qs, wsv, kq[i])
         _forward_dynamics_into(qs, wsv, forces, tree, axes, inertia, restoring, drag6, strip,
-                               ee, gravity_dir, act, ws, kw[i])
+                               ee, gravity_dir, act, ws, kw[i], added, current)
         if i < 3:
             h = weights[i] * dt
             for j in range(n):
@@ -683,11 +732,12 @@ def rk4_step(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, tree: 
 def rk4_steps(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, steps: int,
               tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
               drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
-              act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              act: np.ndarray, added: np.ndarray,
+              current: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Take ``steps`` RK4 steps with the forces held (zero-order hold over ``steps dt``)."""
     for _ in range(steps):
         q, w = rk4_step(q, w, forces, dt, tree, axes, inertia, restoring, drag6, strip, ee,
-                        gravity_dir, act)
+                        gravity_dir, act, added, current)
     return q, w
 
 
@@ -695,7 +745,8 @@ def rk4_steps(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, steps
 def evaluate(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
              inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
              strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
-             act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+             act: np.ndarray, added: np.ndarray,
+             current: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Everything the controller needs per period: ``M``, ``xi``, ``eta``, ``lambda_dot``.
 
     ``eta = B M^-1 E`` and ``lambda_dot = Bdot w - B M^-1 xi`` (Eq. 13).
@@ -708,7 +759,7 @@ def evaluate(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
     xi = rnea(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
-              rot_world, TERM_ALL, False)
+              rot_world, TERM_ALL, False, added, current)
     m = crba(tree, axes, inertia, xforms)
     bmat = velocity_transform(q)
     minv = np.linalg.inv(m)
@@ -843,7 +894,8 @@ def mass_matrix(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, inertia: np.n
 @_jit
 def bias(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
          inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray, strip: np.ndarray,
-         ee: np.ndarray, gravity_dir: np.ndarray, terms: int) -> np.ndarray:
+         ee: np.ndarray, gravity_dir: np.ndarray, terms: int, added: np.ndarray,
+         current: np.ndarray) -> np.ndarray:
     """``xi = C w + D w + G`` of Eq. 10, restricted to ``terms`` (bit mask)."""
     if not (_finite(q) and _finite(w)):
         raise ValueError("bias: q and w must be finite")
@@ -853,14 +905,15 @@ def bias(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
     return rnea(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
-                rot_world, terms, False)
+                rot_world, terms, False, added, current)
 
 
 @_jit
 def inverse_dynamics(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
                      axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
                      drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
-                     gravity_dir: np.ndarray) -> np.ndarray:
+                     gravity_dir: np.ndarray, added: np.ndarray,
+                     current: np.ndarray) -> np.ndarray:
     """``tau = M wdot + xi`` (Eq. 8), the generalized force that produces ``wdot``."""
     if not (_finite(q) and _finite(w) and _finite(wdot)):
         raise ValueError("inverse_dynamics: q, w and wdot must be finite")
@@ -870,4 +923,140 @@ def inverse_dynamics(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.nd
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
     return rnea(q, w, wdot, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
-                rot_world, TERM_ALL, True)
+                rot_world, TERM_ALL, True, added, current)
+
+
+# ---------------------------------------------------------------------- plant with actuators
+# Actuator models of :func:`plant_steps` (one integer per actuator).
+ACTUATOR_IDEAL = 0  # output = command
+ACTUATOR_FIRST_ORDER = 1  # x' = (u - x) / tau, output x
+ACTUATOR_YOERGER = 2  # Omega' = alpha (u / C_t - Omega |Omega|), output C_t Omega |Omega|
+
+
+@_jit_inline
+def _actuator_outputs(xa: np.ndarray, command: np.ndarray, kind: np.ndarray,
+                      p2: np.ndarray, efficiency: np.ndarray, fmin: np.ndarray,
+                      fmax: np.ndarray, out: np.ndarray) -> None:
+    """Force or torque each actuator produces from its state (N, N m), into ``out``.
+
+    The output is scaled by the efficiency (1 healthy, 0 failed) and clipped to the
+    physical limits, so the applied effort never leaves them.
+    """
+    for i in range(xa.shape[0]):
+        kd = kind[i]
+        if kd == ACTUATOR_IDEAL:
+            y = command[i]
+        elif kd == ACTUATOR_FIRST_ORDER:
+            y = xa[i]
+        else:
+            y = p2[i] * xa[i] * abs(xa[i])
+        y *= efficiency[i]
+        out[i] = min(fmax[i], max(fmin[i], y))
+
+
+@_jit_inline
+def _actuator_rates(xa: np.ndarray, command: np.ndarray, kind: np.ndarray, p1: np.ndarray,
+                    p2: np.ndarray, out: np.ndarray) -> None:
+    """Time derivative of the actuator states.
+
+    First order: ``x' = (u - x) / tau`` (``p1 = tau``, s). Yoerger, Cooke & Slotine
+    (1990), Eqs. 1-2, with the driver's input chosen so that the steady thrust equals
+    the command ``u``: ``Omega' = alpha (u / C_t - Omega |Omega|)`` (``p1 = alpha``,
+    1/rad; ``p2 = C_t``, N s^2/rad^2), thrust ``C_t Omega |Omega|``.
+    """
+    for i in range(xa.shape[0]):
+        kd = kind[i]
+        if kd == ACTUATOR_IDEAL:
+            out[i] = 0.0
+        elif kd == ACTUATOR_FIRST_ORDER:
+            out[i] = (command[i] - xa[i]) / p1[i]
+        else:
+            out[i] = p1[i] * (command[i] / p2[i] - xa[i] * abs(xa[i]))
+
+
+@_jit
+def plant_steps(q: np.ndarray, w: np.ndarray, xa: np.ndarray, command: np.ndarray,
+                efficiency: np.ndarray, kind: np.ndarray, p1: np.ndarray, p2: np.ndarray,
+                fmin: np.ndarray, fmax: np.ndarray, dt: float, steps: int,
+                rk_a: np.ndarray, rk_b: np.ndarray, tree: np.ndarray, axes: np.ndarray,
+                inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
+                strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
+                act: np.ndarray, added: np.ndarray, current: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Integrate the plant and its actuators together over ``steps`` steps of ``dt`` (s).
+
+    The state ``(q, w, x_a)`` (coordinates, quasi-velocities, actuator states) follows
+    ``qdot = B(q) w`` (Eq. 11), Eq. 10 with the applied efforts ``F(x_a, u)`` of
+    :func:`_actuator_outputs`, and the actuator dynamics of :func:`_actuator_rates`, all
+    with one explicit Runge-Kutta method of Butcher tableau ``(rk_a, rk_b)`` (nodes
+    ``c`` are not needed: the system is autonomous over the hold). ``command`` ``u`` is
+    held (zero-order hold), as are ``efficiency`` and ``current`` (``world_ned``, m/s).
+
+    Returns
+    -------
+    q, w, x_a, applied
+        The state after ``steps`` steps and the efforts applied at its end (N, N m).
+
+    Raises
+    ------
+    ValueError
+        On a non-finite state or a pitch at the Euler-angle singularity.
+    """
+    n = q.shape[0]
+    na = xa.shape[0]
+    s_count = rk_b.shape[0]
+    ws = _fd_work(tree.shape[0])
+    kq = np.empty((s_count, n))
+    kw = np.empty((s_count, n))
+    kx = np.empty((s_count, na))
+    qs = np.empty(n)
+    wsv = np.empty(n)
+    xs = np.empty(na)
+    forces = np.empty(na)
+    qc = q.copy()
+    wc = w.copy()
+    xc = xa.copy()
+    for _ in range(steps):
+        if abs(np.cos(qc[4])) < _PITCH_SINGULAR_COS:
+            raise ValueError("plant_steps: pitch at +-90 deg, the Euler-angle singularity")
+        for st in range(s_count):
+            for j in range(n):
+                aq = 0.0
+                aw = 0.0
+                for m in range(st):
+                    a = rk_a[st, m]
+                    if a != 0.0:
+                        aq += a * kq[m, j]
+                        aw += a * kw[m, j]
+                qs[j] = qc[j] + dt * aq
+                wsv[j] = wc[j] + dt * aw
+            for j in range(na):
+                ax = 0.0
+                for m in range(st):
+                    a = rk_a[st, m]
+                    if a != 0.0:
+                        ax += a * kx[m, j]
+                xs[j] = xc[j] + dt * ax
+            _actuator_outputs(xs, command, kind, p2, efficiency, fmin, fmax, forces)
+            _qdot_into(qs, wsv, kq[st])
+            _forward_dynamics_into(qs, wsv, forces, tree, axes, inertia, restoring, drag6,
+                                   strip, ee, gravity_dir, act, ws, kw[st], added, current)
+            _actuator_rates(xs, command, kind, p1, p2, kx[st])
+        for j in range(n):
+            sq = 0.0
+            sw = 0.0
+            for st in range(s_count):
+                sq += rk_b[st] * kq[st, j]
+                sw += rk_b[st] * kw[st, j]
+            qc[j] += dt * sq
+            wc[j] += dt * sw
+        for j in range(na):
+            sx = 0.0
+            for st in range(s_count):
+                sx += rk_b[st] * kx[st, j]
+            xc[j] += dt * sx
+        if not (_finite(qc) and _finite(wc) and _finite(xc)):
+            raise ValueError("plant_steps: the step produced a non-finite state")
+    applied = np.empty(na)
+    _actuator_outputs(xc, command, kind, p2, efficiency, fmin, fmax, applied)
+    return qc, wc, xc, applied

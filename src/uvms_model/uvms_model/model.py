@@ -21,6 +21,12 @@ from uvms_model.config import as_vec6, load_config, ModelConfig
 
 FloatArray = NDArray[np.float64]
 
+# Butcher tableau (A, b) of the classical Runge-Kutta method (Kutta 1901)
+RK4_TABLEAU: tuple[FloatArray, FloatArray] = (
+    np.array([[0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0], [0.0, 0.5, 0.0, 0.0],
+              [0.0, 0.0, 1.0, 0.0]]),
+    np.array([1.0, 2.0, 2.0, 1.0]) / 6.0)
+
 _FLOAT64 = np.dtype(np.float64)
 VEHICLE_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 VEHICLE_VELOCITIES = ("u", "v", "w", "p", "q", "r")
@@ -85,6 +91,7 @@ class UvmsModel:
         tree = np.zeros((nb, 4, 3))
         axes = np.zeros((nb, 3))
         inertia = np.zeros((nb, 6, 6))
+        added = np.zeros((nb, 6, 6))  # the added-mass part of inertia (water current)
         restoring = np.zeros((nb, 8))
         drag6 = np.zeros((nb, 12))
         strip = np.zeros((nb, nodes, 4))
@@ -92,7 +99,8 @@ class UvmsModel:
         veh = cfg.vehicle
         inertia[0] = hydro.rigid_body_inertia(veh.mass, veh.center_of_gravity, veh.inertia)
         if cfg.added_mass_enabled:
-            inertia[0] += np.diag(veh.added_mass)
+            added[0] = np.diag(veh.added_mass)
+            inertia[0] += added[0]
         restoring[0] = [veh.mass * g, *veh.center_of_gravity,
                         rho * veh.displaced_volume * g, *veh.center_of_buoyancy]
         drag6[0, 0:6] = veh.linear_drag
@@ -104,8 +112,9 @@ class UvmsModel:
             axes[b] = jt.axis
             inertia[b] = hydro.rigid_body_inertia(lk.mass, lk.center_of_gravity, lk.inertia)
             if cfg.added_mass_enabled:
-                inertia[b] += hydro.cylinder_strip_added_mass(
+                added[b] = hydro.cylinder_strip_added_mass(
                     lk.radius, lk.length, rho, lk.added_mass_coefficient)
+                inertia[b] += added[b]
             restoring[b] = [lk.mass * g, *lk.center_of_gravity,
                             rho * lk.displaced_volume * g, *lk.center_of_buoyancy]
             strip[b, : lk.quadrature_nodes] = hydro.strip_drag_nodes(
@@ -126,7 +135,10 @@ class UvmsModel:
         self._restoring, self._drag6, self._strip, self._ee = restoring, drag6, strip, ee
         self._gravity_dir = np.array([0.0, 0.0, 1.0])  # world_ned: gravity points down (+z)
         self._act = act
-        for arr in (tree, axes, inertia, restoring, drag6, strip, ee, act):
+        self._added = added
+        self._no_current = np.zeros(3)
+        for arr in (tree, axes, inertia, restoring, drag6, strip, ee, act, added,
+                    self._no_current):
             arr.setflags(write=False)
         self.n_actuators = p
         self.actuator_names: tuple[str, ...] = tuple(
@@ -158,6 +170,17 @@ class UvmsModel:
         arr = np.array(x, dtype=np.float64)
         if arr.shape != (size,):
             raise ValueError(f"{name}: expected shape ({size},), got {arr.shape}")
+        return arr
+
+    def _current(self, current: ArrayLike | None) -> FloatArray:
+        """Water velocity (``world_ned``, m/s) for the kernels; ``None`` is still water."""
+        if current is None:
+            return self._no_current
+        arr = np.array(current, dtype=np.float64)
+        if arr.shape != (3,):
+            raise ValueError(f"current: expected shape (3,), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"current must be finite (got {arr.tolist()})")
         return arr
 
     # ------------------------------------------------------------------ kinematics
@@ -214,11 +237,15 @@ class UvmsModel:
         return k.mass_matrix(self._vec(q, self.dof, "q"), self._tree, self._axes,
                              self._inertia, self._ee)
 
-    def bias(self, q: ArrayLike, w: ArrayLike, terms: int = k.TERM_ALL) -> FloatArray:
+    def bias(self, q: ArrayLike, w: ArrayLike, terms: int = k.TERM_ALL,
+             current: ArrayLike | None = None) -> FloatArray:
         """``xi(q, w) = C(q, w) w + D(q, w) w + G(q)`` of Eq. 10 (N, N m).
 
         ``terms`` selects parts by the bit mask of :mod:`uvms_model.kernels`
-        (``TERM_CORIOLIS``, ``TERM_DRAG``, ``TERM_RESTORING``).
+        (``TERM_CORIOLIS``, ``TERM_DRAG``, ``TERM_RESTORING``). ``current`` is a uniform,
+        steady water velocity in ``world_ned`` (m/s; ``None``: still water): drag and the
+        added-mass terms then act on the velocity relative to the water
+        (``docs/model.md``, "Water current").
         """
         if isinstance(terms, bool) or not isinstance(terms, int) or not (
                 0 < terms <= k.TERM_ALL):
@@ -226,15 +253,17 @@ class UvmsModel:
                              f"(1..{k.TERM_ALL}), got {terms!r}")
         return k.bias(self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"), self._tree,
                       self._axes, self._inertia, self._restoring, self._drag6, self._strip,
-                      self._ee, self._gravity_dir, terms)
+                      self._ee, self._gravity_dir, terms, self._added,
+                      self._current(current))
 
-    def coriolis(self, q: ArrayLike, w: ArrayLike) -> FloatArray:
+    def coriolis(self, q: ArrayLike, w: ArrayLike,
+                 current: ArrayLike | None = None) -> FloatArray:
         """``C(q, w) w``, rigid-body and added-mass Coriolis-centripetal terms."""
-        return self.bias(q, w, k.TERM_CORIOLIS)
+        return self.bias(q, w, k.TERM_CORIOLIS, current)
 
-    def drag(self, q: ArrayLike, w: ArrayLike) -> FloatArray:
-        """``D(q, w) w``: the generalized drag force (dissipative, ``w . Dw >= 0``)."""
-        return self.bias(q, w, k.TERM_DRAG)
+    def drag(self, q: ArrayLike, w: ArrayLike, current: ArrayLike | None = None) -> FloatArray:
+        """``D(q, w_r) w_r``: the generalized drag force (dissipative, ``w . Dw >= 0``)."""
+        return self.bias(q, w, k.TERM_DRAG, current)
 
     def restoring(self, q: ArrayLike) -> FloatArray:
         """``G(q)``: gravity and buoyancy as generalized forces."""
@@ -251,32 +280,36 @@ class UvmsModel:
             self._vec(q, self.dof, "q")
         return np.array(self._act)
 
-    def forward_dynamics(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike) -> FloatArray:
+    def forward_dynamics(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike,
+                         current: ArrayLike | None = None) -> FloatArray:
         """Eq. 10: ``wdot = M^-1 (E F - xi)`` for actuator forces ``F`` (N, N m)."""
         return k.forward_dynamics(
             self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
             self._vec(forces, self.n_actuators, "forces"), self._tree, self._axes,
             self._inertia, self._restoring, self._drag6, self._strip, self._ee,
-            self._gravity_dir, self._act)
+            self._gravity_dir, self._act, self._added, self._current(current))
 
-    def inverse_dynamics(self, q: ArrayLike, w: ArrayLike, wdot: ArrayLike) -> FloatArray:
+    def inverse_dynamics(self, q: ArrayLike, w: ArrayLike, wdot: ArrayLike,
+                         current: ArrayLike | None = None) -> FloatArray:
         """Eq. 8: generalized force ``tau = M wdot + xi``."""
         return k.inverse_dynamics(
             self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
             self._vec(wdot, self.dof, "wdot"), self._tree, self._axes, self._inertia,
-            self._restoring, self._drag6, self._strip, self._ee, self._gravity_dir)
+            self._restoring, self._drag6, self._strip, self._ee, self._gravity_dir,
+            self._added, self._current(current))
 
     def rk4_step(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike,
-                 dt: float) -> tuple[FloatArray, FloatArray]:
+                 dt: float, current: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
         """One RK4 step of ``qdot = B w`` and Eq. 10 with ``F`` held over ``dt`` (s)."""
         return k.rk4_step(
             self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
             self._vec(forces, self.n_actuators, "forces"), float(dt), self._tree,
             self._axes, self._inertia, self._restoring, self._drag6, self._strip, self._ee,
-            self._gravity_dir, self._act)
+            self._gravity_dir, self._act, self._added, self._current(current))
 
     def rk4_steps(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike, dt: float,
-                  steps: int) -> tuple[FloatArray, FloatArray]:
+                  steps: int, current: ArrayLike | None = None
+                  ) -> tuple[FloatArray, FloatArray]:
         """Take ``steps`` RK4 steps of ``dt`` with ``F`` held, in one kernel call."""
         if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
             raise ValueError(f"steps must be an integer >= 0 (got {steps!r})")
@@ -284,23 +317,72 @@ class UvmsModel:
             self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
             self._vec(forces, self.n_actuators, "forces"), float(dt), int(steps),
             self._tree, self._axes, self._inertia, self._restoring, self._drag6, self._strip,
-            self._ee, self._gravity_dir, self._act)
+            self._ee, self._gravity_dir, self._act, self._added, self._current(current))
 
-    def control_terms(self, q: ArrayLike, w: ArrayLike) -> ControlTerms:
+    def control_terms(self, q: ArrayLike, w: ArrayLike,
+                      current: ArrayLike | None = None) -> ControlTerms:
         """``M``, ``xi``, ``eta = B M^-1 E`` and ``lambda_dot`` (Eq. 13) in one call."""
         m, xi, eta, lam = k.evaluate(
             self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"), self._tree,
             self._axes, self._inertia, self._restoring, self._drag6, self._strip, self._ee,
-            self._gravity_dir, self._act)
+            self._gravity_dir, self._act, self._added, self._current(current))
         return ControlTerms(m, xi, eta, lam)
 
     def eta(self, q: ArrayLike) -> FloatArray:
         """``eta = B M^-1 E`` of Eq. 13, (6+n) x p."""
         return self.control_terms(q, np.zeros(self.dof)).eta
 
-    def lambda_dot(self, q: ArrayLike, w: ArrayLike) -> FloatArray:
+    def lambda_dot(self, q: ArrayLike, w: ArrayLike,
+                   current: ArrayLike | None = None) -> FloatArray:
         """``lambda_dot = Bdot w - B M^-1 xi`` of Eq. 13, so ``qddot = eta F + lambda_dot``."""
-        return self.control_terms(q, w).lambda_dot
+        return self.control_terms(q, w, current).lambda_dot
+
+    def actuated_steps(self, q: ArrayLike, w: ArrayLike, actuator_state: ArrayLike,
+                       command: ArrayLike, dt: float, steps: int, *,
+                       kind: ArrayLike, p1: ArrayLike, p2: ArrayLike,
+                       efficiency: ArrayLike | None = None,
+                       tableau: tuple[ArrayLike, ArrayLike] | None = None,
+                       current: ArrayLike | None = None
+                       ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Integrate plant and actuator dynamics together in one compiled call.
+
+        The plant's hot path (``uvms_sim``): ``steps`` explicit Runge-Kutta steps of
+        ``dt`` (s) of ``qdot = B w`` (Eq. 11), Eq. 10 and the actuator states, with the
+        command ``u`` (N, N m; clipped to the limits here) held. ``kind`` per actuator:
+        ``kernels.ACTUATOR_IDEAL``, ``ACTUATOR_FIRST_ORDER`` (``p1`` = time constant,
+        s) or ``ACTUATOR_YOERGER`` (``p1`` = alpha, 1/rad; ``p2`` = ``C_t``,
+        N s^2/rad^2; Yoerger, Cooke & Slotine 1990). ``efficiency`` scales each output
+        (1 healthy, 0 failed); ``tableau`` is ``(A, b)`` of the method (default RK4).
+
+        Returns
+        -------
+        q, w, actuator_state, applied
+            State after the steps and the efforts applied at its end (N, N m).
+        """
+        if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
+            raise ValueError(f"steps must be an integer >= 0 (got {steps!r})")
+        if not (float(dt) > 0.0 and np.isfinite(dt)):
+            raise ValueError(f"dt must be positive and finite (got {dt!r})")
+        p = self.n_actuators
+        u = np.clip(self._vec(command, p, "command"), self.actuator_min, self.actuator_max)
+        if not np.all(np.isfinite(u)):
+            raise ValueError("command must be finite")
+        kinds = np.array(kind, dtype=np.int64)
+        if kinds.shape != (p,) or not np.all((kinds >= 0) & (kinds <= k.ACTUATOR_YOERGER)):
+            raise ValueError(f"kind: one of 0, 1, 2 per actuator (got {kinds.tolist()})")
+        eff = np.ones(p) if efficiency is None else self._vec(efficiency, p, "efficiency")
+        if tableau is None:
+            rk_a, rk_b = RK4_TABLEAU
+        else:
+            rk_a = np.array(tableau[0], dtype=np.float64)
+            rk_b = np.array(tableau[1], dtype=np.float64)
+        return k.plant_steps(
+            self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
+            self._vec(actuator_state, p, "actuator_state"), u, eff, kinds,
+            self._vec(p1, p, "p1"), self._vec(p2, p, "p2"), np.array(self.actuator_min),
+            np.array(self.actuator_max), float(dt), int(steps), rk_a, rk_b, self._tree,
+            self._axes, self._inertia, self._restoring, self._drag6, self._strip, self._ee,
+            self._gravity_dir, self._act, self._added, self._current(current))
 
     # ------------------------------------------------------------------ energy
     def kinetic_energy(self, q: ArrayLike, w: ArrayLike) -> float:
@@ -411,6 +493,10 @@ class UvmsModel:
         self.inverse_dynamics(q, w, w)
         self.rk4_step(q, w, forces, 1e-3)
         self.rk4_steps(q, w, forces, 1e-3, 1)
+        ones = np.ones(self.n_actuators)
+        self.actuated_steps(q, w, forces, forces, 1e-3, 1, kind=np.zeros(self.n_actuators),
+                            p1=ones, p2=ones)
+        self.bias(q, w, current=np.array([0.1, 0.0, 0.0]))
         self.control_terms(q, w)
         self.end_effector_kinematics(q, w)
         self.link_poses(q)

@@ -1,106 +1,585 @@
-"""ROS node of the simulator (``ros2 run uvms_sim sim_node``).
+"""ROS node of the simulator (``ros2 run uvms_sim sim_node``): the plant on sim time.
 
-In this build the node is the system's clock source: it publishes ``/clock`` at
-``clock_rate_hz`` (wall-clock rate), advancing simulation time by one period per tick
-(real-time factor 1, no plant is integrated yet). It serves the fault-injection
-services (one ``std_srvs/SetBool`` per actuator, ``/uvms/sim/faults/<actuator>/inject``),
-keeps the set of failed actuators and reports both on ``/diagnostics``.
+The node owns simulation time: it publishes ``/clock``, the measured and the exact state,
+the end-effector poses, the applied efforts, markers and ``/diagnostics``, all stamped
+with the plant's time ``t_k = k T``. Every decision is in the core (``uvms_sim.Plant``,
+``uvms_sim.CommandValidator``); this node converts messages and runs the lockstep
+protocol of ``docs/architecture.md`` ("One control period") or a wall-clock timer.
+
+Shutdown: rclpy's own signal handlers are off; SIGINT and SIGTERM set a flag that ends the
+spin loop, and the context is shut down only after that loop, so no callback can run
+(and publish) on an invalid context.
 """
 
 from __future__ import annotations
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from collections.abc import Callable
+import math
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 import rclpy
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import Marker, MarkerArray
 
-from uvms_msgs_py import convert, diagnostics, names
+from uvms_model import UvmsModel
+from uvms_msgs_py import convert, diagnostics, frames, names, paths
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
-from uvms_msgs_py.qos import QOS_CLOCK
+from uvms_msgs_py.qos import QOS_CLOCK, QOS_STREAM
+from uvms_sim import markers
+from uvms_sim.command import CommandValidator
+from uvms_sim.config import (
+    INTEGRATORS,
+    JOINT_MODELS,
+    MODEL_ERROR_MODES,
+    SimConfig,
+    SimConfigError,
+    THRUSTER_MODELS,
+    TIMING_MODES,
+)
+from uvms_sim.plant import Plant, plant_model
 
 ROLE = (
     'simulates the plant: /clock, measured and ground-truth state, applied actuator '
     f'efforts ({names.ACTUATORS_APPLIED_TOPIC}); injects actuator faults'
 )
+STATE_TOPICS = (
+    names.CLOCK_TOPIC, names.STATE_ODOMETRY_TOPIC, names.STATE_JOINTS_TOPIC,
+    names.STATE_END_EFFECTOR_TOPIC, names.GROUND_TRUTH_ODOMETRY_TOPIC,
+    names.GROUND_TRUTH_JOINTS_TOPIC, names.GROUND_TRUTH_END_EFFECTOR_TOPIC,
+    names.ACTUATORS_APPLIED_TOPIC,
+)
+_PAPER_ACTUATORS = list(names.actuator_names(names.PAPER_NUM_JOINTS))
+
+# (name, default, description, (lo, hi) or None, read_only, dynamic type)
+_D = float
+PARAMETERS: tuple[tuple[str, Any, str, tuple[float, float] | None, bool, bool], ...] = (
+    ('model_config', 'uvms.yaml', "the plant's model file (share/uvms_model/config/ or a path)",
+     None, True, False),
+    ('actuator_names', _PAPER_ACTUATORS, 'actuators, model order (thruster_1..8, joint_1..n)',
+     None, True, False),
+    ('plant_rate_hz', 1000.0, 'plant integration rate (Hz)', (1.0, 1e6), True, False),
+    ('control_rate_hz', 100.0, 'state publication and command hold rate (Hz); must equal '
+     "the allocator's and divide plant_rate_hz", (0.1, 1e6), True, False),
+    ('integrator', 'rk4', f'explicit integrator: {" | ".join(INTEGRATORS)}', None, True, False),
+    ('thrusters.model', 'yoerger', f'thruster dynamics: {" | ".join(THRUSTER_MODELS)}', None,
+     True, False),
+    ('thrusters.yoerger.alpha', 0.064, 'Yoerger et al. 1990 alpha (1/rad), one or per '
+     'thruster', None, True, True),
+    ('thrusters.yoerger.thrust_coefficient', 0.0162, 'Yoerger et al. 1990 C_t '
+     '(N s^2/rad^2), one or per thruster', None, True, True),
+    ('thrusters.first_order.time_constant_s', 0.1, 'first-order thruster time constant (s), '
+     'one or per thruster', None, True, True),
+    ('joints.model', 'first_order', f'joint actuator dynamics: {" | ".join(JOINT_MODELS)}',
+     None, True, False),
+    ('joints.time_constant_s', 0.02, 'joint actuator time constant (s), one or per joint',
+     None, True, True),
+    ('noise.enabled', True, 'add Gaussian sensor noise to the measured state', None, True,
+     False),
+    ('noise.seed', 0, 'seed of the sensor noise', (0, 2**31 - 1), True, False),
+    ('noise.position_mean_m', 1e-3, 'position noise mean (m)', None, True, False),
+    ('noise.position_sd_m', 1e-3, 'position noise sd (m)', (0.0, 1e3), True, False),
+    ('noise.angle_mean_rad', math.radians(0.01), 'angle noise mean (rad)', None, True, False),
+    ('noise.angle_sd_rad', math.radians(0.05), 'angle noise sd (rad)', (0.0, 10.0), True,
+     False),
+    ('noise.linear_velocity_mean_mps', 1e-3, 'linear velocity noise mean (m/s)', None, True,
+     False),
+    ('noise.linear_velocity_sd_mps', 1e-3, 'linear velocity noise sd (m/s)', (0.0, 1e3), True,
+     False),
+    ('noise.angular_velocity_mean_radps', math.radians(0.01), 'angular rate noise mean '
+     '(rad/s)', None, True, False),
+    ('noise.angular_velocity_sd_radps', math.radians(0.05), 'angular rate noise sd (rad/s)',
+     (0.0, 10.0), True, False),
+    ('model_error.mode', 'nominal', f'plant model: {" | ".join(MODEL_ERROR_MODES)}', None, True,
+     False),
+    ('model_error.scale', 0.1, 'perturbation scale of the plant model (-)', (0.0, 0.99), True,
+     False),
+    ('model_error.seed', 1, 'seed of the model perturbation', (0, 2**31 - 1), True, False),
+    ('current.velocity_ned', [0.0, 0.0, 0.0], 'water current, world_ned (m/s)', None, True,
+     False),
+    ('current.amplitude_ned', [0.0, 0.0, 0.0], 'sinusoidal current amplitude, world_ned '
+     '(m/s)', None, True, False),
+    ('current.period_s', 600.0, 'period of the current variation (s)', (1e-3, 1e9), True,
+     False),
+    ('initial_q', [0.0] * 6 + [1.0, -1.6, -0.4], 'initial coordinates (m, rad; world_ned)',
+     None, True, False),
+    ('initial_w', [0.0] * 9, 'initial body velocities (m/s, rad/s; FRD)', None, True, False),
+    ('actuator_efficiency', [1.0] * 11, 'partial faults: thrust fraction per actuator '
+     '(1 healthy, 0 failed); settable at run time', None, False, False),
+    ('timing_mode', 'lockstep', f'{" | ".join(TIMING_MODES)}', None, True, False),
+    ('realtime_factor', 1.0, 'realtime mode: sim seconds per wall second', (1e-3, 1e3), True,
+     False),
+    ('lockstep.timeout_s', 1.0, 'lockstep: wall seconds before the last command is held',
+     (1e-3, 1e6), True, False),
+    ('lockstep.resend_interval_s', 0.1, 'lockstep: wall seconds between state re-sends',
+     (1e-3, 1e6), True, False),
+    ('fault_report', True, 'health monitor reports faults to the allocator', None, True, False),
+    ('fault_detection_delay_s', 0.0, "health monitor delay (s sim; 'off': never)", None, True,
+     True),
+    ('fault_flag_below', 0.5, 'efficiency below which a fault is flagged', (0.0, 1.0), True,
+     False),
+    ('marker_rate_hz', 10.0, 'marker rate in sim time (Hz, 0: off)', (0.0, 1e6), True, False),
+)
+PAUSE_PARAMETER = 'lockstep.pause_times_s'
+
+# lockstep phases
+_PAUSED, _REPORTING, _WAITING = 'paused', 'reporting faults', 'waiting for command'
+
+
+def _descriptor(description: str, bounds: tuple[float, float] | None, read_only: bool,
+                dynamic: bool, integer: bool) -> ParameterDescriptor:
+    desc = ParameterDescriptor(description=description, read_only=read_only,
+                               dynamic_typing=dynamic)
+    if bounds is not None and integer:
+        desc.integer_range = [IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]))]
+    elif bounds is not None:
+        desc.floating_point_range = [FloatingPointRange(from_value=bounds[0],
+                                                        to_value=bounds[1])]
+    return desc
 
 
 class SimNode(Node):
-    """Simulator node: /clock, fault-injection services and status in this build."""
+    """Simulator node: plant, sim time, state streams, faults, lockstep or real time."""
 
     def __init__(self) -> None:
         super().__init__(names.SIM_NODE)
-        rate = self.declare_parameter(
-            'clock_rate_hz',
-            100.0,
-            ParameterDescriptor(
-                description='rate of /clock ticks (Hz, wall clock); each tick advances '
-                'simulation time by 1/clock_rate_hz s',
-                floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1000.0)],
-                read_only=True,
-            ),
-        ).value
-        actuators = self.declare_parameter(
-            'actuator_names',
-            list(names.actuator_names(names.PAPER_NUM_JOINTS)),
-            ParameterDescriptor(
-                description='actuators whose faults this node injects '
-                '(thruster_1..8, joint_1..n)',
-                read_only=True,
-            ),
-        ).value
-        self._period_ns = round(1e9 / float(rate))
-        self._ticks = 0
-        self._clock_pub = self.create_publisher(Clock, names.CLOCK_TOPIC, QOS_CLOCK)
+        params: dict[str, Any] = {}
+        for name, default, description, bounds, read_only, dynamic in PARAMETERS:
+            value = self.declare_parameter(
+                name, default, _descriptor(description, bounds, read_only, dynamic,
+                                           isinstance(default, int)
+                                           and not isinstance(default, bool))).value
+            params[name] = list(value) if isinstance(value, list | tuple) else value
+        pauses = self.declare_parameter(
+            PAUSE_PARAMETER, Parameter.Type.DOUBLE_ARRAY,
+            ParameterDescriptor(description='lockstep: sim times (s) to pause at until '
+                                f'{names.SIM_RESUME_SERVICE} is called', read_only=True)).value
+        if pauses is not None:
+            params[PAUSE_PARAMETER] = list(pauses)
+        self.config = SimConfig.from_parameters(params)  # SimConfigError names the field
+        model_path = paths.resolve_config(self.config.model_config, 'uvms_model')
+        model = plant_model(UvmsModel.from_yaml(model_path), self.config)
+        model.warm_up()  # numba cache load now, not in the first period
+        self.plant = Plant(model, self.config)
+        self.model = model
+        self.validator = CommandValidator(self.config.actuator_names)
+        cfg = self.config
+        self._dt_ns = round(1e9 / cfg.plant_rate_hz)
+        self._joint_names = [n for n in cfg.actuator_names if not n.startswith('thruster_')]
+        self._base_efficiency = np.array(cfg.actuator_efficiency)
+
+        # publishers
+        self._pubs: dict[str, Any] = {
+            names.CLOCK_TOPIC: self.create_publisher(Clock, names.CLOCK_TOPIC, QOS_CLOCK)}
+        for topic, kind in ((names.STATE_ODOMETRY_TOPIC, Odometry),
+                            (names.STATE_JOINTS_TOPIC, JointState),
+                            (names.STATE_END_EFFECTOR_TOPIC, PoseStamped),
+                            (names.GROUND_TRUTH_ODOMETRY_TOPIC, Odometry),
+                            (names.GROUND_TRUTH_JOINTS_TOPIC, JointState),
+                            (names.GROUND_TRUTH_END_EFFECTOR_TOPIC, PoseStamped),
+                            (names.ACTUATORS_APPLIED_TOPIC, JointState),
+                            (names.VISUALIZATION_MARKERS_TOPIC, MarkerArray)):
+            self._pubs[topic] = self.create_publisher(kind, topic, QOS_STREAM)
+        self.published = dict.fromkeys(self._pubs, 0)
         self.status = diagnostics.StatusReporter(self, ROLE)
-        self.faults = FaultServices(
-            self,
-            list(actuators),
-            names.sim_fault_inject_service,
-            'failed',
-            on_change=lambda _name, _faulty: self._report(),
-        )
-        self._timer = self.create_timer(
-            self._period_ns * 1e-9, self._tick, clock=RclpyClock(clock_type=ClockType.STEADY_TIME)
-        )
+
+        # counters and lockstep state
+        self.missed_deadlines = 0
+        self.rejected_commands = 0
+        self.stale_commands = 0
+        self.undelivered_reports = 0
+        self.last_rejection = 'none'
+        self._held = np.zeros(self.model.n_actuators)
+        self._got_first_command = False
+        self._phase = _WAITING
+        self._pending_reports = 0
+        self._report_deadline = 0.0
+        self._cached: list[tuple[str, Any]] = []
+        self._t_first_publish = 0.0
+        self._t_last_publish = 0.0
+        self._pauses = list(cfg.pause_times_s)
+        self._paused_at: float | None = None
+        self._wall_start: float | None = None
+        self._sim_start = 0.0
+        self._next_marker_ns = 0
+        self._stopping = False
+        self._lock = threading.RLock()  # a done callback may run inside a locked call
+
+        # interfaces
+        self.create_subscription(JointState, names.ACTUATORS_COMMAND_TOPIC, self._on_command,
+                                 QOS_STREAM)
+        self.faults = FaultServices(self, list(cfg.actuator_names),
+                                    names.sim_fault_inject_service, 'failed',
+                                    on_change=self._on_inject)
+        self._report_clients = {
+            a: self.create_client(SetBool, names.allocator_fault_report_service(a))
+            for a in cfg.actuator_names}
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(Trigger, '~/resume', self._on_resume)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        steady = RclpyClock(clock_type=ClockType.STEADY_TIME)
+        if cfg.timing_mode == 'realtime':
+            self.create_timer(cfg.control_period / cfg.realtime_factor, self._realtime_tick,
+                              clock=steady)
+        else:
+            self.create_timer(min(0.01, cfg.lockstep_resend_interval_s / 2.0),
+                              self._lockstep_watchdog, clock=steady)
+        self.create_timer(1.0, self._report, clock=steady)
+        if cfg.timing_mode == 'realtime':
+            self._publish_state(fresh=True)
+        else:
+            self._start_period()
         self._report()
 
+    # ------------------------------------------------------------------ helpers
     @property
-    def sim_time(self) -> float:
-        """Simulation time published last (s)."""
-        return self._ticks * self._period_ns * 1e-9
+    def _now_ns(self) -> int:
+        return self.plant.step_count * self._dt_ns
 
-    def _tick(self) -> None:
-        self._ticks += 1
-        self._clock_pub.publish(convert.clock_to_msg(self.sim_time))
+    def _stamp(self) -> Time:
+        ns = self._now_ns
+        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
+    def _publish(self, topic: str, msg: Any) -> None:
+        if self._stopping or not self.context.ok():  # never publish on a dying context
+            return
+        self._pubs[topic].publish(msg)
+        self.published[topic] += 1
+
+    def _effective_efficiency(self) -> np.ndarray:
+        eff = self._base_efficiency.copy()
+        for a in self.faults.faulty:
+            eff[self.config.actuator_names.index(a)] = 0.0
+        return eff
+
+    def _apply_efficiency(self) -> None:
+        eff = self._effective_efficiency()
+        now = self.plant.efficiency()
+        for i, a in enumerate(self.config.actuator_names):
+            if eff[i] != now[i]:
+                self.plant.set_actuator_efficiency(a, float(eff[i]))
+
+    # ------------------------------------------------------------------ state streams
+    def _publish_state(self, fresh: bool) -> None:
+        """Publish the state at ``t_k`` (fresh: measure now; else re-send the same messages)."""
+        if fresh:
+            self._cached = self._state_messages()
+            self._t_first_publish = time.monotonic()
+            if self._wall_start is None and self._got_first_command:
+                self._wall_start, self._sim_start = time.monotonic(), self.plant.time
+        for topic, msg in self._cached:
+            self._publish(topic, msg)
+        self._t_last_publish = time.monotonic()
+        if fresh and self.config.marker_rate_hz > 0.0 and self._now_ns >= self._next_marker_ns:
+            self._publish(names.VISUALIZATION_MARKERS_TOPIC, self._markers())
+            self._next_marker_ns = self._now_ns + round(1e9 / self.config.marker_rate_hz)
+
+    def _state_messages(self) -> list[tuple[str, Any]]:
+        stamp = self._stamp()
+        q_m, w_m = self.plant.measure()  # one noise draw per control instant
+        q, w = self.plant.true_state()
+        out: list[tuple[str, Any]] = [(names.CLOCK_TOPIC, Clock(clock=stamp))]
+        for (odom, joints, ee), (qq, ww) in (
+                ((names.STATE_ODOMETRY_TOPIC, names.STATE_JOINTS_TOPIC,
+                  names.STATE_END_EFFECTOR_TOPIC), (q_m, w_m)),
+                ((names.GROUND_TRUTH_ODOMETRY_TOPIC, names.GROUND_TRUTH_JOINTS_TOPIC,
+                  names.GROUND_TRUTH_END_EFFECTOR_TOPIC), (q, w))):
+            out.append((odom, convert.odometry_to_msg(qq[:6], ww[:6], stamp)))
+            out.append((joints, convert.joint_state_to_msg(self._joint_names, qq[6:], ww[6:],
+                                                           stamp)))
+            pos, rot = self.model.end_effector_pose(qq)
+            out.append((ee, convert.ee_pose_to_msg(pos, rot, stamp)))
+        out.append((names.ACTUATORS_APPLIED_TOPIC,
+                    convert.actuators_to_msg(self.config.actuator_names,
+                                             self.plant.applied_efforts(), stamp)))
+        return out
+
+    def _markers(self) -> MarkerArray:
+        stamp = self._stamp()
+        q, _ = self.plant.true_state()
+        arr = MarkerArray()
+        kinds = {'ellipsoid': Marker.SPHERE, 'cylinder': Marker.CYLINDER, 'arrow': Marker.ARROW}
+        for i, shape in enumerate(markers.shapes(self.model, q, self.plant.applied_efforts(),
+                                                 self.plant.efficiency())):
+            m = Marker()
+            m.header.stamp = stamp
+            m.header.frame_id = names.WORLD_FRAME
+            m.ns = shape.name
+            m.id = i
+            m.type = kinds[shape.kind]
+            m.action = Marker.ADD
+            m.scale.x, m.scale.y, m.scale.z = (float(v) for v in shape.scale)
+            m.color.r, m.color.g, m.color.b, m.color.a = shape.color
+            if shape.end is not None:
+                m.pose.orientation.w = 1.0
+                for p in (shape.position, shape.end):
+                    e = frames.ned_to_enu(p)
+                    m.points.append(Point(x=float(e[0]), y=float(e[1]), z=float(e[2])))
+            else:
+                e = frames.ned_to_enu(shape.position)
+                m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in e)
+                qx, qy, qz, qw = frames.quaternion_from_rotation(
+                    frames.rotation_ned_to_enu(shape.rotation))
+                o = m.pose.orientation
+                o.x, o.y, o.z, o.w = float(qx), float(qy), float(qz), float(qw)
+            arr.markers.append(m)
+        return arr
+
+    # ------------------------------------------------------------------ lockstep
+    def _start_period(self) -> None:
+        """Run steps 1-3 of one control period at ``t_k``: pause, fault reports, state out."""
+        t = self.plant.time
+        half = 0.5 * self.config.control_period
+        while self._pauses and self._pauses[0] < t - half:  # a pause time already passed
+            self._pauses.pop(0)
+        if self._pauses and abs(self._pauses[0] - t) <= half:
+            self._pauses.pop(0)
+            self._phase, self._paused_at = _PAUSED, t
+            self.get_logger().info(f'paused at t = {t:.6f} s; call {names.SIM_RESUME_SERVICE}')
+            self._report()
+            return
+        self._deliver_reports(wait=True)
+        if self._pending_reports:
+            self._phase = _REPORTING
+            return
+        self._phase = _WAITING
+        self._publish_state(fresh=True)
+
+    def _deliver_reports(self, wait: bool) -> None:
+        for actuator, efficiency in self.plant.due_fault_reports():
+            client = self._report_clients[actuator]
+            if not client.service_is_ready():
+                self.undelivered_reports += 1
+                self.get_logger().warning(
+                    f'fault report of {actuator} not delivered: no '
+                    f'{names.allocator_fault_report_service(actuator)} server')
+                continue
+            future = client.call_async(SetBool.Request(data=bool(efficiency < 1.0)))
+            if wait:
+                self._pending_reports += 1
+                future.add_done_callback(self._on_report_answer)
+        self._report_deadline = time.monotonic() + self.config.lockstep_timeout_s
+
+    def _on_report_answer(self, _future: Any) -> None:
+        with self._lock:
+            if self._pending_reports == 0 or self._phase != _REPORTING:
+                return
+            self._pending_reports -= 1
+            if self._pending_reports == 0:
+                self._phase = _WAITING
+                self._publish_state(fresh=True)
+
+    def _finish_period(self, command: np.ndarray) -> None:
+        """Step 5: integrate ``[t_k, t_k+1]`` with ``command`` held, then the next period."""
+        self._held = command
+        self.plant.advance(command, self.config.control_period)
+        self._start_period()
+
+    def _on_command(self, msg: JointState) -> None:
+        with self._lock:
+            check = self.validator.check(list(msg.name), list(msg.effort))
+            if not check.accepted or check.command is None:
+                self.rejected_commands += 1
+                self.last_rejection = f't = {self.plant.time:.3f} s: {check.reason}'
+                self.get_logger().warning(f'command rejected ({check.reason}); last valid '
+                                          'command held', throttle_duration_sec=1.0)
+                return
+            if self.config.timing_mode == 'realtime':
+                self._held = check.command  # latest valid command, used at the next tick
+                self._got_first_command = True
+                return
+            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if self._phase != _WAITING or stamp_ns != self._now_ns:
+                self.stale_commands += 1
+                return
+            self._got_first_command = True
+            self._finish_period(check.command)
+
+    def _lockstep_watchdog(self) -> None:
+        with self._lock:
+            now = time.monotonic()
+            cfg = self.config
+            if self._phase == _REPORTING and now > self._report_deadline:
+                self.undelivered_reports += self._pending_reports
+                self.get_logger().warning('fault report unanswered: going on')
+                self._pending_reports = 0
+                self._phase = _WAITING
+                self._publish_state(fresh=True)
+            elif self._phase == _WAITING:
+                if self._got_first_command and now - self._t_first_publish > \
+                        cfg.lockstep_timeout_s:
+                    self.missed_deadlines += 1
+                    self.get_logger().warning(
+                        f'no command for t = {self.plant.time:.3f} s within '
+                        f'{cfg.lockstep_timeout_s} s: last command held (missed deadline '
+                        f'{self.missed_deadlines})', throttle_duration_sec=1.0)
+                    self._finish_period(self._held)
+                elif now - self._t_last_publish > cfg.lockstep_resend_interval_s:
+                    self._publish_state(fresh=False)
+
+    # ------------------------------------------------------------------ real time
+    def _realtime_tick(self) -> None:
+        with self._lock:
+            if self._wall_start is None:
+                self._wall_start, self._sim_start = time.monotonic(), self.plant.time
+            self._deliver_reports(wait=False)
+            self.plant.advance(self._held, self.config.control_period)
+            self._publish_state(fresh=True)
+
+    # ------------------------------------------------------------------ services
+    def _on_inject(self, _actuator: str, _faulty: bool) -> None:
+        with self._lock:
+            self._apply_efficiency()
+            self._report()
+
+    def _on_reset(self, _request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        with self._lock:
+            self.plant.reset()
+            self._held = np.zeros(self.model.n_actuators)
+            if self._phase == _WAITING:
+                self._publish_state(fresh=True)
+            response.success = True
+            response.message = (f'initial state restored at t = {self.plant.time:.6f} s '
+                                '(time and faults kept)')
+            self.get_logger().info(response.message)
+            return response
+
+    def _on_resume(self, _request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        with self._lock:
+            if self._phase != _PAUSED:
+                response.success = False
+                response.message = 'not paused'
+                return response
+            response.success = True
+            response.message = f'resumed at t = {self.plant.time:.6f} s'
+            self._paused_at = None
+            self._deliver_reports(wait=True)
+            if self._pending_reports:
+                self._phase = _REPORTING
+            else:
+                self._phase = _WAITING
+                self._publish_state(fresh=True)
+            return response
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name != 'actuator_efficiency':
+                continue
+            value = p.value
+            n = self.config.n_actuators
+            if p.type_ != Parameter.Type.DOUBLE_ARRAY or value is None or len(value) != n:
+                return SetParametersResult(
+                    successful=False, reason=f'actuator_efficiency: {n} doubles needed, '
+                    'one per actuator_names entry')
+            bad = [v for v in value if not (math.isfinite(v) and 0.0 <= v <= 1.0)]
+            if bad:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'actuator_efficiency: entries must be in [0, 1] (got {bad})')
+            with self._lock:
+                self._base_efficiency = np.array(value, dtype=np.float64)
+                self._apply_efficiency()
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ diagnostics
     def _report(self) -> None:
-        self.status.set(
-            diagnostics.OK,
-            'clock running, no plant model loaded',
-            {
-                'publishes': f'{names.CLOCK_TOPIC}, {names.DIAGNOSTICS_TOPIC}',
-                'serves': names.SIM_FAULT_INJECT_PATTERN,
-                'failed_actuators': ', '.join(self.faults.faulty) or 'none',
-            },
-        )
+        if self._stopping or not self.context.ok():
+            return
+        cfg = self.config
+        if cfg.timing_mode == 'lockstep' and not self._got_first_command:
+            state = f'lockstep: {self._phase} (first command: no deadline)'
+        elif self._phase == _PAUSED and cfg.timing_mode == 'lockstep':
+            state = f'lockstep: paused at t = {self._paused_at} s'
+        else:
+            state = f'{cfg.timing_mode}: running'
+        level = diagnostics.WARN if (self.missed_deadlines or self.rejected_commands) \
+            else diagnostics.OK
+        rtf = 'n/a'
+        if self._wall_start is not None:
+            wall = time.monotonic() - self._wall_start
+            if wall > 0:
+                rtf = f'{(self.plant.time - self._sim_start) / wall:.2f}'
+        eff = self.plant.efficiency()
+        values: dict[str, object] = {
+            'timing_mode': cfg.timing_mode,
+            'sim_time_s': f'{self.plant.time:.3f}',
+            'real_time_factor': rtf,
+            'missed_deadlines': self.missed_deadlines,
+            'rejected_commands': self.rejected_commands,
+            'last_rejection': self.last_rejection,
+            'stale_commands': self.stale_commands,
+            'undelivered_fault_reports': self.undelivered_reports,
+            'failed_actuators': ', '.join(self.faults.faulty) or 'none',
+            'actuator_efficiency': ', '.join(f'{v:g}' for v in eff),
+            'thruster_model': cfg.thrusters.model,
+            'current_ned_mps': ', '.join(f'{v:g}' for v in self.plant.current_velocity()),
+        }
+        for topic, count in self.published.items():
+            values[f'published.{topic}'] = count
+        self.status.set(level, state, values)
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the node until shutdown (Ctrl-C or SIGINT/SIGTERM)."""
+    """Run the node until SIGINT or SIGTERM; exit status 0 after a clean stop."""
     apply_ros_env_defaults()
-    rclpy.init(args=args)
-    node = SimNode()
+    stop = threading.Event()
+
+    def request_stop(_signum: int, _frame: Any) -> None:
+        stop.set()
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous: dict[int, Callable[..., Any] | int | None] = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, request_stop)
+    node: SimNode | None = None
+    executor = SingleThreadedExecutor()
+    code = 0
     try:
-        rclpy.spin(node)
+        node = SimNode()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+    except SimConfigError as exc:
+        print(f'sim_node: invalid configuration: {exc}', file=sys.stderr)
+        code = 2
+    except paths.ConfigNotFoundError as exc:
+        print(f'sim_node: {exc}', file=sys.stderr)
+        code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        node.destroy_node()
+        if node is not None:
+            node._stopping = True  # no publish from here on
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
+    if code:
+        sys.exit(code)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,230 @@
+"""The simulated plant: vehicle-manipulator dynamics, actuator dynamics, faults, sensors.
+
+``Plant(model, config)`` integrates Eqs. 10-11 of the paper (``qdot = B(q) w``,
+``M wdot + xi = E F``) together with the thruster and joint-actuator dynamics, one
+compiled call per control period (``UvmsModel.actuated_steps``), with the command held
+over the period (zero-order hold). Time is kept as an integer count of plant steps, so
+``time`` is exact at every control instant ``t_k = k T``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from uvms_model import kernels
+from uvms_model.model import RK4_TABLEAU, UvmsModel
+from uvms_sim.command import CommandCheck, CommandValidator
+from uvms_sim.config import SimConfig, SimConfigError
+
+FloatArray = NDArray[np.float64]
+__all__ = ['CommandCheck', 'CommandValidator', 'Plant', 'TABLEAUS', 'plant_model']
+
+# Butcher tableaus (A, b) of the selectable explicit methods.
+TABLEAUS: dict[str, tuple[FloatArray, FloatArray]] = {
+    'rk4': RK4_TABLEAU,
+    'heun': (np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([0.5, 0.5])),
+    'euler': (np.array([[0.0]]), np.array([1.0])),
+}
+ORDERS = {'rk4': 4, 'heun': 2, 'euler': 1}
+
+
+def plant_model(model: UvmsModel, config: SimConfig) -> UvmsModel:
+    """Return the plant's model: ``model`` (nominal) or ``model.perturbed(scale, seed)``."""
+    if config.model_error == 'perturbed':
+        return model.perturbed(config.model_error_scale, config.model_error_seed)
+    return model
+
+
+class Plant:
+    """The simulated vehicle-manipulator system (see ``docs/sim.md``).
+
+    Parameters
+    ----------
+    model : UvmsModel
+        The plant's model (use :func:`plant_model` for the configured model error).
+    config : SimConfig
+        Validated configuration; its actuator names must be the model's.
+    """
+
+    def __init__(self, model: UvmsModel, config: SimConfig) -> None:
+        if tuple(model.actuator_names) != config.actuator_names:
+            raise SimConfigError(f'sim_node.actuator_names: {list(config.actuator_names)} '
+                                 f'differ from the model\'s {list(model.actuator_names)}')
+        if len(config.initial_q) != model.dof:
+            raise SimConfigError(f'sim_node.initial_q: needs {model.dof} entries')
+        self.model = model
+        self.config = config
+        p = model.n_actuators
+        nt = config.n_thrusters
+        kind = np.zeros(p, dtype=np.int64)
+        p1 = np.ones(p)
+        p2 = np.ones(p)
+        thr = config.thrusters
+        if thr.model == 'yoerger':
+            kind[:nt] = kernels.ACTUATOR_YOERGER
+            p1[:nt] = thr.alpha
+            p2[:nt] = thr.thrust_coefficient
+        elif thr.model == 'first_order':
+            kind[:nt] = kernels.ACTUATOR_FIRST_ORDER
+            p1[:nt] = thr.time_constant_s
+        if config.joint_model == 'first_order':
+            kind[nt:] = kernels.ACTUATOR_FIRST_ORDER
+            p1[nt:] = config.joint_time_constant_s
+        self._kind, self._p1, self._p2 = kind, p1, p2
+        self._tableau = TABLEAUS[config.integrator]
+        self._steps = config.steps_per_period
+        self._dt = config.plant_dt
+        self._rng = np.random.default_rng(config.noise.seed)
+        n = config.noise
+        dof = model.dof
+        nj = dof - 6
+        self._noise_mean = np.array(
+            [n.position_mean_m] * 3 + [n.angle_mean_rad] * (3 + nj)
+            + [n.linear_velocity_mean_mps] * 3 + [n.angular_velocity_mean_radps] * (3 + nj))
+        self._noise_sd = np.array(
+            [n.position_sd_m] * 3 + [n.angle_sd_rad] * (3 + nj)
+            + [n.linear_velocity_sd_mps] * 3 + [n.angular_velocity_sd_radps] * (3 + nj))
+        self._step_count = 0
+        self._efficiency = np.array(config.actuator_efficiency, dtype=np.float64)
+        self._flagged = self._efficiency < config.fault_flag_below
+        self._pending: list[tuple[int, str, float]] = []  # (due step, actuator, reported)
+        self._q: FloatArray = np.zeros(dof)
+        self._w: FloatArray = np.zeros(dof)
+        self._xa: FloatArray = np.zeros(p)
+        self._command: FloatArray = np.zeros(p)
+        self._applied: FloatArray = np.zeros(p)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def time(self) -> float:
+        """Simulation time (s)."""
+        return self._step_count * self._dt
+
+    @property
+    def step_count(self) -> int:
+        """Plant steps taken since construction."""
+        return self._step_count
+
+    def true_state(self) -> tuple[FloatArray, FloatArray]:
+        """Exact ``(q, w)``: coordinates (m, rad; ``world_ned``) and body velocities (FRD)."""
+        return self._q.copy(), self._w.copy()
+
+    def measure(self) -> tuple[FloatArray, FloatArray]:
+        """Measured ``(q, w)``: the true state plus one seeded Gaussian draw (bias + noise).
+
+        Linear quantities get the position / linear-velocity noise, angles and joint
+        angles the angular noise, angular and joint rates the angular-velocity noise.
+        """
+        q, w = self.true_state()
+        if not self.config.noise.enabled:
+            return q, w
+        draw = self._noise_mean + self._noise_sd * self._rng.standard_normal(2 * self.model.dof)
+        dof = self.model.dof
+        return q + draw[:dof], w + draw[dof:]
+
+    def current_velocity(self) -> FloatArray:
+        """Water current now (``world_ned``, m/s)."""
+        return self.config.current.at(self.time)
+
+    def actuator_state(self) -> FloatArray:
+        """Return the actuator states (rad/s: Yoerger thrusters; N, N m: first order)."""
+        return self._xa.copy()
+
+    def applied_efforts(self) -> FloatArray:
+        """Efforts the actuators produce now (N, N m): dynamics, faults and limits included."""
+        return self._applied.copy()
+
+    def commanded(self) -> FloatArray:
+        """Return the command held over the last period (N, N m, clipped to the limits)."""
+        return self._command.copy()
+
+    # ------------------------------------------------------------------ stepping
+    def advance(self, command: ArrayLike, duration: float | None = None) -> None:
+        """Integrate one control period with ``command`` (N, N m) held (zero-order hold).
+
+        ``duration`` (s) must be the control period (``None``: the period). The plant takes
+        ``plant_rate_hz / control_rate_hz`` steps of the configured integrator in one
+        compiled call; the thruster states step with the plant's own step.
+
+        Raises
+        ------
+        ValueError
+            A command of the wrong length or with non-finite entries (check commands
+            with :class:`CommandValidator` first), or another duration.
+        """
+        u = np.array(command, dtype=np.float64).reshape(-1)
+        if u.shape != (self.model.n_actuators,) or not np.all(np.isfinite(u)):
+            raise ValueError(f'command: {self.model.n_actuators} finite efforts needed')
+        period = self.config.control_period
+        if duration is not None and abs(float(duration) - period) > 1e-9:
+            raise ValueError(f'duration: the plant advances by its control period {period} s '
+                             f'(got {duration})')
+        self._command = np.clip(u, self.model.actuator_min, self.model.actuator_max)
+        q, w, xa, applied = self.model.actuated_steps(
+            self._q, self._w, self._xa, self._command, self._dt, self._steps,
+            kind=self._kind, p1=self._p1, p2=self._p2, efficiency=self._efficiency,
+            tableau=self._tableau, current=self.current_velocity())
+        self._q, self._w, self._xa, self._applied = q, w, xa, applied
+        self._step_count += self._steps
+
+    def _outputs(self) -> FloatArray:
+        """Compute the applied efforts of the current actuator state (no time passes)."""
+        *_, applied = self.model.actuated_steps(
+            self._q, self._w, self._xa, self._command, self._dt, 0, kind=self._kind,
+            p1=self._p1, p2=self._p2, efficiency=self._efficiency, tableau=self._tableau,
+            current=self.current_velocity())
+        return applied
+
+    # ------------------------------------------------------------------ faults
+    def efficiency(self) -> FloatArray:
+        """Actuator efficiencies (1 healthy, 0 failed, between: partial)."""
+        return self._efficiency.copy()
+
+    def set_actuator_efficiency(self, actuator: str, efficiency: float) -> None:
+        """Fail (0), restore (1) or degrade an actuator from now on; its output scales at once.
+
+        A change of the health monitor's flag (efficiency below ``fault_flag_below``)
+        schedules a fault report ``fault_detection_delay_s`` later (none when
+        ``fault_report`` is false).
+        """
+        if actuator not in self.config.actuator_names:
+            raise ValueError(f'unknown actuator {actuator!r}')
+        eff = float(efficiency)
+        if not 0.0 <= eff <= 1.0:
+            raise ValueError(f'efficiency of {actuator} must be in [0, 1] (got {efficiency})')
+        i = self.config.actuator_names.index(actuator)
+        self._efficiency[i] = eff
+        self._applied = self._outputs()
+        flagged = eff < self.config.fault_flag_below
+        if flagged != self._flagged[i]:
+            self._flagged[i] = flagged
+            if self.config.fault_report:
+                delay_steps = math.ceil(self.config.fault_detection_delay_s / self._dt - 1e-9)
+                self._pending.append((self._step_count + delay_steps, actuator,
+                                      0.0 if flagged else 1.0))
+
+    def due_fault_reports(self) -> list[tuple[str, float]]:
+        """Health monitor: the reports due now, ``[(actuator, 0.0 faulty | 1.0 healthy)]``.
+
+        Each is returned once, in the order the faults happened.
+        """
+        due = [(a, e) for s, a, e in self._pending if s <= self._step_count]
+        self._pending = [item for item in self._pending if item[0] > self._step_count]
+        return due
+
+    # ------------------------------------------------------------------ reset
+    def reset(self) -> None:
+        """Restore the initial state (config): ``q``, ``w``, actuator states, held command.
+
+        Time, faults (efficiencies) and the noise generator go on (``/sim_node/reset``
+        keeps the clock monotonic and the injected faults).
+        """
+        self._q = np.array(self.config.initial_q, dtype=np.float64)
+        self._w = np.array(self.config.initial_w, dtype=np.float64)
+        self._xa = np.zeros(self.model.n_actuators)
+        self._command = np.zeros(self.model.n_actuators)
+        self._applied = self._outputs()
