@@ -5,7 +5,7 @@ import math
 import signal
 import threading
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -97,15 +97,16 @@ def test_lockstep_streams_faults_reset_pause_and_bad_commands(processes, probe):
                     'lockstep.timeout_s:=60.0')
     probe.wait_for_node(names.SIM_NODE)
 
-    # the sim pauses at t = 0.5 s (a scenario event), the echo answered every period
+    # the sim pauses at t = 0.5 s (a scenario event) before it publishes that state; the
+    # echo answered every period before
     def paused():
-        _, values = sim_values(diag)
-        return odom and stamp_ns(odom[-1]) == NS // 2 and \
-            values.get('sim_time_s') == '0.500'
+        status, values = sim_values(diag)
+        return odom and stamp_ns(odom[-1]) == 49 * NS // 100 and \
+            values.get('sim_time_s') == '0.500' and 'paused' in status.message
     ut.wait_for(paused, 60, 'pause at t = 0.5 s', on_timeout=processes.report)
     stamps = sorted({stamp_ns(m) for m in odom})
     assert stamps == [k * NS // 100 for k in range(len(stamps))]  # every period, on sim time
-    assert stamps[-1] == NS // 2
+    assert stamps[-1] == 49 * NS // 100
     assert {stamp_ns(m) for m in truth} == set(stamps)
     ticks = sorted({convert.clock_from_msg(c) for c in clock})
     assert ticks and all(abs(t * 100 - round(t * 100)) < 1e-9 for t in ticks)
@@ -157,7 +158,7 @@ def test_lockstep_streams_faults_reset_pause_and_bad_commands(processes, probe):
     status, values = sim_values(diag)
     assert 'joint_9' in values['last_rejection']
     assert stamp_ns(odom[-1]) == t_wait  # none of them was integrated
-    assert status.level == 1  # WARN: says so
+    assert status.level == DiagnosticStatus.WARN  # says so
 
     # reset: back to the initial state (vehicle at the origin, level), time kept
     moved = truth[-1].pose.pose.position
