@@ -353,36 +353,21 @@ class UvmsModel:
         s) or ``ACTUATOR_YOERGER`` (``p1`` = alpha, 1/rad; ``p2`` = ``C_t``,
         N s^2/rad^2; Yoerger, Cooke & Slotine 1990). ``efficiency`` scales each output
         (1 healthy, 0 failed); ``tableau`` is ``(A, b)`` of the method (default RK4).
+        :meth:`actuated_stepper` prepares the same call once for a loop.
 
         Returns
         -------
         q, w, actuator_state, applied
             State after the steps and the efforts applied at its end (N, N m).
         """
-        if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
-            raise ValueError(f"steps must be an integer >= 0 (got {steps!r})")
-        if not (float(dt) > 0.0 and np.isfinite(dt)):
-            raise ValueError(f"dt must be positive and finite (got {dt!r})")
-        p = self.n_actuators
-        u = np.clip(self._vec(command, p, "command"), self.actuator_min, self.actuator_max)
-        if not np.all(np.isfinite(u)):
-            raise ValueError("command must be finite")
-        kinds = np.array(kind, dtype=np.int64)
-        if kinds.shape != (p,) or not np.all((kinds >= 0) & (kinds <= k.ACTUATOR_YOERGER)):
-            raise ValueError(f"kind: one of 0, 1, 2 per actuator (got {kinds.tolist()})")
-        eff = np.ones(p) if efficiency is None else self._vec(efficiency, p, "efficiency")
-        if tableau is None:
-            rk_a, rk_b = RK4_TABLEAU
-        else:
-            rk_a = np.array(tableau[0], dtype=np.float64)
-            rk_b = np.array(tableau[1], dtype=np.float64)
-        return k.plant_steps(
-            self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
-            self._vec(actuator_state, p, "actuator_state"), u, eff, kinds,
-            self._vec(p1, p, "p1"), self._vec(p2, p, "p2"), np.array(self.actuator_min),
-            np.array(self.actuator_max), float(dt), int(steps), rk_a, rk_b, self._tree,
-            self._axes, self._inertia, self._restoring, self._drag6, self._strip, self._ee,
-            self._gravity_dir, self._act, self._added, self._current(current))
+        stepper = self.actuated_stepper(kind, p1, p2, tableau)
+        return stepper(q, w, actuator_state, command, dt, steps, efficiency, current)
+
+    def actuated_stepper(self, kind: ArrayLike, p1: ArrayLike, p2: ArrayLike,
+                         tableau: tuple[ArrayLike, ArrayLike] | None = None
+                         ) -> ActuatedStepper:
+        """Validate the actuator models once: the fast callable of :meth:`actuated_steps`."""
+        return ActuatedStepper(self, kind, p1, p2, tableau)
 
     # ------------------------------------------------------------------ energy
     def kinetic_energy(self, q: ArrayLike, w: ArrayLike) -> float:
@@ -509,3 +494,61 @@ class UvmsModel:
         return (f"UvmsModel(dof={self.dof}, actuators={self.n_actuators}, "
                 f"source={self.config.source!r})")
 
+
+
+class ActuatedStepper:
+    """:meth:`UvmsModel.actuated_steps` with the actuator models validated once.
+
+    Calling it checks only the shapes and finiteness of the state and the command (the
+    plant calls it once per control period).
+    """
+
+    def __init__(self, model: UvmsModel, kind: ArrayLike, p1: ArrayLike, p2: ArrayLike,
+                 tableau: tuple[ArrayLike, ArrayLike] | None = None) -> None:
+        p = model.n_actuators
+        kinds = np.array(kind, dtype=np.int64)
+        if kinds.shape != (p,) or not np.all((kinds >= 0) & (kinds <= k.ACTUATOR_YOERGER)):
+            raise ValueError(f"kind: one of 0, 1, 2 per actuator (got {kinds.tolist()})")
+        a1 = np.array(model._vec(p1, p, "p1"))
+        a2 = np.array(model._vec(p2, p, "p2"))
+        used1 = kinds != k.ACTUATOR_IDEAL
+        used2 = kinds == k.ACTUATOR_YOERGER
+        if not (np.all(np.isfinite(a1)) and np.all(a1[used1] > 0.0)
+                and np.all(np.isfinite(a2)) and np.all(a2[used2] > 0.0)):
+            raise ValueError("p1, p2: positive and finite for the actuators that use them")
+        rk_a, rk_b = RK4_TABLEAU if tableau is None else tableau
+        self._a = np.array(rk_a, dtype=np.float64)
+        self._b = np.array(rk_b, dtype=np.float64)
+        s = self._b.shape[0]
+        if self._a.shape != (s, s) or np.any(np.triu(self._a) != 0.0):
+            raise ValueError("tableau: an explicit method, A strictly lower triangular (s, s)")
+        self._model = model
+        self._kind, self._p1, self._p2 = kinds, a1, a2
+        self._fmin = np.array(model.actuator_min)
+        self._fmax = np.array(model.actuator_max)
+        self._ones = np.ones(p)
+        m = model
+        self._tail = (m._tree, m._axes, m._inertia, m._restoring, m._drag6, m._strip, m._ee,
+                      m._gravity_dir, m._act, m._added)
+
+    def __call__(self, q: ArrayLike, w: ArrayLike, actuator_state: ArrayLike,
+                 command: ArrayLike, dt: float, steps: int,
+                 efficiency: ArrayLike | None = None, current: ArrayLike | None = None
+                 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Take ``steps`` steps of ``dt`` (s); see :meth:`UvmsModel.actuated_steps`."""
+        m = self._model
+        if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
+            raise ValueError(f"steps must be an integer >= 0 (got {steps!r})")
+        if not (float(dt) > 0.0 and np.isfinite(dt)):
+            raise ValueError(f"dt must be positive and finite (got {dt!r})")
+        p = m.n_actuators
+        u = m._vec(command, p, "command")
+        if not np.all(np.isfinite(u)):
+            raise ValueError("command must be finite")
+        u = np.minimum(np.maximum(u, self._fmin), self._fmax)
+        eff = self._ones if efficiency is None else m._vec(efficiency, p, "efficiency")
+        return k.plant_steps(
+            m._vec(q, m.dof, "q"), m._vec(w, m.dof, "w"),
+            m._vec(actuator_state, p, "actuator_state"), u, eff, self._kind, self._p1,
+            self._p2, self._fmin, self._fmax, float(dt), int(steps), self._a, self._b,
+            *self._tail, m._current(current))

@@ -73,9 +73,12 @@ class Plant:
         if config.joint_model == 'first_order':
             kind[nt:] = kernels.ACTUATOR_FIRST_ORDER
             p1[nt:] = config.joint_time_constant_s
-        self._kind, self._p1, self._p2 = kind, p1, p2
         self._tableau = TABLEAUS[config.integrator]
+        self._stepper = model.actuated_stepper(kind, p1, p2, self._tableau)
         self._steps = config.steps_per_period
+        self._period = config.control_period
+        self._fmin = np.array(model.actuator_min)
+        self._fmax = np.array(model.actuator_max)
         self._dt = config.plant_dt
         self._rng = np.random.default_rng(config.noise.seed)
         n = config.noise
@@ -130,6 +133,13 @@ class Plant:
         """Water current now (``world_ned``, m/s)."""
         return self.config.current.at(self.time)
 
+    def _current(self) -> FloatArray | None:
+        """Return the current held over the next period (``None``: still water, fast path)."""
+        c = self.config.current
+        if not any(c.velocity_ned) and not any(c.amplitude_ned):
+            return None
+        return c.at(self.time)
+
     def actuator_state(self) -> FloatArray:
         """Return the actuator states (rad/s: Yoerger thrusters; N, N m: first order)."""
         return self._xa.copy()
@@ -159,24 +169,20 @@ class Plant:
         u = np.array(command, dtype=np.float64).reshape(-1)
         if u.shape != (self.model.n_actuators,) or not np.all(np.isfinite(u)):
             raise ValueError(f'command: {self.model.n_actuators} finite efforts needed')
-        period = self.config.control_period
+        period = self._period
         if duration is not None and abs(float(duration) - period) > 1e-9:
             raise ValueError(f'duration: the plant advances by its control period {period} s '
                              f'(got {duration})')
-        self._command = np.clip(u, self.model.actuator_min, self.model.actuator_max)
-        q, w, xa, applied = self.model.actuated_steps(
-            self._q, self._w, self._xa, self._command, self._dt, self._steps,
-            kind=self._kind, p1=self._p1, p2=self._p2, efficiency=self._efficiency,
-            tableau=self._tableau, current=self.current_velocity())
+        self._command = np.minimum(np.maximum(u, self._fmin), self._fmax)
+        q, w, xa, applied = self._stepper(self._q, self._w, self._xa, self._command, self._dt,
+                                          self._steps, self._efficiency, self._current())
         self._q, self._w, self._xa, self._applied = q, w, xa, applied
         self._step_count += self._steps
 
     def _outputs(self) -> FloatArray:
         """Compute the applied efforts of the current actuator state (no time passes)."""
-        *_, applied = self.model.actuated_steps(
-            self._q, self._w, self._xa, self._command, self._dt, 0, kind=self._kind,
-            p1=self._p1, p2=self._p2, efficiency=self._efficiency, tableau=self._tableau,
-            current=self.current_velocity())
+        *_, applied = self._stepper(self._q, self._w, self._xa, self._command, self._dt, 0,
+                                    self._efficiency, None)
         return applied
 
     # ------------------------------------------------------------------ faults
