@@ -1,0 +1,290 @@
+"""Configuration of the controller and allocator (``allocator_node: ros__parameters:``).
+
+One frozen dataclass, built from the same parameters the node declares (flat dotted
+names as ROS 2 gives them, or nested mappings as YAML holds them), validated once.
+Every error names the field (:class:`AllocatorConfigError`, a ``ValueError``).
+Choices and their reasons: ``docs/allocator.md``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+import math
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+ALLOCATIONS = ('weighted', 'baseline')
+SAFE_OUTPUTS = ('zero_rate', 'zero_command')
+NODE_KEY = 'allocator_node'
+# Parameters of the node that are not the core's (ROS declares use_sim_time itself).
+IGNORED_KEYS = frozenset({'use_sim_time'})
+
+# Default gains: a triple closed-loop pole at -omega per coordinate,
+# s^3 + 3 w s^2 + 3 w^2 s + w^3 (critically damped, no overshoot of the error).
+# Vehicle translation and yaw: omega = 1.0 rad/s, above the vehicle's 0.15 Hz
+# (0.94 rad/s) natural frequency; roll and pitch: 2.0 rad/s (attitude is held stiffer);
+# joints: 8.0 rad/s, below the arm's 1.5 Hz (9.4 rad/s) (paper Sec. 3.1).
+DEFAULT_OMEGA = (1.0, 1.0, 1.0, 2.0, 2.0, 1.0, 8.0, 8.0, 8.0)
+
+
+class AllocatorConfigError(ValueError):
+    """An invalid allocator parameter; the message names the field."""
+
+
+@dataclass(frozen=True)
+class AllocatorConfig:
+    """Validated parameters of the controller and allocator.
+
+    Attributes
+    ----------
+    model_config : str
+        Model file (``uvms.yaml``: looked up in ``share/uvms_model/config``; else a path).
+    actuator_names : tuple of str
+        Expected actuator names (empty: take the model's); checked against the model.
+    control_rate_hz : float
+        Control rate (Hz); ``step`` is called every ``1 / control_rate_hz`` s.
+    allocation : str
+        ``weighted`` (fault-saturation matrix, Eqs. 15-23, with the priority layer) or
+        ``baseline`` (plain pseudoinverse of the generalized force, clipped).
+    k1, k2, k3 : tuple of float
+        Per-coordinate gains of the error equation ``e''' + K1 e'' + K2 e' + K3 e = 0``
+        (1/s, 1/s^2, 1/s^3); each cubic must be Hurwitz.
+    saturation_c : tuple of float
+        ``C_i`` of Eq. 18 per actuator (N or N m); larger C: weights grow later.
+    position_error_limit, velocity_error_limit : tuple of float
+        Nested saturation of the error terms per coordinate (m or rad; m/s or rad/s):
+        ``K2 e' + K3 e`` becomes ``K2 sat(e' + (K3/K2) sat(e))``, the same for small
+        errors, a bounded catch-up velocity for large ones (no outer-loop windup).
+    priority_weights : tuple of float
+        Row weights of the box-constrained allocation per coordinate (roll and pitch
+        first: vehicle attitude over task tracking when demands exceed the limits).
+    rank_tolerance : float
+        Eigenvalues of the row-scaled ``eta Gamma eta^T`` below ``rank_tolerance`` times
+        the largest are damped (selective damped least squares) and reported lost.
+    regularization : float
+        Weight of the change of thrust in the box-constrained allocation (relative).
+    blend_time : float
+        Duration (s) of the smooth switch to a new plan (0: switch at once).
+    safe_output : str
+        ``zero_rate`` (hold the integrated thrust) or ``zero_command`` (all zero).
+    max_state_age : float
+        A state older than this (s) is refused (safe output).
+    reported_efficiency : tuple of float
+        Initial efficiency per actuator (1 healthy, 0 failed, partial in between).
+    model_error_scale, model_error_seed : float, int
+        The controller's model is ``model.perturbed(scale, seed)`` if ``scale > 0``.
+    """
+
+    model_config: str = 'uvms.yaml'
+    actuator_names: tuple[str, ...] = ()
+    control_rate_hz: float = 100.0
+    allocation: str = 'weighted'
+    k1: tuple[float, ...] = tuple(3.0 * w for w in DEFAULT_OMEGA)
+    k2: tuple[float, ...] = tuple(3.0 * w * w for w in DEFAULT_OMEGA)
+    k3: tuple[float, ...] = tuple(w ** 3 for w in DEFAULT_OMEGA)
+    saturation_c: tuple[float, ...] = (1.0,) * 11
+    position_error_limit: tuple[float, ...] = (0.5, 0.5, 0.5, 0.3, 0.3, 0.5, 0.5, 0.5, 0.5)
+    velocity_error_limit: tuple[float, ...] = (0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 1.0, 1.0, 1.0)
+    priority_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1000.0, 1000.0, 1.0, 1.0, 1.0, 1.0)
+    rank_tolerance: float = 1e-6
+    regularization: float = 1e-6
+    blend_time: float = 1.0
+    safe_output: str = 'zero_rate'
+    max_state_age: float = 0.1
+    reported_efficiency: tuple[float, ...] = (1.0,) * 11
+    model_error_scale: float = 0.0
+    model_error_seed: int = 0
+
+    # parameter name (ROS, dotted) -> attribute
+    PARAMETERS: ClassVar[dict[str, str]] = {
+        'model_config': 'model_config',
+        'actuator_names': 'actuator_names',
+        'control_rate_hz': 'control_rate_hz',
+        'allocation': 'allocation',
+        'gains.k1': 'k1',
+        'gains.k2': 'k2',
+        'gains.k3': 'k3',
+        'saturation.c': 'saturation_c',
+        'error_limits.position': 'position_error_limit',
+        'error_limits.velocity': 'velocity_error_limit',
+        'priority_weights': 'priority_weights',
+        'rank_tolerance': 'rank_tolerance',
+        'regularization': 'regularization',
+        'blend_time': 'blend_time',
+        'safe_output': 'safe_output',
+        'max_state_age': 'max_state_age',
+        'reported_efficiency': 'reported_efficiency',
+        'model_error.scale': 'model_error_scale',
+        'model_error.seed': 'model_error_seed',
+    }
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def period(self) -> float:
+        """Control period ``T = 1 / control_rate_hz`` (s)."""
+        return 1.0 / self.control_rate_hz
+
+    def gains(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Return ``(K1, K2, K3)`` as arrays (one entry per coordinate)."""
+        return (np.array(self.k1), np.array(self.k2), np.array(self.k3))
+
+    def parameters(self) -> dict[str, Any]:
+        """Return the config as flat ROS parameters (inverse of :meth:`from_parameters`)."""
+        out: dict[str, Any] = {}
+        for name, attr in self.PARAMETERS.items():
+            value = getattr(self, attr)
+            out[name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, Any]) -> AllocatorConfig:
+        """Build from ROS parameters (flat dotted names or nested mappings)."""
+        flat = _flatten(params)
+        kwargs: dict[str, Any] = {}
+        for name, value in flat.items():
+            if name in IGNORED_KEYS:
+                continue
+            if name not in cls.PARAMETERS:
+                raise AllocatorConfigError(
+                    f'{name}: unknown parameter (known: {", ".join(sorted(cls.PARAMETERS))})')
+            kwargs[cls.PARAMETERS[name]] = _convert(name, cls.PARAMETERS[name], value)
+        return cls(**kwargs)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> AllocatorConfig:
+        """Build from a parameter file (``allocator_node: ros__parameters: ...``)."""
+        import yaml
+
+        text = Path(path).read_text()
+        data = yaml.safe_load(text) or {}
+        try:
+            params = data[NODE_KEY]['ros__parameters']
+        except (KeyError, TypeError) as exc:
+            raise AllocatorConfigError(
+                f'{path}: expected {NODE_KEY}: ros__parameters: (a mapping)') from exc
+        try:
+            return cls.from_parameters(params or {})
+        except AllocatorConfigError as exc:
+            raise AllocatorConfigError(f'{path}: {exc}') from exc
+
+
+_TUPLE_FLOAT = {'k1', 'k2', 'k3', 'saturation_c', 'priority_weights', 'reported_efficiency',
+                'position_error_limit', 'velocity_error_limit'}
+_FLOAT = {'control_rate_hz', 'rank_tolerance', 'regularization', 'blend_time',
+          'max_state_age', 'model_error_scale'}
+
+
+def _flatten(params: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in params.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, name + '.'))
+        else:
+            out[name] = value
+    return out
+
+
+def _convert(name: str, attr: str, value: Any) -> Any:
+    try:
+        if attr in _TUPLE_FLOAT:
+            if isinstance(value, str | bytes) or not hasattr(value, '__iter__'):
+                raise TypeError('a list of numbers')
+            return tuple(_number(v) for v in value)
+        if attr == 'actuator_names':
+            if isinstance(value, str) or not hasattr(value, '__iter__'):
+                raise TypeError('a list of names')
+            return tuple(str(v) for v in value)
+        if attr in _FLOAT:
+            return _number(value)
+        if attr == 'model_error_seed':
+            if isinstance(value, bool) or not isinstance(value, int | np.integer):
+                raise TypeError('an integer')
+            return int(value)
+        if not isinstance(value, str):
+            raise TypeError('a string')
+        return value
+    except (TypeError, ValueError) as exc:
+        raise AllocatorConfigError(f'{name}: must be {exc} (got {value!r})') from None
+
+
+def _number(v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+        raise TypeError('a number')
+    return float(v)
+
+
+def hurwitz(k1: float, k2: float, k3: float) -> bool:
+    """Return whether ``s^3 + k1 s^2 + k2 s + k3`` is Hurwitz (Routh: all > 0, k1 k2 > k3)."""
+    return k1 > 0.0 and k2 > 0.0 and k3 > 0.0 and k1 * k2 > k3
+
+
+def _validate(c: AllocatorConfig) -> None:
+    def fail(name: str, why: str) -> None:
+        raise AllocatorConfigError(f'{name}: {why}')
+
+    def finite(name: str, v: float) -> None:
+        if not math.isfinite(v):
+            fail(name, f'must be finite (got {v})')
+
+    if not c.model_config:
+        fail('model_config', 'must not be empty')
+    finite('control_rate_hz', c.control_rate_hz)
+    if not 10.0 <= c.control_rate_hz <= 2000.0:
+        fail('control_rate_hz', f'must be in [10, 2000] Hz (got {c.control_rate_hz})')
+    if c.allocation not in ALLOCATIONS:
+        fail('allocation', f'must be one of {ALLOCATIONS} (got {c.allocation!r})')
+    if c.safe_output not in SAFE_OUTPUTS:
+        fail('safe_output', f'must be one of {SAFE_OUTPUTS} (got {c.safe_output!r})')
+    n = len(c.k1)
+    for name, gains in (('gains.k1', c.k1), ('gains.k2', c.k2), ('gains.k3', c.k3),
+                        ('priority_weights', c.priority_weights),
+                        ('error_limits.position', c.position_error_limit),
+                        ('error_limits.velocity', c.velocity_error_limit)):
+        if len(gains) != n or n < 6:
+            fail(name, f'must have one value per coordinate, as gains.k1 ({n}) (got '
+                       f'{len(gains)})')
+        for v in gains:
+            finite(name, v)
+    for i, (a, b, g) in enumerate(zip(c.k1, c.k2, c.k3, strict=True)):
+        if not hurwitz(a, b, g):
+            fail('gains', f'coordinate {i}: s^3 + {a} s^2 + {b} s + {g} is not Hurwitz '
+                          '(need k1, k2, k3 > 0 and k1 k2 > k3)')
+    for name, values in (('priority_weights', c.priority_weights),
+                         ('error_limits.position', c.position_error_limit),
+                         ('error_limits.velocity', c.velocity_error_limit)):
+        if any(v <= 0.0 for v in values):
+            fail(name, f'must be > 0 (got {list(values)})')
+    if any(not math.isfinite(v) or v <= 0.0 for v in c.saturation_c):
+        fail('saturation.c', f'must be finite and > 0 (got {list(c.saturation_c)})')
+    if any(not math.isfinite(v) or not 0.0 <= v <= 1.0 for v in c.reported_efficiency):
+        fail('reported_efficiency', f'must be in [0, 1] (got {list(c.reported_efficiency)})')
+    for name, v, lo, hi in (('rank_tolerance', c.rank_tolerance, 0.0, 1.0),
+                            ('regularization', c.regularization, 0.0, 1.0)):
+        finite(name, v)
+        if not lo < v < hi:
+            fail(name, f'must be in ({lo}, {hi}) (got {v})')
+    finite('blend_time', c.blend_time)
+    if not 0.0 <= c.blend_time <= 60.0:
+        fail('blend_time', f'must be in [0, 60] s (got {c.blend_time})')
+    finite('max_state_age', c.max_state_age)
+    if not c.max_state_age > 0.0:
+        fail('max_state_age', f'must be > 0 s (got {c.max_state_age})')
+    finite('model_error.scale', c.model_error_scale)
+    if not 0.0 <= c.model_error_scale < 1.0:
+        fail('model_error.scale', f'must be in [0, 1) (got {c.model_error_scale})')
+    if len(set(c.actuator_names)) != len(c.actuator_names):
+        fail('actuator_names', f'must be unique (got {list(c.actuator_names)})')
+
+
+def config_fields() -> tuple[str, ...]:
+    """Return the attribute names of :class:`AllocatorConfig` (documentation, tests)."""
+    return tuple(f.name for f in fields(AllocatorConfig) if not f.name.startswith('_'))
