@@ -1,68 +1,262 @@
-"""ROS node of the controller and thrust allocator (``ros2 run uvms_allocator allocator_node``).
+"""ROS node of the controller and allocator (``ros2 run uvms_allocator allocator_node``).
 
-In this build the node serves the fault-report services (one ``std_srvs/SetBool`` per
-actuator, ``/uvms/allocator/faults/<actuator>/report``), keeps the set of reported
-faults and reports it on ``/diagnostics``. It computes and publishes no command yet.
+State-triggered (``docs/architecture.md``, "one control period"): it keeps the latest
+``/uvms/state/odometry`` and ``/uvms/state/joints``; when both carry the same stamp
+``t_k`` it calls :meth:`uvms_allocator.Allocator.step` once and publishes
+``/uvms/actuators/command`` (stamped ``t_k``), ``/uvms/reference/setpoint`` and
+``/uvms/wrench``. The plan comes from the latched ``/uvms/reference/joint_trajectory``.
+Every decision (validity, age, safe output, faults) is the core's; this file converts
+messages and reports. Serves ``/uvms/allocator/faults/<actuator>/report`` (SetBool);
+partial faults: the ``reported_efficiency`` parameter.
 """
 
 from __future__ import annotations
 
-from rcl_interfaces.msg import ParameterDescriptor
+import signal
+import time
+from typing import Any
+
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
-from uvms_msgs_py import diagnostics, names
+from uvms_allocator.config import AllocatorConfig, AllocatorConfigError
+from uvms_allocator.core import Allocator, StepOutput
+from uvms_allocator.trajectory import TrajectoryError
+from uvms_model import UvmsModel
+from uvms_msgs_py import convert, diagnostics, names, paths, qos
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
 
 ROLE = (
-    'tracks the setpoint and allocates thrusts and joint torques: '
-    f'{names.ACTUATORS_COMMAND_TOPIC}, {names.WRENCH_TOPIC}; acts on fault reports'
+    'tracks the plan (third-order model-based law) and allocates thrusts and joint '
+    f'torques: {names.ACTUATORS_COMMAND_TOPIC}, {names.WRENCH_TOPIC}, '
+    f'{names.REFERENCE_SETPOINT_TOPIC}; acts on fault reports'
 )
+DIAGNOSTICS_PERIOD_S = 1.0  # status values (cond, saturation) refresh at most this often
+
+_DESCRIPTIONS = {
+    'model_config': 'model file: a bare name is looked up in share/uvms_model/config',
+    'actuator_names': 'actuators (thruster_1..8, joint_1..n); must match the model',
+    'control_rate_hz': 'control rate (Hz): states are answered at this rate (sim time)',
+    'allocation': 'weighted (fault-saturation, priority layer) or baseline (pinv + clip)',
+    'gains.k1': 'acceleration-error gain K1 per coordinate (1/s)',
+    'gains.k2': 'velocity-error gain K2 per coordinate (1/s^2)',
+    'gains.k3': 'position-error gain K3 per coordinate (1/s^3)',
+    'error_limits.position': 'nested saturation of the position error (m, rad)',
+    'error_limits.velocity': 'nested saturation of the catch-up velocity (m/s, rad/s)',
+    'saturation.c': 'C_i of Eq. 18 per actuator (N, N m)',
+    'priority_weights': 'row weights of the priority allocation (roll, pitch first)',
+    'rank_tolerance': 'relative eigenvalue below which a direction is damped and lost',
+    'regularization': 'relative weight of the thrust change in the priority allocation',
+    'blend_time': 'duration of the smooth switch to a new plan (s)',
+    'safe_output': 'zero_rate (hold the integrated thrust) or zero_command',
+    'max_state_age': 'a state older than this is refused (s)',
+    'reported_efficiency': 'reported efficiency per actuator: 1 healthy, 0 failed, '
+                           'partial in between (live)',
+    'model_error.scale': "controller's model = model.perturbed(scale, seed) if > 0",
+    'model_error.seed': 'seed of the model error',
+}
 
 
 class AllocatorNode(Node):
-    """Allocator node: fault-report services and status reporting in this build."""
+    """Thin ROS wrapper of :class:`uvms_allocator.Allocator`."""
 
     def __init__(self) -> None:
         super().__init__(names.ALLOCATOR_NODE)
-        actuators = self.declare_parameter(
-            'actuator_names',
-            list(names.actuator_names(names.PAPER_NUM_JOINTS)),
-            ParameterDescriptor(
-                description='actuators whose fault reports this node accepts '
-                '(thruster_1..8, joint_1..n)',
-                read_only=True,
-            ),
-        ).value
+        defaults = AllocatorConfig().parameters()
+        values: dict[str, Any] = {}
+        for name, default in defaults.items():
+            desc = ParameterDescriptor(description=_DESCRIPTIONS[name],
+                                       read_only=name != 'reported_efficiency')
+            if name == 'control_rate_hz':
+                desc.floating_point_range = [FloatingPointRange(from_value=10.0,
+                                                                to_value=2000.0)]
+            if name == 'actuator_names':
+                default = list(names.actuator_names(names.PAPER_NUM_JOINTS))
+            values[name] = self.declare_parameter(name, default, desc).value
+        self.config = AllocatorConfig.from_parameters(values)
+        model = UvmsModel.from_yaml(paths.resolve_config(self.config.model_config,
+                                                         'uvms_model'))
+        self.alloc = Allocator(model, self.config)
+        self.joint_names = list(self.alloc.joint_names)
+        self._odom: tuple[float, Any, Any] | None = None
+        self._joints: tuple[float, list[str], Any, Any] | None = None
+        self._last_answered = float('-inf')
+        self._overruns = 0
+        self._last_diag = 0.0
+        self._plan_info = 'none'
+        self.pub_cmd = self.create_publisher(JointState, names.ACTUATORS_COMMAND_TOPIC,
+                                             qos.QOS_STREAM)
+        self.pub_sp = self.create_publisher(JointTrajectory, names.REFERENCE_SETPOINT_TOPIC,
+                                            qos.QOS_STREAM)
+        self.pub_wrench = self.create_publisher(WrenchStamped, names.WRENCH_TOPIC,
+                                                qos.QOS_STREAM)
+        self.create_subscription(Odometry, names.STATE_ODOMETRY_TOPIC, self._on_odom,
+                                 qos.QOS_STREAM)
+        self.create_subscription(JointState, names.STATE_JOINTS_TOPIC, self._on_joints,
+                                 qos.QOS_STREAM)
+        self.create_subscription(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
+                                 self._on_plan, qos.QOS_LATCHED)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.status = diagnostics.StatusReporter(self, ROLE)
-        self.faults = FaultServices(
-            self,
-            list(actuators),
-            names.allocator_fault_report_service,
-            'reported faulty',
-            on_change=lambda _name, _faulty: self._report(),
-        )
-        self._report()
+        self.faults = FaultServices(self, list(self.alloc.actuator_names),
+                                    names.allocator_fault_report_service, 'reported faulty',
+                                    on_change=self._on_fault)
+        self._report(None, force=True)
 
-    def _report(self) -> None:
-        self.status.set(
-            diagnostics.OK,
-            'idle',
-            {
-                'publishes': names.DIAGNOSTICS_TOPIC,
-                'serves': names.ALLOCATOR_FAULT_REPORT_PATTERN,
-                'reported_faults': ', '.join(self.faults.faulty) or 'none',
-            },
-        )
+    # ------------------------------------------------------------------ inputs
+    def _on_fault(self, actuator: str, faulty: bool) -> None:
+        self.alloc.report_fault(actuator, 0.0 if faulty else 1.0)
+        self._report(None, force=True)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name == 'reported_efficiency':
+                try:
+                    self.alloc.set_efficiencies(list(p.value))
+                except (ValueError, TypeError) as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _on_plan(self, msg: JointTrajectory) -> None:
+        try:
+            coord_names, times, q, qd, qdd = convert.trajectory_from_msg(msg)
+            self.alloc.set_trajectory(convert.time_from_msg(msg.header.stamp), times, q,
+                                      qd, qdd, names=coord_names)
+        except (TrajectoryError, ValueError) as exc:
+            self.get_logger().error(f'plan refused: {exc}')
+            self._plan_info = f'refused: {exc}'
+        else:
+            self._plan_info = f'{len(times)} points, {times[-1]:.2f} s'
+            self.get_logger().info(f'plan received: {self._plan_info}')
+        self._report(None, force=True)
+
+    def _on_odom(self, msg: Odometry) -> None:
+        eta, nu = convert.odometry_from_msg(msg)
+        self._odom = (convert.time_from_msg(msg.header.stamp), eta, nu)
+        self._try_step()
+
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            jn, pos, vel, _ = convert.joint_state_from_msg(msg)
+        except ValueError as exc:
+            # A malformed message: handed to the core as a wrongly sized state.
+            jn, pos, vel = list(msg.name), [float('nan')], [float('nan')]
+            self.get_logger().warning(f'joint state: {exc}', throttle_duration_sec=1.0)
+        self._joints = (convert.time_from_msg(msg.header.stamp), jn, pos, vel)
+        self._try_step()
+
+    # ------------------------------------------------------------------ the period
+    def _try_step(self) -> None:
+        if self._odom is None or self._joints is None:
+            return
+        t_o, eta, nu = self._odom
+        t_j, jn, pos, vel = self._joints
+        t = max(t_o, t_j)
+        if t_o != t_j and abs(t_o - t_j) <= self.config.max_state_age:
+            return  # the other half of this state is on its way
+        if t < self._last_answered + 0.5 * self.config.period and t != self._last_answered:
+            return  # faster than the control rate: answered at control_rate_hz
+        import numpy as np
+
+        q = np.concatenate((eta, np.asarray(pos, dtype=float)))
+        w = np.concatenate((nu, np.asarray(vel, dtype=float)))
+        now = self.get_clock().now().nanoseconds * 1e-9
+        t0 = time.perf_counter()
+        out = self.alloc.step(t, q, w, state_time=min(t_o, t_j), now=now, joint_names=jn)
+        if time.perf_counter() - t0 > self.config.period:
+            self._overruns += 1
+        self._last_answered = t
+        self._publish(out)
+        self._report(out)
+
+    def _publish(self, out: StepOutput) -> None:
+        if out.status.waiting_for_plan or not rclpy.ok(context=self.context):
+            return
+        stamp = convert.time_to_msg(out.t)
+        self.pub_cmd.publish(convert.actuators_to_msg(self.alloc.actuator_names,
+                                                      out.command, stamp))
+        q_d, qd_d, qdd_d, _ = out.setpoint
+        self.pub_sp.publish(convert.setpoint_to_msg(self.alloc.coordinate_names, q_d, qd_d,
+                                                    qdd_d, stamp))
+        self.pub_wrench.publish(convert.wrench_to_msg(out.wrench, stamp))
+        if out.status.safe_output:
+            self.get_logger().warning(f'safe output: {out.status.reason}',
+                                      throttle_duration_sec=1.0)
+
+    def _report(self, out: StepOutput | None, force: bool = False) -> None:
+        if not rclpy.ok(context=self.context):
+            return
+        now = time.monotonic()
+        st = out.status if out is not None else None
+        if st is None:
+            level, message = diagnostics.OK, ('waiting for plan' if not self.alloc.has_plan
+                                              else 'plan received')
+        elif st.waiting_for_plan:
+            level, message = diagnostics.OK, 'waiting for plan'
+        elif st.safe_output:
+            level, message = diagnostics.ERROR, f'safe output: {st.reason}'
+        elif st.lost_directions:
+            level, message = diagnostics.WARN, 'rank lost: ' + '; '.join(st.lost_directions)
+        elif st.saturated:
+            level, message = diagnostics.WARN, 'tracking (saturated)'
+        else:
+            level, message = diagnostics.OK, 'tracking'
+        same = (level, message) == (self.status._level, self.status._message)
+        if same and not force and now - self._last_diag < DIAGNOSTICS_PERIOD_S:
+            return
+        self._last_diag = now
+        faults = {n: e for n, e in zip(self.alloc.actuator_names, self.alloc.efficiency,
+                                       strict=True) if e < 1.0}
+        values = {
+            'publishes': f'{names.ACTUATORS_COMMAND_TOPIC}, {names.REFERENCE_SETPOINT_TOPIC}, '
+                         f'{names.WRENCH_TOPIC}',
+            'serves': names.ALLOCATOR_FAULT_REPORT_PATTERN,
+            'allocation': self.config.allocation,
+            'control_rate_hz': self.config.control_rate_hz,
+            'plan': self._plan_info,
+            'reported_faults': ', '.join(self.faults.faulty) or 'none',
+            'efficiency': ', '.join(f'{n} {e:g}' for n, e in faults.items()) or 'all 1',
+            'mode': st.mode if st else 'waiting',
+            'saturated': ', '.join(st.saturated) if st and st.saturated else 'none',
+            'cond_eta_gamma_eta_t': f'{st.cond:.3g}' if st else 'n/a',
+            'lost_directions': '; '.join(st.lost_directions) if st and st.lost_directions
+            else 'none',
+            'safe_output': st.reason if st and st.safe_output else 'no',
+            'loop_overruns': self._overruns,
+        }
+        self.status.set(level, message, values)
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the node until shutdown (Ctrl-C or SIGINT/SIGTERM)."""
+    """Run the node until shutdown (Ctrl-C, SIGINT or SIGTERM: exit status 0)."""
     apply_ros_env_defaults()
+
+    def _terminate(_sig: int, _frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _terminate)
     rclpy.init(args=args)
-    node = AllocatorNode()
+    try:
+        node = AllocatorNode()
+    except (AllocatorConfigError, paths.ConfigNotFoundError, ValueError) as exc:
+        print(f'allocator_node: invalid configuration: {exc}', flush=True)
+        rclpy.try_shutdown()
+        raise SystemExit(1) from None
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -1,0 +1,383 @@
+"""Allocator core: config, trajectory sampling, law, allocation, guarantees (no ROS graph)."""
+
+import math
+
+import allocator_support as s
+from hypothesis import given, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import lsq_linear
+
+from uvms_allocator import Allocator, AllocatorConfig, AllocatorConfigError, TrajectoryError
+from uvms_allocator.allocation import (
+    box_lsq,
+    saturation_gradient,
+    saturation_weights,
+    weighted_pinv,
+)
+from uvms_allocator.trajectory import BlendSampler, HoldSampler, PlanSampler
+from uvms_msgs_py import paths
+
+MODEL = s.load_model()
+N, P = MODEL.dof, MODEL.n_actuators
+
+
+def hold_plan(alloc, q):
+    alloc.set_trajectory(0.0, [0.0], np.asarray(q)[None], np.zeros((1, N)), np.zeros((1, N)))
+
+
+# ---------------------------------------------------------------- config
+def test_installed_yaml_is_the_default_config():
+    cfg = AllocatorConfig.from_yaml(paths.package_config_path('uvms_allocator',
+                                                              'allocator.yaml'))
+    assert cfg.parameters() | {'actuator_names': []} == AllocatorConfig().parameters()
+    assert cfg.actuator_names == MODEL.actuator_names
+    assert AllocatorConfig.from_parameters(cfg.parameters()) == cfg
+
+
+@pytest.mark.parametrize(('params', 'field'), [
+    ({'gains.k1': [1.0] * 9, 'gains.k2': [1.0] * 9, 'gains.k3': [2.0] * 9}, 'gains'),
+    ({'control_rate_hz': 5.0}, 'control_rate_hz'),
+    ({'allocation': 'magic'}, 'allocation'),
+    ({'safe_output': 'explode'}, 'safe_output'),
+    ({'reported_efficiency': [1.5] * 11}, 'reported_efficiency'),
+    ({'no_such': 1}, 'no_such'),
+    ({'gains': {'k1': 'x'}}, 'gains.k1'),
+    ({'max_state_age': -1.0}, 'max_state_age'),
+])
+def test_invalid_config_names_the_field(params, field):
+    with pytest.raises(AllocatorConfigError, match=field.replace('.', r'\.')):
+        AllocatorConfig.from_parameters(params)
+
+
+def test_config_sizes_checked_against_model():
+    with pytest.raises(AllocatorConfigError, match='saturation.c'):
+        Allocator(MODEL, AllocatorConfig(saturation_c=(1.0,) * 5))
+    with pytest.raises(AllocatorConfigError, match='actuator_names'):
+        Allocator(MODEL, AllocatorConfig(actuator_names=('a', 'b')))
+
+
+# ---------------------------------------------------------------- trajectory
+def random_plan(rng, n_pts=6, n=N):
+    times = np.cumsum(rng.uniform(0.2, 1.0, n_pts)) - 0.2
+    return times, rng.normal(size=(n_pts, n)), rng.normal(size=(n_pts, n)), rng.normal(
+        size=(n_pts, n))
+
+
+def test_quintic_hermite_matches_points_and_derivatives():
+    rng = np.random.default_rng(1)
+    times, q, qd, qdd = random_plan(rng)
+    plan = PlanSampler(2.0, times, q, qd, qdd, N)
+    for i in range(1, len(times) - 1):  # interior points, from both sides
+        for eps in (-1e-9, 1e-9):
+            sq, sqd, sqdd, _ = plan.sample(2.0 + times[i] + eps)
+            np.testing.assert_allclose(sq, q[i], atol=1e-6)
+            np.testing.assert_allclose(sqd, qd[i], atol=1e-6)
+            np.testing.assert_allclose(sqdd, qdd[i], atol=1e-5)
+    # derivatives are consistent: central differences of q, qd, qdd
+    t, h = 2.0 + 0.5 * (times[2] + times[3]), 1e-5
+    a, b = plan.sample(t - h), plan.sample(t + h)
+    mid = plan.sample(t)
+    for k in range(3):
+        np.testing.assert_allclose((b[k] - a[k]) / (2 * h), mid[k + 1], rtol=1e-5, atol=1e-5)
+
+
+def test_hold_before_start_and_after_end():
+    rng = np.random.default_rng(2)
+    times, q, qd, qdd = random_plan(rng)
+    plan = PlanSampler(5.0, times + 0.5, q, qd, qdd, N)
+    before, after = plan.sample(1.0), plan.sample(100.0)
+    np.testing.assert_array_equal(before[0], q[0])
+    np.testing.assert_array_equal(after[0], q[-1])
+    for k in (1, 2, 3):
+        assert not before[k].any() and not after[k].any()
+
+
+@pytest.mark.parametrize(('bad', 'why'), [
+    (dict(times=[0.0, 0.0]), 'strictly increasing'),
+    (dict(q=np.full((2, N), np.nan)), 'non-finite'),
+    (dict(q=np.zeros((2, 4))), 'shape'),
+])
+def test_bad_plans_are_refused_with_reason(bad, why):
+    args = dict(times=[0.0, 1.0], q=np.zeros((2, N)), qd=np.zeros((2, N)),
+                qdd=np.zeros((2, N)))
+    args.update(bad)
+    alloc = Allocator(MODEL, AllocatorConfig())
+    with pytest.raises(TrajectoryError, match=why):
+        alloc.set_trajectory(0.0, **args)
+    assert not alloc.has_plan
+
+
+def test_blend_is_c3_continuous():
+    rng = np.random.default_rng(3)
+    times, q, qd, qdd = random_plan(rng)
+    old = PlanSampler(0.0, times, q, qd, qdd, N)
+    new = HoldSampler(rng.normal(size=N))
+    mask = np.zeros(N, bool)
+    blend = BlendSampler(old, new, 1.0, 2.0, mask)
+    h = 1e-7
+    for t_edge, ref in ((1.0, old), (3.0, new)):
+        inside = blend.sample(t_edge + (h if t_edge == 1.0 else -h))
+        outside = ref.sample(t_edge + (h if t_edge == 1.0 else -h))
+        for k in range(4):
+            np.testing.assert_allclose(inside[k], outside[k], atol=1e-4)
+    # derivatives of the blend are its finite differences
+    t, dh = 2.1, 1e-5
+    a, b, mid = blend.sample(t - dh), blend.sample(t + dh), blend.sample(t)
+    for k in range(3):
+        np.testing.assert_allclose((b[k] - a[k]) / (2 * dh), mid[k + 1], rtol=1e-4, atol=1e-4)
+
+
+# ---------------------------------------------------------------- allocation math
+def test_saturation_weight_grows_toward_a_limit_and_rule():
+    lo, hi, c = np.array([-400.0]), np.array([400.0]), np.array([1.0])
+    F = np.linspace(0.0, 399.0, 50)
+    grads = np.array([saturation_gradient(np.array([f]), lo, hi, c)[0] for f in F])
+    assert grads[0] == 0.0 and np.all(np.diff(grads) > 0)
+    # Eq. 19 against a central difference of the corrected Eq. 18
+    H = lambda f: (hi - lo) ** 2 / ((hi - f) * (f - lo))  # noqa: E731
+    f0 = 250.0
+    np.testing.assert_allclose(saturation_gradient(np.array([f0]), lo, hi, c),
+                               (H(f0 + 1e-3) - H(f0 - 1e-3)) / 2e-3, rtol=1e-6)
+    g = saturation_gradient(np.array([390.0, -390.0]), np.array([-400.0] * 2),
+                            np.array([400.0] * 2), np.ones(2))
+    approaching = saturation_weights(g, np.array([+1.0, -1.0]))
+    departing = saturation_weights(g, np.array([-1.0, +1.0]))
+    assert np.all(approaching > 5.0) and np.all(departing == 1.0)
+
+
+def test_weighted_pinv_is_exact_and_damps_lost_directions():
+    q = s.rest_pose(MODEL)
+    eta = MODEL.eta(q)
+    scale = 1 / np.linalg.norm(eta, axis=1)
+    gamma = np.random.default_rng(0).uniform(0.2, 1.0, P)
+    W = weighted_pinv(eta, gamma, scale, 1e-6)
+    np.testing.assert_allclose(eta @ W.matrix, np.eye(N), atol=1e-9)
+    ref = np.diag(gamma) @ eta.T @ np.linalg.inv(eta @ np.diag(gamma) @ eta.T)
+    np.testing.assert_allclose(W.matrix, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
+    gamma[:4] = 0.0  # all horizontal thrusters failed
+    W = weighted_pinv(eta, gamma, scale, 1e-6)
+    assert np.all(np.isfinite(W.matrix)) and W.cond > 1e12
+
+
+def test_box_lsq_matches_scipy_bvls():
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        A = rng.normal(size=(14, P))
+        c = 5 * rng.normal(size=14)
+        lo, hi = -rng.uniform(0.1, 1, P), rng.uniform(0.1, 1, P)
+        lo[0] = hi[0] = 0.0  # a failed actuator is fixed at 0
+        r = box_lsq(A.T @ A, A.T @ c, lo, hi, np.zeros(P))
+        ref = lsq_linear(A, c, bounds=(lo - 1e-15, hi + 1e-15), method='bvls', tol=1e-12)
+        assert r.converged
+        assert np.sum((A @ r.x - c) ** 2) <= np.sum((A @ ref.x - c) ** 2) + 1e-9
+        assert np.all(r.x >= lo) and np.all(r.x <= hi) and r.x[0] == 0.0
+
+
+# ---------------------------------------------------------------- closed loop
+def test_tracking_error_obeys_the_third_order_error_equation():
+    """Plant = controller model, no noise: e''' + K1 e'' + K2 e' + K3 e = 0 per coordinate."""
+    cfg = AllocatorConfig(blend_time=0.0, control_rate_hz=200.0)
+    alloc = Allocator(MODEL, cfg)
+    q0 = s.rest_pose(MODEL)
+    amp = np.array([0.3, 0.2, 0.1, 0, 0, 0.1, 0.1, -0.1, 0.1])
+    times, q, qd, qdd = s.smooth_joint_plan(q0, 20.0, amp, 20.0)
+    alloc.set_trajectory(0.0, times, q, qd, qdd)
+    e0 = np.array([0.04, -0.03, 0.02, 0.01, -0.01, 0.02, 0.03, -0.02, 0.02])
+    log = s.run_loop(MODEL, alloc, q0 - e0, 6.0)
+    assert set(log.modes) == {'weighted'}
+    K1, K2, K3 = cfg.gains()
+    for j in range(N):
+        A = np.array([[0, 1, 0], [0, 0, 1], [-K3[j], -K2[j], -K1[j]]])
+        # e(0) = e0, e'(0) = 0 (plant at rest, plan at rest), e''(0) = 0 (bumpless start)
+        sol = solve_ivp(lambda _t, x, A=A: A @ x, (0, log.t[-1]), [e0[j], 0.0, 0.0],
+                        t_eval=log.t, rtol=1e-10, atol=1e-12)
+        e = log.q_d[:, j] - log.q[:, j]
+        # measured: at most 10 % of e0 (x, the weakest-damped vehicle axis), discrete law
+        assert np.max(np.abs(e - sol.y[0])) < 0.15 * abs(e0[j]), MODEL.coordinate_names[j]
+        assert np.max(np.abs(sol.y[0])) > 0.5 * abs(e0[j])  # the oracle decays from e0
+
+
+def test_bumpless_start_holds_still_and_allocation_is_exact():
+    alloc = Allocator(MODEL, AllocatorConfig())
+    q = s.rest_pose(MODEL)
+    hold_plan(alloc, q)
+    out = alloc.step(0.0, q, np.zeros(N))
+    assert out.status.mode == 'weighted' and not out.status.saturated
+    # oracle: the model's forward dynamics with that command is (nearly) at rest
+    wdot = MODEL.forward_dynamics(q, np.zeros(N), out.command)
+    # the 1e-6 regularization biases it by ~3e-6 m/s^2 (measured)
+    assert np.abs(wdot).max() < 1e-5
+    np.testing.assert_allclose(out.wrench, MODEL.actuator_matrix()[:6] @ out.command)
+
+
+def test_failed_actuators_get_exactly_zero_and_others_compensate():
+    alloc = Allocator(MODEL, AllocatorConfig())
+    q0 = s.rest_pose(MODEL)
+    amp = np.array([0.5, 0.3, 0.2, 0, 0, 0.2, 0.1, -0.1, 0.1])
+    times, q, qd, qdd = s.smooth_joint_plan(q0, 20.0, amp, 20.0)
+    alloc.set_trajectory(0.0, times, q, qd, qdd)
+
+    def fail(a, eff):
+        a.report_fault('thruster_1', 0.0)
+        a.report_fault('thruster_5', 0.0)
+        eff[[0, 4]] = 0.0
+
+    log = s.run_loop(MODEL, alloc, q0, 15.0, events={600: fail})
+    assert np.all(log.command[600:, [0, 4]] == 0.0)
+    assert np.any(log.command[:600, 0] != 0.0)
+    err = np.abs(log.q_d[650:] - log.q[650:]).max(axis=0)
+    assert np.all(err[:3] < 0.02) and np.all(err[3:] < 0.02), err
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2 ** 31), st.sampled_from(['weighted', 'baseline']))
+def test_no_command_ever_leaves_its_limits(seed, allocation):
+    rng = np.random.default_rng(seed)
+    alloc = Allocator(MODEL, AllocatorConfig(allocation=allocation))
+    eff = rng.choice([0.0, 0.3, 1.0, 1.0, 1.0], P)
+    alloc.set_efficiencies(eff)
+    q = s.rest_pose(MODEL) + rng.normal(scale=0.3, size=N)
+    target = q + rng.normal(scale=20.0, size=N)  # far beyond anything feasible
+    hold_plan(alloc, target)
+    w = rng.normal(scale=2.0, size=N)
+    lo, hi = MODEL.actuator_min * eff, MODEL.actuator_max * eff
+    for k in range(20):
+        out = alloc.step(k * 0.01, q, w)
+        assert np.all(np.isfinite(out.command))
+        assert np.all(out.command >= lo) and np.all(out.command <= hi)
+        assert np.all(out.command[eff == 0.0] == 0.0)
+
+
+def test_hbar_grows_as_a_limit_approaches():
+    alloc = Allocator(MODEL, AllocatorConfig(blend_time=0.0))
+    q0 = s.rest_pose(MODEL)
+    target = q0.copy()
+    target[8] += 1.5  # joint_3 (50 N m) driven toward its limit
+    hold_plan(alloc, target)
+    log = s.run_loop(MODEL, alloc, q0, 0.5, keep_outputs=True)
+    j = 10
+    rising = [o for o in log.outputs if o.command[j] > 1.0]
+    pairs = [(o.command[j], o.status.hbar[j]) for o in rising if o.status.hbar[j] > 1.0]
+    assert len(pairs) > 5
+    cmds, hb = np.array(pairs).T
+    order = np.argsort(cmds)
+    assert np.all(np.diff(hb[order]) >= -1e-12) and hb.max() > 1.5
+
+
+def test_rank_loss_is_finite_and_reported():
+    alloc = Allocator(MODEL, AllocatorConfig())
+    q = s.rest_pose(MODEL)
+    hold_plan(alloc, q + 0.3)
+    for name in ('thruster_1', 'thruster_2', 'thruster_3', 'thruster_4'):
+        alloc.report_fault(name, 0.0)
+    out = alloc.step(0.0, q, np.zeros(N))
+    out = alloc.step(0.01, q, np.zeros(N))
+    assert np.all(np.isfinite(out.command)) and np.all(out.command[:4] == 0.0)
+    assert len(out.status.lost_directions) == 3, out.status.lost_directions
+    text = ' '.join(out.status.lost_directions)
+    assert all(c in text for c in ('x', 'y', 'yaw'))
+    assert out.status.cond > 1e6
+
+
+def test_model_error_tracks_a_feasible_square():
+    """10 % model error, the square time-scaled to L = 40 s: the end effector follows."""
+    q0 = s.rest_pose(MODEL)
+    L = 40.0
+    times, Q, QD, QDD, EE = s.clik_square(MODEL, q0, L, 2 * L, dt=0.01, every=5)
+    alloc = Allocator(MODEL, AllocatorConfig(model_error_scale=0.1, model_error_seed=7))
+    alloc.set_trajectory(0.0, times, Q, QD, QDD)
+    log = s.run_loop(MODEL, alloc, q0, 2 * L, substeps=2)
+    ee = np.array([MODEL.end_effector_pose(q)[0] for q in log.q])
+    des = np.array([np.interp(log.t, times, EE[:, i]) for i in range(3)]).T
+    err = np.linalg.norm(ee - des, axis=1)
+    # measured: RMS 5.2 cm, max 18 cm (docs/allocator.md); 10 x less than the L = 5 s run
+    assert np.sqrt(np.mean(err ** 2)) < 0.08 and err.max() < 0.25, (err.max(), err.mean())
+    assert np.degrees(np.abs(log.q[:, 3:5])).max() < 1.0
+
+
+ATTITUDE_BOUND_DEG = 5.0  # docs/allocator.md: roll and pitch bound under infeasible plans
+
+
+@pytest.mark.parametrize('model_error', [0.0, 0.1])
+def test_infeasible_square_keeps_roll_and_pitch_bounded(model_error):
+    """The literal L = 5 s square (several times the limits), faults of 1 and 5 at 6 s."""
+    q0 = s.rest_pose(MODEL)
+    L = 5.0
+    times, Q, QD, QDD, _ = s.clik_square(MODEL, q0, L, 2 * L, dt=0.005, every=4)
+    alloc = Allocator(MODEL, AllocatorConfig(model_error_scale=model_error))
+    alloc.set_trajectory(0.0, times, Q, QD, QDD)
+
+    def fail(a, eff):
+        a.report_fault('thruster_1', 0.0)
+        a.report_fault('thruster_5', 0.0)
+        eff[[0, 4]] = 0.0
+
+    log = s.run_loop(MODEL, alloc, q0, 25.0, events={600: fail})
+    assert 'priority' in log.modes  # the demand really is beyond the limits
+    assert np.degrees(np.abs(log.q[:, 3:5])).max() < ATTITUDE_BOUND_DEG
+    assert np.all(np.isfinite(log.q))
+    # tracking degrades, the loop does not: back on the held final pose afterwards
+    final = np.abs(log.q_d[-1] - log.q[-1])
+    assert final[6:].max() < 0.05 and final[3:5].max() < 0.01
+
+
+# ---------------------------------------------------------------- input validation
+@pytest.mark.parametrize(('mutate', 'why'), [
+    (lambda q, w: (np.full(N, np.nan), w), 'NaN'),
+    (lambda q, w: (q, np.full(N, np.inf)), 'NaN or Inf'),
+    (lambda q, w: (q[:5], w), 'coordinates'),
+])
+@pytest.mark.parametrize('safe', ['zero_rate', 'zero_command'])
+def test_invalid_state_gives_safe_output_and_resumes(mutate, why, safe):
+    alloc = Allocator(MODEL, AllocatorConfig(safe_output=safe))
+    q = s.rest_pose(MODEL)
+    hold_plan(alloc, q)
+    good = alloc.step(0.0, q, np.zeros(N))
+    bad = alloc.step(0.01, *mutate(q, np.zeros(N)))
+    assert bad.status.safe_output and why in bad.status.reason
+    expected = good.command if safe == 'zero_rate' else np.zeros(P)
+    np.testing.assert_allclose(bad.command, expected)
+    again = alloc.step(0.02, q, np.zeros(N))
+    assert not again.status.safe_output and np.all(np.isfinite(again.command))
+
+
+def test_stale_and_misnamed_state_refused():
+    alloc = Allocator(MODEL, AllocatorConfig())
+    q = s.rest_pose(MODEL)
+    hold_plan(alloc, q)
+    out = alloc.step(1.0, q, np.zeros(N), state_time=0.5)
+    assert out.status.safe_output and 'old' in out.status.reason
+    out = alloc.step(1.01, q, np.zeros(N), joint_names=['joint_1', 'joint_2', 'elbow'])
+    assert out.status.safe_output and 'joint names' in out.status.reason
+    # reordered names are accepted and reordered
+    q2 = q.copy()
+    q2[6:] = q[[8, 7, 6]]
+    ok = alloc.step(1.02, q2, np.zeros(N), joint_names=['joint_3', 'joint_2', 'joint_1'])
+    assert not ok.status.safe_output
+
+
+def test_waiting_for_plan_and_repeated_stamp():
+    alloc = Allocator(MODEL, AllocatorConfig())
+    q = s.rest_pose(MODEL)
+    out = alloc.step(0.0, q, np.zeros(N))
+    assert out.status.waiting_for_plan and 'waiting for plan' in out.status.reason
+    hold_plan(alloc, q + 0.1)
+    a = alloc.step(0.01, q, np.zeros(N))
+    b = alloc.step(0.01, q + 1.0, np.ones(N))  # a resend of the same stamp
+    assert b is a
+
+
+def test_report_fault_validation():
+    alloc = Allocator(MODEL, AllocatorConfig())
+    with pytest.raises(ValueError, match='unknown actuator'):
+        alloc.report_fault('thruster_9', 0.0)
+    with pytest.raises(ValueError, match=r'\[0, 1\]'):
+        alloc.report_fault('thruster_1', 1.5)
+    with pytest.raises(ValueError, match='11 values'):
+        alloc.set_efficiencies([1.0] * 3)
+    assert 'thruster_2' in alloc.report_fault(1, 0.5)
+    lo, hi = alloc.limits()
+    assert hi[1] == pytest.approx(0.5 * MODEL.actuator_max[1]) and math.isclose(lo[0], -400)
