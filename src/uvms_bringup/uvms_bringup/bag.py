@@ -1,0 +1,481 @@
+"""Run bags: a rosbag2 (MCAP storage) writer and a raw reader, both built on ``rosbags``.
+
+One writer serves the recorder node (raw CDR bytes from its subscriptions) and the
+in-process run (rclpy messages, no DDS): the same bag layout either way.
+
+Layout (rosbag2 version 9, readable by ``ros2 bag``, ``rosbags`` and the ``mcap`` readers)::
+
+    <bag>/metadata.yaml          written on close (topics, counts, custom_data)
+    <bag>/<bag>.mcap             chunked MCAP
+    <bag>/uvms_metadata.yaml     sidecar with custom_data while the bag is open (removed on
+                                 close), so a killed recorder's bag still names its run
+
+Timestamps: every message is stored with the **sim time of the message** (its
+``header.stamp``, or ``Clock.clock``) when its type starts with a ``std_msgs/Header`` or a
+``builtin_interfaces/Time``; otherwise with the time the caller gives (the recorder: its
+sim clock at reception). MCAP ``log_time`` and ``publish_time`` are both that stamp.
+
+Crash safety: the writer closes the pending MCAP chunk and flushes the file every
+``flush_period_s`` seconds (wall clock) and whenever the chunk reaches ``chunk_bytes``.
+A process killed with SIGKILL leaves every closed chunk on disk but no summary and no
+``metadata.yaml``; :func:`iter_raw`/:func:`bag_info` read such a bag with the ``mcap``
+package's stream reader (up to the last complete record) and :func:`recover_bag`
+re-writes it as a complete bag. rosbags 0.11.9 (pinned) has no public "close chunk" call:
+:meth:`BagWriter.flush` uses its MCAP storage's ``close_chunk()`` and file handle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+import importlib
+import json
+import os
+from pathlib import Path
+import struct
+import time
+from typing import Any
+
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import get_typestore, Stores
+import yaml
+
+from uvms_msgs_py import names
+
+SIDECAR = 'uvms_metadata.yaml'
+#: Custom-data keys the project writes (values are strings in rosbag2's ``custom_data``).
+METADATA_KEYS = ('scenario', 'method', 'seed', 'git_revision', 'wall_time_s', 'sim_time_s',
+                 'events')
+_TYPESTORE = None
+
+
+def typestore() -> Any:
+    """Return the rosbags type store of ROS 2 Jazzy (message definitions and hashes)."""
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    return _TYPESTORE
+
+
+# --- message types -------------------------------------------------------------------------
+def msgtype_of(msg_or_class: Any) -> str:
+    """Return ``pkg/msg/Name`` of an rclpy message (instance or class)."""
+    cls = msg_or_class if isinstance(msg_or_class, type) else type(msg_or_class)
+    package = cls.__module__.split('.')[0]
+    return f'{package}/msg/{cls.__name__}'
+
+
+def message_class(msgtype: str) -> Any:
+    """Return the rclpy message class of ``pkg/msg/Name`` (``ImportError`` if not built)."""
+    package, kind, name = msgtype.split('/')
+    module = importlib.import_module(f'{package}.{kind}')
+    return getattr(module, name)
+
+
+def stamp_first(msgtype: str) -> bool:
+    """Return whether the type's first field is a ``Header`` or a ``Time`` (CDR offset 4)."""
+    try:
+        fields = message_class(msgtype).get_fields_and_field_types()
+    except (ImportError, AttributeError, ValueError):
+        return False
+    first = next(iter(fields.values()), '')
+    return first in ('std_msgs/Header', 'builtin_interfaces/Time')
+
+
+def cdr_stamp_ns(data: bytes | memoryview) -> int | None:
+    """Return the leading ``builtin_interfaces/Time`` of a CDR message in ns, or ``None``.
+
+    Only meaningful for types where :func:`stamp_first` holds: after the 4-byte
+    encapsulation header come ``int32 sec`` and ``uint32 nanosec`` (aligned at 0).
+    """
+    if len(data) < 12:
+        return None
+    kind = data[1]
+    if kind == 0x01:  # CDR little endian
+        sec, nsec = struct.unpack_from('<iI', data, 4)
+    elif kind == 0x00:  # CDR big endian
+        sec, nsec = struct.unpack_from('>iI', data, 4)
+    else:
+        return None
+    if sec < 0 or nsec >= 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nsec
+
+
+def _kind(field_type: str) -> str | None:
+    if field_type == 'sequence<double>' or field_type.startswith('sequence<double,'):
+        return 'd'
+    if field_type.startswith('sequence<') and '/' in field_type:
+        return 's'
+    if '/' in field_type and not field_type.startswith(('sequence<', 'string')):
+        return 'm'
+    return None
+
+
+_PLANS: dict[type, tuple[tuple[str, str], ...]] = {}
+
+
+def empty_float64_arrays(msg: Any, prefix: str = '') -> list[str]:
+    """Return the paths of empty ``float64[]`` fields of an rclpy message (recursively).
+
+    rclpy's CDR of an empty ``float64[]`` is rejected by rosbags' reader (TOOLCHAIN.md), so
+    :meth:`BagWriter.write` refuses such messages; the contract NaN-fills instead.
+    """
+    cls = type(msg)
+    plan = _PLANS.get(cls)
+    if plan is None:
+        plan = tuple(
+            (name, kind)
+            for name, ftype in cls.get_fields_and_field_types().items()
+            if (kind := _kind(ftype)) is not None
+        )
+        _PLANS[cls] = plan
+    found: list[str] = []
+    for name, kind in plan:
+        value = getattr(msg, name)
+        if kind == 'd':
+            if len(value) == 0:
+                found.append(prefix + name)
+        elif kind == 'm':
+            found += empty_float64_arrays(value, f'{prefix}{name}.')
+        else:
+            for i, item in enumerate(value):
+                found += empty_float64_arrays(item, f'{prefix}{name}[{i}].')
+    return found
+
+
+def _header_stamp_ns(msg: Any) -> int | None:
+    stamp = getattr(getattr(msg, 'header', None), 'stamp', None)
+    if stamp is None:
+        stamp = getattr(msg, 'clock', None)
+    if stamp is None or not hasattr(stamp, 'nanosec'):
+        return None
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+# --- QoS -----------------------------------------------------------------------------------
+_INFINITE = QosTime(0, 0)  # rosbag2: 0 = the middleware default (infinite)
+
+
+def rosbags_qos(profile: Any) -> Qos:
+    """Return the rosbags ``Qos`` of an rclpy ``QoSProfile`` (enum values are rmw's)."""
+    return Qos(
+        QosHistory(int(profile.history.value)),
+        int(profile.depth),
+        QosReliability(int(profile.reliability.value)),
+        QosDurability(int(profile.durability.value)),
+        _INFINITE,
+        _INFINITE,
+        QosLiveliness(int(profile.liveliness.value)),
+        _INFINITE,
+        False,
+    )
+
+
+def contract_qos(topic: str) -> list[Qos]:
+    """Return the offered QoS of a contract topic (empty for a foreign topic)."""
+    from uvms_msgs_py import qos
+
+    for entry in names.TOPICS:
+        if entry.name == topic:
+            return [rosbags_qos(qos.PROFILES[entry.qos])]
+    return []
+
+
+# --- writer ----------------------------------------------------------------------------------
+class BagWriter:
+    """A rosbag2 bag with MCAP storage, flushed chunk by chunk.
+
+    Parameters
+    ----------
+    path : str or Path
+        Bag directory to create (must not exist).
+    metadata : mapping, optional
+        ``custom_data`` of the bag (str keys; values are stored as strings, non-strings
+        as JSON): ``scenario``, ``method``, ``seed``, ``git_revision``, ``events``, ...
+    flush_period_s : float
+        Wall-clock period (s) after which the pending chunk is closed and flushed at the
+        next write; what a SIGKILL can lose at most (plus ``chunk_bytes``).
+    chunk_bytes : int
+        Chunk size (bytes) that closes and flushes the chunk at once.
+    compression : bool
+        zstd-compress each chunk (rosbag2's ``storage`` compression mode).
+
+    Notes
+    -----
+    Use as a context manager, or call :meth:`close`; an exception inside the ``with``
+    block still closes the bag (everything written is kept).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        metadata: Mapping[str, object] | None = None,
+        *,
+        flush_period_s: float = 1.0,
+        chunk_bytes: int = 1 << 19,
+        compression: bool = False,
+    ) -> None:
+        if not flush_period_s > 0.0:
+            raise ValueError(f'flush_period_s must be > 0 s, got {flush_period_s}')
+        if chunk_bytes < 1024:
+            raise ValueError(f'chunk_bytes must be >= 1024, got {chunk_bytes}')
+        self.path = Path(path)
+        self.flush_period_s = float(flush_period_s)
+        self.chunk_bytes = int(chunk_bytes)
+        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        if compression:
+            from rosbags.rosbag2 import CompressionFormat, CompressionMode
+
+            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._metadata: dict[str, str] = {}
+        self._connections: dict[str, Any] = {}
+        self._types: dict[str, str] = {}
+        self.counts: dict[str, int] = {}
+        self._last_flush = time.monotonic()
+        self._closed = False
+        self._writer.open()
+        self.update_metadata(metadata or {})
+
+    # -- topics and metadata
+    def add_topic(self, topic: str, msgtype: str, qos: list[Qos] | None = None) -> None:
+        """Register a topic (done on its first write otherwise); QoS defaults to the contract's."""
+        if topic in self._connections:
+            if self._types[topic] != msgtype:
+                raise ValueError(f'{topic} is {self._types[topic]}, not {msgtype}')
+            return
+        store = typestore()
+        if msgtype not in store.types:
+            raise ValueError(f'{topic}: message type {msgtype} is unknown to the type store')
+        self._connections[topic] = self._writer.add_connection(
+            topic,
+            msgtype,
+            typestore=store,
+            offered_qos_profiles=contract_qos(topic) if qos is None else qos,
+        )
+        self._types[topic] = msgtype
+        self.counts[topic] = 0
+
+    def update_metadata(self, values: Mapping[str, object]) -> None:
+        """Set ``custom_data`` entries (str values kept, others stored as JSON)."""
+        for key, value in values.items():
+            text = value if isinstance(value, str) else json.dumps(value)
+            self._writer.set_custom_data(str(key), text)
+            self._metadata[str(key)] = text
+        if not self._closed:
+            _atomic_write(self.path / SIDECAR, yaml.safe_dump({'custom_data': self._metadata}))
+
+    @property
+    def metadata(self) -> dict[str, str]:
+        """The ``custom_data`` so far."""
+        return dict(self._metadata)
+
+    # -- writing
+    def write_raw(
+        self, topic: str, msgtype: str, stamp_ns: int, data: bytes | memoryview
+    ) -> None:
+        """Write one serialized (CDR) message stamped ``stamp_ns`` (ns, sim time)."""
+        conn = self._connections.get(topic)
+        if conn is None:
+            self.add_topic(topic, msgtype)
+            conn = self._connections[topic]
+        self._writer.write(conn, int(stamp_ns), data)
+        self.counts[topic] += 1
+        storage = self._writer.storage
+        if (storage.chunk.bio.tell() >= self.chunk_bytes
+                or time.monotonic() - self._last_flush >= self.flush_period_s):
+            self.flush()
+
+    def write(self, topic: str, msg: Any, stamp_ns: int | None = None) -> None:
+        """Serialize an rclpy message (``rclpy.serialization``) and write it.
+
+        The stamp is the message's ``header.stamp`` (or ``Clock.clock``) unless
+        ``stamp_ns`` is given; a message without either needs ``stamp_ns``. Messages with
+        an empty ``float64[]`` are refused (``ValueError`` naming the field).
+        """
+        from rclpy.serialization import serialize_message
+
+        empty = empty_float64_arrays(msg)
+        if empty:
+            raise ValueError(
+                f'{topic}: empty float64[] field(s) {empty[:5]} (rosbags cannot read them '
+                'back; NaN-fill as uvms_msgs_py.convert does)'
+            )
+        if stamp_ns is None:
+            stamp_ns = _header_stamp_ns(msg)
+            if stamp_ns is None:
+                raise ValueError(f'{topic}: {msgtype_of(msg)} has no header stamp; give stamp_ns')
+        self.write_raw(topic, msgtype_of(msg), stamp_ns, serialize_message(msg))
+
+    def flush(self) -> None:
+        """Close the pending MCAP chunk and flush the file (survives a SIGKILL after this)."""
+        storage = self._writer.storage
+        if storage is None:
+            return
+        if storage.chunk.bio.tell():
+            storage.close_chunk()
+        storage.bio.flush()
+        self._last_flush = time.monotonic()
+
+    # -- closing
+    def close(self) -> None:
+        """Write the MCAP summary and ``metadata.yaml``; remove the sidecar. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._writer.close()
+        (self.path / SIDECAR).unlink(missing_ok=True)
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` ran."""
+        return self._closed
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + '.tmp')
+    tmp.write_text(text, encoding='utf-8')
+    os.replace(tmp, path)
+
+
+def update_metadata(path: str | Path, values: Mapping[str, object]) -> None:
+    """Add ``custom_data`` entries to a closed bag's ``metadata.yaml`` (e.g. ``wall_time_s``).
+
+    The harness knows the wall time only after the recorder has closed the bag. Values
+    are stored as strings (non-strings as JSON). The MCAP file's own copy of the
+    metadata is left as written; rosbag2 tools read ``metadata.yaml``.
+    """
+    meta_path = Path(path) / 'metadata.yaml'
+    doc = yaml.safe_load(meta_path.read_text(encoding='utf-8'))
+    info = doc['rosbag2_bagfile_information']
+    custom = dict(info.get('custom_data') or {})
+    for key, value in values.items():
+        custom[str(key)] = value if isinstance(value, str) else json.dumps(value)
+    info['custom_data'] = custom
+    _atomic_write(meta_path, yaml.safe_dump(doc, default_flow_style=False, sort_keys=False))
+
+
+# --- reading ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RawMessage:
+    """One stored message: topic, type, stamp (ns) and CDR bytes."""
+
+    topic: str
+    msgtype: str
+    stamp_ns: int
+    data: bytes
+
+
+@dataclass
+class BagInfo:
+    """What a bag holds: per-topic type and count, ``custom_data``, completeness."""
+
+    path: Path
+    topics: dict[str, str] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
+    custom_data: dict[str, str] = field(default_factory=dict)
+    complete: bool = True  # False: no metadata.yaml (killed writer), read by streaming
+    storage: str = 'mcap'
+
+
+def _mcap_file(path: Path) -> Path:
+    files = sorted(path.glob('*.mcap'))
+    if not files:
+        raise FileNotFoundError(f'{path}: no metadata.yaml and no .mcap file: not a bag')
+    return files[0]
+
+
+def _iter_stream(path: Path) -> Iterator[RawMessage]:
+    """Stream an MCAP file without its summary, up to the last complete record."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    channels: dict[int, tuple[str, str]] = {}
+    schemas: dict[int, str] = {}
+    with open(_mcap_file(path), 'rb') as stream:
+        records = StreamReader(stream, record_size_limit=1 << 30).records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                return
+            except (McapError, EOFError, struct.error, ValueError, MemoryError):
+                return  # truncated tail: everything before it has been yielded
+            if isinstance(record, Schema):
+                schemas[record.id] = record.name
+            elif isinstance(record, Channel):
+                channels[record.id] = (record.topic, schemas.get(record.schema_id, ''))
+            elif isinstance(record, Message) and record.channel_id in channels:
+                topic, msgtype = channels[record.channel_id]
+                yield RawMessage(topic, msgtype, int(record.log_time), bytes(record.data))
+
+
+def bag_info(path: str | Path) -> BagInfo:
+    """Return :class:`BagInfo` of a bag (complete, or left by a killed writer)."""
+    path = Path(path)
+    if (path / 'metadata.yaml').is_file():
+        doc = yaml.safe_load((path / 'metadata.yaml').read_text(encoding='utf-8'))
+        meta = doc.get('rosbag2_bagfile_information', {})
+        info = BagInfo(path, storage=str(meta.get('storage_identifier', '')))
+        info.custom_data = {str(k): str(v) for k, v in (meta.get('custom_data') or {}).items()}
+        with Reader(path) as reader:
+            for conn in reader.connections:
+                info.topics[conn.topic] = conn.msgtype
+                info.counts[conn.topic] = info.counts.get(conn.topic, 0) + conn.msgcount
+        return info
+    info = BagInfo(path, complete=False)
+    for msg in _iter_stream(path):
+        info.topics.setdefault(msg.topic, msg.msgtype)
+        info.counts[msg.topic] = info.counts.get(msg.topic, 0) + 1
+    sidecar = path / SIDECAR
+    if sidecar.is_file():
+        doc = yaml.safe_load(sidecar.read_text(encoding='utf-8')) or {}
+        info.custom_data = {str(k): str(v) for k, v in (doc.get('custom_data') or {}).items()}
+    return info
+
+
+def iter_raw(path: str | Path, topics: set[str] | None = None) -> Iterator[RawMessage]:
+    """Yield the stored messages (in storage order) of a bag, optionally only ``topics``.
+
+    A complete bag is read with rosbags' reader; a bag without ``metadata.yaml`` (killed
+    writer) with the ``mcap`` stream reader, up to its last complete chunk.
+    """
+    path = Path(path)
+    if (path / 'metadata.yaml').is_file():
+        with Reader(path) as reader:
+            conns = [c for c in reader.connections if topics is None or c.topic in topics]
+            for conn, stamp, data in reader.messages(connections=conns):
+                yield RawMessage(conn.topic, conn.msgtype, int(stamp), bytes(data))
+        return
+    for msg in _iter_stream(path):
+        if topics is None or msg.topic in topics:
+            yield msg
+
+
+def recover_bag(src: str | Path, dst: str | Path) -> BagInfo:
+    """Re-write a bag left by a killed writer (no summary, no ``metadata.yaml``) as a complete one.
+
+    Returns the :class:`BagInfo` of the new bag at ``dst`` (must not exist). The sidecar's
+    ``custom_data`` is carried over, with ``recovered_from`` added.
+    """
+    src = Path(src)
+    old = bag_info(src)
+    with BagWriter(dst, {**old.custom_data, 'recovered_from': str(src)}) as out:
+        for msg in iter_raw(src):
+            out.write_raw(msg.topic, msg.msgtype, msg.stamp_ns, msg.data)
+    return bag_info(dst)

@@ -1,0 +1,339 @@
+"""Run metrics as pure numpy functions (no ROS): path error, recovery, motion, limits, power.
+
+Definitions (``docs/report.md`` states them for users):
+
+- **Time-indexed path error** ``e(t) = |p(t) - p_d(t)|``: the end effector's ground-truth
+  position against the requested path at the *same* time (``p_d`` linearly interpolated
+  between the task-path poses), both in ``world_ned`` (m). Samples outside the path's time
+  span are not scored.
+- **Geometric path distance** ``d(t) = min_s |p(t) - c(s)|``: distance to the nearest point
+  of the requested path's polyline, whatever the time (how far off the *shape* the end
+  effector is; ``d <= e``).
+- **Time to recover** after a fault at ``t_f``: the pre-fault level ``e_pre`` is the largest
+  error in ``[t_f - window_s, t_f)``; the threshold is ``e_thr = max((1 + rel_tol) e_pre,
+  e_pre + abs_tol_m)``; the recovery time is ``t_r - t_f`` for the first ``t_r >= t_f`` from
+  which the error stays ``<= e_thr`` for ``hold_s`` (a settling time). ``0`` if the error
+  never left the band, ``None`` if it did not settle before the next fault or the end.
+- **Mechanical power** ``P(t) = sum_i |F_i(t) v_i(t)|``, ``v = E^T w`` (Eq. 9's actuator
+  matrix ``E``): for a thruster, ``v_i = d_i . (v + omega x r_i)``, the speed of its mount
+  point along its thrust axis; for a joint actuator, the joint rate. ``|.|`` because
+  thrusters and joint motors do not regenerate: braking costs work as driving does.
+  Energy ``E = integral of P dt`` (trapezoid rule). This is the work the actuators do on
+  the system, a lower bound of the electrical energy (propeller efficiency and the power
+  a thruster draws at zero advance speed are not modelled).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+# --- stamps ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GridGaps:
+    """Continuity of a stream's stamps on its control grid.
+
+    Attributes
+    ----------
+    period_ns : int
+        Grid period used (ns): given, or the smallest positive stamp step.
+    missing : int
+        Grid points skipped between consecutive distinct stamps.
+    repeats : int
+        Samples whose stamp equals the previous one (lockstep re-publication).
+    gap_starts_ns : ndarray
+        Stamp (ns) after which each gap begins.
+    out_of_order : int
+        Samples whose stamp is older than the previous one.
+    """
+
+    period_ns: int
+    missing: int
+    repeats: int
+    gap_starts_ns: IntArray
+    out_of_order: int
+
+
+def grid_gaps(stamps_ns: ArrayLike, period_ns: int | None = None) -> GridGaps:
+    """Count missing control periods in a stream of stamps (ns, reception order).
+
+    A step ``s`` between consecutive distinct stamps misses ``round(s / T) - 1`` grid
+    points (``T`` the period); steps within half a period of ``T`` miss none.
+    """
+    s = np.asarray(stamps_ns, dtype=np.int64)
+    if s.size < 2:
+        return GridGaps(int(period_ns or 0), 0, 0, np.zeros(0, np.int64), 0)
+    steps = np.diff(s)
+    repeats = int(np.count_nonzero(steps == 0))
+    backwards = int(np.count_nonzero(steps < 0))
+    forward = steps[steps > 0]
+    if period_ns is None or period_ns <= 0:
+        if forward.size == 0:
+            return GridGaps(0, 0, repeats, np.zeros(0, np.int64), backwards)
+        period_ns = int(forward.min())
+    n_steps = np.rint(steps / period_ns).astype(np.int64)
+    gap = (steps > 0) & (n_steps > 1)
+    missing = int(np.sum(n_steps[gap] - 1))
+    return GridGaps(int(period_ns), missing, repeats, s[:-1][gap], backwards)
+
+
+# --- end-effector path error --------------------------------------------------------------
+def interpolate_path(
+    path_t: ArrayLike, path_p: ArrayLike, t: ArrayLike
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Return the desired positions ``p_d(t)`` (linear in time) and the mask of scored samples.
+
+    ``path_t`` (M,) absolute sim times (s, non-decreasing), ``path_p`` (M, 3) positions;
+    samples outside ``[path_t[0], path_t[-1]]`` are masked out (NaN rows).
+    """
+    pt = np.asarray(path_t, dtype=np.float64)
+    pp = np.asarray(path_p, dtype=np.float64).reshape(-1, 3)
+    tt = np.asarray(t, dtype=np.float64)
+    inside = (tt >= pt[0] - 1e-9) & (tt <= pt[-1] + 1e-9)
+    pd = np.full((tt.size, 3), np.nan)
+    for k in range(3):
+        pd[inside, k] = np.interp(tt[inside], pt, pp[:, k])
+    return pd, inside
+
+
+def distance_to_polyline(points: ArrayLike, vertices: ArrayLike, block: int = 256) -> FloatArray:
+    """Return the distance (m) of each point (N, 3) to the polyline through ``vertices`` (M, 3)."""
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    V = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    if V.shape[0] == 1:
+        return np.linalg.norm(P - V[0], axis=1)
+    A = V[:-1]
+    D = V[1:] - A
+    dd = np.einsum('ij,ij->i', D, D)
+    dd_safe = np.where(dd > 0.0, dd, 1.0)
+    out = np.empty(P.shape[0])
+    for i in range(0, P.shape[0], block):
+        X = P[i:i + block, None, :] - A[None, :, :]  # (b, M-1, 3)
+        s = np.clip(np.einsum('bmk,mk->bm', X, D) / dd_safe, 0.0, 1.0)
+        s = np.where(dd > 0.0, s, 0.0)
+        R = X - s[..., None] * D[None]
+        out[i:i + block] = np.sqrt(np.min(np.einsum('bmk,bmk->bm', R, R), axis=1))
+    return out
+
+
+def rms(x: ArrayLike) -> float | None:
+    """Root mean square of the finite values, ``None`` if there are none."""
+    a = np.asarray(x, dtype=np.float64)
+    a = a[np.isfinite(a)]
+    return float(np.sqrt(np.mean(a * a))) if a.size else None
+
+
+def maximum(x: ArrayLike) -> float | None:
+    """Largest finite value, ``None`` if there are none."""
+    a = np.asarray(x, dtype=np.float64)
+    a = a[np.isfinite(a)]
+    return float(np.max(a)) if a.size else None
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """Recovery after one fault (see the module docstring)."""
+
+    fault_time_s: float
+    pre_fault_error_m: float | None
+    threshold_m: float | None
+    peak_error_m: float | None
+    recovery_time_s: float | None
+
+
+def recovery_time(
+    t: ArrayLike,
+    err: ArrayLike,
+    t_fault: float,
+    t_end: float | None = None,
+    *,
+    window_s: float = 1.0,
+    hold_s: float = 1.0,
+    rel_tol: float = 0.1,
+    abs_tol_m: float = 0.005,
+) -> Recovery:
+    """Return the time (s) until the error settles back to its pre-fault level.
+
+    Parameters
+    ----------
+    t, err : array_like (N,)
+        Sample times (s, increasing) and errors (m; NaN = not scored).
+    t_fault : float
+        Fault time (s).
+    t_end : float, optional
+        End of the interval examined (next fault or end of run; default: last sample).
+    window_s, hold_s, rel_tol, abs_tol_m : float
+        Pre-fault window (s), settling hold (s), relative and absolute band (m).
+    """
+    tt = np.asarray(t, dtype=np.float64)
+    ee = np.asarray(err, dtype=np.float64)
+    end = float(tt[-1]) if t_end is None else float(t_end)
+    pre = ee[(tt >= t_fault - window_s) & (tt < t_fault) & np.isfinite(ee)]
+    if pre.size == 0:
+        return Recovery(t_fault, None, None, None, None)
+    e_pre = float(pre.max())
+    thr = max((1.0 + rel_tol) * e_pre, e_pre + abs_tol_m)
+    sel = (tt >= t_fault) & (tt <= end) & np.isfinite(ee)
+    ts, es = tt[sel], ee[sel]
+    if ts.size == 0:
+        return Recovery(t_fault, e_pre, thr, None, None)
+    peak = float(es.max())
+    above = es > thr
+    if not above.any():
+        return Recovery(t_fault, e_pre, thr, peak, 0.0)
+    # Candidate settling instants: every sample after the last excursion above the band
+    # that is followed by hold_s without one.
+    idx_above = np.flatnonzero(above)
+    for k in range(idx_above.size):
+        start = idx_above[k] + 1
+        if start >= ts.size:
+            break
+        nxt = idx_above[k + 1] if k + 1 < idx_above.size else ts.size
+        t_start = ts[start]
+        t_next = ts[nxt] if nxt < ts.size else np.inf
+        if t_next - t_start >= hold_s and t_start + hold_s <= end + 1e-12:
+            return Recovery(t_fault, e_pre, thr, peak, float(t_start - t_fault))
+    return Recovery(t_fault, e_pre, thr, peak, None)
+
+
+# --- vehicle motion ---------------------------------------------------------------------------
+def rotations_zyx(eta: ArrayLike) -> FloatArray:
+    """Return ``R_ned_frd = Rz(yaw) Ry(pitch) Rx(roll)`` (N, 3, 3) of poses ``eta`` (N, 6)."""
+    e = np.asarray(eta, dtype=np.float64).reshape(-1, 6)
+    cr, sr = np.cos(e[:, 3]), np.sin(e[:, 3])
+    cp, sp = np.cos(e[:, 4]), np.sin(e[:, 4])
+    cy, sy = np.cos(e[:, 5]), np.sin(e[:, 5])
+    R = np.empty((e.shape[0], 3, 3))
+    R[:, 0, 0] = cy * cp
+    R[:, 0, 1] = -sy * cr + cy * sp * sr
+    R[:, 0, 2] = sy * sr + cy * cr * sp
+    R[:, 1, 0] = sy * cp
+    R[:, 1, 1] = cy * cr + sr * sp * sy
+    R[:, 1, 2] = -cy * sr + sp * sy * cr
+    R[:, 2, 0] = -sp
+    R[:, 2, 1] = cp * sr
+    R[:, 2, 2] = cp * cr
+    return R
+
+
+def path_length(positions: ArrayLike) -> float:
+    """Length (m) of the polyline through positions (N, 3)."""
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    if p.shape[0] < 2:
+        return 0.0
+    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+
+
+def world_velocity(eta: ArrayLike, nu: ArrayLike) -> FloatArray:
+    """World (NED) velocity (N, 3) of the body origin: ``R(eta) [u, v, w]`` (m/s)."""
+    n = np.asarray(nu, dtype=np.float64).reshape(-1, 6)
+    return np.einsum('nij,nj->ni', rotations_zyx(eta), n[:, :3])
+
+
+def peak_acceleration(t: ArrayLike, eta: ArrayLike, nu: ArrayLike) -> float | None:
+    """Return max |d/dt (R v)| (m/s^2): world acceleration of the body origin.
+
+    Central differences (``numpy.gradient``) of the NED velocity ``R(eta) [u, v, w]``.
+    """
+    tt = np.asarray(t, dtype=np.float64)
+    if tt.size < 3:
+        return None
+    a = np.gradient(world_velocity(eta, nu), tt, axis=0)
+    return maximum(np.linalg.norm(a, axis=1))
+
+
+# --- actuators -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LimitStats:
+    """Per-actuator use of the limits over a stream of efforts (N, p)."""
+
+    peak_abs: FloatArray  # max |F| (N or N m)
+    fraction_at_limit: FloatArray  # share of samples within tol of a limit
+    violations: IntArray  # samples beyond a limit by more than eps, or non-finite
+
+
+def limit_stats(
+    effort: ArrayLike,
+    lower: ArrayLike,
+    upper: ArrayLike,
+    *,
+    at_limit_frac: float = 1e-3,
+    violation_frac: float = 1e-9,
+) -> LimitStats:
+    """Return peak, time at a limit and violations of efforts against ``[lower, upper]``.
+
+    A sample is *at* a limit when it is within ``at_limit_frac`` of the range of it, a
+    *violation* when it lies beyond it by more than ``violation_frac`` of the range
+    (rounding) or is not finite.
+    """
+    F = np.asarray(effort, dtype=np.float64)
+    lo = np.asarray(lower, dtype=np.float64)
+    hi = np.asarray(upper, dtype=np.float64)
+    span = hi - lo
+    finite = np.isfinite(F)
+    Ff = np.where(finite, F, 0.0)
+    at = finite & ((Ff >= hi - at_limit_frac * span) | (Ff <= lo + at_limit_frac * span))
+    beyond = (Ff > hi + violation_frac * span) | (Ff < lo - violation_frac * span)
+    n = max(F.shape[0], 1)
+    peak = np.max(np.abs(Ff), axis=0) if F.shape[0] else np.zeros(F.shape[1])
+    return LimitStats(
+        peak_abs=np.asarray(peak, dtype=np.float64),
+        fraction_at_limit=at.sum(axis=0) / n,
+        violations=(beyond | ~finite).sum(axis=0).astype(np.int64),
+    )
+
+
+def actuator_velocities(E: ArrayLike, w: ArrayLike) -> FloatArray:
+    """Return ``E^T w`` (N, p): thruster axial mount-point speeds (m/s), joint rates (rad/s)."""
+    return np.asarray(w, dtype=np.float64) @ np.asarray(E, dtype=np.float64)
+
+
+def mechanical_power(E: ArrayLike, effort: ArrayLike, w: ArrayLike) -> FloatArray:
+    """Return ``P = sum_i |F_i (E^T w)_i|`` (N,) in W.
+
+    ``effort`` (N, p) in N / N m, ``w`` (N, 6+n) quasi-velocities, ``E`` (6+n, p) (Eq. 9).
+    """
+    F = np.asarray(effort, dtype=np.float64)
+    return np.sum(np.abs(F * actuator_velocities(E, w)), axis=1)
+
+
+def cumulative_energy(t: ArrayLike, power: ArrayLike) -> FloatArray:
+    """Return the running integral of power (J), trapezoid rule, starting at 0."""
+    tt = np.asarray(t, dtype=np.float64)
+    P = np.asarray(power, dtype=np.float64)
+    if tt.size == 0:
+        return np.zeros(0)
+    inc = 0.5 * (P[1:] + P[:-1]) * np.diff(tt)
+    return np.concatenate([[0.0], np.cumsum(inc)])
+
+
+def zero_runs(t: ArrayLike, effort: ArrayLike, min_samples: int = 10) -> list[tuple[int, float]]:
+    """Return ``(actuator index, time)`` where an actuator's effort becomes exactly 0 and stays.
+
+    A fault shows as an applied effort of exactly 0.0 (the plant produces nothing) for at
+    least ``min_samples`` consecutive samples after a non-zero sample (so a thruster that
+    merely starts at rest is not a fault).
+    """
+    tt = np.asarray(t, dtype=np.float64)
+    F = np.asarray(effort, dtype=np.float64)
+    found: list[tuple[int, float]] = []
+    for j in range(F.shape[1]):
+        zero = F[:, j] == 0.0
+        k = 1
+        while k < zero.size:
+            if zero[k] and not zero[k - 1]:
+                end = k
+                while end < zero.size and zero[end]:
+                    end += 1
+                if end - k >= min_samples:
+                    found.append((j, float(tt[k])))
+                k = end
+            else:
+                k += 1
+    return sorted(found, key=lambda x: (x[1], x[0]))
