@@ -322,7 +322,7 @@ class BagWriter:
             return
         if storage.chunk.bio.tell():
             storage.close_chunk()
-        storage.bio.flush()
+            storage.bio.flush()
         self._last_flush = time.monotonic()
 
     # -- closing

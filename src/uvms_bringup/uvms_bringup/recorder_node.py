@@ -133,9 +133,12 @@ class RecorderNode(Node):
         self.get_logger().info(
             f'recording {len(self.config.topics)} topics into {self.config.output_dir}')
         self._update_status()
-        self._status_timer = self.create_timer(
-            1.0, self._update_status,
-            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._status_timer = self.create_timer(1.0, self._update_status, clock=steady)
+        # The writer flushes on writes; this timer flushes a pending chunk when the topics
+        # fall silent (end of a run), so a SIGKILL then loses nothing.
+        self._flush_timer = self.create_timer(self.config.flush_period_s, self._flush,
+                                              clock=steady)
 
     # -- parameters
     def _declare(self) -> dict[str, Any]:
@@ -224,6 +227,10 @@ class RecorderNode(Node):
                         self._published[kv.key[len('published.'):]] = int(float(kv.value))
                     except ValueError:
                         continue
+
+    def _flush(self) -> None:
+        if not self._closed:
+            self.writer.flush()
 
     # -- loss check and status
     def loss_check(self) -> dict[str, dict[str, int]]:

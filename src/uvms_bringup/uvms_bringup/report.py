@@ -275,9 +275,10 @@ def compute_metrics(
     out['messages'] = check
     lost = 0
     for topic, entry in check.items():
-        lost += max(0, entry.get('published', 0) - entry['recorded'])
-        if topic != names.CLOCK_TOPIC:
-            lost += entry.get('grid_gaps', 0)
+        # One lost message shows in both checks: take the larger of the two per topic.
+        by_count = max(0, entry.get('published', 0) - entry['recorded'])
+        by_grid = entry.get('grid_gaps', 0) if topic != names.CLOCK_TOPIC else 0
+        lost += max(by_count, by_grid)
     out['lost_messages'] = lost
     return out
 
