@@ -74,7 +74,7 @@ def record_step(write: Callable[..., None], cores: CoreSet, stamp: Any, stamp_ns
                 q_m: np.ndarray, w_m: np.ndarray, q_t: np.ndarray, w_t: np.ndarray,
                 odom: Any, joints: Any, cmd_msg: Any, out: Any) -> None:
     """Write one control period's messages (the graph's topics) to the bag writer."""
-    wr = write.write_msg if hasattr(write, 'write_msg') else write
+    wr = write.write if hasattr(write, 'write') else write
     model = cores.plant_model
     joint_names = names.joint_names(cores.n_joints)
     wr(names.CLOCK_TOPIC, convert.clock_to_msg(convert.time_from_msg(stamp)), stamp_ns)

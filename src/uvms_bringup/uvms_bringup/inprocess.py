@@ -77,9 +77,9 @@ def run_in_process(
     if write_bag:
         from uvms_bringup.bag import BagWriter
 
-        writer = BagWriter(run_dir / 'bag', metadata=dict(metadata))
-        writer.write_msg(names.REFERENCE_TRAJECTORY_TOPIC, plan_msg, _ns(start))
-        writer.write_msg(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
+        writer = BagWriter(run_dir / 'bag', metadata={**metadata, 'mode': 'in_process'})
+        writer.write(names.REFERENCE_TRAJECTORY_TOPIC, plan_msg, _ns(start))
+        writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
 
     ee = np.empty((steps + 1, 3))
     n_joints = setup.n_joints
@@ -123,9 +123,8 @@ def run_in_process(
     finally:
         wall = time.monotonic() - wall0
         if writer is not None:
-            writer.set_metadata({'wall_time_s': wall, 'sim_time_s': end,
-                                 'real_time_factor': end / wall if wall > 0 else None,
-                                 'mode': 'in_process'})
+            writer.update_metadata({'wall_time_s': f'{wall:.6f}', 'sim_time_s': f'{end:.6f}',
+                                    'real_time_factor': f'{end / wall:.6f}'})
             writer.close()
     (run_dir / 'run.json').write_text(json.dumps({
         'mode': 'in_process', 'wall_time_s': wall, 'sim_time_s': end, 'steps': steps,

@@ -9,6 +9,7 @@ cores from the same dicts (:func:`build_planner`, :func:`build_allocator`,
 from __future__ import annotations
 
 from collections.abc import Mapping
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -117,11 +118,12 @@ def recorder_parameters(scenario: Scenario, method: str, run_dir: Path,
     return {
         'use_sim_time': True,
         'output_dir': str(run_dir / 'bag'),
+        'control_period_s': scenario.control_period_s,
         'metadata.scenario': scenario.name,
         'metadata.method': method,
-        'metadata.seed': scenario.noise_seed,
+        'metadata.seed': str(scenario.noise_seed),
         'metadata.git_revision': revision,
-        'metadata.events': [e.describe() for e in scenario.events] or ['none'],
+        'metadata.events': json.dumps([e.to_dict() for e in scenario.events]),
     }
 
 
@@ -132,7 +134,10 @@ def run_metadata(scenario: Scenario, method: str, revision: str) -> dict[str, An
         'method': method,
         'seed': scenario.noise_seed,
         'git_revision': revision,
-        'events': [e.describe() for e in scenario.events],
+        'events': json.dumps([e.to_dict() for e in scenario.events]),
+        'timing': scenario.timing,
+        'allocation': scenario.allocation,
+        'model_error_scale': scenario.model_error_scale,
     }
 
 
@@ -189,19 +194,18 @@ def _plan_period(plan: Any) -> float:
     return float(period)
 
 
-def finish_bag_metadata(bag_dir: Path, wall_time_s: float, sim_time_s: float) -> None:
-    """Add the harness's timing to the bag's ``metadata.yaml`` custom data."""
-    meta = bag_dir / 'metadata.yaml'
-    if not meta.is_file():
+def finish_bag_metadata(bag_dir: Path, wall_time_s: float, sim_time_s: float,
+                        extra: Mapping[str, object] | None = None) -> None:
+    """Add the harness's timing (and ``extra``) to the bag's ``custom_data``."""
+    from uvms_bringup import bag
+
+    if not (bag_dir / 'metadata.yaml').is_file():
         return
-    data = yaml.safe_load(meta.read_text())
-    info = data.get('rosbag2_bagfile_information', {})
-    custom = info.setdefault('custom_data', {}) or {}
-    custom.update({'wall_time_s': f'{wall_time_s:.6f}', 'sim_time_s': f'{sim_time_s:.6f}',
-                   'real_time_factor': f'{sim_time_s / wall_time_s:.6f}'
-                   if wall_time_s > 0 else 'nan'})
-    info['custom_data'] = custom
-    meta.write_text(yaml.safe_dump(data, sort_keys=False))
+    values: dict[str, object] = {
+        'wall_time_s': f'{wall_time_s:.6f}', 'sim_time_s': f'{sim_time_s:.6f}',
+        'real_time_factor': f'{sim_time_s / wall_time_s:.6f}' if wall_time_s > 0 else 'nan'}
+    values.update(extra or {})
+    bag.update_metadata(bag_dir, values)
 
 
 # --- cores, built as the nodes build them ---------------------------------------------------
@@ -216,14 +220,32 @@ def build_planner(params: Mapping[str, Any]) -> tuple[Any, Any, Any]:
 
 
 def build_allocator(params: Mapping[str, Any]) -> tuple[Any, Any]:
-    """Return ``(allocator, controller_model)`` as allocator_node builds them."""
-    from uvms_allocator import allocator_node
+    """Return ``(allocator, controller_model)`` as allocator_node builds them.
 
-    return allocator_node.build_core(dict(params))
+    The node declares every ``AllocatorConfig`` parameter with its default and takes the
+    params file's values over them; so does this.
+    """
+    from uvms_allocator import Allocator, AllocatorConfig
+    from uvms_model import UvmsModel
+
+    values = AllocatorConfig().parameters()
+    values['actuator_names'] = list(names.actuator_names(names.PAPER_NUM_JOINTS))
+    values.update({k: v for k, v in params.items() if k != 'use_sim_time'})
+    config = AllocatorConfig.from_parameters(values)
+    model = UvmsModel.from_yaml(model_path(config.model_config))
+    allocator = Allocator(model, config)
+    return allocator, allocator.model
 
 
 def build_plant(params: Mapping[str, Any]) -> tuple[Any, Any]:
-    """Return ``(plant, plant_model)`` as sim_node builds them."""
-    from uvms_sim import sim_node
+    """Return ``(plant, plant_model)`` as sim_node builds them (declared defaults first)."""
+    from uvms_model import UvmsModel
+    from uvms_sim import Plant, SimConfig
+    from uvms_sim.plant import plant_model
+    from uvms_sim.sim_node import PARAMETERS
 
-    return sim_node.build_core(dict(params))
+    values: dict[str, Any] = {entry[0]: entry[1] for entry in PARAMETERS}
+    values.update(params)
+    config = SimConfig.from_parameters(values)
+    model = plant_model(UvmsModel.from_yaml(model_path(config.model_config)), config)
+    return Plant(model, config), model

@@ -53,6 +53,12 @@ class Event:
     actuator: str
     value: float = 0.0  # efficiency for 'efficiency' / 'report_efficiency' (0..1)
 
+    def to_dict(self) -> dict[str, Any]:
+        """Return the event in the scenario file's form (``{at, <kind>: ...}``)."""
+        if self.kind in ('efficiency', 'report_efficiency'):
+            return {'at': self.at, self.kind: {self.actuator: self.value}}
+        return {'at': self.at, self.kind: self.actuator}
+
     def describe(self) -> str:
         """Return a one-line description, e.g. ``t=6.000 s inject_fault thruster_1``."""
         extra = f' {self.value:g}' if self.kind in ('efficiency', 'report_efficiency') else ''
