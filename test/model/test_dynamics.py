@@ -169,10 +169,14 @@ def test_munk_moment_of_the_hull(paper_dict: dict[str, Any]) -> None:
     model = _hull_only(paper_dict, quadratic_drag=[0.0] * 6)
     u, wv = 1.2, -0.4
     xi = model.coriolis(np.zeros(6), np.array([u, 0.0, wv, 0.0, 0.0, 0.0]))
-    added = model.config.vehicle.added_mass
+    # expected from the config numbers, not from the loaded model: Lamb's published 2:1
+    # factors k1 = 0.2100, k2 = 0.7042 on the displaced mass of the semi-axes a = L/2,
+    # b = D/2 (a model fed the full axes is 8x off; see test_parameters_reach_the_model)
+    a, b = 2.0 / 2, 1.0 / 2
+    displaced = 1025.0 * 4.0 / 3.0 * np.pi * a * b * b
     # rigid-body part vanishes for omega = 0
     np.testing.assert_allclose(xi[[0, 1, 2, 3, 5]], 0.0, atol=1e-12)
-    assert xi[4] == pytest.approx((added[0] - added[2]) * u * wv, rel=1e-12)
+    assert xi[4] == pytest.approx((0.2100 - 0.7042) * displaced * u * wv, rel=3e-4)
 
 
 def test_restoring_moment_of_the_hull(paper_dict: dict[str, Any]) -> None:
