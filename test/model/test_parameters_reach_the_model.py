@@ -31,13 +31,71 @@ never from ``UvmsModel``'s packed arrays or kernels:
 ``test_each_parameter_reaches_the_model`` then changes one parameter at a time and
 requires (a) that the model's output changes and (b) that it still equals the oracle.
 
-Mutation check (issue 8), each bug planted in a scratch copy of ``src/uvms_model``,
-``make setup``, ``pytest test/model``, then ``git checkout src``. Old = the suite before
-this module (352 tests), new = the tests of this module that failed (pytest ids shortened:
-``oracle[...]`` = ``test_model_matches_the_oracle``, ``reach[...]`` =
-``test_each_parameter_reaches_the_model``):
+Mutation check (issue 8): each bug planted in a scratch copy of ``src/uvms_model`` in
+the worktree, ``make setup``, ``pytest test/model``, then ``git checkout src``. "older
+tests" = the other files of test/model (352 tests before this module) that failed;
+"here" = the tests of this module that failed: ``oracle`` =
+``test_model_matches_the_oracle`` (3 states), ``reach`` =
+``test_each_parameter_reaches_the_model`` (64 one-parameter variants; those that still
+pass are the variants that remove the planted bug's input, e.g. ``added_mass_enabled:
+false`` for M1), then the readable closed-form tests:
 
-MUTATION_TABLE_PLACEHOLDER
+M1  Lamb's factors fed the full axes L, D (hull M_A ~8x)
+    older tests: none (*); here: oracle 3/3, reach 62/64,
+    test_hull_added_mass_is_lamb_with_the_semi_axes,
+    test_link_added_mass_is_strip_theory_with_its_coefficient
+M2  links' added_mass_coefficient ignored
+    older tests: none; here: oracle 3/3, reach 63/64,
+    test_link_added_mass_is_strip_theory_with_its_coefficient
+M3  vehicle linear drag not packed
+    older tests: none; here: oracle 3/3, reach 64/64,
+    test_hull_linear_and_quadratic_drag_at_known_velocities
+M4  vehicle CG and CB swapped in the restoring pack
+    older tests: restoring moment; Pinocchio bias; here: oracle 3/3, reach 64/64,
+    test_hull_buoyancy_is_rho_g_v_at_the_centre_of_buoyancy
+M5  link radius ignored in the default volume (r = 0.1)
+    older tests: neutral-buoyancy margins; here: oracle 3/3, reach 64/64
+M6  thruster direction not normalized (nor checked)
+    older tests: invalid-config messages; here: oracle 3/3, reach 64/64,
+    test_thruster_columns_and_limits_from_the_config_numbers
+M7  joint origin_rpy rotation transposed
+    older tests: Pinocchio M and bias (tilted arm); here: oracle 3/3, reach 64/64,
+    test_jacobian_and_jdot_qdot_match_differences_of_pinocchio_fk
+M8  end-effector origin_rpy ignored
+    older tests: task-acceleration identity; here: oracle 3/3, reach 64/64,
+    test_jacobian_and_jdot_qdot_match_differences_of_pinocchio_fk
+M9  thruster moment d x r instead of r x d
+    older tests: actuator-matrix structure; here: oracle 3/3, reach 64/64,
+    test_thruster_columns_and_limits_from_the_config_numbers
+M10 buoyancy with g = 9.81 hard-coded
+    older tests: none; here: oracle 3/3, reach 64/64,
+    test_hull_buoyancy_is_rho_g_v_at_the_centre_of_buoyancy
+M11 link normal and axial drag coefficients swapped
+    older tests: link strip drag closed form; here: oracle 3/3, reach 64/64
+M12 link linear_drag_coefficient not packed
+    older tests: link linear drag closed form; here: oracle 3/3, reach 64/64
+M13 joint effort_min taken as -effort_max
+    older tests: none; here: oracle 3/3, reach 64/64,
+    test_thruster_columns_and_limits_from_the_config_numbers
+M14 arm mount ignored (first joint at the hull centre)
+    older tests: planar-arm FK; link poses; here: oracle 3/3, reach 63/64,
+    test_jacobian_and_jdot_qdot_match_differences_of_pinocchio_fk
+M15 default joint origin 1 m, not the previous length
+    older tests: none; here: oracle 3/3, reach 63/64,
+    test_jacobian_and_jdot_qdot_match_differences_of_pinocchio_fk
+M16 link CB ignored (buoyancy at the CG)
+    older tests: link buoyancy couple; here: oracle 3/3, reach 64/64
+M17 default link inertia: radius and length swapped
+    older tests: arm mass-matrix closed form; here: oracle 3/3, reach 64/64
+M18 link added mass with rho = 1025 hard-coded
+    older tests: none; here: oracle 3/3, reach 63/64,
+    test_link_added_mass_is_strip_theory_with_its_coefficient
+
+(*) M1: the only older test that fails now is ``test_munk_moment_of_the_hull``, whose
+expected value this change rewrote from the loaded model to Lamb's published factors.
+M1-M3, M10, M13, M15 and M18 pass the whole older suite; every planted bug fails
+``test_model_matches_the_oracle`` at all three states. Harness: 18 mutants, about 100 s
+each on the shared 2-core host (``make setup`` 55 s + ``pytest test/model`` 20-70 s).
 """
 
 from __future__ import annotations
