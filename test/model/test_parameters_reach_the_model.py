@@ -478,9 +478,10 @@ def expect(oracle: Oracle, q: np.ndarray, w: np.ndarray) -> dict[str, np.ndarray
             "positions": pos, "rotations": rot, "J": oracle.jacobian(q)}
 
 
-# relative to the largest entry; the drag oracle's adaptive quadrature vs the model's
-# Gauss-Legendre nodes (16-24 here, smooth integrands at these states) agree to ~1e-10
-TOLERANCE = {"M": 1e-11, "Cw": 1e-10, "Dw": 1e-8, "G": 1e-11, "E": 1e-13, "limits": 0.0,
+# relative to the largest entry (measured at the three states: 8e-15 or less for every
+# quantity); the drag oracle's 200-node rule and the model's 16-24 nodes agree because
+# the cross-flow does not vanish on a link at these states (smooth integrands)
+TOLERANCE = {"M": 1e-11, "Cw": 1e-10, "Dw": 1e-10, "G": 1e-11, "E": 1e-13, "limits": 0.0,
              "positions": 1e-12, "rotations": 1e-12, "J": 1e-11}
 
 
