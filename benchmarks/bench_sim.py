@@ -86,7 +86,7 @@ def on_state(msg):
 node.create_subscription(Odometry, names.STATE_ODOMETRY_TOPIC, on_state, qos.QOS_STREAM)
 ex = SingleThreadedExecutor(context=ctx); ex.add_node(node)
 deadline = time.monotonic() + 60
-while time.monotonic() < deadline and (len(seen) < 50 or seen[-1][0] - seen[50][0] < 5.0):
+while time.monotonic() < deadline and (len(seen) <= 50 or seen[-1][0] - seen[50][0] < 5.0):
     ex.spin_once(timeout_sec=0.05)
 (w0, s0), (w1, s1) = seen[50], seen[-1]
 print((s1 - s0) / (w1 - w0))
