@@ -43,7 +43,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from uvms_model import UvmsModel
+from uvms_model import ModelConfigError, UvmsModel
 from uvms_msgs_py import convert, diagnostics, frames, names, paths
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
@@ -179,18 +179,8 @@ class SimNode(Node):
         if pauses is not None:
             params[PAUSE_PARAMETER] = list(pauses)
         self.config = SimConfig.from_parameters(params)  # SimConfigError names the field
-        model_path = paths.resolve_config(self.config.model_config, 'uvms_model')
-        model = plant_model(UvmsModel.from_yaml(model_path), self.config)
-        model.warm_up()  # numba cache load now, not in the first period
-        self.plant = Plant(model, self.config)
-        self.model = model
-        self.validator = CommandValidator(self.config.actuator_names)
-        cfg = self.config
-        self._dt_ns = round(1e9 / cfg.plant_rate_hz)
-        self._joint_names = [n for n in cfg.actuator_names if not n.startswith('thruster_')]
-        self._base_efficiency = np.array(cfg.actuator_efficiency)
-
-        # publishers
+        # publishers first: the node's topics are on the graph while numba loads or,
+        # on a fresh install, compiles the kernels (minutes)
         self._pubs: dict[str, Any] = {
             names.CLOCK_TOPIC: self.create_publisher(Clock, names.CLOCK_TOPIC, QOS_CLOCK)}
         for topic, kind in ((names.STATE_ODOMETRY_TOPIC, Odometry),
@@ -204,6 +194,17 @@ class SimNode(Node):
             self._pubs[topic] = self.create_publisher(kind, topic, QOS_STREAM)
         self.published = dict.fromkeys(self._pubs, 0)
         self.status = diagnostics.StatusReporter(self, ROLE)
+
+        model_path = paths.resolve_config(self.config.model_config, 'uvms_model')
+        model = plant_model(UvmsModel.from_yaml(model_path), self.config)
+        model.warm_up()  # numba cache load now, not in the first period
+        self.plant = Plant(model, self.config)
+        self.model = model
+        self.validator = CommandValidator(self.config.actuator_names)
+        cfg = self.config
+        self._dt_ns = round(1e9 / cfg.plant_rate_hz)
+        self._joint_names = [n for n in cfg.actuator_names if not n.startswith('thruster_')]
+        self._base_efficiency = np.array(cfg.actuator_efficiency)
 
         # counters and lockstep state
         self.missed_deadlines = 0
@@ -563,7 +564,7 @@ def main(args: list[str] | None = None) -> None:
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
-    except SimConfigError as exc:
+    except (SimConfigError, ModelConfigError) as exc:
         print(f'sim_node: invalid configuration: {exc}', file=sys.stderr)
         code = 2
     except paths.ConfigNotFoundError as exc:
