@@ -96,13 +96,13 @@ def test_hold_before_start_and_after_end():
 
 
 @pytest.mark.parametrize(('bad', 'why'), [
-    (dict(times=[0.0, 0.0]), 'strictly increasing'),
-    (dict(q=np.full((2, N), np.nan)), 'non-finite'),
-    (dict(q=np.zeros((2, 4))), 'shape'),
+    ({'times': [0.0, 0.0]}, 'strictly increasing'),
+    ({'q': np.full((2, N), np.nan)}, 'non-finite'),
+    ({'q': np.zeros((2, 4))}, 'shape'),
 ])
 def test_bad_plans_are_refused_with_reason(bad, why):
-    args = dict(times=[0.0, 1.0], q=np.zeros((2, N)), qd=np.zeros((2, N)),
-                qdd=np.zeros((2, N)))
+    args = {'times': [0.0, 1.0], 'q': np.zeros((2, N)), 'qd': np.zeros((2, N)),
+                'qdd': np.zeros((2, N))}
     args.update(bad)
     alloc = Allocator(MODEL, AllocatorConfig())
     with pytest.raises(TrajectoryError, match=why):

@@ -42,10 +42,8 @@ def saturation_gradient(F: FloatArray, f_min: FloatArray, f_max: FloatArray,
     live = rng > 0.0
     margin = _LIMIT_MARGIN * rng
     Fc = np.minimum(np.maximum(F, f_min + margin), f_max - margin)
-    den = c * (f_max - Fc) ** 2 * (Fc - f_min) ** 2
-    with np.errstate(divide='ignore', invalid='ignore'):
-        g = np.where(live, rng * rng * (2.0 * Fc - f_max - f_min) / np.where(live, den, 1.0),
-                     0.0)
+    den = np.where(live, c * (f_max - Fc) ** 2 * (Fc - f_min) ** 2, 1.0)
+    g = np.where(live, rng * rng * (2.0 * Fc - f_max - f_min) / den, 0.0)
     return np.asarray(g, dtype=np.float64)
 
 
@@ -124,6 +122,20 @@ def weighted_pinv(eta: FloatArray, gamma: FloatArray, scale: FloatArray,
     mat = (gamma[:, None] * se.T) @ Ainv * scale[None, :]
     cond = dmax / float(d[0]) if d[0] > 0.0 and dmax > 0.0 else float('inf')
     return WeightedInverse(mat, cond, d, V)
+
+
+def least_change_step(eta: FloatArray, gamma: FloatArray, scale: FloatArray,
+                      r: FloatArray) -> FloatArray:
+    """Return ``Gamma eta^T (eta Gamma eta^T)^-1 r`` by one (lightly regularized) solve.
+
+    The cheap form of :func:`weighted_pinv` applied to one vector, for the candidate step
+    of the approaching/departing rule (only its signs are used). The regularization,
+    1e-12 of the trace, keeps the solve finite when ``gamma`` zeroes a direction.
+    """
+    se = eta * scale[:, None]
+    A = (se * gamma) @ se.T
+    A[np.diag_indices_from(A)] += 1e-12 * float(np.trace(A)) + 1e-300
+    return np.asarray(gamma * (se.T @ np.linalg.solve(A, scale * r)), dtype=np.float64)
 
 
 def lost_directions(eigenvalues: FloatArray, eigenvectors: FloatArray, tolerance: float

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from uvms_allocator.allocation import (
     box_lsq,
     fault_saturation_matrix,
+    least_change_step,
     lost_directions,
     saturation_gradient,
     saturation_weights,
@@ -470,7 +471,7 @@ class Allocator:
         psi = (~failed).astype(np.float64)  # Eq. 15
         grad = saturation_gradient(F, lo, hi, self._c)
         # Approaching or departing (Eq. 20 rule): along the fault-only candidate step.
-        candidate = weighted_pinv(eta, psi, self._scale, cfg.rank_tolerance).matrix @ r
+        candidate = least_change_step(eta, psi, self._scale, r)
         hbar = saturation_weights(grad, candidate)
         gamma = fault_saturation_matrix(psi, hbar)  # Eq. 22
         winv = weighted_pinv(eta, gamma, self._scale, cfg.rank_tolerance)

@@ -1,0 +1,141 @@
+"""allocator_node over real topics: lockstep commands at the rate, fault service, bad input."""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory
+import uvms_testing as ut
+
+from uvms_msgs_py import convert, names, paths, qos
+from uvms_model import UvmsModel
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
+
+BENT = (1.0, -1.6, -0.4)
+
+
+def test_node_commands_in_lockstep_fault_flips_and_bad_state_held(processes, probe):
+    model = UvmsModel.from_yaml(paths.model_config_path())
+    n = model.dof
+    params = paths.package_config_path('uvms_allocator', 'allocator.yaml')
+    proc = processes.start([str(ut.ros2_run_resolve('uvms_allocator', 'allocator_node')),
+                            '--ros-args', '--params-file', str(params)])
+    node = probe.node
+    plan_pub = node.create_publisher(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
+                                     qos.QOS_LATCHED)
+    odom_pub = node.create_publisher(Odometry, names.STATE_ODOMETRY_TOPIC, qos.QOS_STREAM)
+    joint_pub = node.create_publisher(JointState, names.STATE_JOINTS_TOPIC, qos.QOS_STREAM)
+    commands = probe.collect(JointState, names.ACTUATORS_COMMAND_TOPIC, qos.QOS_STREAM)
+    setpoints = probe.collect(JointTrajectory, names.REFERENCE_SETPOINT_TOPIC, qos.QOS_STREAM)
+    wrenches = probe.collect(WrenchStamped, names.WRENCH_TOPIC, qos.QOS_STREAM)
+    diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
+    probe.wait_for_node(names.ALLOCATOR_NODE)
+    ut.wait_for(lambda: odom_pub.get_subscription_count() and joint_pub.get_subscription_count()
+                and plan_pub.get_subscription_count(), what='allocator subscriptions',
+                on_timeout=processes.report)
+
+    q0 = np.zeros(n)
+    q0[6:] = BENT
+    joint_names = list(model.coordinate_names[6:])
+
+    def publish_state(t, q=q0, joint_names=joint_names, vel=None):
+        stamp = convert.time_to_msg(t)
+        odom_pub.publish(convert.odometry_to_msg(q[:6], np.zeros(6), stamp))
+        joint_pub.publish(convert.joint_state_to_msg(
+            joint_names, q[6:], np.zeros(n - 6) if vel is None else vel, stamp))
+
+    def command_at(t):
+        for msg in reversed(commands):
+            if abs(convert.time_from_msg(msg.header.stamp) - t) < 1e-9:
+                return convert.actuators_from_msg(msg, model.actuator_names)[1]
+        return None
+
+    def wait_cmd(t, what):
+        found = ut.wait_for(lambda: (c := command_at(t)) is not None and [c], timeout_s=10.0,
+                            what=what, on_timeout=processes.report)
+        return found[0]
+
+    # Before a plan: no command (waiting for plan).
+    publish_state(0.0)
+    ut.wait_for(lambda: any('waiting for plan' in s.message for m in diag for s in m.status),
+                what='waiting for plan', on_timeout=processes.report)
+    assert not commands
+
+    target = q0.copy()
+    target[0] += 0.2
+    target[7] += 0.1
+    plan_pub.publish(convert.trajectory_to_msg(model.coordinate_names, [0.0], target[None],
+                                               np.zeros((1, n)), np.zeros((1, n)),
+                                               convert.time_to_msg(0.0)))
+    ut.wait_for(lambda: any('plan received' in s.message for m in diag for s in m.status),
+                what='plan received', on_timeout=processes.report)
+
+    T = 0.01  # control_rate_hz 100 in the installed file
+    cmds = []
+    k = 1
+    for k in range(1, 41):  # lockstep: state t_k out, command t_k back
+        publish_state(k * T)
+        cmds.append(wait_cmd(k * T, f'command {k}'))
+    stamps = sorted({convert.time_from_msg(m.header.stamp) for m in commands})
+    np.testing.assert_allclose(np.diff(stamps), T, atol=1e-9)  # one command per period
+    ut.wait_for(lambda: len(setpoints) >= 40 and len(wrenches) >= 40,
+                what='setpoints and wrenches')
+    lo, hi = model.actuator_min, model.actuator_max
+    assert all(np.all(c >= lo) and np.all(c <= hi) and np.all(np.isfinite(c)) for c in cmds)
+    # A resent state (same stamp) gets the same command again.
+    count = len(commands)
+    publish_state(k * T)
+    ut.wait_for(lambda: len(commands) > count, what='resent command')
+    np.testing.assert_array_equal(command_at(k * T), cmds[-1])
+
+    # The fault service flips the allocation: thruster_1 exactly 0 from the next step.
+    response = probe.call(SetBool, names.allocator_fault_report_service('thruster_1'),
+                          SetBool.Request(data=True))
+    assert response.success
+    k += 1
+    publish_state(k * T)
+    faulted = wait_cmd(k * T, 'command after fault')
+    assert faulted[0] == 0.0 and cmds[-1][0] != 0.0
+
+    # Invalid state: NaN joint rates -> safe output (zero_rate: the last thrust held).
+    k += 1
+    publish_state(k * T, vel=np.full(n - 6, np.nan))
+    held = wait_cmd(k * T, 'safe output command')
+    np.testing.assert_array_equal(held, faulted)
+    ut.wait_for(lambda: any('safe output' in s.message and 'NaN' in s.message
+                            for m in diag for s in m.status), what='safe output status')
+    # Wrongly named joints -> safe output as well.
+    k += 1
+    publish_state(k * T, joint_names=['a', 'b', 'c'])
+    assert np.array_equal(wait_cmd(k * T, 'misnamed'), held)
+    # Valid state again: tracking resumes.
+    k += 1
+    publish_state(k * T)
+    resumed = wait_cmd(k * T, 'resumed')
+    assert not np.array_equal(resumed, held) and resumed[0] == 0.0
+
+    # Partial fault by parameter; an invalid value is refused with a reason.
+    def set_eff(values):
+        p = Parameter(name='reported_efficiency', value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=values))
+        return probe.call(SetParameters, f'/{names.ALLOCATOR_NODE}/set_parameters',
+                          SetParameters.Request(parameters=[p])).results[0]
+
+    bad = set_eff([1.0] * 10 + [2.0])
+    assert not bad.successful and '[0, 1]' in bad.reason
+    good = set_eff([0.0] + [1.0] * 9 + [0.5])
+    assert good.successful
+    k += 1
+    publish_state(k * T)
+    partial = wait_cmd(k * T, 'partial fault command')
+    assert abs(partial[10]) <= 25.0 + 1e-9 and math.isfinite(partial[10])
+    assert proc.alive(), processes.report()
+    assert proc.stop() in (0, -2), proc.output()
