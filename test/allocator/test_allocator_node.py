@@ -14,8 +14,8 @@ from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 import uvms_testing as ut
 
-from uvms_msgs_py import convert, names, paths, qos
 from uvms_model import UvmsModel
+from uvms_msgs_py import convert, names, paths, qos
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
 
