@@ -139,3 +139,23 @@ def test_node_commands_in_lockstep_fault_flips_and_bad_state_held(processes, pro
     assert abs(partial[10]) <= 25.0 + 1e-9 and math.isfinite(partial[10])
     assert proc.alive(), processes.report()
     assert proc.stop() in (0, -2), proc.output()
+
+
+def test_invalid_parameter_stops_the_node_naming_the_field(processes):
+    proc = processes.start([str(ut.ros2_run_resolve('uvms_allocator', 'allocator_node')),
+                            '--ros-args', '-p', 'gains.k3:=[9.0, 1.0, 1.0, 8.0, 8.0, 1.0, '
+                            '512.0, 512.0, 512.0]'])
+    rc = proc.proc.wait(60)
+    assert rc == 1, proc.output()
+    assert 'gains' in proc.output() and 'Hurwitz' in proc.output()
+    assert 'Traceback' not in proc.output()
+
+
+def test_sigterm_stops_cleanly(processes, probe):
+    import signal
+
+    proc = processes.start([str(ut.ros2_run_resolve('uvms_allocator', 'allocator_node'))])
+    probe.wait_for_node(names.ALLOCATOR_NODE)
+    proc.proc.send_signal(signal.SIGTERM)
+    assert proc.proc.wait(20) == 0, proc.output()
+    assert 'Traceback' not in proc.output()
