@@ -95,6 +95,7 @@ class AllocatorNode(Node):
         self._last_answered = float('-inf')
         self._overruns = 0
         self._last_diag = 0.0
+        self._last_level_message: tuple[Any, str] = (None, '')
         self._plan_info = 'none'
         self.pub_cmd = self.create_publisher(JointState, names.ACTUATORS_COMMAND_TOPIC,
                                              qos.QOS_STREAM)
@@ -213,10 +214,11 @@ class AllocatorNode(Node):
             level, message = diagnostics.WARN, 'tracking (saturated)'
         else:
             level, message = diagnostics.OK, 'tracking'
-        same = (level, message) == (self.status._level, self.status._message)
+        same = (level, message) == self._last_level_message
         if same and not force and now - self._last_diag < DIAGNOSTICS_PERIOD_S:
             return
         self._last_diag = now
+        self._last_level_message = (level, message)
         faults = {n: e for n, e in zip(self.alloc.actuator_names, self.alloc.efficiency,
                                        strict=True) if e < 1.0}
         values = {
