@@ -53,6 +53,15 @@ def run() -> list[dict[str, Any]]:
                 rows.append({'name': f'step {allocation}, {label}: {stat}',
                              'value': float(v), 'unit': 'us',
                              'note': 'target p99 < 500 us' if stat == 'p99' else ''})
+    # The model's control_terms in the same run: the unit against which a loaded host's
+    # numbers can be read (docs/model.md: 10-14 us on a quiet host).
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from benchtools import per_call_us
+
+    w0 = np.zeros(model.dof)
+    rows.append({'name': 'model.control_terms (same run, for scale)',
+                 'value': per_call_us(lambda: model.control_terms(q0, w0)), 'unit': 'us',
+                 'note': 'one call; a step makes two'})
     return rows
 
 

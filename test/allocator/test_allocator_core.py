@@ -84,6 +84,17 @@ def test_quintic_hermite_matches_points_and_derivatives():
         np.testing.assert_allclose((b[k] - a[k]) / (2 * h), mid[k + 1], rtol=1e-5, atol=1e-5)
 
 
+def test_first_point_is_sampled_with_its_derivatives():
+    rng = np.random.default_rng(4)
+    times, q, qd, qdd = random_plan(rng)
+    times = times - times[0]
+    plan = PlanSampler(3.0, times, q, qd, qdd, N)
+    sq, sqd, sqdd, _ = plan.sample(3.0)  # exactly at the start: the point, not the hold
+    np.testing.assert_array_equal(sq, q[0])
+    np.testing.assert_allclose(sqd, qd[0], atol=1e-12)
+    np.testing.assert_allclose(sqdd, qdd[0], atol=1e-12)
+
+
 def test_hold_before_start_and_after_end():
     rng = np.random.default_rng(2)
     times, q, qd, qdd = random_plan(rng)
@@ -195,8 +206,9 @@ def test_tracking_error_obeys_the_third_order_error_equation():
         sol = solve_ivp(lambda _t, x, A=A: A @ x, (0, log.t[-1]), [e0[j], 0.0, 0.0],
                         t_eval=log.t, rtol=1e-10, atol=1e-12)
         e = log.q_d[:, j] - log.q[:, j]
-        # measured: at most 10 % of e0 (x, the weakest-damped vehicle axis), discrete law
-        assert np.max(np.abs(e - sol.y[0])) < 0.15 * abs(e0[j]), MODEL.coordinate_names[j]
+        # measured: at most 0.8 % of e0 at 200 Hz (1.6 % at 100 Hz, 0.2 % at 1 kHz: the
+        # first-order discretization of the thrust integral)
+        assert np.max(np.abs(e - sol.y[0])) < 0.03 * abs(e0[j]), MODEL.coordinate_names[j]
         assert np.max(np.abs(sol.y[0])) > 0.5 * abs(e0[j])  # the oracle decays from e0
 
 

@@ -98,7 +98,7 @@ class PlanSampler:
         """Return ``(q, qd, qdd, qddd)`` at sim time ``t`` (s)."""
         tau = float(t) - self.start_time
         tt = self.times
-        if tau <= tt[0]:
+        if tau < tt[0] or tt.size == 1:  # before the plan: hold its first pose
             return self.q[0].copy(), self._zero.copy(), self._zero.copy(), self._zero.copy()
         if tau >= tt[-1]:
             return self.q[-1].copy(), self._zero.copy(), self._zero.copy(), self._zero.copy()
