@@ -10,7 +10,7 @@ import numpy as np
 from uvms_bringup.bag import BagWriter
 from uvms_msgs_py import convert, names
 
-RATE_HZ = 100.0
+RATE_HZ = 50.0
 DURATION_S = 10.0
 FAULT_S = 6.0
 ACTUATORS = names.actuator_names(3)

@@ -1,0 +1,269 @@
+"""`uvms report` numbers against an independent computation from the same synthetic bag.
+
+The oracle decodes the bag with rosbags' own type store (not rclpy, not uvms_msgs_py.convert),
+converts ENU/FLU by hand and computes every number with plain numpy.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import get_typestore, Stores
+import synthbag
+
+from uvms_bringup import report
+from uvms_bringup.rundata import load_run
+from uvms_msgs_py import names
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp('synth') / 'run'
+    synthbag.write_synthetic_bag(path)
+    return path
+
+
+@pytest.fixture(scope='module')
+def model():
+    return report.load_model()
+
+
+@pytest.fixture(scope='module')
+def metrics(bag, model):
+    return report.compute_metrics(load_run(bag), model)
+
+
+def decode(bag: Path) -> dict[str, list]:
+    """Oracle decode: {topic: [(header stamp s, msg)]}, first sample of each stamp kept."""
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, dict[float, object]] = {}
+    with Reader(bag) as reader:
+        for conn, stamp, data in reader.messages():
+            msg = ts.deserialize_cdr(data, conn.msgtype)
+            hdr = getattr(msg, 'header', None)
+            t = hdr.stamp.sec + hdr.stamp.nanosec * 1e-9 if hdr is not None else stamp * 1e-9
+            out.setdefault(conn.topic, {}).setdefault(t, msg)
+    return {k: sorted(v.items()) for k, v in out.items()}
+
+
+def enu_to_ned(p):
+    p = np.asarray(p)
+    return np.stack([p[..., 1], p[..., 0], -p[..., 2]], axis=-1)
+
+
+def quat_to_rot(q):
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+@pytest.fixture(scope='module')
+def oracle(bag):
+    d = decode(bag)
+    ee = d[names.GROUND_TRUTH_END_EFFECTOR_TOPIC]
+    t = np.array([s for s, _ in ee])
+    p = enu_to_ned(np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z]
+                             for _, m in ee]))
+    (_, path_msg), = d[names.REFERENCE_TASK_PATH_TOPIC]
+    t0 = path_msg.header.stamp.sec + path_msg.header.stamp.nanosec * 1e-9
+    pt = np.array([ps.header.stamp.sec + ps.header.stamp.nanosec * 1e-9 - t0
+                   for ps in path_msg.poses]) + t0
+    pp = enu_to_ned(np.array([[ps.pose.position.x, ps.pose.position.y, ps.pose.position.z]
+                              for ps in path_msg.poses]))
+    odo = d[names.GROUND_TRUTH_ODOMETRY_TOPIC]
+    pos_enu = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
+                         m.pose.pose.position.z] for _, m in odo])
+    R_enu_flu = np.array([quat_to_rot([m.pose.pose.orientation.x, m.pose.pose.orientation.y,
+                                     m.pose.pose.orientation.z, m.pose.pose.orientation.w])
+                          for _, m in odo])
+    v_flu = np.array([[m.twist.twist.linear.x, m.twist.twist.linear.y,
+                       m.twist.twist.linear.z] for _, m in odo])
+    w_flu = np.array([[m.twist.twist.angular.x, m.twist.twist.angular.y,
+                       m.twist.twist.angular.z] for _, m in odo])
+    joints = d[names.GROUND_TRUTH_JOINTS_TOPIC]
+    jrate = np.array([list(m.velocity) for _, m in joints])
+    applied = d[names.ACTUATORS_APPLIED_TOPIC]
+    F = np.array([list(m.effort) for _, m in applied])
+    command = np.array([list(m.effort) for _, m in d[names.ACTUATORS_COMMAND_TOPIC]])
+    return {'t': t, 'p': p, 'pt': pt, 'pp': pp, 'pos_enu': pos_enu, 'R': R_enu_flu,
+            'v_flu': v_flu, 'w_flu': w_flu, 'jrate': jrate, 'F': F, 'command': command,
+            'names': list(applied[0][1].name)}
+
+
+def test_time_indexed_error(metrics, oracle):
+    pd = np.stack([np.interp(oracle['t'], oracle['pt'], oracle['pp'][:, k]) for k in range(3)], 1)
+    e = np.linalg.norm(oracle['p'] - pd, axis=1)
+    assert metrics['ee_scored_samples'] == e.size
+    assert metrics['ee_rms_error_m'] == pytest.approx(np.sqrt(np.mean(e ** 2)), rel=1e-9)
+    assert metrics['ee_max_error_m'] == pytest.approx(e.max(), rel=1e-9)
+    after = oracle['t'] >= synthbag.FAULT_S
+    assert metrics['ee_after_fault_rms_error_m'] == pytest.approx(
+        np.sqrt(np.mean(e[after] ** 2)), rel=1e-9)
+    # The synthetic error was built in: 2 mm plus a known bump (closed form).
+    # Linear interpolation between the path's poses cuts the circle's chords: the
+    # sagitta r (1 - cos(dtheta / 2)) bounds the difference.
+    truth = np.linalg.norm(synthbag.error_profile(oracle['t']), axis=1)
+    dtheta = 2 * np.pi / 10.0 * np.diff(oracle['pt'])[0]
+    np.testing.assert_allclose(e, truth, rtol=0, atol=1.0 * (1 - np.cos(dtheta / 2)) + 1e-9)
+
+
+def test_geometric_distance(bag, metrics, oracle):
+    # Oracle: distance to the polyline densely resampled (400 points per segment, every
+    # 10th sample); a sampled polyline is off by at most half its spacing h.
+    n_sub = 400
+    s_ = np.linspace(0.0, 1.0, n_sub + 1)
+    a, b = oracle['pp'][:-1], oracle['pp'][1:]
+    dense = (a[:, None, :] + s_[None, :, None] * (b - a)[:, None, :]).reshape(-1, 3)
+    h = np.max(np.linalg.norm(b - a, axis=1)) / n_sub
+    idx = np.arange(0, oracle['t'].size, 10)
+    dist = np.array([np.min(np.linalg.norm(dense - oracle['p'][i], axis=1)) for i in idx])
+    err = report.ee_errors(load_run(bag))
+    d = err['d']
+    np.testing.assert_allclose(d[idx], dist, rtol=0, atol=h / 2)
+    assert metrics['ee_rms_path_distance_m'] == pytest.approx(np.sqrt(np.mean(d ** 2)))
+    assert metrics['ee_max_path_distance_m'] == pytest.approx(d.max())
+    assert np.all(d <= err['e'] + 1e-12)  # the nearest point is never farther than p_d(t)
+
+
+def test_recovery_time(metrics, oracle):
+    pd = np.stack([np.interp(oracle['t'], oracle['pt'], oracle['pp'][:, k]) for k in range(3)], 1)
+    e = np.linalg.norm(oracle['p'] - pd, axis=1)
+    t = oracle['t']
+    pre = e[(t >= synthbag.FAULT_S - 1.0) & (t < synthbag.FAULT_S)].max()
+    thr = max(1.1 * pre, pre + 0.005)
+    # Oracle: first sample after the fault from which e stays in the band for 1 s.
+    rec = None
+    for i in np.flatnonzero(t >= synthbag.FAULT_S):
+        window = (t >= t[i]) & (t <= t[i] + 1.0)
+        if t[i] + 1.0 <= t[-1] and np.all(e[window] <= thr):
+            rec = t[i] - synthbag.FAULT_S
+            break
+    # Closed form of the built-in bump: |e| = sqrt(2 mm^2 + (0.08 sqrt(1.25) e^{-x/0.5})^2).
+    x = -0.5 * np.log(np.sqrt(0.007 ** 2 - 0.002 ** 2) / (0.08 * np.sqrt(1.25)))
+    assert rec == pytest.approx(x, abs=0.02)
+    faults = {f['actuator']: f for f in metrics['faults']}
+    assert set(faults) == {'thruster_1', 'thruster_5'}
+    for f in faults.values():
+        assert f['time_s'] == synthbag.FAULT_S
+        assert f['source'] == 'timeline+applied'
+        assert f['applied_zero_at_s'] == pytest.approx(synthbag.FAULT_S)
+        assert f['recovery_threshold_m'] == pytest.approx(thr)
+        assert f['recovery_time_s'] == pytest.approx(rec, abs=1e-9)
+
+
+def test_vehicle_motion(metrics, oracle):
+    p_ned = enu_to_ned(oracle['pos_enu'])
+    travel = np.sum(np.linalg.norm(np.diff(p_ned, axis=0), axis=1))
+    assert metrics['vehicle_travel_m'] == pytest.approx(travel, rel=1e-9)
+    speed = np.linalg.norm(oracle['v_flu'], axis=1)
+    assert metrics['vehicle_peak_speed_m_s'] == pytest.approx(speed.max(), rel=1e-9)
+    # World acceleration computed in ENU (frame-invariant norm) from the FLU twist.
+    v_world = np.einsum('nij,nj->ni', oracle['R'], oracle['v_flu'])
+    acc = np.gradient(v_world, oracle['t'], axis=0)
+    assert metrics['vehicle_peak_acceleration_m_s2'] == pytest.approx(
+        np.linalg.norm(acc, axis=1).max(), rel=1e-6)
+
+
+def test_power_and_energy(metrics, oracle, model):
+    # Body velocities back to FRD by hand; actuator velocities E^T w.
+    flip = np.array([1.0, -1.0, -1.0])
+    w = np.hstack([oracle['v_flu'] * flip, oracle['w_flu'] * flip, oracle['jrate']])
+    order = [oracle['names'].index(n) for n in model.actuator_names]
+    P = np.sum(np.abs(oracle['F'][:, order] * (w @ model.actuator_matrix())), axis=1)
+    energy = np.trapezoid(P, oracle['t'])
+    assert metrics['energy_J'] == pytest.approx(energy, rel=1e-9)
+    assert metrics['peak_power_W'] == pytest.approx(P.max(), rel=1e-9)
+    assert metrics['energy_J'] > 0.0
+
+
+def test_limits(metrics, oracle):
+    t = oracle['t']
+    at = np.count_nonzero((t > 2.0) & (t < 3.0))
+    act = metrics['actuators']
+    assert act['thruster_2']['fraction_at_limit'] == pytest.approx(at / t.size)
+    assert act['thruster_2']['peak_command_N'] == pytest.approx(400.0)
+    assert act['joint_3']['peak_applied_Nm'] == pytest.approx(
+        np.abs(oracle['F'][:, oracle['names'].index('joint_3')]).max())
+    assert metrics['actuators_at_limit'] == ['thruster_2']
+    assert metrics['limit_violations'] == 0
+
+
+def test_metadata_numbers(metrics):
+    assert metrics['real_time_factor'] == pytest.approx(10.0 / 2.5)
+    assert metrics['sim_time_s'] == pytest.approx(10.0)
+    assert metrics['planner'] == {'realizability.dropped_rms_m': 0.012,
+                                  'feasibility.peak_ratio': 3.5}
+    assert (metrics['scenario'], metrics['method'], metrics['seed']) == (
+        'synthetic', 'udmp_partial', '7')
+    assert metrics['lost_messages'] == 0
+    gt = metrics['messages'][names.GROUND_TRUTH_END_EFFECTOR_TOPIC]
+    n_steps = int(synthbag.DURATION_S * synthbag.RATE_HZ) + 1
+    repeated = sum(1 for i in range(n_steps) if i % 97 == 5)  # as synthbag writes them
+    assert gt['grid_gaps'] == 0 and gt['repeats'] == repeated
+    assert gt['published'] == gt['recorded'] == n_steps + repeated
+
+
+def test_gap_and_violation_detected(tmp_path, model):
+    path = tmp_path / 'gap'
+    synthbag.write_synthetic_bag(path, repeats=False, drop=300)
+    m = report.compute_metrics(load_run(path), model)
+    # One control step dropped on every stream: one lost message per grid topic.
+    grid = [t for t, e in m['messages'].items() if 'grid_gaps' in e]
+    assert all(m['messages'][t]['grid_gaps'] == 1 for t in grid)
+    assert m['lost_messages'] == len([t for t in grid if t != names.CLOCK_TOPIC])
+
+
+def test_limit_violation_counted(tmp_path, model):
+    from uvms_bringup.bag import BagWriter
+    from uvms_msgs_py import convert
+
+    path = tmp_path / 'viol'
+    with BagWriter(path) as bag:
+        for k in range(20):
+            effort = np.zeros(11)
+            effort[2] = 401.0 if k in (3, 4) else 10.0
+            effort[9] = np.nan if k == 7 else 0.0
+            bag.write(names.ACTUATORS_COMMAND_TOPIC, convert.actuators_to_msg(
+                synthbag.ACTUATORS, effort, convert.time_to_msg(k * 0.01)))
+    m = report.compute_metrics(load_run(path), model)
+    assert m['actuators']['thruster_3']['command_limit_violations'] == 2
+    assert m['actuators']['joint_2']['command_limit_violations'] == 1
+    assert m['limit_violations'] == 3
+    assert m['ee_rms_error_m'] is None and m['energy_J'] is None
+
+
+def test_report_main_json(bag, tmp_path, capsys):
+    out = tmp_path / 'm.json'
+    assert report.report_main([str(bag), str(bag), '--json', str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert len(doc) == 2  # same label twice: made unique
+    first = next(iter(doc.values()))
+    for key in ('ee_rms_error_m', 'ee_max_error_m', 'energy_J', 'real_time_factor',
+                'vehicle_travel_m', 'limit_violations'):
+        assert key in first
+    printed = capsys.readouterr().out
+    assert 'EE path error RMS (m)' in printed and 'synthetic/udmp_partial' in printed
+
+
+@pytest.mark.slow  # matplotlib: about 10 s on a loaded 2-core machine
+def test_plots_written(bag, tmp_path, model):
+    from uvms_bringup.plots import make_figures
+
+    run = load_run(bag)
+    figs = make_figures([run], [report.compute_metrics(run, model)], tmp_path / 'figs', model)
+    assert sorted(p.name for p in figs) == sorted([
+        'fig3_ee_path.png', 'fig4_task_trajectories.png', 'ee_error.png',
+        'fig5_joint_trajectories.png', 'fig6_actuator_forces.png',
+        'fig7_surge_sway_power_energy.png'])
+    assert all(p.stat().st_size > 10_000 and p.read_bytes()[:4] == b'\x89PNG' for p in figs)
+
+
+def test_report_main_bad_bag(tmp_path, capsys):
+    assert report.report_main([str(tmp_path / 'nope')]) == 2
+    assert 'cannot read the bag' in capsys.readouterr().err
