@@ -1,0 +1,180 @@
+"""The bag writer: layout readable by rosbags and by the mcap readers, metadata, crash safety."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import get_typestore, Stores
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker, MarkerArray
+import yaml
+
+from uvms_bringup import bag as bagmod
+from uvms_msgs_py import convert, names
+
+ACT = names.actuator_names(3)
+
+
+def write_contract_bag(path: Path, n: int = 50) -> dict[str, int]:
+    meta = {'scenario': 'unit', 'method': 'cmp', 'seed': 3, 'git_revision': 'deadbeef',
+            'events': [{'at': 1.0, 'inject_fault': 'thruster_1'}]}
+    with bagmod.BagWriter(path, meta) as bag:
+        st0 = convert.time_to_msg(0.0)
+        times = np.linspace(0.0, 1.0, 5)
+        q = np.zeros((5, 9))
+        bag.write(names.REFERENCE_TRAJECTORY_TOPIC,
+                  convert.trajectory_to_msg(names.coordinate_names(3), times, q, q, q, st0))
+        bag.write(names.REFERENCE_TASK_PATH_TOPIC, convert.path_to_msg(
+            times, np.zeros((5, 3)), np.repeat(np.eye(3)[None], 5, 0), st0))
+        for k in range(n):
+            st = convert.time_to_msg(k * 0.01)
+            bag.write(names.CLOCK_TOPIC, convert.clock_to_msg(k * 0.01))
+            for topic in (names.STATE_ODOMETRY_TOPIC, names.GROUND_TRUTH_ODOMETRY_TOPIC):
+                bag.write(topic, convert.odometry_to_msg(np.arange(6) * 0.1, np.ones(6), st))
+            for topic in (names.STATE_JOINTS_TOPIC, names.GROUND_TRUTH_JOINTS_TOPIC):
+                bag.write(topic, convert.joint_state_to_msg(names.joint_names(3), np.ones(3),
+                                                            np.zeros(3), st))
+            for topic in (names.STATE_END_EFFECTOR_TOPIC, names.GROUND_TRUTH_END_EFFECTOR_TOPIC):
+                bag.write(topic, convert.ee_pose_to_msg(np.ones(3), np.eye(3), st))
+            bag.write(names.REFERENCE_SETPOINT_TOPIC, convert.setpoint_to_msg(
+                names.coordinate_names(3), np.zeros(9), np.zeros(9), np.zeros(9), st))
+            for topic in (names.ACTUATORS_COMMAND_TOPIC, names.ACTUATORS_APPLIED_TOPIC):
+                bag.write(topic, convert.actuators_to_msg(ACT, np.full(11, float(k)), st))
+            bag.write(names.WRENCH_TOPIC, convert.wrench_to_msg(np.ones(6), st))
+        diag = DiagnosticArray(status=[DiagnosticStatus(
+            name='/sim_node', values=[KeyValue(key='published.x', value='1')])])
+        bag.write(names.DIAGNOSTICS_TOPIC, diag)
+        markers = MarkerArray(markers=[Marker(ns='hull', id=0)])
+        bag.write(names.VISUALIZATION_MARKERS_TOPIC, markers, stamp_ns=123)
+        return dict(bag.counts)
+
+
+def test_every_contract_topic_readable_by_rosbags_and_mcap(tmp_path):
+    path = tmp_path / 'bag'
+    counts = write_contract_bag(path)
+    assert set(counts) == {t.name for t in names.TOPICS}
+    assert not (path / bagmod.SIDECAR).exists()  # removed on a clean close
+    # rosbags: reader and its own CDR decoder (independent of rclpy) for every message.
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    seen: dict[str, int] = {}
+    with Reader(path) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types == {t.name: t.type for t in names.TOPICS}
+        for conn, stamp, data in reader.messages():
+            msg = ts.deserialize_cdr(data, conn.msgtype)
+            seen[conn.topic] = seen.get(conn.topic, 0) + 1
+            hdr = getattr(msg, 'header', None)
+            if hdr is not None:  # stored stamp = the message's header stamp
+                assert stamp == hdr.stamp.sec * 10**9 + hdr.stamp.nanosec
+    assert seen == counts
+    # mcap: the reference Python reader with the ROS 2 decoder.
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    mseen: dict[str, int] = {}
+    with open(path / 'bag.mcap', 'rb') as f:
+        for _, channel, _message, decoded in make_reader(
+                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            mseen[channel.topic] = mseen.get(channel.topic, 0) + 1
+            if channel.topic == names.ACTUATORS_APPLIED_TOPIC:
+                assert list(decoded.name) == list(ACT)
+    assert mseen == counts
+    meta = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['storage_identifier'] == 'mcap'
+    custom = meta['custom_data']
+    assert custom['scenario'] == 'unit' and custom['seed'] == '3'
+    assert json.loads(custom['events']) == [{'at': 1.0, 'inject_fault': 'thruster_1'}]
+    qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles'][0]
+           for t in meta['topics_with_message_count']}
+    assert qos[names.REFERENCE_TRAJECTORY_TOPIC]['durability'] == 'transient_local'
+    assert qos[names.CLOCK_TOPIC]['reliability'] == 'best_effort'
+
+
+def test_empty_float64_array_refused(tmp_path):
+    with bagmod.BagWriter(tmp_path / 'b') as bag:
+        with pytest.raises(ValueError, match=r'empty float64\[\].*velocity'):
+            bag.write('/x', JointState(name=['a'], position=[1.0]))
+        with pytest.raises(ValueError, match='no header stamp'):
+            bag.write('/m', MarkerArray())
+    assert bagmod.empty_float64_arrays(convert.trajectory_to_msg(
+        ['x'], [0.0], [[0.0]], [[0.0]], [[0.0]], convert.time_to_msg(0.0))) == []
+
+
+def test_cdr_stamp_matches_header():
+    msg = convert.actuators_to_msg(ACT, np.zeros(11), convert.time_to_msg(12.345678901))
+    from rclpy.serialization import serialize_message
+
+    assert bagmod.cdr_stamp_ns(serialize_message(msg)) == 12_345_678_901
+    assert bagmod.stamp_first('sensor_msgs/msg/JointState')
+    assert bagmod.stamp_first('rosgraph_msgs/msg/Clock')
+    assert not bagmod.stamp_first('visualization_msgs/msg/MarkerArray')
+
+
+def test_update_metadata_after_close(tmp_path):
+    path = tmp_path / 'b'
+    write_contract_bag(path, n=2)
+    bagmod.update_metadata(path, {'wall_time_s': 1.5, 'note': 'x'})
+    info = bagmod.bag_info(path)
+    assert info.custom_data['wall_time_s'] == '1.5' and info.custom_data['scenario'] == 'unit'
+    with Reader(path) as reader:  # still a valid rosbag2 directory
+        assert reader.message_count == sum(info.counts.values())
+
+
+WRITER_SCRIPT = r'''
+import sys, time
+import numpy as np
+from uvms_bringup.bag import BagWriter
+from uvms_msgs_py import convert, names
+bag = BagWriter(sys.argv[1], {'scenario': 'killed'}, flush_period_s=0.05)
+acts = names.actuator_names(3)
+k = 0
+while True:
+    bag.write(names.ACTUATORS_APPLIED_TOPIC,
+              convert.actuators_to_msg(acts, np.full(11, float(k)), convert.time_to_msg(k * 1e-3)))
+    k += 1
+    if k == 2000:
+        bag.flush()
+        print('FLUSHED', k, flush=True)
+    if k > 2000:
+        time.sleep(0.001)
+'''
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_killed_writer_leaves_a_readable_bag(tmp_path):
+    path = tmp_path / 'killed'
+    proc = subprocess.Popen([sys.executable, '-c', WRITER_SCRIPT, str(path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith('FLUSHED 2000'), line + proc.stdout.read()
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    assert not (path / 'metadata.yaml').exists()  # killed: no summary, no metadata
+    info = bagmod.bag_info(path)
+    assert not info.complete
+    assert info.custom_data == {'scenario': 'killed'}
+    msgs = list(bagmod.iter_raw(path))
+    assert len(msgs) >= 2000  # everything up to the last flushed chunk
+    for k, raw in enumerate(msgs):  # in order, intact, decodable
+        assert raw.stamp_ns == k * 10**6
+        effort = np.array(deserialize_message(raw.data, JointState).effort)
+        assert np.all(effort == k)
+    fixed = bagmod.recover_bag(path, tmp_path / 'fixed')
+    assert fixed.complete and fixed.counts == {names.ACTUATORS_APPLIED_TOPIC: len(msgs)}
+    assert fixed.custom_data['scenario'] == 'killed'
+    with Reader(tmp_path / 'fixed') as reader:
+        assert reader.message_count == len(msgs)
