@@ -1,0 +1,178 @@
+"""recorder_node as a process: nothing lost at a high rate, clean SIGINT/SIGTERM, killed bag."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+import pytest
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosbags.rosbag2 import Reader
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+import uvms_testing as ut
+from visualization_msgs.msg import Marker, MarkerArray
+
+from uvms_bringup import bag as bagmod
+from uvms_msgs_py import convert, names, qos
+from uvms_msgs_py.paths import package_config_path
+
+N = 3000  # messages published back to back
+ACT = names.actuator_names(3)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(150)]
+
+
+def start_recorder(processes, out, extra=()):
+    exe = str(ut.ros2_run_resolve('uvms_bringup', 'recorder_node'))
+    args = [exe, '--ros-args', '--params-file',
+            str(package_config_path('uvms_bringup', 'recorder.yaml')),
+            '-p', f'output_dir:={out}', '-p', 'use_sim_time:=false',
+            '-p', 'flush_period_s:=0.1', '-p', 'metadata.scenario:=unit_test',
+            '-p', 'metadata.method:=cmp', '-p', 'metadata.seed:=42', *extra]
+    return processes.start(args)
+
+
+def recorder_values(diag: list) -> dict[str, str]:
+    for arr in reversed(diag):
+        for st in arr.status:
+            if st.name == '/recorder_node':
+                return {kv.key: kv.value for kv in st.values}
+    return {}
+
+
+# Publisher side: QOS_STREAM keeps 10 samples; a burst faster than the middleware delivers
+# overwrites samples in the *publisher's* history before they reach any reader, so the
+# full-speed burst uses a deep publisher history (what the recorder can be held to), and
+# the contract's own profile is driven at 2 kHz (above any control rate of the project).
+DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=N,
+                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def record_burst(processes, probe, out, pub_qos=DEEP, rate_hz=None):
+    """Start the recorder, publish N actuator messages quickly; wait until recorded."""
+    node = probe.node
+    # Latched plan published before the recorder exists: transient local must deliver it.
+    plan_pub = node.create_publisher(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
+                                     qos.QOS_LATCHED)
+    q = np.zeros((3, 9))
+    plan_pub.publish(convert.trajectory_to_msg(names.coordinate_names(3), [0.0, 1.0, 2.0],
+                                               q, q, q, convert.time_to_msg(0.5)))
+    pub = node.create_publisher(JointState, names.ACTUATORS_APPLIED_TOPIC, pub_qos)
+    diag_pub = node.create_publisher(DiagnosticArray, names.DIAGNOSTICS_TOPIC,
+                                     qos.QOS_DIAGNOSTICS)
+    marker_pub = node.create_publisher(MarkerArray, names.VISUALIZATION_MARKERS_TOPIC,
+                                       qos.QOS_STREAM)
+    diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
+    rec = start_recorder(processes, out)
+    for p in (pub, diag_pub, marker_pub):
+        ut.wait_for(lambda p=p: p.get_subscription_count() >= 1, what='recorder subscribed',
+                    on_timeout=processes.report)
+    key = f'recorded.{names.ACTUATORS_APPLIED_TOPIC}'
+    # The publisher sees the match before the recorder's reader does (volatile: samples in
+    # between are not delivered, TOOLCHAIN.md): warm up with stamp-0 samples until one is
+    # recorded, as a harness waits for matched endpoints on both sides.
+    warm = convert.actuators_to_msg(ACT, np.full(11, -1.0), convert.time_to_msg(0.0))
+
+    def warmed():
+        pub.publish(warm)
+        return int(recorder_values(diag).get(key, '0')) > 0
+
+    ut.wait_for(warmed, timeout_s=30, poll_s=0.1, what='first sample recorded')
+    n_warm = int(recorder_values(diag)[key])
+    msgs = [convert.actuators_to_msg(ACT, np.full(11, float(k)), convert.time_to_msg(k * 1e-3))
+            for k in range(1, N + 1)]
+    t0 = time.monotonic()
+    for k, m in enumerate(msgs):
+        if rate_hz is not None:
+            while time.monotonic() < t0 + k / rate_hz:
+                pass  # pace without sleeping (sleep granularity is coarser than 0.5 ms)
+        pub.publish(m)
+    marker_pub.publish(MarkerArray(markers=[Marker(ns='hull')]))
+    ut.wait_for(lambda: int(recorder_values(diag).get(key, '0')) >= n_warm + N, timeout_s=60,
+                what=f'{N} messages recorded', on_timeout=lambda: str(recorder_values(diag)))
+    # The publisher's own count on /diagnostics, as the simulator reports it.
+    status = DiagnosticStatus(name='/sim_node', values=[
+        KeyValue(key=f'published.{names.ACTUATORS_APPLIED_TOPIC}', value=str(N))])
+    pkey = f'published.{names.ACTUATORS_APPLIED_TOPIC}'
+
+    def published_seen():
+        diag_pub.publish(DiagnosticArray(status=[status]))
+        return recorder_values(diag).get(pkey) == str(N)
+
+    ut.wait_for(published_seen, timeout_s=30, poll_s=0.3, what='published count seen')
+    return rec, int(recorder_values(diag)[key]) - N
+
+
+def check_bag(out):
+    with Reader(out) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections if c.msgcount}
+        stamps = [s for c, s, _ in reader.messages(
+            [c for c in reader.connections if c.topic == names.ACTUATORS_APPLIED_TOPIC])]
+    n_warm = counts[names.ACTUATORS_APPLIED_TOPIC] - N
+    assert n_warm >= 1
+    assert counts[names.REFERENCE_TRAJECTORY_TOPIC] == 1
+    assert counts[names.VISUALIZATION_MARKERS_TOPIC] == 1
+    assert stamps[:n_warm] == [0] * n_warm
+    assert stamps[n_warm:] == [k * 10**6 for k in range(1, N + 1)]  # header stamps, none lost
+    return counts
+
+
+@pytest.mark.parametrize(('sig', 'pub_qos', 'rate_hz'), [
+    (signal.SIGINT, DEEP, None), (signal.SIGTERM, qos.QOS_STREAM, 2000.0)],
+    ids=['sigint-burst', 'sigterm-contract-qos-2kHz'])
+def test_records_everything_and_stops_cleanly(processes, probe, tmp_path, sig, pub_qos,
+                                              rate_hz):
+    out = tmp_path / 'bag'
+    rec, n_warm = record_burst(processes, probe, out, pub_qos, rate_hz)
+    os.killpg(rec.proc.pid, sig)
+    assert rec.proc.wait(30) == 0, rec.output()
+    assert 'Traceback' not in rec.output(), rec.output()
+    check_bag(out)
+    info = bagmod.bag_info(out)
+    assert info.complete
+    md = info.custom_data
+    assert (md['scenario'], md['method'], md['seed']) == ('unit_test', 'cmp', '42')
+    assert md['git_revision'] and 'header.stamp' in md['stamps']
+    check = json.loads(md['recorder.loss_check'])[names.ACTUATORS_APPLIED_TOPIC]
+    # The probe reported N published after the warm-up; grid: the warm-up stamps repeat.
+    assert check == {'recorded': N + n_warm, 'published': N, 'grid_gaps': 0,
+                     'repeats': n_warm - 1}
+    # The mcap reference reader reads the recorder's bag too.
+    from mcap.reader import make_reader
+
+    with open(next(out.glob('*.mcap')), 'rb') as f:
+        summary = make_reader(f).get_summary()
+    assert summary.statistics.message_count == sum(info.counts.values())
+
+
+def test_killed_recorder_leaves_a_readable_bag(processes, probe, tmp_path):
+    out = tmp_path / 'bag'
+    rec, n_warm = record_burst(processes, probe, out)
+
+    def streamed():  # the recorder's flush timer puts the last chunk on disk
+        return sum(1 for m in bagmod.iter_raw(out) if m.topic == names.ACTUATORS_APPLIED_TOPIC)
+
+    ut.wait_for(lambda: streamed() == N + n_warm, timeout_s=20, what='chunks flushed')
+    os.killpg(rec.proc.pid, signal.SIGKILL)
+    rec.proc.wait(10)
+    assert not (out / 'metadata.yaml').exists()
+    assert bagmod.bag_info(out).custom_data['scenario'] == 'unit_test'
+    fixed = tmp_path / 'fixed'
+    bagmod.recover_bag(out, fixed)
+    check_bag(fixed)
+    raws = [m for m in bagmod.iter_raw(fixed) if m.topic == names.ACTUATORS_APPLIED_TOPIC]
+    assert deserialize_message(raws[-1].data, JointState).effort[0] == N
+
+
+def test_existing_output_dir_refused(processes, tmp_path):
+    out = tmp_path / 'exists'
+    out.mkdir()
+    rec = start_recorder(processes, out)
+    rc = rec.proc.wait(30)
+    assert rc != 0
+    assert 'output_dir' in rec.output() and 'Traceback' not in rec.output(), rec.output()
