@@ -289,7 +289,7 @@ class BagWriter:
             conn = self._connections[topic]
         self._writer.write(conn, int(stamp_ns), data)
         self.counts[topic] += 1
-        storage = self._writer.storage
+        storage: Any = self._writer.storage  # rosbags' McapWriter (pinned 0.11.9)
         if (storage.chunk.bio.tell() >= self.chunk_bytes
                 or time.monotonic() - self._last_flush >= self.flush_period_s):
             self.flush()
@@ -317,7 +317,7 @@ class BagWriter:
 
     def flush(self) -> None:
         """Close the pending MCAP chunk and flush the file (survives a SIGKILL after this)."""
-        storage = self._writer.storage
+        storage: Any = self._writer.storage  # rosbags' McapWriter (pinned 0.11.9)
         if storage is None:
             return
         if storage.chunk.bio.tell():

@@ -186,9 +186,9 @@ def make_figures(
         save(fig, 'fig5_joint_trajectories.png')
 
     # Figure 6: thruster and actuator forces / torques (applied) with limits and faults.
-    p = len(model.actuator_names)
+    n_act = len(model.actuator_names)
     cols = 4
-    rows = (p + cols - 1) // cols
+    rows = (n_act + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(14, 2.6 * rows), sharex=True)
     axes = np.atleast_1d(axes).ravel()
     for k, name in enumerate(model.actuator_names):
@@ -206,11 +206,11 @@ def make_figures(
         ax.grid(True, alpha=0.3)
         own = [f for f in faults if f['actuator'] == name]
         _fault_lines(ax, own or faults, label=bool(own))
-    for ax in axes[p:]:
+    for ax in axes[n_act:]:
         ax.set_visible(False)
     axes[0].legend(fontsize=7)
     fig.suptitle('Applied thruster forces and joint torques (red dashed: limits)')
-    for ax in axes[max(0, p - cols):p]:
+    for ax in axes[max(0, n_act - cols):n_act]:
         ax.set_xlabel('sim time (s)')
     save(fig, 'fig6_actuator_forces.png')
 
