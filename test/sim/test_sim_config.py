@@ -59,3 +59,9 @@ def test_scalars_broadcast_and_off_disables_reports(sim_params):
                                      'fault_detection_delay_s': 'off'})
     assert cfg.thrusters.alpha == (0.2,) * 8
     assert not cfg.fault_report
+
+
+def test_bare_off_reads_as_false_and_still_means_off(sim_params):
+    assert not make_config(sim_params, fault_detection_delay_s=False).fault_report
+    with pytest.raises(SimConfigError, match='fault_detection_delay_s'):
+        make_config(sim_params, fault_detection_delay_s=True)

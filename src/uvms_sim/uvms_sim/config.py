@@ -320,7 +320,9 @@ class _Reader:
                                 1.0)
         delay_raw = self.get('fault_detection_delay_s', 0.0)
         report = self.flag('fault_report', True)
-        if delay_raw == 'off':  # the spelling of "never reported"
+        # 'off' = never reported; YAML 1.1 (and `-p fault_detection_delay_s:=off`) reads a
+        # bare off as false
+        if delay_raw == 'off' or delay_raw is False:
             report, delay_raw = False, 0.0
             self.flat['fault_detection_delay_s'] = 0.0
         delay = self.number('fault_detection_delay_s', 0.0, 0.0)
