@@ -243,3 +243,18 @@ def test_invalid_config_stops_at_start_naming_the_field(processes):
     ut.wait_for(lambda: not sim.alive(), 40, 'exit')
     assert sim.proc.returncode == 2
     assert 'thrusters.model' in sim.output() and 'Traceback' not in sim.output()
+
+
+@pytest.mark.timeout(90)
+def test_realtime_mode_streams_every_period_and_holds_the_latest_command(processes, probe):
+    odom = probe.collect(Odometry, names.STATE_ODOMETRY_TOPIC, qos.QOS_STREAM)
+    applied = probe.collect(JointState, names.ACTUATORS_APPLIED_TOPIC, qos.QOS_STREAM)
+    CommandEcho(probe, lambda t, msg: np.full(len(ACTUATORS), 30.0))
+    sim = start_sim(processes, 'timing_mode:=realtime', 'thrusters.model:=ideal',
+                    'joints.model:=ideal')
+    ut.wait_for(lambda: len(odom) >= 60, 60, '60 states', on_timeout=processes.report)
+    stamps = [stamp_ns(m) for m in list(odom)[5:60]]
+    assert all(b - a == NS // 100 for a, b in zip(stamps, stamps[1:], strict=False))
+    ut.wait_for(lambda: convert.actuators_from_msg(applied[-1], ACTUATORS)[1][0] == 30.0, 30,
+                'the latest command applied (ideal thrusters)')
+    assert sim.stop(sig=signal.SIGTERM) == 0, sim.output()
