@@ -298,15 +298,18 @@ def test_model_error_tracks_a_feasible_square():
     """10 % model error, the square time-scaled to L = 40 s: the end effector follows."""
     q0 = s.rest_pose(MODEL)
     L = 40.0
-    times, Q, QD, QDD, EE = s.clik_square(MODEL, q0, L, 2 * L, dt=0.01, every=5)
+    times, Q, QD, QDD, EE = s.clik_square(MODEL, q0, L, 2 * L, dt=0.002, every=25)
     alloc = Allocator(MODEL, AllocatorConfig(model_error_scale=0.1, model_error_seed=7))
     alloc.set_trajectory(0.0, times, Q, QD, QDD)
     log = s.run_loop(MODEL, alloc, q0, 2 * L, substeps=2)
+    assert set(log.modes) == {'weighted'}
     ee = np.array([MODEL.end_effector_pose(q)[0] for q in log.q])
-    des = np.array([np.interp(log.t, times, EE[:, i]) for i in range(3)]).T
-    err = np.linalg.norm(ee - des, axis=1)
-    # measured: RMS 5.2 cm, max 18 cm (docs/allocator.md); 10 x less than the L = 5 s run
-    assert np.sqrt(np.mean(err ** 2)) < 0.08 and err.max() < 0.25, (err.max(), err.mean())
+    ee_ref = np.array([MODEL.end_effector_pose(q)[0] for q in log.q_d])
+    path = np.array([np.interp(log.t, times, EE[:, i]) for i in range(3)]).T
+    assert np.linalg.norm(ee_ref - path, axis=1).max() < 0.03  # the reference is the path
+    err = np.linalg.norm(ee - ee_ref, axis=1)
+    # measured: RMS 1.1 cm, max 3.8 cm (1.0 / 3.7 cm without model error)
+    assert np.sqrt(np.mean(err ** 2)) < 0.03 and err.max() < 0.08, (err.max(), err.mean())
     assert np.degrees(np.abs(log.q[:, 3:5])).max() < 1.0
 
 
