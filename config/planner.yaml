@@ -1,5 +1,125 @@
 # Parameters of uvms_planner/planner_node (installed to share/uvms_planner/config/).
 #   ros2 run uvms_planner planner_node --ros-args --params-file config/planner.yaml
+# Every key is a ROS 2 parameter (scalars and homogeneous arrays; nested maps are dotted
+# names). Core tests build PlannerConfig from this same file (PlannerConfig.from_yaml).
+# Units SI, angles rad, frames world_ned / base_link_frd. Decisions: docs/planner.md.
 planner_node:
   ros__parameters:
     use_sim_time: true  # time comes from /clock (uvms_sim/sim_node)
+
+    # udmp_partial (Case I: a band moves its subsystem and every faster one),
+    # udmp_total (Case II: each band only its own subsystem), cmp (baseline: straight
+    # segments with parabolic blends, plain pseudoinverse, no bands, no drag term).
+    method: udmp_partial
+    # Vehicle-manipulator model file: a bare name is looked up in share/uvms_model/config
+    # (then share/uvms_planner/config), anything else is a path. Read-only in the node.
+    model_config: uvms.yaml
+
+    # configured: plan from initial_q (deterministic for a scenario; default).
+    # measured: wait for the first /uvms/state/odometry + /uvms/state/joints and plan
+    # from them. ~/replan always plans from the latest measured state.
+    initial_state_source: configured
+    # Initial generalized coordinates q = [x, y, z, roll, pitch, yaw, joint_1..joint_n]
+    # (m, rad; world_ned, ZYX Euler). Default: vehicle at the origin, level; the bent arm
+    # of NOTES.md (end effector 2.6 m ahead, 0.9 m below the hull centre), which keeps
+    # clear of the straight-arm singularity on the square.
+    initial_q: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, -1.6, -0.4]
+    # Sim time of the plan's first point (s); the trajectory's header stamp. A replan is
+    # stamped with the time it was made.
+    start_time: 0.0
+    periods: 3                 # number of path periods planned (1..1000)
+    internal_rate_hz: 1000.0   # integration rate of the dense plan (Hz; paper-scale: 1 kHz)
+    # Rate of the points in /uvms/reference/joint_trajectory (Hz). The allocator samples
+    # them with a quintic Hermite interpolation; at 50 Hz the resampled plan stays within
+    # about 1e-6 m of the dense one (test_planner_trajectory.py). 3 periods of 10 s:
+    # 1501 points x 9 coordinates x (q, qd, qdd, effort) = about 440 kB per message.
+    output_rate_hz: 50.0
+    harmonics: 30              # truncation order p1 of the Fourier series (paper: 30)
+
+    path:
+      # square (Eqs. 26-28), rectangle, circle, figure_eight (lemniscate of Gerono),
+      # depth_square (the square in the vertical x-z plane: depth motion), waypoints.
+      preset: square
+      size: 1.0                # k (m): half side of the square / radius of the circle
+      aspect: 0.5              # rectangle: y half side = aspect * size; figure_eight width
+      depth_amplitude: 0.5     # depth_square: z half side (m)
+      period: 10.0             # 2L (s); paper: L = 5 s
+      # Placement relative to the initial end-effector pose: start = the fitted path's
+      # first point (t = 0) is the initial end-effector pose; center = the path's mean is
+      # the initial end-effector pose plus offset.
+      anchor: start
+      offset: [0.0, 0.0, 0.0]  # m, world_ned (anchor: center only)
+      # Task coordinates the path constrains (rows of J); the others are free.
+      coordinates: [x, y, z]
+      # Timed waypoints (preset: waypoints): t strictly increasing from 0 and below
+      # period; one array per entry of coordinates, path-local (m, rad), relative to the
+      # anchor; linear in time between waypoints, closing back to the first one.
+      # Example (a triangle in 12 s with path.period: 12.0):
+      # waypoints:
+      #   t: [0.0, 4.0, 8.0]
+      #   x: [0.0, 1.0, 0.0]
+      #   y: [0.0, 0.5, 1.0]
+      #   z: [0.0, 0.0, 0.0]
+
+    subsystems:
+      # Subsystems from the slowest to the fastest natural frequency; each band of
+      # harmonics r / 2L goes to the slowest subsystem whose frequency is >= r / 2L.
+      names: [vehicle, arm]
+      vehicle:
+        coordinates: [x, y, z, roll, pitch, yaw]   # generalized coordinates it moves
+        natural_frequency_hz: 0.15   # paper Sec. 3.1
+        damping_ratio: 0.7           # paper silent: a well-damped heavy hull (choice)
+        kappa: 0.0002                # drag null-space gain of its band (1/kg), Sec. 2.4
+      arm:
+        coordinates: [joints]        # 'joints' = every joint of the model
+        natural_frequency_hz: 1.5    # paper: 10 x the vehicle
+        damping_ratio: 0.5           # paper silent (choice)
+        kappa: 0.0002                # 1/kg
+
+    weights:
+      # h_i = (2 zeta_i)^damping_exponent (0 = the paper's unity weights).
+      damping_exponent: 1.0
+
+    drag:
+      enabled: true              # null-space drag term -kappa grad p (Sec. 2.4); not in cmp
+      # grad p = dp/dqdot + position_gradient_time * dp/dq (s); the paper sums the two
+      # with unit weight; 0 keeps the velocity gradient only (cheaper, see docs).
+      position_gradient_time: 0.0
+      gradient_rate_hz: 200.0    # rate at which the drag gradient is re-evaluated (Hz)
+
+    posture:
+      # Null-space pull back to the initial configuration, phidd += -stiffness (q - q0)
+      # - damping qdot_j: keeps the plan periodic (NOTES.md). 1/s^2 and 1/s.
+      stiffness: 2.0             # 1/s^2
+      damping: 3.0               # 1/s
+
+    clik:
+      # Closed-loop inverse kinematics on the summed reference (Hz): Kp = w^2, Kd = 2 w,
+      # w = 2 pi frequency. Removes the integration drift of FK(q_d).
+      frequency: 20.0
+      # Slow feedback of each band's task-velocity share onto its own harmonics (Hz):
+      # returns content that reassignment moved between bands and that would otherwise
+      # drift (the plan would not be periodic). 0 switches it off.
+      band_exchange_frequency: 0.05
+
+    realizability:
+      # reassign: a band's unrealizable task content goes to the next slower band (the
+      # reference stays on the requested path); filter: it is removed (the published
+      # task path is the realizable one). Either way the amounts are reported.
+      policy: reassign
+      rank_tolerance: 0.001      # singular values below this x the largest count as lost
+
+    time_scaling:
+      # none: plan at path.period. auto: stretch the period to the shortest one whose
+      # plan keeps every actuator within limit_fraction of its limit.
+      mode: none
+      limit_fraction: 0.9        # (0, 1]
+      max_scale: 8.0             # longest period tried = max_scale x path.period
+      tolerance: 0.02            # relative accuracy of the chosen period
+
+    feasibility:
+      rate_hz: 100.0             # samples per second of the feasibility report (Hz)
+
+    cmp:
+      blend_fraction: 0.2        # parabolic blend time / shortest segment time
+      vertices: 64               # polygon vertices for smooth paths (circle, figure_eight)

@@ -1,45 +1,342 @@
 """ROS node of the motion planner (``ros2 run uvms_planner planner_node``).
 
-In this build the node starts, declares ``use_sim_time`` (rclpy does) and reports its
-status on ``/diagnostics``; it plans nothing yet and publishes no reference.
+The node declares every :class:`~uvms_planner.config.PlannerConfig` parameter (dotted
+names, descriptions, ranges), validates them at start (an invalid value stops the node
+with a message naming the field), plans with :func:`uvms_planner.plan` in a worker
+thread, and publishes the whole plan on ``/uvms/reference/joint_trajectory`` and the task
+path on ``/uvms/reference/task_path`` (both latched). ``~/replan`` (std_srvs/Trigger)
+plans again from the latest measured state with the current parameters, stamped now.
+A ``ros2 param set`` is validated (refused with the reason) and takes effect at the next
+replan. ``/diagnostics`` carries :meth:`~uvms_planner.planner.Plan.summary`.
 """
 
 from __future__ import annotations
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+import signal
+import sys
+import threading
+from typing import Any
 
-from uvms_msgs_py import diagnostics, names
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from uvms_model import ModelConfigError, UvmsModel
+from uvms_msgs_py import convert, diagnostics, names, paths, qos
 from uvms_msgs_py.env import apply_ros_env_defaults
+import uvms_planner as up
+from uvms_planner.bands import derive_bands
 
 ROLE = (
     f'plans the whole-body reference: {names.REFERENCE_TRAJECTORY_TOPIC}, '
-    f'{names.REFERENCE_TASK_PATH_TOPIC}, {names.REFERENCE_SETPOINT_TOPIC}'
+    f'{names.REFERENCE_TASK_PATH_TOPIC} (latched)'
 )
+READ_ONLY = ('model_config', 'subsystems.names')
+
+DESCRIPTIONS: dict[str, str] = {
+    'method': 'udmp_partial (Case I), udmp_total (Case II) or cmp (baseline)',
+    'model_config': 'model YAML: bare name in share/uvms_model/config, or a path',
+    'initial_state_source': 'configured (initial_q) or measured (first /uvms/state/*)',
+    'initial_q': 'initial generalized coordinates [x y z roll pitch yaw joints] (m, rad)',
+    'start_time': 'sim time of the first point of the plan (s)',
+    'periods': 'number of path periods planned',
+    'internal_rate_hz': 'integration rate of the dense plan (Hz)',
+    'output_rate_hz': 'rate of the JointTrajectory points (Hz)',
+    'harmonics': 'Fourier truncation order p1',
+    'path.preset': 'square, rectangle, circle, figure_eight, depth_square or waypoints',
+    'path.size': 'k: half side / radius (m)',
+    'path.aspect': 'rectangle / figure-eight aspect ratio (-)',
+    'path.depth_amplitude': 'depth_square: z half side (m)',
+    'path.period': 'path period 2L (s)',
+    'path.anchor': 'start (first point at the initial end effector) or center',
+    'path.offset': 'path centre offset from the initial end effector, anchor center (m)',
+    'path.coordinates': 'task coordinates the path constrains (x y z roll pitch yaw)',
+    'weights.damping_exponent': 'h_i = (2 zeta_i)^e (0: unity weights)',
+    'drag.enabled': 'null-space drag minimization (Sec. 2.4)',
+    'drag.position_gradient_time': 'weight of dp/dq in grad p (s)',
+    'drag.gradient_rate_hz': 'drag gradient evaluation rate (Hz)',
+    'posture.stiffness': 'null-space pull to the initial configuration (1/s^2)',
+    'posture.damping': 'null-space damping of each band (1/s)',
+    'clik.frequency': 'closed-loop inverse kinematics bandwidth (Hz)',
+    'clik.band_exchange_frequency': 'band-share feedback bandwidth (Hz)',
+    'realizability.policy': 'reassign (to the next slower band) or filter (remove)',
+    'realizability.rank_tolerance': 'relative singular-value threshold (-)',
+    'time_scaling.mode': 'none or auto (stretch the period until feasible)',
+    'time_scaling.limit_fraction': 'allowed fraction of every actuator limit (-)',
+    'time_scaling.max_scale': 'longest period tried, x path.period (-)',
+    'time_scaling.tolerance': 'relative accuracy of the chosen period (-)',
+    'feasibility.rate_hz': 'sample rate of the feasibility report (Hz)',
+    'cmp.blend_fraction': 'CMP parabolic blend time / shortest segment (-)',
+    'cmp.vertices': 'CMP polygon vertices of a smooth path',
+    'subsystems.names': 'subsystems from the slowest to the fastest',
+}
+RANGES: dict[str, tuple[float, float]] = {
+    'path.size': (0.0, 100.0), 'path.period': (0.1, 1e5), 'internal_rate_hz': (50.0, 20000.0),
+    'output_rate_hz': (1.0, 1000.0), 'time_scaling.limit_fraction': (0.0, 1.0),
+    'time_scaling.max_scale': (1.0, 100.0), 'start_time': (0.0, 1e9),
+}
+
+
+def _descriptor(name: str, value: Any) -> ParameterDescriptor:
+    base = name.split('.')[-1] if name.startswith('subsystems.') else name
+    desc = DESCRIPTIONS.get(name) or {
+        'coordinates': 'generalized coordinates of this subsystem (or joints)',
+        'natural_frequency_hz': 'natural frequency (Hz)',
+        'damping_ratio': 'damping ratio zeta (-)',
+        'kappa': 'drag null-space gain of its band (1/kg)',
+    }.get(base, name)
+    d = ParameterDescriptor(description=desc, read_only=name in READ_ONLY
+                            or name.endswith('.coordinates') and name.startswith('subsystems.'))
+    if name in RANGES and isinstance(value, float):
+        lo, hi = RANGES[name]
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
+    if name == 'periods':
+        d.integer_range = [IntegerRange(from_value=1, to_value=1000)]
+    return d
+
+
+def _load_model(value: str) -> UvmsModel:
+    try:
+        path = paths.resolve_config(value, 'uvms_model')
+    except paths.ConfigNotFoundError:
+        path = paths.resolve_config(value, 'uvms_planner')
+    return UvmsModel.from_yaml(path)
 
 
 class PlannerNode(Node):
-    """Motion planner node: status reporting only in this build."""
+    """Plans on start (or on the first measured state) and on ``~/replan``."""
 
     def __init__(self) -> None:
         super().__init__(names.PLANNER_NODE)
         self.status = diagnostics.StatusReporter(self, ROLE)
-        self.status.set(
-            diagnostics.OK, 'idle', {'publishes': names.DIAGNOSTICS_TOPIC, 'plan': 'none'}
-        )
+        self.status.set(diagnostics.OK, 'starting', {'plan': 'none'})
+        self._lock = threading.Lock()
+        self._busy = False
+        self._measured_q: np.ndarray | None = None
+        self._odom: np.ndarray | None = None
+        self._joints: np.ndarray | None = None
+        self._closed = False
+        self.config, self.model = self._declare_and_validate()
+        self._pending: up.PlannerConfig | None = None
+        group = ReentrantCallbackGroup()
+        self.traj_pub = self.create_publisher(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
+                                              qos.QOS_LATCHED)
+        self.path_pub = self.create_publisher(Path, names.REFERENCE_TASK_PATH_TOPIC,
+                                              qos.QOS_LATCHED)
+        self.create_subscription(Odometry, names.STATE_ODOMETRY_TOPIC, self._on_odom,
+                                 qos.QOS_STREAM, callback_group=group)
+        self.create_subscription(JointState, names.STATE_JOINTS_TOPIC, self._on_joints,
+                                 qos.QOS_STREAM, callback_group=group)
+        self.create_service(Trigger, '~/replan', self._on_replan, callback_group=group)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.plan: up.Plan | None = None
+        if self.config.initial_state_source == 'configured':
+            self._start_worker(None, self.config.start_time, 'initial plan (configured q0)')
+        else:
+            self.status.set(diagnostics.OK, 'waiting for the first measured state',
+                            {'plan': 'none'})
+
+    # ------------------------------------------------------------------ parameters
+    def _declare_and_validate(self) -> tuple[up.PlannerConfig, UvmsModel]:
+        defaults = up.PlannerConfig().to_parameters()
+        sub_names = self.declare_parameter(
+            'subsystems.names', defaults['subsystems.names'],
+            _descriptor('subsystems.names', defaults['subsystems.names'])).value
+        params: dict[str, Any] = {'subsystems.names': list(sub_names)}
+        base = {k: v for k, v in defaults.items() if not k.startswith('subsystems.')}
+        for n in sub_names:
+            for key in ('coordinates', 'natural_frequency_hz', 'damping_ratio', 'kappa'):
+                name = f'subsystems.{n}.{key}'
+                base[name] = defaults.get(name, Parameter.Type.STRING_ARRAY
+                                          if key == 'coordinates' else Parameter.Type.DOUBLE)
+        for name, value in base.items():
+            if name.startswith('path.waypoints.'):
+                p = self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY,
+                                           ParameterDescriptor(description=(
+                                               'waypoint times (s)' if name.endswith('.t')
+                                               else 'waypoint values (m, rad)')))
+                if p.type_ != Parameter.Type.NOT_SET and p.value is not None:
+                    params[name] = list(p.value)
+                continue
+            p = self.declare_parameter(name, value, _descriptor(name, value))
+            if p.type_ != Parameter.Type.NOT_SET:
+                params[name] = p.value if not isinstance(p.value, tuple | list) else list(
+                    p.value)
+        config = up.PlannerConfig.from_parameters(params)
+        model = _load_model(config.model_config)
+        self._check_against_model(config, model)
+        return config, model
+
+    @staticmethod
+    def _check_against_model(config: up.PlannerConfig, model: UvmsModel) -> None:
+        if len(config.initial_q) != model.dof:
+            raise up.PlannerConfigError(
+                f'initial_q: the model has {model.dof} coordinates '
+                f'({", ".join(model.coordinate_names)}), got {len(config.initial_q)}')
+        derive_bands(config, tuple(model.coordinate_names), config.path_period)
+
+    def _current_parameters(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for name, p in self._parameters.items():
+            if name == 'use_sim_time' or p.type_ == Parameter.Type.NOT_SET:
+                continue
+            out[name] = list(p.value) if isinstance(p.value, tuple | list) else p.value
+        return out
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        candidate = self._current_parameters()
+        for p in params:
+            if p.name == 'use_sim_time':
+                continue
+            candidate[p.name] = list(p.value) if isinstance(p.value, tuple | list) else p.value
+        try:
+            cfg = up.PlannerConfig.from_parameters(candidate)
+            self._check_against_model(cfg, self.model)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._pending = cfg
+        return SetParametersResult(successful=True,
+                                   reason='accepted; takes effect at the next replan')
+
+    # ------------------------------------------------------------------ state
+    def _on_odom(self, msg: Odometry) -> None:
+        eta, _ = convert.odometry_from_msg(msg)
+        self._odom = eta
+        self._update_measured()
+
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            _, pos, _, _ = convert.joint_state_from_msg(msg, self.model.coordinate_names[6:])
+        except (KeyError, ValueError) as exc:
+            self.get_logger().warning(f'ignoring joint state: {exc}', throttle_duration_sec=5.0)
+            return
+        self._joints = pos
+        self._update_measured()
+
+    def _update_measured(self) -> None:
+        if self._odom is None or self._joints is None:
+            return
+        q = np.concatenate([self._odom, self._joints])
+        if not np.all(np.isfinite(q)):
+            return  # NaN never becomes a plan's initial state
+        first = self._measured_q is None
+        self._measured_q = q
+        if first and self.plan is None and self.config.initial_state_source == 'measured':
+            self._start_worker(q, self.config.start_time, 'initial plan (measured q0)')
+
+    # ------------------------------------------------------------------ planning
+    def _start_worker(self, q0: np.ndarray | None, start_time: float, why: str) -> None:
+        with self._lock:
+            if self._busy:
+                return
+            self._busy = True
+        threading.Thread(target=self._plan_and_publish, args=(self.config, q0, start_time, why),
+                         daemon=True).start()
+
+    def _plan_and_publish(self, config: up.PlannerConfig, q0: np.ndarray | None,
+                          start_time: float, why: str) -> tuple[bool, str]:
+        try:
+            self.status.set(diagnostics.OK, f'planning: {why}', {'plan': 'computing'})
+            plan = up.plan(self.model, config, q0, start_time=start_time)
+            self._publish(plan)
+            self.plan = plan
+            summary = plan.summary()
+            worst, peak = plan.feasibility.worst
+            msg = (f'{plan.method}: {plan.duration:.1f} s, period {plan.period:.2f} s, '
+                   f'{int(summary["trajectory_points"])} points; '
+                   + ('feasible' if plan.feasibility.feasible else
+                      f'INFEASIBLE: {worst} needs {peak:.2f} x its limit'))
+            level = diagnostics.OK if plan.feasibility.feasible else diagnostics.WARN
+            self.status.set(level, msg, {'plan': 'published', **summary})
+            self.get_logger().info(msg)
+            return True, msg
+        except (ValueError, FloatingPointError) as exc:
+            msg = f'planning failed: {exc}'
+            self.get_logger().error(msg)
+            self.status.set(diagnostics.ERROR, msg, {'plan': 'failed'})
+            return False, msg
+        finally:
+            with self._lock:
+                self._busy = False
+
+    def _publish(self, plan: up.Plan) -> None:
+        if self._closed or not rclpy.ok(context=self.context):
+            return  # no publish after shutdown
+        times, q, qd, qdd = plan.trajectory_points()
+        stamp = convert.time_to_msg(plan.start_time)
+        self.traj_pub.publish(convert.trajectory_to_msg(
+            list(plan.coordinate_names), times, q, qd, qdd, stamp))
+        pos = np.empty((times.size, 3))
+        rot = np.empty((times.size, 3, 3))
+        target = plan.task_sample(times)
+        for i in range(times.size):
+            pos[i], rot[i] = self.model.end_effector_pose(q[i])
+            for j, c in enumerate(plan.task_coordinates):
+                if c in ('x', 'y', 'z'):
+                    pos[i, ('x', 'y', 'z').index(c)] = target[i, j]
+        self.path_pub.publish(convert.path_to_msg(times, pos, rot, stamp))
+
+    def _on_replan(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        q = self._measured_q
+        if q is None:
+            response.success = False
+            response.message = (f'no measured state yet on {names.STATE_ODOMETRY_TOPIC} and '
+                                f'{names.STATE_JOINTS_TOPIC}')
+            return response
+        with self._lock:
+            if self._busy:
+                response.success = False
+                response.message = 'a plan is being computed; try again when it is published'
+                return response
+            self._busy = True
+        if self._pending is not None:
+            self.config, self._pending = self._pending, None
+        now = self.get_clock().now().nanoseconds * 1e-9
+        ok, msg = self._plan_and_publish(self.config, q.copy(), now, 'replan (measured q0)')
+        response.success = ok
+        response.message = msg
+        return response
+
+    def close(self) -> None:
+        """Stop publishing (called before the node is destroyed)."""
+        self._closed = True
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the node until shutdown (Ctrl-C or SIGINT/SIGTERM)."""
+    """Run the node until shutdown (Ctrl-C or SIGINT/SIGTERM); exit 1 on invalid config."""
     apply_ros_env_defaults()
     rclpy.init(args=args)
-    node = PlannerNode()
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     try:
-        rclpy.spin(node)
+        node = PlannerNode()
+    except (up.PlannerConfigError, ModelConfigError, paths.ConfigNotFoundError,
+            ValueError) as exc:
+        print(f'planner_node: invalid configuration: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(1)
+    executor = MultiThreadedExecutor(num_threads=3)
+    executor.add_node(node)
+    try:
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        node.close()
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
 

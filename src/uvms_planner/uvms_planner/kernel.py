@@ -1,0 +1,304 @@
+"""Compiled (numba) integration of the joint-space reference (Eqs. 7, 24, 25).
+
+One call integrates the whole plan: per step the model's kinematics, ``Jdot`` by a
+second-order backward difference of ``J`` along the plan, the drag gradient, one range
+basis per band and the band chain (realizability), then a constant-acceleration step.
+Calling the model's compiled kernels from inside the loop avoids the 5-15 us Python cost
+per model call.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from uvms_model import kernels as mk
+
+_jit = numba.njit(cache=True, nogil=True)
+
+POLICY_REASSIGN = 0
+POLICY_FILTER = 1
+
+
+@_jit
+def _wrap(a: float) -> float:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@_jit
+def _jacobi_eig(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (descending) and eigenvectors of a small symmetric matrix (cyclic Jacobi).
+
+    numba's LAPACK SVD of a 3 x 9 matrix costs about 40 us per call (copies, workspace
+    queries); Jacobi sweeps on the m x m Gram matrix ``A A^T`` (m <= 6) take about 1 us.
+    """
+    m = g.shape[0]
+    a = g.copy()
+    v = np.eye(m)
+    for _ in range(30):
+        off = 0.0
+        for i in range(m):
+            for j in range(i + 1, m):
+                off += a[i, j] * a[i, j]
+        if off <= 1e-30 * (np.trace(a) ** 2 + 1e-300):
+            break
+        for p in range(m):
+            for r in range(p + 1, m):
+                if a[p, r] == 0.0:
+                    continue
+                theta = (a[r, r] - a[p, p]) / (2.0 * a[p, r])
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(m):
+                    akp = a[k, p]
+                    akr = a[k, r]
+                    a[k, p] = c * akp - s * akr
+                    a[k, r] = s * akp + c * akr
+                for k in range(m):
+                    apk = a[p, k]
+                    ark = a[r, k]
+                    a[p, k] = c * apk - s * ark
+                    a[r, k] = s * apk + c * ark
+                for k in range(m):
+                    vkp = v[k, p]
+                    vkr = v[k, r]
+                    v[k, p] = c * vkp - s * vkr
+                    v[k, r] = s * vkp + c * vkr
+    lam = np.empty(m)
+    for i in range(m):
+        lam[i] = a[i, i]
+    order = np.argsort(-lam)
+    return lam[order], v[:, order]
+
+
+@_jit
+def range_basis(a: np.ndarray, rank_tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal basis ``U_r`` of ``range(a)`` and ``a^+`` (rank by ``s_i > tol s_max``).
+
+    From ``a a^T = U S^2 U^T``: ``a^+ = a^T U_r S_r^-2 U_r^T``.
+    """
+    lam, u = _jacobi_eig(a @ a.T)
+    smax = np.sqrt(max(lam[0], 0.0))
+    r = 0
+    for i in range(lam.shape[0]):
+        si = np.sqrt(max(lam[i], 0.0))
+        if si > rank_tol * smax and si > 1e-12:
+            r += 1
+    ur = np.ascontiguousarray(u[:, :r])
+    inv = np.zeros((r, r))
+    for i in range(r):
+        inv[i, i] = 1.0 / lam[i]
+    apinv = a.T @ (ur @ inv @ ur.T)
+    return ur, apinv
+
+
+@_jit
+def _task(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.ndarray,
+          ee: np.ndarray, zero: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pos, rot, jac, _ = mk.end_effector_kinematics(q, zero, tree, axes, ee)
+    rpy = mk.rpy_from_rotation(rot)
+    m = rows.shape[0]
+    x = np.empty(m)
+    jr = np.empty((m, q.shape[0]))
+    for i in range(m):
+        r = rows[i]
+        x[i] = pos[r] if r < 3 else rpy[r - 3]
+        jr[i] = jac[r]
+    return x, jr
+
+
+@_jit
+def _drag_power(q: np.ndarray, qd: np.ndarray, tree: np.ndarray, axes: np.ndarray,
+                inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
+                strip: np.ndarray, ee: np.ndarray, gdir: np.ndarray) -> float:
+    w = mk.velocity_transform_inverse(q) @ qd
+    d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, mk.TERM_DRAG)
+    return float(w @ d)
+
+
+@_jit
+def drag_gradient(q: np.ndarray, qd: np.ndarray, position_time: float, tree: np.ndarray,
+                  axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
+                  drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
+                  gdir: np.ndarray) -> np.ndarray:
+    """Gradient of the drag power ``p = w . D(q, w) w`` (W), ``w = B^-1 qdot`` (Sec. 2.4).
+
+    ``dp/dqdot = B^-T (d + (dd/dw)^T w)``: the model's drag forces derive from a
+    dissipation function (every strip and hull term is ``b v`` or ``c |v| v``), so
+    ``dd/dw`` is symmetric and ``(dd/dw)^T w = (dd/dw) w = d_lin + 2 d_quad`` (Euler's
+    theorem on the degree-1 and degree-2 parts); with ``d(2w) = 2 d_lin + 4 d_quad`` this is
+    ``d(2w) / 2``, exactly, from one more drag evaluation.
+    With ``position_time > 0`` (s) the gradient adds ``position_time * dp/dq``
+    (central differences over roll, pitch and the joints; ``p`` does not depend on the
+    position or the yaw of the vehicle: no current).
+    """
+    binv = mk.velocity_transform_inverse(q)
+    w = binv @ qd
+    d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, mk.TERM_DRAG)
+    d2 = mk.bias(q, 2.0 * w, tree, axes, inertia, restoring, drag6, strip, ee, gdir,
+                 mk.TERM_DRAG)
+    # d = d_lin + d_quad, degree 1 and 2 in w: (dd/dw) w = d_lin + 2 d_quad = d(2w) / 2
+    gw = d + 0.5 * d2
+    g = binv.T @ gw
+    if position_time > 0.0:
+        n = q.shape[0]
+        qq = q.copy()
+        for i in range(3, n):
+            if i == 5:
+                continue
+            step = 1e-6
+            qq[i] = q[i] + step
+            pp = _drag_power(qq, qd, tree, axes, inertia, restoring, drag6, strip, ee, gdir)
+            qq[i] = q[i] - step
+            pm = _drag_power(qq, qd, tree, axes, inertia, restoring, drag6, strip, ee, gdir)
+            qq[i] = q[i]
+            g[i] += position_time * (pp - pm) / (2.0 * step)
+    return g
+
+
+@_jit
+def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndarray,
+              band_acc: np.ndarray, band_vel: np.ndarray, k_exchange: float,
+              d_exchange: float, x_ref: np.ndarray, v_ref: np.ndarray,
+              a_ref: np.ndarray, winv: np.ndarray, kappa: np.ndarray, drag_on: bool,
+              position_time: float, drag_every: int, k_post: float, d_post: float,
+              q_rest: np.ndarray,
+              policy: int, rank_tol: float, kp: float, kd: float, tree: np.ndarray,
+              axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
+              drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gdir: np.ndarray
+              ) -> tuple[np.ndarray, ...]:
+    """Integrate the band-wise joint accelerations of Eqs. 24-25 and sum them (Eq. 7).
+
+    Per band ``j`` (fastest first), with ``A_j = J W_j^-1/2`` and its SVD,
+    ``qdd_j = W_j^-1/2 A_j^+ (xdd_j - Jdot qdot_j) + W_j^-1/2 (I - A_j^+ A_j) W_j^-1/2 phidd_j``
+    (``J^+_W = W^-1/2 A^+``, the weighted pseudoinverse, rank-safe). The part of a band's
+    task acceleration outside ``range(A_j)`` is handed to the next slower band
+    (``policy`` reassign) or dropped (filter). A closed-loop inverse-kinematics term
+    ``kp e + kd edot`` on the summed task error enters the fastest band and is always
+    reassigned. ``phidd_j = -kappa_j grad p - k_post (q - q_rest) - d_post qdot_j``.
+    Reassigning with a time-varying projector does not keep each band's share periodic
+    (the unrealizable part of a zero-mean acceleration need not have zero mean), so each
+    band's task velocity error ``d_j = J qdot_j - xdot_j`` and its integral ``D_j`` feed
+    back slowly: ``-d_exchange d_j - k_exchange D_j`` joins band ``j``'s task acceleration
+    (through the same chain), returning drifted content to the band it came from.
+
+    Returns
+    -------
+    q, qd, qdd : (n, dof)
+    band_qd, band_qdd : (nb, n, dof)
+    unrealized : (nb, n, m)   task acceleration moved out of (or removed from) each band
+    lost : (n, m)             what not even the slowest band could realize
+    x_target, x_fk, xd_fk : (n, m) target task path, FK(q) and J qdot
+    """
+    dof = q0.shape[0]
+    nb = winv.shape[0]
+    m = rows.shape[0]
+    zero = np.zeros(dof)
+    q_out = np.empty((n, dof))
+    qd_out = np.empty((n, dof))
+    qdd_out = np.empty((n, dof))
+    band_qd = np.empty((nb, n, dof))
+    band_qdd = np.empty((nb, n, dof))
+    unreal = np.zeros((nb, n, m))
+    lost = np.zeros((n, m))
+    x_target = np.empty((n, m))
+    x_fk = np.empty((n, m))
+    xd_fk = np.empty((n, m))
+    q = q0.copy()
+    qdb = qdb0.copy()
+    eps = 1e-6
+    xt = x_ref[0].copy()
+    vt = v_ref[0].copy()
+    angle = np.zeros(m, dtype=np.bool_)
+    for i in range(m):
+        angle[i] = rows[i] >= 3
+    sw = np.sqrt(winv)
+    qddb = np.zeros((nb, dof))
+    grad = np.zeros(dof)
+    dint = np.zeros((nb, m))
+    dvel = np.zeros((nb, m))
+    j_prev1 = np.zeros((m, dof))
+    j_prev2 = np.zeros((m, dof))
+    for k in range(n):
+        qd = np.zeros(dof)
+        for j in range(nb):
+            qd += qdb[j]
+        x, jr = _task(q, rows, tree, axes, ee, zero)
+        if k >= 2:
+            # J along the plan: second-order backward difference (one kinematics call)
+            jdot = (3.0 * jr - 4.0 * j_prev1 + j_prev2) / (2.0 * dt)
+        else:
+            _, jp = _task(q + eps * qd, rows, tree, axes, ee, zero)
+            _, jm = _task(q - eps * qd, rows, tree, axes, ee, zero)
+            jdot = (jp - jm) / (2.0 * eps)
+        j_prev2 = j_prev1
+        j_prev1 = jr
+        xd = jr @ qd
+        if policy == POLICY_REASSIGN:
+            xt[:] = x_ref[k]
+            vt[:] = v_ref[k]
+        elif k == 0:
+            vt[:] = xd
+        e = xt - x
+        for i in range(m):
+            if angle[i]:
+                e[i] = _wrap(e[i])
+        corr = kp * e + kd * (vt - xd)
+        if drag_on and k % drag_every == 0:
+            # a slow secondary objective: evaluated every drag_every steps, held between
+            grad = drag_gradient(q, qd, position_time, tree, axes, inertia, restoring, drag6,
+                                 strip, ee, gdir)
+        carry_n = np.zeros(m)
+        carry_c = np.zeros(m)
+        removed = np.zeros(m)
+        for j in range(nb - 1, -1, -1):
+            a = jr * sw[j]
+            ur, apinv = range_basis(a, rank_tol)
+            dvel[j] = jr @ qdb[j] - band_vel[j, k]
+            if policy == POLICY_FILTER:
+                # only the band's realizable share feeds back: the removed part stays out
+                dvel[j] = ur @ (ur.T @ dvel[j])
+                dint[j] = ur @ (ur.T @ dint[j])
+            nominal = band_acc[j, k] - jdot @ qdb[j] - d_exchange * dvel[j] - k_exchange * dint[j]
+            if policy == POLICY_REASSIGN:
+                need = nominal + carry_n
+                real = ur @ (ur.T @ need)
+                carry_n = need - real
+                unreal[j, k] = carry_n
+            else:
+                real = ur @ (ur.T @ nominal)
+                unreal[j, k] = nominal - real
+                removed += nominal - real
+            cneed = carry_c + (corr if j == nb - 1 else np.zeros(m))
+            creal = ur @ (ur.T @ cneed)
+            carry_c = cneed - creal
+            qj = sw[j] * (apinv @ (real + creal))
+            phi = -kappa[j] * grad - k_post * (q - q_rest) - d_post * qdb[j]
+            phim = sw[j] * phi
+            qj += sw[j] * (phim - apinv @ (a @ phim))
+            qddb[j] = qj
+        lost[k] = carry_n + carry_c
+        qdd = np.zeros(dof)
+        for j in range(nb):
+            qdd += qddb[j]
+        q_out[k] = q
+        qd_out[k] = qd
+        qdd_out[k] = qdd
+        band_qd[:, k] = qdb
+        band_qdd[:, k] = qddb
+        x_target[k] = xt
+        x_fk[k] = x
+        xd_fk[k] = xd
+        # constant acceleration over the step (consistent q, qd, qdd to O(dt^2))
+        q = q + dt * qd + 0.5 * dt * dt * qdd
+        for j in range(nb):
+            qdb[j] = qdb[j] + dt * qddb[j]
+            dint[j] = dint[j] + dt * dvel[j]
+        if policy == POLICY_FILTER:
+            # the filtered target, leaked slowly back to the requested path (the double
+            # integral of the removed part is not periodic; the leak sits below every band)
+            at = a_ref[k] - removed - d_exchange * (vt - v_ref[k]) - k_exchange * (xt - x_ref[k])
+            xt = xt + dt * vt + 0.5 * dt * dt * at
+            vt = vt + dt * at
+    return (q_out, qd_out, qdd_out, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk)

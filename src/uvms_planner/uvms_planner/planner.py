@@ -1,0 +1,482 @@
+"""Unified dynamics-based motion planning (UDMP, Sec. 2.1 and 2.4) and the CMP baseline.
+
+``plan(model, config, q0)`` returns a :class:`Plan`: the dense joint-space reference
+``q_d, qd_d, qdd_d, qddd_d`` over ``config.periods`` periods, the task path, the band
+split, and the realizability, feasibility and time-scaling reports. See
+``docs/planner.md`` for every decision on the paper's open points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from uvms_model import UvmsModel
+from uvms_planner import kernel
+from uvms_planner.bands import BandSplit, derive_bands
+from uvms_planner.config import PlannerConfig, TASK_COORDINATES
+from uvms_planner.feasibility import feasibility, FeasibilityReport
+from uvms_planner.hermite import quintic_hermite
+from uvms_planner.paths import (
+    blended_polygon,
+    BlendedPolygon,
+    fit_fourier,
+    FourierPath,
+    raw_path_function,
+    truncation_error,
+)
+
+FloatArray = NDArray[np.float64]
+
+
+class PlanningError(ValueError):
+    """The plan cannot be made (bad initial state, model/config mismatch); says why."""
+
+
+@dataclass(frozen=True)
+class RealizabilityReport:
+    """What each band could not realize (Sec. 2.1, NOTES.md 'Rank loss in a band').
+
+    ``unrealized`` is, per band, the task acceleration its subsystems could not produce:
+    moved to the next slower band (``reassign``) or removed (``filter``).
+
+    Attributes
+    ----------
+    policy : str
+    band_names, coordinates : tuple of str
+    accel_rms, accel_peak : (nb, m) arrays
+        RMS and peak of the unrealized task acceleration (m/s^2, rad/s^2), whole plan.
+    position_rms, position_peak : (nb, m) arrays
+        The same as a displacement (m, rad): the periodic double integral of the
+        unrealized acceleration over the last period (its mean removed).
+    deviation_rms, deviation_peak : (m,) arrays
+        ``FK(q_d) -`` requested path over the whole plan (m, rad): about zero with
+        ``reassign``, the visible drop with ``filter``.
+    lost_peak : (m,) array
+        Peak of what not even the slowest band could realize (m/s^2; 0 unless singular).
+    """
+
+    policy: str
+    band_names: tuple[str, ...]
+    coordinates: tuple[str, ...]
+    accel_rms: FloatArray
+    accel_peak: FloatArray
+    position_rms: FloatArray
+    position_peak: FloatArray
+    deviation_rms: FloatArray
+    deviation_peak: FloatArray
+    lost_peak: FloatArray
+
+
+@dataclass(frozen=True)
+class TimeScalingReport:
+    """How the period was chosen (``time_scaling.mode``).
+
+    Attributes
+    ----------
+    mode : str
+    requested_period, period : float
+        The configured ``2L`` and the one planned (s).
+    trials : tuple of (period, peak demand, worst actuator)
+    feasible : bool
+        Whether the chosen plan keeps every actuator within ``limit_fraction``.
+    reason : str
+    """
+
+    mode: str
+    requested_period: float
+    period: float
+    trials: tuple[tuple[float, float, str], ...]
+    feasible: bool
+    reason: str
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned joint-space reference and its reports (see module docstring).
+
+    Arrays over time have one row per internal sample ``times`` (s, plan time from 0);
+    ``q`` are the generalized coordinates (``coordinate_names``), ``qd, qdd, qddd`` their
+    time derivatives (not body quasi-velocities). Task arrays are over
+    ``task_coordinates`` in ``world_ned`` (m) and ZYX Euler angles (rad).
+    """
+
+    method: str
+    config: PlannerConfig
+    start_time: float
+    period: float
+    coordinate_names: tuple[str, ...]
+    times: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    qddd: FloatArray
+    task_coordinates: tuple[str, ...]
+    task_path: FloatArray
+    requested_task_path: FloatArray
+    raw_task_path: FloatArray
+    task_fk: FloatArray
+    task_velocity_fk: FloatArray
+    task_velocity: FloatArray
+    series: FourierPath | None
+    polygon: BlendedPolygon | None
+    bands: BandSplit
+    band_qd: FloatArray
+    band_qdd: FloatArray
+    unrealized: FloatArray
+    realizability: RealizabilityReport
+    feasibility: FeasibilityReport
+    time_scaling: TimeScalingReport
+    truncation_peak: float
+    truncation_rms: float
+    periodicity_residual: float
+    output_rate_hz: float
+    extra: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def task_times(self) -> FloatArray:
+        """Times of the task-path samples (s): the internal grid."""
+        return self.times
+
+    @property
+    def duration(self) -> float:
+        """Length of the plan (s)."""
+        return float(self.times[-1])
+
+    def sample(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(q, qd, qdd, qddd)`` at plan time(s) ``t`` (s), quintic Hermite on the dense plan.
+
+        Clamped to ``[0, duration]``. ``q, qd, qdd`` come from the quintic through the
+        dense samples; ``qddd`` is the dense jerk interpolated linearly (the quintic's own
+        third derivative oscillates within a 1 ms interval, because the dense plan holds
+        the acceleration constant over each integration step).
+        """
+        q, qd, qdd, _ = quintic_hermite(self.times, self.q, self.qd, self.qdd, t)
+        tt = np.clip(np.asarray(t, dtype=np.float64), 0.0, self.duration)
+        jerk = np.stack([np.interp(tt, self.times, self.qddd[:, i])
+                         for i in range(self.qddd.shape[1])], axis=-1)
+        return q, qd, qdd, jerk
+
+    def trajectory_points(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Return ``(times, q, qd, qdd)`` at ``output_rate_hz`` (the JointTrajectory)."""
+        n = int(math.floor(self.duration * self.output_rate_hz + 1e-9)) + 1
+        t = np.arange(n) / self.output_rate_hz
+        if t[-1] < self.duration - 1e-9:
+            t = np.append(t, self.duration)
+        q, qd, qdd, _ = self.sample(t)
+        return t, q, qd, qdd
+
+    def task_sample(self, t: ArrayLike) -> FloatArray:
+        """Return the target task path at plan time(s) ``t`` (linear between internal samples)."""
+        tt = np.asarray(t, dtype=np.float64)
+        return np.stack([np.interp(tt, self.times, self.task_path[:, i])
+                         for i in range(self.task_path.shape[1])], axis=-1)
+
+    def summary(self) -> dict[str, float | str]:
+        """Headline numbers (diagnostics and bag reports read these keys; docs/planner.md)."""
+        out: dict[str, float | str] = {
+            "method": self.method,
+            "period_s": self.period,
+            "requested_period_s": self.time_scaling.requested_period,
+            "time_scaling": self.time_scaling.mode,
+            "time_scaling_reason": self.time_scaling.reason,
+            "periods": float(self.config.periods),
+            "duration_s": self.duration,
+            "harmonics": float(self.config.harmonics),
+            "bands": ", ".join(
+                f"{n}: r={_ranges(self.bands.harmonics_of(i))}"
+                for i, n in enumerate(self.bands.names)),
+            "realizability_policy": self.realizability.policy,
+            "truncation_peak_m": self.truncation_peak,
+            "truncation_rms_m": self.truncation_rms,
+            "task_error_peak_m": float(np.max(np.linalg.norm(
+                (self.task_fk - self.task_path)[:, _pos_cols(self.task_coordinates)], axis=1),
+                initial=0.0)),
+            "periodicity_residual": self.periodicity_residual,
+            "feasible": "true" if self.feasibility.feasible else "false",
+            "worst_actuator": self.feasibility.worst[0],
+            "worst_demand": self.feasibility.worst[1],
+            "trajectory_points": float(self.trajectory_points()[0].size),
+        }
+        rep = self.realizability
+        for j, band in enumerate(rep.band_names):
+            for i, c in enumerate(rep.coordinates):
+                out[f"realizability.{band}.{c}.accel_rms"] = float(rep.accel_rms[j, i])
+                out[f"realizability.{band}.{c}.accel_peak"] = float(rep.accel_peak[j, i])
+                out[f"realizability.{band}.{c}.position_rms"] = float(rep.position_rms[j, i])
+                out[f"realizability.{band}.{c}.position_peak"] = float(rep.position_peak[j, i])
+        for i, c in enumerate(rep.coordinates):
+            out[f"deviation.{c}.rms"] = float(rep.deviation_rms[i])
+            out[f"deviation.{c}.peak"] = float(rep.deviation_peak[i])
+        fe = self.feasibility
+        for i, a in enumerate(fe.actuator_names):
+            out[f"feasibility.{a}.peak_demand"] = float(fe.peak_fraction[i])
+            out[f"feasibility.{a}.time_beyond_limit_s"] = float(fe.time_beyond_limit[i])
+        return out
+
+
+def _ranges(rs: list[int]) -> str:
+    if not rs:
+        return "-"
+    parts, start, prev = [], rs[0], rs[0]
+    for r in [*rs[1:], None]:
+        if r is not None and r == prev + 1:
+            prev = r
+            continue
+        parts.append(f"{start}" if start == prev else f"{start}..{prev}")
+        if r is not None:
+            start = prev = r
+    return ",".join(parts)
+
+
+def _pos_cols(coords: tuple[str, ...]) -> list[int]:
+    return [i for i, c in enumerate(coords) if c in ("x", "y", "z")]
+
+
+def _packed(model: UvmsModel) -> tuple[np.ndarray, ...]:
+    """Return the model's packed kernel arrays (read-only views; see uvms_model.kernels)."""
+    return (model._tree, model._axes, model._inertia, model._restoring, model._drag6,
+            model._strip, model._ee, model._gravity_dir)
+
+
+def _periodic_double_integral(acc: FloatArray, dt: float) -> FloatArray:
+    """Zero-mean periodic ``x`` with ``xdd = acc - mean(acc)`` over one period ``(N, m)``."""
+    n = acc.shape[0]
+    c = np.fft.rfft(acc, axis=0)
+    w = 2.0 * np.pi * np.fft.rfftfreq(n, dt)
+    c[0] = 0.0
+    c[1:] = -c[1:] / (w[1:, None] ** 2)
+    return np.fft.irfft(c, n=n, axis=0)
+
+
+def _initial_band_velocities(jr: FloatArray, band_vel: FloatArray, winv: FloatArray,
+                             tol: float, filter_mode: bool) -> FloatArray:
+    """``qdot_j(0) = J^+_Wj xdot_j(0)`` through the same band chain as the accelerations."""
+    nb, dof = winv.shape
+    out = np.zeros((nb, dof))
+    carry = np.zeros(jr.shape[0])
+    for j in range(nb - 1, -1, -1):
+        sw = np.sqrt(winv[j])
+        a = jr * sw
+        u, s, vt = np.linalg.svd(a, full_matrices=False)
+        r = int(np.sum((s > tol * s[0]) & (s > 1e-12)))
+        ur = u[:, :r]
+        need = band_vel[j] + (0.0 if filter_mode else carry)
+        real = ur @ (ur.T @ need)
+        carry = need - real
+        out[j] = sw * (vt[:r].T @ ((ur.T @ real) / s[:r]))
+    return out
+
+
+def _check_q0(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None) -> FloatArray:
+    q = np.asarray(config.initial_q if q0 is None else q0, dtype=np.float64)
+    if q.shape != (model.dof,):
+        src = "initial_q" if q0 is None else "q0"
+        raise PlanningError(f"{src}: the model has {model.dof} coordinates "
+                            f"({', '.join(model.coordinate_names)}), got {q.shape[0]} values")
+    if not np.all(np.isfinite(q)):
+        raise PlanningError("q0: must be finite")
+    return q
+
+
+def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
+              start_time: float | None = None) -> Plan:
+    """Plan at the configured period (no time scaling)."""
+    q_init = _check_q0(model, config, q0)
+    T = config.path_period
+    rows = np.array([TASK_COORDINATES.index(c) for c in config.path_coordinates], np.int64)
+    coords = config.path_coordinates
+    m = rows.size
+    bands = derive_bands(config, tuple(model.coordinate_names), T)
+    nb = bands.n_bands
+    n = int(round(config.periods * T * config.internal_rate_hz)) + 1
+    dt = config.periods * T / (n - 1)
+    t: FloatArray = np.arange(n, dtype=np.float64) * dt
+    f, corners = raw_path_function(config)
+    kin = model.end_effector_kinematics(q_init)
+    x0 = model.task_coordinates(q_init)[rows]
+    jr0 = kin.jacobian[rows]
+    series = fit_fourier(f, T, config.harmonics)
+    tr_peak_c, tr_rms_c, tr_peak, tr_rms = truncation_error(f, series)
+    pos_c = _pos_cols(coords)
+    if config.path_anchor == "start":
+        offset = x0 - series.evaluate(np.zeros(1))[0]
+    else:
+        offset = x0 - series.a0
+        for i, c in enumerate(coords):
+            if c in ("x", "y", "z"):
+                offset[i] += config.path_offset[("x", "y", "z").index(c)]
+    series = series.shifted(offset)
+    polygon: BlendedPolygon | None = None
+    if config.method == "cmp":
+        polygon = blended_polygon(f, config, corners)
+        poly_off = offset if config.path_anchor == "center" else (
+            x0 - polygon.evaluate(np.zeros(1))[0])
+        polygon = BlendedPolygon(T, polygon.times, polygon.vertices + poly_off, polygon.blend)
+        x_ref = polygon.evaluate(t, 0)
+        v_ref = polygon.evaluate(t, 1)
+        a_ref = polygon.evaluate(t, 2)
+        band_acc = a_ref[None].copy()
+        band_vel = v_ref[None].copy()
+        band_vel0 = v_ref[:1].copy()
+        raw = x_ref.copy()
+    else:
+        basis = series.basis(t)
+        x_ref = series.evaluate(t, 0, basis=basis)
+        v_ref = series.evaluate(t, 1, basis=basis)
+        a_ref = series.evaluate(t, 2, basis=basis)
+        band_acc = np.empty((nb, n, m))
+        band_vel = np.empty((nb, n, m))
+        band_vel0 = np.empty((nb, m))
+        for j in range(nb):
+            band_acc[j] = series.evaluate(t, 2, bands.mask(j), basis=basis)
+            band_vel[j] = series.evaluate(t, 1, bands.mask(j), basis=basis)
+            band_vel0[j] = series.evaluate(np.zeros(1), 1, bands.mask(j))[0]
+        raw = f(t) + offset
+    filter_mode = config.realizability_policy == "filter" and config.method != "cmp"
+    qdb0 = _initial_band_velocities(jr0, band_vel0, bands.inverse_weights,
+                                    config.rank_tolerance, filter_mode)
+    kappa = bands.kappa if config.drag_enabled and config.method != "cmp" else np.zeros(nb)
+    wc = 2.0 * math.pi * config.clik_frequency
+    we = 2.0 * math.pi * config.exchange_frequency
+    (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk) = kernel.integrate(
+        q_init, qdb0, dt, n, rows, np.ascontiguousarray(band_acc),
+        np.ascontiguousarray(band_vel), we * we, 2.0 * we, x_ref, v_ref, a_ref,
+        bands.inverse_weights, kappa, bool(np.any(kappa > 0)),
+        float(config.drag_position_gradient_time),
+        max(1, int(round(config.internal_rate_hz / config.drag_gradient_rate_hz))),
+        config.posture_stiffness,
+        config.posture_damping, q_init.copy(),
+        kernel.POLICY_FILTER if filter_mode else kernel.POLICY_REASSIGN,
+        config.rank_tolerance, wc * wc, 2.0 * wc, *_packed(model))
+    qddd = np.gradient(qdd, dt, axis=0)
+    # realizability
+    per = int(round(T / dt))
+    last = slice(n - 1 - per, n - 1)
+    pos_rms = np.zeros((nb, m))
+    pos_peak = np.zeros((nb, m))
+    for j in range(nb):
+        disp = _periodic_double_integral(unreal[j, last], dt)
+        pos_rms[j] = np.sqrt(np.mean(disp ** 2, axis=0))
+        pos_peak[j] = np.max(np.abs(disp), axis=0)
+    dev = x_fk - x_ref
+    for i, c in enumerate(coords):
+        if c not in ("x", "y", "z"):
+            dev[:, i] = (dev[:, i] + np.pi) % (2 * np.pi) - np.pi
+    real = RealizabilityReport(
+        config.realizability_policy if config.method != "cmp" else "none",
+        bands.names, coords, np.sqrt(np.mean(unreal ** 2, axis=1)),
+        np.max(np.abs(unreal), axis=1), pos_rms, pos_peak,
+        np.sqrt(np.mean(dev ** 2, axis=0)), np.max(np.abs(dev), axis=0),
+        np.max(np.abs(lost), axis=0))
+    stride = max(1, int(round(config.internal_rate_hz / config.feasibility_rate_hz)))
+    idx = np.arange(0, n, stride)
+    feas = feasibility(model, t[idx], q[idx], qd[idx], qdd[idx], config.limit_fraction)
+    if config.periods >= 2:
+        resid = float(np.max(np.abs(q[n - 1] - q[n - 1 - per])))
+    else:
+        resid = float("nan")
+    st = config.start_time if start_time is None else float(start_time)
+    scaling = TimeScalingReport("none", T, T, ((T, feas.worst[1], feas.worst[0]),),
+                                feas.feasible, "time_scaling.mode is none")
+    extra = {"truncation_peak_" + c: float(tr_peak_c[i]) for i, c in enumerate(coords)}
+    extra.update({"truncation_rms_" + c: float(tr_rms_c[i]) for i, c in enumerate(coords)})
+    del pos_c
+    return Plan(config.method, config, st, T, tuple(model.coordinate_names), t, q, qd, qdd,
+                qddd, coords, x_target, x_ref, raw, x_fk, xd_fk, v_ref,
+                series if config.method != "cmp" else None, polygon, bands, band_qd,
+                band_qdd, unreal, real, feas, scaling, tr_peak, tr_rms, resid,
+                config.output_rate_hz, extra)
+
+
+def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
+         start_time: float | None = None) -> Plan:
+    """Plan the configured path from ``q0`` (default ``config.initial_q``).
+
+    With ``time_scaling.mode: auto`` the period is stretched to the shortest one (within
+    ``time_scaling.tolerance``) whose plan keeps every actuator within
+    ``limit_fraction`` of its limit; bands are re-derived for each trial period.
+    """
+    first = plan_once(model, config, q0, start_time)
+    if config.time_scaling == "none":
+        return first
+    T0 = config.path_period
+    frac = config.limit_fraction
+    trials: list[tuple[float, float, str]] = [(T0, first.feasibility.worst[1],
+                                               first.feasibility.worst[0])]
+    if first.feasibility.feasible:
+        return _with_scaling(first, TimeScalingReport(
+            "auto", T0, T0, tuple(trials), True,
+            f"the requested period is feasible (peak {trials[0][1]:.2f} of the limit, "
+            f"{trials[0][2]})"))
+    search = config if config.periods == 1 else _replace_periods(config, 1)
+
+    def trial(scale: float) -> Plan:
+        p = plan_once(model, search.with_period(T0 * scale), q0, start_time)
+        trials.append((T0 * scale, p.feasibility.worst[1], p.feasibility.worst[0]))
+        return p
+
+    lo, peak = 1.0, first.feasibility.worst[1]
+    hi: float | None = None
+    scale = 1.0
+    while hi is None:
+        # demand ~ 1/scale^2 for the inertial and drag parts: aim a bit beyond
+        scale = min(config.max_scale, max(scale * 1.1, scale * math.sqrt(peak / frac) * 1.02))
+        p = trial(scale)
+        if p.feasibility.feasible:
+            hi = scale
+        elif scale >= config.max_scale:
+            final = plan_once(model, config.with_period(T0 * scale), q0, start_time)
+            return _with_scaling(final, TimeScalingReport(
+                "auto", T0, T0 * scale, tuple(trials), False,
+                f"no feasible period up to time_scaling.max_scale x {config.max_scale:g} "
+                f"(peak {final.feasibility.worst[1]:.2f}, {final.feasibility.worst[0]})"))
+        else:
+            lo, peak = scale, p.feasibility.worst[1]
+    while (hi - lo) / hi > config.scale_tolerance:
+        mid = 0.5 * (lo + hi)
+        if trial(mid).feasibility.feasible:
+            hi = mid
+        else:
+            lo = mid
+    final = plan_once(model, config.with_period(T0 * hi), q0, start_time)
+    trials.append((T0 * hi, final.feasibility.worst[1], final.feasibility.worst[0]))
+    reason = (f"shortest feasible period within {config.scale_tolerance:.0%}: "
+              f"{T0 * hi:.2f} s (x{hi:.3f}); peak {final.feasibility.worst[1]:.2f} of the "
+              f"limit ({final.feasibility.worst[0]}) against {trials[0][1]:.2f} "
+              f"({trials[0][2]}) at {T0:g} s")
+    return _with_scaling(final, TimeScalingReport("auto", T0, T0 * hi, tuple(trials),
+                                                  final.feasibility.feasible, reason))
+
+
+def _replace_periods(config: PlannerConfig, periods: int) -> PlannerConfig:
+    from dataclasses import replace
+    return replace(config, periods=periods)
+
+
+def _with_scaling(p: Plan, report: TimeScalingReport) -> Plan:
+    from dataclasses import replace
+    return replace(p, time_scaling=report)
+
+
+def warm_up(model: UvmsModel) -> None:
+    """Compile (or load from numba's cache) the planner's kernel with a tiny plan.
+
+    The first compile takes one to three minutes on a loaded 2-core host; later
+    processes load the cache in about a second. ``make setup`` should call this.
+    """
+    cfg = PlannerConfig.from_parameters({"periods": 1, "path.period": 4.0, "harmonics": 3,
+                                         "path.size": 0.01,
+                                         "internal_rate_hz": 400.0, "output_rate_hz": 10.0,
+                                         "initial_q": list(DEFAULT_Q0_FOR(model))})
+    plan_once(model, cfg)
+
+
+def DEFAULT_Q0_FOR(model: UvmsModel) -> FloatArray:  # noqa: N802 - a constant-like helper
+    """Return the default initial configuration padded/cut to the model's joints."""
+    q = np.zeros(model.dof)
+    q[6:] = (list(PlannerConfig().initial_q[6:]) + [0.0] * model.n_joints)[:model.n_joints]
+    return q

@@ -1,0 +1,52 @@
+"""Shared fixtures of the planner tests: the installed model files and cached plans.
+
+Plans are expensive (about 1 s each on a loaded 2-core host), so every configuration is
+planned once per session (``plans``) and shared by the tests that read it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+
+from uvms_model import UvmsModel
+from uvms_msgs_py import paths
+import uvms_planner as up
+
+
+@pytest.fixture(scope="session")
+def paper_model() -> UvmsModel:
+    return UvmsModel.from_yaml(paths.model_config_path())
+
+
+@pytest.fixture(scope="session")
+def lateral_model() -> UvmsModel:
+    return UvmsModel.from_yaml(paths.package_config_path("uvms_planner", "uvms_lateral_arm.yaml"))
+
+
+@pytest.fixture(scope="session")
+def base_config() -> up.PlannerConfig:
+    return up.PlannerConfig.from_yaml(paths.package_config_path("uvms_planner", "planner.yaml"))
+
+
+LATERAL_Q0 = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.3, -1.6]
+
+
+@pytest.fixture(scope="session")
+def plans(paper_model, lateral_model, base_config) -> Callable[..., up.Plan]:
+    cache: dict[tuple[str, tuple[tuple[str, Any], ...]], up.Plan] = {}
+
+    def get(model: str = "paper", **over: Any) -> up.Plan:
+        key = (model, tuple(sorted(over.items())))
+        if key not in cache:
+            params = base_config.to_parameters()
+            if model == "lateral":
+                params["initial_q"] = LATERAL_Q0
+            params.update({k.replace("__", "."): v for k, v in over.items()})
+            cfg = up.PlannerConfig.from_parameters(params)
+            cache[key] = up.plan(paper_model if model == "paper" else lateral_model, cfg)
+        return cache[key]
+
+    return get

@@ -1,0 +1,95 @@
+"""Plans: kinematic admissibility, periodicity, band separation, realizability, drag term."""
+
+import numpy as np
+import pytest
+
+from uvms_model import TERM_DRAG
+
+METHODS = ["udmp_partial", "udmp_total", "cmp"]
+
+
+def _task_of(model, q, rows):
+    return np.array([model.task_coordinates(qi)[rows] for qi in q])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_forward_kinematics_follows_the_task_path(plans, paper_model, method):
+    plan = plans(method=method)
+    assert plan.duration == pytest.approx(3 * 10.0)
+    idx = np.arange(0, plan.times.size, 25)
+    # independent FK through the model's Python API
+    x = _task_of(paper_model, plan.q[idx], [0, 1, 2])
+    err = np.linalg.norm(x - plan.task_path[idx], axis=1)
+    assert err.max() < 1e-4  # requirement: better than 1 mm over three periods
+    np.testing.assert_allclose(x, plan.task_fk[idx], atol=1e-12)
+    # J qd_d = xd_d
+    jqd = np.array([paper_model.jacobian(plan.q[i])[:3] @ plan.qd[i] for i in idx])
+    assert np.abs(jqd - plan.task_velocity[idx]).max() < 1e-3
+    # reassign (default): the task path is the requested one
+    np.testing.assert_allclose(plan.task_path, plan.requested_task_path, atol=0)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_plan_is_periodic(plans, method):
+    plan = plans(method=method)
+    per = int(round(plan.period / plan.times[1]))
+    last = plan.q[-1]
+    # vehicle and arm come back to the same configuration each period (after the first)
+    assert np.abs(plan.q[-1 - per] - last).max() < 0.01
+    assert plan.periodicity_residual == pytest.approx(np.abs(plan.q[-1 - per] - last).max())
+
+
+def test_case_two_separates_the_bands_exactly(plans):
+    plan = plans(method="udmp_total")
+    assert plan.bands.names == ("vehicle", "arm")
+    vehicle_band, arm_band = plan.band_qd
+    assert np.all(arm_band[:, :6] == 0.0)  # the vehicle never takes high-band content ...
+    assert np.all(vehicle_band[:, 6:] == 0.0)  # ... nor the arm low-band content
+    np.testing.assert_allclose(vehicle_band + arm_band, plan.qd, atol=1e-12)
+    # except what the planar arm could not do: reassigned to the vehicle and reported
+    rep = plan.realizability
+    assert rep.policy == "reassign"
+    y = rep.coordinates.index("y")
+    assert rep.accel_peak[1, y] > 1.0  # the lateral corner content (about 4.5 m/s^2)
+    assert np.all(rep.accel_peak[0] < 1e-9)  # the vehicle can realize everything
+    assert np.all(rep.lost_peak < 1e-9)
+
+
+def test_filter_removes_the_unrealizable_part_and_shows_it(plans):
+    plan = plans(method="udmp_total", realizability__policy="filter")
+    rep = plan.realizability
+    y = rep.coordinates.index("y")
+    # every subsystem stays in its band: the arm band carries no vehicle motion and the
+    # vehicle moves only with its own harmonics
+    assert np.all(plan.band_qd[1][:, :6] == 0.0)
+    # the published path is the realizable one, and the drop is visible and reported
+    dev = plan.task_path - plan.requested_task_path
+    assert np.abs(dev[:, y]).max() > 0.05
+    np.testing.assert_allclose(np.abs(plan.task_fk - plan.requested_task_path).max(axis=0),
+                               rep.deviation_peak, rtol=1e-12)
+    assert np.abs(plan.task_fk - plan.task_path).max() < 1e-4
+
+
+def test_lateral_joint_realizes_the_sideways_corners(plans):
+    planar = plans(method="udmp_total")
+    lateral = plans("lateral", method="udmp_total")
+    y = planar.realizability.coordinates.index("y")
+    assert lateral.realizability.accel_rms[1, y] < 0.1 * planar.realizability.accel_rms[1, y]
+    assert np.abs(lateral.task_fk - lateral.task_path).max() < 1e-4
+
+
+def _drag_power(model, plan):
+    out = []
+    for i in range(0, plan.times.size, 20):
+        w = model.velocity_transform_inverse(plan.q[i]) @ plan.qd[i]
+        out.append(w @ model.bias(plan.q[i], w, TERM_DRAG))
+    return np.mean(out)
+
+
+def test_drag_term_lowers_drag_power_without_moving_the_path(plans, paper_model):
+    with_drag = plans(subsystems__vehicle__kappa=2e-3, subsystems__arm__kappa=2e-3)
+    without = plans(drag__enabled=False)
+    p1, p0 = _drag_power(paper_model, with_drag), _drag_power(paper_model, without)
+    assert p1 < 0.97 * p0
+    np.testing.assert_allclose(with_drag.task_path, without.task_path)
+    assert np.abs(with_drag.task_fk - with_drag.task_path).max() < 1e-4
