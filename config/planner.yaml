@@ -50,7 +50,7 @@ planner_node:
       anchor: start
       offset: [0.0, 0.0, 0.0]  # m, world_ned (anchor: center only)
       # Task coordinates the path constrains (rows of J); the others are free.
-      coordinates: [x, y, z]
+      coordinates: ["x", "y", "z"]   # quoted: a bare y is a YAML 1.1 boolean for rcl
       # Timed waypoints (preset: waypoints): t strictly increasing from 0 and below
       # period; one array per entry of coordinates, path-local (m, rad), relative to the
       # anchor; linear in time between waypoints, closing back to the first one.
@@ -66,12 +66,12 @@ planner_node:
       # harmonics r / 2L goes to the slowest subsystem whose frequency is >= r / 2L.
       names: [vehicle, arm]
       vehicle:
-        coordinates: [x, y, z, roll, pitch, yaw]   # generalized coordinates it moves
+        coordinates: ["x", "y", "z", "roll", "pitch", "yaw"]   # coordinates it moves
         natural_frequency_hz: 0.15   # paper Sec. 3.1
         damping_ratio: 0.7           # paper silent: a well-damped heavy hull (choice)
         kappa: 0.0002                # drag null-space gain of its band (1/kg), Sec. 2.4
       arm:
-        coordinates: [joints]        # 'joints' = every joint of the model
+        coordinates: ["joints"]      # 'joints' = every joint of the model
         natural_frequency_hz: 1.5    # paper: 10 x the vehicle
         damping_ratio: 0.5           # paper silent (choice)
         kappa: 0.0002                # 1/kg

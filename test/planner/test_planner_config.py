@@ -46,6 +46,7 @@ def test_round_trip_through_parameters(base_config):
     ("subsystems.gripper.kappa", 1.0, "subsystems.gripper.kappa: subsystem"),
     ("subsystems.arm.coordinates", ["x", "joints"], "'x' already belongs"),
     ("path.coordinates", ["x", "q"], "path.coordinates"),
+    ("path.coordinates", ["x", True], "path.coordinates: must be an array of non-empty str"),
     ("output_rate_hz", 5000.0, "output_rate_hz"),
     ("no_such_parameter", 1, "no_such_parameter: unknown parameter"),
     ("path.waypoints.t", [0.0, 1.0], "path.waypoints.t: waypoints are used only"),

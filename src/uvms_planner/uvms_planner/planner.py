@@ -301,7 +301,7 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     jr0 = kin.jacobian[rows]
     series = fit_fourier(f, T, config.harmonics)
     tr_peak_c, tr_rms_c, tr_peak, tr_rms = truncation_error(f, series)
-    pos_c = _pos_cols(coords)
+
     if config.path_anchor == "start":
         offset = x0 - series.evaluate(np.zeros(1))[0]
     else:
@@ -340,9 +340,29 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     qdb0 = _initial_band_velocities(jr0, band_vel0, bands.inverse_weights,
                                     config.rank_tolerance, filter_mode)
     kappa = bands.kappa if config.drag_enabled and config.method != "cmp" else np.zeros(nb)
+    try:
+        out = _integrate(q_init, qdb0, dt, n, rows, band_acc, band_vel, config, x_ref, v_ref,
+                         a_ref, bands, kappa, filter_mode, model)
+    except ValueError as exc:  # the model refuses a non-finite state
+        raise PlanningError(
+            f"the reference diverged ({exc}): the configuration reached a kinematic "
+            "singularity of the allowed subsystems; try another initial_q, a longer "
+            "path.period or realizability.rank_tolerance") from exc
+    (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk) = out
+    qddd = np.gradient(qdd, dt, axis=0)
+    return _finish(model, config, bands, q_init, t, dt, n, rows, coords, m, nb, series,
+                   polygon, x_ref, v_ref, raw, q, qd, qdd, qddd, band_qd, band_qdd, unreal,
+                   lost, x_target, x_fk, xd_fk, tr_peak, tr_rms, tr_peak_c, tr_rms_c,
+                   start_time)
+
+
+def _integrate(q_init: FloatArray, qdb0: FloatArray, dt: float, n: int, rows: np.ndarray,
+               band_acc: FloatArray, band_vel: FloatArray, config: PlannerConfig,
+               x_ref: FloatArray, v_ref: FloatArray, a_ref: FloatArray, bands: BandSplit,
+               kappa: FloatArray, filter_mode: bool, model: UvmsModel) -> tuple[FloatArray, ...]:
     wc = 2.0 * math.pi * config.clik_frequency
     we = 2.0 * math.pi * config.exchange_frequency
-    (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk) = kernel.integrate(
+    return tuple(kernel.integrate(
         q_init, qdb0, dt, n, rows, np.ascontiguousarray(band_acc),
         np.ascontiguousarray(band_vel), we * we, 2.0 * we, x_ref, v_ref, a_ref,
         bands.inverse_weights, kappa, bool(np.any(kappa > 0)),
@@ -351,8 +371,18 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
         config.posture_stiffness,
         config.posture_damping, q_init.copy(),
         kernel.POLICY_FILTER if filter_mode else kernel.POLICY_REASSIGN,
-        config.rank_tolerance, wc * wc, 2.0 * wc, *_packed(model))
-    qddd = np.gradient(qdd, dt, axis=0)
+        config.rank_tolerance, wc * wc, 2.0 * wc, *_packed(model)))
+
+
+def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: FloatArray,
+            t: FloatArray, dt: float, n: int, rows: np.ndarray, coords: tuple[str, ...],
+            m: int, nb: int, series: FourierPath, polygon: BlendedPolygon | None,
+            x_ref: FloatArray, v_ref: FloatArray, raw: FloatArray, q: FloatArray,
+            qd: FloatArray, qdd: FloatArray, qddd: FloatArray, band_qd: FloatArray,
+            band_qdd: FloatArray, unreal: FloatArray, lost: FloatArray, x_target: FloatArray,
+            x_fk: FloatArray, xd_fk: FloatArray, tr_peak: float, tr_rms: float,
+            tr_peak_c: FloatArray, tr_rms_c: FloatArray, start_time: float | None) -> Plan:
+    T = config.path_period
     # realizability
     per = int(round(T / dt))
     last = slice(n - 1 - per, n - 1)
@@ -384,7 +414,7 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
                                 feas.feasible, "time_scaling.mode is none")
     extra = {"truncation_peak_" + c: float(tr_peak_c[i]) for i, c in enumerate(coords)}
     extra.update({"truncation_rms_" + c: float(tr_rms_c[i]) for i, c in enumerate(coords)})
-    del pos_c
+
     return Plan(config.method, config, st, T, tuple(model.coordinate_names), t, q, qd, qdd,
                 qddd, coords, x_target, x_ref, raw, x_fk, xd_fk, v_ref,
                 series if config.method != "cmp" else None, polygon, bands, band_qd,

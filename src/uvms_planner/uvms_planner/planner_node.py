@@ -108,6 +108,15 @@ def _descriptor(name: str, value: Any) -> ParameterDescriptor:
     return d
 
 
+def base_names(defaults: dict[str, Any], sub_names: list[str]) -> set[str]:
+    """Return every parameter name the planner declares."""
+    out = {k for k in defaults if not k.startswith('subsystems.')}
+    for n in sub_names:
+        out |= {f'subsystems.{n}.{key}' for key in ('coordinates', 'natural_frequency_hz',
+                                                     'damping_ratio', 'kappa')}
+    return out
+
+
 def _load_model(value: str) -> UvmsModel:
     try:
         path = paths.resolve_config(value, 'uvms_model')
@@ -156,6 +165,7 @@ class PlannerNode(Node):
             'subsystems.names', defaults['subsystems.names'],
             _descriptor('subsystems.names', defaults['subsystems.names'])).value
         params: dict[str, Any] = {'subsystems.names': list(sub_names)}
+        self._declared = {'subsystems.names', *base_names(defaults, sub_names)}
         base = {k: v for k, v in defaults.items() if not k.startswith('subsystems.')}
         for n in sub_names:
             for key in ('coordinates', 'natural_frequency_hz', 'damping_ratio', 'kappa'):
@@ -191,15 +201,15 @@ class PlannerNode(Node):
     def _current_parameters(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
         for name, p in self._parameters.items():
-            if name == 'use_sim_time' or p.type_ == Parameter.Type.NOT_SET:
-                continue
+            if name not in self._declared or p.type_ == Parameter.Type.NOT_SET:
+                continue  # rclpy's own parameters (use_sim_time, ...) are not the planner's
             out[name] = list(p.value) if isinstance(p.value, tuple | list) else p.value
         return out
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         candidate = self._current_parameters()
         for p in params:
-            if p.name == 'use_sim_time':
+            if p.name not in self._declared:
                 continue
             candidate[p.name] = list(p.value) if isinstance(p.value, tuple | list) else p.value
         try:
@@ -319,7 +329,11 @@ class PlannerNode(Node):
 def main(args: list[str] | None = None) -> None:
     """Run the node until shutdown (Ctrl-C or SIGINT/SIGTERM); exit 1 on invalid config."""
     apply_ros_env_defaults()
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: unreadable arguments or file
+        print(f'planner_node: invalid arguments or parameter file: {exc}', file=sys.stderr)
+        sys.exit(1)
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     try:
         node = PlannerNode()
