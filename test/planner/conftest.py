@@ -31,6 +31,11 @@ def base_config() -> up.PlannerConfig:
     return up.PlannerConfig.from_yaml(paths.package_config_path("uvms_planner", "planner.yaml"))
 
 
+# Compile (or load from numba's cache) the planner kernel at collection time: a first
+# compile takes 1-3 minutes on a loaded host, longer than the per-test timeout, and
+# collection is not under pytest-timeout. With the cache warm this costs about 1 s.
+up.warm_up(UvmsModel.from_yaml(paths.model_config_path()))
+
 LATERAL_Q0 = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.3, -1.6]
 
 
