@@ -52,6 +52,7 @@ GRID_TOPICS: frozenset[str] = frozenset(
     t.name for t in names.TOPICS
     if t.qos == 'QOS_STREAM' and t.name != names.VISUALIZATION_MARKERS_TOPIC
 )
+DRAIN_MAX = 256  # samples taken directly per callback (see RecorderNode._subscribe)
 CONTRACT_TYPES: dict[str, str] = {t.name: t.type for t in names.TOPICS}
 CONTRACT_QOS: dict[str, str] = {t.name: t.qos for t in names.TOPICS}
 
@@ -204,19 +205,34 @@ class RecorderNode(Node):
             stamps = self._stamps.setdefault(topic, array('q'))
         is_diag = topic == names.DIAGNOSTICS_TOPIC
 
-        def callback(data: bytes) -> None:
+        def record(data: bytes) -> None:
             stamp = bagmod.cdr_stamp_ns(data) if stamped else None
             if stamp is None:
                 stamp = clock.now().nanoseconds
-            if self._closed:
-                return
             if stamps is not None:
                 stamps.append(stamp)
             write(topic, msgtype, stamp, data)
             if is_diag:
                 self._read_published(data)
 
-        return self.create_subscription(cls, topic, callback, qos, raw=True)
+        def callback(data: bytes) -> None:
+            if self._closed:
+                return
+            record(data)
+            # Drain the backlog here: rclpy's executor rebuilds its wait set (15
+            # subscriptions with their QoS event handlers) for every message it
+            # dispatches, about 1-4 ms each on this machine; taking the queued samples of
+            # this subscription directly costs a few microseconds each. Bounded, so the
+            # other topics and the timers still get their turn.
+            for _ in range(DRAIN_MAX):
+                with sub.handle:
+                    taken = sub.handle.take_message(cls, True)
+                if taken is None:
+                    break
+                record(taken[0])
+
+        sub = self.create_subscription(cls, topic, callback, qos, raw=True)
+        return sub
 
     def _read_published(self, data: bytes) -> None:
         msg = deserialize_message(data, DiagnosticArray)
