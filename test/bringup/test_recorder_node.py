@@ -19,6 +19,7 @@ import uvms_testing as ut
 from visualization_msgs.msg import Marker, MarkerArray
 
 from uvms_bringup import bag as bagmod
+from uvms_bringup.rundata import load_run
 from uvms_msgs_py import convert, names, qos
 from uvms_msgs_py.paths import package_config_path
 
@@ -162,6 +163,11 @@ def test_killed_recorder_leaves_a_readable_bag(processes, probe, tmp_path):
     rec.proc.wait(10)
     assert not (out / 'metadata.yaml').exists()
     assert bagmod.bag_info(out).custom_data['scenario'] == 'unit_test'
+    run = load_run(out)  # the analysis API reads the killed bag as it is
+    assert not run.info.complete and run.metadata['method'] == 'cmp'
+    assert len(run.applied) == N + 1 and run.applied.repeats == n_warm - 1  # warm-ups: t = 0
+    np.testing.assert_array_equal(run.applied.effort[1:, 0], np.arange(1, N + 1))
+    assert run.plan is not None and run.plan.start_time == 0.5
     fixed = tmp_path / 'fixed'
     bagmod.recover_bag(out, fixed)
     check_bag(fixed)
