@@ -37,8 +37,10 @@ def build(params: Mapping[str, Mapping[str, Any]]) -> CoreSet:
     """Build planner plan, allocator and plant from the nodes' ``ros__parameters``."""
     from uvms_bringup import params as params_mod
 
-    planner = params_mod.build_planner(params[names.PLANNER_NODE])
-    plan, traj_msg, path_msg = planner
+    planned = params.get('_run', {}).get('planned')  # computed by node_parameters
+    if planned is None:
+        planned = params_mod.build_planner(params[names.PLANNER_NODE])
+    plan, traj_msg, path_msg = planned
     allocator, controller_model = params_mod.build_allocator(params[names.ALLOCATOR_NODE])
     plant, plant_model = params_mod.build_plant(params[names.SIM_NODE])
     actuators = tuple(plant_model.actuator_names)

@@ -62,7 +62,6 @@ def run_in_process(
     from uvms_bringup import cores
 
     run_dir.mkdir(parents=True, exist_ok=True)
-    wall0 = time.monotonic()
     setup = cores.build(params)
     plan_msg = setup.trajectory_msg
     _names, times, q_p, qd_p, qdd_p = convert.trajectory_from_msg(plan_msg)
@@ -82,6 +81,7 @@ def run_in_process(
         writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
 
     ee = np.empty((steps + 1, 3))
+    wall0 = time.monotonic()  # the loop only, as the graph's wall time starts at t = 0
     n_joints = setup.n_joints
     joint_names = names.joint_names(n_joints)
     actuators = setup.actuator_names

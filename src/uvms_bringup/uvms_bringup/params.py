@@ -151,7 +151,8 @@ def node_parameters(scenario: Scenario, method: str, run_dir: Path,
     """
     planner = planner_parameters(scenario, method)
     planner = deep_merge(planner, _flatten(scenario.overrides.get('planner', {})))
-    plan, _traj, _path = build_planner(planner)
+    planned = build_planner(planner)
+    plan = planned[0]
     end = plan.start_time + scenario.duration_periods * _plan_period(plan)
     end = round(end * scenario.control_rate_hz) / scenario.control_rate_hz
     late = [e for e in scenario.events if e.at > end + 1e-9]
@@ -169,7 +170,8 @@ def node_parameters(scenario: Scenario, method: str, run_dir: Path,
                                                             revision),
                                         _flatten(scenario.overrides.get('recorder', {}))),
     }
-    out['_run'] = {'end_time_s': end}
+    # Not a node's parameters: what the run needs besides (never written to a params file).
+    out['_run'] = {'end_time_s': end, 'planned': planned}
     return out
 
 
@@ -214,9 +216,13 @@ def build_planner(params: Mapping[str, Any]) -> tuple[Any, Any, Any]:
     import uvms_planner
     from uvms_planner import planner_node
 
-    config = uvms_planner.PlannerConfig.from_parameters(
-        {k: v for k, v in params.items() if k != 'use_sim_time'})
-    return planner_node.plan_messages(config)
+    values = uvms_planner.PlannerConfig().to_parameters()
+    values.update({k: v for k, v in params.items() if k != 'use_sim_time'})
+    config = uvms_planner.PlannerConfig.from_parameters(values)
+    model = planner_node.load_model(config.model_config)
+    plan = uvms_planner.plan(model, config)
+    trajectory, path = planner_node.plan_messages(plan, model)
+    return plan, trajectory, path
 
 
 def build_allocator(params: Mapping[str, Any]) -> tuple[Any, Any]:

@@ -111,9 +111,11 @@ def _task(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.ndarray,
 @_jit
 def _drag_power(q: np.ndarray, qd: np.ndarray, tree: np.ndarray, axes: np.ndarray,
                 inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
-                strip: np.ndarray, ee: np.ndarray, gdir: np.ndarray) -> float:
+                strip: np.ndarray, ee: np.ndarray, gdir: np.ndarray, added: np.ndarray,
+                current: np.ndarray) -> float:
     w = mk.velocity_transform_inverse(q) @ qd
-    d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, mk.TERM_DRAG)
+    d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, mk.TERM_DRAG,
+                added, current)
     return float(w @ d)
 
 
@@ -121,7 +123,7 @@ def _drag_power(q: np.ndarray, qd: np.ndarray, tree: np.ndarray, axes: np.ndarra
 def drag_gradient(q: np.ndarray, qd: np.ndarray, position_time: float, tree: np.ndarray,
                   axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
                   drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
-                  gdir: np.ndarray) -> np.ndarray:
+                  gdir: np.ndarray, added: np.ndarray, current: np.ndarray) -> np.ndarray:
     """Gradient of the drag power ``p = w . D(q, w) w`` (W), ``w = B^-1 qdot`` (Sec. 2.4).
 
     ``dp/dqdot = B^-T (d + (dd/dw)^T w)``: the model's drag forces derive from a
@@ -135,9 +137,10 @@ def drag_gradient(q: np.ndarray, qd: np.ndarray, position_time: float, tree: np.
     """
     binv = mk.velocity_transform_inverse(q)
     w = binv @ qd
-    d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, mk.TERM_DRAG)
+    d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, mk.TERM_DRAG,
+                added, current)
     d2 = mk.bias(q, 2.0 * w, tree, axes, inertia, restoring, drag6, strip, ee, gdir,
-                 mk.TERM_DRAG)
+                 mk.TERM_DRAG, added, current)
     # d = d_lin + d_quad, degree 1 and 2 in w: (dd/dw) w = d_lin + 2 d_quad = d(2w) / 2
     gw = d + 0.5 * d2
     g = binv.T @ gw
@@ -149,9 +152,11 @@ def drag_gradient(q: np.ndarray, qd: np.ndarray, position_time: float, tree: np.
                 continue
             step = 1e-6
             qq[i] = q[i] + step
-            pp = _drag_power(qq, qd, tree, axes, inertia, restoring, drag6, strip, ee, gdir)
+            pp = _drag_power(qq, qd, tree, axes, inertia, restoring, drag6, strip, ee, gdir,
+                             added, current)
             qq[i] = q[i] - step
-            pm = _drag_power(qq, qd, tree, axes, inertia, restoring, drag6, strip, ee, gdir)
+            pm = _drag_power(qq, qd, tree, axes, inertia, restoring, drag6, strip, ee, gdir,
+                             added, current)
             qq[i] = q[i]
             g[i] += position_time * (pp - pm) / (2.0 * step)
     return g
@@ -166,7 +171,8 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
               q_rest: np.ndarray,
               policy: int, rank_tol: float, kp: float, kd: float, tree: np.ndarray,
               axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
-              drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gdir: np.ndarray
+              drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gdir: np.ndarray,
+              added: np.ndarray, current: np.ndarray
               ) -> tuple[np.ndarray, ...]:
     """Integrate the band-wise joint accelerations of Eqs. 24-25 and sum them (Eq. 7).
 
@@ -248,7 +254,7 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
         if drag_on and k % drag_every == 0:
             # a slow secondary objective: evaluated every drag_every steps, held between
             grad = drag_gradient(q, qd, position_time, tree, axes, inertia, restoring, drag6,
-                                 strip, ee, gdir)
+                                 strip, ee, gdir, added, current)
         carry_n = np.zeros(m)
         carry_c = np.zeros(m)
         removed = np.zeros(m)

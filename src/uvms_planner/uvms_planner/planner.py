@@ -237,9 +237,13 @@ def _pos_cols(coords: tuple[str, ...]) -> list[int]:
 
 
 def _packed(model: UvmsModel) -> tuple[np.ndarray, ...]:
-    """Return the model's packed kernel arrays (read-only views; see uvms_model.kernels)."""
+    """Return the model's packed kernel arrays (read-only views; see uvms_model.kernels).
+
+    The last two are the added-mass part of the inertias and the water velocity (still
+    water: the plan's drag is that of the vehicle moving through still water).
+    """
     return (model._tree, model._axes, model._inertia, model._restoring, model._drag6,
-            model._strip, model._ee, model._gravity_dir)
+            model._strip, model._ee, model._gravity_dir, model._added, model._no_current)
 
 
 def _periodic_double_integral(acc: FloatArray, dt: float) -> FloatArray:

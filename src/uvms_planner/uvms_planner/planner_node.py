@@ -125,6 +125,32 @@ def _load_model(value: str) -> UvmsModel:
     return UvmsModel.from_yaml(path)
 
 
+def plan_messages(plan: up.Plan, model: UvmsModel) -> tuple[JointTrajectory, Path]:
+    """Return the plan's ``JointTrajectory`` and task ``Path`` (what the node publishes).
+
+    Module-level so that the in-process run (``uvms_bringup``) publishes exactly the
+    node's messages.
+    """
+    times, q, qd, qdd = plan.trajectory_points()
+    stamp = convert.time_to_msg(plan.start_time)
+    trajectory = convert.trajectory_to_msg(list(plan.coordinate_names), times, q, qd, qdd,
+                                           stamp)
+    pos = np.empty((times.size, 3))
+    rot = np.empty((times.size, 3, 3))
+    target = plan.task_sample(times)
+    for i in range(times.size):
+        pos[i], rot[i] = model.end_effector_pose(q[i])
+        for j, c in enumerate(plan.task_coordinates):
+            if c in ('x', 'y', 'z'):
+                pos[i, ('x', 'y', 'z').index(c)] = target[i, j]
+    return trajectory, convert.path_to_msg(times, pos, rot, stamp)
+
+
+def load_model(value: str) -> UvmsModel:
+    """Load the planner's model file (``share/uvms_model/config/`` or ``uvms_planner``'s)."""
+    return _load_model(value)
+
+
 class PlannerNode(Node):
     """Plans on start (or on the first measured state) and on ``~/replan``."""
 
@@ -285,19 +311,9 @@ class PlannerNode(Node):
     def _publish(self, plan: up.Plan) -> None:
         if self._closed or not rclpy.ok(context=self.context):
             return  # no publish after shutdown
-        times, q, qd, qdd = plan.trajectory_points()
-        stamp = convert.time_to_msg(plan.start_time)
-        self.traj_pub.publish(convert.trajectory_to_msg(
-            list(plan.coordinate_names), times, q, qd, qdd, stamp))
-        pos = np.empty((times.size, 3))
-        rot = np.empty((times.size, 3, 3))
-        target = plan.task_sample(times)
-        for i in range(times.size):
-            pos[i], rot[i] = self.model.end_effector_pose(q[i])
-            for j, c in enumerate(plan.task_coordinates):
-                if c in ('x', 'y', 'z'):
-                    pos[i, ('x', 'y', 'z').index(c)] = target[i, j]
-        self.path_pub.publish(convert.path_to_msg(times, pos, rot, stamp))
+        trajectory, path = plan_messages(plan, self.model)
+        self.traj_pub.publish(trajectory)
+        self.path_pub.publish(path)
 
     def _on_replan(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:

@@ -511,10 +511,12 @@ class SimNode(Node):
         if self._stopping or not self.context.ok():
             return
         cfg = self.config
-        if cfg.timing_mode == 'lockstep' and not self._got_first_command:
-            state = f'lockstep: {self._phase} (first command: no deadline)'
-        elif self._phase == _PAUSED and cfg.timing_mode == 'lockstep':
+        # The pause comes first: the harness waits for 'paused at t = <t> s' (and the
+        # `paused_at_s` key) before it plays the events of that instant.
+        if self._phase == _PAUSED and cfg.timing_mode == 'lockstep':
             state = f'lockstep: paused at t = {self._paused_at} s'
+        elif cfg.timing_mode == 'lockstep' and not self._got_first_command:
+            state = f'lockstep: {self._phase} (first command: no deadline)'
         else:
             state = f'{cfg.timing_mode}: running'
         level = diagnostics.WARN if (self.missed_deadlines or self.rejected_commands) \
@@ -528,6 +530,8 @@ class SimNode(Node):
         values: dict[str, object] = {
             'timing_mode': cfg.timing_mode,
             'sim_time_s': f'{self.plant.time:.3f}',
+            'paused_at_s': 'none' if self._paused_at is None or self._phase != _PAUSED
+            else repr(self._paused_at),
             'real_time_factor': rtf,
             'missed_deadlines': self.missed_deadlines,
             'rejected_commands': self.rejected_commands,
