@@ -342,6 +342,10 @@ def main(args: list[str] | None = None) -> None:
         print(f'planner_node: invalid configuration: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(1)
+    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
+        if rclpy.ok():
+            raise
+        return  # SIGINT/SIGTERM while starting: a clean exit, status 0
     executor = MultiThreadedExecutor(num_threads=3)
     executor.add_node(node)
     try:
