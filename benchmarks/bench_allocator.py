@@ -3,6 +3,9 @@
 Median and p99 of ``Allocator.step`` in a closed loop (model RK4 as plant, not timed):
 inside the limits (weighted law), on the infeasible L = 5 s square (priority
 allocation active), and the baseline allocator beside them. Target: p99 < 0.5 ms.
+Each case twice in the same run: the compiled step (``uvms_allocator.kernels``, the
+default) and the numpy reference path (``Allocator._use_kernels = False``), the
+"before" of the optimization.
 """
 
 from __future__ import annotations
@@ -43,16 +46,20 @@ def run() -> list[dict[str, Any]]:
     rows = []
     for label, plan in (('inside limits', smooth), ('L = 5 s square (saturated)', square)):
         for allocation in ('weighted', 'baseline'):
-            alloc = Allocator(model, AllocatorConfig(allocation=allocation))
-            alloc.set_trajectory(0.0, *plan)
-            _loop(model, alloc, q0, 50)  # warm-up
-            alloc = Allocator(model, AllocatorConfig(allocation=allocation))
-            alloc.set_trajectory(0.0, *plan)
-            us = _loop(model, alloc, q0, 800)
-            for stat, v in (('median', np.median(us)), ('p99', np.percentile(us, 99))):
-                rows.append({'name': f'step {allocation}, {label}: {stat}',
-                             'value': float(v), 'unit': 'us',
-                             'note': 'target p99 < 500 us' if stat == 'p99' else ''})
+            for compiled in (True, False):
+                path = 'compiled' if compiled else 'reference (numpy)'
+                alloc = Allocator(model, AllocatorConfig(allocation=allocation))
+                alloc._use_kernels = compiled
+                alloc.set_trajectory(0.0, *plan)
+                _loop(model, alloc, q0, 50)  # warm-up
+                alloc = Allocator(model, AllocatorConfig(allocation=allocation))
+                alloc._use_kernels = compiled
+                alloc.set_trajectory(0.0, *plan)
+                us = _loop(model, alloc, q0, 800)
+                for stat, v in (('median', np.median(us)), ('p99', np.percentile(us, 99))):
+                    rows.append({'name': f'step {allocation}, {label}, {path}: {stat}',
+                                 'value': float(v), 'unit': 'us',
+                                 'note': 'target p99 < 500 us' if stat == 'p99' else ''})
     # The model's control_terms in the same run: the unit against which a loaded host's
     # numbers can be read (docs/model.md: 10-14 us on a quiet host).
     sys.path.insert(0, str(Path(__file__).resolve().parent))

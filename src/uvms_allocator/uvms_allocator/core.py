@@ -19,6 +19,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uvms_allocator import kernels
 from uvms_allocator.allocation import (
     box_lsq,
     fault_saturation_matrix,
@@ -186,6 +187,18 @@ class Allocator:
         self._last: StepOutput | None = None
         self._baseline_cache: tuple[tuple[float, ...], FloatArray] | None = None
         self._lost_cache: tuple[str, ...] = ()
+        # Compiled step (uvms_allocator.kernels); False runs the numpy reference path of
+        # uvms_allocator.allocation (the equivalence tests compare the two).
+        self._use_kernels = True
+        # Active-set start of the box LSQ: cold (from the clipped free solution), as the
+        # reference. A warm start from the last active set was tried and rejected: Q is
+        # ill-conditioned (cond ~1e12: the vertical thrusters' near-null combination is
+        # held only by the regularization) and it stopped at a different point inside
+        # the multiplier tolerance (0.85 N apart), a change of behaviour, not rounding.
+        self._box_state = np.zeros(p, dtype=np.int8)
+        self._half_range = np.ascontiguousarray(0.5 * self._range0)
+        self._E_c = np.ascontiguousarray(self._E, dtype=np.float64)
+        kernels.warm_up(n, p)  # compile or load from numba's cache now, not in a step
 
     # ------------------------------------------------------------------ inputs
     def set_trajectory(self, start_time: float, times: ArrayLike, q: ArrayLike,
@@ -469,17 +482,24 @@ class Allocator:
         v = qddd_d + self._K1 * (qdd_d - qdd) + self._K2 * s
         r = v - eta_dot @ F - lam_dd
         psi = (~failed).astype(np.float64)  # Eq. 15
-        grad = saturation_gradient(F, lo, hi, self._c)
-        # Approaching or departing (Eq. 20 rule): along the fault-only candidate step.
-        candidate = least_change_step(eta, psi, self._scale, r)
-        hbar = saturation_weights(grad, candidate)
-        gamma = fault_saturation_matrix(psi, hbar)  # Eq. 22
-        winv = weighted_pinv(eta, gamma, self._scale, cfg.rank_tolerance)
+        if self._use_kernels:
+            # The same Eqs. 19, 20, 22 and damped inverse, fused into one compiled call.
+            hbar, winv_mat, cond, _, _ = kernels.weighted_terms(
+                eta, self._scale, psi, r, F, lo, hi, self._c, cfg.rank_tolerance)
+            cond = float(cond)
+        else:
+            grad = saturation_gradient(F, lo, hi, self._c)
+            # Approaching or departing (Eq. 20 rule): along the fault-only candidate step.
+            candidate = least_change_step(eta, psi, self._scale, r)
+            hbar = saturation_weights(grad, candidate)
+            gamma = fault_saturation_matrix(psi, hbar)  # Eq. 22
+            winv = weighted_pinv(eta, gamma, self._scale, cfg.rank_tolerance)
+            winv_mat, cond = winv.matrix, winv.cond
         if cfg.allocation == 'baseline':
             Fn = self._baseline(F, T * r, M, B)
             mode = 'baseline'
         else:
-            Fn = F + T * (winv.matrix @ r)  # Eqs. 22-23, one Euler step of the integral
+            Fn = F + T * (winv_mat @ r)  # Eqs. 22-23, one Euler step of the integral
             mode = 'weighted'
             if not (np.all(Fn >= lo) and np.all(Fn <= hi)):
                 # Demand beyond the limits: the box-constrained priority allocation of
@@ -495,7 +515,7 @@ class Allocator:
         self._F = Fn
         lost = self._lost(eta, psi) if np.any(failed) else ()
         status = AllocatorStatus(mode, self._saturated(Fn, lo, hi), self._faults(),
-                                 winv.cond, lost, hbar=hbar)
+                                 cond, lost, hbar=hbar)
         return StepOutput(t, Fn.copy(), setpoint, self._E[:6] @ Fn, status)
 
     def _allocate_box(self, eta: FloatArray, b: FloatArray, tau: FloatArray,
@@ -521,6 +541,13 @@ class Allocator:
         scaled by 1/norm of the healthy row (unit-free), ``r_i`` is the healthy half range,
         ``mu`` (``regularization``) makes it strictly convex.
         """
+        if self._use_kernels:
+            # Compiled: the same problem and the same active-set iteration.
+            x, _, _, _ = kernels.priority_qp(
+                eta, self._E_c, self._scale, self._scale_E, self._attitude, self._P, b, tau,
+                F0, hbar, self._half_range, self.config.regularization, lo, hi,
+                self._box_state, 60)
+            return np.asarray(x, dtype=np.float64)
         att = self._attitude
         A0 = np.where(att[:, None], eta * self._scale[:, None],
                       self._E * self._scale_E[:, None])
