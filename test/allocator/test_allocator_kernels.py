@@ -57,6 +57,23 @@ def test_weighted_terms_match_the_reference_functions():
         assert cond == pytest.approx(ref.cond, rel=RTOL)
 
 
+def test_quintic_eval_matches_numpy_horner():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        c = rng.normal(size=(6, N))
+        t = float(rng.uniform(0.0, 0.5))
+        want = (c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5])))),
+                c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5]))),
+                2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5])),
+                6 * c[3] + t * (24 * c[4] + t * 60 * c[5]))
+        # against the definition: polyval of the coefficients and of their derivatives
+        poly = np.polynomial.polynomial
+        for k, got in enumerate(kernels.quintic_eval(c, t)):
+            assert np.allclose(got, want[k], rtol=1e-12, atol=1e-12)
+            ref = poly.polyval(t, poly.polyder(c, k, axis=0)) if k else poly.polyval(t, c)
+            assert np.allclose(got, ref, rtol=1e-10, atol=1e-10)
+
+
 def test_box_lsq_kernel_matches_reference_cold_and_warm():
     """Same minimizer from the reference's start and from any warm-start active set."""
     rng = np.random.default_rng(2)

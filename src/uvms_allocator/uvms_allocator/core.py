@@ -460,27 +460,36 @@ class Allocator:
                                          np.zeros(self.p), lo, hi, np.ones(self.p))
         F = np.minimum(np.maximum(self._F, lo), hi)  # limits may have shrunk (faults)
         F[failed] = 0.0
-        qd = B @ w
-        # Acceleration of the system from the model (Eq. 13), not a differentiated
-        # (noisy) velocity: qdd = eta F + lambda_dot with the thrust being applied.
-        qdd = eta @ F + lam
-        # etadot and lambda_ddot: directional differences along the model's own motion.
-        wdot = np.linalg.solve(terms.mass_matrix, self._E @ F - terms.bias)
         h = DERIVATIVE_STEP
-        terms_h = model.control_terms(q + h * qd, w + h * wdot)
-        eta_dot = (terms_h.eta - eta) / h
-        lam_dd = (terms_h.lambda_dot - lam) / h
-        e = q_d - q
-        e[self._angles] = wrap_angle(e[self._angles])
-        # Third-order law (NOTES.md item 3): eta Fdot = qddd_d + K1 e'' + K2 e' + K3 e
-        # - (etadot F + lambda_ddot), with the error terms in nested saturation
-        # (K2 e' + K3 e -> K2 sat(e' + K3/K2 sat(e))): identical while the errors are
-        # small; with large errors a bounded catch-up velocity, no outer-loop windup.
-        e_sat = np.minimum(np.maximum(e, -self._e_max), self._e_max)
-        s = qd_d - qd + (self._K3 / self._K2) * e_sat
-        s = np.minimum(np.maximum(s, -self._v_max), self._v_max)
-        v = qddd_d + self._K1 * (qdd_d - qdd) + self._K2 * s
-        r = v - eta_dot @ F - lam_dd
+        if self._use_kernels:
+            # The same algebra as the reference branch below, in two compiled calls.
+            qd, qdd, q_h, w_h = kernels.derivative_point(
+                eta, lam, M, terms.bias, self._E_c, B, F, q, w, h)
+            terms_h = model.control_terms(q_h, w_h)
+            r = kernels.law_rhs(eta, lam, terms_h.eta, terms_h.lambda_dot, h, F, q, qd, qdd,
+                                q_d, qd_d, qdd_d, qddd_d, self._angles, self._K1, self._K2,
+                                self._K3, self._e_max, self._v_max)
+        else:
+            qd = B @ w
+            # Acceleration of the system from the model (Eq. 13), not a differentiated
+            # (noisy) velocity: qdd = eta F + lambda_dot with the thrust being applied.
+            qdd = eta @ F + lam
+            # etadot and lambda_ddot: directional differences along the model's motion.
+            wdot = np.linalg.solve(terms.mass_matrix, self._E @ F - terms.bias)
+            terms_h = model.control_terms(q + h * qd, w + h * wdot)
+            eta_dot = (terms_h.eta - eta) / h
+            lam_dd = (terms_h.lambda_dot - lam) / h
+            e = q_d - q
+            e[self._angles] = wrap_angle(e[self._angles])
+            # Third-order law (NOTES.md item 3): eta Fdot = qddd_d + K1 e'' + K2 e' + K3 e
+            # - (etadot F + lambda_ddot), with the error terms in nested saturation
+            # (K2 e' + K3 e -> K2 sat(e' + K3/K2 sat(e))): identical while the errors are
+            # small; with large errors a bounded catch-up velocity, no outer-loop windup.
+            e_sat = np.minimum(np.maximum(e, -self._e_max), self._e_max)
+            s = qd_d - qd + (self._K3 / self._K2) * e_sat
+            s = np.minimum(np.maximum(s, -self._v_max), self._v_max)
+            v = qddd_d + self._K1 * (qdd_d - qdd) + self._K2 * s
+            r = v - eta_dot @ F - lam_dd
         psi = (~failed).astype(np.float64)  # Eq. 15
         if self._use_kernels:
             # The same Eqs. 19, 20, 22 and damped inverse, fused into one compiled call.

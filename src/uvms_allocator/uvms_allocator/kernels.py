@@ -9,6 +9,9 @@ on the kernels reproduces the reference path to rounding.
 - :func:`weighted_terms`: ``dH/dF`` (Eq. 19), the fault-only candidate step, ``hbar``
   (Eq. 20 with the rule along that step), ``Gamma`` (Eq. 22) and the selectively damped
   ``eta+_WF`` with its eigen-decomposition (condition, lost directions).
+- :func:`derivative_point`, :func:`law_rhs`: the third-order law's vector algebra
+  around the second model call (the directional differences for ``etadot`` and
+  ``lambda_ddot``).
 - :func:`priority_qp`: the box-constrained priority least squares of
   ``Allocator._allocate_box``, solved by :func:`box_lsq_kernel` (primal active set,
   Nocedal & Wright Alg. 16.3) warm-started from the previous step's active set.
@@ -271,6 +274,60 @@ def priority_qp(eta: FloatArray, E: FloatArray, scale: FloatArray, scale_E: Floa
     return box_lsq_kernel(Q, g, lo, hi, F_free, state, max_iter)
 
 
+@_jit
+def derivative_point(eta: FloatArray, lam: FloatArray, M: FloatArray, bias: FloatArray,
+                     E: FloatArray, B: FloatArray, F: FloatArray, q: FloatArray,
+                     w: FloatArray, h: float) -> Any:
+    """Return ``(qd, qdd, q_h, w_h)``: rates, model acceleration and the difference point.
+
+    ``qd = B w`` (Eq. 11), ``qdd = eta F + lambda_dot`` (Eq. 13, with the thrust being
+    applied), ``wdot = M^-1 (E F - xi)`` and the point ``(q + h qd, w + h wdot)`` of the
+    directional differences that give ``etadot`` and ``lambda_ddot``.
+    """
+    qd = B @ w
+    qdd = eta @ F + lam
+    wdot = np.linalg.solve(M, E @ F - bias)
+    return qd, qdd, q + h * qd, w + h * wdot
+
+
+@_jit
+def law_rhs(eta: FloatArray, lam: FloatArray, eta_h: FloatArray, lam_h: FloatArray,
+            h: float, F: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
+            q_d: FloatArray, qd_d: FloatArray, qdd_d: FloatArray, qddd_d: FloatArray,
+            angles: NDArray[np.bool_], K1: FloatArray, K2: FloatArray, K3: FloatArray,
+            e_max: FloatArray, v_max: FloatArray) -> FloatArray:
+    """Return ``r = qddd_d + K1 e'' + K2 sat(e' + K3/K2 sat(e)) - (etadot F + lambda_ddot)``.
+
+    The third-order law (NOTES.md item 3) with the nested saturation of the error terms
+    (docs/allocator.md), ``etadot = (eta_h - eta) / h``, ``lambda_ddot = (lam_h - lam) / h``,
+    angle errors wrapped to ``[-pi, pi)``.
+    """
+    eta_dot = (eta_h - eta) / h
+    lam_dd = (lam_h - lam) / h
+    e = q_d - q
+    for j in range(e.size):
+        if angles[j]:
+            e[j] = (e[j] + np.pi) % (2.0 * np.pi) - np.pi
+    e_sat = np.minimum(np.maximum(e, -e_max), e_max)
+    s = qd_d - qd + (K3 / K2) * e_sat
+    s = np.minimum(np.maximum(s, -v_max), v_max)
+    v = qddd_d + K1 * (qdd_d - qdd) + K2 * s
+    return v - eta_dot @ F - lam_dd
+
+
+@_jit
+def quintic_eval(c: FloatArray, s: float) -> Any:
+    """Return ``(q, qd, qdd, qddd)`` of the quintic segment ``c`` (6, n) at ``s`` (s).
+
+    The Horner forms of ``trajectory.PlanSampler.sample`` (same operations, one call).
+    """
+    q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
+    qd = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
+    qdd = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
+    qddd = 6.0 * c[3] + s * (24.0 * c[4] + s * 60.0 * c[5])
+    return q, qd, qdd, qddd
+
+
 def warm_up(n: int = 9, p: int = 11) -> None:
     """Call every kernel once (numba compiles them or loads them from its cache)."""
     rng = np.random.default_rng(0)
@@ -284,3 +341,9 @@ def warm_up(n: int = 9, p: int = 11) -> None:
     att[:min(6, n)] = True
     priority_qp(eta, E, ones_n, ones_n, att, ones_n, ones_n, ones_n, np.zeros(p), ones_p,
                 ones_p, 1e-6, lo, hi, np.zeros(p, dtype=np.int8), 60)
+    quintic_eval(np.ones((6, n)), 0.5)
+    eye = np.eye(n)
+    z = np.zeros(n)
+    derivative_point(eta, z, eye, z, E, eye, np.zeros(p), z, z, 1e-3)
+    law_rhs(eta, z, eta, z, 1e-3, np.zeros(p), z, z, z, z, z, z, z, att, ones_n, ones_n,
+            ones_n, ones_n, ones_n)

@@ -15,6 +15,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uvms_allocator.kernels import quintic_eval
+
 FloatArray = NDArray[np.float64]
 Setpoint = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
 
@@ -105,10 +107,8 @@ class PlanSampler:
         i = int(np.searchsorted(tt, tau, side='right')) - 1
         c = self._coef[i]
         s = tau - tt[i]
-        q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
-        qd = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
-        qdd = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
-        qddd = 6.0 * c[3] + s * (24.0 * c[4] + s * 60.0 * c[5])
+        # Horner forms of the quintic and its derivatives, one compiled call.
+        q, qd, qdd, qddd = quintic_eval(c, s)
         return q, qd, qdd, qddd
 
 
