@@ -196,6 +196,8 @@ class Allocator:
         # held only by the regularization) and it stopped at a different point inside
         # the multiplier tolerance (0.85 N apart), a change of behaviour, not rounding.
         self._box_state = np.zeros(p, dtype=np.int8)
+        self._fault_cache: tuple[bytes, tuple[FloatArray, FloatArray, NDArray[np.bool_],
+                                              FloatArray, bool, dict[str, float]]] | None = None
         self._half_range = np.ascontiguousarray(0.5 * self._range0)
         self._E_c = np.ascontiguousarray(self._E, dtype=np.float64)
         kernels.warm_up(n, p)  # compile or load from numba's cache now, not in a step
@@ -387,6 +389,25 @@ class Allocator:
         if math.isfinite(out.t):
             self._last = out
 
+    def _fault_terms(self) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray,
+                                    bool, dict[str, float]]:
+        """Return ``(lo, hi, failed, psi, any_failed, faults)`` of the current efficiency.
+
+        Cached until the efficiency changes (it is edited in place by ``report_fault``,
+        so the key is its content): the per-step constants of the fault state.
+        """
+        key = self._eff.tobytes()
+        cache = self._fault_cache
+        if cache is None or cache[0] != key:
+            lo, hi = self.limits()
+            failed = self._eff <= 0.0
+            psi = (~failed).astype(np.float64)  # Eq. 15
+            # Shared between steps: _control never edits them in place (writeable on
+            # purpose: a read-only array would make numba compile another signature).
+            cache = (key, (lo, hi, failed, psi, bool(np.any(failed)), self._faults()))
+            self._fault_cache = cache
+        return cache[1]
+
     def _faults(self) -> dict[str, float]:
         return {n: float(e) for n, e in zip(self.actuator_names, self._eff, strict=True)
                 if e < 1.0}
@@ -446,8 +467,7 @@ class Allocator:
         T = self._T
         setpoint = self._reference(t, q)
         q_d, qd_d, qdd_d, qddd_d = setpoint
-        lo, hi = self.limits()
-        failed = self._eff <= 0.0
+        lo, hi, failed, psi, any_failed, faults = self._fault_terms()
         terms = model.control_terms(q, w)
         eta, lam = terms.eta, terms.lambda_dot
         B = model.velocity_transform(q)
@@ -490,7 +510,6 @@ class Allocator:
             s = np.minimum(np.maximum(s, -self._v_max), self._v_max)
             v = qddd_d + self._K1 * (qdd_d - qdd) + self._K2 * s
             r = v - eta_dot @ F - lam_dd
-        psi = (~failed).astype(np.float64)  # Eq. 15
         if self._use_kernels:
             # The same Eqs. 19, 20, 22 and damped inverse, fused into one compiled call.
             hbar, winv_mat, cond, _, _ = kernels.weighted_terms(
@@ -522,8 +541,8 @@ class Allocator:
         if not np.all(np.isfinite(Fn)):
             return self._safe(t, 'non-finite command computed (kept the last thrust)')
         self._F = Fn
-        lost = self._lost(eta, psi) if np.any(failed) else ()
-        status = AllocatorStatus(mode, self._saturated(Fn, lo, hi), self._faults(),
+        lost = self._lost(eta, psi) if any_failed else ()
+        status = AllocatorStatus(mode, self._saturated(Fn, lo, hi), dict(faults),
                                  cond, lost, hbar=hbar)
         return StepOutput(t, Fn.copy(), setpoint, self._E[:6] @ Fn, status)
 
