@@ -3,9 +3,9 @@
 Median and p99 of ``Allocator.step`` in a closed loop (model RK4 as plant, not timed):
 inside the limits (weighted law), on the infeasible L = 5 s square (priority
 allocation active), and the baseline allocator beside them. Target: p99 < 0.5 ms.
-Each case twice in the same run: the compiled step (``uvms_allocator.kernels``, the
-default) and the numpy reference path (``Allocator._use_kernels = False``), the
-"before" of the optimization.
+Each case twice, interleaved step by step in the same run: the compiled step
+(``uvms_allocator.kernels``, the default) and the numpy reference path
+(``Allocator._use_kernels = False``), the "before" of the optimization.
 """
 
 from __future__ import annotations
@@ -20,15 +20,22 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _loop(model: Any, alloc: Any, q0: np.ndarray, steps: int) -> np.ndarray:
-    q, w = q0.copy(), np.zeros(model.dof)
-    T = alloc.config.period
-    out = np.empty(steps)
+def _loop(model: Any, allocs: list[Any], q0: np.ndarray, steps: int) -> np.ndarray:
+    """Closed loops of ``allocs`` (one plant each), stepped alternately: (len, steps) us.
+
+    Interleaving the allocators step by step gives them the same host load, which on
+    the shared host drifts by tens of percent within seconds.
+    """
+    states = [(q0.copy(), np.zeros(model.dof)) for _ in allocs]
+    T = allocs[0].config.period
+    out = np.empty((len(allocs), steps))
     for k in range(steps):
-        t0 = time.perf_counter()
-        cmd = alloc.step(k * T, q, w).command
-        out[k] = time.perf_counter() - t0
-        q, w = model.rk4_steps(q, w, cmd, T / 2, 2)
+        for i, alloc in enumerate(allocs):
+            q, w = states[i]
+            t0 = time.perf_counter()
+            cmd = alloc.step(k * T, q, w).command
+            out[i, k] = time.perf_counter() - t0
+            states[i] = model.rk4_steps(q, w, cmd, T / 2, 2)
     return out * 1e6
 
 
@@ -46,17 +53,17 @@ def run() -> list[dict[str, Any]]:
     rows = []
     for label, plan in (('inside limits', smooth), ('L = 5 s square (saturated)', square)):
         for allocation in ('weighted', 'baseline'):
-            for compiled in (True, False):
-                path = 'compiled' if compiled else 'reference (numpy)'
+            def make(compiled: bool, plan: tuple[Any, ...] = plan,
+                     allocation: str = allocation) -> Any:
                 alloc = Allocator(model, AllocatorConfig(allocation=allocation))
                 alloc._use_kernels = compiled
                 alloc.set_trajectory(0.0, *plan)
-                _loop(model, alloc, q0, 50)  # warm-up
-                alloc = Allocator(model, AllocatorConfig(allocation=allocation))
-                alloc._use_kernels = compiled
-                alloc.set_trajectory(0.0, *plan)
-                us = _loop(model, alloc, q0, 800)
-                for stat, v in (('median', np.median(us)), ('p99', np.percentile(us, 99))):
+                return alloc
+            _loop(model, [make(True), make(False)], q0, 50)  # warm-up
+            us = _loop(model, [make(True), make(False)], q0, 800)
+            for i, path in enumerate(('compiled', 'reference (numpy)')):
+                for stat, v in (('median', np.median(us[i])),
+                                ('p99', np.percentile(us[i], 99))):
                     rows.append({'name': f'step {allocation}, {label}, {path}: {stat}',
                                  'value': float(v), 'unit': 'us',
                                  'note': 'target p99 < 500 us' if stat == 'p99' else ''})
