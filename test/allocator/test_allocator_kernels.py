@@ -116,7 +116,8 @@ def _compare_loop(plan, events, allocation='weighted', steps=300):
         for a in (fast, ref):
             if k in events:
                 events[k](a)
-        fast._F = None if ref._F is None else ref._F.copy()
+        F_prev = None if ref._F is None else ref._F.copy()
+        fast._F = None if F_prev is None else F_prev.copy()
         of, orf = fast.step(k * T, q, w), ref.step(k * T, q, w)
         st_f, st_r = of.status, orf.status
         assert st_f.mode == st_r.mode, k
@@ -136,6 +137,14 @@ def _compare_loop(plan, events, allocation='weighted', steps=300):
         modes.add(st_r.mode)
         if st_r.mode in ('weighted', 'baseline'):
             assert dc < RTOL, k
+            if F_prev is not None:
+                # The step itself (T Fdot, Eq. 23) to rounding: the law, not only the
+                # (much larger) integrated thrust.
+                dF = np.abs(orf.command - F_prev)
+                live = dF > 1e-9 * rng_
+                if np.any(live):
+                    assert _rel((of.command - F_prev)[live], (orf.command - F_prev)[live]) \
+                        < RTOL, k
         else:
             # Priority mode: the QP's Hessian has cond ~1e12 (a near-null combination of
             # the vertical thrusters is held only by the 1e-6 regularization), so rounding
