@@ -19,6 +19,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uvms_allocator import kernels
 from uvms_allocator.allocation import (
     box_lsq,
     fault_saturation_matrix,
@@ -186,6 +187,20 @@ class Allocator:
         self._last: StepOutput | None = None
         self._baseline_cache: tuple[tuple[float, ...], FloatArray] | None = None
         self._lost_cache: tuple[str, ...] = ()
+        # Compiled step (uvms_allocator.kernels); False runs the numpy reference path of
+        # uvms_allocator.allocation (the equivalence tests compare the two).
+        self._use_kernels = True
+        # Active-set start of the box LSQ: cold (from the clipped free solution), as the
+        # reference. A warm start from the last active set was tried and rejected: Q is
+        # ill-conditioned (cond ~1e12: the vertical thrusters' near-null combination is
+        # held only by the regularization) and it stopped at a different point inside
+        # the multiplier tolerance (0.85 N apart), a change of behaviour, not rounding.
+        self._box_state = np.zeros(p, dtype=np.int8)
+        self._fault_cache: tuple[bytes, tuple[FloatArray, FloatArray, NDArray[np.bool_],
+                                              FloatArray, bool, dict[str, float]]] | None = None
+        self._half_range = np.ascontiguousarray(0.5 * self._range0)
+        self._E_c = np.ascontiguousarray(self._E, dtype=np.float64)
+        kernels.warm_up(n, p)  # compile or load from numba's cache now, not in a step
 
     # ------------------------------------------------------------------ inputs
     def set_trajectory(self, start_time: float, times: ArrayLike, q: ArrayLike,
@@ -374,6 +389,25 @@ class Allocator:
         if math.isfinite(out.t):
             self._last = out
 
+    def _fault_terms(self) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray,
+                                    bool, dict[str, float]]:
+        """Return ``(lo, hi, failed, psi, any_failed, faults)`` of the current efficiency.
+
+        Cached until the efficiency changes (it is edited in place by ``report_fault``,
+        so the key is its content): the per-step constants of the fault state.
+        """
+        key = self._eff.tobytes()
+        cache = self._fault_cache
+        if cache is None or cache[0] != key:
+            lo, hi = self.limits()
+            failed = self._eff <= 0.0
+            psi = (~failed).astype(np.float64)  # Eq. 15
+            # Shared between steps: _control never edits them in place (writeable on
+            # purpose: a read-only array would make numba compile another signature).
+            cache = (key, (lo, hi, failed, psi, bool(np.any(failed)), self._faults()))
+            self._fault_cache = cache
+        return cache[1]
+
     def _faults(self) -> dict[str, float]:
         return {n: float(e) for n, e in zip(self.actuator_names, self._eff, strict=True)
                 if e < 1.0}
@@ -433,8 +467,7 @@ class Allocator:
         T = self._T
         setpoint = self._reference(t, q)
         q_d, qd_d, qdd_d, qddd_d = setpoint
-        lo, hi = self.limits()
-        failed = self._eff <= 0.0
+        lo, hi, failed, psi, any_failed, faults = self._fault_terms()
         terms = model.control_terms(q, w)
         eta, lam = terms.eta, terms.lambda_dot
         B = model.velocity_transform(q)
@@ -447,39 +480,54 @@ class Allocator:
                                          np.zeros(self.p), lo, hi, np.ones(self.p))
         F = np.minimum(np.maximum(self._F, lo), hi)  # limits may have shrunk (faults)
         F[failed] = 0.0
-        qd = B @ w
-        # Acceleration of the system from the model (Eq. 13), not a differentiated
-        # (noisy) velocity: qdd = eta F + lambda_dot with the thrust being applied.
-        qdd = eta @ F + lam
-        # etadot and lambda_ddot: directional differences along the model's own motion.
-        wdot = np.linalg.solve(terms.mass_matrix, self._E @ F - terms.bias)
         h = DERIVATIVE_STEP
-        terms_h = model.control_terms(q + h * qd, w + h * wdot)
-        eta_dot = (terms_h.eta - eta) / h
-        lam_dd = (terms_h.lambda_dot - lam) / h
-        e = q_d - q
-        e[self._angles] = wrap_angle(e[self._angles])
-        # Third-order law (NOTES.md item 3): eta Fdot = qddd_d + K1 e'' + K2 e' + K3 e
-        # - (etadot F + lambda_ddot), with the error terms in nested saturation
-        # (K2 e' + K3 e -> K2 sat(e' + K3/K2 sat(e))): identical while the errors are
-        # small; with large errors a bounded catch-up velocity, no outer-loop windup.
-        e_sat = np.minimum(np.maximum(e, -self._e_max), self._e_max)
-        s = qd_d - qd + (self._K3 / self._K2) * e_sat
-        s = np.minimum(np.maximum(s, -self._v_max), self._v_max)
-        v = qddd_d + self._K1 * (qdd_d - qdd) + self._K2 * s
-        r = v - eta_dot @ F - lam_dd
-        psi = (~failed).astype(np.float64)  # Eq. 15
-        grad = saturation_gradient(F, lo, hi, self._c)
-        # Approaching or departing (Eq. 20 rule): along the fault-only candidate step.
-        candidate = least_change_step(eta, psi, self._scale, r)
-        hbar = saturation_weights(grad, candidate)
-        gamma = fault_saturation_matrix(psi, hbar)  # Eq. 22
-        winv = weighted_pinv(eta, gamma, self._scale, cfg.rank_tolerance)
+        if self._use_kernels:
+            # The same algebra as the reference branch below, in two compiled calls.
+            qd, qdd, q_h, w_h = kernels.derivative_point(
+                eta, lam, M, terms.bias, self._E_c, B, F, q, w, h)
+            terms_h = model.control_terms(q_h, w_h)
+            r = kernels.law_rhs(eta, lam, terms_h.eta, terms_h.lambda_dot, h, F, q, qd, qdd,
+                                q_d, qd_d, qdd_d, qddd_d, self._angles, self._K1, self._K2,
+                                self._K3, self._e_max, self._v_max)
+        else:
+            qd = B @ w
+            # Acceleration of the system from the model (Eq. 13), not a differentiated
+            # (noisy) velocity: qdd = eta F + lambda_dot with the thrust being applied.
+            qdd = eta @ F + lam
+            # etadot and lambda_ddot: directional differences along the model's motion.
+            wdot = np.linalg.solve(terms.mass_matrix, self._E @ F - terms.bias)
+            terms_h = model.control_terms(q + h * qd, w + h * wdot)
+            eta_dot = (terms_h.eta - eta) / h
+            lam_dd = (terms_h.lambda_dot - lam) / h
+            e = q_d - q
+            e[self._angles] = wrap_angle(e[self._angles])
+            # Third-order law (NOTES.md item 3): eta Fdot = qddd_d + K1 e'' + K2 e' + K3 e
+            # - (etadot F + lambda_ddot), with the error terms in nested saturation
+            # (K2 e' + K3 e -> K2 sat(e' + K3/K2 sat(e))): identical while the errors are
+            # small; with large errors a bounded catch-up velocity, no outer-loop windup.
+            e_sat = np.minimum(np.maximum(e, -self._e_max), self._e_max)
+            s = qd_d - qd + (self._K3 / self._K2) * e_sat
+            s = np.minimum(np.maximum(s, -self._v_max), self._v_max)
+            v = qddd_d + self._K1 * (qdd_d - qdd) + self._K2 * s
+            r = v - eta_dot @ F - lam_dd
+        if self._use_kernels:
+            # The same Eqs. 19, 20, 22 and damped inverse, fused into one compiled call.
+            hbar, winv_mat, cond, _, _ = kernels.weighted_terms(
+                eta, self._scale, psi, r, F, lo, hi, self._c, cfg.rank_tolerance)
+            cond = float(cond)
+        else:
+            grad = saturation_gradient(F, lo, hi, self._c)
+            # Approaching or departing (Eq. 20 rule): along the fault-only candidate step.
+            candidate = least_change_step(eta, psi, self._scale, r)
+            hbar = saturation_weights(grad, candidate)
+            gamma = fault_saturation_matrix(psi, hbar)  # Eq. 22
+            winv = weighted_pinv(eta, gamma, self._scale, cfg.rank_tolerance)
+            winv_mat, cond = winv.matrix, winv.cond
         if cfg.allocation == 'baseline':
             Fn = self._baseline(F, T * r, M, B)
             mode = 'baseline'
         else:
-            Fn = F + T * (winv.matrix @ r)  # Eqs. 22-23, one Euler step of the integral
+            Fn = F + T * (winv_mat @ r)  # Eqs. 22-23, one Euler step of the integral
             mode = 'weighted'
             if not (np.all(Fn >= lo) and np.all(Fn <= hi)):
                 # Demand beyond the limits: the box-constrained priority allocation of
@@ -493,9 +541,9 @@ class Allocator:
         if not np.all(np.isfinite(Fn)):
             return self._safe(t, 'non-finite command computed (kept the last thrust)')
         self._F = Fn
-        lost = self._lost(eta, psi) if np.any(failed) else ()
-        status = AllocatorStatus(mode, self._saturated(Fn, lo, hi), self._faults(),
-                                 winv.cond, lost, hbar=hbar)
+        lost = self._lost(eta, psi) if any_failed else ()
+        status = AllocatorStatus(mode, self._saturated(Fn, lo, hi), dict(faults),
+                                 cond, lost, hbar=hbar)
         return StepOutput(t, Fn.copy(), setpoint, self._E[:6] @ Fn, status)
 
     def _allocate_box(self, eta: FloatArray, b: FloatArray, tau: FloatArray,
@@ -521,6 +569,13 @@ class Allocator:
         scaled by 1/norm of the healthy row (unit-free), ``r_i`` is the healthy half range,
         ``mu`` (``regularization``) makes it strictly convex.
         """
+        if self._use_kernels:
+            # Compiled: the same problem and the same active-set iteration.
+            x, _, _, _ = kernels.priority_qp(
+                eta, self._E_c, self._scale, self._scale_E, self._attitude, self._P, b, tau,
+                F0, hbar, self._half_range, self.config.regularization, lo, hi,
+                self._box_state, 60)
+            return np.asarray(x, dtype=np.float64)
         att = self._attitude
         A0 = np.where(att[:, None], eta * self._scale[:, None],
                       self._E * self._scale_E[:, None])
