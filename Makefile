@@ -64,10 +64,12 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
 	@if ! ls install/.uvms-build-* >/dev/null 2>&1 || [ -n "$$(ls install/.uvms-build-* 2>/dev/null | grep -v '$(SRC_HASH)$$')" ]; then \
 	    echo "   file list changed (or first build): clean build"; rm -rf build install; fi
 	$(COLCON_BUILD)
-	@echo "== compiling the model kernels into numba's cache (about 30 s after a kernel change)"
+	@echo "== compiling the model, planner and allocator kernels into numba's cache (a few minutes after a kernel change)"
 	$(IN_INSTALL) $(VPY) -c 'from uvms_model import UvmsModel; \
 	    from uvms_msgs_py.paths import model_config_path; \
-	    UvmsModel.from_yaml(model_config_path()).warm_up()'
+	    model = UvmsModel.from_yaml(model_config_path()); model.warm_up(); \
+	    import uvms_planner; uvms_planner.warm_up(model); \
+	    from uvms_allocator import kernels; kernels.warm_up()'
 	touch $@
 
 build: setup

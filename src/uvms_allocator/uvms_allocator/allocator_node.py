@@ -124,8 +124,20 @@ class AllocatorNode(Node):
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
             if p.name == 'reported_efficiency':
+                # Only the entries that change are applied: the fault-report services set
+                # single actuators too, and a parameter write must not undo their reports.
+                old = list(self.get_parameter('reported_efficiency').value)
+                new = list(p.value)
                 try:
-                    self.alloc.set_efficiencies(list(p.value))
+                    if len(new) != len(old):
+                        raise ValueError(f'reported_efficiency: needs {len(old)} values (one '
+                                         f'per actuator), got {len(new)}')
+                    check = self.alloc.efficiency.copy()
+                    changed = [i for i, (a, b) in enumerate(zip(old, new, strict=True))
+                               if a != b]
+                    for i in changed:
+                        check[i] = new[i]
+                    self.alloc.set_efficiencies(check)  # validates all, then applies
                 except (ValueError, TypeError) as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)

@@ -30,7 +30,7 @@ class CoreSet:
     actuator_names: tuple[str, ...]
     n_joints: int
     efficiency_plant: dict[str, float]
-    efficiency_reported: dict[str, float]
+    failed: set[str]
 
 
 def build(params: Mapping[str, Mapping[str, Any]]) -> CoreSet:
@@ -49,23 +49,31 @@ def build(params: Mapping[str, Mapping[str, Any]]) -> CoreSet:
         controller_model=controller_model, trajectory_msg=traj_msg, task_path_msg=path_msg,
         actuator_names=actuators, n_joints=plant_model.n_joints,
         efficiency_plant=dict.fromkeys(actuators, 1.0),
-        efficiency_reported=dict.fromkeys(actuators, 1.0),
+        failed=set(),
     )
 
 
 def apply_event(cores: CoreSet, event: Any) -> None:
-    """Apply one scenario event to the cores, as the services / parameters would."""
+    """Apply one scenario event to the cores, as the services and parameters do.
+
+    The plant's effective efficiency is 0 while an actuator is failed (inject service) and
+    its ``actuator_efficiency`` otherwise, as in sim_node; the allocator's entries are set
+    one actuator at a time (its service, and the changed entries of its parameter).
+    """
     kind, name = event.kind, event.actuator
-    if kind == 'inject_fault':
-        cores.plant.set_actuator_efficiency(name, 0.0)
-    elif kind == 'restore':
-        cores.plant.set_actuator_efficiency(name, 1.0)
+    if kind in ('inject_fault', 'restore', 'efficiency'):
+        if kind == 'inject_fault':
+            cores.failed.add(name)
+        elif kind == 'restore':
+            cores.failed.discard(name)
+        else:
+            cores.efficiency_plant[name] = event.value
+        effective = 0.0 if name in cores.failed else cores.efficiency_plant[name]
+        cores.plant.set_actuator_efficiency(name, effective)
     elif kind == 'report_fault':
         cores.allocator.report_fault(name, 0.0)
     elif kind == 'clear_report':
         cores.allocator.report_fault(name, 1.0)
-    elif kind == 'efficiency':
-        cores.plant.set_actuator_efficiency(name, event.value)
     elif kind == 'report_efficiency':
         cores.allocator.report_fault(name, event.value)
     else:  # pragma: no cover - the scenario validator admits only the kinds above

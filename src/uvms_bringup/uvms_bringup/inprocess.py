@@ -30,7 +30,7 @@ class InProcessResult:
     wall_time_s: float
     sim_time_s: float
     steps: int
-    ee_positions: np.ndarray  # (steps + 1, 3) ground-truth end effector, world_ned (m)
+    ee_positions: np.ndarray  # (steps, 3) ground-truth end effector, world_ned (m)
 
     @property
     def real_time_factor(self) -> float:
@@ -80,13 +80,15 @@ def run_in_process(
         writer.write(names.REFERENCE_TRAJECTORY_TOPIC, plan_msg, _ns(start))
         writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
 
-    ee = np.empty((steps + 1, 3))
+    ee = np.empty((steps, 3))
     wall0 = time.monotonic()  # the loop only, as the graph's wall time starts at t = 0
     n_joints = setup.n_joints
     joint_names = names.joint_names(n_joints)
     actuators = setup.actuator_names
     try:
-        for k in range(steps + 1):
+        # The graph's simulator pauses at the end before it publishes the state of t_end:
+        # states t_0 .. t_{steps-1}, each followed by its period.
+        for k in range(steps):
             t_nom = k / rate
             stamp = convert.time_to_msg(t_nom)
             t = convert.time_from_msg(stamp)
@@ -118,8 +120,7 @@ def run_in_process(
             if progress is not None and k % 50 == 0:
                 progress(t, end)
             # 5. integrate [t_k, t_k+1] with the command held
-            if k < steps:
-                setup.plant.advance(command, 1.0 / rate)
+            setup.plant.advance(command, 1.0 / rate)
     finally:
         wall = time.monotonic() - wall0
         if writer is not None:

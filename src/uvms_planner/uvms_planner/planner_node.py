@@ -30,6 +30,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -343,14 +344,25 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the node until shutdown (Ctrl-C or SIGINT/SIGTERM); exit 1 on invalid config."""
+    """Run the node until SIGINT or SIGTERM (exit 0); exit 1 on invalid config.
+
+    rclpy's own signal handlers are off: SIGINT and SIGTERM only end the spin loop, and the
+    context is shut down after it, so no callback runs on a dead context (the pattern of
+    sim_node).
+    """
     apply_ros_env_defaults()
+    stop = threading.Event()
+
+    def request_stop(_signum: int, _frame: Any) -> None:
+        stop.set()
+
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - rcl's RCLError: unreadable arguments or file
         print(f'planner_node: invalid arguments or parameter file: {exc}', file=sys.stderr)
         sys.exit(1)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, request_stop)
     try:
         node = PlannerNode()
     except (up.PlannerConfigError, ModelConfigError, paths.ConfigNotFoundError,
@@ -358,14 +370,11 @@ def main(args: list[str] | None = None) -> None:
         print(f'planner_node: invalid configuration: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(1)
-    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
-        if rclpy.ok():
-            raise
-        return  # SIGINT/SIGTERM while starting: a clean exit, status 0
     executor = MultiThreadedExecutor(num_threads=3)
     executor.add_node(node)
     try:
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
