@@ -7,17 +7,17 @@ fixture shares both runs between the tests.
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 import signal
 import subprocess
-import time
 
 import numpy as np
 import pytest
 import uvms_testing as ut
 
-from uvms_bringup.bag import load_run
+from uvms_bringup.rundata import load_run
 from uvms_msgs_py import names
 
 pytestmark = [pytest.mark.slow]
@@ -56,39 +56,53 @@ def test_bag_has_every_contract_topic(runs):
 
 @pytest.mark.timeout(600)
 def test_fault_visible_and_limits_kept(runs):
+    from uvms_model import UvmsModel
+    from uvms_msgs_py.paths import model_config_path
+
     run = load_run(runs['graph'] / 'bag')
-    t = run.applied.time
+    t = run.applied.t
     i1 = list(run.applied.names).index('thruster_1')
     failed = (t >= 0.5 - 1e-9) & (t < 1.5 - 1e-9)
     assert failed.any()
     assert np.all(run.applied.effort[failed, i1] == 0.0), 'thruster_1 produced thrust while failed'
     assert np.any(run.applied.effort[t < 0.5 - 1e-9, i1] != 0.0)
-    lo, hi = run.actuator_limits()
-    cmd = run.command.effort
-    assert np.all(cmd >= lo - 1e-9) and np.all(cmd <= hi + 1e-9), 'command beyond a limit'
-    applied = run.applied.effort
-    assert np.all(applied >= lo - 1e-9) and np.all(applied <= hi + 1e-9)
+    assert np.any(run.applied.effort[t > 1.6, i1] != 0.0), 'thruster_1 never recovered'
+    assert np.all(run.command.effort[(run.command.t >= 0.5 - 1e-9)
+                                     & (run.command.t < 1.5 - 1e-9), i1] == 0.0), \
+        'the allocator commanded a failed thruster'
+    model = UvmsModel.from_yaml(model_config_path())
+    lo, hi = model.actuator_min, model.actuator_max
+    for series in (run.command.effort, run.applied.effort):
+        assert np.all(np.isfinite(series))
+        assert np.all(series >= lo - 1e-9) and np.all(series <= hi + 1e-9), 'beyond a limit'
+    i2 = list(run.applied.names).index('thruster_2')
+    late = run.applied.t > 1.2
+    assert np.all(np.abs(run.applied.effort[late, i2]) <= 0.5 * hi[i2] + 1e-9)
 
 
 @pytest.mark.timeout(600)
 def test_no_message_lost(runs):
     run = load_run(runs['graph'] / 'bag')
     rate = 100.0
-    expected = round(run.metadata_float('sim_time_s') * rate) + 1
-    for stream in (run.ground_truth_odometry_time(), run.command.time, run.applied.time):
-        steps = np.round(np.asarray(stream) * rate).astype(int)
-        assert len(steps) == expected, f'{len(steps)} messages, expected {expected}'
-        assert np.array_equal(steps, np.arange(expected)), 'a control period is missing'
+    expected = 200  # 2.0 s at 100 Hz: states t_0 .. t_199 (the run pauses at t = 2.0)
+    for topic in (names.GROUND_TRUTH_ODOMETRY_TOPIC, names.STATE_JOINTS_TOPIC,
+                  names.ACTUATORS_COMMAND_TOPIC, names.ACTUATORS_APPLIED_TOPIC,
+                  names.REFERENCE_SETPOINT_TOPIC, names.WRENCH_TOPIC):
+        steps = np.unique(np.round(np.asarray(run.stamps[topic]) * rate).astype(int))
+        assert np.array_equal(steps, np.arange(expected)), f'{topic}: a control period missing'
+    check = json.loads(run.metadata['recorder.loss_check'])
+    for topic, entry in check.items():
+        assert entry.get('grid_gaps', 0) == 0, f'{topic}: {entry}'
+        if 'published' in entry:  # the publisher's count (its last diagnostics)
+            assert entry['recorded'] >= entry['published'], f'{topic}: {entry}'
 
 
 @pytest.mark.timeout(600)
 def test_graph_equals_in_process(runs):
-    g = load_run(runs['graph'] / 'bag')
-    p = load_run(runs['inproc'] / 'bag')
-    tg, pg = g.ground_truth.ee_time, g.ground_truth.ee_position
-    tp, pp = p.ground_truth.ee_time, p.ground_truth.ee_position
-    assert np.array_equal(np.round(tg * 1e9), np.round(tp * 1e9))
-    err = np.max(np.linalg.norm(pg - pp, axis=1))
+    g = load_run(runs['graph'] / 'bag').ground_truth
+    p = load_run(runs['inproc'] / 'bag').ground_truth
+    assert np.array_equal(np.round(g.t * 1e9), np.round(p.t * 1e9))
+    err = np.max(np.linalg.norm(g.ee_position - p.ee_position, axis=1))
     assert err <= 1e-6, f'graph and in-process differ by {err:.3g} m'
 
 
@@ -109,12 +123,12 @@ def test_crashed_node_fails_the_run_with_its_name(tmp_path: Path):
             pids = [int(p) for p in ps.stdout.split()]
             return pids[0] if pids else None
 
-        def running() -> bool:
+        def mid_run() -> bool:
             log = out / 'smoke' / 'udmp_partial' / 'logs' / 'sim_node.log'
-            return allocator_pid() is not None and log.exists()
+            return (allocator_pid() is not None and log.exists()
+                    and 'paused at t = 1.000000 s' in log.read_text(errors='replace'))
 
-        ut.wait_for(running, 120.0, 'the allocator process')
-        time.sleep(0.5)  # let the run get under way: the crash must come mid-run
+        ut.wait_for(mid_run, 240.0, 'the run to reach t = 1 s')
         os.kill(allocator_pid(), signal.SIGKILL)
         stdout, stderr = proc.communicate(timeout=120)
     finally:

@@ -12,7 +12,6 @@ partial faults: the ``reported_efficiency`` parameter.
 
 from __future__ import annotations
 
-import signal
 import time
 from typing import Any
 
@@ -255,13 +254,13 @@ class AllocatorNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node until shutdown (Ctrl-C, SIGINT or SIGTERM: exit status 0)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from uvms_msgs_py.shutdown import StopSignal
+
     apply_ros_env_defaults()
-
-    def _terminate(_sig: int, _frame: object) -> None:
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, _terminate)
-    rclpy.init(args=args)
+    stop = StopSignal()
+    stop.init(args)
     try:
         node = AllocatorNode()
     except (AllocatorConfigError, paths.ConfigNotFoundError, ValueError) as exc:
@@ -271,12 +270,16 @@ def main(args: list[str] | None = None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         rclpy.try_shutdown()
         return
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        stop.spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.remove_node(node)
         node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
 
 

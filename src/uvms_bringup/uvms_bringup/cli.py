@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Sequence
+from pathlib import Path
 import sys
 
 from uvms_bringup import api
@@ -46,16 +47,21 @@ def _run(args: argparse.Namespace) -> str | None:
 
 
 def _report(args: argparse.Namespace) -> str | None:
-    from uvms_bringup import report
+    from uvms_bringup import report, summary
 
-    argv = [*args.bags]
-    if args.json:
-        argv += ['--json', args.json]
-    if args.plots:
-        argv += ['--plots', args.plots]
-    if args.markdown:
-        argv += ['--markdown', args.markdown]
-    rc = report.report_main(argv)
+    def is_bag(value: str) -> bool:
+        return (Path(value) / 'metadata.yaml').is_file() or any(Path(value).glob('*.mcap'))
+
+    if args.markdown or not all(is_bag(b) for b in args.bags):
+        # run directories or folders of runs: grouped by scenario (make demo)
+        rc = summary.summary_main(args.bags, args.json, args.plots, args.markdown)
+    else:
+        argv = [*args.bags]
+        if args.json:
+            argv += ['--json', args.json]
+        if args.plots:
+            argv += ['--plots', args.plots]
+        rc = report.report_main(argv)
     return None if rc == 0 else f'failed (exit {rc})'
 
 
@@ -72,7 +78,8 @@ def _add_run(p: argparse.ArgumentParser) -> None:
 
 
 def _add_report(p: argparse.ArgumentParser) -> None:
-    p.add_argument('bags', nargs='+', help='bag directories (or run directories)')
+    p.add_argument('bags', nargs='+', help='bag directories, run directories, or a folder '
+                   'of runs (every bag below it, grouped by scenario)')
     p.add_argument('--json', help='write the numbers to this JSON file')
     p.add_argument('--plots', help='write PNG figures into this folder')
     p.add_argument('--markdown', help='write the tables (and figure links) as Markdown')

@@ -27,7 +27,6 @@ from array import array
 from dataclasses import dataclass
 import datetime
 import os
-import signal
 import subprocess
 import time
 from typing import Any
@@ -300,12 +299,19 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node until shutdown (Ctrl-C, SIGINT/SIGTERM: the bag is closed, exit 0)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from uvms_msgs_py.shutdown import StopSignal
+
     apply_ros_env_defaults()
-    rclpy.init(args=args)  # rclpy installs SIGINT and SIGTERM handlers (clean shutdown)
+    stop = StopSignal()
+    stop.init(args)
     node = None
+    executor = SingleThreadedExecutor()
     try:
         node = RecorderNode()
-        rclpy.spin(node)
+        executor.add_node(node)
+        stop.spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RecorderConfigError as exc:
@@ -313,11 +319,12 @@ def main(args: list[str] | None = None) -> None:
         raise SystemExit(2) from None
     finally:
         # Signals during the close would leave a half-written summary: ignore them now.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        stop.ignore()
         if node is not None:
             node.close()
+            executor.remove_node(node)
             node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
 
 
