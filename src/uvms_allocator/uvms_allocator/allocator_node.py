@@ -277,6 +277,7 @@ def main(args: list[str] | None = None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        stop.ignore()  # a second signal must not kill the stop
         executor.remove_node(node)
         node.destroy_node()
         executor.shutdown()

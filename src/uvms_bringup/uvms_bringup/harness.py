@@ -67,6 +67,7 @@ class NodeProc:
     args: list[str]
     log_path: Path
     proc: subprocess.Popen[bytes]
+    interrupted: bool = False
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -79,14 +80,16 @@ class NodeProc:
         return '\n'.join(text.splitlines()[-lines:])
 
     def signal(self, sig: int) -> None:
+        self.interrupted = self.interrupted or sig == signal.SIGINT
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(self.proc.pid, sig)
 
     def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> tuple[int, bool]:
-        """SIGINT the process group, SIGKILL it after ``timeout_s``; return (rc, killed)."""
+        """SIGINT the process group (once), SIGKILL it after ``timeout_s``; (rc, killed)."""
         killed = False
         if self.proc.poll() is None:
-            self.signal(signal.SIGINT)
+            if not self.interrupted:
+                self.signal(signal.SIGINT)
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:

@@ -378,6 +378,8 @@ def main(args: list[str] | None = None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):  # a second signal must not kill the stop
+            signal.signal(sig, signal.SIG_IGN)
         node.close()
         executor.shutdown()
         node.destroy_node()

@@ -577,6 +577,8 @@ def main(args: list[str] | None = None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):  # a second signal must not kill the stop
+            signal.signal(sig, signal.SIG_IGN)
         if node is not None:
             node._stopping = True  # no publish from here on
             executor.remove_node(node)
