@@ -11,13 +11,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 import contextlib
-from dataclasses import dataclass, field
-import fcntl
+from dataclasses import dataclass
 import os
 from pathlib import Path
 import signal
 import subprocess
-import tempfile
 import threading
 import time
 from typing import Any, TypeVar
@@ -31,9 +29,6 @@ PACKAGES = (
     'uvms_msgs_py',
     'uvms_bringup',
 )
-# ROS domain ids usable with Fast DDS' default port mapping on Linux: 0..101 (0 is the
-# default domain of any stray process: never used here).
-DOMAIN_MIN, DOMAIN_MAX = 1, 101
 GRAPH_TIMEOUT_S = 20.0  # discovery is usually 0.1 s, sometimes 2.3 s; CI is slower
 
 T = TypeVar('T')
@@ -100,48 +95,12 @@ def ros2_run_resolve(package: str, executable: str) -> Path:
 
 
 # --- ROS domains ---
-@dataclass
-class DomainLease:
-    """A ``ROS_DOMAIN_ID`` held exclusively (on this machine) while the lease is open."""
+# One implementation for the harness and the tests: uvms_bringup.domain (flock leases).
+def lease_domain() -> Any:
+    """Take a free ``ROS_DOMAIN_ID`` in 1..101 (see :func:`uvms_bringup.domain.lease_domain`)."""
+    from uvms_bringup.domain import lease_domain as _lease
 
-    domain_id: int
-    _fd: int = field(repr=False)
-
-    def release(self) -> None:
-        """Give the domain back."""
-        if self._fd >= 0:
-            fcntl.flock(self._fd, fcntl.LOCK_UN)
-            os.close(self._fd)
-            self._fd = -1
-
-
-_counter = 0
-_counter_lock = threading.Lock()
-
-
-def lease_domain() -> DomainLease:
-    """Take a free ``ROS_DOMAIN_ID`` in 1..101 (lock files under the temp dir).
-
-    The search starts at an offset derived from the pid and a per-process counter, so
-    parallel sessions and consecutive tests spread over the range.
-    """
-    global _counter
-    lock_dir = Path(tempfile.gettempdir()) / 'uvms-ros-domains'
-    lock_dir.mkdir(exist_ok=True)
-    with _counter_lock:
-        _counter += 1
-        start = (os.getpid() * 7 + _counter) % (DOMAIN_MAX - DOMAIN_MIN + 1)
-    span = DOMAIN_MAX - DOMAIN_MIN + 1
-    for k in range(span):
-        domain = DOMAIN_MIN + (start + k) % span
-        fd = os.open(lock_dir / f'{domain}.lock', os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            continue
-        return DomainLease(domain, fd)
-    raise RuntimeError('no free ROS_DOMAIN_ID in 1..101')
+    return _lease()
 
 
 # --- processes ---
@@ -301,7 +260,7 @@ class GraphProbe:
 
 
 @contextlib.contextmanager
-def isolated_domain() -> Iterator[DomainLease]:
+def isolated_domain() -> Iterator[Any]:
     """Lease a ROS domain for the duration of a ``with`` block."""
     lease = lease_domain()
     try:
