@@ -131,7 +131,7 @@ class _Watch:
 class _HarnessNode:
     """The harness's own rclpy node in a private context, spun in a background thread."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, actuators: tuple[str, ...]) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         import rclpy
         from rclpy.context import Context
@@ -170,6 +170,22 @@ class _HarnessNode:
                                       on_plan, QOS_LATCHED)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS_TOPIC, on_diag,
                                       QOS_DIAGNOSTICS)
+        # Every client the run needs, made before the executor thread starts: creating or
+        # destroying entities while another thread spins the node is not thread-safe in
+        # rclpy (a client destroyed during a call to a node that died crashed the process).
+        from rcl_interfaces.srv import SetParameters
+        from std_srvs.srv import SetBool, Trigger
+
+        self._clients: dict[str, Any] = {}
+        for actuator in actuators:
+            for name in (names.sim_fault_inject_service(actuator),
+                         names.allocator_fault_report_service(actuator)):
+                self._clients[name] = self.node.create_client(SetBool, name)
+        self._clients[names.SIM_RESUME_SERVICE] = self.node.create_client(
+            Trigger, names.SIM_RESUME_SERVICE)
+        for node in (names.SIM_NODE, names.ALLOCATOR_NODE):
+            name = f'/{node}/set_parameters'
+            self._clients[name] = self.node.create_client(SetParameters, name)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
@@ -208,23 +224,21 @@ class _HarnessNode:
     # --- services --------------------------------------------------------------------
     def call(self, srv_type: Any, name: str, request: Any, timeout_s: float,
              check: Callable[[], None]) -> Any:
-        client = self.node.create_client(srv_type, name)
-        try:
-            deadline = time.monotonic() + timeout_s
-            while not client.service_is_ready():
-                check()
-                if time.monotonic() > deadline:
-                    raise RunError(f'service {name} not available after {timeout_s:.0f} s')
-                time.sleep(0.01)
-            future = client.call_async(request)
-            while not future.done():
-                check()
-                if time.monotonic() > deadline:
-                    raise RunError(f'no answer from {name} after {timeout_s:.0f} s')
-                time.sleep(0.001)
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        del srv_type  # the client was made with its type at start-up
+        client = self._clients[name]
+        deadline = time.monotonic() + timeout_s
+        while not client.service_is_ready():
+            check()
+            if time.monotonic() > deadline:
+                raise RunError(f'service {name} not available after {timeout_s:.0f} s')
+            time.sleep(0.01)
+        future = client.call_async(request)
+        while not future.done():
+            check()
+            if time.monotonic() > deadline:
+                raise RunError(f'no answer from {name} after {timeout_s:.0f} s')
+            time.sleep(0.001)
+        return future.result()
 
     def set_bool(self, name: str, value: bool, check: Callable[[], None]) -> str:
         from std_srvs.srv import SetBool
@@ -336,7 +350,7 @@ def run_graph(
                 proc = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL, stdout=out,
                                         stderr=subprocess.STDOUT, start_new_session=True)
             procs[node] = NodeProc(node, args, log_path, proc)
-        harness = _HarnessNode(lease.domain_id)
+        harness = _HarnessNode(lease.domain_id, efficiency_names)
 
         def check() -> None:
             for p in procs.values():
