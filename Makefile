@@ -1,6 +1,6 @@
 # UVMS workspace: one-command setup, demo, lint, tests and benchmarks.
-#   make demo    set up everything (first time ~4 min), run the paper's Sec. 3 -> runs/demo/
-#   make test    set up everything needed (first time ~4 min), lint, run the test suite
+#   make demo    set up everything (first time ~6 min), run the paper's Sec. 3 -> runs/demo/
+#   make test    set up everything needed (first time ~6 min), lint, run the test suite
 #   make setup   .venv + colcon build of src/ into install/   make bench  -> benchmarks/RESULTS.md
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
