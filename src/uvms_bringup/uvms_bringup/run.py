@@ -14,7 +14,7 @@ from typing import Any
 
 from uvms_bringup import params as params_mod
 from uvms_bringup.scenario import load_scenario, Scenario, ScenarioError
-from uvms_msgs_py import names, paths
+from uvms_msgs_py import paths
 
 
 @dataclass(frozen=True)
@@ -158,4 +158,4 @@ def run_cli(args: argparse.Namespace) -> str | None:
     return None
 
 
-__all__ = ['RunSummary', 'names', 'resolve_scenario', 'run_cli', 'run_scenario']
+__all__ = ['RunSummary', 'resolve_scenario', 'run_cli', 'run_scenario']
