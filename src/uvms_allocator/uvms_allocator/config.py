@@ -17,6 +17,8 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from uvms_msgs_py.names import flatten_parameters
+
 FloatArray = NDArray[np.float64]
 
 ALLOCATIONS = ('weighted', 'baseline')
@@ -182,15 +184,8 @@ _FLOAT = {'control_rate_hz', 'rank_tolerance', 'regularization', 'blend_time',
           'max_state_age', 'model_error_scale'}
 
 
-def _flatten(params: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in params.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            out.update(_flatten(value, name + '.'))
-        else:
-            out[name] = value
-    return out
+# Nested mappings -> dotted parameter names, as ROS reads a params file.
+_flatten = flatten_parameters
 
 
 def _convert(name: str, attr: str, value: Any) -> Any:

@@ -18,21 +18,15 @@ import yaml
 
 from uvms_bringup.scenario import deep_merge, Scenario, ScenarioError
 from uvms_msgs_py import names, paths
+from uvms_msgs_py.names import flatten_parameters
 
 # Scenario `path:` keys with a name of their own; every other key goes to the planner's
 # `path.<key>` parameter unchanged (preset geometry, anchor, offset, waypoints...).
 _PATH_KEYS = {'period_s': 'path.period', 'harmonics': 'harmonics', 'preset': 'path.preset'}
 
 
-def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in tree.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            out.update(_flatten(value, name + '.'))
-        else:
-            out[name] = value
-    return out
+# Nested mappings -> dotted parameter names, as ROS reads a params file.
+_flatten = flatten_parameters
 
 
 def model_path(value: str) -> Path:

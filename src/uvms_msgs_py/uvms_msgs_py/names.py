@@ -17,8 +17,10 @@ ROS geometry messages follow REP-103/105: :data:`WORLD_FRAME` (ENU) and
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 import re
+from typing import Any
 
 # --- frames ---------------------------------------------------------------------------
 WORLD_FRAME = 'world'  # REP-105 world frame, ENU (East-North-Up)
@@ -64,6 +66,22 @@ def actuator_names(n_joints: int, n_thrusters: int = NUM_THRUSTERS) -> tuple[str
 def _check_count(name: str, value: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise ValueError(f'{name} must be a non-negative int, got {value!r}')
+
+
+def flatten_parameters(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Flatten nested mappings into dotted parameter names, as ROS 2 reads a params file.
+
+    ``{'noise': {'seed': 1}}`` becomes ``{'noise.seed': 1}``; the one rule every node's
+    config class and the scenario harness share.
+    """
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            out.update(flatten_parameters(value, name + '.'))
+        else:
+            out[name] = value
+    return out
 
 
 # --- topics ---------------------------------------------------------------------------

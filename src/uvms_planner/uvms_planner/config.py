@@ -18,6 +18,8 @@ from typing import Any
 
 import yaml
 
+from uvms_msgs_py.names import flatten_parameters
+
 NODE_KEY = "planner_node"
 METHODS = ("udmp_partial", "udmp_total", "cmp")
 PRESETS = ("square", "rectangle", "circle", "figure_eight", "depth_square", "waypoints")
@@ -152,16 +154,8 @@ class PlannerConfig:
         return 0.5 * self.path_period
 
 
-def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Flatten nested mappings into dotted names (as ROS does with a params file)."""
-    out: dict[str, Any] = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            out.update(flatten(value, name + "."))
-        else:
-            out[name] = value
-    return out
+# Nested mappings -> dotted parameter names, as ROS reads a params file.
+flatten = flatten_parameters
 
 
 # parameter name <-> dataclass field (scalars and plain arrays)

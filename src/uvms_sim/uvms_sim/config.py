@@ -18,6 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 import yaml
 
+from uvms_msgs_py.names import flatten_parameters
+
 FloatArray = NDArray[np.float64]
 
 NODE_KEY = 'sim_node'
@@ -161,15 +163,8 @@ class SimConfig:
 
 
 # ---------------------------------------------------------------------- parsing
-def _flatten(params: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in params.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            out.update(_flatten(value, name + '.'))
-        else:
-            out[name] = value
-    return out
+# Nested mappings -> dotted parameter names, as ROS reads a params file.
+_flatten = flatten_parameters
 
 
 # Keys the node knows but the plant core does not use.
