@@ -132,6 +132,20 @@ def run() -> list[dict[str, Any]]:
     us_10 = per_call_us(lambda: model.rk4_steps(q, w, cmd, 1e-3, 10))
     rows.append({'name': 'UvmsModel.rk4_steps, 10 steps per call', 'value': 1e4 / us_10,
                  'unit': 'x real time', 'note': f'{us_10 / 10:.1f} us per step'})
+    # The host's speed drifts by 2x between days: this ratio does not (same kernels,
+    # same process, interleaved). The issue's baseline: rk4_step through the API at 72x.
+    rows.append({'name': 'Plant.advance / rk4_step real-time ratio', 'value': us_step * 10 / us,
+                 'unit': 'x', 'note': 'machine-independent; x 72 = the plant on the host '
+                                      'speed the issue measured rk4_step at (72x)'})
+    stepper = plant._stepper  # the compiled call alone: 1 s of plant in one call
+    qa, wa = plant.true_state()
+    xa = plant.actuator_state()
+    ones = np.ones(model.n_actuators)
+    us_k = per_call_us(lambda: stepper(qa, wa, xa, cmd, 1e-3, 1000, ones), min_time_s=0.5,
+                       repeats=5)
+    rows.append({'name': 'plant kernel alone, 1000 steps per call', 'value': 1e6 / us_k,
+                 'unit': 'x real time',
+                 'note': f'{us_k / 1000:.1f} us per RK4 step (4 forward dynamics + actuators)'})
     noisy = _plant(model)
     rows.append({'name': 'Plant.measure (seeded noise draw)',
                  'value': per_call_us(noisy.measure), 'unit': 'us/call'})

@@ -48,9 +48,15 @@ TERM_ALL = TERM_CORIOLIS | TERM_DRAG | TERM_RESTORING
 # |cos(pitch)| below this (within 0.06 deg of +-90 deg): T(Theta) of B(q) is singular
 _PITCH_SINGULAR_COS = 1e-3
 
-_jit = numba.njit(cache=True, nogil=True)
+# Floating point: FMA contraction and reassociation are allowed (deterministic for a given
+# build and CPU, a few ulp from strict IEEE order); no-NaN / no-inf assumptions are NOT, so
+# the finiteness checks stay real. error_model "numpy": a division by zero gives inf / NaN
+# (caught by those checks) instead of a Python exception branch in every division.
+_FLAGS = {"cache": True, "nogil": True, "error_model": "numpy",
+          "fastmath": {"contract", "reassoc", "nsz", "arcp"}}
+_jit = numba.njit(**_FLAGS)
 # small helpers are inlined at the numba IR level: no call overhead, no array-view refcounts
-_jit_inline = numba.njit(cache=True, nogil=True, inline="always")
+_jit_inline = numba.njit(**_FLAGS, inline="always")
 
 
 @_jit
@@ -229,54 +235,155 @@ def _to_parent_add(xf: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
     out[5] += xf[2, 0] * f[3] + xf[2, 1] * f[4] + xf[2, 2] * f[5] + px * fy - py * fx
 
 
-@_jit
-def _inertia_to_parent_add(xf: np.ndarray, inertia: np.ndarray, out: np.ndarray,
-                           blocks: np.ndarray) -> None:
-    """Body inertia moved to the parent frame, accumulated: ``out += X^T I X``.
+@_jit_inline
+def _rot_sym(r00: float, r01: float, r02: float, r10: float, r11: float, r12: float,
+             r20: float, r21: float, r22: float, x00: float, x01: float, x02: float,
+             x11: float, x12: float, x22: float) -> tuple[float, float, float, float,
+                                                         float, float]:
+    """``R X R^T`` of a symmetric 3x3 ``X``: upper triangle ``(y00, y01, y02, y11, y12, y22)``."""
+    t00 = x00 * r00 + x01 * r01 + x02 * r02  # T = X R^T
+    t01 = x00 * r10 + x01 * r11 + x02 * r12
+    t02 = x00 * r20 + x01 * r21 + x02 * r22
+    t10 = x01 * r00 + x11 * r01 + x12 * r02
+    t11 = x01 * r10 + x11 * r11 + x12 * r12
+    t12 = x01 * r20 + x11 * r21 + x12 * r22
+    t20 = x02 * r00 + x12 * r01 + x22 * r02
+    t21 = x02 * r10 + x12 * r11 + x22 * r12
+    t22 = x02 * r20 + x12 * r21 + x22 * r22
+    return (r00 * t00 + r01 * t10 + r02 * t20, r00 * t01 + r01 * t11 + r02 * t21,
+            r00 * t02 + r01 * t12 + r02 * t22, r10 * t01 + r11 * t11 + r12 * t21,
+            r10 * t02 + r11 * t12 + r12 * t22, r20 * t02 + r21 * t12 + r22 * t22)
+
+
+@_jit_inline
+def _inertia_to_parent_add(xforms: np.ndarray, comp: np.ndarray, b: int) -> None:
+    """Body inertia moved to the parent frame, accumulated: ``comp[b-1] += X^T comp[b] X``.
 
     With ``I = [[A, B], [B^T, C]]`` rotated to the parent (``A1 = R A R^T`` ...) and
-    ``S = S(p)``: ``[[A1, B1 - A1 S], [., C1 - S A1 S + S B1 - B1^T S]]`` (the
-    block form of Featherstone Eq. 2.66; a third of the work of the 6x6 product).
-    ``blocks`` is a (6, 3, 3) scratch array.
+    ``S = S(p)`` (``p``: the child's origin in the parent): ``[[A1, E], [E^T, C1 + S E -
+    B1^T S]]`` with ``E = B1 - A1 S`` (the block form of Featherstone Eq. 2.66, about a
+    third of the work of the 6x6 product). Written on scalars: the compiler keeps them in
+    registers (array entries it must reload after every store, as they might alias).
     """
-    rot = xf[0:3, :]
-    tmp = blocks[3]
-    for blk in range(3):
-        r0 = 0 if blk < 2 else 3
-        c0 = 0 if blk == 0 else 3
-        # tmp = block R^T (right), then R tmp (left)
-        for i in range(3):
-            for j in range(3):
-                tmp[i, j] = inertia[r0 + i, c0] * rot[j, 0] + \
-                    inertia[r0 + i, c0 + 1] * rot[j, 1] + inertia[r0 + i, c0 + 2] * rot[j, 2]
-        for i in range(3):
-            for j in range(3):
-                blocks[blk, i, j] = rot[i, 0] * tmp[0, j] + rot[i, 1] * tmp[1, j] + \
-                    rot[i, 2] * tmp[2, j]
-    a1, b1, c1 = blocks[0], blocks[1], blocks[2]
-    px, py, pz = xf[3, 0], xf[3, 1], xf[3, 2]
-    sk = blocks[4]
-    sk[0, 0] = 0.0
-    sk[0, 1] = -pz
-    sk[0, 2] = py
-    sk[1, 0] = pz
-    sk[1, 1] = 0.0
-    sk[1, 2] = -px
-    sk[2, 0] = -py
-    sk[2, 1] = px
-    sk[2, 2] = 0.0
-    a1s = blocks[5]
-    _mm3(a1, sk, a1s)
+    r00, r01, r02 = xforms[b, 0, 0], xforms[b, 0, 1], xforms[b, 0, 2]
+    r10, r11, r12 = xforms[b, 1, 0], xforms[b, 1, 1], xforms[b, 1, 2]
+    r20, r21, r22 = xforms[b, 2, 0], xforms[b, 2, 1], xforms[b, 2, 2]
+    px, py, pz = xforms[b, 3, 0], xforms[b, 3, 1], xforms[b, 3, 2]
+    a00, a01, a02, a11, a12, a22 = _rot_sym(
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, comp[b, 0, 0], comp[b, 0, 1],
+        comp[b, 0, 2], comp[b, 1, 1], comp[b, 1, 2], comp[b, 2, 2])
+    c00, c01, c02, c11, c12, c22 = _rot_sym(
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, comp[b, 3, 3], comp[b, 3, 4],
+        comp[b, 3, 5], comp[b, 4, 4], comp[b, 4, 5], comp[b, 5, 5])
+    # B1 = R B R^T (B general): T = B R^T, then R T
+    q00 = comp[b, 0, 3] * r00 + comp[b, 0, 4] * r01 + comp[b, 0, 5] * r02
+    q01 = comp[b, 0, 3] * r10 + comp[b, 0, 4] * r11 + comp[b, 0, 5] * r12
+    q02 = comp[b, 0, 3] * r20 + comp[b, 0, 4] * r21 + comp[b, 0, 5] * r22
+    q10 = comp[b, 1, 3] * r00 + comp[b, 1, 4] * r01 + comp[b, 1, 5] * r02
+    q11 = comp[b, 1, 3] * r10 + comp[b, 1, 4] * r11 + comp[b, 1, 5] * r12
+    q12 = comp[b, 1, 3] * r20 + comp[b, 1, 4] * r21 + comp[b, 1, 5] * r22
+    q20 = comp[b, 2, 3] * r00 + comp[b, 2, 4] * r01 + comp[b, 2, 5] * r02
+    q21 = comp[b, 2, 3] * r10 + comp[b, 2, 4] * r11 + comp[b, 2, 5] * r12
+    q22 = comp[b, 2, 3] * r20 + comp[b, 2, 4] * r21 + comp[b, 2, 5] * r22
+    b00 = r00 * q00 + r01 * q10 + r02 * q20
+    b01 = r00 * q01 + r01 * q11 + r02 * q21
+    b02 = r00 * q02 + r01 * q12 + r02 * q22
+    b10 = r10 * q00 + r11 * q10 + r12 * q20
+    b11 = r10 * q01 + r11 * q11 + r12 * q21
+    b12 = r10 * q02 + r11 * q12 + r12 * q22
+    b20 = r20 * q00 + r21 * q10 + r22 * q20
+    b21 = r20 * q01 + r21 * q11 + r22 * q21
+    b22 = r20 * q02 + r21 * q12 + r22 * q22
+    # E = B1 - A1 S, S = [[0, -pz, py], [pz, 0, -px], [-py, px, 0]]
+    e00 = b00 - (a01 * pz - a02 * py)
+    e01 = b01 - (a02 * px - a00 * pz)
+    e02 = b02 - (a00 * py - a01 * px)
+    e10 = b10 - (a11 * pz - a12 * py)
+    e11 = b11 - (a12 * px - a01 * pz)
+    e12 = b12 - (a01 * py - a11 * px)
+    e20 = b20 - (a12 * pz - a22 * py)
+    e21 = b21 - (a22 * px - a02 * pz)
+    e22 = b22 - (a02 * py - a12 * px)
+    # lower-right: C1 + S E - B1^T S (symmetric: the upper triangle)
+    v00 = c00 + (py * e20 - pz * e10) - (b10 * pz - b20 * py)
+    v01 = c01 + (py * e21 - pz * e11) - (b20 * px - b00 * pz)
+    v02 = c02 + (py * e22 - pz * e12) - (b00 * py - b10 * px)
+    v11 = c11 + (pz * e01 - px * e21) - (b21 * px - b01 * pz)
+    v12 = c12 + (pz * e02 - px * e22) - (b01 * py - b11 * px)
+    v22 = c22 + (px * e12 - py * e02) - (b02 * py - b12 * px)
+    o = b - 1
+    comp[o, 0, 0] += a00
+    comp[o, 0, 1] += a01
+    comp[o, 0, 2] += a02
+    comp[o, 1, 0] += a01
+    comp[o, 1, 1] += a11
+    comp[o, 1, 2] += a12
+    comp[o, 2, 0] += a02
+    comp[o, 2, 1] += a12
+    comp[o, 2, 2] += a22
+    comp[o, 0, 3] += e00
+    comp[o, 0, 4] += e01
+    comp[o, 0, 5] += e02
+    comp[o, 1, 3] += e10
+    comp[o, 1, 4] += e11
+    comp[o, 1, 5] += e12
+    comp[o, 2, 3] += e20
+    comp[o, 2, 4] += e21
+    comp[o, 2, 5] += e22
+    comp[o, 3, 0] += e00
+    comp[o, 4, 0] += e01
+    comp[o, 5, 0] += e02
+    comp[o, 3, 1] += e10
+    comp[o, 4, 1] += e11
+    comp[o, 5, 1] += e12
+    comp[o, 3, 2] += e20
+    comp[o, 4, 2] += e21
+    comp[o, 5, 2] += e22
+    comp[o, 3, 3] += v00
+    comp[o, 3, 4] += v01
+    comp[o, 3, 5] += v02
+    comp[o, 4, 3] += v01
+    comp[o, 4, 4] += v11
+    comp[o, 4, 5] += v12
+    comp[o, 5, 3] += v02
+    comp[o, 5, 4] += v12
+    comp[o, 5, 5] += v22
+
+
+@_jit_inline
+def _motion_to_child_row(xforms: np.ndarray, b: int, arr: np.ndarray) -> None:
+    """``arr[b] = X_b arr[b-1]`` for motion vectors (the row form of :func:`_to_child`)."""
+    px, py, pz = xforms[b, 3, 0], xforms[b, 3, 1], xforms[b, 3, 2]
+    m0, m1, m2 = arr[b - 1, 0], arr[b - 1, 1], arr[b - 1, 2]
+    m3, m4, m5 = arr[b - 1, 3], arr[b - 1, 4], arr[b - 1, 5]
+    ax = m0 + m4 * pz - m5 * py
+    ay = m1 + m5 * px - m3 * pz
+    az = m2 + m3 * py - m4 * px
     for i in range(3):
-        for j in range(3):
-            bp = b1[i, j] - a1s[i, j]
-            sa1s = sk[i, 0] * a1s[0, j] + sk[i, 1] * a1s[1, j] + sk[i, 2] * a1s[2, j]
-            sb1 = sk[i, 0] * b1[0, j] + sk[i, 1] * b1[1, j] + sk[i, 2] * b1[2, j]
-            b1ts = b1[0, i] * sk[0, j] + b1[1, i] * sk[1, j] + b1[2, i] * sk[2, j]
-            out[i, j] += a1[i, j]
-            out[i, 3 + j] += bp
-            out[3 + j, i] += bp
-            out[3 + i, 3 + j] += c1[i, j] - sa1s + sb1 - b1ts
+        r0, r1, r2 = xforms[b, 0, i], xforms[b, 1, i], xforms[b, 2, i]
+        arr[b, i] = r0 * ax + r1 * ay + r2 * az
+        arr[b, 3 + i] = r0 * m3 + r1 * m4 + r2 * m5
+
+
+@_jit_inline
+def _force_to_parent_row(xforms: np.ndarray, b: int, arr: np.ndarray) -> None:
+    """``arr[b-1] += X_b^T arr[b]`` for force vectors (the row form of :func:`_to_parent_add`)."""
+    f0, f1, f2 = arr[b, 0], arr[b, 1], arr[b, 2]
+    f3, f4, f5 = arr[b, 3], arr[b, 4], arr[b, 5]
+    fx = xforms[b, 0, 0] * f0 + xforms[b, 0, 1] * f1 + xforms[b, 0, 2] * f2
+    fy = xforms[b, 1, 0] * f0 + xforms[b, 1, 1] * f1 + xforms[b, 1, 2] * f2
+    fz = xforms[b, 2, 0] * f0 + xforms[b, 2, 1] * f1 + xforms[b, 2, 2] * f2
+    px, py, pz = xforms[b, 3, 0], xforms[b, 3, 1], xforms[b, 3, 2]
+    p = b - 1
+    arr[p, 0] += fx
+    arr[p, 1] += fy
+    arr[p, 2] += fz
+    arr[p, 3] += xforms[b, 0, 0] * f3 + xforms[b, 0, 1] * f4 + xforms[b, 0, 2] * f5 + \
+        py * fz - pz * fy
+    arr[p, 4] += xforms[b, 1, 0] * f3 + xforms[b, 1, 1] * f4 + xforms[b, 1, 2] * f5 + \
+        pz * fx - px * fz
+    arr[p, 5] += xforms[b, 2, 0] * f3 + xforms[b, 2, 1] * f4 + xforms[b, 2, 2] * f5 + \
+        px * fy - py * fx
 
 
 @_jit
@@ -294,25 +401,39 @@ def kinematics(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, ee: np.ndarray
     pos_world[0, 0] = q[0]
     pos_world[0, 1] = q[1]
     pos_world[0, 2] = q[2]
-    joint_rot = np.empty((3, 3))
     for b in range(1, nb + 1):
-        rel = xforms[b, 0:3, :]
         if b < nb:
-            _axis_rotation(axes[b], q[5 + b], joint_rot)
-            _mm3(tree[b, 0:3, :], joint_rot, rel)
-            xforms[b, 3, :] = tree[b, 3, :]
+            # tree rotation times the joint's rotation (Rodrigues' formula, on scalars)
+            c, s = np.cos(q[5 + b]), np.sin(q[5 + b])
+            x, y, z = axes[b, 0], axes[b, 1], axes[b, 2]
+            v = 1.0 - c
+            j00, j01, j02 = c + x * x * v, x * y * v - z * s, x * z * v + y * s
+            j10, j11, j12 = y * x * v + z * s, c + y * y * v, y * z * v - x * s
+            j20, j21, j22 = z * x * v - y * s, z * y * v + x * s, c + z * z * v
+            for i in range(3):
+                t0, t1, t2 = tree[b, i, 0], tree[b, i, 1], tree[b, i, 2]
+                xforms[b, i, 0] = t0 * j00 + t1 * j10 + t2 * j20
+                xforms[b, i, 1] = t0 * j01 + t1 * j11 + t2 * j21
+                xforms[b, i, 2] = t0 * j02 + t1 * j12 + t2 * j22
+            for k in range(3):
+                xforms[b, 3, k] = tree[b, 3, k]
         else:
-            xforms[b] = ee
-        pos = xforms[b, 3, :]
+            for i in range(4):
+                for k in range(3):
+                    xforms[b, i, k] = ee[i, k]
         parent = b - 1
-        _mm3(rot_world[parent], rel, rot_world[b])
         for i in range(3):
-            pos_world[b, i] = pos_world[parent, i] + rot_world[parent, i, 0] * pos[0] + \
-                rot_world[parent, i, 1] * pos[1] + rot_world[parent, i, 2] * pos[2]
+            r0, r1, r2 = rot_world[parent, i, 0], rot_world[parent, i, 1], \
+                rot_world[parent, i, 2]
+            for j in range(3):
+                rot_world[b, i, j] = r0 * xforms[b, 0, j] + r1 * xforms[b, 1, j] + \
+                    r2 * xforms[b, 2, j]
+            pos_world[b, i] = pos_world[parent, i] + r0 * xforms[b, 3, 0] + \
+                r1 * xforms[b, 3, 1] + r2 * xforms[b, 3, 2]
 
 
-@_jit
-def _external_wrench(b: int, v: np.ndarray, rot_world_b: np.ndarray, restoring: np.ndarray,
+@_jit_inline
+def _external_wrench(b: int, v: np.ndarray, rot_world: np.ndarray, restoring: np.ndarray,
                      drag6: np.ndarray, strip: np.ndarray, gravity_dir: np.ndarray,
                      terms: int, out: np.ndarray) -> None:
     """Hydrostatic and hydrodynamic wrench on body ``b`` at its origin, body frame (N, N m).
@@ -323,32 +444,35 @@ def _external_wrench(b: int, v: np.ndarray, rot_world_b: np.ndarray, restoring: 
     ``-1/2 rho C_D d |v_n| v_n`` per unit length plus an axial term, integrated by the
     quadrature nodes in ``strip`` (Morison-type, Faltinsen 1990 ch. 4).
     """
-    for k in range(6):
-        out[k] = 0.0
+    o0 = o1 = o2 = o3 = o4 = o5 = 0.0  # accumulated on scalars, stored once
     if terms & TERM_RESTORING:
         # gravity direction (world unit vector) in body coordinates: R^T g_dir
-        g0 = rot_world_b[0, 0] * gravity_dir[0] + rot_world_b[1, 0] * gravity_dir[1] + \
-            rot_world_b[2, 0] * gravity_dir[2]
-        g1 = rot_world_b[0, 1] * gravity_dir[0] + rot_world_b[1, 1] * gravity_dir[1] + \
-            rot_world_b[2, 1] * gravity_dir[2]
-        g2 = rot_world_b[0, 2] * gravity_dir[0] + rot_world_b[1, 2] * gravity_dir[1] + \
-            rot_world_b[2, 2] * gravity_dir[2]
-        net = restoring[b, 0] - restoring[b, 4]
-        out[0] += net * g0
-        out[1] += net * g1
-        out[2] += net * g2
-        for src in range(2):
-            mag = restoring[b, 0] if src == 0 else -restoring[b, 4]
-            rx = restoring[b, 1 + 4 * src]
-            ry = restoring[b, 2 + 4 * src]
-            rz = restoring[b, 3 + 4 * src]
-            fx, fy, fz = mag * g0, mag * g1, mag * g2
-            out[3] += ry * fz - rz * fy
-            out[4] += rz * fx - rx * fz
-            out[5] += rx * fy - ry * fx
+        g0 = rot_world[b, 0, 0] * gravity_dir[0] + rot_world[b, 1, 0] * gravity_dir[1] + \
+            rot_world[b, 2, 0] * gravity_dir[2]
+        g1 = rot_world[b, 0, 1] * gravity_dir[0] + rot_world[b, 1, 1] * gravity_dir[1] + \
+            rot_world[b, 2, 1] * gravity_dir[2]
+        g2 = rot_world[b, 0, 2] * gravity_dir[0] + rot_world[b, 1, 2] * gravity_dir[1] + \
+            rot_world[b, 2, 2] * gravity_dir[2]
+        weight, buoyancy = restoring[b, 0], restoring[b, 4]
+        net = weight - buoyancy
+        o0 += net * g0
+        o1 += net * g1
+        o2 += net * g2
+        # moments r_g x (W g) - r_b x (B g)
+        mx = weight * restoring[b, 1] - buoyancy * restoring[b, 5]
+        my = weight * restoring[b, 2] - buoyancy * restoring[b, 6]
+        mz = weight * restoring[b, 3] - buoyancy * restoring[b, 7]
+        o3 += my * g2 - mz * g1
+        o4 += mz * g0 - mx * g2
+        o5 += mx * g1 - my * g0
     if terms & TERM_DRAG:
-        for k in range(6):
-            out[k] -= (drag6[b, k] + drag6[b, 6 + k] * abs(v[k])) * v[k]
+        v0, v1, v2, v3, v4, v5 = v[0], v[1], v[2], v[3], v[4], v[5]
+        o0 -= (drag6[b, 0] + drag6[b, 6] * abs(v0)) * v0
+        o1 -= (drag6[b, 1] + drag6[b, 7] * abs(v1)) * v1
+        o2 -= (drag6[b, 2] + drag6[b, 8] * abs(v2)) * v2
+        o3 -= (drag6[b, 3] + drag6[b, 9] * abs(v3)) * v3
+        o4 -= (drag6[b, 4] + drag6[b, 10] * abs(v4)) * v4
+        o5 -= (drag6[b, 5] + drag6[b, 11] * abs(v5)) * v5
         for k in range(strip.shape[1]):
             s = strip[b, k, 0]
             cn = strip[b, k, 1]
@@ -357,18 +481,23 @@ def _external_wrench(b: int, v: np.ndarray, rot_world_b: np.ndarray, restoring: 
             if cn == 0.0 and ca == 0.0 and cl == 0.0:
                 continue
             # velocity of the point (s, 0, 0): v_lin + omega x (s e_x)
-            vx = v[0]
-            vy = v[1] + s * v[5]
-            vz = v[2] - s * v[4]
+            vy = v1 + s * v5
+            vz = v2 - s * v4
             vn = np.sqrt(vy * vy + vz * vz)
-            fx = -(ca * abs(vx) + cl) * vx
+            fx = -(ca * abs(v0) + cl) * v0
             fy = -(cn * vn + cl) * vy
             fz = -(cn * vn + cl) * vz
-            out[0] += fx
-            out[1] += fy
-            out[2] += fz
-            out[4] += -s * fz
-            out[5] += s * fy
+            o0 += fx
+            o1 += fy
+            o2 += fz
+            o4 -= s * fz
+            o5 += s * fy
+    out[0] = o0
+    out[1] = o1
+    out[2] = o2
+    out[3] = o3
+    out[4] = o4
+    out[5] = o5
 
 
 @_jit
@@ -411,83 +540,116 @@ def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
     ``d/dt v_c^b = -omega x v_c^b``. The rigid-body terms keep the inertial ``v``, so
     ``M`` is unchanged and the current enters ``xi`` only. A zero current takes the exact
     code path of the current-free model.
+
+    Array rows are indexed in place (``vel[b, k]``, no per-body views): the hot path of
+    the plant (four calls per RK4 step).
     """
     nb = tree.shape[0]
-    work[:] = 0.0
-    small[:] = 0.0
     vel, acc, force = work[0], work[1], work[2]
-    tmp, tmp2, mom, fext = small[0], small[1], small[2], small[3]
-    vrel, vcw = small[4], small[5]
+    tmp, mom, fext, vrel = small[0], small[2], small[3], small[4]
     has_current = current[0] != 0.0 or current[1] != 0.0 or current[2] != 0.0
-    vel[0] = w[0:6]
-    if inertial:
-        acc[0] = wdot[0:6]
+    coriolis = (terms & TERM_CORIOLIS) != 0
+    for k in range(6):
+        vel[0, k] = w[k]
+        acc[0, k] = wdot[k] if inertial else 0.0
     for b in range(1, nb):
         qd = w[5 + b]
-        _to_child(xforms[b], vel[b - 1], vel[b])
-        vel[b, 3] += axes[b, 0] * qd
-        vel[b, 4] += axes[b, 1] * qd
-        vel[b, 5] += axes[b, 2] * qd
-        _to_child(xforms[b], acc[b - 1], acc[b])
+        _motion_to_child_row(xforms, b, vel)
+        _motion_to_child_row(xforms, b, acc)
+        sx, sy, sz = axes[b, 0] * qd, axes[b, 1] * qd, axes[b, 2] * qd
+        vel[b, 3] += sx
+        vel[b, 4] += sy
+        vel[b, 5] += sz
         if inertial:
             qdd = wdot[5 + b]
             acc[b, 3] += axes[b, 0] * qdd
             acc[b, 4] += axes[b, 1] * qdd
             acc[b, 5] += axes[b, 2] * qdd
-        if terms & TERM_CORIOLIS:
-            tmp[0:3] = 0.0
-            tmp[3] = axes[b, 0] * qd
-            tmp[4] = axes[b, 1] * qd
-            tmp[5] = axes[b, 2] * qd
-            _cross_motion(vel[b], tmp, tmp2)
-            for k in range(6):
-                acc[b, k] += tmp2[k]
+        if coriolis:
+            # v_b x [0; s qd] (spatial motion cross product, Featherstone Eq. 2.31)
+            vx, vy, vz = vel[b, 0], vel[b, 1], vel[b, 2]
+            wx, wy, wz = vel[b, 3], vel[b, 4], vel[b, 5]
+            acc[b, 0] += vy * sz - vz * sy
+            acc[b, 1] += vz * sx - vx * sz
+            acc[b, 2] += vx * sy - vy * sx
+            acc[b, 3] += wy * sz - wz * sy
+            acc[b, 4] += wz * sx - wx * sz
+            acc[b, 5] += wx * sy - wy * sx
     for b in range(nb):
-        if has_current:
-            rw = rot_world[b]
-            for i in range(3):
-                vcw[i] = rw[0, i] * current[0] + rw[1, i] * current[1] + \
-                    rw[2, i] * current[2]  # v_c in body b's frame
-                vrel[i] = vel[b, i] - vcw[i]
-                vrel[3 + i] = vel[b, 3 + i]
-        if inertial or (terms & TERM_CORIOLIS):
-            _mv(inertia[b], acc[b], force[b])
-        if terms & TERM_CORIOLIS:
-            _mv(inertia[b], vel[b], mom)
-            _cross_force(vel[b], mom, tmp)
-            for k in range(6):
-                force[b, k] += tmp[k]
+        vcx = vcy = vcz = 0.0
+        if has_current:  # v_c in body b's frame
+            vcx = rot_world[b, 0, 0] * current[0] + rot_world[b, 1, 0] * current[1] + \
+                rot_world[b, 2, 0] * current[2]
+            vcy = rot_world[b, 0, 1] * current[0] + rot_world[b, 1, 1] * current[1] + \
+                rot_world[b, 2, 1] * current[2]
+            vcz = rot_world[b, 0, 2] * current[0] + rot_world[b, 1, 2] * current[1] + \
+                rot_world[b, 2, 2] * current[2]
+        vrel[0] = vel[b, 0] - vcx
+        vrel[1] = vel[b, 1] - vcy
+        vrel[2] = vel[b, 2] - vcz
+        for k in range(3, 6):
+            vrel[k] = vel[b, k]
+        if inertial or coriolis:
+            for i in range(6):  # I a and the momentum I v, one pass over I
+                sa = 0.0
+                sv = 0.0
+                for j in range(6):
+                    inertia_ij = inertia[b, i, j]
+                    sa += inertia_ij * acc[b, j]
+                    sv += inertia_ij * vel[b, j]
+                force[b, i] = sa
+                mom[i] = sv
+        else:
+            for i in range(6):
+                force[b, i] = 0.0
+        if coriolis:
+            # v x* (I v): Coriolis-centripetal terms, Munk moment included (Fossen Eq. 6.43)
+            vx, vy, vz = vel[b, 0], vel[b, 1], vel[b, 2]
+            wx, wy, wz = vel[b, 3], vel[b, 4], vel[b, 5]
+            hx, hy, hz, kx, ky, kz = mom[0], mom[1], mom[2], mom[3], mom[4], mom[5]
+            force[b, 0] += wy * hz - wz * hy
+            force[b, 1] += wz * hx - wx * hz
+            force[b, 2] += wx * hy - wy * hx
+            force[b, 3] += vy * hz - vz * hy + wy * kz - wz * ky
+            force[b, 4] += vz * hx - vx * hz + wz * kx - wx * kz
+            force[b, 5] += vx * hy - vy * hx + wx * ky - wy * kx
             if has_current:
                 # added mass in the water's frame: + M_A [omega x v_c; 0]
-                # + v_r x* M_A v_r - v x* M_A v (the last undoes it in the line above)
+                # + v_r x* M_A v_r - v x* M_A v (the last undoes it in the lines above)
                 wx, wy, wz = vel[b, 3], vel[b, 4], vel[b, 5]
-                tmp2[0] = wy * vcw[2] - wz * vcw[1]
-                tmp2[1] = wz * vcw[0] - wx * vcw[2]
-                tmp2[2] = wx * vcw[1] - wy * vcw[0]
-                tmp2[3] = 0.0
-                tmp2[4] = 0.0
-                tmp2[5] = 0.0
-                _mv(added[b], tmp2, mom)
-                for k in range(6):
-                    force[b, k] += mom[k]
-                _mv(added[b], vrel, mom)
+                ox = wy * vcz - wz * vcy
+                oy = wz * vcx - wx * vcz
+                oz = wx * vcy - wy * vcx
+                for i in range(6):
+                    force[b, i] += added[b, i, 0] * ox + added[b, i, 1] * oy + \
+                        added[b, i, 2] * oz
+                for i in range(6):
+                    s = 0.0
+                    for j in range(6):
+                        s += added[b, i, j] * vrel[j]
+                    mom[i] = s
                 _cross_force(vrel, mom, tmp)
                 for k in range(6):
                     force[b, k] += tmp[k]
-                _mv(added[b], vel[b], mom)
+                for i in range(6):
+                    s = 0.0
+                    for j in range(6):
+                        s += added[b, i, j] * vel[b, j]
+                    mom[i] = s
                 _cross_force(vel[b], mom, tmp)
                 for k in range(6):
                     force[b, k] -= tmp[k]
         if terms & (TERM_DRAG | TERM_RESTORING):
-            _external_wrench(b, vrel if has_current else vel[b], rot_world[b], restoring,
-                             drag6, strip, gravity_dir, terms, fext)
+            _external_wrench(b, vrel, rot_world, restoring, drag6, strip, gravity_dir,
+                             terms, fext)
             for k in range(6):
                 force[b, k] -= fext[k]
     for b in range(nb - 1, 0, -1):
         tau[5 + b] = axes[b, 0] * force[b, 3] + axes[b, 1] * force[b, 4] + \
             axes[b, 2] * force[b, 5]
-        _to_parent_add(xforms[b], force[b], force[b - 1])
-    tau[0:6] = force[0]
+        _force_to_parent_row(xforms, b, force)
+    for k in range(6):
+        tau[k] = force[0, k]
 
 
 @_jit
@@ -507,64 +669,93 @@ def crba(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
 @_jit
 def _crba_into(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                xforms: np.ndarray, comp: np.ndarray, m: np.ndarray) -> None:
-    """:func:`crba` into ``m`` with scratch ``comp`` (nb + 3, 6, 6)."""
+    """:func:`crba` into ``m`` with scratch ``comp`` (at least nb, 6, 6)."""
     nb = tree.shape[0]
-    comp[0:nb] = inertia  # composite inertias; slots nb, nb + 1: 3x3 blocks, nb + 2: vectors
-    blocks = comp[nb:nb + 2].reshape((8, 3, 3))
+    n = nb + 5
+    for b in range(nb):  # composite inertias, tip to base
+        for i in range(6):
+            for j in range(6):
+                comp[b, i, j] = inertia[b, i, j]
     for b in range(nb - 1, 0, -1):
-        _inertia_to_parent_add(xforms[b], comp[b], comp[b - 1], blocks)
-    m[:, :] = 0.0
-    m[0:6, 0:6] = comp[0]
-    col, nxt = comp[nb + 2, 0], comp[nb + 2, 1]
+        _inertia_to_parent_add(xforms, comp, b)
+    for i in range(n):
+        for j in range(n):
+            m[i, j] = 0.0
+    for i in range(6):
+        for j in range(6):
+            m[i, j] = comp[0, i, j]
     for b in range(1, nb):
         i = 5 + b
-        for r in range(6):
-            col[r] = comp[b, r, 3] * axes[b, 0] + comp[b, r, 4] * axes[b, 1] + \
-                comp[b, r, 5] * axes[b, 2]
-        m[i, i] = axes[b, 0] * col[3] + axes[b, 1] * col[4] + axes[b, 2] * col[5]
+        ax, ay, az = axes[b, 0], axes[b, 1], axes[b, 2]
+        # the column F = I_b^c s_b, moved towards the base (Featherstone Table 6.2)
+        c0 = comp[b, 0, 3] * ax + comp[b, 0, 4] * ay + comp[b, 0, 5] * az
+        c1 = comp[b, 1, 3] * ax + comp[b, 1, 4] * ay + comp[b, 1, 5] * az
+        c2 = comp[b, 2, 3] * ax + comp[b, 2, 4] * ay + comp[b, 2, 5] * az
+        c3 = comp[b, 3, 3] * ax + comp[b, 3, 4] * ay + comp[b, 3, 5] * az
+        c4 = comp[b, 4, 3] * ax + comp[b, 4, 4] * ay + comp[b, 4, 5] * az
+        c5 = comp[b, 5, 3] * ax + comp[b, 5, 4] * ay + comp[b, 5, 5] * az
+        m[i, i] = ax * c3 + ay * c4 + az * c5
         j = b
         while j > 0:
-            nxt[:] = 0.0
-            _to_parent_add(xforms[j], col, nxt)
-            col[:] = nxt
+            # X_j^T F: [R f_lin; R f_ang + p x (R f_lin)]
+            fx = xforms[j, 0, 0] * c0 + xforms[j, 0, 1] * c1 + xforms[j, 0, 2] * c2
+            fy = xforms[j, 1, 0] * c0 + xforms[j, 1, 1] * c1 + xforms[j, 1, 2] * c2
+            fz = xforms[j, 2, 0] * c0 + xforms[j, 2, 1] * c1 + xforms[j, 2, 2] * c2
+            px, py, pz = xforms[j, 3, 0], xforms[j, 3, 1], xforms[j, 3, 2]
+            n3 = xforms[j, 0, 0] * c3 + xforms[j, 0, 1] * c4 + xforms[j, 0, 2] * c5 + \
+                py * fz - pz * fy
+            n4 = xforms[j, 1, 0] * c3 + xforms[j, 1, 1] * c4 + xforms[j, 1, 2] * c5 + \
+                pz * fx - px * fz
+            n5 = xforms[j, 2, 0] * c3 + xforms[j, 2, 1] * c4 + xforms[j, 2, 2] * c5 + \
+                px * fy - py * fx
+            c0, c1, c2, c3, c4, c5 = fx, fy, fz, n3, n4, n5
             j -= 1
             if j > 0:
                 k = 5 + j
-                m[i, k] = axes[j, 0] * col[3] + axes[j, 1] * col[4] + axes[j, 2] * col[5]
+                m[i, k] = axes[j, 0] * c3 + axes[j, 1] * c4 + axes[j, 2] * c5
                 m[k, i] = m[i, k]
             else:
-                m[0:6, i] = col
-                m[i, 0:6] = col
+                m[0, i] = m[i, 0] = c0
+                m[1, i] = m[i, 1] = c1
+                m[2, i] = m[i, 2] = c2
+                m[3, i] = m[i, 3] = c3
+                m[4, i] = m[i, 4] = c4
+                m[5, i] = m[i, 5] = c5
 
 
 @_jit
 def _cholesky_solve_inplace(m: np.ndarray, x: np.ndarray) -> None:
-    """Solve ``m x = b`` with ``b`` given in ``x``; ``m`` is overwritten by its factor."""
+    """Solve ``m x = b`` with ``b`` given in ``x``; ``m`` is overwritten by its factor.
+
+    ``m = U^T U`` (``U`` upper triangular: Cholesky, ``L = U^T``) in the right-looking
+    (outer-product) order on the rows of the upper triangle: the updates of one step are
+    independent and run along contiguous memory. On return the strict upper triangle of
+    ``m`` holds ``U`` and the diagonal ``1 / U_jj`` (one division per row). Only the upper
+    triangle of ``m`` is read.
+    """
     n = m.shape[0]
-    low = m  # the lower triangle of m becomes L (reads of m[i, j], i >= j, come first)
     for j in range(n):
         s = m[j, j]
-        for k in range(j):
-            s -= low[j, k] * low[j, k]
         if not s > 0.0:  # also catches NaN
             raise ValueError("mass matrix is not positive definite (or not finite)")
-        d = np.sqrt(s)
-        low[j, j] = d
+        inv_d = 1.0 / np.sqrt(s)
+        m[j, j] = inv_d
         for i in range(j + 1, n):
-            s = m[i, j]
-            for k in range(j):
-                s -= low[i, k] * low[j, k]
-            low[i, j] = s / d
-    for i in range(n):
-        s = x[i]
-        for k in range(i):
-            s -= low[i, k] * x[k]
-        x[i] = s / low[i, i]
-    for i in range(n - 1, -1, -1):
+            m[j, i] *= inv_d
+        for c in range(j + 1, n):
+            u = m[j, c]
+            for i in range(c, n):
+                m[c, i] -= u * m[j, i]
+    for k in range(n):  # U^T y = b
+        xk = x[k] * m[k, k]
+        x[k] = xk
+        for i in range(k + 1, n):
+            x[i] -= m[k, i] * xk
+    for i in range(n - 1, -1, -1):  # U x = y
         s = x[i]
         for k in range(i + 1, n):
-            s -= low[k, i] * x[k]
-        x[i] = s / low[i, i]
+            s -= m[i, k] * x[k]
+        x[i] = s * m[i, i]
 
 
 @_jit
@@ -666,13 +857,17 @@ def _forward_dynamics_into(q: np.ndarray, w: np.ndarray, forces: np.ndarray,
 
 @_jit
 def _qdot_into(q: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
-    """``qdot = B(q) w`` (Eq. 11) into ``out``, without forming ``B``."""
-    rot = np.empty((3, 3))
-    _rotation_rpy_into(q[3], q[4], q[5], rot)
+    """``qdot = B(q) w`` (Eq. 11) into ``out``, without forming ``B`` (no allocation)."""
     cr, sr = np.cos(q[3]), np.sin(q[3])
-    cp, tp = np.cos(q[4]), np.tan(q[4])
-    for i in range(3):
-        out[i] = rot[i, 0] * w[0] + rot[i, 1] * w[1] + rot[i, 2] * w[2]
+    cp, sp = np.cos(q[4]), np.sin(q[4])
+    cy, sy = np.cos(q[5]), np.sin(q[5])
+    u, v, wz = w[0], w[1], w[2]
+    # R = Rz(yaw) Ry(pitch) Rx(roll) (Fossen Eq. 2.18) times the linear velocity
+    out[0] = cy * cp * u + (-sy * cr + cy * sp * sr) * v + (sy * sr + cy * cr * sp) * wz
+    out[1] = sy * cp * u + (cy * cr + sr * sp * sy) * v + (-cy * sr + sp * sy * cr) * wz
+    out[2] = -sp * u + cp * sr * v + cp * cr * wz
+    # T(Theta) (Fossen Eq. 2.29) times the angular velocity
+    tp = sp / cp
     out[3] = w[3] + sr * tp * w[4] + cr * tp * w[5]
     out[4] = cr * w[4] - sr * w[5]
     out[5] = (sr * w[4] + cr * w[5]) / cp

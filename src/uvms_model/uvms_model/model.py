@@ -131,6 +131,10 @@ class UvmsModel:
             act[3:6, i] = np.cross(np.asarray(th.position), d)
         for j in range(self.n_joints):
             act[6 + j, len(cfg.thrusters) + j] = 1.0
+        # the kernels read only the upper triangles of the body inertias (kernels.crba)
+        if not np.allclose(inertia, inertia.transpose(0, 2, 1), rtol=1e-12, atol=0.0):
+            raise ValueError("body inertias must be symmetric (rigid body + added mass)")
+        inertia = 0.5 * (inertia + inertia.transpose(0, 2, 1))
         self._tree, self._axes, self._inertia = tree, axes, inertia
         self._restoring, self._drag6, self._strip, self._ee = restoring, drag6, strip, ee
         self._gravity_dir = np.array([0.0, 0.0, 1.0])  # world_ned: gravity points down (+z)
