@@ -52,11 +52,11 @@ _PITCH_SINGULAR_COS = 1e-3
 # build and CPU, a few ulp from strict IEEE order); no-NaN / no-inf assumptions are NOT, so
 # the finiteness checks stay real. error_model "numpy": a division by zero gives inf / NaN
 # (caught by those checks) instead of a Python exception branch in every division.
-_FLAGS = {"cache": True, "nogil": True, "error_model": "numpy",
-          "fastmath": {"contract", "reassoc", "nsz", "arcp"}}
-_jit = numba.njit(**_FLAGS)
+_FASTMATH = {"contract", "reassoc", "nsz", "arcp"}
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=_FASTMATH)
 # small helpers are inlined at the numba IR level: no call overhead, no array-view refcounts
-_jit_inline = numba.njit(**_FLAGS, inline="always")
+_jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=_FASTMATH,
+                         inline="always")
 
 
 @_jit

@@ -556,3 +556,20 @@ class ActuatedStepper:
             m._vec(actuator_state, p, "actuator_state"), u, eff, self._kind, self._p1,
             self._p2, self._fmin, self._fmax, float(dt), int(steps), self._a, self._b,
             *self._tail, m._current(current))
+
+    def call_validated(self, q: FloatArray, w: FloatArray, actuator_state: FloatArray,
+                       command: FloatArray, dt: float, steps: int, efficiency: FloatArray,
+                       current: FloatArray | None
+                       ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """:meth:`__call__` without its argument checks, for a caller that keeps them.
+
+        The caller guarantees what ``__call__`` checks: contiguous float64 vectors of the
+        model's sizes, a finite ``command`` within the limits, ``efficiency`` in [0, 1],
+        ``dt > 0`` and an integer ``steps >= 0`` (the plant, once per control period,
+        where the checks cost a fifth of a 10-step call). The kernel still rejects a
+        non-finite state or the pitch singularity.
+        """
+        return k.plant_steps(q, w, actuator_state, command, efficiency, self._kind,
+                             self._p1, self._p2, self._fmin, self._fmax, dt, steps,
+                             self._a, self._b, *self._tail,
+                             self._model._no_current if current is None else current)

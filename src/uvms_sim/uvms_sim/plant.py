@@ -91,6 +91,8 @@ class Plant:
             [n.position_sd_m] * 3 + [n.angle_sd_rad] * (3 + nj)
             + [n.linear_velocity_sd_mps] * 3 + [n.angular_velocity_sd_radps] * (3 + nj))
         self._step_count = 0
+        cur = config.current
+        self._still_water = not any(cur.velocity_ned) and not any(cur.amplitude_ned)
         self._efficiency = np.array(config.actuator_efficiency, dtype=np.float64)
         self._flagged = self._efficiency < config.fault_flag_below
         self._pending: list[tuple[int, str, float]] = []  # (due step, actuator, reported)
@@ -135,10 +137,9 @@ class Plant:
 
     def _current(self) -> FloatArray | None:
         """Return the current held over the next period (``None``: still water, fast path)."""
-        c = self.config.current
-        if not any(c.velocity_ned) and not any(c.amplitude_ned):
+        if self._still_water:
             return None
-        return c.at(self.time)
+        return self.config.current.at(self.time)
 
     def actuator_state(self) -> FloatArray:
         """Return the actuator states (rad/s: Yoerger thrusters; N, N m: first order)."""
@@ -174,8 +175,10 @@ class Plant:
             raise ValueError(f'duration: the plant advances by its control period {period} s '
                              f'(got {duration})')
         self._command = np.minimum(np.maximum(u, self._fmin), self._fmax)
-        q, w, xa, applied = self._stepper(self._q, self._w, self._xa, self._command, self._dt,
-                                          self._steps, self._efficiency, self._current())
+        # state, efficiency and current are the plant's own, already valid: no re-checks
+        q, w, xa, applied = self._stepper.call_validated(
+            self._q, self._w, self._xa, self._command, self._dt, self._steps,
+            self._efficiency, self._current())
         self._q, self._w, self._xa, self._applied = q, w, xa, applied
         self._step_count += self._steps
 
