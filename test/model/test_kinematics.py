@@ -165,3 +165,26 @@ def test_inputs_of_any_layout_give_the_same_result(paper_model: UvmsModel) -> No
             paper_model.forward_dynamics(variant, w, np.zeros(11)), expected)
     np.testing.assert_array_equal(paper_model.forward_dynamics(q, w, [0] * 11), expected)
     assert list(k.forward_dynamics.signatures) == compiled  # no run-time recompilation
+
+
+@pytest.mark.parametrize("pitch", [0.0, 0.3, -1.2, 1.55])
+def test_plant_qdot_from_the_rotation_matches_b_of_q(paper_model: UvmsModel,
+                                                     pitch: float) -> None:
+    # The RK4 kernels take qdot = B(q) w from the rotation the forward dynamics computed
+    # (one square root for T(Theta) instead of six trigonometric calls): it must be the
+    # explicit B(q) of Eq. 11, built from sines and cosines, up to pitch 89 deg.
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q, w = random_state(paper_model, rng)
+        q[3] = rng.uniform(-np.pi, np.pi)
+        q[4] = pitch
+        q[5] = rng.uniform(-np.pi, np.pi)
+        nb = paper_model.n_joints + 1
+        rot_world = np.empty((nb + 1, 3, 3))
+        k.kinematics(q, paper_model._tree, paper_model._axes, paper_model._ee,
+                     np.empty((nb + 1, 4, 3)), rot_world, np.empty((nb + 1, 3)))
+        out = np.empty(paper_model.dof)
+        k._qdot_from_rotation(q, w, rot_world, out)
+        expected = paper_model.velocity_transform(q) @ w
+        np.testing.assert_allclose(out, expected, rtol=1e-12,
+                                   atol=1e-13 / np.cos(pitch) ** 2 * np.abs(w).max())

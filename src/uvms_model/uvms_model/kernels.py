@@ -855,22 +855,26 @@ def _forward_dynamics_into(q: np.ndarray, w: np.ndarray, forces: np.ndarray,
     _cholesky_solve_inplace(m, out)
 
 
-@_jit
-def _qdot_into(q: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
-    """``qdot = B(q) w`` (Eq. 11) into ``out``, without forming ``B`` (no allocation)."""
-    cr, sr = np.cos(q[3]), np.sin(q[3])
-    cp, sp = np.cos(q[4]), np.sin(q[4])
-    cy, sy = np.cos(q[5]), np.sin(q[5])
+@_jit_inline
+def _qdot_from_rotation(q: np.ndarray, w: np.ndarray, rot_world: np.ndarray,
+                        out: np.ndarray) -> None:
+    """``qdot = B(q) w`` (Eq. 11) from the vehicle's rotation ``rot_world[0]`` of ``q``.
+
+    With ``R = Rz Ry Rx`` the last row is ``(-sin p, cos p sin r, cos p cos r)``, so
+    ``T(Theta)`` (Fossen Eq. 2.29) follows from ``R`` with one square root instead of six
+    trigonometric calls (the forward dynamics computed ``R`` already). ``|pitch| < 90 deg``.
+    """
+    r20, r21, r22 = rot_world[0, 2, 0], rot_world[0, 2, 1], rot_world[0, 2, 2]
     u, v, wz = w[0], w[1], w[2]
-    # R = Rz(yaw) Ry(pitch) Rx(roll) (Fossen Eq. 2.18) times the linear velocity
-    out[0] = cy * cp * u + (-sy * cr + cy * sp * sr) * v + (sy * sr + cy * cr * sp) * wz
-    out[1] = sy * cp * u + (cy * cr + sr * sp * sy) * v + (-cy * sr + sp * sy * cr) * wz
-    out[2] = -sp * u + cp * sr * v + cp * cr * wz
-    # T(Theta) (Fossen Eq. 2.29) times the angular velocity
-    tp = sp / cp
+    for i in range(3):
+        out[i] = rot_world[0, i, 0] * u + rot_world[0, i, 1] * v + rot_world[0, i, 2] * wz
+    cp2 = r21 * r21 + r22 * r22  # cos^2 pitch
+    inv_cp = 1.0 / np.sqrt(cp2)
+    sr, cr = r21 * inv_cp, r22 * inv_cp
+    tp = -r20 * inv_cp  # tan pitch
     out[3] = w[3] + sr * tp * w[4] + cr * tp * w[5]
     out[4] = cr * w[4] - sr * w[5]
-    out[5] = (sr * w[4] + cr * w[5]) / cp
+    out[5] = (sr * w[4] + cr * w[5]) * inv_cp
     for i in range(6, q.shape[0]):
         out[i] = w[i]
 
@@ -902,9 +906,9 @@ def rk4_step(q: np.ndarray, w: np.ndarray, forces: np.ndarray, dt: float, tree: 
     wsv[:] = w
     weights = (0.5, 0.5, 1.0)
     for i in range(4):
-        _qdot_into(qs, wsv, kq[i])
         _forward_dynamics_into(qs, wsv, forces, tree, axes, inertia, restoring, drag6, strip,
                                ee, gravity_dir, act, ws, kw[i], added, current)
+        _qdot_from_rotation(qs, wsv, ws[1], kq[i])
         if i < 3:
             h = weights[i] * dt
             for j in range(n):
@@ -1233,9 +1237,9 @@ def plant_steps(q: np.ndarray, w: np.ndarray, xa: np.ndarray, command: np.ndarra
                         ax += a * kx[m, j]
                 xs[j] = xc[j] + dt * ax
             _actuator_outputs(xs, command, kind, p2, efficiency, fmin, fmax, forces)
-            _qdot_into(qs, wsv, kq[st])
             _forward_dynamics_into(qs, wsv, forces, tree, axes, inertia, restoring, drag6,
                                    strip, ee, gravity_dir, act, ws, kw[st], added, current)
+            _qdot_from_rotation(qs, wsv, ws[1], kq[st])
             _actuator_rates(xs, command, kind, p1, p2, kx[st])
         for j in range(n):
             sq = 0.0
