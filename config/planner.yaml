@@ -109,6 +109,22 @@ planner_node:
       policy: reassign
       rank_tolerance: 0.001      # singular values below this x the largest count as lost
 
+    singularity:
+      # Singularity robustness (docs/planner.md). s = smallest retained singular value of
+      # a band's J W^-1/2 (m/rad for unit weights; the paper's bent arm starts at 0.82,
+      # the lateral arm of uvms_lateral_arm.yaml at 0.63).
+      # Damped least squares in every band (Chiaverini 1997, after Nakamura & Hanafusa
+      # 1986): lambda^2 = (1 - (s/threshold)^2) max_damping^2 below the threshold; the
+      # task acceleration damping withholds is reassigned/removed and reported.
+      damping_threshold: 0.15    # m/rad; 0 switches damping off
+      max_damping: 0.1           # lambda_max (m/rad): the damped inverse stays below 1/(2 lambda)
+      # Avoidance: null-space gradient of V = gain/2 (1 - s/threshold)^2 on the fastest
+      # band's s (the arm), active below the threshold: the slower bands' null space
+      # moves the arm away from its singularity while they keep the task.
+      avoidance_threshold: 0.8   # m/rad; a wide, gentle band (a narrow one needs a stiff push)
+      avoidance_gain: 5.0        # rad^2/s^2; 0 switches the avoidance off
+      gradient_rate_hz: 200.0    # rate at which d s/dq is re-evaluated while active (Hz)
+
     time_scaling:
       # none: plan at path.period. auto: stretch the period to the shortest one whose
       # plan keeps every actuator within limit_fraction of its limit.

@@ -108,3 +108,74 @@ def test_rank_loss_of_the_planar_arm_is_detected(paper_model):
     assert s[2] < 1e-12 * s[0]
     sw = np.sqrt(winv)
     np.testing.assert_allclose(Jp, sw[:, None] * np.linalg.pinv(J * sw, rcond=1e-6), atol=1e-10)
+
+
+def _lateral_arm_matrix(lateral_model, q3):
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.2, 0.3, -0.3, q3])
+    J = lateral_model.jacobian(q)[:3]
+    winv = np.array([0.0] * 6 + [1.0] * 3)  # the arm band: joints only, unit weights
+    return np.ascontiguousarray(J * np.sqrt(winv))
+
+
+def test_damping_schedule_is_continuous_and_bounded():
+    eps, lam_max = 0.15, 0.1
+    assert kernel.damping_schedule(eps, eps, lam_max) == 0.0
+    assert kernel.damping_schedule(0.5, eps, lam_max) == 0.0
+    assert kernel.damping_schedule(0.0, eps, lam_max) == pytest.approx(lam_max ** 2)
+    assert kernel.damping_schedule(eps * (1 - 1e-9), eps, lam_max) < 1e-10
+    assert kernel.damping_schedule(0.01, 0.0, lam_max) == 0.0  # threshold 0: off
+
+
+def test_damped_inverse_is_the_exact_one_away_from_singularities(lateral_model):
+    # the lateral arm bent at the elbow: sigma_min ~ 0.6, above the damping threshold
+    a = _lateral_arm_matrix(lateral_model, -1.6)
+    s = np.linalg.svd(a, compute_uv=False)
+    assert s[2] > 0.3
+    ur, apinv, apinv_d, smin, lam2 = kernel.damped_band_inverse(a, 1e-3, 0.15, 0.1)
+    assert smin == pytest.approx(s[2], rel=1e-9) and lam2 == 0.0
+    np.testing.assert_allclose(apinv_d, apinv, atol=1e-12)
+    np.testing.assert_allclose(apinv_d, np.linalg.pinv(a), atol=1e-9)
+    np.testing.assert_allclose(a @ apinv_d, np.eye(3), atol=1e-10)
+
+
+@pytest.mark.parametrize("q3", [0.05, 1e-3, 1e-5])
+def test_damped_inverse_near_the_elbow_singularity(lateral_model, q3):
+    """Against the closed form A^T (A A^T + lambda^2 I)^-1 and bounded by 1/(2 lambda)."""
+    eps, lam_max = 0.15, 0.1
+    a = _lateral_arm_matrix(lateral_model, q3)  # almost straight elbow
+    s = np.linalg.svd(a, compute_uv=False)
+    ur, apinv, apinv_d, smin, lam2 = kernel.damped_band_inverse(a, 1e-6, eps, lam_max)
+    assert s[2] < eps
+    lam2_expected = (1 - (s[2] / eps) ** 2) * lam_max ** 2  # Chiaverini (1997)
+    assert smin == pytest.approx(s[2], rel=1e-5, abs=1e-9)
+    assert lam2 == pytest.approx(lam2_expected, rel=1e-6)
+    closed = a.T @ np.linalg.inv(a @ a.T + lam2_expected * np.eye(3))
+    np.testing.assert_allclose(apinv_d, closed, atol=1e-8)
+    # bounded: the largest gain of the damped inverse is max s/(s^2 + lambda^2) <= 1/(2 lambda)
+    assert np.linalg.norm(apinv_d, 2) <= 1.0 / (2.0 * np.sqrt(lam2_expected)) + 1e-9
+    # the undamped one grows like 1/sigma_min
+    assert np.linalg.norm(np.linalg.pinv(a), 2) == pytest.approx(1 / s[2], rel=1e-6)
+    # what damping realizes: a a^# = U S^2 / (S^2 + lambda^2) U^T (the rest is reported)
+    u, _, _ = np.linalg.svd(a)
+    np.testing.assert_allclose(a @ apinv_d, u @ np.diag(s ** 2 / (s ** 2 + lam2_expected)) @ u.T,
+                               atol=1e-8)
+
+
+def test_singularity_gradient_against_finite_differences_of_numpy_svd(lateral_model):
+    q = np.array([0.1, 0.0, 0.0, 0.05, -0.05, 0.2, 0.3, -0.3, -0.4])
+    rows = np.array([0, 1, 2], np.int64)
+    sw = np.array([0.0] * 6 + [1.0] * 3)
+    m = lateral_model
+    g = kernel.singularity_gradient(q, rows, sw, 1e-3, m._tree, m._axes, m._ee, np.zeros(9))
+
+    def smin(qq):
+        return np.linalg.svd(m.jacobian(qq)[:3] * sw, compute_uv=False)[2]
+
+    h = 1e-5
+    ref = np.zeros(9)
+    for i in range(6, 9):
+        e = np.zeros(9)
+        e[i] = h
+        ref[i] = (smin(q + e) - smin(q - e)) / (2 * h)
+    np.testing.assert_allclose(g, ref, atol=1e-6)
+    assert g[8] < 0  # bending the elbow further (q3 more negative) moves away from sigma = 0

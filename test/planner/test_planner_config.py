@@ -48,6 +48,10 @@ def test_round_trip_through_parameters(base_config):
     ("path.coordinates", ["x", "q"], "path.coordinates"),
     ("path.coordinates", ["x", True], "path.coordinates: must be an array of non-empty str"),
     ("output_rate_hz", 5000.0, "output_rate_hz"),
+    ("singularity.max_damping", 0.0, "singularity.max_damping: must be > 0 when"),
+    ("singularity.damping_threshold", -0.1, "singularity.damping_threshold: must be >="),
+    ("singularity.avoidance_threshold", 0.0, "singularity.avoidance_threshold: must be > 0"),
+    ("singularity.gradient_rate_hz", 0.0, "singularity.gradient_rate_hz"),
     ("no_such_parameter", 1, "no_such_parameter: unknown parameter"),
     ("path.waypoints.t", [0.0, 1.0], "path.waypoints.t: waypoints are used only"),
 ])

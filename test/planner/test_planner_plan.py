@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from uvms_model import TERM_DRAG
+import uvms_planner as up
 
 METHODS = ["udmp_partial", "udmp_total", "cmp"]
 
@@ -93,3 +94,61 @@ def test_drag_term_lowers_drag_power_without_moving_the_path(plans, paper_model)
     assert p1 < 0.97 * p0
     np.testing.assert_allclose(with_drag.task_path, without.task_path)
     assert np.abs(with_drag.task_fk - with_drag.task_path).max() < 1e-4
+
+
+def _arm_sigma_min(model, plan, idx):
+    """Smallest singular value of the arm band's J W^-1/2, by numpy's SVD (independent)."""
+    sw = np.sqrt(plan.bands.inverse_weights[-1])
+    return np.array([np.linalg.svd(model.jacobian(plan.q[i])[:3] * sw, compute_uv=False)[2]
+                     for i in idx])
+
+
+def test_case_one_on_the_lateral_arm_is_admissible_and_periodic(plans, lateral_model):
+    """Case I used to drive this arm into its elbow singularity (PlanningError)."""
+    plan = plans("lateral", method="udmp_partial")
+    cfg = plan.config
+    idx = np.arange(0, plan.times.size, 25)
+    x = _task_of(lateral_model, plan.q[idx], [0, 1, 2])
+    assert np.linalg.norm(x - plan.task_path[idx], axis=1).max() < 1e-4  # issue: 1 mm
+    np.testing.assert_allclose(plan.task_path, plan.requested_task_path, atol=0)
+    jqd = np.array([lateral_model.jacobian(plan.q[i])[:3] @ plan.qd[i] for i in idx])
+    assert np.abs(jqd - plan.task_velocity[idx]).max() < 1e-3
+    per = int(round(plan.period / plan.times[1]))
+    assert np.abs(plan.q[-1] - plan.q[-1 - per]).max() < 1e-3
+    assert np.abs(plan.q[-1 - per] - plan.q[-1 - 2 * per]).max() < 1e-3
+    # the avoidance keeps the arm clear of the singularity (checked by numpy's SVD) ...
+    sig = _arm_sigma_min(lateral_model, plan, idx)
+    np.testing.assert_allclose(sig, plan.band_sigma[-1, idx], rtol=1e-6, atol=1e-9)
+    assert sig.min() > cfg.singularity_damping_threshold
+    rep = plan.realizability
+    assert rep.sigma_min[-1] == pytest.approx(plan.band_sigma[-1].min())
+    # ... so nothing was damped, and the lateral arm realizes the whole high band
+    assert np.all(rep.damping_time == 0.0) and np.all(rep.damped_peak == 0.0)
+    assert np.all(rep.accel_peak < 1e-9) and np.all(rep.lost_peak < 1e-9)
+
+
+def test_damping_alone_carries_case_one_through_and_reports_what_it_withheld(plans,
+                                                                             lateral_model):
+    # without the avoidance term the arm reaches its elbow singularity ...
+    with pytest.raises(up.PlanningError, match="diverged"):
+        plans("lateral", method="udmp_partial", singularity__avoidance_gain=0.0,
+              singularity__damping_threshold=0.0, periods=1)
+    # ... and the damped inverse keeps the plan finite and on the path
+    plan = plans("lateral", method="udmp_partial", singularity__avoidance_gain=0.0)
+    rep = plan.realizability
+    arm = rep.band_names.index("arm")
+    assert rep.sigma_min[arm] < plan.config.singularity_damping_threshold
+    assert rep.damping_time[arm] > 0.0
+    assert rep.damping_peak[arm] <= plan.config.singularity_max_damping + 1e-12
+    # what damping withheld is reported, and it is part of what the arm band handed on
+    assert rep.damped_peak[arm].max() > 0.1
+    assert np.all(rep.accel_peak[arm] >= rep.damped_peak[arm] - 1e-12)
+    assert np.all(rep.lost_peak < 1e-9)  # the vehicle band realized it
+    # independently: the arm band's own task acceleration falls short where it was damped
+    idx = np.flatnonzero(plan.band_sigma[arm] < 0.5 * plan.config.singularity_damping_threshold)
+    assert idx.size > 0
+    idx = idx[::max(1, idx.size // 50)]
+    x = _task_of(lateral_model, plan.q[idx], [0, 1, 2])
+    assert np.linalg.norm(x - plan.task_path[idx], axis=1).max() < 1e-3  # still admissible
+    np.testing.assert_allclose(plan.band_qd.sum(axis=0), plan.qd, atol=1e-12)
+    assert np.abs(plan.unrealized[arm, idx]).max() > 0.0

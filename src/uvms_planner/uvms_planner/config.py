@@ -98,6 +98,11 @@ class PlannerConfig:
     exchange_frequency: float = 0.05
     realizability_policy: str = "reassign"
     rank_tolerance: float = 1e-3
+    singularity_damping_threshold: float = 0.15
+    singularity_max_damping: float = 0.1
+    singularity_avoidance_threshold: float = 0.8
+    singularity_avoidance_gain: float = 5.0
+    singularity_gradient_rate_hz: float = 200.0
     time_scaling: str = "none"
     limit_fraction: float = 0.9
     max_scale: float = 8.0
@@ -187,6 +192,11 @@ _FIELD_OF_PARAM: dict[str, str] = {
     "clik.band_exchange_frequency": "exchange_frequency",
     "realizability.policy": "realizability_policy",
     "realizability.rank_tolerance": "rank_tolerance",
+    "singularity.damping_threshold": "singularity_damping_threshold",
+    "singularity.max_damping": "singularity_max_damping",
+    "singularity.avoidance_threshold": "singularity_avoidance_threshold",
+    "singularity.avoidance_gain": "singularity_avoidance_gain",
+    "singularity.gradient_rate_hz": "singularity_gradient_rate_hz",
     "time_scaling.mode": "time_scaling",
     "time_scaling.limit_fraction": "limit_fraction",
     "time_scaling.max_scale": "max_scale",
@@ -414,6 +424,29 @@ def _build(params: dict[str, Any]) -> PlannerConfig:
         POLICIES)
     out["rank_tolerance"] = _real("realizability.rank_tolerance",
                                   kw.get("rank_tolerance", base.rank_tolerance), 1e-12, 0.5)
+    out["singularity_damping_threshold"] = _real(
+        "singularity.damping_threshold",
+        kw.get("singularity_damping_threshold", base.singularity_damping_threshold), 0.0, 100.0)
+    out["singularity_max_damping"] = _real(
+        "singularity.max_damping",
+        kw.get("singularity_max_damping", base.singularity_max_damping), 0.0, 100.0)
+    if out["singularity_damping_threshold"] > 0.0 and out["singularity_max_damping"] == 0.0:
+        raise _fail("singularity.max_damping", "must be > 0 when singularity.damping_threshold "
+                    "is > 0 (set the threshold to 0 to switch damping off)", 0.0)
+    out["singularity_avoidance_threshold"] = _real(
+        "singularity.avoidance_threshold",
+        kw.get("singularity_avoidance_threshold", base.singularity_avoidance_threshold), 0.0,
+        100.0)
+    out["singularity_avoidance_gain"] = _real(
+        "singularity.avoidance_gain",
+        kw.get("singularity_avoidance_gain", base.singularity_avoidance_gain), 0.0, 1.0e4)
+    if out["singularity_avoidance_gain"] > 0.0 and out["singularity_avoidance_threshold"] == 0.0:
+        raise _fail("singularity.avoidance_threshold", "must be > 0 when "
+                    "singularity.avoidance_gain is > 0", 0.0)
+    out["singularity_gradient_rate_hz"] = _real(
+        "singularity.gradient_rate_hz",
+        kw.get("singularity_gradient_rate_hz", base.singularity_gradient_rate_hz), 0.1,
+        out["internal_rate_hz"])
     out["time_scaling"] = _choice("time_scaling.mode",
                                   kw.get("time_scaling", base.time_scaling), SCALINGS)
     out["limit_fraction"] = _real("time_scaling.limit_fraction",

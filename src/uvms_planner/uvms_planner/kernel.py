@@ -94,6 +94,112 @@ def range_basis(a: np.ndarray, rank_tol: float) -> tuple[np.ndarray, np.ndarray]
 
 
 @_jit
+def damping_schedule(sigma_min: float, threshold: float, max_damping: float) -> float:
+    """Squared damping factor ``lambda^2`` of the damped least-squares inverse.
+
+    Chiaverini (1997), after Nakamura & Hanafusa (1986)::
+
+        lambda^2 = 0                                          sigma_min >= eps
+        lambda^2 = (1 - (sigma_min / eps)^2) lambda_max^2      sigma_min <  eps
+
+    ``sigma_min`` is the smallest retained singular value of the band matrix
+    ``A = J W^-1/2`` (m/rad for unit weights), ``eps`` = ``threshold``, ``lambda_max`` =
+    ``max_damping`` (same unit). ``threshold <= 0`` switches damping off.
+    """
+    if threshold <= 0.0 or sigma_min >= threshold:
+        return 0.0
+    r = sigma_min / threshold
+    return (1.0 - r * r) * max_damping * max_damping
+
+
+@_jit
+def damped_band_inverse(a: np.ndarray, rank_tol: float, threshold: float,
+                        max_damping: float
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """Range basis, exact and damped pseudoinverses of a band matrix ``a`` (m x k).
+
+    With ``a a^T = U S^2 U^T`` and the rank ``r`` of :func:`range_basis`
+    (``s_i > rank_tol s_max``, directions below it are lost exactly, e.g. the planar arm's
+    lateral one):
+
+    ``a^+ = a^T U_r S_r^-2 U_r^T`` (exact, for the null-space projector ``I - a^+ a``),
+    ``a^# = a^T U_r (S_r^2 + lambda^2 I)^-1 U_r^T`` (damped least squares,
+    ``lambda^2`` from :func:`damping_schedule` on ``sigma_min = s_r``). For full rank
+    ``a^# = a^T (a a^T + lambda^2 I)^-1`` (Wampler 1986; Nakamura & Hanafusa 1986). The
+    task part that ``a^#`` realizes is ``a a^# = U_r S_r^2 (S_r^2 + lambda^2)^-1 U_r^T``;
+    the rest, ``(I - a a^#) xdd``, is what damping withheld (reassigned or removed, and
+    reported, like the exact rank loss). ``a^#`` is bounded by ``1 / (2 lambda)``.
+
+    Returns
+    -------
+    ur : (m, r) array
+    apinv, apinv_damped : (k, m) arrays
+    sigma_min : float
+        Smallest retained singular value (0 if ``r = 0``).
+    lam2 : float
+        ``lambda^2`` used.
+    """
+    lam, u = _jacobi_eig(a @ a.T)
+    smax = np.sqrt(max(lam[0], 0.0))
+    r = 0
+    for i in range(lam.shape[0]):
+        si = np.sqrt(max(lam[i], 0.0))
+        if si > rank_tol * smax and si > 1e-12:
+            r += 1
+    ur = np.ascontiguousarray(u[:, :r])
+    smin = np.sqrt(max(lam[r - 1], 0.0)) if r > 0 else 0.0
+    lam2 = damping_schedule(smin, threshold, max_damping)
+    inv = np.zeros((r, r))
+    invd = np.zeros((r, r))
+    for i in range(r):
+        inv[i, i] = 1.0 / lam[i]
+        invd[i, i] = 1.0 / (lam[i] + lam2)
+    apinv = a.T @ (ur @ inv @ ur.T)
+    apinv_d = a.T @ (ur @ invd @ ur.T)
+    return ur, apinv, apinv_d, smin, lam2
+
+
+@_jit
+def _band_sigma_min(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_tol: float,
+                    tree: np.ndarray, axes: np.ndarray, ee: np.ndarray,
+                    zero: np.ndarray) -> float:
+    _, jr = _task(q, rows, tree, axes, ee, zero)
+    lam, _ = _jacobi_eig((jr * sw) @ (jr * sw).T)
+    smax = np.sqrt(max(lam[0], 0.0))
+    smin = 0.0
+    for i in range(lam.shape[0]):
+        si = np.sqrt(max(lam[i], 0.0))
+        if si > rank_tol * smax and si > 1e-12:
+            smin = si
+    return smin
+
+
+@_jit
+def singularity_gradient(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_tol: float,
+                         tree: np.ndarray, axes: np.ndarray, ee: np.ndarray,
+                         zero: np.ndarray) -> np.ndarray:
+    """``d sigma_min / dq`` of the band matrix ``J W^-1/2`` (central differences).
+
+    Only coordinates the band moves (``sw > 0``) and not the vehicle position (the task
+    Jacobian does not depend on it) are differenced: 2 kinematics calls each.
+    """
+    n = q.shape[0]
+    g = np.zeros(n)
+    qq = q.copy()
+    step = 1e-6
+    for i in range(3, n):
+        if sw[i] == 0.0:
+            continue
+        qq[i] = q[i] + step
+        sp = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee, zero)
+        qq[i] = q[i] - step
+        sm = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee, zero)
+        qq[i] = q[i]
+        g[i] = (sp - sm) / (2.0 * step)
+    return g
+
+
+@_jit
 def _task(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.ndarray,
           ee: np.ndarray, zero: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     pos, rot, jac, _ = mk.end_effector_kinematics(q, zero, tree, axes, ee)
@@ -169,7 +275,9 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
               a_ref: np.ndarray, winv: np.ndarray, kappa: np.ndarray, drag_on: bool,
               position_time: float, drag_every: int, k_post: float, d_post: float,
               q_rest: np.ndarray,
-              policy: int, rank_tol: float, kp: float, kd: float, tree: np.ndarray,
+              policy: int, rank_tol: float, kp: float, kd: float,
+              sing_threshold: float, sing_max_damping: float, avoid_threshold: float,
+              avoid_gain: float, avoid_every: int, tree: np.ndarray,
               axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
               drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gdir: np.ndarray,
               added: np.ndarray, current: np.ndarray
@@ -182,7 +290,19 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
     task acceleration outside ``range(A_j)`` is handed to the next slower band
     (``policy`` reassign) or dropped (filter). A closed-loop inverse-kinematics term
     ``kp e + kd edot`` on the summed task error enters the fastest band and is always
-    reassigned. ``phidd_j = -kappa_j grad p - k_post (q - q_rest) - d_post qdot_j``.
+    reassigned.
+    ``phidd_j = -kappa_j grad p - k_post (q - q_rest) - d_post qdot_j + phidd_s``.
+
+    Singularity robustness: every band maps with the damped inverse of
+    :func:`damped_band_inverse` (``lambda^2`` of :func:`damping_schedule`, threshold
+    ``sing_threshold``, ``lambda_max = sing_max_damping``); the part of the task
+    acceleration that damping withholds goes down the same chain as the rank loss.
+    ``phidd_s = avoid_gain (1 - s/s_a)_+ (d s/dq) / s_a`` is the gradient of the
+    potential ``V = avoid_gain/2 (1 - s/s_a)_+^2`` in the smallest retained singular
+    value ``s`` of the *fastest* band's matrix (``s_a = avoid_threshold``): inside the
+    slower bands' null space it moves the fast subsystem away from its singularity while
+    the slower ones keep the task (Case I: the vehicle takes over). Evaluated every
+    ``avoid_every`` steps while active, zero when ``s >= s_a``.
     Reassigning with a time-varying projector does not keep each band's share periodic
     (the unrealizable part of a zero-mean acceleration need not have zero mean), so each
     band's task velocity error ``d_j = J qdot_j - xdot_j`` and its integral ``D_j`` feed
@@ -196,6 +316,10 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
     unrealized : (nb, n, m)   task acceleration moved out of (or removed from) each band
     lost : (n, m)             what not even the slowest band could realize
     x_target, x_fk, xd_fk : (n, m) target task path, FK(q) and J qdot
+    sigma, lam2 : (nb, n)     smallest retained singular value of each band's matrix and
+                              the damping ``lambda^2`` used
+    damped_sq, damped_peak : (nb, m)  sum of squares and peak of the task acceleration
+                              withheld by damping (within the range of the band)
     """
     dof = q0.shape[0]
     nb = winv.shape[0]
@@ -226,6 +350,14 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
     dvel = np.zeros((nb, m))
     j_prev1 = np.zeros((m, dof))
     j_prev2 = np.zeros((m, dof))
+    sigma_out = np.zeros((nb, n))
+    lam2_out = np.zeros((nb, n))
+    damped_sq = np.zeros((nb, m))
+    damped_peak = np.zeros((nb, m))
+    avoid = np.zeros(dof)
+    g_last = np.zeros(dof)
+    g_rate = np.zeros(dof)
+    g_age = -1  # steps since d s/dq was evaluated (-1: not active)
     for k in range(n):
         qd = np.zeros(dof)
         for j in range(nb):
@@ -260,7 +392,29 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
         removed = np.zeros(m)
         for j in range(nb - 1, -1, -1):
             a = jr * sw[j]
-            ur, apinv = range_basis(a, rank_tol)
+            ur, apinv, apinv_d, smin, lam2 = damped_band_inverse(
+                a, rank_tol, sing_threshold, sing_max_damping)
+            sigma_out[j, k] = smin
+            lam2_out[j, k] = lam2
+            proj = a @ apinv_d  # the damped projector a a^# (= U_r U_r^T undamped)
+            if j == nb - 1 and avoid_gain > 0.0:
+                if smin >= avoid_threshold:
+                    avoid[:] = 0.0
+                    g_age = -1
+                else:
+                    if g_age < 0 or g_age >= avoid_every:
+                        # d s/dq every avoid_every steps, linearly extrapolated between
+                        # (a held gradient would step qdd and spike the jerk)
+                        gs = singularity_gradient(q, rows, sw[j], rank_tol, tree, axes, ee,
+                                                  zero)
+                        g_rate = (gs - g_last) / (avoid_every * dt) if g_age >= 0 else (
+                            np.zeros(dof))
+                        g_last = gs
+                        g_age = 0
+                    g_now = g_last + (g_age * dt) * g_rate
+                    g_age += 1
+                    avoid[:] = (avoid_gain * (1.0 - smin / avoid_threshold)
+                                / avoid_threshold) * g_now
             dvel[j] = jr @ qdb[j] - band_vel[j, k]
             if policy == POLICY_FILTER:
                 # only the band's realizable share feeds back: the removed part stays out
@@ -269,18 +423,25 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
             nominal = band_acc[j, k] - jdot @ qdb[j] - d_exchange * dvel[j] - k_exchange * dint[j]
             if policy == POLICY_REASSIGN:
                 need = nominal + carry_n
-                real = ur @ (ur.T @ need)
+            else:
+                need = nominal
+            real = proj @ need
+            if lam2 > 0.0:
+                withheld = ur @ (ur.T @ need) - real
+                for i in range(m):
+                    damped_sq[j, i] += withheld[i] * withheld[i]
+                    damped_peak[j, i] = max(damped_peak[j, i], abs(withheld[i]))
+            if policy == POLICY_REASSIGN:
                 carry_n = need - real
                 unreal[j, k] = carry_n
             else:
-                real = ur @ (ur.T @ nominal)
                 unreal[j, k] = nominal - real
                 removed += nominal - real
             cneed = carry_c + (corr if j == nb - 1 else np.zeros(m))
-            creal = ur @ (ur.T @ cneed)
+            creal = proj @ cneed
             carry_c = cneed - creal
-            qj = sw[j] * (apinv @ (real + creal))
-            phi = -kappa[j] * grad - k_post * (q - q_rest) - d_post * qdb[j]
+            qj = sw[j] * (apinv_d @ (need + cneed))
+            phi = -kappa[j] * grad - k_post * (q - q_rest) - d_post * qdb[j] + avoid
             phim = sw[j] * phi
             qj += sw[j] * (phim - apinv @ (a @ phim))
             qddb[j] = qj
@@ -307,4 +468,5 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
             at = a_ref[k] - removed - d_exchange * (vt - v_ref[k]) - k_exchange * (xt - x_ref[k])
             xt = xt + dt * vt + 0.5 * dt * dt * at
             vt = vt + dt * at
-    return (q_out, qd_out, qdd_out, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk)
+    return (q_out, qd_out, qdd_out, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk,
+            sigma_out, lam2_out, damped_sq, damped_peak)

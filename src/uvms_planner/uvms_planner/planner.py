@@ -57,6 +57,18 @@ class RealizabilityReport:
         ``reassign``, the visible drop with ``filter``.
     lost_peak : (m,) array
         Peak of what not even the slowest band could realize (m/s^2; 0 unless singular).
+    sigma_min : (nb,) array
+        Smallest retained singular value of each band's ``J W_j^-1/2`` over the plan
+        (m/rad for unit weights): the distance of that band's subsystems from a
+        singularity.
+    damping_time : (nb,) array
+        Time (s) during which each band's inverse was damped (``sigma < threshold``).
+    damping_peak : (nb,) array
+        Largest damping factor ``lambda`` used in each band (same unit as ``sigma``).
+    damped_rms, damped_peak : (nb, m) arrays
+        RMS (whole plan) and peak of the task acceleration that damping withheld in each
+        band (m/s^2, rad/s^2): part of ``accel_*`` (it was reassigned or removed with
+        the rank loss), shown separately so that the cost of damping is visible.
     """
 
     policy: str
@@ -69,6 +81,11 @@ class RealizabilityReport:
     deviation_rms: FloatArray
     deviation_peak: FloatArray
     lost_peak: FloatArray
+    sigma_min: FloatArray
+    damping_time: FloatArray
+    damping_peak: FloatArray
+    damped_rms: FloatArray
+    damped_peak: FloatArray
 
 
 @dataclass(frozen=True)
@@ -127,6 +144,7 @@ class Plan:
     band_qd: FloatArray
     band_qdd: FloatArray
     unrealized: FloatArray
+    band_sigma: FloatArray
     realizability: RealizabilityReport
     feasibility: FeasibilityReport
     time_scaling: TimeScalingReport
@@ -208,6 +226,12 @@ class Plan:
                 out[f"realizability.{band}.{c}.accel_peak"] = float(rep.accel_peak[j, i])
                 out[f"realizability.{band}.{c}.position_rms"] = float(rep.position_rms[j, i])
                 out[f"realizability.{band}.{c}.position_peak"] = float(rep.position_peak[j, i])
+            out[f"realizability.{band}.sigma_min"] = float(rep.sigma_min[j])
+            out[f"realizability.{band}.damping_time_s"] = float(rep.damping_time[j])
+            out[f"realizability.{band}.damping_peak"] = float(rep.damping_peak[j])
+            for i, c in enumerate(rep.coordinates):
+                out[f"realizability.{band}.{c}.damped_rms"] = float(rep.damped_rms[j, i])
+                out[f"realizability.{band}.{c}.damped_peak"] = float(rep.damped_peak[j, i])
         for i, c in enumerate(rep.coordinates):
             out[f"deviation.{c}.rms"] = float(rep.deviation_rms[i])
             out[f"deviation.{c}.peak"] = float(rep.deviation_peak[i])
@@ -257,21 +281,25 @@ def _periodic_double_integral(acc: FloatArray, dt: float) -> FloatArray:
 
 
 def _initial_band_velocities(jr: FloatArray, band_vel: FloatArray, winv: FloatArray,
-                             tol: float, filter_mode: bool) -> FloatArray:
-    """``qdot_j(0) = J^+_Wj xdot_j(0)`` through the same band chain as the accelerations."""
+                             config: PlannerConfig, filter_mode: bool) -> FloatArray:
+    """``qdot_j(0) = J^#_Wj xdot_j(0)`` through the same (damped) band chain as the kernel.
+
+    ``J^#_Wj = W_j^-1/2 A_j^#``, ``A_j^#`` of :func:`kernel.damped_band_inverse`; what a
+    band cannot realize goes to the next slower one (``reassign``) or is dropped.
+    """
     nb, dof = winv.shape
     out = np.zeros((nb, dof))
     carry = np.zeros(jr.shape[0])
     for j in range(nb - 1, -1, -1):
         sw = np.sqrt(winv[j])
-        a = jr * sw
-        u, s, vt = np.linalg.svd(a, full_matrices=False)
-        r = int(np.sum((s > tol * s[0]) & (s > 1e-12)))
-        ur = u[:, :r]
+        a = np.ascontiguousarray(jr * sw)
+        _, _, apinv_d, _, _ = kernel.damped_band_inverse(
+            a, config.rank_tolerance, config.singularity_damping_threshold,
+            config.singularity_max_damping)
         need = band_vel[j] + (0.0 if filter_mode else carry)
-        real = ur @ (ur.T @ need)
+        real = a @ (apinv_d @ need)
         carry = need - real
-        out[j] = sw * (vt[:r].T @ ((ur.T @ real) / s[:r]))
+        out[j] = sw * (apinv_d @ need)
     return out
 
 
@@ -341,8 +369,8 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
             band_vel0[j] = series.evaluate(np.zeros(1), 1, bands.mask(j))[0]
         raw = f(t) + offset
     filter_mode = config.realizability_policy == "filter" and config.method != "cmp"
-    qdb0 = _initial_band_velocities(jr0, band_vel0, bands.inverse_weights,
-                                    config.rank_tolerance, filter_mode)
+    qdb0 = _initial_band_velocities(jr0, band_vel0, bands.inverse_weights, config,
+                                    filter_mode)
     kappa = bands.kappa if config.drag_enabled and config.method != "cmp" else np.zeros(nb)
     try:
         out = _integrate(q_init, qdb0, dt, n, rows, band_acc, band_vel, config, x_ref, v_ref,
@@ -352,12 +380,24 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
             f"the reference diverged ({exc}): the configuration reached a kinematic "
             "singularity of the allowed subsystems; try another initial_q, a longer "
             "path.period or realizability.rank_tolerance") from exc
-    (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk) = out
+    (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk, sigma, lam2,
+     damped_sq, damped_peak) = out
     qddd = np.gradient(qdd, dt, axis=0)
+    damping = _DampingStats(sigma, np.sqrt(np.max(lam2, axis=1)), dt * np.sum(lam2 > 0, axis=1),
+                            np.sqrt(damped_sq / n), damped_peak)
     return _finish(model, config, bands, q_init, t, dt, n, rows, coords, m, nb, series,
                    polygon, x_ref, v_ref, raw, q, qd, qdd, qddd, band_qd, band_qdd, unreal,
                    lost, x_target, x_fk, xd_fk, tr_peak, tr_rms, tr_peak_c, tr_rms_c,
-                   start_time)
+                   start_time, damping)
+
+
+@dataclass(frozen=True)
+class _DampingStats:
+    sigma: FloatArray  # (nb, n) smallest retained singular value per band and step
+    peak: FloatArray  # (nb,) largest lambda
+    time: FloatArray  # (nb,) s with lambda > 0
+    rms: FloatArray  # (nb, m) withheld task acceleration, RMS over the plan
+    max_abs: FloatArray  # (nb, m) and its peak
 
 
 def _integrate(q_init: FloatArray, qdb0: FloatArray, dt: float, n: int, rows: np.ndarray,
@@ -375,7 +415,11 @@ def _integrate(q_init: FloatArray, qdb0: FloatArray, dt: float, n: int, rows: np
         config.posture_stiffness,
         config.posture_damping, q_init.copy(),
         kernel.POLICY_FILTER if filter_mode else kernel.POLICY_REASSIGN,
-        config.rank_tolerance, wc * wc, 2.0 * wc, *_packed(model)))
+        config.rank_tolerance, wc * wc, 2.0 * wc, config.singularity_damping_threshold,
+        config.singularity_max_damping, config.singularity_avoidance_threshold,
+        config.singularity_avoidance_gain,
+        max(1, int(round(config.internal_rate_hz / config.singularity_gradient_rate_hz))),
+        *_packed(model)))
 
 
 def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: FloatArray,
@@ -385,7 +429,8 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: F
             qd: FloatArray, qdd: FloatArray, qddd: FloatArray, band_qd: FloatArray,
             band_qdd: FloatArray, unreal: FloatArray, lost: FloatArray, x_target: FloatArray,
             x_fk: FloatArray, xd_fk: FloatArray, tr_peak: float, tr_rms: float,
-            tr_peak_c: FloatArray, tr_rms_c: FloatArray, start_time: float | None) -> Plan:
+            tr_peak_c: FloatArray, tr_rms_c: FloatArray, start_time: float | None,
+            damping: _DampingStats) -> Plan:
     T = config.path_period
     # realizability
     per = int(round(T / dt))
@@ -405,7 +450,8 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: F
         bands.names, coords, np.sqrt(np.mean(unreal ** 2, axis=1)),
         np.max(np.abs(unreal), axis=1), pos_rms, pos_peak,
         np.sqrt(np.mean(dev ** 2, axis=0)), np.max(np.abs(dev), axis=0),
-        np.max(np.abs(lost), axis=0))
+        np.max(np.abs(lost), axis=0), np.min(damping.sigma, axis=1), damping.time,
+        damping.peak, damping.rms, damping.max_abs)
     stride = max(1, int(round(config.internal_rate_hz / config.feasibility_rate_hz)))
     idx = np.arange(0, n, stride)
     feas = feasibility(model, t[idx], q[idx], qd[idx], qdd[idx], config.limit_fraction)
@@ -422,7 +468,7 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: F
     return Plan(config.method, config, st, T, tuple(model.coordinate_names), t, q, qd, qdd,
                 qddd, coords, x_target, x_ref, raw, x_fk, xd_fk, v_ref,
                 series if config.method != "cmp" else None, polygon, bands, band_qd,
-                band_qdd, unreal, real, feas, scaling, tr_peak, tr_rms, resid,
+                band_qdd, unreal, damping.sigma, real, feas, scaling, tr_peak, tr_rms, resid,
                 config.output_rate_hz, extra)
 
 
