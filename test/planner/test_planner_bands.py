@@ -166,7 +166,7 @@ def test_singularity_gradient_against_finite_differences_of_numpy_svd(lateral_mo
     rows = np.array([0, 1, 2], np.int64)
     sw = np.array([0.0] * 6 + [1.0] * 3)
     m = lateral_model
-    g = kernel.singularity_gradient(q, rows, sw, 1e-3, m._tree, m._axes, m._ee, np.zeros(9))
+    g = kernel.singularity_gradient(q, rows, sw, 1e-3, m._tree, m._axes, m._ee)
 
     def smin(qq):
         return np.linalg.svd(m.jacobian(qq)[:3] * sw, compute_uv=False)[2]
@@ -179,3 +179,21 @@ def test_singularity_gradient_against_finite_differences_of_numpy_svd(lateral_mo
         ref[i] = (smin(q + e) - smin(q - e)) / (2 * h)
     np.testing.assert_allclose(g, ref, atol=1e-6)
     assert g[8] < 0  # bending the elbow further (q3 more negative) moves away from sigma = 0
+
+
+@pytest.mark.parametrize("which", ["paper", "lateral"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fused_task_kinematics_equal_the_model(paper_model, lateral_model, which, seed):
+    model = paper_model if which == "paper" else lateral_model
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-1.0, 1.0, model.dof)
+    q[4] *= 0.5  # pitch away from the Euler singularity
+    for rows in ([0, 1, 2], [0, 1, 2, 3, 4, 5], [1, 5]):
+        r = np.array(rows, np.int64)
+        x, jr = kernel.task_kinematics(q, r, model._tree, model._axes, model._ee)
+        np.testing.assert_allclose(x, model.task_coordinates(q)[r], atol=1e-12)
+        np.testing.assert_allclose(jr, model.jacobian(q)[r], atol=1e-12)
+    with pytest.raises(ValueError, match="finite"):
+        q[7] = np.nan
+        kernel.task_kinematics(q, np.array([0, 1, 2], np.int64), model._tree, model._axes,
+                               model._ee)

@@ -104,3 +104,21 @@ def test_cmp_polygon_blends_are_parabolic_and_continuous(base_config):
     np.testing.assert_allclose(x[i, :2], [1 - 0.8 * 0.5 / 8, 1 - 0.8 * 0.5 / 8], atol=1e-9)
     mid = np.argmin(np.abs(t - 1.25))
     np.testing.assert_allclose(x[mid, :2], f(np.array([1.25]))[0, :2], atol=1e-12)
+
+
+def test_series_and_band_shares_in_one_product_equal_evaluate(base_config):
+    from uvms_planner.planner import _series_and_bands
+    cfg = _cfg(base_config, **{"path.preset": "figure_eight"})
+    f, _ = raw_path_function(cfg)
+    series = fit_fourier(f, cfg.path_period, cfg.harmonics).shifted(np.array([0.3, -0.2, 0.1]))
+    t = np.linspace(0.0, 2 * cfg.path_period, 777)
+    masks = [np.arange(1, 31) <= 2, (np.arange(1, 31) > 2) & (np.arange(1, 31) <= 9),
+             np.arange(1, 31) > 9]
+    x, xd, xdd, bv, ba = _series_and_bands(series, t, masks)
+    np.testing.assert_allclose(x, series.evaluate(t, 0), atol=1e-12)
+    np.testing.assert_allclose(xd, series.evaluate(t, 1), atol=1e-12)
+    np.testing.assert_allclose(xdd, series.evaluate(t, 2), atol=1e-12)
+    for j, mk in enumerate(masks):
+        np.testing.assert_allclose(bv[j], series.evaluate(t, 1, mk), atol=1e-12)
+        np.testing.assert_allclose(ba[j], series.evaluate(t, 2, mk), atol=1e-12)
+    np.testing.assert_allclose(bv.sum(axis=0), xd, atol=1e-12)

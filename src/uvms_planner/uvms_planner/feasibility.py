@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uvms_model import UvmsModel
+from uvms_planner import kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -77,16 +78,26 @@ def allocate_least_norm(model: UvmsModel, tau: FloatArray) -> FloatArray:
     return np.asarray((tau @ pinv.T) * lim)
 
 
+def model_arrays(model: UvmsModel) -> tuple[np.ndarray, ...]:
+    """Return the model's packed kernel arrays (read-only views; see uvms_model.kernels).
+
+    The last two are the added-mass part of the inertias and the water velocity (still
+    water: the plan's drag and inverse dynamics are those of still water).
+    """
+    return (model._tree, model._axes, model._inertia, model._restoring, model._drag6,
+            model._strip, model._ee, model._gravity_dir, model._added, model._no_current)
+
+
 def generalized_forces(model: UvmsModel, q: FloatArray, qd: FloatArray,
                        qdd: FloatArray) -> FloatArray:
-    """Inverse dynamics along samples ``(K, 6+n)`` of ``q, dq/dt, d2q/dt2``: ``tau`` (K, 6+n)."""
-    tau = np.empty_like(q)
-    for i in range(q.shape[0]):
-        binv = model.velocity_transform_inverse(q[i])
-        w = binv @ qd[i]
-        wdot = binv @ (qdd[i] - model.velocity_transform_dot(q[i], w) @ w)
-        tau[i] = model.inverse_dynamics(q[i], w, wdot)
-    return tau
+    """Inverse dynamics along samples ``(K, 6+n)`` of ``q, dq/dt, d2q/dt2``: ``tau`` (K, 6+n).
+
+    ``w = B^-1 qdot``, ``wdot = B^-1 (qddot - Bdot w)``, ``tau = M wdot + xi`` (Eq. 8),
+    in one compiled loop (:func:`uvms_planner.kernel.generalized_forces`).
+    """
+    return np.asarray(kernel.generalized_forces(
+        np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(qd, dtype=np.float64),
+        np.ascontiguousarray(qdd, dtype=np.float64), *model_arrays(model)))
 
 
 def feasibility(model: UvmsModel, times: FloatArray, q: FloatArray, qd: FloatArray,

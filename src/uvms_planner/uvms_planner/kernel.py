@@ -26,6 +26,60 @@ def _wrap(a: float) -> float:
 
 
 @_jit
+def _mv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Return ``a x`` for small matrices (loops: numba's BLAS call costs about 1 us)."""
+    p, r = a.shape
+    out = np.empty(p)
+    for i in range(p):
+        acc = 0.0
+        for k in range(r):
+            acc += a[i, k] * x[k]
+        out[i] = acc
+    return out
+
+
+@_jit
+def _mtv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Return ``a^T x`` for small matrices."""
+    p, r = a.shape
+    out = np.zeros(r)
+    for i in range(p):
+        xi = x[i]
+        for k in range(r):
+            out[k] += a[i, k] * xi
+    return out
+
+
+@_jit
+def _mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return ``a b`` for small matrices."""
+    p, r = a.shape
+    c = b.shape[1]
+    out = np.zeros((p, c))
+    for i in range(p):
+        for k in range(r):
+            aik = a[i, k]
+            for j in range(c):
+                out[i, j] += aik * b[k, j]
+    return out
+
+
+@_jit
+def _gram(a: np.ndarray) -> np.ndarray:
+    """Return ``a a^T`` for a small matrix."""
+    p, r = a.shape
+    g = np.empty((p, p))
+    for i in range(p):
+        for j in range(i, p):
+            acc = 0.0
+            for k in range(r):
+                acc += a[i, k] * a[j, k]
+            g[i, j] = acc
+            g[j, i] = acc
+    return g
+
+
+@_jit
 def _jacobi_eig(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (descending) and eigenvectors of a small symmetric matrix (cyclic Jacobi).
 
@@ -78,7 +132,7 @@ def range_basis(a: np.ndarray, rank_tol: float) -> tuple[np.ndarray, np.ndarray]
 
     From ``a a^T = U S^2 U^T``: ``a^+ = a^T U_r S_r^-2 U_r^T``.
     """
-    lam, u = _jacobi_eig(a @ a.T)
+    lam, u = _jacobi_eig(_gram(a))
     smax = np.sqrt(max(lam[0], 0.0))
     r = 0
     for i in range(lam.shape[0]):
@@ -113,6 +167,43 @@ def damping_schedule(sigma_min: float, threshold: float, max_damping: float) -> 
 
 
 @_jit
+def _band_factors(a: np.ndarray, rank_tol: float, threshold: float, max_damping: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int,
+                             float, float]:
+    """Return the m x m factors of :func:`damped_band_inverse` (used by the kernel's step).
+
+    Returns ``G = a a^T``, ``U`` (eigenvectors, descending), ``P_r = U_r U_r^T``,
+    ``M = U_r S_r^-2 U_r^T``, ``M_d = U_r (S_r^2 + lambda^2)^-1 U_r^T``, ``r``,
+    ``sigma_min`` and ``lambda^2``: ``a^+ = a^T M``, ``a^# = a^T M_d``,
+    ``a a^# = G M_d``.
+    """
+    g = _gram(a)
+    lam, u = _jacobi_eig(g)
+    m = g.shape[0]
+    smax = np.sqrt(max(lam[0], 0.0))
+    r = 0
+    for i in range(m):
+        si = np.sqrt(max(lam[i], 0.0))
+        if si > rank_tol * smax and si > 1e-12:
+            r += 1
+    smin = np.sqrt(max(lam[r - 1], 0.0)) if r > 0 else 0.0
+    lam2 = damping_schedule(smin, threshold, max_damping)
+    pr = np.zeros((m, m))
+    mi = np.zeros((m, m))
+    md = np.zeros((m, m))
+    for i in range(r):
+        wi = 1.0 / lam[i]
+        wd = 1.0 / (lam[i] + lam2)
+        for p in range(m):
+            for c in range(m):
+                uu = u[p, i] * u[c, i]
+                pr[p, c] += uu
+                mi[p, c] += uu * wi
+                md[p, c] += uu * wd
+    return g, u, pr, mi, md, r, smin, lam2
+
+
+@_jit
 def damped_band_inverse(a: np.ndarray, rank_tol: float, threshold: float,
                         max_damping: float
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
@@ -139,32 +230,16 @@ def damped_band_inverse(a: np.ndarray, rank_tol: float, threshold: float,
     lam2 : float
         ``lambda^2`` used.
     """
-    lam, u = _jacobi_eig(a @ a.T)
-    smax = np.sqrt(max(lam[0], 0.0))
-    r = 0
-    for i in range(lam.shape[0]):
-        si = np.sqrt(max(lam[i], 0.0))
-        if si > rank_tol * smax and si > 1e-12:
-            r += 1
+    _, u, _, mi, md, r, smin, lam2 = _band_factors(a, rank_tol, threshold, max_damping)
     ur = np.ascontiguousarray(u[:, :r])
-    smin = np.sqrt(max(lam[r - 1], 0.0)) if r > 0 else 0.0
-    lam2 = damping_schedule(smin, threshold, max_damping)
-    inv = np.zeros((r, r))
-    invd = np.zeros((r, r))
-    for i in range(r):
-        inv[i, i] = 1.0 / lam[i]
-        invd[i, i] = 1.0 / (lam[i] + lam2)
-    apinv = a.T @ (ur @ inv @ ur.T)
-    apinv_d = a.T @ (ur @ invd @ ur.T)
-    return ur, apinv, apinv_d, smin, lam2
+    return ur, _mm(a.T.copy(), mi), _mm(a.T.copy(), md), smin, lam2
 
 
 @_jit
 def _band_sigma_min(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_tol: float,
-                    tree: np.ndarray, axes: np.ndarray, ee: np.ndarray,
-                    zero: np.ndarray) -> float:
-    _, jr = _task(q, rows, tree, axes, ee, zero)
-    lam, _ = _jacobi_eig((jr * sw) @ (jr * sw).T)
+                    tree: np.ndarray, axes: np.ndarray, ee: np.ndarray) -> float:
+    _, jr = task_kinematics(q, rows, tree, axes, ee)
+    lam, _ = _jacobi_eig(_gram(jr * sw))
     smax = np.sqrt(max(lam[0], 0.0))
     smin = 0.0
     for i in range(lam.shape[0]):
@@ -176,8 +251,7 @@ def _band_sigma_min(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_tol: f
 
 @_jit
 def singularity_gradient(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_tol: float,
-                         tree: np.ndarray, axes: np.ndarray, ee: np.ndarray,
-                         zero: np.ndarray) -> np.ndarray:
+                         tree: np.ndarray, axes: np.ndarray, ee: np.ndarray) -> np.ndarray:
     """``d sigma_min / dq`` of the band matrix ``J W^-1/2`` (central differences).
 
     Only coordinates the band moves (``sw > 0``) and not the vehicle position (the task
@@ -191,26 +265,96 @@ def singularity_gradient(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_t
         if sw[i] == 0.0:
             continue
         qq[i] = q[i] + step
-        sp = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee, zero)
+        sp = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee)
         qq[i] = q[i] - step
-        sm = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee, zero)
+        sm = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee)
         qq[i] = q[i]
         g[i] = (sp - sm) / (2.0 * step)
     return g
 
 
 @_jit
-def _task(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.ndarray,
-          ee: np.ndarray, zero: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    pos, rot, jac, _ = mk.end_effector_kinematics(q, zero, tree, axes, ee)
-    rpy = mk.rpy_from_rotation(rot)
+def task_kinematics(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.ndarray,
+          ee: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Task coordinates ``x`` (rows ``rows`` of the model's task vector) and ``J = dx/dq``.
+
+    The same kinematics as ``uvms_model.kernels.end_effector_kinematics`` (its
+    ``kinematics`` for the frames, its Jacobian construction: geometric Jacobian w.r.t. the
+    quasi-velocities, orientation rows through the Euler-rate matrix, times ``B^-1``),
+    fused for the planner's step: only the requested rows, explicit loops instead of
+    small BLAS calls, and no ``Jdot qdot`` (the planner differences ``J`` along the plan).
+    Equal to the model's to rounding (tested). Raises ``ValueError`` on a non-finite
+    ``q`` (a diverged reference), as the model does.
+    """
+    dof = q.shape[0]
+    for i in range(dof):
+        if not np.isfinite(q[i]):
+            raise ValueError("end_effector_kinematics: q and qdot must be finite")
+    nb = tree.shape[0]
+    xforms = np.empty((nb + 1, 4, 3))
+    rot_world = np.empty((nb + 1, 3, 3))
+    pos_world = np.empty((nb + 1, 3))
+    mk.kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
+    p_ee = pos_world[nb]
+    r_ee = rot_world[nb]
+    # geometric Jacobian in world_ned w.r.t. the quasi-velocities w (6 x dof)
+    jg = np.zeros((6, dof))
+    r0 = rot_world[0]
+    d0 = p_ee - pos_world[0]
+    for k in range(3):
+        for i in range(3):
+            jg[i, k] = r0[i, k]
+            jg[3 + i, 3 + k] = r0[i, k]
+        ax0, ax1, ax2 = r0[0, k], r0[1, k], r0[2, k]
+        jg[0, 3 + k] = ax1 * d0[2] - ax2 * d0[1]
+        jg[1, 3 + k] = ax2 * d0[0] - ax0 * d0[2]
+        jg[2, 3 + k] = ax0 * d0[1] - ax1 * d0[0]
+    for b in range(1, nb):
+        rb = rot_world[b]
+        ax = np.empty(3)
+        for i in range(3):
+            ax[i] = rb[i, 0] * axes[b, 0] + rb[i, 1] * axes[b, 1] + rb[i, 2] * axes[b, 2]
+        d = p_ee - pos_world[b]
+        c = 5 + b
+        jg[0, c] = ax[1] * d[2] - ax[2] * d[1]
+        jg[1, c] = ax[2] * d[0] - ax[0] * d[2]
+        jg[2, c] = ax[0] * d[1] - ax[1] * d[0]
+        jg[3, c] = ax[0]
+        jg[4, c] = ax[1]
+        jg[5, c] = ax[2]
+    rpy = mk.rpy_from_rotation(r_ee)
+    binv = mk.velocity_transform_inverse(q)
     m = rows.shape[0]
     x = np.empty(m)
-    jr = np.empty((m, q.shape[0]))
+    jr = np.zeros((m, dof))
+    a = np.zeros((3, 3))
+    rot_rows = False
+    for i in range(m):
+        rot_rows = rot_rows or rows[i] >= 3
+    if rot_rows:
+        # orientation rows: Euler rates = T(rpy_ee) R_ee^T omega_world
+        t_ee = mk.euler_rate_matrix(rpy[0], rpy[1])
+        for i in range(3):
+            for j in range(3):
+                a[i, j] = t_ee[i, 0] * r_ee[j, 0] + t_ee[i, 1] * r_ee[j, 1] + \
+                    t_ee[i, 2] * r_ee[j, 2]
+    roww = np.empty(dof)
     for i in range(m):
         r = rows[i]
-        x[i] = pos[r] if r < 3 else rpy[r - 3]
-        jr[i] = jac[r]
+        if r < 3:
+            x[i] = p_ee[r]
+            for c in range(dof):
+                roww[c] = jg[r, c]
+        else:
+            x[i] = rpy[r - 3]
+            for c in range(dof):
+                roww[c] = a[r - 3, 0] * jg[3, c] + a[r - 3, 1] * jg[4, c] + \
+                    a[r - 3, 2] * jg[5, c]
+        for c in range(dof):
+            acc = 0.0
+            for ll in range(dof):
+                acc += roww[ll] * binv[ll, c]
+            jr[i, c] = acc
     return x, jr
 
 
@@ -219,10 +363,10 @@ def _drag_power(q: np.ndarray, qd: np.ndarray, tree: np.ndarray, axes: np.ndarra
                 inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
                 strip: np.ndarray, ee: np.ndarray, gdir: np.ndarray, added: np.ndarray,
                 current: np.ndarray) -> float:
-    w = mk.velocity_transform_inverse(q) @ qd
+    w = _mv(mk.velocity_transform_inverse(q), qd)
     d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, mk.TERM_DRAG,
                 added, current)
-    return float(w @ d)
+    return float(np.sum(w * d))
 
 
 @_jit
@@ -242,14 +386,14 @@ def drag_gradient(q: np.ndarray, qd: np.ndarray, position_time: float, tree: np.
     position or the yaw of the vehicle: no current).
     """
     binv = mk.velocity_transform_inverse(q)
-    w = binv @ qd
+    w = _mv(binv, qd)
     d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, mk.TERM_DRAG,
                 added, current)
     d2 = mk.bias(q, 2.0 * w, tree, axes, inertia, restoring, drag6, strip, ee, gdir,
                  mk.TERM_DRAG, added, current)
     # d = d_lin + d_quad, degree 1 and 2 in w: (dd/dw) w = d_lin + 2 d_quad = d(2w) / 2
     gw = d + 0.5 * d2
-    g = binv.T @ gw
+    g = _mtv(binv, gw)
     if position_time > 0.0:
         n = q.shape[0]
         qq = q.copy()
@@ -269,7 +413,8 @@ def drag_gradient(q: np.ndarray, qd: np.ndarray, position_time: float, tree: np.
 
 
 @_jit
-def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndarray,
+def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, per: int,
+              rows: np.ndarray,
               band_acc: np.ndarray, band_vel: np.ndarray, k_exchange: float,
               d_exchange: float, x_ref: np.ndarray, v_ref: np.ndarray,
               a_ref: np.ndarray, winv: np.ndarray, kappa: np.ndarray, drag_on: bool,
@@ -301,13 +446,20 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
     potential ``V = avoid_gain/2 (1 - s/s_a)_+^2`` in the smallest retained singular
     value ``s`` of the *fastest* band's matrix (``s_a = avoid_threshold``): inside the
     slower bands' null space it moves the fast subsystem away from its singularity while
-    the slower ones keep the task (Case I: the vehicle takes over). Evaluated every
-    ``avoid_every`` steps while active, zero when ``s >= s_a``.
+    the slower ones keep the task (Case I: the vehicle takes over). ``s`` is the current
+    step's; ``ds/dq`` is differenced every ``avoid_every`` steps while active and
+    extrapolated linearly in between; zero when ``s >= s_a``.
     Reassigning with a time-varying projector does not keep each band's share periodic
     (the unrealizable part of a zero-mean acceleration need not have zero mean), so each
     band's task velocity error ``d_j = J qdot_j - xdot_j`` and its integral ``D_j`` feed
     back slowly: ``-d_exchange d_j - k_exchange D_j`` joins band ``j``'s task acceleration
     (through the same chain), returning drifted content to the band it came from.
+
+    The path inputs ``band_acc, band_vel`` (nb, per, m) and ``x_ref, v_ref, a_ref``
+    (per, m) cover one period of ``per`` steps; step ``k`` reads sample ``k % per``
+    (the path is periodic: the inputs cost one period, whatever the plan's length).
+    Every per-step product is an explicit loop over the small matrices (numba's BLAS
+    call costs about 1 us each, several times the arithmetic).
 
     Returns
     -------
@@ -324,7 +476,6 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
     dof = q0.shape[0]
     nb = winv.shape[0]
     m = rows.shape[0]
-    zero = np.zeros(dof)
     q_out = np.empty((n, dof))
     qd_out = np.empty((n, dof))
     qdd_out = np.empty((n, dof))
@@ -362,20 +513,21 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
         qd = np.zeros(dof)
         for j in range(nb):
             qd += qdb[j]
-        x, jr = _task(q, rows, tree, axes, ee, zero)
+        x, jr = task_kinematics(q, rows, tree, axes, ee)
         if k >= 2:
             # J along the plan: second-order backward difference (one kinematics call)
             jdot = (3.0 * jr - 4.0 * j_prev1 + j_prev2) / (2.0 * dt)
         else:
-            _, jp = _task(q + eps * qd, rows, tree, axes, ee, zero)
-            _, jm = _task(q - eps * qd, rows, tree, axes, ee, zero)
+            _, jp = task_kinematics(q + eps * qd, rows, tree, axes, ee)
+            _, jm = task_kinematics(q - eps * qd, rows, tree, axes, ee)
             jdot = (jp - jm) / (2.0 * eps)
         j_prev2 = j_prev1
         j_prev1 = jr
-        xd = jr @ qd
+        xd = _mv(jr, qd)
+        kp_ = k % per  # the inputs cover one period (the path is periodic)
         if policy == POLICY_REASSIGN:
-            xt[:] = x_ref[k]
-            vt[:] = v_ref[k]
+            xt[:] = x_ref[kp_]
+            vt[:] = v_ref[kp_]
         elif k == 0:
             vt[:] = xd
         e = xt - x
@@ -392,11 +544,11 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
         removed = np.zeros(m)
         for j in range(nb - 1, -1, -1):
             a = jr * sw[j]
-            ur, apinv, apinv_d, smin, lam2 = damped_band_inverse(
-                a, rank_tol, sing_threshold, sing_max_damping)
+            g, _, pr, mi, md, _, smin, lam2 = _band_factors(a, rank_tol, sing_threshold,
+                                                             sing_max_damping)
             sigma_out[j, k] = smin
             lam2_out[j, k] = lam2
-            proj = a @ apinv_d  # the damped projector a a^# (= U_r U_r^T undamped)
+            proj = _mm(g, md)  # a a^# = G M_d: the damped projector (P_r undamped)
             if j == nb - 1 and avoid_gain > 0.0:
                 if smin >= avoid_threshold:
                     avoid[:] = 0.0
@@ -405,8 +557,7 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
                     if g_age < 0 or g_age >= avoid_every:
                         # d s/dq every avoid_every steps, linearly extrapolated between
                         # (a held gradient would step qdd and spike the jerk)
-                        gs = singularity_gradient(q, rows, sw[j], rank_tol, tree, axes, ee,
-                                                  zero)
+                        gs = singularity_gradient(q, rows, sw[j], rank_tol, tree, axes, ee)
                         g_rate = (gs - g_last) / (avoid_every * dt) if g_age >= 0 else (
                             np.zeros(dof))
                         g_last = gs
@@ -415,19 +566,20 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
                     g_age += 1
                     avoid[:] = (avoid_gain * (1.0 - smin / avoid_threshold)
                                 / avoid_threshold) * g_now
-            dvel[j] = jr @ qdb[j] - band_vel[j, k]
+            dvel[j] = _mv(jr, qdb[j]) - band_vel[j, kp_]
             if policy == POLICY_FILTER:
                 # only the band's realizable share feeds back: the removed part stays out
-                dvel[j] = ur @ (ur.T @ dvel[j])
-                dint[j] = ur @ (ur.T @ dint[j])
-            nominal = band_acc[j, k] - jdot @ qdb[j] - d_exchange * dvel[j] - k_exchange * dint[j]
+                dvel[j] = _mv(pr, dvel[j])
+                dint[j] = _mv(pr, dint[j])
+            nominal = (band_acc[j, kp_] - _mv(jdot, qdb[j]) - d_exchange * dvel[j]
+                       - k_exchange * dint[j])
             if policy == POLICY_REASSIGN:
                 need = nominal + carry_n
             else:
                 need = nominal
-            real = proj @ need
+            real = _mv(proj, need)
             if lam2 > 0.0:
-                withheld = ur @ (ur.T @ need) - real
+                withheld = _mv(pr, need) - real
                 for i in range(m):
                     damped_sq[j, i] += withheld[i] * withheld[i]
                     damped_peak[j, i] = max(damped_peak[j, i], abs(withheld[i]))
@@ -438,12 +590,12 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
                 unreal[j, k] = nominal - real
                 removed += nominal - real
             cneed = carry_c + (corr if j == nb - 1 else np.zeros(m))
-            creal = proj @ cneed
+            creal = _mv(proj, cneed)
             carry_c = cneed - creal
-            qj = sw[j] * (apinv_d @ (need + cneed))
+            qj = sw[j] * _mtv(a, _mv(md, need + cneed))  # W^-1/2 a^# (...)
             phi = -kappa[j] * grad - k_post * (q - q_rest) - d_post * qdb[j] + avoid
             phim = sw[j] * phi
-            qj += sw[j] * (phim - apinv @ (a @ phim))
+            qj += sw[j] * (phim - _mtv(a, _mv(mi, _mv(a, phim))))  # (I - a^+ a) phim
             qddb[j] = qj
         lost[k] = carry_n + carry_c
         qdd = np.zeros(dof)
@@ -465,8 +617,33 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
         if policy == POLICY_FILTER:
             # the filtered target, leaked slowly back to the requested path (the double
             # integral of the removed part is not periodic; the leak sits below every band)
-            at = a_ref[k] - removed - d_exchange * (vt - v_ref[k]) - k_exchange * (xt - x_ref[k])
+            at = (a_ref[kp_] - removed - d_exchange * (vt - v_ref[kp_])
+                  - k_exchange * (xt - x_ref[kp_]))
             xt = xt + dt * vt + 0.5 * dt * dt * at
             vt = vt + dt * at
     return (q_out, qd_out, qdd_out, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk,
             sigma_out, lam2_out, damped_sq, damped_peak)
+
+
+@_jit
+def generalized_forces(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tree: np.ndarray,
+                       axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
+                       drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
+                       gdir: np.ndarray, added: np.ndarray, current: np.ndarray
+                       ) -> np.ndarray:
+    """Inverse dynamics along samples ``(K, 6+n)`` of ``q, dq/dt, d2q/dt2`` (Eqs. 8, 11-12).
+
+    ``w = B^-1 qdot``, ``wdot = B^-1 (qddot - Bdot w)``, ``tau = M wdot + xi`` (N, N m;
+    body frame for the vehicle), one compiled loop over the samples.
+    """
+    k, dof = q.shape
+    tau = np.empty((k, dof))
+    for i in range(k):
+        qi = q[i].copy()
+        binv = mk.velocity_transform_inverse(qi)
+        w = _mv(binv, qd[i])
+        bdot = mk.velocity_transform_dot(qi, w)
+        wdot = _mv(binv, qdd[i] - _mv(bdot, w))
+        tau[i] = mk.inverse_dynamics(qi, w, wdot, tree, axes, inertia, restoring, drag6,
+                                     strip, ee, gdir, added, current)
+    return tau

@@ -18,7 +18,7 @@ from uvms_model import UvmsModel
 from uvms_planner import kernel
 from uvms_planner.bands import BandSplit, derive_bands
 from uvms_planner.config import PlannerConfig, TASK_COORDINATES
-from uvms_planner.feasibility import feasibility, FeasibilityReport
+from uvms_planner.feasibility import feasibility, FeasibilityReport, model_arrays
 from uvms_planner.hermite import quintic_hermite
 from uvms_planner.paths import (
     blended_polygon,
@@ -260,16 +260,6 @@ def _pos_cols(coords: tuple[str, ...]) -> list[int]:
     return [i for i, c in enumerate(coords) if c in ("x", "y", "z")]
 
 
-def _packed(model: UvmsModel) -> tuple[np.ndarray, ...]:
-    """Return the model's packed kernel arrays (read-only views; see uvms_model.kernels).
-
-    The last two are the added-mass part of the inertias and the water velocity (still
-    water: the plan's drag is that of the vehicle moving through still water).
-    """
-    return (model._tree, model._axes, model._inertia, model._restoring, model._drag6,
-            model._strip, model._ee, model._gravity_dir, model._added, model._no_current)
-
-
 def _periodic_double_integral(acc: FloatArray, dt: float) -> FloatArray:
     """Zero-mean periodic ``x`` with ``xdd = acc - mean(acc)`` over one period ``(N, m)``."""
     n = acc.shape[0]
@@ -324,9 +314,13 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     m = rows.size
     bands = derive_bands(config, tuple(model.coordinate_names), T)
     nb = bands.n_bands
-    n = int(round(config.periods * T * config.internal_rate_hz)) + 1
-    dt = config.periods * T / (n - 1)
+    # a whole number of steps per period (dt = T / per, at most half a step off the
+    # configured rate): the path inputs are computed over one period and reused
+    per = max(2, int(round(T * config.internal_rate_hz)))
+    n = config.periods * per + 1
+    dt = T / per
     t: FloatArray = np.arange(n, dtype=np.float64) * dt
+    t1 = t[:per]
     f, corners = raw_path_function(config)
     kin = model.end_effector_kinematics(q_init)
     x0 = model.task_coordinates(q_init)[rows]
@@ -348,33 +342,28 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
         poly_off = offset if config.path_anchor == "center" else (
             x0 - polygon.evaluate(np.zeros(1))[0])
         polygon = BlendedPolygon(T, polygon.times, polygon.vertices + poly_off, polygon.blend)
-        x_ref = polygon.evaluate(t, 0)
-        v_ref = polygon.evaluate(t, 1)
-        a_ref = polygon.evaluate(t, 2)
-        band_acc = a_ref[None].copy()
-        band_vel = v_ref[None].copy()
-        band_vel0 = v_ref[:1].copy()
-        raw = x_ref.copy()
+        x1 = polygon.evaluate(t1, 0)
+        v1 = polygon.evaluate(t1, 1)
+        a1 = polygon.evaluate(t1, 2)
+        band_acc = a1[None].copy()
+        band_vel = v1[None].copy()
+        band_vel0 = v1[:1].copy()
+        raw1 = x1
     else:
-        basis = series.basis(t)
-        x_ref = series.evaluate(t, 0, basis=basis)
-        v_ref = series.evaluate(t, 1, basis=basis)
-        a_ref = series.evaluate(t, 2, basis=basis)
-        band_acc = np.empty((nb, n, m))
-        band_vel = np.empty((nb, n, m))
-        band_vel0 = np.empty((nb, m))
-        for j in range(nb):
-            band_acc[j] = series.evaluate(t, 2, bands.mask(j), basis=basis)
-            band_vel[j] = series.evaluate(t, 1, bands.mask(j), basis=basis)
-            band_vel0[j] = series.evaluate(np.zeros(1), 1, bands.mask(j))[0]
-        raw = f(t) + offset
+        x1, v1, a1, band_vel, band_acc = _series_and_bands(
+            series, t1, [bands.mask(j) for j in range(nb)])
+        band_vel0 = band_vel[:, 0].copy()
+        raw1 = f(t1) + offset
+    # the whole plan's task arrays: the one period repeated (the plan's last sample is
+    # the first of the next period)
+    x_ref, v_ref, raw = (_repeat_period(a, config.periods) for a in (x1, v1, raw1))
     filter_mode = config.realizability_policy == "filter" and config.method != "cmp"
     qdb0 = _initial_band_velocities(jr0, band_vel0, bands.inverse_weights, config,
                                     filter_mode)
     kappa = bands.kappa if config.drag_enabled and config.method != "cmp" else np.zeros(nb)
     try:
-        out = _integrate(q_init, qdb0, dt, n, rows, band_acc, band_vel, config, x_ref, v_ref,
-                         a_ref, bands, kappa, filter_mode, model)
+        out = _integrate(q_init, qdb0, dt, n, per, rows, band_acc, band_vel, config, x1, v1,
+                         a1, bands, kappa, filter_mode, model)
     except ValueError as exc:  # the model refuses a non-finite state
         raise PlanningError(
             f"the reference diverged ({exc}): the configuration reached a kinematic "
@@ -400,14 +389,63 @@ class _DampingStats:
     max_abs: FloatArray  # (nb, m) and its peak
 
 
-def _integrate(q_init: FloatArray, qdb0: FloatArray, dt: float, n: int, rows: np.ndarray,
+def _series_and_bands(series: FourierPath, t: FloatArray, masks: list[NDArray[np.bool_]]
+                      ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Evaluate the series (Eq. 1) and each band's share of it at ``t`` in one product.
+
+    Returns ``x, xdot, xddot`` (N, m) of the whole series and ``xdot_j, xddot_j``
+    (nb, N, m) of the harmonics in band ``j`` (``masks[j]`` over ``r = 1..p1``):
+    ``[cos | sin] (N, 2 p1)`` times one coefficient block per output, with
+    ``d/dt (a cos + b sin) = (b w) cos - (a w) sin`` and
+    ``d2/dt2 = -(a w^2) cos - (b w^2) sin``, ``w = 2 pi r / 2L`` (rad/s). Same values as
+    :meth:`FourierPath.evaluate` (tested against it), without its per-call
+    basis slicing.
+    """
+    c, s_ = series.basis(t)
+    w = np.arange(1, series.harmonics + 1) * 2.0 * np.pi / series.period
+    a, b = series.a, series.b
+    ones = np.ones(series.harmonics, bool)
+    blocks = [(0, ones), (1, ones), (2, ones)]
+    blocks += [(1, mk) for mk in masks] + [(2, mk) for mk in masks]
+    kc, ks = [], []
+    for order, mask in blocks:
+        sel = np.asarray(mask, np.float64)[:, None]
+        wn = (w ** order)[:, None] * sel
+        if order == 0:
+            kc.append(a * wn)
+            ks.append(b * wn)
+        elif order == 1:
+            kc.append(b * wn)
+            ks.append(-a * wn)
+        else:
+            kc.append(-a * wn)
+            ks.append(-b * wn)
+    out = np.hstack([c, s_]) @ np.vstack([np.hstack(kc), np.hstack(ks)])
+    m = a.shape[1]
+    nb = len(masks)
+    x = out[:, 0:m] + series.a0
+    xd = out[:, m:2 * m]
+    xdd = out[:, 2 * m:3 * m]
+    bv = np.stack([out[:, (3 + j) * m:(4 + j) * m] for j in range(nb)])
+    ba = np.stack([out[:, (3 + nb + j) * m:(4 + nb + j) * m] for j in range(nb)])
+    return (np.ascontiguousarray(x), np.ascontiguousarray(xd), np.ascontiguousarray(xdd),
+            np.ascontiguousarray(bv), np.ascontiguousarray(ba))
+
+
+def _repeat_period(a: FloatArray, periods: int) -> FloatArray:
+    """``(per, m)`` samples of one period -> ``(periods * per + 1, m)``, periodic."""
+    return np.concatenate([np.tile(a, (periods, 1)), a[:1]], axis=0)
+
+
+def _integrate(q_init: FloatArray, qdb0: FloatArray, dt: float, n: int, per: int,
+               rows: np.ndarray,
                band_acc: FloatArray, band_vel: FloatArray, config: PlannerConfig,
                x_ref: FloatArray, v_ref: FloatArray, a_ref: FloatArray, bands: BandSplit,
                kappa: FloatArray, filter_mode: bool, model: UvmsModel) -> tuple[FloatArray, ...]:
     wc = 2.0 * math.pi * config.clik_frequency
     we = 2.0 * math.pi * config.exchange_frequency
     return tuple(kernel.integrate(
-        q_init, qdb0, dt, n, rows, np.ascontiguousarray(band_acc),
+        q_init, qdb0, dt, n, per, rows, np.ascontiguousarray(band_acc),
         np.ascontiguousarray(band_vel), we * we, 2.0 * we, x_ref, v_ref, a_ref,
         bands.inverse_weights, kappa, bool(np.any(kappa > 0)),
         float(config.drag_position_gradient_time),
@@ -419,7 +457,7 @@ def _integrate(q_init: FloatArray, qdb0: FloatArray, dt: float, n: int, rows: np
         config.singularity_max_damping, config.singularity_avoidance_threshold,
         config.singularity_avoidance_gain,
         max(1, int(round(config.internal_rate_hz / config.singularity_gradient_rate_hz))),
-        *_packed(model)))
+        *model_arrays(model)))
 
 
 def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: FloatArray,
