@@ -69,12 +69,13 @@ planner_node:
         coordinates: ["x", "y", "z", "roll", "pitch", "yaw"]   # coordinates it moves
         natural_frequency_hz: 0.15   # paper Sec. 3.1
         damping_ratio: 0.7           # paper silent: a well-damped heavy hull (choice)
-        kappa: 0.0002                # drag null-space gain of its band (1/kg), Sec. 2.4
+        kappa: 0.002                 # drag null-space gain of its band (1/kg), Sec. 2.4;
+        # 0.002: -9 % plan drag energy (Case I), -7 % (Case II), path unchanged (docs)
       arm:
         coordinates: ["joints"]      # 'joints' = every joint of the model
         natural_frequency_hz: 1.5    # paper: 10 x the vehicle
         damping_ratio: 0.5           # paper silent (choice)
-        kappa: 0.0002                # 1/kg
+        kappa: 0.002                 # 1/kg
 
     weights:
       # h_i = (2 zeta_i)^damping_exponent (0 = the paper's unity weights).
@@ -132,6 +133,11 @@ planner_node:
       limit_fraction: 0.9        # (0, 1]
       max_scale: 8.0             # longest period tried = max_scale x path.period
       tolerance: 0.02            # relative accuracy of the chosen period
+      # The search scans periods upward from path.period in steps of x (1 + scan_step)
+      # and bisects the first interval with a feasible end (demand is not monotonic in
+      # the period: the band split jumps). Every scanned shorter period is infeasible; a
+      # feasible window narrower than one step can be missed (docs/planner.md).
+      scan_step: 0.05            # relative (-), >= tolerance
 
     feasibility:
       rate_hz: 100.0             # samples per second of the feasibility report (Hz)

@@ -52,6 +52,7 @@ def test_round_trip_through_parameters(base_config):
     ("singularity.damping_threshold", -0.1, "singularity.damping_threshold: must be >="),
     ("singularity.avoidance_threshold", 0.0, "singularity.avoidance_threshold: must be > 0"),
     ("singularity.gradient_rate_hz", 0.0, "singularity.gradient_rate_hz"),
+    ("time_scaling.scan_step", 0.01, "time_scaling.scan_step: must be >= time_scaling.tol"),
     ("no_such_parameter", 1, "no_such_parameter: unknown parameter"),
     ("path.waypoints.t", [0.0, 1.0], "path.waypoints.t: waypoints are used only"),
 ])

@@ -35,17 +35,36 @@ def test_report_agrees_with_inverse_dynamics(plans, paper_model, method):
 def test_auto_time_scaling_returns_a_plan_within_the_limits(plans, paper_model):
     plan = plans(time_scaling__mode="auto", periods=1)
     ts = plan.time_scaling
+    cfg = plan.config
     assert ts.mode == "auto" and ts.feasible
     assert ts.period > 10.0 and plan.period == ts.period
-    assert plan.feasibility.peak_fraction.max() <= plan.config.limit_fraction
+    assert plan.feasibility.peak_fraction.max() <= cfg.limit_fraction
     # independently recomputed
     _, demand = _independent_demand(paper_model, plan)
-    assert demand.max() <= plan.config.limit_fraction * 1.05
+    assert demand.max() <= cfg.limit_fraction * 1.05
     # the geometry is unchanged: same path, slower
     np.testing.assert_allclose(plan.requested_task_path[0], plans().requested_task_path[0])
-    # a clearly shorter period was tried and found infeasible
-    margin = 1 - 2 * plan.config.scale_tolerance
-    shorter = [p for p, peak, _ in ts.trials if p < ts.period * margin]
-    assert shorter and all(peak > plan.config.limit_fraction
-                           for p, peak, _ in ts.trials if p in shorter)
-    assert "shortest feasible period" in ts.reason
+    # the scan: every scanned period below the result is infeasible, and so is a tried
+    # period within the tolerance below it (the bisection's other end)
+    assert ts.scan_step == cfg.scan_step
+    shorter = [(p, peak) for p, peak, _ in ts.trials if p < ts.period * (1 - 1e-9)]
+    assert shorter and all(peak > cfg.limit_fraction for _, peak in shorter)
+    grid = [10.0 * (1 + cfg.scan_step) ** i for i in range(1, 200)
+            if 10.0 * (1 + cfg.scan_step) ** i < ts.period * (1 - 1e-9)]
+    tried = [p for p, _ in shorter]
+    assert all(min(abs(g - p) for p in tried) < 1e-9 for g in grid)  # none skipped
+    nearest = max(tried)
+    assert nearest >= ts.period * (1 - cfg.scale_tolerance) - 1e-9
+    assert "shortest feasible period on a scan" in ts.reason
+
+
+def test_a_slightly_shorter_period_is_infeasible_independently(plans, paper_model):
+    """The tried period just below the chosen one, planned again and checked by hand."""
+    plan = plans(time_scaling__mode="auto", periods=1)
+    ts = plan.time_scaling
+    below = max(p for p, _, _ in ts.trials if p < ts.period * (1 - 1e-9))
+    other = plans(periods=1, path__period=below)
+    assert other.period == pytest.approx(below)
+    _, demand = _independent_demand(paper_model, other)
+    assert demand.max() > other.config.limit_fraction  # infeasible, by inverse dynamics
+    assert not other.feasibility.feasible

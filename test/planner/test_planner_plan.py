@@ -129,10 +129,12 @@ def test_case_one_on_the_lateral_arm_is_admissible_and_periodic(plans, lateral_m
 
 def test_damping_alone_carries_case_one_through_and_reports_what_it_withheld(plans,
                                                                              lateral_model):
-    # without the avoidance term the arm reaches its elbow singularity ...
-    with pytest.raises(up.PlanningError, match="diverged"):
-        plans("lateral", method="udmp_partial", singularity__avoidance_gain=0.0,
-              singularity__damping_threshold=0.0, periods=1)
+    # without the avoidance term the arm reaches its elbow singularity: undamped, the
+    # plan diverges (with the drag term off, to a finite but absurd q: refused as well)
+    for drag in (True, False):
+        with pytest.raises(up.PlanningError, match="diverged"):
+            plans("lateral", method="udmp_partial", singularity__avoidance_gain=0.0,
+                  singularity__damping_threshold=0.0, periods=1, drag__enabled=drag)
     # ... and the damped inverse keeps the plan finite and on the path
     plan = plans("lateral", method="udmp_partial", singularity__avoidance_gain=0.0)
     rep = plan.realizability

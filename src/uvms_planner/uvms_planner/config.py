@@ -85,8 +85,8 @@ class PlannerConfig:
     path_coordinates: tuple[str, ...] = ("x", "y", "z")
     waypoints: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
     subsystems: tuple[Subsystem, ...] = (
-        Subsystem("vehicle", VEHICLE_COORDINATES, 0.15, 0.7, 2.0e-4),
-        Subsystem("arm", ("joints",), 1.5, 0.5, 2.0e-4),
+        Subsystem("vehicle", VEHICLE_COORDINATES, 0.15, 0.7, 2.0e-3),
+        Subsystem("arm", ("joints",), 1.5, 0.5, 2.0e-3),
     )
     weight_exponent: float = 1.0
     drag_enabled: bool = True
@@ -107,6 +107,7 @@ class PlannerConfig:
     limit_fraction: float = 0.9
     max_scale: float = 8.0
     scale_tolerance: float = 0.02
+    scan_step: float = 0.05
     feasibility_rate_hz: float = 100.0
     cmp_blend_fraction: float = 0.2
     cmp_vertices: int = 64
@@ -201,6 +202,7 @@ _FIELD_OF_PARAM: dict[str, str] = {
     "time_scaling.limit_fraction": "limit_fraction",
     "time_scaling.max_scale": "max_scale",
     "time_scaling.tolerance": "scale_tolerance",
+    "time_scaling.scan_step": "scan_step",
     "feasibility.rate_hz": "feasibility_rate_hz",
     "cmp.blend_fraction": "cmp_blend_fraction",
     "cmp.vertices": "cmp_vertices",
@@ -456,6 +458,11 @@ def _build(params: dict[str, Any]) -> PlannerConfig:
                              1.0, 100.0)
     out["scale_tolerance"] = _real("time_scaling.tolerance",
                                    kw.get("scale_tolerance", base.scale_tolerance), 1e-4, 0.5)
+    out["scan_step"] = _real("time_scaling.scan_step", kw.get("scan_step", base.scan_step),
+                             1e-3, 1.0)
+    if out["scan_step"] < out["scale_tolerance"]:
+        raise _fail("time_scaling.scan_step", "must be >= time_scaling.tolerance (the scan "
+                    "is refined by bisection down to the tolerance)", out["scan_step"])
     out["feasibility_rate_hz"] = _real(
         "feasibility.rate_hz", kw.get("feasibility_rate_hz", base.feasibility_rate_hz), 1.0,
         out["internal_rate_hz"])

@@ -32,6 +32,11 @@ from uvms_planner.paths import (
 FloatArray = NDArray[np.float64]
 
 
+# The issue's admissibility requirement: FK(q_d) follows the task path to 1 mm (m, rad).
+# A plan beyond it is refused (PlanningError), never returned silently.
+ADMISSIBLE_ERROR = 1e-3
+
+
 class PlanningError(ValueError):
     """The plan cannot be made (bad initial state, model/config mismatch); says why."""
 
@@ -101,6 +106,9 @@ class TimeScalingReport:
     feasible : bool
         Whether the chosen plan keeps every actuator within ``limit_fraction``.
     reason : str
+    scan_step : float
+        Relative step of the period scan (``auto``; 0 for ``none``): the resolution at
+        which shorter feasible periods are excluded.
     """
 
     mode: str
@@ -109,6 +117,7 @@ class TimeScalingReport:
     trials: tuple[tuple[float, float, str], ...]
     feasible: bool
     reason: str
+    scan_step: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -201,6 +210,7 @@ class Plan:
             "requested_period_s": self.time_scaling.requested_period,
             "time_scaling": self.time_scaling.mode,
             "time_scaling_reason": self.time_scaling.reason,
+            "time_scaling_scan_step": self.time_scaling.scan_step,
             "periods": float(self.config.periods),
             "duration_s": self.duration,
             "harmonics": float(self.config.harmonics),
@@ -371,6 +381,18 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
             "path.period or realizability.rank_tolerance") from exc
     (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk, sigma, lam2,
      damped_sq, damped_peak) = out
+    err = x_fk - x_target
+    for i, c in enumerate(coords):
+        if c not in ("x", "y", "z"):
+            err[:, i] = (err[:, i] + np.pi) % (2 * np.pi) - np.pi
+    worst = float(np.max(np.abs(err)))
+    if not worst <= ADMISSIBLE_ERROR:
+        raise PlanningError(
+            f"the reference diverged: FK(q_d) left the task path by {worst:.3g} m or rad "
+            f"(admissible: {ADMISSIBLE_ERROR:g}), sigma_min of the bands "
+            f"{', '.join(f'{v:.3g}' for v in sigma.min(axis=1))}: a kinematic singularity "
+            "of the allowed subsystems; check singularity.* (damping, avoidance), "
+            "initial_q or path.period")
     qddd = np.gradient(qdd, dt, axis=0)
     damping = _DampingStats(sigma, np.sqrt(np.max(lam2, axis=1)), dt * np.sum(lam2 > 0, axis=1),
                             np.sqrt(damped_sq / n), damped_peak)
@@ -514,60 +536,72 @@ def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
          start_time: float | None = None) -> Plan:
     """Plan the configured path from ``q0`` (default ``config.initial_q``).
 
-    With ``time_scaling.mode: auto`` the period is stretched to the shortest one (within
-    ``time_scaling.tolerance``) whose plan keeps every actuator within
-    ``limit_fraction`` of its limit; bands are re-derived for each trial period.
+    With ``time_scaling.mode: auto`` the period ``T = s T0`` is stretched until every
+    actuator stays within ``limit_fraction`` of its limit; bands are re-derived for each
+    trial period (one-period trials; the final plan has all periods). The demand is not
+    monotonic in ``s`` (the band split jumps when a harmonic crosses a natural
+    frequency), so the search is a scan, then a bisection:
+
+    1. scan ``s_i = (1 + scan_step)^i`` (and ``max_scale``) upward from 1 until the first
+       feasible ``s_k``;
+    2. bisect ``[s_(k-1), s_k]`` (infeasible, feasible) down to ``tolerance``.
+
+    Guarantee: the returned period is feasible, every scanned shorter period is
+    infeasible, and a period within ``tolerance`` below the returned one was tried and
+    is infeasible. Not guaranteed: a feasible window narrower than one scan step below
+    the result can be missed (the result is the shortest on the scan grid, refined).
     """
     first = plan_once(model, config, q0, start_time)
     if config.time_scaling == "none":
         return first
     T0 = config.path_period
-    frac = config.limit_fraction
     trials: list[tuple[float, float, str]] = [(T0, first.feasibility.worst[1],
                                                first.feasibility.worst[0])]
     if first.feasibility.feasible:
         return _with_scaling(first, TimeScalingReport(
             "auto", T0, T0, tuple(trials), True,
             f"the requested period is feasible (peak {trials[0][1]:.2f} of the limit, "
-            f"{trials[0][2]})"))
+            f"{trials[0][2]})", config.scan_step))
     search = config if config.periods == 1 else _replace_periods(config, 1)
 
-    def trial(scale: float) -> Plan:
+    def feasible(scale: float) -> bool:
         p = plan_once(model, search.with_period(T0 * scale), q0, start_time)
         trials.append((T0 * scale, p.feasibility.worst[1], p.feasibility.worst[0]))
-        return p
+        return p.feasibility.feasible
 
-    lo, peak = 1.0, first.feasibility.worst[1]
-    hi: float | None = None
-    scale = 1.0
-    while hi is None:
-        # demand ~ 1/scale^2 for the inertial and drag parts: aim a bit beyond
-        scale = min(config.max_scale, max(scale * 1.1, scale * math.sqrt(peak / frac) * 1.02))
-        p = trial(scale)
-        if p.feasibility.feasible:
+    lo, hi = 1.0, None
+    i = 0
+    while hi is None and lo < config.max_scale:
+        i += 1
+        scale = min(config.max_scale, (1.0 + config.scan_step) ** i)
+        if feasible(scale):
             hi = scale
-        elif scale >= config.max_scale:
-            final = plan_once(model, config.with_period(T0 * scale), q0, start_time)
-            return _with_scaling(final, TimeScalingReport(
-                "auto", T0, T0 * scale, tuple(trials), False,
-                f"no feasible period up to time_scaling.max_scale x {config.max_scale:g} "
-                f"(peak {final.feasibility.worst[1]:.2f}, {final.feasibility.worst[0]})"))
         else:
-            lo, peak = scale, p.feasibility.worst[1]
+            lo = scale
+    if hi is None:
+        final = plan_once(model, config.with_period(T0 * lo), q0, start_time)
+        return _with_scaling(final, TimeScalingReport(
+            "auto", T0, T0 * lo, tuple(trials), False,
+            f"no feasible period up to time_scaling.max_scale x {config.max_scale:g} on a "
+            f"scan of x{1 + config.scan_step:g} steps (peak {final.feasibility.worst[1]:.2f},"
+            f" {final.feasibility.worst[0]})", config.scan_step))
+    n_scan = len(trials) - 1
     while (hi - lo) / hi > config.scale_tolerance:
         mid = 0.5 * (lo + hi)
-        if trial(mid).feasibility.feasible:
+        if feasible(mid):
             hi = mid
         else:
             lo = mid
     final = plan_once(model, config.with_period(T0 * hi), q0, start_time)
     trials.append((T0 * hi, final.feasibility.worst[1], final.feasibility.worst[0]))
-    reason = (f"shortest feasible period within {config.scale_tolerance:.0%}: "
-              f"{T0 * hi:.2f} s (x{hi:.3f}); peak {final.feasibility.worst[1]:.2f} of the "
-              f"limit ({final.feasibility.worst[0]}) against {trials[0][1]:.2f} "
-              f"({trials[0][2]}) at {T0:g} s")
+    reason = (f"shortest feasible period on a scan of x{1 + config.scan_step:g} steps "
+              f"({n_scan} scanned, every shorter one infeasible), bisected to "
+              f"{config.scale_tolerance:.0%}: {T0 * hi:.2f} s (x{hi:.3f}); peak "
+              f"{final.feasibility.worst[1]:.2f} of the limit ({final.feasibility.worst[0]}) "
+              f"against {trials[0][1]:.2f} ({trials[0][2]}) at {T0:g} s")
     return _with_scaling(final, TimeScalingReport("auto", T0, T0 * hi, tuple(trials),
-                                                  final.feasibility.feasible, reason))
+                                                  final.feasibility.feasible, reason,
+                                                  config.scan_step))
 
 
 def _replace_periods(config: PlannerConfig, periods: int) -> PlannerConfig:

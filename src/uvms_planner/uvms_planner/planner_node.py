@@ -84,6 +84,7 @@ DESCRIPTIONS: dict[str, str] = {
     'time_scaling.limit_fraction': 'allowed fraction of every actuator limit (-)',
     'time_scaling.max_scale': 'longest period tried, x path.period (-)',
     'time_scaling.tolerance': 'relative accuracy of the chosen period (-)',
+    'time_scaling.scan_step': 'relative step of the period scan (-)',
     'feasibility.rate_hz': 'sample rate of the feasibility report (Hz)',
     'cmp.blend_fraction': 'CMP parabolic blend time / shortest segment (-)',
     'cmp.vertices': 'CMP polygon vertices of a smooth path',
