@@ -69,12 +69,13 @@ planner_node:
         coordinates: ["x", "y", "z", "roll", "pitch", "yaw"]   # coordinates it moves
         natural_frequency_hz: 0.15   # paper Sec. 3.1
         damping_ratio: 0.7           # paper silent: a well-damped heavy hull (choice)
-        kappa: 0.0002                # drag null-space gain of its band (1/kg), Sec. 2.4
+        kappa: 0.002                 # drag null-space gain of its band (1/kg), Sec. 2.4;
+        # 0.002: -9 % plan drag energy (Case I), -7 % (Case II), path unchanged (docs)
       arm:
         coordinates: ["joints"]      # 'joints' = every joint of the model
         natural_frequency_hz: 1.5    # paper: 10 x the vehicle
         damping_ratio: 0.5           # paper silent (choice)
-        kappa: 0.0002                # 1/kg
+        kappa: 0.002                 # 1/kg
 
     weights:
       # h_i = (2 zeta_i)^damping_exponent (0 = the paper's unity weights).
@@ -109,6 +110,22 @@ planner_node:
       policy: reassign
       rank_tolerance: 0.001      # singular values below this x the largest count as lost
 
+    singularity:
+      # Singularity robustness (docs/planner.md). s = smallest retained singular value of
+      # a band's J W^-1/2 (m/rad for unit weights; the paper's bent arm starts at 0.82,
+      # the lateral arm of uvms_lateral_arm.yaml at 0.63).
+      # Damped least squares in every band (Chiaverini 1997, after Nakamura & Hanafusa
+      # 1986): lambda^2 = (1 - (s/threshold)^2) max_damping^2 below the threshold; the
+      # task acceleration damping withholds is reassigned/removed and reported.
+      damping_threshold: 0.15    # m/rad; 0 switches damping off
+      max_damping: 0.1           # lambda_max (m/rad): the damped inverse stays below 1/(2 lambda)
+      # Avoidance: null-space gradient of V = gain/2 (1 - s/threshold)^2 on the fastest
+      # band's s (the arm), active below the threshold: the slower bands' null space
+      # moves the arm away from its singularity while they keep the task.
+      avoidance_threshold: 0.8   # m/rad; a wide, gentle band (a narrow one needs a stiff push)
+      avoidance_gain: 5.0        # rad^2/s^2; 0 switches the avoidance off
+      gradient_rate_hz: 200.0    # rate at which d s/dq is re-evaluated while active (Hz)
+
     time_scaling:
       # none: plan at path.period. auto: stretch the period to the shortest one whose
       # plan keeps every actuator within limit_fraction of its limit.
@@ -116,6 +133,11 @@ planner_node:
       limit_fraction: 0.9        # (0, 1]
       max_scale: 8.0             # longest period tried = max_scale x path.period
       tolerance: 0.02            # relative accuracy of the chosen period
+      # The search scans periods upward from path.period in steps of x (1 + scan_step)
+      # and bisects the first interval with a feasible end (demand is not monotonic in
+      # the period: the band split jumps). Every scanned shorter period is infeasible; a
+      # feasible window narrower than one step can be missed (docs/planner.md).
+      scan_step: 0.05            # relative (-), >= tolerance
 
     feasibility:
       rate_hz: 100.0             # samples per second of the feasibility report (Hz)

@@ -18,7 +18,7 @@ from uvms_model import UvmsModel
 from uvms_planner import kernel
 from uvms_planner.bands import BandSplit, derive_bands
 from uvms_planner.config import PlannerConfig, TASK_COORDINATES
-from uvms_planner.feasibility import feasibility, FeasibilityReport
+from uvms_planner.feasibility import feasibility, FeasibilityReport, model_arrays
 from uvms_planner.hermite import quintic_hermite
 from uvms_planner.paths import (
     blended_polygon,
@@ -30,6 +30,11 @@ from uvms_planner.paths import (
 )
 
 FloatArray = NDArray[np.float64]
+
+
+# The issue's admissibility requirement: FK(q_d) follows the task path to 1 mm (m, rad).
+# A plan beyond it is refused (PlanningError), never returned silently.
+ADMISSIBLE_ERROR = 1e-3
 
 
 class PlanningError(ValueError):
@@ -57,6 +62,18 @@ class RealizabilityReport:
         ``reassign``, the visible drop with ``filter``.
     lost_peak : (m,) array
         Peak of what not even the slowest band could realize (m/s^2; 0 unless singular).
+    sigma_min : (nb,) array
+        Smallest retained singular value of each band's ``J W_j^-1/2`` over the plan
+        (m/rad for unit weights): the distance of that band's subsystems from a
+        singularity.
+    damping_time : (nb,) array
+        Time (s) during which each band's inverse was damped (``sigma < threshold``).
+    damping_peak : (nb,) array
+        Largest damping factor ``lambda`` used in each band (same unit as ``sigma``).
+    damped_rms, damped_peak : (nb, m) arrays
+        RMS (whole plan) and peak of the task acceleration that damping withheld in each
+        band (m/s^2, rad/s^2): part of ``accel_*`` (it was reassigned or removed with
+        the rank loss), shown separately so that the cost of damping is visible.
     """
 
     policy: str
@@ -69,6 +86,11 @@ class RealizabilityReport:
     deviation_rms: FloatArray
     deviation_peak: FloatArray
     lost_peak: FloatArray
+    sigma_min: FloatArray
+    damping_time: FloatArray
+    damping_peak: FloatArray
+    damped_rms: FloatArray
+    damped_peak: FloatArray
 
 
 @dataclass(frozen=True)
@@ -84,6 +106,9 @@ class TimeScalingReport:
     feasible : bool
         Whether the chosen plan keeps every actuator within ``limit_fraction``.
     reason : str
+    scan_step : float
+        Relative step of the period scan (``auto``; 0 for ``none``): the resolution at
+        which shorter feasible periods are excluded.
     """
 
     mode: str
@@ -92,6 +117,7 @@ class TimeScalingReport:
     trials: tuple[tuple[float, float, str], ...]
     feasible: bool
     reason: str
+    scan_step: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -127,6 +153,7 @@ class Plan:
     band_qd: FloatArray
     band_qdd: FloatArray
     unrealized: FloatArray
+    band_sigma: FloatArray
     realizability: RealizabilityReport
     feasibility: FeasibilityReport
     time_scaling: TimeScalingReport
@@ -183,6 +210,7 @@ class Plan:
             "requested_period_s": self.time_scaling.requested_period,
             "time_scaling": self.time_scaling.mode,
             "time_scaling_reason": self.time_scaling.reason,
+            "time_scaling_scan_step": self.time_scaling.scan_step,
             "periods": float(self.config.periods),
             "duration_s": self.duration,
             "harmonics": float(self.config.harmonics),
@@ -208,6 +236,12 @@ class Plan:
                 out[f"realizability.{band}.{c}.accel_peak"] = float(rep.accel_peak[j, i])
                 out[f"realizability.{band}.{c}.position_rms"] = float(rep.position_rms[j, i])
                 out[f"realizability.{band}.{c}.position_peak"] = float(rep.position_peak[j, i])
+            out[f"realizability.{band}.sigma_min"] = float(rep.sigma_min[j])
+            out[f"realizability.{band}.damping_time_s"] = float(rep.damping_time[j])
+            out[f"realizability.{band}.damping_peak"] = float(rep.damping_peak[j])
+            for i, c in enumerate(rep.coordinates):
+                out[f"realizability.{band}.{c}.damped_rms"] = float(rep.damped_rms[j, i])
+                out[f"realizability.{band}.{c}.damped_peak"] = float(rep.damped_peak[j, i])
         for i, c in enumerate(rep.coordinates):
             out[f"deviation.{c}.rms"] = float(rep.deviation_rms[i])
             out[f"deviation.{c}.peak"] = float(rep.deviation_peak[i])
@@ -236,16 +270,6 @@ def _pos_cols(coords: tuple[str, ...]) -> list[int]:
     return [i for i, c in enumerate(coords) if c in ("x", "y", "z")]
 
 
-def _packed(model: UvmsModel) -> tuple[np.ndarray, ...]:
-    """Return the model's packed kernel arrays (read-only views; see uvms_model.kernels).
-
-    The last two are the added-mass part of the inertias and the water velocity (still
-    water: the plan's drag is that of the vehicle moving through still water).
-    """
-    return (model._tree, model._axes, model._inertia, model._restoring, model._drag6,
-            model._strip, model._ee, model._gravity_dir, model._added, model._no_current)
-
-
 def _periodic_double_integral(acc: FloatArray, dt: float) -> FloatArray:
     """Zero-mean periodic ``x`` with ``xdd = acc - mean(acc)`` over one period ``(N, m)``."""
     n = acc.shape[0]
@@ -257,21 +281,25 @@ def _periodic_double_integral(acc: FloatArray, dt: float) -> FloatArray:
 
 
 def _initial_band_velocities(jr: FloatArray, band_vel: FloatArray, winv: FloatArray,
-                             tol: float, filter_mode: bool) -> FloatArray:
-    """``qdot_j(0) = J^+_Wj xdot_j(0)`` through the same band chain as the accelerations."""
+                             config: PlannerConfig, filter_mode: bool) -> FloatArray:
+    """``qdot_j(0) = J^#_Wj xdot_j(0)`` through the same (damped) band chain as the kernel.
+
+    ``J^#_Wj = W_j^-1/2 A_j^#``, ``A_j^#`` of :func:`kernel.damped_band_inverse`; what a
+    band cannot realize goes to the next slower one (``reassign``) or is dropped.
+    """
     nb, dof = winv.shape
     out = np.zeros((nb, dof))
     carry = np.zeros(jr.shape[0])
     for j in range(nb - 1, -1, -1):
         sw = np.sqrt(winv[j])
-        a = jr * sw
-        u, s, vt = np.linalg.svd(a, full_matrices=False)
-        r = int(np.sum((s > tol * s[0]) & (s > 1e-12)))
-        ur = u[:, :r]
+        a = np.ascontiguousarray(jr * sw)
+        _, _, apinv_d, _, _ = kernel.damped_band_inverse(
+            a, config.rank_tolerance, config.singularity_damping_threshold,
+            config.singularity_max_damping)
         need = band_vel[j] + (0.0 if filter_mode else carry)
-        real = ur @ (ur.T @ need)
+        real = a @ (apinv_d @ need)
         carry = need - real
-        out[j] = sw * (vt[:r].T @ ((ur.T @ real) / s[:r]))
+        out[j] = sw * (apinv_d @ need)
     return out
 
 
@@ -296,9 +324,13 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     m = rows.size
     bands = derive_bands(config, tuple(model.coordinate_names), T)
     nb = bands.n_bands
-    n = int(round(config.periods * T * config.internal_rate_hz)) + 1
-    dt = config.periods * T / (n - 1)
+    # a whole number of steps per period (dt = T / per, at most half a step off the
+    # configured rate): the path inputs are computed over one period and reused
+    per = max(2, int(round(T * config.internal_rate_hz)))
+    n = config.periods * per + 1
+    dt = T / per
     t: FloatArray = np.arange(n, dtype=np.float64) * dt
+    t1 = t[:per]
     f, corners = raw_path_function(config)
     kin = model.end_effector_kinematics(q_init)
     x0 = model.task_coordinates(q_init)[rows]
@@ -320,54 +352,122 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
         poly_off = offset if config.path_anchor == "center" else (
             x0 - polygon.evaluate(np.zeros(1))[0])
         polygon = BlendedPolygon(T, polygon.times, polygon.vertices + poly_off, polygon.blend)
-        x_ref = polygon.evaluate(t, 0)
-        v_ref = polygon.evaluate(t, 1)
-        a_ref = polygon.evaluate(t, 2)
-        band_acc = a_ref[None].copy()
-        band_vel = v_ref[None].copy()
-        band_vel0 = v_ref[:1].copy()
-        raw = x_ref.copy()
+        x1 = polygon.evaluate(t1, 0)
+        v1 = polygon.evaluate(t1, 1)
+        a1 = polygon.evaluate(t1, 2)
+        band_acc = a1[None].copy()
+        band_vel = v1[None].copy()
+        band_vel0 = v1[:1].copy()
+        raw1 = x1
     else:
-        basis = series.basis(t)
-        x_ref = series.evaluate(t, 0, basis=basis)
-        v_ref = series.evaluate(t, 1, basis=basis)
-        a_ref = series.evaluate(t, 2, basis=basis)
-        band_acc = np.empty((nb, n, m))
-        band_vel = np.empty((nb, n, m))
-        band_vel0 = np.empty((nb, m))
-        for j in range(nb):
-            band_acc[j] = series.evaluate(t, 2, bands.mask(j), basis=basis)
-            band_vel[j] = series.evaluate(t, 1, bands.mask(j), basis=basis)
-            band_vel0[j] = series.evaluate(np.zeros(1), 1, bands.mask(j))[0]
-        raw = f(t) + offset
+        x1, v1, a1, band_vel, band_acc = _series_and_bands(
+            series, t1, [bands.mask(j) for j in range(nb)])
+        band_vel0 = band_vel[:, 0].copy()
+        raw1 = f(t1) + offset
+    # the whole plan's task arrays: the one period repeated (the plan's last sample is
+    # the first of the next period)
+    x_ref, v_ref, raw = (_repeat_period(a, config.periods) for a in (x1, v1, raw1))
     filter_mode = config.realizability_policy == "filter" and config.method != "cmp"
-    qdb0 = _initial_band_velocities(jr0, band_vel0, bands.inverse_weights,
-                                    config.rank_tolerance, filter_mode)
+    qdb0 = _initial_band_velocities(jr0, band_vel0, bands.inverse_weights, config,
+                                    filter_mode)
     kappa = bands.kappa if config.drag_enabled and config.method != "cmp" else np.zeros(nb)
     try:
-        out = _integrate(q_init, qdb0, dt, n, rows, band_acc, band_vel, config, x_ref, v_ref,
-                         a_ref, bands, kappa, filter_mode, model)
+        out = _integrate(q_init, qdb0, dt, n, per, rows, band_acc, band_vel, config, x1, v1,
+                         a1, bands, kappa, filter_mode, model)
     except ValueError as exc:  # the model refuses a non-finite state
         raise PlanningError(
             f"the reference diverged ({exc}): the configuration reached a kinematic "
             "singularity of the allowed subsystems; try another initial_q, a longer "
             "path.period or realizability.rank_tolerance") from exc
-    (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk) = out
+    (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk, sigma, lam2,
+     damped_sq, damped_peak) = out
+    err = x_fk - x_target
+    for i, c in enumerate(coords):
+        if c not in ("x", "y", "z"):
+            err[:, i] = (err[:, i] + np.pi) % (2 * np.pi) - np.pi
+    worst = float(np.max(np.abs(err)))
+    if not worst <= ADMISSIBLE_ERROR:
+        raise PlanningError(
+            f"the reference diverged: FK(q_d) left the task path by {worst:.3g} m or rad "
+            f"(admissible: {ADMISSIBLE_ERROR:g}), sigma_min of the bands "
+            f"{', '.join(f'{v:.3g}' for v in sigma.min(axis=1))}: a kinematic singularity "
+            "of the allowed subsystems; check singularity.* (damping, avoidance), "
+            "initial_q or path.period")
     qddd = np.gradient(qdd, dt, axis=0)
+    damping = _DampingStats(sigma, np.sqrt(np.max(lam2, axis=1)), dt * np.sum(lam2 > 0, axis=1),
+                            np.sqrt(damped_sq / n), damped_peak)
     return _finish(model, config, bands, q_init, t, dt, n, rows, coords, m, nb, series,
                    polygon, x_ref, v_ref, raw, q, qd, qdd, qddd, band_qd, band_qdd, unreal,
                    lost, x_target, x_fk, xd_fk, tr_peak, tr_rms, tr_peak_c, tr_rms_c,
-                   start_time)
+                   start_time, damping)
 
 
-def _integrate(q_init: FloatArray, qdb0: FloatArray, dt: float, n: int, rows: np.ndarray,
+@dataclass(frozen=True)
+class _DampingStats:
+    sigma: FloatArray  # (nb, n) smallest retained singular value per band and step
+    peak: FloatArray  # (nb,) largest lambda
+    time: FloatArray  # (nb,) s with lambda > 0
+    rms: FloatArray  # (nb, m) withheld task acceleration, RMS over the plan
+    max_abs: FloatArray  # (nb, m) and its peak
+
+
+def _series_and_bands(series: FourierPath, t: FloatArray, masks: list[NDArray[np.bool_]]
+                      ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Evaluate the series (Eq. 1) and each band's share of it at ``t`` in one product.
+
+    Returns ``x, xdot, xddot`` (N, m) of the whole series and ``xdot_j, xddot_j``
+    (nb, N, m) of the harmonics in band ``j`` (``masks[j]`` over ``r = 1..p1``):
+    ``[cos | sin] (N, 2 p1)`` times one coefficient block per output, with
+    ``d/dt (a cos + b sin) = (b w) cos - (a w) sin`` and
+    ``d2/dt2 = -(a w^2) cos - (b w^2) sin``, ``w = 2 pi r / 2L`` (rad/s). Same values as
+    :meth:`FourierPath.evaluate` (tested against it), without its per-call
+    basis slicing.
+    """
+    c, s_ = series.basis(t)
+    w = np.arange(1, series.harmonics + 1) * 2.0 * np.pi / series.period
+    a, b = series.a, series.b
+    ones = np.ones(series.harmonics, bool)
+    blocks = [(0, ones), (1, ones), (2, ones)]
+    blocks += [(1, mk) for mk in masks] + [(2, mk) for mk in masks]
+    kc, ks = [], []
+    for order, mask in blocks:
+        sel = np.asarray(mask, np.float64)[:, None]
+        wn = (w ** order)[:, None] * sel
+        if order == 0:
+            kc.append(a * wn)
+            ks.append(b * wn)
+        elif order == 1:
+            kc.append(b * wn)
+            ks.append(-a * wn)
+        else:
+            kc.append(-a * wn)
+            ks.append(-b * wn)
+    out = np.hstack([c, s_]) @ np.vstack([np.hstack(kc), np.hstack(ks)])
+    m = a.shape[1]
+    nb = len(masks)
+    x = out[:, 0:m] + series.a0
+    xd = out[:, m:2 * m]
+    xdd = out[:, 2 * m:3 * m]
+    bv = np.stack([out[:, (3 + j) * m:(4 + j) * m] for j in range(nb)])
+    ba = np.stack([out[:, (3 + nb + j) * m:(4 + nb + j) * m] for j in range(nb)])
+    return (np.ascontiguousarray(x), np.ascontiguousarray(xd), np.ascontiguousarray(xdd),
+            np.ascontiguousarray(bv), np.ascontiguousarray(ba))
+
+
+def _repeat_period(a: FloatArray, periods: int) -> FloatArray:
+    """``(per, m)`` samples of one period -> ``(periods * per + 1, m)``, periodic."""
+    return np.concatenate([np.tile(a, (periods, 1)), a[:1]], axis=0)
+
+
+def _integrate(q_init: FloatArray, qdb0: FloatArray, dt: float, n: int, per: int,
+               rows: np.ndarray,
                band_acc: FloatArray, band_vel: FloatArray, config: PlannerConfig,
                x_ref: FloatArray, v_ref: FloatArray, a_ref: FloatArray, bands: BandSplit,
                kappa: FloatArray, filter_mode: bool, model: UvmsModel) -> tuple[FloatArray, ...]:
     wc = 2.0 * math.pi * config.clik_frequency
     we = 2.0 * math.pi * config.exchange_frequency
     return tuple(kernel.integrate(
-        q_init, qdb0, dt, n, rows, np.ascontiguousarray(band_acc),
+        q_init, qdb0, dt, n, per, rows, np.ascontiguousarray(band_acc),
         np.ascontiguousarray(band_vel), we * we, 2.0 * we, x_ref, v_ref, a_ref,
         bands.inverse_weights, kappa, bool(np.any(kappa > 0)),
         float(config.drag_position_gradient_time),
@@ -375,7 +475,11 @@ def _integrate(q_init: FloatArray, qdb0: FloatArray, dt: float, n: int, rows: np
         config.posture_stiffness,
         config.posture_damping, q_init.copy(),
         kernel.POLICY_FILTER if filter_mode else kernel.POLICY_REASSIGN,
-        config.rank_tolerance, wc * wc, 2.0 * wc, *_packed(model)))
+        config.rank_tolerance, wc * wc, 2.0 * wc, config.singularity_damping_threshold,
+        config.singularity_max_damping, config.singularity_avoidance_threshold,
+        config.singularity_avoidance_gain,
+        max(1, int(round(config.internal_rate_hz / config.singularity_gradient_rate_hz))),
+        *model_arrays(model)))
 
 
 def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: FloatArray,
@@ -385,7 +489,8 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: F
             qd: FloatArray, qdd: FloatArray, qddd: FloatArray, band_qd: FloatArray,
             band_qdd: FloatArray, unreal: FloatArray, lost: FloatArray, x_target: FloatArray,
             x_fk: FloatArray, xd_fk: FloatArray, tr_peak: float, tr_rms: float,
-            tr_peak_c: FloatArray, tr_rms_c: FloatArray, start_time: float | None) -> Plan:
+            tr_peak_c: FloatArray, tr_rms_c: FloatArray, start_time: float | None,
+            damping: _DampingStats) -> Plan:
     T = config.path_period
     # realizability
     per = int(round(T / dt))
@@ -405,7 +510,8 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: F
         bands.names, coords, np.sqrt(np.mean(unreal ** 2, axis=1)),
         np.max(np.abs(unreal), axis=1), pos_rms, pos_peak,
         np.sqrt(np.mean(dev ** 2, axis=0)), np.max(np.abs(dev), axis=0),
-        np.max(np.abs(lost), axis=0))
+        np.max(np.abs(lost), axis=0), np.min(damping.sigma, axis=1), damping.time,
+        damping.peak, damping.rms, damping.max_abs)
     stride = max(1, int(round(config.internal_rate_hz / config.feasibility_rate_hz)))
     idx = np.arange(0, n, stride)
     feas = feasibility(model, t[idx], q[idx], qd[idx], qdd[idx], config.limit_fraction)
@@ -422,7 +528,7 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: F
     return Plan(config.method, config, st, T, tuple(model.coordinate_names), t, q, qd, qdd,
                 qddd, coords, x_target, x_ref, raw, x_fk, xd_fk, v_ref,
                 series if config.method != "cmp" else None, polygon, bands, band_qd,
-                band_qdd, unreal, real, feas, scaling, tr_peak, tr_rms, resid,
+                band_qdd, unreal, damping.sigma, real, feas, scaling, tr_peak, tr_rms, resid,
                 config.output_rate_hz, extra)
 
 
@@ -430,60 +536,72 @@ def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
          start_time: float | None = None) -> Plan:
     """Plan the configured path from ``q0`` (default ``config.initial_q``).
 
-    With ``time_scaling.mode: auto`` the period is stretched to the shortest one (within
-    ``time_scaling.tolerance``) whose plan keeps every actuator within
-    ``limit_fraction`` of its limit; bands are re-derived for each trial period.
+    With ``time_scaling.mode: auto`` the period ``T = s T0`` is stretched until every
+    actuator stays within ``limit_fraction`` of its limit; bands are re-derived for each
+    trial period (one-period trials; the final plan has all periods). The demand is not
+    monotonic in ``s`` (the band split jumps when a harmonic crosses a natural
+    frequency), so the search is a scan, then a bisection:
+
+    1. scan ``s_i = (1 + scan_step)^i`` (and ``max_scale``) upward from 1 until the first
+       feasible ``s_k``;
+    2. bisect ``[s_(k-1), s_k]`` (infeasible, feasible) down to ``tolerance``.
+
+    Guarantee: the returned period is feasible, every scanned shorter period is
+    infeasible, and a period within ``tolerance`` below the returned one was tried and
+    is infeasible. Not guaranteed: a feasible window narrower than one scan step below
+    the result can be missed (the result is the shortest on the scan grid, refined).
     """
     first = plan_once(model, config, q0, start_time)
     if config.time_scaling == "none":
         return first
     T0 = config.path_period
-    frac = config.limit_fraction
     trials: list[tuple[float, float, str]] = [(T0, first.feasibility.worst[1],
                                                first.feasibility.worst[0])]
     if first.feasibility.feasible:
         return _with_scaling(first, TimeScalingReport(
             "auto", T0, T0, tuple(trials), True,
             f"the requested period is feasible (peak {trials[0][1]:.2f} of the limit, "
-            f"{trials[0][2]})"))
+            f"{trials[0][2]})", config.scan_step))
     search = config if config.periods == 1 else _replace_periods(config, 1)
 
-    def trial(scale: float) -> Plan:
+    def feasible(scale: float) -> bool:
         p = plan_once(model, search.with_period(T0 * scale), q0, start_time)
         trials.append((T0 * scale, p.feasibility.worst[1], p.feasibility.worst[0]))
-        return p
+        return p.feasibility.feasible
 
-    lo, peak = 1.0, first.feasibility.worst[1]
-    hi: float | None = None
-    scale = 1.0
-    while hi is None:
-        # demand ~ 1/scale^2 for the inertial and drag parts: aim a bit beyond
-        scale = min(config.max_scale, max(scale * 1.1, scale * math.sqrt(peak / frac) * 1.02))
-        p = trial(scale)
-        if p.feasibility.feasible:
+    lo, hi = 1.0, None
+    i = 0
+    while hi is None and lo < config.max_scale:
+        i += 1
+        scale = min(config.max_scale, (1.0 + config.scan_step) ** i)
+        if feasible(scale):
             hi = scale
-        elif scale >= config.max_scale:
-            final = plan_once(model, config.with_period(T0 * scale), q0, start_time)
-            return _with_scaling(final, TimeScalingReport(
-                "auto", T0, T0 * scale, tuple(trials), False,
-                f"no feasible period up to time_scaling.max_scale x {config.max_scale:g} "
-                f"(peak {final.feasibility.worst[1]:.2f}, {final.feasibility.worst[0]})"))
         else:
-            lo, peak = scale, p.feasibility.worst[1]
+            lo = scale
+    if hi is None:
+        final = plan_once(model, config.with_period(T0 * lo), q0, start_time)
+        return _with_scaling(final, TimeScalingReport(
+            "auto", T0, T0 * lo, tuple(trials), False,
+            f"no feasible period up to time_scaling.max_scale x {config.max_scale:g} on a "
+            f"scan of x{1 + config.scan_step:g} steps (peak {final.feasibility.worst[1]:.2f},"
+            f" {final.feasibility.worst[0]})", config.scan_step))
+    n_scan = len(trials) - 1
     while (hi - lo) / hi > config.scale_tolerance:
         mid = 0.5 * (lo + hi)
-        if trial(mid).feasibility.feasible:
+        if feasible(mid):
             hi = mid
         else:
             lo = mid
     final = plan_once(model, config.with_period(T0 * hi), q0, start_time)
     trials.append((T0 * hi, final.feasibility.worst[1], final.feasibility.worst[0]))
-    reason = (f"shortest feasible period within {config.scale_tolerance:.0%}: "
-              f"{T0 * hi:.2f} s (x{hi:.3f}); peak {final.feasibility.worst[1]:.2f} of the "
-              f"limit ({final.feasibility.worst[0]}) against {trials[0][1]:.2f} "
-              f"({trials[0][2]}) at {T0:g} s")
+    reason = (f"shortest feasible period on a scan of x{1 + config.scan_step:g} steps "
+              f"({n_scan} scanned, every shorter one infeasible), bisected to "
+              f"{config.scale_tolerance:.0%}: {T0 * hi:.2f} s (x{hi:.3f}); peak "
+              f"{final.feasibility.worst[1]:.2f} of the limit ({final.feasibility.worst[0]}) "
+              f"against {trials[0][1]:.2f} ({trials[0][2]}) at {T0:g} s")
     return _with_scaling(final, TimeScalingReport("auto", T0, T0 * hi, tuple(trials),
-                                                  final.feasibility.feasible, reason))
+                                                  final.feasibility.feasible, reason,
+                                                  config.scan_step))
 
 
 def _replace_periods(config: PlannerConfig, periods: int) -> PlannerConfig:
