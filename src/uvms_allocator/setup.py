@@ -39,7 +39,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'allocator_node = uvms_allocator.allocator_node:main',
+            'allocator_node = uvms_msgs_py.launch:allocator_node',
         ],
     },
 )

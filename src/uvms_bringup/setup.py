@@ -43,7 +43,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'recorder_node = uvms_bringup.recorder_node:main',
+            'recorder_node = uvms_msgs_py.launch:recorder_node',
             'uvms = uvms_bringup.cli:main',
         ],
     },

@@ -39,7 +39,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'planner_node = uvms_planner.planner_node:main',
+            'planner_node = uvms_msgs_py.launch:planner_node',
         ],
     },
 )

@@ -39,7 +39,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'sim_node = uvms_sim.sim_node:main',
+            'sim_node = uvms_msgs_py.launch:sim_node',
         ],
     },
 )

@@ -1,6 +1,9 @@
 """Every node executable starts from the install tree, reports on /diagnostics, honours
 its installed parameter file, and stops cleanly on SIGINT."""
 
+import signal
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 from rcl_interfaces.srv import GetParameters
@@ -65,3 +68,18 @@ def test_allocator_fault_report_services(processes, probe):
         return values.get('reported_faults') == 'thruster_5, joint_3'
 
     ut.wait_for(reported, what='reported faults in diagnostics', on_timeout=processes.report)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+@pytest.mark.parametrize(('pkg', 'exe'), names.NODE_EXECUTABLES,
+                         ids=[f'{p}/{e}' for p, e in names.NODE_EXECUTABLES])
+def test_signal_during_start_up_exits_cleanly(processes, pkg, exe, sig):
+    # 0.4 s after the start the node is still importing rclpy, numba and its kernels
+    # (1-3 s here), before its main() installs the stop handlers: the console script's
+    # launcher (uvms_msgs_py.launch) must turn the signal into a clean exit too. Where
+    # the signal lands later, the node's own handlers must give the same result.
+    proc = processes.start([str(ut.ros2_run_resolve(pkg, exe))])
+    time.sleep(0.4)
+    rc = proc.stop(sig=sig)
+    assert rc == 0, proc.output()
+    assert 'Traceback' not in proc.output(), proc.output()
