@@ -37,6 +37,7 @@ from uvms_msgs_py.env import DISCOVERY_RANGE_DEFAULT, DISCOVERY_RANGE_VAR
 
 GRAPH_TIMEOUT_S = 60.0  # discovery is usually 0.1 s, sometimes 2.3 s; plans take seconds
 STOP_TIMEOUT_S = 15.0  # SIGINT -> exit; then SIGKILL
+DRAIN_TIMEOUT_S = 10.0  # wall: the recorder catches up with the paused graph (about 1-2 s)
 
 # Start order: the recorder first, so it matches every publisher before data flows.
 NODES: tuple[tuple[str, str], ...] = (
@@ -420,6 +421,7 @@ def run_graph(
                     progress(max(h.clock(), 0.0), end)
                     time.sleep(0.05)
             sim_end = end
+            _drain_recorder(h, check, log)
         else:
             while h.clock() < end:
                 check()
@@ -470,6 +472,55 @@ def run_graph(
         details = '; '.join(f'{n} exit {rc}: {procs[n].tail(8)}' for n, rc in bad.items())
         raise RunError(f'unclean shutdown (hung: {hung or "none"}): {details}')
     return GraphRunResult(run_dir, run_dir / 'bag', wall, sim_end, exit_codes)
+
+
+def _recorded_counts(status: tuple[str, dict[str, str]] | None) -> dict[str, str]:
+    return {} if status is None else {k: v for k, v in status[1].items()
+                                      if k.startswith('recorded.')}
+
+
+def recorder_has_published(sim_status: tuple[str, dict[str, str]] | None,
+                           recorder_status: tuple[str, dict[str, str]] | None) -> bool:
+    """Whether the recorder wrote every message the simulator says it published.
+
+    Both from ``/diagnostics``: the simulator's ``published.<topic>`` and the recorder's
+    ``recorded.<topic>`` counts.
+    """
+    if sim_status is None or recorder_status is None:
+        return False
+    published = {k[len('published.'):]: v for k, v in sim_status[1].items()
+                 if k.startswith('published.')}
+    recorded = recorder_status[1]
+    return bool(published) and all(
+        int(float(recorded.get(f'recorded.{topic}', '0'))) >= int(float(count))
+        for topic, count in published.items())
+
+
+def _drain_recorder(h: Any, check: Callable[[], None], log: Callable[[str], None],
+                    timeout_s: float = DRAIN_TIMEOUT_S) -> None:
+    """Hold the graph (the simulator paused at the end) until the recorder has it all.
+
+    The recorder lags the loop by a few periods under load; stopping the producers first
+    lost their last messages (5 periods of 1000 in one run). Wait until the recorder has
+    every message the simulator published, then for one more recorder report with the same
+    counts (the allocator's replies follow the last state). On timeout the run goes on:
+    the recorder's loss check still reports what is missing.
+    """
+    deadline = time.monotonic() + timeout_s
+    settled = None
+    while time.monotonic() < deadline:
+        check()
+        rec = h.status(names.RECORDER_NODE)
+        if settled is None:
+            if recorder_has_published(h.status(names.SIM_NODE), rec):
+                settled = rec
+        elif rec is not settled:
+            if _recorded_counts(rec) == _recorded_counts(settled):
+                return
+            settled = rec
+        time.sleep(0.02)
+    log(f'  the recorder had not caught up after {timeout_s:.0f} s; stopping anyway '
+        '(its loss check reports what is missing)')
 
 
 def _at(value: float | None, target: float) -> bool:
