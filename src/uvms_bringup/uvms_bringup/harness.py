@@ -421,6 +421,7 @@ def run_graph(
                     progress(max(h.clock(), 0.0), end)
                     time.sleep(0.05)
             sim_end = end
+            wall = time.monotonic() - wall0  # the run itself: the drain below is not in it
             _drain_recorder(h, check, log)
         else:
             while h.clock() < end:
@@ -432,7 +433,7 @@ def run_graph(
                     progress(max(now, 0.0), end)
                 time.sleep(0.005)
             sim_end = h.clock()
-        wall = time.monotonic() - wall0
+            wall = time.monotonic() - wall0
     except BaseException as exc:  # noqa: B036 - record, shut down, re-raise
         failure = exc
         wall = time.monotonic() - wall0
