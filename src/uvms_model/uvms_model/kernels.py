@@ -969,6 +969,50 @@ def evaluate(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
 
 
 @_jit
+def geometric_jacobian_into(axes: np.ndarray, rot_world: np.ndarray, pos_world: np.ndarray,
+                            jg: np.ndarray) -> None:
+    """End-effector geometric Jacobian w.r.t. the quasi-velocities ``w``, into ``jg``.
+
+    ``jg`` (6, 6 + n): rows ``[v; omega]`` of the end effector in ``world_ned`` (m/s,
+    rad/s per unit of ``w``), from the frames of :func:`kinematics` (``rot_world``,
+    ``pos_world``; index ``nb`` is the end effector). Vehicle columns: ``R_0`` for the
+    body linear velocity, ``-S(p_ee - p_0) R_0`` and ``R_0`` for the body rates; joint
+    ``b``: ``z_b x (p_ee - p_b)`` and ``z_b`` with ``z_b = R_b axis_b``.
+    """
+    nb = rot_world.shape[0] - 1
+    for i in range(6):
+        for c in range(jg.shape[1]):
+            jg[i, c] = 0.0
+    d0, d1, d2 = (pos_world[nb, 0] - pos_world[0, 0], pos_world[nb, 1] - pos_world[0, 1],
+                  pos_world[nb, 2] - pos_world[0, 2])
+    for k in range(3):
+        ax0, ax1, ax2 = rot_world[0, 0, k], rot_world[0, 1, k], rot_world[0, 2, k]
+        for i in range(3):
+            jg[i, k] = rot_world[0, i, k]
+            jg[3 + i, 3 + k] = rot_world[0, i, k]
+        # linear velocity from the base rotation: omega_w x d0 = -S(d0) R0 e_k
+        jg[0, 3 + k] = ax1 * d2 - ax2 * d1
+        jg[1, 3 + k] = ax2 * d0 - ax0 * d2
+        jg[2, 3 + k] = ax0 * d1 - ax1 * d0
+    for b in range(1, nb):
+        a0 = rot_world[b, 0, 0] * axes[b, 0] + rot_world[b, 0, 1] * axes[b, 1] + \
+            rot_world[b, 0, 2] * axes[b, 2]
+        a1 = rot_world[b, 1, 0] * axes[b, 0] + rot_world[b, 1, 1] * axes[b, 1] + \
+            rot_world[b, 1, 2] * axes[b, 2]
+        a2 = rot_world[b, 2, 0] * axes[b, 0] + rot_world[b, 2, 1] * axes[b, 1] + \
+            rot_world[b, 2, 2] * axes[b, 2]
+        e0, e1, e2 = (pos_world[nb, 0] - pos_world[b, 0], pos_world[nb, 1] - pos_world[b, 1],
+                      pos_world[nb, 2] - pos_world[b, 2])
+        c = 5 + b
+        jg[0, c] = a1 * e2 - a2 * e1
+        jg[1, c] = a2 * e0 - a0 * e2
+        jg[2, c] = a0 * e1 - a1 * e0
+        jg[3, c] = a0
+        jg[4, c] = a1
+        jg[5, c] = a2
+
+
+@_jit
 def end_effector_kinematics(q: np.ndarray, qdot: np.ndarray, tree: np.ndarray,
                             axes: np.ndarray, ee: np.ndarray
                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -994,26 +1038,8 @@ def end_effector_kinematics(q: np.ndarray, qdot: np.ndarray, tree: np.ndarray,
     p_ee = pos_world[nb]
     r_ee = rot_world[nb]
     # geometric Jacobian in world_ned w.r.t. the quasi-velocities w
-    jg = np.zeros((6, dof))
-    r0 = rot_world[0]
-    d0 = p_ee - pos_world[0]
-    for k in range(3):
-        for i in range(3):
-            jg[i, k] = r0[i, k]
-            jg[3 + i, 3 + k] = r0[i, k]
-        # linear velocity from base rotation: omega_w x d0 = -S(d0) R0 e_k
-        ax = r0[:, k]
-        jg[0, 3 + k] = ax[1] * d0[2] - ax[2] * d0[1]
-        jg[1, 3 + k] = ax[2] * d0[0] - ax[0] * d0[2]
-        jg[2, 3 + k] = ax[0] * d0[1] - ax[1] * d0[0]
-    for b in range(1, nb):
-        ax = rot_world[b] @ axes[b]
-        d = p_ee - pos_world[b]
-        c = 5 + b
-        jg[0, c] = ax[1] * d[2] - ax[2] * d[1]
-        jg[1, c] = ax[2] * d[0] - ax[0] * d[2]
-        jg[2, c] = ax[0] * d[1] - ax[1] * d[0]
-        jg[3:6, c] = ax
+    jg = np.empty((6, dof))
+    geometric_jacobian_into(axes, rot_world, pos_world, jg)
     rpy = rpy_from_rotation(r_ee)
     t_ee = euler_rate_matrix(rpy[0], rpy[1])
     a = t_ee @ r_ee.T

@@ -279,8 +279,8 @@ def task_kinematics(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.
     """Task coordinates ``x`` (rows ``rows`` of the model's task vector) and ``J = dx/dq``.
 
     The same kinematics as ``uvms_model.kernels.end_effector_kinematics`` (its
-    ``kinematics`` for the frames, its Jacobian construction: geometric Jacobian w.r.t. the
-    quasi-velocities, orientation rows through the Euler-rate matrix, times ``B^-1``),
+    ``kinematics`` for the frames and its ``geometric_jacobian_into`` w.r.t. the
+    quasi-velocities; orientation rows through the Euler-rate matrix, times ``B^-1``),
     fused for the planner's step: only the requested rows, explicit loops instead of
     small BLAS calls, and no ``Jdot qdot`` (the planner differences ``J`` along the plan).
     Equal to the model's to rounding (tested). Raises ``ValueError`` on a non-finite
@@ -298,30 +298,8 @@ def task_kinematics(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.
     p_ee = pos_world[nb]
     r_ee = rot_world[nb]
     # geometric Jacobian in world_ned w.r.t. the quasi-velocities w (6 x dof)
-    jg = np.zeros((6, dof))
-    r0 = rot_world[0]
-    d0 = p_ee - pos_world[0]
-    for k in range(3):
-        for i in range(3):
-            jg[i, k] = r0[i, k]
-            jg[3 + i, 3 + k] = r0[i, k]
-        ax0, ax1, ax2 = r0[0, k], r0[1, k], r0[2, k]
-        jg[0, 3 + k] = ax1 * d0[2] - ax2 * d0[1]
-        jg[1, 3 + k] = ax2 * d0[0] - ax0 * d0[2]
-        jg[2, 3 + k] = ax0 * d0[1] - ax1 * d0[0]
-    for b in range(1, nb):
-        rb = rot_world[b]
-        ax = np.empty(3)
-        for i in range(3):
-            ax[i] = rb[i, 0] * axes[b, 0] + rb[i, 1] * axes[b, 1] + rb[i, 2] * axes[b, 2]
-        d = p_ee - pos_world[b]
-        c = 5 + b
-        jg[0, c] = ax[1] * d[2] - ax[2] * d[1]
-        jg[1, c] = ax[2] * d[0] - ax[0] * d[2]
-        jg[2, c] = ax[0] * d[1] - ax[1] * d[0]
-        jg[3, c] = ax[0]
-        jg[4, c] = ax[1]
-        jg[5, c] = ax[2]
+    jg = np.empty((6, dof))
+    mk.geometric_jacobian_into(axes, rot_world, pos_world, jg)
     rpy = mk.rpy_from_rotation(r_ee)
     binv = mk.velocity_transform_inverse(q)
     m = rows.shape[0]
