@@ -31,16 +31,6 @@ def _params() -> dict[str, Any]:
     return yaml.safe_load(SIM_CONFIG.read_text())['sim_node']['ros__parameters']
 
 
-def _flat(params: dict[str, Any], prefix: str = '') -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in params.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f'{prefix}{k}.'))
-        else:
-            out[f'{prefix}{k}'] = v
-    return out
-
-
 def _long_arm(model: Any, n_links: int) -> Any:
     """The paper's system with ``n_links`` copies of its last link (a longer arm)."""
     from uvms_model import UvmsModel
@@ -56,9 +46,10 @@ def _long_arm(model: Any, n_links: int) -> Any:
 
 
 def _plant(model: Any, **over: Any) -> Any:
+    from uvms_msgs_py.names import flatten_parameters
     from uvms_sim import Plant, SimConfig
 
-    flat = _flat(_params())
+    flat = flatten_parameters(_params())
     n = model.n_joints
     flat.update({'actuator_names': list(model.actuator_names),
                  'initial_q': [0.0] * 6 + [0.3] * n, 'initial_w': [0.0] * (6 + n),

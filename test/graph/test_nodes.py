@@ -42,7 +42,13 @@ def test_node_starts_reports_and_uses_installed_params(processes, probe, pkg, ex
     probe.wait_for_node(exe)
     status = ut.wait_for(lambda: latest_status(diag, exe), what=f'{exe} status',
                          on_timeout=processes.report)
-    assert status.level == DiagnosticStatus.OK
+    detail = (status.message, [(kv.key, kv.value) for kv in status.values])
+    if exe == 'planner_node' and status.level == DiagnosticStatus.WARN:
+        # the installed planner.yaml plans the paper's literal square, which is infeasible
+        # (docs/planner.md): once the plan is done its report warns, by design
+        assert 'INFEASIBLE' in status.message, detail
+    else:
+        assert status.level == DiagnosticStatus.OK, detail
     assert status.message and 'not implemented' not in status.message
     assert any(kv.key == 'role' and kv.value for kv in status.values)
 

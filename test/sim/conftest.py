@@ -10,6 +10,7 @@ import yaml
 
 from uvms_model import UvmsModel
 from uvms_msgs_py import paths
+from uvms_msgs_py.names import flatten_parameters
 from uvms_sim import SimConfig
 
 
@@ -27,19 +28,9 @@ def sim_params() -> dict[str, Any]:
 
 def make_config(params: dict[str, Any], **overrides: Any) -> SimConfig:
     """Config from the installed parameters with dotted-name overrides."""
-    merged = dict(_flat(params))
+    merged = flatten_parameters(params)
     merged.update(overrides)
     return SimConfig.from_parameters(merged)
-
-
-def _flat(params: dict[str, Any], prefix: str = '') -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in params.items():
-        if isinstance(value, dict):
-            out.update(_flat(value, f'{prefix}{key}.'))
-        else:
-            out[f'{prefix}{key}'] = value
-    return out
 
 
 def neutral(model: UvmsModel, rho: float = 1025.0, links: bool = True,

@@ -128,23 +128,6 @@ def rpy_from_rotation(r: np.ndarray) -> np.ndarray:
 
 
 @_jit_inline
-def _axis_rotation(axis: np.ndarray, angle: float, r: np.ndarray) -> None:
-    """Rodrigues' formula: rotation by ``angle`` (rad) about the unit ``axis``, into ``r``."""
-    c, s = np.cos(angle), np.sin(angle)
-    x, y, z = axis[0], axis[1], axis[2]
-    v = 1.0 - c
-    r[0, 0] = c + x * x * v
-    r[0, 1] = x * y * v - z * s
-    r[0, 2] = x * z * v + y * s
-    r[1, 0] = y * x * v + z * s
-    r[1, 1] = c + y * y * v
-    r[1, 2] = y * z * v - x * s
-    r[2, 0] = z * x * v - y * s
-    r[2, 1] = z * y * v + x * s
-    r[2, 2] = c + z * z * v
-
-
-@_jit_inline
 def _cross_motion(v: np.ndarray, m: np.ndarray, out: np.ndarray) -> None:
     """Spatial motion cross product ``v x m`` for ``[lin; ang]`` vectors."""
     vx, vy, vz, wx, wy, wz = v[0], v[1], v[2], v[3], v[4], v[5]
@@ -184,24 +167,6 @@ def _finite(x: np.ndarray) -> bool:
 
 
 @_jit_inline
-def _mv(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
-    """``out = a @ x`` for a small dense matrix (loops beat BLAS calls at this size)."""
-    for i in range(a.shape[0]):
-        s = 0.0
-        for j in range(a.shape[1]):
-            s += a[i, j] * x[j]
-        out[i] = s
-
-
-@_jit_inline
-def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """``out = a @ b`` for 3x3 matrices."""
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
-
-
-@_jit_inline
 def _to_child(xf: np.ndarray, m: np.ndarray, out: np.ndarray) -> None:
     """Motion vector from the parent frame to the child: ``out = X m`` (no aliasing).
 
@@ -215,24 +180,6 @@ def _to_child(xf: np.ndarray, m: np.ndarray, out: np.ndarray) -> None:
     for i in range(3):
         out[i] = xf[0, i] * ax + xf[1, i] * ay + xf[2, i] * az
         out[3 + i] = xf[0, i] * m[3] + xf[1, i] * m[4] + xf[2, i] * m[5]
-
-
-@_jit_inline
-def _to_parent_add(xf: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
-    """Force vector from the child frame to the parent, accumulated: ``out += X^T f``.
-
-    ``X^T f = [R f_lin; R f_ang + p x (R f_lin)]``.
-    """
-    fx = xf[0, 0] * f[0] + xf[0, 1] * f[1] + xf[0, 2] * f[2]
-    fy = xf[1, 0] * f[0] + xf[1, 1] * f[1] + xf[1, 2] * f[2]
-    fz = xf[2, 0] * f[0] + xf[2, 1] * f[1] + xf[2, 2] * f[2]
-    px, py, pz = xf[3, 0], xf[3, 1], xf[3, 2]
-    out[0] += fx
-    out[1] += fy
-    out[2] += fz
-    out[3] += xf[0, 0] * f[3] + xf[0, 1] * f[4] + xf[0, 2] * f[5] + py * fz - pz * fy
-    out[4] += xf[1, 0] * f[3] + xf[1, 1] * f[4] + xf[1, 2] * f[5] + pz * fx - px * fz
-    out[5] += xf[2, 0] * f[3] + xf[2, 1] * f[4] + xf[2, 2] * f[5] + px * fy - py * fx
 
 
 @_jit_inline
@@ -367,7 +314,7 @@ def _motion_to_child_row(xforms: np.ndarray, b: int, arr: np.ndarray) -> None:
 
 @_jit_inline
 def _force_to_parent_row(xforms: np.ndarray, b: int, arr: np.ndarray) -> None:
-    """``arr[b-1] += X_b^T arr[b]`` for force vectors (the row form of :func:`_to_parent_add`)."""
+    """``arr[b-1] += X_b^T arr[b]`` for force vectors: ``[R f_lin; R f_ang + p x (R f_lin)]``."""
     f0, f1, f2 = arr[b, 0], arr[b, 1], arr[b, 2]
     f3, f4, f5 = arr[b, 3], arr[b, 4], arr[b, 5]
     fx = xforms[b, 0, 0] * f0 + xforms[b, 0, 1] * f1 + xforms[b, 0, 2] * f2
