@@ -274,6 +274,34 @@ def test_plant_refuses_bad_commands_and_durations(model, sim_params):
     assert plant.time == 0.0
 
 
+def test_a_refused_command_changes_nothing_and_read_only_commands_work(model, sim_params):
+    # the kernel advances the plant in place, all or nothing: a command it refuses leaves
+    # state, actuator states, held command and applied efforts exactly as they were
+    plant = quiet_plant(model, sim_params)
+    cmd = np.linspace(-20.0, 20.0, model.n_actuators)
+    plant.advance(cmd)
+    before = (*plant.true_state(), plant.actuator_state(), plant.commanded(),
+              plant.applied_efforts(), plant.time)
+    bad = cmd.copy()
+    bad[3] = np.inf
+    with pytest.raises(ValueError, match='finite'):
+        plant.advance(bad)
+    after = (*plant.true_state(), plant.actuator_state(), plant.commanded(),
+             plant.applied_efforts(), plant.time)
+    for a, b in zip(before, after, strict=True):
+        np.testing.assert_array_equal(a, b)
+    # a read-only view (as from a message buffer) and a list give the same step
+    frozen = cmd.copy()
+    frozen.setflags(write=False)
+    twin = quiet_plant(model, sim_params)
+    twin.advance(cmd)
+    plant.advance(frozen)
+    twin.advance(cmd.tolist())
+    np.testing.assert_array_equal(plant.true_state()[0], twin.true_state()[0])
+    np.testing.assert_array_equal(plant.commanded(), np.clip(cmd, model.actuator_min,
+                                                              model.actuator_max))
+
+
 def test_same_seed_same_ground_truth_bit_for_bit(model, sim_params):
     cfg = make_config(sim_params, **{'current.velocity_ned': [0.2, -0.1, 0.0],
                                      'model_error.mode': 'perturbed'})

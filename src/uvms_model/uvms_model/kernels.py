@@ -333,7 +333,7 @@ def _force_to_parent_row(xforms: np.ndarray, b: int, arr: np.ndarray) -> None:
         px * fy - py * fx
 
 
-@_jit
+@_jit_inline
 def kinematics(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, ee: np.ndarray,
                xforms: np.ndarray, rot_world: np.ndarray, pos_world: np.ndarray) -> None:
     """Forward kinematics of every body and of the end effector.
@@ -382,7 +382,7 @@ def kinematics(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, ee: np.ndarray
 @_jit_inline
 def _external_wrench(b: int, v: np.ndarray, rot_world: np.ndarray, restoring: np.ndarray,
                      drag6: np.ndarray, strip: np.ndarray, gravity_dir: np.ndarray,
-                     terms: int, out: np.ndarray) -> None:
+                     terms: int) -> tuple[float, float, float, float, float, float]:
     """Hydrostatic and hydrodynamic wrench on body ``b`` at its origin, body frame (N, N m).
 
     Restoring: weight ``m g`` at ``r_g`` and buoyancy ``rho V g`` at ``r_b`` along the
@@ -439,12 +439,7 @@ def _external_wrench(b: int, v: np.ndarray, rot_world: np.ndarray, restoring: np
             o2 += fz
             o4 -= s * fz
             o5 += s * fy
-    out[0] = o0
-    out[1] = o1
-    out[2] = o2
-    out[3] = o3
-    out[4] = o4
-    out[5] = o5
+    return o0, o1, o2, o3, o4, o5
 
 
 @_jit
@@ -469,7 +464,7 @@ def rnea(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
     return tau
 
 
-@_jit
+@_jit_inline
 def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
                axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
                drag6: np.ndarray, strip: np.ndarray, gravity_dir: np.ndarray,
@@ -493,7 +488,7 @@ def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
     """
     nb = tree.shape[0]
     vel, acc, force = work[0], work[1], work[2]
-    tmp, mom, fext, vrel = small[0], small[2], small[3], small[4]
+    tmp, mom, vrel = small[0], small[2], small[4]
     has_current = current[0] != 0.0 or current[1] != 0.0 or current[2] != 0.0
     coriolis = (terms & TERM_CORIOLIS) != 0
     for k in range(6):
@@ -587,10 +582,14 @@ def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
                 for k in range(6):
                     force[b, k] -= tmp[k]
         if terms & (TERM_DRAG | TERM_RESTORING):
-            _external_wrench(b, vrel, rot_world, restoring, drag6, strip, gravity_dir,
-                             terms, fext)
-            for k in range(6):
-                force[b, k] -= fext[k]
+            e0, e1, e2, e3, e4, e5 = _external_wrench(b, vrel, rot_world, restoring, drag6,
+                                                      strip, gravity_dir, terms)
+            force[b, 0] -= e0
+            force[b, 1] -= e1
+            force[b, 2] -= e2
+            force[b, 3] -= e3
+            force[b, 4] -= e4
+            force[b, 5] -= e5
     for b in range(nb - 1, 0, -1):
         tau[5 + b] = axes[b, 0] * force[b, 3] + axes[b, 1] * force[b, 4] + \
             axes[b, 2] * force[b, 5]
@@ -613,7 +612,7 @@ def crba(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
     return m
 
 
-@_jit
+@_jit_inline
 def _crba_into(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                xforms: np.ndarray, comp: np.ndarray, m: np.ndarray) -> None:
     """:func:`crba` into ``m`` with scratch ``comp`` (at least nb, 6, 6)."""
@@ -670,20 +669,90 @@ def _crba_into(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                 m[5, i] = m[i, 5] = c5
 
 
-@_jit
+@_jit_inline
 def _cholesky_solve_inplace(m: np.ndarray, x: np.ndarray) -> None:
-    """Solve ``m x = b`` with ``b`` given in ``x``; ``m`` is overwritten by its factor.
+    """Solve ``m x = b`` (``b`` given in ``x``) by a block Cholesky factorization ``m = U^T U``.
 
-    ``m = U^T U`` (``U`` upper triangular: Cholesky, ``L = U^T``) in the right-looking
-    (outer-product) order on the rows of the upper triangle: the updates of one step are
-    independent and run along contiguous memory. On return the strict upper triangle of
-    ``m`` holds ``U`` and the diagonal ``1 / U_jj`` (one division per row). Only the upper
-    triangle of ``m`` is read.
+    ``m`` is the generalized inertia of Eq. 8: a floating base (the 6 x 6 vehicle block
+    ``A``) and ``n - 6`` joints. ``A = U_A^T U_A`` is factored on scalars (written out:
+    loops with runtime trip counts of 1-8 cost about three times as much at this size),
+    then the coupling rows ``U_B = U_A^-T B`` and the joint block ``C - U_B^T U_B``, which
+    is factored in place by the right-looking loops. Only the upper triangle of ``m`` is
+    read; it is overwritten (strict upper triangle of the joint block: ``U``, its
+    diagonal: ``1 / U_jj``; rows 0-5 of the joint columns: ``U_B``). Same arithmetic as
+    the plain Cholesky factorization, in another order (a few ulp).
+
+    Raises
+    ------
+    ValueError
+        ``m`` is not positive definite (or not finite).
     """
     n = m.shape[0]
-    for j in range(n):
+    a00, a01, a02, a03, a04, a05 = m[0, 0], m[0, 1], m[0, 2], m[0, 3], m[0, 4], m[0, 5]
+    a11, a12, a13, a14, a15 = m[1, 1], m[1, 2], m[1, 3], m[1, 4], m[1, 5]
+    a22, a23, a24, a25 = m[2, 2], m[2, 3], m[2, 4], m[2, 5]
+    a33, a34, a35 = m[3, 3], m[3, 4], m[3, 5]
+    a44, a45 = m[4, 4], m[4, 5]
+    a55 = m[5, 5]
+    d = a00
+    if not d > 0.0:  # also catches NaN
+        raise ValueError("mass matrix is not positive definite (or not finite)")
+    r0 = 1.0 / np.sqrt(d)
+    u01 = (a01) * r0
+    u02 = (a02) * r0
+    u03 = (a03) * r0
+    u04 = (a04) * r0
+    u05 = (a05) * r0
+    d = a11 - u01 * u01
+    if not d > 0.0:  # also catches NaN
+        raise ValueError("mass matrix is not positive definite (or not finite)")
+    r1 = 1.0 / np.sqrt(d)
+    u12 = (a12 - u01 * u02) * r1
+    u13 = (a13 - u01 * u03) * r1
+    u14 = (a14 - u01 * u04) * r1
+    u15 = (a15 - u01 * u05) * r1
+    d = a22 - u02 * u02 - u12 * u12
+    if not d > 0.0:  # also catches NaN
+        raise ValueError("mass matrix is not positive definite (or not finite)")
+    r2 = 1.0 / np.sqrt(d)
+    u23 = (a23 - u02 * u03 - u12 * u13) * r2
+    u24 = (a24 - u02 * u04 - u12 * u14) * r2
+    u25 = (a25 - u02 * u05 - u12 * u15) * r2
+    d = a33 - u03 * u03 - u13 * u13 - u23 * u23
+    if not d > 0.0:  # also catches NaN
+        raise ValueError("mass matrix is not positive definite (or not finite)")
+    r3 = 1.0 / np.sqrt(d)
+    u34 = (a34 - u03 * u04 - u13 * u14 - u23 * u24) * r3
+    u35 = (a35 - u03 * u05 - u13 * u15 - u23 * u25) * r3
+    d = a44 - u04 * u04 - u14 * u14 - u24 * u24 - u34 * u34
+    if not d > 0.0:  # also catches NaN
+        raise ValueError("mass matrix is not positive definite (or not finite)")
+    r4 = 1.0 / np.sqrt(d)
+    u45 = (a45 - u04 * u05 - u14 * u15 - u24 * u25 - u34 * u35) * r4
+    d = a55 - u05 * u05 - u15 * u15 - u25 * u25 - u35 * u35 - u45 * u45
+    if not d > 0.0:  # also catches NaN
+        raise ValueError("mass matrix is not positive definite (or not finite)")
+    r5 = 1.0 / np.sqrt(d)
+    for c in range(6, n):  # U_B = U_A^-T B, one joint column at a time
+        b0 = (m[0, c]) * r0
+        b1 = (m[1, c] - u01 * b0) * r1
+        b2 = (m[2, c] - u02 * b0 - u12 * b1) * r2
+        b3 = (m[3, c] - u03 * b0 - u13 * b1 - u23 * b2) * r3
+        b4 = (m[4, c] - u04 * b0 - u14 * b1 - u24 * b2 - u34 * b3) * r4
+        b5 = (m[5, c] - u05 * b0 - u15 * b1 - u25 * b2 - u35 * b3 - u45 * b4) * r5
+        m[0, c] = b0
+        m[1, c] = b1
+        m[2, c] = b2
+        m[3, c] = b3
+        m[4, c] = b4
+        m[5, c] = b5
+    for i in range(6, n):  # joint block C - U_B^T U_B (upper triangle)
+        for j in range(i, n):
+            m[i, j] -= (m[0, i] * m[0, j] + m[1, i] * m[1, j] + m[2, i] * m[2, j] +
+                        m[3, i] * m[3, j] + m[4, i] * m[4, j] + m[5, i] * m[5, j])
+    for j in range(6, n):  # its right-looking factorization
         s = m[j, j]
-        if not s > 0.0:  # also catches NaN
+        if not s > 0.0:
             raise ValueError("mass matrix is not positive definite (or not finite)")
         inv_d = 1.0 / np.sqrt(s)
         m[j, j] = inv_d
@@ -693,16 +762,51 @@ def _cholesky_solve_inplace(m: np.ndarray, x: np.ndarray) -> None:
             u = m[j, c]
             for i in range(c, n):
                 m[c, i] -= u * m[j, i]
-    for k in range(n):  # U^T y = b
-        xk = x[k] * m[k, k]
-        x[k] = xk
-        for i in range(k + 1, n):
-            x[i] -= m[k, i] * xk
-    for i in range(n - 1, -1, -1):  # U x = y
+    # U^T y = b: the vehicle rows, then the joint rows
+    y0 = (x[0]) * r0
+    y1 = (x[1] - u01 * y0) * r1
+    y2 = (x[2] - u02 * y0 - u12 * y1) * r2
+    y3 = (x[3] - u03 * y0 - u13 * y1 - u23 * y2) * r3
+    y4 = (x[4] - u04 * y0 - u14 * y1 - u24 * y2 - u34 * y3) * r4
+    y5 = (x[5] - u05 * y0 - u15 * y1 - u25 * y2 - u35 * y3 - u45 * y4) * r5
+    for i in range(6, n):
+        s = x[i] - (m[0, i] * y0 + m[1, i] * y1 + m[2, i] * y2 + m[3, i] * y3 +
+                    m[4, i] * y4 + m[5, i] * y5)
+        for k in range(6, i):
+            s -= m[k, i] * x[k]
+        x[i] = s * m[i, i]
+    # U x = y: the joint rows, then the vehicle rows
+    for i in range(n - 1, 5, -1):
         s = x[i]
         for k in range(i + 1, n):
             s -= m[i, k] * x[k]
         x[i] = s * m[i, i]
+    c0 = y0
+    c1 = y1
+    c2 = y2
+    c3 = y3
+    c4 = y4
+    c5 = y5
+    for c in range(6, n):  # minus U_B x_joints
+        xc = x[c]
+        c0 -= m[0, c] * xc
+        c1 -= m[1, c] * xc
+        c2 -= m[2, c] * xc
+        c3 -= m[3, c] * xc
+        c4 -= m[4, c] * xc
+        c5 -= m[5, c] * xc
+    z5 = (c5) * r5
+    z4 = (c4 - u45 * z5) * r4
+    z3 = (c3 - u34 * z4 - u35 * z5) * r3
+    z2 = (c2 - u23 * z3 - u24 * z4 - u25 * z5) * r2
+    z1 = (c1 - u12 * z2 - u13 * z3 - u14 * z4 - u15 * z5) * r1
+    z0 = (c0 - u01 * z1 - u02 * z2 - u03 * z3 - u04 * z4 - u05 * z5) * r0
+    x[0] = z0
+    x[1] = z1
+    x[2] = z2
+    x[3] = z3
+    x[4] = z4
+    x[5] = z5
 
 
 @_jit
@@ -781,7 +885,7 @@ def _fd_work(nb: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
             np.empty((nb + 5, nb + 5)))
 
 
-@_jit
+@_jit_inline
 def _forward_dynamics_into(q: np.ndarray, w: np.ndarray, forces: np.ndarray,
                            tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                            restoring: np.ndarray, drag6: np.ndarray, strip: np.ndarray,
@@ -1099,7 +1203,7 @@ def inverse_dynamics(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.nd
 
 
 # ---------------------------------------------------------------------- plant with actuators
-# Actuator models of :func:`plant_steps` (one integer per actuator).
+# Actuator models of :func:`plant_steps_into` (one integer per actuator).
 ACTUATOR_IDEAL = 0  # output = command
 ACTUATOR_FIRST_ORDER = 1  # x' = (u - x) / tau, output x
 ACTUATOR_YOERGER = 2  # Omega' = alpha (u / C_t - Omega |Omega|), output C_t Omega |Omega|
@@ -1146,36 +1250,102 @@ def _actuator_rates(xa: np.ndarray, command: np.ndarray, kind: np.ndarray, p1: n
             out[i] = p1[i] * (command[i] / p2[i] - xa[i] * abs(xa[i]))
 
 
+# Layout of the packed plant constants of :func:`plant_period` (``layout`` vector):
+# [nb, ns, p, s, kind_1..kind_p]; ``consts`` holds, in this order, p1, p2, fmin, fmax
+# (p each), rk_a (s, s), rk_b (s), tree, axes, inertia, restoring, drag6, strip, ee,
+# gravity_dir, act, added (the shapes of the module docstring).
+PLANT_LAYOUT_HEADER = 4
+
+
 @_jit
-def plant_steps(q: np.ndarray, w: np.ndarray, xa: np.ndarray, command: np.ndarray,
-                efficiency: np.ndarray, kind: np.ndarray, p1: np.ndarray, p2: np.ndarray,
-                fmin: np.ndarray, fmax: np.ndarray, dt: float, steps: int,
-                rk_a: np.ndarray, rk_b: np.ndarray, tree: np.ndarray, axes: np.ndarray,
-                inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
-                strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
-                act: np.ndarray, added: np.ndarray, current: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def plant_period(q: np.ndarray, w: np.ndarray, xa: np.ndarray, held: np.ndarray,
+                 applied: np.ndarray, command: np.ndarray, efficiency: np.ndarray,
+                 current: np.ndarray, dt: float, steps: int, consts: np.ndarray,
+                 layout: np.ndarray) -> None:
+    """:func:`plant_steps_into` with the constant parameters packed in two vectors.
+
+    ``consts`` and ``layout`` (see ``PLANT_LAYOUT_HEADER``) carry the actuator models,
+    the Runge-Kutta tableau and the packed model: 12 arguments instead of 27 (the
+    dispatch of a compiled call costs about 0.15 us per array argument, a few percent
+    of a 10-step control period). The views below copy nothing.
+    """
+    nb, ns, p, s = layout[0], layout[1], layout[2], layout[3]
+    n = nb + 5
+    kind = layout[PLANT_LAYOUT_HEADER:PLANT_LAYOUT_HEADER + p]
+    o = 0
+    p1 = consts[o:o + p]
+    o += p
+    p2 = consts[o:o + p]
+    o += p
+    fmin = consts[o:o + p]
+    o += p
+    fmax = consts[o:o + p]
+    o += p
+    rk_a = consts[o:o + s * s].reshape((s, s))
+    o += s * s
+    rk_b = consts[o:o + s]
+    o += s
+    tree = consts[o:o + nb * 12].reshape((nb, 4, 3))
+    o += nb * 12
+    axes = consts[o:o + nb * 3].reshape((nb, 3))
+    o += nb * 3
+    inertia = consts[o:o + nb * 36].reshape((nb, 6, 6))
+    o += nb * 36
+    restoring = consts[o:o + nb * 8].reshape((nb, 8))
+    o += nb * 8
+    drag6 = consts[o:o + nb * 12].reshape((nb, 12))
+    o += nb * 12
+    strip = consts[o:o + nb * ns * 4].reshape((nb, ns, 4))
+    o += nb * ns * 4
+    ee = consts[o:o + 12].reshape((4, 3))
+    o += 12
+    gravity_dir = consts[o:o + 3]
+    o += 3
+    act = consts[o:o + n * p].reshape((n, p))
+    o += n * p
+    added = consts[o:o + nb * 36].reshape((nb, 6, 6))
+    plant_steps_into(q, w, xa, held, applied, command, efficiency, kind, p1, p2, fmin, fmax,
+                     dt, steps, rk_a, rk_b, tree, axes, inertia, restoring, drag6, strip, ee,
+                     gravity_dir, act, added, current)
+
+
+@_jit
+def plant_steps_into(q: np.ndarray, w: np.ndarray, xa: np.ndarray, held: np.ndarray,
+                     applied: np.ndarray, command: np.ndarray, efficiency: np.ndarray,
+                     kind: np.ndarray, p1: np.ndarray, p2: np.ndarray, fmin: np.ndarray,
+                     fmax: np.ndarray, dt: float, steps: int, rk_a: np.ndarray,
+                     rk_b: np.ndarray, tree: np.ndarray, axes: np.ndarray,
+                     inertia: np.ndarray, restoring: np.ndarray, drag6: np.ndarray,
+                     strip: np.ndarray, ee: np.ndarray, gravity_dir: np.ndarray,
+                     act: np.ndarray, added: np.ndarray, current: np.ndarray) -> None:
     """Integrate the plant and its actuators together over ``steps`` steps of ``dt`` (s).
 
     The state ``(q, w, x_a)`` (coordinates, quasi-velocities, actuator states) follows
     ``qdot = B(q) w`` (Eq. 11), Eq. 10 with the applied efforts ``F(x_a, u)`` of
     :func:`_actuator_outputs`, and the actuator dynamics of :func:`_actuator_rates`, all
     with one explicit Runge-Kutta method of Butcher tableau ``(rk_a, rk_b)`` (nodes
-    ``c`` are not needed: the system is autonomous over the hold). ``command`` ``u`` is
-    held (zero-order hold), as are ``efficiency`` and ``current`` (``world_ned``, m/s).
+    ``c`` are not needed: the system is autonomous over the hold). ``command`` ``u``
+    (N, N m) is clipped to ``[fmin, fmax]`` and held (zero-order hold), as are
+    ``efficiency`` and ``current`` (``world_ned``, m/s).
 
-    Returns
-    -------
-    q, w, x_a, applied
-        The state after ``steps`` steps and the efforts applied at its end (N, N m).
+    In place, all or nothing: on success ``q``, ``w``, ``xa`` hold the state after the
+    steps, ``held`` the clipped command and ``applied`` the efforts applied at the end
+    (N, N m); on an error nothing is written (the plant keeps its last valid state).
+    Nothing is returned: boxing four result arrays cost more than a plant step.
 
     Raises
     ------
     ValueError
-        On a non-finite state or a pitch at the Euler-angle singularity.
+        On a non-finite command, a non-finite state or a pitch at the Euler-angle
+        singularity.
     """
     n = q.shape[0]
     na = xa.shape[0]
+    if not _finite(command):
+        raise ValueError("command: finite efforts needed (N, N m)")
+    u = np.empty(na)
+    for j in range(na):
+        u[j] = min(fmax[j], max(fmin[j], command[j]))
     s_count = rk_b.shape[0]
     ws = _fd_work(tree.shape[0])
     kq = np.empty((s_count, n))
@@ -1190,7 +1360,7 @@ def plant_steps(q: np.ndarray, w: np.ndarray, xa: np.ndarray, command: np.ndarra
     xc = xa.copy()
     for _ in range(steps):
         if abs(np.cos(qc[4])) < _PITCH_SINGULAR_COS:
-            raise ValueError("plant_steps: pitch at +-90 deg, the Euler-angle singularity")
+            raise ValueError("plant: pitch at +-90 deg, the Euler-angle singularity")
         for st in range(s_count):
             for j in range(n):
                 aq = 0.0
@@ -1209,11 +1379,11 @@ def plant_steps(q: np.ndarray, w: np.ndarray, xa: np.ndarray, command: np.ndarra
                     if a != 0.0:
                         ax += a * kx[m, j]
                 xs[j] = xc[j] + dt * ax
-            _actuator_outputs(xs, command, kind, p2, efficiency, fmin, fmax, forces)
+            _actuator_outputs(xs, u, kind, p2, efficiency, fmin, fmax, forces)
             _forward_dynamics_into(qs, wsv, forces, tree, axes, inertia, restoring, drag6,
                                    strip, ee, gravity_dir, act, ws, kw[st], added, current)
             _qdot_from_rotation(qs, wsv, ws[1], kq[st])
-            _actuator_rates(xs, command, kind, p1, p2, kx[st])
+            _actuator_rates(xs, u, kind, p1, p2, kx[st])
         for j in range(n):
             sq = 0.0
             sw = 0.0
@@ -1228,7 +1398,11 @@ def plant_steps(q: np.ndarray, w: np.ndarray, xa: np.ndarray, command: np.ndarra
                 sx += rk_b[st] * kx[st, j]
             xc[j] += dt * sx
         if not (_finite(qc) and _finite(wc) and _finite(xc)):
-            raise ValueError("plant_steps: the step produced a non-finite state")
-    applied = np.empty(na)
-    _actuator_outputs(xc, command, kind, p2, efficiency, fmin, fmax, applied)
-    return qc, wc, xc, applied
+            raise ValueError("plant: the step produced a non-finite state")
+    _actuator_outputs(xc, u, kind, p2, efficiency, fmin, fmax, applied)
+    for j in range(n):
+        q[j] = qc[j]
+        w[j] = wc[j]
+    for j in range(na):
+        xa[j] = xc[j]
+        held[j] = u[j]

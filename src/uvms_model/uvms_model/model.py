@@ -185,6 +185,7 @@ class UvmsModel:
             raise ValueError(f"current: expected shape (3,), got {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"current must be finite (got {arr.tolist()})")
+        arr.setflags(write=False)  # one compiled signature (still water's is read-only)
         return arr
 
     # ------------------------------------------------------------------ kinematics
@@ -532,8 +533,14 @@ class ActuatedStepper:
         self._fmax = np.array(model.actuator_max)
         self._ones = np.ones(p)
         m = model
-        self._tail = (m._tree, m._axes, m._inertia, m._restoring, m._drag6, m._strip, m._ee,
-                      m._gravity_dir, m._act, m._added)
+        nb, ns = m._strip.shape[0], m._strip.shape[1]
+        # the constants of kernels.plant_period, packed once (layout: see the kernel)
+        self._consts = np.concatenate([np.ravel(a) for a in (
+            a1, a2, self._fmin, self._fmax, self._a, self._b, m._tree, m._axes, m._inertia,
+            m._restoring, m._drag6, m._strip, m._ee, m._gravity_dir, m._act, m._added)])
+        self._layout = np.concatenate([np.array([nb, ns, p, s], dtype=np.int64), kinds])
+        for arr in (self._consts, self._layout):
+            arr.setflags(write=False)
 
     def __call__(self, q: ArrayLike, w: ArrayLike, actuator_state: ArrayLike,
                  command: ArrayLike, dt: float, steps: int,
@@ -550,26 +557,34 @@ class ActuatedStepper:
         if not np.all(np.isfinite(u)):
             raise ValueError("command must be finite")
         u = np.minimum(np.maximum(u, self._fmin), self._fmax)
-        eff = self._ones if efficiency is None else m._vec(efficiency, p, "efficiency")
-        return k.plant_steps(
-            m._vec(q, m.dof, "q"), m._vec(w, m.dof, "w"),
-            m._vec(actuator_state, p, "actuator_state"), u, eff, self._kind, self._p1,
-            self._p2, self._fmin, self._fmax, float(dt), int(steps), self._a, self._b,
-            *self._tail, m._current(current))
+        eff = self._ones if efficiency is None else np.array(
+            m._vec(efficiency, p, "efficiency"), dtype=np.float64)
+        qc = np.array(m._vec(q, m.dof, "q"), dtype=np.float64)
+        wc = np.array(m._vec(w, m.dof, "w"), dtype=np.float64)
+        xc = np.array(m._vec(actuator_state, p, "actuator_state"), dtype=np.float64)
+        held = np.empty(p)
+        applied = np.empty(p)
+        self.advance_into(qc, wc, xc, held, applied, np.array(u, dtype=np.float64), float(dt),
+                          int(steps), eff, m._current(current))
+        return qc, wc, xc, applied
 
-    def call_validated(self, q: FloatArray, w: FloatArray, actuator_state: FloatArray,
-                       command: FloatArray, dt: float, steps: int, efficiency: FloatArray,
-                       current: FloatArray | None
-                       ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """:meth:`__call__` without its argument checks, for a caller that keeps them.
+    def advance_into(self, q: FloatArray, w: FloatArray, actuator_state: FloatArray,
+                     held: FloatArray, applied: FloatArray, command: FloatArray, dt: float,
+                     steps: int, efficiency: FloatArray, current: FloatArray | None) -> None:
+        """:meth:`__call__` in place, without its argument checks (the caller keeps them).
 
-        The caller guarantees what ``__call__`` checks: contiguous float64 vectors of the
-        model's sizes, a finite ``command`` within the limits, ``efficiency`` in [0, 1],
-        ``dt > 0`` and an integer ``steps >= 0`` (the plant, once per control period,
-        where the checks cost a fifth of a 10-step call). The kernel still rejects a
-        non-finite state or the pitch singularity.
+        ``q``, ``w``, ``actuator_state`` are advanced in place, ``held`` receives the
+        command clipped to the limits and ``applied`` the efforts at the end; on an error
+        (``ValueError``: a non-finite ``command`` or state, the pitch singularity) none of
+        them is written. The caller guarantees the rest of what ``__call__`` checks:
+        contiguous float64 vectors of the model's sizes, ``efficiency`` in [0, 1],
+        ``dt > 0`` and an integer ``steps >= 0`` (the plant, once per control period:
+        the checks, and the boxing of returned arrays, cost a fifth of a 10-step call).
         """
-        return k.plant_steps(q, w, actuator_state, command, efficiency, self._kind,
-                             self._p1, self._p2, self._fmin, self._fmax, dt, steps,
-                             self._a, self._b, *self._tail,
-                             self._model._no_current if current is None else current)
+        if current is None:
+            current = self._model._no_current
+        elif current.flags.writeable:  # one compiled signature: read-only like still water's
+            current = current.copy()
+            current.setflags(write=False)
+        k.plant_period(q, w, actuator_state, held, applied, command, efficiency, current, dt,
+                       steps, self._consts, self._layout)

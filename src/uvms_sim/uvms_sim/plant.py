@@ -77,8 +77,6 @@ class Plant:
         self._stepper = model.actuated_stepper(kind, p1, p2, self._tableau)
         self._steps = config.steps_per_period
         self._period = config.control_period
-        self._fmin = np.array(model.actuator_min)
-        self._fmax = np.array(model.actuator_max)
         self._dt = config.plant_dt
         self._rng = np.random.default_rng(config.noise.seed)
         n = config.noise
@@ -167,19 +165,24 @@ class Plant:
             A command of the wrong length or with non-finite entries (check commands
             with :class:`CommandValidator` first), or another duration.
         """
-        u = np.array(command, dtype=np.float64).reshape(-1)
-        if u.shape != (self.model.n_actuators,) or not np.all(np.isfinite(u)):
-            raise ValueError(f'command: {self.model.n_actuators} finite efforts needed')
+        u = command
+        if not (isinstance(u, np.ndarray) and u.dtype == np.float64 and u.ndim == 1
+                and u.flags.c_contiguous and u.flags.writeable):
+            # one compiled signature: a read-only or strided array is copied first
+            u = np.array(command, dtype=np.float64).reshape(-1)
+        if u.shape[0] != self.model.n_actuators:
+            raise ValueError(f'command: {self.model.n_actuators} finite efforts needed '
+                             f'(got {u.shape[0]})')
         period = self._period
         if duration is not None and abs(float(duration) - period) > 1e-9:
             raise ValueError(f'duration: the plant advances by its control period {period} s '
                              f'(got {duration})')
-        self._command = np.minimum(np.maximum(u, self._fmin), self._fmax)
-        # state, efficiency and current are the plant's own, already valid: no re-checks
-        q, w, xa, applied = self._stepper.call_validated(
-            self._q, self._w, self._xa, self._command, self._dt, self._steps,
-            self._efficiency, self._current())
-        self._q, self._w, self._xa, self._applied = q, w, xa, applied
+        # In place, all or nothing: the kernel checks the command's finiteness, clips it
+        # into _command and advances _q, _w, _xa; on an error none of them changes.
+        # State, efficiency and current are the plant's own, already valid: no re-checks.
+        self._stepper.advance_into(self._q, self._w, self._xa, self._command, self._applied,
+                                   u, self._dt, self._steps, self._efficiency,
+                                   self._current())
         self._step_count += self._steps
 
     def _outputs(self) -> FloatArray:
