@@ -100,6 +100,30 @@ def _node_rtf() -> float:
         sim.wait(10)
 
 
+def _windowed(plant: Any, cmd: Any) -> dict[str, Any]:
+    """Plant.advance in chunks of 1 s simulated (100 periods) for a fixed wall time.
+
+    This host's speed drifts by up to 2x within minutes (a shared VM): the distribution
+    over many chunks says more than one minimum. ``UVMS_BENCH_SIM_WINDOW_S`` sets the
+    window (default 20 s).
+    """
+    window = float(os.environ.get('UVMS_BENCH_SIM_WINDOW_S', '20'))
+    rtf = []
+    end = time.perf_counter() + window
+    while time.perf_counter() < end:
+        plant.reset()
+        t0 = time.perf_counter()
+        for _ in range(100):
+            plant.advance(cmd)
+        rtf.append(1.0 / (time.perf_counter() - t0))
+    arr = np.array(rtf)
+    return {'name': f'Plant.advance in 1 s chunks over {window:.0f} s wall (median)',
+            'value': float(np.median(arr)), 'unit': 'x real time',
+            'note': f'{arr.size} chunks: best {arr.max():.0f}x, '
+                    f'p10 {np.percentile(arr, 10):.0f}x, worst {arr.min():.0f}x; '
+                    f'{100 * np.mean(arr >= 100):.0f} % of chunks >= 100x'}
+
+
 def run() -> list[dict[str, Any]]:
     from uvms_model import UvmsModel
 
@@ -132,11 +156,14 @@ def run() -> list[dict[str, Any]]:
     qa, wa = plant.true_state()
     xa = plant.actuator_state()
     ones = np.ones(model.n_actuators)
-    us_k = per_call_us(lambda: stepper(qa, wa, xa, cmd, 1e-3, 1000, ones), min_time_s=0.5,
-                       repeats=5)
+    held, applied = np.empty(model.n_actuators), np.empty(model.n_actuators)
+    us_k = per_call_us(lambda: stepper.advance_into(qa.copy(), wa.copy(), xa.copy(), held,
+                                                    applied, cmd, 1e-3, 1000, ones, None),
+                       min_time_s=0.5, repeats=5)
     rows.append({'name': 'plant kernel alone, 1000 steps per call', 'value': 1e6 / us_k,
                  'unit': 'x real time',
                  'note': f'{us_k / 1000:.1f} us per RK4 step (4 forward dynamics + actuators)'})
+    rows.append(_windowed(plant, cmd))
     noisy = _plant(model)
     rows.append({'name': 'Plant.measure (seeded noise draw)',
                  'value': per_call_us(noisy.measure), 'unit': 'us/call'})

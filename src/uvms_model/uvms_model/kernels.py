@@ -617,16 +617,14 @@ def _crba_into(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                xforms: np.ndarray, comp: np.ndarray, m: np.ndarray) -> None:
     """:func:`crba` into ``m`` with scratch ``comp`` (at least nb, 6, 6)."""
     nb = tree.shape[0]
-    n = nb + 5
     for b in range(nb):  # composite inertias, tip to base
         for i in range(6):
             for j in range(6):
                 comp[b, i, j] = inertia[b, i, j]
     for b in range(nb - 1, 0, -1):
         _inertia_to_parent_add(xforms, comp, b)
-    for i in range(n):
-        for j in range(n):
-            m[i, j] = 0.0
+    # no zeroing: on a serial chain every entry of m is written below (each joint
+    # couples to the vehicle and to every joint before it)
     for i in range(6):
         for j in range(6):
             m[i, j] = comp[0, i, j]
@@ -878,11 +876,23 @@ def _fd_work(nb: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
     """Scratch arrays of one forward-dynamics evaluation, reused across RK4 stages.
 
     ``(xforms, rot_world, pos_world, work, small, comp, m)``; a tuple (not a jitclass)
-    so that the kernels stay cacheable.
+    so that the kernels stay cacheable. Views of one allocation (one call of the
+    allocator instead of seven).
     """
-    return (np.empty((nb + 1, 4, 3)), np.empty((nb + 1, 3, 3)), np.empty((nb + 1, 3)),
-            np.empty((3, nb, 6)), np.empty((6, 6)), np.empty((nb + 3, 6, 6)),
-            np.empty((nb + 5, nb + 5)))
+    sizes = ((nb + 1) * 12, (nb + 1) * 9, (nb + 1) * 3, 18 * nb, 36, (nb + 3) * 36,
+             (nb + 5) * (nb + 5))
+    buf = np.empty(sizes[0] + sizes[1] + sizes[2] + sizes[3] + sizes[4] + sizes[5] +
+                   sizes[6])
+    o1 = sizes[0]
+    o2 = o1 + sizes[1]
+    o3 = o2 + sizes[2]
+    o4 = o3 + sizes[3]
+    o5 = o4 + sizes[4]
+    o6 = o5 + sizes[5]
+    return (buf[:o1].reshape((nb + 1, 4, 3)), buf[o1:o2].reshape((nb + 1, 3, 3)),
+            buf[o2:o3].reshape((nb + 1, 3)), buf[o3:o4].reshape((3, nb, 6)),
+            buf[o4:o5].reshape((6, 6)), buf[o5:o6].reshape((nb + 3, 6, 6)),
+            buf[o6:].reshape((nb + 5, nb + 5)))
 
 
 @_jit_inline
@@ -1343,21 +1353,28 @@ def plant_steps_into(q: np.ndarray, w: np.ndarray, xa: np.ndarray, held: np.ndar
     na = xa.shape[0]
     if not _finite(command):
         raise ValueError("command: finite efforts needed (N, N m)")
-    u = np.empty(na)
-    for j in range(na):
-        u[j] = min(fmax[j], max(fmin[j], command[j]))
     s_count = rk_b.shape[0]
     ws = _fd_work(tree.shape[0])
-    kq = np.empty((s_count, n))
-    kw = np.empty((s_count, n))
-    kx = np.empty((s_count, na))
-    qs = np.empty(n)
-    wsv = np.empty(n)
-    xs = np.empty(na)
-    forces = np.empty(na)
-    qc = q.copy()
-    wc = w.copy()
-    xc = xa.copy()
+    # the stage and state vectors: views of one allocation
+    buf = np.empty(s_count * (2 * n + na) + 4 * n + 4 * na)
+    o = 0
+    kq = buf[o:o + s_count * n].reshape((s_count, n))
+    o += s_count * n
+    kw = buf[o:o + s_count * n].reshape((s_count, n))
+    o += s_count * n
+    kx = buf[o:o + s_count * na].reshape((s_count, na))
+    o += s_count * na
+    qs, wsv, qc, wc = buf[o:o + n], buf[o + n:o + 2 * n], buf[o + 2 * n:o + 3 * n], \
+        buf[o + 3 * n:o + 4 * n]
+    o += 4 * n
+    xs, forces, xc, u = buf[o:o + na], buf[o + na:o + 2 * na], \
+        buf[o + 2 * na:o + 3 * na], buf[o + 3 * na:o + 4 * na]
+    for j in range(na):
+        u[j] = min(fmax[j], max(fmin[j], command[j]))
+        xc[j] = xa[j]
+    for j in range(n):
+        qc[j] = q[j]
+        wc[j] = w[j]
     for _ in range(steps):
         if abs(np.cos(qc[4])) < _PITCH_SINGULAR_COS:
             raise ValueError("plant: pitch at +-90 deg, the Euler-angle singularity")
