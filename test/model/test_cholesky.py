@@ -35,3 +35,21 @@ def test_block_cholesky_refuses_a_matrix_that_is_not_positive_definite(bad: tupl
     m[bad] = np.nan
     with pytest.raises(ValueError, match='positive definite'):
         k._cholesky_solve_inplace(m, np.ones(9))
+
+
+def test_crba_writes_every_entry_of_the_mass_matrix(paper_model) -> None:
+    model = paper_model
+    # _crba_into does not zero M first (a serial chain writes every entry): a scratch
+    # matrix full of NaN must come out equal to the freshly computed, symmetric M
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-0.5, 0.5, model.dof)
+    nb = model.n_joints + 1
+    xforms, rot_world, pos_world = np.empty((nb + 1, 4, 3)), np.empty((nb + 1, 3, 3)), \
+        np.empty((nb + 1, 3))
+    k.kinematics(q, model._tree, model._axes, model._ee, xforms, rot_world, pos_world)
+    m = np.full((model.dof, model.dof), np.nan)
+    k._crba_into(model._tree, model._axes, model._inertia, xforms,
+                 np.full((nb + 3, 6, 6), np.nan), m)
+    assert np.all(np.isfinite(m))
+    np.testing.assert_allclose(m, model.mass_matrix(q), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(m, m.T)
