@@ -528,7 +528,6 @@ class ActuatedStepper:
         if self._a.shape != (s, s) or np.any(np.triu(self._a) != 0.0):
             raise ValueError("tableau: an explicit method, A strictly lower triangular (s, s)")
         self._model = model
-        self._kind, self._p1, self._p2 = kinds, a1, a2
         self._fmin = np.array(model.actuator_min)
         self._fmax = np.array(model.actuator_max)
         self._ones = np.ones(p)
@@ -553,10 +552,7 @@ class ActuatedStepper:
         if not (float(dt) > 0.0 and np.isfinite(dt)):
             raise ValueError(f"dt must be positive and finite (got {dt!r})")
         p = m.n_actuators
-        u = m._vec(command, p, "command")
-        if not np.all(np.isfinite(u)):
-            raise ValueError("command must be finite")
-        u = np.minimum(np.maximum(u, self._fmin), self._fmax)
+        u = np.array(m._vec(command, p, "command"), dtype=np.float64)  # checked, clipped: kernel
         eff = self._ones if efficiency is None else np.array(
             m._vec(efficiency, p, "efficiency"), dtype=np.float64)
         qc = np.array(m._vec(q, m.dof, "q"), dtype=np.float64)
@@ -564,8 +560,8 @@ class ActuatedStepper:
         xc = np.array(m._vec(actuator_state, p, "actuator_state"), dtype=np.float64)
         held = np.empty(p)
         applied = np.empty(p)
-        self.advance_into(qc, wc, xc, held, applied, np.array(u, dtype=np.float64), float(dt),
-                          int(steps), eff, m._current(current))
+        self.advance_into(qc, wc, xc, held, applied, u, float(dt), int(steps), eff,
+                          m._current(current))
         return qc, wc, xc, applied
 
     def advance_into(self, q: FloatArray, w: FloatArray, actuator_state: FloatArray,

@@ -137,7 +137,9 @@ class Plant:
         """Return the current held over the next period (``None``: still water, fast path)."""
         if self._still_water:
             return None
-        return self.config.current.at(self.time)
+        current = self.config.current.at(self.time)  # a new array: frozen without a copy
+        current.setflags(write=False)
+        return current
 
     def actuator_state(self) -> FloatArray:
         """Return the actuator states (rad/s: Yoerger thrusters; N, N m: first order)."""
