@@ -2,6 +2,7 @@
 #   make demo    set up everything (first time ~6 min), run the paper's Sec. 3 -> runs/demo/
 #   make test    set up everything needed (first time ~6 min), lint, run the test suite
 #   make setup   .venv + colcon build of src/ into install/   make bench  -> benchmarks/RESULTS.md
+#   make campaign  the fault campaign (docs/robustness.md) -> runs/campaign/faults/
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 .DEFAULT_GOAL := help
@@ -42,10 +43,10 @@ MYPY_TARGETS := $(wildcard src/uvms_model/uvms_model src/uvms_planner/uvms_plann
 
 PYTEST_ARGS ?=
 
-.PHONY: help setup venv build lint test test-fast bench demo lock clean distclean
+.PHONY: help setup venv build lint test test-fast bench demo campaign lock clean distclean
 
 help:
-	@sed -n '2,4p' Makefile | sed 's/^# *//'
+	@sed -n '2,5p' Makefile | sed 's/^# *//'
 
 setup: $(BUILD_STAMP)
 
@@ -98,6 +99,14 @@ demo: setup
 	    $(IN_INSTALL) uvms run $$s --out $(DEMO_OUT) || exit 1; done
 	$(IN_INSTALL) uvms report $(DEMO_OUT) --json $(DEMO_OUT)/metrics.json \
 	    --plots $(DEMO_OUT)/figures --markdown $(DEMO_OUT)/report.md
+
+# The fault campaign of issue 14 (docs/robustness.md): in-process cells on a Dask
+# LocalCluster of CAMPAIGN_JOBS workers; resumable (finished cells are kept).
+CAMPAIGN ?= config/campaigns/faults.yaml
+CAMPAIGN_OUT ?= runs/campaign/faults
+CAMPAIGN_JOBS ?= $(shell nproc)
+campaign: setup
+	$(IN_INSTALL) uvms campaign $(CAMPAIGN) --out $(CAMPAIGN_OUT) --jobs $(CAMPAIGN_JOBS)
 
 # Re-resolve the full lock after editing requirements*.txt (needs network to the registry).
 lock:

@@ -26,6 +26,10 @@ if CONFIG_FILES:
 SCENARIOS = sorted(glob(os.path.join(CONFIG_DIR, 'scenarios', '*.yaml')))
 if SCENARIOS:
     data_files.append((f'share/{PACKAGE}/config/scenarios', SCENARIOS))
+# Fault campaigns: `uvms campaign <name>` finds share/uvms_bringup/config/campaigns/<name>.yaml.
+CAMPAIGNS = sorted(glob(os.path.join(CONFIG_DIR, 'campaigns', '*.yaml')))
+if CAMPAIGNS:
+    data_files.append((f'share/{PACKAGE}/config/campaigns', CAMPAIGNS))
 # `uvms` on PATH after `source install/setup.bash` (colcon puts <prefix>/bin on PATH;
 # ros2 run executables live in lib/<pkg>, which is not on PATH).
 data_files.append(('bin', ['scripts/uvms']))

@@ -104,6 +104,12 @@ def test_lockstep_streams_faults_reset_pause_and_bad_commands(processes, probe):
         return odom and stamp_ns(odom[-1]) == 49 * NS // 100 and \
             values.get('sim_time_s') == '0.500' and 'paused' in status.message
     ut.wait_for(paused, 60, 'pause at t = 0.5 s', on_timeout=processes.report)
+    # its /diagnostics are on sim time like every other stamp of a run (a wall-clock stamp
+    # would be about 1.8e9 s)
+    sim_diag = [m for m in list(diag) if any(st.name == f'/{names.SIM_NODE}'
+                                             for st in m.status)]
+    assert sim_diag and all(stamp_ns(m) <= 60 * NS for m in sim_diag)
+    assert stamp_ns(sim_diag[-1]) == 50 * NS // 100
     stamps = sorted({stamp_ns(m) for m in odom})
     assert stamps == [k * NS // 100 for k in range(len(stamps))]  # every period, on sim time
     assert stamps[-1] == 49 * NS // 100

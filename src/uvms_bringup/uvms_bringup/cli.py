@@ -65,6 +65,18 @@ def _report(args: argparse.Namespace) -> str | None:
     return None if rc == 0 else f'failed (exit {rc})'
 
 
+def _campaign(args: argparse.Namespace) -> str | None:
+    from uvms_bringup import campaign
+
+    return campaign.campaign_cli(args)
+
+
+def _add_campaign(p: argparse.ArgumentParser) -> None:
+    from uvms_bringup import campaign
+
+    campaign.add_arguments(p)
+
+
 def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument('scenario', help='scenario file, or the name of an installed one '
                    '(share/uvms_bringup/config/scenarios/<name>.yaml)')
@@ -90,10 +102,13 @@ VERBS: dict[str, tuple[str, Callable[[argparse.Namespace], str | None]]] = {
     'run': ('run a scenario: planner, allocator, simulator and recorder as a ROS graph '
             '(or --in-process), one bag per method', _run),
     'report': ('analyse bags into the numbers and figures of the paper (Sec. 3)', _report),
+    'campaign': ('run a fault campaign (faults x seeds x methods) locally or on a Dask '
+                 'cluster; resumable; summary CSV/JSON/markdown', _campaign),
 }
 ARGUMENTS: dict[str, Callable[[argparse.ArgumentParser], None]] = {
     'run': _add_run,
     'report': _add_report,
+    'campaign': _add_campaign,
 }
 
 

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -32,10 +33,16 @@ class StatusReporter:
         What the node is for in the system (a ``role`` key of every status).
     period_s : float
         Publication period (s).
+    stamp : callable, optional
+        Returns the header stamp; default the node's clock. The simulator, which owns
+        sim time and runs on the wall clock itself, passes its sim-time stamp, so every
+        ``/diagnostics`` message of a run is on the same (sim) time axis.
     """
 
-    def __init__(self, node: Node, role: str, period_s: float = 1.0) -> None:
+    def __init__(self, node: Node, role: str, period_s: float = 1.0,
+                 stamp: Callable[[], Time] | None = None) -> None:
         self._node = node
+        self._stamp = stamp if stamp is not None else lambda: node.get_clock().now().to_msg()
         self._role = role
         self._level = OK
         self._message = 'starting'
@@ -68,6 +75,6 @@ class StatusReporter:
     def publish(self) -> None:
         """Publish the current status now."""
         msg = DiagnosticArray()
-        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.header.stamp = self._stamp()
         msg.status = [self.status()]
         self._pub.publish(msg)

@@ -193,7 +193,9 @@ class SimNode(Node):
                             (names.VISUALIZATION_MARKERS_TOPIC, MarkerArray)):
             self._pubs[topic] = self.create_publisher(kind, topic, QOS_STREAM)
         self.published = dict.fromkeys(self._pubs, 0)
-        self.status = diagnostics.StatusReporter(self, ROLE)
+        # stamped on sim time, as every other node's status (this node's own clock is the
+        # wall clock: it is the /clock source)
+        self.status = diagnostics.StatusReporter(self, ROLE, stamp=self._status_stamp)
 
         model_path = paths.resolve_config(self.config.model_config, 'uvms_model')
         model = plant_model(UvmsModel.from_yaml(model_path), self.config)
@@ -262,6 +264,10 @@ class SimNode(Node):
     def _stamp(self) -> Time:
         ns = self._now_ns
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    def _status_stamp(self) -> Time:
+        # sim time; t = 0 while the plant is still being built (numba loading)
+        return self._stamp() if hasattr(self, 'plant') else Time()
 
     def _publish(self, topic: str, msg: Any) -> None:
         if self._stopping or not self.context.ok():  # never publish on a dying context

@@ -1,0 +1,175 @@
+"""Fault campaigns (``uvms campaign``): the file is validated, cells expand as specified,
+the metrics have closed-form answers, and a small campaign runs on a Dask LocalCluster,
+resumes without rerunning finished cells, and reports crashed cells without failing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import uvms_testing as ut
+import yaml
+
+from uvms_bringup import campaign
+from uvms_bringup.scenario import Event
+
+FAULTS = ut.REPO / 'config' / 'campaigns' / 'faults.yaml'
+SMOKE = ut.REPO / 'config' / 'scenarios' / 'smoke.yaml'
+
+
+def _write(tmp: Path, body: dict, name: str = 'c.yaml') -> Path:
+    path = tmp / name
+    path.write_text(yaml.safe_dump({'campaign': body}))
+    return path
+
+
+def _smoke_base(tmp: Path) -> Path:
+    """The smoke scenario (2 s of the slow square) without its own events."""
+    doc = yaml.safe_load(SMOKE.read_text())
+    doc['scenario']['events'] = []
+    path = tmp / 'base.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_shipped_campaign_expands_to_the_issue_matrix():
+    spec = campaign.load_campaign(FAULTS)
+    assert spec.methods == ('udmp_partial', 'cmp')
+    assert spec.seeds == (1, 2, 3)
+    by_class: dict[str, list[campaign.FaultCase]] = {}
+    for case in spec.cases:
+        by_class.setdefault(case.fault_class, []).append(case)
+    # 8 thrusters x 3 times; 4 bracket pairs; 2 thrusters x 3 efficiencies; 3 delays
+    assert len(by_class['single']) == 24
+    assert {c.events[0]['inject_fault'] for c in by_class['single']} == {
+        f'thruster_{i}' for i in range(1, 9)}
+    pairs = {tuple(e['inject_fault'] for e in c.events) for c in by_class['bracket']}
+    assert pairs == {(f'thruster_{k}', f'thruster_{k + 4}') for k in range(1, 5)}
+    assert sorted(c.events[0]['efficiency']['value'] for c in by_class['partial']) == [
+        0.25, 0.25, 0.5, 0.5, 0.75, 0.75]
+    assert sorted(c.detection_delay_s for c in by_class['detection_delay']) == [0.0, 0.2, 1.0]
+    cells = campaign.expand(spec, run_end_s=30.0, period_s=25.0)
+    assert len(cells) == 37 * 2 * 3
+    assert len({c.cell_id for c in cells}) == len(cells)
+    for c in cells:
+        s = c.scenario['scenario']
+        assert s['methods'] == [c.method] and s['noise']['seed'] == c.seed
+        assert s['time_scaling'] == 'none' and s['path']['period_s'] == 25.0
+        for e in s['events']:  # on the 10 ms control grid, inside the run
+            assert 0.0 < e['at'] < 30.0
+            assert abs(e['at'] * 100.0 - round(e['at'] * 100.0)) < 1e-9
+    delayed = [c for c in cells if c.fault_class == 'detection_delay']
+    assert {c.scenario['scenario']['fault_detection_delay_s'] for c in delayed} == {
+        0.0, 0.2, 1.0}
+
+
+@pytest.mark.parametrize('body, field', [
+    ({'faults': [{'class': 'single'}]}, 'campaign.scenario'),
+    ({'scenario': 'nope_not_here', 'faults': [{'class': 'single'}]}, 'campaign.scenario'),
+    ({'scenario': 'SMOKE', 'faults': [{'class': 'melt'}]}, 'campaign.faults[0].class'),
+    ({'scenario': 'SMOKE', 'faults': [{'class': 'single', 'actuators': ['thruster_9']}]},
+     'campaign.faults[0].actuators[0]'),
+    ({'scenario': 'SMOKE', 'faults': [{'class': 'single', 'at': [1.5]}]},
+     'campaign.faults[0].at[0]'),
+    ({'scenario': 'SMOKE', 'faults': [{'class': 'partial', 'actuators': ['thruster_2'],
+                                       'efficiencies': [1.2]}]},
+     'campaign.faults[0].efficiencies[0]'),
+    ({'scenario': 'SMOKE', 'faults': [{'class': 'single', 'colour': 'red'}]},
+     'campaign.faults[0].colour'),
+    ({'scenario': 'SMOKE', 'seeds': ['one'], 'faults': [{'class': 'single'}]},
+     'campaign.seeds[0]'),
+    ({'scenario': 'SMOKE', 'methods': ['rrt'], 'faults': [{'class': 'single'}]},
+     'campaign.methods[0]'),
+    ({'scenario': 'SMOKE', 'common_period': 'sometimes', 'faults': [{'class': 'single'}]},
+     'campaign.common_period'),
+    ({'scenario': 'SMOKE', 'faults': []}, 'campaign.faults'),
+    ({'scenario': 'SMOKE', 'recovery_band_m': -1, 'faults': [{'class': 'single'}]},
+     'campaign.recovery_band_m'),
+])
+def test_invalid_campaign_names_the_field(tmp_path: Path, body: dict, field: str):
+    if body.get('scenario') == 'SMOKE':
+        body = {**body, 'scenario': str(SMOKE)}
+    with pytest.raises(campaign.CampaignError) as info:
+        campaign.load_campaign(_write(tmp_path, body))
+    assert str(info.value).startswith(field), str(info.value)
+    assert len(str(info.value)) < 400
+
+
+def test_unreadable_campaign_files(tmp_path: Path):
+    (tmp_path / 'bin.yaml').write_bytes(b'\x00\xff\xfe' * 50)
+    (tmp_path / 'bad.yaml').write_text('campaign: [1, 2\n')
+    for name, words in (('missing.yaml', 'cannot read'), ('bin.yaml', 'not a text'),
+                        ('bad.yaml', 'not valid YAML')):
+        with pytest.raises(campaign.CampaignError, match=words) as info:
+            campaign.load_campaign(tmp_path / name)
+        assert '\n' not in str(info.value)
+
+
+def test_recovery_after_closed_forms():
+    t = np.arange(0.0, 10.0, 0.01)
+    # error jumps to 0.2 m at 2 s and decays linearly to 0 at 4 s: inside 0.05 m from 3.5 s
+    e = np.where(t < 2.0, 0.01, np.clip(0.2 - 0.1 * (t - 2.0), 0.0, None))
+    assert campaign.recovery_after(t, e, 2.0, 0.05) == pytest.approx(1.5 + 0.01, abs=0.011)
+    assert campaign.recovery_after(t, np.full_like(t, 0.01), 2.0, 0.05) == 0.0
+    assert campaign.recovery_after(t, np.where(t < 2.0, 0.0, 0.3), 2.0, 0.05) is None
+    # re-enters the band only 0.5 s before the end: not held for 1 s, not recovered
+    late = np.where(t < 9.5, 0.3, 0.0)
+    assert campaign.recovery_after(t, late, 2.0, 0.05) is None
+
+
+def test_failed_actuator_commands_are_checked_from_the_report_on():
+    t = np.arange(0.0, 3.0, 0.01)
+    effort = np.ones((t.size, 2))
+    effort[t >= 1.01 - 1e-9, 0] = 0.0  # zero from the first step after the report at 1.0
+    cmd = SimpleNamespace(t=t, names=['thruster_1', 'thruster_2'], effort=effort)
+    events = [Event(1.0, 'inject_fault', 'thruster_1')]
+    rep = campaign.reported_failures(events, 0.0)
+    assert rep == {'thruster_1': 1.0}
+    assert campaign.failed_commands(cmd, rep, 0.01) == 0.0
+    effort[200, 0] = -17.7  # one stale command after the report is found
+    assert campaign.failed_commands(cmd, rep, 0.01) == pytest.approx(17.7)
+    assert campaign.reported_failures(events, None) == {}  # never reported
+    assert campaign.reported_failures(events, 0.2) == {'thruster_1': pytest.approx(1.2)}
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_campaign_on_a_local_dask_cluster_resumes_and_reports_crashes(tmp_path: Path):
+    base = _smoke_base(tmp_path)
+    body = {'scenario': str(base), 'methods': ['udmp_partial'], 'seeds': [3],
+            'common_period': True, 'recovery_band_m': 0.05,
+            'faults': [{'class': 'single', 'actuators': ['thruster_1'], 'at': [0.5]},
+                       {'class': 'partial', 'actuators': ['thruster_2'],
+                        'efficiencies': [0.5], 'at': [0.5]}]}
+    spec = campaign.load_campaign(_write(tmp_path, body))
+    out = tmp_path / 'out'
+    seen: list[tuple[int, int]] = []
+    res = campaign.run_campaign(spec, out, jobs=2,
+                                progress=lambda d, n, r: seen.append((d, n)))
+    assert res.ran == 2 and res.skipped == 0, res.results
+    assert seen[-1] == (2, 2)
+    for r in res.results:
+        assert r['status'] == 'ok', r
+        assert r['bag_readable'] and r['limit_violations'] == 0
+        assert r['ee_rms_error_m'] is not None and np.isfinite(r['ee_rms_error_m'])
+    single = next(r for r in res.results if r['fault_class'] == 'single')
+    assert single['failed_actuator_max_abs_command'] == 0.0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['cells_done'] == 2 and len(summary['by_class']) == 2
+    assert (out / 'summary.csv').read_text().count('\n') == 3
+    assert (out / 'summary.png').is_file() and 'summary.png' in (out / 'summary.md').read_text()
+
+    again = campaign.run_campaign(spec, out, jobs=1)
+    assert again.ran == 0 and again.skipped == 2  # finished cells are not rerun
+
+    # A cell that dies (here: its time limit) is reported, and the campaign completes.
+    crash_body = {**body, 'cell_timeout_s': 0.2}
+    crash_spec = campaign.load_campaign(_write(tmp_path, crash_body, 'crash.yaml'))
+    crashed = campaign.run_campaign(crash_spec, tmp_path / 'crash', jobs=1)
+    assert crashed.ran == 2 and len(crashed.crashed) == 2
+    assert all('timed out' in r['reason'] for r in crashed.crashed)
+    rows = json.loads((tmp_path / 'crash' / 'summary.json').read_text())['by_class']
+    assert sum(r['crashed'] for r in rows) == 2
