@@ -49,9 +49,16 @@ sim_node:
     timing_mode: lockstep   # lockstep (deterministic, as fast as the graph) | realtime
     realtime_factor: 1.0    # realtime: sim seconds per wall second
     lockstep:
-      timeout_s: 1.0        # s wall, then the last command is held (missed deadline)
+      timeout_s: 1.0        # s wall, then the period runs on command_timeout.action
       resend_interval_s: 0.1  # s wall, state re-published while waiting
       # pause_times_s: [6.0]  # s sim: pause until /sim_node/resume (scenario events)
+    # The controller falls silent (lockstep: no command within lockstep.timeout_s, a missed
+    # deadline; realtime: none for realtime_s of sim time): `hold` the last command (a
+    # simulation keeps going through one late answer) or `zero` every actuator (what a
+    # thruster driver's own watchdog does on a vehicle). Counted in missed_deadlines.
+    command_timeout:
+      action: hold
+      realtime_s: 0.2
     fault_report: true            # health monitor reports to /uvms/allocator/faults/*/report
     fault_detection_delay_s: 0.0  # s sim, 0 = the paper's instant knowledge
     fault_flag_below: 0.5         # efficiency below which the driver flags a fault

@@ -264,3 +264,35 @@ def test_realtime_mode_streams_every_period_and_holds_the_latest_command(process
     ut.wait_for(lambda: convert.actuators_from_msg(applied[-1], ACTUATORS)[1][0] == 30.0, 30,
                 'the latest command applied (ideal thrusters)')
     assert sim.stop(sig=signal.SIGTERM) == 0, sim.output()
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize('mode', ['realtime', 'lockstep'])
+def test_silent_controller_zeroes_the_actuators_when_configured(processes, probe, mode):
+    """The controller stops answering (a killed allocator): with command_timeout.action
+    zero the plant runs on zero efforts after the timeout, says so, and takes commands
+    again when they return."""
+    applied = probe.collect(JointState, names.ACTUATORS_APPLIED_TOPIC, qos.QOS_STREAM)
+    diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
+    echo = CommandEcho(probe, lambda t, msg: np.full(len(ACTUATORS), 30.0))
+    sim = start_sim(processes, f'timing_mode:={mode}', 'thrusters.model:=ideal',
+                    'joints.model:=ideal', 'command_timeout.action:=zero',
+                    'lockstep.timeout_s:=0.3', 'command_timeout.realtime_s:=0.2')
+
+    def efforts():
+        return convert.actuators_from_msg(applied[-1], ACTUATORS)[1] if applied else None
+
+    ut.wait_for(lambda: efforts() is not None and efforts()[0] == 30.0, 60,
+                'the command applied', on_timeout=processes.report)
+    echo.enabled.clear()  # the controller falls silent
+    ut.wait_for(lambda: np.all(efforts() == 0.0), 30, 'zero efforts after the timeout',
+                on_timeout=processes.report)
+    ut.wait_for(lambda: int(sim_values(diag)[1].get('missed_deadlines', '0')) >= 1, 30,
+                'the missed deadline counted')
+    assert sim_values(diag)[1]['command_timeout_action'] == 'zero'
+    if mode == 'realtime':
+        assert sim_values(diag)[1]['controller_silent'] == 'yes'
+    echo.enabled.set()
+    ut.wait_for(lambda: efforts()[0] == 30.0, 30, 'commands taken again',
+                on_timeout=processes.report)
+    assert sim.stop(sig=signal.SIGTERM) == 0, sim.output()

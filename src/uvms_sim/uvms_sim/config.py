@@ -27,6 +27,8 @@ THRUSTER_MODELS = ('yoerger', 'first_order', 'ideal')
 JOINT_MODELS = ('first_order', 'ideal')
 INTEGRATORS = ('rk4', 'heun', 'euler')
 TIMING_MODES = ('lockstep', 'realtime')
+# What the plant does when the controller falls silent (command_timeout.action).
+TIMEOUT_ACTIONS = ('hold', 'zero')
 MODEL_ERROR_MODES = ('nominal', 'perturbed')
 
 # Paper (Sec. 3): linear quantities mean 1.0 mm, sd 1.0 mm; angular mean 0.01 deg, sd 0.05 deg.
@@ -112,6 +114,8 @@ class SimConfig:
     realtime_factor: float = 1.0
     lockstep_timeout_s: float = 1.0
     lockstep_resend_interval_s: float = 0.1
+    command_timeout_action: str = 'hold'
+    realtime_command_timeout_s: float = 0.2
     pause_times_s: tuple[float, ...] = ()
     fault_report: bool = True
     fault_detection_delay_s: float = 0.0
@@ -348,6 +352,10 @@ class _Reader:
             realtime_factor=self.number('realtime_factor', 1.0, 0.0, 1000.0, lo_open=True),
             lockstep_timeout_s=timeout,
             lockstep_resend_interval_s=resend,
+            command_timeout_action=self.choice('command_timeout.action', 'hold',
+                                               TIMEOUT_ACTIONS),
+            realtime_command_timeout_s=self.number('command_timeout.realtime_s', 0.2, 0.0,
+                                                   lo_open=True),
             pause_times_s=tuple(sorted(pauses)),
             fault_report=report,
             fault_detection_delay_s=delay,

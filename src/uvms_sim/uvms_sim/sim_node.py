@@ -131,8 +131,13 @@ PARAMETERS: tuple[tuple[str, Any, str, tuple[float, float] | None, bool, bool], 
     ('timing_mode', 'lockstep', f'{" | ".join(TIMING_MODES)}', None, True, False),
     ('realtime_factor', 1.0, 'realtime mode: sim seconds per wall second', (1e-3, 1e3), True,
      False),
-    ('lockstep.timeout_s', 1.0, 'lockstep: wall seconds before the last command is held',
-     (1e-3, 1e6), True, False),
+    ('lockstep.timeout_s', 1.0, 'lockstep: wall seconds without a command before the '
+     'period runs on command_timeout.action (a missed deadline)', (1e-3, 1e6), True, False),
+    ('command_timeout.action', 'hold', 'when the controller falls silent (lockstep: '
+     'lockstep.timeout_s; realtime: command_timeout.realtime_s): hold the last command or '
+     'zero every actuator', None, True, False),
+    ('command_timeout.realtime_s', 0.2, 'realtime: seconds (sim) without a new command '
+     'before command_timeout.action applies', (1e-3, 1e6), True, False),
     ('lockstep.resend_interval_s', 0.1, 'lockstep: wall seconds between state re-sends',
      (1e-3, 1e6), True, False),
     ('fault_report', True, 'health monitor reports faults to the allocator', None, True, False),
@@ -216,6 +221,8 @@ class SimNode(Node):
         self.last_rejection = 'none'
         self._held = np.zeros(self.model.n_actuators)
         self._got_first_command = False
+        self._t_last_command = 0.0  # sim time of the last valid command (realtime)
+        self._silent = False  # realtime: the controller is past its timeout
         self._phase = _WAITING
         self._pending_reports = 0
         self._report_deadline = 0.0
@@ -398,6 +405,13 @@ class SimNode(Node):
                 self._phase = _WAITING
                 self._publish_state(fresh=True)
 
+    def _silent_controller(self) -> str:
+        """Apply ``command_timeout.action`` to the held command; return what was done."""
+        if self.config.command_timeout_action == 'zero':
+            self._held = np.zeros(self.model.n_actuators)
+            return 'every actuator commanded to zero'
+        return 'last command held'
+
     def _finish_period(self, command: np.ndarray) -> None:
         """Step 5: integrate ``[t_k, t_k+1]`` with ``command`` held, then the next period."""
         self._held = command
@@ -416,6 +430,10 @@ class SimNode(Node):
             if self.config.timing_mode == 'realtime':
                 self._held = check.command  # latest valid command, used at the next tick
                 self._got_first_command = True
+                self._t_last_command = self.plant.time
+                if self._silent:
+                    self.get_logger().info(f'commands again at t = {self.plant.time:.3f} s')
+                self._silent = False
                 return
             stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if self._phase != _WAITING or stamp_ns != self._now_ns:
@@ -438,9 +456,10 @@ class SimNode(Node):
                 if self._got_first_command and now - self._t_first_publish > \
                         cfg.lockstep_timeout_s:
                     self.missed_deadlines += 1
+                    action = self._silent_controller()
                     self.get_logger().warning(
                         f'no command for t = {self.plant.time:.3f} s within '
-                        f'{cfg.lockstep_timeout_s} s: last command held (missed deadline '
+                        f'{cfg.lockstep_timeout_s} s: {action} (missed deadline '
                         f'{self.missed_deadlines})', throttle_duration_sec=1.0)
                     self._finish_period(self._held)
                 elif now - self._t_last_publish > cfg.lockstep_resend_interval_s:
@@ -452,6 +471,15 @@ class SimNode(Node):
             if self._wall_start is None:
                 self._wall_start, self._sim_start = time.monotonic(), self.plant.time
             self._deliver_reports(wait=False)
+            silent = self.plant.time - self._t_last_command
+            if self._got_first_command and silent > self.config.realtime_command_timeout_s:
+                if not self._silent:
+                    self.missed_deadlines += 1
+                    action = self._silent_controller()
+                    self.get_logger().warning(
+                        f'no command for {silent:.3f} s at t = {self.plant.time:.3f} s: '
+                        f'{action}', throttle_duration_sec=1.0)
+                    self._silent = True
             self.plant.advance(self._held, self.config.control_period)
             self._publish_state(fresh=True)
 
@@ -523,6 +551,9 @@ class SimNode(Node):
             state = f'lockstep: paused at t = {self._paused_at} s'
         elif cfg.timing_mode == 'lockstep' and not self._got_first_command:
             state = f'lockstep: {self._phase} (first command: no deadline)'
+        elif self._silent:
+            state = (f'{cfg.timing_mode}: running, controller silent '
+                     f'({cfg.command_timeout_action})')
         else:
             state = f'{cfg.timing_mode}: running'
         level = diagnostics.WARN if (self.missed_deadlines or self.rejected_commands) \
@@ -543,6 +574,8 @@ class SimNode(Node):
             'rejected_commands': self.rejected_commands,
             'last_rejection': self.last_rejection,
             'stale_commands': self.stale_commands,
+            'command_timeout_action': cfg.command_timeout_action,
+            'controller_silent': 'yes' if self._silent else 'no',
             'undelivered_fault_reports': self.undelivered_reports,
             'failed_actuators': ', '.join(self.faults.faulty) or 'none',
             'actuator_efficiency': ', '.join(f'{v:g}' for v in eff),
