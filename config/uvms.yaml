@@ -95,31 +95,39 @@ uvms_model:
       position: [0.6, 0.45, 0.0]          # m, base_link_frd (layout above)
       direction: [0.7071067811865476, -0.7071067811865476, 0.0]  # unit, 45 deg
       force_limits: [-400.0, 400.0]       # N, paper Sec. 3.2
+      propeller_diameter: 0.2        # m, report only: C_t of the sim with K_T 0.4 (docs/report.md)
     - name: thruster_2   # bracket 2, front left, horizontal
       position: [0.6, -0.45, 0.0]         # m, base_link_frd (layout above)
       direction: [0.7071067811865476, 0.7071067811865476, 0.0]  # unit, 45 deg
       force_limits: [-400.0, 400.0]       # N, paper Sec. 3.2
+      propeller_diameter: 0.2        # m, report only: C_t of the sim with K_T 0.4 (docs/report.md)
     - name: thruster_3   # bracket 3, rear right, horizontal
       position: [-0.6, 0.45, 0.0]         # m, base_link_frd (layout above)
       direction: [0.7071067811865476, 0.7071067811865476, 0.0]  # unit, 45 deg
       force_limits: [-400.0, 400.0]       # N, paper Sec. 3.2
+      propeller_diameter: 0.2        # m, report only: C_t of the sim with K_T 0.4 (docs/report.md)
     - name: thruster_4   # bracket 4, rear left, horizontal
       position: [-0.6, -0.45, 0.0]        # m, base_link_frd (layout above)
       direction: [0.7071067811865476, -0.7071067811865476, 0.0]  # unit, 45 deg
       force_limits: [-400.0, 400.0]       # N, paper Sec. 3.2
+      propeller_diameter: 0.2        # m, report only: C_t of the sim with K_T 0.4 (docs/report.md)
     - name: thruster_5   # bracket 1, front right, vertical
       position: [0.6, 0.45, 0.0]          # m, base_link_frd (layout above)
       direction: [0.0, 0.0, 1.0]          # unit, thrust down (+z FRD)
       force_limits: [-200.0, 200.0]       # N, paper Sec. 3.2
+      propeller_diameter: 0.2        # m, report only: C_t of the sim with K_T 0.4 (docs/report.md)
     - name: thruster_6   # bracket 2, front left, vertical
       position: [0.6, -0.45, 0.0]         # m, base_link_frd (layout above)
       direction: [0.0, 0.0, 1.0]          # unit, thrust down (+z FRD)
       force_limits: [-200.0, 200.0]       # N, paper Sec. 3.2
+      propeller_diameter: 0.2        # m, report only: C_t of the sim with K_T 0.4 (docs/report.md)
     - name: thruster_7   # bracket 3, rear right, vertical
       position: [-0.6, 0.45, 0.0]         # m, base_link_frd (layout above)
       direction: [0.0, 0.0, 1.0]          # unit, thrust down (+z FRD)
       force_limits: [-200.0, 200.0]       # N, paper Sec. 3.2
+      propeller_diameter: 0.2        # m, report only: C_t of the sim with K_T 0.4 (docs/report.md)
     - name: thruster_8   # bracket 4, rear left, vertical
       position: [-0.6, -0.45, 0.0]        # m, base_link_frd (layout above)
       direction: [0.0, 0.0, 1.0]          # unit, thrust down (+z FRD)
       force_limits: [-200.0, 200.0]       # N, paper Sec. 3.2
+      propeller_diameter: 0.2        # m, report only: C_t of the sim with K_T 0.4 (docs/report.md)

@@ -178,3 +178,93 @@ def test_killed_writer_leaves_a_readable_bag(tmp_path):
     assert fixed.custom_data['scenario'] == 'killed'
     with Reader(tmp_path / 'fixed') as reader:
         assert reader.message_count == len(msgs)
+
+
+def killed_copy(src_dir: Path, dst: Path, n: int = 300, chop: int = 7) -> int:
+    """Write ``n`` messages, flush, and copy the open bag (a SIGKILL's leftovers) to ``dst``.
+
+    ``chop`` bytes are cut off the copy's end (a record half written). Returns ``n``.
+    """
+    import shutil
+
+    writer = bagmod.BagWriter(src_dir, {'scenario': 'killed', 'method': 'cmp'})
+    for k in range(n):
+        st = convert.time_to_msg(k * 0.01)
+        writer.write(names.ACTUATORS_APPLIED_TOPIC,
+                     convert.actuators_to_msg(ACT, np.full(11, float(k)), st))
+        writer.write(names.CLOCK_TOPIC, convert.clock_to_msg(k * 0.01))
+    writer.flush()
+    writer.write(names.CLOCK_TOPIC, convert.clock_to_msg(n * 0.01))  # pending, not flushed
+    shutil.copytree(src_dir, dst)
+    writer.close()
+    mcap = next(dst.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:-chop] if chop else data)
+    return n
+
+
+def test_repair_a_truncated_bag_in_place(tmp_path, capsys):
+    from rosbags.rosbag2 import ReaderError
+
+    from uvms_bringup import cli, report
+    from uvms_bringup.rundata import load_run
+
+    bag = tmp_path / 'run'
+    n = killed_copy(tmp_path / 'live' / 'run', bag)
+    assert not (bag / 'metadata.yaml').exists()
+    with pytest.raises(FileNotFoundError):  # what rosbags says of it before the repair
+        with Reader(bag):
+            pass
+    m = report.compute_metrics(load_run(bag), report.load_model())
+    assert m['bag_complete'] is False and 'TRUNCATED' in m['bag_note']
+    assert f'uvms bag repair {bag}' in m['bag_note']
+
+    assert cli.main(['bag', 'repair', str(bag)]) == 0
+    assert 'repaired' in capsys.readouterr().out
+    assert (bag / 'metadata.yaml').is_file() and not (bag / bagmod.SIDECAR).exists()
+    assert (bag / 'run.mcap.truncated').is_file()  # the original is kept
+    with Reader(bag) as reader:  # every rosbags tool opens it now
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        stamps = [s for c, s, _ in reader.messages()
+                  if c.topic == names.ACTUATORS_APPLIED_TOPIC]
+    custom = yaml.safe_load((bag / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']['custom_data']
+    assert custom['scenario'] == 'killed' and custom['repaired_from_truncated'] == 'run.mcap'
+    assert counts[names.ACTUATORS_APPLIED_TOPIC] == n  # everything up to the last flush
+    assert stamps == [k * 10**7 for k in range(n)]
+    info = bagmod.bag_info(bag)
+    assert info.complete and info.custom_data['method'] == 'cmp'
+    assert load_run(bag).info.complete
+    # A metadata.yaml alone (what `ros2 bag reindex` writes) does not make rosbags open the
+    # killed file: its MCAP has no footer. Hence the repair re-writes the file too.
+    import shutil
+
+    other = tmp_path / 'other' / 'run'
+    killed_copy(tmp_path / 'live2' / 'run', other)
+    shutil.copy(bag / 'metadata.yaml', other / 'metadata.yaml')
+    with pytest.raises(ReaderError):
+        with Reader(other):
+            pass
+    # A complete bag is left alone.
+    assert 'nothing to do' in bagmod.repair_bag(bag)
+    assert cli.main(['bag', 'repair', str(tmp_path / 'nope')]) == 1
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_repair_a_sigkilled_writers_bag(tmp_path):
+    path = tmp_path / 'killed'
+    proc = subprocess.Popen([sys.executable, '-c', WRITER_SCRIPT, str(path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith('FLUSHED 2000'), line + proc.stdout.read()
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    n = len(list(bagmod.iter_raw(path)))
+    bagmod.repair_bag(path)
+    with Reader(path) as reader:
+        assert reader.message_count == n >= 2000
+    assert bagmod.bag_info(path).custom_data['scenario'] == 'killed'

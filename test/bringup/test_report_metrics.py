@@ -135,26 +135,26 @@ def test_recovery_time(metrics, oracle):
     pd = np.stack([np.interp(oracle['t'], oracle['pt'], oracle['pp'][:, k]) for k in range(3)], 1)
     e = np.linalg.norm(oracle['p'] - pd, axis=1)
     t = oracle['t']
-    pre = e[(t >= synthbag.FAULT_S - 1.0) & (t < synthbag.FAULT_S)].max()
-    thr = max(1.1 * pre, pre + 0.005)
+    band = report.RECOVERY_BAND_M  # the fixed band (3 cm), whatever the pre-fault error
     # Oracle: first sample after the fault from which e stays in the band for 1 s.
     rec = None
     for i in np.flatnonzero(t >= synthbag.FAULT_S):
         window = (t >= t[i]) & (t <= t[i] + 1.0)
-        if t[i] + 1.0 <= t[-1] and np.all(e[window] <= thr):
+        if t[i] + 1.0 <= t[-1] and np.all(e[window] <= band):
             rec = t[i] - synthbag.FAULT_S
             break
     # Closed form of the built-in bump: |e| = sqrt(2 mm^2 + (0.08 sqrt(1.25) e^{-x/0.5})^2).
-    x = -0.5 * np.log(np.sqrt(0.007 ** 2 - 0.002 ** 2) / (0.08 * np.sqrt(1.25)))
+    x = -0.5 * np.log(np.sqrt(band ** 2 - 0.002 ** 2) / (0.08 * np.sqrt(1.25)))
     assert rec == pytest.approx(x, abs=0.02)
     faults = {f['actuator']: f for f in metrics['faults']}
     assert set(faults) == {'thruster_1', 'thruster_5'}
+    assert metrics['recovery_band_m'] == band
     for f in faults.values():
         assert f['time_s'] == synthbag.FAULT_S
         assert f['source'] == 'timeline+applied'
         assert f['applied_zero_at_s'] == pytest.approx(synthbag.FAULT_S)
-        assert f['recovery_threshold_m'] == pytest.approx(thr)
         assert f['recovery_time_s'] == pytest.approx(rec, abs=1e-9)
+        assert f['recovery_vs_fault_free_s'] is None  # compute_metrics alone: no other runs
 
 
 def test_vehicle_motion(metrics, oracle):
@@ -175,23 +175,31 @@ def test_power_and_energy(metrics, oracle, model):
     flip = np.array([1.0, -1.0, -1.0])
     w = np.hstack([oracle['v_flu'] * flip, oracle['w_flu'] * flip, oracle['jrate']])
     order = [oracle['names'].index(n) for n in model.actuator_names]
-    P = np.sum(np.abs(oracle['F'][:, order] * (w @ model.actuator_matrix())), axis=1)
-    energy = np.trapezoid(P, oracle['t'])
-    assert metrics['energy_J'] == pytest.approx(energy, rel=1e-9)
-    assert metrics['peak_power_W'] == pytest.approx(P.max(), rel=1e-9)
-    assert metrics['energy_J'] > 0.0
+    Pi = oracle['F'][:, order] * (w @ model.actuator_matrix())
+    assert metrics['mech_work_absolute_J'] == pytest.approx(
+        np.trapezoid(np.abs(Pi).sum(axis=1), oracle['t']), rel=1e-9)
+    assert metrics['mech_work_signed_J'] == pytest.approx(
+        np.trapezoid(Pi.sum(axis=1), oracle['t']), rel=1e-9, abs=1e-9)
+    positive = np.maximum(Pi, 0.0).sum(axis=1)
+    assert metrics['mech_work_positive_J'] == pytest.approx(
+        np.trapezoid(positive, oracle['t']), rel=1e-9)
+    assert metrics['mech_peak_power_W'] == pytest.approx(positive.max(), rel=1e-9)
+    assert metrics['mech_work_positive_J'] > 0.0
 
 
 def test_limits(metrics, oracle):
     t = oracle['t']
-    at = np.count_nonzero((t > 2.0) & (t < 3.0))
     act = metrics['actuators']
-    assert act['thruster_2']['fraction_at_limit'] == pytest.approx(at / t.size)
     assert act['thruster_2']['peak_command_N'] == pytest.approx(400.0)
     assert act['joint_3']['peak_applied_Nm'] == pytest.approx(
         np.abs(oracle['F'][:, oracle['names'].index('joint_3')]).max())
-    assert metrics['actuators_at_limit'] == ['thruster_2']
+    # "At a limit" is read from the applied efforts (0.6 of every limit here), not from
+    # the command's one second at thruster_2's limit; no demand stream in this bag.
+    assert metrics['actuators_at_limit'] == []
+    assert all(a['share_applied_at_limit'] == 0.0 for a in act.values())
+    assert all(a['peak_demand_ratio'] is None for a in act.values())
     assert metrics['limit_violations'] == 0
+    assert len(t) == len(oracle['F'])
 
 
 def test_metadata_numbers(metrics):
@@ -235,7 +243,7 @@ def test_limit_violation_counted(tmp_path, model):
     assert m['actuators']['thruster_3']['command_limit_violations'] == 2
     assert m['actuators']['joint_2']['command_limit_violations'] == 1
     assert m['limit_violations'] == 3
-    assert m['ee_rms_error_m'] is None and m['energy_J'] is None
+    assert m['ee_rms_error_m'] is None and m['actuator_energy_J'] is None
 
 
 def test_report_main_json(bag, tmp_path, capsys):
@@ -244,11 +252,11 @@ def test_report_main_json(bag, tmp_path, capsys):
     doc = json.loads(out.read_text())
     assert len(doc) == 2  # same label twice: made unique
     first = next(iter(doc.values()))
-    for key in ('ee_rms_error_m', 'ee_max_error_m', 'energy_J', 'real_time_factor',
+    for key in ('ee_rms_error_m', 'ee_max_error_m', 'actuator_energy_J', 'real_time_factor',
                 'vehicle_travel_m', 'limit_violations'):
         assert key in first
     printed = capsys.readouterr().out
-    assert 'EE path error RMS (m)' in printed and 'synthetic/udmp_partial' in printed
+    assert 'EE error RMS (m)' in printed and 'synthetic/udmp_partial' in printed
 
 
 @pytest.mark.slow  # matplotlib: about 10 s on a loaded 2-core machine
@@ -259,8 +267,8 @@ def test_plots_written(bag, tmp_path, model):
     figs = make_figures([run], [report.compute_metrics(run, model)], tmp_path / 'figs', model)
     assert sorted(p.name for p in figs) == sorted([
         'fig3_ee_path.png', 'fig4_task_trajectories.png', 'ee_error.png',
-        'fig5_joint_trajectories.png', 'fig6_actuator_forces.png',
-        'fig7_surge_sway_power_energy.png'])
+        'fig5_joint_trajectories.png', 'attitude.png', 'fig6_actuator_forces.png',
+        'saturation_depth.png', 'fig7_vehicle_path_power_energy.png'])
     assert all(p.stat().st_size > 10_000 and p.read_bytes()[:4] == b'\x89PNG' for p in figs)
 
 

@@ -1,4 +1,4 @@
-"""The ``uvms`` command line: ``uvms --version``, ``uvms info``, ``uvms run``, ``uvms report``.
+"""The ``uvms`` command line: ``--version``, ``info``, ``run``, ``report``, ``bag repair``.
 
 Each verb is a thin argparse shell over :mod:`uvms_bringup.api`; a verb returns ``None``
 on success or an error string, which ``main`` prints and turns into exit code 1.
@@ -54,9 +54,15 @@ def _report(args: argparse.Namespace) -> str | None:
 
     if args.markdown or not all(is_bag(b) for b in args.bags):
         # run directories or folders of runs: grouped by scenario (make demo)
-        rc = summary.summary_main(args.bags, args.json, args.plots, args.markdown)
+        problem = report.check_definition_options(args)
+        if problem:
+            return problem
+        rc = summary.summary_main(args.bags, args.json, args.plots, args.markdown,
+                                  recovery_band_m=args.recovery_band,
+                                  at_limit_band=args.at_limit_band)
     else:
-        argv = [*args.bags]
+        argv = [*args.bags, '--recovery-band', str(args.recovery_band),
+                '--at-limit-band', str(args.at_limit_band)]
         if args.json:
             argv += ['--json', args.json]
         if args.plots:
@@ -83,6 +89,28 @@ def _add_report(p: argparse.ArgumentParser) -> None:
     p.add_argument('--json', help='write the numbers to this JSON file')
     p.add_argument('--plots', help='write PNG figures into this folder')
     p.add_argument('--markdown', help='write the tables (and figure links) as Markdown')
+    from uvms_bringup.report import add_definition_options
+
+    add_definition_options(p)
+
+
+def _bag(args: argparse.Namespace) -> str | None:
+    from uvms_bringup import bag
+
+    if args.action != 'repair':
+        return f'unknown action {args.action!r}'
+    try:
+        message = bag.repair_bag(args.dir)
+    except (OSError, ValueError) as exc:
+        return f'{args.dir}: {exc}'
+    print(message)
+    return None
+
+
+def _add_bag(p: argparse.ArgumentParser) -> None:
+    p.add_argument('action', choices=['repair'], help='repair: write the metadata.yaml (and '
+                   'MCAP summary) of a bag whose recorder was killed, in place')
+    p.add_argument('dir', help='bag directory')
 
 
 VERBS: dict[str, tuple[str, Callable[[argparse.Namespace], str | None]]] = {
@@ -90,10 +118,13 @@ VERBS: dict[str, tuple[str, Callable[[argparse.Namespace], str | None]]] = {
     'run': ('run a scenario: planner, allocator, simulator and recorder as a ROS graph '
             '(or --in-process), one bag per method', _run),
     'report': ('analyse bags into the numbers and figures of the paper (Sec. 3)', _report),
+    'bag': ('bag tools: `uvms bag repair DIR` completes a bag whose recorder was killed',
+            _bag),
 }
 ARGUMENTS: dict[str, Callable[[argparse.ArgumentParser], None]] = {
     'run': _add_run,
     'report': _add_report,
+    'bag': _add_bag,
 }
 
 

@@ -337,3 +337,167 @@ def zero_runs(t: ArrayLike, effort: ArrayLike, min_samples: int = 10) -> list[tu
             else:
                 k += 1
     return sorted(found, key=lambda x: (x[1], x[0]))
+
+
+# --- power and energy as paid ----------------------------------------------------------------
+def actuator_power(E: ArrayLike, effort: ArrayLike, w: ArrayLike) -> FloatArray:
+    """Return the signed mechanical power of each actuator ``F_i (E^T w)_i`` (N, p) in W.
+
+    Positive: the actuator does work on the system; negative: the system does work on it
+    (braking). ``effort`` (N, p) N / N m, ``w`` (N, 6+n), ``E`` (6+n, p) (Eq. 9).
+    """
+    return np.asarray(effort, dtype=np.float64) * actuator_velocities(E, w)
+
+
+def actuator_disk_power(
+    thrust: ArrayLike, advance_speed: ArrayLike, rho: float, diameter: ArrayLike
+) -> FloatArray:
+    """Return the ideal (momentum-theory) power of thrusters (W), elementwise.
+
+    Rankine-Froude actuator disk of area ``A = pi D^2 / 4`` giving thrust ``|T|`` while
+    advancing at ``V`` (m/s) along the direction of its thrust (``V > 0``: the inflow
+    enters from ahead, the usual propulsive state)::
+
+        v_i = -V / 2 + sqrt(V^2 / 4 + |T| / (2 rho A))       induced velocity (m/s)
+        P   = |T| (V + v_i) = |T| (V / 2 + sqrt(V^2 / 4 + |T| / (2 rho A)))
+
+    At ``V = 0`` (bollard) ``P = |T|^{3/2} / sqrt(2 rho A)``. ``P >= 0`` always: it is the
+    kinetic energy put into the jet per unit time plus the useful work ``|T| V``, a lower
+    bound of any real propeller's shaft power (figure of merit <= 1). For ``V < 0`` the
+    formula is the momentum-theory continuation (an estimate: the windmill and vortex-ring
+    states are outside momentum theory).
+    """
+    T = np.abs(np.asarray(thrust, dtype=np.float64))
+    V = np.asarray(advance_speed, dtype=np.float64)
+    area = np.pi * np.asarray(diameter, dtype=np.float64) ** 2 / 4.0
+    return T * (0.5 * V + np.sqrt(0.25 * V * V + T / (2.0 * rho * area)))
+
+
+def thruster_advance_speed(
+    thrust: ArrayLike, axial_speed: ArrayLike
+) -> FloatArray:
+    """Return ``V = sign(T) d_i . v_i`` (m/s): the speed along the thrust's own direction.
+
+    ``axial_speed`` is ``(E^T w)_i``, the mount point's speed along the thruster axis
+    ``d_i``; a reversed thrust pushes along ``-d_i``, so its advance speed flips sign.
+    """
+    T = np.asarray(thrust, dtype=np.float64)
+    return np.where(T < 0.0, -1.0, 1.0) * np.asarray(axial_speed, dtype=np.float64)
+
+
+def effort_index_rate(effort: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> FloatArray:
+    """Return ``sum_i (F_i / F_max,i)^2`` (N,), dimensionless; ``F_max,i`` the limit on F's side.
+
+    Its time integral (s) is the model-free effort index of ``docs/report.md``.
+    """
+    F = np.asarray(effort, dtype=np.float64)
+    lo = np.abs(np.asarray(lower, dtype=np.float64))
+    hi = np.abs(np.asarray(upper, dtype=np.float64))
+    limit = np.where(F < 0.0, lo, hi)
+    return np.sum((F / limit) ** 2, axis=1)
+
+
+def integral(t: ArrayLike, rate: ArrayLike) -> float:
+    """Trapezoid integral of ``rate`` over ``t`` (0 for fewer than two samples)."""
+    e = cumulative_energy(t, rate)
+    return float(e[-1]) if e.size else 0.0
+
+
+# --- saturation depth ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SaturationStats:
+    """Per actuator: how deep into saturation a run goes (see :func:`saturation_stats`)."""
+
+    peak_demand_ratio: FloatArray  # max_t F_dem / limit on its side (-); nan: no demand
+    time_demand_beyond: FloatArray  # share of demand samples with |F_dem| > limit
+    time_applied_at_limit: FloatArray  # share of applied samples within the band of a limit
+
+
+def limit_ratio(effort: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> FloatArray:
+    """Return ``F / F_max`` on F's side (>= 0): ``F / upper`` if ``F >= 0``, else ``F / lower``."""
+    F = np.asarray(effort, dtype=np.float64)
+    lo = np.abs(np.asarray(lower, dtype=np.float64))
+    hi = np.abs(np.asarray(upper, dtype=np.float64))
+    return np.where(F < 0.0, -F / lo, F / hi)
+
+
+def saturation_stats(
+    lower: ArrayLike,
+    upper: ArrayLike,
+    *,
+    demand: ArrayLike | None = None,
+    applied: ArrayLike | None = None,
+    band: float = 0.02,
+) -> SaturationStats:
+    """Return the saturation depth of a run.
+
+    Parameters
+    ----------
+    lower, upper : array_like (p,)
+        Actuator limits (N, N m).
+    demand : array_like (N, p), optional
+        What the allocation asked for before clipping.
+    applied : array_like (M, p), optional
+        What the actuators produced.
+    band : float
+        An applied effort is *at a limit* when ``|F| >= (1 - band) F_max`` on its side.
+    """
+    lo = np.asarray(lower, dtype=np.float64)
+    p = lo.size
+    nan = np.full(p, np.nan)
+    peak, beyond, at = nan.copy(), nan.copy(), nan.copy()
+    if demand is not None and np.asarray(demand).shape[0]:
+        r = limit_ratio(demand, lower, upper)
+        finite = np.isfinite(r)
+        peak = np.max(np.where(finite, r, -np.inf), axis=0)
+        peak = np.where(np.isfinite(peak), peak, np.nan)
+        beyond = np.sum(finite & (r > 1.0 + 1e-12), axis=0) / r.shape[0]
+    if applied is not None and np.asarray(applied).shape[0]:
+        r = limit_ratio(applied, lower, upper)
+        at = np.sum(np.isfinite(r) & (r >= 1.0 - band), axis=0) / r.shape[0]
+    return SaturationStats(peak, beyond, at)
+
+
+# --- recovery against a fixed band -----------------------------------------------------------
+def settling_time(
+    t: ArrayLike,
+    err: ArrayLike,
+    t_fault: float,
+    band: float,
+    t_end: float | None = None,
+    *,
+    hold_s: float = 1.0,
+) -> tuple[float | None, float | None]:
+    """Return ``(time to recover, peak error)`` after ``t_fault`` against a fixed band.
+
+    The recovery time is ``t_r - t_fault`` for the first sample ``t_r >= t_fault`` from
+    which ``err <= band`` holds for ``hold_s`` (without a sample above it); ``0`` if
+    ``err`` never exceeds the band in ``[t_fault, t_end]``; ``None`` if it does not settle
+    before ``t_end`` (default: the last sample) or there is no sample.
+    """
+    tt = np.asarray(t, dtype=np.float64)
+    ee = np.asarray(err, dtype=np.float64)
+    end = float(tt[-1]) if t_end is None else float(t_end)
+    sel = (tt >= t_fault) & (tt <= end) & np.isfinite(ee)
+    ts, es = tt[sel], ee[sel]
+    if ts.size == 0:
+        return None, None
+    peak = float(es.max())
+    above = np.flatnonzero(es > band)
+    if above.size == 0:
+        return 0.0, peak
+    for k in range(above.size):
+        start = above[k] + 1
+        if start >= ts.size:
+            break
+        t_start = ts[start]
+        t_next = ts[above[k + 1]] if k + 1 < above.size else np.inf
+        if t_next - t_start >= hold_s and t_start + hold_s <= end + 1e-12:
+            return float(t_start - t_fault), peak
+    return None, peak
+
+
+def wrap_angle(a: ArrayLike) -> FloatArray:
+    """Wrap angles (rad) to ``[-pi, pi)``."""
+    x = np.asarray(a, dtype=np.float64)
+    return (x + np.pi) % (2.0 * np.pi) - np.pi

@@ -1,8 +1,10 @@
 """Figures of ``uvms report --plots DIR`` (matplotlib, Agg), after the paper's Figures 3-7.
 
-Every figure overlays the given runs (one colour per run, its label in the legend), the
-requested path dashed; fault times are vertical dotted lines lettered A, B, ... (as the
-paper marks the thruster faults); actuator limits are dashed red lines.
+Every figure overlays the given runs (one colour per run, its label in the legend); the
+scenario's exact task path is black, each planner's own target dashed in the run's colour;
+fault times are vertical dotted lines lettered A, B, ... (as the paper marks the thruster
+faults); actuator limits are dashed red lines. Series come from
+:mod:`uvms_bringup.analysis` (this module never imports :mod:`uvms_bringup.report`).
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from uvms_bringup.report import ee_errors, load_model, power_series
+from uvms_bringup import analysis
+from uvms_bringup.analysis import ee_errors, load_model, power_series
+from uvms_bringup.metrics import cumulative_energy
 from uvms_bringup.rundata import Run
 from uvms_msgs_py import names
 
@@ -57,6 +61,25 @@ def _all_faults(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return [f for r in results for f in r.get('faults', [])]
 
 
+def _figure_legend(fig: Any, axes: Any, height_in: float, top_in: float = 0.45) -> int:
+    """One legend for the whole figure under the title (never over a panel's markers).
+
+    Anchored ``top_in`` inches below the figure's top; returns its number of rows.
+    """
+    handles, labels = [], []
+    for ax in np.atleast_1d(axes).ravel():
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    if not handles:
+        return 0
+    ncol = min(len(labels), 4)
+    fig.legend(handles, labels, loc='upper center', ncol=ncol, fontsize=8,
+               bbox_to_anchor=(0.5, 1.0 - top_in / height_in), frameon=False)
+    return (len(labels) + ncol - 1) // ncol
+
+
 def make_figures(
     runs: Sequence[Run],
     results: Sequence[dict[str, Any]],
@@ -78,37 +101,47 @@ def make_figures(
     note = _fault_note(results)
     written: list[Path] = []
 
-    def save(fig: Any, name: str) -> None:
+    def save(fig: Any, name: str, *, top_in: float = 0.55, legend_rows: int = 0) -> None:
+        # top_in: room above the panels (suptitle / legend anchor); each legend row 0.2 in
+        # plus 0.3 in for the panels' own titles.
+        # Margins in inches (fixed: tight_layout costs more than drawing these figures):
+        # x tick labels and label need ~0.55 in, the fault footer 0.25 in below them.
+        w, h = fig.get_size_inches()
+        bottom_in = 0.55 + (0.3 if note else 0.0)
         if note:
-            fig.text(0.01, 0.005, 'fault markers ' + note, fontsize=8, color='0.3')
-        # Fixed margins: tight_layout costs more than drawing these figures.
-        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.9, hspace=0.4,
-                            wspace=0.3)
+            fig.text(0.01, 0.08 / h, 'fault markers ' + note, fontsize=8, color='0.3')
+        above_in = top_in + (0.2 * legend_rows + 0.3 if legend_rows else 0.0)
+        fig.subplots_adjust(left=0.75 / w, right=1.0 - 0.2 / w, bottom=bottom_in / h,
+                            top=1.0 - above_in / h, hspace=0.45, wspace=0.3)
         path = out / name
         fig.savefig(path, dpi=110)
         plt.close(fig)
         written.append(path)
 
     # Figure 3: end-effector path in the horizontal plane (East right, North up).
-    fig, ax = plt.subplots(figsize=(7, 6))
-    drawn: list[np.ndarray] = []
+    fig, ax = plt.subplots(figsize=(7, 6.5))
+    exact_drawn: list[np.ndarray] = []
     for i, run in enumerate(runs):
         c = colors[i % len(colors)]
+        ref = run.exact_path
+        if ref is not None and not any(d.shape == ref.positions.shape
+                                       and np.allclose(d, ref.positions) for d in exact_drawn):
+            ax.plot(ref.positions[:, 1], ref.positions[:, 0], '-', color='k', linewidth=1.6,
+                    alpha=0.6, label='exact task path' if not exact_drawn else None)
+            exact_drawn.append(ref.positions)
         if run.task_path is not None:
             p = run.task_path.positions
-            if not any(d.shape == p.shape and np.allclose(d, p) for d in drawn):
-                ax.plot(p[:, 1], p[:, 0], '--', color='k' if not drawn else c, linewidth=1.2,
-                        label=f'requested ({run.label})')
-                drawn.append(p)
+            ax.plot(p[:, 1], p[:, 0], '--', color=c, linewidth=1.0,
+                    label=f'planner target: {run.label}')
         if run.ground_truth is not None:
             g = run.ground_truth.ee_position
             ax.plot(g[:, 1], g[:, 0], '-', color=c, linewidth=1.0, label=f'actual: {run.label}')
     ax.set_xlabel('East y (m, world_ned)')
     ax.set_ylabel('North x (m, world_ned)')
-    ax.set_title('End-effector path: requested vs actual (ground truth)')
+    ax.set_title('End-effector path (ground truth) against the exact path and each target')
     ax.axis('equal')
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     save(fig, 'fig3_ee_path.png')
 
     # Figure 4: task-space trajectories x, y, z (NED) against time.
@@ -116,9 +149,13 @@ def make_figures(
     for i, run in enumerate(runs):
         c = colors[i % len(colors)]
         for k, ax in enumerate(axes):
+            if run.exact_path is not None and i == 0:
+                ax.plot(run.exact_path.sim_times, run.exact_path.positions[:, k], '-',
+                        color='k', alpha=0.5, linewidth=1.4,
+                        label='exact task path' if k == 0 else None)
             if run.task_path is not None:
                 ax.plot(run.task_path.sim_times, run.task_path.positions[:, k], '--', color=c,
-                        linewidth=1.0, label=f'requested ({run.label})' if k == 0 else None)
+                        linewidth=1.0, label=f'target: {run.label}' if k == 0 else None)
             if run.ground_truth is not None:
                 ax.plot(run.ground_truth.t, run.ground_truth.ee_position[:, k], '-', color=c,
                         linewidth=1.0, label=f'actual: {run.label}' if k == 0 else None)
@@ -126,28 +163,43 @@ def make_figures(
         ax.set_ylabel(f'{"xyz"[k]} (m, NED)')
         ax.grid(True, alpha=0.3)
         _fault_lines(ax, faults)
-    axes[0].set_title('End-effector task-space trajectories (dashed: requested)')
-    axes[0].legend(fontsize=8, ncol=2)
+    fig.suptitle('End-effector task-space trajectories (dashed: planner target)', y=0.99)
+    rows_ = _figure_legend(fig, axes, 8)
     axes[-1].set_xlabel('sim time (s)')
-    save(fig, 'fig4_task_trajectories.png')
+    save(fig, 'fig4_task_trajectories.png', top_in=0.45, legend_rows=rows_)
 
-    # Path error against time: time-indexed error and geometric distance.
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    # Path error against time, all methods on one axis per panel, against one reference.
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    ref_kind = 'exact task path'
     for i, run in enumerate(runs):
         err = ee_errors(run)
-        if err is None:
-            continue
         c = colors[i % len(colors)]
-        axes[0].plot(err['t'], err['e'], color=c, linewidth=1.0, label=run.label)
-        axes[1].plot(err['t'], err['d'], color=c, linewidth=1.0, label=run.label)
-    axes[0].set_ylabel('|p - p_d(t)| (m)')
-    axes[0].set_title('End-effector error: to the requested pose at the same time')
-    axes[1].set_ylabel('distance to path (m)')
-    axes[1].set_title('End-effector error: geometric distance to the requested path')
+        if err is not None:
+            if err['reference'].kind != 'exact':
+                ref_kind = "planner's own path (no exact path in a bag)"
+            axes[0].plot(err['t'], err['e'], color=c, linewidth=1.0, label=run.label)
+            axes[1].plot(err['t'], err['d'], color=c, linewidth=1.0, label=run.label)
+        dev = analysis.planner_deviation(run)
+        if dev is not None:
+            axes[2].plot(dev['t'], dev['e'], color=c, linewidth=1.0, label=run.label)
+    band = next((r.get('recovery_band_m') for r in results if r.get('recovery_band_m')), None)
+    if band and faults:
+        axes[0].axhline(band, color='0.5', linestyle='--', linewidth=0.8,
+                        label=f'recovery band {100 * band:.3g} cm')
+    axes[0].set_ylabel('|p - p_ref(t)| (m)')
+    axes[0].set_title(f'End-effector error against the {ref_kind} at the same time')
+    axes[1].set_ylabel('distance (m)')
+    axes[1].set_title(f'End-effector distance to the {ref_kind} (geometry)')
+    axes[2].set_ylabel('|p_target - p_exact| (m)')
+    axes[2].set_title("Each planner's own target against the exact path (same time)")
+    if not any(line for line in axes[2].get_lines()):
+        axes[2].text(0.5, 0.5, 'no exact task path in the bags', transform=axes[2].transAxes,
+                     ha='center', va='center', color='0.4')
     for ax in axes:
         ax.grid(True, alpha=0.3)
         _fault_lines(ax, faults)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc='upper right')
     axes[-1].set_xlabel('sim time (s)')
     save(fig, 'ee_error.png')
 
@@ -157,7 +209,8 @@ def make_figures(
     if n_q:
         cols = 3
         rows = (n_q + cols - 1) // cols
-        fig, axes = plt.subplots(rows, cols, figsize=(12, 2.6 * rows), sharex=True)
+        height = 2.6 * rows + 0.8
+        fig, axes = plt.subplots(rows, cols, figsize=(12, height), sharex=True)
         axes = np.atleast_1d(axes).ravel()
         coord_names = names.coordinate_names(n_q - 6)
         for i, run in enumerate(runs):
@@ -178,18 +231,43 @@ def make_figures(
             _fault_lines(axes[k], faults, label=False)
         for ax in axes[n_q:]:
             ax.set_visible(False)
-        axes[0].legend(fontsize=7)
         fig.suptitle('Joint-space trajectories q (ground truth solid, plan dashed; '
-                     'vehicle in world_ned / ZYX)')
+                     'vehicle in world_ned / ZYX)', y=0.995)
+        rows_ = _figure_legend(fig, axes, height)
         for ax in axes[max(0, n_q - cols):n_q]:
             ax.set_xlabel('sim time (s)')
-        save(fig, 'fig5_joint_trajectories.png')
+        save(fig, 'fig5_joint_trajectories.png', top_in=0.45, legend_rows=rows_)
+
+    # Roll and pitch: the plan's and the tracking error, separately (issue 15).
+    fig, axes = plt.subplots(2, 2, figsize=(12, 6.5), sharex=True)
+    for i, run in enumerate(runs):
+        att = analysis.attitude_errors(run)
+        if att is None:
+            continue
+        c = colors[i % len(colors)]
+        for k in range(2):
+            axes[0, k].plot(att['t'], np.degrees(att['ref'][:, k]), '--', color=c,
+                            linewidth=1.0, label=f'reference ({att["source"]}): {run.label}')
+            axes[0, k].plot(att['t'], np.degrees(att['actual'][:, k]), '-', color=c,
+                            linewidth=0.9, label=f'actual: {run.label}')
+            axes[1, k].plot(att['t'], np.degrees(att['error'][:, k]), color=c, linewidth=0.9)
+    for k, what in enumerate(('roll', 'pitch')):
+        axes[0, k].set_title(f'{what}: reference (dashed) and ground truth (deg)', fontsize=9)
+        axes[1, k].set_title(f'{what} tracking error, actual - reference (deg)', fontsize=9)
+        axes[1, k].set_xlabel('sim time (s)')
+    for ax in axes.ravel():
+        ax.grid(True, alpha=0.3)
+        _fault_lines(ax, faults, label=False)
+    fig.suptitle('Vehicle roll and pitch: planned and tracked', y=0.995)
+    rows_ = _figure_legend(fig, axes, 6.5)
+    save(fig, 'attitude.png', top_in=0.45, legend_rows=rows_)
 
     # Figure 6: thruster and actuator forces / torques (applied) with limits and faults.
     n_act = len(model.actuator_names)
     cols = 4
     rows = (n_act + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(14, 2.6 * rows), sharex=True)
+    height = 2.6 * rows + 0.8
+    fig, axes = plt.subplots(rows, cols, figsize=(14, height), sharex=True)
     axes = np.atleast_1d(axes).ravel()
     for k, name in enumerate(model.actuator_names):
         ax = axes[k]
@@ -208,14 +286,49 @@ def make_figures(
         _fault_lines(ax, own or faults, label=bool(own))
     for ax in axes[n_act:]:
         ax.set_visible(False)
-    axes[0].legend(fontsize=7)
-    fig.suptitle('Applied thruster forces and joint torques (red dashed: limits)')
+    fig.suptitle('Applied thruster forces and joint torques (red dashed: limits)', y=0.995)
+    # Above the panels: no panel's fault letter hidden behind it.
+    rows_ = _figure_legend(fig, axes, height)
     for ax in axes[max(0, n_act - cols):n_act]:
         ax.set_xlabel('sim time (s)')
-    save(fig, 'fig6_actuator_forces.png')
+    save(fig, 'fig6_actuator_forces.png', top_in=0.45, legend_rows=rows_)
 
-    # Figure 7: surge-sway motion of the vehicle, mechanical power and energy.
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    # Saturation depth: peak demand / limit and time at a limit per actuator and run.
+    fig, axes = plt.subplots(2, 1, figsize=(11, 6.5), sharex=True)
+    x = np.arange(n_act)
+    width = 0.8 / max(len(results), 1)
+    any_demand = False
+    for i, r in enumerate(results):
+        c = colors[i % len(colors)]
+        acts = r.get('actuators', {})
+        peak = [acts.get(n, {}).get('peak_demand_ratio') for n in model.actuator_names]
+        share = [acts.get(n, {}).get('share_applied_at_limit') for n in model.actuator_names]
+        xs = x - 0.4 + width * (i + 0.5)
+        pk = np.array([np.nan if v is None else v for v in peak], dtype=float)
+        sh = np.array([np.nan if v is None else 100.0 * v for v in share], dtype=float)
+        any_demand |= bool(np.isfinite(pk).any())
+        axes[0].bar(xs, np.nan_to_num(pk), width, color=c, label=r['label'])
+        axes[1].bar(xs, np.nan_to_num(sh), width, color=c, label=r['label'])
+    axes[0].axhline(1.0, color='r', linestyle='--', linewidth=0.8, label='limit')
+    axes[0].set_ylabel('peak demand / limit (-)')
+    axes[0].set_title('Saturation depth: peak of the demand before clipping over the limit')
+    if not any_demand:
+        axes[0].text(0.5, 0.5, 'no demand stream (/uvms/actuators/demand) in the bags',
+                     transform=axes[0].transAxes, ha='center', va='center', color='0.4')
+    band = next((r.get('at_limit_band') for r in results if r.get('at_limit_band')), None)
+    axes[1].set_ylabel('time at a limit (%)')
+    axes[1].set_title('Share of time the applied effort is at a limit'
+                      + (f' (within {100 * band:.3g} % of it)' if band else ''))
+    axes[1].set_xticks(x)
+    axes[1].set_xticklabels(list(model.actuator_names), rotation=30, ha='right', fontsize=8)
+    for ax in axes:
+        ax.grid(True, axis='y', alpha=0.3)
+    fig.suptitle('Actuator saturation per run', y=0.995)
+    rows_ = _figure_legend(fig, axes, 6.5)
+    save(fig, 'saturation_depth.png', top_in=0.45, legend_rows=rows_)
+
+    # Figure 7: vehicle path (North-East), power and energy as paid.
+    fig, axes = plt.subplots(1, 3, figsize=(15, 5))
     for i, run in enumerate(runs):
         c = colors[i % len(colors)]
         if run.ground_truth is not None:
@@ -223,25 +336,27 @@ def make_figures(
             axes[0].plot(eta[:, 1], eta[:, 0], color=c, linewidth=1.0, label=run.label)
         ps = power_series(run, model)
         if ps is not None:
-            from uvms_bringup.metrics import cumulative_energy
-
-            axes[1].plot(ps[0], ps[1], color=c, linewidth=0.9, label=run.label)
-            axes[2].plot(ps[0], cumulative_energy(ps[0], ps[1]), color=c, linewidth=1.0,
-                         label=run.label)
+            axes[1].plot(ps.t, ps.paid, color=c, linewidth=0.9, label=f'paid: {run.label}')
+            axes[1].plot(ps.t, ps.mechanical_positive, ':', color=c, linewidth=0.9,
+                         label=f'F.v > 0: {run.label}')
+            axes[2].plot(ps.t, cumulative_energy(ps.t, ps.paid), color=c, linewidth=1.0)
+            axes[2].plot(ps.t, cumulative_energy(ps.t, ps.mechanical_positive), ':', color=c,
+                         linewidth=1.0)
     axes[0].set_xlabel('East y (m)')
     axes[0].set_ylabel('North x (m)')
-    axes[0].set_title('Vehicle surge-sway motion (world_ned)')
+    axes[0].set_title('Vehicle path, North-East (world_ned)')
     axes[0].axis('equal')
     axes[1].set_xlabel('sim time (s)')
     axes[1].set_ylabel('P (W)')
-    axes[1].set_title('Mechanical power sum |F_i (E^T w)_i|')
+    axes[1].set_title('Power paid: thruster actuator disk + joints\n(dotted: F.v positive part)',
+                      fontsize=10)
     axes[2].set_xlabel('sim time (s)')
     axes[2].set_ylabel('E (J)')
-    axes[2].set_title('Mechanical energy')
+    axes[2].set_title('Energy paid (dotted: F.v positive part)', fontsize=10)
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
     for ax in axes[1:]:
         _fault_lines(ax, faults)
-    save(fig, 'fig7_surge_sway_power_energy.png')
+    rows_ = _figure_legend(fig, axes[:2], 5, top_in=0.08)
+    save(fig, 'fig7_vehicle_path_power_energy.png', top_in=0.1, legend_rows=rows_)
     return written

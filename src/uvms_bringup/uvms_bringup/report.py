@@ -17,26 +17,29 @@ from typing import Any
 
 import numpy as np
 
+from uvms_bringup import analysis
 from uvms_bringup import metrics as mt
-from uvms_bringup.rundata import load_run, Run
+from uvms_bringup.analysis import ee_errors, load_model, power_series
+from uvms_bringup.rundata import ACTUATORS_DEMAND_TOPIC, load_run, Run
 from uvms_msgs_py import names
+
+__all__ = ['compute_metrics', 'compare_fault_free', 'ee_errors', 'load_model', 'power_series',
+           'print_table', 'report_main', 'table_rows', 'to_json']
 
 #: Topics whose stamps lie on the control grid (a missing grid point is a lost message).
 GRID_TOPICS = tuple(
     t.name for t in names.TOPICS
     if t.qos == 'QOS_STREAM' and t.name != names.VISUALIZATION_MARKERS_TOPIC
-)
+) + ((ACTUATORS_DEMAND_TOPIC,) if ACTUATORS_DEMAND_TOPIC not in {t.name for t in names.TOPICS}
+     else ())
 _FAULT_KEYS = ('inject_fault', 'fail', 'fault')
 _PARTIAL_KEYS = ('efficiency', 'partial_fault', 'set_efficiency')
-_PLANNER_KEY_PARTS = ('realizab', 'feasib')
-
-
-def load_model(path: str | Path | None = None) -> Any:
-    """Return the :class:`uvms_model.UvmsModel` of ``path`` (default: the installed config)."""
-    from uvms_model import UvmsModel
-    from uvms_msgs_py.paths import model_config_path
-
-    return UvmsModel.from_yaml(path if path is not None else model_config_path())
+_PLANNER_KEY_PARTS = ('realizab', 'feasib', 'worst_', 'plan_roll', 'plan_pitch', 'period_s')
+#: Defaults of the definitions in docs/report.md (``uvms report`` options change them).
+RECOVERY_BAND_M = 0.03
+RECOVERY_HOLD_S = 1.0
+FAULT_FREE_BAND_M = 0.01
+AT_LIMIT_BAND = 0.02
 
 
 def _float(value: object) -> float | None:
@@ -93,32 +96,6 @@ def fault_events(run: Run, min_zero_samples: int = 10) -> list[dict[str, Any]]:
 
 
 # --- metrics ---------------------------------------------------------------------------------
-def ee_errors(run: Run) -> dict[str, Any] | None:
-    """Return ``t``, time-indexed error ``e``, geometric distance ``d`` and desired ``p_d``."""
-    gt, path = run.ground_truth, run.task_path
-    if gt is None or path is None or len(gt) == 0 or path.positions.shape[0] == 0:
-        return None
-    pd, inside = mt.interpolate_path(path.sim_times, path.positions, gt.t)
-    e = np.linalg.norm(gt.ee_position - pd, axis=1)  # NaN outside the path's span
-    d = np.full(gt.t.size, np.nan)
-    finite = np.all(np.isfinite(gt.ee_position), axis=1)
-    d[finite] = mt.distance_to_polyline(gt.ee_position[finite], path.positions)
-    return {'t': gt.t, 'e': e, 'd': d, 'p_d': pd, 'scored': inside & finite}
-
-
-def power_series(run: Run, model: Any) -> tuple[np.ndarray, np.ndarray] | None:
-    """Return ``(t, P)``: mechanical power (W) at the stamps shared by applied and ground truth."""
-    gt, ap = run.ground_truth, run.applied
-    if gt is None or ap is None or len(gt) == 0 or len(ap) == 0:
-        return None
-    t, ia, ig = np.intersect1d(ap.t, gt.t, return_indices=True)
-    if t.size == 0:
-        return None
-    order = [ap.names.index(n) for n in model.actuator_names]
-    E = model.actuator_matrix()
-    return t, mt.mechanical_power(E, ap.effort[ia][:, order], gt.w[ig])
-
-
 def planner_numbers(run: Run) -> dict[str, Any]:
     """Return the realizability/feasibility key-values of the last statuses (planner first)."""
     out: dict[str, Any] = {}
@@ -158,84 +135,53 @@ def message_check(run: Run) -> dict[str, dict[str, int]]:
     return out
 
 
-def compute_metrics(
-    run: Run,
-    model: Any = None,
-    *,
-    recovery_window_s: float = 1.0,
-    recovery_hold_s: float = 1.0,
-    recovery_rel_tol: float = 0.1,
-    recovery_abs_tol_m: float = 0.005,
-) -> dict[str, Any]:
-    """Return the metrics of one run (SI units in the key names; ``None`` = not available).
+def _stats(prefix: str, x: np.ndarray, unit: str) -> dict[str, float | None]:
+    return {f'{prefix}_rms_{unit}': mt.rms(x), f'{prefix}_max_{unit}': mt.maximum(np.abs(x))}
 
-    ``model`` (a :class:`uvms_model.UvmsModel`) gives the actuator limits and ``E``; the
-    installed model config by default.
-    """
-    model = load_model() if model is None else model
-    md = run.metadata
-    out: dict[str, Any] = {
-        'label': run.label,
-        'bag': str(run.path),
-        'scenario': md.get('scenario'),
-        'method': md.get('method'),
-        'seed': md.get('seed'),
-        'git_revision': md.get('git_revision'),
-        'bag_complete': run.info.complete,
+
+def _energy_metrics(run: Run, model: Any) -> dict[str, Any]:
+    """Power and energy as paid (``docs/report.md``, "Power and energy")."""
+    keys = ('actuator_energy_J', 'actuator_peak_power_W', 'actuator_mean_power_W',
+            'thruster_propulsive_energy_J', 'thruster_propulsive_peak_power_W',
+            'joint_positive_energy_J', 'mech_work_signed_J', 'mech_work_positive_J',
+            'mech_work_absolute_J', 'mech_peak_power_W', 'effort_index_s')
+    ps = power_series(run, model)
+    if ps is None or ps.t.size < 2:
+        return dict.fromkeys(keys)
+    t = ps.t
+    span = float(t[-1] - t[0])
+    paid = ps.paid
+    return {
+        'actuator_energy_J': mt.integral(t, paid),
+        'actuator_peak_power_W': mt.maximum(paid),
+        'actuator_mean_power_W': mt.integral(t, paid) / span if span > 0 else None,
+        'thruster_propulsive_energy_J': mt.integral(t, ps.thruster_propulsive),
+        'thruster_propulsive_peak_power_W': mt.maximum(ps.thruster_propulsive),
+        'joint_positive_energy_J': mt.integral(t, ps.joint_positive),
+        'mech_work_signed_J': mt.integral(t, ps.mechanical_signed),
+        'mech_work_positive_J': mt.integral(t, ps.mechanical_positive),
+        'mech_work_absolute_J': mt.integral(t, ps.mechanical_absolute),
+        'mech_peak_power_W': mt.maximum(ps.mechanical_positive),
+        'effort_index_s': mt.integral(t, ps.effort_rate),
     }
-    gt = run.ground_truth
-    sim_time = _float(md.get('sim_time_s'))
-    if sim_time is None and gt is not None and len(gt) > 1:
-        sim_time = float(gt.t[-1] - gt.t[0])
-    if sim_time is None and run.clock.size > 1:
-        sim_time = float(run.clock[-1] - run.clock[0])
-    wall = _float(md.get('wall_time_s'))
-    out['sim_time_s'] = sim_time
-    out['wall_time_s'] = wall
-    out['real_time_factor'] = sim_time / wall if sim_time is not None and wall else None
 
-    faults = fault_events(run)
-    fault_times = sorted({f['time_s'] for f in faults})
-    t_first = fault_times[0] if fault_times else None
-    err = ee_errors(run)
-    if err is not None:
-        e, d, t = err['e'], err['d'], err['t']
-        after = t >= t_first if t_first is not None else np.zeros(t.size, bool)
-        out.update({
-            'ee_scored_samples': int(np.count_nonzero(np.isfinite(e))),
-            'ee_rms_error_m': mt.rms(e),
-            'ee_max_error_m': mt.maximum(e),
-            'ee_after_fault_rms_error_m': mt.rms(e[after]) if after.any() else None,
-            'ee_after_fault_max_error_m': mt.maximum(e[after]) if after.any() else None,
-            'ee_rms_path_distance_m': mt.rms(d),
-            'ee_max_path_distance_m': mt.maximum(d),
-            'ee_after_fault_rms_path_distance_m': mt.rms(d[after]) if after.any() else None,
-        })
-        for f in faults:
-            later = [x for x in fault_times if x > f['time_s']]
-            rec = mt.recovery_time(t, e, f['time_s'], later[0] if later else None,
-                                   window_s=recovery_window_s, hold_s=recovery_hold_s,
-                                   rel_tol=recovery_rel_tol, abs_tol_m=recovery_abs_tol_m)
-            f.update({'recovery_time_s': rec.recovery_time_s,
-                      'pre_fault_error_m': rec.pre_fault_error_m,
-                      'recovery_threshold_m': rec.threshold_m,
-                      'peak_error_after_fault_m': rec.peak_error_m})
-    else:
-        for key in ('ee_rms_error_m', 'ee_max_error_m', 'ee_after_fault_rms_error_m',
-                    'ee_rms_path_distance_m', 'ee_max_path_distance_m'):
-            out[key] = None
-    out['faults'] = faults
 
-    if gt is not None and len(gt) > 0:
-        speed = np.linalg.norm(gt.nu[:, :3], axis=1)
-        out['vehicle_travel_m'] = mt.path_length(gt.eta[:, :3])
-        out['vehicle_peak_speed_m_s'] = mt.maximum(speed)
-        out['vehicle_peak_acceleration_m_s2'] = mt.peak_acceleration(gt.t, gt.eta, gt.nu)
-        out['vehicle_peak_yaw_rate_rad_s'] = mt.maximum(np.abs(gt.nu[:, 5]))
-    else:
-        out['vehicle_travel_m'] = out['vehicle_peak_speed_m_s'] = None
-        out['vehicle_peak_acceleration_m_s2'] = None
+def _attitude_metrics(run: Run) -> dict[str, Any]:
+    roll_peak, pitch_peak = analysis.plan_attitude_peaks(run)
+    out: dict[str, Any] = {'plan_roll_peak_rad': roll_peak, 'plan_pitch_peak_rad': pitch_peak}
+    att = analysis.attitude_errors(run)
+    if att is None:
+        out.update({'attitude_reference': None, 'roll_error_rms_rad': None,
+                    'roll_error_max_rad': None, 'pitch_error_rms_rad': None,
+                    'pitch_error_max_rad': None})
+        return out
+    out['attitude_reference'] = att['source']
+    out.update(_stats('roll_error', att['error'][:, 0], 'rad'))
+    out.update(_stats('pitch_error', att['error'][:, 1], 'rad'))
+    return out
 
+
+def _actuator_metrics(run: Run, model: Any, band: float) -> dict[str, Any]:
     lo = dict(zip(model.actuator_names, model.actuator_min.tolist(), strict=True))
     hi = dict(zip(model.actuator_names, model.actuator_max.tolist(), strict=True))
     actuators: dict[str, dict[str, Any]] = {}
@@ -252,35 +198,189 @@ def compute_metrics(
             entry = actuators.setdefault(name, {'limit_min': lo[name], 'limit_max': hi[name]})
             entry[f'peak_{tag}_{unit}'] = float(stats.peak_abs[k])
             entry[f'{tag}_limit_violations'] = int(stats.violations[k])
-            if tag == 'command':
-                entry['fraction_at_limit'] = float(stats.fraction_at_limit[k])
             violations += int(stats.violations[k])
-    out['actuators'] = actuators
-    out['limit_violations'] = violations
-    out['actuators_at_limit'] = [n for n, a in actuators.items()
-                                 if a.get('fraction_at_limit', 0.0) > 0.0]
+    sat = analysis.saturation(run, model, band)
+    for k, name in enumerate(sat['names']):
+        entry = actuators.setdefault(name, {'limit_min': lo[name], 'limit_max': hi[name]})
+        for key in ('peak_demand_ratio', 'share_demand_beyond_limit', 'share_applied_at_limit'):
+            v = float(sat[key][k])
+            entry[key] = v if math.isfinite(v) else None
+    note = ('demand before clipping from ' + ACTUATORS_DEMAND_TOPIC if sat['demand_recorded']
+            else f'no {ACTUATORS_DEMAND_TOPIC} in this bag: peak demand / limit unknown '
+                 '(the command is clipped; applied shares only)')
+    return {'actuators': actuators, 'limit_violations': violations,
+            'saturation_source': note, 'at_limit_band': band,
+            'actuators_at_limit': [n for n in sat['names']
+                                   if (actuators[n].get('share_applied_at_limit') or 0.0) > 0.0]}
 
-    power = power_series(run, model)
-    if power is not None and power[0].size > 1:
-        t_p, P = power
-        energy = mt.cumulative_energy(t_p, P)
-        out['peak_power_W'] = mt.maximum(P)
-        out['mean_power_W'] = float(energy[-1] / (t_p[-1] - t_p[0]))
-        out['energy_J'] = float(energy[-1])
-    else:
-        out['peak_power_W'] = out['mean_power_W'] = out['energy_J'] = None
 
-    out['planner'] = planner_numbers(run)
+def _loss_metrics(run: Run) -> dict[str, Any]:
     check = message_check(run)
-    out['messages'] = check
     lost = 0
+    unchecked = []
     for topic, entry in check.items():
         # One lost message shows in both checks: take the larger of the two per topic.
         by_count = max(0, entry.get('published', 0) - entry['recorded'])
         by_grid = entry.get('grid_gaps', 0) if topic != names.CLOCK_TOPIC else 0
         lost += max(by_count, by_grid)
-    out['lost_messages'] = lost
+        if topic in GRID_TOPICS and 'published' not in entry:
+            unchecked.append(topic)
+    return {'messages': check, 'lost_messages': lost,
+            'streams_without_published_count': unchecked}
+
+
+def compute_metrics(
+    run: Run,
+    model: Any = None,
+    *,
+    recovery_band_m: float = RECOVERY_BAND_M,
+    recovery_hold_s: float = RECOVERY_HOLD_S,
+    at_limit_band: float = AT_LIMIT_BAND,
+) -> dict[str, Any]:
+    """Return the metrics of one run (SI units in the key names; ``None`` = not available).
+
+    ``model`` (a :class:`uvms_model.UvmsModel`) gives the actuator limits, ``E`` and the
+    propeller diameters; the installed model config by default. ``recovery_band_m``: the
+    fixed band of the recovery time; ``at_limit_band``: an applied effort within this
+    fraction of its limit is at the limit. Recovery against a fault-free run needs the
+    other runs: :func:`compare_fault_free`.
+    """
+    model = load_model() if model is None else model
+    md = run.metadata
+    out: dict[str, Any] = {
+        'label': run.label,
+        'bag': str(run.path),
+        'scenario': md.get('scenario'),
+        'method': md.get('method'),
+        'seed': md.get('seed'),
+        'git_revision': md.get('git_revision'),
+        'bag_complete': run.info.complete,
+        'bag_note': None if run.info.complete else (
+            'TRUNCATED: no metadata.yaml (recorder killed?); read up to the last complete '
+            f'chunk; `uvms bag repair {run.path}` writes it'),
+    }
+    gt = run.ground_truth
+    sim_time = _float(md.get('sim_time_s'))
+    if sim_time is None and gt is not None and len(gt) > 1:
+        sim_time = float(gt.t[-1] - gt.t[0])
+    if sim_time is None and run.clock.size > 1:
+        sim_time = float(run.clock[-1] - run.clock[0])
+    wall = _float(md.get('wall_time_s'))
+    out['sim_time_s'] = sim_time
+    out['wall_time_s'] = wall
+    out['real_time_factor'] = sim_time / wall if sim_time is not None and wall else None
+
+    faults = fault_events(run)
+    fault_times = sorted({f['time_s'] for f in faults})
+    t_first = fault_times[0] if fault_times else None
+    err = ee_errors(run)
+    out['reference'] = None if err is None else err['reference'].kind
+    out['reference_note'] = None if err is None else err['reference'].note
+    out['recovery_band_m'] = recovery_band_m
+    out['recovery_hold_s'] = recovery_hold_s
+    if err is not None:
+        e, d, t = err['e'], err['d'], err['t']
+        after = t >= t_first if t_first is not None else np.zeros(t.size, bool)
+        out.update({
+            'ee_scored_samples': int(np.count_nonzero(np.isfinite(e))),
+            'ee_rms_error_m': mt.rms(e),
+            'ee_max_error_m': mt.maximum(e),
+            'ee_after_fault_rms_error_m': mt.rms(e[after]) if after.any() else None,
+            'ee_after_fault_max_error_m': mt.maximum(e[after]) if after.any() else None,
+            'ee_rms_path_distance_m': mt.rms(d),
+            'ee_max_path_distance_m': mt.maximum(d),
+            'ee_after_fault_rms_path_distance_m': mt.rms(d[after]) if after.any() else None,
+        })
+        for f in faults:
+            later = [x for x in fault_times if x > f['time_s']]
+            rec, peak = mt.settling_time(t, e, f['time_s'], recovery_band_m,
+                                         later[0] if later else None, hold_s=recovery_hold_s)
+            before = e[(t < f['time_s']) & (t >= f['time_s'] - 1.0)]
+            f.update({'recovery_time_s': rec, 'peak_error_after_fault_m': peak,
+                      'pre_fault_error_m': mt.maximum(before),
+                      'recovery_vs_fault_free_s': None, 'fault_free_run': None})
+    else:
+        for key in ('ee_rms_error_m', 'ee_max_error_m', 'ee_after_fault_rms_error_m',
+                    'ee_after_fault_max_error_m', 'ee_rms_path_distance_m',
+                    'ee_max_path_distance_m', 'ee_after_fault_rms_path_distance_m'):
+            out[key] = None
+    out['faults'] = faults
+    out['fault_free_note'] = None
+
+    dev = analysis.planner_deviation(run)
+    out['planner_path_deviation_rms_m'] = None if dev is None else mt.rms(dev['e'])
+    out['planner_path_deviation_max_m'] = None if dev is None else mt.maximum(dev['e'])
+    out['planner_path_distance_max_m'] = None if dev is None else mt.maximum(dev['d'])
+
+    if gt is not None and len(gt) > 0:
+        speed = np.linalg.norm(gt.nu[:, :3], axis=1)
+        out['vehicle_travel_m'] = mt.path_length(gt.eta[:, :3])
+        out['vehicle_peak_speed_m_s'] = mt.maximum(speed)
+        out['vehicle_peak_acceleration_m_s2'] = mt.peak_acceleration(gt.t, gt.eta, gt.nu)
+        out['vehicle_peak_yaw_rate_rad_s'] = mt.maximum(np.abs(gt.nu[:, 5]))
+    else:
+        out['vehicle_travel_m'] = out['vehicle_peak_speed_m_s'] = None
+        out['vehicle_peak_acceleration_m_s2'] = out['vehicle_peak_yaw_rate_rad_s'] = None
+    out.update(_attitude_metrics(run))
+    out.update(_actuator_metrics(run, model, at_limit_band))
+    out.update(_energy_metrics(run, model))
+    out['planner'] = planner_numbers(run)
+    out['planner_infeasible'] = analysis.infeasibility(out['planner'], model.actuator_names)
+    if not out['planner_infeasible'] and str(out['planner'].get('feasible', '')).lower() \
+            == 'false':
+        out['planner_infeasible'] = [{'phase': 'plan', 'flagged_infeasible': True,
+                                      'actuators': {str(out['planner'].get('worst_actuator')):
+                                                    out['planner'].get('worst_demand')}}]
+    out.update(_loss_metrics(run))
     return out
+
+
+def _same_reference(a: Run, b: Run) -> bool:
+    ra, rb = analysis.reference(a), analysis.reference(b)
+    if ra is None or rb is None or ra.kind != rb.kind:
+        return False
+    pa, pb = ra.path, rb.path
+    return (pa.positions.shape == pb.positions.shape
+            and np.allclose(pa.positions, pb.positions, atol=1e-6)
+            and np.allclose(pa.sim_times, pb.sim_times, atol=1e-6))
+
+
+def compare_fault_free(runs: Sequence[Run], results: Sequence[dict[str, Any]],
+                       band_m: float = FAULT_FREE_BAND_M,
+                       hold_s: float = RECOVERY_HOLD_S) -> None:
+    """Add recovery against the same method's fault-free run to each fault of ``results``.
+
+    The fault-free twin is a run among ``runs`` with the same ``method``, no fault and the
+    same reference (poses and times within 1e-6). Excess error ``e(t) - e_free(t)``
+    (``e_free`` linear in time at the faulty run's stamps); ``recovery_vs_fault_free_s``
+    = settling time of the excess within ``band_m`` for ``hold_s``. Without a twin the
+    run's ``fault_free_note`` says so.
+    """
+    for run, res in zip(runs, results, strict=True):
+        if not res['faults']:
+            continue
+        twin = next((k for k, (r2, m2) in enumerate(zip(runs, results, strict=True))
+                     if r2 is not run and not m2['faults'] and m2['method'] == res['method']
+                     and _same_reference(run, r2)), None)
+        if twin is None:
+            res['fault_free_note'] = ('no fault-free run of this method on the same reference '
+                                      'among the bags of this report')
+            continue
+        e1, e0 = ee_errors(run), ee_errors(runs[twin])
+        if e1 is None or e0 is None:
+            continue
+        ok = np.isfinite(e0['e'])
+        free = np.interp(e1['t'], e0['t'][ok], e0['e'][ok], left=np.nan, right=np.nan)
+        excess = e1['e'] - free
+        res['fault_free_note'] = f'fault-free twin: {results[twin]["label"]}'
+        times = sorted({f['time_s'] for f in res['faults']})
+        for f in res['faults']:
+            later = [x for x in times if x > f['time_s']]
+            rec, _peak = mt.settling_time(e1['t'], excess, f['time_s'], band_m,
+                                          later[0] if later else None, hold_s=hold_s)
+            f['recovery_vs_fault_free_s'] = rec
+            f['fault_free_run'] = results[twin]['label']
+            f['fault_free_band_m'] = band_m
 
 
 # --- output ----------------------------------------------------------------------------------
@@ -318,44 +418,101 @@ def _fmt(value: Any, digits: int = 4) -> str:
 
 
 TABLE_ROWS: tuple[tuple[str, str], ...] = (
-    ('ee_rms_error_m', 'EE path error RMS (m)'),
-    ('ee_max_error_m', 'EE path error max (m)'),
+    ('ee_rms_error_m', 'EE error RMS (m)'),
+    ('ee_max_error_m', 'EE error max (m)'),
     ('ee_after_fault_rms_error_m', 'EE error RMS after fault (m)'),
     ('ee_rms_path_distance_m', 'EE distance to path RMS (m)'),
     ('ee_max_path_distance_m', 'EE distance to path max (m)'),
+    ('planner_path_deviation_rms_m', "planner's target vs exact path RMS (m)"),
+    ('planner_path_deviation_max_m', "planner's target vs exact path max (m)"),
+    ('plan_roll_peak_rad', 'plan roll peak (rad)'),
+    ('plan_pitch_peak_rad', 'plan pitch peak (rad)'),
+    ('roll_error_rms_rad', 'roll tracking error RMS (rad)'),
+    ('pitch_error_rms_rad', 'pitch tracking error RMS (rad)'),
     ('vehicle_travel_m', 'vehicle travel (m)'),
     ('vehicle_peak_speed_m_s', 'vehicle peak speed (m/s)'),
     ('vehicle_peak_acceleration_m_s2', 'vehicle peak accel. (m/s^2)'),
-    ('peak_power_W', 'peak mech. power (W)'),
-    ('energy_J', 'mech. energy (J)'),
+    ('actuator_energy_J', 'energy paid: thrusters (actuator disk) + joints (J)'),
+    ('thruster_propulsive_energy_J', 'thruster propulsive energy, actuator disk (J)'),
+    ('joint_positive_energy_J', 'joint positive work (J)'),
+    ('actuator_peak_power_W', 'peak power paid (W)'),
+    ('effort_index_s', 'effort index int sum (F/Fmax)^2 dt (s)'),
+    ('mech_work_positive_J', 'mech. work F.v, positive part (J)'),
+    ('mech_work_signed_J', 'mech. work F.v, signed (J)'),
     ('limit_violations', 'limit violations'),
     ('lost_messages', 'lost messages'),
     ('sim_time_s', 'sim time (s)'),
     ('wall_time_s', 'wall time (s)'),
     ('real_time_factor', 'real-time factor (sim/wall)'),
 )
+#: Planner summary keys shown in the table (all of them are in the JSON).
+PLANNER_SHOWN = ('period_s', 'requested_period_s', 'feasible', 'worst_actuator',
+                 'worst_demand')
+
+
+def _pct(x: Any) -> str:
+    return '-' if x is None else f'{100.0 * x:.1f} %'
+
+
+def _reference_cell(r: dict[str, Any]) -> str:
+    kind = r.get('reference')
+    return {'exact': 'exact task path', 'planner': "planner's own path (no exact path)"}.get(
+        kind, '-')
+
+
+def _infeasible_cell(r: dict[str, Any]) -> str:
+    parts = []
+    for entry in r.get('planner_infeasible') or []:
+        acts = ', '.join(f'{a}' + (f' {v:.3g}x' if isinstance(v, float) else '')
+                         for a, v in sorted(entry['actuators'].items()))
+        parts.append(f'{entry["phase"]}: {acts or "infeasible"}')
+    return '; '.join(parts) or '-'
 
 
 def table_rows(results: Sequence[dict[str, Any]]) -> list[tuple[str, list[str]]]:
     """Return ``(row title, [cell per run])`` of the side-by-side table."""
-    rows = [(title, [_fmt(r.get(key)) for r in results]) for key, title in TABLE_ROWS]
-    rows.append(('actuators at a limit', [', '.join(r['actuators_at_limit']) or '-'
-                                          for r in results]))
+    rows = [('reference', [_reference_cell(r) for r in results])]
+    if any(not r.get('bag_complete', True) for r in results):
+        rows.append(('bag', ['complete' if r.get('bag_complete', True) else 'TRUNCATED'
+                             for r in results]))
+    rows += [(title, [_fmt(r.get(key)) for r in results]) for key, title in TABLE_ROWS]
     n_f = max((len(r['faults']) for r in results), default=0)
+    band = next((r.get('recovery_band_m') for r in results if r.get('recovery_band_m')), None)
     for i in range(n_f):
-        cells = []
+        cells, cells_free = [], []
         for r in results:
             if i < len(r['faults']):
                 f = r['faults'][i]
                 rec = f.get('recovery_time_s')
                 text = 'not recovered' if rec is None and 'recovery_time_s' in f else _fmt(rec)
                 cells.append(f'{f["actuator"]} @ {f["time_s"]:.3g} s: {text}')
+                free = f.get('recovery_vs_fault_free_s')
+                cells_free.append('no fault-free run' if f.get('fault_free_run') is None
+                                  else 'not recovered' if free is None else _fmt(free))
             else:
                 cells.append('-')
-        rows.append((f'fault {i + 1}: recovery (s)', cells))
-    keys = sorted({k for r in results for k in r['planner']})
-    for key in keys:
-        rows.append((key, [_fmt(r['planner'].get(key)) for r in results]))
+                cells_free.append('-')
+        band_text = f'{100 * band:.3g} cm band' if band else 'fixed band'
+        rows.append((f'fault {i + 1}: recovery into {band_text} (s)', cells))
+        rows.append((f'fault {i + 1}: recovery vs fault-free run (s)', cells_free))
+    names_ = sorted({n for r in results for n in r.get('actuators', {})},
+                    key=lambda n: (not n.startswith('thruster'), n))
+    for name in names_:
+        cells = []
+        for r in results:
+            a = r.get('actuators', {}).get(name, {})
+            peak = a.get('peak_demand_ratio')
+            cells.append(f'{_fmt(peak, 3)} / {_pct(a.get("share_applied_at_limit"))}')
+        rows.append((f'{name}: peak demand/limit / time at limit', cells))
+    rows.append(('plan infeasible (phase: actuator demand/limit)',
+                 [_infeasible_cell(r) for r in results]))
+    rows.append(('streams without a published count',
+                 [', '.join(t.rsplit('/', 2)[-2] + '/' + t.rsplit('/', 1)[-1]
+                            for t in r.get('streams_without_published_count', [])) or '-'
+                  for r in results]))
+    for key in PLANNER_SHOWN:
+        if any(key in r['planner'] for r in results):
+            rows.append((f'planner {key}', [_fmt(r['planner'].get(key)) for r in results]))
     return rows
 
 
@@ -373,23 +530,54 @@ def print_table(results: Sequence[dict[str, Any]], file: Any = None) -> None:
     Console(file=file, width=max(100, 32 + 26 * len(results))).print(table)
 
 
+def add_definition_options(parser: argparse.ArgumentParser) -> None:
+    """Add the options of the metric definitions (defaults: ``docs/report.md``)."""
+    parser.add_argument('--recovery-band', type=float, default=RECOVERY_BAND_M, metavar='M',
+                        help='fixed error band of the recovery time (m, default '
+                             f'{RECOVERY_BAND_M})')
+    parser.add_argument('--at-limit-band', type=float, default=AT_LIMIT_BAND, metavar='FRAC',
+                        help='an applied effort within this fraction of its limit is at the '
+                             f'limit (default {AT_LIMIT_BAND})')
+
+
+def check_definition_options(args: argparse.Namespace) -> str | None:
+    """Return an error naming the option when a definition option is out of range."""
+    if not (args.recovery_band > 0.0 and math.isfinite(args.recovery_band)):
+        return f'--recovery-band must be > 0 m, got {args.recovery_band}'
+    if not 0.0 <= args.at_limit_band < 1.0:
+        return f'--at-limit-band must be in [0, 1), got {args.at_limit_band}'
+    return None
+
+
+def warn_truncated(results: Sequence[dict[str, Any]], file: Any = None) -> None:
+    """Say on stderr which bags were truncated (no ``metadata.yaml``)."""
+    for r in results:
+        if r.get('bag_note'):
+            print(f'uvms report: {r["bag"]}: {r["bag_note"]}', file=file or sys.stderr)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the parser of ``uvms report``."""
     parser = argparse.ArgumentParser(
         prog='uvms report',
-        description='Metrics of recorded runs (reads bags only): path error, recovery after '
-                    'faults, vehicle motion, actuator use and limits, power and energy, '
-                    'real-time factor, planner realizability.')
+        description='Metrics of recorded runs (reads bags only): path error against the '
+                    'scenario\'s exact path, recovery after faults, vehicle motion, '
+                    'saturation depth, energy paid, real-time factor, planner feasibility.')
     parser.add_argument('bags', nargs='+', metavar='BAG', help='bag directories')
     parser.add_argument('--json', metavar='FILE', help='write the metrics as JSON')
     parser.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
     parser.add_argument('--model', metavar='YAML', help='model config (default: installed)')
+    add_definition_options(parser)
     return parser
 
 
 def report_main(argv: list[str]) -> int:
-    """Run ``uvms report``; return the exit code (2: a bag cannot be read)."""
+    """Run ``uvms report``; return the exit code (2: a bag or an option cannot be used)."""
     args = build_parser().parse_args(argv)
+    problem = check_definition_options(args)
+    if problem:
+        print(f'uvms report: {problem}', file=sys.stderr)
+        return 2
     try:
         model = load_model(args.model)
     except (OSError, ValueError) as exc:
@@ -402,7 +590,10 @@ def report_main(argv: list[str]) -> int:
         except (OSError, ValueError, KeyError) as exc:
             print(f'uvms report: {path}: cannot read the bag: {exc}', file=sys.stderr)
             return 2
-    results = [compute_metrics(run, model) for run in runs]
+    results = [compute_metrics(run, model, recovery_band_m=args.recovery_band,
+                               at_limit_band=args.at_limit_band) for run in runs]
+    compare_fault_free(runs, results)
+    warn_truncated(results)
     print_table(results)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

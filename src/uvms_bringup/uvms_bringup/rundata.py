@@ -13,6 +13,8 @@ Example::
     run.setpoint.q                 # (N, 6+n) tracked setpoint
     run.plan.times, run.plan.q     # the latched joint trajectory (last one received)
     run.task_path.positions        # (M, 3) m, requested end-effector path, world_ned
+    run.exact_path                 # the scenario's exact task path (None in older bags)
+    run.demand.effort              # allocation demand before clipping (None in older bags)
     run.diagnostics.latest('/planner_node')   # {key: value} of its last status
     run.metadata['scenario'], run.events      # custom_data, parsed timeline
 
@@ -41,6 +43,14 @@ from uvms_msgs_py import convert, names
 
 FloatArray = NDArray[np.float64]
 _NS = 1e-9
+#: The scenario's exact task path (the square itself at the plan's path phase; planner,
+#: latched ``nav_msgs/Path``): the one reference every method is scored against.
+EXACT_TASK_PATH_TOPIC = getattr(names, 'REFERENCE_EXACT_TASK_PATH_TOPIC',
+                                '/uvms/reference/exact_task_path')
+#: The allocation's demand before clipping (allocator, ``sensor_msgs/JointState`` effort).
+ACTUATORS_DEMAND_TOPIC = getattr(names, 'ACTUATORS_DEMAND_TOPIC', '/uvms/actuators/demand')
+#: Topics read beyond the contract's list (bags of older versions lack them).
+EXTRA_TOPICS = (EXACT_TASK_PATH_TOPIC, ACTUATORS_DEMAND_TOPIC)
 
 
 @dataclass(frozen=True)
@@ -220,6 +230,8 @@ class Run:
     clock: FloatArray
     diagnostics: Diagnostics
     stamps: dict[str, FloatArray]  # every stored message's time per topic (s), with repeats
+    exact_path: TaskPath | None = None  # the scenario's exact task path (None: old bag)
+    demand: ActuatorSeries | None = None  # allocation demand before clipping (None: old bag)
 
     @property
     def label(self) -> str:
@@ -349,7 +361,8 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
     path = Path(path)
     info = bagmod.bag_info(path)
     wanted = (set(topics) if topics is not None
-              else {t.name for t in names.TOPICS} - {names.VISUALIZATION_MARKERS_TOPIC})
+              else ({t.name for t in names.TOPICS} | set(EXTRA_TOPICS))
+              - {names.VISUALIZATION_MARKERS_TOPIC})
     per_topic: dict[str, list[tuple[float, Any]]] = {}
     stamps: dict[str, list[float]] = {}
     classes: dict[str, Any] = {}
@@ -372,6 +385,7 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
     series = {key: _state_series(*(get(t) for t in tops)) for key, tops in _STATE_TOPICS.items()}
     plans = [_trajectory(m) for _, m in get(names.REFERENCE_TRAJECTORY_TOPIC)]
     paths = [_task_path(m) for _, m in get(names.REFERENCE_TASK_PATH_TOPIC)]
+    exact = [_task_path(m) for _, m in get(EXACT_TASK_PATH_TOPIC)]
     wrench_pairs = get(names.WRENCH_TOPIC)
     wrench = None
     if wrench_pairs:
@@ -404,6 +418,8 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
         clock=clock,
         diagnostics=diag,
         stamps={k: np.array(v) for k, v in stamps.items()},
+        exact_path=exact[-1] if exact else None,
+        demand=_actuator_series(get(ACTUATORS_DEMAND_TOPIC)),
     )
 
 

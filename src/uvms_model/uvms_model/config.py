@@ -18,6 +18,11 @@ import numpy as np
 import yaml
 
 ROOT_KEY = "uvms_model"
+#: m, default propeller diameter of a thruster (``thrusters[i].propeller_diameter``): the
+#: simulator's Yoerger thrust coefficient C_t = 0.0162 N s^2/rad^2 (400 N at 25 rev/s)
+#: with K_T = T / (rho n^2 D^4) = 0.4, the bollard K_T of a ducted propeller (Ka 4-70 in
+#: duct 19A, Carlton, Marine Propellers and Propulsion, 2012, ch. 6), gives D = 0.20 m.
+DEFAULT_PROPELLER_DIAMETER = 0.2
 
 
 class ModelConfigError(ValueError):
@@ -93,6 +98,10 @@ class Thruster:
     direction: tuple[float, float, float]  # unit
     force_min: float  # N
     force_max: float  # N
+    #: m, propeller diameter: only the report's actuator-disk (momentum-theory) power
+    #: uses it (docs/report.md); 0.20 m matches the simulator's Yoerger thrust coefficient
+    #: with a ducted propeller's bollard K_T of about 0.4 (docs/model.md).
+    propeller_diameter: float = DEFAULT_PROPELLER_DIAMETER
 
 
 @dataclass(frozen=True)
@@ -340,8 +349,10 @@ def _read_thruster(sec: _Section, index: int) -> Thruster:
     position = sec.vector("position", 3)
     direction = sec.vector("direction", 3, unit=True)
     lo, hi = sec.limits("force_limits")
+    diameter = sec.number("propeller_diameter", default=DEFAULT_PROPELLER_DIAMETER,
+                          positive=True)
     sec.done()
-    return Thruster(name, _v3(position), _v3(direction), lo, hi)
+    return Thruster(name, _v3(position), _v3(direction), lo, hi, diameter)
 
 
 def config_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> ModelConfig:
