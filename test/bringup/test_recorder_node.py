@@ -106,6 +106,8 @@ def record_burst(processes, probe, out, pub_qos=DEEP, rate_hz=None):
         return recorder_values(diag).get(pkey) == str(N)
 
     ut.wait_for(published_seen, timeout_s=30, poll_s=0.3, what='published count seen')
+    # The only grid stream has its publisher's count now: none left to the grid check alone.
+    assert recorder_values(diag)['no_published_count'] == '-'
     return rec, int(recorder_values(diag)[key]) - N
 
 

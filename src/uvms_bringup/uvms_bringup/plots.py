@@ -74,7 +74,9 @@ def _figure_legend(fig: Any, axes: Any, height_in: float, top_in: float = 0.45) 
                 labels.append(lab)
     if not handles:
         return 0
-    ncol = min(len(labels), 4)
+    # As many columns as the figure's width holds (about 0.065 in per character at 8 pt).
+    per_col_in = 0.065 * max(len(lab) for lab in labels) + 0.7
+    ncol = max(1, min(len(labels), 4, int(fig.get_size_inches()[0] / per_col_in)))
     fig.legend(handles, labels, loc='upper center', ncol=ncol, fontsize=8,
                bbox_to_anchor=(0.5, 1.0 - top_in / height_in), frameon=False)
     return (len(labels) + ncol - 1) // ncol
@@ -110,7 +112,7 @@ def make_figures(
         bottom_in = 0.55 + (0.3 if note else 0.0)
         if note:
             fig.text(0.01, 0.08 / h, 'fault markers ' + note, fontsize=8, color='0.3')
-        above_in = top_in + (0.2 * legend_rows + 0.3 if legend_rows else 0.0)
+        above_in = top_in + (0.22 * legend_rows + 0.35 if legend_rows else 0.0)
         fig.subplots_adjust(left=0.75 / w, right=1.0 - 0.2 / w, bottom=bottom_in / h,
                             top=1.0 - above_in / h, hspace=0.45, wspace=0.3)
         path = out / name
@@ -149,10 +151,10 @@ def make_figures(
     for i, run in enumerate(runs):
         c = colors[i % len(colors)]
         for k, ax in enumerate(axes):
-            if run.exact_path is not None and i == 0:
+            if run.exact_path is not None:  # each plan's own timing of the exact path
                 ax.plot(run.exact_path.sim_times, run.exact_path.positions[:, k], '-',
-                        color='k', alpha=0.5, linewidth=1.4,
-                        label='exact task path' if k == 0 else None)
+                        color=c, alpha=0.3, linewidth=3.0,
+                        label='exact task path (wide, light)' if k == 0 and i == 0 else None)
             if run.task_path is not None:
                 ax.plot(run.task_path.sim_times, run.task_path.positions[:, k], '--', color=c,
                         linewidth=1.0, label=f'target: {run.label}' if k == 0 else None)
@@ -163,7 +165,8 @@ def make_figures(
         ax.set_ylabel(f'{"xyz"[k]} (m, NED)')
         ax.grid(True, alpha=0.3)
         _fault_lines(ax, faults)
-    fig.suptitle('End-effector task-space trajectories (dashed: planner target)', y=0.99)
+    fig.suptitle('End-effector task-space trajectories (dashed: planner target; wide: exact '
+                 'path at that plan\'s timing)', y=0.99)
     rows_ = _figure_legend(fig, axes, 8)
     axes[-1].set_xlabel('sim time (s)')
     save(fig, 'fig4_task_trajectories.png', top_in=0.45, legend_rows=rows_)
@@ -247,9 +250,9 @@ def make_figures(
         c = colors[i % len(colors)]
         for k in range(2):
             axes[0, k].plot(att['t'], np.degrees(att['ref'][:, k]), '--', color=c,
-                            linewidth=1.0, label=f'reference ({att["source"]}): {run.label}')
+                            linewidth=1.0)
             axes[0, k].plot(att['t'], np.degrees(att['actual'][:, k]), '-', color=c,
-                            linewidth=0.9, label=f'actual: {run.label}')
+                            linewidth=0.9, label=f'{run.label} (reference: {att["source"]})')
             axes[1, k].plot(att['t'], np.degrees(att['error'][:, k]), color=c, linewidth=0.9)
     for k, what in enumerate(('roll', 'pitch')):
         axes[0, k].set_title(f'{what}: reference (dashed) and ground truth (deg)', fontsize=9)
@@ -336,9 +339,8 @@ def make_figures(
             axes[0].plot(eta[:, 1], eta[:, 0], color=c, linewidth=1.0, label=run.label)
         ps = power_series(run, model)
         if ps is not None:
-            axes[1].plot(ps.t, ps.paid, color=c, linewidth=0.9, label=f'paid: {run.label}')
-            axes[1].plot(ps.t, ps.mechanical_positive, ':', color=c, linewidth=0.9,
-                         label=f'F.v > 0: {run.label}')
+            axes[1].plot(ps.t, ps.paid, color=c, linewidth=0.9)
+            axes[1].plot(ps.t, ps.mechanical_positive, ':', color=c, linewidth=0.9)
             axes[2].plot(ps.t, cumulative_energy(ps.t, ps.paid), color=c, linewidth=1.0)
             axes[2].plot(ps.t, cumulative_energy(ps.t, ps.mechanical_positive), ':', color=c,
                          linewidth=1.0)
@@ -347,9 +349,8 @@ def make_figures(
     axes[0].set_title('Vehicle path, North-East (world_ned)')
     axes[0].axis('equal')
     axes[1].set_xlabel('sim time (s)')
-    axes[1].set_ylabel('P (W)')
-    axes[1].set_title('Power paid: thruster actuator disk + joints\n(dotted: F.v positive part)',
-                      fontsize=10)
+    axes[1].set_ylabel('P (W): thruster actuator disk + joints')
+    axes[1].set_title('Power paid (dotted: F.v positive part)', fontsize=10)
     axes[2].set_xlabel('sim time (s)')
     axes[2].set_ylabel('E (J)')
     axes[2].set_title('Energy paid (dotted: F.v positive part)', fontsize=10)
@@ -357,6 +358,6 @@ def make_figures(
         ax.grid(True, alpha=0.3)
     for ax in axes[1:]:
         _fault_lines(ax, faults)
-    rows_ = _figure_legend(fig, axes[:2], 5, top_in=0.08)
+    rows_ = _figure_legend(fig, axes[:1], 5, top_in=0.08)
     save(fig, 'fig7_vehicle_path_power_energy.png', top_in=0.1, legend_rows=rows_)
     return written

@@ -276,6 +276,10 @@ class RecorderNode(Node):
                 problems.append(f'{topic}: {entry["published"] - entry["recorded"]} behind')
             if entry.get('grid_gaps', 0) and topic != names.CLOCK_TOPIC:
                 problems.append(f'{topic}: {entry["grid_gaps"]} grid gaps')
+        # Streams no publisher reports a count for: their loss check is the grid alone.
+        values['no_published_count'] = ', '.join(
+            t for t, e in check.items() if t in GRID_TOPICS and 'published' not in e
+            and e['recorded'] > 0) or '-'
         if problems:
             # A count snapshot can lag by a message in flight; grid gaps are real losses.
             self.status.set(diagnostics.WARN, 'recording; ' + '; '.join(problems), values)

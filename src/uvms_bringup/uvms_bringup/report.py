@@ -506,10 +506,8 @@ def table_rows(results: Sequence[dict[str, Any]]) -> list[tuple[str, list[str]]]
         rows.append((f'{name}: peak demand/limit / time at limit', cells))
     rows.append(('plan infeasible (phase: actuator demand/limit)',
                  [_infeasible_cell(r) for r in results]))
-    rows.append(('streams without a published count',
-                 [', '.join(t.rsplit('/', 2)[-2] + '/' + t.rsplit('/', 1)[-1]
-                            for t in r.get('streams_without_published_count', [])) or '-'
-                  for r in results]))
+    rows.append(('streams checked by the grid only (no published count)',
+                 [str(len(r.get('streams_without_published_count', []))) for r in results]))
     for key in PLANNER_SHOWN:
         if any(key in r['planner'] for r in results):
             rows.append((f'planner {key}', [_fmt(r['planner'].get(key)) for r in results]))
