@@ -321,3 +321,26 @@ def test_plots_do_not_import_report():
     imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     assert 'uvms_bringup.report' not in imported
+
+
+def test_grouped_markdown_report_finds_the_fault_free_twin_across_scenarios(tmp_path):
+    import json
+
+    from uvms_bringup import cli
+
+    cf.write_run(tmp_path / 'runs' / 'closed_form_fault' / 'udmp_partial' / 'bag',
+                 fault_run(True))
+    cf.write_run(tmp_path / 'runs' / 'closed_form' / 'udmp_partial' / 'bag', fault_run(False))
+    md, js = tmp_path / 'report.md', tmp_path / 'metrics.json'
+    assert cli.main(['report', str(tmp_path / 'runs'), '--markdown', str(md), '--json',
+                     str(js), '--recovery-band', '0.03']) == 0
+    text = md.read_text()
+    assert '## closed_form_fault' in text and '## closed_form' in text
+    assert '| reference | exact task path |' in text
+    assert 'fault-free twin: closed_form/udmp_partial' in text
+    doc = json.loads(js.read_text())
+    (fault,) = doc['closed_form_fault']['udmp_partial']['faults']
+    assert fault['recovery_vs_fault_free_s'] == pytest.approx(
+        first_sample_after(0.5 * np.log(10.0)), abs=1e-9)
+    assert cli.main(['report', str(tmp_path / 'runs'), '--markdown', str(md),
+                     '--recovery-band', '-1']) == 1  # a bad option is named, not used

@@ -44,9 +44,12 @@ def _markdown_table(results: Sequence[dict[str, Any]], labels: Sequence[str]) ->
 
 
 def _notes(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> list[str]:
-    """Markdown bullets: what each run's numbers rest on (reference, demand, fault-free twin)."""
-    out = []
-    for label, r in zip(labels, results, strict=True):
+    """Markdown bullets: what each run's numbers rest on (reference, demand, fault-free twin).
+
+    Notes every run shares are written once (``all runs``).
+    """
+    per_run = []
+    for r in results:
         items = [f'reference: {r.get("reference_note") or "none"}']
         if r.get('bag_note'):
             items.insert(0, f'**bag {r["bag_note"]}**')
@@ -56,7 +59,13 @@ def _notes(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> list[str
         if r.get('streams_without_published_count'):
             items.append('no published count (loss check by the grid only): '
                          + ', '.join(r['streams_without_published_count']))
-        out.append(f'- `{label}`: ' + '; '.join(items))
+        per_run.append(items)
+    common = [i for i in per_run[0] if all(i in items for items in per_run)] if per_run else []
+    out = [f'- all runs: {"; ".join(common)}'] if len(per_run) > 1 and common else []
+    for label, items in zip(labels, per_run, strict=True):
+        rest = [i for i in items if i not in common] if out else items
+        if rest:
+            out.append(f'- `{label}`: ' + '; '.join(rest))
     return out
 
 
