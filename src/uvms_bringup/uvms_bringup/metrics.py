@@ -3,24 +3,20 @@
 Definitions (``docs/report.md`` states them for users):
 
 - **Time-indexed path error** ``e(t) = |p(t) - p_d(t)|``: the end effector's ground-truth
-  position against the requested path at the *same* time (``p_d`` linearly interpolated
-  between the task-path poses), both in ``world_ned`` (m). Samples outside the path's time
+  position against the reference path (the scenario's exact task path) at the *same* time
+  (``p_d`` linearly interpolated between its poses), both in ``world_ned`` (m). Samples outside the path's time
   span are not scored.
 - **Geometric path distance** ``d(t) = min_s |p(t) - c(s)|``: distance to the nearest point
-  of the requested path's polyline, whatever the time (how far off the *shape* the end
+  of the reference path's polyline, whatever the time (how far off the *shape* the end
   effector is; ``d <= e``).
-- **Time to recover** after a fault at ``t_f``: the pre-fault level ``e_pre`` is the largest
-  error in ``[t_f - window_s, t_f)``; the threshold is ``e_thr = max((1 + rel_tol) e_pre,
-  e_pre + abs_tol_m)``; the recovery time is ``t_r - t_f`` for the first ``t_r >= t_f`` from
-  which the error stays ``<= e_thr`` for ``hold_s`` (a settling time). ``0`` if the error
-  never left the band, ``None`` if it did not settle before the next fault or the end.
-- **Mechanical power** ``P(t) = sum_i |F_i(t) v_i(t)|``, ``v = E^T w`` (Eq. 9's actuator
-  matrix ``E``): for a thruster, ``v_i = d_i . (v + omega x r_i)``, the speed of its mount
-  point along its thrust axis; for a joint actuator, the joint rate. ``|.|`` because
-  thrusters and joint motors do not regenerate: braking costs work as driving does.
-  Energy ``E = integral of P dt`` (trapezoid rule). This is the work the actuators do on
-  the system, a lower bound of the electrical energy (propeller efficiency and the power
-  a thruster draws at zero advance speed are not modelled).
+- **Time to recover** after a fault at ``t_f`` (:func:`settling_time`): ``t_r - t_f`` for
+  the first ``t_r >= t_f`` from which the error stays within a *fixed* band for
+  ``hold_s``; ``0`` if it never leaves the band, ``None`` if it does not settle.
+- **Power**: per actuator the signed mechanical power ``F_i (E^T w)_i`` (Eq. 9's ``E``;
+  for a thruster the speed of its mount point along its axis, for a joint its rate), the
+  thrusters' actuator-disk (momentum-theory) power, and the effort rate
+  ``sum_i (F_i / F_max,i)^2``; energies are their trapezoid integrals.
+- **Saturation depth**: peak demand / limit and time shares (:func:`saturation_stats`).
 """
 
 from __future__ import annotations
@@ -136,72 +132,6 @@ def maximum(x: ArrayLike) -> float | None:
     return float(np.max(a)) if a.size else None
 
 
-@dataclass(frozen=True)
-class Recovery:
-    """Recovery after one fault (see the module docstring)."""
-
-    fault_time_s: float
-    pre_fault_error_m: float | None
-    threshold_m: float | None
-    peak_error_m: float | None
-    recovery_time_s: float | None
-
-
-def recovery_time(
-    t: ArrayLike,
-    err: ArrayLike,
-    t_fault: float,
-    t_end: float | None = None,
-    *,
-    window_s: float = 1.0,
-    hold_s: float = 1.0,
-    rel_tol: float = 0.1,
-    abs_tol_m: float = 0.005,
-) -> Recovery:
-    """Return the time (s) until the error settles back to its pre-fault level.
-
-    Parameters
-    ----------
-    t, err : array_like (N,)
-        Sample times (s, increasing) and errors (m; NaN = not scored).
-    t_fault : float
-        Fault time (s).
-    t_end : float, optional
-        End of the interval examined (next fault or end of run; default: last sample).
-    window_s, hold_s, rel_tol, abs_tol_m : float
-        Pre-fault window (s), settling hold (s), relative and absolute band (m).
-    """
-    tt = np.asarray(t, dtype=np.float64)
-    ee = np.asarray(err, dtype=np.float64)
-    end = float(tt[-1]) if t_end is None else float(t_end)
-    pre = ee[(tt >= t_fault - window_s) & (tt < t_fault) & np.isfinite(ee)]
-    if pre.size == 0:
-        return Recovery(t_fault, None, None, None, None)
-    e_pre = float(pre.max())
-    thr = max((1.0 + rel_tol) * e_pre, e_pre + abs_tol_m)
-    sel = (tt >= t_fault) & (tt <= end) & np.isfinite(ee)
-    ts, es = tt[sel], ee[sel]
-    if ts.size == 0:
-        return Recovery(t_fault, e_pre, thr, None, None)
-    peak = float(es.max())
-    above = es > thr
-    if not above.any():
-        return Recovery(t_fault, e_pre, thr, peak, 0.0)
-    # Candidate settling instants: every sample after the last excursion above the band
-    # that is followed by hold_s without one.
-    idx_above = np.flatnonzero(above)
-    for k in range(idx_above.size):
-        start = idx_above[k] + 1
-        if start >= ts.size:
-            break
-        nxt = idx_above[k + 1] if k + 1 < idx_above.size else ts.size
-        t_start = ts[start]
-        t_next = ts[nxt] if nxt < ts.size else np.inf
-        if t_next - t_start >= hold_s and t_start + hold_s <= end + 1e-12:
-            return Recovery(t_fault, e_pre, thr, peak, float(t_start - t_fault))
-    return Recovery(t_fault, e_pre, thr, peak, None)
-
-
 # --- vehicle motion ---------------------------------------------------------------------------
 def rotations_zyx(eta: ArrayLike) -> FloatArray:
     """Return ``R_ned_frd = Rz(yaw) Ry(pitch) Rx(roll)`` (N, 3, 3) of poses ``eta`` (N, 6)."""
@@ -292,15 +222,6 @@ def limit_stats(
 def actuator_velocities(E: ArrayLike, w: ArrayLike) -> FloatArray:
     """Return ``E^T w`` (N, p): thruster axial mount-point speeds (m/s), joint rates (rad/s)."""
     return np.asarray(w, dtype=np.float64) @ np.asarray(E, dtype=np.float64)
-
-
-def mechanical_power(E: ArrayLike, effort: ArrayLike, w: ArrayLike) -> FloatArray:
-    """Return ``P = sum_i |F_i (E^T w)_i|`` (N,) in W.
-
-    ``effort`` (N, p) in N / N m, ``w`` (N, 6+n) quasi-velocities, ``E`` (6+n, p) (Eq. 9).
-    """
-    F = np.asarray(effort, dtype=np.float64)
-    return np.sum(np.abs(F * actuator_velocities(E, w)), axis=1)
 
 
 def cumulative_energy(t: ArrayLike, power: ArrayLike) -> FloatArray:

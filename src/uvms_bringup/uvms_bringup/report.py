@@ -413,6 +413,8 @@ def _fmt(value: Any, digits: int = 4) -> str:
     if isinstance(value, bool):
         return 'yes' if value else 'no'
     if isinstance(value, float):
+        if 1e4 <= abs(value) < 1e9:
+            return f'{value:.0f}'  # 13420, not 1.342e+04
         return f'{value:.{digits}g}'
     return str(value)
 
