@@ -4,8 +4,8 @@ Definitions (``docs/report.md`` states them for users):
 
 - **Time-indexed path error** ``e(t) = |p(t) - p_d(t)|``: the end effector's ground-truth
   position against the reference path (the scenario's exact task path) at the *same* time
-  (``p_d`` linearly interpolated between its poses), both in ``world_ned`` (m). Samples outside the path's time
-  span are not scored.
+  (``p_d`` linearly interpolated between its poses), both in ``world_ned`` (m). Samples
+  outside the path's time span are not scored.
 - **Geometric path distance** ``d(t) = min_s |p(t) - c(s)|``: distance to the nearest point
   of the reference path's polyline, whatever the time (how far off the *shape* the end
   effector is; ``d <= e``).
