@@ -457,7 +457,7 @@ def _pct(x: Any) -> str:
 
 
 def _reference_cell(r: dict[str, Any]) -> str:
-    kind = r.get('reference')
+    kind = str(r.get('reference'))
     return {'exact': 'exact task path', 'planner': "planner's own path (no exact path)"}.get(
         kind, '-')
 
