@@ -344,3 +344,21 @@ def test_grouped_markdown_report_finds_the_fault_free_twin_across_scenarios(tmp_
         first_sample_after(0.5 * np.log(10.0)), abs=1e-9)
     assert cli.main(['report', str(tmp_path / 'runs'), '--markdown', str(md),
                      '--recovery-band', '-1']) == 1  # a bad option is named, not used
+
+
+def test_propeller_diameter_in_the_model_config():
+    from uvms_model.config import config_from_dict, DEFAULT_PROPELLER_DIAMETER, \
+        ModelConfigError, parse_yaml
+    from uvms_msgs_py.paths import model_config_path
+
+    data = parse_yaml(Path(model_config_path()).read_text())
+    for th in data['uvms_model']['thrusters']:
+        th.pop('propeller_diameter')  # an older config: the default, with its source
+    cfg = config_from_dict(data)
+    assert all(t.propeller_diameter == DEFAULT_PROPELLER_DIAMETER == 0.2
+               for t in cfg.thrusters)
+    # The default's derivation: 400 N at 25 rev/s with K_T = 0.4 (docs/report.md).
+    assert (400.0 / (RHO * 25.0 ** 2 * 0.4)) ** 0.25 == pytest.approx(0.2, abs=0.002)
+    data['uvms_model']['thrusters'][2]['propeller_diameter'] = 0.0
+    with pytest.raises(ModelConfigError, match=r'thrusters.*propeller_diameter'):
+        config_from_dict(data)

@@ -100,7 +100,7 @@ class Thruster:
     force_max: float  # N
     #: m, propeller diameter: only the report's actuator-disk (momentum-theory) power
     #: uses it (docs/report.md); 0.20 m matches the simulator's Yoerger thrust coefficient
-    #: with a ducted propeller's bollard K_T of about 0.4 (docs/model.md).
+    #: with a ducted propeller's bollard K_T of about 0.4 (docs/report.md).
     propeller_diameter: float = DEFAULT_PROPELLER_DIAMETER
 
 
