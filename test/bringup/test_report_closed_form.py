@@ -347,8 +347,12 @@ def test_grouped_markdown_report_finds_the_fault_free_twin_across_scenarios(tmp_
 
 
 def test_propeller_diameter_in_the_model_config():
-    from uvms_model.config import config_from_dict, DEFAULT_PROPELLER_DIAMETER, \
-        ModelConfigError, parse_yaml
+    from uvms_model.config import (
+        config_from_dict,
+        DEFAULT_PROPELLER_DIAMETER,
+        ModelConfigError,
+        parse_yaml,
+    )
     from uvms_msgs_py.paths import model_config_path
 
     data = parse_yaml(Path(model_config_path()).read_text())
