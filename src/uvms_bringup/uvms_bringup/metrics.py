@@ -98,8 +98,12 @@ def interpolate_path(
     return pd, inside
 
 
-def distance_to_polyline(points: ArrayLike, vertices: ArrayLike, block: int = 256) -> FloatArray:
-    """Return the distance (m) of each point (N, 3) to the polyline through ``vertices`` (M, 3)."""
+def distance_to_polyline(points: ArrayLike, vertices: ArrayLike,
+                         block: int | None = None) -> FloatArray:
+    """Return the distance (m) of each point (N, 3) to the polyline through ``vertices`` (M, 3).
+
+    ``block`` points at a time (default: about 1e6 point-segment pairs, tens of MB).
+    """
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     V = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     if V.shape[0] == 1:
@@ -109,6 +113,8 @@ def distance_to_polyline(points: ArrayLike, vertices: ArrayLike, block: int = 25
     dd = np.einsum('ij,ij->i', D, D)
     dd_safe = np.where(dd > 0.0, dd, 1.0)
     out = np.empty(P.shape[0])
+    if block is None:
+        block = max(1, 1_000_000 // max(A.shape[0], 1))
     for i in range(0, P.shape[0], block):
         X = P[i:i + block, None, :] - A[None, :, :]  # (b, M-1, 3)
         s = np.clip(np.einsum('bmk,mk->bm', X, D) / dd_safe, 0.0, 1.0)
