@@ -3,24 +3,20 @@
 Definitions (``docs/report.md`` states them for users):
 
 - **Time-indexed path error** ``e(t) = |p(t) - p_d(t)|``: the end effector's ground-truth
-  position against the requested path at the *same* time (``p_d`` linearly interpolated
-  between the task-path poses), both in ``world_ned`` (m). Samples outside the path's time
-  span are not scored.
+  position against the reference path (the scenario's exact task path) at the *same* time
+  (``p_d`` linearly interpolated between its poses), both in ``world_ned`` (m). Samples
+  outside the path's time span are not scored.
 - **Geometric path distance** ``d(t) = min_s |p(t) - c(s)|``: distance to the nearest point
-  of the requested path's polyline, whatever the time (how far off the *shape* the end
+  of the reference path's polyline, whatever the time (how far off the *shape* the end
   effector is; ``d <= e``).
-- **Time to recover** after a fault at ``t_f``: the pre-fault level ``e_pre`` is the largest
-  error in ``[t_f - window_s, t_f)``; the threshold is ``e_thr = max((1 + rel_tol) e_pre,
-  e_pre + abs_tol_m)``; the recovery time is ``t_r - t_f`` for the first ``t_r >= t_f`` from
-  which the error stays ``<= e_thr`` for ``hold_s`` (a settling time). ``0`` if the error
-  never left the band, ``None`` if it did not settle before the next fault or the end.
-- **Mechanical power** ``P(t) = sum_i |F_i(t) v_i(t)|``, ``v = E^T w`` (Eq. 9's actuator
-  matrix ``E``): for a thruster, ``v_i = d_i . (v + omega x r_i)``, the speed of its mount
-  point along its thrust axis; for a joint actuator, the joint rate. ``|.|`` because
-  thrusters and joint motors do not regenerate: braking costs work as driving does.
-  Energy ``E = integral of P dt`` (trapezoid rule). This is the work the actuators do on
-  the system, a lower bound of the electrical energy (propeller efficiency and the power
-  a thruster draws at zero advance speed are not modelled).
+- **Time to recover** after a fault at ``t_f`` (:func:`settling_time`): ``t_r - t_f`` for
+  the first ``t_r >= t_f`` from which the error stays within a *fixed* band for
+  ``hold_s``; ``0`` if it never leaves the band, ``None`` if it does not settle.
+- **Power**: per actuator the signed mechanical power ``F_i (E^T w)_i`` (Eq. 9's ``E``;
+  for a thruster the speed of its mount point along its axis, for a joint its rate), the
+  thrusters' actuator-disk (momentum-theory) power, and the effort rate
+  ``sum_i (F_i / F_max,i)^2``; energies are their trapezoid integrals.
+- **Saturation depth**: peak demand / limit and time shares (:func:`saturation_stats`).
 """
 
 from __future__ import annotations
@@ -102,8 +98,12 @@ def interpolate_path(
     return pd, inside
 
 
-def distance_to_polyline(points: ArrayLike, vertices: ArrayLike, block: int = 256) -> FloatArray:
-    """Return the distance (m) of each point (N, 3) to the polyline through ``vertices`` (M, 3)."""
+def distance_to_polyline(points: ArrayLike, vertices: ArrayLike,
+                         block: int | None = None) -> FloatArray:
+    """Return the distance (m) of each point (N, 3) to the polyline through ``vertices`` (M, 3).
+
+    ``block`` points at a time (default: about 1e6 point-segment pairs, tens of MB).
+    """
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     V = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     if V.shape[0] == 1:
@@ -113,6 +113,8 @@ def distance_to_polyline(points: ArrayLike, vertices: ArrayLike, block: int = 25
     dd = np.einsum('ij,ij->i', D, D)
     dd_safe = np.where(dd > 0.0, dd, 1.0)
     out = np.empty(P.shape[0])
+    if block is None:
+        block = max(1, 1_000_000 // max(A.shape[0], 1))
     for i in range(0, P.shape[0], block):
         X = P[i:i + block, None, :] - A[None, :, :]  # (b, M-1, 3)
         s = np.clip(np.einsum('bmk,mk->bm', X, D) / dd_safe, 0.0, 1.0)
@@ -134,72 +136,6 @@ def maximum(x: ArrayLike) -> float | None:
     a = np.asarray(x, dtype=np.float64)
     a = a[np.isfinite(a)]
     return float(np.max(a)) if a.size else None
-
-
-@dataclass(frozen=True)
-class Recovery:
-    """Recovery after one fault (see the module docstring)."""
-
-    fault_time_s: float
-    pre_fault_error_m: float | None
-    threshold_m: float | None
-    peak_error_m: float | None
-    recovery_time_s: float | None
-
-
-def recovery_time(
-    t: ArrayLike,
-    err: ArrayLike,
-    t_fault: float,
-    t_end: float | None = None,
-    *,
-    window_s: float = 1.0,
-    hold_s: float = 1.0,
-    rel_tol: float = 0.1,
-    abs_tol_m: float = 0.005,
-) -> Recovery:
-    """Return the time (s) until the error settles back to its pre-fault level.
-
-    Parameters
-    ----------
-    t, err : array_like (N,)
-        Sample times (s, increasing) and errors (m; NaN = not scored).
-    t_fault : float
-        Fault time (s).
-    t_end : float, optional
-        End of the interval examined (next fault or end of run; default: last sample).
-    window_s, hold_s, rel_tol, abs_tol_m : float
-        Pre-fault window (s), settling hold (s), relative and absolute band (m).
-    """
-    tt = np.asarray(t, dtype=np.float64)
-    ee = np.asarray(err, dtype=np.float64)
-    end = float(tt[-1]) if t_end is None else float(t_end)
-    pre = ee[(tt >= t_fault - window_s) & (tt < t_fault) & np.isfinite(ee)]
-    if pre.size == 0:
-        return Recovery(t_fault, None, None, None, None)
-    e_pre = float(pre.max())
-    thr = max((1.0 + rel_tol) * e_pre, e_pre + abs_tol_m)
-    sel = (tt >= t_fault) & (tt <= end) & np.isfinite(ee)
-    ts, es = tt[sel], ee[sel]
-    if ts.size == 0:
-        return Recovery(t_fault, e_pre, thr, None, None)
-    peak = float(es.max())
-    above = es > thr
-    if not above.any():
-        return Recovery(t_fault, e_pre, thr, peak, 0.0)
-    # Candidate settling instants: every sample after the last excursion above the band
-    # that is followed by hold_s without one.
-    idx_above = np.flatnonzero(above)
-    for k in range(idx_above.size):
-        start = idx_above[k] + 1
-        if start >= ts.size:
-            break
-        nxt = idx_above[k + 1] if k + 1 < idx_above.size else ts.size
-        t_start = ts[start]
-        t_next = ts[nxt] if nxt < ts.size else np.inf
-        if t_next - t_start >= hold_s and t_start + hold_s <= end + 1e-12:
-            return Recovery(t_fault, e_pre, thr, peak, float(t_start - t_fault))
-    return Recovery(t_fault, e_pre, thr, peak, None)
 
 
 # --- vehicle motion ---------------------------------------------------------------------------
@@ -294,15 +230,6 @@ def actuator_velocities(E: ArrayLike, w: ArrayLike) -> FloatArray:
     return np.asarray(w, dtype=np.float64) @ np.asarray(E, dtype=np.float64)
 
 
-def mechanical_power(E: ArrayLike, effort: ArrayLike, w: ArrayLike) -> FloatArray:
-    """Return ``P = sum_i |F_i (E^T w)_i|`` (N,) in W.
-
-    ``effort`` (N, p) in N / N m, ``w`` (N, 6+n) quasi-velocities, ``E`` (6+n, p) (Eq. 9).
-    """
-    F = np.asarray(effort, dtype=np.float64)
-    return np.sum(np.abs(F * actuator_velocities(E, w)), axis=1)
-
-
 def cumulative_energy(t: ArrayLike, power: ArrayLike) -> FloatArray:
     """Return the running integral of power (J), trapezoid rule, starting at 0."""
     tt = np.asarray(t, dtype=np.float64)
@@ -337,3 +264,167 @@ def zero_runs(t: ArrayLike, effort: ArrayLike, min_samples: int = 10) -> list[tu
             else:
                 k += 1
     return sorted(found, key=lambda x: (x[1], x[0]))
+
+
+# --- power and energy as paid ----------------------------------------------------------------
+def actuator_power(E: ArrayLike, effort: ArrayLike, w: ArrayLike) -> FloatArray:
+    """Return the signed mechanical power of each actuator ``F_i (E^T w)_i`` (N, p) in W.
+
+    Positive: the actuator does work on the system; negative: the system does work on it
+    (braking). ``effort`` (N, p) N / N m, ``w`` (N, 6+n), ``E`` (6+n, p) (Eq. 9).
+    """
+    return np.asarray(effort, dtype=np.float64) * actuator_velocities(E, w)
+
+
+def actuator_disk_power(
+    thrust: ArrayLike, advance_speed: ArrayLike, rho: float, diameter: ArrayLike
+) -> FloatArray:
+    """Return the ideal (momentum-theory) power of thrusters (W), elementwise.
+
+    Rankine-Froude actuator disk of area ``A = pi D^2 / 4`` giving thrust ``|T|`` while
+    advancing at ``V`` (m/s) along the direction of its thrust (``V > 0``: the inflow
+    enters from ahead, the usual propulsive state)::
+
+        v_i = -V / 2 + sqrt(V^2 / 4 + |T| / (2 rho A))       induced velocity (m/s)
+        P   = |T| (V + v_i) = |T| (V / 2 + sqrt(V^2 / 4 + |T| / (2 rho A)))
+
+    At ``V = 0`` (bollard) ``P = |T|^{3/2} / sqrt(2 rho A)``. ``P >= 0`` always: it is the
+    kinetic energy put into the jet per unit time plus the useful work ``|T| V``, a lower
+    bound of any real propeller's shaft power (figure of merit <= 1). For ``V < 0`` the
+    formula is the momentum-theory continuation (an estimate: the windmill and vortex-ring
+    states are outside momentum theory).
+    """
+    T = np.abs(np.asarray(thrust, dtype=np.float64))
+    V = np.asarray(advance_speed, dtype=np.float64)
+    area = np.pi * np.asarray(diameter, dtype=np.float64) ** 2 / 4.0
+    return T * (0.5 * V + np.sqrt(0.25 * V * V + T / (2.0 * rho * area)))
+
+
+def thruster_advance_speed(
+    thrust: ArrayLike, axial_speed: ArrayLike
+) -> FloatArray:
+    """Return ``V = sign(T) d_i . v_i`` (m/s): the speed along the thrust's own direction.
+
+    ``axial_speed`` is ``(E^T w)_i``, the mount point's speed along the thruster axis
+    ``d_i``; a reversed thrust pushes along ``-d_i``, so its advance speed flips sign.
+    """
+    T = np.asarray(thrust, dtype=np.float64)
+    return np.where(T < 0.0, -1.0, 1.0) * np.asarray(axial_speed, dtype=np.float64)
+
+
+def effort_index_rate(effort: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> FloatArray:
+    """Return ``sum_i (F_i / F_max,i)^2`` (N,), dimensionless; ``F_max,i`` the limit on F's side.
+
+    Its time integral (s) is the model-free effort index of ``docs/report.md``.
+    """
+    F = np.asarray(effort, dtype=np.float64)
+    lo = np.abs(np.asarray(lower, dtype=np.float64))
+    hi = np.abs(np.asarray(upper, dtype=np.float64))
+    limit = np.where(F < 0.0, lo, hi)
+    return np.sum((F / limit) ** 2, axis=1)
+
+
+def integral(t: ArrayLike, rate: ArrayLike) -> float:
+    """Trapezoid integral of ``rate`` over ``t`` (0 for fewer than two samples)."""
+    e = cumulative_energy(t, rate)
+    return float(e[-1]) if e.size else 0.0
+
+
+# --- saturation depth ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SaturationStats:
+    """Per actuator: how deep into saturation a run goes (see :func:`saturation_stats`)."""
+
+    peak_demand_ratio: FloatArray  # max_t F_dem / limit on its side (-); nan: no demand
+    time_demand_beyond: FloatArray  # share of demand samples with |F_dem| > limit
+    time_applied_at_limit: FloatArray  # share of applied samples within the band of a limit
+
+
+def limit_ratio(effort: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> FloatArray:
+    """Return ``F / F_max`` on F's side (>= 0): ``F / upper`` if ``F >= 0``, else ``F / lower``."""
+    F = np.asarray(effort, dtype=np.float64)
+    lo = np.abs(np.asarray(lower, dtype=np.float64))
+    hi = np.abs(np.asarray(upper, dtype=np.float64))
+    return np.where(F < 0.0, -F / lo, F / hi)
+
+
+def saturation_stats(
+    lower: ArrayLike,
+    upper: ArrayLike,
+    *,
+    demand: ArrayLike | None = None,
+    applied: ArrayLike | None = None,
+    band: float = 0.02,
+) -> SaturationStats:
+    """Return the saturation depth of a run.
+
+    Parameters
+    ----------
+    lower, upper : array_like (p,)
+        Actuator limits (N, N m).
+    demand : array_like (N, p), optional
+        What the allocation asked for before clipping.
+    applied : array_like (M, p), optional
+        What the actuators produced.
+    band : float
+        An applied effort is *at a limit* when ``|F| >= (1 - band) F_max`` on its side.
+    """
+    lo = np.asarray(lower, dtype=np.float64)
+    p = lo.size
+    nan = np.full(p, np.nan)
+    peak, beyond, at = nan.copy(), nan.copy(), nan.copy()
+    if demand is not None and np.asarray(demand).shape[0]:
+        r = limit_ratio(demand, lower, upper)
+        finite = np.isfinite(r)
+        peak = np.max(np.where(finite, r, -np.inf), axis=0)
+        peak = np.where(np.isfinite(peak), peak, np.nan)
+        beyond = np.sum(finite & (r > 1.0 + 1e-12), axis=0) / r.shape[0]
+    if applied is not None and np.asarray(applied).shape[0]:
+        r = limit_ratio(applied, lower, upper)
+        at = np.sum(np.isfinite(r) & (r >= 1.0 - band), axis=0) / r.shape[0]
+    return SaturationStats(peak, beyond, at)
+
+
+# --- recovery against a fixed band -----------------------------------------------------------
+def settling_time(
+    t: ArrayLike,
+    err: ArrayLike,
+    t_fault: float,
+    band: float,
+    t_end: float | None = None,
+    *,
+    hold_s: float = 1.0,
+) -> tuple[float | None, float | None]:
+    """Return ``(time to recover, peak error)`` after ``t_fault`` against a fixed band.
+
+    The recovery time is ``t_r - t_fault`` for the first sample ``t_r >= t_fault`` from
+    which ``err <= band`` holds for ``hold_s`` (without a sample above it); ``0`` if
+    ``err`` never exceeds the band in ``[t_fault, t_end]``; ``None`` if it does not settle
+    before ``t_end`` (default: the last sample) or there is no sample.
+    """
+    tt = np.asarray(t, dtype=np.float64)
+    ee = np.asarray(err, dtype=np.float64)
+    end = float(tt[-1]) if t_end is None else float(t_end)
+    sel = (tt >= t_fault) & (tt <= end) & np.isfinite(ee)
+    ts, es = tt[sel], ee[sel]
+    if ts.size == 0:
+        return None, None
+    peak = float(es.max())
+    above = np.flatnonzero(es > band)
+    if above.size == 0:
+        return 0.0, peak
+    for k in range(above.size):
+        start = above[k] + 1
+        if start >= ts.size:
+            break
+        t_start = ts[start]
+        t_next = ts[above[k + 1]] if k + 1 < above.size else np.inf
+        if t_next - t_start >= hold_s and t_start + hold_s <= end + 1e-12:
+            return float(t_start - t_fault), peak
+    return None, peak
+
+
+def wrap_angle(a: ArrayLike) -> FloatArray:
+    """Wrap angles (rad) to ``[-pi, pi)``."""
+    x = np.asarray(a, dtype=np.float64)
+    return (x + np.pi) % (2.0 * np.pi) - np.pi

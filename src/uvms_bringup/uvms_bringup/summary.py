@@ -14,9 +14,6 @@ from pathlib import Path
 import sys
 from typing import Any
 
-# Planner keys shown in the Markdown tables (the JSON has all of them).
-_PLANNER_SHOWN = ('period_s', 'requested_period_s', 'feasible', 'worst_actuator', 'worst_demand')
-
 
 def expand_bags(paths: Sequence[str]) -> list[Path]:
     """Return the bag directories: each argument itself, or every bag found below it."""
@@ -42,26 +39,61 @@ def _markdown_table(results: Sequence[dict[str, Any]], labels: Sequence[str]) ->
     sep = '|---|' + '---|' * len(labels)
     lines = [head, sep]
     for title, cells in table_rows(results):
-        if title.startswith(('realizability.', 'feasibility.', 'deviation.')):
-            continue  # per-band / per-actuator detail: in metrics.json
-        if title.startswith('planner.') or '.' in title and title.split('.')[0] in ():
-            continue
         lines.append(f'| {title} | ' + ' | '.join(c.replace('|', '/') for c in cells) + ' |')
     return '\n'.join(lines)
 
 
+def _notes(results: Sequence[dict[str, Any]], labels: Sequence[str]) -> list[str]:
+    """Markdown bullets: what each run's numbers rest on (reference, demand, fault-free twin).
+
+    Notes every run shares are written once (``all runs``).
+    """
+    per_run = []
+    for r in results:
+        items = [f'reference: {r.get("reference_note") or "none"}']
+        if r.get('bag_note'):
+            items.insert(0, f'**bag {r["bag_note"]}**')
+        items.append(f'saturation: {r.get("saturation_source")}')
+        if r.get('faults'):
+            items.append(r.get('fault_free_note') or 'fault-free comparison: -')
+        if r.get('streams_without_published_count'):
+            items.append('no published count (loss check by the grid only): '
+                         + ', '.join(r['streams_without_published_count']))
+        per_run.append(items)
+    common = [i for i in per_run[0] if all(i in items for items in per_run)] if per_run else []
+    out = [f'- all runs: {"; ".join(common)}'] if len(per_run) > 1 and common else []
+    for label, items in zip(labels, per_run, strict=True):
+        rest = [i for i in items if i not in common] if out else items
+        if rest:
+            out.append(f'- `{label}`: ' + '; '.join(rest))
+    return out
+
+
+DEFINITIONS = (
+    '*Columns*: methods. *EE error*: ground-truth end-effector position against the '
+    "scenario's exact task path at the same sim time; *distance to path*: to its geometry. "
+    "*Energy paid*: thrusters' actuator-disk (momentum-theory) power plus the joints' positive "
+    'mechanical power, integrated; the comparison uses it (a thruster holding thrust at zero '
+    'speed pays). *Effort index*: model-free cross-check. *peak demand/limit*: the '
+    "allocation's demand before clipping over the limit; *time at limit*: share of applied "
+    'samples within the at-limit band. Definitions, formulas and units: `docs/report.md`.')
+
+
 def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str | None,
-                 markdown: str | None) -> int:
+                 markdown: str | None, *, recovery_band_m: float | None = None,
+                 at_limit_band: float | None = None) -> int:
     """Write the grouped report; return the exit code."""
-    from uvms_bringup.report import compute_metrics, load_model, print_table, to_json
+    from uvms_bringup import report as rp
     from uvms_bringup.rundata import load_run
 
     bags = expand_bags(bags_args)
     if not bags:
         print(f'uvms report: no bags found in {", ".join(bags_args)}', file=sys.stderr)
         return 2
-    model = load_model()
-    groups: dict[str, list[tuple[str, Any, dict[str, Any]]]] = {}
+    model = rp.load_model()
+    band = rp.RECOVERY_BAND_M if recovery_band_m is None else recovery_band_m
+    limit_band = rp.AT_LIMIT_BAND if at_limit_band is None else at_limit_band
+    loaded: list[tuple[str, str, Any, dict[str, Any]]] = []
     for bag in bags:
         try:
             run = load_run(bag)
@@ -70,19 +102,27 @@ def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str
             return 2
         scenario = run.metadata.get('scenario', bag.parent.parent.name or 'run')
         method = run.metadata.get('method', bag.parent.name)
-        groups.setdefault(scenario, []).append((method, run, compute_metrics(run, model)))
+        loaded.append((scenario, method, run, rp.compute_metrics(
+            run, model, recovery_band_m=band, at_limit_band=limit_band)))
+    # The fault-free twin may be another scenario's run: compare across all bags.
+    rp.compare_fault_free([x[2] for x in loaded], [x[3] for x in loaded])
+    rp.warn_truncated([x[3] for x in loaded])
+    groups: dict[str, list[tuple[str, Any, dict[str, Any]]]] = {}
+    for scenario, method, run, res in loaded:
+        groups.setdefault(scenario, []).append((method, run, res))
     nested: dict[str, dict[str, Any]] = {}
     md = ['# UVMS runs: the paper\'s Section 3', '',
           'Generated by `uvms report` from the bags alone (no re-simulation). Metric '
-          'definitions: `docs/report.md`.', '']
+          'definitions: `docs/report.md`.', '', DEFINITIONS, '']
     for scenario, items in groups.items():
         results = [r for _m, _run, r in items]
         labels = [m for m, _run, _r in items]
         print(f'\n== {scenario}')
-        print_table(results)
-        flat = to_json(results)
+        rp.print_table(results)
+        flat = rp.to_json(results)
         nested[scenario] = dict(zip(labels, flat.values(), strict=True))
-        md += [f'## {scenario}', '', _markdown_table(results, labels), '']
+        md += [f'## {scenario}', '', _markdown_table(results, labels), '',
+               *_notes(results, labels), '']
         if plots_dir:
             from uvms_bringup.plots import make_figures
 
