@@ -447,8 +447,12 @@ def cell_metrics(bag: Path, band_m: float, events: Sequence[Any],
     t_fault = min((e.at for e in events if e.kind in ('inject_fault', 'efficiency')),
                   default=None)
     out['first_fault_s'] = t_fault
-    out['recovery_time_s'] = (recovery_after(err['t'], err['e'], t_fault, band_m)
-                              if err is not None and t_fault is not None else None)
+    if err is not None and t_fault is not None:
+        scored = err['scored']  # inside the reference's span, finite
+        out['recovery_time_s'] = recovery_after(err['t'][scored], err['e'][scored], t_fault,
+                                                band_m)
+    else:
+        out['recovery_time_s'] = None
     # Hard limits: every command and every applied effort inside the model's limits.
     lo = dict(zip(model.actuator_names, model.actuator_min.tolist(), strict=True))
     hi = dict(zip(model.actuator_names, model.actuator_max.tolist(), strict=True))
