@@ -66,7 +66,11 @@ planner_node:
       # harmonics r / 2L goes to the slowest subsystem whose frequency is >= r / 2L.
       names: [vehicle, arm]
       vehicle:
-        coordinates: ["x", "y", "z", "roll", "pitch", "yaw"]   # coordinates it moves
+        # Coordinates it moves. Roll and pitch are not among them (zero inverse weight in
+        # every band): rotating the vehicle is the cheapest end-effector motion in a
+        # norm that mixes m and rad, and plans then rolled the hull 7-14 deg against its
+        # hydrostatic restoring; level plans need no attitude feed-forward (docs).
+        coordinates: ["x", "y", "z", "yaw"]
         natural_frequency_hz: 0.15   # paper Sec. 3.1
         damping_ratio: 0.7           # paper silent: a well-damped heavy hull (choice)
         kappa: 0.002                 # drag null-space gain of its band (1/kg), Sec. 2.4;
@@ -126,11 +130,35 @@ planner_node:
       avoidance_gain: 5.0        # rad^2/s^2; 0 switches the avoidance off
       gradient_rate_hz: 200.0    # rate at which d s/dq is re-evaluated while active (Hz)
 
+    lead:
+      # Planned start and end: the path phase rate sdot ramps 0 -> 1 (lead-in, from rest
+      # at the initial state) and 1 -> 0 (lead-out, to rest) with a quintic smoothstep
+      # (C2). Durations in path periods; 0 switches a ramp off (the plan then starts at
+      # full path speed / ends moving). The ramp's extra task acceleration x'(s) sddot
+      # peaks at 15/8 v_max / D: at D = T/2 that is 3.75 v/T, 0.6 of the fundamental's
+      # own peak acceleration 2 pi v/T, so the lead-in asks less than the periodic part
+      # (docs/planner.md, "Planned start and end").
+      in_periods: 0.5            # D_in / T (-)
+      out_periods: 0.5           # D_out / T (-)
+
+    level:
+      # Bound on the plan's vehicle roll and pitch (rad; 0.0524 = 3 deg) and what a plan
+      # beyond it gets: warn (diagnostics WARN, summary level_ok false) or refuse.
+      max_roll_pitch: 0.0524     # rad
+      policy: warn               # warn | refuse
+
     time_scaling:
       # none: plan at path.period. auto: stretch the period to the shortest one whose
-      # plan keeps every actuator within limit_fraction of its limit.
-      mode: none
-      limit_fraction: 0.9        # (0, 1]
+      # plan keeps every actuator within limit_fraction of its limit in every phase of
+      # the availability below, lead-in and lead-out included.
+      # The installed default plans auto from path.period 10 s (fault-free: about
+      # 19-21 s for the square), so the by-hand path of the README is feasible.
+      mode: auto
+      # Reserve for what the plan's feed-forward does not contain. The demand already
+      # holds the worst of the model-error ensemble and the lag lead (feasibility.*);
+      # the remaining 0.2 is the feedback's share (noise, disturbance, tracking
+      # errors: docs/planner.md "Reserve").
+      limit_fraction: 0.8        # (0, 1]
       max_scale: 8.0             # longest period tried = max_scale x path.period
       tolerance: 0.02            # relative accuracy of the chosen period
       # The search scans periods upward from path.period in steps of x (1 + scan_step)
@@ -141,6 +169,32 @@ planner_node:
 
     feasibility:
       rate_hz: 100.0             # samples per second of the feasibility report (Hz)
+      # Actuator availability over time (the scenario's faults; uvms run fills them from
+      # its inject_fault / restore / efficiency events): parallel arrays, sim time (s),
+      # actuator name, efficiency from then on (0 failed .. 1 healthy; an actuator at e
+      # produces e x its command, the command keeps its limits). Empty: healthy.
+      faults:
+        times: []                # s, sim time
+        actuators: []            # names (config/uvms.yaml)
+        efficiencies: []         # 0..1
+      # scheduled: check each phase between availability changes with the actuators it
+      # has; worst_bracket: check the whole plan without each bracket in turn (thrusters
+      # k and k+4 share a bracket, config/uvms.yaml), ignoring the schedule.
+      availability: scheduled    # scheduled | worst_bracket
+      # Model error: the demand is the worst over the model and `size` perturbed copies
+      # (UvmsModel.perturbed(scale, seed + i)); 10 % as in the paper's scenario.
+      ensemble:
+        size: 3                  # perturbed models besides the nominal one
+        scale: 0.1               # relative parameter error (-)
+        seed: 11                 # seed of the first copy
+      # Actuator lag the controller compensates (its command is tau + T_c dtau/dt): the
+      # plant's thruster time constant (config/sim.yaml, Yoerger model: 0.1 s) and joint
+      # actuator lag (0.02 s). 0 switches the lead off.
+      lag:
+        thruster_time_constant: 0.1   # s
+        joint_time_constant: 0.02     # s
+      # Min-max LP bound (scipy HiGHS, about 1 ms per sample) on the final plan.
+      bound_lp: true             # false: skip the LP (faster)
 
     cmp:
       blend_fraction: 0.2        # parabolic blend time / shortest segment time

@@ -17,7 +17,8 @@ scenario:
     harmonics: 30               # p1, paper Sec. 3.1
   time_scaling: none            # the literal period
   allocation: fault_saturation  # Eqs. 15-23; `baseline` = pseudoinverse + clipping
-  # One period: the paper's figures cover one (10 s); the faults at 6 s fall inside it.
+  # One period (the paper's figures cover one, 10 s) after the planned lead-in from rest
+  # (5 s) and before the lead-out (5 s): 20 s; the faults at 6 s fall 1 s after the lead-in.
   duration_periods: 1
   timing: lockstep              # deterministic, as fast as the graph allows
   noise: {enabled: true, seed: 1}          # paper: 1.0 +- 1.0 mm, 0.01 +- 0.05 deg

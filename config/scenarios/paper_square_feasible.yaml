@@ -1,11 +1,13 @@
-# The paper's square with the planner's `auto` time scaling: the period is stretched to the
-# shortest one whose plan stays within a fraction of every actuator limit (the path's
-# geometry unchanged), so the methods are compared on what they do rather than on how they
-# saturate. Same faults (thrusters 1 and 5 at t = 6 s), noise and model error.
+# The paper's square at one feasible speed for every method (`auto_common`): each method's
+# shortest period whose plan stays within the reserve of every actuator limit in every
+# phase of the scenario's faults (lead-in and lead-out included) is found with the
+# planner's `auto`, and every method runs at the longest of them, so the methods are
+# compared on one path at one speed, as the paper does. Same faults (thrusters 1 and 5 at
+# t = 6 s), noise and model error.
 # Schema: docs/scenarios.md.
 scenario:
   description: >
-    Paper Sec. 3 square with auto time scaling (feasible plan), 30 harmonics,
+    Paper Sec. 3 square at one common feasible period (auto_common), 30 harmonics,
     thrusters 1 and 5 fail at t = 6 s, noise and 10 % model error.
   model: uvms.yaml
   methods: [udmp_partial, udmp_total, cmp]
@@ -14,9 +16,10 @@ scenario:
     size_m: 2.0
     period_s: 10.0              # the requested period; `auto` stretches it
     harmonics: 30
-  time_scaling: auto
+  time_scaling: auto_common     # every method at the longest of their feasible periods
   allocation: fault_saturation
-  # One (stretched) period: the whole square, with the faults early in it.
+  # Lead-in from rest (half a period), one (stretched) period of the square, lead-out to
+  # rest: the run ends with the plan. The faults at 6 s fall into the lead-in.
   duration_periods: 1
   timing: lockstep
   noise: {enabled: true, seed: 1}

@@ -1,4 +1,4 @@
-# A short run for tests and a first look: the first 2 s of the square at a slow period
+# A short run for tests and a first look: 2 s (a 1 s lead-in, then the square) at a slow period
 # (40 s, within the limits), with a fault, a partial fault and a restore. Schema:
 # docs/scenarios.md.
 scenario:
@@ -12,7 +12,10 @@ scenario:
     harmonics: 30
   time_scaling: none
   allocation: fault_saturation
-  duration_periods: 0.05
+  # 1 s of lead-in (planner override below) and 1 s (0.025 periods) of the square: 2 s.
+  duration_periods: 0.025
+  planner:
+    lead: {in_periods: 0.025}
   timing: lockstep
   noise: {enabled: true, seed: 3}
   model_error: {scale: 0.0, seed: 7}

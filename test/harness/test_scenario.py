@@ -37,7 +37,7 @@ def test_paper_scenarios_are_the_paper():
         assert set(s.methods) == {'udmp_partial', 'udmp_total', 'cmp'}
     assert load_scenario(ut.REPO / 'config/scenarios/paper_square.yaml').time_scaling == 'none'
     assert load_scenario(
-        ut.REPO / 'config/scenarios/paper_square_feasible.yaml').time_scaling == 'auto'
+        ut.REPO / 'config/scenarios/paper_square_feasible.yaml').time_scaling == 'auto_common'
 
 
 def _set(data: dict, dotted: str, value):

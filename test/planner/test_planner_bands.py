@@ -10,6 +10,12 @@ from uvms_planner import kernel
 from uvms_planner.bands import damping_weight, derive_bands
 
 
+def _geometry(model):
+    """The kinematics arrays ``(tree, axes, ee)`` of the model's public kernel arrays."""
+    arrays = model.kernel_arrays()
+    return arrays[0], arrays[1], arrays[6]
+
+
 def _cfg(base, **over):
     params = base.to_parameters()
     params.update({k.replace("__", "."): v for k, v in over.items()})
@@ -166,7 +172,7 @@ def test_singularity_gradient_against_finite_differences_of_numpy_svd(lateral_mo
     rows = np.array([0, 1, 2], np.int64)
     sw = np.array([0.0] * 6 + [1.0] * 3)
     m = lateral_model
-    g = kernel.singularity_gradient(q, rows, sw, 1e-3, m._tree, m._axes, m._ee)
+    g = kernel.singularity_gradient(q, rows, sw, 1e-3, *_geometry(m))
 
     def smin(qq):
         return np.linalg.svd(m.jacobian(qq)[:3] * sw, compute_uv=False)[2]
@@ -190,10 +196,9 @@ def test_fused_task_kinematics_equal_the_model(paper_model, lateral_model, which
     q[4] *= 0.5  # pitch away from the Euler singularity
     for rows in ([0, 1, 2], [0, 1, 2, 3, 4, 5], [1, 5]):
         r = np.array(rows, np.int64)
-        x, jr = kernel.task_kinematics(q, r, model._tree, model._axes, model._ee)
+        x, jr = kernel.task_kinematics(q, r, *_geometry(model))
         np.testing.assert_allclose(x, model.task_coordinates(q)[r], atol=1e-12)
         np.testing.assert_allclose(jr, model.jacobian(q)[r], atol=1e-12)
     with pytest.raises(ValueError, match="finite"):
         q[7] = np.nan
-        kernel.task_kinematics(q, np.array([0, 1, 2], np.int64), model._tree, model._axes,
-                               model._ee)
+        kernel.task_kinematics(q, np.array([0, 1, 2], np.int64), *_geometry(model))

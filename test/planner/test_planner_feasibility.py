@@ -1,4 +1,7 @@
-"""Feasibility report against an independent inverse-dynamics computation; auto time scaling."""
+"""Feasibility report against an independent inverse-dynamics computation; auto time scaling.
+
+The conftest plans without the ensemble and the lag lead, so the oracle is the nominal
+model's minimum-norm allocation (the allocator's rule inside the limits)."""
 
 import numpy as np
 import pytest
@@ -14,8 +17,7 @@ def _independent_demand(model, plan, stride=10):
     wdot = np.gradient(w, dt, axis=0)
     tau = np.array([model.mass_matrix(q[i]) @ wdot[i] + model.bias(q[i], w[i]) for i in idx])
     E = model.actuator_matrix()
-    L2 = np.diag(np.maximum(np.abs(model.actuator_min), np.abs(model.actuator_max)) ** 2)
-    F = (L2 @ E.T @ np.linalg.solve(E @ L2 @ E.T, tau.T)).T  # min sum (F/L)^2, E F = tau
+    F = (E.T @ np.linalg.solve(E @ E.T, tau.T)).T  # the allocator's min sum F^2, E F = tau
     demand = np.where(F >= 0, F / model.actuator_max, F / model.actuator_min)
     return plan.times[idx], demand
 

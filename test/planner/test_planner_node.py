@@ -16,7 +16,8 @@ from uvms_msgs_py import convert, names, paths, qos
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
-FAST = ['-p', 'periods:=1', '-p', 'internal_rate_hz:=500.0', '-p', 'feasibility.rate_hz:=20.0']
+FAST = ['-p', 'periods:=1', '-p', 'internal_rate_hz:=500.0', '-p', 'feasibility.rate_hz:=20.0',
+        '-p', 'time_scaling.mode:=none', '-p', 'feasibility.bound_lp:=false']
 
 
 def _start(processes, *extra):
@@ -38,21 +39,29 @@ def _string(name, value):
 def test_plan_arrives_bad_parameter_is_refused_replan_works(processes, probe):
     traj = probe.collect(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC, qos.QOS_LATCHED)
     path = probe.collect(Path, names.REFERENCE_TASK_PATH_TOPIC, qos.QOS_LATCHED)
+    exact = probe.collect(Path, names.REFERENCE_EXACT_TASK_PATH_TOPIC, qos.QOS_LATCHED)
     proc = _start(processes)
-    ut.wait_for(lambda: traj and path, timeout_s=180.0, what='the latched plan',
+    ut.wait_for(lambda: traj and path and exact, timeout_s=180.0, what='the latched plan',
                 on_timeout=processes.report)
     msg = traj[0]
     assert list(msg.joint_names) == list(names.coordinate_names(3))
     assert convert.time_from_msg(msg.header.stamp) == 0.0  # start_time, sim time
     n_points = len(msg.points)
-    assert n_points == 10 * 50 + 1  # one period of 10 s at output_rate_hz 50
+    # lead-in 5 s + one period of 10 s + lead-out 5 s at output_rate_hz 50
+    assert n_points == 20 * 50 + 1
     _, times, q, qd, qdd = convert.trajectory_from_msg(msg)
     np.testing.assert_allclose(q[0], [0, 0, 0, 0, 0, 0, 1.0, -1.6, -0.4], atol=1e-12)
-    assert np.all(np.isfinite(qdd)) and times[-1] == pytest.approx(10.0)
+    assert np.all(np.isfinite(qdd)) and times[-1] == pytest.approx(20.0)
+    np.testing.assert_allclose(qd[0], 0.0, atol=1e-12)  # the plan starts at rest
     pt, pos, _ = convert.path_from_msg(path[0])
     assert path[0].header.frame_id == names.WORLD_FRAME and pos.shape == (n_points, 3)
     span = pos.max(axis=0) - pos.min(axis=0)
     np.testing.assert_allclose(span[:2], 2.0, atol=0.03)  # the 2 m square (ENU axes)
+    # the exact path: the square itself (its corners reached), at the same stamps
+    et, epos, _ = convert.path_from_msg(exact[0])
+    assert exact[0].header.frame_id == names.WORLD_FRAME and epos.shape == (n_points, 3)
+    np.testing.assert_allclose(et, pt)
+    np.testing.assert_allclose(epos.max(axis=0)[:2] - epos.min(axis=0)[:2], 2.0, atol=1e-3)
 
     # a bad parameter is refused with a reason naming the field; a good one is accepted
     res = probe.call(SetParameters, f'/{names.PLANNER_NODE}/set_parameters',

@@ -16,7 +16,8 @@ def _task_of(model, q, rows):
 @pytest.mark.parametrize("method", METHODS)
 def test_forward_kinematics_follows_the_task_path(plans, paper_model, method):
     plan = plans(method=method)
-    assert plan.duration == pytest.approx(3 * 10.0)
+    assert plan.duration == pytest.approx(3 * 10.0 + plan.lead_in + plan.lead_out)
+    assert plan.lead_in == pytest.approx(5.0) and plan.lead_out == pytest.approx(5.0)
     idx = np.arange(0, plan.times.size, 25)
     # independent FK through the model's Python API
     x = _task_of(paper_model, plan.q[idx], [0, 1, 2])
@@ -34,10 +35,11 @@ def test_forward_kinematics_follows_the_task_path(plans, paper_model, method):
 def test_plan_is_periodic(plans, method):
     plan = plans(method=method)
     per = int(round(plan.period / plan.times[1]))
-    last = plan.q[-1]
+    end = plan.periodic_end
+    last = plan.q[end]
     # vehicle and arm come back to the same configuration each period (after the first)
-    assert np.abs(plan.q[-1 - per] - last).max() < 0.01
-    assert plan.periodicity_residual == pytest.approx(np.abs(plan.q[-1 - per] - last).max())
+    assert np.abs(plan.q[end - per] - last).max() < 0.01
+    assert plan.periodicity_residual == pytest.approx(np.abs(plan.q[end - per] - last).max())
 
 
 def test_case_two_separates_the_bands_exactly(plans):
@@ -114,8 +116,9 @@ def test_case_one_on_the_lateral_arm_is_admissible_and_periodic(plans, lateral_m
     jqd = np.array([lateral_model.jacobian(plan.q[i])[:3] @ plan.qd[i] for i in idx])
     assert np.abs(jqd - plan.task_velocity[idx]).max() < 1e-3
     per = int(round(plan.period / plan.times[1]))
-    assert np.abs(plan.q[-1] - plan.q[-1 - per]).max() < 1e-3
-    assert np.abs(plan.q[-1 - per] - plan.q[-1 - 2 * per]).max() < 1e-3
+    end = plan.periodic_end
+    assert np.abs(plan.q[end] - plan.q[end - per]).max() < 1e-3
+    assert np.abs(plan.q[end - per] - plan.q[end - 2 * per]).max() < 1e-3
     # the avoidance keeps the arm clear of the singularity (checked by numpy's SVD) ...
     sig = _arm_sigma_min(lateral_model, plan, idx)
     np.testing.assert_allclose(sig, plan.band_sigma[-1, idx], rtol=1e-6, atol=1e-9)

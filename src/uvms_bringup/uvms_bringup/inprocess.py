@@ -45,6 +45,14 @@ def _ns(t: float) -> int:
     return int(msg.sec) * 1_000_000_000 + int(msg.nanosec)
 
 
+def _exact_path(plan: Any) -> Any:
+    """Return the planner node's ``/uvms/reference/exact_task_path`` message of ``plan``."""
+    from uvms_planner import planner_node
+
+    return planner_node.exact_path_message(plan, planner_node.load_model(
+        plan.config.model_config))
+
+
 def run_in_process(
     run_dir: Path,
     params: Mapping[str, Mapping[str, Any]],
@@ -79,6 +87,8 @@ def run_in_process(
         writer = BagWriter(run_dir / 'bag', metadata={**metadata, 'mode': 'in_process'})
         writer.write(names.REFERENCE_TRAJECTORY_TOPIC, plan_msg, _ns(start))
         writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
+        writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
+                     _ns(start))
 
     ee = np.empty((steps, 3))
     wall0 = time.monotonic()  # the loop only, as the graph's wall time starts at t = 0

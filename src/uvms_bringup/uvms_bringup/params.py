@@ -47,8 +47,42 @@ def model_actuators_for(scenario_file: Path) -> tuple[str, ...] | None:
     return tuple([t.name for t in cfg.thrusters] + [lk.joint.name for lk in cfg.links])
 
 
+def availability_schedule(scenario: Scenario) -> dict[str, list[Any]]:
+    """Return the plant's actuator availability over time (``feasibility.faults.*``).
+
+    From the scenario's plant events (``inject_fault``, ``restore``, ``efficiency``), the
+    plant's effective efficiency after each (0 while failed, else the last
+    ``efficiency`` value), as ``cores.apply_event`` and sim_node apply them. The
+    allocator-side ``report_*`` events do not change what the plant can do.
+    """
+    failed: set[str] = set()
+    eff: dict[str, float] = {}
+    times: list[float] = []
+    acts: list[str] = []
+    values: list[float] = []
+    for e in scenario.events:
+        if e.kind not in ('inject_fault', 'restore', 'efficiency'):
+            continue
+        if e.kind == 'inject_fault':
+            failed.add(e.actuator)
+        elif e.kind == 'restore':
+            failed.discard(e.actuator)
+        else:
+            eff[e.actuator] = e.value
+        times.append(float(e.at))
+        acts.append(e.actuator)
+        values.append(0.0 if e.actuator in failed else eff.get(e.actuator, 1.0))
+    return {'feasibility.faults.times': times, 'feasibility.faults.actuators': acts,
+            'feasibility.faults.efficiencies': values}
+
+
 def planner_parameters(scenario: Scenario, method: str) -> dict[str, Any]:
-    """``ros__parameters`` of planner_node (flat, dotted)."""
+    """``ros__parameters`` of planner_node (flat, dotted).
+
+    ``time_scaling: auto_common`` is planned here as ``auto`` (each method's shortest
+    feasible period); :func:`node_parameters` then fixes the common period.
+    """
+    mode = 'auto' if scenario.time_scaling == 'auto_common' else scenario.time_scaling
     p: dict[str, Any] = {
         'use_sim_time': True,
         'method': method,
@@ -56,7 +90,8 @@ def planner_parameters(scenario: Scenario, method: str) -> dict[str, Any]:
         'initial_state_source': 'configured',
         'start_time': 0.0,
         'periods': max(1, math.ceil(scenario.duration_periods - 1e-9)),
-        'time_scaling.mode': scenario.time_scaling,
+        'time_scaling.mode': mode,
+        **availability_schedule(scenario),
     }
     for key, value in scenario.path.items():
         if key == 'size_m':
@@ -143,11 +178,13 @@ def node_parameters(scenario: Scenario, method: str, run_dir: Path,
     to validate the planner parameters before any node starts and to know the run's end
     (with ``time_scaling: auto`` the period is the planner's choice).
     """
-    planner = planner_parameters(scenario, method)
-    planner = deep_merge(planner, _flatten(scenario.overrides.get('planner', {})))
+    planner = _planner_with_overrides(scenario, method)
+    if scenario.time_scaling == 'auto_common':
+        planner['time_scaling.mode'] = 'none'
+        planner['path.period'] = common_period(scenario)
     planned = build_planner(planner)
     plan = planned[0]
-    end = plan.start_time + scenario.duration_periods * _plan_period(plan)
+    end = run_end(plan, scenario.duration_periods)
     end = round(end * scenario.control_rate_hz) / scenario.control_rate_hz
     late = [e for e in scenario.events if e.at > end + 1e-9]
     if late:
@@ -167,6 +204,45 @@ def node_parameters(scenario: Scenario, method: str, run_dir: Path,
     # Not a node's parameters: what the run needs besides (never written to a params file).
     out['_run'] = {'end_time_s': end, 'planned': planned}
     return out
+
+
+def _planner_with_overrides(scenario: Scenario, method: str) -> dict[str, Any]:
+    return deep_merge(planner_parameters(scenario, method),
+                      _flatten(scenario.overrides.get('planner', {})))
+
+
+_COMMON_CACHE: dict[str, float] = {}
+
+
+def common_period(scenario: Scenario) -> float:
+    """``time_scaling: auto_common``: the longest of the methods' ``auto`` periods (s).
+
+    Every method of the scenario (not only the ones run) is planned with ``auto``, so a
+    run of one method gets the same period as a run of all; memoized per process on the
+    planner parameters.
+    """
+    periods = []
+    for m in scenario.methods:
+        params = _planner_with_overrides(scenario, m)
+        key = json.dumps(params, sort_keys=True, default=str)
+        if key not in _COMMON_CACHE:
+            _COMMON_CACHE[key] = _plan_period(build_planner(params)[0])
+        periods.append(_COMMON_CACHE[key])
+    return float(max(periods))
+
+
+def run_end(plan: Any, duration_periods: float) -> float:
+    """Sim time at which a run of ``duration_periods`` periods ends (s).
+
+    The run covers the lead-in, ``duration_periods`` periods and, when they are all the
+    plan's periods, the lead-out: a whole run ends at the plan's end, at rest.
+    """
+    period = _plan_period(plan)
+    lead_in = float(getattr(plan, 'lead_in', 0.0))
+    planned = float(plan.config.periods) if hasattr(plan, 'config') else math.inf
+    if duration_periods >= planned - 1e-9:
+        return float(plan.start_time + plan.duration)
+    return float(plan.start_time + lead_in + duration_periods * period)
 
 
 def end_time(scenario: Scenario, node_params: Mapping[str, Any]) -> float:

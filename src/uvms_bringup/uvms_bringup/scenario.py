@@ -23,7 +23,7 @@ from uvms_msgs_py import names
 METHODS: tuple[str, ...] = ('udmp_partial', 'udmp_total', 'cmp')
 ALLOCATIONS: tuple[str, ...] = ('fault_saturation', 'baseline')
 TIMINGS: tuple[str, ...] = ('lockstep', 'realtime')
-TIME_SCALINGS: tuple[str, ...] = ('none', 'auto')
+TIME_SCALINGS: tuple[str, ...] = ('none', 'auto', 'auto_common')
 EVENT_KINDS: tuple[str, ...] = (
     'inject_fault',  # the plant's actuator fails (simulator service)
     'restore',  # the plant's actuator recovers (simulator service)

@@ -160,6 +160,18 @@ class UvmsModel:
         self.actuator_min.setflags(write=False)  # limits of the model: not to be edited
         self.actuator_max.setflags(write=False)
 
+    def kernel_arrays(self) -> tuple[np.ndarray, ...]:
+        """Return the packed arrays the compiled kernels take (read-only views).
+
+        ``(tree, axes, inertia, restoring, drag6, strip, ee, gravity_dir, added,
+        current)``, in the argument order of :mod:`uvms_model.kernels` (e.g.
+        ``kernels.bias``, ``kernels.inverse_dynamics``): what a package with its own
+        compiled loop over the model (the planner's kernel) passes on. ``added`` is the
+        added-mass part of the body inertias; ``current`` is still water (zeros).
+        """
+        return (self._tree, self._axes, self._inertia, self._restoring, self._drag6,
+                self._strip, self._ee, self._gravity_dir, self._added, self._no_current)
+
     # ------------------------------------------------------------------ helpers
     def _vec(self, x: ArrayLike, size: int, name: str) -> FloatArray:
         """``x`` as the contiguous, writeable float64 vector the kernels are compiled for.

@@ -95,6 +95,7 @@ GROUND_TRUTH_JOINTS_TOPIC = '/uvms/ground_truth/joints'
 GROUND_TRUTH_END_EFFECTOR_TOPIC = '/uvms/ground_truth/end_effector'
 REFERENCE_TRAJECTORY_TOPIC = '/uvms/reference/joint_trajectory'
 REFERENCE_TASK_PATH_TOPIC = '/uvms/reference/task_path'
+REFERENCE_EXACT_TASK_PATH_TOPIC = '/uvms/reference/exact_task_path'
 REFERENCE_SETPOINT_TOPIC = '/uvms/reference/setpoint'
 ACTUATORS_COMMAND_TOPIC = '/uvms/actuators/command'
 ACTUATORS_APPLIED_TOPIC = '/uvms/actuators/applied'
@@ -216,6 +217,11 @@ TOPICS: tuple[Topic, ...] = (
     Topic(REFERENCE_TASK_PATH_TOPIC, 'nav_msgs/msg/Path', 'QOS_LATCHED',
           f'{WORLD_FRAME} -> {END_EFFECTOR_FRAME}', 'm, quaternion', PLANNER_NODE,
           'desired end-effector path'),
+    Topic(REFERENCE_EXACT_TASK_PATH_TOPIC, 'nav_msgs/msg/Path', 'QOS_LATCHED',
+          f'{WORLD_FRAME} -> {END_EFFECTOR_FRAME}', 'm, quaternion', PLANNER_NODE,
+          "the scenario's exact task path (e.g. the square itself, not its Fourier series "
+          'or corner blends) at the plan\'s path phase, stamped at plan times: the one '
+          'reference every method is measured against'),
     Topic(REFERENCE_SETPOINT_TOPIC, 'trajectory_msgs/msg/JointTrajectory', 'QOS_STREAM',
           'generalized coordinates (model convention, NED/FRD)',
           'm, rad; m/s, rad/s; m/s^2, rad/s^2', ALLOCATOR_NODE,

@@ -28,6 +28,8 @@ VEHICLE_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 ANCHORS = ("start", "center")
 POLICIES = ("reassign", "filter")
 SCALINGS = ("none", "auto")
+AVAILABILITY = ("scheduled", "worst_bracket")
+LEVEL_POLICIES = ("warn", "refuse")
 INITIAL_SOURCES = ("configured", "measured")
 # NOTES.md: a bent arm keeps clear of the straight-arm singularity on the square.
 DEFAULT_INITIAL_Q = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, -1.6, -0.4)
@@ -85,7 +87,7 @@ class PlannerConfig:
     path_coordinates: tuple[str, ...] = ("x", "y", "z")
     waypoints: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
     subsystems: tuple[Subsystem, ...] = (
-        Subsystem("vehicle", VEHICLE_COORDINATES, 0.15, 0.7, 2.0e-3),
+        Subsystem("vehicle", ("x", "y", "z", "yaw"), 0.15, 0.7, 2.0e-3),
         Subsystem("arm", ("joints",), 1.5, 0.5, 2.0e-3),
     )
     weight_exponent: float = 1.0
@@ -103,12 +105,26 @@ class PlannerConfig:
     singularity_avoidance_threshold: float = 0.8
     singularity_avoidance_gain: float = 5.0
     singularity_gradient_rate_hz: float = 200.0
-    time_scaling: str = "none"
-    limit_fraction: float = 0.9
+    time_scaling: str = "auto"
+    limit_fraction: float = 0.8
     max_scale: float = 8.0
     scale_tolerance: float = 0.02
     scan_step: float = 0.05
     feasibility_rate_hz: float = 100.0
+    fault_times: tuple[float, ...] = ()
+    fault_actuators: tuple[str, ...] = ()
+    fault_efficiencies: tuple[float, ...] = ()
+    availability: str = "scheduled"
+    ensemble_size: int = 3
+    ensemble_scale: float = 0.1
+    ensemble_seed: int = 11
+    thruster_time_constant: float = 0.1
+    joint_time_constant: float = 0.02
+    bound_lp: bool = True
+    lead_in_periods: float = 0.5
+    lead_out_periods: float = 0.5
+    level_max_angle: float = 0.0524
+    level_policy: str = "warn"
     cmp_blend_fraction: float = 0.2
     cmp_vertices: int = 64
 
@@ -204,6 +220,20 @@ _FIELD_OF_PARAM: dict[str, str] = {
     "time_scaling.tolerance": "scale_tolerance",
     "time_scaling.scan_step": "scan_step",
     "feasibility.rate_hz": "feasibility_rate_hz",
+    "feasibility.faults.times": "fault_times",
+    "feasibility.faults.actuators": "fault_actuators",
+    "feasibility.faults.efficiencies": "fault_efficiencies",
+    "feasibility.availability": "availability",
+    "feasibility.ensemble.size": "ensemble_size",
+    "feasibility.ensemble.scale": "ensemble_scale",
+    "feasibility.ensemble.seed": "ensemble_seed",
+    "feasibility.lag.thruster_time_constant": "thruster_time_constant",
+    "feasibility.lag.joint_time_constant": "joint_time_constant",
+    "feasibility.bound_lp": "bound_lp",
+    "lead.in_periods": "lead_in_periods",
+    "lead.out_periods": "lead_out_periods",
+    "level.max_roll_pitch": "level_max_angle",
+    "level.policy": "level_policy",
     "cmp.blend_fraction": "cmp_blend_fraction",
     "cmp.vertices": "cmp_vertices",
 }
@@ -466,12 +496,66 @@ def _build(params: dict[str, Any]) -> PlannerConfig:
     out["feasibility_rate_hz"] = _real(
         "feasibility.rate_hz", kw.get("feasibility_rate_hz", base.feasibility_rate_hz), 1.0,
         out["internal_rate_hz"])
+    _faults(kw, base, out)
+    out["availability"] = _choice("feasibility.availability",
+                                  kw.get("availability", base.availability), AVAILABILITY)
+    out["ensemble_size"] = _int("feasibility.ensemble.size",
+                                kw.get("ensemble_size", base.ensemble_size), 0, 32)
+    out["ensemble_scale"] = _real("feasibility.ensemble.scale",
+                                  kw.get("ensemble_scale", base.ensemble_scale), 0.0, 0.5)
+    out["ensemble_seed"] = _int("feasibility.ensemble.seed",
+                                kw.get("ensemble_seed", base.ensemble_seed), 0, 2 ** 31 - 1)
+    out["thruster_time_constant"] = _real(
+        "feasibility.lag.thruster_time_constant",
+        kw.get("thruster_time_constant", base.thruster_time_constant), 0.0, 10.0)
+    out["joint_time_constant"] = _real(
+        "feasibility.lag.joint_time_constant",
+        kw.get("joint_time_constant", base.joint_time_constant), 0.0, 10.0)
+    out["bound_lp"] = _bool("feasibility.bound_lp", kw.get("bound_lp", base.bound_lp))
+    out["lead_in_periods"] = _real("lead.in_periods",
+                                   kw.get("lead_in_periods", base.lead_in_periods), 0.0, 10.0)
+    out["lead_out_periods"] = _real("lead.out_periods",
+                                    kw.get("lead_out_periods", base.lead_out_periods), 0.0,
+                                    10.0)
+    out["level_max_angle"] = _real("level.max_roll_pitch",
+                                   kw.get("level_max_angle", base.level_max_angle), 0.0,
+                                   math.pi / 2, lo_open=True)
+    out["level_policy"] = _choice("level.policy", kw.get("level_policy", base.level_policy),
+                                  LEVEL_POLICIES)
     out["cmp_blend_fraction"] = _real(
         "cmp.blend_fraction", kw.get("cmp_blend_fraction", base.cmp_blend_fraction), 0.0, 1.0,
         lo_open=True)
     out["cmp_vertices"] = _int("cmp.vertices", kw.get("cmp_vertices", base.cmp_vertices), 3,
                                10000)
     return PlannerConfig(**out)
+
+
+def _bool(name: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise _fail(name, "must be true or false", value)
+    return value
+
+
+def _faults(kw: dict[str, Any], base: PlannerConfig, out: dict[str, Any]) -> None:
+    """Validate the availability schedule: parallel arrays (sim time, actuator, efficiency)."""
+    times = _reals("feasibility.faults.times", kw.get("fault_times", base.fault_times))
+    acts = kw.get("fault_actuators", base.fault_actuators)
+    if isinstance(acts, str | bytes) or not isinstance(acts, Sequence) or not all(
+            isinstance(a, str) and a for a in acts):
+        raise _fail("feasibility.faults.actuators", "must be an array of actuator names", acts)
+    effs = _reals("feasibility.faults.efficiencies",
+                  kw.get("fault_efficiencies", base.fault_efficiencies))
+    if not len(times) == len(acts) == len(effs):
+        raise _fail("feasibility.faults.actuators", f"feasibility.faults.times, .actuators "
+                    f"and .efficiencies must have the same length (got {len(times)}, "
+                    f"{len(acts)}, {len(effs)})", acts)
+    for i, (t, e) in enumerate(zip(times, effs, strict=True)):
+        if t < 0.0:
+            raise _fail(f"feasibility.faults.times[{i}]", "must be >= 0 (sim time, s)", t)
+        if not 0.0 <= e <= 1.0:
+            raise _fail(f"feasibility.faults.efficiencies[{i}]", "must be in [0, 1]", e)
+    out["fault_times"], out["fault_actuators"], out["fault_efficiencies"] = (
+        times, tuple(acts), effs)
 
 
 def _check_waypoints(wp: Mapping[str, tuple[float, ...]], coords: Sequence[str],

@@ -1,18 +1,35 @@
-"""Dynamic feasibility of a plan: the actuator efforts it needs, against their limits.
+"""Dynamic feasibility of a plan: the actuator efforts it needs, phase by phase.
 
-Along the plan, the generalized forces come from the model's inverse dynamics
-(Eq. 8: ``tau = M wdot + C w + D w + G`` with ``w = B^-1 qdot``,
-``wdot = B^-1 (qddot - Bdot w)``, Eqs. 11-12), and the actuator efforts from the
-limit-normalised least-norm allocation over all actuators
-``F = L (E L)^+ tau``, ``L = diag(max(|F_min|, |F_max|))``: it minimises
-``sum (F_i / L_i)^2``, so no actuator is loaded far beyond the others when another
-combination exists (the paper's Eq. 14 with ``W^-1 = L^2``). The joints have one
-actuator each, so their torques are exactly the joint rows of ``tau``.
+Along the plan the generalized forces come from the model's inverse dynamics (Eq. 8:
+``tau = M wdot + C w + D w + G`` with ``w = B^-1 qdot``, ``wdot = B^-1 (qddot - Bdot w)``,
+Eqs. 11-12). The plan is split into *phases*, the intervals between changes of the
+actuator availability (the scenario's faults, ``feasibility.faults.*``), and each phase is
+allocated with the actuators it has:
+
+- an actuator at efficiency ``e`` produces ``e`` times its command and keeps its command
+  limits, i.e. its column of ``E`` is scaled by ``e`` (``E_eff = E diag(e)``; ``e = 0``:
+  failed). The plant applies the same semantics (project-wide decision, docs/planner.md);
+- the *rule* is the allocator's own one inside the limits, the minimum-norm allocation
+  ``F = Gamma E_eff^T (E_eff Gamma E_eff^T)^-1 tau`` with ``Gamma = diag(psi)``,
+  ``psi_i = 1`` for a working and 0 for a failed actuator (Eqs. 14-15; ``eta F = c`` is
+  ``E F = M B^-1 c``, so the minimum-norm solution in ``eta`` is that of ``E``);
+- the *bound* is an independent min-max linear programme per sample (scipy's HiGHS):
+  ``min t`` s.t. ``E_eff F = tau``, ``-t |F_min,i| <= F_i <= t F_max,i``: no allocator can
+  need less of its most loaded actuator than ``t``. Where the allocation is unique (as
+  many working actuators as rows in each block, e.g. thrusters 1 and 5 failed) the rule
+  and the bound agree; elsewhere the bound is lower or equal.
+
+The demand can include a model-error ensemble (the worst over perturbed copies of the
+model) and the lead a lag-compensating controller commands (``tau + T_c dtau/dt``, the
+actuators' first-order time constant per row). The joints have one actuator each, so
+their torques are exactly the joint rows of ``tau``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +38,51 @@ from uvms_model import UvmsModel
 from uvms_planner import kernel
 
 FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Phase:
+    """An interval of constant actuator availability (plan time, s)."""
+
+    name: str
+    start: float
+    end: float
+    efficiency: FloatArray  # (p,) 0 = failed, 1 = healthy
+
+
+@dataclass(frozen=True)
+class PhaseReport:
+    """Demand of one phase.
+
+    Attributes
+    ----------
+    name : str
+        e.g. ``0.0-6.0 s: all healthy`` or ``6.0-40.1 s: thruster_1 0, thruster_5 0``.
+    start, end : float
+        Plan time (s).
+    efficiency : (p,) array
+    peak_rule : (p,) array
+        Peak demand per actuator by the allocator's rule (fraction of the limit on its
+        side; ensemble worst and lag lead included when configured).
+    peak_bound : float
+        Peak over the phase of the per-sample min-max bound (LP, nominal model, same
+        ``tau``); NaN when the LP was not evaluated.
+    bound_demand : (p,) array
+        Per actuator, the peak of the LP solution's demand (one optimal allocation; not
+        unique); NaN when not evaluated.
+    residual : float
+        Peak of ``|E_eff F - tau|`` (N, N m): > 0 when the working actuators cannot
+        produce ``tau`` at all (the phase is infeasible whatever the limits).
+    """
+
+    name: str
+    start: float
+    end: float
+    efficiency: FloatArray
+    peak_rule: FloatArray
+    peak_bound: float
+    bound_demand: FloatArray
+    residual: float
 
 
 @dataclass(frozen=True)
@@ -33,19 +95,19 @@ class FeasibilityReport:
     times : (K,) array
         Plan times of the evaluated samples (s).
     tau : (K, 6+n) array
-        Generalized forces (N, N m; body frame for the vehicle).
+        Generalized forces (N, N m; body frame for the vehicle), nominal model.
     efforts : (K, p) array
-        Allocated actuator efforts (N, N m).
+        Efforts by the rule in each sample's phase (N, N m), nominal model.
     demand : (K, p) array
-        Effort as a fraction of the limit on its side (1 = at the limit).
+        Worst (ensemble) effort as a fraction of the limit on its side (1 = at the limit).
     peak_fraction : (p,) array
-        Peak of ``demand`` per actuator.
-    time_beyond_limit : (p,) array
-        Time (s) with ``demand > 1``.
-    time_beyond_fraction : (p,) array
-        Time (s) with ``demand > limit_fraction``.
+        Peak of ``demand`` per actuator over the whole plan.
+    time_beyond_limit, time_beyond_fraction : (p,) arrays
+        Time (s) with ``demand > 1`` and ``> limit_fraction``.
     limit_fraction : float
-        The configured fraction (``time_scaling.limit_fraction``).
+    phases : tuple of PhaseReport
+    bound : (K,) array
+        Per-sample min-max bound (LP); NaN where not evaluated.
     """
 
     actuator_names: tuple[str, ...]
@@ -57,6 +119,8 @@ class FeasibilityReport:
     time_beyond_limit: FloatArray
     time_beyond_fraction: FloatArray
     limit_fraction: float
+    phases: tuple[PhaseReport, ...] = ()
+    bound: FloatArray | None = None
 
     @property
     def worst(self) -> tuple[str, float]:
@@ -65,27 +129,135 @@ class FeasibilityReport:
         return self.actuator_names[i], float(self.peak_fraction[i])
 
     @property
+    def unreachable(self) -> bool:
+        """Whether some phase cannot produce ``tau`` with its working actuators."""
+        return any(ph.residual > 1e-6 for ph in self.phases)
+
+    @property
     def feasible(self) -> bool:
-        """Whether every actuator stays within ``limit_fraction`` of its limit."""
-        return bool(np.all(self.peak_fraction <= self.limit_fraction))
+        """Every actuator within ``limit_fraction`` of its limit in every phase."""
+        return bool(np.all(self.peak_fraction <= self.limit_fraction)) and not self.unreachable
 
 
-def allocate_least_norm(model: UvmsModel, tau: FloatArray) -> FloatArray:
-    """``F = L (E L)^+ tau`` for rows of ``tau`` (K, 6+n): efforts (K, p) in N, N m."""
-    E = model.actuator_matrix()
-    lim = np.maximum(np.abs(model.actuator_min), np.abs(model.actuator_max))
-    pinv = np.linalg.pinv(E * lim)
-    return np.asarray((tau @ pinv.T) * lim)
+# --- availability ----------------------------------------------------------------------------
+def bracket_pairs(n_thrusters: int) -> list[tuple[int, int]]:
+    """Thruster index pairs ``(k, k + n/2)`` that share a bracket (uvms.yaml: k and k+4).
 
-
-def model_arrays(model: UvmsModel) -> tuple[np.ndarray, ...]:
-    """Return the model's packed kernel arrays (read-only views; see uvms_model.kernels).
-
-    The last two are the added-mass part of the inertias and the water velocity (still
-    water: the plan's drag and inverse dynamics are those of still water).
+    The model file has no bracket field; its layout comment (bracket k holds thrusters k
+    and k+4) is the convention for any even number of thrusters.
     """
-    return (model._tree, model._axes, model._inertia, model._restoring, model._drag6,
-            model._strip, model._ee, model._gravity_dir, model._added, model._no_current)
+    if n_thrusters % 2:
+        raise ValueError(f"feasibility.availability: worst_bracket needs an even number of "
+                         f"thrusters (k and k + n/2 share a bracket), the model has "
+                         f"{n_thrusters}")
+    h = n_thrusters // 2
+    return [(k, k + h) for k in range(h)]
+
+
+def availability_phases(actuator_names: Sequence[str], n_thrusters: int, duration: float,
+                        fault_times: Sequence[float], fault_actuators: Sequence[str],
+                        fault_efficiencies: Sequence[float], start_time: float = 0.0,
+                        mode: str = "scheduled") -> list[Phase]:
+    """Phases of constant availability over plan time ``[0, duration]`` (s).
+
+    ``scheduled``: the schedule ``(time (sim s), actuator, efficiency)`` applied in time
+    order from all healthy; an entry at or before ``start_time`` holds from the plan's
+    start. ``worst_bracket``: one phase per bracket, each the whole plan without that
+    bracket (the schedule is not used): a plan feasible in all of them survives the loss
+    of any one bracket at any time.
+    """
+    names = list(actuator_names)
+    p = len(names)
+    if mode == "worst_bracket":
+        out = []
+        for a, b in bracket_pairs(n_thrusters):
+            e = np.ones(p)
+            e[[a, b]] = 0.0
+            out.append(Phase(f"0-{duration:.1f} s: without bracket {a + 1} ({names[a]}, "
+                             f"{names[b]})", 0.0, duration, e))
+        return out
+    e = np.ones(p)
+    events = sorted(zip((float(t) - start_time for t in fault_times), fault_actuators,
+                        (float(v) for v in fault_efficiencies), strict=True),
+                    key=lambda x: x[0])
+    cuts: list[tuple[float, FloatArray]] = []
+    for t, name, value in events:
+        e = e.copy()
+        e[names.index(name)] = value
+        t = max(0.0, t)
+        if t >= duration:
+            break
+        if cuts and abs(cuts[-1][0] - t) < 1e-12:
+            cuts[-1] = (t, e)
+        else:
+            cuts.append((t, e))
+    starts = [(0.0, np.ones(p))] + cuts
+    if len(starts) > 1 and starts[1][0] == 0.0:
+        starts = starts[1:]
+    phases = []
+    for i, (t0, eff) in enumerate(starts):
+        t1 = starts[i + 1][0] if i + 1 < len(starts) else duration
+        bad = [f"{names[j]} {eff[j]:g}" for j in range(p) if eff[j] != 1.0]
+        phases.append(Phase(f"{t0:.1f}-{t1:.1f} s: {', '.join(bad) or 'all healthy'}", t0, t1,
+                            eff))
+    return phases
+
+
+# --- allocation -----------------------------------------------------------------------------
+def allocate_min_norm(E: FloatArray, efficiency: FloatArray, tau: FloatArray
+                      ) -> tuple[FloatArray, FloatArray]:
+    """Allocate rows of ``tau`` (K, 6+n) by the allocator's rule inside the limits (Eqs. 14-15).
+
+    ``F = Gamma E_eff^T (E_eff Gamma E_eff^T)^+ tau``, ``E_eff = E diag(e)``,
+    ``Gamma = diag(psi)``, ``psi_i = 1`` if ``e_i > 0`` else 0. Returns the efforts
+    ``(K, p)`` (N, N m: commands, before the efficiency) and the residual
+    ``|E_eff F - tau|`` per sample (0 when the working actuators span ``tau``).
+    """
+    e = np.asarray(efficiency, dtype=np.float64)
+    ee = E * e
+    psi = (e > 0.0).astype(np.float64)
+    a = ee * psi
+    pinv = psi[:, None] * ee.T @ np.linalg.pinv(a @ ee.T)
+    F = tau @ pinv.T
+    res = np.linalg.norm(F @ ee.T - tau, axis=1)
+    return np.asarray(F), np.asarray(res)
+
+
+def minmax_bound(E: FloatArray, efficiency: FloatArray, lo: FloatArray, hi: FloatArray,
+                 tau: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Per-sample min-max demand (LP, HiGHS): no allocation needs less than this.
+
+    ``min t`` s.t. ``E_eff F = tau``, ``-t |lo_i| <= F_i <= t hi_i``, failed actuators
+    fixed at 0. Returns ``t`` (K,) (inf where infeasible) and the solution's per-actuator
+    demand (K, p).
+    """
+    from scipy.optimize import linprog
+
+    e = np.asarray(efficiency, dtype=np.float64)
+    ee = E * e
+    dof, p = ee.shape
+    a_eq = np.hstack([ee, np.zeros((dof, 1))])
+    a_ub = np.vstack([np.hstack([np.eye(p), -hi[:, None]]),
+                      np.hstack([-np.eye(p), -np.abs(lo)[:, None]])])
+    b_ub = np.zeros(2 * p)
+    c = np.zeros(p + 1)
+    c[-1] = 1.0
+    bounds = [(None, None) if e[i] > 0.0 else (0.0, 0.0) for i in range(p)] + [(0.0, None)]
+    t = np.full(tau.shape[0], np.inf)
+    dem = np.full((tau.shape[0], p), np.nan)
+    for k in range(tau.shape[0]):
+        r = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=tau[k], bounds=bounds,
+                    method="highs")
+        if r.status == 0:
+            t[k] = r.x[-1]
+            F = r.x[:-1]
+            dem[k] = np.where(F >= 0.0, F / hi, F / lo)
+    return t, dem
+
+
+def demand_fraction(F: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """Effort as a fraction of the limit on its side (1 = at the limit)."""
+    return np.asarray(np.where(F >= 0.0, F / hi, F / lo))
 
 
 def generalized_forces(model: UvmsModel, q: FloatArray, qd: FloatArray,
@@ -97,18 +269,70 @@ def generalized_forces(model: UvmsModel, q: FloatArray, qd: FloatArray,
     """
     return np.asarray(kernel.generalized_forces(
         np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(qd, dtype=np.float64),
-        np.ascontiguousarray(qdd, dtype=np.float64), *model_arrays(model)))
+        np.ascontiguousarray(qdd, dtype=np.float64), model.kernel_arrays()))
+
+
+def commanded_forces(tau: FloatArray, dt: float, time_constants: FloatArray) -> FloatArray:
+    """Return ``tau + T_c dtau/dt`` per row (what a lag-compensating law commands).
+
+    A controller that inverts a first-order actuator lag of time constant ``T_c`` (s, per
+    generalized coordinate) asks the actuators for this.
+    """
+    if not np.any(time_constants > 0.0) or tau.shape[0] < 2:
+        return tau
+    return np.asarray(tau + np.gradient(tau, dt, axis=0) * time_constants)
 
 
 def feasibility(model: UvmsModel, times: FloatArray, q: FloatArray, qd: FloatArray,
-                qdd: FloatArray, limit_fraction: float) -> FeasibilityReport:
-    """Evaluate the demand of the samples given (every one weighs ``dt`` = their spacing)."""
-    tau = generalized_forces(model, q, qd, qdd)
-    F = allocate_least_norm(model, tau)
-    lo, hi = np.asarray(model.actuator_min), np.asarray(model.actuator_max)
-    demand = np.where(F >= 0.0, F / hi, F / lo)
+                qdd: FloatArray, limit_fraction: float, phases: Sequence[Phase] | None = None,
+                ensemble: Sequence[UvmsModel] = (), time_constants: FloatArray | None = None,
+                bound: bool = False) -> FeasibilityReport:
+    """Evaluate the demand of the samples given (each weighs ``dt`` = their spacing).
+
+    Parameters
+    ----------
+    phases : phases of availability (default: one phase, all healthy)
+    ensemble : further (perturbed) models; the demand is the worst over them and ``model``
+    time_constants : (6+n,) first-order lag per row (s) compensated by the controller
+    bound : evaluate the min-max LP per sample (slow: about 1 ms per sample)
+    """
     dt = float(times[1] - times[0]) if times.size > 1 else 0.0
+    if phases is None:
+        phases = [Phase("all healthy", 0.0, float(times[-1]) if times.size else 0.0,
+                        np.ones(model.n_actuators))]
+    tc = np.zeros(model.dof) if time_constants is None else np.asarray(time_constants)
+    E = model.actuator_matrix()
+    lo, hi = np.asarray(model.actuator_min), np.asarray(model.actuator_max)
+    tau = generalized_forces(model, q, qd, qdd)
+    taus = [commanded_forces(tau, dt, tc)] + [
+        commanded_forces(generalized_forces(m, q, qd, qdd), dt, tc) for m in ensemble]
+    K, p = times.size, model.n_actuators
+    F = np.zeros((K, p))
+    demand = np.zeros((K, p))
+    lp = np.full(K, np.nan)
+    reports = []
+    last = len(phases) - 1
+    for i, ph in enumerate(phases):
+        sel = (times >= ph.start - 1e-9) & ((times < ph.end - 1e-9) | (i == last))
+        if not np.any(sel):
+            continue
+        f0, res = allocate_min_norm(E, ph.efficiency, taus[0][sel])
+        F[sel] = f0
+        d = demand_fraction(f0, lo, hi)
+        for t_m in taus[1:]:
+            d = np.maximum(d, demand_fraction(allocate_min_norm(E, ph.efficiency, t_m[sel])[0],
+                                              lo, hi))
+        d[:, ph.efficiency == 0.0] = 0.0
+        demand[sel] = d
+        if bound:
+            t_lp, d_lp = minmax_bound(E, ph.efficiency, lo, hi, taus[0][sel])
+            lp[sel] = t_lp
+            peak_b, bdem = float(np.max(t_lp)), np.nanmax(d_lp, axis=0)
+        else:
+            peak_b, bdem = math.nan, np.full(p, np.nan)
+        reports.append(PhaseReport(ph.name, ph.start, ph.end, np.asarray(ph.efficiency),
+                                   d.max(axis=0), peak_b, bdem, float(np.max(res))))
     return FeasibilityReport(
         tuple(model.actuator_names), times, tau, F, demand, demand.max(axis=0),
         dt * np.sum(demand > 1.0, axis=0), dt * np.sum(demand > limit_fraction, axis=0),
-        float(limit_fraction))
+        float(limit_fraction), tuple(reports), lp)

@@ -1,4 +1,4 @@
-"""Compiled (numba) integration of the joint-space reference (Eqs. 7, 24, 25).
+"""Compiled (numba) integration of the joint-space reference (Eqs. 3-7, 24, 25).
 
 One call integrates the whole plan: per step the model's kinematics, ``Jdot`` by a
 second-order backward difference of ``J`` along the plan, the drag gradient, one range
@@ -390,192 +390,242 @@ def drag_gradient(q: np.ndarray, qd: np.ndarray, position_time: float, tree: np.
     return g
 
 
+# --- the integration of the plan ------------------------------------------------------------
+# Indices of the packed scalar parameters of :func:`integrate` (``gains``, float64) ...
+G_K_EXCHANGE, G_D_EXCHANGE, G_KP, G_KD, G_K_POST, G_D_POST, G_POSITION_TIME = 0, 1, 2, 3, 4, 5, 6
+G_RANK_TOL, G_SING_THRESHOLD, G_SING_MAX_DAMPING, G_AVOID_THRESHOLD, G_AVOID_GAIN = (
+    7, 8, 9, 10, 11)
+N_GAINS = 12
+# ... and of the integer ones (``ints``, int64): rates, policy and the input segments
+I_DRAG_EVERY, I_AVOID_EVERY, I_POLICY, I_N_IN, I_PER, I_N_PERIODIC, I_OFFSET = (
+    0, 1, 2, 3, 4, 5, 6)
+N_INTS = 7
+
+
 @_jit
-def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, per: int,
-              rows: np.ndarray,
-              band_acc: np.ndarray, band_vel: np.ndarray, k_exchange: float,
-              d_exchange: float, x_ref: np.ndarray, v_ref: np.ndarray,
-              a_ref: np.ndarray, winv: np.ndarray, kappa: np.ndarray, drag_on: bool,
-              position_time: float, drag_every: int, k_post: float, d_post: float,
-              q_rest: np.ndarray,
-              policy: int, rank_tol: float, kp: float, kd: float,
-              sing_threshold: float, sing_max_damping: float, avoid_threshold: float,
-              avoid_gain: float, avoid_every: int, tree: np.ndarray,
-              axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
-              drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray, gdir: np.ndarray,
-              added: np.ndarray, current: np.ndarray
-              ) -> tuple[np.ndarray, ...]:
+def input_index(k: int, ints: np.ndarray) -> int:
+    """Row of the path inputs that step ``k`` reads (lead-in, periodic, lead-out).
+
+    The inputs hold ``n_in`` lead-in samples, one period of ``per`` samples and the
+    lead-out (with the plan's last sample): step ``k < n_in`` reads row ``k``; the
+    periodic part (``n_periodic`` steps) reads row ``n_in + (k - n_in + offset) % per``,
+    ``offset`` = the path phase (in steps) where the lead-in ends; the rest reads the
+    lead-out rows in order. The inputs cost one period, whatever the plan's length.
+    """
+    n_in = ints[I_N_IN]
+    if k < n_in:
+        return k
+    kk = k - n_in
+    if kk < ints[I_N_PERIODIC]:
+        return n_in + (kk + ints[I_OFFSET]) % ints[I_PER]
+    return n_in + ints[I_PER] + kk - ints[I_N_PERIODIC]
+
+
+@_jit
+def _jdot(k: int, q: np.ndarray, qd: np.ndarray, jr: np.ndarray, j_prev1: np.ndarray,
+          j_prev2: np.ndarray, dt: float, rows: np.ndarray, tree: np.ndarray,
+          axes: np.ndarray, ee: np.ndarray) -> np.ndarray:
+    """``Jdot`` along the plan: second-order backward difference of ``J`` (Eq. 4's term).
+
+    The first two steps difference along ``qdot`` instead (two kinematics calls).
+    """
+    if k >= 2:
+        return (3.0 * jr - 4.0 * j_prev1 + j_prev2) / (2.0 * dt)
+    eps = 1e-6
+    _, jp = task_kinematics(q + eps * qd, rows, tree, axes, ee)
+    _, jm = task_kinematics(q - eps * qd, rows, tree, axes, ee)
+    return (jp - jm) / (2.0 * eps)
+
+
+@_jit
+def _avoidance(q: np.ndarray, smin: float, sw: np.ndarray, rows: np.ndarray, dt: float,
+               gains: np.ndarray, every: int, state: np.ndarray, age: np.ndarray,
+               tree: np.ndarray, axes: np.ndarray, ee: np.ndarray) -> np.ndarray:
+    """Singularity-avoidance null-space acceleration ``-dV/dq`` (docs/planner.md item 9).
+
+    ``V = k/2 (1 - s/s_a)_+^2`` on the fastest band's smallest retained singular value
+    ``s``; ``ds/dq`` differenced every ``every`` steps while active and linearly
+    extrapolated between (``state`` = [last gradient; its rate], ``age[0]`` = steps since,
+    -1 when inactive).
+    """
+    dof = q.shape[0]
+    s_a = gains[G_AVOID_THRESHOLD]
+    if smin >= s_a:
+        age[0] = -1
+        return np.zeros(dof)
+    if age[0] < 0 or age[0] >= every:
+        gs = singularity_gradient(q, rows, sw, gains[G_RANK_TOL], tree, axes, ee)
+        if age[0] >= 0:
+            state[1] = (gs - state[0]) / (every * dt)
+        else:
+            state[1] = 0.0
+        state[0] = gs
+        age[0] = 0
+    g_now = state[0] + (age[0] * dt) * state[1]
+    age[0] += 1
+    return (gains[G_AVOID_GAIN] * (1.0 - smin / s_a) / s_a) * g_now
+
+
+@_jit
+def null_space_acceleration(q: np.ndarray, qd_j: np.ndarray, q_rest: np.ndarray,
+                            kappa_j: float, grad: np.ndarray, avoid: np.ndarray,
+                            gains: np.ndarray) -> np.ndarray:
+    """``phidd_j`` of Eqs. 24-25: drag (Sec. 2.4), posture pull and avoidance.
+
+    ``phidd_j = -kappa_j grad p - k_post (q - q_rest) - d_post qdot_j - dV/dq``
+    (1/s^2 units per coordinate; ``grad`` from :func:`drag_gradient`).
+    """
+    return (-kappa_j * grad - gains[G_K_POST] * (q - q_rest) - gains[G_D_POST] * qd_j
+            + avoid)
+
+
+@_jit
+def band_acceleration(a: np.ndarray, sw: np.ndarray, mi: np.ndarray, md: np.ndarray,
+                      task_acc: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Eq. 24 (Eq. 25 for the second band; any number of bands), with ``A = J W^-1/2``.
+
+    ``qdd_j = W^-1/2 A^# task_acc + W^-1/2 (I - A^+ A) W^-1/2 phidd_j`` where
+    ``task_acc = xdd_j - Jdot qdot_j (+ reassigned and CLIK terms)``, ``A^# = A^T M_d``
+    (damped least squares, :func:`damped_band_inverse`), ``A^+ = A^T M``: ``W^-1/2 A^+``
+    is the weighted pseudoinverse ``J^+_W = W^-1 J^T (J W^-1 J^T)^-1`` of Eqs. 3-4 and the
+    null-space term is multiplied by ``W^-1/2`` on both sides, so a frozen coordinate
+    (zero inverse weight) is not moved by it either.
+    """
+    qj = sw * _mtv(a, _mv(md, task_acc))
+    phim = sw * phi
+    return qj + sw * (phim - _mtv(a, _mv(mi, _mv(a, phim))))
+
+
+@_jit
+def _record_damping(lam2: float, pr: np.ndarray, need: np.ndarray, real: np.ndarray,
+                    damped_sq: np.ndarray, damped_peak: np.ndarray) -> None:
+    """Accumulate the task acceleration that damping withheld in one band."""
+    if lam2 <= 0.0:
+        return
+    withheld = _mv(pr, need) - real
+    for i in range(need.shape[0]):
+        damped_sq[i] += withheld[i] * withheld[i]
+        damped_peak[i] = max(damped_peak[i], abs(withheld[i]))
+
+
+@_jit
+def _band_chain(k: int, q: np.ndarray, jr: np.ndarray, jdot: np.ndarray, qdb: np.ndarray,
+                corr: np.ndarray, grad: np.ndarray, band_acc_k: np.ndarray,
+                band_vel_k: np.ndarray, winv: np.ndarray, kappa: np.ndarray,
+                q_rest: np.ndarray, dint: np.ndarray, dvel: np.ndarray, qddb: np.ndarray,
+                gains: np.ndarray, ints: np.ndarray, dt: float, rows: np.ndarray,
+                avoid_state: np.ndarray, avoid_age: np.ndarray, out: tuple,
+                tree: np.ndarray, axes: np.ndarray, ee: np.ndarray) -> np.ndarray:
+    """One step of the bands, fastest first (Eqs. 6-7, 24-25); writes ``qddb``.
+
+    Each band's task acceleration ``xdd_j - Jdot qdot_j`` minus the band-share feedback
+    ``d_exchange d_j + k_exchange D_j`` (plus, with ``reassign``, what the faster bands
+    could not realize) goes through :func:`band_acceleration`; the CLIK correction
+    enters the fastest band and is always reassigned. Returns the task acceleration the
+    filter removed (``filter``; zero with ``reassign``).
+    """
+    unreal, lost, sigma_out, lam2_out, damped_sq, damped_peak = out
+    nb, m = winv.shape[0], rows.shape[0]
+    policy = ints[I_POLICY]
+    carry_n, carry_c, removed = np.zeros(m), np.zeros(m), np.zeros(m)
+    avoid = np.zeros(q.shape[0])
+    for j in range(nb - 1, -1, -1):
+        sw = np.sqrt(winv[j])
+        a = jr * sw
+        g, _, pr, mi, md, _, smin, lam2 = _band_factors(
+            a, gains[G_RANK_TOL], gains[G_SING_THRESHOLD], gains[G_SING_MAX_DAMPING])
+        sigma_out[j, k] = smin
+        lam2_out[j, k] = lam2
+        proj = _mm(g, md)  # a a^# = G M_d: the damped projector (P_r undamped)
+        if j == nb - 1 and gains[G_AVOID_GAIN] > 0.0:
+            avoid = _avoidance(q, smin, sw, rows, dt, gains, ints[I_AVOID_EVERY],
+                               avoid_state, avoid_age, tree, axes, ee)
+        dvel[j] = _mv(jr, qdb[j]) - band_vel_k[j]
+        if policy == POLICY_FILTER:  # only the realizable share feeds back
+            dvel[j] = _mv(pr, dvel[j])
+            dint[j] = _mv(pr, dint[j])
+        nominal = (band_acc_k[j] - _mv(jdot, qdb[j]) - gains[G_D_EXCHANGE] * dvel[j]
+                   - gains[G_K_EXCHANGE] * dint[j])
+        need = nominal + carry_n if policy == POLICY_REASSIGN else nominal
+        real = _mv(proj, need)
+        _record_damping(lam2, pr, need, real, damped_sq[j], damped_peak[j])
+        if policy == POLICY_REASSIGN:
+            carry_n = need - real
+            unreal[j, k] = carry_n
+        else:
+            unreal[j, k] = nominal - real
+            removed += nominal - real
+        cneed = carry_c + (corr if j == nb - 1 else np.zeros(m))
+        carry_c = cneed - _mv(proj, cneed)
+        phi = null_space_acceleration(q, qdb[j], q_rest, kappa[j], grad, avoid, gains)
+        qddb[j] = band_acceleration(a, sw, mi, md, need + cneed, phi)
+    lost[k] = carry_n + carry_c
+    return removed
+
+
+@_jit
+def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndarray,
+              inputs: tuple, gains: np.ndarray, ints: np.ndarray, winv: np.ndarray,
+              kappa: np.ndarray, q_rest: np.ndarray, mdl: tuple) -> tuple:
     """Integrate the band-wise joint accelerations of Eqs. 24-25 and sum them (Eq. 7).
 
-    Per band ``j`` (fastest first), with ``A_j = J W_j^-1/2`` and its SVD,
-    ``qdd_j = W_j^-1/2 A_j^+ (xdd_j - Jdot qdot_j) + W_j^-1/2 (I - A_j^+ A_j) W_j^-1/2 phidd_j``
-    (``J^+_W = W^-1/2 A^+``, the weighted pseudoinverse, rank-safe). The part of a band's
-    task acceleration outside ``range(A_j)`` is handed to the next slower band
-    (``policy`` reassign) or dropped (filter). A closed-loop inverse-kinematics term
-    ``kp e + kd edot`` on the summed task error enters the fastest band and is always
-    reassigned.
-    ``phidd_j = -kappa_j grad p - k_post (q - q_rest) - d_post qdot_j + phidd_s``.
-
-    Singularity robustness: every band maps with the damped inverse of
-    :func:`damped_band_inverse` (``lambda^2`` of :func:`damping_schedule`, threshold
-    ``sing_threshold``, ``lambda_max = sing_max_damping``); the part of the task
-    acceleration that damping withholds goes down the same chain as the rank loss.
-    ``phidd_s = avoid_gain (1 - s/s_a)_+ (d s/dq) / s_a`` is the gradient of the
-    potential ``V = avoid_gain/2 (1 - s/s_a)_+^2`` in the smallest retained singular
-    value ``s`` of the *fastest* band's matrix (``s_a = avoid_threshold``): inside the
-    slower bands' null space it moves the fast subsystem away from its singularity while
-    the slower ones keep the task (Case I: the vehicle takes over). ``s`` is the current
-    step's; ``ds/dq`` is differenced every ``avoid_every`` steps while active and
-    extrapolated linearly in between; zero when ``s >= s_a``.
-    Reassigning with a time-varying projector does not keep each band's share periodic
-    (the unrealizable part of a zero-mean acceleration need not have zero mean), so each
-    band's task velocity error ``d_j = J qdot_j - xdot_j`` and its integral ``D_j`` feed
-    back slowly: ``-d_exchange d_j - k_exchange D_j`` joins band ``j``'s task acceleration
-    (through the same chain), returning drifted content to the band it came from.
-
-    The path inputs ``band_acc, band_vel`` (nb, per, m) and ``x_ref, v_ref, a_ref``
-    (per, m) cover one period of ``per`` steps; step ``k`` reads sample ``k % per``
-    (the path is periodic: the inputs cost one period, whatever the plan's length).
-    Every per-step product is an explicit loop over the small matrices (numba's BLAS
-    call costs about 1 us each, several times the arithmetic).
+    ``inputs = (band_acc, band_vel, x_ref, v_ref, a_ref)``: the bands' task accelerations
+    and velocities (nb, L, m) and the target path, velocity and acceleration (L, m) over
+    the rows of :func:`input_index` (lead-in, one period, lead-out). ``gains`` and
+    ``ints`` are packed as ``G_*`` and ``I_*``; ``mdl`` is ``UvmsModel.kernel_arrays()``.
+    Per step: the task kinematics, ``Jdot`` (:func:`_jdot`), the CLIK correction
+    ``kp e + kd edot`` on the summed reference (drift), the drag gradient every
+    ``drag_every`` steps, the band chain (:func:`_band_chain`), then a
+    constant-acceleration step of ``q`` and of each band's ``qdot_j`` (docs/planner.md).
 
     Returns
     -------
-    q, qd, qdd : (n, dof)
-    band_qd, band_qdd : (nb, n, dof)
-    unrealized : (nb, n, m)   task acceleration moved out of (or removed from) each band
-    lost : (n, m)             what not even the slowest band could realize
-    x_target, x_fk, xd_fk : (n, m) target task path, FK(q) and J qdot
-    sigma, lam2 : (nb, n)     smallest retained singular value of each band's matrix and
-                              the damping ``lambda^2`` used
-    damped_sq, damped_peak : (nb, m)  sum of squares and peak of the task acceleration
-                              withheld by damping (within the range of the band)
+    q, qd, qdd : (n, dof); band_qd, band_qdd : (nb, n, dof)
+    unrealized : (nb, n, m); lost : (n, m)
+    x_target, x_fk, xd_fk : (n, m)
+    sigma, lam2 : (nb, n); damped_sq, damped_peak : (nb, m)
     """
-    dof = q0.shape[0]
-    nb = winv.shape[0]
-    m = rows.shape[0]
-    q_out = np.empty((n, dof))
-    qd_out = np.empty((n, dof))
-    qdd_out = np.empty((n, dof))
-    band_qd = np.empty((nb, n, dof))
-    band_qdd = np.empty((nb, n, dof))
-    unreal = np.zeros((nb, n, m))
-    lost = np.zeros((n, m))
-    x_target = np.empty((n, m))
-    x_fk = np.empty((n, m))
-    xd_fk = np.empty((n, m))
-    q = q0.copy()
-    qdb = qdb0.copy()
-    eps = 1e-6
-    xt = x_ref[0].copy()
-    vt = v_ref[0].copy()
-    angle = np.zeros(m, dtype=np.bool_)
-    for i in range(m):
-        angle[i] = rows[i] >= 3
-    sw = np.sqrt(winv)
-    qddb = np.zeros((nb, dof))
-    grad = np.zeros(dof)
-    dint = np.zeros((nb, m))
-    dvel = np.zeros((nb, m))
-    j_prev1 = np.zeros((m, dof))
-    j_prev2 = np.zeros((m, dof))
-    sigma_out = np.zeros((nb, n))
-    lam2_out = np.zeros((nb, n))
-    damped_sq = np.zeros((nb, m))
-    damped_peak = np.zeros((nb, m))
-    avoid = np.zeros(dof)
-    g_last = np.zeros(dof)
-    g_rate = np.zeros(dof)
-    g_age = -1  # steps since d s/dq was evaluated (-1: not active)
+    tree, axes, inertia, restoring, drag6, strip, ee, gdir, added, current = mdl
+    band_acc, band_vel, x_ref, v_ref, a_ref = inputs
+    dof, nb, m = q0.shape[0], winv.shape[0], rows.shape[0]
+    q_out, qd_out, qdd_out = np.empty((n, dof)), np.empty((n, dof)), np.empty((n, dof))
+    band_qd, band_qdd = np.empty((nb, n, dof)), np.empty((nb, n, dof))
+    x_target, x_fk, xd_fk = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+    out = (np.zeros((nb, n, m)), np.zeros((n, m)), np.zeros((nb, n)), np.zeros((nb, n)),
+           np.zeros((nb, m)), np.zeros((nb, m)))
+    q, qdb = q0.copy(), qdb0.copy()
+    xt, vt = x_ref[0].copy(), v_ref[0].copy()
+    qddb, grad = np.zeros((nb, dof)), np.zeros(dof)
+    dint, dvel = np.zeros((nb, m)), np.zeros((nb, m))
+    j_prev1, j_prev2 = np.zeros((m, dof)), np.zeros((m, dof))
+    avoid_state = np.zeros((2, dof))
+    avoid_age = np.zeros(1, np.int64) - 1
+    filt = ints[I_POLICY] == POLICY_FILTER
     for k in range(n):
         qd = np.zeros(dof)
         for j in range(nb):
             qd += qdb[j]
         x, jr = task_kinematics(q, rows, tree, axes, ee)
-        if k >= 2:
-            # J along the plan: second-order backward difference (one kinematics call)
-            jdot = (3.0 * jr - 4.0 * j_prev1 + j_prev2) / (2.0 * dt)
-        else:
-            _, jp = task_kinematics(q + eps * qd, rows, tree, axes, ee)
-            _, jm = task_kinematics(q - eps * qd, rows, tree, axes, ee)
-            jdot = (jp - jm) / (2.0 * eps)
-        j_prev2 = j_prev1
-        j_prev1 = jr
+        jdot = _jdot(k, q, qd, jr, j_prev1, j_prev2, dt, rows, tree, axes, ee)
+        j_prev2, j_prev1 = j_prev1, jr
         xd = _mv(jr, qd)
-        kp_ = k % per  # the inputs cover one period (the path is periodic)
-        if policy == POLICY_REASSIGN:
-            xt[:] = x_ref[kp_]
-            vt[:] = v_ref[kp_]
+        r = input_index(k, ints)
+        if not filt:
+            xt[:] = x_ref[r]
+            vt[:] = v_ref[r]
         elif k == 0:
             vt[:] = xd
         e = xt - x
         for i in range(m):
-            if angle[i]:
+            if rows[i] >= 3:
                 e[i] = _wrap(e[i])
-        corr = kp * e + kd * (vt - xd)
-        if drag_on and k % drag_every == 0:
-            # a slow secondary objective: evaluated every drag_every steps, held between
-            grad = drag_gradient(q, qd, position_time, tree, axes, inertia, restoring, drag6,
-                                 strip, ee, gdir, added, current)
-        carry_n = np.zeros(m)
-        carry_c = np.zeros(m)
-        removed = np.zeros(m)
-        for j in range(nb - 1, -1, -1):
-            a = jr * sw[j]
-            g, _, pr, mi, md, _, smin, lam2 = _band_factors(a, rank_tol, sing_threshold,
-                                                             sing_max_damping)
-            sigma_out[j, k] = smin
-            lam2_out[j, k] = lam2
-            proj = _mm(g, md)  # a a^# = G M_d: the damped projector (P_r undamped)
-            if j == nb - 1 and avoid_gain > 0.0:
-                if smin >= avoid_threshold:
-                    avoid[:] = 0.0
-                    g_age = -1
-                else:
-                    if g_age < 0 or g_age >= avoid_every:
-                        # d s/dq every avoid_every steps, linearly extrapolated between
-                        # (a held gradient would step qdd and spike the jerk)
-                        gs = singularity_gradient(q, rows, sw[j], rank_tol, tree, axes, ee)
-                        g_rate = (gs - g_last) / (avoid_every * dt) if g_age >= 0 else (
-                            np.zeros(dof))
-                        g_last = gs
-                        g_age = 0
-                    g_now = g_last + (g_age * dt) * g_rate
-                    g_age += 1
-                    avoid[:] = (avoid_gain * (1.0 - smin / avoid_threshold)
-                                / avoid_threshold) * g_now
-            dvel[j] = _mv(jr, qdb[j]) - band_vel[j, kp_]
-            if policy == POLICY_FILTER:
-                # only the band's realizable share feeds back: the removed part stays out
-                dvel[j] = _mv(pr, dvel[j])
-                dint[j] = _mv(pr, dint[j])
-            nominal = (band_acc[j, kp_] - _mv(jdot, qdb[j]) - d_exchange * dvel[j]
-                       - k_exchange * dint[j])
-            if policy == POLICY_REASSIGN:
-                need = nominal + carry_n
-            else:
-                need = nominal
-            real = _mv(proj, need)
-            if lam2 > 0.0:
-                withheld = _mv(pr, need) - real
-                for i in range(m):
-                    damped_sq[j, i] += withheld[i] * withheld[i]
-                    damped_peak[j, i] = max(damped_peak[j, i], abs(withheld[i]))
-            if policy == POLICY_REASSIGN:
-                carry_n = need - real
-                unreal[j, k] = carry_n
-            else:
-                unreal[j, k] = nominal - real
-                removed += nominal - real
-            cneed = carry_c + (corr if j == nb - 1 else np.zeros(m))
-            creal = _mv(proj, cneed)
-            carry_c = cneed - creal
-            qj = sw[j] * _mtv(a, _mv(md, need + cneed))  # W^-1/2 a^# (...)
-            phi = -kappa[j] * grad - k_post * (q - q_rest) - d_post * qdb[j] + avoid
-            phim = sw[j] * phi
-            qj += sw[j] * (phim - _mtv(a, _mv(mi, _mv(a, phim))))  # (I - a^+ a) phim
-            qddb[j] = qj
-        lost[k] = carry_n + carry_c
+        corr = gains[G_KP] * e + gains[G_KD] * (vt - xd)
+        if np.any(kappa > 0.0) and k % ints[I_DRAG_EVERY] == 0:
+            grad = drag_gradient(q, qd, gains[G_POSITION_TIME], tree, axes, inertia,
+                                 restoring, drag6, strip, ee, gdir, added, current)
+        removed = _band_chain(k, q, jr, jdot, qdb, corr, grad, band_acc[:, r], band_vel[:, r],
+                              winv, kappa, q_rest, dint, dvel, qddb, gains, ints, dt, rows,
+                              avoid_state, avoid_age, out, tree, axes, ee)
         qdd = np.zeros(dof)
         for j in range(nb):
             qdd += qddb[j]
@@ -592,28 +642,28 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, per: int,
         for j in range(nb):
             qdb[j] = qdb[j] + dt * qddb[j]
             dint[j] = dint[j] + dt * dvel[j]
-        if policy == POLICY_FILTER:
+        if filt:
             # the filtered target, leaked slowly back to the requested path (the double
             # integral of the removed part is not periodic; the leak sits below every band)
-            at = (a_ref[kp_] - removed - d_exchange * (vt - v_ref[kp_])
-                  - k_exchange * (xt - x_ref[kp_]))
+            at = (a_ref[r] - removed - gains[G_D_EXCHANGE] * (vt - v_ref[r])
+                  - gains[G_K_EXCHANGE] * (xt - x_ref[r]))
             xt = xt + dt * vt + 0.5 * dt * dt * at
             vt = vt + dt * at
+    unreal, lost, sigma_out, lam2_out, damped_sq, damped_peak = out
     return (q_out, qd_out, qdd_out, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk,
             sigma_out, lam2_out, damped_sq, damped_peak)
 
 
 @_jit
-def generalized_forces(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tree: np.ndarray,
-                       axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
-                       drag6: np.ndarray, strip: np.ndarray, ee: np.ndarray,
-                       gdir: np.ndarray, added: np.ndarray, current: np.ndarray
+def generalized_forces(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, mdl: tuple
                        ) -> np.ndarray:
     """Inverse dynamics along samples ``(K, 6+n)`` of ``q, dq/dt, d2q/dt2`` (Eqs. 8, 11-12).
 
-    ``w = B^-1 qdot``, ``wdot = B^-1 (qddot - Bdot w)``, ``tau = M wdot + xi`` (N, N m;
-    body frame for the vehicle), one compiled loop over the samples.
+    ``w = B^-1 qdot`` (Eq. 11), ``wdot = B^-1 (qddot - Bdot w)`` (Eq. 12),
+    ``tau = M wdot + xi`` (Eq. 8; N, N m, body frame for the vehicle), one compiled loop
+    over the samples; ``mdl`` is ``UvmsModel.kernel_arrays()``.
     """
+    tree, axes, inertia, restoring, drag6, strip, ee, gdir, added, current = mdl
     k, dof = q.shape
     tau = np.empty((k, dof))
     for i in range(k):

@@ -8,8 +8,9 @@ split, and the realizability, feasibility and time-scaling reports. See
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
+import weakref
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -18,7 +19,7 @@ from uvms_model import UvmsModel
 from uvms_planner import kernel
 from uvms_planner.bands import BandSplit, derive_bands
 from uvms_planner.config import PlannerConfig, TASK_COORDINATES
-from uvms_planner.feasibility import feasibility, FeasibilityReport, model_arrays
+from uvms_planner.feasibility import availability_phases, feasibility, FeasibilityReport
 from uvms_planner.hermite import quintic_hermite
 from uvms_planner.paths import (
     blended_polygon,
@@ -162,6 +163,10 @@ class Plan:
     periodicity_residual: float
     output_rate_hz: float
     extra: dict[str, float] = field(default_factory=dict)
+    lead_in: float = 0.0
+    lead_out: float = 0.0
+    path_phase: FloatArray | None = None
+    level_warning: str = ""
 
     @property
     def task_times(self) -> FloatArray:
@@ -170,8 +175,14 @@ class Plan:
 
     @property
     def duration(self) -> float:
-        """Length of the plan (s)."""
+        """Length of the plan (s): lead-in + periods x period + lead-out."""
         return float(self.times[-1])
+
+    @property
+    def periodic_end(self) -> int:
+        """Index of the first sample after the periodic part (where the lead-out starts)."""
+        dt = float(self.times[1] - self.times[0])
+        return int(round((self.lead_in + self.config.periods * self.period) / dt))
 
     def sample(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """``(q, qd, qdd, qddd)`` at plan time(s) ``t`` (s), quintic Hermite on the dense plan.
@@ -228,6 +239,15 @@ class Plan:
             "worst_actuator": self.feasibility.worst[0],
             "worst_demand": self.feasibility.worst[1],
             "trajectory_points": float(self.trajectory_points()[0].size),
+            "lead_in_s": self.lead_in,
+            "lead_out_s": self.lead_out,
+            "plan_roll_peak_rad": float(np.max(np.abs(self.q[:, 3]), initial=0.0)),
+            "plan_pitch_peak_rad": float(np.max(np.abs(self.q[:, 4]), initial=0.0)),
+            "level_bound_rad": self.config.level_max_angle,
+            "level_ok": "false" if self.level_warning else "true",
+            "level_warning": self.level_warning,
+            "feasibility_availability": self.config.availability,
+            "feasibility_bound_peak": _nanmax(self.feasibility.bound),
         }
         rep = self.realizability
         for j, band in enumerate(rep.band_names):
@@ -249,7 +269,26 @@ class Plan:
         for i, a in enumerate(fe.actuator_names):
             out[f"feasibility.{a}.peak_demand"] = float(fe.peak_fraction[i])
             out[f"feasibility.{a}.time_beyond_limit_s"] = float(fe.time_beyond_limit[i])
+        for k, ph in enumerate(fe.phases):
+            key = f"feasibility.phase{k}"
+            w = int(np.argmax(ph.peak_rule))
+            out[f"{key}.name"] = ph.name
+            out[f"{key}.worst_actuator"] = fe.actuator_names[w]
+            out[f"{key}.peak_rule"] = float(ph.peak_rule[w])
+            out[f"{key}.peak_bound"] = ph.peak_bound
+            out[f"{key}.residual"] = ph.residual
+            out[f"{key}.feasible"] = "true" if (ph.peak_rule.max() <= fe.limit_fraction
+                                                and ph.residual <= 1e-6) else "false"
+            for i, a in enumerate(fe.actuator_names):
+                out[f"{key}.{a}.peak_rule"] = float(ph.peak_rule[i])
+                out[f"{key}.{a}.bound_demand"] = float(ph.bound_demand[i])
         return out
+
+
+def _nanmax(a: FloatArray | None) -> float:
+    if a is None or not np.any(np.isfinite(a)):
+        return float("nan")
+    return float(np.nanmax(a))
 
 
 def _ranges(rs: list[int]) -> str:
@@ -314,9 +353,114 @@ def _check_q0(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None) -> 
     return q
 
 
+def ramp(u: FloatArray) -> FloatArray:
+    """Quintic smoothstep ``sigma(u) = 10u^3 - 15u^4 + 6u^5`` on ``[0, 1]``.
+
+    ``sigma, sigma', sigma''`` are 0 at ``u = 0`` and ``(1, 0, 0)`` at ``u = 1``: as the
+    path phase rate ``sdot`` it is C2, so the task jerk of the lead-in is continuous.
+    """
+    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
+def ramp_integral(u: FloatArray) -> FloatArray:
+    """``int_0^u sigma = 2.5u^4 - 3u^5 + u^6`` (``1/2`` at ``u = 1``)."""
+    return u ** 4 * (2.5 + u * (-3.0 + u))
+
+
+def ramp_rate(u: FloatArray) -> FloatArray:
+    """``sigma'(u) = 30u^2 - 60u^3 + 30u^4`` (peak 15/8 at ``u = 1/2``)."""
+    return 30.0 * u * u * (1.0 - u) ** 2
+
+
+@dataclass(frozen=True)
+class PhaseTiming:
+    """The plan's time grid and its path phase ``s(t)`` (s of path time).
+
+    Lead-in (``n_in`` steps): ``sdot = sigma(t / D_in)`` from 0 to 1, ``s`` ends at
+    ``D_in / 2``; periodic part (``n_periodic = periods * per`` steps) at ``sdot = 1``;
+    lead-out (``n_out`` steps, plus the plan's last sample): ``sdot = 1 - sigma``, ending
+    at rest. ``rows`` are the path-input rows (lead-in, one period, lead-out) and
+    ``index()`` maps every plan step to its row (:func:`kernel.input_index`).
+    """
+
+    dt: float
+    per: int
+    n_in: int
+    n_periodic: int
+    n_out: int
+    s: FloatArray  # (L,) path phase of each input row (s)
+    sd: FloatArray  # (L,) sdot (-)
+    sdd: FloatArray  # (L,) sddot (1/s)
+
+    @property
+    def n(self) -> int:
+        """Samples of the plan (the last one at rest after the lead-out)."""
+        return self.n_in + self.n_periodic + self.n_out + 1
+
+    @property
+    def offset(self) -> int:
+        """Path phase where the lead-in ends, in steps (``n_in`` is even)."""
+        return self.n_in // 2
+
+    def ints(self) -> FloatArray:
+        """Return the segment entries of the kernel's ``ints``."""
+        return np.array([self.n_in, self.per, self.n_periodic, self.offset], np.int64)
+
+    def index(self) -> NDArray[np.int64]:
+        """Input row of every plan step (vectorized :func:`kernel.input_index`)."""
+        k = np.arange(self.n)
+        kk = k - self.n_in
+        return np.where(k < self.n_in, k, np.where(
+            kk < self.n_periodic, self.n_in + (kk + self.offset) % self.per,
+            self.n_in + self.per + kk - self.n_periodic)).astype(np.int64)
+
+    def phase(self) -> FloatArray:
+        """Path phase ``s`` at every plan step (s), unwrapped."""
+        k = np.arange(self.n)
+        idx = self.index()
+        return np.where((k >= self.n_in) & (k < self.n_in + self.n_periodic),
+                        (k - self.n_in + self.offset) * self.dt, self.s[idx])
+
+
+def phase_timing(config: PlannerConfig, T: float) -> PhaseTiming:
+    """Return the lead-in / periodic / lead-out grid of a plan at period ``T`` (s)."""
+    per = max(2, int(round(T * config.internal_rate_hz)))
+    dt = T / per
+    n_in = 2 * int(round(0.5 * config.lead_in_periods * T / dt))
+    n_out = 2 * int(round(0.5 * config.lead_out_periods * T / dt))
+    n_periodic = config.periods * per
+    rows = []
+    if n_in:
+        u = np.arange(n_in) / n_in
+        d = n_in * dt
+        rows.append((d * ramp_integral(u), ramp(u), ramp_rate(u) / d))
+    rows.append((np.arange(per) * dt, np.ones(per), np.zeros(per)))
+    s_end = 0.5 * n_in * dt + n_periodic * dt
+    if n_out:
+        u = np.arange(n_out + 1) / n_out
+        d = n_out * dt
+        rows.append((s_end + d * (u - ramp_integral(u)), 1.0 - ramp(u), -ramp_rate(u) / d))
+    else:
+        rows.append((np.array([s_end]), np.ones(1), np.zeros(1)))
+    s, sd, sdd = (np.concatenate([r[i] for r in rows]) for i in range(3))
+    return PhaseTiming(dt, per, n_in, n_periodic, n_out, s, sd, sdd)
+
+
+def _time_scaled(x: FloatArray, xs: FloatArray, xss: FloatArray, sd: FloatArray,
+                 sdd: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``x(s(t))``, ``xdot = x'(s) sdot``, ``xddot = x''(s) sdot^2 + x'(s) sddot``.
+
+    Rows of ``xs, xss`` (..., N, m) are derivatives w.r.t. the path phase ``s``.
+    """
+    return x, xs * sd[:, None], xss * (sd * sd)[:, None] + xs * sdd[:, None]
+
+
 def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
-              start_time: float | None = None) -> Plan:
-    """Plan at the configured period (no time scaling)."""
+              start_time: float | None = None, bound: bool | None = None) -> Plan:
+    """Plan at the configured period (no time scaling).
+
+    ``bound``: evaluate the feasibility's min-max LP (default ``feasibility.bound_lp``).
+    """
     q_init = _check_q0(model, config, q0)
     T = config.path_period
     rows = np.array([TASK_COORDINATES.index(c) for c in config.path_coordinates], np.int64)
@@ -326,11 +470,9 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     nb = bands.n_bands
     # a whole number of steps per period (dt = T / per, at most half a step off the
     # configured rate): the path inputs are computed over one period and reused
-    per = max(2, int(round(T * config.internal_rate_hz)))
-    n = config.periods * per + 1
-    dt = T / per
+    timing = phase_timing(config, T)
+    dt, n = timing.dt, timing.n
     t: FloatArray = np.arange(n, dtype=np.float64) * dt
-    t1 = t[:per]
     f, corners = raw_path_function(config)
     kin = model.end_effector_kinematics(q_init)
     x0 = model.task_coordinates(q_init)[rows]
@@ -347,33 +489,35 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
                 offset[i] += config.path_offset[("x", "y", "z").index(c)]
     series = series.shifted(offset)
     polygon: BlendedPolygon | None = None
+    ph, sd, sdd = timing.s, timing.sd, timing.sdd
     if config.method == "cmp":
         polygon = blended_polygon(f, config, corners)
         poly_off = offset if config.path_anchor == "center" else (
             x0 - polygon.evaluate(np.zeros(1))[0])
         polygon = BlendedPolygon(T, polygon.times, polygon.vertices + poly_off, polygon.blend)
-        x1 = polygon.evaluate(t1, 0)
-        v1 = polygon.evaluate(t1, 1)
-        a1 = polygon.evaluate(t1, 2)
+        x1, v1, a1 = _time_scaled(polygon.evaluate(ph, 0), polygon.evaluate(ph, 1),
+                                  polygon.evaluate(ph, 2), sd, sdd)
         band_acc = a1[None].copy()
         band_vel = v1[None].copy()
-        band_vel0 = v1[:1].copy()
-        raw1 = x1
+        raw1 = f(ph) + poly_off
     else:
-        x1, v1, a1, band_vel, band_acc = _series_and_bands(
-            series, t1, [bands.mask(j) for j in range(nb)])
-        band_vel0 = band_vel[:, 0].copy()
-        raw1 = f(t1) + offset
-    # the whole plan's task arrays: the one period repeated (the plan's last sample is
-    # the first of the next period)
-    x_ref, v_ref, raw = (_repeat_period(a, config.periods) for a in (x1, v1, raw1))
+        xp0, xp1, xp2, bvs, bas = _series_and_bands(series, ph,
+                                                    [bands.mask(j) for j in range(nb)])
+        x1, v1, a1 = _time_scaled(xp0, xp1, xp2, sd, sdd)
+        band_vel = bvs * sd[None, :, None]
+        band_acc = bas * (sd * sd)[None, :, None] + bvs * sdd[None, :, None]
+        raw1 = f(ph) + offset
+    band_vel0 = band_vel[:, 0].copy()
+    # the whole plan's task arrays (the kernel reads the rows; the plan keeps them all)
+    idx = timing.index()
+    x_ref, v_ref, raw = x1[idx], v1[idx], raw1[idx]
     filter_mode = config.realizability_policy == "filter" and config.method != "cmp"
     qdb0 = _initial_band_velocities(jr0, band_vel0, bands.inverse_weights, config,
                                     filter_mode)
     kappa = bands.kappa if config.drag_enabled and config.method != "cmp" else np.zeros(nb)
     try:
-        out = _integrate(q_init, qdb0, dt, n, per, rows, band_acc, band_vel, config, x1, v1,
-                         a1, bands, kappa, filter_mode, model)
+        out = _integrate(q_init, qdb0, timing, rows, (band_acc, band_vel, x1, v1, a1),
+                         config, bands, kappa, filter_mode, model)
     except ValueError as exc:  # the model refuses a non-finite state
         raise PlanningError(
             f"the reference diverged ({exc}): the configuration reached a kinematic "
@@ -396,10 +540,30 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     qddd = np.gradient(qdd, dt, axis=0)
     damping = _DampingStats(sigma, np.sqrt(np.max(lam2, axis=1)), dt * np.sum(lam2 > 0, axis=1),
                             np.sqrt(damped_sq / n), damped_peak)
-    return _finish(model, config, bands, q_init, t, dt, n, rows, coords, m, nb, series,
-                   polygon, x_ref, v_ref, raw, q, qd, qdd, qddd, band_qd, band_qdd, unreal,
-                   lost, x_target, x_fk, xd_fk, tr_peak, tr_rms, tr_peak_c, tr_rms_c,
-                   start_time, damping)
+    arrays = _PlanArrays(t, x_ref, v_ref, raw, q, qd, qdd, qddd, band_qd, band_qdd, unreal,
+                         lost, x_target, x_fk, xd_fk)
+    return _finish(model, config, bands, timing, rows, coords, m, nb, series, polygon,
+                   arrays, tr_peak, tr_rms, tr_peak_c, tr_rms_c, start_time, damping,
+                   config.bound_lp if bound is None else bound)
+
+
+@dataclass(frozen=True)
+class _PlanArrays:
+    t: FloatArray
+    x_ref: FloatArray
+    v_ref: FloatArray
+    raw: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+    qddd: FloatArray
+    band_qd: FloatArray
+    band_qdd: FloatArray
+    unreal: FloatArray
+    lost: FloatArray
+    x_target: FloatArray
+    x_fk: FloatArray
+    xd_fk: FloatArray
 
 
 @dataclass(frozen=True)
@@ -454,82 +618,140 @@ def _series_and_bands(series: FourierPath, t: FloatArray, masks: list[NDArray[np
             np.ascontiguousarray(bv), np.ascontiguousarray(ba))
 
 
-def _repeat_period(a: FloatArray, periods: int) -> FloatArray:
-    """``(per, m)`` samples of one period -> ``(periods * per + 1, m)``, periodic."""
-    return np.concatenate([np.tile(a, (periods, 1)), a[:1]], axis=0)
-
-
-def _integrate(q_init: FloatArray, qdb0: FloatArray, dt: float, n: int, per: int,
-               rows: np.ndarray,
-               band_acc: FloatArray, band_vel: FloatArray, config: PlannerConfig,
-               x_ref: FloatArray, v_ref: FloatArray, a_ref: FloatArray, bands: BandSplit,
+def _integrate(q_init: FloatArray, qdb0: FloatArray, timing: PhaseTiming, rows: np.ndarray,
+               inputs: tuple[FloatArray, ...], config: PlannerConfig, bands: BandSplit,
                kappa: FloatArray, filter_mode: bool, model: UvmsModel) -> tuple[FloatArray, ...]:
+    """Pack the kernel's parameters (``kernel.G_*``, ``kernel.I_*``) and integrate."""
     wc = 2.0 * math.pi * config.clik_frequency
     we = 2.0 * math.pi * config.exchange_frequency
-    return tuple(kernel.integrate(
-        q_init, qdb0, dt, n, per, rows, np.ascontiguousarray(band_acc),
-        np.ascontiguousarray(band_vel), we * we, 2.0 * we, x_ref, v_ref, a_ref,
-        bands.inverse_weights, kappa, bool(np.any(kappa > 0)),
-        float(config.drag_position_gradient_time),
-        max(1, int(round(config.internal_rate_hz / config.drag_gradient_rate_hz))),
-        config.posture_stiffness,
-        config.posture_damping, q_init.copy(),
-        kernel.POLICY_FILTER if filter_mode else kernel.POLICY_REASSIGN,
-        config.rank_tolerance, wc * wc, 2.0 * wc, config.singularity_damping_threshold,
-        config.singularity_max_damping, config.singularity_avoidance_threshold,
-        config.singularity_avoidance_gain,
-        max(1, int(round(config.internal_rate_hz / config.singularity_gradient_rate_hz))),
-        *model_arrays(model)))
+    gains = np.zeros(kernel.N_GAINS)
+    gains[kernel.G_K_EXCHANGE], gains[kernel.G_D_EXCHANGE] = we * we, 2.0 * we
+    gains[kernel.G_KP], gains[kernel.G_KD] = wc * wc, 2.0 * wc
+    gains[kernel.G_K_POST] = config.posture_stiffness
+    gains[kernel.G_D_POST] = config.posture_damping
+    gains[kernel.G_POSITION_TIME] = config.drag_position_gradient_time
+    gains[kernel.G_RANK_TOL] = config.rank_tolerance
+    gains[kernel.G_SING_THRESHOLD] = config.singularity_damping_threshold
+    gains[kernel.G_SING_MAX_DAMPING] = config.singularity_max_damping
+    gains[kernel.G_AVOID_THRESHOLD] = config.singularity_avoidance_threshold
+    gains[kernel.G_AVOID_GAIN] = config.singularity_avoidance_gain
+    ints = np.zeros(kernel.N_INTS, np.int64)
+    ints[kernel.I_DRAG_EVERY] = max(1, int(round(config.internal_rate_hz
+                                                 / config.drag_gradient_rate_hz)))
+    ints[kernel.I_AVOID_EVERY] = max(1, int(round(config.internal_rate_hz
+                                                  / config.singularity_gradient_rate_hz)))
+    ints[kernel.I_POLICY] = kernel.POLICY_FILTER if filter_mode else kernel.POLICY_REASSIGN
+    ints[kernel.I_N_IN:kernel.I_OFFSET + 1] = timing.ints()
+    packed = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in inputs)
+    return tuple(kernel.integrate(q_init, qdb0, timing.dt, timing.n, rows, packed, gains, ints,
+                                  np.ascontiguousarray(bands.inverse_weights),
+                                  np.ascontiguousarray(kappa, dtype=np.float64),
+                                  q_init.copy(), model.kernel_arrays()))
 
 
-def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, q_init: FloatArray,
-            t: FloatArray, dt: float, n: int, rows: np.ndarray, coords: tuple[str, ...],
-            m: int, nb: int, series: FourierPath, polygon: BlendedPolygon | None,
-            x_ref: FloatArray, v_ref: FloatArray, raw: FloatArray, q: FloatArray,
-            qd: FloatArray, qdd: FloatArray, qddd: FloatArray, band_qd: FloatArray,
-            band_qdd: FloatArray, unreal: FloatArray, lost: FloatArray, x_target: FloatArray,
-            x_fk: FloatArray, xd_fk: FloatArray, tr_peak: float, tr_rms: float,
+_ENSEMBLES: weakref.WeakKeyDictionary[UvmsModel, dict[tuple[float, int, int],
+                                                       tuple[UvmsModel, ...]]] = (
+    weakref.WeakKeyDictionary())
+
+
+def model_ensemble(model: UvmsModel, size: int, scale: float, seed: int
+                   ) -> tuple[UvmsModel, ...]:
+    """``size`` perturbed copies of ``model`` (``perturbed(scale, seed + i)``), cached."""
+    if size == 0 or scale == 0.0:
+        return ()
+    cache = _ENSEMBLES.setdefault(model, {})
+    key = (scale, seed, size)
+    if key not in cache:
+        cache[key] = tuple(model.perturbed(scale, seed + i) for i in range(size))
+    return cache[key]
+
+
+def plan_feasibility(model: UvmsModel, config: PlannerConfig, times: FloatArray,
+                     q: FloatArray, qd: FloatArray, qdd: FloatArray, start_time: float,
+                     bound: bool) -> FeasibilityReport:
+    """Return the feasibility report of a plan's samples with the configured availability.
+
+    Phases from ``feasibility.faults.*`` (sim time, shifted by the plan's start) or
+    ``worst_bracket``; the model-error ensemble and the actuator lag of
+    ``feasibility.ensemble.*`` and ``feasibility.lag.*``; the LP bound if ``bound``.
+    """
+    duration = float(times[-1]) if times.size else 0.0
+    for i, a in enumerate(config.fault_actuators):
+        if a not in model.actuator_names:
+            raise PlanningError(f"feasibility.faults.actuators[{i}]: the model has no "
+                                f"actuator {a!r} (has {', '.join(model.actuator_names)})")
+    phases = availability_phases(model.actuator_names, model.n_thrusters, duration,
+                                 config.fault_times, config.fault_actuators,
+                                 config.fault_efficiencies, start_time, config.availability)
+    tc = np.full(model.dof, config.joint_time_constant)
+    tc[:6] = config.thruster_time_constant
+    ens = model_ensemble(model, config.ensemble_size, config.ensemble_scale,
+                         config.ensemble_seed)
+    return feasibility(model, times, q, qd, qdd, config.limit_fraction, phases, ens, tc,
+                       bound)
+
+
+def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, timing: PhaseTiming,
+            rows: np.ndarray, coords: tuple[str, ...], m: int, nb: int, series: FourierPath,
+            polygon: BlendedPolygon | None, a: _PlanArrays, tr_peak: float, tr_rms: float,
             tr_peak_c: FloatArray, tr_rms_c: FloatArray, start_time: float | None,
-            damping: _DampingStats) -> Plan:
+            damping: _DampingStats, bound: bool) -> Plan:
     T = config.path_period
-    # realizability
-    per = int(round(T / dt))
-    last = slice(n - 1 - per, n - 1)
+    dt, per = timing.dt, timing.per
+    end_periodic = timing.n_in + timing.n_periodic  # first lead-out step
+    # realizability: the last period of the periodic part
+    last = slice(end_periodic - per, end_periodic)
     pos_rms = np.zeros((nb, m))
     pos_peak = np.zeros((nb, m))
     for j in range(nb):
-        disp = _periodic_double_integral(unreal[j, last], dt)
+        disp = _periodic_double_integral(a.unreal[j, last], dt)
         pos_rms[j] = np.sqrt(np.mean(disp ** 2, axis=0))
         pos_peak[j] = np.max(np.abs(disp), axis=0)
-    dev = x_fk - x_ref
+    dev = a.x_fk - a.x_ref
     for i, c in enumerate(coords):
         if c not in ("x", "y", "z"):
             dev[:, i] = (dev[:, i] + np.pi) % (2 * np.pi) - np.pi
     real = RealizabilityReport(
         config.realizability_policy if config.method != "cmp" else "none",
-        bands.names, coords, np.sqrt(np.mean(unreal ** 2, axis=1)),
-        np.max(np.abs(unreal), axis=1), pos_rms, pos_peak,
+        bands.names, coords, np.sqrt(np.mean(a.unreal ** 2, axis=1)),
+        np.max(np.abs(a.unreal), axis=1), pos_rms, pos_peak,
         np.sqrt(np.mean(dev ** 2, axis=0)), np.max(np.abs(dev), axis=0),
-        np.max(np.abs(lost), axis=0), np.min(damping.sigma, axis=1), damping.time,
+        np.max(np.abs(a.lost), axis=0), np.min(damping.sigma, axis=1), damping.time,
         damping.peak, damping.rms, damping.max_abs)
+    st = config.start_time if start_time is None else float(start_time)
     stride = max(1, int(round(config.internal_rate_hz / config.feasibility_rate_hz)))
-    idx = np.arange(0, n, stride)
-    feas = feasibility(model, t[idx], q[idx], qd[idx], qdd[idx], config.limit_fraction)
+    idx = np.arange(0, timing.n, stride)
+    if idx[-1] != timing.n - 1:
+        idx = np.append(idx, timing.n - 1)  # the plan's last sample (at rest) included
+    feas = plan_feasibility(model, config, a.t[idx], a.q[idx], a.qd[idx], a.qdd[idx], st,
+                            bound)
     if config.periods >= 2:
-        resid = float(np.max(np.abs(q[n - 1] - q[n - 1 - per])))
+        resid = float(np.max(np.abs(a.q[end_periodic] - a.q[end_periodic - per])))
     else:
         resid = float("nan")
-    st = config.start_time if start_time is None else float(start_time)
     scaling = TimeScalingReport("none", T, T, ((T, feas.worst[1], feas.worst[0]),),
                                 feas.feasible, "time_scaling.mode is none")
     extra = {"truncation_peak_" + c: float(tr_peak_c[i]) for i, c in enumerate(coords)}
     extra.update({"truncation_rms_" + c: float(tr_rms_c[i]) for i, c in enumerate(coords)})
+    return Plan(config.method, config, st, T, tuple(model.coordinate_names), a.t, a.q, a.qd,
+                a.qdd, a.qddd, coords, a.x_target, a.x_ref, a.raw, a.x_fk, a.xd_fk, a.v_ref,
+                series if config.method != "cmp" else None, polygon, bands, a.band_qd,
+                a.band_qdd, a.unreal, damping.sigma, real, feas, scaling, tr_peak, tr_rms,
+                resid, config.output_rate_hz, extra, timing.n_in * dt, timing.n_out * dt,
+                timing.phase())
 
-    return Plan(config.method, config, st, T, tuple(model.coordinate_names), t, q, qd, qdd,
-                qddd, coords, x_target, x_ref, raw, x_fk, xd_fk, v_ref,
-                series if config.method != "cmp" else None, polygon, bands, band_qd,
-                band_qdd, unreal, damping.sigma, real, feas, scaling, tr_peak, tr_rms, resid,
-                config.output_rate_hz, extra)
+
+def _level_check(p: Plan) -> Plan:
+    """Roll/pitch of the plan against ``level.max_roll_pitch`` (warn or refuse)."""
+    peak = float(np.max(np.abs(p.q[:, 3:5]), initial=0.0))
+    bound = p.config.level_max_angle
+    if peak <= bound:
+        return p
+    msg = (f"the plan rolls/pitches the vehicle {math.degrees(peak):.1f} deg, beyond "
+           f"level.max_roll_pitch ({math.degrees(bound):.1f} deg)")
+    if p.config.level_policy == "refuse":
+        raise PlanningError(msg + " (level.policy: refuse)")
+    return replace(p, level_warning=msg)
 
 
 def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
@@ -537,10 +759,13 @@ def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
     """Plan the configured path from ``q0`` (default ``config.initial_q``).
 
     With ``time_scaling.mode: auto`` the period ``T = s T0`` is stretched until every
-    actuator stays within ``limit_fraction`` of its limit; bands are re-derived for each
-    trial period (one-period trials; the final plan has all periods). The demand is not
-    monotonic in ``s`` (the band split jumps when a harmonic crosses a natural
-    frequency), so the search is a scan, then a bisection:
+    actuator stays within ``limit_fraction`` of its limit in every phase of the
+    availability (``feasibility.faults.*`` / ``worst_bracket``), lead-in and lead-out
+    included; bands are re-derived for each trial period (trials without the LP bound,
+    one period when no fault is scheduled, else the whole plan; the final plan has all
+    periods and the bound). The demand is not monotonic in ``s`` (the band split jumps
+    when a harmonic crosses a natural frequency), so the search is a scan, then a
+    bisection:
 
     1. scan ``s_i = (1 + scan_step)^i`` (and ``max_scale``) upward from 1 until the first
        feasible ``s_k``;
@@ -551,44 +776,44 @@ def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
     is infeasible. Not guaranteed: a feasible window narrower than one scan step below
     the result can be missed (the result is the shortest on the scan grid, refined).
     """
-    first = plan_once(model, config, q0, start_time)
     if config.time_scaling == "none":
-        return first
+        return _level_check(plan_once(model, config, q0, start_time))
     T0 = config.path_period
-    trials: list[tuple[float, float, str]] = [(T0, first.feasibility.worst[1],
-                                               first.feasibility.worst[0])]
-    if first.feasibility.feasible:
-        return _with_scaling(first, TimeScalingReport(
-            "auto", T0, T0, tuple(trials), True,
-            f"the requested period is feasible (peak {trials[0][1]:.2f} of the limit, "
-            f"{trials[0][2]})", config.scan_step))
-    search = config if config.periods == 1 else _replace_periods(config, 1)
+    timed = bool(config.fault_times) and config.availability == "scheduled"
+    search = config if (config.periods == 1 or timed) else replace(config, periods=1)
+    trials: list[tuple[float, float, str]] = []
 
-    def feasible(scale: float) -> bool:
-        p = plan_once(model, search.with_period(T0 * scale), q0, start_time)
+    def trial(scale: float) -> bool:
+        p = plan_once(model, search.with_period(T0 * scale), q0, start_time, bound=False)
         trials.append((T0 * scale, p.feasibility.worst[1], p.feasibility.worst[0]))
         return p.feasibility.feasible
 
+    if trial(1.0):
+        final = plan_once(model, config, q0, start_time)
+        return _level_check(_with_scaling(final, TimeScalingReport(
+            "auto", T0, T0, tuple(trials), final.feasibility.feasible,
+            f"the requested period is feasible (peak {trials[0][1]:.2f} of the limit, "
+            f"{trials[0][2]})", config.scan_step)))
     lo, hi = 1.0, None
     i = 0
     while hi is None and lo < config.max_scale:
         i += 1
         scale = min(config.max_scale, (1.0 + config.scan_step) ** i)
-        if feasible(scale):
+        if trial(scale):
             hi = scale
         else:
             lo = scale
     if hi is None:
         final = plan_once(model, config.with_period(T0 * lo), q0, start_time)
-        return _with_scaling(final, TimeScalingReport(
+        return _level_check(_with_scaling(final, TimeScalingReport(
             "auto", T0, T0 * lo, tuple(trials), False,
             f"no feasible period up to time_scaling.max_scale x {config.max_scale:g} on a "
             f"scan of x{1 + config.scan_step:g} steps (peak {final.feasibility.worst[1]:.2f},"
-            f" {final.feasibility.worst[0]})", config.scan_step))
+            f" {final.feasibility.worst[0]})", config.scan_step)))
     n_scan = len(trials) - 1
     while (hi - lo) / hi > config.scale_tolerance:
         mid = 0.5 * (lo + hi)
-        if feasible(mid):
+        if trial(mid):
             hi = mid
         else:
             lo = mid
@@ -599,18 +824,12 @@ def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
               f"{config.scale_tolerance:.0%}: {T0 * hi:.2f} s (x{hi:.3f}); peak "
               f"{final.feasibility.worst[1]:.2f} of the limit ({final.feasibility.worst[0]}) "
               f"against {trials[0][1]:.2f} ({trials[0][2]}) at {T0:g} s")
-    return _with_scaling(final, TimeScalingReport("auto", T0, T0 * hi, tuple(trials),
-                                                  final.feasibility.feasible, reason,
-                                                  config.scan_step))
-
-
-def _replace_periods(config: PlannerConfig, periods: int) -> PlannerConfig:
-    from dataclasses import replace
-    return replace(config, periods=periods)
+    return _level_check(_with_scaling(final, TimeScalingReport(
+        "auto", T0, T0 * hi, tuple(trials), final.feasibility.feasible, reason,
+        config.scan_step)))
 
 
 def _with_scaling(p: Plan, report: TimeScalingReport) -> Plan:
-    from dataclasses import replace
     return replace(p, time_scaling=report)
 
 

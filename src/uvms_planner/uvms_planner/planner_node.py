@@ -3,8 +3,9 @@
 The node declares every :class:`~uvms_planner.config.PlannerConfig` parameter (dotted
 names, descriptions, ranges), validates them at start (an invalid value stops the node
 with a message naming the field), plans with :func:`uvms_planner.plan` in a worker
-thread, and publishes the whole plan on ``/uvms/reference/joint_trajectory`` and the task
-path on ``/uvms/reference/task_path`` (both latched). ``~/replan`` (std_srvs/Trigger)
+thread, and publishes the whole plan on ``/uvms/reference/joint_trajectory``, the
+planner's own target path on ``/uvms/reference/task_path`` and the scenario's exact path
+on ``/uvms/reference/exact_task_path`` (all latched). ``~/replan`` (std_srvs/Trigger)
 plans again from the latest measured state with the current parameters, stamped now.
 A ``ros2 param set`` is validated (refused with the reason) and takes effect at the next
 replan. ``/diagnostics`` carries :meth:`~uvms_planner.planner.Plan.summary`.
@@ -43,7 +44,7 @@ from uvms_planner.bands import derive_bands
 
 ROLE = (
     f'plans the whole-body reference: {names.REFERENCE_TRAJECTORY_TOPIC}, '
-    f'{names.REFERENCE_TASK_PATH_TOPIC} (latched)'
+    f'{names.REFERENCE_TASK_PATH_TOPIC}, {names.REFERENCE_EXACT_TASK_PATH_TOPIC} (latched)'
 )
 READ_ONLY = ('model_config', 'subsystems.names')
 
@@ -86,6 +87,20 @@ DESCRIPTIONS: dict[str, str] = {
     'time_scaling.tolerance': 'relative accuracy of the chosen period (-)',
     'time_scaling.scan_step': 'relative step of the period scan (-)',
     'feasibility.rate_hz': 'sample rate of the feasibility report (Hz)',
+    'feasibility.faults.times': 'availability schedule: sim time of each change (s)',
+    'feasibility.faults.actuators': 'availability schedule: actuator of each change',
+    'feasibility.faults.efficiencies': 'availability schedule: efficiency from then (0..1)',
+    'feasibility.availability': 'scheduled (the faults above) or worst_bracket',
+    'feasibility.ensemble.size': 'perturbed models in the demand ensemble',
+    'feasibility.ensemble.scale': 'model error of the ensemble (-)',
+    'feasibility.ensemble.seed': 'seed of the first perturbed model',
+    'feasibility.lag.thruster_time_constant': 'thruster lag compensated by the law (s)',
+    'feasibility.lag.joint_time_constant': 'joint actuator lag compensated by the law (s)',
+    'feasibility.bound_lp': 'evaluate the min-max LP bound on the final plan',
+    'lead.in_periods': 'lead-in from rest, in path periods',
+    'lead.out_periods': 'lead-out to rest, in path periods',
+    'level.max_roll_pitch': 'bound on the plan roll and pitch (rad)',
+    'level.policy': 'warn or refuse a plan beyond level.max_roll_pitch',
     'cmp.blend_fraction': 'CMP parabolic blend time / shortest segment (-)',
     'cmp.vertices': 'CMP polygon vertices of a smooth path',
     'subsystems.names': 'subsystems from the slowest to the fastest',
@@ -94,6 +109,14 @@ RANGES: dict[str, tuple[float, float]] = {
     'path.size': (0.0, 100.0), 'path.period': (0.1, 1e5), 'internal_rate_hz': (50.0, 20000.0),
     'output_rate_hz': (1.0, 1000.0), 'time_scaling.limit_fraction': (0.0, 1.0),
     'time_scaling.max_scale': (1.0, 100.0), 'start_time': (0.0, 1e9),
+}
+
+
+# Arrays that may be empty: declared by type (an empty default has none).
+_ARRAY_TYPES = {
+    'feasibility.faults.times': Parameter.Type.DOUBLE_ARRAY,
+    'feasibility.faults.actuators': Parameter.Type.STRING_ARRAY,
+    'feasibility.faults.efficiencies': Parameter.Type.DOUBLE_ARRAY,
 }
 
 
@@ -153,6 +176,27 @@ def plan_messages(plan: up.Plan, model: UvmsModel) -> tuple[JointTrajectory, Pat
     return trajectory, convert.path_to_msg(times, pos, rot, stamp)
 
 
+def exact_path_message(plan: up.Plan, model: UvmsModel) -> Path:
+    """Return the exact task path ``Plan.raw_task_path`` as a ``Path`` (same times, stamp).
+
+    The scenario's literal path ``f(s(t)) + offset`` (the square itself, not its series
+    or the CMP blends) at the plan's path phase, lead-in/out included; coordinates the
+    path does not constrain, and the orientation, from FK of the plan.
+    """
+    times, q, _, _ = plan.trajectory_points()
+    stamp = convert.time_to_msg(plan.start_time)
+    pos = np.empty((times.size, 3))
+    rot = np.empty((times.size, 3, 3))
+    exact = np.stack([np.interp(times, plan.times, plan.raw_task_path[:, i])
+                      for i in range(plan.raw_task_path.shape[1])], axis=-1)
+    for i in range(times.size):
+        pos[i], rot[i] = model.end_effector_pose(q[i])
+        for j, c in enumerate(plan.task_coordinates):
+            if c in ('x', 'y', 'z'):
+                pos[i, ('x', 'y', 'z').index(c)] = exact[i, j]
+    return convert.path_to_msg(times, pos, rot, stamp)
+
+
 def load_model(value: str) -> UvmsModel:
     """Load the planner's model file (``share/uvms_model/config/`` or ``uvms_planner``'s)."""
     return _load_model(value)
@@ -178,6 +222,8 @@ class PlannerNode(Node):
                                               qos.QOS_LATCHED)
         self.path_pub = self.create_publisher(Path, names.REFERENCE_TASK_PATH_TOPIC,
                                               qos.QOS_LATCHED)
+        self.exact_pub = self.create_publisher(Path, names.REFERENCE_EXACT_TASK_PATH_TOPIC,
+                                               qos.QOS_LATCHED)
         self.create_subscription(Odometry, names.STATE_ODOMETRY_TOPIC, self._on_odom,
                                  qos.QOS_STREAM, callback_group=group)
         self.create_subscription(JointState, names.STATE_JOINTS_TOPIC, self._on_joints,
@@ -206,6 +252,12 @@ class PlannerNode(Node):
                 base[name] = defaults.get(name, Parameter.Type.STRING_ARRAY
                                           if key == 'coordinates' else Parameter.Type.DOUBLE)
         for name, value in base.items():
+            if name in _ARRAY_TYPES:
+                p = self.declare_parameter(name, _ARRAY_TYPES[name],
+                                           _descriptor(name, value))
+                if p.type_ != Parameter.Type.NOT_SET and p.value is not None:
+                    params[name] = list(p.value)
+                continue
             if name.startswith('path.waypoints.'):
                 p = self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY,
                                            ParameterDescriptor(description=(
@@ -302,7 +354,10 @@ class PlannerNode(Node):
                    f'{int(summary["trajectory_points"])} points; '
                    + ('feasible' if plan.feasibility.feasible else
                       f'INFEASIBLE: {worst} needs {peak:.2f} x its limit'))
-            level = diagnostics.OK if plan.feasibility.feasible else diagnostics.WARN
+            if plan.level_warning:
+                msg += f'; {plan.level_warning}'
+            level = (diagnostics.OK if plan.feasibility.feasible and not plan.level_warning
+                     else diagnostics.WARN)
             self.status.set(level, msg, {'plan': 'published', **summary})
             self.get_logger().info(msg)
             return True, msg
@@ -321,6 +376,7 @@ class PlannerNode(Node):
         trajectory, path = plan_messages(plan, self.model)
         self.traj_pub.publish(trajectory)
         self.path_pub.publish(path)
+        self.exact_pub.publish(exact_path_message(plan, self.model))
 
     def _on_replan(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:

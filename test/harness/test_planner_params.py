@@ -1,0 +1,72 @@
+"""Scenario -> planner parameters: the fault schedule, the run's end, the common period."""
+
+from pathlib import Path
+
+import pytest
+import uvms_testing as ut
+import yaml
+
+from uvms_bringup import params
+from uvms_bringup.scenario import load_scenario, scenario_from_dict
+from uvms_msgs_py import names
+
+pytestmark = pytest.mark.timeout(600)
+
+SCEN = ut.REPO / 'config' / 'scenarios'
+# cheap planner settings: the test is about the harness, not the plan's accuracy
+CHEAP = {'internal_rate_hz': 200.0, 'output_rate_hz': 20.0,
+         'feasibility': {'rate_hz': 20.0, 'bound_lp': False, 'ensemble': {'size': 0}}}
+
+
+def test_fault_schedule_is_the_plants_availability():
+    s = load_scenario(SCEN / 'smoke.yaml')
+    sched = params.availability_schedule(s)
+    # inject thruster_1 (0), thruster_2 at 50 % (the report_* event changes nothing in
+    # the plant), restore thruster_1 (1)
+    assert sched == {'feasibility.faults.times': [0.5, 1.0, 1.5],
+                     'feasibility.faults.actuators': ['thruster_1', 'thruster_2', 'thruster_1'],
+                     'feasibility.faults.efficiencies': [0.0, 0.5, 1.0]}
+    p = params.planner_parameters(load_scenario(SCEN / 'paper_square.yaml'), 'cmp')
+    assert p['feasibility.faults.times'] == [6.0, 6.0]
+    assert p['feasibility.faults.efficiencies'] == [0.0, 0.0]
+
+
+def test_run_end_counts_the_lead_in_and_out(tmp_path: Path):
+    s = load_scenario(SCEN / 'smoke.yaml')
+    node = params.node_parameters(s, 'udmp_partial', tmp_path, 'test')
+    plan = node['_run']['planned'][0]
+    assert plan.lead_in == pytest.approx(1.0)
+    # 1 s of lead-in + 0.025 periods of 40 s
+    assert params.end_time(s, node) == pytest.approx(2.0)
+    assert params.run_end(plan, 1.0) == pytest.approx(plan.duration)  # a whole run: at rest
+
+
+def test_auto_common_runs_every_method_at_the_longest_auto_period(tmp_path: Path):
+    data = yaml.safe_load((SCEN / 'paper_square_feasible.yaml').read_text())
+    sc = data['scenario']
+    sc['methods'] = ['udmp_total', 'cmp']
+    sc['path']['harmonics'] = 5
+    sc['planner'] = CHEAP
+    s = scenario_from_dict(data, 'common')
+    assert s.time_scaling == 'auto_common'
+    # independently: each method planned with auto on its own
+    auto = {}
+    for m in s.methods:
+        p = params.planner_parameters(s, m)
+        p.update(params._flatten(CHEAP))
+        assert p['time_scaling.mode'] == 'auto'
+        auto[m] = params.build_planner(p)[0].period
+    common = max(auto.values())
+    assert params.common_period(s) == pytest.approx(common)
+    for m in s.methods:
+        node = params.node_parameters(s, m, tmp_path / m, 'test')
+        planner = node[names.PLANNER_NODE]
+        assert planner['time_scaling.mode'] == 'none'
+        assert planner['path.period'] == pytest.approx(common)
+        plan = node['_run']['planned'][0]
+        assert plan.period == pytest.approx(common)
+        assert node['_run']['end_time_s'] == pytest.approx(
+            round(plan.duration * s.control_rate_hz) / s.control_rate_hz)
+    # a run of one method gets the same period (the common period covers every method)
+    one = scenario_from_dict(data, 'common')
+    assert params.common_period(one) == pytest.approx(common)
