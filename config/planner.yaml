@@ -43,7 +43,9 @@ planner_node:
       size: 1.0                # k (m): half side of the square / radius of the circle
       aspect: 0.5              # rectangle: y half side = aspect * size; figure_eight width
       depth_amplitude: 0.5     # depth_square: z half side (m)
-      period: 10.0             # 2L (s); paper: L = 5 s
+      # 2L (s); paper: L = 5 s (10 s, infeasible). Installed: 24 s, where time_scaling
+      # auto finds the fault-free plan feasible at its first trial (planned in seconds).
+      period: 24.0
       # Placement relative to the initial end-effector pose: start = the fitted path's
       # first point (t = 0) is the initial end-effector pose; center = the path's mean is
       # the initial end-effector pose plus offset.
@@ -151,8 +153,8 @@ planner_node:
       # none: plan at path.period. auto: stretch the period to the shortest one whose
       # plan keeps every actuator within limit_fraction of its limit in every phase of
       # the availability below, lead-in and lead-out included.
-      # The installed default plans auto from path.period 10 s (fault-free: about
-      # 19-21 s for the square), so the by-hand path of the README is feasible.
+      # The installed default (auto from path.period 24 s, no faults scheduled) plans a
+      # feasible path, so the by-hand path of the README tracks it.
       mode: auto
       # Reserve for what the plan's feed-forward does not contain. The demand already
       # holds the worst of the model-error ensemble and the lag lead (feasibility.*);

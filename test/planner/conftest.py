@@ -49,7 +49,8 @@ def plans(paper_model, lateral_model, base_config) -> Callable[..., up.Plan]:
             params = base_config.to_parameters()
             # the tests plan at the configured period, without the (slow) LP bound, the
             # ensemble or the lag lead, unless a test asks for them
-            params.update({"time_scaling.mode": "none", "feasibility.bound_lp": False,
+            params.update({"time_scaling.mode": "none", "path.period": 10.0,
+                           "feasibility.bound_lp": False,
                            "feasibility.ensemble.size": 0,
                            "feasibility.lag.thruster_time_constant": 0.0,
                            "feasibility.lag.joint_time_constant": 0.0})

@@ -66,11 +66,13 @@ def test_three_subsystems(base_config, paper_model):
 def test_case_two_weights_and_damping_function(base_config, paper_model):
     b = derive_bands(_cfg(base_config, method="udmp_total"), paper_model.coordinate_names, 10.0)
     h_v, h_a = damping_weight(0.7, 1.0), damping_weight(0.5, 1.0)
-    np.testing.assert_allclose(b.inverse_weights[0], [1 / h_v] * 6 + [0.0] * 3)
+    # the vehicle moves x, y, z, yaw (roll and pitch frozen: a level vehicle, issue 15)
+    level = [1.0, 1.0, 1.0, 0.0, 0.0, 1.0]
+    np.testing.assert_allclose(b.inverse_weights[0], [v / h_v for v in level] + [0.0] * 3)
     np.testing.assert_allclose(b.inverse_weights[1], [0.0] * 6 + [1 / h_a] * 3)
     assert damping_weight(0.7, 0.0) == 1.0  # exponent 0: the paper's unity weights
     cmp = derive_bands(_cfg(base_config, method="cmp"), paper_model.coordinate_names, 10.0)
-    np.testing.assert_allclose(cmp.inverse_weights, np.ones((1, 9)))
+    np.testing.assert_allclose(cmp.inverse_weights, [level + [1.0] * 3])
 
 
 def _weighted_pinv(J, winv):

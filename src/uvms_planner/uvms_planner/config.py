@@ -81,7 +81,7 @@ class PlannerConfig:
     path_size: float = 1.0
     path_aspect: float = 0.5
     path_depth_amplitude: float = 0.5
-    path_period: float = 10.0
+    path_period: float = 24.0
     path_anchor: str = "start"
     path_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     path_coordinates: tuple[str, ...] = ("x", "y", "z")

@@ -484,6 +484,10 @@ def band_acceleration(a: np.ndarray, sw: np.ndarray, mi: np.ndarray, md: np.ndar
                       task_acc: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """Eq. 24 (Eq. 25 for the second band; any number of bands), with ``A = J W^-1/2``.
 
+    Without the null-space term this is Eq. 4, and Eq. 6 per band with ``Jdot qdot_j``
+    in place of the printed ``Jdot xdot_j`` (NOTES.md: the band terms then sum to
+    ``Jdot qdot``).
+
     ``qdd_j = W^-1/2 A^# task_acc + W^-1/2 (I - A^+ A) W^-1/2 phidd_j`` where
     ``task_acc = xdd_j - Jdot qdot_j (+ reassigned and CLIK terms)``, ``A^# = A^T M_d``
     (damped least squares, :func:`damped_band_inverse`), ``A^+ = A^T M``: ``W^-1/2 A^+``

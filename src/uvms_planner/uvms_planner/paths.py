@@ -24,7 +24,11 @@ FIT_SAMPLES = 1 << 14
 
 
 def _square_wave_xy(t: FloatArray, half_period: float, kx: float, ky: float) -> FloatArray:
-    """Eqs. 26-27: the paper's square (``kx = ky = k``), each side in ``L/2`` (m)."""
+    """Eqs. 26-27: the paper's square (``kx = ky = k``), each side in ``L/2`` (m).
+
+    The third coordinate of the paper's square is ``z = f_z(t) = 0`` (Eq. 28): the caller
+    leaves it at zero (:func:`raw_path_function`).
+    """
     L = half_period
     tau = np.mod(t, 2.0 * L)
     x = np.select([tau <= L / 2, tau <= L, tau <= 1.5 * L],
@@ -69,7 +73,7 @@ def raw_path_function(config: PlannerConfig) -> tuple[PathFunction, FloatArray]:
         t = np.asarray(t, dtype=np.float64)
         pos = np.zeros(t.shape + (6,))
         w = 2.0 * np.pi / T
-        if preset == "square":
+        if preset == "square":  # Eqs. 26-27, z = 0 (Eq. 28)
             pos[..., 0:2] = _square_wave_xy(t, L, k, k)
         elif preset == "rectangle":
             pos[..., 0:2] = _square_wave_xy(t, L, k, k * config.path_aspect)
@@ -95,9 +99,10 @@ def raw_path_function(config: PlannerConfig) -> tuple[PathFunction, FloatArray]:
 
 @dataclass(frozen=True)
 class FourierPath:
-    """Truncated Fourier series of a periodic task path (Eq. 1).
+    """Truncated Fourier series of a periodic task path (Eq. 1, truncated as Eq. 2).
 
-    ``x(t) = a0 + sum_r a_r cos(r pi t / L) + b_r sin(r pi t / L)``, ``r = 1..p1``.
+    ``x(t) = a0 + sum_r a_r cos(r pi t / L) + b_r sin(r pi t / L)``, ``r = 1..p1``: the sum
+    ``f_1 + ... + f_p1`` of Eq. 2 (``f_1`` carries ``a0``).
 
     Attributes
     ----------

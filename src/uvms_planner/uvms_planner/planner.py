@@ -321,7 +321,10 @@ def _periodic_double_integral(acc: FloatArray, dt: float) -> FloatArray:
 
 def _initial_band_velocities(jr: FloatArray, band_vel: FloatArray, winv: FloatArray,
                              config: PlannerConfig, filter_mode: bool) -> FloatArray:
-    """``qdot_j(0) = J^#_Wj xdot_j(0)`` through the same (damped) band chain as the kernel.
+    """Eq. 3 at the plan's first sample: ``qdot_j(0) = J^#_Wj xdot_j(0)`` per band.
+
+    Through the same (damped) band chain as the kernel (zero for a plan that starts at
+    rest: the lead-in).
 
     ``J^#_Wj = W_j^-1/2 A_j^#``, ``A_j^#`` of :func:`kernel.damped_band_inverse`; what a
     band cannot realize goes to the next slower one (``reassign``) or is dropped.
@@ -429,15 +432,15 @@ def phase_timing(config: PlannerConfig, T: float) -> PhaseTiming:
     n_in = 2 * int(round(0.5 * config.lead_in_periods * T / dt))
     n_out = 2 * int(round(0.5 * config.lead_out_periods * T / dt))
     n_periodic = config.periods * per
-    rows = []
+    rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []
     if n_in:
-        u = np.arange(n_in) / n_in
+        u = np.arange(n_in, dtype=np.float64) / n_in
         d = n_in * dt
         rows.append((d * ramp_integral(u), ramp(u), ramp_rate(u) / d))
-    rows.append((np.arange(per) * dt, np.ones(per), np.zeros(per)))
+    rows.append((np.arange(per, dtype=np.float64) * dt, np.ones(per), np.zeros(per)))
     s_end = 0.5 * n_in * dt + n_periodic * dt
     if n_out:
-        u = np.arange(n_out + 1) / n_out
+        u = np.arange(n_out + 1, dtype=np.float64) / n_out
         d = n_out * dt
         rows.append((s_end + d * (u - ramp_integral(u)), 1.0 - ramp(u), -ramp_rate(u) / d))
     else:
@@ -578,6 +581,9 @@ class _DampingStats:
 def _series_and_bands(series: FourierPath, t: FloatArray, masks: list[NDArray[np.bool_]]
                       ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """Evaluate the series (Eq. 1) and each band's share of it at ``t`` in one product.
+
+    The shares are Eq. 5's decomposition ``f = f_11 + f_22`` (any number of bands, the
+    harmonics of :class:`BandSplit`), ``a0`` in the slowest band's position only.
 
     Returns ``x, xdot, xddot`` (N, m) of the whole series and ``xdot_j, xddot_j``
     (nb, N, m) of the harmonics in band ``j`` (``masks[j]`` over ``r = 1..p1``):
