@@ -25,8 +25,10 @@ planner_node:
     # clear of the straight-arm singularity on the square.
     initial_q: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, -1.6, -0.4]
     # Sim time of the plan's first point (s); the trajectory's header stamp. A replan is
-    # stamped with the time it was made.
-    start_time: 0.0
+    # stamped with the time it was made. -1: the sim time at which the plan is ready (the
+    # installed default: in real time the clock runs while auto plans, 10-60 s; the plan
+    # starts at rest at initial_q). uvms run sets 0 (lockstep waits for the plan).
+    start_time: -1.0
     periods: 3                 # number of path periods planned (1..1000)
     internal_rate_hz: 1000.0   # integration rate of the dense plan (Hz; paper-scale: 1 kHz)
     # Rate of the points in /uvms/reference/joint_trajectory (Hz). The allocator samples
@@ -174,11 +176,12 @@ planner_node:
       # Actuator availability over time (the scenario's faults; uvms run fills them from
       # its inject_fault / restore / efficiency events): parallel arrays, sim time (s),
       # actuator name, efficiency from then on (0 failed .. 1 healthy; an actuator at e
-      # produces e x its command, the command keeps its limits). Empty: healthy.
-      faults:
-        times: []                # s, sim time
-        actuators: []            # names (config/uvms.yaml)
-        efficiencies: []         # 0..1
+      # produces e x its command, the command keeps its limits). Not set: healthy (rcl's
+      # params-file parser refuses empty arrays, so the default is left out). Example:
+      # faults:
+      #   times: [6.0, 6.0]                     # s, sim time
+      #   actuators: [thruster_1, thruster_5]   # names (config/uvms.yaml)
+      #   efficiencies: [0.0, 0.0]              # 0..1
       # scheduled: check each phase between availability changes with the actuators it
       # has; worst_bracket: check the whole plan without each bracket in turn (thrusters
       # k and k+4 share a bracket, config/uvms.yaml), ignoring the schedule.
@@ -195,8 +198,10 @@ planner_node:
       lag:
         thruster_time_constant: 0.1   # s
         joint_time_constant: 0.02     # s
-      # Min-max LP bound (scipy HiGHS, about 1 ms per sample) on the final plan.
-      bound_lp: true             # false: skip the LP (faster)
+      # Min-max LP bound (scipy HiGHS, about 1 ms per sample) on the final plan: off by
+      # default (a 96 s plan costs 10-40 s of LPs before the node publishes); uvms run
+      # switches it on for the scenario reports.
+      bound_lp: false            # true: evaluate the LP
 
     cmp:
       blend_fraction: 0.2        # parabolic blend time / shortest segment time

@@ -91,8 +91,11 @@ def planner_parameters(scenario: Scenario, method: str) -> dict[str, Any]:
         'start_time': 0.0,
         'periods': max(1, math.ceil(scenario.duration_periods - 1e-9)),
         'time_scaling.mode': mode,
-        **availability_schedule(scenario),
+        'feasibility.bound_lp': True,  # the LP bound in the run's plan report
     }
+    schedule = availability_schedule(scenario)
+    if schedule['feasibility.faults.times']:  # rcl's params files refuse empty arrays
+        p.update(schedule)
     for key, value in scenario.path.items():
         if key == 'size_m':
             p['path.size'] = float(value) / 2.0  # side 2k -> k (Eqs. 26-27)
@@ -224,6 +227,7 @@ def common_period(scenario: Scenario) -> float:
     periods = []
     for m in scenario.methods:
         params = _planner_with_overrides(scenario, m)
+        params['feasibility.bound_lp'] = False  # only the period is needed here
         key = json.dumps(params, sort_keys=True, default=str)
         if key not in _COMMON_CACHE:
             _COMMON_CACHE[key] = _plan_period(build_planner(params)[0])

@@ -72,7 +72,7 @@ class PlannerConfig:
     model_config: str = "uvms.yaml"
     initial_state_source: str = "configured"
     initial_q: tuple[float, ...] = DEFAULT_INITIAL_Q
-    start_time: float = 0.0
+    start_time: float = -1.0
     periods: int = 3
     internal_rate_hz: float = 1000.0
     output_rate_hz: float = 50.0
@@ -120,7 +120,7 @@ class PlannerConfig:
     ensemble_seed: int = 11
     thruster_time_constant: float = 0.1
     joint_time_constant: float = 0.02
-    bound_lp: bool = True
+    bound_lp: bool = False
     lead_in_periods: float = 0.5
     lead_out_periods: float = 0.5
     level_max_angle: float = 0.0524
@@ -349,7 +349,7 @@ def _build(params: dict[str, Any]) -> PlannerConfig:
         raise _fail("initial_q", "vehicle pitch must stay within +-80 deg (Euler singularity)",
                     iq)
     out["initial_q"] = iq
-    out["start_time"] = _real("start_time", kw.get("start_time", base.start_time), 0.0)
+    out["start_time"] = _real("start_time", kw.get("start_time", base.start_time), -1.0)
     out["periods"] = _int("periods", kw.get("periods", base.periods), 1, 1000)
     out["internal_rate_hz"] = _real("internal_rate_hz",
                                     kw.get("internal_rate_hz", base.internal_rate_hz), 50.0,

@@ -276,11 +276,24 @@ def commanded_forces(tau: FloatArray, dt: float, time_constants: FloatArray) -> 
     """Return ``tau + T_c dtau/dt`` per row (what a lag-compensating law commands).
 
     A controller that inverts a first-order actuator lag of time constant ``T_c`` (s, per
-    generalized coordinate) asks the actuators for this.
+    generalized coordinate) asks the actuators for this. The derivative is taken of
+    ``tau`` averaged over a centred window of ``T_c``: for smooth content (periods much
+    longer than ``T_c``) that is ``dtau/dt``; at a step of ``tau`` (CMP's C1 blends step
+    the acceleration) it is the step over ``T_c``, so the lead adds at most the step
+    itself (the actuator cannot follow a step faster than its time constant), not the
+    step over one sample.
     """
+    from scipy.ndimage import uniform_filter1d
+
     if not np.any(time_constants > 0.0) or tau.shape[0] < 2:
         return tau
-    return np.asarray(tau + np.gradient(tau, dt, axis=0) * time_constants)
+    out = np.array(tau, dtype=np.float64, copy=True)
+    for tc in np.unique(time_constants[time_constants > 0.0]):
+        rows = time_constants == tc
+        width = max(1, int(round(tc / dt)))
+        smooth = uniform_filter1d(tau[:, rows], size=width, axis=0, mode="nearest")
+        out[:, rows] += tc * np.gradient(smooth, dt, axis=0)
+    return out
 
 
 def feasibility(model: UvmsModel, times: FloatArray, q: FloatArray, qd: FloatArray,

@@ -724,7 +724,9 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, timing: P
         np.sqrt(np.mean(dev ** 2, axis=0)), np.max(np.abs(dev), axis=0),
         np.max(np.abs(a.lost), axis=0), np.min(damping.sigma, axis=1), damping.time,
         damping.peak, damping.rms, damping.max_abs)
-    st = config.start_time if start_time is None else float(start_time)
+    # start_time -1: "when the plan is ready" (planner_node restamps it); the core plans
+    # the availability from 0
+    st = max(0.0, config.start_time if start_time is None else float(start_time))
     stride = max(1, int(round(config.internal_rate_hz / config.feasibility_rate_hz)))
     idx = np.arange(0, timing.n, stride)
     if idx[-1] != timing.n - 1:

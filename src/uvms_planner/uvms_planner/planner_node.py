@@ -13,6 +13,7 @@ replan. ``/diagnostics`` carries :meth:`~uvms_planner.planner.Plan.summary`.
 
 from __future__ import annotations
 
+import dataclasses
 import signal
 import sys
 import threading
@@ -53,7 +54,7 @@ DESCRIPTIONS: dict[str, str] = {
     'model_config': 'model YAML: bare name in share/uvms_model/config, or a path',
     'initial_state_source': 'configured (initial_q) or measured (first /uvms/state/*)',
     'initial_q': 'initial generalized coordinates [x y z roll pitch yaw joints] (m, rad)',
-    'start_time': 'sim time of the first point of the plan (s)',
+    'start_time': 'sim time of the first point of the plan (s); -1: when it is ready',
     'periods': 'number of path periods planned',
     'internal_rate_hz': 'integration rate of the dense plan (Hz)',
     'output_rate_hz': 'rate of the JointTrajectory points (Hz)',
@@ -108,7 +109,7 @@ DESCRIPTIONS: dict[str, str] = {
 RANGES: dict[str, tuple[float, float]] = {
     'path.size': (0.0, 100.0), 'path.period': (0.1, 1e5), 'internal_rate_hz': (50.0, 20000.0),
     'output_rate_hz': (1.0, 1000.0), 'time_scaling.limit_fraction': (0.0, 1.0),
-    'time_scaling.max_scale': (1.0, 100.0), 'start_time': (0.0, 1e9),
+    'time_scaling.max_scale': (1.0, 100.0), 'start_time': (-1.0, 1e9),
 }
 
 
@@ -346,6 +347,12 @@ class PlannerNode(Node):
         try:
             self.status.set(diagnostics.OK, f'planning: {why}', {'plan': 'computing'})
             plan = up.plan(self.model, config, q0, start_time=start_time)
+            if start_time < 0.0:
+                # start_time -1 (the installed default for the by-hand, real-time path):
+                # the plan starts when it is ready (it starts at rest at q0), not at a
+                # sim time the clock has passed while it was computed
+                now = self.get_clock().now().nanoseconds * 1e-9
+                plan = dataclasses.replace(plan, start_time=float(now))
             self._publish(plan)
             self.plan = plan
             summary = plan.summary()
