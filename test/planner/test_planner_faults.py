@@ -9,6 +9,7 @@ from uvms_planner.feasibility import (
     allocate_min_norm,
     availability_phases,
     bracket_pairs,
+    commanded_forces,
     demand_fraction,
     minmax_bound,
 )
@@ -113,6 +114,23 @@ def test_ensemble_and_lag_only_add_demand(plans):
                  feasibility__lag__thruster_time_constant=0.1)
     assert np.all(more.feasibility.peak_fraction >= base.feasibility.peak_fraction - 1e-12)
     assert more.feasibility.peak_fraction.max() > base.feasibility.peak_fraction.max()
+
+
+def test_lag_lead_is_tc_times_the_rate_and_bounded_at_a_step():
+    dt, tc = 0.01, 0.1
+    t = np.arange(0.0, 20.0, dt)
+    w = 2 * np.pi / 5.0
+    smooth = np.stack([np.sin(w * t), np.zeros_like(t)], axis=-1)
+    out = commanded_forces(smooth, dt, np.array([tc, 0.0]))
+    # a slow sine: tau + T_c dtau/dt (closed form), the second row (T_c = 0) untouched
+    inner = slice(50, -50)
+    np.testing.assert_allclose(out[inner, 0], np.sin(w * t[inner]) + tc * w * np.cos(
+        w * t[inner]), atol=2e-3)
+    np.testing.assert_array_equal(out[:, 1], 0.0)
+    # a step of 1: the lead adds at most the step itself, not the step over one sample
+    step = np.where(t >= 10.0, 1.0, 0.0)[:, None]
+    lead = commanded_forces(step, dt, np.array([tc]))[:, 0] - step[:, 0]
+    assert 0.4 < lead.max() <= 1.0 + 1e-9
 
 
 def test_fault_schedule_is_validated(base_config, paper_model):
