@@ -21,6 +21,7 @@ allocator_node:
       k1: [3.0, 3.0, 3.0, 6.0, 6.0, 3.0, 24.0, 24.0, 24.0]          # 1/s
       k2: [3.0, 3.0, 3.0, 12.0, 12.0, 3.0, 192.0, 192.0, 192.0]     # 1/s^2
       k3: [1.0, 1.0, 1.0, 8.0, 8.0, 1.0, 512.0, 512.0, 512.0]       # 1/s^3
+      k0: [0.1, 0.1, 0.1, 1.6, 1.6, 0.1, 409.6, 409.6, 409.6]       # 1/s^4 (integral)
     # Nested saturation K2 sat(e' + K3/K2 sat(e)): linear law for small errors, bounded
     # catch-up for large ones (no outer-loop windup).
     error_limits:
@@ -28,13 +29,40 @@ allocator_node:
       velocity: [0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 1.0, 1.0, 1.0]      # m/s, rad/s
     saturation:
       c: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]   # C_i of Eq. 18 (N, N m)
-    # Priority allocation beyond the limits: roll and pitch (acceleration rows) first.
-    priority_weights: [1.0, 1.0, 1.0, 1000.0, 1000.0, 1.0, 1.0, 1.0, 1.0]
+    # Integral action (1/s^4): K0 = 0.1 omega^4 (quartic Hurwitz; slow poles -0.32 omega,
+    # -0.18 omega); the integral cancels at most max_bias of acceleration (anti-windup).
+    integral:
+      max_bias: [0.1, 0.1, 0.1, 0.2, 0.2, 0.1, 2.0, 2.0, 2.0]      # m/s^2, rad/s^2
+    # Strict priority beyond the limits: roll/pitch, then the joints' own torques, then
+    # x, y, z, yaw. How far (N m) a joint may leave its own torque to help roll/pitch:
+    arm_assist: [0.0, 0.0, 0.0]
     rank_tolerance: 1.0e-6    # relative eigenvalue of S eta Gamma eta^T S: damped and lost below
     regularization: 1.0e-6    # relative weight of the thrust change (strict convexity)
-    blend_time: 1.0           # s, C3 blend into a new plan
-    safe_output: zero_rate    # zero_rate | zero_command
+    # New plan: no blend if it starts at the held reference (within blend_tolerance);
+    # else a C3 blend of at least blend_time, long enough to keep its peak acceleration
+    # within blend_acceleration (docs/allocator.md).
+    blend_time: 1.0           # s
+    blend_tolerance: 0.02     # m, rad (and m/s, rad/s)
+    blend_acceleration: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.2, 0.2, 0.2]  # m/s^2, rad/s^2
+    safe_output: zero_rate    # zero_rate (hold the last command) | zero_command
     max_state_age: 0.1        # s, 10 control periods
+    future_tolerance: 0.25    # s, a state stamped later than the node clock + this is refused
+    state_timeout: 0.5        # s steady clock: watchdog, then the safe output until states return
+    min_efficiency: 0.001     # a reported efficiency below this counts as failed (command 0)
+    # The plant's actuator dynamics (config/sim.yaml; a test checks they agree), predicted
+    # and inverted one period ahead so the actuators follow the law's effort.
+    actuator_dynamics:
+      compensate: true
+      thrusters:
+        model: yoerger        # yoerger | first_order | ideal
+        yoerger:              # Yoerger, Cooke & Slotine 1990 (IEEE J. Oceanic Eng. 15(3))
+          alpha: [0.064]                 # 1/rad, one or per thruster
+          thrust_coefficient: [0.0162]   # N s^2/rad^2
+        first_order:
+          time_constant_s: [0.1]         # s
+      joints:
+        model: first_order    # first_order | ideal
+        time_constant_s: [0.02]          # s, one or per joint
     reported_efficiency: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
     model_error:
       scale: 0.0              # the paper's 10 %: 0.1 (controller model = perturbed(0.1, seed))

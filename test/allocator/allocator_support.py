@@ -18,6 +18,7 @@ import numpy as np
 
 from uvms_allocator import Allocator
 from uvms_model import UvmsModel
+from uvms_model import kernels as model_kernels
 from uvms_msgs_py.paths import model_config_path
 
 BENT_ARM = (1.0, -1.6, -0.4)  # rad, keeps clear of singularities on the square (NOTES)
@@ -114,17 +115,44 @@ class LoopLog:
     outputs: list = field(default_factory=list)
 
 
+# The simulator's actuator models (config/sim.yaml; test_allocator_core checks they are
+# the allocator's defaults): Yoerger thrusters, first-order joint motors.
+SIM_YOERGER = (0.064, 0.0162)  # alpha (1/rad), C_t (N s^2/rad^2)
+SIM_JOINT_TAU = 0.02  # s
+
+
+def plant_stepper(plant: UvmsModel, actuators: str = 'plant'):
+    """The plant's own kernel (``UvmsModel.actuated_stepper``, as uvms_sim's Plant).
+
+    ``actuators``: ``plant`` (Yoerger thrusters, first-order joints, as config/sim.yaml)
+    or ``ideal``. The kernel clips the command and scales each output by its efficiency.
+    """
+    p = plant.n_actuators
+    nt = p - (plant.dof - 6)
+    kind = np.zeros(p, dtype=np.int64)
+    p1, p2 = np.ones(p), np.ones(p)
+    if actuators == 'plant':
+        kind[:nt] = model_kernels.ACTUATOR_YOERGER
+        p1[:nt], p2[:nt] = SIM_YOERGER
+        kind[nt:] = model_kernels.ACTUATOR_FIRST_ORDER
+        p1[nt:] = SIM_JOINT_TAU
+    return plant.actuated_stepper(kind, p1, p2)
+
+
 def run_loop(plant: UvmsModel, alloc: Allocator, q0: np.ndarray, duration: float,
-             substeps: int = 5, events=None, noise=None, keep_outputs: bool = False
-             ) -> LoopLog:
-    """Step ``alloc`` against ``plant.rk4_steps`` (zero-order hold over each period).
+             substeps: int = 5, events=None, noise=None, keep_outputs: bool = False,
+             actuators: str = 'plant') -> LoopLog:
+    """Step ``alloc`` against the plant kernel (zero-order hold over each period).
 
     ``events``: {step index: callable(alloc, plant_efficiency)}; ``noise``: callable
-    ``(rng-free) (q, w) -> (q_meas, w_meas)``. Failed plant actuators produce nothing.
+    ``(rng-free) (q, w) -> (q_meas, w_meas)``. The plant produces ``efficiency *
+    output`` (failed: nothing); ``actuators`` as :func:`plant_stepper`.
     """
     T = alloc.config.period
     steps = int(round(duration / T))
     q, w = q0.copy(), np.zeros(plant.dof)
+    xa = np.zeros(plant.n_actuators)
+    stepper = plant_stepper(plant, actuators)
     eff = np.ones(plant.n_actuators)
     ts, qs, ws, cs, qds, modes, outs = [], [], [], [], [], [], []
     for k in range(steps + 1):
@@ -141,7 +169,6 @@ def run_loop(plant: UvmsModel, alloc: Allocator, q0: np.ndarray, duration: float
         modes.append(out.status.mode)
         if keep_outputs:
             outs.append(out)
-        applied = np.clip(out.command, plant.actuator_min * eff, plant.actuator_max * eff)
-        q, w = plant.rk4_steps(q, w, applied, T / substeps, substeps)
+        q, w, xa, _ = stepper(q, w, xa, out.command, T / substeps, substeps, eff)
     return LoopLog(np.array(ts), np.array(qs), np.array(ws), np.array(cs), np.array(qds),
                    modes, outs)

@@ -11,17 +11,16 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import lsq_linear
 
 from uvms_allocator import Allocator, AllocatorConfig, AllocatorConfigError, TrajectoryError
-from uvms_allocator.allocation import (
-    box_lsq,
-    saturation_gradient,
-    saturation_weights,
-    weighted_pinv,
-)
+from uvms_allocator import kernels
 from uvms_allocator.trajectory import BlendSampler, HoldSampler, PlanSampler
 from uvms_msgs_py import paths
 
 MODEL = s.load_model()
 N, P = MODEL.dof, MODEL.n_actuators
+
+
+IDEAL = {'thruster_model': 'ideal', 'joint_model': 'ideal'}  # controller: no actuator lag
+NO_INTEGRAL = {'k0': (0.0,) * 9}
 
 
 def hold_plan(alloc, q):
@@ -145,17 +144,17 @@ def test_blend_is_c3_continuous():
 def test_saturation_weight_grows_toward_a_limit_and_rule():
     lo, hi, c = np.array([-400.0]), np.array([400.0]), np.array([1.0])
     F = np.linspace(0.0, 399.0, 50)
-    grads = np.array([saturation_gradient(np.array([f]), lo, hi, c)[0] for f in F])
+    grads = np.array([kernels.saturation_gradient(np.array([f]), lo, hi, c)[0] for f in F])
     assert grads[0] == 0.0 and np.all(np.diff(grads) > 0)
     # Eq. 19 against a central difference of the corrected Eq. 18
     H = lambda f: (hi - lo) ** 2 / ((hi - f) * (f - lo))  # noqa: E731
     f0 = 250.0
-    np.testing.assert_allclose(saturation_gradient(np.array([f0]), lo, hi, c),
+    np.testing.assert_allclose(kernels.saturation_gradient(np.array([f0]), lo, hi, c),
                                (H(f0 + 1e-3) - H(f0 - 1e-3)) / 2e-3, rtol=1e-6)
-    g = saturation_gradient(np.array([390.0, -390.0]), np.array([-400.0] * 2),
-                            np.array([400.0] * 2), np.ones(2))
-    approaching = saturation_weights(g, np.array([+1.0, -1.0]))
-    departing = saturation_weights(g, np.array([-1.0, +1.0]))
+    g = kernels.saturation_gradient(np.array([390.0, -390.0]), np.array([-400.0] * 2),
+                                    np.array([400.0] * 2), np.ones(2))
+    approaching = kernels.saturation_weights(g, np.array([+1.0, -1.0]))
+    departing = kernels.saturation_weights(g, np.array([-1.0, +1.0]))
     assert np.all(approaching > 5.0) and np.all(departing == 1.0)
 
 
@@ -164,13 +163,13 @@ def test_weighted_pinv_is_exact_and_damps_lost_directions():
     eta = MODEL.eta(q)
     scale = 1 / np.linalg.norm(eta, axis=1)
     gamma = np.random.default_rng(0).uniform(0.2, 1.0, P)
-    W = weighted_pinv(eta, gamma, scale, 1e-6)
-    np.testing.assert_allclose(eta @ W.matrix, np.eye(N), atol=1e-9)
+    mat, cond, _, _ = kernels.weighted_pinv(eta, gamma, scale, 1e-6)
+    np.testing.assert_allclose(eta @ mat, np.eye(N), atol=1e-9)
     ref = np.diag(gamma) @ eta.T @ np.linalg.inv(eta @ np.diag(gamma) @ eta.T)
-    np.testing.assert_allclose(W.matrix, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
+    np.testing.assert_allclose(mat, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
     gamma[:4] = 0.0  # all horizontal thrusters failed
-    W = weighted_pinv(eta, gamma, scale, 1e-6)
-    assert np.all(np.isfinite(W.matrix)) and W.cond > 1e12
+    mat, cond, _, _ = kernels.weighted_pinv(eta, gamma, scale, 1e-6)
+    assert np.all(np.isfinite(mat)) and cond > 1e12
 
 
 def test_box_lsq_matches_scipy_bvls():
@@ -180,26 +179,61 @@ def test_box_lsq_matches_scipy_bvls():
         c = 5 * rng.normal(size=14)
         lo, hi = -rng.uniform(0.1, 1, P), rng.uniform(0.1, 1, P)
         lo[0] = hi[0] = 0.0  # a failed actuator is fixed at 0
-        r = box_lsq(A.T @ A, A.T @ c, lo, hi, np.zeros(P))
+        x, _, conv = kernels.box_lsq_kernel(A.T @ A, A.T @ c, np.zeros((0, P)), lo, hi,
+                                            np.zeros(P), 60)
         ref = lsq_linear(A, c, bounds=(lo - 1e-15, hi + 1e-15), method='bvls', tol=1e-12)
-        assert r.converged
-        assert np.sum((A @ r.x - c) ** 2) <= np.sum((A @ ref.x - c) ** 2) + 1e-9
-        assert np.all(r.x >= lo) and np.all(r.x <= hi) and r.x[0] == 0.0
+        assert conv
+        assert np.sum((A @ x - c) ** 2) <= np.sum((A @ ref.x - c) ** 2) + 1e-9
+        assert np.all(x >= lo) and np.all(x <= hi) and x[0] == 0.0
+
+
+def test_lexicographic_lsq_is_strict_priority_against_scipy():
+    """Each level at the optimum of scipy (BVLS for level 0, SLSQP under the kept
+    equality for level 1): a lower level never costs a higher one anything."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(6)
+    for _ in range(20):
+        A = rng.normal(size=(6, 8))
+        y = rng.normal(0.0, 3.0, 6)
+        level = np.array([0, 0, 1, 1, 1, 1], dtype=np.int64)
+        reg, xref = 1e-6 * np.ones(8), np.zeros(8)
+        lo, hi = -np.ones(8), np.ones(8)
+        x, _, conv = kernels.lexicographic_lsq(A, y, level, 2, reg, xref, lo, hi, 60)
+        assert conv and np.all(x >= lo) and np.all(x <= hi)
+        A0 = np.vstack([A[:2], np.diag(np.sqrt(reg))])
+        x0 = lsq_linear(A0, np.concatenate([y[:2], np.zeros(8)]), bounds=(lo, hi),
+                        method='bvls', tol=1e-14).x
+        r0 = np.linalg.norm(A[:2] @ x0 - y[:2])
+        assert np.linalg.norm(A[:2] @ x - y[:2]) <= r0 + 1e-7  # level 0 kept
+
+        def f(z):
+            return np.sum((A[2:] @ z - y[2:]) ** 2) + np.sum(reg * z * z)
+
+        ref = minimize(f, x0, jac=lambda z: 2 * A[2:].T @ (A[2:] @ z - y[2:]) + 2 * reg * z,
+                       bounds=list(zip(lo, hi, strict=True)), method='SLSQP',
+                       constraints=[{'type': 'eq', 'fun': lambda z, c=A[:2] @ x0: A[:2] @ z - c,
+                                     'jac': lambda z: A[:2]}],
+                       options={'ftol': 1e-15, 'maxiter': 500})
+        assert f(x) <= ref.fun + 1e-6 * (1.0 + ref.fun)  # level 1 optimal under level 0
+        # a weighted (non-strict) formulation with level 1 weighted 1e-3 of level 0 is worse
+        # on level 0 whenever level 0 is infeasible: the strict solution never is
 
 
 # ---------------------------------------------------------------- closed loop
 def test_tracking_error_obeys_the_third_order_error_equation():
     """Plant = controller model, no noise: e''' + K1 e'' + K2 e' + K3 e = 0 per coordinate."""
-    cfg = AllocatorConfig(blend_time=0.0, control_rate_hz=200.0)
+    cfg = AllocatorConfig(blend_time=0.0, blend_tolerance=1.0, control_rate_hz=200.0,
+                          **IDEAL, **NO_INTEGRAL)
     alloc = Allocator(MODEL, cfg)
     q0 = s.rest_pose(MODEL)
     amp = np.array([0.3, 0.2, 0.1, 0, 0, 0.1, 0.1, -0.1, 0.1])
     times, q, qd, qdd = s.smooth_joint_plan(q0, 20.0, amp, 20.0)
     alloc.set_trajectory(0.0, times, q, qd, qdd)
     e0 = np.array([0.04, -0.03, 0.02, 0.01, -0.01, 0.02, 0.03, -0.02, 0.02])
-    log = s.run_loop(MODEL, alloc, q0 - e0, 6.0)
+    log = s.run_loop(MODEL, alloc, q0 - e0, 6.0, actuators='ideal')
     assert set(log.modes) == {'weighted'}
-    K1, K2, K3 = cfg.gains()
+    K1, K2, K3, _ = cfg.gains()
     for j in range(N):
         A = np.array([[0, 1, 0], [0, 0, 1], [-K3[j], -K2[j], -K1[j]]])
         # e(0) = e0, e'(0) = 0 (plant at rest, plan at rest), e''(0) = 0 (bumpless start)
@@ -213,7 +247,7 @@ def test_tracking_error_obeys_the_third_order_error_equation():
 
 
 def test_bumpless_start_holds_still_and_allocation_is_exact():
-    alloc = Allocator(MODEL, AllocatorConfig())
+    alloc = Allocator(MODEL, AllocatorConfig(**IDEAL))
     q = s.rest_pose(MODEL)
     hold_plan(alloc, q)
     out = alloc.step(0.0, q, np.zeros(N))
@@ -237,10 +271,12 @@ def test_failed_actuators_get_exactly_zero_and_others_compensate():
         a.report_fault('thruster_5', 0.0)
         eff[[0, 4]] = 0.0
 
-    log = s.run_loop(MODEL, alloc, q0, 15.0, events={600: fail})
+    log = s.run_loop(MODEL, alloc, q0, 15.0, events={600: fail}, keep_outputs=True)
     assert np.all(log.command[600:, [0, 4]] == 0.0)
+    assert all(np.all(o.demand[[0, 4]] == 0.0) for o in log.outputs[600:])
     assert np.any(log.command[:600, 0] != 0.0)
     err = np.abs(log.q_d[650:] - log.q[650:]).max(axis=0)
+    # measured (Yoerger thrusters, first-order joints in the plant): see docs/allocator.md
     assert np.all(err[:3] < 0.02) and np.all(err[3:] < 0.02), err
 
 
@@ -255,7 +291,8 @@ def test_no_command_ever_leaves_its_limits(seed, allocation):
     target = q + rng.normal(scale=20.0, size=N)  # far beyond anything feasible
     hold_plan(alloc, target)
     w = rng.normal(scale=2.0, size=N)
-    lo, hi = MODEL.actuator_min * eff, MODEL.actuator_max * eff
+    lo = np.where(eff == 0.0, 0.0, MODEL.actuator_min)  # partial faults keep the limits
+    hi = np.where(eff == 0.0, 0.0, MODEL.actuator_max)
     for k in range(20):
         out = alloc.step(k * 0.01, q, w)
         assert np.all(np.isfinite(out.command))
@@ -264,12 +301,12 @@ def test_no_command_ever_leaves_its_limits(seed, allocation):
 
 
 def test_hbar_grows_as_a_limit_approaches():
-    alloc = Allocator(MODEL, AllocatorConfig(blend_time=0.0))
+    alloc = Allocator(MODEL, AllocatorConfig(blend_time=0.0, blend_tolerance=10.0, **IDEAL))
     q0 = s.rest_pose(MODEL)
     target = q0.copy()
     target[8] += 1.5  # joint_3 (50 N m) driven toward its limit
     hold_plan(alloc, target)
-    log = s.run_loop(MODEL, alloc, q0, 0.5, keep_outputs=True)
+    log = s.run_loop(MODEL, alloc, q0, 0.5, keep_outputs=True, actuators='ideal')
     j = 10
     rising = [o for o in log.outputs if o.command[j] > 1.0]
     pairs = [(o.command[j], o.status.hbar[j]) for o in rising if o.status.hbar[j] > 1.0]
@@ -302,13 +339,17 @@ def test_model_error_tracks_a_feasible_square():
     alloc = Allocator(MODEL, AllocatorConfig(model_error_scale=0.1, model_error_seed=7))
     alloc.set_trajectory(0.0, times, Q, QD, QDD)
     log = s.run_loop(MODEL, alloc, q0, 2 * L, substeps=2)
-    assert set(log.modes) == {'weighted'}
+    # the reference starts at a corner with 0.66 m/s^2 while the plant's thrusters start
+    # at rest: their reach is the limit for the first periods only
+    assert set(log.modes[100:]) == {'weighted'}
     ee = np.array([MODEL.end_effector_pose(q)[0] for q in log.q])
     ee_ref = np.array([MODEL.end_effector_pose(q)[0] for q in log.q_d])
     path = np.array([np.interp(log.t, times, EE[:, i]) for i in range(3)]).T
     assert np.linalg.norm(ee_ref - path, axis=1).max() < 0.03  # the reference is the path
     err = np.linalg.norm(ee - ee_ref, axis=1)
-    # measured: RMS 1.1 cm, max 3.8 cm (1.0 / 3.7 cm without model error)
+    print(f'feasible square L = 40 s: RMS {100 * np.sqrt(np.mean(err ** 2)):.2f} cm, max '
+          f'{100 * err.max():.2f} cm, roll/pitch {np.degrees(np.abs(log.q[:, 3:5])).max():.2f} deg')
+    # measured: see docs/allocator.md (Verification)
     assert np.sqrt(np.mean(err ** 2)) < 0.03 and err.max() < 0.08, (err.max(), err.mean())
     assert np.degrees(np.abs(log.q[:, 3:5])).max() < 1.0
 
@@ -394,5 +435,14 @@ def test_report_fault_validation():
     with pytest.raises(ValueError, match='11 values'):
         alloc.set_efficiencies([1.0] * 3)
     assert 'thruster_2' in alloc.report_fault(1, 0.5)
+    lo, hi = alloc.limits()  # a partial fault scales the column, not the limits
+    assert hi[1] == MODEL.actuator_max[1] and math.isclose(lo[0], -400)
+    for bad in (float('nan'), -0.1, 1.0001, 'x', None):
+        with pytest.raises(ValueError, match='thruster_3'):
+            alloc.report_fault('thruster_3', bad)
+    with pytest.raises(ValueError, match=r'\[0, 1\]'):
+        alloc.set_efficiencies([1.0] * 10 + [float('nan')])
+    # below min_efficiency (1e-3): failed, documented clamp
+    assert 'failed' in alloc.report_fault('thruster_3', 1e-320)
     lo, hi = alloc.limits()
-    assert hi[1] == pytest.approx(0.5 * MODEL.actuator_max[1]) and math.isclose(lo[0], -400)
+    assert lo[2] == hi[2] == 0.0

@@ -4,14 +4,18 @@ State-triggered (``docs/architecture.md``, "one control period"): it keeps the l
 ``/uvms/state/odometry`` and ``/uvms/state/joints``; when both carry the same stamp
 ``t_k`` it calls :meth:`uvms_allocator.Allocator.step` once and publishes
 ``/uvms/actuators/command`` (stamped ``t_k``), ``/uvms/reference/setpoint`` and
-``/uvms/wrench``. The plan comes from the latched ``/uvms/reference/joint_trajectory``.
-Every decision (validity, age, safe output, faults) is the core's; this file converts
-messages and reports. Serves ``/uvms/allocator/faults/<actuator>/report`` (SetBool);
-partial faults: the ``reported_efficiency`` parameter.
+``/uvms/wrench``, ``/uvms/actuators/demand``. The plan comes from the latched
+``/uvms/reference/joint_trajectory``. Every decision (validity, age, safe output,
+faults) is the core's; this file converts messages and reports. Serves
+``/uvms/allocator/faults/<actuator>/report`` (SetBool); partial faults: the
+``reported_efficiency`` parameter. A watchdog on the steady clock publishes the core's
+safe output while no valid state arrives (``state_timeout``): a dead simulator also
+stops ``/clock``, so a timer on sim time would never fire.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -22,7 +26,9 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+import numpy as np
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -40,9 +46,11 @@ from uvms_msgs_py.faults import FaultServices
 ROLE = (
     'tracks the plan (third-order model-based law) and allocates thrusts and joint '
     f'torques: {names.ACTUATORS_COMMAND_TOPIC}, {names.WRENCH_TOPIC}, '
-    f'{names.REFERENCE_SETPOINT_TOPIC}; acts on fault reports'
+    f'{names.REFERENCE_SETPOINT_TOPIC}, {names.ACTUATORS_DEMAND_TOPIC}; acts on fault '
+    'reports'
 )
 DIAGNOSTICS_PERIOD_S = 1.0  # status values (cond, saturation) refresh at most this often
+INPUT_WARN_PERIOD_S = 1.0  # throttle of the warnings about refused input messages
 
 _DESCRIPTIONS = {
     'model_config': 'model file: a bare name is looked up in share/uvms_model/config',
@@ -55,11 +63,29 @@ _DESCRIPTIONS = {
     'error_limits.position': 'nested saturation of the position error (m, rad)',
     'error_limits.velocity': 'nested saturation of the catch-up velocity (m/s, rad/s)',
     'saturation.c': 'C_i of Eq. 18 per actuator (N, N m)',
-    'priority_weights': 'row weights of the priority allocation (roll, pitch first)',
+    'gains.k0': 'integral gain K0 per coordinate (1/s^4), 0: none; quartic Hurwitz',
+    'integral.max_bias': 'largest acceleration bias the integral cancels (m/s^2, rad/s^2)',
+    'arm_assist': 'how far (N m) each joint may leave its own torque to help roll/pitch',
+    'blend_tolerance': 'a plan starting within this of the held reference is not blended '
+                       '(m, rad; m/s, rad/s)',
+    'blend_acceleration': 'peak acceleration of a blend per coordinate (m/s^2, rad/s^2)',
+    'future_tolerance': 'a state stamped more than this after the node clock is refused (s)',
+    'state_timeout': 'watchdog: no valid state for this long (s, steady clock) gives the '
+                     'safe output',
+    'min_efficiency': 'a reported efficiency below this counts as failed (command 0)',
+    'actuator_dynamics.compensate': 'predict and invert the actuator dynamics',
+    'actuator_dynamics.thrusters.model': 'thruster dynamics: yoerger | first_order | ideal '
+                                         '(the plant\'s, config/sim.yaml)',
+    'actuator_dynamics.thrusters.yoerger.alpha': 'Yoerger et al. 1990 alpha (1/rad), one or '
+                                                 'per thruster',
+    'actuator_dynamics.thrusters.yoerger.thrust_coefficient': 'Yoerger C_t (N s^2/rad^2)',
+    'actuator_dynamics.thrusters.first_order.time_constant_s': 'thruster time constant (s)',
+    'actuator_dynamics.joints.model': 'joint actuator dynamics: first_order | ideal',
+    'actuator_dynamics.joints.time_constant_s': 'joint actuator time constant (s)',
     'rank_tolerance': 'relative eigenvalue below which a direction is damped and lost',
     'regularization': 'relative weight of the thrust change in the priority allocation',
-    'blend_time': 'duration of the smooth switch to a new plan (s)',
-    'safe_output': 'zero_rate (hold the integrated thrust) or zero_command',
+    'blend_time': 'shortest blend into a plan that does not start at the held state (s)',
+    'safe_output': 'zero_rate (hold the last command) or zero_command',
     'max_state_age': 'a state older than this is refused (s)',
     'reported_efficiency': 'reported efficiency per actuator: 1 healthy, 0 failed, '
                            'partial in between (live)',
@@ -93,6 +119,13 @@ class AllocatorNode(Node):
         self._joints: tuple[float, list[str], Any, Any] | None = None
         self._last_answered = float('-inf')
         self._overruns = 0
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_state_wall: float | None = None  # monotonic time of the last state
+        self._stale = False
+        self._refused_inputs = 0
+        self.published = dict.fromkeys(
+            (names.ACTUATORS_COMMAND_TOPIC, names.REFERENCE_SETPOINT_TOPIC,
+             names.WRENCH_TOPIC, names.ACTUATORS_DEMAND_TOPIC), 0)
         self._last_diag = 0.0
         self._last_level_message: tuple[Any, str] = (None, '')
         self._plan_info = 'none'
@@ -101,6 +134,8 @@ class AllocatorNode(Node):
         self.pub_sp = self.create_publisher(JointTrajectory, names.REFERENCE_SETPOINT_TOPIC,
                                             qos.QOS_STREAM)
         self.pub_wrench = self.create_publisher(WrenchStamped, names.WRENCH_TOPIC,
+                                                qos.QOS_STREAM)
+        self.pub_demand = self.create_publisher(JointState, names.ACTUATORS_DEMAND_TOPIC,
                                                 qos.QOS_STREAM)
         self.create_subscription(Odometry, names.STATE_ODOMETRY_TOPIC, self._on_odom,
                                  qos.QOS_STREAM)
@@ -113,6 +148,8 @@ class AllocatorNode(Node):
         self.faults = FaultServices(self, list(self.alloc.actuator_names),
                                     names.allocator_fault_report_service, 'reported faulty',
                                     on_change=self._on_fault)
+        watchdog_period = min(0.1, 0.5 * self.config.state_timeout)
+        self.create_timer(watchdog_period, self._watchdog, clock=self._steady)
         self._report(None, force=True)
 
     # ------------------------------------------------------------------ inputs
@@ -138,7 +175,8 @@ class AllocatorNode(Node):
                         check[i] = new[i]
                     self.alloc.set_efficiencies(check)  # validates all, then applies
                 except (ValueError, TypeError) as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
+                    return SetParametersResult(successful=False,
+                                               reason=f'reported_efficiency: {exc}')
         return SetParametersResult(successful=True)
 
     def _on_plan(self, msg: JointTrajectory) -> None:
@@ -155,18 +193,35 @@ class AllocatorNode(Node):
         self._report(None, force=True)
 
     def _on_odom(self, msg: Odometry) -> None:
-        eta, nu = convert.odometry_from_msg(msg)
-        self._odom = (convert.time_from_msg(msg.header.stamp), eta, nu)
+        try:
+            eta, nu = convert.odometry_from_msg_checked(msg)
+        except Exception as exc:  # noqa: BLE001 - any malformed message is refused
+            # Handed to the core as a non-finite state: refused there (safe output).
+            eta, nu = np.full(6, np.nan), np.full(6, np.nan)
+            self._refused_inputs += 1
+            self.get_logger().warning(f'odometry refused: {exc}',
+                                      throttle_duration_sec=INPUT_WARN_PERIOD_S)
+        try:
+            t = convert.time_from_msg(msg.header.stamp)
+        except Exception:  # noqa: BLE001
+            return
+        self._odom = (t, eta, nu)
         self._try_step()
 
     def _on_joints(self, msg: JointState) -> None:
         try:
             jn, pos, vel, _ = convert.joint_state_from_msg(msg)
-        except ValueError as exc:
+        except Exception as exc:  # noqa: BLE001 - any malformed message is refused
             # A malformed message: handed to the core as a wrongly sized state.
             jn, pos, vel = list(msg.name), [float('nan')], [float('nan')]
-            self.get_logger().warning(f'joint state: {exc}', throttle_duration_sec=1.0)
-        self._joints = (convert.time_from_msg(msg.header.stamp), jn, pos, vel)
+            self._refused_inputs += 1
+            self.get_logger().warning(f'joint state refused: {exc}',
+                                      throttle_duration_sec=INPUT_WARN_PERIOD_S)
+        try:
+            t = convert.time_from_msg(msg.header.stamp)
+        except Exception:  # noqa: BLE001
+            return
+        self._joints = (t, jn, pos, vel)
         self._try_step()
 
     # ------------------------------------------------------------------ the period
@@ -180,8 +235,6 @@ class AllocatorNode(Node):
             return  # the other half of this state is on its way
         if t < self._last_answered + 0.5 * self.config.period and t != self._last_answered:
             return  # faster than the control rate: answered at control_rate_hz
-        import numpy as np
-
         q = np.concatenate((eta, np.asarray(pos, dtype=float)))
         w = np.concatenate((nu, np.asarray(vel, dtype=float)))
         now = self.get_clock().now().nanoseconds * 1e-9
@@ -189,20 +242,53 @@ class AllocatorNode(Node):
         out = self.alloc.step(t, q, w, state_time=min(t_o, t_j), now=now, joint_names=jn)
         if time.perf_counter() - t0 > self.config.period:
             self._overruns += 1
-        self._last_answered = t
+        if not out.status.safe_output:
+            self._last_state_wall = time.monotonic()
+            if self._stale:
+                self._stale = False
+                self.get_logger().info('state returned: tracking resumed')
+        # Only accepted stamps pace the loop: a refused (future, stale) stamp never blocks
+        # the correct states after it.
+        self._last_answered = self.alloc.last_time
+        self._publish(out)
+        self._report(out)
+
+    def _watchdog(self) -> None:
+        """Steady-clock watchdog: no valid state for ``state_timeout`` gives the safe output."""
+        if self._last_state_wall is None or not self.alloc.has_plan:
+            return  # nothing answered yet: the graph is starting
+        age = time.monotonic() - self._last_state_wall
+        if age <= self.config.state_timeout:
+            return
+        if not self._stale:
+            self._stale = True
+            self.get_logger().error(f'no valid state for {age:.2f} s (state_timeout '
+                                    f'{self.config.state_timeout} s): safe output '
+                                    f'({self.config.safe_output})')
+        now = self.get_clock().now().nanoseconds * 1e-9
+        out = self.alloc.stale_output(now, f'no valid state for {age:.2f} s (watchdog)')
+        self._last_answered = self.alloc.last_time  # any stamp is accepted when states return
         self._publish(out)
         self._report(out)
 
     def _publish(self, out: StepOutput) -> None:
         if out.status.waiting_for_plan or not rclpy.ok(context=self.context):
             return
+        if not math.isfinite(out.t):
+            return
         stamp = convert.time_to_msg(out.t)
         self.pub_cmd.publish(convert.actuators_to_msg(self.alloc.actuator_names,
                                                       out.command, stamp))
+        self.published[names.ACTUATORS_COMMAND_TOPIC] += 1
         q_d, qd_d, qdd_d, _ = out.setpoint
         self.pub_sp.publish(convert.setpoint_to_msg(self.alloc.coordinate_names, q_d, qd_d,
                                                     qdd_d, stamp))
+        self.published[names.REFERENCE_SETPOINT_TOPIC] += 1
         self.pub_wrench.publish(convert.wrench_to_msg(out.wrench, stamp))
+        self.published[names.WRENCH_TOPIC] += 1
+        self.pub_demand.publish(convert.actuators_to_msg(self.alloc.actuator_names,
+                                                         out.demand, stamp))
+        self.published[names.ACTUATORS_DEMAND_TOPIC] += 1
         if out.status.safe_output:
             self.get_logger().warning(f'safe output: {out.status.reason}',
                                       throttle_duration_sec=1.0)
@@ -234,7 +320,7 @@ class AllocatorNode(Node):
                                        strict=True) if e < 1.0}
         values = {
             'publishes': f'{names.ACTUATORS_COMMAND_TOPIC}, {names.REFERENCE_SETPOINT_TOPIC}, '
-                         f'{names.WRENCH_TOPIC}',
+                         f'{names.WRENCH_TOPIC}, {names.ACTUATORS_DEMAND_TOPIC}',
             'serves': names.ALLOCATOR_FAULT_REPORT_PATTERN,
             'allocation': self.config.allocation,
             'control_rate_hz': self.config.control_rate_hz,
@@ -248,7 +334,11 @@ class AllocatorNode(Node):
             else 'none',
             'safe_output': st.reason if st and st.safe_output else 'no',
             'loop_overruns': self._overruns,
+            'refused_inputs': self._refused_inputs,
+            'state_stale': 'yes' if self._stale else 'no',
         }
+        for topic, count in self.published.items():
+            values[f'published.{topic}'] = count
         self.status.set(level, message, values)
 
 

@@ -23,6 +23,8 @@ FloatArray = NDArray[np.float64]
 
 ALLOCATIONS = ('weighted', 'baseline')
 SAFE_OUTPUTS = ('zero_rate', 'zero_command')
+THRUSTER_MODELS = ('yoerger', 'first_order', 'ideal')  # the plant's (uvms_sim)
+JOINT_MODELS = ('first_order', 'ideal')
 NODE_KEY = 'allocator_node'
 # Parameters of the node that are not the core's (ROS declares use_sim_time itself).
 IGNORED_KEYS = frozenset({'use_sim_time'})
@@ -33,6 +35,10 @@ IGNORED_KEYS = frozenset({'use_sim_time'})
 # (0.94 rad/s) natural frequency; roll and pitch: 2.0 rad/s (attitude is held stiffer);
 # joints: 8.0 rad/s, below the arm's 1.5 Hz (9.4 rad/s) (paper Sec. 3.1).
 DEFAULT_OMEGA = (1.0, 1.0, 1.0, 2.0, 2.0, 1.0, 8.0, 8.0, 8.0)
+# Integral gain K0 = 0.1 omega^4: s^4 + K1 s^3 + K2 s^2 + K3 s + K0 stays Hurwitz (with
+# the triple-pole K1..K3 the Routh bound is K0 < 8/9 omega^4); real slow poles at
+# -0.32 omega and -0.18 omega (no overshoot of the integral mode).
+INTEGRAL_FRACTION = 0.1
 
 
 class AllocatorConfigError(ValueError):
@@ -63,20 +69,46 @@ class AllocatorConfig:
         Nested saturation of the error terms per coordinate (m or rad; m/s or rad/s):
         ``K2 e' + K3 e`` becomes ``K2 sat(e' + (K3/K2) sat(e))``, the same for small
         errors, a bounded catch-up velocity for large ones (no outer-loop windup).
-    priority_weights : tuple of float
-        Row weights of the box-constrained allocation per coordinate (roll and pitch
-        first: vehicle attitude over task tracking when demands exceed the limits).
+    k0 : tuple of float
+        Integral gain per coordinate (1/s^4): ``+ K0 integral(sat(e))`` in the law;
+        ``s^4 + K1 s^3 + K2 s^2 + K3 s + K0`` must be Hurwitz (0: no integral action).
+    integral_max_bias : tuple of float
+        Largest acceleration bias (m/s^2, rad/s^2) the integral may cancel per
+        coordinate: ``|K0 z| <= K1 max_bias`` (anti-windup clamp).
+    arm_assist : tuple of float
+        How far (N m) each joint motor may leave its own tracking torque to help the
+        vehicle's roll and pitch when the thrusters cannot (0: never).
     rank_tolerance : float
         Eigenvalues of the row-scaled ``eta Gamma eta^T`` below ``rank_tolerance`` times
         the largest are damped (selective damped least squares) and reported lost.
     regularization : float
         Weight of the change of thrust in the box-constrained allocation (relative).
     blend_time : float
-        Duration (s) of the smooth switch to a new plan (0: switch at once).
+        Shortest blend (s) into a new plan that does not start at the held state.
+    blend_tolerance : float
+        A plan whose first point is within this (m, rad per coordinate; m/s, rad/s for
+        the rates) of the held reference starts at once, without a blend.
+    blend_acceleration : tuple of float
+        Peak acceleration (m/s^2, rad/s^2) a blend may ask per coordinate; sizes the
+        blend duration from the distance.
     safe_output : str
         ``zero_rate`` (hold the integrated thrust) or ``zero_command`` (all zero).
     max_state_age : float
         A state older than this (s) is refused (safe output).
+    future_tolerance : float
+        A state stamped more than this (s) after the caller's clock is refused.
+    state_timeout : float
+        Watchdog (node): no valid state for this long (s, steady clock) gives the safe
+        output until states return.
+    min_efficiency : float
+        A reported efficiency below this counts as failed (command exactly 0).
+    thruster_model, joint_model : str
+        Actuator dynamics the controller compensates (the plant's: ``config/sim.yaml``).
+    thruster_alpha, thruster_coefficient, thruster_time_constant, joint_time_constant
+        Their parameters (Yoerger alpha 1/rad, C_t N s^2/rad^2; time constants s), one
+        value or one per thruster / joint.
+    compensate_actuators : bool
+        Predict and invert the actuator dynamics (false: command = desired effort).
     reported_efficiency : tuple of float
         Initial efficiency per actuator (1 healthy, 0 failed, partial in between).
     model_error_scale, model_error_seed : float, int
@@ -93,12 +125,26 @@ class AllocatorConfig:
     saturation_c: tuple[float, ...] = (1.0,) * 11
     position_error_limit: tuple[float, ...] = (0.5, 0.5, 0.5, 0.3, 0.3, 0.5, 0.5, 0.5, 0.5)
     velocity_error_limit: tuple[float, ...] = (0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 1.0, 1.0, 1.0)
-    priority_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1000.0, 1000.0, 1.0, 1.0, 1.0, 1.0)
+    k0: tuple[float, ...] = (0.1, 0.1, 0.1, 1.6, 1.6, 0.1, 409.6, 409.6, 409.6)  # 0.1 omega^4
+    integral_max_bias: tuple[float, ...] = (0.1, 0.1, 0.1, 0.2, 0.2, 0.1, 2.0, 2.0, 2.0)
+    arm_assist: tuple[float, ...] = (0.0, 0.0, 0.0)
     rank_tolerance: float = 1e-6
     regularization: float = 1e-6
     blend_time: float = 1.0
+    blend_tolerance: float = 0.02
+    blend_acceleration: tuple[float, ...] = (0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.2, 0.2, 0.2)
     safe_output: str = 'zero_rate'
     max_state_age: float = 0.1
+    future_tolerance: float = 0.25
+    state_timeout: float = 0.5
+    min_efficiency: float = 1e-3
+    thruster_model: str = 'yoerger'
+    thruster_alpha: tuple[float, ...] = (0.064,)
+    thruster_coefficient: tuple[float, ...] = (0.0162,)
+    thruster_time_constant: tuple[float, ...] = (0.1,)
+    joint_model: str = 'first_order'
+    joint_time_constant: tuple[float, ...] = (0.02,)
+    compensate_actuators: bool = True
     reported_efficiency: tuple[float, ...] = (1.0,) * 11
     model_error_scale: float = 0.0
     model_error_seed: int = 0
@@ -115,12 +161,26 @@ class AllocatorConfig:
         'saturation.c': 'saturation_c',
         'error_limits.position': 'position_error_limit',
         'error_limits.velocity': 'velocity_error_limit',
-        'priority_weights': 'priority_weights',
+        'gains.k0': 'k0',
+        'integral.max_bias': 'integral_max_bias',
+        'arm_assist': 'arm_assist',
         'rank_tolerance': 'rank_tolerance',
         'regularization': 'regularization',
         'blend_time': 'blend_time',
+        'blend_tolerance': 'blend_tolerance',
+        'blend_acceleration': 'blend_acceleration',
         'safe_output': 'safe_output',
         'max_state_age': 'max_state_age',
+        'future_tolerance': 'future_tolerance',
+        'state_timeout': 'state_timeout',
+        'min_efficiency': 'min_efficiency',
+        'actuator_dynamics.compensate': 'compensate_actuators',
+        'actuator_dynamics.thrusters.model': 'thruster_model',
+        'actuator_dynamics.thrusters.yoerger.alpha': 'thruster_alpha',
+        'actuator_dynamics.thrusters.yoerger.thrust_coefficient': 'thruster_coefficient',
+        'actuator_dynamics.thrusters.first_order.time_constant_s': 'thruster_time_constant',
+        'actuator_dynamics.joints.model': 'joint_model',
+        'actuator_dynamics.joints.time_constant_s': 'joint_time_constant',
         'reported_efficiency': 'reported_efficiency',
         'model_error.scale': 'model_error_scale',
         'model_error.seed': 'model_error_seed',
@@ -134,9 +194,9 @@ class AllocatorConfig:
         """Control period ``T = 1 / control_rate_hz`` (s)."""
         return 1.0 / self.control_rate_hz
 
-    def gains(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Return ``(K1, K2, K3)`` as arrays (one entry per coordinate)."""
-        return (np.array(self.k1), np.array(self.k2), np.array(self.k3))
+    def gains(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Return ``(K1, K2, K3, K0)`` as arrays (one entry per coordinate)."""
+        return (np.array(self.k1), np.array(self.k2), np.array(self.k3), np.array(self.k0))
 
     def parameters(self) -> dict[str, Any]:
         """Return the config as flat ROS parameters (inverse of :meth:`from_parameters`)."""
@@ -178,10 +238,16 @@ class AllocatorConfig:
             raise AllocatorConfigError(f'{path}: {exc}') from exc
 
 
-_TUPLE_FLOAT = {'k1', 'k2', 'k3', 'saturation_c', 'priority_weights', 'reported_efficiency',
-                'position_error_limit', 'velocity_error_limit'}
+_TUPLE_FLOAT = {'k1', 'k2', 'k3', 'k0', 'saturation_c', 'reported_efficiency',
+                'position_error_limit', 'velocity_error_limit', 'integral_max_bias',
+                'arm_assist', 'blend_acceleration', 'thruster_alpha', 'thruster_coefficient',
+                'thruster_time_constant', 'joint_time_constant'}
 _FLOAT = {'control_rate_hz', 'rank_tolerance', 'regularization', 'blend_time',
-          'max_state_age', 'model_error_scale'}
+          'max_state_age', 'model_error_scale', 'blend_tolerance', 'future_tolerance',
+          'state_timeout', 'min_efficiency'}
+# One value for all or one per actuator of the group (as uvms_sim reads them).
+_SCALAR_OR_TUPLE = {'thruster_alpha', 'thruster_coefficient', 'thruster_time_constant',
+                    'joint_time_constant'}
 
 
 # Nested mappings -> dotted parameter names, as ROS reads a params file.
@@ -190,6 +256,13 @@ _flatten = flatten_parameters
 
 def _convert(name: str, attr: str, value: Any) -> Any:
     try:
+        if attr in _SCALAR_OR_TUPLE and not isinstance(value, str | bytes) and not hasattr(
+                value, '__iter__'):
+            return (_number(value),)
+        if attr == 'compensate_actuators':
+            if not isinstance(value, bool):
+                raise TypeError('true or false')
+            return value
         if attr in _TUPLE_FLOAT:
             if isinstance(value, str | bytes) or not hasattr(value, '__iter__'):
                 raise TypeError('a list of numbers')
@@ -217,9 +290,13 @@ def _number(v: Any) -> float:
     return float(v)
 
 
-def hurwitz(k1: float, k2: float, k3: float) -> bool:
-    """Return whether ``s^3 + k1 s^2 + k2 s + k3`` is Hurwitz (Routh: all > 0, k1 k2 > k3)."""
-    return k1 > 0.0 and k2 > 0.0 and k3 > 0.0 and k1 * k2 > k3
+def hurwitz(k1: float, k2: float, k3: float, k0: float = 0.0) -> bool:
+    """Return whether ``s^4 + k1 s^3 + k2 s^2 + k3 s + k0`` (``k0 > 0``) or, for
+    ``k0 = 0``, ``s^3 + k1 s^2 + k2 s + k3`` is Hurwitz (Routh-Hurwitz)."""
+    cubic = k1 > 0.0 and k2 > 0.0 and k3 > 0.0 and k1 * k2 > k3
+    if k0 == 0.0:
+        return cubic
+    return cubic and k0 > 0.0 and k3 * (k1 * k2 - k3) > k1 * k1 * k0
 
 
 def _validate(c: AllocatorConfig) -> None:
@@ -241,7 +318,8 @@ def _validate(c: AllocatorConfig) -> None:
         fail('safe_output', f'must be one of {SAFE_OUTPUTS} (got {c.safe_output!r})')
     n = len(c.k1)
     for name, gains in (('gains.k1', c.k1), ('gains.k2', c.k2), ('gains.k3', c.k3),
-                        ('priority_weights', c.priority_weights),
+                        ('gains.k0', c.k0), ('integral.max_bias', c.integral_max_bias),
+                        ('blend_acceleration', c.blend_acceleration),
                         ('error_limits.position', c.position_error_limit),
                         ('error_limits.velocity', c.velocity_error_limit)):
         if len(gains) != n or n < 6:
@@ -249,11 +327,13 @@ def _validate(c: AllocatorConfig) -> None:
                        f'{len(gains)})')
         for v in gains:
             finite(name, v)
-    for i, (a, b, g) in enumerate(zip(c.k1, c.k2, c.k3, strict=True)):
-        if not hurwitz(a, b, g):
-            fail('gains', f'coordinate {i}: s^3 + {a} s^2 + {b} s + {g} is not Hurwitz '
-                          '(need k1, k2, k3 > 0 and k1 k2 > k3)')
-    for name, values in (('priority_weights', c.priority_weights),
+    for i, (a, b, g, z) in enumerate(zip(c.k1, c.k2, c.k3, c.k0, strict=True)):
+        if z < 0.0 or not hurwitz(a, b, g, z):
+            fail('gains', f'coordinate {i}: s^4 + {a} s^3 + {b} s^2 + {g} s + {z} is not '
+                          'Hurwitz (need k1, k2, k3 > 0, k1 k2 > k3, k0 >= 0 and '
+                          'k3 (k1 k2 - k3) > k1^2 k0)')
+    for name, values in (('integral.max_bias', c.integral_max_bias),
+                         ('blend_acceleration', c.blend_acceleration),
                          ('error_limits.position', c.position_error_limit),
                          ('error_limits.velocity', c.velocity_error_limit)):
         if any(v <= 0.0 for v in values):
@@ -267,6 +347,30 @@ def _validate(c: AllocatorConfig) -> None:
         finite(name, v)
         if not lo < v < hi:
             fail(name, f'must be in ({lo}, {hi}) (got {v})')
+    if any(not math.isfinite(v) or v < 0.0 for v in c.arm_assist):
+        fail('arm_assist', f'must be finite and >= 0 N m (got {list(c.arm_assist)})')
+    for name, v, lo, hi in (('blend_tolerance', c.blend_tolerance, 0.0, 10.0),
+                            ('future_tolerance', c.future_tolerance, 0.0, 60.0),
+                            ('state_timeout', c.state_timeout, 0.0, 60.0),
+                            ('min_efficiency', c.min_efficiency, 0.0, 0.5)):
+        finite(name, v)
+        if not lo < v <= hi:
+            fail(name, f'must be in ({lo}, {hi}] (got {v})')
+    if c.thruster_model not in THRUSTER_MODELS:
+        fail('actuator_dynamics.thrusters.model',
+             f'must be one of {THRUSTER_MODELS} (got {c.thruster_model!r})')
+    if c.joint_model not in JOINT_MODELS:
+        fail('actuator_dynamics.joints.model',
+             f'must be one of {JOINT_MODELS} (got {c.joint_model!r})')
+    for name, values in (('actuator_dynamics.thrusters.yoerger.alpha', c.thruster_alpha),
+                         ('actuator_dynamics.thrusters.yoerger.thrust_coefficient',
+                          c.thruster_coefficient),
+                         ('actuator_dynamics.thrusters.first_order.time_constant_s',
+                          c.thruster_time_constant),
+                         ('actuator_dynamics.joints.time_constant_s', c.joint_time_constant)):
+        if not values or any(not math.isfinite(v) or v <= 0.0 for v in values):
+            fail(name, f'must be finite and > 0, one value or one per actuator (got '
+                       f'{list(values)})')
     finite('blend_time', c.blend_time)
     if not 0.0 <= c.blend_time <= 60.0:
         fail('blend_time', f'must be in [0, 60] s (got {c.blend_time})')

@@ -1,7 +1,8 @@
 """The controller and allocator core.
 
-Third-order law (NOTES.md item 3, Eqs. 13-23), fault-saturation allocation with a
-priority layer, and the baseline allocator.
+Third-order law (NOTES.md item 3, Eqs. 13-23) with integral action, compensation of the
+plant's actuator dynamics, fault-saturation allocation (Eqs. 15-22) with a strict-priority
+layer, and the baseline allocator.
 
 No ROS here: ``allocator_node`` converts messages and calls :class:`Allocator`; an
 in-process loop calling the same methods gets the same commands. Equation numbers are
@@ -13,22 +14,13 @@ Frames: ``q`` in ``world_ned`` (ZYX Euler angles), ``w`` and the wrench in
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from uvms_allocator import kernels
-from uvms_allocator.allocation import (
-    box_lsq,
-    fault_saturation_matrix,
-    least_change_step,
-    lost_directions,
-    saturation_gradient,
-    saturation_weights,
-    weighted_pinv,
-)
 from uvms_allocator.config import AllocatorConfig, AllocatorConfigError
 from uvms_allocator.trajectory import (
     BlendSampler,
@@ -51,6 +43,16 @@ DERIVATIVE_STEP = 1e-3
 PITCH_LIMIT = math.radians(85.0)
 # A command within this fraction of its range from a limit counts as saturated.
 SATURATION_BAND = 1e-3
+# Internal actuator model: RK4 step (s) of the Yoerger thruster (the plant's 1 kHz) and
+# the longest gap it integrates (s; the actuators have settled long before).
+ACTUATOR_STEP = 1e-3
+ACTUATOR_MAX_GAP = 2.0
+# max |s''| and max |s'| of the septic smoothstep (trajectory.smoothstep7): a blend of
+# distance d over T asks at most S2 d / T^2 (and 2 S1 dv / T from a rate difference dv).
+SMOOTHSTEP_S2 = 7.5132
+SMOOTHSTEP_S1 = 2.1875
+# Priority levels of the allocation beyond the limits (docs/allocator.md).
+LEVEL_ATTITUDE, LEVEL_JOINTS, LEVEL_VEHICLE = 0, 1, 2
 
 __all__ = ['Allocator', 'AllocatorStatus', 'StateCheck', 'StepOutput']
 
@@ -72,17 +74,16 @@ class AllocatorStatus:
     Attributes
     ----------
     mode : str
-        ``weighted`` (Eq. 22 law inside the limits), ``priority`` (box-constrained
-        priority allocation), ``baseline``, ``safe`` or ``waiting``.
+        ``weighted`` (Eq. 22 law inside the limits), ``priority`` (strict-priority
+        allocation), ``baseline``, ``safe`` or ``waiting``.
     saturated : tuple of str
-        Actuators at a limit.
+        Actuators commanded at a limit.
     faults : dict
         Reported efficiency of every actuator below 1 (0: failed).
     cond : float
         Condition number of the row-scaled ``eta Gamma eta^T`` (unit-free).
     lost_directions : tuple of str
-        Generalized-acceleration directions the healthy actuators cannot produce
-        (``eta psi`` loses rank), as ``coordinate weight`` lists.
+        Generalized-acceleration directions the healthy actuators cannot produce.
     safe_output : bool
         The command is the safe output (invalid or stale input, internal failure).
     reason : str
@@ -111,11 +112,14 @@ class StepOutput:
     ----------
     t : float
         Time the command is for (s).
-    command : (p,) actuator efforts (N thrusters, N m joints); always finite and within
-        the (efficiency-scaled) limits, exactly 0 for a failed actuator.
+    command : (p,) actuator commands (N thrusters, N m joints); always finite, within
+        the model's limits, exactly 0 for a failed actuator.
     setpoint : (q_d, qd_d, qdd_d, qddd_d), each (6+n,), the reference tracked at ``t``.
-    wrench : (6,) body wrench of the command on the vehicle (``base_link_frd``; N, N m).
+    wrench : (6,) body wrench of the command with the reported efficiencies
+        (``base_link_frd``; N, N m): the vehicle rows of ``E diag(e) u``.
     status : :class:`AllocatorStatus`.
+    demand : (p,) what the allocation asked for before clipping to the limits (N, N m;
+        the saturation depth); equal to ``command`` inside the limits, 0 if failed.
     """
 
     t: float
@@ -123,6 +127,7 @@ class StepOutput:
     setpoint: Setpoint
     wrench: FloatArray
     status: AllocatorStatus
+    demand: FloatArray = field(default_factory=lambda: np.zeros(0))
 
 
 class Allocator:
@@ -147,60 +152,102 @@ class Allocator:
         self.actuator_names: tuple[str, ...] = tuple(model.actuator_names)
         self.coordinate_names: tuple[str, ...] = tuple(model.coordinate_names)
         self.joint_names: tuple[str, ...] = self.coordinate_names[6:]
+        nj = n - 6
+        nt = p - nj
+        self.n_thrusters = nt
         if config.actuator_names and tuple(config.actuator_names) != self.actuator_names:
             raise AllocatorConfigError(
                 f'actuator_names: {list(config.actuator_names)} differ from the model\'s '
                 f'{list(self.actuator_names)}')
         for name, values, size in (('gains.k1', config.k1, n), ('gains.k2', config.k2, n),
-                                   ('gains.k3', config.k3, n),
-                                   ('priority_weights', config.priority_weights, n),
+                                   ('gains.k3', config.k3, n), ('gains.k0', config.k0, n),
+                                   ('integral.max_bias', config.integral_max_bias, n),
+                                   ('blend_acceleration', config.blend_acceleration, n),
                                    ('error_limits.position', config.position_error_limit, n),
                                    ('error_limits.velocity', config.velocity_error_limit, n),
+                                   ('arm_assist', config.arm_assist, nj),
                                    ('saturation.c', config.saturation_c, p),
                                    ('reported_efficiency', config.reported_efficiency, p)):
             if len(values) != size:
                 raise AllocatorConfigError(f'{name}: needs {size} values for this model '
                                            f'(got {len(values)})')
-        self._K1, self._K2, self._K3 = config.gains()
+        self._K1, self._K2, self._K3, self._K0 = config.gains()
+        self._z_max = np.where(self._K0 > 0.0, self._K1 * np.array(config.integral_max_bias)
+                               / np.where(self._K0 > 0.0, self._K0, 1.0), 0.0)
         self._T = config.period
-        self._E = model.actuator_matrix()
+        self._E = np.ascontiguousarray(model.actuator_matrix(), dtype=np.float64)
         self._fmin0 = np.array(model.actuator_min, dtype=np.float64)
         self._fmax0 = np.array(model.actuator_max, dtype=np.float64)
         self._range0 = self._fmax0 - self._fmin0
+        self._half_range = np.ascontiguousarray(0.5 * self._range0)
         self._c = np.array(config.saturation_c, dtype=np.float64)
-        self._P = np.array(config.priority_weights, dtype=np.float64)
         self._e_max = np.array(config.position_error_limit, dtype=np.float64)
         self._v_max = np.array(config.velocity_error_limit, dtype=np.float64)
+        self._assist = np.array(config.arm_assist, dtype=np.float64)
+        self._blend_acc = np.array(config.blend_acceleration, dtype=np.float64)
         self._eff = np.array(config.reported_efficiency, dtype=np.float64)
         self._angles = np.zeros(n, dtype=bool)
         self._angles[3:6] = True
-        # Row scaling of eta: 1/norm of each row of the healthy eta at the rest pose, so
-        # eigenvalues, cond and rank decisions are unit-free (m/s^2 vs rad/s^2 rows).
-        eta0 = model.eta(np.zeros(n))
-        self._scale = 1.0 / np.linalg.norm(eta0, axis=1)
+        self._kind, self._p1, self._p2 = self._actuator_models(config, nt, nj)
+        self._substeps = max(1, round(self._T / ACTUATOR_STEP))
+        # Row scaling: 1/norm of each row of the healthy eta at the rest pose (and of E),
+        # so eigenvalues, cond, rank decisions and the priority rows are unit-free.
+        self._scale = 1.0 / np.linalg.norm(model.eta(np.zeros(n)), axis=1)
         self._scale_E = 1.0 / np.linalg.norm(self._E, axis=1)
-        self._attitude = np.zeros(n, dtype=bool)  # rows allocated in acceleration space
-        self._attitude[0:6] = True
-        self._F: FloatArray | None = None
+        level = np.full(n, LEVEL_VEHICLE, dtype=np.int64)
+        level[3:5] = LEVEL_ATTITUDE
+        level[6:] = LEVEL_JOINTS if np.any(self._assist > 0.0) else -1
+        self._level = level
         self._ref: Sampler | None = None
         self._pending: PlanSampler | None = None
         self._last: StepOutput | None = None
+        self._last_eff: bytes = b''
+        self._last_time = -math.inf  # stamp of the last valid state answered
         self._baseline_cache: tuple[tuple[float, ...], FloatArray] | None = None
-        self._lost_cache: tuple[str, ...] = ()
-        # Compiled step (uvms_allocator.kernels); False runs the numpy reference path of
-        # uvms_allocator.allocation (the equivalence tests compare the two).
-        self._use_kernels = True
-        # Active-set start of the box LSQ: cold (from the clipped free solution), as the
-        # reference. A warm start from the last active set was tried and rejected: Q is
-        # ill-conditioned (cond ~1e12: the vertical thrusters' near-null combination is
-        # held only by the regularization) and it stopped at a different point inside
-        # the multiplier tolerance (0.85 N apart), a change of behaviour, not rounding.
-        self._box_state = np.zeros(p, dtype=np.int8)
         self._fault_cache: tuple[bytes, tuple[FloatArray, FloatArray, NDArray[np.bool_],
-                                              FloatArray, bool, dict[str, float]]] | None = None
-        self._half_range = np.ascontiguousarray(0.5 * self._range0)
-        self._E_c = np.ascontiguousarray(self._E, dtype=np.float64)
+                                              FloatArray, FloatArray, dict[str, float]]] | None = None
+        # Controller state: internal actuator model (states, last command, its time, the
+        # efficiency that command is applied with), integral of the error; None: start.
+        self._xa: FloatArray | None = None
+        self._u: FloatArray | None = None
+        self._t_act = -math.inf
+        self._e_applied = np.ones(p)
+        self._z = np.zeros(n)
+        self._F: FloatArray | None = None
+        self._fresh = True  # next step starts bumplessly (first, or after zero_command)
+        self.last_blend: tuple[float, float] | None = None  # (start, duration) or None
         kernels.warm_up(n, p)  # compile or load from numba's cache now, not in a step
+
+    @staticmethod
+    def _actuator_models(config: AllocatorConfig, nt: int, nj: int
+                         ) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
+        """Per-actuator model kind and parameters (``kernels.ACTUATOR_*``)."""
+        def per(name: str, values: tuple[float, ...], size: int) -> FloatArray:
+            if len(values) == 1:
+                return np.full(size, values[0])
+            if len(values) != size:
+                raise AllocatorConfigError(f'{name}: one value or {size} (got {len(values)})')
+            return np.array(values, dtype=np.float64)
+
+        p = nt + nj
+        kind = np.zeros(p, dtype=np.int64)
+        p1, p2 = np.ones(p), np.ones(p)
+        if config.compensate_actuators:
+            if config.thruster_model == 'yoerger':
+                kind[:nt] = kernels.ACTUATOR_YOERGER
+                p1[:nt] = per('actuator_dynamics.thrusters.yoerger.alpha',
+                              config.thruster_alpha, nt)
+                p2[:nt] = per('actuator_dynamics.thrusters.yoerger.thrust_coefficient',
+                              config.thruster_coefficient, nt)
+            elif config.thruster_model == 'first_order':
+                kind[:nt] = kernels.ACTUATOR_FIRST_ORDER
+                p1[:nt] = per('actuator_dynamics.thrusters.first_order.time_constant_s',
+                              config.thruster_time_constant, nt)
+            if config.joint_model == 'first_order':
+                kind[nt:] = kernels.ACTUATOR_FIRST_ORDER
+                p1[nt:] = per('actuator_dynamics.joints.time_constant_s',
+                              config.joint_time_constant, nj)
+        return kind, p1, p2
 
     # ------------------------------------------------------------------ inputs
     def set_trajectory(self, start_time: float, times: ArrayLike, q: ArrayLike,
@@ -247,6 +294,11 @@ class Allocator:
         """Reported efficiency per actuator (1 healthy, 0 failed)."""
         return self._eff.copy()
 
+    @property
+    def last_time(self) -> float:
+        """Stamp (s) of the last valid state answered (-inf before the first)."""
+        return self._last_time
+
     def report_fault(self, actuator: str | int, efficiency: float) -> str:
         """Set the reported efficiency of one actuator; takes effect from the next step.
 
@@ -255,7 +307,9 @@ class Allocator:
         actuator : str or int
             Actuator name (``thruster_1``..) or index.
         efficiency : float
-            1 healthy, 0 failed, in between a partial fault (its limits scale).
+            1 healthy, 0 failed, in between a partial fault (the plant produces
+            ``efficiency * command``: the allocator scales the actuator's column). Below
+            ``min_efficiency`` (1e-3, e.g. 1e-320) it counts as failed (command 0).
 
         Returns
         -------
@@ -265,19 +319,29 @@ class Allocator:
         Raises
         ------
         ValueError
-            Unknown actuator or efficiency outside ``[0, 1]``.
+            Unknown actuator or efficiency outside ``[0, 1]`` or NaN.
         """
         i = self._actuator_index(actuator)
-        e = float(efficiency)
+        try:
+            e = float(efficiency)
+        except (TypeError, ValueError):
+            raise ValueError(f'efficiency of {self.actuator_names[i]} must be a number '
+                             f'(got {efficiency!r})') from None
         if not (math.isfinite(e) and 0.0 <= e <= 1.0):
             raise ValueError(f'efficiency of {self.actuator_names[i]} must be in [0, 1] '
                              f'(got {efficiency})')
         self._eff[i] = e
-        return f'{self.actuator_names[i]} efficiency {e:g}'
+        failed = ' (below min_efficiency: failed)' if 0.0 < e < self.config.min_efficiency \
+            else ''
+        return f'{self.actuator_names[i]} efficiency {e:g}{failed}'
 
     def set_efficiencies(self, efficiency: ArrayLike) -> None:
         """Set every reported efficiency at once (validated first: all or nothing)."""
-        e = np.array(efficiency, dtype=np.float64)
+        try:
+            e = np.array(efficiency, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f'efficiency must be {self.p} numbers (got {efficiency!r})') \
+                from None
         if e.shape != (self.p,):
             raise ValueError(f'efficiency needs {self.p} values (one per actuator), got '
                              f'{e.size}')
@@ -297,8 +361,13 @@ class Allocator:
         return int(actuator)
 
     def limits(self) -> tuple[FloatArray, FloatArray]:
-        """Return the current limits ``(f_min, f_max)``: the model's, scaled by efficiency."""
-        return self._fmin0 * self._eff, self._fmax0 * self._eff
+        """Return the command limits ``(f_min, f_max)``: the model's, ``[0, 0]`` if failed.
+
+        A partial fault keeps the limits (the plant produces ``efficiency * command``;
+        the allocator scales the actuator's column instead).
+        """
+        lo, hi, *_ = self._fault_terms()
+        return lo.copy(), hi.copy()
 
     # ------------------------------------------------------------------ validation
     def check_state(self, t: float, q: ArrayLike, w: ArrayLike, *,
@@ -315,11 +384,12 @@ class Allocator:
         state_time : float, optional
             When the oldest part of the state was measured (s); default ``t``.
         now : float, optional
-            The caller's clock (s); the age is ``max(t, now) - state_time``.
+            The caller's clock (s); the age is ``max(t, now) - state_time``, and a stamp
+            more than ``future_tolerance`` after ``now`` is refused.
         joint_names : sequence of str, optional
             Names of the joint entries (reordered to the model's; must match as a set).
         """
-        if not isinstance(t, int | float) or not math.isfinite(t):
+        if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
             return StateCheck(False, f'time is not finite ({t!r})')
         try:
             qa = np.array(q, dtype=np.float64).reshape(-1)
@@ -341,6 +411,10 @@ class Allocator:
         if abs(qa[4]) > PITCH_LIMIT:
             return StateCheck(False, f'pitch {math.degrees(qa[4]):.1f} deg is beyond '
                                      f'{math.degrees(PITCH_LIMIT):.0f} deg')
+        if now is not None and math.isfinite(float(now)) and \
+                t > float(now) + self.config.future_tolerance:
+            return StateCheck(False, f'state stamped {t - float(now):.3f} s in the future '
+                                     f'(future_tolerance {self.config.future_tolerance} s)')
         st = t if state_time is None else float(state_time)
         ref = t if now is None else max(t, float(now))
         age = ref - st
@@ -356,55 +430,87 @@ class Allocator:
         """Compute the command for control time ``t`` (s) from the measured state.
 
         Called once per control period. A state with the stamp of the last answered one
-        gets the same output again (the lockstep simulator may resend). Invalid or stale
-        input gives the safe output (``status.safe_output``, ``status.reason``); before
-        any plan the output has ``status.waiting_for_plan`` (nothing to publish).
-        See :meth:`check_state` for the arguments.
+        gets the same output again (the lockstep simulator may resend), with every
+        actuator reported failed since then at exactly 0. Invalid or stale input, and
+        any failure inside the step, give the safe output (``status.safe_output``,
+        ``status.reason``); before any plan the output has ``status.waiting_for_plan``
+        (nothing to publish). See :meth:`check_state` for the arguments.
         """
+        tf = float(t) if isinstance(t, int | float) and not isinstance(t, bool) \
+            else float('nan')
+        try:
+            return self._step(tf, q, w, state_time, now, joint_names)
+        except Exception as exc:  # noqa: BLE001 - every failure becomes the safe output
+            return self._fallback(tf, f'control step failed: {type(exc).__name__}: {exc}')
+
+    def stale_output(self, t: float, reason: str) -> StepOutput:
+        """Return the safe output for time ``t`` (s) without a state (the node's watchdog).
+
+        The next valid state resumes tracking (bumplessly after ``zero_command``), whatever
+        its stamp (a restarted simulator may count from 0 again).
+        """
+        self._last_time = -math.inf
+        self._last = None
+        try:
+            return self._safe(float(t), reason)
+        except Exception as exc:  # noqa: BLE001 - the safe output must not raise
+            return self._fallback(float(t), f'{reason}; {type(exc).__name__}: {exc}')
+
+    def _step(self, t: float, q: ArrayLike, w: ArrayLike, state_time: float | None,
+              now: float | None, joint_names: Sequence[str] | None) -> StepOutput:
         last = self._last
-        if last is not None and isinstance(t, int | float) and t == last.t:
-            return last
+        if last is not None and t == last.t:
+            return self._resend(last)
         check = self.check_state(t, q, w, state_time=state_time, now=now,
                                  joint_names=joint_names)
-        if check.ok and last is not None and t < last.t:
+        if check.ok and t < self._last_time:
             check = StateCheck(False, f'stamp {t} s is older than the last answered '
-                                      f'{last.t} s')
+                                      f'{self._last_time} s')
         if not check.ok or check.q is None or check.w is None:
-            out = self._safe(float(t) if isinstance(t, int | float) else float('nan'),
-                             check.reason)
-            if out.status.waiting_for_plan:
-                return out
-            self._remember(out)
-            return out
+            return self._safe(t, check.reason)
         if not self.has_plan:
-            return self._waiting(float(t))
-        try:
-            out = self._control(float(t), check.q, check.w)
-        except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
-            out = self._safe(float(t), f'control step failed: {exc}')
-        self._remember(out)
+            return self._waiting(t)
+        out = self._control(t, check.q, check.w)
+        self._last = out
+        self._last_eff = self._fault_key()
+        self._last_time = t
         return out
 
-    def _remember(self, out: StepOutput) -> None:
-        if math.isfinite(out.t):
-            self._last = out
+    def _resend(self, last: StepOutput) -> StepOutput:
+        """The cached output of a re-sent stamp; actuators failed since are exactly 0."""
+        if self._fault_key() == self._last_eff:
+            return last
+        failed = self._fault_terms()[2]
+        cmd, dem = last.command.copy(), last.demand.copy()
+        cmd[failed] = 0.0
+        dem[failed] = 0.0
+        if self._u is not None:
+            self._u[failed] = 0.0
+        e = self._fault_terms()[4]
+        out = replace(last, command=cmd, demand=dem, wrench=self._E[:6] @ (e * cmd))
+        self._last = out
+        self._last_eff = self._fault_key()
+        return out
+
+    def _fault_key(self) -> bytes:
+        return self._eff.tobytes()
 
     def _fault_terms(self) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray,
-                                    bool, dict[str, float]]:
-        """Return ``(lo, hi, failed, psi, any_failed, faults)`` of the current efficiency.
+                                    FloatArray, dict[str, float]]:
+        """Return ``(lo, hi, failed, psi, e, faults)`` of the current efficiency.
 
-        Cached until the efficiency changes (it is edited in place by ``report_fault``,
-        so the key is its content): the per-step constants of the fault state.
+        ``e`` is the efficiency used in the columns (0 where failed: below
+        ``min_efficiency``); cached until the efficiency changes.
         """
-        key = self._eff.tobytes()
+        key = self._fault_key()
         cache = self._fault_cache
         if cache is None or cache[0] != key:
-            lo, hi = self.limits()
-            failed = self._eff <= 0.0
+            failed = self._eff < self.config.min_efficiency
             psi = (~failed).astype(np.float64)  # Eq. 15
-            # Shared between steps: _control never edits them in place (writeable on
-            # purpose: a read-only array would make numba compile another signature).
-            cache = (key, (lo, hi, failed, psi, bool(np.any(failed)), self._faults()))
+            e = np.where(failed, 0.0, self._eff)
+            lo = np.where(failed, 0.0, self._fmin0)
+            hi = np.where(failed, 0.0, self._fmax0)
+            cache = (key, (lo, hi, failed, psi, e, self._faults()))
             self._fault_cache = cache
         return cache[1]
 
@@ -412,211 +518,274 @@ class Allocator:
         return {n: float(e) for n, e in zip(self.actuator_names, self._eff, strict=True)
                 if e < 1.0}
 
-    def _waiting(self, t: float) -> StepOutput:
+    def _waiting(self, t: float, reason: str = 'waiting for plan') -> StepOutput:
         z = np.zeros(self.n)
         return StepOutput(t, np.zeros(self.p), (z, z.copy(), z.copy(), z.copy()),
                           np.zeros(6), AllocatorStatus('waiting', faults=self._faults(),
                                                        waiting_for_plan=True,
-                                                       reason='waiting for plan'))
+                                                       reason=reason),
+                          np.zeros(self.p))
 
     def _safe(self, t: float, reason: str) -> StepOutput:
+        """Safe output: hold the last command (``zero_rate``) or all zero (``zero_command``).
+
+        Failed actuators exactly 0; the internal actuator model follows the command.
+        """
         if not self.has_plan:
-            out = self._waiting(t)
-            return StepOutput(t, out.command, out.setpoint, out.wrench,
-                              AllocatorStatus('waiting', faults=self._faults(),
-                                              waiting_for_plan=True,
-                                              reason=f'waiting for plan; {reason}'))
-        lo, hi = self.limits()
-        if self.config.safe_output == 'zero_rate' and self._F is not None:
-            cmd = np.minimum(np.maximum(self._F, lo), hi)
-            cmd[self._eff <= 0.0] = 0.0
-            self._F = cmd.copy()
+            return self._waiting(t, f'waiting for plan; {reason}')
+        lo, hi, failed, _, e, _ = self._fault_terms()
+        if math.isfinite(t):
+            self._advance_actuators(t)
+        if self.config.safe_output == 'zero_rate' and self._u is not None:
+            cmd = np.minimum(np.maximum(self._u, lo), hi)
         else:
             cmd = np.zeros(self.p)
-            self._F = None  # resume bumplessly (re-initialized from the state)
+            self._fresh = True  # resume bumplessly (law state re-initialized)
+        cmd[failed] = 0.0
+        if not np.all(np.isfinite(cmd)):
+            cmd = np.zeros(self.p)
+        if self._xa is not None:
+            self._u = cmd.copy()
+            self._e_applied = e.copy()
         sp = self._last.setpoint if self._last is not None else self._waiting(t).setpoint
-        return StepOutput(t, cmd, sp, self._E[:6] @ cmd,
+        return StepOutput(t, cmd, sp, self._E[:6] @ (e * cmd),
                           AllocatorStatus('safe', saturated=self._saturated(cmd, lo, hi),
                                           faults=self._faults(), safe_output=True,
-                                          reason=reason))
+                                          reason=reason), cmd.copy())
 
-    def _saturated(self, F: FloatArray, lo: FloatArray, hi: FloatArray) -> tuple[str, ...]:
+    def _fallback(self, t: float, reason: str) -> StepOutput:
+        """The safe output when computing it failed too: all zero (never raises)."""
+        try:
+            return self._safe(t, reason)
+        except Exception:  # noqa: BLE001 - last resort
+            z = np.zeros(self.n)
+            self._fresh = True
+            self._u = np.zeros(self.p) if self._u is not None else None
+            return StepOutput(t, np.zeros(self.p), (z, z.copy(), z.copy(), z.copy()),
+                              np.zeros(6), AllocatorStatus('safe', safe_output=True,
+                                                           reason=reason),
+                              np.zeros(self.p))
+
+    def _saturated(self, u: FloatArray, lo: FloatArray, hi: FloatArray) -> tuple[str, ...]:
         band = SATURATION_BAND * self._range0
-        live = self._eff > 0.0
-        sat = live & ((F >= hi - band) | (F <= lo + band))
+        live = hi > lo
+        sat = live & ((u >= hi - band) | (u <= lo + band))
         return tuple(n for n, s in zip(self.actuator_names, sat, strict=True) if s)
 
+    # ------------------------------------------------------------------ reference
     def _reference(self, t: float, q: FloatArray) -> Setpoint:
         if self._pending is not None:
             new = self._pending
             self._pending = None
             old = self._ref if self._ref is not None else HoldSampler(q)
-            if self.config.blend_time > 0.0:
-                self._ref = BlendSampler(old, new, t, self.config.blend_time, self._angles)
-            else:
-                self._ref = new
+            duration = self._blend_duration(old.sample(t), new.sample(t))
+            self.last_blend = None if duration == 0.0 else (t, duration)
+            self._ref = new if duration == 0.0 else BlendSampler(old, new, t, duration,
+                                                                 self._angles)
         ref = self._ref
         assert ref is not None
         if isinstance(ref, BlendSampler) and t >= ref.end_time:
             self._ref = ref = ref.new  # blend finished: drop the old reference
         return ref.sample(t)
 
+    def _blend_duration(self, old: Setpoint, new: Setpoint) -> float:
+        """Duration (s) of the blend from ``old`` to ``new``; 0: start ``new`` at once.
+
+        No blend when positions and rates agree within ``blend_tolerance`` (a plan that
+        starts at the held state). Otherwise the septic blend of a distance ``d`` and a
+        rate difference ``dv`` over ``T`` asks at most ``S2 d / T^2 + 2 S1 dv / T``; ``T``
+        is the shortest that keeps each term within half of ``blend_acceleration`` per
+        coordinate, and at least ``blend_time`` (capped at 60 s).
+        """
+        d = new[0] - old[0]
+        d[self._angles] = wrap_angle(d[self._angles])
+        dv = np.abs(new[1] - old[1])
+        d = np.abs(d)
+        tol = self.config.blend_tolerance
+        if float(np.max(d)) <= tol and float(np.max(dv)) <= tol:
+            return 0.0
+        half = 0.5 * self._blend_acc
+        need = max(float(np.max(np.sqrt(SMOOTHSTEP_S2 * d / half))),
+                   float(np.max(2.0 * SMOOTHSTEP_S1 * dv / half)))
+        return float(min(60.0, max(self.config.blend_time, need, self._T)))
+
+    # ------------------------------------------------------------------ actuators
+    def _advance_actuators(self, t: float) -> None:
+        """Advance the internal actuator model to ``t`` with the last command held."""
+        if self._xa is None or self._u is None:
+            return
+        dt = t - self._t_act
+        if dt <= 0.0:
+            return
+        dt = min(dt, ACTUATOR_MAX_GAP)
+        sub = max(1, math.ceil(dt / ACTUATOR_STEP - 1e-9))
+        self._xa = kernels.actuator_advance(self._xa, self._u, self._kind, self._p1,
+                                            self._p2, dt, sub)
+        self._t_act = t
+
+    def _invert(self, target: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+        assert self._xa is not None
+        return kernels.actuator_inverse(self._xa, target, lo, hi, self._kind, self._p1,
+                                        self._p2, self._T, self._substeps)
+
+    # ------------------------------------------------------------------ the law
     def _control(self, t: float, q: FloatArray, w: FloatArray) -> StepOutput:
         cfg = self.config
-        model = self.model
         T = self._T
         setpoint = self._reference(t, q)
         q_d, qd_d, qdd_d, qddd_d = setpoint
-        lo, hi, failed, psi, any_failed, faults = self._fault_terms()
-        terms = model.control_terms(q, w)
-        eta, lam = terms.eta, terms.lambda_dot
-        B = model.velocity_transform(q)
-        M = terms.mass_matrix
-        if self._F is None:
-            # Bumpless start: the thrust whose model acceleration is the plan's (so the
-            # acceleration error starts at zero), within the limits.
-            b0 = qdd_d - lam
-            self._F = self._allocate_box(eta, b0, M @ np.linalg.solve(B, b0),
-                                         np.zeros(self.p), lo, hi, np.ones(self.p))
-        F = np.minimum(np.maximum(self._F, lo), hi)  # limits may have shrunk (faults)
-        F[failed] = 0.0
-        h = DERIVATIVE_STEP
-        if self._use_kernels:
-            # The same algebra as the reference branch below, in two compiled calls.
-            qd, qdd, q_h, w_h = kernels.derivative_point(
-                eta, lam, M, terms.bias, self._E_c, B, F, q, w, h)
-            terms_h = model.control_terms(q_h, w_h)
-            r = kernels.law_rhs(eta, lam, terms_h.eta, terms_h.lambda_dot, h, F, q, qd, qdd,
-                                q_d, qd_d, qdd_d, qddd_d, self._angles, self._K1, self._K2,
-                                self._K3, self._e_max, self._v_max)
-        else:
-            qd = B @ w
-            # Acceleration of the system from the model (Eq. 13), not a differentiated
-            # (noisy) velocity: qdd = eta F + lambda_dot with the thrust being applied.
-            qdd = eta @ F + lam
-            # etadot and lambda_ddot: directional differences along the model's motion.
-            wdot = np.linalg.solve(terms.mass_matrix, self._E @ F - terms.bias)
-            terms_h = model.control_terms(q + h * qd, w + h * wdot)
-            eta_dot = (terms_h.eta - eta) / h
-            lam_dd = (terms_h.lambda_dot - lam) / h
-            e = q_d - q
-            e[self._angles] = wrap_angle(e[self._angles])
-            # Third-order law (NOTES.md item 3): eta Fdot = qddd_d + K1 e'' + K2 e' + K3 e
-            # - (etadot F + lambda_ddot), with the error terms in nested saturation
-            # (K2 e' + K3 e -> K2 sat(e' + K3/K2 sat(e))): identical while the errors are
-            # small; with large errors a bounded catch-up velocity, no outer-loop windup.
-            e_sat = np.minimum(np.maximum(e, -self._e_max), self._e_max)
-            s = qd_d - qd + (self._K3 / self._K2) * e_sat
-            s = np.minimum(np.maximum(s, -self._v_max), self._v_max)
-            v = qddd_d + self._K1 * (qdd_d - qdd) + self._K2 * s
-            r = v - eta_dot @ F - lam_dd
-        if self._use_kernels:
-            # The same Eqs. 19, 20, 22 and damped inverse, fused into one compiled call.
-            hbar, winv_mat, cond, _, _ = kernels.weighted_terms(
-                eta, self._scale, psi, r, F, lo, hi, self._c, cfg.rank_tolerance)
-            cond = float(cond)
-        else:
-            grad = saturation_gradient(F, lo, hi, self._c)
-            # Approaching or departing (Eq. 20 rule): along the fault-only candidate step.
-            candidate = least_change_step(eta, psi, self._scale, r)
-            hbar = saturation_weights(grad, candidate)
-            gamma = fault_saturation_matrix(psi, hbar)  # Eq. 22
-            winv = weighted_pinv(eta, gamma, self._scale, cfg.rank_tolerance)
-            winv_mat, cond = winv.matrix, winv.cond
+        lo, hi, failed, psi, e, faults = self._fault_terms()
+        if self._xa is None or self._u is None:
+            # The plant's actuators start at rest (uvms_sim: zero states).
+            self._xa, self._u, self._t_act = np.zeros(self.p), np.zeros(self.p), t
+            self._e_applied = e.copy()
+        self._advance_actuators(t)
+        if self._fresh or self._F is None:
+            self._F = np.zeros(self.p)
+            self._z = np.zeros(self.n)
+        # The law's effort F (Eq. 23's integral, clamped: anti-windup); the actuators are
+        # made to follow it by the inverted actuator model below.
+        F = self._F
+        e_prev = self._e_applied  # ... with this efficiency (before a fault report)
+        terms = self.model.control_terms(q, w)
+        eta, lam, M = terms.eta, terms.lambda_dot, terms.mass_matrix
+        B = self.model.velocity_transform(q)
+        eta_prev = np.ascontiguousarray(eta * e_prev)
+        qd, qdd, q_h, w_h = kernels.derivative_point(
+            eta_prev, lam, M, terms.bias, np.ascontiguousarray(self._E * e_prev), B, F, q,
+            w, DERIVATIVE_STEP)
+        terms_h = self.model.control_terms(q_h, w_h)
+        r, e_sat = kernels.law_rhs(eta_prev, lam, np.ascontiguousarray(terms_h.eta * e_prev),
+                                   terms_h.lambda_dot, DERIVATIVE_STEP, F, q, qd, qdd, q_d,
+                                   qd_d, qdd_d, qddd_d, self._angles, self._K1, self._K2,
+                                   self._K3, self._K0, self._z, self._e_max, self._v_max)
+        # Target of the actuators' acceleration at t + T: the law's (Eq. 23, one Euler
+        # step of eta Fdot = r) from what was being applied, before a fault report
+        # (re-allocation: the healthy actuators take the failed ones' share now); at a
+        # start the plan's own acceleration (bumpless, e''(0) = 0).
+        b = qdd_d - lam if self._fresh else eta_prev @ F + T * r
+        eta_e = np.ascontiguousarray(eta * e)
+        Fc = np.minimum(np.maximum(F, lo), hi)  # failed: 0
+        rlo, rhi = lo, hi
+        db = b - eta_e @ Fc
+        hbar, winv, cond, d, V = kernels.weighted_terms(
+            eta_e, self._scale, psi, db, Fc, lo, hi, self._c, cfg.rank_tolerance)
         if cfg.allocation == 'baseline':
-            Fn = self._baseline(F, T * r, M, B)
+            want = self._baseline(b, M, B, psi)
             mode = 'baseline'
         else:
-            Fn = F + T * (winv_mat @ r)  # Eqs. 22-23, one Euler step of the integral
+            want = Fc + winv @ db  # Eqs. 22-23 (eta+_WF of the efficiency-scaled columns)
             mode = 'weighted'
-            if not (np.all(Fn >= lo) and np.all(Fn <= hi)):
-                # Demand beyond the limits: the box-constrained priority allocation of
-                # the same target acceleration (attitude first), then clamp (anti-windup:
-                # the integrated thrust never leaves the limits).
-                b = eta @ F + T * r
-                Fn = self._allocate_box(eta, b, M @ np.linalg.solve(B, b), F, lo, hi, hbar)
-                mode = 'priority'
-        Fn = np.minimum(np.maximum(Fn, lo), hi)
+        inside = bool(np.all(want >= rlo) and np.all(want <= rhi))
+        if inside or mode == 'baseline':
+            Fn = np.minimum(np.maximum(want, rlo), rhi)
+        else:
+            # Beyond the limits (or the actuators' reach in one period): strict priority.
+            Fn = self._priority(eta_e, b, M, B, e, Fc, rlo, rhi, hbar)
+            mode = 'priority'
         Fn[failed] = 0.0
-        if not np.all(np.isfinite(Fn)):
-            return self._safe(t, 'non-finite command computed (kept the last thrust)')
+        u = self._invert(Fn, lo, hi)  # the command whose output after T is Fn
+        u[failed] = 0.0
+        if inside:
+            demand = u.copy()
+        else:
+            wide = 10.0 * self._range0
+            demand = self._invert(want, lo - wide, hi + wide)
+            demand[failed] = 0.0
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(demand))):
+            return self._safe(t, 'non-finite command computed (held the last command)')
+        # Integral action with anti-windup: integrate only while the allocation delivers
+        # the law's demand, and clamp |K0 z| <= K1 max_bias.
+        if mode != 'priority' and not self._fresh:
+            self._z = np.minimum(np.maximum(self._z + T * e_sat, -self._z_max), self._z_max)
         self._F = Fn
-        lost = self._lost(eta, psi) if any_failed else ()
-        status = AllocatorStatus(mode, self._saturated(Fn, lo, hi), dict(faults),
-                                 cond, lost, hbar=hbar)
-        return StepOutput(t, Fn.copy(), setpoint, self._E[:6] @ Fn, status)
+        self._u = u
+        self._e_applied = e.copy()
+        self._fresh = False
+        lost = self._lost(eta_e, psi) if bool(np.any(failed)) else ()
+        status = AllocatorStatus(mode, self._saturated(u, lo, hi), dict(faults),
+                                 float(cond), lost, hbar=hbar)
+        return StepOutput(t, u.copy(), setpoint, self._E[:6] @ (e * u), status, demand)
 
-    def _allocate_box(self, eta: FloatArray, b: FloatArray, tau: FloatArray,
-                      F0: FloatArray, lo: FloatArray, hi: FloatArray,
-                      hbar: FloatArray) -> FloatArray:
-        """Box-constrained priority least squares for the law's target.
+    def _priority(self, eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
+                  e: FloatArray, F0: FloatArray, lo: FloatArray, hi: FloatArray,
+                  hbar: FloatArray) -> FloatArray:
+        """Strict-priority allocation of the target ``eta_e F = b`` within ``[lo, hi]``.
 
-        The target is ``eta F = b`` (generalized accelerations, Eq. 13), equivalently
-        ``E F = tau = M B^-1 b`` (generalized forces). The residual is weighed per row:
+        Levels (docs/allocator.md), each optimum kept for the next
+        (:func:`kernels.lexicographic_lsq`):
 
-        - vehicle roll and pitch in acceleration space, ``eta_a F - b_a`` (the attitude
-          acceleration that the chosen efforts really give, the arm's reaction
-          included), with weight ``P_a`` (1000): attitude first;
-        - every other row in force space, ``E_o F - tau_o``, weight ``P_o`` (1): there
-          ``E`` is block-structured (thrusters act on the vehicle rows, each joint motor
-          on its joint), so a saturated joint never makes the thrusters chase its
-          acceleration through the inertial coupling, nor the reverse.
+        0. vehicle roll and pitch in acceleration space (``eta_e F = b``, the arm's
+           reaction included);
+        1. each joint motor its own joint in generalized-force space (``E_e F = tau =
+           M B^-1 b``); with ``arm_assist = 0`` the joint efforts are fixed there, so
+           the arm never trades its tracking for the vehicle's;
+        2. vehicle x, y, z, yaw in acceleration space.
 
-        Inside the limits the two row sets have the same unique solution as ``eta F = b``
-        (the attitude block of ``B M^-1`` is invertible), so this is the same allocation;
-        beyond them it is the priority order. ``min ||P (A F - y)||^2 +
-        mu c sum hbar_i ((F_i - F0_i) / r_i)^2`` subject to ``lo <= F <= hi``; rows are
-        scaled by 1/norm of the healthy row (unit-free), ``r_i`` is the healthy half range,
-        ``mu`` (``regularization``) makes it strictly convex.
+        The rest is the weighted least change ``mu c sum hbar_i ((F_i - F0_i) / r_i)^2``.
+        Rows are scaled by 1/norm of the healthy row (unit-free).
         """
-        if self._use_kernels:
-            # Compiled: the same problem and the same active-set iteration.
-            x, _, _, _ = kernels.priority_qp(
-                eta, self._E_c, self._scale, self._scale_E, self._attitude, self._P, b, tau,
-                F0, hbar, self._half_range, self.config.regularization, lo, hi,
-                self._box_state, 60)
-            return np.asarray(x, dtype=np.float64)
-        att = self._attitude
-        A0 = np.where(att[:, None], eta * self._scale[:, None],
-                      self._E * self._scale_E[:, None])
-        y0 = np.where(att, b * self._scale, tau * self._scale_E)
-        A = A0 * self._P[:, None]
-        Q = A.T @ A
-        rr = 0.5 * self._range0
-        # Scale of the regularization: the unit-weight (not the priority-weighted)
-        # effect of each actuator over its half range, so mu is relative to the task rows.
+        n = self.n
+        tau = M @ np.linalg.solve(B, b)
+        A0 = np.empty((n, self.p))
+        y0 = np.empty(n)
+        A0[:6] = eta_e[:6] * self._scale[:6, None]
+        y0[:6] = b[:6] * self._scale[:6]
+        Ee = self._E * e
+        A0[6:] = Ee[6:] * self._scale_E[6:, None]
+        y0[6:] = tau[6:] * self._scale_E[6:]
+        lo_b, hi_b = lo.copy(), hi.copy()
+        nt = self.n_thrusters
+        for k in range(n - 6):
+            i = nt + k
+            if hi[i] <= lo[i]:
+                continue
+            # Own tracking torque e_i F_i = tau_j, clipped without dividing by e_i.
+            tj = tau[6 + k]
+            if tj >= e[i] * hi[i]:
+                fj = hi[i]
+            elif tj <= e[i] * lo[i]:
+                fj = lo[i]
+            else:
+                fj = tj / e[i]
+            a = self._assist[k]
+            lo_b[i] = max(lo[i], fj - a)
+            hi_b[i] = min(hi[i], fj + a)
+        rr = self._half_range
         c = float(np.mean(np.sum(A0 * A0, axis=0) * rr * rr))
         reg = self.config.regularization * c * hbar / (rr * rr)
-        Q[np.diag_indices_from(Q)] += reg
-        g = A.T @ (self._P * y0) + reg * F0
-        F_free = np.linalg.solve(Q, g)
-        return box_lsq(Q, g, lo, hi, F_free).x
+        x, _, _ = kernels.lexicographic_lsq(A0, y0, self._level, 3, reg, F0, lo_b, hi_b, 60)
+        return np.asarray(x, dtype=np.float64)
 
-    def _baseline(self, F: FloatArray, dqdd: FloatArray, M: FloatArray,
-                  B: FloatArray) -> FloatArray:
-        """Baseline: ``F = clip(pinv(E psi) tau)``, ``tau`` the generalized force demanded.
+    def _baseline(self, b: FloatArray, M: FloatArray, B: FloatArray,
+                  psi: FloatArray) -> FloatArray:
+        """Baseline: ``F = pinv(E psi) tau``, ``tau = M B^-1 b`` the generalized force.
 
-        ``tau = E F + M B^-1 dqdd`` is the generalized force (Eq. 8) whose acceleration
-        is the law's target (``eta F_next = eta F + T r``); the plain pseudoinverse of
-        the healthy columns of ``E`` and per-actuator clipping is what common ROS thruster
-        managers do (no weights, no priorities).
+        ``tau`` is the generalized force (Eq. 8) whose acceleration is the law's target;
+        the plain pseudoinverse of the healthy columns of ``E`` and per-actuator clipping
+        is what common ROS thruster managers do (no weights, no priorities, no
+        knowledge of partial efficiencies).
         """
-        key = tuple(self._eff > 0.0)
-        key_f = tuple(float(k) for k in key)
-        if self._baseline_cache is None or self._baseline_cache[0] != key_f:
-            Epsi = self._E * np.array(key_f)[None, :]
-            self._baseline_cache = (key_f, np.linalg.pinv(Epsi))
-        tau = self._E @ F + M @ np.linalg.solve(B, dqdd)
+        key = tuple(float(v) for v in psi)
+        if self._baseline_cache is None or self._baseline_cache[0] != key:
+            self._baseline_cache = (key, np.linalg.pinv(self._E * psi[None, :]))
+        tau = M @ np.linalg.solve(B, b)
         return np.asarray(self._baseline_cache[1] @ tau, dtype=np.float64)
 
-    def _lost(self, eta: FloatArray, psi: FloatArray) -> tuple[str, ...]:
-        winv = weighted_pinv(eta, psi, self._scale, self.config.rank_tolerance)
+    def _lost(self, eta_e: FloatArray, psi: FloatArray) -> tuple[str, ...]:
+        """Directions the healthy actuators cannot produce (small eigenvalues of the
+        row-scaled ``eta psi eta^T``, the left null space of ``S eta psi``), as
+        coordinate weights."""
+        _, _, d, V = kernels.weighted_pinv(eta_e, psi, self._scale, self.config.rank_tolerance)
+        dmax = float(d[-1])
+        tol = self.config.rank_tolerance
         out = []
-        for vec in lost_directions(winv.eigenvalues, winv.eigenvectors,
-                                   self.config.rank_tolerance):
-            vec = vec / np.max(np.abs(vec))
+        for i in range(d.size):
+            if dmax > 0.0 and d[i] >= tol * dmax:
+                continue
+            vec = V[:, i] / np.max(np.abs(V[:, i]))
             order = np.argsort(-np.abs(vec))
-            parts = [f'{self.coordinate_names[i]} {vec[i]:+.2f}' for i in order
-                     if abs(vec[i]) >= 0.05]
+            parts = [f'{self.coordinate_names[j]} {vec[j]:+.2f}' for j in order
+                     if abs(vec[j]) >= 0.05]
             out.append(' '.join(parts))
         return tuple(out)

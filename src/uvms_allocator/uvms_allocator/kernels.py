@@ -1,24 +1,26 @@
-"""Compiled (numba) kernels of one allocation step: the same math as ``allocation``.
+"""Compiled (numba) math of one control step: the one implementation of each equation.
 
-:mod:`uvms_allocator.allocation` holds the readable reference functions (tested against
-closed forms and SciPy); these kernels fuse them so that one control step makes two
-compiled calls instead of about a hundred small numpy ones (docs/allocator.md,
-"Performance"). ``test/allocator/test_allocator_kernels.py`` checks that a closed loop
-on the kernels reproduces the reference path to rounding.
+Each paper equation is one function tagged with its number; ``test/allocator`` holds
+readable numpy references of them (``allocation_reference.py``) and checks these
+kernels against the references, closed forms and SciPy.
 
-- :func:`weighted_terms`: ``dH/dF`` (Eq. 19), the fault-only candidate step, ``hbar``
-  (Eq. 20 with the rule along that step), ``Gamma`` (Eq. 22) and the selectively damped
-  ``eta+_WF`` with its eigen-decomposition (condition, lost directions).
-- :func:`derivative_point`, :func:`law_rhs`: the third-order law's vector algebra
-  around the second model call (the directional differences for ``etadot`` and
-  ``lambda_ddot``).
-- :func:`priority_qp`: the box-constrained priority least squares of
-  ``Allocator._allocate_box``, solved by :func:`box_lsq_kernel` (primal active set,
-  Nocedal & Wright Alg. 16.3) warm-started from the previous step's active set.
+- :func:`saturation_gradient` (Eq. 19), :func:`saturation_weights` (Eq. 20),
+  :func:`weighted_pinv` (Eq. 22, selectively damped), :func:`weighted_terms` (the three
+  fused with the candidate step of the approaching/departing rule).
+- :func:`box_lsq_kernel`: box-constrained least squares with equality constraints
+  (primal active set, Nocedal & Wright Alg. 16.3 on the null space of the equalities).
+- :func:`lexicographic_lsq`: strict-priority allocation, one box LSQ per level, each
+  level's optimum kept as an equality for the next (``docs/allocator.md``).
+- :func:`derivative_point`, :func:`law_rhs`: the third-order law (NOTES.md item 3,
+  Eqs. 13, 17, 22) around the second model call, with integral action.
+- :func:`actuator_advance`, :func:`actuator_inverse`: the plant's actuator models
+  (first-order lag; Yoerger, Cooke & Slotine 1990), predicted and inverted over a period.
+- :func:`quintic_eval`: the plan's quintic Hermite segment.
 
-``cache=True``: compiled once per install into numba's cache (a few seconds), loaded in
-well under a second afterwards; ``Allocator`` calls :func:`warm_up` at construction.
-No ROS here. Units as in :mod:`uvms_allocator.allocation`.
+``cache=True``: compiled once per install into numba's cache, loaded in well under a
+second afterwards; ``Allocator`` calls :func:`warm_up` at construction. No ROS here.
+Units: thrust N, joint torque N m; ``eta`` maps efforts to generalized accelerations
+(m/s^2, rad/s^2 per N or N m).
 """
 
 from __future__ import annotations
@@ -33,67 +35,68 @@ FloatArray = NDArray[np.float64]
 
 _jit = numba.njit(cache=True, nogil=True)
 
-# Same margin as allocation._LIMIT_MARGIN (kept literal: a compiled global is a constant).
-_LIMIT_MARGIN = 1e-6
+# Inside the open range, H' is evaluated at least this fraction of the range away from a
+# limit: finite weights (a command on its limit gets 1/hbar ~ 1e-10, not 0/0).
+LIMIT_MARGIN = 1e-6
+# Actuator models (the plant's, uvms_model.kernels: same integers).
+ACTUATOR_IDEAL = 0  # output = command
+ACTUATOR_FIRST_ORDER = 1  # y' = (u - y) / tau
+ACTUATOR_YOERGER = 2  # Omega' = alpha (u / C_t - Omega |Omega|), y = C_t Omega |Omega|
 
 
 @_jit
-def weighted_terms(eta: FloatArray, scale: FloatArray, psi: FloatArray, r: FloatArray,
-                   F: FloatArray, lo: FloatArray, hi: FloatArray, c: FloatArray,
-                   tolerance: float) -> Any:
-    """Return ``(hbar, winv, cond, d, V)`` of one step (Eqs. 19, 20, 22).
+def saturation_gradient(F: FloatArray, lo: FloatArray, hi: FloatArray,
+                        c: FloatArray) -> FloatArray:
+    """Return ``dH/dF_i`` (Eq. 19) of the corrected Eq. 18, per actuator.
 
-    The fused form of ``saturation_gradient``, ``least_change_step``,
-    ``saturation_weights``, ``fault_saturation_matrix`` and ``weighted_pinv`` of
-    :mod:`uvms_allocator.allocation` (see there for the math and the decisions).
-
-    Parameters
-    ----------
-    eta : (n, p) ``B M^-1 E`` (Eq. 13).
-    scale : (n,) row scaling (1 / norm of each healthy row, > 0).
-    psi : (p,) fault matrix diagonal (Eq. 15).
-    r : (n,) the law's right-hand side (rad/s^3, m/s^3).
-    F : (p,) current efforts (N, N m), inside ``[lo, hi]``.
-    lo, hi : (p,) limits.
-    c : (p,) ``C_i`` of Eq. 18.
-    tolerance : relative eigenvalue threshold of the damping.
-
-    Returns
-    -------
-    hbar : (p,) saturation weights (Eq. 20).
-    winv : (p, n) ``Gamma eta^T (eta Gamma eta^T)^+_damped`` (Eq. 22).
-    cond : float, condition of ``S eta Gamma eta^T S`` (inf if singular).
-    d, V : its eigenvalues (ascending) and eigenvectors (columns).
+    ``H(F) = sum (1/C_i) (F_max - F_min)^2 / ((F_max - F_i)(F_i - F_min))`` (NOTES.md
+    item 4), ``dH/dF_i = (F_max - F_min)^2 (2 F_i - F_max - F_min) /
+    (C_i (F_max - F_i)^2 (F_i - F_min)^2)`` (1/N, 1/(N m)); evaluated at least
+    ``LIMIT_MARGIN`` of the range inside the limits; 0 for an empty range (failed).
     """
-    n, p = eta.shape
-    # dH/dF of the corrected Eq. 18 (Eq. 19), finite at the limits.
+    p = F.size
     grad = np.zeros(p)
     for i in range(p):
         rng = hi[i] - lo[i]
         if rng > 0.0:
-            margin = _LIMIT_MARGIN * rng
+            margin = LIMIT_MARGIN * rng
             Fc = min(max(F[i], lo[i] + margin), hi[i] - margin)
             den = c[i] * (hi[i] - Fc) ** 2 * (Fc - lo[i]) ** 2
             grad[i] = rng * rng * (2.0 * Fc - hi[i] - lo[i]) / den
+    return grad
+
+
+@_jit
+def saturation_weights(grad: FloatArray, step: FloatArray) -> FloatArray:
+    """Return ``hbar_i`` (Eq. 20): ``1 + |dH/dF_i|`` approaching a limit, 1 departing.
+
+    ``Delta |dH/dF_i|`` is taken along ``step``, the change of effort the law is about
+    to make (departing: ``dH/dF_i step_i < 0``), not against the previous step: the
+    printed rule deadlocks an actuator frozen at a limit (docs/allocator.md).
+    """
+    hbar = 1.0 + np.abs(grad)
+    for i in range(grad.size):
+        if grad[i] * step[i] < 0.0:
+            hbar[i] = 1.0
+    return hbar
+
+
+@_jit
+def weighted_pinv(eta: FloatArray, gamma: FloatArray, scale: FloatArray,
+                  tolerance: float) -> Any:
+    """Return ``(eta+_WF, cond, d, V)``: Eq. 22's ``Gamma eta^T (eta Gamma eta^T)^-1``.
+
+    Rows scaled by ``S = diag(scale)`` (unit-free eigenvalues, same exact inverse);
+    eigenvalues ``d < eps = tolerance d_max`` of ``S eta Gamma eta^T S`` are damped
+    (``1/d -> d / eps^2``, selectively damped least squares, Maciejewski & Klein 1988):
+    continuous, bounded by ``1/eps``, zero for a lost direction. ``cond`` is
+    ``d_max / d_min`` (inf if singular); ``d`` ascending, ``V`` the eigenvectors.
+    """
+    n, p = eta.shape
     se = np.empty((n, p))
     for j in range(n):
         for i in range(p):
             se[j, i] = eta[j, i] * scale[j]
-    # Fault-only least-change step psi eta^T (eta psi eta^T)^-1 r (signs only).
-    A = (se * psi) @ se.T
-    tr = 0.0
-    for j in range(n):
-        tr += A[j, j]
-    for j in range(n):
-        A[j, j] += 1e-12 * tr + 1e-300
-    cand = psi * (se.T @ np.linalg.solve(A, scale * r))
-    # Eq. 20 with the approaching/departing rule along the candidate step; Eq. 22.
-    hbar = 1.0 + np.abs(grad)
-    for i in range(p):
-        if grad[i] * cand[i] < 0.0:
-            hbar[i] = 1.0
-    gamma = psi / hbar
-    # Selectively damped weighted pseudoinverse (allocation.weighted_pinv).
     A = (se * gamma) @ se.T
     d, V = np.linalg.eigh(A)
     dmax = d[n - 1] if d[n - 1] > 0.0 else 0.0
@@ -108,181 +111,194 @@ def weighted_terms(eta: FloatArray, scale: FloatArray, psi: FloatArray, r: Float
         for j in range(n):
             mat[i, j] *= scale[j]
     cond = dmax / d[0] if d[0] > 0.0 and dmax > 0.0 else np.inf
+    return mat, cond, d, V
+
+
+@_jit
+def weighted_terms(eta: FloatArray, scale: FloatArray, psi: FloatArray, r: FloatArray,
+                   F: FloatArray, lo: FloatArray, hi: FloatArray, c: FloatArray,
+                   tolerance: float) -> Any:
+    """Return ``(hbar, eta+_WF, cond, d, V)`` of one step (Eqs. 19, 20, 22).
+
+    The candidate step of Eq. 20's rule is the fault-only least-change step
+    ``psi eta^T (eta psi eta^T)^-1 r`` (lightly regularized: 1e-12 of the trace).
+    ``eta`` here has the efficiency in its columns (``eta diag(e)``).
+    """
+    n, p = eta.shape
+    grad = saturation_gradient(F, lo, hi, c)
+    se = np.empty((n, p))
+    for j in range(n):
+        for i in range(p):
+            se[j, i] = eta[j, i] * scale[j]
+    A = (se * psi) @ se.T
+    tr = 0.0
+    for j in range(n):
+        tr += A[j, j]
+    for j in range(n):
+        A[j, j] += 1e-12 * tr + 1e-300
+    cand = psi * (se.T @ np.linalg.solve(A, scale * r))
+    hbar = saturation_weights(grad, cand)
+    mat, cond, d, V = weighted_pinv(eta, psi / hbar, scale, tolerance)
     return hbar, mat, cond, d, V
 
 
 @_jit
-def box_lsq_kernel(Q: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray,
-                   x0: FloatArray, state: NDArray[np.int8], max_iter: int) -> Any:
-    """Minimize ``1/2 x^T Q x - g^T x`` on ``lo <= x <= hi`` (primal active set).
+def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
+                   hi: FloatArray, x0: FloatArray, max_iter: int) -> Any:
+    """Minimize ``1/2 x^T Q x - g^T x`` on ``lo <= x <= hi`` with ``C x = C x0``.
 
-    The compiled ``allocation.box_lsq`` (same iteration: Nocedal & Wright Alg. 16.3),
-    with a warm start: ``state`` (p,) marks the bounds active at the previous solution
-    (-1 lower, +1 upper, 0 free); those variables start on that bound. Any feasible
-    start and working set reach the same unique minimizer (``Q`` SPD); a good one
-    needs fewer iterations.
+    Primal active set (Nocedal & Wright, Numerical Optimization 2006, Alg. 16.3): each
+    iteration solves the equality-constrained problem on the free variables (KKT system
+    by least squares, so dependent rows of ``C`` are harmless), steps to the first bound
+    it would cross or, at a stationary point, releases the active bound with the most
+    negative multiplier. ``x0`` must be feasible (inside the box); every iterate is, and
+    keeps ``C x`` (so an early stop still returns a feasible point). ``Q`` must be
+    positive definite on the null space of ``C``.
 
     Returns
     -------
-    x : (p,) the minimizer (always feasible).
-    iterations : int
-    converged : bool
-    state : (p,) int8, the final active set (for the next warm start).
+    x : (p,) the minimizer. iterations : int. converged : bool.
     """
     p = g.size
+    m = C.shape[0]
     x = np.minimum(np.maximum(x0, lo), hi)
     fixed = lo >= hi
     at_lo = np.zeros(p, dtype=np.bool_)
     at_hi = np.zeros(p, dtype=np.bool_)
     for i in range(p):
-        if fixed[i]:
-            continue
-        if state[i] < 0:
-            x[i] = lo[i]
-        elif state[i] > 0:
-            x[i] = hi[i]
-        at_lo[i] = x[i] <= lo[i]
-        at_hi[i] = x[i] >= hi[i] and not at_lo[i]
+        if not fixed[i]:
+            at_lo[i] = x[i] <= lo[i]
+            at_hi[i] = x[i] >= hi[i] and not at_lo[i]
     active = fixed | at_lo | at_hi
-    gmax = 0.0
-    for i in range(p):
-        gmax = max(gmax, abs(g[i]))
+    gscale = 1.0 + np.max(np.abs(g)) + np.max(np.abs(Q @ x))
     it = 0
-    converged = False
     while it < max_iter:
         it += 1
-        nf = 0
-        for i in range(p):
-            if not active[i]:
-                nf += 1
-        if nf > 0:
-            idx = np.empty(nf, dtype=np.int64)
-            k = 0
-            for i in range(p):
-                if not active[i]:
-                    idx[k] = i
-                    k += 1
-            Qf = np.empty((nf, nf))
-            rhs = np.empty(nf)
-            for a in range(nf):
-                ia = idx[a]
-                s = g[ia]
-                for j in range(p):
-                    if active[j]:
-                        s -= Q[ia, j] * x[j]
-                rhs[a] = s
-                for b in range(nf):
-                    Qf[a, b] = Q[ia, idx[b]]
-            xf = np.linalg.solve(Qf, rhs)
-            alpha = 1.0
-            blocking = -1
-            step = np.empty(nf)
-            for a in range(nf):
-                ia = idx[a]
-                st = xf[a] - x[ia]
-                step[a] = st
-                if st > 0.0 and x[ia] + st > hi[ia]:
-                    al = (hi[ia] - x[ia]) / st
-                elif st < 0.0 and x[ia] + st < lo[ia]:
-                    al = (lo[ia] - x[ia]) / st
-                else:
-                    continue
-                if al < alpha:
-                    alpha = al
-                    blocking = a
-            for a in range(nf):
-                ia = idx[a]
-                x[ia] = min(max(x[ia] + alpha * step[a], lo[ia]), hi[ia])
-            if blocking >= 0:
-                ib = idx[blocking]
-                active[ib] = True
-                at_hi[ib] = step[blocking] > 0.0
-                at_lo[ib] = step[blocking] < 0.0
-                continue
-        # Stationary on the free set: multipliers of the active bounds.
+        idx = np.flatnonzero(~active)
+        nf = idx.size
         grad = Q @ x - g
+        lam = np.zeros(m)
+        if nf > 0:
+            K = np.zeros((nf + m, nf + m))
+            rhs = np.zeros(nf + m)
+            for a in range(nf):
+                rhs[a] = -grad[idx[a]]
+                for b in range(nf):
+                    K[a, b] = Q[idx[a], idx[b]]
+                for j in range(m):
+                    K[a, nf + j] = C[j, idx[a]]
+                    K[nf + j, a] = C[j, idx[a]]
+            sol = np.linalg.lstsq(K, rhs, 1e-13)[0]
+            step = sol[:nf]
+            lam = sol[nf:]
+            smax = np.max(np.abs(step))
+            if smax > 1e-13 * (1.0 + np.max(np.abs(x))):
+                alpha = 1.0
+                blocking = -1
+                for a in range(nf):
+                    ia = idx[a]
+                    st = step[a]
+                    if st > 0.0 and x[ia] + st > hi[ia]:
+                        al = (hi[ia] - x[ia]) / st
+                    elif st < 0.0 and x[ia] + st < lo[ia]:
+                        al = (lo[ia] - x[ia]) / st
+                    else:
+                        continue
+                    if al < alpha:
+                        alpha = al
+                        blocking = a
+                for a in range(nf):
+                    ia = idx[a]
+                    x[ia] = min(max(x[ia] + alpha * step[a], lo[ia]), hi[ia])
+                if blocking >= 0:
+                    ib = idx[blocking]
+                    active[ib] = True
+                    at_hi[ib] = step[blocking] > 0.0
+                    at_lo[ib] = step[blocking] < 0.0
+                    continue
+                # A full step: x is the minimizer on this free set and lambda its
+                # multiplier (Q is quadratic: grad(x + p) + C^T lambda = 0 there).
+                grad = Q @ x - g
+        # Stationary on the free set: multipliers of the active bounds,
+        # grad + C^T lambda = mu (mu >= 0 at a lower bound, <= 0 at an upper one).
+        mult = grad + C.T @ lam
         jmin = -1
         mmin = np.inf
         for i in range(p):
             if fixed[i]:
                 continue
             if at_lo[i]:
-                m = grad[i]
+                mu = mult[i]
             elif at_hi[i]:
-                m = -grad[i]
+                mu = -mult[i]
             else:
                 continue
-            if m < mmin:
-                mmin = m
+            if mu < mmin:
+                mmin = mu
                 jmin = i
-        if jmin < 0 or mmin >= -1e-12 * (1.0 + gmax):
-            converged = True
-            break
+        if jmin < 0 or mmin >= -1e-12 * gscale:
+            return x, it, True
         active[jmin] = False
         at_lo[jmin] = False
         at_hi[jmin] = False
-    out = np.zeros(p, dtype=np.int8)
-    for i in range(p):
-        if at_lo[i] and not fixed[i]:
-            out[i] = -1
-        elif at_hi[i] and not fixed[i]:
-            out[i] = 1
-    return x, it, converged, out
+    return x, it, False
 
 
 @_jit
-def priority_qp(eta: FloatArray, E: FloatArray, scale: FloatArray, scale_E: FloatArray,
-                attitude: NDArray[np.bool_], P: FloatArray, b: FloatArray, tau: FloatArray,
-                F0: FloatArray, hbar: FloatArray, half_range: FloatArray, mu: float,
-                lo: FloatArray, hi: FloatArray, state: NDArray[np.int8],
-                max_iter: int) -> Any:
-    """Solve the priority allocation of ``Allocator._allocate_box`` (docs/allocator.md).
+def lexicographic_lsq(A: FloatArray, y: FloatArray, level: NDArray[np.int64],
+                      n_levels: int, reg: FloatArray, x_ref: FloatArray, lo: FloatArray,
+                      hi: FloatArray, max_iter: int) -> Any:
+    """Strict-priority box least squares: level 0 first, then 1, ...
 
-    ``min ||P (A F - y)||^2 + mu c sum hbar_i ((F_i - F0_i) / r_i)^2`` on the box, rows
-    ``attitude`` (vehicle) in acceleration space (``eta F = b``), the others in
-    generalized-force space (``E F = tau``), each row scaled by 1/norm of its healthy
-    row, ``r_i`` = ``half_range``. Returns :func:`box_lsq_kernel`'s tuple.
+    Level ``k`` minimizes ``||A_k x - y_k||^2 + sum reg_i (x_i - x_ref,i)^2`` on the box
+    subject to ``A_j x = A_j x_j*`` for every earlier level ``j`` (its optimum, kept as
+    an equality): no lower level can cost a higher one anything (up to the
+    regularization ``reg``, which makes each level strictly convex). Rows with
+    ``level < 0`` are ignored. The optimal ``A_k x`` of a convex level is unique (the
+    projection of ``y_k`` on the convex set ``A_k(box)``), so the equality is exactly
+    the lexicographic constraint.
+
+    Returns
+    -------
+    x : (p,) inside ``[lo, hi]``. iterations : int (all levels). converged : bool.
     """
-    n, p = eta.shape
-    A0 = np.empty((n, p))
-    y0 = np.empty(n)
-    for j in range(n):
-        if attitude[j]:
-            for i in range(p):
-                A0[j, i] = eta[j, i] * scale[j]
-            y0[j] = b[j] * scale[j]
-        else:
-            for i in range(p):
-                A0[j, i] = E[j, i] * scale_E[j]
-            y0[j] = tau[j] * scale_E[j]
-    A = A0 * np.expand_dims(P, 1)
-    Q = A.T @ A
-    # Scale of the regularization: the unit-weight effect of each actuator over its
-    # half range (mean over actuators), so mu is relative to the task rows.
-    csum = 0.0
-    for i in range(p):
-        col = 0.0
-        for j in range(n):
-            col += A0[j, i] * A0[j, i]
-        csum += col * half_range[i] * half_range[i]
-    cr = csum / p
-    reg = mu * cr * hbar / (half_range * half_range)
-    for i in range(p):
-        Q[i, i] += reg[i]
-    g = A.T @ (P * y0) + reg * F0
-    F_free = np.linalg.solve(Q, g)
-    return box_lsq_kernel(Q, g, lo, hi, F_free, state, max_iter)
+    n, p = A.shape
+    Qr = np.diag(reg)
+    # Level 0 starts at the clipped free minimizer of its own problem.
+    x = np.minimum(np.maximum(x_ref, lo), hi)
+    C = np.zeros((0, p))
+    total = 0
+    ok = True
+    for k in range(n_levels):
+        rows = np.flatnonzero(level == k)
+        if rows.size == 0:
+            continue
+        Ak = A[rows]
+        yk = y[rows]
+        Q = Ak.T @ Ak + Qr
+        g = Ak.T @ yk + reg * x_ref
+        if C.shape[0] == 0:
+            x = np.minimum(np.maximum(np.linalg.solve(Q, g), lo), hi)
+        x, it, conv = box_lsq_kernel(Q, g, C, lo, hi, x, max_iter)
+        total += it
+        ok = ok and conv
+        C2 = np.empty((C.shape[0] + rows.size, p))
+        C2[:C.shape[0]] = C
+        C2[C.shape[0]:] = Ak
+        C = C2
+    return x, total, ok
 
 
 @_jit
 def derivative_point(eta: FloatArray, lam: FloatArray, M: FloatArray, bias: FloatArray,
                      E: FloatArray, B: FloatArray, F: FloatArray, q: FloatArray,
                      w: FloatArray, h: float) -> Any:
-    """Return ``(qd, qdd, q_h, w_h)``: rates, model acceleration and the difference point.
+    """Return ``(qd, qdd, q_h, w_h)``: rates, model acceleration, difference point.
 
-    ``qd = B w`` (Eq. 11), ``qdd = eta F + lambda_dot`` (Eq. 13, with the thrust being
-    applied), ``wdot = M^-1 (E F - xi)`` and the point ``(q + h qd, w + h wdot)`` of the
-    directional differences that give ``etadot`` and ``lambda_ddot``.
+    ``qd = B w`` (Eq. 11), ``qdd = eta F + lambda_dot`` (Eq. 13, ``eta`` and ``E`` with
+    the efficiency in their columns, ``F`` the efforts being applied), ``wdot = M^-1
+    (E F - xi)`` and the point ``(q + h qd, w + h wdot)`` of the directional differences
+    that give ``etadot`` and ``lambda_ddot``.
     """
     qd = B @ w
     qdd = eta @ F + lam
@@ -295,12 +311,15 @@ def law_rhs(eta: FloatArray, lam: FloatArray, eta_h: FloatArray, lam_h: FloatArr
             h: float, F: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray,
             q_d: FloatArray, qd_d: FloatArray, qdd_d: FloatArray, qddd_d: FloatArray,
             angles: NDArray[np.bool_], K1: FloatArray, K2: FloatArray, K3: FloatArray,
-            e_max: FloatArray, v_max: FloatArray) -> FloatArray:
-    """Return ``r = qddd_d + K1 e'' + K2 sat(e' + K3/K2 sat(e)) - (etadot F + lambda_ddot)``.
+            K0: FloatArray, z: FloatArray, e_max: FloatArray,
+            v_max: FloatArray) -> Any:
+    """Return ``(r, e_sat)`` of the third-order law (NOTES.md item 3, Eqs. 13/17).
 
-    The third-order law (NOTES.md item 3) with the nested saturation of the error terms
-    (docs/allocator.md), ``etadot = (eta_h - eta) / h``, ``lambda_ddot = (lam_h - lam) / h``,
-    angle errors wrapped to ``[-pi, pi)``.
+    ``eta Fdot = r = qddd_d + K1 (qdd_d - qdd) + K2 sat(e' + K3/K2 sat(e)) + K0 z
+    - (etadot F + lambda_ddot)``, ``etadot = (eta_h - eta) / h``, ``lambda_ddot =
+    (lam_h - lam) / h``, ``e = q_d - q`` (angles wrapped to ``[-pi, pi)``), ``z`` the
+    integral of ``sat(e)`` (integral action: a constant acceleration bias leaves no
+    constant error). Returns ``sat(e)`` too (what ``z`` integrates).
     """
     eta_dot = (eta_h - eta) / h
     lam_dd = (lam_h - lam) / h
@@ -311,16 +330,100 @@ def law_rhs(eta: FloatArray, lam: FloatArray, eta_h: FloatArray, lam_h: FloatArr
     e_sat = np.minimum(np.maximum(e, -e_max), e_max)
     s = qd_d - qd + (K3 / K2) * e_sat
     s = np.minimum(np.maximum(s, -v_max), v_max)
-    v = qddd_d + K1 * (qdd_d - qdd) + K2 * s
-    return v - eta_dot @ F - lam_dd
+    v = qddd_d + K1 * (qdd_d - qdd) + K2 * s + K0 * z
+    return v - eta_dot @ F - lam_dd, e_sat
+
+
+@_jit
+def _yoerger_rate(x: float, u: float, alpha: float, ct: float) -> float:
+    return alpha * (u / ct - x * abs(x))
+
+
+@_jit
+def actuator_advance(x: FloatArray, u: FloatArray, kind: NDArray[np.int64],
+                     p1: FloatArray, p2: FloatArray, dt: float, substeps: int) -> FloatArray:
+    """Return the actuator states after ``dt`` (s) with the commands ``u`` held.
+
+    The plant's models (``uvms_model.kernels._actuator_rates``): ideal (the state is the
+    command), first order ``y' = (u - y) / tau`` (``p1 = tau``, s; exact exponential),
+    Yoerger, Cooke & Slotine (1990) ``Omega' = alpha (u / C_t - Omega |Omega|)``
+    (``p1 = alpha``, 1/rad; ``p2 = C_t``, N s^2/rad^2; ``substeps`` RK4 steps).
+    """
+    out = np.empty(x.size)
+    hs = dt / substeps
+    for i in range(x.size):
+        if kind[i] == ACTUATOR_FIRST_ORDER:
+            out[i] = u[i] + (x[i] - u[i]) * np.exp(-dt / p1[i])
+        elif kind[i] == ACTUATOR_YOERGER:
+            xi = x[i]
+            for _ in range(substeps):
+                k1 = _yoerger_rate(xi, u[i], p1[i], p2[i])
+                k2 = _yoerger_rate(xi + 0.5 * hs * k1, u[i], p1[i], p2[i])
+                k3 = _yoerger_rate(xi + 0.5 * hs * k2, u[i], p1[i], p2[i])
+                k4 = _yoerger_rate(xi + hs * k3, u[i], p1[i], p2[i])
+                xi += hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            out[i] = xi
+        else:
+            out[i] = u[i]
+    return out
+
+
+@_jit
+def actuator_output(x: FloatArray, kind: NDArray[np.int64], p2: FloatArray) -> FloatArray:
+    """Return the effort each actuator state produces (N, N m; before the efficiency)."""
+    out = x.copy()
+    for i in range(x.size):
+        if kind[i] == ACTUATOR_YOERGER:
+            out[i] = p2[i] * x[i] * abs(x[i])
+    return out
+
+
+@_jit
+def actuator_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: FloatArray,
+                     kind: NDArray[np.int64], p1: FloatArray, p2: FloatArray, dt: float,
+                     substeps: int) -> FloatArray:
+    """Return the commands in ``[lo, hi]`` whose output after ``dt`` is ``target``.
+
+    One period ahead, the inverse of :func:`actuator_advance` (deadbeat): ideal
+    ``u = target``; first order ``u = (target - y a) / (1 - a)``, ``a = exp(-dt/tau)``
+    (the continuous-time ``u = F + tau Fdot`` in the limit ``dt -> 0``); Yoerger by
+    bisection (the output after ``dt`` is increasing in ``u``). A target beyond reach
+    gives the limit (the reachable output is :func:`actuator_advance` at ``lo``/``hi``).
+    """
+    u = np.empty(x.size)
+    one = np.empty(1)
+    kk = np.empty(1, dtype=np.int64)
+    for i in range(x.size):
+        if lo[i] >= hi[i]:
+            u[i] = lo[i]
+            continue
+        if kind[i] == ACTUATOR_FIRST_ORDER:
+            a = np.exp(-dt / p1[i])
+            ui = (target[i] - x[i] * a) / (1.0 - a)
+        elif kind[i] == ACTUATOR_YOERGER:
+            kk[0] = ACTUATOR_YOERGER
+            a_lo, a_hi = lo[i], hi[i]
+            for _ in range(60):
+                mid = 0.5 * (a_lo + a_hi)
+                one[0] = mid
+                xi = actuator_advance(x[i:i + 1], one, kk, p1[i:i + 1], p2[i:i + 1], dt,
+                                      substeps)[0]
+                if p2[i] * xi * abs(xi) < target[i]:
+                    a_lo = mid
+                else:
+                    a_hi = mid
+                if a_hi - a_lo <= 1e-12 * (hi[i] - lo[i]):
+                    break
+            ui = 0.5 * (a_lo + a_hi)
+        else:
+            ui = target[i]
+        u[i] = min(max(ui, lo[i]), hi[i])
+    return u
 
 
 @_jit
 def quintic_eval(c: FloatArray, s: float) -> Any:
-    """Return ``(q, qd, qdd, qddd)`` of the quintic segment ``c`` (6, n) at ``s`` (s).
-
-    The Horner forms of ``trajectory.PlanSampler.sample`` (same operations, one call).
-    """
+    """Return ``(q, qd, qdd, qddd)`` of the quintic segment ``c`` (6, n) at ``s`` (s)."""
     q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
     qd = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
     qdd = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
@@ -335,15 +438,19 @@ def warm_up(n: int = 9, p: int = 11) -> None:
     ones_n, ones_p = np.ones(n), np.ones(p)
     lo, hi = -ones_p, ones_p.copy()
     weighted_terms(eta, ones_n, ones_p, ones_n, np.zeros(p), lo, hi, ones_p, 1e-6)
-    E = np.zeros((n, p))
-    E[:, :] = eta
-    att = np.zeros(n, dtype=np.bool_)
-    att[:min(6, n)] = True
-    priority_qp(eta, E, ones_n, ones_n, att, ones_n, ones_n, ones_n, np.zeros(p), ones_p,
-                ones_p, 1e-6, lo, hi, np.zeros(p, dtype=np.int8), 60)
+    level = np.zeros(n, dtype=np.int64)
+    level[n // 2:] = 1
+    lexicographic_lsq(eta, ones_n, level, 2, 1e-6 * ones_p, np.zeros(p), lo, hi, 60)
     quintic_eval(np.ones((6, n)), 0.5)
     eye = np.eye(n)
     z = np.zeros(n)
-    derivative_point(eta, z, eye, z, E, eye, np.zeros(p), z, z, 1e-3)
+    derivative_point(eta, z, eye, z, eta.copy(), eye, np.zeros(p), z, z, 1e-3)
+    att = np.zeros(n, dtype=np.bool_)
     law_rhs(eta, z, eta, z, 1e-3, np.zeros(p), z, z, z, z, z, z, z, att, ones_n, ones_n,
-            ones_n, ones_n, ones_n)
+            ones_n, ones_n, z.copy(), ones_n, ones_n)
+    kind = np.full(p, ACTUATOR_YOERGER, dtype=np.int64)
+    kind[0] = ACTUATOR_FIRST_ORDER
+    kind[1] = ACTUATOR_IDEAL
+    xa = actuator_advance(np.zeros(p), ones_p, kind, 0.1 * ones_p, ones_p, 0.01, 10)
+    actuator_output(xa, kind, ones_p)
+    actuator_inverse(xa, 0.5 * ones_p, lo, hi, kind, 0.1 * ones_p, ones_p, 0.01, 10)

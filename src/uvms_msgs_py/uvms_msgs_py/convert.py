@@ -433,3 +433,25 @@ def setpoint_from_msg(
         raise ValueError(f'a setpoint has exactly one point, got {len(msg.points)}')
     names, _, q, qd, qdd = trajectory_from_msg(msg)
     return names, time_from_msg(msg.header.stamp), q[0], qd[0], qdd[0]
+
+
+# Largest | |q| - 1 | accepted for an incoming orientation (a unit quaternion written in
+# float64 or float32 and renormalized by the sender is far inside).
+QUATERNION_NORM_TOLERANCE = 1e-3
+
+
+def odometry_from_msg_checked(msg: Odometry) -> tuple[FloatArray, FloatArray]:
+    """:func:`odometry_from_msg` for untrusted input: a clear ``ValueError`` if invalid.
+
+    Refused: non-finite position, orientation or twist, and an orientation that is not
+    a unit quaternion within ``QUATERNION_NORM_TOLERANCE`` (zero norm included).
+    """
+    p, q = _pose_arrays(msg.pose.pose)
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    tw = np.array([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z])
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q)) and np.all(np.isfinite(tw))):
+        raise ValueError('odometry: non-finite pose or twist (NaN or Inf)')
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        raise ValueError(f'odometry: orientation quaternion has norm {norm:.6g}, not 1')
+    return odometry_from_msg(msg)

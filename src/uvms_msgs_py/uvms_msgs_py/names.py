@@ -98,6 +98,7 @@ REFERENCE_TASK_PATH_TOPIC = '/uvms/reference/task_path'
 REFERENCE_SETPOINT_TOPIC = '/uvms/reference/setpoint'
 ACTUATORS_COMMAND_TOPIC = '/uvms/actuators/command'
 ACTUATORS_APPLIED_TOPIC = '/uvms/actuators/applied'
+ACTUATORS_DEMAND_TOPIC = '/uvms/actuators/demand'
 WRENCH_TOPIC = '/uvms/wrench'
 VISUALIZATION_MARKERS_TOPIC = '/uvms/visualization/markers'
 
@@ -227,6 +228,10 @@ TOPICS: tuple[Topic, ...] = (
     Topic(ACTUATORS_APPLIED_TOPIC, 'sensor_msgs/msg/JointState', 'QOS_STREAM',
           'per actuator (name)', 'effort: N (thrusters), N m (joints)', SIM_NODE,
           'thrusts and torques the plant actually produced (faults, saturation, dynamics)'),
+    Topic(ACTUATORS_DEMAND_TOPIC, 'sensor_msgs/msg/JointState', 'QOS_STREAM',
+          'per actuator (name)', 'effort: N (thrusters), N m (joints)', ALLOCATOR_NODE,
+          'efforts the allocation asked for before clipping to the limits (saturation '
+          'depth); equal to the command inside the limits'),
     Topic(WRENCH_TOPIC, 'geometry_msgs/msg/WrenchStamped', 'QOS_STREAM', BASE_FRAME,
           'N, N m', ALLOCATOR_NODE,
           'net body wrench of the commanded thrusts on the vehicle'),
