@@ -1,7 +1,9 @@
-"""Allocation math: saturation weights, fault-saturation matrix, damped inverse, box LSQ.
+"""Readable numpy references of the allocator's compiled equations (tests only).
 
 Saturation weights (Eqs. 18-20), the fault-saturation matrix (Eq. 22), the selectively
-damped weighted pseudoinverse, and a box-constrained least squares.
+damped weighted pseudoinverse, and a box-constrained least squares: the implementation
+the package used before ``uvms_allocator.kernels`` (one implementation per equation in
+the package; this copy is the oracle of ``test_allocator_kernels.py``).
 
 No ROS here. Units: thrust N, joint torque N m; ``eta`` maps actuator efforts to
 generalized accelerations (m/s^2, rad/s^2 per N or N m).

@@ -53,6 +53,8 @@ SMOOTHSTEP_S2 = 7.5132
 SMOOTHSTEP_S1 = 2.1875
 # Priority levels of the allocation beyond the limits (docs/allocator.md).
 LEVEL_ATTITUDE, LEVEL_JOINTS, LEVEL_VEHICLE = 0, 1, 2
+# Alternations of thrusters and joint motors in the priority allocation (the coupling).
+PRIORITY_ROUNDS = 3
 
 __all__ = ['Allocator', 'AllocatorStatus', 'StateCheck', 'StepOutput']
 
@@ -91,6 +93,8 @@ class AllocatorStatus:
     waiting_for_plan : bool
         No plan yet: nothing to command (the node publishes nothing).
     hbar : (p,) saturation weights of Eq. 20.
+    effort : (p,) the law's effort for the end of the period (N, N m, before the
+        efficiency): what the inverted actuator model makes the outputs reach.
     """
 
     mode: str
@@ -102,6 +106,7 @@ class AllocatorStatus:
     reason: str = ''
     waiting_for_plan: bool = False
     hbar: FloatArray | None = None
+    effort: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -704,7 +709,7 @@ class Allocator:
         self._fresh = False
         lost = self._lost(eta_e, psi) if bool(np.any(failed)) else ()
         status = AllocatorStatus(mode, self._saturated(u, lo, hi), dict(faults),
-                                 float(cond), lost, hbar=hbar)
+                                 float(cond), lost, hbar=hbar, effort=Fn.copy())
         return StepOutput(t, u.copy(), setpoint, self._E[:6] @ (e * u), status, demand)
 
     def _priority(self, eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
@@ -713,48 +718,49 @@ class Allocator:
         """Strict-priority allocation of the target ``eta_e F = b`` within ``[lo, hi]``.
 
         Levels (docs/allocator.md), each optimum kept for the next
-        (:func:`kernels.lexicographic_lsq`):
+        (:func:`kernels.lexicographic_lsq`), all in acceleration space (``eta_e F = b``:
+        what the efforts really give, the coupling included):
 
-        0. vehicle roll and pitch in acceleration space (``eta_e F = b``, the arm's
-           reaction included);
-        1. each joint motor its own joint in generalized-force space (``E_e F = tau =
-           M B^-1 b``); with ``arm_assist = 0`` the joint efforts are fixed there, so
-           the arm never trades its tracking for the vehicle's;
-        2. vehicle x, y, z, yaw in acceleration space.
+        0. vehicle roll and pitch;
+        1. the joints, by the joint motors alone: their torques give the joint
+           accelerations asked *with the vehicle motion the thrusters really produce*
+           (:meth:`_joint_efforts`); with ``arm_assist = 0`` they are fixed there, so
+           the arm never trades its tracking for the vehicle's (no reaction mass);
+        2. vehicle x, y, z, yaw.
 
-        The rest is the weighted least change ``mu c sum hbar_i ((F_i - F0_i) / r_i)^2``.
-        Rows are scaled by 1/norm of the healthy row (unit-free).
+        Thrusters and joints depend on each other through the coupling; the two are
+        alternated ``PRIORITY_ROUNDS`` times (the last solve is the thrusters'). The rest
+        is the weighted least change ``mu c sum hbar_i ((F_i - F0_i) / r_i)^2``; rows
+        are scaled by 1/norm of the healthy row (unit-free).
         """
-        n = self.n
-        tau = M @ np.linalg.solve(B, b)
-        A0 = np.empty((n, self.p))
-        y0 = np.empty(n)
-        A0[:6] = eta_e[:6] * self._scale[:6, None]
-        y0[:6] = b[:6] * self._scale[:6]
-        Ee = self._E * e
-        A0[6:] = Ee[6:] * self._scale_E[6:, None]
-        y0[6:] = tau[6:] * self._scale_E[6:]
-        lo_b, hi_b = lo.copy(), hi.copy()
-        nt = self.n_thrusters
-        for k in range(n - 6):
-            i = nt + k
-            if hi[i] <= lo[i]:
-                continue
-            # Own tracking torque e_i F_i = tau_j, clipped without dividing by e_i.
-            tj = tau[6 + k]
-            if tj >= e[i] * hi[i]:
-                fj = hi[i]
-            elif tj <= e[i] * lo[i]:
-                fj = lo[i]
-            else:
-                fj = tj / e[i]
-            a = self._assist[k]
-            lo_b[i] = max(lo[i], fj - a)
-            hi_b[i] = min(hi[i], fj + a)
+        del M, B, e  # the acceleration-space rows need neither
+        A0 = eta_e * self._scale[:, None]
+        y0 = b * self._scale
         rr = self._half_range
         c = float(np.mean(np.sum(A0 * A0, axis=0) * rr * rr))
         reg = self.config.regularization * c * hbar / (rr * rr)
-        x, _, _ = kernels.lexicographic_lsq(A0, y0, self._level, 3, reg, F0, lo_b, hi_b, 60)
+        nt = self.n_thrusters
+        F = np.minimum(np.maximum(F0, lo), hi)
+        lo_b, hi_b = lo.copy(), hi.copy()
+        for _ in range(PRIORITY_ROUNDS):
+            Fj = self._joint_efforts(A0, y0, F, lo, hi, reg)
+            lo_b[nt:] = np.maximum(lo[nt:], Fj - self._assist)
+            hi_b[nt:] = np.minimum(hi[nt:], Fj + self._assist)
+            F, _, _ = kernels.lexicographic_lsq(A0, y0, self._level, 3, reg, F0, lo_b, hi_b,
+                                                60)
+        return np.asarray(F, dtype=np.float64)
+
+    def _joint_efforts(self, A0: FloatArray, y0: FloatArray, F: FloatArray, lo: FloatArray,
+                       hi: FloatArray, reg: FloatArray) -> FloatArray:
+        """Joint efforts (box LSQ) for the joint rows with the thrusters held at ``F``."""
+        nt = self.n_thrusters
+        Aj = A0[6:, nt:]
+        yj = y0[6:] - A0[6:, :nt] @ F[:nt]
+        Q = Aj.T @ Aj + np.diag(reg[nt:])
+        g = Aj.T @ yj + reg[nt:] * F[nt:]
+        x0 = np.minimum(np.maximum(np.linalg.solve(Q, g), lo[nt:]), hi[nt:])
+        x, _, _ = kernels.box_lsq_kernel(Q, g, np.zeros((0, Aj.shape[1])), lo[nt:], hi[nt:],
+                                         x0, 60)
         return np.asarray(x, dtype=np.float64)
 
     def _baseline(self, b: FloatArray, M: FloatArray, B: FloatArray,
