@@ -308,8 +308,9 @@ def test_hbar_grows_as_a_limit_approaches():
     hold_plan(alloc, target)
     log = s.run_loop(MODEL, alloc, q0, 0.5, keep_outputs=True, actuators='ideal')
     j = 10
-    rising = [o for o in log.outputs if o.command[j] > 1.0]
-    pairs = [(o.command[j], o.status.hbar[j]) for o in rising if o.status.hbar[j] > 1.0]
+    # hbar of a step is evaluated at the effort being applied: the previous command
+    pairs = [(a.command[j], b.status.hbar[j]) for a, b in zip(log.outputs, log.outputs[1:])
+             if a.command[j] > 1.0 and b.status.hbar[j] > 1.0]
     assert len(pairs) > 5
     cmds, hb = np.array(pairs).T
     order = np.argsort(cmds)

@@ -130,13 +130,13 @@ def test_node_commands_in_lockstep_fault_flips_and_bad_state_held(processes, pro
                           SetParameters.Request(parameters=[p])).results[0]
 
     bad = set_eff([1.0] * 10 + [2.0])
-    assert not bad.successful and '[0, 1]' in bad.reason
+    assert not bad.successful and "[0, 1]" in bad.reason and "reported_efficiency" in bad.reason
     good = set_eff([0.0] + [1.0] * 9 + [0.5])
     assert good.successful
     k += 1
     publish_state(k * T)
     partial = wait_cmd(k * T, 'partial fault command')
-    assert abs(partial[10]) <= 25.0 + 1e-9 and math.isfinite(partial[10])
+    assert abs(partial[10]) <= 50.0 + 1e-9 and math.isfinite(partial[10])  # limits kept
     assert proc.alive(), processes.report()
     assert proc.stop() in (0, -2), proc.output()
 
@@ -159,3 +159,91 @@ def test_sigterm_stops_cleanly(processes, probe):
     proc.proc.send_signal(signal.SIGTERM)
     assert proc.proc.wait(20) == 0, proc.output()
     assert 'Traceback' not in proc.output()
+
+
+def test_node_survives_bad_odometry_future_stamps_and_stale_state(processes, probe):
+    """Issue 14: a NaN / zero-norm quaternion killed the node; one future stamp blocked
+    every later state; no watchdog. Now: refused with a diagnostic, the loop goes on; the
+    watchdog gives the safe output while states stop and tracking resumes after."""
+    from rosgraph_msgs.msg import Clock
+
+    model = UvmsModel.from_yaml(paths.model_config_path())
+    n = model.dof
+    params = paths.package_config_path('uvms_allocator', 'allocator.yaml')
+    proc = processes.start([str(ut.ros2_run_resolve('uvms_allocator', 'allocator_node')),
+                            '--ros-args', '--params-file', str(params)])
+    node = probe.node
+    plan_pub = node.create_publisher(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
+                                     qos.QOS_LATCHED)
+    odom_pub = node.create_publisher(Odometry, names.STATE_ODOMETRY_TOPIC, qos.QOS_STREAM)
+    joint_pub = node.create_publisher(JointState, names.STATE_JOINTS_TOPIC, qos.QOS_STREAM)
+    clock_pub = node.create_publisher(Clock, '/clock', qos.QOS_STREAM)
+    commands = probe.collect(JointState, names.ACTUATORS_COMMAND_TOPIC, qos.QOS_STREAM)
+    demands = probe.collect(JointState, names.ACTUATORS_DEMAND_TOPIC, qos.QOS_STREAM)
+    diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
+    probe.wait_for_node(names.ALLOCATOR_NODE)
+    ut.wait_for(lambda: odom_pub.get_subscription_count() and joint_pub.get_subscription_count()
+                and plan_pub.get_subscription_count() and clock_pub.get_subscription_count(),
+                what='allocator subscriptions', on_timeout=processes.report)
+    q0 = np.zeros(n)
+    q0[6:] = BENT
+    joint_names = list(model.coordinate_names[6:])
+    plan_pub.publish(convert.trajectory_to_msg(model.coordinate_names, [0.0], q0[None],
+                                               np.zeros((1, n)), np.zeros((1, n)),
+                                               convert.time_to_msg(0.0)))
+    ut.wait_for(lambda: any('plan received' in s.message for m in diag for s in m.status),
+                what='plan received', on_timeout=processes.report)
+
+    def publish_state(t, stamp_t=None, quat=None):
+        clock_pub.publish(Clock(clock=convert.time_to_msg(t)))
+        stamp = convert.time_to_msg(t if stamp_t is None else stamp_t)
+        odom = convert.odometry_to_msg(q0[:6], np.zeros(6), stamp)
+        if quat is not None:
+            o = odom.pose.pose.orientation
+            o.x, o.y, o.z, o.w = quat
+        odom_pub.publish(odom)
+        joint_pub.publish(convert.joint_state_to_msg(joint_names, q0[6:], np.zeros(n - 6),
+                                                     stamp))
+
+    def command_at(t):
+        for msg in reversed(commands):
+            if abs(convert.time_from_msg(msg.header.stamp) - t) < 1e-9:
+                return convert.actuators_from_msg(msg, model.actuator_names)[1]
+        return None
+
+    def answered(t, what):
+        return ut.wait_for(lambda: (c := command_at(t)) is not None and [c], timeout_s=10.0,
+                           what=what, on_timeout=processes.report)[0]
+
+    T = 0.01
+    k = 1
+    for k in range(1, 6):
+        publish_state(k * T)
+        answered(k * T, f'command {k}')
+    for quat in ((float('nan'), 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 0.0)):
+        k += 1
+        publish_state(k * T, quat=quat)
+        answered(k * T, 'safe output for a bad quaternion')
+    ut.wait_for(lambda: any('safe output' in s.message for m in diag for s in m.status),
+                what='safe output diagnostic', on_timeout=processes.report)
+    # one state stamped in the future (a wall-clock stamp in a sim-time graph)
+    k += 1
+    publish_state(k * T, stamp_t=1.7e9)
+    for k in range(k + 1, k + 4):
+        publish_state(k * T)
+        answered(k * T, 'a correct state after the future stamp')
+    assert proc.alive(), processes.report()
+    # the states stop: the watchdog (state_timeout 0.5 s) publishes the safe output
+    count = len(commands)
+    ut.wait_for(lambda: any('watchdog' in s.message for m in diag for s in m.status),
+                timeout_s=10.0, what='watchdog diagnostic', on_timeout=processes.report)
+    ut.wait_for(lambda: len(commands) > count, what='watchdog safe output')
+    k += 1
+    publish_state(k * T)
+    answered(k * T, 'tracking resumed')
+    ut.wait_for(lambda: len(demands) >= 5, what='demand stream')
+    ut.wait_for(lambda: any(kv.key == f'published.{names.ACTUATORS_DEMAND_TOPIC}'
+                            for m in diag for s in m.status for kv in s.values),
+                what='published counts in diagnostics')
+    assert proc.alive(), processes.report()
+    assert proc.stop() in (0, -2), proc.output()

@@ -237,7 +237,7 @@ class AllocatorNode(Node):
             return  # faster than the control rate: answered at control_rate_hz
         q = np.concatenate((eta, np.asarray(pos, dtype=float)))
         w = np.concatenate((nu, np.asarray(vel, dtype=float)))
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = self._clock_now()
         t0 = time.perf_counter()
         out = self.alloc.step(t, q, w, state_time=min(t_o, t_j), now=now, joint_names=jn)
         if time.perf_counter() - t0 > self.config.period:
@@ -253,6 +253,12 @@ class AllocatorNode(Node):
         self._publish(out)
         self._report(out)
 
+    def _clock_now(self) -> float | None:
+        """The node clock (s); None while sim time has no /clock yet (reads 0): then no
+        future-stamp check is possible (the watchdog still recovers a bad stamp)."""
+        ns = self.get_clock().now().nanoseconds
+        return ns * 1e-9 if ns > 0 else None
+
     def _watchdog(self) -> None:
         """Steady-clock watchdog: no valid state for ``state_timeout`` gives the safe output."""
         if self._last_state_wall is None or not self.alloc.has_plan:
@@ -267,7 +273,7 @@ class AllocatorNode(Node):
                                     f'({self.config.safe_output})')
         now = self.get_clock().now().nanoseconds * 1e-9
         out = self.alloc.stale_output(now, f'no valid state for {age:.2f} s (watchdog)')
-        self._last_answered = self.alloc.last_time  # any stamp is accepted when states return
+        self._last_answered = float('-inf')  # any stamp is answered when states return
         self._publish(out)
         self._report(out)
 

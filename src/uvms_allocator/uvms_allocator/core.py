@@ -208,6 +208,7 @@ class Allocator:
         self._last: StepOutput | None = None
         self._last_eff: bytes = b''
         self._last_time = -math.inf  # stamp of the last valid state answered
+        self._after_stale = False  # stale_output since the last valid state
         self._baseline_cache: tuple[tuple[float, ...], FloatArray] | None = None
         self._fault_cache: tuple[bytes, tuple[FloatArray, FloatArray, NDArray[np.bool_],
                                               FloatArray, FloatArray, dict[str, float]]] | None = None
@@ -301,8 +302,9 @@ class Allocator:
 
     @property
     def last_time(self) -> float:
-        """Stamp (s) of the last valid state answered (-inf before the first)."""
-        return self._last_time
+        """Stamp (s) of the last valid state answered (-inf before the first, and after
+        :meth:`stale_output` until a valid state: then any stamp resumes)."""
+        return -math.inf if self._after_stale else self._last_time
 
     def report_fault(self, actuator: str | int, efficiency: float) -> str:
         """Set the reported efficiency of one actuator; takes effect from the next step.
@@ -454,8 +456,7 @@ class Allocator:
         The next valid state resumes tracking (bumplessly after ``zero_command``), whatever
         its stamp (a restarted simulator may count from 0 again).
         """
-        self._last_time = -math.inf
-        self._last = None
+        self._after_stale = True
         try:
             return self._safe(float(t), reason)
         except Exception as exc:  # noqa: BLE001 - the safe output must not raise
@@ -468,6 +469,8 @@ class Allocator:
             return self._resend(last)
         check = self.check_state(t, q, w, state_time=state_time, now=now,
                                  joint_names=joint_names)
+        if check.ok and self._after_stale:
+            self._last_time = -math.inf  # after a stale period any stamp may resume
         if check.ok and t < self._last_time:
             check = StateCheck(False, f'stamp {t} s is older than the last answered '
                                       f'{self._last_time} s')
@@ -476,6 +479,7 @@ class Allocator:
         if not self.has_plan:
             return self._waiting(t)
         out = self._control(t, check.q, check.w)
+        self._after_stale = False
         self._last = out
         self._last_eff = self._fault_key()
         self._last_time = t
