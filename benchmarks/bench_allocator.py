@@ -3,9 +3,9 @@
 Median and p99 of ``Allocator.step`` in a closed loop (model RK4 as plant, not timed):
 inside the limits (weighted law), on the infeasible L = 5 s square (priority
 allocation active), and the baseline allocator beside them. Target: p99 < 0.5 ms.
-Each case twice, interleaved step by step in the same run: the compiled step
-(``uvms_allocator.kernels``, the default) and the numpy reference path
-(``Allocator._use_kernels = False``), the "before" of the optimization.
+Each case twice, interleaved step by step in the same run: with the actuator-dynamics
+compensation (the default: the plant's Yoerger thrusters and first-order joints
+predicted and inverted) and without it (``actuator_dynamics.compensate: false``).
 """
 
 from __future__ import annotations
@@ -53,15 +53,15 @@ def run() -> list[dict[str, Any]]:
     rows = []
     for label, plan in (('inside limits', smooth), ('L = 5 s square (saturated)', square)):
         for allocation in ('weighted', 'baseline'):
-            def make(compiled: bool, plan: tuple[Any, ...] = plan,
+            def make(compensate: bool, plan: tuple[Any, ...] = plan,
                      allocation: str = allocation) -> Any:
-                alloc = Allocator(model, AllocatorConfig(allocation=allocation))
-                alloc._use_kernels = compiled
+                alloc = Allocator(model, AllocatorConfig(allocation=allocation,
+                                                         compensate_actuators=compensate))
                 alloc.set_trajectory(0.0, *plan)
                 return alloc
             _loop(model, [make(True), make(False)], q0, 50)  # warm-up
             us = _loop(model, [make(True), make(False)], q0, 800)
-            for i, path in enumerate(('compiled', 'reference (numpy)')):
+            for i, path in enumerate(('compensated', 'no actuator compensation')):
                 for stat, v in (('median', np.median(us[i])),
                                 ('p99', np.percentile(us[i], 99))):
                     rows.append({'name': f'step {allocation}, {label}, {path}: {stat}',

@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from uvms_allocator import Allocator
-from uvms_model import UvmsModel
 from uvms_model import kernels as model_kernels
+from uvms_model import UvmsModel
 from uvms_msgs_py.paths import model_config_path
 
 BENT_ARM = (1.0, -1.6, -0.4)  # rad, keeps clear of singularities on the square (NOTES)

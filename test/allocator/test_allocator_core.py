@@ -10,8 +10,13 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import lsq_linear
 
-from uvms_allocator import Allocator, AllocatorConfig, AllocatorConfigError, TrajectoryError
-from uvms_allocator import kernels
+from uvms_allocator import (
+    Allocator,
+    AllocatorConfig,
+    AllocatorConfigError,
+    kernels,
+    TrajectoryError,
+)
 from uvms_allocator.trajectory import BlendSampler, HoldSampler, PlanSampler
 from uvms_msgs_py import paths
 
@@ -207,17 +212,19 @@ def test_lexicographic_lsq_is_strict_priority_against_scipy():
         r0 = np.linalg.norm(A[:2] @ x0 - y[:2])
         assert np.linalg.norm(A[:2] @ x - y[:2]) <= r0 + 1e-7  # level 0 kept
 
-        def f(z):
-            return np.sum((A[2:] @ z - y[2:]) ** 2) + np.sum(reg * z * z)
+        A1, y1, A2, c = A[2:], y[2:], A[:2], A[:2] @ x0
 
-        ref = minimize(f, x0, jac=lambda z: 2 * A[2:].T @ (A[2:] @ z - y[2:]) + 2 * reg * z,
-                       bounds=list(zip(lo, hi, strict=True)), method='SLSQP',
-                       constraints=[{'type': 'eq', 'fun': lambda z, c=A[:2] @ x0: A[:2] @ z - c,
-                                     'jac': lambda z: A[:2]}],
+        def f(z, A1=A1, y1=y1, reg=reg):
+            return np.sum((A1 @ z - y1) ** 2) + np.sum(reg * z * z)
+
+        def jac(z, A1=A1, y1=y1, reg=reg):
+            return 2 * A1.T @ (A1 @ z - y1) + 2 * reg * z
+
+        ref = minimize(f, x0, jac=jac, bounds=list(zip(lo, hi, strict=True)), method='SLSQP',
+                       constraints=[{'type': 'eq', 'fun': lambda z, A2=A2, c=c: A2 @ z - c,
+                                     'jac': lambda z, A2=A2: A2}],
                        options={'ftol': 1e-15, 'maxiter': 500})
         assert f(x) <= ref.fun + 1e-6 * (1.0 + ref.fun)  # level 1 optimal under level 0
-        # a weighted (non-strict) formulation with level 1 weighted 1e-3 of level 0 is worse
-        # on level 0 whenever level 0 is infeasible: the strict solution never is
 
 
 # ---------------------------------------------------------------- closed loop
@@ -309,7 +316,8 @@ def test_hbar_grows_as_a_limit_approaches():
     log = s.run_loop(MODEL, alloc, q0, 0.5, keep_outputs=True, actuators='ideal')
     j = 10
     # hbar of a step is evaluated at the effort being applied: the previous command
-    pairs = [(a.command[j], b.status.hbar[j]) for a, b in zip(log.outputs, log.outputs[1:])
+    outs = log.outputs
+    pairs = [(a.command[j], b.status.hbar[j]) for a, b in zip(outs, outs[1:], strict=False)
              if a.command[j] > 1.0 and b.status.hbar[j] > 1.0]
     assert len(pairs) > 5
     cmds, hb = np.array(pairs).T
@@ -348,8 +356,9 @@ def test_model_error_tracks_a_feasible_square():
     path = np.array([np.interp(log.t, times, EE[:, i]) for i in range(3)]).T
     assert np.linalg.norm(ee_ref - path, axis=1).max() < 0.03  # the reference is the path
     err = np.linalg.norm(ee - ee_ref, axis=1)
+    rp = np.degrees(np.abs(log.q[:, 3:5])).max()
     print(f'feasible square L = 40 s: RMS {100 * np.sqrt(np.mean(err ** 2)):.2f} cm, max '
-          f'{100 * err.max():.2f} cm, roll/pitch {np.degrees(np.abs(log.q[:, 3:5])).max():.2f} deg')
+          f'{100 * err.max():.2f} cm, roll/pitch {rp:.2f} deg')
     # measured: see docs/allocator.md (Verification)
     assert np.sqrt(np.mean(err ** 2)) < 0.03 and err.max() < 0.08, (err.max(), err.mean())
     assert np.degrees(np.abs(log.q[:, 3:5])).max() < 1.0

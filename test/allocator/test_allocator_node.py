@@ -229,9 +229,10 @@ def test_node_survives_bad_odometry_future_stamps_and_stale_state(processes, pro
     # one state stamped in the future (a wall-clock stamp in a sim-time graph)
     k += 1
     publish_state(k * T, stamp_t=1.7e9)
-    for k in range(k + 1, k + 4):
-        publish_state(k * T)
-        answered(k * T, 'a correct state after the future stamp')
+    for j in range(k + 1, k + 4):
+        publish_state(j * T)
+        answered(j * T, 'a correct state after the future stamp')
+    k += 3
     assert proc.alive(), processes.report()
     # the states stop: the watchdog (state_timeout 0.5 s) publishes the safe output
     count = len(commands)

@@ -240,3 +240,27 @@ def test_installed_allocator_actuator_dynamics_are_the_simulators():
     assert list(cfg.thruster_time_constant) == as_list(thr['first_order']['time_constant_s'])
     assert cfg.joint_model == sim['joints']['model']
     assert list(cfg.joint_time_constant) == as_list(sim['joints']['time_constant_s'])
+
+
+def test_scenario_sim_actuator_overrides_reach_the_allocator(tmp_path):
+    """A scenario that changes the plant's actuators changes what the controller inverts."""
+    from pathlib import Path
+
+    from uvms_bringup.params import allocator_parameters
+    from uvms_bringup.scenario import load_scenario
+
+    repo = Path(__file__).resolve().parents[2]
+    data = yaml.safe_load((repo / 'config' / 'scenarios' / 'paper_square_feasible.yaml')
+                          .read_text())
+    data['scenario']['sim'] = {'thrusters': {'model': 'first_order',
+                                             'first_order': {'time_constant_s': 0.2}},
+                               'joints': {'time_constant_s': 0.05}}
+    tmp = tmp_path / 'override.yaml'
+    tmp.write_text(yaml.safe_dump(data))
+    params = allocator_parameters(load_scenario(tmp, tuple(MODEL.actuator_names)))
+    assert params['actuator_dynamics.thrusters.model'] == 'first_order'
+    assert params['actuator_dynamics.thrusters.first_order.time_constant_s'] == [0.2]
+    assert params['actuator_dynamics.joints.time_constant_s'] == [0.05]
+    cfg = AllocatorConfig.from_parameters(params)
+    assert cfg.thruster_model == 'first_order' and cfg.thruster_time_constant == (0.2,)
+    assert cfg.joint_time_constant == (0.05,)

@@ -21,12 +21,12 @@ from typing import Any
 
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+import numpy as np
 from rcl_interfaces.msg import (
     FloatingPointRange,
     ParameterDescriptor,
     SetParametersResult,
 )
-import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
@@ -254,8 +254,11 @@ class AllocatorNode(Node):
         self._report(out)
 
     def _clock_now(self) -> float | None:
-        """The node clock (s); None while sim time has no /clock yet (reads 0): then no
-        future-stamp check is possible (the watchdog still recovers a bad stamp)."""
+        """Return the node clock (s), None while sim time has no /clock yet.
+
+        With no clock (it reads 0) no future-stamp check is possible; the watchdog still
+        recovers from a bad stamp.
+        """
         ns = self.get_clock().now().nanoseconds
         return ns * 1e-9 if ns > 0 else None
 

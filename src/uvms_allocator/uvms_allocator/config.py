@@ -291,8 +291,11 @@ def _number(v: Any) -> float:
 
 
 def hurwitz(k1: float, k2: float, k3: float, k0: float = 0.0) -> bool:
-    """Return whether ``s^4 + k1 s^3 + k2 s^2 + k3 s + k0`` (``k0 > 0``) or, for
-    ``k0 = 0``, ``s^3 + k1 s^2 + k2 s + k3`` is Hurwitz (Routh-Hurwitz)."""
+    """Return whether the error polynomial is Hurwitz (Routh-Hurwitz).
+
+    ``s^4 + k1 s^3 + k2 s^2 + k3 s + k0`` for ``k0 > 0``, ``s^3 + k1 s^2 + k2 s + k3``
+    for ``k0 = 0``.
+    """
     cubic = k1 > 0.0 and k2 > 0.0 and k3 > 0.0 and k1 * k2 > k3
     if k0 == 0.0:
         return cubic

@@ -58,6 +58,10 @@ PRIORITY_ROUNDS = 3
 
 __all__ = ['Allocator', 'AllocatorStatus', 'StateCheck', 'StepOutput']
 
+# (lo, hi, failed, psi, e, faults) of one efficiency state (Allocator._fault_terms).
+FaultTerms = tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray,
+                   dict[str, float]]
+
 
 @dataclass(frozen=True)
 class StateCheck:
@@ -210,8 +214,7 @@ class Allocator:
         self._last_time = -math.inf  # stamp of the last valid state answered
         self._after_stale = False  # stale_output since the last valid state
         self._baseline_cache: tuple[tuple[float, ...], FloatArray] | None = None
-        self._fault_cache: tuple[bytes, tuple[FloatArray, FloatArray, NDArray[np.bool_],
-                                              FloatArray, FloatArray, dict[str, float]]] | None = None
+        self._fault_cache: tuple[bytes, FaultTerms] | None = None
         # Controller state: internal actuator model (states, last command, its time, the
         # efficiency that command is applied with), integral of the error; None: start.
         self._xa: FloatArray | None = None
@@ -302,8 +305,11 @@ class Allocator:
 
     @property
     def last_time(self) -> float:
-        """Stamp (s) of the last valid state answered (-inf before the first, and after
-        :meth:`stale_output` until a valid state: then any stamp resumes)."""
+        """Stamp (s) of the last valid state answered.
+
+        -inf before the first, and after :meth:`stale_output` until a valid state (then
+        any stamp resumes).
+        """
         return -math.inf if self._after_stale else self._last_time
 
     def report_fault(self, actuator: str | int, efficiency: float) -> str:
@@ -486,7 +492,7 @@ class Allocator:
         return out
 
     def _resend(self, last: StepOutput) -> StepOutput:
-        """The cached output of a re-sent stamp; actuators failed since are exactly 0."""
+        """Return the cached output of a re-sent stamp (actuators failed since: 0)."""
         if self._fault_key() == self._last_eff:
             return last
         failed = self._fault_terms()[2]
@@ -504,8 +510,7 @@ class Allocator:
     def _fault_key(self) -> bytes:
         return self._eff.tobytes()
 
-    def _fault_terms(self) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray,
-                                    FloatArray, dict[str, float]]:
+    def _fault_terms(self) -> FaultTerms:
         """Return ``(lo, hi, failed, psi, e, faults)`` of the current efficiency.
 
         ``e`` is the efficiency used in the columns (0 where failed: below
@@ -563,7 +568,7 @@ class Allocator:
                                           reason=reason), cmd.copy())
 
     def _fallback(self, t: float, reason: str) -> StepOutput:
-        """The safe output when computing it failed too: all zero (never raises)."""
+        """Return the safe output, all zero if computing it failed too (never raises)."""
         try:
             return self._safe(t, reason)
         except Exception:  # noqa: BLE001 - last resort
@@ -777,15 +782,19 @@ class Allocator:
         knowledge of partial efficiencies).
         """
         key = tuple(float(v) for v in psi)
-        if self._baseline_cache is None or self._baseline_cache[0] != key:
-            self._baseline_cache = (key, np.linalg.pinv(self._E * psi[None, :]))
+        cache = self._baseline_cache
+        if cache is None or cache[0] != key:
+            pinv = np.asarray(np.linalg.pinv(self._E * psi[None, :]), dtype=np.float64)
+            cache = self._baseline_cache = (key, pinv)
         tau = M @ np.linalg.solve(B, b)
-        return np.asarray(self._baseline_cache[1] @ tau, dtype=np.float64)
+        return np.asarray(cache[1] @ tau, dtype=np.float64)
 
     def _lost(self, eta_e: FloatArray, psi: FloatArray) -> tuple[str, ...]:
-        """Directions the healthy actuators cannot produce (small eigenvalues of the
-        row-scaled ``eta psi eta^T``, the left null space of ``S eta psi``), as
-        coordinate weights."""
+        """Return the directions the healthy actuators cannot produce.
+
+        Small eigenvalues of the row-scaled ``eta psi eta^T`` (the left null space of
+        ``S eta psi``), as coordinate weights.
+        """
         _, _, d, V = kernels.weighted_pinv(eta_e, psi, self._scale, self.config.rank_tolerance)
         dmax = float(d[-1])
         tol = self.config.rank_tolerance

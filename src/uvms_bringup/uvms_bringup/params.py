@@ -72,8 +72,21 @@ def planner_parameters(scenario: Scenario, method: str) -> dict[str, Any]:
     return p
 
 
+# The simulator's actuator-dynamics parameters the allocator compensates: a scenario's
+# sim override of one of these is passed to the allocator as well (docs/allocator.md).
+_SIM_ACTUATOR_KEYS = ('thrusters.model', 'thrusters.yoerger.alpha',
+                      'thrusters.yoerger.thrust_coefficient',
+                      'thrusters.first_order.time_constant_s', 'joints.model',
+                      'joints.time_constant_s')
+
+
 def allocator_parameters(scenario: Scenario) -> dict[str, Any]:
-    """``ros__parameters`` of allocator_node."""
+    """``ros__parameters`` of allocator_node.
+
+    The controller knows the plant's actuator dynamics: a scenario that overrides them
+    for the simulator (``overrides: sim: {thrusters: ...}``) overrides them here too
+    (``actuator_dynamics.*``; one number becomes a one-element list).
+    """
     p: dict[str, Any] = {
         'use_sim_time': True,
         'model_config': scenario.model,
@@ -83,6 +96,13 @@ def allocator_parameters(scenario: Scenario) -> dict[str, Any]:
         'model_error.scale': scenario.model_error_scale,
         'model_error.seed': scenario.model_error_seed,
     }
+    sim = _flatten(scenario.overrides.get('sim', {}) or {})
+    for key in _SIM_ACTUATOR_KEYS:
+        if key in sim:
+            value = sim[key]
+            if not key.endswith('model') and not isinstance(value, list | tuple):
+                value = [value]
+            p[f'actuator_dynamics.{key}'] = value
     return p
 
 
