@@ -103,6 +103,9 @@ def record_step(write: Callable[..., None], cores: CoreSet, stamp: Any, stamp_ns
        convert.actuators_to_msg(cores.actuator_names, cores.plant.applied_efforts(), stamp),
        stamp_ns)
     wr(names.ACTUATORS_COMMAND_TOPIC, cmd_msg, stamp_ns)
+    # the allocator node publishes the demand with the command's stamp
+    wr(names.ACTUATORS_DEMAND_TOPIC,
+       convert.actuators_to_msg(cores.actuator_names, out.demand, stamp), stamp_ns)
     q_d, qd_d, qdd_d = out.setpoint[0], out.setpoint[1], out.setpoint[2]
     wr(names.REFERENCE_SETPOINT_TOPIC,
        convert.setpoint_to_msg(model.coordinate_names, q_d, qd_d, qdd_d, stamp), stamp_ns)
