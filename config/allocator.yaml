@@ -43,7 +43,8 @@ allocator_node:
     # within blend_acceleration (docs/allocator.md).
     blend_time: 1.0           # s
     blend_tolerance: 0.02     # m, rad (and m/s, rad/s)
-    blend_acceleration: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.2, 0.2, 0.2]  # m/s^2, rad/s^2
+    # a quarter of what all actuators give per coordinate at the rest pose (sum |eta| F_max)
+    blend_acceleration: [0.3, 0.15, 0.15, 0.8, 0.6, 0.45, 2.0, 4.0, 8.0]  # m/s^2, rad/s^2
     safe_output: zero_rate    # zero_rate (hold the last command) | zero_command
     max_state_age: 0.1        # s, 10 control periods
     future_tolerance: 0.25    # s, a state stamped later than the node clock + this is refused
@@ -53,6 +54,7 @@ allocator_node:
     # and inverted one period ahead so the actuators follow the law's effort.
     actuator_dynamics:
       compensate: true
+      max_lead: 0.25          # |command - aimed effort| <= 0.25 half range (100 N at 400 N)
       thrusters:
         model: yoerger        # yoerger | first_order | ideal
         yoerger:              # Yoerger, Cooke & Slotine 1990 (IEEE J. Oceanic Eng. 15(3))

@@ -74,6 +74,8 @@ _DESCRIPTIONS = {
                      'safe output',
     'min_efficiency': 'a reported efficiency below this counts as failed (command 0)',
     'actuator_dynamics.compensate': 'predict and invert the actuator dynamics',
+    'actuator_dynamics.max_lead': 'largest |command - aimed effort|, fraction of the half '
+                                  'range',
     'actuator_dynamics.thrusters.model': 'thruster dynamics: yoerger | first_order | ideal '
                                          '(the plant\'s, config/sim.yaml)',
     'actuator_dynamics.thrusters.yoerger.alpha': 'Yoerger et al. 1990 alpha (1/rad), one or '

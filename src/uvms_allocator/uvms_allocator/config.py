@@ -109,6 +109,9 @@ class AllocatorConfig:
         value or one per thruster / joint.
     compensate_actuators : bool
         Predict and invert the actuator dynamics (false: command = desired effort).
+    max_lead : float
+        Largest difference between the command and the effort it aims at, as a fraction
+        of the actuator's half range (bounds the inverse's gain near zero thrust).
     reported_efficiency : tuple of float
         Initial efficiency per actuator (1 healthy, 0 failed, partial in between).
     model_error_scale, model_error_seed : float, int
@@ -132,7 +135,8 @@ class AllocatorConfig:
     regularization: float = 1e-6
     blend_time: float = 1.0
     blend_tolerance: float = 0.02
-    blend_acceleration: tuple[float, ...] = (0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.2, 0.2, 0.2)
+    # a quarter of what all actuators give per coordinate at the rest pose (docs)
+    blend_acceleration: tuple[float, ...] = (0.3, 0.15, 0.15, 0.8, 0.6, 0.45, 2.0, 4.0, 8.0)
     safe_output: str = 'zero_rate'
     max_state_age: float = 0.1
     future_tolerance: float = 0.25
@@ -145,6 +149,7 @@ class AllocatorConfig:
     joint_model: str = 'first_order'
     joint_time_constant: tuple[float, ...] = (0.02,)
     compensate_actuators: bool = True
+    max_lead: float = 0.25
     reported_efficiency: tuple[float, ...] = (1.0,) * 11
     model_error_scale: float = 0.0
     model_error_seed: int = 0
@@ -175,6 +180,7 @@ class AllocatorConfig:
         'state_timeout': 'state_timeout',
         'min_efficiency': 'min_efficiency',
         'actuator_dynamics.compensate': 'compensate_actuators',
+        'actuator_dynamics.max_lead': 'max_lead',
         'actuator_dynamics.thrusters.model': 'thruster_model',
         'actuator_dynamics.thrusters.yoerger.alpha': 'thruster_alpha',
         'actuator_dynamics.thrusters.yoerger.thrust_coefficient': 'thruster_coefficient',
@@ -244,7 +250,7 @@ _TUPLE_FLOAT = {'k1', 'k2', 'k3', 'k0', 'saturation_c', 'reported_efficiency',
                 'thruster_time_constant', 'joint_time_constant'}
 _FLOAT = {'control_rate_hz', 'rank_tolerance', 'regularization', 'blend_time',
           'max_state_age', 'model_error_scale', 'blend_tolerance', 'future_tolerance',
-          'state_timeout', 'min_efficiency'}
+          'state_timeout', 'min_efficiency', 'max_lead'}
 # One value for all or one per actuator of the group (as uvms_sim reads them).
 _SCALAR_OR_TUPLE = {'thruster_alpha', 'thruster_coefficient', 'thruster_time_constant',
                     'joint_time_constant'}
@@ -355,7 +361,8 @@ def _validate(c: AllocatorConfig) -> None:
     for name, v, lo, hi in (('blend_tolerance', c.blend_tolerance, 0.0, 10.0),
                             ('future_tolerance', c.future_tolerance, 0.0, 60.0),
                             ('state_timeout', c.state_timeout, 0.0, 60.0),
-                            ('min_efficiency', c.min_efficiency, 0.0, 0.5)):
+                            ('min_efficiency', c.min_efficiency, 0.0, 0.5),
+                            ('actuator_dynamics.max_lead', c.max_lead, 0.0, 2.0)):
         finite(name, v)
         if not lo < v <= hi:
             fail(name, f'must be in ({lo}, {hi}] (got {v})')

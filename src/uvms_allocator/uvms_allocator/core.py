@@ -199,6 +199,7 @@ class Allocator:
         self._angles[3:6] = True
         self._kind, self._p1, self._p2 = self._actuator_models(config, nt, nj)
         self._substeps = max(1, round(self._T / ACTUATOR_STEP))
+        self._lead = config.max_lead * 0.5 * (self._fmax0 - self._fmin0)
         # Row scaling: 1/norm of each row of the healthy eta at the rest pose (and of E),
         # so eigenvalues, cond, rank decisions and the priority rows are unit-free.
         self._scale = 1.0 / np.linalg.norm(model.eta(np.zeros(n)), axis=1)
@@ -607,9 +608,10 @@ class Allocator:
 
         No blend when positions and rates agree within ``blend_tolerance`` (a plan that
         starts at the held state). Otherwise the septic blend of a distance ``d`` and a
-        rate difference ``dv`` over ``T`` asks at most ``S2 d / T^2 + 2 S1 dv / T``; ``T``
-        is the shortest that keeps each term within half of ``blend_acceleration`` per
-        coordinate, and at least ``blend_time`` (capped at 60 s).
+        rate difference ``dv`` over ``T`` asks at most ``S2 d / T^2 + 2 S1 dv / T`` more
+        than the two references; ``T`` is the shortest that keeps this within
+        ``blend_acceleration`` for every coordinate (the positive root of
+        ``a T^2 - 2 S1 dv T - S2 d = 0``), at least ``blend_time``, at most 60 s.
         """
         d = new[0] - old[0]
         d[self._angles] = wrap_angle(d[self._angles])
@@ -618,9 +620,9 @@ class Allocator:
         tol = self.config.blend_tolerance
         if float(np.max(d)) <= tol and float(np.max(dv)) <= tol:
             return 0.0
-        half = 0.5 * self._blend_acc
-        need = max(float(np.max(np.sqrt(SMOOTHSTEP_S2 * d / half))),
-                   float(np.max(2.0 * SMOOTHSTEP_S1 * dv / half)))
+        a = self._blend_acc
+        bv = SMOOTHSTEP_S1 * dv
+        need = float(np.max((bv + np.sqrt(bv * bv + a * SMOOTHSTEP_S2 * d)) / a))
         return float(min(60.0, max(self.config.blend_time, need, self._T)))
 
     # ------------------------------------------------------------------ actuators
@@ -638,8 +640,14 @@ class Allocator:
         self._t_act = t
 
     def _invert(self, target: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+        """Return the command whose output after a period is ``target``, within ``[lo, hi]``
+        and at most ``max_lead`` of the half range from ``target`` (the inverse's gain is
+        unbounded near zero thrust, where the Yoerger thruster responds slowest: uncapped
+        it banged to the limits at every zero crossing, measured 5.8 % of the time)."""
         assert self._xa is not None
-        return kernels.actuator_inverse(self._xa, target, lo, hi, self._kind, self._p1,
+        lead = self._lead
+        return kernels.actuator_inverse(self._xa, target, np.maximum(lo, target - lead),
+                                        np.minimum(hi, target + lead), self._kind, self._p1,
                                         self._p2, self._T, self._substeps)
 
     # ------------------------------------------------------------------ the law
