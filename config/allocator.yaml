@@ -54,7 +54,7 @@ allocator_node:
     # and inverted one period ahead so the actuators follow the law's effort.
     actuator_dynamics:
       compensate: true
-      max_lead: 0.25          # |command - aimed effort| <= 0.25 half range (100 N at 400 N)
+      max_lead: 0.5           # |command - aimed effort| <= half the half range (200 N at 400 N)
       thrusters:
         model: yoerger        # yoerger | first_order | ideal
         yoerger:              # Yoerger, Cooke & Slotine 1990 (IEEE J. Oceanic Eng. 15(3))

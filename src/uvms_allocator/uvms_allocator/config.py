@@ -149,7 +149,7 @@ class AllocatorConfig:
     joint_model: str = 'first_order'
     joint_time_constant: tuple[float, ...] = (0.02,)
     compensate_actuators: bool = True
-    max_lead: float = 0.25
+    max_lead: float = 0.5
     reported_efficiency: tuple[float, ...] = (1.0,) * 11
     model_error_scale: float = 0.0
     model_error_seed: int = 0
