@@ -640,10 +640,13 @@ class Allocator:
         self._t_act = t
 
     def _invert(self, target: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
-        """Return the command whose output after a period is ``target``, within ``[lo, hi]``
-        and at most ``max_lead`` of the half range from ``target`` (the inverse's gain is
-        unbounded near zero thrust, where the Yoerger thruster responds slowest: uncapped
-        it banged to the limits at every zero crossing, measured 5.8 % of the time)."""
+        """Return the command whose output after a period is ``target``.
+
+        Within ``[lo, hi]`` and at most ``max_lead`` of the half range from ``target``:
+        the inverse's gain is unbounded near zero thrust, where the Yoerger thruster
+        responds slowest; uncapped it banged to the limits at every zero crossing
+        (measured 5.8 % of the time).
+        """
         assert self._xa is not None
         lead = self._lead
         return kernels.actuator_inverse(self._xa, target, np.maximum(lo, target - lead),
