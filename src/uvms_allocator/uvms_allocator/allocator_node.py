@@ -96,6 +96,20 @@ _DESCRIPTIONS = {
 }
 
 
+# Ranges of the scalar float parameters (the config validates the same, naming the field).
+_RANGES = {
+    'control_rate_hz': (10.0, 2000.0),
+    'blend_time': (0.0, 60.0),
+    'blend_tolerance': (0.0, 10.0),
+    'max_state_age': (0.0, 60.0),
+    'future_tolerance': (0.0, 60.0),
+    'state_timeout': (0.0, 60.0),
+    'min_efficiency': (0.0, 0.5),
+    'actuator_dynamics.max_lead': (0.0, 2.0),
+    'model_error.scale': (0.0, 1.0),
+}
+
+
 class AllocatorNode(Node):
     """Thin ROS wrapper of :class:`uvms_allocator.Allocator`."""
 
@@ -106,9 +120,9 @@ class AllocatorNode(Node):
         for name, default in defaults.items():
             desc = ParameterDescriptor(description=_DESCRIPTIONS[name],
                                        read_only=name != 'reported_efficiency')
-            if name == 'control_rate_hz':
-                desc.floating_point_range = [FloatingPointRange(from_value=10.0,
-                                                                to_value=2000.0)]
+            if name in _RANGES:
+                lo, hi = _RANGES[name]
+                desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
             if name == 'actuator_names':
                 default = list(names.actuator_names(names.PAPER_NUM_JOINTS))
             values[name] = self.declare_parameter(name, default, desc).value
