@@ -221,7 +221,7 @@ def test_plan_at_the_held_state_starts_without_a_blend_else_sized_to_the_limits(
     alloc.step(0.5, Q0, np.zeros(N))
     assert alloc.last_blend is not None
     start, duration = alloc.last_blend
-    need = np.sqrt(core.SMOOTHSTEP_S2 * 2.0 / (0.5 * cfg.blend_acceleration[0]))
+    need = np.sqrt(core.SMOOTHSTEP_S2 * 2.0 / cfg.blend_acceleration[0])
     assert duration == pytest.approx(need)
     acc = [abs(alloc._ref.sample(start + f * duration)[2][0]) for f in np.linspace(0, 1, 200)]
     assert max(acc) <= cfg.blend_acceleration[0]  # sized to the configured acceleration
