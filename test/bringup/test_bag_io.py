@@ -36,6 +36,8 @@ def write_contract_bag(path: Path, n: int = 50) -> dict[str, int]:
                   convert.trajectory_to_msg(names.coordinate_names(3), times, q, q, q, st0))
         bag.write(names.REFERENCE_TASK_PATH_TOPIC, convert.path_to_msg(
             times, np.zeros((5, 3)), np.repeat(np.eye(3)[None], 5, 0), st0))
+        bag.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, convert.path_to_msg(
+            times, np.zeros((5, 3)), np.repeat(np.eye(3)[None], 5, 0), st0))
         for k in range(n):
             st = convert.time_to_msg(k * 0.01)
             bag.write(names.CLOCK_TOPIC, convert.clock_to_msg(k * 0.01))
@@ -48,7 +50,8 @@ def write_contract_bag(path: Path, n: int = 50) -> dict[str, int]:
                 bag.write(topic, convert.ee_pose_to_msg(np.ones(3), np.eye(3), st))
             bag.write(names.REFERENCE_SETPOINT_TOPIC, convert.setpoint_to_msg(
                 names.coordinate_names(3), np.zeros(9), np.zeros(9), np.zeros(9), st))
-            for topic in (names.ACTUATORS_COMMAND_TOPIC, names.ACTUATORS_APPLIED_TOPIC):
+            for topic in (names.ACTUATORS_COMMAND_TOPIC, names.ACTUATORS_APPLIED_TOPIC,
+                          names.ACTUATORS_DEMAND_TOPIC):
                 bag.write(topic, convert.actuators_to_msg(ACT, np.full(11, float(k)), st))
             bag.write(names.WRENCH_TOPIC, convert.wrench_to_msg(np.ones(6), st))
         diag = DiagnosticArray(status=[DiagnosticStatus(
