@@ -17,7 +17,7 @@ from uvms_msgs_py import convert, names, paths, qos
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
 FAST = ['-p', 'periods:=1', '-p', 'internal_rate_hz:=500.0', '-p', 'feasibility.rate_hz:=20.0',
-        '-p', 'time_scaling.mode:=none', '-p', 'feasibility.bound_lp:=false']
+        '-p', 'time_scaling.mode:=none', '-p', 'path.period:=10.0']
 
 
 def _start(processes, *extra):

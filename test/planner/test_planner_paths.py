@@ -31,7 +31,7 @@ def test_square_fit_matches_the_derived_closed_form(base_config):
 
 
 def test_square_is_a_2_m_square_and_the_printed_coefficients_are_not(base_config):
-    f, _ = raw_path_function(base_config)
+    f, _ = raw_path_function(_cfg(base_config, path__period=10.0))
     s = fit_fourier(f, 10.0, 30)
     t = np.linspace(0, 10, 4000, endpoint=False)
     x = s.evaluate(t)
@@ -77,7 +77,7 @@ def test_fit_reproduces_a_path_outside_the_presets(base_config):
 
 
 def test_series_derivatives_match_finite_differences(base_config):
-    f, _ = raw_path_function(base_config)
+    f, _ = raw_path_function(_cfg(base_config, path__period=10.0))
     s = fit_fourier(f, 10.0, 30)
     t = np.linspace(0.3, 9.7, 50)
     h = 1e-5
@@ -88,8 +88,9 @@ def test_series_derivatives_match_finite_differences(base_config):
 
 
 def test_cmp_polygon_blends_are_parabolic_and_continuous(base_config):
-    f, corners = raw_path_function(base_config)
-    poly = blended_polygon(f, base_config, corners)
+    cfg = _cfg(base_config, path__period=10.0)  # the paper's period (installed: 24 s)
+    f, corners = raw_path_function(cfg)
+    poly = blended_polygon(f, cfg, corners)
     assert poly.blend == pytest.approx(0.2 * 2.5)
     t = np.linspace(0, 10, 20001)
     x, v, a = poly.evaluate(t, 0), poly.evaluate(t, 1), poly.evaluate(t, 2)
