@@ -41,6 +41,9 @@ def _child(periods: int) -> dict[str, Any]:
     model = UvmsModel.from_yaml(model_config_path())
     up.warm_up(model)
     base = up.PlannerConfig().to_parameters()
+    # the paper's period at the configured rate (the installed default plans auto from
+    # 24 s); the lead-in and lead-out (T/2 each) are part of every plan
+    base.update({'time_scaling.mode': 'none', 'path.period': PERIOD_S})
     up.plan(model, up.PlannerConfig.from_parameters({**base, 'periods': 1}))  # untimed
     cfg = up.PlannerConfig.from_parameters({**base, 'periods': periods})
     repeats = 3 if periods <= 10 else 1
@@ -81,8 +84,8 @@ def run(lengths: tuple[int, ...] | None = None) -> list[dict[str, Any]]:
     for periods in lengths:
         r = _measure(periods)
         plan_s = periods * PERIOD_S
-        note = (f'{periods} x 10 s square, udmp_partial, 1 kHz, 30 harmonics, drag on; '
-                f'min of {r["repeats"]}')
+        note = (f'{periods} x 10 s square + 10 s lead-in/out, udmp_partial, 1 kHz, '
+                f'30 harmonics, drag on, ensemble and lag in the report; min of {r["repeats"]}')
         out.append({'name': f'planner: plan {plan_s:g} s', 'value': r['time_s'], 'unit': 's',
                     'note': note})
         out.append({'name': f'planner: per internal step ({plan_s:g} s plan)',
