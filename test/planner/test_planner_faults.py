@@ -148,3 +148,20 @@ def test_fault_schedule_is_validated(base_config, paper_model):
     params.update({"time_scaling.mode": "none", "periods": 1, "harmonics": 5})
     with pytest.raises(up.PlanningError, match=r"feasibility.faults.actuators\[0\]"):
         up.plan(paper_model, up.PlannerConfig.from_parameters(params))
+
+
+def test_worst_bracket_checks_the_plan_without_each_bracket(plans):
+    plan = plans(periods=1, path__period=30.0, feasibility__availability="worst_bracket")
+    rep = plan.feasibility
+    assert len(rep.phases) == 4
+    for k, ph in enumerate(rep.phases):
+        assert ph.start == 0.0 and ph.end == pytest.approx(plan.duration)
+        assert ph.efficiency[[k, k + 4]].tolist() == [0.0, 0.0]
+        assert ph.residual < 1e-6  # three thrusters per group still span the wrench
+    # every sample is checked against the worst bracket loss: the whole-plan demand is
+    # the maximum over the four cases, and no case is below the healthy plan's
+    healthy = plans(periods=1, path__period=30.0)
+    worst = np.max([ph.peak_rule for ph in rep.phases], axis=0)
+    np.testing.assert_allclose(rep.peak_fraction, worst)
+    assert worst.max() >= healthy.feasibility.peak_fraction.max()
+    assert rep.feasible == bool(worst.max() <= plan.config.limit_fraction)

@@ -97,9 +97,11 @@ class FeasibilityReport:
     tau : (K, 6+n) array
         Generalized forces (N, N m; body frame for the vehicle), nominal model.
     efforts : (K, p) array
-        Efforts by the rule in each sample's phase (N, N m), nominal model.
+        Efforts by the rule in each sample's phase (N, N m), nominal model (with
+        overlapping phases, ``worst_bracket``, the last phase's).
     demand : (K, p) array
-        Worst (ensemble) effort as a fraction of the limit on its side (1 = at the limit).
+        Worst (ensemble; overlapping phases) effort as a fraction of the limit on its side
+        (1 = at the limit).
     peak_fraction : (p,) array
         Peak of ``demand`` per actuator over the whole plan.
     time_beyond_limit, time_beyond_fraction : (p,) arrays
@@ -324,9 +326,11 @@ def feasibility(model: UvmsModel, times: FloatArray, q: FloatArray, qd: FloatArr
     demand = np.zeros((K, p))
     lp = np.full(K, np.nan)
     reports = []
-    last = len(phases) - 1
-    for i, ph in enumerate(phases):
-        sel = (times >= ph.start - 1e-9) & ((times < ph.end - 1e-9) | (i == last))
+    t_end = float(times[-1]) if times.size else 0.0
+    for ph in phases:
+        # [start, end), the phase that reaches the plan's end also holds its last sample;
+        # overlapping phases (worst_bracket) take the worst of them per sample
+        sel = (times >= ph.start - 1e-9) & ((times < ph.end - 1e-9) | (ph.end >= t_end - 1e-9))
         if not np.any(sel):
             continue
         f0, res = allocate_min_norm(E, ph.efficiency, taus[0][sel])
@@ -336,10 +340,10 @@ def feasibility(model: UvmsModel, times: FloatArray, q: FloatArray, qd: FloatArr
             d = np.maximum(d, demand_fraction(allocate_min_norm(E, ph.efficiency, t_m[sel])[0],
                                               lo, hi))
         d[:, ph.efficiency == 0.0] = 0.0
-        demand[sel] = d
+        demand[sel] = np.maximum(demand[sel], d)
         if bound:
             t_lp, d_lp = minmax_bound(E, ph.efficiency, lo, hi, taus[0][sel])
-            lp[sel] = t_lp
+            lp[sel] = np.fmax(lp[sel], t_lp)
             peak_b, bdem = float(np.max(t_lp)), np.nanmax(d_lp, axis=0)
         else:
             peak_b, bdem = math.nan, np.full(p, np.nan)
