@@ -15,13 +15,16 @@ allocator_node:
     control_rate_hz: 100.0
     allocation: weighted      # weighted | baseline (plain pinv of the generalized force + clip)
     # Triple pole at -omega per coordinate: K1 = 3 w, K2 = 3 w^2, K3 = w^3 (Hurwitz).
-    # omega (rad/s): x, y, z, yaw 1.0 (vehicle 0.15 Hz = 0.94 rad/s); roll, pitch 2.0
-    # (attitude held stiffer); joints 8.0 (arm 1.5 Hz = 9.4 rad/s).
+    # omega (rad/s): x, y, z, yaw, roll, pitch 2.0; joints 8.0 (arm 1.5 Hz = 9.4 rad/s).
+    # The law is model-based (it cancels the modelled dynamics), so the vehicle's own
+    # natural frequency (0.15 Hz = 0.94 rad/s) does not bound omega; the thrusters' lag,
+    # compensated below, and the noise do. 2.0 against 1.0 for x, y, z, yaw: CMP 3.5 ->
+    # 2.8 cm, Case I 0.78 -> 0.68 cm RMS on paper_square_feasible (docs/allocator.md).
     gains:
-      k1: [3.0, 3.0, 3.0, 6.0, 6.0, 3.0, 24.0, 24.0, 24.0]          # 1/s
-      k2: [3.0, 3.0, 3.0, 12.0, 12.0, 3.0, 192.0, 192.0, 192.0]     # 1/s^2
-      k3: [1.0, 1.0, 1.0, 8.0, 8.0, 1.0, 512.0, 512.0, 512.0]       # 1/s^3
-      k0: [0.1, 0.1, 0.1, 1.6, 1.6, 0.1, 409.6, 409.6, 409.6]       # 1/s^4 (integral)
+      k1: [6.0, 6.0, 6.0, 6.0, 6.0, 6.0, 24.0, 24.0, 24.0]          # 1/s
+      k2: [12.0, 12.0, 12.0, 12.0, 12.0, 12.0, 192.0, 192.0, 192.0] # 1/s^2
+      k3: [8.0, 8.0, 8.0, 8.0, 8.0, 8.0, 512.0, 512.0, 512.0]       # 1/s^3
+      k0: [1.6, 1.6, 1.6, 1.6, 1.6, 1.6, 409.6, 409.6, 409.6]       # 1/s^4 (integral)
     # Nested saturation K2 sat(e' + K3/K2 sat(e)): linear law for small errors, bounded
     # catch-up for large ones (no outer-loop windup).
     error_limits:

@@ -18,8 +18,11 @@ scenario:
     harmonics: 30
   time_scaling: auto_common     # every method at the longest of their feasible periods
   allocation: fault_saturation
-  # Lead-in from rest (half a period), one (stretched) period of the square, lead-out to
-  # rest: the run ends with the plan. The faults at 6 s fall into the lead-in.
+  # Lead-in from rest (0.15 of the period, about 5 s), one (stretched) period of the
+  # square, lead-out to rest (half a period): the run ends with the plan. The short
+  # lead-in puts the fault at 6 s into the periodic part, at full path speed, as in the
+  # paper (6 s of its 10 s period); it does not lengthen the common period (the phases
+  # after the fault bind: docs/planner.md).
   duration_periods: 1
   timing: lockstep
   noise: {enabled: true, seed: 1}
@@ -29,3 +32,5 @@ scenario:
   events:
     - {at: 6.0, inject_fault: thruster_1}
     - {at: 6.0, inject_fault: thruster_5}
+  planner:
+    lead.in_periods: 0.15

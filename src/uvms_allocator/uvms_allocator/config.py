@@ -29,12 +29,13 @@ NODE_KEY = 'allocator_node'
 # Parameters of the node that are not the core's (ROS declares use_sim_time itself).
 IGNORED_KEYS = frozenset({'use_sim_time'})
 
-# Default gains: a triple closed-loop pole at -omega per coordinate,
-# s^3 + 3 w s^2 + 3 w^2 s + w^3 (critically damped, no overshoot of the error).
-# Vehicle translation and yaw: omega = 1.0 rad/s, above the vehicle's 0.15 Hz
-# (0.94 rad/s) natural frequency; roll and pitch: 2.0 rad/s (attitude is held stiffer);
-# joints: 8.0 rad/s, below the arm's 1.5 Hz (9.4 rad/s) (paper Sec. 3.1).
-DEFAULT_OMEGA = (1.0, 1.0, 1.0, 2.0, 2.0, 1.0, 8.0, 8.0, 8.0)
+# Closed-loop poles (rad/s), a triple pole at -omega per coordinate. Vehicle x, y, z,
+# roll, pitch, yaw: 2.0 rad/s (the model-based law cancels the modelled dynamics, so the
+# vehicle's 0.15 Hz = 0.94 rad/s natural frequency does not bound it; the compensated
+# thruster lag and the noise do; 1.0 for x, y, z, yaw tracked CMP to 3.5 cm, 2.0 to
+# 2.8 cm: docs/allocator.md "Gains"); joints: 8.0 rad/s, below the arm's 1.5 Hz
+# (9.4 rad/s) (paper Sec. 3.1).
+DEFAULT_OMEGA = (2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 8.0, 8.0, 8.0)
 # Integral gain K0 = 0.1 omega^4: s^4 + K1 s^3 + K2 s^2 + K3 s + K0 stays Hurwitz (with
 # the triple-pole K1..K3 the Routh bound is K0 < 8/9 omega^4); real slow poles at
 # -0.32 omega and -0.18 omega (no overshoot of the integral mode).
