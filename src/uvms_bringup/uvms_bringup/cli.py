@@ -1,4 +1,4 @@
-"""The ``uvms`` command line: ``--version``, ``info``, ``run``, ``report``, ``campaign``, ``bag repair``.
+"""The ``uvms`` command line: ``info``, ``run``, ``report``, ``campaign``, ``bag repair``.
 
 Each verb is a thin argparse shell over :mod:`uvms_bringup.api`; a verb returns ``None``
 on success or an error string, which ``main`` prints and turns into exit code 1.
