@@ -89,10 +89,12 @@ test-fast: setup
 bench: setup
 	$(IN_INSTALL) $(VPY) benchmarks/run.py
 
-# The paper's Section 3: both paper scenarios x (UDMP Case I, Case II, CMP) as ROS graphs
+# The paper's Section 3: the paper scenarios (literal, feasible, partial fault) x (UDMP Case I,
+# Case II, CMP) as ROS graphs
 # (lockstep), then the report: runs/demo/report.md, runs/demo/metrics.json, figures.
 DEMO_OUT := runs/demo
-DEMO_SCENARIOS := config/scenarios/paper_square.yaml config/scenarios/paper_square_feasible.yaml
+DEMO_SCENARIOS := config/scenarios/paper_square.yaml config/scenarios/paper_square_feasible.yaml \
+	config/scenarios/paper_square_partial.yaml
 demo: setup
 	rm -rf $(DEMO_OUT)
 	@for s in $(DEMO_SCENARIOS); do \

@@ -142,8 +142,9 @@ def test_node_commands_in_lockstep_fault_flips_and_bad_state_held(processes, pro
 
 
 def test_invalid_parameter_stops_the_node_naming_the_field(processes):
+    # x: K1 K2 = 6 * 12 = 72 < K3 = 100 (the default K1, K2): not Hurwitz
     proc = processes.start([str(ut.ros2_run_resolve('uvms_allocator', 'allocator_node')),
-                            '--ros-args', '-p', 'gains.k3:=[9.0, 1.0, 1.0, 8.0, 8.0, 1.0, '
+                            '--ros-args', '-p', 'gains.k3:=[100.0, 8.0, 8.0, 8.0, 8.0, 8.0, '
                             '512.0, 512.0, 512.0]'])
     rc = proc.proc.wait(60)
     assert rc == 1, proc.output()

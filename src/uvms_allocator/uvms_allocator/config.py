@@ -129,7 +129,7 @@ class AllocatorConfig:
     saturation_c: tuple[float, ...] = (1.0,) * 11
     position_error_limit: tuple[float, ...] = (0.5, 0.5, 0.5, 0.3, 0.3, 0.5, 0.5, 0.5, 0.5)
     velocity_error_limit: tuple[float, ...] = (0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 1.0, 1.0, 1.0)
-    k0: tuple[float, ...] = (0.1, 0.1, 0.1, 1.6, 1.6, 0.1, 409.6, 409.6, 409.6)  # 0.1 omega^4
+    k0: tuple[float, ...] = tuple(INTEGRAL_FRACTION * w ** 4 for w in DEFAULT_OMEGA)
     integral_max_bias: tuple[float, ...] = (0.1, 0.1, 0.1, 0.2, 0.2, 0.1, 2.0, 2.0, 2.0)
     arm_assist: tuple[float, ...] = (0.0, 0.0, 0.0)
     rank_tolerance: float = 1e-6
