@@ -8,6 +8,7 @@ both import this module and never each other at import time. Definitions:
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Any
 
@@ -264,3 +265,16 @@ def infeasibility(planner: dict[str, Any], actuator_names: Any) -> list[dict[str
         elif leaf in _TIME_LEAVES and value > 0.0:
             entry['actuators'].setdefault(actuator, None)
     return [e for e in phases.values() if e['actuators'] or e['flagged_infeasible']]
+
+
+def json_safe(value: Any) -> Any:
+    """Return ``value`` as plain JSON data: numpy scalars unwrapped, NaN/inf as ``None``."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from uvms_bringup.analysis import json_safe
 from uvms_bringup.scenario import METHODS, scenario_from_dict, ScenarioError
 
 # A cell is given this long (s wall) before it is stopped and reported as timed out.
@@ -396,7 +397,7 @@ def _run_cell_here(desc_path: Path) -> int:
     except Exception as exc:  # noqa: BLE001 - every failure of a cell is its result
         result = {'status': 'crashed', 'reason': f'{type(exc).__name__}: {exc}'}
     tmp = run_dir / (RESULT_FILE + '.tmp')
-    tmp.write_text(json.dumps(_clean(result), indent=1))
+    tmp.write_text(json.dumps(json_safe(result), indent=1))
     tmp.replace(run_dir / RESULT_FILE)
     return 0
 
@@ -508,18 +509,6 @@ def failed_commands(cmd: Any, reported: Mapping[str, float], control_period_s: f
 
 
 # --- driver --------------------------------------------------------------------------------
-def _clean(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def _payload(spec: CampaignSpec, out: Path, cell: Cell) -> dict[str, Any]:
     return {'cell_id': cell.cell_id, 'fault_class': cell.fault_class, 'case': cell.case,
             'method': cell.method, 'seed': cell.seed, 'scenario': cell.scenario,
@@ -606,7 +595,7 @@ def run_campaign(spec: CampaignSpec, out: Path, *, jobs: int = 1, scheduler: str
                            'case': cell.case, 'method': cell.method, 'seed': cell.seed}
                 path = cell_dir(out, cell) / RESULT_FILE
                 path.parent.mkdir(parents=True, exist_ok=True)
-                path.write_text(json.dumps(_clean(res), indent=1))
+                path.write_text(json.dumps(json_safe(res), indent=1))
                 results[cell.cell_id] = res
                 ran += 1
                 if progress is not None:
@@ -672,9 +661,9 @@ def write_summary(out: Path, spec: CampaignSpec, results: Sequence[dict[str, Any
         w = csv.DictWriter(fh, fieldnames=SUMMARY_COLUMNS, extrasaction='ignore')
         w.writeheader()
         for r in results:
-            w.writerow({k: _clean(r.get(k)) for k in SUMMARY_COLUMNS})
+            w.writerow({k: json_safe(r.get(k)) for k in SUMMARY_COLUMNS})
     rows = aggregate(results)
-    (out / 'summary.json').write_text(json.dumps(_clean({
+    (out / 'summary.json').write_text(json.dumps(json_safe({
         'campaign': spec.name, 'scenario': spec.base_name, 'cells_total': total,
         'cells_done': len(results), 'recovery_band_m': spec.recovery_band_m,
         'by_class': rows, 'cells': list(results)}), indent=1))
@@ -775,21 +764,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def resolve_campaign(value: str) -> Path:
     """Return the campaign file: a path, or the name of an installed one."""
-    candidate = Path(value)
-    if candidate.suffix in ('.yaml', '.yml') or candidate.exists():
-        if not candidate.is_file():
-            raise CampaignError(f'{value}: no such campaign file')
-        return candidate
-    from uvms_msgs_py import paths
+    from uvms_bringup.run import resolve_installed
 
-    try:
-        installed = paths.package_config_dir('uvms_bringup') / 'campaigns' / f'{value}.yaml'
-    except paths.ConfigNotFoundError as exc:
-        raise CampaignError(f'{value}: not a file, and uvms_bringup is not installed '
-                            f'({exc})') from None
-    if not installed.is_file():
-        raise CampaignError(f'{value}: not a file nor an installed campaign')
-    return installed
+    return resolve_installed(value, 'campaigns', 'campaign', CampaignError)
 
 
 def campaign_cli(args: argparse.Namespace) -> str | None:

@@ -19,7 +19,7 @@ import numpy as np
 
 from uvms_bringup import analysis
 from uvms_bringup import metrics as mt
-from uvms_bringup.analysis import ee_errors, load_model, power_series
+from uvms_bringup.analysis import ee_errors, json_safe, load_model, power_series
 from uvms_bringup.rundata import ACTUATORS_DEMAND_TOPIC, load_run, Run
 from uvms_msgs_py import names
 
@@ -384,18 +384,6 @@ def compare_fault_free(runs: Sequence[Run], results: Sequence[dict[str, Any]],
 
 
 # --- output ----------------------------------------------------------------------------------
-def _clean(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def to_json(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Return ``{label: metrics}`` (labels made unique), NaN/inf as ``null``."""
     out: dict[str, Any] = {}
@@ -403,7 +391,7 @@ def to_json(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         label = res['label']
         if label in out:
             label = f'{label} ({res["bag"]})'
-        out[label] = _clean(res)
+        out[label] = json_safe(res)
     return out
 
 

@@ -33,23 +33,33 @@ class RunSummary:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float('nan')
 
 
-def resolve_scenario(value: str) -> Path:
-    """Return the scenario file: a path, or an installed scenario's name."""
+def resolve_installed(value: str, folder: str, kind: str,
+                      error: type[ValueError] = ScenarioError) -> Path:
+    """Return a file given as a path, or by the name of one installed under ``folder``.
+
+    ``folder`` is below ``share/uvms_bringup/config/`` (``scenarios``, ``campaigns``);
+    ``kind`` names the file in messages; ``error`` is the exception raised.
+    """
     candidate = Path(value)
     if candidate.suffix in ('.yaml', '.yml') or candidate.exists():
         if not candidate.is_file():
-            raise ScenarioError(f'{value}: no such scenario file')
+            raise error(f'{value}: no such {kind} file')
         return candidate
     try:
-        installed = paths.package_config_dir('uvms_bringup') / 'scenarios' / f'{value}.yaml'
+        installed = paths.package_config_dir('uvms_bringup') / folder / f'{value}.yaml'
     except paths.ConfigNotFoundError as exc:
-        raise ScenarioError(f'{value}: not a file, and uvms_bringup is not installed '
-                            f'({exc})') from exc
+        raise error(f'{value}: not a file, and uvms_bringup is not installed '
+                    f'({exc})') from exc
     if not installed.is_file():
         known = sorted(p.stem for p in installed.parent.glob('*.yaml'))
-        raise ScenarioError(f'{value}: not a file nor an installed scenario '
-                            f'(installed: {", ".join(known) or "none"})')
+        raise error(f'{value}: not a file nor an installed {kind} '
+                    f'(installed: {", ".join(known) or "none"})')
     return installed
+
+
+def resolve_scenario(value: str) -> Path:
+    """Return the scenario file: a path, or an installed scenario's name."""
+    return resolve_installed(value, 'scenarios', 'scenario')
 
 
 def git_revision() -> str:
