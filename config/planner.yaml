@@ -88,6 +88,10 @@ planner_node:
     weights:
       # h_i = (2 zeta_i)^damping_exponent (0 = the paper's unity weights).
       damping_exponent: 1.0
+      # Characteristic length (m) of the rotations (yaw and the joints): a rotation rate
+      # costs as much as the speed of a point this far from its axis (docs/planner.md).
+      # 1 m = the paper's unit weights; the link length of the paper's arm.
+      rotation_length: 1.0
 
     drag:
       enabled: true              # null-space drag term -kappa grad p (Sec. 2.4); not in cmp

@@ -75,6 +75,62 @@ def test_case_two_weights_and_damping_function(base_config, paper_model):
     np.testing.assert_allclose(cmp.inverse_weights, [level + [1.0] * 3])
 
 
+def test_rotation_length_weighs_rotations_as_speeds(base_config, paper_model):
+    """``weights.rotation_length`` l: every rotation's weight times l^2, translations kept."""
+    ell = 0.5
+    b = derive_bands(_cfg(base_config, method="udmp_total", weights__rotation_length=ell),
+                     paper_model.coordinate_names, 10.0)
+    ref = derive_bands(_cfg(base_config, method="udmp_total"), paper_model.coordinate_names,
+                       10.0)
+    assert base_config.rotation_length == 1.0  # the default: the paper's unit weights
+    np.testing.assert_allclose(b.weights[:3], ref.weights[:3], rtol=0)
+    np.testing.assert_allclose(b.weights[3:], ref.weights[3:] * ell ** 2, rtol=1e-15)
+    np.testing.assert_allclose(b.inverse_weights[:, :3], ref.inverse_weights[:, :3], rtol=0)
+    np.testing.assert_allclose(b.inverse_weights[:, 3:], ref.inverse_weights[:, 3:] / ell ** 2,
+                               rtol=1e-15)
+    cmp = derive_bands(_cfg(base_config, method="cmp", weights__rotation_length=ell),
+                       paper_model.coordinate_names, 10.0)
+    np.testing.assert_allclose(cmp.inverse_weights[0, [5, 6, 7, 8]], 1.0 / ell ** 2)
+    np.testing.assert_allclose(cmp.inverse_weights[0, :3], 1.0)
+
+
+@pytest.mark.parametrize("ell", [0.5, 2.0])
+def test_rotation_length_band_solution_minimises_the_squared_speeds(base_config, paper_model,
+                                                                     ell):
+    """The band inverse with ``l`` is the least-norm solution of ``sum h (l qdot)^2``.
+
+    Oracle: scipy's SLSQP on that cost, written in physical units (translations in m/s,
+    rotations times l in m/s), subject to ``J qdot = xdot``; the frozen coordinates stay 0.
+    """
+    from scipy.optimize import minimize
+
+    cfg = _cfg(base_config, method="udmp_partial", weights__rotation_length=ell)
+    b = derive_bands(cfg, paper_model.coordinate_names, 10.0)
+    damping = np.array([damping_weight(0.7, 1.0)] * 6 + [damping_weight(0.5, 1.0)] * 3)
+    speed_scale = np.array([1.0, 1.0, 1.0, ell, ell, ell, ell, ell, ell])
+    free = b.inverse_weights[0] > 0  # the slow band of Case I moves vehicle and arm
+    q = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 0.4, 0.3, -0.5, 0.7])
+    jac = paper_model.jacobian(q)[:3]
+    xdot = np.array([0.3, -0.2, 0.1])
+    pinv, _ = _weighted_pinv(jac, b.inverse_weights[0])
+    ours = pinv @ xdot
+
+    def cost(v: np.ndarray) -> float:
+        return float(np.sum(damping[free] * (speed_scale[free] * v) ** 2))
+
+    res = minimize(cost, np.zeros(free.sum()), method="SLSQP", tol=1e-14,
+                   constraints=[{"type": "eq", "fun": lambda v: jac[:, free] @ v - xdot}])
+    assert res.success
+    np.testing.assert_allclose(ours[free], res.x, atol=1e-6)
+    assert np.all(ours[~free] == 0.0)
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), "1 m", True])
+def test_rotation_length_is_validated(base_config, value):
+    with pytest.raises(up.PlannerConfigError, match="weights.rotation_length"):
+        _cfg(base_config, weights__rotation_length=value)
+
+
 def _weighted_pinv(J, winv):
     sw = np.sqrt(winv)
     ur, apinv = kernel.range_basis(np.ascontiguousarray(J * sw), 1e-3)

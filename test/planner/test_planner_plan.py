@@ -58,6 +58,75 @@ def test_case_two_separates_the_bands_exactly(plans):
     assert np.all(rep.lost_peak < 1e-9)
 
 
+def _above_band_power(values, harmonic_cut):
+    """Mean-square power of the harmonics ``r > harmonic_cut`` of one period (Parseval).
+
+    ``values`` holds exactly one period of a periodic signal, one row per sample.
+    """
+    spectrum = np.fft.rfft(values, axis=0) / values.shape[0]
+    power = np.abs(spectrum) ** 2
+    power[1:] *= 2.0  # one-sided: each harmonic r > 0 stands for +r and -r
+    return power[harmonic_cut + 1:].sum(axis=0)
+
+
+def test_case_two_vehicle_band_carries_only_the_reassigned_share_above_its_band(
+        plans, paper_model):
+    """Issue 15: above its own harmonics, the vehicle moves only what the arm handed it.
+
+    Independent of the planner's internals: the vehicle band's task velocity
+    ``J_vehicle(q) qdot_vehicle`` from the model's Jacobian, its acceleration spectrum over
+    one steady period, against the spectrum of the reassigned acceleration that the plan
+    reports (``plan.unrealized[arm]``, summarised in ``realizability.accel_rms``).
+    """
+    plan = plans(method="udmp_total")
+    dt = float(plan.times[1] - plan.times[0])
+    per = int(round(plan.period / dt))
+    window = slice(plan.periodic_end - per, plan.periodic_end)
+    vehicle, arm = 0, 1
+    cut = max(plan.bands.harmonics_of(vehicle))  # the vehicle band's top harmonic
+    qd_vehicle = plan.band_qd[vehicle][window]
+    jac = np.array([paper_model.jacobian(q)[:3] for q in plan.q[window]])
+    v_vehicle = np.einsum("nij,nj->ni", jac, qd_vehicle)
+    # d/dt of a periodic signal multiplies harmonic r by 2 pi r / T
+    omega = 2.0 * np.pi * np.arange(per // 2 + 1) / plan.period
+    spectrum = np.fft.rfft(v_vehicle, axis=0) / per
+    power = np.abs(spectrum * omega[:, None]) ** 2
+    power[1:] *= 2.0
+    vehicle_above = power[cut + 1:].sum(axis=0)
+    vehicle_total = power[1:].sum(axis=0)
+    reassigned = plan.unrealized[arm][window]
+    reassigned_above = _above_band_power(reassigned, cut)
+    # the report summarises the same reassigned acceleration
+    np.testing.assert_allclose(np.sqrt((plan.unrealized[arm] ** 2).mean(axis=0)),
+                               plan.realizability.accel_rms[arm], rtol=1e-9, atol=1e-12)
+    xy = [0, 1]  # the planar arm hands the vehicle corner content in x and y, none in z
+    # the vehicle band really does carry a share above its band (this plan: 72 % / 92 % of
+    # its acceleration power), and it is no more than the reassigned share (+5 %: CLIK and
+    # band-exchange feedback also enter the bands, NOTES.md; the integrator's 1 ms steps)
+    assert np.all(vehicle_above[xy] > 0.5 * vehicle_total[xy])
+    assert np.all(vehicle_above[xy] <= 1.05 * reassigned_above[xy])
+    assert np.all(vehicle_above[xy] >= 0.95 * reassigned_above[xy])
+
+
+def test_case_two_vehicle_band_stays_in_band_when_the_arm_realizes_everything(plans,
+                                                                              lateral_model):
+    """The lateral arm realizes the sideways corners: little is left above the vehicle band."""
+    plan = plans("lateral", method="udmp_total")
+    dt = float(plan.times[1] - plan.times[0])
+    per = int(round(plan.period / dt))
+    window = slice(plan.periodic_end - per, plan.periodic_end)
+    cut = max(plan.bands.harmonics_of(0))
+    jac = np.array([lateral_model.jacobian(q)[:3] for q in plan.q[window]])
+    v_vehicle = np.einsum("nij,nj->ni", jac, plan.band_qd[0][window])
+    above = _above_band_power(v_vehicle, cut)
+    total = _above_band_power(v_vehicle, 0)
+    assert np.all(plan.realizability.accel_rms[1] < 1e-9)  # nothing was reassigned
+    xy = [0, 1]  # (z: the vehicle band moves no z on this path)
+    assert np.all(total[xy] > 1e-3)
+    # what is left above the band is the CLIK and band-exchange feedback (about 1e-7)
+    assert np.all(above[xy] <= 1e-4 * total[xy])
+
+
 def test_filter_removes_the_unrealizable_part_and_shows_it(plans):
     plan = plans(method="udmp_total", realizability__policy="filter")
     rep = plan.realizability

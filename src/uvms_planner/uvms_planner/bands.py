@@ -96,6 +96,20 @@ def damping_weight(zeta: float, exponent: float) -> float:
     return float((2.0 * zeta) ** exponent)
 
 
+def rotation_length_factors(dof: int, rotation_length: float) -> FloatArray:
+    """Per-coordinate factor of the weights that puts them in one unit (m^2/s^2).
+
+    The weighted norm ``sum h_i qdot_i^2`` adds the translations ``x, y, z`` (m/s) to the
+    rotations (roll, pitch, yaw and the revolute joints, rad/s). Weighing a rotation by
+    ``l^2`` (``l = weights.rotation_length``, m) makes its term ``h (l qdot)^2``: the
+    speed of a point at distance ``l`` from the axis, so every term is a squared speed.
+    ``l = 1 m`` gives the unit weights of the paper.
+    """
+    factors = np.full(dof, rotation_length ** 2)
+    factors[:3] = 1.0  # x, y, z (base_link translation, m)
+    return factors
+
+
 def derive_bands(config: PlannerConfig, coordinate_names: tuple[str, ...],
                  period: float) -> BandSplit:
     """Band split and inverse weights for ``config.method`` at path period ``period`` (s)."""
@@ -109,15 +123,16 @@ def derive_bands(config: PlannerConfig, coordinate_names: tuple[str, ...],
                 raise SubsystemError(f"subsystems.{s.name}.coordinates: "
                                      f"{coordinate_names[i]!r} is also in {seen[i]!r}")
             seen[i] = s.name
+    length2 = rotation_length_factors(dof, config.rotation_length)
     h = np.zeros(dof)
     for s, ii in zip(subs, idx, strict=True):
-        h[ii] = damping_weight(s.damping_ratio, config.weight_exponent)
+        h[ii] = damping_weight(s.damping_ratio, config.weight_exponent) * length2[ii]
     p1 = config.harmonics
     freqs = np.arange(1, p1 + 1) / period
     if config.method == "cmp":
         winv = np.zeros((1, dof))
         for ii in idx:
-            winv[0, ii] = 1.0
+            winv[0, ii] = 1.0 / length2[ii]
         return BandSplit(("all",), np.zeros(p1, np.int64), winv, np.zeros(1),
                          np.where(winv[0] > 0, 1.0, 0.0))
     nat = np.array([s.natural_frequency_hz for s in subs])

@@ -91,6 +91,7 @@ class PlannerConfig:
         Subsystem("arm", ("joints",), 1.5, 0.5, 2.0e-3),
     )
     weight_exponent: float = 1.0
+    rotation_length: float = 1.0
     drag_enabled: bool = True
     drag_position_gradient_time: float = 0.0
     drag_gradient_rate_hz: float = 200.0
@@ -200,6 +201,7 @@ _FIELD_OF_PARAM: dict[str, str] = {
     "path.offset": "path_offset",
     "path.coordinates": "path_coordinates",
     "weights.damping_exponent": "weight_exponent",
+    "weights.rotation_length": "rotation_length",
     "drag.enabled": "drag_enabled",
     "drag.position_gradient_time": "drag_position_gradient_time",
     "drag.gradient_rate_hz": "drag_gradient_rate_hz",
@@ -427,6 +429,8 @@ def _build(params: dict[str, Any]) -> PlannerConfig:
     out["subsystems"] = tuple(subs)
     out["weight_exponent"] = _real("weights.damping_exponent",
                                    kw.get("weight_exponent", base.weight_exponent), -4.0, 4.0)
+    out["rotation_length"] = _real("weights.rotation_length",
+                                   kw.get("rotation_length", base.rotation_length), 1e-3, 100.0)
     de = kw.get("drag_enabled", base.drag_enabled)
     if not isinstance(de, bool):
         raise _fail("drag.enabled", "must be true or false", de)

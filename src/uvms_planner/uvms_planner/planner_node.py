@@ -68,6 +68,7 @@ DESCRIPTIONS: dict[str, str] = {
     'path.offset': 'path centre offset from the initial end effector, anchor center (m)',
     'path.coordinates': 'task coordinates the path constrains (x y z roll pitch yaw)',
     'weights.damping_exponent': 'h_i = (2 zeta_i)^e (0: unity weights)',
+    'weights.rotation_length': 'length (m) that weighs rotations as speeds: h_rot = h l^2',
     'drag.enabled': 'null-space drag minimization (Sec. 2.4)',
     'drag.position_gradient_time': 'weight of dp/dq in grad p (s)',
     'drag.gradient_rate_hz': 'drag gradient evaluation rate (Hz)',
@@ -110,6 +111,7 @@ RANGES: dict[str, tuple[float, float]] = {
     'path.size': (0.0, 100.0), 'path.period': (0.1, 1e5), 'internal_rate_hz': (50.0, 20000.0),
     'output_rate_hz': (1.0, 1000.0), 'time_scaling.limit_fraction': (0.0, 1.0),
     'time_scaling.max_scale': (1.0, 100.0), 'start_time': (-1.0, 1e9),
+    'weights.rotation_length': (1e-3, 100.0),
 }
 
 
