@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+import difflib
 import math
 from pathlib import Path
 from typing import Any, ClassVar
@@ -222,8 +223,10 @@ class AllocatorConfig:
             if name in IGNORED_KEYS:
                 continue
             if name not in cls.PARAMETERS:
-                raise AllocatorConfigError(
-                    f'{name}: unknown parameter (known: {", ".join(sorted(cls.PARAMETERS))})')
+                close = difflib.get_close_matches(name, cls.PARAMETERS, n=3)
+                hint = f'did you mean {", ".join(close)}?' if close else \
+                    'the parameters are in config/allocator.yaml'
+                raise AllocatorConfigError(f'{name}: unknown parameter ({hint})')
             kwargs[cls.PARAMETERS[name]] = _convert(name, cls.PARAMETERS[name], value)
         return cls(**kwargs)
 

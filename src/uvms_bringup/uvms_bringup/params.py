@@ -201,11 +201,17 @@ def node_parameters(scenario: Scenario, method: str, run_dir: Path,
     to validate the planner parameters before any node starts and to know the run's end
     (with ``time_scaling: auto`` the period is the planner's choice).
     """
+    from uvms_bringup import validate
+
     planner = _planner_with_overrides(scenario, method)
+    # Every node's parameters through its own config class before anything is planned
+    # or started (the pause times are the run's end's only dependence on the plan).
+    validate.check_node_parameters(scenario, _nodes(
+        scenario, method, run_dir, revision, planner, sorted({0.0, *scenario.event_times()})))
     if scenario.time_scaling == 'auto_common':
         planner['time_scaling.mode'] = 'none'
         planner['path.period'] = common_period(scenario)
-    planned = build_planner(planner)
+    planned = _plan(scenario, planner)
     plan = planned[0]
     end = run_end(plan, scenario.duration_periods)
     end = round(end * scenario.control_rate_hz) / scenario.control_rate_hz
@@ -213,20 +219,37 @@ def node_parameters(scenario: Scenario, method: str, run_dir: Path,
     if late:
         raise ScenarioError(f'scenario.events: {late[0].describe()} is after the run ends '
                             f'at t = {end:.3f} s')
-    stops = sorted({0.0, *scenario.event_times(), end})
-    out = {
+    out = _nodes(scenario, method, run_dir, revision, planner,
+                 sorted({0.0, *scenario.event_times(), end}))
+    # Not a node's parameters: what the run needs besides (never written to a params file).
+    out['_run'] = {'end_time_s': end, 'planned': planned}
+    return out
+
+
+def _nodes(scenario: Scenario, method: str, run_dir: Path, revision: str,
+           planner: dict[str, Any], stops: list[float]) -> dict[str, Any]:
+    del method
+    return {
         names.PLANNER_NODE: planner,
         names.ALLOCATOR_NODE: deep_merge(allocator_parameters(scenario),
                                          _flatten(scenario.overrides.get('allocator', {}))),
         names.SIM_NODE: deep_merge(sim_parameters(scenario, stops),
                                    _flatten(scenario.overrides.get('sim', {}))),
-        names.RECORDER_NODE: deep_merge(recorder_parameters(scenario, method, run_dir,
-                                                            revision),
+        names.RECORDER_NODE: deep_merge(recorder_parameters(scenario, planner['method'],
+                                                            run_dir, revision),
                                         _flatten(scenario.overrides.get('recorder', {}))),
     }
-    # Not a node's parameters: what the run needs besides (never written to a params file).
-    out['_run'] = {'end_time_s': end, 'planned': planned}
-    return out
+
+
+def _plan(scenario: Scenario, planner: Mapping[str, Any]) -> tuple[Any, Any, Any]:
+    """:func:`build_planner`, a planner config error naming the scenario's field."""
+    from uvms_bringup import validate
+    from uvms_planner import PlannerConfigError
+
+    try:
+        return build_planner(planner)
+    except PlannerConfigError as exc:
+        raise validate.as_scenario_error(scenario, 'planner', exc) from None
 
 
 def _planner_with_overrides(scenario: Scenario, method: str) -> dict[str, Any]:
@@ -250,7 +273,7 @@ def common_period(scenario: Scenario) -> float:
         params['feasibility.bound_lp'] = False  # only the period is needed here
         key = json.dumps(params, sort_keys=True, default=str)
         if key not in _COMMON_CACHE:
-            _COMMON_CACHE[key] = _plan_period(build_planner(params)[0])
+            _COMMON_CACHE[key] = _plan_period(_plan(scenario, params)[0])
         periods.append(_COMMON_CACHE[key])
     return float(max(periods))
 

@@ -107,9 +107,12 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
 
     revision = git_revision()
     summaries = []
-    for method in methods:
+    # Every method's parameters are validated (and planned) before the first run starts.
+    prepared = [(method, params_mod.node_parameters(scenario, method,
+                                                    out / scenario.name / method, revision))
+                for method in methods]
+    for method, node_params in prepared:
         run_dir = out / scenario.name / method
-        node_params = params_mod.node_parameters(scenario, method, run_dir, revision)
         metadata = params_mod.run_metadata(scenario, method, revision)
         end = params_mod.end_time(scenario, node_params)
         label = f'{scenario.name}/{method}'

@@ -14,9 +14,8 @@ import copy
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
+import reprlib
 from typing import Any
-
-import yaml
 
 from uvms_msgs_py import names
 
@@ -40,8 +39,21 @@ _TOP_KEYS = frozenset({
 })
 
 
+#: Longest message a scenario error may carry (a value echoed in it is shortened first).
+MAX_MESSAGE_CHARS = 400
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict = 3, 8, 8
+_REPR.maxstring = _REPR.maxother = 60
+
+
 class ScenarioError(ValueError):
-    """A scenario file is invalid; the message names the field."""
+    """A scenario file is invalid; the message names the field (one line, bounded)."""
+
+    def __init__(self, message: str) -> None:
+        message = ' '.join(str(message).split())  # one line
+        if len(message) > MAX_MESSAGE_CHARS:
+            message = message[:MAX_MESSAGE_CHARS - 5] + ' ...'
+        super().__init__(message)
 
 
 @dataclass(frozen=True)
@@ -112,6 +124,22 @@ class Scenario:
         }
 
 
+def show(value: Any) -> str:
+    """Return a short ``repr`` of a value for a message (nested data shortened)."""
+    return _REPR.repr(value)
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Read a YAML file; every problem is one :class:`ScenarioError` line naming the file.
+
+    See :func:`uvms_model.config.read_yaml` (missing, binary, syntax errors with
+    ``FILE:LINE:COLUMN``, duplicate keys, alias bombs).
+    """
+    from uvms_model.config import read_yaml as read
+
+    return read(path, ScenarioError)
+
+
 def _fail(where: str, what: str) -> ScenarioError:
     return ScenarioError(f'{where}: {what}')
 
@@ -125,10 +153,10 @@ def _number(data: Mapping[str, Any], key: str, where: str, default: float | None
         return default
     value = data[key]
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise _fail(f'{where}.{key}', f'must be a number, got {value!r}')
+        raise _fail(f'{where}.{key}', f'must be a number, got {show(value)}')
     value = float(value)
     if not math.isfinite(value):
-        raise _fail(f'{where}.{key}', f'must be finite, got {value!r}')
+        raise _fail(f'{where}.{key}', f'must be finite, got {value}')
     if low is not None and (value < low or (low_open and value == low)):
         raise _fail(f'{where}.{key}', f'must be {">" if low_open else ">="} {low}, got {value}')
     if high is not None and value > high:
@@ -139,7 +167,14 @@ def _number(data: Mapping[str, Any], key: str, where: str, default: float | None
 def _int(data: Mapping[str, Any], key: str, where: str, default: int) -> int:
     value = data.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-        raise _fail(f'{where}.{key}', f'must be a non-negative integer, got {value!r}')
+        raise _fail(f'{where}.{key}', f'must be a non-negative integer, got {show(value)}')
+    return value
+
+
+def _flag(data: Mapping[str, Any], key: str, where: str, default: bool) -> bool:
+    value = data.get(key, default)
+    if not isinstance(value, bool):
+        raise _fail(f'{where}.{key}', f'must be true or false, got {show(value)}')
     return value
 
 
@@ -147,7 +182,8 @@ def _choice(data: Mapping[str, Any], key: str, where: str, choices: tuple[str, .
             default: str) -> str:
     value = data.get(key, default)
     if value not in choices:
-        raise _fail(f'{where}.{key}', f'must be one of {", ".join(choices)}, got {value!r}')
+        raise _fail(f'{where}.{key}', f'must be one of {", ".join(choices)}, got '
+                    f'{show(value)}')
     return str(value)
 
 
@@ -171,7 +207,7 @@ def _events(raw: Any, actuators: tuple[str, ...] | None, grid_s: float) -> tuple
         here = f'{where}[{i}]'
         if not isinstance(item, Mapping):
             raise _fail(here, f'must be a mapping like {{at: 6.0, inject_fault: thruster_1}}, '
-                        f'got {item!r}')
+                        f'got {show(item)}')
         at = _number(item, 'at', here, low=0.0)
         k = at / grid_s
         if abs(k - round(k)) > 1e-6:
@@ -179,7 +215,7 @@ def _events(raw: Any, actuators: tuple[str, ...] | None, grid_s: float) -> tuple
         kinds = [k for k in item if k != 'at']
         if len(kinds) != 1 or kinds[0] not in EVENT_KINDS:
             raise _fail(here, f'needs `at` and exactly one of {", ".join(EVENT_KINDS)}, '
-                        f'got keys {sorted(item)}')
+                        f'got keys {show(sorted(map(str, item)))}')
         kind = kinds[0]
         body = item[kind]
         value = 0.0
@@ -192,7 +228,7 @@ def _events(raw: Any, actuators: tuple[str, ...] | None, grid_s: float) -> tuple
             actuator = body
         if not isinstance(actuator, str) or (actuators is not None and actuator not in actuators):
             known = ', '.join(actuators) if actuators else 'an actuator name'
-            raise _fail(f'{here}.{kind}', f'unknown actuator {actuator!r} (known: {known})')
+            raise _fail(f'{here}.{kind}', f'unknown actuator {show(actuator)} (known: {known})')
         events.append(Event(at, kind, actuator, value))
     return tuple(sorted(events, key=lambda e: e.at))
 
@@ -213,13 +249,14 @@ def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
         Known actuator names (from the model); events naming others are refused.
     """
     if not isinstance(data, Mapping) or set(data) != {'scenario'}:
-        raise _fail('scenario', f'the file must hold one top-level key `scenario`, got '
-                    f'{sorted(data) if isinstance(data, Mapping) else type(data).__name__}')
+        got = show(sorted(map(str, data))) if isinstance(data, Mapping) else \
+            type(data).__name__
+        raise _fail('scenario', f'the file must hold one top-level key `scenario`, got {got}')
     s = data['scenario']
     where = 'scenario'
     if not isinstance(s, Mapping):
         raise _fail(where, 'must be a mapping')
-    unknown = sorted(set(s) - _TOP_KEYS)
+    unknown = sorted(map(str, set(s) - _TOP_KEYS))
     if unknown:
         known = ', '.join(sorted(_TOP_KEYS))
         raise _fail(f'{where}.{unknown[0]}', f'unknown field (known: {known})')
@@ -229,7 +266,7 @@ def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
     if not isinstance(methods_raw, list) or not methods_raw or any(
             m not in METHODS for m in methods_raw):
         raise _fail(f'{where}.methods', f'must be a non-empty list of {", ".join(METHODS)}, '
-                    f'got {methods_raw!r}')
+                    f'got {show(methods_raw)}')
     path = _mapping(s, 'path', where)
     if not path:
         raise _fail(f'{where}.path', 'is required (preset or waypoints, period_s, harmonics)')
@@ -237,6 +274,8 @@ def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
         raise _fail(f'{where}.path', 'needs `preset` or `waypoints`')
     period = _number(path, 'period_s', f'{where}.path', low=0.0, low_open=True)
     _int(path, 'harmonics', f'{where}.path', 30)
+    if 'size_m' in path:
+        _number(path, 'size_m', f'{where}.path', low=0.0, low_open=True)
     del period
     noise = _mapping(s, 'noise', where)
     model_error = _mapping(s, 'model_error', where)
@@ -256,9 +295,13 @@ def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
     events = _events(s.get('events'), actuators, 1.0 / control_hz)
     joints = s.get('initial_joints')
     if joints is not None:
-        if not isinstance(joints, list) or not all(
-                isinstance(v, int | float) and not isinstance(v, bool) for v in joints):
-            raise _fail(f'{where}.initial_joints', 'must be a list of joint angles (rad)')
+        if not isinstance(joints, list) or not joints:
+            raise _fail(f'{where}.initial_joints', f'must be a list of joint angles (rad), '
+                        f'got {show(joints)}')
+        for i, v in enumerate(joints):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise _fail(f'{where}.initial_joints[{i}]', f'must be a finite angle (rad), '
+                            f'got {show(v)}')
         joints = tuple(float(v) for v in joints)
     overrides = {sec: _mapping(s, sec, where) for sec in NODE_SECTIONS}
     model = s.get('model', 'uvms.yaml')
@@ -278,7 +321,7 @@ def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
         allocation=_choice(s, 'allocation', where, ALLOCATIONS, 'fault_saturation'),
         duration_periods=_number(s, 'duration_periods', where, 1.0, low=0.0, low_open=True),
         timing=_choice(s, 'timing', where, TIMINGS, 'lockstep'),
-        noise_enabled=bool(noise.get('enabled', True)),
+        noise_enabled=_flag(noise, 'enabled', f'{where}.noise', True),
         noise_seed=_int(noise, 'seed', f'{where}.noise', 1),
         model_error_scale=_number(model_error, 'scale', f'{where}.model_error', 0.0,
                                   low=0.0, high=0.5),
@@ -295,12 +338,7 @@ def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
 def load_scenario(path: str | Path, actuators: tuple[str, ...] | None = None) -> Scenario:
     """Read and validate a scenario file (raises :class:`ScenarioError` naming the field)."""
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise ScenarioError(f'{p}: cannot read: {exc.strerror}') from exc
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f'{p}: not valid YAML: {exc}') from exc
+    data = read_yaml(p)
     try:
         return scenario_from_dict(data, p.stem, str(p), actuators)
     except ScenarioError as exc:

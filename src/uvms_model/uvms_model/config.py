@@ -25,8 +25,21 @@ ROOT_KEY = "uvms_model"
 DEFAULT_PROPELLER_DIAMETER = 0.2
 
 
+#: Longest message of a configuration error (a value echoed in it is cut).
+MAX_MESSAGE_CHARS = 400
+
+
 class ModelConfigError(ValueError):
-    """Raised for an invalid model configuration; the message names the field."""
+    """Raised for an invalid model configuration; the message names the field.
+
+    The message is one line of at most :data:`MAX_MESSAGE_CHARS` characters.
+    """
+
+    def __init__(self, message: str) -> None:
+        message = " ".join(str(message).split())
+        if len(message) > MAX_MESSAGE_CHARS:
+            message = message[:MAX_MESSAGE_CHARS - 4] + " ..."
+        super().__init__(message)
 
 
 @dataclass(frozen=True)
@@ -429,17 +442,68 @@ def parse_yaml(text: str) -> Any:
     return yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader subclass: safe
 
 
+#: Most values (scalars, list and mapping entries) a YAML file may expand to: a small file
+#: of nested aliases (a "billion laughs") expands exponentially.
+MAX_YAML_VALUES = 100_000
+
+
+def _count_values(data: Any, limit: int) -> int:
+    """Count the values ``data`` expands to, stopping once past ``limit``."""
+    count = 0
+    stack = [data]
+    while stack and count <= limit:
+        item = stack.pop()
+        count += 1
+        if isinstance(item, Mapping):
+            stack.extend(item.keys())
+            stack.extend(item.values())
+        elif isinstance(item, list | tuple):
+            stack.extend(item)
+    return count
+
+
+def read_yaml(path: str | Path, error: type[ValueError] = ValueError) -> Any:
+    """Read a YAML file; every problem raises one ``error`` line naming the file.
+
+    A missing or unreadable file, a binary (not UTF-8) file, a syntax error
+    (``FILE:LINE:COLUMN: not valid YAML: <problem>``), a key given twice in one mapping,
+    and a file whose aliases expand to more than :data:`MAX_YAML_VALUES` values.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise error(f"{path}: cannot read: {err.strerror or err}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise error(f"{path}: not a text (UTF-8) file (byte {err.start} is "
+                    f"0x{raw[err.start]:02x})") from None
+    if "\x00" in text:
+        raise error(f"{path}: not a text file (it holds NUL bytes)")
+    try:
+        data = parse_yaml(text)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(path)
+        what = " ".join(str(err.problem or err.context or "syntax error").split())
+        if err.problem and err.context and err.context_mark is not None:
+            what += f" ({err.context} at line {err.context_mark.line + 1})"
+        raise error(f"{where}: not valid YAML: {what}") from None
+    except yaml.YAMLError as err:
+        raise error(f"{path}: not valid YAML: {' '.join(str(err).split())}") from None
+    except RecursionError:
+        raise error(f"{path}: not valid YAML: nested too deeply") from None
+    if _count_values(data, MAX_YAML_VALUES) > MAX_YAML_VALUES:
+        raise error(f"{path}: expands to more than {MAX_YAML_VALUES} values (nested YAML "
+                    "aliases?): refused")
+    return data
+
+
 def load_config(path: str | Path) -> ModelConfig:
     """Read and validate a model YAML file (see ``config/uvms.yaml``)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ModelConfigError(f"{path}: cannot read model file ({err})") from err
-    try:
-        data = parse_yaml(text)
-    except yaml.YAMLError as err:
-        raise ModelConfigError(f"{path}: not valid YAML ({err})") from err
+    data = read_yaml(path, ModelConfigError)
     try:
         return config_from_dict(data, source=str(path))
     except ModelConfigError as err:
