@@ -309,7 +309,11 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ state
     def _on_odom(self, msg: Odometry) -> None:
-        eta, _ = convert.odometry_from_msg(msg)
+        try:  # a zero-norm quaternion raised here and killed the node (issue 14)
+            eta, _ = convert.odometry_from_msg_checked(msg)
+        except (ValueError, TypeError) as exc:
+            self.get_logger().warning(f'ignoring odometry: {exc}', throttle_duration_sec=5.0)
+            return
         self._odom = eta
         self._update_measured()
 
@@ -327,6 +331,8 @@ class PlannerNode(Node):
             return
         q = np.concatenate([self._odom, self._joints])
         if not np.all(np.isfinite(q)):
+            self.get_logger().warning('ignoring a non-finite joint state (NaN or Inf)',
+                                      throttle_duration_sec=5.0)
             return  # NaN never becomes a plan's initial state
         first = self._measured_q is None
         self._measured_q = q
