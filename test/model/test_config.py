@@ -7,7 +7,7 @@ import copy
 from pathlib import Path
 from typing import Any
 
-from conftest import PAPER_CONFIG
+from model_support import PAPER_CONFIG
 import numpy as np
 import pytest
 import yaml

@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-from conftest import (
+from model_support import (
     neutral_dict,
     pinocchio_chain,
     pinocchio_mass_matrix,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from conftest import random_state, tilted_dict
+from model_support import random_state, tilted_dict
 import numpy as np
 import pytest
 

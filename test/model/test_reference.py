@@ -12,7 +12,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from conftest import pinocchio_chain, pinocchio_mass_matrix, pinocchio_q, random_state, tilted_dict
+from model_support import (
+    pinocchio_chain,
+    pinocchio_mass_matrix,
+    pinocchio_q,
+    random_state,
+    tilted_dict,
+)
 import numpy as np
 import pinocchio as pin  # test-only oracle (requirements-dev.txt); a missing one fails
 import pytest

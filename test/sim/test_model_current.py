@@ -6,9 +6,9 @@ drag, and the equilibrium of a neutral vehicle-manipulator moving with the water
 
 import dataclasses
 
-from conftest import make_config, neutral
 import numpy as np
 import pytest
+from sim_support import make_config, neutral
 
 from uvms_model import kernels as k
 from uvms_sim import Plant

@@ -3,9 +3,9 @@ monitor, commands, determinism. Oracles are closed forms and conservation laws."
 
 import math
 
-from conftest import make_config
 import numpy as np
 import pytest
+from sim_support import make_config
 
 from uvms_sim import CommandValidator, Plant, plant_model, SimConfigError
 

@@ -3,8 +3,8 @@ are refused with the field's name."""
 
 import math
 
-from conftest import make_config
 import pytest
+from sim_support import make_config
 
 from uvms_msgs_py import names, paths
 from uvms_sim import SimConfig, SimConfigError
