@@ -123,6 +123,43 @@ def test_cdr_stamp_matches_header():
     assert not bagmod.stamp_first('visualization_msgs/msg/MarkerArray')
 
 
+def test_direct_append_writes_the_bytes_of_rosbags_write(tmp_path):
+    """The writer's direct MCAP append = rosbags' ``Writer.write``, byte for byte.
+
+    Same messages (several topics, sizes, out-of-order stamps, more than one 1 MiB chunk
+    so rosbags' own chunk rule is exercised) through both paths into bags of the same
+    name: the .mcap files and metadata.yaml must be identical.
+    """
+    rng = np.random.default_rng(5)
+    topics = [(names.ACTUATORS_APPLIED_TOPIC, 'sensor_msgs/msg/JointState'),
+              (names.STATE_ODOMETRY_TOPIC, 'nav_msgs/msg/Odometry'),
+              (names.CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock')]
+    msgs = []
+    for k in range(6000):
+        topic, msgtype = topics[k % 3]
+        stamp = k * 1_000_000 + int(rng.integers(-3, 3)) * 1_000_000 + 5_000_000
+        msgs.append((topic, msgtype, stamp, rng.bytes(int(rng.integers(12, 700)))))
+    files = []
+    for name, direct in (('direct', True), ('rosbags', False)):
+        path = tmp_path / name / 'bag'
+        # chunk_bytes above rosbags' 1 MiB: rosbags' chunk rule closes the chunks
+        with bagmod.BagWriter(path, {'scenario': 'x'}, flush_period_s=3600.0,
+                              chunk_bytes=1 << 22) as bag:
+            assert (bag._append == bag._append_direct) is True  # noqa: SLF001
+            if not direct:
+                bag._append = bag._append_rosbags  # noqa: SLF001 - the reference path
+            bag.write_many(msgs[:10])
+            for m in msgs[10:]:
+                bag.write_raw(*m)
+        files.append(((path / 'bag.mcap').read_bytes(),
+                      (path / 'metadata.yaml').read_text()))
+    assert files[0][0] == files[1][0]
+    assert files[0][1] == files[1][1]
+    with Reader(tmp_path / 'direct' / 'bag') as reader:
+        got = [(c.topic, s, bytes(d)) for c, s, d in reader.messages()]
+    assert sorted(got) == sorted((t, s, d) for t, _, s, d in msgs)
+
+
 def test_update_metadata_after_close(tmp_path):
     path = tmp_path / 'b'
     write_contract_bag(path, n=2)

@@ -26,7 +26,7 @@ re-writes it as a complete bag. rosbags 0.11.9 (pinned) has no public "close chu
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 import importlib
 import json
@@ -55,6 +55,9 @@ SIDECAR = 'uvms_metadata.yaml'
 METADATA_KEYS = ('scenario', 'method', 'seed', 'git_revision', 'wall_time_s', 'sim_time_s',
                  'events')
 _TYPESTORE = None
+#: MCAP Message record header: opcode, record length, channel id, sequence, log and
+#: publish time (ns); the record length counts the 22 bytes after it plus the data.
+_MCAP_MESSAGE = struct.Struct('<BQHIQQ')
 
 
 def typestore() -> Any:
@@ -243,6 +246,7 @@ class BagWriter:
         self._last_flush = time.monotonic()
         self._closed = False
         self._writer.open()
+        self._append = self._append_direct if self._direct_ok() else self._append_rosbags
         self.update_metadata(metadata or {})
 
     # -- topics and metadata
@@ -287,12 +291,86 @@ class BagWriter:
         if conn is None:
             self.add_topic(topic, msgtype)
             conn = self._connections[topic]
-        self._writer.write(conn, int(stamp_ns), data)
+        self._append(conn, int(stamp_ns), data)
         self.counts[topic] += 1
-        storage: Any = self._writer.storage  # rosbags' McapWriter (pinned 0.11.9)
-        if (storage.chunk.bio.tell() >= self.chunk_bytes
+        if (self._chunk_bio().tell() >= self.chunk_bytes
                 or time.monotonic() - self._last_flush >= self.flush_period_s):
             self.flush()
+
+    def write_many(self, items: Iterable[tuple[str, str, int, bytes]]) -> None:
+        """Write ``(topic, msgtype, stamp_ns, data)`` messages in order (one flush check)."""
+        connections, counts, append = self._connections, self.counts, self._append
+        for topic, msgtype, stamp_ns, data in items:
+            conn = connections.get(topic)
+            if conn is None:
+                self.add_topic(topic, msgtype)
+                conn = connections[topic]
+            append(conn, stamp_ns, data)
+            counts[topic] += 1
+        if (self._chunk_bio().tell() >= self.chunk_bytes
+                or time.monotonic() - self._last_flush >= self.flush_period_s):
+            self.flush()
+
+    def _chunk_bio(self) -> Any:
+        storage: Any = self._writer.storage  # rosbags' McapWriter (pinned 0.11.9)
+        return storage.chunk.bio
+
+    def _append_rosbags(self, conn: Any, stamp_ns: int, data: bytes | memoryview) -> None:
+        self._writer.write(conn, stamp_ns, data)
+
+    def _append_direct(self, conn: Any, stamp_ns: int, data: bytes | memoryview) -> None:
+        """``Writer.write`` + ``McapWriter.write`` of rosbags 0.11.9, in one step.
+
+        The same record bytes and the same bookkeeping (counts, time range, chunk message
+        index), without the per-call ``BytesIO`` and the connection-list scan: about
+        2 us a message instead of 20-50 us. The file is byte for byte the one rosbags'
+        own ``write`` makes (test_bag_io.py); :meth:`_direct_ok` checks the attributes at
+        construction and falls back to ``Writer.write`` if rosbags changed.
+        """
+        writer: Any = self._writer
+        storage = writer.storage
+        chunk = storage.chunk
+        cid = conn.id
+        bio = chunk.bio
+        if stamp_ns < storage.message_start_time:
+            storage.message_start_time = stamp_ns
+        if stamp_ns > storage.message_end_time:
+            storage.message_end_time = stamp_ns
+        storage.channel_stats[cid] += 1
+        if stamp_ns < chunk.message_start_time:
+            chunk.message_start_time = stamp_ns
+        if stamp_ns > chunk.message_end_time:
+            chunk.message_end_time = stamp_ns
+        chunk.msgs[cid].append((stamp_ns, bio.tell()))
+        bio.write(_MCAP_MESSAGE.pack(0x05, 22 + len(data), cid, 0, stamp_ns, stamp_ns))
+        bio.write(data)
+        if bio.tell() > 2**20:
+            storage.close_chunk()
+        writer.counts[cid] += 1
+        if stamp_ns < writer.min_timestamp:
+            writer.min_timestamp = stamp_ns
+        if stamp_ns > writer.max_timestamp:
+            writer.max_timestamp = stamp_ns
+
+    def _direct_ok(self) -> bool:
+        """Whether rosbags' writer has the attributes :meth:`_append_direct` maintains."""
+        from rosbags.rosbag2 import CompressionMode
+        from rosbags.rosbag2.storage_mcap import McapWriter
+
+        writer: Any = self._writer
+        storage = writer.storage
+        try:
+            return (type(storage) is McapWriter
+                    and writer.compression_mode != CompressionMode.MESSAGE
+                    and all(hasattr(writer, a) for a in ('counts', 'min_timestamp',
+                                                         'max_timestamp'))
+                    and all(hasattr(storage, a) for a in (
+                        'message_start_time', 'message_end_time', 'channel_stats',
+                        'close_chunk'))
+                    and all(hasattr(storage.chunk, a) for a in (
+                        'message_start_time', 'message_end_time', 'msgs', 'bio')))
+        except AttributeError:
+            return False
 
     def write(self, topic: str, msg: Any, stamp_ns: int | None = None) -> None:
         """Serialize an rclpy message (``rclpy.serialization``) and write it.

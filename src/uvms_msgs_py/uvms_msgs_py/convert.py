@@ -112,6 +112,36 @@ def _pose_arrays(pose: Pose) -> tuple[FloatArray, FloatArray]:
 
 
 # --- vehicle odometry -------------------------------------------------------------------
+def odometry_values(eta: ArrayLike, nu: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Return the wire values of the vehicle state: ``(p_enu, q_xyzw, twist_flu)``.
+
+    The numbers :func:`odometry_to_msg` puts into the message (ENU position (m), FLU
+    attitude quaternion ``(x, y, z, w)`` and ``[linear (m/s), angular (rad/s)]`` twist in
+    ``base_link``), for encoders that write the CDR bytes without a message object
+    (:mod:`uvms_msgs_py.cdr`).
+    """
+    eta_a = _array('eta', eta, (6,))
+    nu_a = _array('nu', nu, (6,))
+    p_enu, q = frames.pose_ned_to_enu(eta_a)
+    return p_enu, q, frames.body6_frd_to_flu(nu_a)
+
+
+def odometry_from_values(
+    p_enu: FloatArray, q_xyzw: FloatArray, twist_flu: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """Return ``(eta, nu)`` of the wire values (inverse of :func:`odometry_values`)."""
+    return frames.pose_enu_to_ned(p_enu, q_xyzw), frames.body6_flu_to_frd(twist_flu)
+
+
+def odometry_round_trip(eta: ArrayLike, nu: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Return ``odometry_from_msg(odometry_to_msg(eta, nu, ...))`` without a message.
+
+    The message carries float64 fields, which hold the wire values exactly, so this is
+    bit for bit what a node reads back (tested); the in-process loop uses it.
+    """
+    return odometry_from_values(*odometry_values(eta, nu))
+
+
 def odometry_to_msg(
     eta: ArrayLike,
     nu: ArrayLike,
@@ -136,15 +166,12 @@ def odometry_to_msg(
     The message holds the pose of ``base_link`` (FLU) in ``world`` (ENU) and the twist
     in ``base_link`` (REP-105). Covariances are left zero (not estimated).
     """
-    eta_a = _array('eta', eta, (6,))
-    nu_a = _array('nu', nu, (6,))
-    p_enu, q = frames.pose_ned_to_enu(eta_a)
+    p_enu, q, tw = odometry_values(eta, nu)
     msg = Odometry()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
     msg.pose.pose = _pose_msg(p_enu, q)
-    tw = frames.body6_frd_to_flu(nu_a)
     lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
     lin.x, lin.y, lin.z = float(tw[0]), float(tw[1]), float(tw[2])
     ang.x, ang.y, ang.z = float(tw[3]), float(tw[4]), float(tw[5])
@@ -155,8 +182,7 @@ def odometry_from_msg(msg: Odometry) -> tuple[FloatArray, FloatArray]:
     """Return ``(eta, nu)`` (model convention, see :func:`odometry_to_msg`)."""
     p_enu, q = _pose_arrays(msg.pose.pose)
     lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
-    nu = frames.body6_flu_to_frd([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z])
-    return frames.pose_enu_to_ned(p_enu, q), nu
+    return odometry_from_values(p_enu, q, [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z])
 
 
 # --- joint states and actuators -----------------------------------------------------------
@@ -233,12 +259,17 @@ def actuators_from_msg(
 
 
 # --- wrench -------------------------------------------------------------------------------
+def wrench_values(tau: ArrayLike) -> FloatArray:
+    """Return the wire values ``[force, torque]`` (FLU, N and N m) of a body wrench (FRD)."""
+    return frames.body6_frd_to_flu(_array('tau', tau, (6,)))
+
+
 def wrench_to_msg(tau: ArrayLike, stamp: Time, frame_id: str = BASE_FRAME) -> WrenchStamped:
     """Return a ``WrenchStamped`` in ``base_link`` (FLU) of a body wrench.
 
     ``tau = [X, Y, Z, K, M, N]``: force (N) and moment (N m) in ``base_link_frd``.
     """
-    t = frames.body6_frd_to_flu(_array('tau', tau, (6,)))
+    t = wrench_values(tau)
     msg = WrenchStamped()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
@@ -255,6 +286,17 @@ def wrench_from_msg(msg: WrenchStamped) -> FloatArray:
 
 
 # --- end-effector pose and task path ----------------------------------------------------
+def ee_pose_values(position: ArrayLike, rotation: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Return the wire values ``(p_enu, q_xyzw)`` of an end-effector pose.
+
+    ``position`` (3,) in ``world_ned`` (m), ``rotation`` (3, 3) ``R_ned_ee``; see
+    :func:`ee_pose_to_msg`.
+    """
+    p = frames.ned_to_enu(_array('position', position, (3,)))
+    R = frames.rotation_ned_to_enu(_array('rotation', rotation, (3, 3)))
+    return p, frames.quaternion_from_rotation(R)
+
+
 def ee_pose_to_msg(
     position: ArrayLike, rotation: ArrayLike, stamp: Time, frame_id: str = WORLD_FRAME
 ) -> PoseStamped:
@@ -268,12 +310,11 @@ def ee_pose_to_msg(
         ``R_ned_ee``: end-effector axes in ``world_ned`` (the model's ee frame; only the
         world frame is converted, the ee axes are kept).
     """
-    p = frames.ned_to_enu(_array('position', position, (3,)))
-    R = frames.rotation_ned_to_enu(_array('rotation', rotation, (3, 3)))
+    p, q = ee_pose_values(position, rotation)
     msg = PoseStamped()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
-    msg.pose = _pose_msg(p, frames.quaternion_from_rotation(R))
+    msg.pose = _pose_msg(p, q)
     return msg
 
 

@@ -1,0 +1,194 @@
+"""Pre-built CDR of the fixed-layout contract streams: bytes without message objects.
+
+The in-process twin writes about a dozen messages per control period into its bag.
+Building each as an rclpy message and serializing it (``rclpy.serialization``) costs
+10-20 us a message on the project's machine; here a stream's layout (frame ids, names,
+sequence lengths: fixed for a run) is laid out once, and a message is the constant byte
+segments joined with its stamp and ``float64`` values (a microsecond or two).
+
+Encoding: XCDR1, little endian (encapsulation ``00 01 00 00``), what ROS 2's default
+middleware and ``rosbags`` write; padding bytes are zero, so the result equals the
+*canonical* CDR of the same message (``rosbags`` deserialize + ``serialize_cdr``). rclpy
+leaves its padding bytes uninitialized, so its raw bytes may differ there and only there
+(test/unit/test_cdr.py checks every encoder against rclpy's serializer in canonical form).
+The values are the wire values of :mod:`uvms_msgs_py.convert` (``*_values``): ENU/FLU,
+the same functions the nodes' ``*_to_msg`` use.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import struct
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uvms_msgs_py.names import BASE_FRAME, WORLD_FRAME
+
+_ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian, no options
+_TIME = struct.Struct('<iI')
+_NS = 1_000_000_000
+
+
+def stamp_bytes(stamp_ns: int) -> bytes:
+    """Return the CDR of a ``builtin_interfaces/Time`` of ``stamp_ns`` (ns, >= 0)."""
+    sec, nsec = divmod(int(stamp_ns), _NS)
+    if sec < 0:
+        raise ValueError(f'stamp must be >= 0 ns, got {stamp_ns}')
+    return _TIME.pack(sec, nsec)
+
+
+class CdrLayout:
+    """A CDR message as constant byte runs between value slots (alignment from offset 0).
+
+    Build it in field order with :meth:`time`, :meth:`string`, :meth:`strings`,
+    :meth:`doubles` (a value slot) and :meth:`constant_doubles`; :meth:`encode` joins the
+    constant runs with the slot values.
+    """
+
+    def __init__(self) -> None:
+        self._runs: list[bytearray] = [bytearray()]
+        self._sizes: list[int] = []
+        self._pos = 0  # offset after the encapsulation header (CDR alignment origin)
+
+    def _put(self, data: bytes) -> None:
+        self._runs[-1] += data
+        self._pos += len(data)
+
+    def _align(self, n: int) -> None:
+        self._put(b'\x00' * ((-self._pos) % n))
+
+    def _slot(self, size: int) -> None:
+        self._sizes.append(size)
+        self._runs.append(bytearray())
+        self._pos += size
+
+    def uint32(self, value: int) -> CdrLayout:
+        """Append a constant ``uint32`` (sequence length, string length)."""
+        self._align(4)
+        self._put(struct.pack('<I', value))
+        return self
+
+    def time(self) -> CdrLayout:
+        """Append a ``builtin_interfaces/Time`` slot (``int32 sec``, ``uint32 nanosec``)."""
+        self._align(4)
+        self._slot(8)
+        return self
+
+    def zero_duration(self) -> CdrLayout:
+        """Append a constant zero ``builtin_interfaces/Duration``."""
+        self._align(4)
+        self._put(bytes(8))
+        return self
+
+    def string(self, text: str) -> CdrLayout:
+        """Append a constant ``string`` (length with the NUL, bytes, NUL)."""
+        data = text.encode() + b'\x00'
+        self.uint32(len(data))
+        self._put(data)
+        return self
+
+    def strings(self, texts: Sequence[str]) -> CdrLayout:
+        """Append a constant ``string[]``."""
+        self.uint32(len(texts))
+        for text in texts:
+            self.string(text)
+        return self
+
+    def doubles(self, n: int, sequence: bool) -> CdrLayout:
+        """Append a slot of ``n`` float64: a ``float64[]`` (``sequence``) or fixed fields."""
+        if sequence:
+            self.uint32(n)
+        self._align(8)
+        self._slot(8 * n)
+        return self
+
+    def constant_doubles(self, values: Sequence[float], sequence: bool) -> CdrLayout:
+        """Append constant float64 values (zero covariances, NaN-filled fields)."""
+        if sequence:
+            self.uint32(len(values))
+        self._align(8)
+        self._put(np.asarray(values, dtype='<f8').tobytes())
+        return self
+
+    def encoder(self) -> Encoder:
+        """Return the :class:`Encoder` of this layout."""
+        runs = [bytes(r) for r in self._runs]
+        runs[0] = _ENCAPSULATION + runs[0]
+        return Encoder(runs, tuple(self._sizes))
+
+
+class Encoder:
+    """Joins constant runs and slot values into the CDR bytes of one message."""
+
+    def __init__(self, runs: list[bytes], sizes: tuple[int, ...]) -> None:
+        self._runs = runs
+        self.sizes = sizes
+        self.size = sum(len(r) for r in runs) + sum(sizes)
+
+    def encode(self, *values: bytes) -> bytes:
+        """Return the message of the slot values (bytes, in slot order, exact sizes)."""
+        runs = self._runs
+        if len(values) != len(self.sizes):
+            raise ValueError(f'{len(self.sizes)} slot values expected, got {len(values)}')
+        parts = [runs[0]]
+        for value, run, size in zip(values, runs[1:], self.sizes, strict=True):
+            if len(value) != size:
+                raise ValueError(f'slot value has {len(value)} bytes, expected {size}')
+            parts.append(value)
+            parts.append(run)
+        return b''.join(parts)
+
+
+def f64(*arrays: NDArray[np.float64] | Sequence[float]) -> bytes:
+    """Return the little-endian float64 bytes of the arrays, concatenated (one slot)."""
+    if len(arrays) == 1:
+        return np.ascontiguousarray(arrays[0], dtype='<f8').tobytes()
+    return np.concatenate([np.asarray(a, dtype='<f8').ravel() for a in arrays]).tobytes()
+
+
+# --- the contract's stream layouts (see uvms_msgs_py.convert for the values) -----------------
+def clock() -> Encoder:
+    """``rosgraph_msgs/Clock``: slots ``stamp``."""
+    return CdrLayout().time().encoder()
+
+
+def odometry(frame_id: str = WORLD_FRAME, child_frame_id: str = BASE_FRAME) -> Encoder:
+    """``nav_msgs/Odometry`` (zero covariances): slots ``stamp, pose (7), twist (6)``.
+
+    ``pose`` = ENU position + ``(x, y, z, w)`` quaternion, ``twist`` = FLU linear +
+    angular (:func:`uvms_msgs_py.convert.odometry_values`).
+    """
+    zeros = [0.0] * 36
+    return (CdrLayout().time().string(frame_id).string(child_frame_id)
+            .doubles(7, False).constant_doubles(zeros, False)
+            .doubles(6, False).constant_doubles(zeros, False).encoder())
+
+
+def joint_state(names: Sequence[str], frame_id: str = '') -> Encoder:
+    """``sensor_msgs/JointState``: slots ``stamp, position (n), velocity (n), effort (n)``."""
+    n = len(names)
+    return (CdrLayout().time().string(frame_id).strings(names)
+            .doubles(n, True).doubles(n, True).doubles(n, True).encoder())
+
+
+def pose_stamped(frame_id: str = WORLD_FRAME) -> Encoder:
+    """``geometry_msgs/PoseStamped``: slots ``stamp, pose (7)`` (position, quaternion)."""
+    return CdrLayout().time().string(frame_id).doubles(7, False).encoder()
+
+
+def wrench_stamped(frame_id: str = BASE_FRAME) -> Encoder:
+    """``geometry_msgs/WrenchStamped``: slots ``stamp, wrench (6)`` (force, torque)."""
+    return CdrLayout().time().string(frame_id).doubles(6, False).encoder()
+
+
+def setpoint(names: Sequence[str]) -> Encoder:
+    """One-point ``trajectory_msgs/JointTrajectory`` (setpoint): slots ``stamp, q, qd, qdd``.
+
+    Effort NaN-filled and ``time_from_start`` zero, as
+    :func:`uvms_msgs_py.convert.setpoint_to_msg`.
+    """
+    n = len(names)
+    return (CdrLayout().time().string('').strings(names).uint32(1)
+            .doubles(n, True).doubles(n, True).doubles(n, True)
+            .constant_doubles([float('nan')] * n, True).zero_duration().encoder())
