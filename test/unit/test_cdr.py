@@ -117,5 +117,5 @@ def test_wrong_slot_refused():
     enc = cdr.wrench_stamped()
     with pytest.raises(ValueError, match='2 slot values expected'):
         enc.encode(cdr.stamp_bytes(0))
-    with pytest.raises(ValueError, match='expected 48'):
+    with pytest.raises(ValueError, match=r'expected \(8, 48\)'):
         enc.encode(cdr.stamp_bytes(0), cdr.f64(np.zeros(5)))

@@ -7,13 +7,13 @@ in transport.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from uvms_msgs_py import convert, names
+from uvms_msgs_py import cdr, convert, names
 
 
 @dataclass
@@ -80,33 +80,67 @@ def apply_event(cores: CoreSet, event: Any) -> None:
         raise ValueError(f'unknown event kind {kind!r}')
 
 
-def record_step(write: Callable[..., None], cores: CoreSet, stamp: Any, stamp_ns: int,
-                q_m: np.ndarray, w_m: np.ndarray, q_t: np.ndarray, w_t: np.ndarray,
-                odom: Any, joints: Any, cmd_msg: Any, out: Any) -> None:
-    """Write one control period's messages (the graph's topics) to the bag writer."""
-    wr = write.write if hasattr(write, 'write') else write
-    model = cores.plant_model
-    joint_names = names.joint_names(cores.n_joints)
-    wr(names.CLOCK_TOPIC, convert.clock_to_msg(convert.time_from_msg(stamp)), stamp_ns)
-    wr(names.STATE_ODOMETRY_TOPIC, odom, stamp_ns)
-    wr(names.STATE_JOINTS_TOPIC, joints, stamp_ns)
-    p_m, R_m = model.end_effector_pose(q_m)
-    wr(names.STATE_END_EFFECTOR_TOPIC, convert.ee_pose_to_msg(p_m, R_m, stamp), stamp_ns)
-    wr(names.GROUND_TRUTH_ODOMETRY_TOPIC, convert.odometry_to_msg(q_t[:6], w_t[:6], stamp),
-       stamp_ns)
-    wr(names.GROUND_TRUTH_JOINTS_TOPIC,
-       convert.joint_state_to_msg(joint_names, q_t[6:], w_t[6:], stamp), stamp_ns)
-    p_t, R_t = model.end_effector_pose(q_t)
-    wr(names.GROUND_TRUTH_END_EFFECTOR_TOPIC, convert.ee_pose_to_msg(p_t, R_t, stamp),
-       stamp_ns)
-    wr(names.ACTUATORS_APPLIED_TOPIC,
-       convert.actuators_to_msg(cores.actuator_names, cores.plant.applied_efforts(), stamp),
-       stamp_ns)
-    wr(names.ACTUATORS_COMMAND_TOPIC, cmd_msg, stamp_ns)
-    # the allocator node publishes the demand with the command's stamp
-    wr(names.ACTUATORS_DEMAND_TOPIC,
-       convert.actuators_to_msg(cores.actuator_names, out.demand, stamp), stamp_ns)
-    q_d, qd_d, qdd_d = out.setpoint[0], out.setpoint[1], out.setpoint[2]
-    wr(names.REFERENCE_SETPOINT_TOPIC,
-       convert.setpoint_to_msg(model.coordinate_names, q_d, qd_d, qdd_d, stamp), stamp_ns)
-    wr(names.WRENCH_TOPIC, convert.wrench_to_msg(out.wrench, stamp), stamp_ns)
+class StepRecorder:
+    """The bag messages of one control period (the graph's topics), as pre-built CDR.
+
+    Every stream of a period has a fixed layout (names, frame ids, lengths), so its
+    bytes are built by :mod:`uvms_msgs_py.cdr` from the wire values of
+    :mod:`uvms_msgs_py.convert` (the functions the nodes' messages are built from),
+    without message objects. The bytes equal the canonical CDR of the nodes' messages
+    (test/unit/test_cdr.py; graph = in-process in test/harness/test_harness_graph.py).
+    """
+
+    def __init__(self, cores: CoreSet) -> None:
+        model = cores.plant_model
+        self._cores = cores
+        self._types = {t.name: t.type for t in names.TOPICS}
+        self._clock = cdr.clock()
+        self._odom = cdr.odometry()
+        self._joints = cdr.joint_state(names.joint_names(cores.n_joints))
+        self._pose = cdr.pose_stamped()
+        self._act = cdr.joint_state(cores.actuator_names)
+        self._setpoint = cdr.setpoint(model.coordinate_names)
+        self._wrench = cdr.wrench_stamped()
+        self._nan_joints = cdr.f64(np.full(cores.n_joints, np.nan))
+        self._nan_act = cdr.f64(np.full(len(cores.actuator_names), np.nan))
+
+    def messages(self, stamp_ns: int, odom_m: tuple[np.ndarray, ...], q_m: np.ndarray,
+                 w_m: np.ndarray, pose_m: tuple[np.ndarray, np.ndarray], q_t: np.ndarray,
+                 w_t: np.ndarray, pose_t: tuple[np.ndarray, np.ndarray],
+                 applied: np.ndarray, out: Any) -> list[tuple[str, str, int, bytes]]:
+        """Return ``(topic, msgtype, stamp_ns, cdr)`` of the period's messages.
+
+        ``odom_m`` are the measured state's odometry wire values
+        (:func:`uvms_msgs_py.convert.odometry_values`), ``pose_m``/``pose_t`` the
+        end-effector poses (``world_ned`` position, rotation) of the measured and true
+        states, ``applied`` the plant's applied efforts, ``out`` the allocator's output.
+        """
+        f64, types = cdr.f64, self._types
+        sb = cdr.stamp_bytes(stamp_ns)
+        p_o, q_o, tw_o = odom_m
+        p_g, q_g, tw_g = convert.odometry_values(q_t[:6], w_t[:6])
+        ee_m = convert.ee_pose_values(*pose_m)
+        ee_t = convert.ee_pose_values(*pose_t)
+        nan_j, nan_a = self._nan_joints, self._nan_act
+        q_d, qd_d, qdd_d = out.setpoint[0], out.setpoint[1], out.setpoint[2]
+        data = (
+            (names.CLOCK_TOPIC, self._clock.encode(sb)),
+            (names.STATE_ODOMETRY_TOPIC, self._odom.encode(sb, f64(p_o, q_o), f64(tw_o))),
+            (names.STATE_JOINTS_TOPIC,
+             self._joints.encode(sb, f64(q_m[6:]), f64(w_m[6:]), nan_j)),
+            (names.STATE_END_EFFECTOR_TOPIC, self._pose.encode(sb, f64(*ee_m))),
+            (names.GROUND_TRUTH_ODOMETRY_TOPIC,
+             self._odom.encode(sb, f64(p_g, q_g), f64(tw_g))),
+            (names.GROUND_TRUTH_JOINTS_TOPIC,
+             self._joints.encode(sb, f64(q_t[6:]), f64(w_t[6:]), nan_j)),
+            (names.GROUND_TRUTH_END_EFFECTOR_TOPIC, self._pose.encode(sb, f64(*ee_t))),
+            (names.ACTUATORS_APPLIED_TOPIC, self._act.encode(sb, nan_a, nan_a, f64(applied))),
+            (names.ACTUATORS_COMMAND_TOPIC,
+             self._act.encode(sb, nan_a, nan_a, f64(out.command))),
+            # the allocator node publishes the demand with the command's stamp
+            (names.ACTUATORS_DEMAND_TOPIC, self._act.encode(sb, nan_a, nan_a, f64(out.demand))),
+            (names.REFERENCE_SETPOINT_TOPIC,
+             self._setpoint.encode(sb, f64(q_d), f64(qd_d), f64(qdd_d))),
+            (names.WRENCH_TOPIC, self._wrench.encode(sb, f64(convert.wrench_values(out.wrench)))),
+        )
+        return [(topic, types[topic], stamp_ns, payload) for topic, payload in data]

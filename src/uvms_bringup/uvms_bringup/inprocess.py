@@ -3,14 +3,24 @@
 The loop steps the cores in the order of the lockstep graph (``docs/architecture.md``,
 "one control period") and passes every value through the same message conversions the
 nodes use (``uvms_msgs_py.convert``: ENU/FLU on the wire, stamps at 1 ns), so it is the
-oracle of the graph run: same scenario and seed, same ground truth (tested to 1e-6 m).
+oracle of the graph run: same scenario and seed, same ground truth (tested to 1e-6 m),
+and the same canonical CDR on the command and ground-truth topics (tested).
 It writes the same bag layout as the recorder (the contract topics the loop produces).
+
+Speed: no message objects in the loop. The values go through the conversions'
+wire-value functions (``convert.odometry_values`` and friends, which the nodes'
+``*_to_msg`` use too) and, for the bag, into pre-built CDR layouts
+(:mod:`uvms_msgs_py.cdr`, :class:`uvms_bringup.cores.StepRecorder`) written with the
+bag writer's direct MCAP append; the round trip the allocator's input takes on the wire
+(odometry ENU/FLU and back) is computed without the message, which holds float64 values
+exactly. :class:`StageTimer` splits each period's cost (``run.json``,
+``stage_us_per_period``; ``benchmarks/bench_loop.py``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import json
 from pathlib import Path
 import time
@@ -20,10 +30,48 @@ import numpy as np
 
 from uvms_msgs_py import convert, names
 
+#: Stages of a control period in :class:`StageTimer` (the loop benchmark's split).
+STAGES = ('plant', 'allocator', 'conversions', 'bag', 'other')
+
+
+class StageTimer:
+    """Wall time of a loop, split by stage: each :meth:`lap` charges the time since the last.
+
+    A lap costs about 0.1-0.2 us (``time.perf_counter_ns``). Reusable by any loop (the
+    in-process twin, a node's callback): ``timer.lap('plant')`` after the plant's work,
+    and so on; :meth:`per_period_us` divides by the periods run.
+    """
+
+    def __init__(self, stages: tuple[str, ...] = STAGES) -> None:
+        self.totals_ns = dict.fromkeys(stages, 0)
+        self._last = time.perf_counter_ns()
+
+    def restart(self) -> None:
+        """Start the next lap now (the time since the last lap is charged to nothing)."""
+        self._last = time.perf_counter_ns()
+
+    def lap(self, stage: str) -> None:
+        """Charge the time since the previous lap (or :meth:`restart`) to ``stage``."""
+        now = time.perf_counter_ns()
+        self.totals_ns[stage] += now - self._last
+        self._last = now
+
+    def per_period_us(self, periods: int) -> dict[str, float]:
+        """Return the mean time per period of each stage (us)."""
+        n = max(int(periods), 1)
+        return {k: v / n / 1e3 for k, v in self.totals_ns.items()}
+
 
 @dataclass
 class InProcessResult:
-    """Outcome of one in-process run."""
+    """Outcome of one in-process run.
+
+    ``wall_time_s`` is the loop (first period to the last message written),
+    ``setup_time_s`` the cores' construction before it (planning is done before, in
+    :func:`uvms_bringup.params.node_parameters`), ``stage_us`` the loop's mean cost per
+    control period by stage (:data:`STAGES`, us), ``bag_close_s`` the bag's close after
+    the loop (summary, ``metadata.yaml``).
+    """
 
     run_dir: Path
     bag_dir: Path
@@ -31,13 +79,13 @@ class InProcessResult:
     sim_time_s: float
     steps: int
     ee_positions: np.ndarray  # (steps, 3) ground-truth end effector, world_ned (m)
+    setup_time_s: float = 0.0
+    stage_us: dict[str, float] = field(default_factory=dict)
+    bag_close_s: float = 0.0
 
     @property
     def real_time_factor(self) -> float:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float('nan')
-
-
-Writer = Callable[[str, Any, int], None]  # (topic, message, stamp_ns)
 
 
 def _ns(t: float) -> int:
@@ -69,6 +117,7 @@ def run_in_process(
     """
     from uvms_bringup import cores
 
+    t_setup = time.monotonic()
     run_dir.mkdir(parents=True, exist_ok=True)
     setup = cores.build(params)
     plan_msg = setup.trajectory_msg
@@ -81,6 +130,7 @@ def run_in_process(
     pending = sorted(events, key=lambda e: e.at)
 
     writer = None
+    recorder = None
     if write_bag:
         from uvms_bringup.bag import BagWriter
 
@@ -89,57 +139,80 @@ def run_in_process(
         writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
         writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
                      _ns(start))
+        recorder = cores.StepRecorder(setup)
+    setup_time = time.monotonic() - t_setup
 
     ee = np.empty((steps, 3))
+    plant, allocator, model = setup.plant, setup.allocator, setup.plant_model
+    dt = 1.0 / rate
+    timer = StageTimer()
     wall0 = time.monotonic()  # the loop only, as the graph's wall time starts at t = 0
-    n_joints = setup.n_joints
-    joint_names = names.joint_names(n_joints)
-    actuators = setup.actuator_names
+    timer.restart()
     try:
         # The graph's simulator pauses at the end before it publishes the state of t_end:
         # states t_0 .. t_{steps-1}, each followed by its period.
         for k in range(steps):
-            t_nom = k / rate
-            stamp = convert.time_to_msg(t_nom)
-            t = convert.time_from_msg(stamp)
-            stamp_ns = _ns(t_nom)
+            # the stamp of t_k at 1 ns, and its time in s as a node reads it back
+            # (convert.time_to_msg / time_from_msg without the message)
+            stamp_ns = round(float(k / rate) * 1e9)
+            sec, nsec = divmod(stamp_ns, 1_000_000_000)
+            t = sec + nsec * 1e-9
             # 1. scenario events at t_k
             while pending and abs(pending[0].at - t) < 1e-6:
                 cores.apply_event(setup, pending.pop(0))
             # 2. health-monitor reports due at t_k
-            for actuator, efficiency in setup.plant.due_fault_reports():
-                setup.allocator.report_fault(actuator, efficiency)
+            for actuator, efficiency in plant.due_fault_reports():
+                allocator.report_fault(actuator, efficiency)
+            timer.lap('other')
             # 3. measure (noise drawn) and convert as the nodes do
-            q_m, w_m = setup.plant.measure()
-            q_t, w_t = setup.plant.true_state()
-            odom = convert.odometry_to_msg(q_m[:6], w_m[:6], stamp)
-            joints = convert.joint_state_to_msg(joint_names, q_m[6:], w_m[6:], stamp)
-            eta, nu = convert.odometry_from_msg(odom)
-            _n, jq, jw, _e = convert.joint_state_from_msg(joints, joint_names)
-            q_in = np.concatenate([eta, jq])
-            w_in = np.concatenate([nu, jw])
-            # 4. the allocator's command for t_k
-            out = setup.allocator.step(t, q_in, w_in)
-            cmd_msg = convert.actuators_to_msg(actuators, out.command, stamp)
-            _n, command = convert.actuators_from_msg(cmd_msg, actuators)
-            p_ee, _R = setup.plant_model.end_effector_pose(q_t)
-            ee[k] = p_ee
-            if writer is not None:
-                cores.record_step(writer, setup, stamp, stamp_ns, q_m, w_m, q_t, w_t, odom,
-                                  joints, cmd_msg, out)
+            q_m, w_m = plant.measure()
+            q_t, w_t = plant.true_state()
+            timer.lap('plant')
+            # Odometry on the wire and back (float64 fields hold the wire values exactly,
+            # so this is the allocator node's reading); joint states pass unchanged.
+            odom_m = convert.odometry_values(q_m[:6], w_m[:6])
+            eta, nu = convert.odometry_from_values(*odom_m)
+            q_in = np.concatenate([eta, q_m[6:]])
+            w_in = np.concatenate([nu, w_m[6:]])
+            timer.lap('conversions')
+            # 4. the allocator's command for t_k (on the wire: float64, unchanged)
+            out = allocator.step(t, q_in, w_in)
+            timer.lap('allocator')
+            pose_t = model.end_effector_pose(q_t)
+            ee[k] = pose_t[0]
+            if writer is not None and recorder is not None:
+                batch = recorder.messages(stamp_ns, odom_m, q_m, w_m,
+                                          model.end_effector_pose(q_m), q_t, w_t, pose_t,
+                                          plant.applied_efforts(), out)
+                timer.lap('conversions')
+                writer.write_many(batch)
+                timer.lap('bag')
+            else:
+                timer.lap('conversions')
             if progress is not None and k % 50 == 0:
                 progress(t, end)
+            timer.lap('other')
             # 5. integrate [t_k, t_k+1] with the command held
-            setup.plant.advance(command, 1.0 / rate)
+            plant.advance(np.array(out.command, dtype=np.float64), dt)
+            timer.lap('plant')
     finally:
+        # The loop's wall time ends with its last message written, as the graph's ends at
+        # the final pause (the recorder closes its bag afterwards); the close is timed
+        # on its own (rosbags writes the summary and metadata.yaml: 0.1-0.3 s).
         wall = time.monotonic() - wall0
+        close_s = 0.0
         if writer is not None:
+            t_close = time.monotonic()
             writer.update_metadata({'wall_time_s': f'{wall:.6f}', 'sim_time_s': f'{end:.6f}',
                                     'real_time_factor': f'{end / wall:.6f}'})
             writer.close()
+            close_s = time.monotonic() - t_close
+    stage_us = timer.per_period_us(steps)
     (run_dir / 'run.json').write_text(json.dumps({
         'mode': 'in_process', 'wall_time_s': wall, 'sim_time_s': end, 'steps': steps,
-        'real_time_factor': end / wall if wall > 0 else None}, indent=2))
+        'real_time_factor': end / wall if wall > 0 else None, 'setup_time_s': setup_time,
+        'bag_close_s': close_s, 'stage_us_per_period': stage_us}, indent=2))
     if progress is not None:
         progress(end, end)
-    return InProcessResult(run_dir, run_dir / 'bag', wall, end, steps, ee)
+    return InProcessResult(run_dir, run_dir / 'bag', wall, end, steps, ee, setup_time,
+                           stage_us, close_s)

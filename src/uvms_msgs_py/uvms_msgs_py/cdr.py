@@ -122,29 +122,39 @@ class Encoder:
     """Joins constant runs and slot values into the CDR bytes of one message."""
 
     def __init__(self, runs: list[bytes], sizes: tuple[int, ...]) -> None:
-        self._runs = runs
         self.sizes = sizes
         self.size = sum(len(r) for r in runs) + sum(sizes)
+        # runs interleaved with placeholders for the slot values: [r0, -, r1, -, r2, ...]
+        self._parts: list[bytes] = [b''] * (2 * len(runs) - 1)
+        self._parts[0::2] = runs
 
     def encode(self, *values: bytes) -> bytes:
         """Return the message of the slot values (bytes, in slot order, exact sizes)."""
-        runs = self._runs
-        if len(values) != len(self.sizes):
-            raise ValueError(f'{len(self.sizes)} slot values expected, got {len(values)}')
-        parts = [runs[0]]
-        for value, run, size in zip(values, runs[1:], self.sizes, strict=True):
-            if len(value) != size:
-                raise ValueError(f'slot value has {len(value)} bytes, expected {size}')
-            parts.append(value)
-            parts.append(run)
-        return b''.join(parts)
+        parts = self._parts.copy()
+        try:
+            parts[1::2] = values
+        except ValueError:
+            raise ValueError(f'{len(self.sizes)} slot values expected, got {len(values)}'
+                             ) from None
+        data = b''.join(parts)
+        if len(data) != self.size:
+            got = tuple(len(v) for v in values)
+            raise ValueError(f'slot values have {got} bytes, expected {self.sizes}')
+        return data
+
+
+_F8 = np.dtype('<f8')
 
 
 def f64(*arrays: NDArray[np.float64] | Sequence[float]) -> bytes:
     """Return the little-endian float64 bytes of the arrays, concatenated (one slot)."""
-    if len(arrays) == 1:
-        return np.ascontiguousarray(arrays[0], dtype='<f8').tobytes()
-    return np.concatenate([np.asarray(a, dtype='<f8').ravel() for a in arrays]).tobytes()
+    out = []
+    for a in arrays:
+        if type(a) is np.ndarray and a.dtype == _F8:
+            out.append(a.tobytes())  # C order, a copy of the values: exact
+        else:
+            out.append(np.asarray(a, dtype=_F8).tobytes())
+    return out[0] if len(out) == 1 else b''.join(out)
 
 
 # --- the contract's stream layouts (see uvms_msgs_py.convert for the values) -----------------
