@@ -1,4 +1,15 @@
-"""recorder_node as a process: nothing lost at a high rate, clean SIGINT/SIGTERM, killed bag."""
+"""recorder_node as a process: what the QoS guarantees is kept, losses are counted; signals; kill.
+
+What a test may demand depends on the publisher's QoS, never on the machine's load:
+
+- reliable with a history as deep as the burst (and the recorder's deep reader history):
+  every message, whatever the load;
+- the contract's stream profile (reliable, keep last 10) at 2 kHz: a publisher whose
+  history overflows before the reader acknowledges drops the oldest samples, so how many
+  arrive depends on the load (once 2884 of 3000 on a loaded machine). The test demands
+  that what arrived is intact and in order, and that every loss is counted: the grid gaps
+  in the bag's loss check and the publisher's count against the recorded one.
+"""
 
 from __future__ import annotations
 
@@ -25,7 +36,7 @@ from uvms_msgs_py.paths import package_config_path
 
 N = 3000  # messages published back to back
 ACT = names.actuator_names(3)
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(150)]
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
 
 def start_recorder(processes, out, extra=()):
@@ -33,7 +44,8 @@ def start_recorder(processes, out, extra=()):
     args = [exe, '--ros-args', '--params-file',
             str(package_config_path('uvms_bringup', 'recorder.yaml')),
             '-p', f'output_dir:={out}', '-p', 'use_sim_time:=false',
-            '-p', 'flush_period_s:=0.1', '-p', 'metadata.scenario:=unit_test',
+            '-p', 'flush_period_s:=0.1', '-p', 'control_period_s:=0.001',
+            '-p', 'metadata.scenario:=unit_test',
             '-p', 'metadata.method:=cmp', '-p', 'metadata.seed:=42', *extra]
     return processes.start(args)
 
@@ -84,7 +96,6 @@ def record_burst(processes, probe, out, pub_qos=DEEP, rate_hz=None):
         return int(recorder_values(diag).get(key, '0')) > 0
 
     ut.wait_for(warmed, timeout_s=30, poll_s=0.1, what='first sample recorded')
-    n_warm = int(recorder_values(diag)[key])
     msgs = [convert.actuators_to_msg(ACT, np.full(11, float(k)), convert.time_to_msg(k * 1e-3))
             for k in range(1, N + 1)]
     t0 = time.monotonic()
@@ -94,8 +105,24 @@ def record_burst(processes, probe, out, pub_qos=DEEP, rate_hz=None):
                 pass  # pace without sleeping (sleep granularity is coarser than 0.5 ms)
         pub.publish(m)
     marker_pub.publish(MarkerArray(markers=[Marker(ns='hull')]))
-    ut.wait_for(lambda: int(recorder_values(diag).get(key, '0')) >= n_warm + N, timeout_s=60,
-                what=f'{N} messages recorded', on_timeout=lambda: str(recorder_values(diag)))
+
+    def burst_recorded():  # recorded minus the warm-ups (stamp 0: 1 + the grid's repeats)
+        values = recorder_values(diag)
+        return (int(values.get(key, '0')) - 1
+                - int(values.get(f'repeats.{names.ACTUATORS_APPLIED_TOPIC}', '0')))
+
+    if pub_qos is DEEP:  # guaranteed: wait for all of them
+        ut.wait_for(lambda: burst_recorded() >= N, timeout_s=120,
+                    what=f'{N} messages recorded', on_timeout=lambda: str(recorder_values(diag)))
+    else:  # not guaranteed: wait until the count settles (or is complete)
+        seen: list[int] = []
+
+        def settled():
+            seen.append(burst_recorded())
+            return seen[-1] >= N or (len(seen) > 6 and seen[-1] == seen[-7] > 0)
+
+        ut.wait_for(settled, timeout_s=120, poll_s=0.5, what='recorded count settled',
+                    on_timeout=lambda: str(recorder_values(diag)))
     # The publisher's own count on /diagnostics, as the simulator reports it.
     status = DiagnosticStatus(name='/sim_node', values=[
         KeyValue(key=f'published.{names.ACTUATORS_APPLIED_TOPIC}', value=str(N))])
@@ -108,43 +135,54 @@ def record_burst(processes, probe, out, pub_qos=DEEP, rate_hz=None):
     ut.wait_for(published_seen, timeout_s=30, poll_s=0.3, what='published count seen')
     # The only grid stream has its publisher's count now: none left to the grid check alone.
     assert recorder_values(diag)['no_published_count'] == '-'
-    return rec, int(recorder_values(diag)[key]) - N
+    return rec
 
 
-def check_bag(out):
+def check_bag(out, complete=True):
+    """Check the bag; return the number of warm-up samples and the burst's recorded steps."""
     with Reader(out) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections if c.msgcount}
-        stamps = [s for c, s, _ in reader.messages(
-            [c for c in reader.connections if c.topic == names.ACTUATORS_APPLIED_TOPIC])]
-    n_warm = counts[names.ACTUATORS_APPLIED_TOPIC] - N
-    assert n_warm >= 1
+        conns = [c for c in reader.connections if c.topic == names.ACTUATORS_APPLIED_TOPIC]
+        rows = [(s, deserialize_message(bytes(d), JointState).effort[0])
+                for _, s, d in reader.messages(conns)]
     assert counts[names.REFERENCE_TRAJECTORY_TOPIC] == 1
     assert counts[names.VISUALIZATION_MARKERS_TOPIC] == 1
-    assert stamps[:n_warm] == [0] * n_warm
-    assert stamps[n_warm:] == [k * 10**6 for k in range(1, N + 1)]  # header stamps, none lost
-    return counts
+    n_warm = sum(1 for s, _ in rows if s == 0)
+    assert n_warm >= 1 and rows[:n_warm] == [(0, -1.0)] * n_warm  # warm-ups first, t = 0
+    burst = rows[n_warm:]
+    steps = [s // 10**6 for s, _ in burst]
+    # every recorded message intact: its header stamp (ms) is its payload, in order
+    assert all(s == k * 10**6 and e == float(k) for (s, e), k in zip(burst, steps, strict=True))
+    assert steps == sorted(set(steps)) and set(steps) <= set(range(1, N + 1))
+    if complete:
+        assert steps == list(range(1, N + 1))  # none lost
+    return n_warm, steps
 
 
 @pytest.mark.parametrize(('sig', 'pub_qos', 'rate_hz'), [
     (signal.SIGINT, DEEP, None), (signal.SIGTERM, qos.QOS_STREAM, 2000.0)],
     ids=['sigint-burst', 'sigterm-contract-qos-2kHz'])
-def test_records_everything_and_stops_cleanly(processes, probe, tmp_path, sig, pub_qos,
-                                              rate_hz):
+def test_records_what_the_qos_guarantees_and_stops_cleanly(processes, probe, tmp_path, sig,
+                                                          pub_qos, rate_hz):
     out = tmp_path / 'bag'
-    rec, n_warm = record_burst(processes, probe, out, pub_qos, rate_hz)
+    rec = record_burst(processes, probe, out, pub_qos, rate_hz)
     os.killpg(rec.proc.pid, sig)
     assert rec.proc.wait(30) == 0, rec.output()
     assert 'Traceback' not in rec.output(), rec.output()
-    check_bag(out)
+    n_warm, steps = check_bag(out, complete=pub_qos is DEEP)
     info = bagmod.bag_info(out)
     assert info.complete
     md = info.custom_data
     assert (md['scenario'], md['method'], md['seed']) == ('unit_test', 'cmp', '42')
     assert md['git_revision'] and 'header.stamp' in md['stamps']
     check = json.loads(md['recorder.loss_check'])[names.ACTUATORS_APPLIED_TOPIC]
-    # The probe reported N published after the warm-up; grid: the warm-up stamps repeat.
-    assert check == {'recorded': N + n_warm, 'published': N, 'grid_gaps': 0,
-                     'repeats': n_warm - 1}
+    # Every loss is counted: a missing step before the last recorded one is a grid gap,
+    # and the publisher's count (the probe reported N after the warm-up) minus the
+    # recorded burst is every missing step, trailing ones included.
+    missing_inside = steps[-1] - len(steps)
+    assert check == {'recorded': len(steps) + n_warm, 'published': N,
+                     'grid_gaps': missing_inside, 'repeats': n_warm - 1}
+    assert check['published'] - (check['recorded'] - n_warm) == N - len(steps)
     # The mcap reference reader reads the recorder's bag too.
     from mcap.reader import make_reader
 
@@ -155,12 +193,15 @@ def test_records_everything_and_stops_cleanly(processes, probe, tmp_path, sig, p
 
 def test_killed_recorder_leaves_a_readable_bag(processes, probe, tmp_path):
     out = tmp_path / 'bag'
-    rec, n_warm = record_burst(processes, probe, out)
+    rec = record_burst(processes, probe, out)
 
     def streamed():  # the recorder's flush timer puts the last chunk on disk
-        return sum(1 for m in bagmod.iter_raw(out) if m.topic == names.ACTUATORS_APPLIED_TOPIC)
+        return sum(1 for m in bagmod.iter_raw(out)
+                   if m.topic == names.ACTUATORS_APPLIED_TOPIC and m.stamp_ns > 0)
 
-    ut.wait_for(lambda: streamed() == N + n_warm, timeout_s=20, what='chunks flushed')
+    ut.wait_for(lambda: streamed() == N, timeout_s=60, what='chunks flushed')
+    n_warm = sum(1 for m in bagmod.iter_raw(out)
+                 if m.topic == names.ACTUATORS_APPLIED_TOPIC and m.stamp_ns == 0)
     os.killpg(rec.proc.pid, signal.SIGKILL)
     rec.proc.wait(10)
     assert not (out / 'metadata.yaml').exists()
@@ -172,7 +213,7 @@ def test_killed_recorder_leaves_a_readable_bag(processes, probe, tmp_path):
     assert run.plan is not None and run.plan.start_time == 0.5
     fixed = tmp_path / 'fixed'
     bagmod.recover_bag(out, fixed)
-    check_bag(fixed)
+    assert check_bag(fixed)[0] == n_warm
     raws = [m for m in bagmod.iter_raw(fixed) if m.topic == names.ACTUATORS_APPLIED_TOPIC]
     assert deserialize_message(raws[-1].data, JointState).effort[0] == N
 
