@@ -141,3 +141,42 @@ def test_crashed_node_fails_the_run_with_its_name(tmp_path: Path):
 
     with AnyReader([out / 'smoke' / 'udmp_partial' / 'bag']) as reader:
         assert reader.message_count > 0
+
+
+def _canonical_messages(bag: Path, topics: set[str]) -> dict[str, list[tuple[int, bytes]]]:
+    """``{topic: [(stamp, canonical CDR)]}``: rosbags decode + encode (zero padding).
+
+    rclpy leaves CDR padding uninitialized, so raw bytes of identical messages may differ
+    in those bytes only; the canonical form is compared.
+    """
+    from rosbags.highlevel import AnyReader
+
+    out: dict[str, list[tuple[int, bytes]]] = {t: [] for t in topics}
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic in topics]
+        for conn, stamp, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            out[conn.topic].append(
+                (stamp, bytes(reader.typestore.serialize_cdr(msg, conn.msgtype))))
+    return out
+
+
+@pytest.mark.timeout(600)
+def test_graph_and_in_process_record_the_same_bytes(runs):
+    """The command and ground-truth streams carry the same messages in both runs."""
+    topics = {names.ACTUATORS_COMMAND_TOPIC, names.GROUND_TRUTH_ODOMETRY_TOPIC,
+              names.GROUND_TRUTH_JOINTS_TOPIC, names.GROUND_TRUTH_END_EFFECTOR_TOPIC}
+    graph = _canonical_messages(runs['graph'] / 'bag', topics)
+    inproc = _canonical_messages(runs['inproc'] / 'bag', topics)
+    for topic in sorted(topics):
+        # A lockstep graph may re-send a period's state (and answer it again) when a
+        # message is slow: repeats are allowed if identical, never two contents per stamp.
+        g: dict[int, set[bytes]] = {}
+        for stamp, data in graph[topic]:
+            g.setdefault(stamp, set()).add(data)
+        assert all(len(v) == 1 for v in g.values()), f'{topic}: two contents for one stamp'
+        p = dict(inproc[topic])
+        assert len(p) == len(inproc[topic]) == 200, f'{topic}: {len(inproc[topic])} in process'
+        assert sorted(g) == sorted(p), f'{topic}: stamps differ'
+        differ = [s for s in sorted(p) if g[s] != {p[s]}]
+        assert not differ, f'{topic}: {len(differ)} messages differ, first at {differ[0]} ns'
