@@ -49,6 +49,12 @@ allocator_node:
     # a quarter of what all actuators give per coordinate at the rest pose (sum |eta| F_max)
     blend_acceleration: [0.3, 0.15, 0.15, 0.8, 0.6, 0.45, 2.0, 4.0, 8.0]  # m/s^2, rad/s^2
     safe_output: zero_rate    # zero_rate (hold the last command) | zero_command
+    # Before the first plan: hold (regulate the first measured state at rest with the
+    # model-based law, gravity/buoyancy compensated, within the limits; the plan is then
+    # blended in from it) | wait (command nothing: a lockstep simulator waits, sim time
+    # stands still). hold: the real-time path does not sag while the planner plans
+    # (docs/allocator.md "Before the first plan").
+    before_plan: hold
     max_state_age: 0.1        # s, 10 control periods
     future_tolerance: 0.25    # s, a state stamped later than the node clock + this is refused
     state_timeout: 0.5        # s steady clock: watchdog, then the safe output until states return

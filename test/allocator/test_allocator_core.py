@@ -46,6 +46,7 @@ def test_installed_yaml_is_the_default_config():
     ({'control_rate_hz': 5.0}, 'control_rate_hz'),
     ({'allocation': 'magic'}, 'allocation'),
     ({'safe_output': 'explode'}, 'safe_output'),
+    ({'before_plan': 'sag'}, 'before_plan'),
     ({'reported_efficiency': [1.5] * 11}, 'reported_efficiency'),
     ({'no_such': 1}, 'no_such'),
     ({'gains': {'k1': 'x'}}, 'gains.k1'),
@@ -426,10 +427,11 @@ def test_stale_and_misnamed_state_refused():
 
 
 def test_waiting_for_plan_and_repeated_stamp():
-    alloc = Allocator(MODEL, AllocatorConfig())
+    alloc = Allocator(MODEL, AllocatorConfig(before_plan='wait'))
     q = s.rest_pose(MODEL)
     out = alloc.step(0.0, q, np.zeros(N))
     assert out.status.waiting_for_plan and 'waiting for plan' in out.status.reason
+    assert not out.status.has_command and not alloc.commanding
     hold_plan(alloc, q + 0.1)
     a = alloc.step(0.01, q, np.zeros(N))
     b = alloc.step(0.01, q + 1.0, np.ones(N))  # a resend of the same stamp
@@ -456,3 +458,71 @@ def test_report_fault_validation():
     assert 'failed' in alloc.report_fault('thruster_3', 1e-320)
     lo, hi = alloc.limits()
     assert lo[2] == hi[2] == 0.0
+
+
+def _bent_pose():
+    q0 = np.zeros(N)
+    q0[6:] = (1.0, -1.6, -0.4)  # config/sim.yaml's initial arm pose (gravity loads it)
+    return q0
+
+
+def test_hold_before_plan_regulates_the_first_measured_state():
+    """before_plan: hold keeps the arm and vehicle where they were first measured.
+
+    Oracle: the plant's own kernel (Yoerger thrusters, first-order joints; 10 % model
+    error in the controller). With ``wait`` (nothing commanded) the same plant sags
+    (the check's counterpart: the hold is what keeps it). A fault before the plan gets
+    exactly 0; every command within the limits.
+    """
+    q0 = _bent_pose()
+    cfg = AllocatorConfig(model_error_scale=0.1)
+    events = {100: lambda a, eff: a.report_fault('thruster_1', 0.0)}
+    log = s.run_loop(MODEL, Allocator(MODEL, cfg), q0, 6.0, events=events)
+    assert all(o == 'weighted' or o == 'priority' for o in log.modes)
+    lo, hi = MODEL.actuator_min, MODEL.actuator_max
+    assert np.all(log.command >= lo) and np.all(log.command <= hi)
+    assert np.all(log.command[101:, 0] == 0.0)
+    ee0 = MODEL.end_effector_pose(q0)[0]
+    dev = [np.linalg.norm(MODEL.end_effector_pose(q)[0] - ee0) for q in log.q]
+    assert max(dev) < 0.02, max(dev)  # m (measured 1.2 cm: the fault at 1 s)
+    assert np.max(np.abs(log.q[:, 6:] - q0[6:])) < 0.02  # rad
+    sag = s.run_loop(MODEL, Allocator(MODEL, replace_cfg(cfg, before_plan='wait')), q0, 2.0)
+    assert np.all(sag.command == 0.0)
+    sag_dev = max(np.linalg.norm(MODEL.end_effector_pose(q)[0] - ee0) for q in sag.q)
+    assert sag_dev > 5.0 * max(dev), (sag_dev, max(dev))
+
+
+def replace_cfg(cfg, **kw):
+    return AllocatorConfig.from_parameters(cfg.parameters() | kw)
+
+
+def test_hold_then_plan_is_blended_within_the_blend_limits():
+    """The plan arrives later, away from the held state: blended in, sized by the limits.
+
+    The blend starts from the held reference (no jump of the setpoint) and lasts at
+    least what ``blend_acceleration`` needs for the distance (the septic blend's
+    ``S2 d / T^2`` bound, checked here by finite differences of the setpoints).
+    """
+    q0 = _bent_pose()
+    alloc = Allocator(MODEL, AllocatorConfig())
+    target = q0.copy()
+    target[0] += 0.3
+    target[7] += 0.2
+    T = alloc.config.period
+    k_plan = 200
+    events = {k_plan: lambda a, eff: a.set_trajectory(k_plan * T, [0.0], target[None],
+                                                      np.zeros((1, N)), np.zeros((1, N)))}
+    log = s.run_loop(MODEL, alloc, q0, 8.0, events=events, keep_outputs=True)
+    sp = log.q_d
+    np.testing.assert_allclose(sp[:k_plan], np.repeat(q0[None], k_plan, 0), atol=0)
+    assert np.max(np.abs(sp[k_plan] - sp[k_plan - 1])) < 1e-3  # no setpoint jump
+    assert log.outputs[k_plan - 1].status.waiting_for_plan
+    assert not log.outputs[k_plan].status.waiting_for_plan
+    start, duration = alloc.last_blend
+    assert math.isclose(start, k_plan * T)
+    acc = np.array([o.setpoint[2] for o in log.outputs])
+    limit = np.array(alloc.config.blend_acceleration)
+    assert np.all(np.abs(acc) <= limit * (1 + 1e-9))
+    assert np.max(np.abs(acc[:, 0])) > 0.5 * limit[0]  # sized to the limit, not far below
+    np.testing.assert_allclose(sp[-1], target, atol=1e-12)
+    assert duration >= 1.0

@@ -63,11 +63,15 @@ def test_node_commands_in_lockstep_fault_flips_and_bad_state_held(processes, pro
                             what=what, on_timeout=processes.report)
         return found[0]
 
-    # Before a plan: no command (waiting for plan).
+    # Before a plan (installed before_plan: hold): the first measured state is held, the
+    # diagnostics still say 'waiting for plan' (the harness waits on it).
     publish_state(0.0)
-    ut.wait_for(lambda: any('waiting for plan' in s.message for m in diag for s in m.status),
-                what='waiting for plan', on_timeout=processes.report)
-    assert not commands
+    held0 = wait_cmd(0.0, 'hold command before the plan')
+    ut.wait_for(lambda: any('waiting for plan (holding' in s.message for m in diag
+                            for s in m.status),
+                what='waiting for plan (holding)', on_timeout=processes.report)
+    assert np.all(held0 >= model.actuator_min) and np.all(held0 <= model.actuator_max)
+    assert np.any(held0[8:] != 0.0)  # the bent arm's weight is compensated
 
     target = q0.copy()
     target[0] += 0.2

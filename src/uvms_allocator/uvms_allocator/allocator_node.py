@@ -88,6 +88,8 @@ _DESCRIPTIONS = {
     'regularization': 'relative weight of the thrust change in the priority allocation',
     'blend_time': 'shortest blend into a plan that does not start at the held state (s)',
     'safe_output': 'zero_rate (hold the last command) or zero_command',
+    'before_plan': 'before the first plan: hold (regulate the first measured state at rest, '
+                   'gravity/buoyancy compensated) or wait (command nothing)',
     'max_state_age': 'a state older than this is refused (s)',
     'reported_efficiency': 'reported efficiency per actuator: 1 healthy, 0 failed, '
                            'partial in between (live)',
@@ -280,7 +282,7 @@ class AllocatorNode(Node):
 
     def _watchdog(self) -> None:
         """Steady-clock watchdog: no valid state for ``state_timeout`` gives the safe output."""
-        if self._last_state_wall is None or not self.alloc.has_plan:
+        if self._last_state_wall is None or not self.alloc.commanding:
             return  # nothing answered yet: the graph is starting
         age = time.monotonic() - self._last_state_wall
         if age <= self.config.state_timeout:
@@ -297,7 +299,7 @@ class AllocatorNode(Node):
         self._report(out)
 
     def _publish(self, out: StepOutput) -> None:
-        if out.status.waiting_for_plan or not rclpy.ok(context=self.context):
+        if not out.status.has_command or not rclpy.ok(context=self.context):
             return
         if not math.isfinite(out.t):
             return
@@ -327,7 +329,8 @@ class AllocatorNode(Node):
             level, message = diagnostics.OK, ('waiting for plan' if not self.alloc.has_plan
                                               else 'plan received')
         elif st.waiting_for_plan:
-            level, message = diagnostics.OK, 'waiting for plan'
+            level, message = diagnostics.OK, ('waiting for plan' if not st.has_command else
+                                              'waiting for plan (holding the measured state)')
         elif st.safe_output:
             level, message = diagnostics.ERROR, f'safe output: {st.reason}'
         elif st.lost_directions:

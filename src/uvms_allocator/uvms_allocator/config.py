@@ -23,6 +23,7 @@ FloatArray = NDArray[np.float64]
 
 ALLOCATIONS = ('weighted', 'baseline')
 SAFE_OUTPUTS = ('zero_rate', 'zero_command')
+BEFORE_PLAN = ('hold', 'wait')
 THRUSTER_MODELS = ('yoerger', 'first_order', 'ideal')  # the plant's (uvms_sim)
 JOINT_MODELS = ('first_order', 'ideal')
 NODE_KEY = 'allocator_node'
@@ -94,6 +95,10 @@ class AllocatorConfig:
         blend duration from the distance.
     safe_output : str
         ``zero_rate`` (hold the integrated thrust) or ``zero_command`` (all zero).
+    before_plan : str
+        Before the first plan: ``hold`` (regulate the first measured state at rest with
+        the model-based law, gravity and buoyancy compensated; the plan is blended in
+        from there) or ``wait`` (command nothing; a lockstep simulator then waits).
     max_state_age : float
         A state older than this (s) is refused (safe output).
     future_tolerance : float
@@ -139,6 +144,7 @@ class AllocatorConfig:
     # a quarter of what all actuators give per coordinate at the rest pose (docs)
     blend_acceleration: tuple[float, ...] = (0.3, 0.15, 0.15, 0.8, 0.6, 0.45, 2.0, 4.0, 8.0)
     safe_output: str = 'zero_rate'
+    before_plan: str = 'hold'
     max_state_age: float = 0.1
     future_tolerance: float = 0.25
     state_timeout: float = 0.5
@@ -176,6 +182,7 @@ class AllocatorConfig:
         'blend_tolerance': 'blend_tolerance',
         'blend_acceleration': 'blend_acceleration',
         'safe_output': 'safe_output',
+        'before_plan': 'before_plan',
         'max_state_age': 'max_state_age',
         'future_tolerance': 'future_tolerance',
         'state_timeout': 'state_timeout',
@@ -326,6 +333,8 @@ def _validate(c: AllocatorConfig) -> None:
         fail('allocation', f'must be one of {ALLOCATIONS} (got {c.allocation!r})')
     if c.safe_output not in SAFE_OUTPUTS:
         fail('safe_output', f'must be one of {SAFE_OUTPUTS} (got {c.safe_output!r})')
+    if c.before_plan not in BEFORE_PLAN:
+        fail('before_plan', f'must be one of {BEFORE_PLAN} (got {c.before_plan!r})')
     n = len(c.k1)
     for name, gains in (('gains.k1', c.k1), ('gains.k2', c.k2), ('gains.k3', c.k3),
                         ('gains.k0', c.k0), ('integral.max_bias', c.integral_max_bias),

@@ -95,7 +95,12 @@ class AllocatorStatus:
     reason : str
         Why (empty when not safe).
     waiting_for_plan : bool
-        No plan yet: nothing to command (the node publishes nothing).
+        No plan yet. With ``before_plan: wait`` there is nothing to command
+        (``has_command`` False, the node publishes nothing); with ``hold`` the command
+        regulates the first measured state (``reason`` says so).
+    has_command : bool
+        The output carries a command to publish (False only while waiting for a plan
+        with ``before_plan: wait``).
     hbar : (p,) saturation weights of Eq. 20.
     effort : (p,) the law's effort for the end of the period (N, N m, before the
         efficiency): what the inverted actuator model makes the outputs reach.
@@ -110,6 +115,7 @@ class AllocatorStatus:
     reason: str = ''
     waiting_for_plan: bool = False
     hbar: FloatArray | None = None
+    has_command: bool = True
     effort: FloatArray | None = None
 
 
@@ -208,8 +214,9 @@ class Allocator:
         level[3:5] = LEVEL_ATTITUDE
         level[6:] = LEVEL_JOINTS if np.any(self._assist > 0.0) else -1
         self._level = level
-        self._ref: Sampler | None = None
+        self._ref: Sampler | None = None  # the tracked reference (a hold before a plan)
         self._pending: PlanSampler | None = None
+        self._planned = False  # a plan has been taken into the reference
         self._last: StepOutput | None = None
         self._last_eff: bytes = b''
         self._last_time = -math.inf  # stamp of the last valid state answered
@@ -297,6 +304,11 @@ class Allocator:
     @property
     def has_plan(self) -> bool:
         """Whether a plan has been received."""
+        return self._planned or self._pending is not None
+
+    @property
+    def commanding(self) -> bool:
+        """Whether commands are being given (a plan, or the hold before the first one)."""
         return self._ref is not None or self._pending is not None
 
     @property
@@ -483,7 +495,7 @@ class Allocator:
                                       f'{self._last_time} s')
         if not check.ok or check.q is None or check.w is None:
             return self._safe(t, check.reason)
-        if not self.has_plan:
+        if not self.has_plan and self.config.before_plan == 'wait':
             return self._waiting(t)
         out = self._control(t, check.q, check.w)
         self._after_stale = False
@@ -538,7 +550,7 @@ class Allocator:
         return StepOutput(t, np.zeros(self.p), (z, z.copy(), z.copy(), z.copy()),
                           np.zeros(6), AllocatorStatus('waiting', faults=self._faults(),
                                                        waiting_for_plan=True,
-                                                       reason=reason),
+                                                       reason=reason, has_command=False),
                           np.zeros(self.p))
 
     def _safe(self, t: float, reason: str) -> StepOutput:
@@ -546,7 +558,7 @@ class Allocator:
 
         Failed actuators exactly 0; the internal actuator model follows the command.
         """
-        if not self.has_plan:
+        if not self.commanding:
             return self._waiting(t, f'waiting for plan; {reason}')
         lo, hi, failed, _, e, _ = self._fault_terms()
         if math.isfinite(t):
@@ -589,16 +601,24 @@ class Allocator:
 
     # ------------------------------------------------------------------ reference
     def _reference(self, t: float, q: FloatArray) -> Setpoint:
+        """Return the reference at ``t``; take a pending plan (blended in if needed).
+
+        Before the first plan (``before_plan: hold``) the reference is the first
+        measured state ``q`` at rest (:class:`HoldSampler`), kept until the plan, which
+        is blended in from it (:meth:`_blend_duration`).
+        """
         if self._pending is not None:
             new = self._pending
             self._pending = None
+            self._planned = True
             old = self._ref if self._ref is not None else HoldSampler(q)
             duration = self._blend_duration(old.sample(t), new.sample(t))
             self.last_blend = None if duration == 0.0 else (t, duration)
             self._ref = new if duration == 0.0 else BlendSampler(old, new, t, duration,
                                                                  self._angles)
+        if self._ref is None:
+            self._ref = HoldSampler(q)  # before_plan: hold the first measured state
         ref = self._ref
-        assert ref is not None
         if isinstance(ref, BlendSampler) and t >= ref.end_time:
             self._ref = ref = ref.new  # blend finished: drop the old reference
         return ref.sample(t)
@@ -728,8 +748,12 @@ class Allocator:
         self._e_applied = e.copy()
         self._fresh = False
         lost = self._lost(eta_e, psi) if bool(np.any(failed)) else ()
+        holding = not self._planned
         status = AllocatorStatus(mode, self._saturated(u, lo, hi), dict(faults),
-                                 float(cond), lost, hbar=hbar, effort=Fn.copy())
+                                 float(cond), lost, hbar=hbar, effort=Fn.copy(),
+                                 waiting_for_plan=holding,
+                                 reason='waiting for plan: holding the first measured state'
+                                 if holding else '')
         return StepOutput(t, u.copy(), setpoint, self._E[:6] @ (e * u), status, demand)
 
     def _priority(self, eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
