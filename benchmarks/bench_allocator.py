@@ -1,11 +1,11 @@
 """Allocator core per control step (control law + allocation), paper's 9-dof, 11 actuators.
 
-Median and p99 of ``Allocator.step`` in a closed loop (model RK4 as plant, not timed):
-inside the limits (weighted law), on the infeasible L = 5 s square (priority
-allocation active), and the baseline allocator beside them. Target: p99 < 0.5 ms.
-Each case twice, interleaved step by step in the same run: with the actuator-dynamics
-compensation (the default: the plant's Yoerger thrusters and first-order joints
-predicted and inverted) and without it (``actuator_dynamics.compensate: false``).
+Min, median and p99 of ``Allocator.step`` in a closed loop (model RK4 as plant, not
+timed): inside the limits (weighted law) and on the infeasible L = 5 s square (strict
+priority active), each healthy and after a fault (thrusters 1 and 5 failed before the
+timed steps: the cached fault state and lost directions), plus the baseline allocator.
+Targets (issue 17): median <= 150 us, p99 <= 300 us. The cases are interleaved step by
+step in one run (same host load), with the default actuator-dynamics compensation.
 """
 
 from __future__ import annotations
@@ -51,22 +51,24 @@ def run() -> list[dict[str, Any]]:
     smooth = s.smooth_joint_plan(q0, 20.0, amp, 20.0)
     square = s.clik_square(model, q0, 5.0, 10.0, dt=0.005, every=4)[:4]
     rows = []
+    cases = (('weighted', False), ('weighted', True), ('baseline', False))
     for label, plan in (('inside limits', smooth), ('L = 5 s square (saturated)', square)):
-        for allocation in ('weighted', 'baseline'):
-            def make(compensate: bool, plan: tuple[Any, ...] = plan,
-                     allocation: str = allocation) -> Any:
-                alloc = Allocator(model, AllocatorConfig(allocation=allocation,
-                                                         compensate_actuators=compensate))
-                alloc.set_trajectory(0.0, *plan)
-                return alloc
-            _loop(model, [make(True), make(False)], q0, 50)  # warm-up
-            us = _loop(model, [make(True), make(False)], q0, 800)
-            for i, path in enumerate(('compensated', 'no actuator compensation')):
-                for stat, v in (('median', np.median(us[i])),
-                                ('p99', np.percentile(us[i], 99))):
-                    rows.append({'name': f'step {allocation}, {label}, {path}: {stat}',
-                                 'value': float(v), 'unit': 'us',
-                                 'note': 'target p99 < 500 us' if stat == 'p99' else ''})
+        def make(allocation: str, fault: bool, plan: tuple[Any, ...] = plan) -> Any:
+            alloc = Allocator(model, AllocatorConfig(allocation=allocation))
+            if fault:
+                alloc.report_fault('thruster_1', 0.0)
+                alloc.report_fault('thruster_5', 0.0)
+            alloc.set_trajectory(0.0, *plan)
+            return alloc
+        _loop(model, [make(*c) for c in cases], q0, 50)  # warm-up
+        us = _loop(model, [make(*c) for c in cases], q0, 800)
+        for i, (allocation, fault) in enumerate(cases):
+            path = 'after fault (thrusters 1, 5)' if fault else 'healthy'
+            for stat, v in (('min', np.min(us[i])), ('median', np.median(us[i])),
+                            ('p99', np.percentile(us[i], 99))):
+                note = {'median': 'target <= 150 us', 'p99': 'target <= 300 us'}.get(stat, '')
+                rows.append({'name': f'step {allocation}, {label}, {path}: {stat}',
+                             'value': float(v), 'unit': 'us', 'note': note})
     # The model's control_terms in the same run: the unit against which a loaded host's
     # numbers can be read (docs/model.md: 10-14 us on a quiet host).
     sys.path.insert(0, str(Path(__file__).resolve().parent))

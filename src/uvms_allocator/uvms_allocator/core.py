@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -223,6 +224,7 @@ class Allocator:
         self._after_stale = False  # stale_output since the last valid state
         self._baseline_cache: tuple[tuple[float, ...], FloatArray] | None = None
         self._fault_cache: tuple[bytes, FaultTerms] | None = None
+        self._lost_cache: tuple[bytes, tuple[str, ...]] | None = None
         # Controller state: internal actuator model (states, last command, its time, the
         # efficiency that command is applied with), integral of the error; None: start.
         self._xa: FloatArray | None = None
@@ -432,7 +434,7 @@ class Allocator:
             order = [6 + jn.index(j) for j in self.joint_names]
             qa[6:] = qa[order]
             wa[6:] = wa[order]
-        if not (np.all(np.isfinite(qa)) and np.all(np.isfinite(wa))):
+        if not (np.isfinite(qa).all() and np.isfinite(wa).all()):
             return StateCheck(False, 'state has NaN or Inf')
         if abs(qa[4]) > PITCH_LIMIT:
             return StateCheck(False, f'pitch {math.degrees(qa[4]):.1f} deg is beyond '
@@ -597,7 +599,9 @@ class Allocator:
         band = SATURATION_BAND * self._range0
         live = hi > lo
         sat = live & ((u >= hi - band) | (u <= lo + band))
-        return tuple(n for n, s in zip(self.actuator_names, sat, strict=True) if s)
+        if not sat.any():
+            return ()
+        return tuple(self.actuator_names[i] for i in np.flatnonzero(sat))
 
     # ------------------------------------------------------------------ reference
     def _reference(self, t: float, q: FloatArray) -> Setpoint:
@@ -675,10 +679,8 @@ class Allocator:
 
     # ------------------------------------------------------------------ the law
     def _control(self, t: float, q: FloatArray, w: FloatArray) -> StepOutput:
-        cfg = self.config
-        T = self._T
+        """One period of the law and the allocation from the validated state ``(q, w)``."""
         setpoint = self._reference(t, q)
-        q_d, qd_d, qdd_d, qddd_d = setpoint
         lo, hi, failed, psi, e, faults = self._fault_terms()
         if self._xa is None or self._u is None:
             # The plant's actuators start at rest (uvms_sim: zero states).
@@ -688,46 +690,9 @@ class Allocator:
         if self._fresh or self._F is None:
             self._F = np.zeros(self.p)
             self._z = np.zeros(self.n)
-        # The law's effort F (Eq. 23's integral, clamped: anti-windup); the actuators are
-        # made to follow it by the inverted actuator model below.
-        F = self._F
-        e_prev = self._e_applied  # ... with this efficiency (before a fault report)
-        terms = self.model.control_terms(q, w)
-        eta, lam, M = terms.eta, terms.lambda_dot, terms.mass_matrix
-        B = self.model.velocity_transform(q)
-        eta_prev = np.ascontiguousarray(eta * e_prev)
-        qd, qdd, q_h, w_h = kernels.derivative_point(
-            eta_prev, lam, M, terms.bias, np.ascontiguousarray(self._E * e_prev), B, F, q,
-            w, DERIVATIVE_STEP)
-        terms_h = self.model.control_terms(q_h, w_h)
-        r, e_sat = kernels.law_rhs(eta_prev, lam, np.ascontiguousarray(terms_h.eta * e_prev),
-                                   terms_h.lambda_dot, DERIVATIVE_STEP, F, q, qd, qdd, q_d,
-                                   qd_d, qdd_d, qddd_d, self._angles, self._K1, self._K2,
-                                   self._K3, self._K0, self._z, self._e_max, self._v_max)
-        # Target of the actuators' acceleration at t + T: the law's (Eq. 23, one Euler
-        # step of eta Fdot = r) from what was being applied, before a fault report
-        # (re-allocation: the healthy actuators take the failed ones' share now); at a
-        # start the plan's own acceleration (bumpless, e''(0) = 0).
-        b = qdd_d - lam if self._fresh else eta_prev @ F + T * r
+        b, e_sat, eta, M, B = self._law_target(q, w, setpoint)
         eta_e = np.ascontiguousarray(eta * e)
-        Fc = np.minimum(np.maximum(F, lo), hi)  # failed: 0
-        rlo, rhi = lo, hi
-        db = b - eta_e @ Fc
-        hbar, winv, cond, d, V = kernels.weighted_terms(
-            eta_e, self._scale, psi, db, Fc, lo, hi, self._c, cfg.rank_tolerance)
-        if cfg.allocation == 'baseline':
-            want = self._baseline(b, M, B, psi)
-            mode = 'baseline'
-        else:
-            want = Fc + winv @ db  # Eqs. 22-23 (eta+_WF of the efficiency-scaled columns)
-            mode = 'weighted'
-        inside = bool(np.all(want >= rlo) and np.all(want <= rhi))
-        if inside or mode == 'baseline':
-            Fn = np.minimum(np.maximum(want, rlo), rhi)
-        else:
-            # Beyond the limits (or the actuators' reach in one period): strict priority.
-            Fn = self._priority(eta_e, b, M, B, e, Fc, rlo, rhi, hbar)
-            mode = 'priority'
+        Fn, want, mode, inside, hbar, cond = self._allocate(eta_e, b, M, B, lo, hi, psi, e)
         Fn[failed] = 0.0
         u = self._invert(Fn, lo, hi)  # the command whose output after T is Fn
         u[failed] = 0.0
@@ -737,12 +702,13 @@ class Allocator:
             wide = 10.0 * self._range0
             demand = self._invert(want, lo - wide, hi + wide)
             demand[failed] = 0.0
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(demand))):
+        if not (math.isfinite(float(np.sum(u))) and math.isfinite(float(np.sum(demand)))):
             return self._safe(t, 'non-finite command computed (held the last command)')
         # Integral action with anti-windup: integrate only while the allocation delivers
         # the law's demand, and clamp |K0 z| <= K1 max_bias.
         if mode != 'priority' and not self._fresh:
-            self._z = np.minimum(np.maximum(self._z + T * e_sat, -self._z_max), self._z_max)
+            self._z = np.minimum(np.maximum(self._z + self._T * e_sat, -self._z_max),
+                                 self._z_max)
         self._F = Fn
         self._u = u
         self._e_applied = e.copy()
@@ -755,6 +721,66 @@ class Allocator:
                                  reason='waiting for plan: holding the first measured state'
                                  if holding else '')
         return StepOutput(t, u.copy(), setpoint, self._E[:6] @ (e * u), status, demand)
+
+    def _law_target(self, q: FloatArray, w: FloatArray, setpoint: Setpoint) -> Any:
+        """Return ``(b, sat(e), eta, M, B)``: the law's acceleration target (Eqs. 13, 17, 23).
+
+        ``b`` is what the actuators' generalized acceleration ``eta_e F`` should be at
+        ``t + T``: one Euler step of Eq. 23's ``eta Fdot = r`` (:func:`kernels.law_rhs`,
+        the third-order law with integral action) from the efforts ``F`` being applied
+        with the efficiency they are applied with (before a fault report:
+        re-allocation, the healthy actuators take the failed ones' share now); at a
+        start the plan's own acceleration less ``lambda_dot`` (bumpless, ``e''(0) = 0``).
+        ``eta``, ``M``, ``B`` (Eqs. 8, 11, 13) are at ``q``.
+        """
+        q_d, qd_d, qdd_d, qddd_d = setpoint
+        F = self._F
+        assert F is not None
+        e_prev = self._e_applied
+        terms = self.model.control_terms(q, w)
+        eta, lam, M = terms.eta, terms.lambda_dot, terms.mass_matrix
+        B = self.model.velocity_transform(q)
+        eta_prev = np.ascontiguousarray(eta * e_prev)
+        qd, qdd, q_h, w_h = kernels.derivative_point(
+            eta_prev, lam, M, terms.bias, np.ascontiguousarray(self._E * e_prev), B, F, q,
+            w, DERIVATIVE_STEP)
+        terms_h = self.model.control_terms(q_h, w_h)
+        r, e_sat = kernels.law_rhs(eta_prev, lam, np.ascontiguousarray(terms_h.eta * e_prev),
+                                   terms_h.lambda_dot, DERIVATIVE_STEP, F, q, qd, qdd, q_d,
+                                   qd_d, qdd_d, qddd_d, self._angles, self._K1, self._K2,
+                                   self._K3, self._K0, self._z, self._e_max, self._v_max)
+        b = qdd_d - lam if self._fresh else eta_prev @ F + self._T * r
+        return b, e_sat, eta, M, B
+
+    def _allocate(self, eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
+                  lo: FloatArray, hi: FloatArray, psi: FloatArray, e: FloatArray) -> Any:
+        """Return ``(F, want, mode, inside, hbar, cond)``: the efforts for the target ``b``.
+
+        Eqs. 15 (fault matrix ``psi``), 19-20 (saturation weights ``hbar``) and 22-23
+        (``F = F_c + eta+_WF (b - eta_e F_c)``, :func:`kernels.weighted_terms`), or the
+        baseline; beyond the limits the strict priority (:meth:`_priority`). ``want`` is
+        the unclipped demand, ``inside`` whether it is within ``[lo, hi]``.
+        """
+        F = self._F
+        assert F is not None
+        Fc = np.minimum(np.maximum(F, lo), hi)  # failed: 0
+        db = b - eta_e @ Fc
+        hbar, winv, cond, _, _ = kernels.weighted_terms(
+            eta_e, self._scale, psi, db, Fc, lo, hi, self._c, self.config.rank_tolerance)
+        if self.config.allocation == 'baseline':
+            want = self._baseline(b, M, B, psi)
+            mode = 'baseline'
+        else:
+            want = Fc + winv @ db  # Eqs. 22-23 (eta+_WF of the efficiency-scaled columns)
+            mode = 'weighted'
+        inside = bool(np.all(want >= lo) and np.all(want <= hi))
+        if inside or mode == 'baseline':
+            Fn = np.minimum(np.maximum(want, lo), hi)
+        else:
+            # Beyond the limits (or the actuators' reach in one period): strict priority.
+            Fn = self._priority(eta_e, b, M, B, e, Fc, lo, hi, hbar)
+            mode = 'priority'
+        return Fn, want, mode, inside, hbar, cond
 
     def _priority(self, eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
                   e: FloatArray, F0: FloatArray, lo: FloatArray, hi: FloatArray,
@@ -828,8 +854,19 @@ class Allocator:
         """Return the directions the healthy actuators cannot produce.
 
         Small eigenvalues of the row-scaled ``eta psi eta^T`` (the left null space of
-        ``S eta psi``), as coordinate weights.
+        ``S eta psi``), as coordinate weights. Computed in the first step of an
+        efficiency state and kept until it changes (which directions are lost is the
+        fault's; the weights, a diagnostic, move little with the pose; issue 17).
         """
+        key = self._fault_key()
+        if self._lost_cache is not None and self._lost_cache[0] == key:
+            return self._lost_cache[1]
+        lost = self._lost_now(eta_e, psi)
+        self._lost_cache = (key, lost)
+        return lost
+
+    def _lost_now(self, eta_e: FloatArray, psi: FloatArray) -> tuple[str, ...]:
+        """Return the lost directions from the eigendecomposition (:meth:`_lost`)."""
         _, _, d, V = kernels.weighted_pinv(eta_e, psi, self._scale, self.config.rank_tolerance)
         dmax = float(d[-1])
         tol = self.config.rank_tolerance

@@ -143,24 +143,10 @@ def weighted_terms(eta: FloatArray, scale: FloatArray, psi: FloatArray, r: Float
 
 
 @_jit
-def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
-                   hi: FloatArray, x0: FloatArray, max_iter: int) -> Any:
-    """Minimize ``1/2 x^T Q x - g^T x`` on ``lo <= x <= hi`` with ``C x = C x0``.
-
-    Primal active set (Nocedal & Wright, Numerical Optimization 2006, Alg. 16.3): each
-    iteration solves the equality-constrained problem on the free variables (KKT system
-    by least squares, so dependent rows of ``C`` are harmless), steps to the first bound
-    it would cross or, at a stationary point, releases the active bound with the most
-    negative multiplier. ``x0`` must be feasible (inside the box); every iterate is, and
-    keeps ``C x`` (so an early stop still returns a feasible point). ``Q`` must be
-    positive definite on the null space of ``C``.
-
-    Returns
-    -------
-    x : (p,) the minimizer. iterations : int. converged : bool.
-    """
+def _box_start(Q: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray,
+               x0: FloatArray) -> Any:
+    """Return the clipped start ``x``, ``fixed``, ``at_lo``, ``at_hi`` and ``gscale``."""
     p = g.size
-    m = C.shape[0]
     x = np.minimum(np.maximum(x0, lo), hi)
     fixed = lo >= hi
     at_lo = np.zeros(p, dtype=np.bool_)
@@ -169,47 +155,117 @@ def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
         if not fixed[i]:
             at_lo[i] = x[i] <= lo[i]
             at_hi[i] = x[i] >= hi[i] and not at_lo[i]
-    active = fixed | at_lo | at_hi
     gscale = 1.0 + np.max(np.abs(g)) + np.max(np.abs(Q @ x))
+    return x, fixed, at_lo, at_hi, gscale
+
+
+@_jit
+def _free_kkt_step(Q: FloatArray, C: FloatArray, grad: FloatArray,
+                   idx: NDArray[np.int64]) -> Any:
+    """Return ``(step, lambda)`` of the equality-constrained step on the free set ``idx``.
+
+    ``[Q_ff C_f^T; C_f 0] [step; lambda] = [-grad_f; 0]`` by least squares (dependent
+    rows of ``C`` are harmless).
+    """
+    nf = idx.size
+    m = C.shape[0]
+    K = np.zeros((nf + m, nf + m))
+    rhs = np.zeros(nf + m)
+    for a in range(nf):
+        rhs[a] = -grad[idx[a]]
+        for b in range(nf):
+            K[a, b] = Q[idx[a], idx[b]]
+        for j in range(m):
+            K[a, nf + j] = C[j, idx[a]]
+            K[nf + j, a] = C[j, idx[a]]
+    sol = np.linalg.lstsq(K, rhs, 1e-13)[0]
+    return sol[:nf], sol[nf:]
+
+
+@_jit
+def _step_to_bound(x: FloatArray, step: FloatArray, idx: NDArray[np.int64],
+                   lo: FloatArray, hi: FloatArray) -> int:
+    """Move the free ``x[idx]`` along ``step`` up to the first bound; return its index.
+
+    -1: the full step was taken (no bound crossed). ``x`` is changed in place and kept
+    inside the box.
+    """
+    alpha = 1.0
+    blocking = -1
+    for a in range(idx.size):
+        ia = idx[a]
+        st = step[a]
+        if st > 0.0 and x[ia] + st > hi[ia]:
+            al = (hi[ia] - x[ia]) / st
+        elif st < 0.0 and x[ia] + st < lo[ia]:
+            al = (lo[ia] - x[ia]) / st
+        else:
+            continue
+        if al < alpha:
+            alpha = al
+            blocking = a
+    for a in range(idx.size):
+        ia = idx[a]
+        x[ia] = min(max(x[ia] + alpha * step[a], lo[ia]), hi[ia])
+    return blocking
+
+
+@_jit
+def _most_negative_multiplier(mult: FloatArray, fixed: NDArray[np.bool_],
+                              at_lo: NDArray[np.bool_], at_hi: NDArray[np.bool_]) -> Any:
+    """Return ``(i, mu_i)``: the active bound with the most negative multiplier.
+
+    ``mu = grad + C^T lambda`` at a lower bound, ``-mu`` at an upper one (KKT: ``>= 0``
+    at the optimum); ``(-1, inf)`` when no bound is active.
+    """
+    jmin = -1
+    mmin = np.inf
+    for i in range(mult.size):
+        if fixed[i]:
+            continue
+        if at_lo[i]:
+            mu = mult[i]
+        elif at_hi[i]:
+            mu = -mult[i]
+        else:
+            continue
+        if mu < mmin:
+            mmin = mu
+            jmin = i
+    return jmin, mmin
+
+
+@_jit
+def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
+                   hi: FloatArray, x0: FloatArray, max_iter: int) -> Any:
+    """Minimize ``1/2 x^T Q x - g^T x`` on ``lo <= x <= hi`` with ``C x = C x0``.
+
+    Primal active set (Nocedal & Wright, Numerical Optimization 2006, Alg. 16.3): each
+    iteration solves the equality-constrained problem on the free variables
+    (:func:`_free_kkt_step`), steps to the first bound it would cross
+    (:func:`_step_to_bound`) or, at a stationary point, releases the active bound with
+    the most negative multiplier (:func:`_most_negative_multiplier`). ``x0`` must be
+    feasible (inside the box); every iterate is, and keeps ``C x`` (so an early stop
+    still returns a feasible point). ``Q`` must be positive definite on the null space
+    of ``C``.
+
+    Returns
+    -------
+    x : (p,) the minimizer. iterations : int. converged : bool.
+    """
+    m = C.shape[0]
+    x, fixed, at_lo, at_hi, gscale = _box_start(Q, g, lo, hi, x0)
+    active = fixed | at_lo | at_hi
     it = 0
     while it < max_iter:
         it += 1
         idx = np.flatnonzero(~active)
-        nf = idx.size
         grad = Q @ x - g
         lam = np.zeros(m)
-        if nf > 0:
-            K = np.zeros((nf + m, nf + m))
-            rhs = np.zeros(nf + m)
-            for a in range(nf):
-                rhs[a] = -grad[idx[a]]
-                for b in range(nf):
-                    K[a, b] = Q[idx[a], idx[b]]
-                for j in range(m):
-                    K[a, nf + j] = C[j, idx[a]]
-                    K[nf + j, a] = C[j, idx[a]]
-            sol = np.linalg.lstsq(K, rhs, 1e-13)[0]
-            step = sol[:nf]
-            lam = sol[nf:]
-            smax = np.max(np.abs(step))
-            if smax > 1e-13 * (1.0 + np.max(np.abs(x))):
-                alpha = 1.0
-                blocking = -1
-                for a in range(nf):
-                    ia = idx[a]
-                    st = step[a]
-                    if st > 0.0 and x[ia] + st > hi[ia]:
-                        al = (hi[ia] - x[ia]) / st
-                    elif st < 0.0 and x[ia] + st < lo[ia]:
-                        al = (lo[ia] - x[ia]) / st
-                    else:
-                        continue
-                    if al < alpha:
-                        alpha = al
-                        blocking = a
-                for a in range(nf):
-                    ia = idx[a]
-                    x[ia] = min(max(x[ia] + alpha * step[a], lo[ia]), hi[ia])
+        if idx.size > 0:
+            step, lam = _free_kkt_step(Q, C, grad, idx)
+            if np.max(np.abs(step)) > 1e-13 * (1.0 + np.max(np.abs(x))):
+                blocking = _step_to_bound(x, step, idx, lo, hi)
                 if blocking >= 0:
                     ib = idx[blocking]
                     active[ib] = True
@@ -219,23 +275,8 @@ def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
                 # A full step: x is the minimizer on this free set and lambda its
                 # multiplier (Q is quadratic: grad(x + p) + C^T lambda = 0 there).
                 grad = Q @ x - g
-        # Stationary on the free set: multipliers of the active bounds,
-        # grad + C^T lambda = mu (mu >= 0 at a lower bound, <= 0 at an upper one).
-        mult = grad + C.T @ lam
-        jmin = -1
-        mmin = np.inf
-        for i in range(p):
-            if fixed[i]:
-                continue
-            if at_lo[i]:
-                mu = mult[i]
-            elif at_hi[i]:
-                mu = -mult[i]
-            else:
-                continue
-            if mu < mmin:
-                mmin = mu
-                jmin = i
+        # Stationary on the free set: release the most negative multiplier, if any.
+        jmin, mmin = _most_negative_multiplier(grad + C.T @ lam, fixed, at_lo, at_hi)
         if jmin < 0 or mmin >= -1e-12 * gscale:
             return x, it, True
         active[jmin] = False
@@ -340,6 +381,20 @@ def _yoerger_rate(x: float, u: float, alpha: float, ct: float) -> float:
 
 
 @_jit
+def _yoerger_advance(x: float, u: float, alpha: float, ct: float, hs: float,
+                     substeps: int) -> float:
+    """Return the Yoerger state after ``substeps`` RK4 steps of ``hs`` (s), ``u`` held."""
+    xi = x
+    for _ in range(substeps):
+        k1 = _yoerger_rate(xi, u, alpha, ct)
+        k2 = _yoerger_rate(xi + 0.5 * hs * k1, u, alpha, ct)
+        k3 = _yoerger_rate(xi + 0.5 * hs * k2, u, alpha, ct)
+        k4 = _yoerger_rate(xi + hs * k3, u, alpha, ct)
+        xi += hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return xi
+
+
+@_jit
 def actuator_advance(x: FloatArray, u: FloatArray, kind: NDArray[np.int64],
                      p1: FloatArray, p2: FloatArray, dt: float, substeps: int) -> FloatArray:
     """Return the actuator states after ``dt`` (s) with the commands ``u`` held.
@@ -355,14 +410,7 @@ def actuator_advance(x: FloatArray, u: FloatArray, kind: NDArray[np.int64],
         if kind[i] == ACTUATOR_FIRST_ORDER:
             out[i] = u[i] + (x[i] - u[i]) * np.exp(-dt / p1[i])
         elif kind[i] == ACTUATOR_YOERGER:
-            xi = x[i]
-            for _ in range(substeps):
-                k1 = _yoerger_rate(xi, u[i], p1[i], p2[i])
-                k2 = _yoerger_rate(xi + 0.5 * hs * k1, u[i], p1[i], p2[i])
-                k3 = _yoerger_rate(xi + 0.5 * hs * k2, u[i], p1[i], p2[i])
-                k4 = _yoerger_rate(xi + hs * k3, u[i], p1[i], p2[i])
-                xi += hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            out[i] = xi
+            out[i] = _yoerger_advance(x[i], u[i], p1[i], p2[i], hs, substeps)
         else:
             out[i] = u[i]
     return out
@@ -391,8 +439,7 @@ def actuator_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: Floa
     gives the limit (the reachable output is :func:`actuator_advance` at ``lo``/``hi``).
     """
     u = np.empty(x.size)
-    one = np.empty(1)
-    kk = np.empty(1, dtype=np.int64)
+    hs = dt / substeps
     for i in range(x.size):
         if lo[i] >= hi[i]:
             u[i] = lo[i]
@@ -401,13 +448,10 @@ def actuator_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: Floa
             a = np.exp(-dt / p1[i])
             ui = (target[i] - x[i] * a) / (1.0 - a)
         elif kind[i] == ACTUATOR_YOERGER:
-            kk[0] = ACTUATOR_YOERGER
             a_lo, a_hi = lo[i], hi[i]
             for _ in range(60):
                 mid = 0.5 * (a_lo + a_hi)
-                one[0] = mid
-                xi = actuator_advance(x[i:i + 1], one, kk, p1[i:i + 1], p2[i:i + 1], dt,
-                                      substeps)[0]
+                xi = _yoerger_advance(x[i], mid, p1[i], p2[i], hs, substeps)
                 if p2[i] * xi * abs(xi) < target[i]:
                     a_lo = mid
                 else:
