@@ -702,7 +702,7 @@ class Allocator:
             wide = 10.0 * self._range0
             demand = self._invert(want, lo - wide, hi + wide)
             demand[failed] = 0.0
-        if not (math.isfinite(float(np.sum(u))) and math.isfinite(float(np.sum(demand)))):
+        if not (math.isfinite(float(u.sum())) and math.isfinite(float(demand.sum()))):
             return self._safe(t, 'non-finite command computed (held the last command)')
         # Integral action with anti-windup: integrate only while the allocation delivers
         # the law's demand, and clamp |K0 z| <= K1 max_bias.
@@ -713,7 +713,7 @@ class Allocator:
         self._u = u
         self._e_applied = e.copy()
         self._fresh = False
-        lost = self._lost(eta_e, psi) if bool(np.any(failed)) else ()
+        lost = self._lost(eta_e, psi) if bool(failed.any()) else ()
         holding = not self._planned
         status = AllocatorStatus(mode, self._saturated(u, lo, hi), dict(faults),
                                  float(cond), lost, hbar=hbar, effort=Fn.copy(),
@@ -773,7 +773,7 @@ class Allocator:
         else:
             want = Fc + winv @ db  # Eqs. 22-23 (eta+_WF of the efficiency-scaled columns)
             mode = 'weighted'
-        inside = bool(np.all(want >= lo) and np.all(want <= hi))
+        inside = bool((want >= lo).all() and (want <= hi).all())
         if inside or mode == 'baseline':
             Fn = np.minimum(np.maximum(want, lo), hi)
         else:

@@ -104,7 +104,7 @@ class PlanSampler:
             return self.q[0].copy(), self._zero.copy(), self._zero.copy(), self._zero.copy()
         if tau >= tt[-1]:
             return self.q[-1].copy(), self._zero.copy(), self._zero.copy(), self._zero.copy()
-        i = int(np.searchsorted(tt, tau, side='right')) - 1
+        i = int(tt.searchsorted(tau, side='right')) - 1
         c = self._coef[i]
         s = tau - tt[i]
         # Horner forms of the quintic and its derivatives, one compiled call.
