@@ -33,12 +33,13 @@ class Sampler(Protocol):
         ...
 
 
-def quintic_coefficients(h: float, p0: FloatArray, v0: FloatArray, a0: FloatArray,
+def quintic_coefficients(h: float | FloatArray, p0: FloatArray, v0: FloatArray, a0: FloatArray,
                          p1: FloatArray, v1: FloatArray, a1: FloatArray) -> FloatArray:
     """Coefficients ``c0..c5`` of the quintic Hermite segment on ``[0, h]``.
 
     ``p(tau) = sum c_k tau^k`` with ``p, p', p''`` equal to ``(p0, v0, a0)`` at 0 and
-    ``(p1, v1, a1)`` at ``h`` (s). Returns shape ``(6, n)``.
+    ``(p1, v1, a1)`` at ``h`` (s). Returns shape ``(6, n)``; with ``h`` of shape
+    ``(S, 1)`` and the end values ``(S, n)``, all ``S`` segments: ``(6, S, n)``.
     """
     d = p1 - p0
     c3 = (20.0 * d - (8.0 * v1 + 12.0 * v0) * h - (3.0 * a0 - a1) * h * h) / (2.0 * h ** 3)
@@ -87,12 +88,13 @@ class PlanSampler:
         self.times = tt
         self.q, self.qd, self.qdd = arrays
         self.end_time = t0 + float(tt[-1])
-        segments = tt.size - 1
-        self._coef = np.empty((segments, 6, n))
-        for i in range(segments):
-            self._coef[i] = quintic_coefficients(
-                float(tt[i + 1] - tt[i]), self.q[i], self.qd[i], self.qdd[i],
-                self.q[i + 1], self.qd[i + 1], self.qdd[i + 1])
+        # All segments at once (one array expression, not a Python loop per segment: a
+        # 4801-point plan arrives while the real-time loop runs).
+        h = np.diff(tt)[:, None]
+        q_, qd_, qdd_ = self.q, self.qd, self.qdd
+        coef = quintic_coefficients(h, q_[:-1], qd_[:-1], qdd_[:-1], q_[1:], qd_[1:],
+                                    qdd_[1:])
+        self._coef = np.ascontiguousarray(coef.transpose(1, 0, 2))
         self._zero = np.zeros(n)
         self._zero.setflags(write=False)
 
