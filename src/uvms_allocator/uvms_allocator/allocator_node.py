@@ -369,9 +369,7 @@ class AllocatorNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node until shutdown (Ctrl-C, SIGINT or SIGTERM: exit status 0)."""
-    from rclpy.executors import SingleThreadedExecutor
-
-    from uvms_msgs_py.shutdown import StopSignal
+    from uvms_msgs_py.shutdown import make_executor, StopSignal
 
     apply_ros_env_defaults()
     stop = StopSignal()
@@ -385,7 +383,7 @@ def main(args: list[str] | None = None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         rclpy.try_shutdown()
         return
-    executor = SingleThreadedExecutor()
+    executor = make_executor()  # the EventsExecutor (uvms_msgs_py.shutdown)
     executor.add_node(node)
     try:
         stop.spin(executor)

@@ -36,6 +36,7 @@ from uvms_msgs_py import names
 from uvms_msgs_py.env import DISCOVERY_RANGE_DEFAULT, DISCOVERY_RANGE_VAR
 
 GRAPH_TIMEOUT_S = 60.0  # discovery is usually 0.1 s, sometimes 2.3 s; plans take seconds
+PLAN_TIMEOUT_S = 600.0  # a plan takes seconds, over 60 s on a 2-core host shared by five
 STOP_TIMEOUT_S = 15.0  # SIGINT -> exit; then SIGKILL
 DRAIN_TIMEOUT_S = 10.0  # wall: the recorder catches up with the paused graph (about 1-2 s)
 
@@ -99,6 +100,26 @@ class NodeProc:
         return self.proc.wait(timeout_s), killed
 
 
+def cpu_seconds(pid: int) -> float | None:
+    """CPU time (user + system, s) the process ``pid`` has used so far; None if gone.
+
+    From ``/proc/<pid>/stat`` (Linux); the loop's per-node CPU split in ``run.json``.
+    """
+    try:
+        text = Path(f'/proc/{pid}/stat').read_text()
+    except OSError:
+        return None
+    fields = text[text.rindex(')') + 2:].split()  # after the command name
+    ticks = os.sysconf('SC_CLK_TCK')
+    return (int(fields[11]) + int(fields[12])) / ticks  # utime, stime (fields 14, 15)
+
+
+def _cpu_snapshot(procs: Mapping[str, NodeProc]) -> dict[str, float | None]:
+    out = {name: cpu_seconds(p.proc.pid) for name, p in procs.items()}
+    out['harness'] = time.process_time()
+    return out
+
+
 def resolve_executable(package: str, executable: str) -> Path:
     """Resolve ``ros2 run <package> <executable>`` as ros2cli does (ament index)."""
     from ament_index_python.packages import get_package_prefix, PackageNotFoundError
@@ -130,18 +151,24 @@ class _Watch:
 
 
 class _HarnessNode:
-    """The harness's own rclpy node in a private context, spun in a background thread."""
+    """The harness's own rclpy node in a private context, spun in a background thread.
 
-    def __init__(self, domain_id: int, actuators: tuple[str, ...]) -> None:
+    ``clock``: subscribe to ``/clock`` (real time: the run ends and the events play on
+    it). In lockstep the harness keeps off the per-period streams: it follows the
+    simulator's ``/diagnostics`` (pauses, ``sim_time_s``), so the loop's messages go to
+    the loop's nodes and the recorder only.
+    """
+
+    def __init__(self, domain_id: int, actuators: tuple[str, ...], clock: bool = True) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
         from trajectory_msgs.msg import JointTrajectory
 
         from uvms_msgs_py import convert
         from uvms_msgs_py.qos import QOS_CLOCK, QOS_DIAGNOSTICS, QOS_LATCHED
+        from uvms_msgs_py.shutdown import make_executor
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
@@ -166,7 +193,9 @@ class _HarnessNode:
                     self.watch.statuses[st.name.lstrip('/')] = (
                         st.message, {kv.key: kv.value for kv in st.values})
 
-        self.node.create_subscription(Clock, names.CLOCK_TOPIC, on_clock, QOS_CLOCK)
+        self._has_clock = clock
+        if clock:
+            self.node.create_subscription(Clock, names.CLOCK_TOPIC, on_clock, QOS_CLOCK)
         self.node.create_subscription(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
                                       on_plan, QOS_LATCHED)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS_TOPIC, on_diag,
@@ -187,7 +216,7 @@ class _HarnessNode:
         for node in (names.SIM_NODE, names.ALLOCATOR_NODE):
             name = f'/{node}/set_parameters'
             self._clients[name] = self.node.create_client(SetParameters, name)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -219,8 +248,17 @@ class _HarnessNode:
             return self.watch.statuses.get(node)
 
     def clock(self) -> float:
+        """Sim time (s): ``/clock``, or in lockstep the simulator's last ``sim_time_s``."""
         with self.watch.lock:
-            return self.watch.clock
+            if self._has_clock:
+                return self.watch.clock
+            status = self.watch.statuses.get(names.SIM_NODE)
+        if status is None:
+            return -1.0
+        try:
+            return float(status[1].get('sim_time_s', '-1'))
+        except ValueError:
+            return -1.0
 
     # --- services --------------------------------------------------------------------
     def call(self, srv_type: Any, name: str, request: Any, timeout_s: float,
@@ -338,6 +376,9 @@ def run_graph(
     harness: _HarnessNode | None = None
     wall0 = time.monotonic()
     sim_end = 0.0
+    cpu0: dict[str, float | None] = {}
+    cpu1: dict[str, float | None] = {}
+    final_status: dict[str, dict[str, str]] = {}
     exit_codes: dict[str, int] = {}
     failure: BaseException | None = None
     try:
@@ -351,7 +392,7 @@ def run_graph(
                 proc = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL, stdout=out,
                                         stderr=subprocess.STDOUT, start_new_session=True)
             procs[node] = NodeProc(node, args, log_path, proc)
-        harness = _HarnessNode(lease.domain_id, efficiency_names)
+        harness = _HarnessNode(lease.domain_id, efficiency_names, clock=not lockstep)
 
         def check() -> None:
             for p in procs.values():
@@ -386,7 +427,7 @@ def run_graph(
                 wait(lambda t=topic_name, s=sub: s in h.subscribers(t),
                      f'{sub} to subscribe to {topic_name}')
         plan_end = wait(lambda: h.watch.plan_end, 'the plan on '
-                        f'{names.REFERENCE_TRAJECTORY_TOPIC}')
+                        f'{names.REFERENCE_TRAJECTORY_TOPIC}', timeout_s=PLAN_TIMEOUT_S)
         end = float(end_time_s if end_time_s is not None else plan_end)
         wait(lambda: _allocator_has_plan(h.status(names.ALLOCATOR_NODE)),
              f'{names.ALLOCATOR_NODE} to hold the plan')
@@ -397,6 +438,7 @@ def run_graph(
         log(f'graph complete in {time.monotonic() - wall0:.1f} s (domain {lease.domain_id}); '
             f'running to t = {end:.3f} s')
         wall0 = time.monotonic()
+        cpu0 = _cpu_snapshot(procs)
 
         def apply(event: Any) -> None:
             msg = _apply_event(h, event, efficiency, efficiency_names, check)
@@ -422,6 +464,7 @@ def run_graph(
                     time.sleep(0.05)
             sim_end = end
             wall = time.monotonic() - wall0  # the run itself: the drain below is not in it
+            cpu1 = _cpu_snapshot(procs)
             _drain_recorder(h, check, log)
         else:
             while h.clock() < end:
@@ -434,12 +477,16 @@ def run_graph(
                 time.sleep(0.005)
             sim_end = h.clock()
             wall = time.monotonic() - wall0
+            cpu1 = _cpu_snapshot(procs)
     except BaseException as exc:  # noqa: B036 - record, shut down, re-raise
         failure = exc
         wall = time.monotonic() - wall0
         sim_end = harness.clock() if harness is not None else 0.0
     finally:
         if harness is not None:
+            with harness.watch.lock:  # every node's last /diagnostics, for the benchmark
+                final_status = {n: {'message': m, **v}
+                                for n, (m, v) in harness.watch.statuses.items()}
             harness.close()
         # Data producers first, the recorder last, so it writes everything and closes.
         for name in (names.SIM_NODE, names.ALLOCATOR_NODE, names.PLANNER_NODE):
@@ -459,6 +506,12 @@ def run_graph(
         'sim_time_s': sim_end,
         'real_time_factor': sim_end / wall if wall > 0 else None,
         'exit_codes': exit_codes,
+        # CPU seconds each process used in the loop (wall0 to the end; `harness`: this
+        # process, its spin thread included)
+        'loop_cpu_s': {n: (None if cpu0.get(n) is None or cpu1.get(n) is None
+                           else round(float(cpu1[n]) - float(cpu0[n]), 4))  # type: ignore[arg-type]
+                       for n in cpu1},
+        'final_status': final_status,
         'hung_and_killed': hung,
         'domain_id': lease.domain_id,
         'error': None if failure is None else str(failure),

@@ -303,15 +303,13 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node until shutdown (Ctrl-C, SIGINT/SIGTERM: the bag is closed, exit 0)."""
-    from rclpy.executors import SingleThreadedExecutor
-
-    from uvms_msgs_py.shutdown import StopSignal
+    from uvms_msgs_py.shutdown import make_executor, StopSignal
 
     apply_ros_env_defaults()
     stop = StopSignal()
     stop.init(args)
     node = None
-    executor = SingleThreadedExecutor()
+    executor = make_executor()  # the EventsExecutor (uvms_msgs_py.shutdown)
     try:
         node = RecorderNode()
         executor.add_node(node)

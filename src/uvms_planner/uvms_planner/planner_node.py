@@ -17,6 +17,7 @@ import dataclasses
 import signal
 import sys
 import threading
+import time
 from typing import Any
 
 from nav_msgs.msg import Odometry, Path
@@ -105,6 +106,14 @@ DESCRIPTIONS: dict[str, str] = {
     'cmp.blend_fraction': 'CMP parabolic blend time / shortest segment (-)',
     'cmp.vertices': 'CMP polygon vertices of a smooth path',
     'subsystems.names': 'subsystems from the slowest to the fastest',
+}
+# Node-only parameters (not the planner core's): the state subscription while idle.
+NODE_PARAMETERS: dict[str, tuple[float, str]] = {
+    'idle.after_s': (5.0, 'with a plan and a measured state, and no replan for this long '
+                     '(s, wall), the node drops its state subscriptions (the 100 Hz state '
+                     'is then not delivered to it: off the control loop); -1: never'),
+    'idle.replan_state_wait_s': (2.0, 'an idle ~/replan subscribes again and waits this '
+                                 'long (s, wall) for a measured state'),
 }
 RANGES: dict[str, tuple[float, float]] = {
     'path.size': (0.0, 100.0), 'path.period': (0.1, 1e5), 'internal_rate_hz': (50.0, 20000.0),
@@ -208,8 +217,10 @@ class PlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(names.PLANNER_NODE)
+        self._state_subs: list[Any] = []
+        self.plan: up.Plan | None = None
         self.status = diagnostics.StatusReporter(self, ROLE)
-        self.status.set(diagnostics.OK, 'starting', {'plan': 'none'})
+        self._set_status(diagnostics.OK, 'starting', {'plan': 'none'})
         self._lock = threading.Lock()
         self._busy = False
         self._measured_q: np.ndarray | None = None
@@ -218,24 +229,29 @@ class PlannerNode(Node):
         self._closed = False
         self.config, self.model = self._declare_and_validate()
         self._pending: up.PlannerConfig | None = None
+        self._idle_after_s, self._replan_wait_s = (
+            float(self.declare_parameter(name, default, ParameterDescriptor(
+                description=text, read_only=True, floating_point_range=[
+                    FloatingPointRange(from_value=-1.0, to_value=1e6)])).value)
+            for name, (default, text) in NODE_PARAMETERS.items())
+        self._state_count = 0  # measured states received (odometry and joints paired)
+        self._last_replan_wall = time.monotonic()
+        self._want_state = False  # a replan waits for a state: subscribe (main loop)
         group = ReentrantCallbackGroup()
+        self._group = group
         self.traj_pub = self.create_publisher(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
                                               qos.QOS_LATCHED)
         self.path_pub = self.create_publisher(Path, names.REFERENCE_TASK_PATH_TOPIC,
                                               qos.QOS_LATCHED)
         self.exact_pub = self.create_publisher(Path, names.REFERENCE_EXACT_TASK_PATH_TOPIC,
                                                qos.QOS_LATCHED)
-        self.create_subscription(Odometry, names.STATE_ODOMETRY_TOPIC, self._on_odom,
-                                 qos.QOS_STREAM, callback_group=group)
-        self.create_subscription(JointState, names.STATE_JOINTS_TOPIC, self._on_joints,
-                                 qos.QOS_STREAM, callback_group=group)
+        self.update_subscriptions()
         self.create_service(Trigger, '~/replan', self._on_replan, callback_group=group)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.plan: up.Plan | None = None
         if self.config.initial_state_source == 'configured':
             self._start_worker(None, self.config.start_time, 'initial plan (configured q0)')
         else:
-            self.status.set(diagnostics.OK, 'waiting for the first measured state',
+            self._set_status(diagnostics.OK, 'waiting for the first measured state',
                             {'plan': 'none'})
 
     # ------------------------------------------------------------------ parameters
@@ -308,6 +324,45 @@ class PlannerNode(Node):
                                    reason='accepted; takes effect at the next replan')
 
     # ------------------------------------------------------------------ state
+    @property
+    def idle(self) -> bool:
+        """Whether the node holds no state subscription (planned, nothing to wait for)."""
+        return not self._state_subs
+
+    def update_subscriptions(self) -> None:
+        """Drop the state subscriptions when idle, make them when a state is wanted.
+
+        Called from the spinning thread between ``spin_once`` calls only (creating or
+        destroying entities from a callback thread while the executor waits is not
+        safe in rclpy). Idle: a plan is published, a measured state is held, no plan is
+        being computed, no replan for ``idle.after_s``: the simulator's 100 Hz state is
+        then not delivered to this process at all.
+        """
+        with self._lock:
+            idle = (not self._want_state and self._idle_after_s >= 0.0
+                    and self.plan is not None and self._measured_q is not None
+                    and not self._busy
+                    and time.monotonic() - self._last_replan_wall >= self._idle_after_s)
+        if idle and self._state_subs:
+            for sub in self._state_subs:
+                self.destroy_subscription(sub)
+            self._state_subs = []
+            self._set_status(*self._status)
+        elif not idle and not self._state_subs:
+            self._state_subs = [
+                self.create_subscription(Odometry, names.STATE_ODOMETRY_TOPIC, self._on_odom,
+                                         qos.QOS_STREAM, callback_group=self._group),
+                self.create_subscription(JointState, names.STATE_JOINTS_TOPIC,
+                                         self._on_joints, qos.QOS_STREAM,
+                                         callback_group=self._group)]
+            self._set_status(*self._status)
+
+    def _set_status(self, level: Any, message: str, values: dict[str, Any]) -> None:
+        """Set the status; every report says whether the state subscription is on."""
+        self._status = (level, message, dict(values))
+        self.status.set(level, message, {
+            **values, 'state_subscription': 'on' if self._state_subs else 'off'})
+
     def _on_odom(self, msg: Odometry) -> None:
         eta, _ = convert.odometry_from_msg(msg)
         self._odom = eta
@@ -330,6 +385,7 @@ class PlannerNode(Node):
             return  # NaN never becomes a plan's initial state
         first = self._measured_q is None
         self._measured_q = q
+        self._state_count += 1
         if first and self.plan is None and self.config.initial_state_source == 'measured':
             self._start_worker(q, self.config.start_time, 'initial plan (measured q0)')
 
@@ -345,7 +401,7 @@ class PlannerNode(Node):
     def _plan_and_publish(self, config: up.PlannerConfig, q0: np.ndarray | None,
                           start_time: float, why: str) -> tuple[bool, str]:
         try:
-            self.status.set(diagnostics.OK, f'planning: {why}', {'plan': 'computing'})
+            self._set_status(diagnostics.OK, f'planning: {why}', {'plan': 'computing'})
             plan = up.plan(self.model, config, q0, start_time=start_time)
             if start_time < 0.0:
                 # start_time -1 (the installed default for the by-hand, real-time path):
@@ -365,13 +421,13 @@ class PlannerNode(Node):
                 msg += f'; {plan.level_warning}'
             level = (diagnostics.OK if plan.feasibility.feasible and not plan.level_warning
                      else diagnostics.WARN)
-            self.status.set(level, msg, {'plan': 'published', **summary})
+            self._set_status(level, msg, {'plan': 'published', **summary})
             self.get_logger().info(msg)
             return True, msg
         except (ValueError, FloatingPointError) as exc:
             msg = f'planning failed: {exc}'
             self.get_logger().error(msg)
-            self.status.set(diagnostics.ERROR, msg, {'plan': 'failed'})
+            self._set_status(diagnostics.ERROR, msg, {'plan': 'failed'})
             return False, msg
         finally:
             with self._lock:
@@ -387,6 +443,23 @@ class PlannerNode(Node):
 
     def _on_replan(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
+        self._last_replan_wall = time.monotonic()
+        if self.idle:
+            # idle: subscribe again (the spinning thread does it) and take the next state
+            count = self._state_count
+            self._want_state = True
+            deadline = time.monotonic() + self._replan_wait_s
+            while self._state_count == count and time.monotonic() < deadline:
+                time.sleep(0.005)
+            self._want_state = False
+            self._last_replan_wall = time.monotonic()
+            if self._state_count == count:
+                response.success = False
+                response.message = (f'no measured state within {self._replan_wait_s:g} s on '
+                                    f'{names.STATE_ODOMETRY_TOPIC} and '
+                                    f'{names.STATE_JOINTS_TOPIC} (simulator stopped or '
+                                    'paused?)')
+                return response
         q = self._measured_q
         if q is None:
             response.success = False
@@ -439,11 +512,15 @@ def main(args: list[str] | None = None) -> None:
         print(f'planner_node: invalid configuration: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(1)
+    # Multi-threaded: ~/replan plans inside its service callback (the answer says how it
+    # went) and, while it waits for a measured state, the state callbacks must run. The
+    # executor is off the control loop once the node is idle (no state subscription).
     executor = MultiThreadedExecutor(num_threads=3)
     executor.add_node(node)
     try:
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
+            node.update_subscriptions()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

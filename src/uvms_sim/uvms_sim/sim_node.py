@@ -13,6 +13,7 @@ spin loop, and the context is shut down only after that loop, so no callback can
 
 from __future__ import annotations
 
+import collections
 from collections.abc import Callable
 import math
 import signal
@@ -34,7 +35,7 @@ from rcl_interfaces.msg import (
 import rclpy
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -48,6 +49,7 @@ from uvms_msgs_py import convert, diagnostics, frames, names, paths
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
 from uvms_msgs_py.qos import QOS_CLOCK, QOS_STREAM
+from uvms_msgs_py.shutdown import make_executor
 from uvms_sim import markers
 from uvms_sim.command import CommandValidator
 from uvms_sim.config import (
@@ -148,6 +150,10 @@ PARAMETERS: tuple[tuple[str, Any, str, tuple[float, float] | None, bool, bool], 
     ('marker_rate_hz', 10.0, 'marker rate in sim time (Hz, 0: off)', (0.0, 1e6), True, False),
 )
 PAUSE_PARAMETER = 'lockstep.pause_times_s'
+# Node-only parameters (display and diagnostics; the plant core never sees them).
+MARKER_WALL_PARAMETER = 'marker_wall_rate_hz'
+MARKER_WALL_DEFAULT = 10.0
+LATENCY_WINDOW = 10_000  # control latencies kept for the p50/p99 of /diagnostics
 
 # lockstep phases
 _PAUSED, _REPORTING, _WAITING = 'paused', 'reporting faults', 'waiting for command'
@@ -183,6 +189,11 @@ class SimNode(Node):
                                 f'{names.SIM_RESUME_SERVICE} is called', read_only=True)).value
         if pauses is not None:
             params[PAUSE_PARAMETER] = list(pauses)
+        self._marker_wall_rate = float(self.declare_parameter(
+            MARKER_WALL_PARAMETER, MARKER_WALL_DEFAULT,
+            _descriptor('markers at most this often in wall time (Hz, 0: no limit): a '
+                        'display rate; lockstep at 5x real time would otherwise draw '
+                        'marker_rate_hz x 5', (0.0, 1e6), True, False, False)).value)
         self.config = SimConfig.from_parameters(params)  # SimConfigError names the field
         # publishers first: the node's topics are on the graph while numba loads or,
         # on a fresh install, compiles the kernels (minutes)
@@ -234,6 +245,13 @@ class SimNode(Node):
         self._wall_start: float | None = None
         self._sim_start = 0.0
         self._next_marker_ns = 0
+        self._next_marker_wall = 0.0
+        # control latency: wall time from the state of t_k out to the command of t_k in
+        self._state_wall: dict[int, float] = {}  # stamp (ns) -> monotonic time published
+        self._latencies: collections.deque[float] = collections.deque(maxlen=LATENCY_WINDOW)
+        self._held_stamp_ns = -1  # realtime: stamp of the command held for the next tick
+        self.answered_in_period = 0  # realtime: states whose command came before the tick
+        self.periods_after_first_command = 0  # realtime: ticks since the first command
         self._stopping = False
         self._lock = threading.RLock()  # a done callback may run inside a locked call
 
@@ -297,38 +315,77 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ state streams
     def _publish_state(self, fresh: bool) -> None:
-        """Publish the state at ``t_k`` (fresh: measure now; else re-send the same messages)."""
+        """Publish the state at ``t_k`` (fresh: measure now; else re-send the same messages).
+
+        The controller's inputs go out first (``/clock``, measured odometry and joints):
+        the allocator computes while this node builds and sends the rest (end effector,
+        ground truth, applied efforts, markers), which no one in the loop waits for.
+        """
         if fresh:
-            self._cached = self._state_messages()
-            self._t_first_publish = time.monotonic()
+            stamp = self._stamp()
+            q_m, w_m = self.plant.measure()  # one noise draw per control instant
+            loop = self._loop_messages(stamp, q_m, w_m)
+            for topic, msg in loop:
+                self._publish(topic, msg)
+            now = time.monotonic()
+            self._state_wall[self._now_ns] = now
+            while len(self._state_wall) > 64:  # answers older than 64 periods: never
+                del self._state_wall[next(iter(self._state_wall))]
+            self._t_first_publish = now
             if self._wall_start is None and self._got_first_command:
-                self._wall_start, self._sim_start = time.monotonic(), self.plant.time
-        for topic, msg in self._cached:
-            self._publish(topic, msg)
+                self._wall_start, self._sim_start = now, self.plant.time
+            rest = self._record_messages(stamp, q_m)
+            for topic, msg in rest:
+                self._publish(topic, msg)
+            self._cached = loop + rest
+        else:
+            for topic, msg in self._cached:
+                self._publish(topic, msg)
         self._t_last_publish = time.monotonic()
-        if fresh and self.config.marker_rate_hz > 0.0 and self._now_ns >= self._next_marker_ns:
+        if fresh and self.config.marker_rate_hz > 0.0 and self._now_ns >= self._next_marker_ns \
+                and self._t_last_publish >= self._next_marker_wall:
             self._publish(names.VISUALIZATION_MARKERS_TOPIC, self._markers())
             self._next_marker_ns = self._now_ns + round(1e9 / self.config.marker_rate_hz)
+            if self._marker_wall_rate > 0.0:
+                self._next_marker_wall = self._t_last_publish + 1.0 / self._marker_wall_rate
 
-    def _state_messages(self) -> list[tuple[str, Any]]:
-        stamp = self._stamp()
-        q_m, w_m = self.plant.measure()  # one noise draw per control instant
+    def _loop_messages(self, stamp: Time, q_m: np.ndarray, w_m: np.ndarray
+                       ) -> list[tuple[str, Any]]:
+        """``/clock`` and the measured odometry and joints of ``t_k``: what the loop needs."""
+        return [(names.CLOCK_TOPIC, Clock(clock=stamp)),
+                (names.STATE_ODOMETRY_TOPIC, convert.odometry_to_msg(q_m[:6], w_m[:6], stamp)),
+                (names.STATE_JOINTS_TOPIC, convert.joint_state_to_msg(
+                    self._joint_names, q_m[6:], w_m[6:], stamp))]
+
+    def _record_messages(self, stamp: Time, q_m: np.ndarray) -> list[tuple[str, Any]]:
+        """Return the measured end effector, the ground truth and the applied efforts."""
         q, w = self.plant.true_state()
-        out: list[tuple[str, Any]] = [(names.CLOCK_TOPIC, Clock(clock=stamp))]
-        for (odom, joints, ee), (qq, ww) in (
-                ((names.STATE_ODOMETRY_TOPIC, names.STATE_JOINTS_TOPIC,
-                  names.STATE_END_EFFECTOR_TOPIC), (q_m, w_m)),
-                ((names.GROUND_TRUTH_ODOMETRY_TOPIC, names.GROUND_TRUTH_JOINTS_TOPIC,
-                  names.GROUND_TRUTH_END_EFFECTOR_TOPIC), (q, w))):
-            out.append((odom, convert.odometry_to_msg(qq[:6], ww[:6], stamp)))
-            out.append((joints, convert.joint_state_to_msg(self._joint_names, qq[6:], ww[6:],
-                                                           stamp)))
-            pos, rot = self.model.end_effector_pose(qq)
-            out.append((ee, convert.ee_pose_to_msg(pos, rot, stamp)))
+        pos, rot = self.model.end_effector_pose(q_m)
+        out: list[tuple[str, Any]] = [
+            (names.STATE_END_EFFECTOR_TOPIC, convert.ee_pose_to_msg(pos, rot, stamp)),
+            (names.GROUND_TRUTH_ODOMETRY_TOPIC, convert.odometry_to_msg(q[:6], w[:6], stamp)),
+            (names.GROUND_TRUTH_JOINTS_TOPIC, convert.joint_state_to_msg(
+                self._joint_names, q[6:], w[6:], stamp))]
+        pos, rot = self.model.end_effector_pose(q)
+        out.append((names.GROUND_TRUTH_END_EFFECTOR_TOPIC, convert.ee_pose_to_msg(pos, rot,
+                                                                                 stamp)))
         out.append((names.ACTUATORS_APPLIED_TOPIC,
                     convert.actuators_to_msg(self.config.actuator_names,
                                              self.plant.applied_efforts(), stamp)))
         return out
+
+    def _note_latency(self, stamp_ns: int) -> None:
+        """Record the control latency of a command stamped ``stamp_ns`` (received now)."""
+        sent = self._state_wall.pop(stamp_ns, None)
+        if sent is not None:
+            self._latencies.append(time.monotonic() - sent)
+
+    def latency_percentiles(self) -> tuple[float, float] | None:
+        """Control latency p50 and p99 (s) over the last :data:`LATENCY_WINDOW` commands."""
+        if not self._latencies:
+            return None
+        p50, p99 = np.percentile(np.fromiter(self._latencies, float), (50.0, 99.0))
+        return float(p50), float(p99)
 
     def _markers(self) -> MarkerArray:
         stamp = self._stamp()
@@ -427,15 +484,21 @@ class SimNode(Node):
                 self.get_logger().warning(f'command rejected ({check.reason}); last valid '
                                           'command held', throttle_duration_sec=1.0)
                 return
+            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            self._note_latency(stamp_ns)
             if self.config.timing_mode == 'realtime':
+                if stamp_ns < self._held_stamp_ns:
+                    # an answer to an older state after a newer one: never replaces it
+                    self.stale_commands += 1
+                    return
                 self._held = check.command  # latest valid command, used at the next tick
+                self._held_stamp_ns = stamp_ns
                 self._got_first_command = True
                 self._t_last_command = self.plant.time
                 if self._silent:
                     self.get_logger().info(f'commands again at t = {self.plant.time:.3f} s')
                 self._silent = False
                 return
-            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if self._phase != _WAITING or stamp_ns != self._now_ns:
                 self.stale_commands += 1
                 return
@@ -471,10 +534,17 @@ class SimNode(Node):
             if self._wall_start is None:
                 self._wall_start, self._sim_start = time.monotonic(), self.plant.time
             self._deliver_reports(wait=False)
+            if self._got_first_command:
+                # The deadline of the state of t_k is this tick: a held command with
+                # another stamp means the period to t_k+1 runs on a stale command.
+                self.periods_after_first_command += 1
+                if self._held_stamp_ns == self._now_ns:
+                    self.answered_in_period += 1
+                else:
+                    self.missed_deadlines += 1
             silent = self.plant.time - self._t_last_command
             if self._got_first_command and silent > self.config.realtime_command_timeout_s:
                 if not self._silent:
-                    self.missed_deadlines += 1
                     action = self._silent_controller()
                     self.get_logger().warning(
                         f'no command for {silent:.3f} s at t = {self.plant.time:.3f} s: '
@@ -564,6 +634,7 @@ class SimNode(Node):
             if wall > 0:
                 rtf = f'{(self.plant.time - self._sim_start) / wall:.2f}'
         eff = self.plant.efficiency()
+        latency = self.latency_percentiles()
         values: dict[str, object] = {
             'timing_mode': cfg.timing_mode,
             'sim_time_s': f'{self.plant.time:.3f}',
@@ -574,6 +645,11 @@ class SimNode(Node):
             'rejected_commands': self.rejected_commands,
             'last_rejection': self.last_rejection,
             'stale_commands': self.stale_commands,
+            'states_answered_in_period': self.answered_in_period,
+            'periods_after_first_command': self.periods_after_first_command,
+            'control_latency_p50_ms': 'n/a' if latency is None else f'{latency[0] * 1e3:.3f}',
+            'control_latency_p99_ms': 'n/a' if latency is None else f'{latency[1] * 1e3:.3f}',
+            'control_latencies': len(self._latencies),
             'command_timeout_action': cfg.command_timeout_action,
             'controller_silent': 'yes' if self._silent else 'no',
             'undelivered_fault_reports': self.undelivered_reports,
@@ -600,7 +676,7 @@ def main(args: list[str] | None = None) -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         previous[sig] = signal.signal(sig, request_stop)
     node: SimNode | None = None
-    executor = SingleThreadedExecutor()
+    executor = make_executor()  # the EventsExecutor (uvms_msgs_py.shutdown)
     code = 0
     try:
         node = SimNode()
