@@ -106,6 +106,20 @@ def test_graph_equals_in_process(runs):
     assert err <= 1e-6, f'graph and in-process differ by {err:.3g} m'
 
 
+@pytest.mark.timeout(600)
+def test_run_json_has_the_loop_cpu_and_final_statuses(runs):
+    info = json.loads((runs['graph'] / 'run.json').read_text())
+    cpu = info['loop_cpu_s']
+    assert set(cpu) == {n for _p, n in names.NODE_EXECUTABLES} | {'harness'}, cpu
+    assert all(v is not None and 0.0 <= v < 10 * info['wall_time_s'] for v in cpu.values())
+    assert cpu[names.SIM_NODE] > 0.0 and cpu[names.ALLOCATOR_NODE] > 0.0, cpu
+    sim = info['final_status'][names.SIM_NODE]
+    assert sim['message'].startswith('lockstep: paused at t = 2.0'), sim['message']
+    recorded = info['final_status'][names.RECORDER_NODE]
+    assert int(recorded[f'recorded.{names.ACTUATORS_APPLIED_TOPIC}']) >= \
+        int(sim[f'published.{names.ACTUATORS_APPLIED_TOPIC}']) > 0
+
+
 @pytest.mark.timeout(300)
 def test_crashed_node_fails_the_run_with_its_name(tmp_path: Path):
     env = ut.setup_bash_env(ut.install_base())
