@@ -162,6 +162,13 @@ def test_campaign_on_a_local_dask_cluster_resumes_and_reports_crashes(tmp_path: 
     assert (out / 'summary.csv').read_text().count('\n') == 3
     assert (out / 'summary.png').is_file() and 'summary.png' in (out / 'summary.md').read_text()
 
+    # each worker ran its cells in one cell process, which ends with the cluster
+    pids = {r['cell_pid'] for r in res.results}
+    assert None not in pids and len(pids) <= 2
+    _assert_gone(pids)
+    # the plans: the period search of the base and one plan per case (2), on disk
+    assert len(list((out / campaign.PLANS_DIR).glob('*/*.pickle'))) >= 3
+
     again = campaign.run_campaign(spec, out, jobs=1)
     assert again.ran == 0 and again.skipped == 2  # finished cells are not rerun
 
@@ -173,3 +180,128 @@ def test_campaign_on_a_local_dask_cluster_resumes_and_reports_crashes(tmp_path: 
     assert all('timed out' in r['reason'] for r in crashed.crashed)
     rows = json.loads((tmp_path / 'crash' / 'summary.json').read_text())['by_class']
     assert sum(r['crashed'] for r in rows) == 2
+
+
+def _assert_gone(pids: set, wait_s: float = 20.0) -> None:
+    import time
+
+    import psutil
+
+    deadline = time.monotonic() + wait_s
+    while any(psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE
+              for p in pids):
+        assert time.monotonic() < deadline, f'cell processes left behind: {pids}'
+        time.sleep(0.2)
+
+
+def _smoke_payload(tmp: Path, spec: campaign.CampaignSpec, out: Path, index: int = 0
+                   ) -> dict:
+    period, end = campaign.common_plan(spec)
+    cells = campaign.expand(spec, end, period)
+    return campaign._payload(spec, out, cells[index])
+
+
+def _metrics(result: dict) -> dict:
+    """What a cell measured: its result without timing, folder and process."""
+    return {k: v for k, v in result.items()
+            if k not in ('wall_time_s', 'cell_wall_s', 'cell_pid', 'bag', 'cell_id',
+                         'fault_class', 'case', 'method', 'seed')}
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_cell_process_runs_cells_in_turn_as_fresh_processes_do(tmp_path: Path):
+    """One long-lived cell process gives each cell the result a fresh process gives it,
+    whatever ran before; a cell whose process is killed is reported, and the next cell
+    gets a new process."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    base = _smoke_base(tmp_path)
+    body = {'scenario': str(base), 'methods': ['udmp_partial'], 'seeds': [3, 4],
+            'faults': [{'class': 'single', 'actuators': ['thruster_1'], 'at': [0.5]}]}
+    spec = campaign.load_campaign(_write(tmp_path, body))
+    a = _smoke_payload(tmp_path, spec, tmp_path / 'fresh', 0)
+    Path(a['run_dir']).mkdir(parents=True)
+    desc = Path(a['run_dir']) / 'cell.json'
+    desc.write_text(json.dumps(a))
+    subprocess.run([sys.executable, '-m', 'uvms_bringup.campaign', 'cell', str(desc)],
+                   check=True, capture_output=True, timeout=300)
+    fresh = json.loads((Path(a['run_dir']) / campaign.RESULT_FILE).read_text())
+    assert fresh['status'] == 'ok', fresh
+    assert fresh['ee_rms_error_m'] > 0.0 and fresh['bag_readable']
+
+    proc = campaign.CellProcess()
+    try:
+        first = campaign.execute_cell(_smoke_payload(tmp_path, spec, tmp_path / 'warm', 1),
+                                      proc)
+        again = campaign.execute_cell(_smoke_payload(tmp_path, spec, tmp_path / 'warm', 0),
+                                      proc)
+        assert first['status'] == 'ok' and again['status'] == 'ok', (first, again)
+        assert first['cell_pid'] == again['cell_pid']  # the same process ran both
+        assert first['seed'] == 4 and again['seed'] == 3
+        assert _metrics(again) == _metrics(fresh)
+
+        # Killed mid-cell (as a crash in compiled code would end it): reported, not fatal.
+        victim = _smoke_payload(tmp_path, spec, tmp_path / 'killed', 1)
+        holder: dict = {}
+        runner = threading.Thread(
+            target=lambda: holder.update(campaign.execute_cell(victim, proc)))
+        runner.start()
+        log = Path(victim['run_dir']) / 'cell.log'
+        deadline = time.monotonic() + 60.0
+        while not (log.is_file() and 'cell process' in log.read_text()):  # it runs
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        assert proc.pid == first['cell_pid']
+        os.kill(proc.pid, signal.SIGKILL)
+        runner.join(120.0)
+        assert holder['status'] == 'crashed', holder
+        assert 'killed by signal 9' in holder['reason'], holder['reason']
+        after = campaign.execute_cell(_smoke_payload(tmp_path, spec, tmp_path / 'after', 0),
+                                      proc)
+        assert after['status'] == 'ok' and after['cell_pid'] != first['cell_pid']
+        assert _metrics(after) == _metrics(fresh)
+    finally:
+        proc.close()
+
+
+def _die_on_seed_4(payload: dict) -> dict:
+    """A cell function that kills the Dask worker running it (seed 4), else runs the cell."""
+    import os
+    import signal
+
+    if payload['seed'] == 4:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return campaign.execute_cell(payload)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_a_worker_that_dies_fails_its_cell_and_the_campaign_goes_on(tmp_path: Path):
+    import sys
+
+    import cloudpickle
+
+    base = _smoke_base(tmp_path)
+    body = {'scenario': str(base), 'methods': ['udmp_partial'], 'seeds': [4, 3],
+            'faults': [{'class': 'single', 'actuators': ['thruster_1'], 'at': [0.5]}]}
+    spec = campaign.load_campaign(_write(tmp_path, body))
+    module = sys.modules[__name__]
+    cloudpickle.register_pickle_by_value(module)  # the workers cannot import the tests
+    try:
+        res = campaign.run_campaign(spec, tmp_path / 'out', jobs=1, execute=_die_on_seed_4)
+    finally:
+        cloudpickle.unregister_pickle_by_value(module)
+    assert res.ran == 2
+    by_seed = {r['seed']: r for r in res.results}
+    assert by_seed[4]['status'] == 'crashed', by_seed[4]
+    assert 'KilledWorker' in by_seed[4]['reason'], by_seed[4]['reason']
+    assert by_seed[3]['status'] == 'ok', by_seed[3]  # on the worker started after it
+    stored = json.loads((campaign.cell_dir(tmp_path / 'out', campaign.expand(
+        spec, 1.0, None)[0]) / campaign.RESULT_FILE).read_text())
+    assert stored['status'] == 'crashed' and stored['seed'] == 4

@@ -5,10 +5,13 @@ base scenario and a list of fault classes; :func:`expand` turns it into cells, o
 one method with one seed and one fault case each. :func:`run_campaign` executes the cells
 on a Dask distributed cluster: a :class:`distributed.LocalCluster` of ``--jobs`` worker
 processes on the loopback interface, or the running scheduler given by ``--scheduler``
-(past one machine). Every cell runs in a fresh Python process (``python -m
-uvms_bringup.campaign cell FILE``), so a cell that crashes, even in compiled code, is
-reported as ``crashed`` and the campaign goes on. Finished cells have a ``result.json``
-and are not rerun; rerunning the command resumes (crashed and missing cells only).
+(past one machine). Each worker runs its cells in a long-lived child process of its own
+(:class:`CellProcess`, ``python -m uvms_bringup.campaign serve FD``): imports, numba's
+cache and the plans are loaded once per worker, not once per cell, and a cell that
+crashes (even in compiled code) or hangs takes only that process with it: it is reported
+as ``crashed`` and the campaign goes on; a worker that dies fails its cell the same way.
+Finished cells have a ``result.json`` and are not rerun; rerunning the command resumes
+(crashed and missing cells only).
 
 The summary (``summary.csv``, ``summary.json``, ``summary.md`` with a figure) is built
 from the cells' results: end-effector error and recovery per fault class and method,
@@ -18,7 +21,9 @@ limit violations, commands to failed actuators, crashes and unreadable bags.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable, Mapping, Sequence
+import atexit
+from collections.abc import Callable, Iterator, Mapping, Sequence
+import contextlib
 import copy
 import csv
 from dataclasses import dataclass, field
@@ -26,8 +31,10 @@ import json
 import math
 import os
 from pathlib import Path
+import select
 import subprocess
 import sys
+import threading
 import time
 from typing import Any
 
@@ -335,47 +342,192 @@ def finished(out: Path, cell: Cell) -> dict[str, Any] | None:
     return result if result.get('status') == 'ok' else None
 
 
-def execute_cell(payload: dict[str, Any]) -> dict[str, Any]:
-    """Run one cell in a fresh process; return its result (never raises for a run failure).
+class CellProcess:
+    """A long-lived child process that runs cells one after another.
 
-    This is the function the Dask workers run: it writes the cell's description, starts
-    ``python -m uvms_bringup.campaign cell <file>`` with the worker's environment and
-    collects the result file that process writes. A crash, a timeout or a missing result
-    becomes ``status: crashed`` with the reason and the last lines of the log.
+    ``python -m uvms_bringup.campaign serve FD`` reads the path of a cell description per
+    line on its standard input, runs the cell (output into the cell's ``cell.log``) and
+    answers one line on the pipe ``FD``. A Dask worker keeps one per thread (see
+    :func:`execute_cell`), so the imports, numba's cache loads and the planner's memo are
+    paid once per worker instead of once per cell. A cell that kills the process (a
+    crash in compiled code, an exit) or runs past its time limit (the process is then
+    killed) is reported as that cell's crash; the next cell starts a fresh process.
+    """
+
+    def __init__(self) -> None:
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._reply = -1
+
+    def _start(self) -> None:
+        env = dict(os.environ)
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        r, w = os.pipe()
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, '-m', 'uvms_bringup.campaign', 'serve', str(w)],
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                env=env, pass_fds=(w,))
+        except BaseException:
+            os.close(r)
+            raise
+        finally:
+            os.close(w)
+        self._reply = r
+
+    @property
+    def pid(self) -> int | None:
+        """Process id of the running cell process (``None`` before the first cell)."""
+        return None if self._proc is None else self._proc.pid
+
+    def run(self, desc: Path, timeout_s: float) -> tuple[int | None, str]:
+        """Run the cell described in ``desc``; return ``(exit code, reason)``.
+
+        ``(0, '')`` when the process answered (the cell wrote its result); otherwise the
+        process is gone: ``(code, '')`` when it died (negative: the signal), ``(None,
+        'timed out ...')`` when it was killed at ``timeout_s`` (s).
+        """
+        if self._proc is None or self._proc.poll() is not None:
+            self.close()
+            self._start()
+        proc = self._proc
+        assert proc is not None and proc.stdin is not None
+        deadline = time.monotonic() + timeout_s
+        try:
+            proc.stdin.write(f'{desc}\n'.encode())
+            proc.stdin.flush()
+        except OSError:  # died before it read the cell: reported by the wait below
+            pass
+        answer = b''
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                self.close()
+                return None, f'timed out after {timeout_s:g} s'
+            ready, _, _ = select.select([self._reply], [], [], left)
+            if not ready:
+                continue
+            chunk = os.read(self._reply, 256)
+            if not chunk:  # end of file: the process died
+                rc = proc.wait()
+                self.close()
+                return rc, ''
+            answer += chunk
+            if answer.endswith(b'\n'):
+                return 0, ''
+
+    def close(self) -> None:
+        """Stop the process (if it runs) and release its pipes."""
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+            if proc.stdin is not None:
+                with contextlib.suppress(OSError):
+                    proc.stdin.close()
+        if self._reply >= 0:
+            os.close(self._reply)
+            self._reply = -1
+
+
+# The idle cell processes of this (Dask worker) process; one per concurrently running task.
+_IDLE: list[CellProcess] = []
+_IDLE_LOCK = threading.Lock()
+
+
+@atexit.register
+def _close_idle() -> None:
+    with _IDLE_LOCK:
+        while _IDLE:
+            _IDLE.pop().close()
+
+
+def execute_cell(payload: dict[str, Any], cell_proc: CellProcess | None = None
+                 ) -> dict[str, Any]:
+    """Run one cell in a cell process; return its result (never raises for a run failure).
+
+    This is the function the Dask workers run: it writes the cell's description, hands it
+    to ``cell_proc`` (default: an idle :class:`CellProcess` of this worker, started on
+    first use, then kept) and collects the result file the cell writes. A crash, a
+    timeout or a missing result becomes ``status: crashed`` with the reason and the last
+    lines of the cell's log. ``cell_pid`` is the process that ran it.
     """
     out = Path(payload['run_dir'])
     out.mkdir(parents=True, exist_ok=True)
     desc = out / 'cell.json'
     desc.write_text(json.dumps(payload, indent=1))
     (out / RESULT_FILE).unlink(missing_ok=True)
-    env = dict(os.environ)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     log = out / 'cell.log'
+    log.write_text('')
     start = time.monotonic()
-    reason = ''
-    with log.open('w') as fh:
-        try:
-            proc = subprocess.run([sys.executable, '-m', 'uvms_bringup.campaign', 'cell',
-                                   str(desc)], stdout=fh, stderr=subprocess.STDOUT, env=env,
-                                  timeout=float(payload['timeout_s']), check=False)
-            rc: int | None = proc.returncode
-        except subprocess.TimeoutExpired:
-            rc, reason = None, f'timed out after {payload["timeout_s"]:g} s'
+    pooled = cell_proc is None
+    if cell_proc is None:
+        with _IDLE_LOCK:
+            cell_proc = _IDLE.pop() if _IDLE else CellProcess()
+    try:
+        rc, reason = cell_proc.run(desc, float(payload['timeout_s']))
+        pid = cell_proc.pid if rc == 0 else None
+    finally:
+        if pooled:
+            with _IDLE_LOCK:
+                _IDLE.append(cell_proc)
     try:
         result = json.loads((out / RESULT_FILE).read_text())
     except (OSError, ValueError):
         tail = log.read_text(errors='replace').strip().splitlines()[-5:]
+        died = f'killed by signal {-rc}' if rc is not None and rc < 0 else f'exit code {rc}'
         result = {'status': 'crashed',
-                  'reason': reason or f'exit code {rc}, no result: ' + ' | '.join(tail)}
+                  'reason': reason or f'{died}, no result: ' + ' | '.join(tail)}
     result.update({'cell_id': payload['cell_id'], 'fault_class': payload['fault_class'],
                    'case': payload['case'], 'method': payload['method'],
-                   'seed': payload['seed'], 'cell_wall_s': time.monotonic() - start})
+                   'seed': payload['seed'], 'cell_wall_s': time.monotonic() - start,
+                   'cell_pid': pid})
     return result
 
 
-def _run_cell_here(desc_path: Path) -> int:
-    """``python -m uvms_bringup.campaign cell FILE``: run the cell, write its result."""
-    payload = json.loads(desc_path.read_text())
+def _serve(reply_fd: int) -> int:
+    """``python -m uvms_bringup.campaign serve FD``: run the cells named on stdin, in turn.
+
+    Each cell's output (Python's and the libraries' own, file descriptors 1 and 2) goes
+    to its ``cell.log``; one line on ``FD`` tells the worker it is done. Ends at the end
+    of stdin, or when the worker that started it is gone.
+    """
+    parent = os.getppid()
+
+    def orphaned() -> None:  # the worker died mid-cell: do not finish it for nobody
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(3)
+
+    threading.Thread(target=orphaned, daemon=True).start()
+    reply = os.fdopen(reply_fd, 'wb', buffering=0)
+    quiet = os.open(os.devnull, os.O_WRONLY)
+    for line in sys.stdin.buffer:
+        desc = Path(line.decode().strip())
+        payload = json.loads(desc.read_text())
+        sys.stdout.flush()
+        sys.stderr.flush()
+        log = os.open(Path(payload['run_dir']) / 'cell.log',
+                      os.O_WRONLY | os.O_CREAT | os.O_APPEND)
+        os.dup2(log, 1)
+        os.dup2(log, 2)
+        os.close(log)
+        print(f'cell process {os.getpid()}: {payload["cell_id"]}', flush=True)
+        try:
+            with _plans_from(Path(payload['plans_dir']) if payload.get('plans_dir') else None):
+                _run_cell_here(payload)
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(quiet, 1)
+            os.dup2(quiet, 2)
+        reply.write(b'done\n')
+    return 0
+
+
+def _run_cell_here(payload: dict[str, Any]) -> None:
+    """Run the cell of ``payload`` in this process; write its ``result.json``."""
     run_dir = Path(payload['run_dir'])
     from uvms_bringup import params as params_mod
     from uvms_bringup.run import run_scenario
@@ -399,7 +551,6 @@ def _run_cell_here(desc_path: Path) -> int:
     tmp = run_dir / (RESULT_FILE + '.tmp')
     tmp.write_text(json.dumps(json_safe(result), indent=1))
     tmp.replace(run_dir / RESULT_FILE)
-    return 0
 
 
 # --- metrics of one cell -------------------------------------------------------------------
@@ -508,12 +659,85 @@ def failed_commands(cmd: Any, reported: Mapping[str, float], control_period_s: f
     return worst
 
 
+# --- plans, computed once per campaign ------------------------------------------------------
+PLANS_DIR = 'plans'
+
+
+def _code_digest() -> str:
+    """Hash of the installed code a plan depends on (model, planner, message conversions)."""
+    import hashlib
+    import importlib.util
+
+    digest = hashlib.sha256()
+    for package in ('uvms_model', 'uvms_planner', 'uvms_msgs_py'):
+        spec = importlib.util.find_spec(package)
+        for folder in (spec.submodule_search_locations or []) if spec else []:
+            for path in sorted(Path(folder).glob('*.py')):
+                digest.update(path.name.encode())
+                digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+class PlanStore:
+    """The plans of a campaign, on disk (``OUT/plans/<code>/<key>.pickle``).
+
+    A :class:`uvms_bringup.params.PlanCache`: the cells of a campaign differ in their
+    noise seed, which the plan does not depend on, so each distinct set of planner
+    parameters (a fault case and a method) is planned once by whichever worker needs it
+    first and read back by the others (with a remote scheduler ``OUT`` is storage every
+    worker shares). Keyed by :func:`uvms_bringup.params.plan_key` below a hash of the
+    installed model, planner and conversion code, so a changed planner never reuses an
+    old plan. Each ``get`` unpickles a fresh copy: no run sees another's objects.
+    """
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder) / _code_digest()
+
+    def get(self, key: str) -> tuple[Any, Any, Any] | None:
+        import pickle
+
+        try:
+            data = (self.folder / f'{key}.pickle').read_bytes()
+        except OSError:
+            return None
+        try:
+            planned = pickle.loads(data)  # noqa: S301 - the campaign's own files
+        except Exception:  # noqa: BLE001 - a torn or foreign file: plan again
+            return None
+        return planned if isinstance(planned, tuple) and len(planned) == 3 else None
+
+    def put(self, key: str, planned: tuple[Any, Any, Any]) -> None:
+        import pickle
+
+        data = pickle.dumps(planned, protocol=pickle.HIGHEST_PROTOCOL)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        tmp = self.folder / f'.{key}.{os.getpid()}.tmp'
+        tmp.write_bytes(data)
+        tmp.replace(self.folder / f'{key}.pickle')  # atomic: readers see all or nothing
+
+
+@contextlib.contextmanager
+def _plans_from(folder: Path | None) -> Iterator[None]:
+    """Use the :class:`PlanStore` in ``folder`` for this process's plans while inside."""
+    from uvms_bringup import params as params_mod
+
+    if folder is None:
+        yield
+        return
+    params_mod.use_plan_cache(PlanStore(folder))
+    try:
+        yield
+    finally:
+        params_mod.use_plan_cache(None)
+
+
 # --- driver --------------------------------------------------------------------------------
 def _payload(spec: CampaignSpec, out: Path, cell: Cell) -> dict[str, Any]:
     return {'cell_id': cell.cell_id, 'fault_class': cell.fault_class, 'case': cell.case,
             'method': cell.method, 'seed': cell.seed, 'scenario': cell.scenario,
             'scenario_name': spec.base_name, 'base_source': str(spec.source),
             'mode': cell.mode, 'run_dir': str(cell_dir(out, cell)),
+            'plans_dir': str(out / PLANS_DIR),
             'recovery_band_m': spec.recovery_band_m, 'timeout_s': spec.cell_timeout_s}
 
 
@@ -536,15 +760,21 @@ def _client(jobs: int, scheduler: str | None) -> tuple[Any, Any]:
 
     if scheduler:
         return Client(scheduler, timeout='30s'), None
-    # processes, one thread each: every cell is itself a subprocess; the loopback only
-    cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                           host='127.0.0.1', dashboard_address=None, silence_logs=40)
+    import dask
+
+    # processes, one thread each (each runs its cells in its own CellProcess); the
+    # loopback only. A worker that dies fails the cell it ran at once (no retry on
+    # another worker: a cell that kills workers would kill them all).
+    with dask.config.set({'distributed.scheduler.allowed-failures': 0}):
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                               host='127.0.0.1', dashboard_address=None, silence_logs=40)
     return Client(cluster), cluster
 
 
 def run_campaign(spec: CampaignSpec, out: Path, *, jobs: int = 1, scheduler: str | None = None,
                  mode: str = 'in_process', limit: int | None = None,
-                 progress: Callable[[int, int, dict[str, Any]], None] | None = None
+                 progress: Callable[[int, int, dict[str, Any]], None] | None = None,
+                 execute: Callable[[dict[str, Any]], dict[str, Any]] = execute_cell
                  ) -> CampaignResult:
     """Run every unfinished cell of ``spec`` on Dask; write the summary; return the results.
 
@@ -558,9 +788,16 @@ def run_campaign(spec: CampaignSpec, out: Path, *, jobs: int = 1, scheduler: str
     mode : ``in_process`` (the twin) or ``graph`` (the ROS graph, one domain per run).
     limit : run at most this many (unfinished) cells (a smoke run of a large campaign).
     progress : called with ``(done, total, result)`` after each cell.
+    execute : what a worker runs for one cell's payload (:func:`execute_cell`).
+
+    Plans go through the :class:`PlanStore` in ``out/plans``: the base scenario's period
+    search is done once per campaign folder (a resumed campaign does not repeat it) and
+    each cell's plan once per fault case and method. Cells are submitted seed by seed,
+    so the workers plan different cases at a time and the later seeds find their plans.
     """
     out.mkdir(parents=True, exist_ok=True)
-    period, end = common_plan(spec) if spec.common_period else (None, _base_end(spec))
+    with _plans_from(out / PLANS_DIR):
+        period, end = common_plan(spec) if spec.common_period else (None, _base_end(spec))
     cells = expand(spec, end, period, mode)
     (out / 'campaign.json').write_text(json.dumps({
         'campaign': spec.name, 'source': str(spec.source), 'scenario': spec.base_name,
@@ -577,19 +814,37 @@ def run_campaign(spec: CampaignSpec, out: Path, *, jobs: int = 1, scheduler: str
     skipped = len(results)
     if limit is not None:
         todo = todo[:max(0, limit)]
+    seed_rank = {seed: i for i, seed in enumerate(spec.seeds)}
+    todo.sort(key=lambda c: seed_rank.get(c.seed, 0))  # stable: case order within a seed
     ran = 0
     if todo:
         from distributed import as_completed
 
         client, cluster = _client(jobs, scheduler)
         try:
-            futures = {client.submit(execute_cell, _payload(spec, out, c), key=f'cell-{c.cell_id}',
-                                     pure=False): c for c in todo}
-            for fut in as_completed(futures):
-                cell = futures[fut]
+            # At most one cell per worker thread is in flight: a worker that dies then
+            # takes only the cell it ran with it (Dask blames every task it held).
+            queue = iter(todo)
+            futures: dict[Any, Cell] = {}
+            flow = as_completed()
+
+            def top_up() -> None:
+                slots = max(1, sum(client.nthreads().values()))
+                while len(futures) < slots:
+                    c = next(queue, None)
+                    if c is None:
+                        return
+                    fut = client.submit(execute, _payload(spec, out, c),
+                                        key=f'cell-{c.cell_id}', pure=False)
+                    futures[fut] = c
+                    flow.add(fut)
+
+            top_up()
+            for fut in flow:
+                cell = futures.pop(fut)
                 try:
                     res = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker fails one cell
+                except Exception as exc:  # noqa: BLE001 - a worker that died fails its cell
                     res = {'status': 'crashed', 'reason': f'worker: {type(exc).__name__}: {exc}',
                            'cell_id': cell.cell_id, 'fault_class': cell.fault_class,
                            'case': cell.case, 'method': cell.method, 'seed': cell.seed}
@@ -600,6 +855,7 @@ def run_campaign(spec: CampaignSpec, out: Path, *, jobs: int = 1, scheduler: str
                 ran += 1
                 if progress is not None:
                     progress(skipped + ran, skipped + len(todo), res)
+                top_up()
         finally:
             client.close()
             if cluster is not None:
@@ -817,16 +1073,20 @@ def campaign_cli(args: argparse.Namespace) -> str | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m uvms_bringup.campaign cell FILE`` (the per-cell process)."""
+    """``python -m uvms_bringup.campaign cell FILE`` (one cell) or ``serve FD`` (a worker's)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if len(argv) == 2 and argv[0] == 'cell':
-        return _run_cell_here(Path(argv[1]))
-    print('usage: python -m uvms_bringup.campaign cell CELL.json '
+        _run_cell_here(json.loads(Path(argv[1]).read_text()))
+        return 0
+    if len(argv) == 2 and argv[0] == 'serve' and argv[1].isdigit():
+        return _serve(int(argv[1]))
+    print('usage: python -m uvms_bringup.campaign cell CELL.json | serve FD '
           '(use `uvms campaign` to run a campaign)', file=sys.stderr)
     return 2
 
 
-__all__ = ['CampaignError', 'CampaignSpec', 'Cell', 'FaultCase', 'aggregate', 'cell_metrics',
+__all__ = ['CampaignError', 'CampaignSpec', 'Cell', 'CellProcess', 'FaultCase', 'PlanStore',
+           'aggregate', 'cell_metrics',
            'expand', 'execute_cell', 'load_campaign', 'recovery_after', 'run_campaign',
            'write_summary']
 

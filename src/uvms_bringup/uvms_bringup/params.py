@@ -12,7 +12,7 @@ from collections.abc import Mapping
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import yaml
 
@@ -305,8 +305,63 @@ def finish_bag_metadata(bag_dir: Path, wall_time_s: float, sim_time_s: float,
 
 
 # --- cores, built as the nodes build them ---------------------------------------------------
+class PlanCache(Protocol):
+    """Where :func:`build_planner` keeps its results (``uvms campaign``: a folder).
+
+    ``key`` identifies the planner parameters (:func:`plan_key`); ``get`` returns ``None``
+    for a plan it does not hold.
+    """
+
+    def get(self, key: str) -> tuple[Any, Any, Any] | None: ...
+
+    def put(self, key: str, planned: tuple[Any, Any, Any]) -> None: ...
+
+
+_PLAN_CACHE: PlanCache | None = None
+
+
+def use_plan_cache(cache: PlanCache | None) -> None:
+    """Make :func:`build_planner` look plans up in ``cache`` in this process (None: off).
+
+    For processes that plan the same parameters many times (the cells of a campaign
+    differ in seeds, which the plan does not depend on). The planner is deterministic,
+    so a cached plan is the plan the parameters give.
+    """
+    global _PLAN_CACHE
+    _PLAN_CACHE = cache
+
+
+def plan_key(params: Mapping[str, Any]) -> str:
+    """Hash of what a plan depends on: the planner parameters and the model file's bytes."""
+    import hashlib
+
+    text = json.dumps({k: v for k, v in params.items() if k != 'use_sim_time'},
+                      sort_keys=True, default=str)
+    digest = hashlib.sha256(text.encode())
+    try:
+        digest.update(model_path(str(params.get('model_config', 'uvms.yaml'))).read_bytes())
+    except (OSError, paths.ConfigNotFoundError):
+        digest.update(b'no model file')
+    return digest.hexdigest()
+
+
 def build_planner(params: Mapping[str, Any]) -> tuple[Any, Any, Any]:
-    """Return ``(plan, trajectory_msg, task_path_msg)`` as planner_node computes them."""
+    """Return ``(plan, trajectory_msg, task_path_msg)`` as planner_node computes them.
+
+    Looked up in (and added to) the cache of :func:`use_plan_cache` when one is set.
+    """
+    cache = _PLAN_CACHE
+    if cache is None:
+        return _build_planner(params)
+    key = plan_key(params)
+    planned = cache.get(key)
+    if planned is None:
+        planned = _build_planner(params)
+        cache.put(key, planned)
+    return planned
+
+
+def _build_planner(params: Mapping[str, Any]) -> tuple[Any, Any, Any]:
     import uvms_planner
     from uvms_planner import planner_node
 
