@@ -349,6 +349,9 @@ class PlannerNode(Node):
             for sub in self._state_subs:
                 self.destroy_subscription(sub)
             self._state_subs = []
+            # a fresh state after idle needs both halves: odometry arriving first must
+            # not be joined with the joint angles of before the idle time
+            self._odom = self._joints = None
             self._set_status(*self._status)
         elif not idle and not self._state_subs:
             self._state_subs = [
