@@ -148,13 +148,13 @@ class AllocatorNode(Node):
         self._last_level_message: tuple[Any, str] = (None, '')
         self._plan_info = 'none'
         self.pub_cmd = self.create_publisher(JointState, names.ACTUATORS_COMMAND_TOPIC,
-                                             qos.QOS_STREAM)
+                                             qos.QOS_STREAM_WRITER)
         self.pub_sp = self.create_publisher(JointTrajectory, names.REFERENCE_SETPOINT_TOPIC,
-                                            qos.QOS_STREAM)
+                                            qos.QOS_STREAM_WRITER)
         self.pub_wrench = self.create_publisher(WrenchStamped, names.WRENCH_TOPIC,
-                                                qos.QOS_STREAM)
+                                                qos.QOS_STREAM_WRITER)
         self.pub_demand = self.create_publisher(JointState, names.ACTUATORS_DEMAND_TOPIC,
-                                                qos.QOS_STREAM)
+                                                qos.QOS_STREAM_WRITER)
         self.create_subscription(Odometry, names.STATE_ODOMETRY_TOPIC, self._on_odom,
                                  qos.QOS_STREAM)
         self.create_subscription(JointState, names.STATE_JOINTS_TOPIC, self._on_joints,

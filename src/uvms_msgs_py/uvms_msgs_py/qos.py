@@ -6,6 +6,13 @@
   up to 1 kHz), and the recorder and the analysis must not lose samples. A subscriber
   that prefers best effort (e.g. ``qos_profile_sensor_data``) still matches a reliable
   publisher; the reverse would not.
+- :data:`QOS_STREAM_WRITER`: the same profile for the stream *publishers*, keep last 1000.
+  A reliable keep-last writer overwrites samples its readers have not acknowledged when
+  its history is full: with depth 10 a recorder starved of CPU for 0.1 s (the lockstep
+  graph at 2x real time on 2 cores, 11 streams) lost up to 100 messages a stream. 1000
+  samples (10 s at 100 Hz, about 0.3 MB a stream) absorb that lag; readers keep their own
+  depth (the allocator 10: it wants the newest state, the recorder 10000). Depth is not
+  part of QoS matching, so every reader of ``QOS_STREAM`` still matches.
 - :data:`QOS_LATCHED`: the planned trajectory and the task path. Reliable, transient
   local, keep last 1: published once per plan, and a node that starts later (recorder,
   visualization) still receives the latest plan.
@@ -22,6 +29,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 QOS_STREAM = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+QOS_STREAM_WRITER = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )

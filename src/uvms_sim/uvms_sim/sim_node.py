@@ -48,7 +48,7 @@ from uvms_model import ModelConfigError, UvmsModel
 from uvms_msgs_py import convert, diagnostics, frames, names, paths
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
-from uvms_msgs_py.qos import QOS_CLOCK, QOS_STREAM
+from uvms_msgs_py.qos import QOS_CLOCK, QOS_STREAM, QOS_STREAM_WRITER
 from uvms_msgs_py.shutdown import make_executor
 from uvms_sim import markers
 from uvms_sim.command import CommandValidator
@@ -207,7 +207,7 @@ class SimNode(Node):
                             (names.GROUND_TRUTH_END_EFFECTOR_TOPIC, PoseStamped),
                             (names.ACTUATORS_APPLIED_TOPIC, JointState),
                             (names.VISUALIZATION_MARKERS_TOPIC, MarkerArray)):
-            self._pubs[topic] = self.create_publisher(kind, topic, QOS_STREAM)
+            self._pubs[topic] = self.create_publisher(kind, topic, QOS_STREAM_WRITER)
         self.published = dict.fromkeys(self._pubs, 0)
         # stamped on sim time, as every other node's status (this node's own clock is the
         # wall clock: it is the /clock source)
