@@ -168,34 +168,24 @@ def _names_a_parameter(message: str, known: set[str], prefix: str = '') -> None:
     assert any(k.startswith(match['name'] + '.') for k in known), message
 
 
+NODE_CONFIGS = {  # node: (installed parameters, config class, its error, message prefix)
+    'planner': (PLANNER, PlannerConfig, PlannerConfigError, ''),
+    'allocator': (ALLOCATOR, AllocatorConfig, AllocatorConfigError, ''),
+    'sim': (SIM, SimConfig, SimConfigError, 'sim_node.'),
+}
+
+
+@pytest.mark.parametrize('node', sorted(NODE_CONFIGS))
 @FUZZ
-@given(key=st.sampled_from(sorted(k for k in PLANNER if k != 'use_sim_time')), value=values)
-def test_planner_parameters_fuzz(key, value):
-    params = {**PLANNER, key: value}
+@given(data=st.data(), value=values)
+def test_node_parameters_fuzz(node, data, value):
+    """One parameter of a node's installed set replaced: accepted, or one line naming it."""
+    params, config_class, error, prefix = NODE_CONFIGS[node]
+    key = data.draw(st.sampled_from(sorted(k for k in params if k != 'use_sim_time')))
     try:
-        PlannerConfig.from_parameters(params)
-    except PlannerConfigError as exc:
-        _names_a_parameter(_one_line(str(exc)), set(PLANNER))
-
-
-@FUZZ
-@given(key=st.sampled_from(sorted(k for k in ALLOCATOR if k != 'use_sim_time')), value=values)
-def test_allocator_parameters_fuzz(key, value):
-    params = {**ALLOCATOR, key: value}
-    try:
-        AllocatorConfig.from_parameters(params)
-    except AllocatorConfigError as exc:
-        _names_a_parameter(_one_line(str(exc)), set(ALLOCATOR))
-
-
-@FUZZ
-@given(key=st.sampled_from(sorted(k for k in SIM if k != 'use_sim_time')), value=values)
-def test_sim_parameters_fuzz(key, value):
-    params = {**SIM, key: value}
-    try:
-        SimConfig.from_parameters(params)
-    except SimConfigError as exc:
-        _names_a_parameter(_one_line(str(exc)), set(SIM), 'sim_node.')
+        config_class.from_parameters({**params, key: value})
+    except error as exc:
+        _names_a_parameter(_one_line(str(exc)), set(params), prefix)
 
 
 # --- scenarios, through the harness's validation ----------------------------------------
