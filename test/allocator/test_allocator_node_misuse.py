@@ -7,7 +7,6 @@ limits, and a refused state is answered with the safe output: the held command),
 the loop goes on: the next valid state is answered as before.
 """
 
-from concurrent.futures import ThreadPoolExecutor
 import math
 
 from builtin_interfaces.msg import Time
@@ -282,14 +281,7 @@ def test_service_and_parameter_misuse_is_answered_and_idempotent(processes, prob
     # concurrent calls from four clients (the same and different actuators)
     requests = [('thruster_1', True), ('thruster_1', True), ('thruster_1', False),
                 ('thruster_5', True)] * 3
-
-    def call(item):
-        actuator, data = item
-        return probe.call(SetBool, names.allocator_fault_report_service(actuator),
-                          SetBool.Request(data=data))
-
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        answers = list(pool.map(call, requests))
+    answers = ut.concurrent_set_bool_calls(probe, names.allocator_fault_report_service, requests)
     assert all(a.success and a.message for a in answers)
     probe.call(SetBool, names.allocator_fault_report_service('thruster_1'),
                SetBool.Request(data=False))  # a known end state

@@ -7,7 +7,6 @@ ignored (``stale_commands``); neither is integrated: the plant waits at the same
 and the next valid command moves it on. Applied efforts stay finite and within limits.
 """
 
-from concurrent.futures import ThreadPoolExecutor
 import math
 
 from builtin_interfaces.msg import Time
@@ -136,14 +135,7 @@ def test_services_and_parameter_misuse_are_answered(processes, probe):
     # concurrent fault injections and restores from four clients
     requests = [('thruster_1', True), ('thruster_1', False), ('thruster_1', True),
                 ('joint_2', True)] * 3
-
-    def call(item):
-        actuator, data = item
-        return probe.call(SetBool, names.sim_fault_inject_service(actuator),
-                          SetBool.Request(data=data))
-
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        answers = list(pool.map(call, requests))
+    answers = ut.concurrent_set_bool_calls(probe, names.sim_fault_inject_service, requests)
     assert all(a.success and a.message for a in answers)
     assert probe.call(SetBool, names.sim_fault_inject_service('thruster_1'),
                       SetBool.Request(data=False)).success

@@ -259,6 +259,24 @@ class GraphProbe:
             self.node.destroy_client(client)
 
 
+def concurrent_set_bool_calls(probe: GraphProbe, service_of: Callable[[str], str],
+                              requests: list[tuple[str, bool]], clients: int = 4) -> list[Any]:
+    """Call ``SetBool`` services ``service_of(actuator)`` from ``clients`` threads at once.
+
+    Returns the answers in the order of ``requests`` (``(actuator, data)`` pairs).
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from std_srvs.srv import SetBool
+
+    def call(item: tuple[str, bool]) -> Any:
+        actuator, data = item
+        return probe.call(SetBool, service_of(actuator), SetBool.Request(data=data))
+
+    with ThreadPoolExecutor(max_workers=clients) as pool:
+        return list(pool.map(call, requests))
+
+
 @contextlib.contextmanager
 def isolated_domain() -> Iterator[Any]:
     """Lease a ROS domain for the duration of a ``with`` block."""
