@@ -251,8 +251,11 @@ class AllocatorNode(Node):
         t = max(t_o, t_j)
         if t_o != t_j and abs(t_o - t_j) <= self.config.max_state_age:
             return  # the other half of this state is on its way
-        if t < self._last_answered + 0.5 * self.config.period and t != self._last_answered:
-            return  # faster than the control rate: answered at control_rate_hz
+        # faster than the control rate: answered at control_rate_hz (states come on the
+        # simulator's grid of one period; 0.9 keeps a flood at 10x to one answer a period,
+        # where 0.5 let every second one through)
+        if t < self._last_answered + 0.9 * self.config.period and t != self._last_answered:
+            return
         q = np.concatenate((eta, np.asarray(pos, dtype=float)))
         w = np.concatenate((nu, np.asarray(vel, dtype=float)))
         now = self._clock_now()
