@@ -8,6 +8,7 @@ the loop goes on: the next valid state is answered as before.
 """
 
 import math
+import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
@@ -71,8 +72,9 @@ class Rig:
         self.plan_pub.publish(msg)
         return msg
 
-    def state(self, t, stamp_t=None, odom=None, joints=None):
-        self.clock_pub.publish(Clock(clock=convert.time_to_msg(t)))
+    def state(self, t, stamp_t=None, odom=None, joints=None, clock=True):
+        if clock:
+            self.clock_pub.publish(Clock(clock=convert.time_to_msg(t)))
         stamp_t = t if stamp_t is None else stamp_t
         # a negative stamp (a broken clock) cannot be made by convert.time_to_msg
         stamp = convert.time_to_msg(stamp_t) if stamp_t >= 0 else Time(
@@ -297,4 +299,49 @@ def test_service_and_parameter_misuse_is_answered_and_idempotent(processes, prob
     assert faults is not None and 'thruster_2' in faults and 'thruster_5' in faults
     assert rig.proc.alive(), processes.report()
     assert 'Traceback' not in rig.proc.output()
+    assert rig.proc.stop() in (0, -2), rig.proc.output()
+
+
+def test_clock_jumping_backwards_is_bounded(processes, probe):
+    """Case 5 on ``/clock`` (issue 14): the clock jumps back once, then for good (a reset).
+
+    A state stamped ahead of a clock that jumped back is refused as from the future (the
+    safe output, the held command); the loop tracks again when the clock is right again.
+    A clock that goes back for good (the simulator reset to t = 0) is a new time line:
+    after the state timeout the allocator answers states of the new line.
+    """
+    rig = Rig(processes, probe)
+    rig.plan()
+    ut.wait_for(lambda: 'plan received' in rig.messages(), what='plan received',
+                on_timeout=processes.report)
+    k = 0
+    good = None
+    for k in range(6000, 6006):  # at 60 s
+        rig.state(k * T)
+        good = rig.answered(k * T, f'command {k}')
+    # one jump back of 50 s between two correct clocks
+    k += 1
+    rig.clock_pub.publish(Clock(clock=convert.time_to_msg(k * T - 50.0)))
+    rig.state(k * T, clock=False)
+    held = rig.answered(k * T, 'the state ahead of the clock that jumped back')
+    np.testing.assert_allclose(held, good, rtol=0.0, atol=1e-3)
+    assert 'in the future' in ' '.join(rig.messages())
+    for _ in range(3):
+        k += 1
+        rig.state(k * T)
+        good = rig.answered(k * T, 'tracking with the clock right again')
+        assert _safe(good)
+    assert rig.value('safe_output') == 'no' or rig.value('safe_output') is None
+    # the clock goes back to 0 for good (a reset): a new time line from there on
+    answered_at = None
+    for i in range(1, 400):  # 4 s of states at the control rate (the timeout is 0.5 s)
+        rig.state(i * T)
+        time.sleep(T)
+        if rig.command_at(i * T) is not None:
+            answered_at = i
+            break
+    assert answered_at is not None, processes.report()
+    cmd = rig.command_at(answered_at * T)
+    assert _safe(cmd)
+    assert rig.proc.alive(), processes.report()
     assert rig.proc.stop() in (0, -2), rig.proc.output()

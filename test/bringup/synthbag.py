@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from rclpy.serialization import serialize_message
 
 from uvms_bringup.bag import BagWriter
 from uvms_msgs_py import convert, names
@@ -16,6 +17,11 @@ FAULT_S = 6.0
 ACTUATORS = names.actuator_names(3)
 COORDS = names.coordinate_names(3)
 LIMITS = np.array([400.0] * 4 + [200.0] * 4 + [200.0, 100.0, 50.0])
+
+
+def bag_type(msg) -> str:
+    """``pkg/msg/Name`` of an rclpy message."""
+    return f'{type(msg).__module__.split(".")[0]}/msg/{type(msg).__name__}'
 
 
 def desired(t):
@@ -31,8 +37,13 @@ def error_profile(t):
     return base + np.stack([0 * t, bump, 0.5 * bump], axis=-1)
 
 
-def write_synthetic_bag(path: Path, *, repeats: bool = True, drop: int | None = None) -> dict:
-    """Write the bag; return the ground arrays used (for independent checks)."""
+def write_synthetic_bag(path: Path, *, repeats: bool = True, drop: int | None = None,
+                        extra: tuple = ()) -> dict:
+    """Write the bag; return the ground arrays used (for independent checks).
+
+    ``extra``: ``(after_index, topic, message, stamp_ns)`` written right after sample
+    ``after_index`` (bad input as a recorder stores it).
+    """
     k = np.arange(int(DURATION_S * RATE_HZ) + 1)
     t = k / RATE_HZ
     ee = desired(t) + error_profile(t)
@@ -86,6 +97,8 @@ def write_synthetic_bag(path: Path, *, repeats: bool = True, drop: int | None = 
                           convert.actuators_to_msg(ACTUATORS, applied[i], st))
                 bag.write(names.ACTUATORS_COMMAND_TOPIC,
                           convert.actuators_to_msg(ACTUATORS, command[i], st))
+            for _, topic, msg, stamp_ns in (e for e in extra if e[0] == i):
+                bag.write_raw(topic, bag_type(msg), stamp_ns, serialize_message(msg))
             if i % 100 == 0:
                 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 

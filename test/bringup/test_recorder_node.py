@@ -14,6 +14,7 @@ What a test may demand depends on the publisher's QoS, never on the machine's lo
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import time
@@ -30,6 +31,7 @@ import uvms_testing as ut
 from visualization_msgs.msg import Marker, MarkerArray
 
 from uvms_bringup import bag as bagmod
+from uvms_bringup import report
 from uvms_bringup.rundata import load_run
 from uvms_msgs_py import convert, names, qos
 from uvms_msgs_py.paths import package_config_path
@@ -225,3 +227,124 @@ def test_existing_output_dir_refused(processes, tmp_path):
     rc = rec.proc.wait(30)
     assert rc != 0
     assert 'output_dir' in rec.output() and 'Traceback' not in rec.output(), rec.output()
+
+
+def test_bad_messages_are_recorded_as_they_came_and_flagged(processes, probe, tmp_path):
+    """Case 5 on the recorder (issue 14): it records bad input as it came, flags what it can.
+
+    NaN values, a zero quaternion, wrong lengths, a stamp 1e7 s in the future and a flood
+    of 10 copies in one period, between on-time messages: every one is recorded intact
+    (reliable, deep publishers), the future stamp is an outlier of the live loss check
+    (a WARN saying so, no grid gaps), the recorder stops cleanly, and the report's reader
+    skips and counts what the contract's decoder refuses.
+    """
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
+
+    out = tmp_path / 'bag'
+    node = probe.node
+    applied = node.create_publisher(JointState, names.ACTUATORS_APPLIED_TOPIC, DEEP)
+    odo = node.create_publisher(Odometry, names.GROUND_TRUTH_ODOMETRY_TOPIC, DEEP)
+    ee = node.create_publisher(PoseStamped, names.GROUND_TRUTH_END_EFFECTOR_TOPIC, DEEP)
+    diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
+    rec = start_recorder(processes, out)
+    for p in (applied, odo, ee):
+        ut.wait_for(lambda p=p: p.get_subscription_count() >= 1, what='recorder subscribed',
+                    on_timeout=processes.report)
+    key = f'recorded.{names.ACTUATORS_APPLIED_TOPIC}'
+    warm = convert.actuators_to_msg(ACT, np.full(11, -1.0), convert.time_to_msg(0.0))
+
+    def warmed():
+        applied.publish(warm)
+        return int(recorder_values(diag).get(key, '0')) > 0
+
+    ut.wait_for(warmed, timeout_s=30, poll_s=0.1, what='first sample recorded')
+    n_warm = int(recorder_values(diag)[key])
+    K = 200
+    sent: dict[str, list] = {names.ACTUATORS_APPLIED_TOPIC: [], names.GROUND_TRUTH_ODOMETRY_TOPIC:
+                             [], names.GROUND_TRUTH_END_EFFECTOR_TOPIC: []}
+
+    def send(pub, topic, msg):
+        pub.publish(msg)
+        sent[topic].append(msg)
+
+    for k in range(1, K + 1):
+        st = convert.time_to_msg(k * 1e-3)
+        send(applied, names.ACTUATORS_APPLIED_TOPIC,
+             convert.actuators_to_msg(ACT, np.full(11, float(k)), st))
+        eta = np.array([0.1 * k, 0, 0, 0, 0, 0])
+        send(odo, names.GROUND_TRUTH_ODOMETRY_TOPIC, convert.odometry_to_msg(eta, eta, st))
+        pose = convert.ee_pose_to_msg(np.array([1.0, 0.0, float(k)]), np.eye(3), st)
+        for _ in range(10 if k == 150 else 1):  # a flood: ten copies in one period
+            send(ee, names.GROUND_TRUTH_END_EFFECTOR_TOPIC, pose)
+        if k == 100:
+            future = convert.actuators_to_msg(ACT, np.zeros(11), convert.time_to_msg(1e7))
+            short = JointState(name=ACT, position=[math.nan], velocity=[math.nan],
+                               effort=[1.0])
+            short.header.stamp = st
+            send(applied, names.ACTUATORS_APPLIED_TOPIC, future)
+            send(applied, names.ACTUATORS_APPLIED_TOPIC, short)
+            zero_q = convert.odometry_to_msg(eta, eta, st)
+            zero_q.pose.pose.orientation.w = 0.0
+            nan_pose = convert.ee_pose_to_msg(np.array([math.nan, 0.0, 0.0]), np.eye(3), st)
+            send(odo, names.GROUND_TRUTH_ODOMETRY_TOPIC, zero_q)
+            send(ee, names.GROUND_TRUTH_END_EFFECTOR_TOPIC, nan_pose)
+
+    def all_recorded():
+        v = recorder_values(diag)
+        return all(int(v.get(f'recorded.{t}', '0')) >= len(m) + (n_warm if t == names.
+                   ACTUATORS_APPLIED_TOPIC else 0) for t, m in sent.items())
+
+    from rosgraph_msgs.msg import Clock
+
+    clock = node.create_publisher(Clock, names.CLOCK_TOPIC, qos.QOS_CLOCK)
+    ut.wait_for(lambda: clock.get_subscription_count() >= 1, what='recorder on /clock')
+    end = Clock(clock=convert.time_to_msg(K * 1e-3))  # the run's clock, as the simulator's
+
+    def clock_recorded():
+        clock.publish(end)
+        return int(recorder_values(diag).get(f'recorded.{names.CLOCK_TOPIC}', '0')) > 0
+
+    ut.wait_for(clock_recorded, timeout_s=30, poll_s=0.2, what='/clock recorded')
+    ut.wait_for(all_recorded, timeout_s=120, what='every message recorded',
+                on_timeout=lambda: str(recorder_values(diag)))
+
+    def flagged():
+        v = recorder_values(diag)
+        return v.get(f'outliers.{names.ACTUATORS_APPLIED_TOPIC}') == '1'
+
+    ut.wait_for(flagged, timeout_s=30, what='future stamp flagged',
+                on_timeout=lambda: str(recorder_values(diag)))
+    v = recorder_values(diag)
+    assert v[f'grid_gaps.{names.ACTUATORS_APPLIED_TOPIC}'] == '0', v
+    status = next(st for arr in reversed(diag) for st in arr.status
+                  if st.name == '/recorder_node')
+    assert 'stamps out of sequence' in status.message, status.message
+    os.killpg(rec.proc.pid, signal.SIGINT)
+    assert rec.proc.wait(30) == 0, rec.output()
+    assert 'Traceback' not in rec.output(), rec.output()
+
+    # Every message as it was sent, in canonical CDR (rclpy leaves padding bytes
+    # uninitialized; NaN compares unequal as a value, equal as bytes).
+    from rclpy.serialization import serialize_message
+    from rosbags.typesys import get_typestore, Stores
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(out) as reader:
+
+        def canonical(data: bytes, msgtype: str) -> bytes:
+            return bytes(store.serialize_cdr(store.deserialize_cdr(data, msgtype), msgtype))
+
+        for topic, msgs in sent.items():
+            (conn,) = [c for c in reader.connections if c.topic == topic]
+            got = [canonical(bytes(d), conn.msgtype) for _, _, d in reader.messages([conn])]
+            want = [canonical(serialize_message(m), conn.msgtype) for m in msgs]
+            zero = canonical(serialize_message(warm), conn.msgtype) \
+                if topic == names.ACTUATORS_APPLIED_TOPIC else None
+            assert sorted(g for g in got if g != zero) == sorted(want), topic
+    run = load_run(out)
+    assert run.malformed.counts == {names.ACTUATORS_APPLIED_TOPIC: 1,
+                                    names.GROUND_TRUTH_ODOMETRY_TOPIC: 1}
+    assert run.applied.t.max() == 1e7  # recorded, and an outlier of the report's check too
+    check = report.message_check(run)[names.ACTUATORS_APPLIED_TOPIC]
+    assert (check['grid_gaps'], check['outliers']) == (0, 1), check

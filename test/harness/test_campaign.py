@@ -157,6 +157,16 @@ def test_campaign_on_a_local_dask_cluster_resumes_and_reports_crashes(tmp_path: 
         assert r['ee_rms_error_m'] is not None and np.isfinite(r['ee_rms_error_m'])
     single = next(r for r in res.results if r['fault_class'] == 'single')
     assert single['failed_actuator_max_abs_command'] == 0.0
+    # A cell decodes only the streams its numbers need (campaign.CELL_TOPICS): they are
+    # the numbers `uvms report` computes from the whole bag.
+    from uvms_bringup import report
+    from uvms_bringup.rundata import load_run
+
+    whole = report.compute_metrics(load_run(single['bag']))
+    for key in ('ee_rms_error_m', 'ee_max_error_m', 'ee_after_fault_rms_error_m',
+                'ee_after_fault_max_error_m', 'ee_rms_path_distance_m', 'lost_messages',
+                'limit_violations', 'bag_complete'):
+        assert single[key] == whole[key], key
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['cells_done'] == 2 and len(summary['by_class']) == 2
     assert (out / 'summary.csv').read_text().count('\n') == 3

@@ -42,7 +42,9 @@ import numpy as np
 import yaml
 
 from uvms_bringup.analysis import json_safe
+from uvms_bringup.rundata import EXACT_TASK_PATH_TOPIC
 from uvms_bringup.scenario import METHODS, scenario_from_dict, ScenarioError
+from uvms_msgs_py import names
 
 # A cell is given this long (s wall) before it is stopped and reported as timed out.
 DEFAULT_CELL_TIMEOUT_S = 900.0
@@ -574,6 +576,14 @@ def recovery_after(t: np.ndarray, err: np.ndarray, t_fault: float, band_m: float
     return float(ta[last_out + 1] - t_fault)
 
 
+# The streams a cell's numbers need: ground-truth end effector against the exact path,
+# commands and applied efforts (limits, failed actuators), diagnostics (published counts
+# for the loss check; every topic's stamps are read without decoding).
+CELL_TOPICS = (names.GROUND_TRUTH_END_EFFECTOR_TOPIC, EXACT_TASK_PATH_TOPIC,
+               names.ACTUATORS_COMMAND_TOPIC, names.ACTUATORS_APPLIED_TOPIC,
+               names.DIAGNOSTICS_TOPIC)
+
+
 def cell_metrics(bag: Path, band_m: float, events: Sequence[Any],
                  detection_delay_s: float | None, control_period_s: float) -> dict[str, Any]:
     """Read a cell's bag: tracking error, recovery, limits, commands to failed actuators.
@@ -586,18 +596,20 @@ def cell_metrics(bag: Path, band_m: float, events: Sequence[Any],
     from uvms_bringup.rundata import load_run
 
     try:
-        run = load_run(bag)
+        # Only what the cell's numbers read: decoding every stream costs 4x as much.
+        run = load_run(bag, topics=CELL_TOPICS)
     except Exception as exc:  # noqa: BLE001 - an unreadable bag is a finding, not a crash
         return {'bag_readable': False, 'bag_error': f'{type(exc).__name__}: {exc}'}
     model = report.load_model()
-    m = report.compute_metrics(run, model)
-    out: dict[str, Any] = {'bag_readable': True, 'bag_complete': bool(m.get('bag_complete'))}
-    for key in ('ee_rms_error_m', 'ee_max_error_m', 'ee_after_fault_rms_error_m',
-                'ee_after_fault_max_error_m', 'ee_rms_path_distance_m', 'lost_messages'):
-        out[key] = m.get(key)
-    err = report.ee_errors(run)
     t_fault = min((e.at for e in events if e.kind in ('inject_fault', 'efficiency')),
                   default=None)
+    err = report.ee_errors(run)
+    m = report.ee_error_metrics(err, t_fault)
+    out: dict[str, Any] = {'bag_readable': True, 'bag_complete': bool(run.info.complete)}
+    for key in ('ee_rms_error_m', 'ee_max_error_m', 'ee_after_fault_rms_error_m',
+                'ee_after_fault_max_error_m', 'ee_rms_path_distance_m'):
+        out[key] = m[key]
+    out['lost_messages'] = report.loss_metrics(run)['lost_messages']
     out['first_fault_s'] = t_fault
     if err is not None and t_fault is not None:
         scored = err['scored']  # inside the reference's span, finite

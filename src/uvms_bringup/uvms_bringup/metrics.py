@@ -38,15 +38,18 @@ class GridGaps:
     Attributes
     ----------
     period_ns : int
-        Grid period used (ns): given, or the smallest positive stamp step.
+        Grid period used (ns): given, or the median positive stamp step.
     missing : int
-        Grid points skipped between consecutive distinct stamps.
+        Grid points skipped between consecutive distinct stamps (outliers left out).
     repeats : int
         Samples whose stamp equals the previous one (lockstep re-publication).
     gap_starts_ns : ndarray
         Stamp (ns) after which each gap begins.
     out_of_order : int
-        Samples whose stamp is older than the previous one.
+        Samples whose stamp is older than the previous one (outliers left out).
+    outliers : int
+        Single samples stamped far out of sequence (more than 1.5 periods) on both sides,
+        in opposite directions: a stamp in the future or the past among on-time ones.
     """
 
     period_ns: int
@@ -54,29 +57,40 @@ class GridGaps:
     repeats: int
     gap_starts_ns: IntArray
     out_of_order: int
+    outliers: int = 0
 
 
 def grid_gaps(stamps_ns: ArrayLike, period_ns: int | None = None) -> GridGaps:
     """Count missing control periods in a stream of stamps (ns, reception order).
 
     A step ``s`` between consecutive distinct stamps misses ``round(s / T) - 1`` grid
-    points (``T`` the period); steps within half a period of ``T`` miss none.
+    points (``T`` the period); steps within half a period of ``T`` miss none. Without
+    ``period_ns``, ``T`` is the median forward step. A bad stamp recorded as it came (one
+    message from the future or the past) is an outlier, counted and left out: it must not
+    halve the grid, nor count the periods up to it and back as lost.
     """
     s = np.asarray(stamps_ns, dtype=np.int64)
     if s.size < 2:
         return GridGaps(int(period_ns or 0), 0, 0, np.zeros(0, np.int64), 0)
     steps = np.diff(s)
+    if period_ns is None or period_ns <= 0:
+        forward = steps[steps > 0]
+        period_ns = int(np.median(forward)) if forward.size else 0
+    outlier = np.zeros(s.size, bool)
+    if period_ns > 0 and s.size >= 3:
+        far = np.abs(steps) > 1.5 * period_ns
+        outlier[1:-1] = far[:-1] & far[1:] & (np.sign(steps[:-1]) != np.sign(steps[1:]))
+        s = s[~outlier]
+        steps = np.diff(s)
     repeats = int(np.count_nonzero(steps == 0))
     backwards = int(np.count_nonzero(steps < 0))
-    forward = steps[steps > 0]
-    if period_ns is None or period_ns <= 0:
-        if forward.size == 0:
-            return GridGaps(0, 0, repeats, np.zeros(0, np.int64), backwards)
-        period_ns = int(forward.min())
+    n_outliers = int(np.count_nonzero(outlier))
+    if period_ns <= 0:
+        return GridGaps(0, 0, repeats, np.zeros(0, np.int64), backwards, n_outliers)
     n_steps = np.rint(steps / period_ns).astype(np.int64)
     gap = (steps > 0) & (n_steps > 1)
     missing = int(np.sum(n_steps[gap] - 1))
-    return GridGaps(int(period_ns), missing, repeats, s[:-1][gap], backwards)
+    return GridGaps(int(period_ns), missing, repeats, s[:-1][gap], backwards, n_outliers)
 
 
 # --- end-effector path error --------------------------------------------------------------

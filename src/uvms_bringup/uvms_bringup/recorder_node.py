@@ -163,7 +163,7 @@ class RecorderNode(Node):
         p['control_period_s'] = self.declare_parameter(
             'control_period_s', 0.0, ParameterDescriptor(
                 description='control period (s) of the grid-continuity check; 0: inferred '
-                            'from the stamps (smallest positive step)',
+                            'from the stamps (median positive step)',
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)],
                 **ro)).value
         meta: dict[str, Any] = {}
@@ -249,7 +249,7 @@ class RecorderNode(Node):
 
     # -- loss check and status
     def loss_check(self) -> dict[str, dict[str, int]]:
-        """Return ``{topic: {recorded, published?, grid_gaps?, repeats?}}`` now."""
+        """Return ``{topic: {recorded, published?, grid_gaps?, repeats?, outliers?}}`` now."""
         out: dict[str, dict[str, int]] = {}
         period_ns = round(self.config.control_period_s * 1e9) or None
         for topic in self.config.topics:
@@ -260,6 +260,8 @@ class RecorderNode(Node):
                 gaps = grid_gaps(self._stamps[topic], period_ns)
                 entry['grid_gaps'] = gaps.missing
                 entry['repeats'] = gaps.repeats
+                if gaps.outliers:  # stamps far out of sequence, recorded as they came
+                    entry['outliers'] = gaps.outliers
             out[topic] = entry
         return out
 
@@ -276,6 +278,8 @@ class RecorderNode(Node):
                 problems.append(f'{topic}: {entry["published"] - entry["recorded"]} behind')
             if entry.get('grid_gaps', 0) and topic != names.CLOCK_TOPIC:
                 problems.append(f'{topic}: {entry["grid_gaps"]} grid gaps')
+            if entry.get('outliers', 0):
+                problems.append(f'{topic}: {entry["outliers"]} stamps out of sequence')
         # Streams no publisher reports a count for: their loss check is the grid alone.
         values['no_published_count'] = ', '.join(
             t for t, e in check.items() if t in GRID_TOPICS and 'published' not in e

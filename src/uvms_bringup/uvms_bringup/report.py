@@ -112,7 +112,8 @@ def message_check(run: Run) -> dict[str, dict[str, int]]:
     """Return the loss check per topic.
 
     ``recorded`` count, ``published`` (last count a publisher reported),
-    ``grid_gaps`` (missing control periods in the stamps) and ``repeats``.
+    ``grid_gaps`` (missing control periods in the stamps), ``repeats`` and ``outliers``
+    (stamps after the bag's last ``/clock`` or far out of sequence: not grid points).
     """
     published: dict[str, int] = {}
     for values in run.diagnostics.latest_values().values():
@@ -121,6 +122,8 @@ def message_check(run: Run) -> dict[str, dict[str, int]]:
                 v = _float(value)
                 if v is not None:
                     published[key[len('published.'):]] = int(v)
+    # A bag is read in stamp order: a stamp after the last /clock is from the future.
+    clock_end_ns = int(np.rint(run.clock.max() * 1e9)) if run.clock.size else None
     out: dict[str, dict[str, int]] = {}
     for topic in sorted(set(run.info.counts) | set(published)):
         entry = {'recorded': int(run.info.counts.get(topic, 0))}
@@ -128,9 +131,14 @@ def message_check(run: Run) -> dict[str, dict[str, int]]:
             entry['published'] = published[topic]
         stamps = run.stamps.get(topic)
         if topic in GRID_TOPICS and stamps is not None and stamps.size > 1:
-            gaps = mt.grid_gaps(np.rint(stamps * 1e9).astype(np.int64))
+            ns = np.rint(stamps * 1e9).astype(np.int64)
+            future = ns > clock_end_ns if clock_end_ns is not None else np.zeros(ns.size, bool)
+            gaps = mt.grid_gaps(ns[~future])
             entry['grid_gaps'] = gaps.missing
             entry['repeats'] = gaps.repeats
+            outliers = gaps.outliers + int(np.count_nonzero(future))
+            if outliers:  # stamps far out of sequence (a bad stamp as it came)
+                entry['outliers'] = outliers
         out[topic] = entry
     return out
 
@@ -214,7 +222,8 @@ def _actuator_metrics(run: Run, model: Any, band: float) -> dict[str, Any]:
                                    if (actuators[n].get('share_applied_at_limit') or 0.0) > 0.0]}
 
 
-def _loss_metrics(run: Run) -> dict[str, Any]:
+def loss_metrics(run: Run) -> dict[str, Any]:
+    """Messages lost per topic (``message_check``) and in all (``lost_messages``)."""
     check = message_check(run)
     lost = 0
     unchecked = []
@@ -227,6 +236,34 @@ def _loss_metrics(run: Run) -> dict[str, Any]:
             unchecked.append(topic)
     return {'messages': check, 'lost_messages': lost,
             'streams_without_published_count': unchecked}
+
+
+EE_ERROR_KEYS = ('ee_scored_samples', 'ee_rms_error_m', 'ee_max_error_m',
+                 'ee_after_fault_rms_error_m', 'ee_after_fault_max_error_m',
+                 'ee_rms_path_distance_m', 'ee_max_path_distance_m',
+                 'ee_after_fault_rms_path_distance_m')
+
+
+def ee_error_metrics(err: dict[str, Any] | None, t_first: float | None) -> dict[str, Any]:
+    """RMS and max of the end-effector errors of :func:`ee_errors` (m), whole run and after.
+
+    ``t_first``: the first fault's time (s; ``None``: no fault, the after-fault keys are
+    ``None``). Every key of :data:`EE_ERROR_KEYS`, ``None`` when ``err`` is ``None``.
+    """
+    if err is None:
+        return dict.fromkeys(EE_ERROR_KEYS)
+    e, d, t = err['e'], err['d'], err['t']
+    after = t >= t_first if t_first is not None else np.zeros(t.size, bool)
+    return {
+        'ee_scored_samples': int(np.count_nonzero(np.isfinite(e))),
+        'ee_rms_error_m': mt.rms(e),
+        'ee_max_error_m': mt.maximum(e),
+        'ee_after_fault_rms_error_m': mt.rms(e[after]) if after.any() else None,
+        'ee_after_fault_max_error_m': mt.maximum(e[after]) if after.any() else None,
+        'ee_rms_path_distance_m': mt.rms(d),
+        'ee_max_path_distance_m': mt.maximum(d),
+        'ee_after_fault_rms_path_distance_m': mt.rms(d[after]) if after.any() else None,
+    }
 
 
 def compute_metrics(
@@ -278,19 +315,9 @@ def compute_metrics(
     out['reference_note'] = None if err is None else err['reference'].note
     out['recovery_band_m'] = recovery_band_m
     out['recovery_hold_s'] = recovery_hold_s
+    out.update(ee_error_metrics(err, t_first))
     if err is not None:
-        e, d, t = err['e'], err['d'], err['t']
-        after = t >= t_first if t_first is not None else np.zeros(t.size, bool)
-        out.update({
-            'ee_scored_samples': int(np.count_nonzero(np.isfinite(e))),
-            'ee_rms_error_m': mt.rms(e),
-            'ee_max_error_m': mt.maximum(e),
-            'ee_after_fault_rms_error_m': mt.rms(e[after]) if after.any() else None,
-            'ee_after_fault_max_error_m': mt.maximum(e[after]) if after.any() else None,
-            'ee_rms_path_distance_m': mt.rms(d),
-            'ee_max_path_distance_m': mt.maximum(d),
-            'ee_after_fault_rms_path_distance_m': mt.rms(d[after]) if after.any() else None,
-        })
+        e, t = err['e'], err['t']
         for f in faults:
             later = [x for x in fault_times if x > f['time_s']]
             rec, peak = mt.settling_time(t, e, f['time_s'], recovery_band_m,
@@ -299,11 +326,6 @@ def compute_metrics(
             f.update({'recovery_time_s': rec, 'peak_error_after_fault_m': peak,
                       'pre_fault_error_m': mt.maximum(before),
                       'recovery_vs_fault_free_s': None, 'fault_free_run': None})
-    else:
-        for key in ('ee_rms_error_m', 'ee_max_error_m', 'ee_after_fault_rms_error_m',
-                    'ee_after_fault_max_error_m', 'ee_rms_path_distance_m',
-                    'ee_max_path_distance_m', 'ee_after_fault_rms_path_distance_m'):
-            out[key] = None
     out['faults'] = faults
     out['fault_free_note'] = None
 
@@ -331,7 +353,11 @@ def compute_metrics(
         out['planner_infeasible'] = [{'phase': 'plan', 'flagged_infeasible': True,
                                       'actuators': {str(out['planner'].get('worst_actuator')):
                                                     out['planner'].get('worst_demand')}}]
-    out.update(_loss_metrics(run))
+    out.update(loss_metrics(run))
+    # Recorded as they came but refused by the contract's decoder (skipped in every number).
+    out['malformed_messages'] = sum(run.malformed.counts.values())
+    out['malformed'] = {t: {'count': n, 'first': run.malformed.reasons[t]}
+                        for t, n in sorted(run.malformed.counts.items())}
     return out
 
 
@@ -465,6 +491,10 @@ def table_rows(results: Sequence[dict[str, Any]]) -> list[tuple[str, list[str]]]
     if any(not r.get('bag_complete', True) for r in results):
         rows.append(('bag', ['complete' if r.get('bag_complete', True) else 'TRUNCATED'
                              for r in results]))
+    if any(r.get('malformed_messages') for r in results):
+        rows.append(('malformed messages (skipped)', [
+            '; '.join(f'{t}: {e["count"]}' for t, e in (r.get('malformed') or {}).items())
+            or '0' for r in results]))
     rows += [(title, [_fmt(r.get(key)) for r in results]) for key, title in TABLE_ROWS]
     n_f = max((len(r['faults']) for r in results), default=0)
     band = next((r.get('recovery_band_m') for r in results if r.get('recovery_band_m')), None)

@@ -28,6 +28,7 @@ number dropped is in ``repeats``.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 import json
@@ -232,6 +233,7 @@ class Run:
     stamps: dict[str, FloatArray]  # every stored message's time per topic (s), with repeats
     exact_path: TaskPath | None = None  # the scenario's exact task path (None: old bag)
     demand: ActuatorSeries | None = None  # allocation demand before clipping (None: old bag)
+    malformed: Malformed = field(default_factory=lambda: Malformed())  # skipped messages
 
     @property
     def label(self) -> str:
@@ -257,9 +259,52 @@ def _dedupe(pairs: list[tuple[float, Any]]) -> tuple[list[float], list[Any], int
     return times, [seen[t] for t in times], len(pairs) - len(times)
 
 
+# A message the recorder stored but the contract's decoder refuses (wrong lengths, names,
+# a non-finite or zero quaternion, ...): skipped and counted, never fatal to a report.
+_REFUSED = (ValueError, KeyError, TypeError, IndexError, AttributeError)
+
+
+class Malformed:
+    """Messages of a bag that could not be decoded: a count and the first reason per topic."""
+
+    def __init__(self) -> None:
+        self.counts: dict[str, int] = {}
+        self.reasons: dict[str, str] = {}
+
+    def decoded(self, topic: str, pairs: list[tuple[float, Any]],
+                decode: Any) -> list[tuple[float, Any]]:
+        """``[(t, decode(msg))]`` of the messages ``decode`` accepts; the rest counted."""
+        out = []
+        for t, msg in pairs:
+            try:
+                out.append((t, decode(msg)))
+            except _REFUSED as exc:
+                self.counts[topic] = self.counts.get(topic, 0) + 1
+                self.reasons.setdefault(topic, f't = {t:.3f} s: {type(exc).__name__}: {exc}')
+        return out
+
+
+def _common_names(pairs: list[tuple[float, Any]], attr: str) -> tuple[str, ...]:
+    """Return the name list most messages of a stream carry (one bad message cannot set it)."""
+    if not pairs:
+        return ()
+    counts = Counter(tuple(getattr(m, attr)) for _, m in pairs)
+    return counts.most_common(1)[0][0]
+
+
 def _state_series(
-    odo: list[tuple[float, Any]], joints: list[tuple[float, Any]], ee: list[tuple[float, Any]]
+    odo: list[tuple[float, Any]], joints: list[tuple[float, Any]], ee: list[tuple[float, Any]],
+    topics: tuple[str, str, str], bad: Malformed,
 ) -> StateSeries | None:
+    jnames = _common_names(joints, 'name')
+
+    def joint_values(msg: Any) -> tuple[FloatArray, FloatArray]:
+        _, jp_i, jv_i, _ = convert.joint_state_from_msg(msg, jnames)
+        return jp_i, jv_i
+
+    odo = bad.decoded(topics[0], odo, convert.odometry_from_msg_checked)  # as nodes read it
+    joints = bad.decoded(topics[1], joints, joint_values)
+    ee = bad.decoded(topics[2], ee, convert.ee_pose_from_msg)
     present = [s for s in (odo, joints, ee) if s]
     if not present:
         return None
@@ -269,46 +314,53 @@ def _state_series(
                                 if s))
     t = np.array(sorted(common), dtype=np.float64)
     n = t.size
+    nj = len(jnames)
     eta = np.full((n, 6), np.nan)
     nu = np.full((n, 6), np.nan)
-    jnames: tuple[str, ...] = ()
-    if joints:
-        jnames = tuple(joints[0][1].name)
-    nj = len(jnames)
     jp = np.full((n, nj), np.nan)
     jv = np.full((n, nj), np.nan)
     ep = np.full((n, 3), np.nan)
     er = np.full((n, 3, 3), np.nan)
     for i, ti in enumerate(t.tolist()):
         if odo:
-            eta[i], nu[i] = convert.odometry_from_msg(maps[0][ti])
+            eta[i], nu[i] = maps[0][ti]
         if joints:
-            _, jp[i], jv[i], _ = convert.joint_state_from_msg(maps[1][ti], jnames)
+            jp[i], jv[i] = maps[1][ti]
         if ee:
-            ep[i], er[i] = convert.ee_pose_from_msg(maps[2][ti])
+            ep[i], er[i] = maps[2][ti]
     return StateSeries(t, eta, nu, jnames, jp, jv, ep, er, repeats)
 
 
-def _actuator_series(pairs: list[tuple[float, Any]]) -> ActuatorSeries | None:
+def _actuator_series(topic: str, pairs: list[tuple[float, Any]], bad: Malformed
+                     ) -> ActuatorSeries | None:
+    anames = _common_names(pairs, 'name')
+    pairs = bad.decoded(topic, pairs, lambda m: convert.actuators_from_msg(m, anames)[1])
     if not pairs:
         return None
-    times, msgs, repeats = _dedupe(pairs)
-    anames = tuple(msgs[0].name)
-    effort = np.array([convert.actuators_from_msg(m, anames)[1] for m in msgs])
+    times, efforts, repeats = _dedupe(pairs)
+    effort = np.array(efforts)
     return ActuatorSeries(np.array(times), anames, effort.reshape(len(times), len(anames)),
                           repeats)
 
 
-def _setpoint_series(pairs: list[tuple[float, Any]]) -> SetpointSeries | None:
+def _setpoint_series(topic: str, pairs: list[tuple[float, Any]], bad: Malformed
+                     ) -> SetpointSeries | None:
+    snames = _common_names([(t, m) for t, m in pairs], 'joint_names')
+
+    def values(msg: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
+        names_i, _, q, qd, qdd = convert.setpoint_from_msg(msg)
+        if tuple(names_i) != snames:
+            raise ValueError(f'names {names_i} are not the stream\'s {list(snames)}')
+        return q, qd, qdd
+
+    pairs = bad.decoded(topic, pairs, values)
     if not pairs:
         return None
-    times, msgs, repeats = _dedupe(pairs)
-    rows = [convert.setpoint_from_msg(m) for m in msgs]
-    snames = tuple(rows[0][0])
+    times, rows, repeats = _dedupe(pairs)
     k = len(snames)
-    q = np.array([r[2] for r in rows]).reshape(-1, k)
-    qd = np.array([r[3] for r in rows]).reshape(-1, k)
-    qdd = np.array([r[4] for r in rows]).reshape(-1, k)
+    q = np.array([r[0] for r in rows]).reshape(-1, k)
+    qd = np.array([r[1] for r in rows]).reshape(-1, k)
+    qdd = np.array([r[2] for r in rows]).reshape(-1, k)
     return SetpointSeries(np.array(times), snames, q, qd, qdd, repeats)
 
 
@@ -382,20 +434,27 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
     def get(topic: str) -> list[tuple[float, Any]]:
         return per_topic.get(topic, [])
 
-    series = {key: _state_series(*(get(t) for t in tops)) for key, tops in _STATE_TOPICS.items()}
-    plans = [_trajectory(m) for _, m in get(names.REFERENCE_TRAJECTORY_TOPIC)]
-    paths = [_task_path(m) for _, m in get(names.REFERENCE_TASK_PATH_TOPIC)]
-    exact = [_task_path(m) for _, m in get(EXACT_TASK_PATH_TOPIC)]
-    wrench_pairs = get(names.WRENCH_TOPIC)
+    bad = Malformed()
+    series = {key: _state_series(*(get(t) for t in tops), tops, bad)
+              for key, tops in _STATE_TOPICS.items()}
+    plans = [v for _, v in bad.decoded(names.REFERENCE_TRAJECTORY_TOPIC,
+                                       get(names.REFERENCE_TRAJECTORY_TOPIC), _trajectory)]
+    paths = [v for _, v in bad.decoded(names.REFERENCE_TASK_PATH_TOPIC,
+                                       get(names.REFERENCE_TASK_PATH_TOPIC), _task_path)]
+    exact = [v for _, v in bad.decoded(EXACT_TASK_PATH_TOPIC, get(EXACT_TASK_PATH_TOPIC),
+                                       _task_path)]
+    wrench_pairs = bad.decoded(names.WRENCH_TOPIC, get(names.WRENCH_TOPIC),
+                               convert.wrench_from_msg)
     wrench = None
     if wrench_pairs:
         wt, wm, wrep = _dedupe(wrench_pairs)
-        wrench = WrenchSeries(np.array(wt), np.array([convert.wrench_from_msg(m) for m in wm]),
-                              wrep)
-    clock = np.array(sorted(convert.clock_from_msg(m) for _, m in get(names.CLOCK_TOPIC)))
+        wrench = WrenchSeries(np.array(wt), np.array(wm), wrep)
+    clock = np.array(sorted(v for _, v in bad.decoded(names.CLOCK_TOPIC, get(names.CLOCK_TOPIC),
+                                                       convert.clock_from_msg)))
     diag = Diagnostics()
-    for t, msg in get(names.DIAGNOSTICS_TOPIC):
-        for st in msg.status:
+    for t, records in bad.decoded(names.DIAGNOSTICS_TOPIC, get(names.DIAGNOSTICS_TOPIC),
+                                  lambda m: list(m.status)):
+        for st in records:
             level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, 'little')
             diag.records.append(DiagnosticRecord(
                 t, st.name, level, st.message, {kv.key: kv.value for kv in st.values}))
@@ -407,9 +466,12 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
         events=parse_events(metadata.get('events')),
         ground_truth=series['ground_truth'],
         state=series['state'],
-        command=_actuator_series(get(names.ACTUATORS_COMMAND_TOPIC)),
-        applied=_actuator_series(get(names.ACTUATORS_APPLIED_TOPIC)),
-        setpoint=_setpoint_series(get(names.REFERENCE_SETPOINT_TOPIC)),
+        command=_actuator_series(names.ACTUATORS_COMMAND_TOPIC,
+                                 get(names.ACTUATORS_COMMAND_TOPIC), bad),
+        applied=_actuator_series(names.ACTUATORS_APPLIED_TOPIC,
+                                 get(names.ACTUATORS_APPLIED_TOPIC), bad),
+        setpoint=_setpoint_series(names.REFERENCE_SETPOINT_TOPIC,
+                                  get(names.REFERENCE_SETPOINT_TOPIC), bad),
         wrench=wrench,
         plan=plans[-1] if plans else None,
         plans=plans,
@@ -419,7 +481,8 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
         diagnostics=diag,
         stamps={k: np.array(v) for k, v in stamps.items()},
         exact_path=exact[-1] if exact else None,
-        demand=_actuator_series(get(ACTUATORS_DEMAND_TOPIC)),
+        demand=_actuator_series(ACTUATORS_DEMAND_TOPIC, get(ACTUATORS_DEMAND_TOPIC), bad),
+        malformed=bad,
     )
 
 

@@ -219,7 +219,7 @@ def joint_state_from_msg(
     """Return ``(names, position, velocity, effort)``; empty fields come back NaN.
 
     With ``names``, the arrays are reordered to that order (``KeyError`` names a
-    missing joint).
+    missing joint, ``ValueError`` a name given twice).
     """
     msg_names = list(msg.name)
     n = len(msg_names)
@@ -232,6 +232,8 @@ def joint_state_from_msg(
         fields.append(arr)
     if names is not None:
         index = {name: i for i, name in enumerate(msg_names)}
+        if len(index) != n:
+            raise ValueError(f'JointState names a joint twice: {msg_names}')
         missing = [name for name in names if name not in index]
         if missing:
             raise KeyError(f'JointState lacks {missing}')
