@@ -229,6 +229,7 @@ class PlannerNode(Node):
         self._odom: np.ndarray | None = None
         self._joints: np.ndarray | None = None
         self._closed = False
+        self._publish_lock = threading.Lock()
         self.config, self.model = self._declare_and_validate()
         self._pending: up.PlannerConfig | None = None
         self._idle_after_s, self._replan_wait_s = (
@@ -412,6 +413,18 @@ class PlannerNode(Node):
     def _plan_and_publish(self, config: up.PlannerConfig, q0: np.ndarray | None,
                           start_time: float, why: str) -> tuple[bool, str]:
         try:
+            return self._plan_and_publish_now(config, q0, start_time, why)
+        except Exception:
+            if self._closed:  # SIGINT or SIGTERM while planning: the plan goes nowhere
+                return False, 'shut down while planning'
+            raise
+        finally:
+            with self._lock:
+                self._busy = False
+
+    def _plan_and_publish_now(self, config: up.PlannerConfig, q0: np.ndarray | None,
+                              start_time: float, why: str) -> tuple[bool, str]:
+        try:
             self._set_status(diagnostics.OK, f'planning: {why}', {'plan': 'computing'})
             plan = up.plan(self.model, config, q0, start_time=start_time)
             if start_time < 0.0:
@@ -440,17 +453,16 @@ class PlannerNode(Node):
             self.get_logger().error(msg)
             self._set_status(diagnostics.ERROR, msg, {'plan': 'failed'})
             return False, msg
-        finally:
-            with self._lock:
-                self._busy = False
 
     def _publish(self, plan: up.Plan) -> None:
-        if self._closed or not rclpy.ok(context=self.context):
-            return  # no publish after shutdown
         trajectory, path = plan_messages(plan, self.model)
-        self.traj_pub.publish(trajectory)
-        self.path_pub.publish(path)
-        self.exact_pub.publish(exact_path_message(plan, self.model))
+        exact = exact_path_message(plan, self.model)
+        with self._publish_lock:  # close() cannot run between the check and the publish
+            if self._closed or not rclpy.ok(context=self.context):
+                return  # no publish after shutdown
+            self.traj_pub.publish(trajectory)
+            self.path_pub.publish(path)
+            self.exact_pub.publish(exact)
 
     def _on_replan(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
@@ -492,8 +504,9 @@ class PlannerNode(Node):
         return response
 
     def close(self) -> None:
-        """Stop publishing (called before the node is destroyed)."""
-        self._closed = True
+        """Stop publishing (called before the node is destroyed; waits for a publish)."""
+        with self._publish_lock:
+            self._closed = True
 
 
 def main(args: list[str] | None = None) -> None:
