@@ -222,7 +222,7 @@ class Allocator:
         self._last_eff: bytes = b''
         self._last_time = -math.inf  # stamp of the last valid state answered
         self._after_stale = False  # stale_output since the last valid state
-        self._baseline_cache: tuple[tuple[float, ...], FloatArray] | None = None
+        self._fault_args_cache: tuple[bytes, tuple[Any, ...]] | None = None
         self._fault_cache: tuple[bytes, FaultTerms] | None = None
         self._lost_cache: tuple[bytes, tuple[str, ...]] | None = None
         # Controller state: internal actuator model (states, last command, its time, the
@@ -235,7 +235,41 @@ class Allocator:
         self._F: FloatArray | None = None
         self._fresh = True  # next step starts bumplessly (first, or after zero_command)
         self.last_blend: tuple[float, float] | None = None  # (start, duration) or None
-        kernels.warm_up(n, p)  # compile or load from numba's cache now, not in a step
+        # The constant arguments of kernels.control_step, built once (float64, contiguous:
+        # one compiled signature); the model's packed arrays through its public API.
+        def f64(a: ArrayLike) -> FloatArray:
+            return np.ascontiguousarray(a, dtype=np.float64)
+
+        self._E_ro = f64(self._E).copy()
+        self._E_ro.setflags(write=False)  # as the model's own E (same compiled signature)
+        self._mdl = model.kernel_arrays()
+        self._law = tuple(f64(a) for a in (self._K1, self._K2, self._K3, self._K0,
+                                           self._e_max, self._v_max))
+        self._lim = (f64(self._z_max), f64(10.0 * self._range0),
+                     f64(SATURATION_BAND * self._range0))
+        prio = (f64(self._half_range), float(config.regularization), f64(self._assist),
+                np.ascontiguousarray(self._level, dtype=np.int64), int(nt), PRIORITY_ROUNDS)
+        self._alloc_args = (f64(self._c), f64(self._scale), float(config.rank_tolerance),
+                            prio)
+        self._act_model = (np.ascontiguousarray(self._kind, dtype=np.int64), f64(self._p1),
+                           f64(self._p2), f64(self._lead), int(self._substeps))
+        self._T = float(self._T)
+        kernels.warm_up(n, p, allocator=False)  # compile or load from numba's cache now
+        self._warm_up_step()
+
+    def _warm_up_step(self) -> None:
+        """Call :func:`kernels.control_step` once with this allocator's argument types.
+
+        Compiles it (or loads it from numba's cache) at construction, never in a step;
+        the zero state at rest, the controller state is not touched.
+        """
+        n, p = self.n, self.p
+        zn = np.zeros(n)
+        kernels.control_step(zn, zn.copy(), (zn.copy(), zn.copy(), zn.copy(), zn.copy()),
+                             np.zeros(p), zn.copy(), np.zeros(p), np.ones(p),
+                             self._fault_args(), True, self._law, self._lim,
+                             self._alloc_args, self._act_model, self._angles, self._T,
+                             DERIVATIVE_STEP, self._E_ro, self._mdl)
 
     @staticmethod
     def _actuator_models(config: AllocatorConfig, nt: int, nj: int
@@ -596,11 +630,7 @@ class Allocator:
                               np.zeros(self.p))
 
     def _saturated(self, u: FloatArray, lo: FloatArray, hi: FloatArray) -> tuple[str, ...]:
-        band = SATURATION_BAND * self._range0
-        live = hi > lo
-        sat = live & ((u >= hi - band) | (u <= lo + band))
-        if not sat.any():
-            return ()
+        sat = kernels.saturated_mask(u, lo, hi, self._lim[2])
         return tuple(self.actuator_names[i] for i in np.flatnonzero(sat))
 
     # ------------------------------------------------------------------ reference
@@ -663,23 +693,15 @@ class Allocator:
                                             self._p2, dt, sub)
         self._t_act = t
 
-    def _invert(self, target: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
-        """Return the command whose output after a period is ``target``.
-
-        Within ``[lo, hi]`` and at most ``max_lead`` of the half range from ``target``:
-        the inverse's gain is unbounded near zero thrust, where the Yoerger thruster
-        responds slowest; uncapped it banged to the limits at every zero crossing
-        (measured 5.8 % of the time).
-        """
-        assert self._xa is not None
-        lead = self._lead
-        return kernels.actuator_inverse(self._xa, target, np.maximum(lo, target - lead),
-                                        np.minimum(hi, target + lead), self._kind, self._p1,
-                                        self._p2, self._T, self._substeps)
-
     # ------------------------------------------------------------------ the law
     def _control(self, t: float, q: FloatArray, w: FloatArray) -> StepOutput:
-        """One period of the law and the allocation from the validated state ``(q, w)``."""
+        """One period of the law and the allocation from the validated state ``(q, w)``.
+
+        The math is one compiled call, :func:`kernels.control_step` (the law, Eqs. 13,
+        17, 23; the allocation, Eqs. 15, 19-23 or the strict priority; the actuator
+        inversion); what changes only with the efficiency is cached
+        (:meth:`_fault_terms`), the model's packed arrays are taken once.
+        """
         setpoint = self._reference(t, q)
         lo, hi, failed, psi, e, faults = self._fault_terms()
         if self._xa is None or self._u is None:
@@ -690,165 +712,57 @@ class Allocator:
         if self._fresh or self._F is None:
             self._F = np.zeros(self.p)
             self._z = np.zeros(self.n)
-        b, e_sat, eta, M, B = self._law_target(q, w, setpoint)
-        eta_e = np.ascontiguousarray(eta * e)
-        Fn, want, mode, inside, hbar, cond = self._allocate(eta_e, b, M, B, lo, hi, psi, e)
-        Fn[failed] = 0.0
-        u = self._invert(Fn, lo, hi)  # the command whose output after T is Fn
-        u[failed] = 0.0
-        if inside:
-            demand = u.copy()
-        else:
-            wide = 10.0 * self._range0
-            demand = self._invert(want, lo - wide, hi + wide)
-            demand[failed] = 0.0
+        assert self._xa is not None
+        u, demand, Fn, mode_i, hbar, cond, z_new, wrench, sat, eta_e = kernels.control_step(
+            q, w, setpoint, self._F, self._z, self._xa, self._e_applied,
+            self._fault_args(), self._fresh, self._law, self._lim, self._alloc_args,
+            self._act_model, self._angles, self._T, DERIVATIVE_STEP, self._E_ro,
+            self._mdl)
         if not (math.isfinite(float(u.sum())) and math.isfinite(float(demand.sum()))):
             return self._safe(t, 'non-finite command computed (held the last command)')
-        # Integral action with anti-windup: integrate only while the allocation delivers
-        # the law's demand, and clamp |K0 z| <= K1 max_bias.
-        if mode != 'priority' and not self._fresh:
-            self._z = np.minimum(np.maximum(self._z + self._T * e_sat, -self._z_max),
-                                 self._z_max)
+        # Integral action with anti-windup (in the kernel): integrate only while the
+        # allocation delivers the law's demand, and clamp |K0 z| <= K1 max_bias.
+        self._z = z_new
         self._F = Fn
         self._u = u
         self._e_applied = e.copy()
         self._fresh = False
         lost = self._lost(eta_e, psi) if bool(failed.any()) else ()
         holding = not self._planned
-        status = AllocatorStatus(mode, self._saturated(u, lo, hi), dict(faults),
+        saturated = tuple(self.actuator_names[i] for i in np.flatnonzero(sat)) \
+            if sat.any() else ()
+        status = AllocatorStatus(kernels.MODE_NAMES[mode_i], saturated, dict(faults),
                                  float(cond), lost, hbar=hbar, effort=Fn.copy(),
                                  waiting_for_plan=holding,
                                  reason='waiting for plan: holding the first measured state'
                                  if holding else '')
-        return StepOutput(t, u.copy(), setpoint, self._E[:6] @ (e * u), status, demand)
+        return StepOutput(t, u.copy(), setpoint, wrench, status, demand)
 
-    def _law_target(self, q: FloatArray, w: FloatArray, setpoint: Setpoint) -> Any:
-        """Return ``(b, sat(e), eta, M, B)``: the law's acceleration target (Eqs. 13, 17, 23).
+    def _fault_args(self) -> tuple[Any, ...]:
+        """``(lo, hi, failed, psi, e, baseline)`` of :func:`kernels.control_step`.
 
-        ``b`` is what the actuators' generalized acceleration ``eta_e F`` should be at
-        ``t + T``: one Euler step of Eq. 23's ``eta Fdot = r`` (:func:`kernels.law_rhs`,
-        the third-order law with integral action) from the efforts ``F`` being applied
-        with the efficiency they are applied with (before a fault report:
-        re-allocation, the healthy actuators take the failed ones' share now); at a
-        start the plan's own acceleration less ``lambda_dot`` (bumpless, ``e''(0) = 0``).
-        ``eta``, ``M``, ``B`` (Eqs. 8, 11, 13) are at ``q``.
+        ``baseline`` is ``pinv(E psi)`` with ``allocation: baseline`` (:meth:`_baseline`),
+        else empty (the weighted law). Cached with the efficiency state.
         """
-        q_d, qd_d, qdd_d, qddd_d = setpoint
-        F = self._F
-        assert F is not None
-        e_prev = self._e_applied
-        terms = self.model.control_terms(q, w)
-        eta, lam, M = terms.eta, terms.lambda_dot, terms.mass_matrix
-        B = self.model.velocity_transform(q)
-        eta_prev = np.ascontiguousarray(eta * e_prev)
-        qd, qdd, q_h, w_h = kernels.derivative_point(
-            eta_prev, lam, M, terms.bias, np.ascontiguousarray(self._E * e_prev), B, F, q,
-            w, DERIVATIVE_STEP)
-        terms_h = self.model.control_terms(q_h, w_h)
-        r, e_sat = kernels.law_rhs(eta_prev, lam, np.ascontiguousarray(terms_h.eta * e_prev),
-                                   terms_h.lambda_dot, DERIVATIVE_STEP, F, q, qd, qdd, q_d,
-                                   qd_d, qdd_d, qddd_d, self._angles, self._K1, self._K2,
-                                   self._K3, self._K0, self._z, self._e_max, self._v_max)
-        b = qdd_d - lam if self._fresh else eta_prev @ F + self._T * r
-        return b, e_sat, eta, M, B
+        key = self._fault_key()
+        cache = self._fault_args_cache
+        if cache is None or cache[0] != key:
+            lo, hi, failed, psi, e, _ = self._fault_terms()
+            base = self._baseline(psi) if self.config.allocation == 'baseline' \
+                else np.zeros((0, self.n))
+            cache = self._fault_args_cache = (key, (lo, hi, failed, psi, e, base))
+        return cache[1]
 
-    def _allocate(self, eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
-                  lo: FloatArray, hi: FloatArray, psi: FloatArray, e: FloatArray) -> Any:
-        """Return ``(F, want, mode, inside, hbar, cond)``: the efforts for the target ``b``.
-
-        Eqs. 15 (fault matrix ``psi``), 19-20 (saturation weights ``hbar``) and 22-23
-        (``F = F_c + eta+_WF (b - eta_e F_c)``, :func:`kernels.weighted_terms`), or the
-        baseline; beyond the limits the strict priority (:meth:`_priority`). ``want`` is
-        the unclipped demand, ``inside`` whether it is within ``[lo, hi]``.
-        """
-        F = self._F
-        assert F is not None
-        Fc = np.minimum(np.maximum(F, lo), hi)  # failed: 0
-        db = b - eta_e @ Fc
-        hbar, winv, cond, _, _ = kernels.weighted_terms(
-            eta_e, self._scale, psi, db, Fc, lo, hi, self._c, self.config.rank_tolerance)
-        if self.config.allocation == 'baseline':
-            want = self._baseline(b, M, B, psi)
-            mode = 'baseline'
-        else:
-            want = Fc + winv @ db  # Eqs. 22-23 (eta+_WF of the efficiency-scaled columns)
-            mode = 'weighted'
-        inside = bool((want >= lo).all() and (want <= hi).all())
-        if inside or mode == 'baseline':
-            Fn = np.minimum(np.maximum(want, lo), hi)
-        else:
-            # Beyond the limits (or the actuators' reach in one period): strict priority.
-            Fn = self._priority(eta_e, b, M, B, e, Fc, lo, hi, hbar)
-            mode = 'priority'
-        return Fn, want, mode, inside, hbar, cond
-
-    def _priority(self, eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
-                  e: FloatArray, F0: FloatArray, lo: FloatArray, hi: FloatArray,
-                  hbar: FloatArray) -> FloatArray:
-        """Strict-priority allocation of the target ``eta_e F = b`` within ``[lo, hi]``.
-
-        Levels (docs/allocator.md), each optimum kept for the next
-        (:func:`kernels.lexicographic_lsq`), all in acceleration space (``eta_e F = b``:
-        what the efforts really give, the coupling included):
-
-        0. vehicle roll and pitch;
-        1. the joints, by the joint motors alone: their torques give the joint
-           accelerations asked *with the vehicle motion the thrusters really produce*
-           (:meth:`_joint_efforts`); with ``arm_assist = 0`` they are fixed there, so
-           the arm never trades its tracking for the vehicle's (no reaction mass);
-        2. vehicle x, y, z, yaw.
-
-        Thrusters and joints depend on each other through the coupling; the two are
-        alternated ``PRIORITY_ROUNDS`` times (the last solve is the thrusters'). The rest
-        is the weighted least change ``mu c sum hbar_i ((F_i - F0_i) / r_i)^2``; rows
-        are scaled by 1/norm of the healthy row (unit-free).
-        """
-        del M, B, e  # the acceleration-space rows need neither
-        A0 = eta_e * self._scale[:, None]
-        y0 = b * self._scale
-        rr = self._half_range
-        c = float(np.mean(np.sum(A0 * A0, axis=0) * rr * rr))
-        reg = self.config.regularization * c * hbar / (rr * rr)
-        nt = self.n_thrusters
-        F = np.minimum(np.maximum(F0, lo), hi)
-        lo_b, hi_b = lo.copy(), hi.copy()
-        for _ in range(PRIORITY_ROUNDS):
-            Fj = self._joint_efforts(A0, y0, F, lo, hi, reg)
-            lo_b[nt:] = np.maximum(lo[nt:], Fj - self._assist)
-            hi_b[nt:] = np.minimum(hi[nt:], Fj + self._assist)
-            F, _, _ = kernels.lexicographic_lsq(A0, y0, self._level, 3, reg, F0, lo_b, hi_b,
-                                                60)
-        return np.asarray(F, dtype=np.float64)
-
-    def _joint_efforts(self, A0: FloatArray, y0: FloatArray, F: FloatArray, lo: FloatArray,
-                       hi: FloatArray, reg: FloatArray) -> FloatArray:
-        """Joint efforts (box LSQ) for the joint rows with the thrusters held at ``F``."""
-        nt = self.n_thrusters
-        Aj = A0[6:, nt:]
-        yj = y0[6:] - A0[6:, :nt] @ F[:nt]
-        Q = Aj.T @ Aj + np.diag(reg[nt:])
-        g = Aj.T @ yj + reg[nt:] * F[nt:]
-        x0 = np.minimum(np.maximum(np.linalg.solve(Q, g), lo[nt:]), hi[nt:])
-        x, _, _ = kernels.box_lsq_kernel(Q, g, np.zeros((0, Aj.shape[1])), lo[nt:], hi[nt:],
-                                         x0, 60)
-        return np.asarray(x, dtype=np.float64)
-
-    def _baseline(self, b: FloatArray, M: FloatArray, B: FloatArray,
-                  psi: FloatArray) -> FloatArray:
+    def _baseline(self, psi: FloatArray) -> FloatArray:
         """Baseline: ``F = pinv(E psi) tau``, ``tau = M B^-1 b`` the generalized force.
 
-        ``tau`` is the generalized force (Eq. 8) whose acceleration is the law's target;
-        the plain pseudoinverse of the healthy columns of ``E`` and per-actuator clipping
-        is what common ROS thruster managers do (no weights, no priorities, no
-        knowledge of partial efficiencies).
+        Returns ``pinv(E psi)`` (:func:`kernels.allocate` applies it). ``tau`` is the
+        generalized force (Eq. 8) whose acceleration is the law's target; the plain
+        pseudoinverse of the healthy columns of ``E`` and per-actuator clipping is what
+        common ROS thruster managers do (no weights, no priorities, no knowledge of
+        partial efficiencies).
         """
-        key = tuple(float(v) for v in psi)
-        cache = self._baseline_cache
-        if cache is None or cache[0] != key:
-            pinv = np.asarray(np.linalg.pinv(self._E * psi[None, :]), dtype=np.float64)
-            cache = self._baseline_cache = (key, pinv)
-        tau = M @ np.linalg.solve(B, b)
-        return np.asarray(cache[1] @ tau, dtype=np.float64)
+        return np.ascontiguousarray(np.linalg.pinv(self._E * psi[None, :]), dtype=np.float64)
 
     def _lost(self, eta_e: FloatArray, psi: FloatArray) -> tuple[str, ...]:
         """Return the directions the healthy actuators cannot produce.

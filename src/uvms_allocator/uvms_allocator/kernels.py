@@ -31,6 +31,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from uvms_model import kernels as mk
+
 FloatArray = NDArray[np.float64]
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -42,6 +44,9 @@ LIMIT_MARGIN = 1e-6
 ACTUATOR_IDEAL = 0  # output = command
 ACTUATOR_FIRST_ORDER = 1  # y' = (u - y) / tau
 ACTUATOR_YOERGER = 2  # Omega' = alpha (u / C_t - Omega |Omega|), y = C_t Omega |Omega|
+# Allocation modes of :func:`control_step` (``AllocatorStatus.mode``: MODE_NAMES).
+MODE_WEIGHTED, MODE_PRIORITY, MODE_BASELINE = 0, 1, 2
+MODE_NAMES = ('weighted', 'priority', 'baseline')
 
 
 @_jit
@@ -466,6 +471,214 @@ def actuator_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: Floa
 
 
 @_jit
+def law_target(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
+               e_prev: FloatArray, fresh: bool, z: FloatArray, law: Any,
+               angles: NDArray[np.bool_], T: float, h: float, act: FloatArray,
+               mdl: Any) -> Any:
+    """Return ``(b, e_sat, eta, M, B)``: the law's acceleration target (Eqs. 13, 17, 23).
+
+    ``b`` is what the actuators' generalized acceleration ``eta_e F`` should be at
+    ``t + T``: one Euler step of Eq. 23's ``eta Fdot = r`` (:func:`law_rhs`) from the
+    efforts ``F`` applied with the efficiency ``e_prev``; at a start (``fresh``) the
+    plan's acceleration less ``lambda_dot`` (bumpless). The model terms (Eq. 13) at
+    ``(q, w)`` and at the difference point come from ``uvms_model.kernels.evaluate``
+    (``mdl``: ``UvmsModel.kernel_arrays()``, ``act``: its ``E``); ``law`` is
+    ``(K1, K2, K3, K0, e_max, v_max)``.
+    """
+    tree, axes, inertia, restoring, drag6, strip, ee, gdir, added, current = mdl
+    q_d, qd_d, qdd_d, qddd_d = setpoint
+    K1, K2, K3, K0, e_max, v_max = law
+    M, xi, eta, lam = mk.evaluate(q, w, tree, axes, inertia, restoring, drag6, strip, ee,
+                                  gdir, act, added, current)
+    B = mk.velocity_transform(q)
+    eta_prev = eta * e_prev
+    qd, qdd, q_h, w_h = derivative_point(eta_prev, lam, M, xi, act * e_prev, B, F, q, w, h)
+    _, _, eta_h, lam_h = mk.evaluate(q_h, w_h, tree, axes, inertia, restoring, drag6,
+                                     strip, ee, gdir, act, added, current)
+    r, e_sat = law_rhs(eta_prev, lam, eta_h * e_prev, lam_h, h, F, q, qd, qdd, q_d, qd_d,
+                       qdd_d, qddd_d, angles, K1, K2, K3, K0, z, e_max, v_max)
+    if fresh:
+        b = qdd_d - lam
+    else:
+        b = eta_prev @ F + T * r
+    return b, e_sat, eta, M, B
+
+
+@_jit
+def joint_efforts(A0: FloatArray, y0: FloatArray, F: FloatArray, lo: FloatArray,
+                  hi: FloatArray, reg: FloatArray, nt: int) -> FloatArray:
+    """Joint efforts (box LSQ) for the joint rows of ``A0 F = y0``, thrusters held at ``F``.
+
+    ``min ||A_j x - (y_j - A_jt F_t)||^2 + sum reg_i (x_i - F_i)^2`` on the joints' box
+    (:func:`box_lsq_kernel`), from the clipped unconstrained minimizer.
+    """
+    Aj = np.ascontiguousarray(A0[6:, nt:])
+    yj = y0[6:] - np.ascontiguousarray(A0[6:, :nt]) @ np.ascontiguousarray(F[:nt])
+    Q = Aj.T @ Aj + np.diag(reg[nt:])
+    g = Aj.T @ yj + reg[nt:] * F[nt:]
+    lj, hj = np.ascontiguousarray(lo[nt:]), np.ascontiguousarray(hi[nt:])
+    x0 = np.minimum(np.maximum(np.linalg.solve(Q, g), lj), hj)
+    x, _, _ = box_lsq_kernel(Q, g, np.zeros((0, Aj.shape[1])), lj, hj, x0, 60)
+    return x
+
+
+@_jit
+def _pairwise_sum(a: FloatArray) -> float:
+    """``np.sum`` of a 1-D array in numpy's own (pairwise, 8-way) order, for < 128 values."""
+    m = a.size
+    if m < 8:
+        s = 0.0
+        for i in range(m):
+            s += a[i]
+        return s
+    r = a[:8].copy()
+    i = 8
+    while i + 8 <= m:
+        for j in range(8):
+            r[j] += a[i + j]
+        i += 8
+    s = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < m:
+        s += a[i]
+        i += 1
+    return s
+
+
+@_jit
+def priority_allocation(eta_e: FloatArray, b: FloatArray, scale: FloatArray,
+                        half_range: FloatArray, regularization: float, hbar: FloatArray,
+                        F0: FloatArray, lo: FloatArray, hi: FloatArray, assist: FloatArray,
+                        level: NDArray[np.int64], nt: int, rounds: int) -> FloatArray:
+    """Strict-priority allocation of ``eta_e F = b`` within ``[lo, hi]`` (docs/allocator.md).
+
+    Rows scaled by ``scale`` (unit-free). Levels ``level`` (0 roll/pitch, 1 joints,
+    2 x, y, z, yaw; :func:`lexicographic_lsq`), the joints first by the joint motors
+    alone (:func:`joint_efforts`, with the thrusters' real coupling), the two alternated
+    ``rounds`` times (the last solve is the thrusters'); the joint motors stay within
+    ``assist`` of their own solve. The rest is the weighted least change
+    ``mu c sum hbar_i ((F_i - F0_i) / r_i)^2`` (``mu = regularization``).
+    """
+    n, p = eta_e.shape
+    A0 = np.empty((n, p))
+    for j in range(n):
+        for i in range(p):
+            A0[j, i] = eta_e[j, i] * scale[j]
+    y0 = b * scale
+    rr = half_range
+    col = np.zeros(p)
+    for j in range(n):
+        for i in range(p):
+            col[i] += A0[j, i] * A0[j, i]
+    c = _pairwise_sum(col * rr * rr) / p
+    reg = regularization * c * hbar / (rr * rr)
+    F = np.minimum(np.maximum(F0, lo), hi)
+    lo_b, hi_b = lo.copy(), hi.copy()
+    for _ in range(rounds):
+        Fj = joint_efforts(A0, y0, F, lo, hi, reg, nt)
+        for a in range(p - nt):
+            lo_b[nt + a] = max(lo[nt + a], Fj[a] - assist[a])
+            hi_b[nt + a] = min(hi[nt + a], Fj[a] + assist[a])
+        F, _, _ = lexicographic_lsq(A0, y0, level, 3, reg, F0, lo_b, hi_b, 60)
+    return F
+
+
+@_jit
+def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
+             F: FloatArray, lo: FloatArray, hi: FloatArray, psi: FloatArray, c: FloatArray,
+             scale: FloatArray, tolerance: float, baseline: FloatArray,
+             prio: Any) -> Any:
+    """Return ``(F, want, mode, inside, hbar, cond)``: the efforts for the target ``b``.
+
+    Eqs. 15 (``psi``), 19-20 (``hbar``) and 22-23 (``F = F_c + eta+_WF (b - eta_e F_c)``,
+    :func:`weighted_terms`) or, with a ``baseline`` matrix (``pinv(E psi)``, ``(p, 6+n)``;
+    empty: the weighted law), ``F = pinv(E psi) M B^-1 b`` clipped. Beyond the limits
+    the weighted law gives way to :func:`priority_allocation` (``prio``: its
+    ``(half_range, regularization, assist, level, nt, rounds)``). ``want`` is the
+    unclipped demand, ``inside`` whether it is within ``[lo, hi]``.
+    """
+    Fc = np.minimum(np.maximum(F, lo), hi)  # failed: 0
+    db = b - eta_e @ Fc
+    hbar, winv, cond, _, _ = weighted_terms(eta_e, scale, psi, db, Fc, lo, hi, c, tolerance)
+    if baseline.shape[0] > 0:
+        want = baseline @ (M @ np.linalg.solve(B, b))
+        mode = MODE_BASELINE
+    else:
+        want = Fc + winv @ db
+        mode = MODE_WEIGHTED
+    inside = bool(np.all(want >= lo) and np.all(want <= hi))
+    if inside or mode == MODE_BASELINE:
+        Fn = np.minimum(np.maximum(want, lo), hi)
+    else:
+        half_range, regularization, assist, level, nt, rounds = prio
+        Fn = priority_allocation(eta_e, b, scale, half_range, regularization, hbar, Fc, lo,
+                                 hi, assist, level, nt, rounds)
+        mode = MODE_PRIORITY
+    return Fn, want, mode, inside, hbar, cond
+
+
+@_jit
+def saturated_mask(u: FloatArray, lo: FloatArray, hi: FloatArray,
+                   band: FloatArray) -> NDArray[np.bool_]:
+    """Actuators within ``band`` of a limit (an empty range, failed, is never saturated)."""
+    sat = np.zeros(u.size, dtype=np.bool_)
+    for i in range(u.size):
+        if hi[i] > lo[i]:
+            sat[i] = u[i] >= hi[i] - band[i] or u[i] <= lo[i] + band[i]
+    return sat
+
+
+@_jit
+def control_step(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
+                 z: FloatArray, xa: FloatArray, e_prev: FloatArray, fault: Any,
+                 fresh: bool, law: Any, lim: Any, alloc: Any, act_model: Any,
+                 angles: NDArray[np.bool_], T: float, h: float, act: FloatArray,
+                 mdl: Any) -> Any:
+    """One period of the law and the allocation: the whole compiled step of ``Allocator``.
+
+    :func:`law_target` (Eqs. 13, 17, 23), :func:`allocate` (Eqs. 15, 19-23 or the strict
+    priority), then the commands whose actuator outputs after ``T`` are the efforts
+    (:func:`actuator_inverse`, each within ``lead`` of its target), failed actuators
+    exactly 0. ``fault = (lo, hi, failed, psi, e, baseline)``, ``lim = (z_max, wide,
+    band)``, ``alloc = (c, scale, tolerance, prio)``, ``act_model = (kind, p1, p2,
+    lead, substeps)``.
+
+    Returns
+    -------
+    (u, demand, Fn, mode, hbar, cond, z_new, wrench, saturated, eta_e): the command,
+    the unclipped demand as a command (``u`` when inside the limits), the efforts,
+    :data:`MODE_NAMES` index, Eq. 20's weights, ``cond``, the integral after this
+    period (anti-windup: unchanged under the strict priority or at a start), the body
+    wrench ``E[:6] diag(e) u`` and :func:`saturated_mask`.
+    """
+    lo, hi, failed, psi, e, baseline = fault
+    z_max, wide, band = lim
+    c, scale, tolerance, prio = alloc
+    kind, p1, p2, lead, substeps = act_model
+    b, e_sat, eta, M, B = law_target(q, w, setpoint, F, e_prev, fresh, z, law, angles, T,
+                                     h, act, mdl)
+    eta_e = eta * e
+    Fn, want, mode, inside, hbar, cond = allocate(eta_e, b, M, B, F, lo, hi, psi, c, scale,
+                                                  tolerance, baseline, prio)
+    Fn[failed] = 0.0
+    u = actuator_inverse(xa, Fn, np.maximum(lo, Fn - lead), np.minimum(hi, Fn + lead), kind,
+                         p1, p2, T, substeps)
+    u[failed] = 0.0
+    if inside:
+        demand = u.copy()
+    else:
+        dlo, dhi = lo - wide, hi + wide
+        demand = actuator_inverse(xa, want, np.maximum(dlo, want - lead),
+                                  np.minimum(dhi, want + lead), kind, p1, p2, T, substeps)
+        demand[failed] = 0.0
+    z_new = z.copy()
+    if mode != MODE_PRIORITY and not fresh:
+        z_new = np.minimum(np.maximum(z + T * e_sat, -z_max), z_max)
+    wrench = np.ascontiguousarray(act[:6]) @ (e * u)
+    return (u, demand, Fn, mode, hbar, cond, z_new, wrench,
+            saturated_mask(u, lo, hi, band), eta_e)
+
+
+@_jit
 def quintic_eval(c: FloatArray, s: float) -> Any:
     """Return ``(q, qd, qdd, qddd)`` of the quintic segment ``c`` (6, n) at ``s`` (s)."""
     q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
@@ -475,8 +688,13 @@ def quintic_eval(c: FloatArray, s: float) -> Any:
     return q, qd, qdd, qddd
 
 
-def warm_up(n: int = 9, p: int = 11) -> None:
-    """Call every kernel once (numba compiles them or loads them from its cache)."""
+def warm_up(n: int = 9, p: int = 11, allocator: bool = True) -> None:
+    """Call every kernel once (numba compiles them or loads them from its cache).
+
+    With ``allocator`` (``make setup``) also :func:`control_step`, through an
+    ``Allocator`` of the installed default model (its argument types include the
+    model's packed arrays); ``Allocator`` itself warms it at construction.
+    """
     rng = np.random.default_rng(0)
     eta = rng.standard_normal((n, p))
     ones_n, ones_p = np.ones(n), np.ones(p)
@@ -498,3 +716,12 @@ def warm_up(n: int = 9, p: int = 11) -> None:
     xa = actuator_advance(np.zeros(p), ones_p, kind, 0.1 * ones_p, ones_p, 0.01, 10)
     actuator_output(xa, kind, ones_p)
     actuator_inverse(xa, 0.5 * ones_p, lo, hi, kind, 0.1 * ones_p, ones_p, 0.01, 10)
+    saturated_mask(xa, lo, hi, 0.1 * ones_p)
+    if allocator:
+        # Imported here: core imports this module (the step's types come from there).
+        from uvms_allocator.config import AllocatorConfig
+        from uvms_allocator.core import Allocator
+        from uvms_model import UvmsModel
+        from uvms_msgs_py.paths import model_config_path
+
+        Allocator(UvmsModel.from_yaml(model_config_path()), AllocatorConfig())
