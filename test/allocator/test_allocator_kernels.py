@@ -143,3 +143,60 @@ def test_actuator_model_is_the_plant_kernel_and_inverts(kind):
         reached = kernels.actuator_output(
             kernels.actuator_advance(xa, u_inv, kinds, p1, p2, 0.01, 10), kinds, p2)
         np.testing.assert_allclose(reached, target, rtol=1e-7, atol=1e-6)
+
+
+def _plain_bisection(x, target, lo, hi, alpha, ct, dt, substeps):
+    """The Yoerger inverse as a plain bisection (every midpoint evaluated), one actuator."""
+    kind = np.array([kernels.ACTUATOR_YOERGER], dtype=np.int64)
+    a1, c1 = np.array([alpha]), np.array([ct])
+
+    def output(u):
+        xa = kernels.actuator_advance(np.array([x]), np.array([u]), kind, a1, c1, dt,
+                                      substeps)
+        return kernels.actuator_output(xa, kind, c1)[0]
+
+    a_lo, a_hi = lo, hi
+    for _ in range(60):
+        mid = 0.5 * (a_lo + a_hi)
+        if output(mid) < target:
+            a_lo = mid
+        else:
+            a_hi = mid
+        if a_hi - a_lo <= 1e-12 * (hi - lo):
+            break
+    return min(max(0.5 * (a_lo + a_hi), lo), hi)
+
+
+def test_yoerger_inverse_is_bit_for_bit_the_plain_bisection():
+    """The bisection that skips the midpoints a verified bound decides (issue 17) gives the
+    plain bisection's command exactly: reachable targets, targets beyond either limit,
+    around zero thrust (where the slope vanishes), narrow (max_lead) and wide brackets."""
+    rng = np.random.default_rng(17)
+    lo0, hi0 = np.array(MODEL.actuator_min), np.array(MODEL.actuator_max)
+    nt = P - (N - 6)  # the thrusters (the joints are first-order motors)
+    alpha, ct, dt, sub = 0.064, 0.0162, 0.01, 10
+    kind = np.full(1, kernels.ACTUATOR_YOERGER, dtype=np.int64)
+    checked = 0
+    for case in range(120):
+        i = case % nt
+        lo, hi = float(lo0[i]), float(hi0[i])
+        x = float(rng.uniform(-100.0, 100.0)) if case % 4 else float(rng.uniform(-1, 1))
+        reach = [kernels.actuator_output(kernels.actuator_advance(
+            np.array([x]), np.array([b]), kind, np.array([alpha]), np.array([ct]), dt, sub),
+            kind, np.array([ct]))[0] for b in (lo, hi)]
+        pick = case % 5
+        target = {0: reach[0] - 5.0, 1: reach[1] + 5.0, 2: float(rng.uniform(-0.5, 0.5))}.get(
+            pick, float(reach[0] + rng.uniform(0.0, 1.0) * (reach[1] - reach[0])))
+        if case % 3 == 0:  # the max_lead cap: a bracket around the target
+            lead = float(rng.uniform(0.01, 0.3)) * 0.5 * (hi - lo)
+            lo, hi = max(lo, target - lead), min(hi, target + lead)
+            if lo >= hi:
+                continue
+        got = kernels.actuator_inverse(np.array([x]), np.array([target]), np.array([lo]),
+                                       np.array([hi]), kind, np.array([alpha]),
+                                       np.array([ct]), dt, sub)[0]
+        want = _plain_bisection(x, target, lo, hi, alpha, ct, dt, sub)
+        assert got == want, (case, x, target, lo, hi, got, want)
+        checked += 1
+    assert checked >= 100
+

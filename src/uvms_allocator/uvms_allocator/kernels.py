@@ -25,6 +25,7 @@ Units: thrust N, joint torque N m; ``eta`` maps efforts to generalized accelerat
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numba
@@ -400,6 +401,87 @@ def _yoerger_advance(x: float, u: float, alpha: float, ct: float, hs: float,
 
 
 @_jit
+def _yoerger_output_slope(x: float, u: float, alpha: float, ct: float, hs: float,
+                          substeps: int) -> Any:
+    """Return the output ``C_t Omega |Omega|`` after :func:`_yoerger_advance` and ``d/du``.
+
+    The RK4 steps with their forward sensitivity ``s = dOmega/du`` (``ds/dt = -2 alpha
+    |Omega| s + alpha / C_t``); only the starting guess of :func:`_yoerger_inverse`.
+    """
+    xi, sv = x, 0.0
+    du = alpha / ct
+    for _ in range(substeps):
+        k1 = _yoerger_rate(xi, u, alpha, ct)
+        d1 = du - 2.0 * alpha * abs(xi) * sv
+        x2, s2 = xi + 0.5 * hs * k1, sv + 0.5 * hs * d1
+        k2 = _yoerger_rate(x2, u, alpha, ct)
+        d2 = du - 2.0 * alpha * abs(x2) * s2
+        x3, s3 = xi + 0.5 * hs * k2, sv + 0.5 * hs * d2
+        k3 = _yoerger_rate(x3, u, alpha, ct)
+        d3 = du - 2.0 * alpha * abs(x3) * s3
+        x4, s4 = xi + hs * k3, sv + hs * d3
+        k4 = _yoerger_rate(x4, u, alpha, ct)
+        d4 = du - 2.0 * alpha * abs(x4) * s4
+        xi += hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        sv += hs / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+    return ct * xi * abs(xi), 2.0 * ct * abs(xi) * sv
+
+
+@_jit
+def _yoerger_below(x: float, u: float, target: float, alpha: float, ct: float, hs: float,
+                   substeps: int) -> bool:
+    """Whether the Yoerger output after the period with command ``u`` is below ``target``."""
+    xi = _yoerger_advance(x, u, alpha, ct, hs, substeps)
+    return ct * xi * abs(xi) < target
+
+
+@_jit
+def _yoerger_inverse(x: float, target: float, lo: float, hi: float, alpha: float, ct: float,
+                     hs: float, substeps: int) -> float:
+    """Bisection for the Yoerger command in ``[lo, hi]`` whose output is ``target``.
+
+    The output is increasing in the command, so a command ``u_m`` verified below the
+    target (``u_p`` verified at or above it) decides every midpoint on its side without
+    evaluating it: the same midpoints, decisions and result as the plain bisection, with
+    the evaluations only within ``2 delta`` of a Newton estimate (``delta = 1e-11`` of
+    the range; its margin ``delta dy/du`` is orders above the rounding of the output).
+    """
+    rng = hi - lo
+    u = min(max(target, lo), hi)
+    for _ in range(8):  # Newton on the output (a guess only: verified below)
+        y, dy = _yoerger_output_slope(x, u, alpha, ct, hs, substeps)
+        if not (dy > 0.0 and math.isfinite(y)):
+            break
+        un = min(max(u - (y - target) / dy, lo), hi)
+        done = abs(un - u) <= 1e-13 * rng
+        u = un
+        if done:
+            break
+    delta = 1e-11 * rng
+    u_m, u_p = u - delta, u + delta
+    if not _yoerger_below(x, u_m, target, alpha, ct, hs, substeps):
+        u_m = -np.inf
+    if _yoerger_below(x, u_p, target, alpha, ct, hs, substeps):
+        u_p = np.inf
+    a_lo, a_hi = lo, hi
+    for _ in range(60):
+        mid = 0.5 * (a_lo + a_hi)
+        if mid <= u_m:
+            below = True
+        elif mid >= u_p:
+            below = False
+        else:
+            below = _yoerger_below(x, mid, target, alpha, ct, hs, substeps)
+        if below:
+            a_lo = mid
+        else:
+            a_hi = mid
+        if a_hi - a_lo <= 1e-12 * rng:
+            break
+    return 0.5 * (a_lo + a_hi)
+
+
+@_jit
 def actuator_advance(x: FloatArray, u: FloatArray, kind: NDArray[np.int64],
                      p1: FloatArray, p2: FloatArray, dt: float, substeps: int) -> FloatArray:
     """Return the actuator states after ``dt`` (s) with the commands ``u`` held.
@@ -453,17 +535,7 @@ def actuator_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: Floa
             a = np.exp(-dt / p1[i])
             ui = (target[i] - x[i] * a) / (1.0 - a)
         elif kind[i] == ACTUATOR_YOERGER:
-            a_lo, a_hi = lo[i], hi[i]
-            for _ in range(60):
-                mid = 0.5 * (a_lo + a_hi)
-                xi = _yoerger_advance(x[i], mid, p1[i], p2[i], hs, substeps)
-                if p2[i] * xi * abs(xi) < target[i]:
-                    a_lo = mid
-                else:
-                    a_hi = mid
-                if a_hi - a_lo <= 1e-12 * (hi[i] - lo[i]):
-                    break
-            ui = 0.5 * (a_lo + a_hi)
+            ui = _yoerger_inverse(x[i], target[i], lo[i], hi[i], p1[i], p2[i], hs, substeps)
         else:
             ui = target[i]
         u[i] = min(max(ui, lo[i]), hi[i])
