@@ -129,11 +129,10 @@ def test_every_exception_of_a_step_becomes_the_safe_output(monkeypatch):
     def boom(*_a, **_k):
         raise ZeroDivisionError('float division by zero')
 
-    monkeypatch.setattr(core.kernels, 'law_rhs', boom)
+    monkeypatch.setattr(core.kernels, 'control_step', boom)  # the step's compiled call
     out = alloc.step(0.01, Q0, np.zeros(N))
     assert out.status.safe_output and 'ZeroDivisionError' in out.status.reason
     assert out.command[2] == 0.0 and np.all(np.isfinite(out.command))
-    monkeypatch.setattr(alloc.model, 'control_terms', boom)
     monkeypatch.setattr(core.kernels, 'actuator_advance', boom)  # the safe path fails too
     out = alloc.step(0.02, Q0, np.zeros(N))
     assert out.status.safe_output and np.all(out.command == 0.0)
