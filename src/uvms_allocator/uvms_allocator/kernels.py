@@ -16,6 +16,11 @@ kernels against the references, closed forms and SciPy.
 - :func:`actuator_advance`, :func:`actuator_inverse`: the plant's actuator models
   (first-order lag; Yoerger, Cooke & Slotine 1990), predicted and inverted over a period.
 - :func:`quintic_eval`: the plan's quintic Hermite segment.
+- :func:`control_step`: the whole compiled step of ``Allocator`` (issue 17: one call per
+  period): :func:`law_target` (the model's Eq. 13 terms from
+  ``uvms_model.kernels.evaluate`` on ``UvmsModel.kernel_arrays()``, twice),
+  :func:`allocate` (:func:`weighted_terms`, the baseline or
+  :func:`priority_allocation`), the actuator inversion, :func:`saturated_mask`.
 
 ``cache=True``: compiled once per install into numba's cache, loaded in well under a
 second afterwards; ``Allocator`` calls :func:`warm_up` at construction. No ROS here.
