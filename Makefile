@@ -75,11 +75,16 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
 	    echo "   file list changed (or first build): clean build"; rm -rf build install; fi
 	$(COLCON_BUILD)
 	@echo "== compiling the model, planner and allocator kernels into numba's cache (a few minutes after a kernel change)"
-	$(IN_INSTALL) $(VPY) -c 'from uvms_model import UvmsModel; \
+	@# two processes, one per core: the allocator's kernels (independent of the model's)
+	@# beside the model's and then the planner's (which call the model's kernels, so they
+	@# share one process and never write the same cache entry concurrently)
+	$(IN_INSTALL) $(VPY) -c 'from uvms_allocator import kernels; kernels.warm_up()' & \
+	    alloc=$$!; \
+	  $(IN_INSTALL) $(VPY) -c 'from uvms_model import UvmsModel; \
 	    from uvms_msgs_py.paths import model_config_path; \
 	    model = UvmsModel.from_yaml(model_config_path()); model.warm_up(); \
-	    import uvms_planner; uvms_planner.warm_up(model); \
-	    from uvms_allocator import kernels; kernels.warm_up()'
+	    import uvms_planner; uvms_planner.warm_up(model)'; \
+	  wait $$alloc
 	touch $@
 
 build: setup

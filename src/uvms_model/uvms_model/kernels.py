@@ -54,9 +54,19 @@ _PITCH_SINGULAR_COS = 1e-3
 # (caught by those checks) instead of a Python exception branch in every division.
 _FASTMATH = {"contract", "reassoc", "nsz", "arcp"}
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=_FASTMATH)
-# small helpers are inlined at the numba IR level: no call overhead, no array-view refcounts
+# Small helpers (a few dozen scalar operations) are inlined at the numba IR level: no call
+# overhead, no array-view refcounts. The big ones (kinematics, RNEA, CRBA, the Cholesky
+# solve, forward dynamics) are plain compiled functions that every public kernel calls:
+# numba types and lowers them once per process instead of once per caller (IR inlining
+# made the first-time compile about twice as long; docs/model.md, "Compile time").
 _jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=_FASTMATH,
                          inline="always")
+# The flags passed to the shared helpers as typed values, not Python literals: a literal
+# argument (``TERM_ALL``, ``False``) makes numba compile a separate specialization of the
+# callee for each value.
+_TERMS_ALL = np.int64(TERM_ALL)
+_INERTIAL = np.bool_(True)
+_NO_INERTIAL = np.bool_(False)
 
 
 @_jit
@@ -333,7 +343,7 @@ def _force_to_parent_row(xforms: np.ndarray, b: int, arr: np.ndarray) -> None:
         px * fy - py * fx
 
 
-@_jit_inline
+@_jit
 def kinematics(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, ee: np.ndarray,
                xforms: np.ndarray, rot_world: np.ndarray, pos_world: np.ndarray) -> None:
     """Forward kinematics of every body and of the end effector.
@@ -377,6 +387,10 @@ def kinematics(q: np.ndarray, tree: np.ndarray, axes: np.ndarray, ee: np.ndarray
                     r2 * xforms[b, 2, j]
             pos_world[b, i] = pos_world[parent, i] + r0 * xforms[b, 3, 0] + \
                 r1 * xforms[b, 3, 1] + r2 * xforms[b, 3, 2]
+
+
+# the same function inlined at the IR level into the forward dynamics (_forward_dynamics_into)
+kinematics_inline = _jit_inline(kinematics.py_func)
 
 
 @_jit_inline
@@ -464,7 +478,7 @@ def rnea(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
     return tau
 
 
-@_jit_inline
+@_jit
 def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
                axes: np.ndarray, inertia: np.ndarray, restoring: np.ndarray,
                drag6: np.ndarray, strip: np.ndarray, gravity_dir: np.ndarray,
@@ -598,6 +612,10 @@ def _rnea_into(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.ndarray,
         tau[k] = force[0, k]
 
 
+# the same function inlined at the IR level into the forward dynamics (_forward_dynamics_into)
+_rnea_into_inline = _jit_inline(_rnea_into.py_func)
+
+
 @_jit
 def crba(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
          xforms: np.ndarray) -> np.ndarray:
@@ -612,7 +630,7 @@ def crba(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
     return m
 
 
-@_jit_inline
+@_jit
 def _crba_into(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                xforms: np.ndarray, comp: np.ndarray, m: np.ndarray) -> None:
     """:func:`crba` into ``m`` with scratch ``comp`` (at least nb, 6, 6)."""
@@ -667,7 +685,11 @@ def _crba_into(tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                 m[5, i] = m[i, 5] = c5
 
 
-@_jit_inline
+# the same function inlined at the IR level into the forward dynamics (_forward_dynamics_into)
+_crba_into_inline = _jit_inline(_crba_into.py_func)
+
+
+@_jit
 def _cholesky_solve_inplace(m: np.ndarray, x: np.ndarray) -> None:
     """Solve ``m x = b`` (``b`` given in ``x``) by a block Cholesky factorization ``m = U^T U``.
 
@@ -807,6 +829,10 @@ def _cholesky_solve_inplace(m: np.ndarray, x: np.ndarray) -> None:
     x[5] = z5
 
 
+# the same function inlined at the IR level into the forward dynamics (_forward_dynamics_into)
+_cholesky_solve_inplace_inline = _jit_inline(_cholesky_solve_inplace.py_func)
+
+
 @_jit
 def velocity_transform(q: np.ndarray) -> np.ndarray:
     """``B(q)`` of Eq. 11: ``qdot = B w``, ``B = diag(R(Theta), T(Theta), I_n)``."""
@@ -895,7 +921,7 @@ def _fd_work(nb: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, n
             buf[o6:].reshape((nb + 5, nb + 5)))
 
 
-@_jit_inline
+@_jit
 def _forward_dynamics_into(q: np.ndarray, w: np.ndarray, forces: np.ndarray,
                            tree: np.ndarray, axes: np.ndarray, inertia: np.ndarray,
                            restoring: np.ndarray, drag6: np.ndarray, strip: np.ndarray,
@@ -904,16 +930,17 @@ def _forward_dynamics_into(q: np.ndarray, w: np.ndarray, forces: np.ndarray,
                            current: np.ndarray) -> None:
     """Eq. 10 into ``out`` using the scratch arrays ``ws`` of :func:`_fd_work`."""
     xforms, rot_world, pos_world, work, small, comp, m = ws
-    kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
-    _rnea_into(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
-               rot_world, TERM_ALL, False, work, small, out, added, current)
-    _crba_into(tree, axes, inertia, xforms, comp, m)
+    kinematics_inline(q, tree, axes, ee, xforms, rot_world, pos_world)
+    _rnea_into_inline(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir,
+                      xforms, rot_world, _TERMS_ALL, _NO_INERTIAL, work, small, out, added,
+                      current)
+    _crba_into_inline(tree, axes, inertia, xforms, comp, m)
     for i in range(out.shape[0]):
         s = -out[i]
         for j in range(forces.shape[0]):
             s += act[i, j] * forces[j]
         out[i] = s
-    _cholesky_solve_inplace(m, out)
+    _cholesky_solve_inplace_inline(m, out)
 
 
 @_jit_inline
@@ -1019,7 +1046,7 @@ def evaluate(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
     xi = rnea(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
-              rot_world, TERM_ALL, False, added, current)
+              rot_world, _TERMS_ALL, _NO_INERTIAL, added, current)
     m = crba(tree, axes, inertia, xforms)
     bmat = velocity_transform(q)
     minv = np.linalg.inv(m)
@@ -1191,7 +1218,7 @@ def bias(q: np.ndarray, w: np.ndarray, tree: np.ndarray, axes: np.ndarray,
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
     return rnea(q, w, w, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
-                rot_world, terms, False, added, current)
+                rot_world, terms, _NO_INERTIAL, added, current)
 
 
 @_jit
@@ -1209,7 +1236,7 @@ def inverse_dynamics(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.nd
     pos_world = np.empty((nb + 1, 3))
     kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
     return rnea(q, w, wdot, tree, axes, inertia, restoring, drag6, strip, gravity_dir, xforms,
-                rot_world, TERM_ALL, True, added, current)
+                rot_world, _TERMS_ALL, _INERTIAL, added, current)
 
 
 # ---------------------------------------------------------------------- plant with actuators

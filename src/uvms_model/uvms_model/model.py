@@ -141,8 +141,10 @@ class UvmsModel:
         self._act = act
         self._added = added
         self._no_current = np.zeros(3)
+        # read-only, all of them: one compiled signature per kernel (a writable array is
+        # another numba type; the plant's packed constants are read-only views)
         for arr in (tree, axes, inertia, restoring, drag6, strip, ee, act, added,
-                    self._no_current):
+                    self._gravity_dir, self._no_current):
             arr.setflags(write=False)
         self.n_actuators = p
         self.actuator_names: tuple[str, ...] = tuple(

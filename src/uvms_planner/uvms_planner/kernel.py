@@ -15,6 +15,9 @@ import numpy as np
 from uvms_model import kernels as mk
 
 _jit = numba.njit(cache=True, nogil=True)
+# the model's drag-term mask as a typed value: a Python-int literal would make numba compile
+# a separate specialization of the model's bias kernel (and of its RNEA) for it
+_TERM_DRAG = np.int64(mk.TERM_DRAG)
 
 POLICY_REASSIGN = 0
 POLICY_FILTER = 1
@@ -342,7 +345,7 @@ def _drag_power(q: np.ndarray, qd: np.ndarray, tree: np.ndarray, axes: np.ndarra
                 strip: np.ndarray, ee: np.ndarray, gdir: np.ndarray, added: np.ndarray,
                 current: np.ndarray) -> float:
     w = _mv(mk.velocity_transform_inverse(q), qd)
-    d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, mk.TERM_DRAG,
+    d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, _TERM_DRAG,
                 added, current)
     return float(np.sum(w * d))
 
@@ -365,10 +368,10 @@ def drag_gradient(q: np.ndarray, qd: np.ndarray, position_time: float, tree: np.
     """
     binv = mk.velocity_transform_inverse(q)
     w = _mv(binv, qd)
-    d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, mk.TERM_DRAG,
+    d = mk.bias(q, w, tree, axes, inertia, restoring, drag6, strip, ee, gdir, _TERM_DRAG,
                 added, current)
     d2 = mk.bias(q, 2.0 * w, tree, axes, inertia, restoring, drag6, strip, ee, gdir,
-                 mk.TERM_DRAG, added, current)
+                 _TERM_DRAG, added, current)
     # d = d_lin + d_quad, degree 1 and 2 in w: (dd/dw) w = d_lin + 2 d_quad = d(2w) / 2
     gw = d + 0.5 * d2
     g = _mtv(binv, gw)
