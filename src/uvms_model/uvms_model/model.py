@@ -486,9 +486,11 @@ class UvmsModel:
     def warm_up(self) -> None:
         """Call every kernel once so that numba compiles (or loads from its cache) now.
 
-        The first process after an install compiles for about 30 s and writes the cache
-        next to the modules (or to ``NUMBA_CACHE_DIR``); later processes load it in well
-        under a second. ``make setup`` calls this so that nodes start fast.
+        The first process after an install compiles for about a minute of CPU (the
+        shared helpers once, then each entry point; ``docs/model.md``, "Compile time") and
+        writes the cache next to the modules (or to ``NUMBA_CACHE_DIR``); later processes
+        load it in well under a second. ``make setup`` calls this so that nodes start
+        fast.
         """
         q = np.zeros(self.dof)
         w = np.zeros(self.dof)
