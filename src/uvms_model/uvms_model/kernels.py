@@ -35,6 +35,8 @@ Packed parameters (built by :mod:`uvms_model.model`)
 
 from __future__ import annotations
 
+from typing import cast
+
 import numba
 import numpy as np
 
@@ -63,10 +65,10 @@ _jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=_
                          inline="always")
 # The flags passed to the shared helpers as typed values, not Python literals: a literal
 # argument (``TERM_ALL``, ``False``) makes numba compile a separate specialization of the
-# callee for each value.
-_TERMS_ALL = np.int64(TERM_ALL)
-_INERTIAL = np.bool_(True)
-_NO_INERTIAL = np.bool_(False)
+# callee for each value. (Cast for mypy: the kernels take them as int and bool.)
+_TERMS_ALL = cast(int, np.int64(TERM_ALL))
+_INERTIAL = cast(bool, np.bool_(True))
+_NO_INERTIAL = cast(bool, np.bool_(False))
 
 
 @_jit

@@ -9,6 +9,8 @@ per model call.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numba
 import numpy as np
 
@@ -17,7 +19,7 @@ from uvms_model import kernels as mk
 _jit = numba.njit(cache=True, nogil=True)
 # the model's drag-term mask as a typed value: a Python-int literal would make numba compile
 # a separate specialization of the model's bias kernel (and of its RNEA) for it
-_TERM_DRAG = np.int64(mk.TERM_DRAG)
+_TERM_DRAG = cast(int, np.int64(mk.TERM_DRAG))  # cast for mypy: the kernel takes an int
 
 POLICY_REASSIGN = 0
 POLICY_FILTER = 1
