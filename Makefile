@@ -1,6 +1,6 @@
 # UVMS workspace: one-command setup, demo, lint, tests and benchmarks.
-#   make demo    set up everything (first time ~6 min), run the paper's Sec. 3 -> runs/demo/
-#   make test    set up everything needed (first time ~6 min), lint, run the test suite
+#   make demo    set up everything (first time ~3 min), run the paper's Sec. 3 -> runs/demo/
+#   make test    set up everything needed (first time ~3 min), lint, run the test suite
 #   make setup   .venv + colcon build of src/ into install/   make bench  -> benchmarks/RESULTS.md
 #   make campaign  the fault campaign (docs/robustness.md) -> runs/campaign/faults/
 SHELL := /bin/bash
@@ -74,7 +74,7 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
 	@if ! ls install/.uvms-build-* >/dev/null 2>&1 || [ -n "$$(ls install/.uvms-build-* 2>/dev/null | grep -v '$(SRC_HASH)$$')" ]; then \
 	    echo "   file list changed (or first build): clean build"; rm -rf build install; fi
 	$(COLCON_BUILD)
-	@echo "== compiling the model, planner and allocator kernels into numba's cache (a few minutes after a kernel change)"
+	@echo "== compiling the model, planner and allocator kernels into numba's cache (about 2 minutes after a kernel change)"
 	@# two processes, one per core: the allocator's kernels (independent of the model's)
 	@# beside the model's and then the planner's (which call the model's kernels, so they
 	@# share one process and never write the same cache entry concurrently)
