@@ -141,8 +141,10 @@ class UvmsModel:
         self._act = act
         self._added = added
         self._no_current = np.zeros(3)
+        # read-only, all of them: one compiled signature per kernel (a writable array is
+        # another numba type; the plant's packed constants are read-only views)
         for arr in (tree, axes, inertia, restoring, drag6, strip, ee, act, added,
-                    self._no_current):
+                    self._gravity_dir, self._no_current):
             arr.setflags(write=False)
         self.n_actuators = p
         self.actuator_names: tuple[str, ...] = tuple(
@@ -484,9 +486,11 @@ class UvmsModel:
     def warm_up(self) -> None:
         """Call every kernel once so that numba compiles (or loads from its cache) now.
 
-        The first process after an install compiles for about 30 s and writes the cache
-        next to the modules (or to ``NUMBA_CACHE_DIR``); later processes load it in well
-        under a second. ``make setup`` calls this so that nodes start fast.
+        The first process after an install compiles for about a minute of CPU (the
+        shared helpers once, then each entry point; ``docs/model.md``, "Compile time") and
+        writes the cache next to the modules (or to ``NUMBA_CACHE_DIR``); later processes
+        load it in well under a second. ``make setup`` calls this so that nodes start
+        fast.
         """
         q = np.zeros(self.dof)
         w = np.zeros(self.dof)
