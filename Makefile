@@ -75,9 +75,14 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
 	    echo "   file list changed (or first build): clean build"; rm -rf build install; fi
 	$(COLCON_BUILD)
 	@echo "== compiling the model, planner and allocator kernels into numba's cache (about 2 minutes after a kernel change)"
-	@# two processes, one per core: the allocator's kernels (independent of the model's)
-	@# beside the model's and then the planner's (which call the model's kernels, so they
-	@# share one process and never write the same cache entry concurrently)
+	@# numba keys a cache on its own source file only, and the allocator's and planner's
+	@# kernels compile the model's into theirs: a newer model kernel file drops their caches.
+	@model_kernels="$$(ls install/uvms_model/lib/python*/site-packages/uvms_model/kernels.py)"; \
+	  find install/uvms_allocator install/uvms_planner \( -name '*.nbi' -o -name '*.nbc' \) \
+	    ! -newer "$$model_kernels" -delete
+	@# two processes, one per core: the allocator's kernels beside the model's and then the
+	@# planner's (the allocator's step calls the model's evaluate; a lost cache-index entry
+	@# of a concurrent write costs a recompile later, never a wrong result)
 	$(IN_INSTALL) $(VPY) -c 'from uvms_allocator import kernels; kernels.warm_up()' & \
 	    alloc=$$!; \
 	  $(IN_INSTALL) $(VPY) -c 'from uvms_model import UvmsModel; \

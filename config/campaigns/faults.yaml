@@ -10,6 +10,8 @@ campaign:
   # once, as the base scenario plans it (common_period: true), and every cell runs at it.
   scenario: paper_square_feasible
   common_period: true
+  # plan_lp_bound: false (default): the planner's LP bound, 90 % of a plan's time, is not
+  # computed for the cells (no cell number reads it; docs/robustness.md).
   methods: [udmp_partial, cmp]
   seeds: [1, 2, 3]
   # Recovery: time after the first fault until the end-effector error stays within this

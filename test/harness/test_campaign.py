@@ -58,6 +58,9 @@ def test_shipped_campaign_expands_to_the_issue_matrix():
         s = c.scenario['scenario']
         assert s['methods'] == [c.method] and s['noise']['seed'] == c.seed
         assert s['time_scaling'] == 'none' and s['path']['period_s'] == 25.0
+        # the plan's LP bound is off (no cell number reads it), the base's overrides kept
+        assert s['planner']['feasibility']['bound_lp'] is False
+        assert s['planner']['lead.in_periods'] == 0.15
         for e in s['events']:  # on the 10 ms control grid, inside the run
             assert 0.0 < e['at'] < 30.0
             assert abs(e['at'] * 100.0 - round(e['at'] * 100.0)) < 1e-9
@@ -85,6 +88,8 @@ def test_shipped_campaign_expands_to_the_issue_matrix():
      'campaign.methods[0]'),
     ({'scenario': 'SMOKE', 'common_period': 'sometimes', 'faults': [{'class': 'single'}]},
      'campaign.common_period'),
+    ({'scenario': 'SMOKE', 'plan_lp_bound': 1, 'faults': [{'class': 'single'}]},
+     'campaign.plan_lp_bound'),
     ({'scenario': 'SMOKE', 'faults': []}, 'campaign.faults'),
     ({'scenario': 'SMOKE', 'recovery_band_m': -1, 'faults': [{'class': 'single'}]},
      'campaign.recovery_band_m'),

@@ -96,6 +96,7 @@ class CampaignSpec:
     recovery_band_m: float
     cell_timeout_s: float
     common_period: bool
+    plan_lp_bound: bool = False  # the planner's min-max LP bound in each cell's plan
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -238,7 +239,7 @@ def load_campaign(path: str | Path) -> CampaignSpec:
         raise CampaignError(f'{p}: needs one top-level key `campaign` (a mapping)')
     c = data['campaign']
     known = {'description', 'scenario', 'methods', 'seeds', 'faults', 'recovery_band_m',
-             'cell_timeout_s', 'common_period'}
+             'cell_timeout_s', 'common_period', 'plan_lp_bound'}
     unknown = sorted(set(c) - known)
     if unknown:
         raise _fail(f'campaign.{unknown[0]}', f'unknown key (known: {", ".join(sorted(known))})')
@@ -267,9 +268,12 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     common = c.get('common_period', True)
     if not isinstance(common, bool):
         raise _fail('campaign.common_period', f'must be true or false (got {common!r})')
+    lp = c.get('plan_lp_bound', False)
+    if not isinstance(lp, bool):
+        raise _fail('campaign.plan_lp_bound', f'must be true or false (got {lp!r})')
     cases = _fault_cases(c.get('faults'), actuators or ())
     return CampaignSpec(p.stem, p, base_doc, base_path.stem, tuple(methods), tuple(seeds),
-                        cases, float(band), float(timeout), common)
+                        cases, float(band), float(timeout), common, lp)
 
 
 # --- cells ---------------------------------------------------------------------------------
@@ -308,6 +312,13 @@ def expand(spec: CampaignSpec, run_end_s: float, period_s: float | None,
                 if period_s is not None:
                     s['time_scaling'] = 'none'
                     s['path'] = {**s['path'], 'period_s': float(period_s)}
+                if not spec.plan_lp_bound:
+                    # The LP bound is a number of the plan's report (about 90 % of a
+                    # plan's time, 13 s here); no cell number reads it.
+                    planner = dict(s.get('planner') or {})
+                    planner['feasibility'] = {**(planner.get('feasibility') or {}),
+                                              'bound_lp': False}
+                    s['planner'] = planner
                 cells.append(Cell(_cell_id(case, method, seed), case.fault_class, case.label,
                                   method, int(seed), doc, mode))
     return cells
