@@ -291,7 +291,12 @@ def test_silent_controller_zeroes_the_actuators_when_configured(processes, probe
                 'the missed deadline counted')
     assert sim_values(diag)[1]['command_timeout_action'] == 'zero'
     if mode == 'realtime':
-        assert sim_values(diag)[1]['controller_silent'] == 'yes'
+        # The status that says so is the next one published after the timeout (1 Hz): the
+        # one read above may be older, and a late answer before the silence already counts
+        # a missed deadline in real time.
+        ut.wait_for(lambda: sim_values(diag)[1].get('controller_silent') == 'yes', 30,
+                    'controller_silent on /diagnostics',
+                    on_timeout=lambda: str(sim_values(diag)[1]))
     echo.enabled.set()
     ut.wait_for(lambda: efforts()[0] == 30.0, 30, 'commands taken again',
                 on_timeout=processes.report)

@@ -254,7 +254,7 @@ class Allocator:
         self._act_model = (np.ascontiguousarray(self._kind, dtype=np.int64), f64(self._p1),
                            f64(self._p2), f64(self._lead), int(self._substeps))
         self._T = float(self._T)
-        kernels.warm_up(n, p, allocator=False)  # compile or load from numba's cache now
+        kernels.warm_up(n, p)  # compile or load from numba's cache now
         self._warm_up_step()
 
     def _warm_up_step(self) -> None:

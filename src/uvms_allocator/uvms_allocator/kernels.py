@@ -765,12 +765,12 @@ def quintic_eval(c: FloatArray, s: float) -> Any:
     return q, qd, qdd, qddd
 
 
-def warm_up(n: int = 9, p: int = 11, allocator: bool = True) -> None:
+def warm_up(n: int = 9, p: int = 11, model: Any = None) -> None:
     """Call every kernel once (numba compiles them or loads them from its cache).
 
-    With ``allocator`` (``make setup``) also :func:`control_step`, through an
-    ``Allocator`` of the installed default model (its argument types include the
-    model's packed arrays); ``Allocator`` itself warms it at construction.
+    With a ``model`` (a :class:`uvms_model.UvmsModel`; ``make setup`` passes the installed
+    one) also :func:`control_step`, through an ``Allocator`` of it (its argument types
+    include the model's packed arrays); ``Allocator`` itself warms it at construction.
     """
     rng = np.random.default_rng(0)
     eta = rng.standard_normal((n, p))
@@ -794,11 +794,9 @@ def warm_up(n: int = 9, p: int = 11, allocator: bool = True) -> None:
     actuator_output(xa, kind, ones_p)
     actuator_inverse(xa, 0.5 * ones_p, lo, hi, kind, 0.1 * ones_p, ones_p, 0.01, 10)
     saturated_mask(xa, lo, hi, 0.1 * ones_p)
-    if allocator:
+    if model is not None:
         # Imported here: core imports this module (the step's types come from there).
         from uvms_allocator.config import AllocatorConfig
         from uvms_allocator.core import Allocator
-        from uvms_model import UvmsModel
-        from uvms_msgs_py.paths import model_config_path
 
-        Allocator(UvmsModel.from_yaml(model_config_path()), AllocatorConfig())
+        Allocator(model, AllocatorConfig())
