@@ -187,10 +187,18 @@ def test_campaign_on_a_local_dask_cluster_resumes_and_reports_crashes(tmp_path: 
     again = campaign.run_campaign(spec, out, jobs=1)
     assert again.ran == 0 and again.skipped == 2  # finished cells are not rerun
 
-    # A cell that dies (here: its time limit) is reported, and the campaign completes.
+    # A cell that dies (here: its time limit) is reported, and the campaign completes;
+    # run through a running scheduler's address (`--scheduler`), a LocalCluster on the
+    # loopback interface started here.
+    from distributed import LocalCluster
+
     crash_body = {**body, 'cell_timeout_s': 0.2}
     crash_spec = campaign.load_campaign(_write(tmp_path, crash_body, 'crash.yaml'))
-    crashed = campaign.run_campaign(crash_spec, tmp_path / 'crash', jobs=1)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host='127.0.0.1',
+                      dashboard_address=None, silence_logs=40) as cluster:
+        assert cluster.scheduler_address.startswith('tcp://127.0.0.1:')
+        crashed = campaign.run_campaign(crash_spec, tmp_path / 'crash',
+                                        scheduler=cluster.scheduler_address)
     assert crashed.ran == 2 and len(crashed.crashed) == 2
     assert all('timed out' in r['reason'] for r in crashed.crashed)
     rows = json.loads((tmp_path / 'crash' / 'summary.json').read_text())['by_class']
