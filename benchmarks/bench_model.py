@@ -150,8 +150,12 @@ def run() -> list[dict[str, Any]]:
                             f"{DT * 1e6 / t_batch:.0f}x real time without per-call overhead"})
 
     # Python -> kernel call overhead
-    args = (q, w, forces, model._tree, model._axes, model._inertia, model._restoring,
-            model._drag6, model._strip, model._ee, model._gravity_dir, model._act)
+    tree, axes, inertia, restoring, drag6, strip, ee, gravity_dir, added, current = (
+        model.kernel_arrays())
+    act = model.actuator_matrix()
+    act.setflags(write=False)  # as the model holds it (one compiled signature)
+    args = (q, w, forces, tree, axes, inertia, restoring, drag6, strip, ee, gravity_dir, act,
+            added, current)
     # alternate the two in rounds and take the median of the paired differences: the
     # difference (~1 us) is below the run-to-run drift of either number on a busy host
     pairs = []
@@ -165,12 +169,12 @@ def run() -> list[dict[str, Any]]:
 
     @numba.njit
     def _empty(a: Any, b: Any, c: Any, d: Any, e: Any, f: Any, g: Any, h: Any, i: Any,
-               j: Any, l: Any, m: Any) -> float:  # noqa: E741
+               j: Any, l: Any, m: Any, n: Any, o: Any) -> float:  # noqa: E741
         return 0.0
 
     _empty(*args)
     t_dispatch = per_call_us(lambda: _empty(*args))
-    rows.append({"name": "numba dispatch, empty kernel with forward_dynamics' 12 array args",
+    rows.append({"name": "numba dispatch, empty kernel with forward_dynamics' 14 array args",
                  "value": t_dispatch, "unit": "us/call",
                  "note": "type-dispatch + argument unboxing floor of any kernel call"})
     rows.append({"name": "UvmsModel wrapper overhead (forward_dynamics)",
