@@ -328,3 +328,32 @@ def test_a_worker_that_dies_fails_its_cell_and_the_campaign_goes_on(tmp_path: Pa
     stored = json.loads((campaign.cell_dir(tmp_path / 'out', campaign.expand(
         spec, 1.0, None)[0]) / campaign.RESULT_FILE).read_text())
     assert stored['status'] == 'crashed' and stored['seed'] == 4
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_ctrl_c_stops_a_campaign_with_one_line(tmp_path: Path):
+    """SIGINT during the base scenario's period search: exit 130, one line, no traceback."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    out = tmp_path / 'out'
+    env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    proc = subprocess.Popen(['uvms', 'campaign', str(FAULTS), '--out',
+                             str(out), '--no-progress'], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        ut.wait_for(lambda: out.is_dir() or proc.poll() is not None, timeout_s=120,
+                    what='the campaign folder (the period search begins)')
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, (stdout, stderr)
+    assert 'Traceback' not in stderr, stderr
+    assert stderr.strip().splitlines()[-1] == (
+        'uvms campaign: interrupted; the finished cells are kept: run it again to resume')

@@ -165,7 +165,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.verb is None:
         parser.print_help()
         return 0
-    error = args.func(args)
+    try:
+        error = args.func(args)
+    except KeyboardInterrupt:  # Ctrl-C: a one-line answer, the shell's exit code for it
+        hint = ('; the finished cells are kept: run it again to resume'
+                if args.verb == 'campaign' else '')
+        print(f'uvms {args.verb}: interrupted{hint}', file=sys.stderr)
+        return 130
     if error:
         print(f'uvms {args.verb}: {error}', file=sys.stderr)
         return 1
