@@ -341,9 +341,12 @@ def test_ctrl_c_stops_a_campaign_with_one_line(tmp_path: Path):
 
     out = tmp_path / 'out'
     env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    # SIGINT as a terminal delivers it: a test run started in the background inherits
+    # SIGINT ignored, and Python then (rightly) installs no KeyboardInterrupt handler.
     proc = subprocess.Popen(['uvms', 'campaign', str(FAULTS), '--out',
                              str(out), '--no-progress'], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         ut.wait_for(lambda: out.is_dir() or proc.poll() is not None, timeout_s=120,
                     what='the campaign folder (the period search begins)')
