@@ -68,6 +68,28 @@ DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=N,
                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
+WARM = convert.actuators_to_msg(ACT, np.full(11, -1.0), convert.time_to_msg(0.0))
+
+
+def subscribed_and_warm(processes, diag, applied, pubs) -> None:
+    """Wait until the recorder reads ``pubs`` and has recorded a warm-up on ``applied``.
+
+    The publisher sees the match before the recorder's reader does (volatile: samples in
+    between are not delivered, TOOLCHAIN.md): warm up with stamp-0 samples until one is
+    recorded, as a harness waits for matched endpoints on both sides.
+    """
+    for p in pubs:
+        ut.wait_for(lambda p=p: p.get_subscription_count() >= 1, what='recorder subscribed',
+                    on_timeout=processes.report)
+    key = f'recorded.{names.ACTUATORS_APPLIED_TOPIC}'
+
+    def warmed():
+        applied.publish(WARM)
+        return int(recorder_values(diag).get(key, '0')) > 0
+
+    ut.wait_for(warmed, timeout_s=30, poll_s=0.1, what='first sample recorded')
+
+
 def record_burst(processes, probe, out, pub_qos=DEEP, rate_hz=None):
     """Start the recorder, publish N actuator messages quickly; wait until recorded."""
     node = probe.node
@@ -84,20 +106,8 @@ def record_burst(processes, probe, out, pub_qos=DEEP, rate_hz=None):
                                        qos.QOS_STREAM)
     diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
     rec = start_recorder(processes, out)
-    for p in (pub, diag_pub, marker_pub):
-        ut.wait_for(lambda p=p: p.get_subscription_count() >= 1, what='recorder subscribed',
-                    on_timeout=processes.report)
+    subscribed_and_warm(processes, diag, pub, (pub, diag_pub, marker_pub))
     key = f'recorded.{names.ACTUATORS_APPLIED_TOPIC}'
-    # The publisher sees the match before the recorder's reader does (volatile: samples in
-    # between are not delivered, TOOLCHAIN.md): warm up with stamp-0 samples until one is
-    # recorded, as a harness waits for matched endpoints on both sides.
-    warm = convert.actuators_to_msg(ACT, np.full(11, -1.0), convert.time_to_msg(0.0))
-
-    def warmed():
-        pub.publish(warm)
-        return int(recorder_values(diag).get(key, '0')) > 0
-
-    ut.wait_for(warmed, timeout_s=30, poll_s=0.1, what='first sample recorded')
     msgs = [convert.actuators_to_msg(ACT, np.full(11, float(k)), convert.time_to_msg(k * 1e-3))
             for k in range(1, N + 1)]
     t0 = time.monotonic()
@@ -248,17 +258,8 @@ def test_bad_messages_are_recorded_as_they_came_and_flagged(processes, probe, tm
     ee = node.create_publisher(PoseStamped, names.GROUND_TRUTH_END_EFFECTOR_TOPIC, DEEP)
     diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
     rec = start_recorder(processes, out)
-    for p in (applied, odo, ee):
-        ut.wait_for(lambda p=p: p.get_subscription_count() >= 1, what='recorder subscribed',
-                    on_timeout=processes.report)
+    subscribed_and_warm(processes, diag, applied, (applied, odo, ee))
     key = f'recorded.{names.ACTUATORS_APPLIED_TOPIC}'
-    warm = convert.actuators_to_msg(ACT, np.full(11, -1.0), convert.time_to_msg(0.0))
-
-    def warmed():
-        applied.publish(warm)
-        return int(recorder_values(diag).get(key, '0')) > 0
-
-    ut.wait_for(warmed, timeout_s=30, poll_s=0.1, what='first sample recorded')
     n_warm = int(recorder_values(diag)[key])
     K = 200
     sent: dict[str, list] = {names.ACTUATORS_APPLIED_TOPIC: [], names.GROUND_TRUTH_ODOMETRY_TOPIC:
@@ -339,7 +340,7 @@ def test_bad_messages_are_recorded_as_they_came_and_flagged(processes, probe, tm
             (conn,) = [c for c in reader.connections if c.topic == topic]
             got = [canonical(bytes(d), conn.msgtype) for _, _, d in reader.messages([conn])]
             want = [canonical(serialize_message(m), conn.msgtype) for m in msgs]
-            zero = canonical(serialize_message(warm), conn.msgtype) \
+            zero = canonical(serialize_message(WARM), conn.msgtype) \
                 if topic == names.ACTUATORS_APPLIED_TOPIC else None
             assert sorted(g for g in got if g != zero) == sorted(want), topic
     run = load_run(out)

@@ -345,7 +345,7 @@ def _actuator_series(topic: str, pairs: list[tuple[float, Any]], bad: Malformed
 
 def _setpoint_series(topic: str, pairs: list[tuple[float, Any]], bad: Malformed
                      ) -> SetpointSeries | None:
-    snames = _common_names([(t, m) for t, m in pairs], 'joint_names')
+    snames = _common_names(pairs, 'joint_names')
 
     def values(msg: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
         names_i, _, q, qd, qdd = convert.setpoint_from_msg(msg)
