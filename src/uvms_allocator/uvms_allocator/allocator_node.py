@@ -42,6 +42,7 @@ from uvms_model import UvmsModel
 from uvms_msgs_py import convert, diagnostics, names, paths, qos
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
+from uvms_msgs_py.streams import StreamEncoders
 
 ROLE = (
     'tracks the plan (third-order model-based law) and allocates thrusts and joint '
@@ -147,6 +148,8 @@ class AllocatorNode(Node):
         self._last_diag = 0.0
         self._last_level_message: tuple[Any, str] = (None, '')
         self._plan_info = 'none'
+        self._streams = StreamEncoders(self.alloc.actuator_names,
+                                       coordinate_names=self.alloc.coordinate_names)
         self.pub_cmd = self.create_publisher(JointState, names.ACTUATORS_COMMAND_TOPIC,
                                              qos.QOS_STREAM_WRITER)
         self.pub_sp = self.create_publisher(JointTrajectory, names.REFERENCE_SETPOINT_TOPIC,
@@ -306,18 +309,19 @@ class AllocatorNode(Node):
             return
         if not math.isfinite(out.t):
             return
-        stamp = convert.time_to_msg(out.t)
-        self.pub_cmd.publish(convert.actuators_to_msg(self.alloc.actuator_names,
-                                                      out.command, stamp))
+        # pre-built CDR: the twin's bytes, without rclpy's message conversion (issue 17)
+        ns = round(float(out.t) * 1e9)  # convert.time_to_msg's rounding
+        if ns < 0:
+            return
+        enc, sb = self._streams, self._streams.stamp(ns)
+        self.pub_cmd.publish(enc.actuators(sb, out.command))
         self.published[names.ACTUATORS_COMMAND_TOPIC] += 1
         q_d, qd_d, qdd_d, _ = out.setpoint
-        self.pub_sp.publish(convert.setpoint_to_msg(self.alloc.coordinate_names, q_d, qd_d,
-                                                    qdd_d, stamp))
+        self.pub_sp.publish(enc.setpoint(sb, q_d, qd_d, qdd_d))
         self.published[names.REFERENCE_SETPOINT_TOPIC] += 1
-        self.pub_wrench.publish(convert.wrench_to_msg(out.wrench, stamp))
+        self.pub_wrench.publish(enc.wrench(sb, out.wrench))
         self.published[names.WRENCH_TOPIC] += 1
-        self.pub_demand.publish(convert.actuators_to_msg(self.alloc.actuator_names,
-                                                         out.demand, stamp))
+        self.pub_demand.publish(enc.actuators(sb, out.demand))
         self.published[names.ACTUATORS_DEMAND_TOPIC] += 1
         if out.status.safe_output:
             self.get_logger().warning(f'safe output: {out.status.reason}',

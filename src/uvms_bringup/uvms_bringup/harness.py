@@ -467,6 +467,11 @@ def run_graph(
             cpu1 = _cpu_snapshot(procs)
             _drain_recorder(h, check, log)
         else:
+            if params[names.SIM_NODE].get('realtime.start_paused', False):
+                # the plan is held: sim time starts now, so the run starts at the plan's 0
+                wait(lambda: _at(paused_at(h.status(names.SIM_NODE)), 0.0),
+                     f'{names.SIM_NODE} to hold t = 0 (realtime.start_paused)')
+                h.trigger(names.SIM_RESUME_SERVICE, check)
             while h.clock() < end:
                 check()
                 now = h.clock()

@@ -156,6 +156,9 @@ def sim_parameters(scenario: Scenario, pause_times: list[float]) -> dict[str, An
         'noise.seed': scenario.noise_seed,
         'model_error.mode': 'nominal',  # the plant is the truth; the controller's model errs
         'lockstep.pause_times_s': [float(t) for t in pause_times],
+        # real time: the clock starts when the harness resumes it, the allocator holding
+        # the plan (planning takes seconds; the plan's t = 0 is the run's)
+        'realtime.start_paused': scenario.timing == 'realtime',
         'fault_report': scenario.fault_detection_delay_s is not None,
         'fault_detection_delay_s': float(scenario.fault_detection_delay_s or 0.0),
     }

@@ -41,7 +41,7 @@ _FROM_SCENARIO: dict[str, dict[str, str]] = {
         'noise.enabled': 'noise.enabled', 'noise.seed': 'noise.seed',
         'fault_report': 'fault_detection_delay_s',
         'fault_detection_delay_s': 'fault_detection_delay_s',
-        'lockstep.pause_times_s': 'events',
+        'lockstep.pause_times_s': 'events', 'realtime.start_paused': 'timing',
     },
     'recorder': {'control_period_s': 'rates.control_hz'},
 }

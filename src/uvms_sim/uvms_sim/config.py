@@ -116,6 +116,7 @@ class SimConfig:
     lockstep_resend_interval_s: float = 0.1
     command_timeout_action: str = 'hold'
     realtime_command_timeout_s: float = 0.2
+    realtime_start_paused: bool = False
     pause_times_s: tuple[float, ...] = ()
     fault_report: bool = True
     fault_detection_delay_s: float = 0.0
@@ -356,6 +357,7 @@ class _Reader:
                                                TIMEOUT_ACTIONS),
             realtime_command_timeout_s=self.number('command_timeout.realtime_s', 0.2, 0.0,
                                                    lo_open=True),
+            realtime_start_paused=self.flag('realtime.start_paused', False),
             pause_times_s=tuple(sorted(pauses)),
             fault_report=report,
             fault_detection_delay_s=delay,

@@ -45,11 +45,12 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from uvms_model import ModelConfigError, UvmsModel
-from uvms_msgs_py import convert, diagnostics, frames, names, paths
+from uvms_msgs_py import diagnostics, frames, names, paths
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
 from uvms_msgs_py.qos import QOS_CLOCK, QOS_STREAM, QOS_STREAM_WRITER
 from uvms_msgs_py.shutdown import make_executor
+from uvms_msgs_py.streams import StreamEncoders
 from uvms_sim import markers
 from uvms_sim.command import CommandValidator
 from uvms_sim.config import (
@@ -140,6 +141,9 @@ PARAMETERS: tuple[tuple[str, Any, str, tuple[float, float] | None, bool, bool], 
      'zero every actuator', None, True, False),
     ('command_timeout.realtime_s', 0.2, 'realtime: seconds (sim) without a new command '
      'before command_timeout.action applies', (1e-3, 1e6), True, False),
+    ('realtime.start_paused', False, 'realtime: hold sim time at 0 (no state out) until '
+     '/sim_node/resume, so a run starts when its controller holds the plan', None, True,
+     False),
     ('lockstep.resend_interval_s', 0.1, 'lockstep: wall seconds between state re-sends',
      (1e-3, 1e6), True, False),
     ('fault_report', True, 'health monitor reports faults to the allocator', None, True, False),
@@ -222,6 +226,7 @@ class SimNode(Node):
         cfg = self.config
         self._dt_ns = round(1e9 / cfg.plant_rate_hz)
         self._joint_names = [n for n in cfg.actuator_names if not n.startswith('thruster_')]
+        self._streams = StreamEncoders(cfg.actuator_names, self._joint_names)
         self._base_efficiency = np.array(cfg.actuator_efficiency)
 
         # counters and lockstep state
@@ -242,6 +247,7 @@ class SimNode(Node):
         self._t_last_publish = 0.0
         self._pauses = list(cfg.pause_times_s)
         self._paused_at: float | None = None
+        self._first_state_due = False  # realtime: resumed, the state of t = 0 not yet out
         self._wall_start: float | None = None
         self._sim_start = 0.0
         self._next_marker_ns = 0
@@ -275,7 +281,13 @@ class SimNode(Node):
             self.create_timer(min(0.01, cfg.lockstep_resend_interval_s / 2.0),
                               self._lockstep_watchdog, clock=steady)
         self.create_timer(1.0, self._report, clock=steady)
-        if cfg.timing_mode == 'realtime':
+        if cfg.timing_mode == 'realtime' and cfg.realtime_start_paused:
+            # sim time stays at 0 until ~/resume: a harness resumes once the controller
+            # holds the plan, so the plan's t = 0 is the run's (planning takes seconds)
+            self._phase, self._paused_at = _PAUSED, self.plant.time
+            self.get_logger().info(f'paused at t = {self.plant.time:.6f} s; call '
+                                   f'{names.SIM_RESUME_SERVICE}')
+        elif cfg.timing_mode == 'realtime':
             self._publish_state(fresh=True)
         else:
             self._start_period()
@@ -322,9 +334,8 @@ class SimNode(Node):
         ground truth, applied efforts, markers), which no one in the loop waits for.
         """
         if fresh:
-            stamp = self._stamp()
             q_m, w_m = self.plant.measure()  # one noise draw per control instant
-            loop = self._loop_messages(stamp, q_m, w_m)
+            loop = self._loop_messages(q_m, w_m)
             for topic, msg in loop:
                 self._publish(topic, msg)
             now = time.monotonic()
@@ -334,7 +345,7 @@ class SimNode(Node):
             self._t_first_publish = now
             if self._wall_start is None and self._got_first_command:
                 self._wall_start, self._sim_start = now, self.plant.time
-            rest = self._record_messages(stamp, q_m)
+            rest = self._record_messages(q_m)
             for topic, msg in rest:
                 self._publish(topic, msg)
             self._cached = loop + rest
@@ -349,30 +360,28 @@ class SimNode(Node):
             if self._marker_wall_rate > 0.0:
                 self._next_marker_wall = self._t_last_publish + 1.0 / self._marker_wall_rate
 
-    def _loop_messages(self, stamp: Time, q_m: np.ndarray, w_m: np.ndarray
-                       ) -> list[tuple[str, Any]]:
-        """``/clock`` and the measured odometry and joints of ``t_k``: what the loop needs."""
-        return [(names.CLOCK_TOPIC, Clock(clock=stamp)),
-                (names.STATE_ODOMETRY_TOPIC, convert.odometry_to_msg(q_m[:6], w_m[:6], stamp)),
-                (names.STATE_JOINTS_TOPIC, convert.joint_state_to_msg(
-                    self._joint_names, q_m[6:], w_m[6:], stamp))]
+    def _loop_messages(self, q_m: np.ndarray, w_m: np.ndarray) -> list[tuple[str, bytes]]:
+        """``/clock`` and the measured odometry and joints of ``t_k``: what the loop needs.
 
-    def _record_messages(self, stamp: Time, q_m: np.ndarray) -> list[tuple[str, Any]]:
+        Pre-built CDR (:class:`uvms_msgs_py.streams.StreamEncoders`): the bytes the
+        in-process twin records, without rclpy's message conversion.
+        """
+        enc, sb = self._streams, self._streams.stamp(self._now_ns)
+        return [(names.CLOCK_TOPIC, enc.clock(sb)),
+                (names.STATE_ODOMETRY_TOPIC, enc.odometry(sb, q_m[:6], w_m[:6])),
+                (names.STATE_JOINTS_TOPIC, enc.joints(sb, q_m[6:], w_m[6:]))]
+
+    def _record_messages(self, q_m: np.ndarray) -> list[tuple[str, bytes]]:
         """Return the measured end effector, the ground truth and the applied efforts."""
+        enc, sb = self._streams, self._streams.stamp(self._now_ns)
         q, w = self.plant.true_state()
-        pos, rot = self.model.end_effector_pose(q_m)
-        out: list[tuple[str, Any]] = [
-            (names.STATE_END_EFFECTOR_TOPIC, convert.ee_pose_to_msg(pos, rot, stamp)),
-            (names.GROUND_TRUTH_ODOMETRY_TOPIC, convert.odometry_to_msg(q[:6], w[:6], stamp)),
-            (names.GROUND_TRUTH_JOINTS_TOPIC, convert.joint_state_to_msg(
-                self._joint_names, q[6:], w[6:], stamp))]
-        pos, rot = self.model.end_effector_pose(q)
-        out.append((names.GROUND_TRUTH_END_EFFECTOR_TOPIC, convert.ee_pose_to_msg(pos, rot,
-                                                                                 stamp)))
-        out.append((names.ACTUATORS_APPLIED_TOPIC,
-                    convert.actuators_to_msg(self.config.actuator_names,
-                                             self.plant.applied_efforts(), stamp)))
-        return out
+        return [
+            (names.STATE_END_EFFECTOR_TOPIC, enc.ee_pose(sb, *self.model.end_effector_pose(q_m))),
+            (names.GROUND_TRUTH_ODOMETRY_TOPIC, enc.odometry(sb, q[:6], w[:6])),
+            (names.GROUND_TRUTH_JOINTS_TOPIC, enc.joints(sb, q[6:], w[6:])),
+            (names.GROUND_TRUTH_END_EFFECTOR_TOPIC,
+             enc.ee_pose(sb, *self.model.end_effector_pose(q))),
+            (names.ACTUATORS_APPLIED_TOPIC, enc.actuators(sb, self.plant.applied_efforts()))]
 
     def _note_latency(self, stamp_ns: int) -> None:
         """Record the control latency of a command stamped ``stamp_ns`` (received now)."""
@@ -531,6 +540,12 @@ class SimNode(Node):
     # ------------------------------------------------------------------ real time
     def _realtime_tick(self) -> None:
         with self._lock:
+            if self._phase == _PAUSED:  # realtime.start_paused, until ~/resume
+                return
+            if self._first_state_due:  # resumed: the state of t = 0 gets a whole period
+                self._first_state_due = False
+                self._publish_state(fresh=True)
+                return
             if self._wall_start is None:
                 self._wall_start, self._sim_start = time.monotonic(), self.plant.time
             self._deliver_reports(wait=False)
@@ -582,6 +597,10 @@ class SimNode(Node):
             response.success = True
             response.message = f'resumed at t = {self.plant.time:.6f} s'
             self._paused_at = None
+            if self.config.timing_mode == 'realtime':  # the next tick sends t = 0
+                self._phase, self._first_state_due = _WAITING, True
+                self._report()
+                return response
             self._deliver_reports(wait=True)
             if self._pending_reports:
                 self._phase = _REPORTING
@@ -617,8 +636,8 @@ class SimNode(Node):
         cfg = self.config
         # The pause comes first: the harness waits for 'paused at t = <t> s' (and the
         # `paused_at_s` key) before it plays the events of that instant.
-        if self._phase == _PAUSED and cfg.timing_mode == 'lockstep':
-            state = f'lockstep: paused at t = {self._paused_at} s'
+        if self._phase == _PAUSED:
+            state = f'{cfg.timing_mode}: paused at t = {self._paused_at} s'
         elif cfg.timing_mode == 'lockstep' and not self._got_first_command:
             state = f'lockstep: {self._phase} (first command: no deadline)'
         elif self._silent:
