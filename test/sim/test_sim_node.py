@@ -266,6 +266,41 @@ def test_realtime_mode_streams_every_period_and_holds_the_latest_command(process
     assert sim.stop(sig=signal.SIGTERM) == 0, sim.output()
 
 
+@pytest.mark.timeout(90)
+def test_realtime_start_paused_holds_time_zero_until_resumed(processes, probe):
+    """``realtime.start_paused``: no state and no /clock while held at t = 0 (the harness
+    plans meanwhile), the status says so; ``~/resume`` starts the clock at the state of
+    t = 0, then one state a period; a second resume is refused."""
+    odom = probe.collect(Odometry, names.STATE_ODOMETRY_TOPIC, qos.QOS_STREAM)
+    clock = probe.collect(Clock, names.CLOCK_TOPIC, qos.QOS_CLOCK)
+    diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
+    CommandEcho(probe, lambda t, msg: np.full(len(ACTUATORS), 30.0))
+    sim = start_sim(processes, 'timing_mode:=realtime', 'realtime.start_paused:=true',
+                    'thrusters.model:=ideal', 'joints.model:=ideal')
+    ut.wait_for(lambda: sim_values(diag)[1].get('paused_at_s') == '0.0', 60,
+                'the status paused at t = 0', on_timeout=processes.report)
+    status, values = sim_values(diag)
+    assert 'realtime: paused at t = 0.0 s' in status.message
+    # the probe has discovered the state publisher (so it would hear a state), and two
+    # status reports (1 Hz) later the node is still held: nothing went out
+    ut.wait_for(lambda: probe.node.count_publishers(names.STATE_ODOMETRY_TOPIC) >= 1, 30,
+                'the state publisher discovered')
+    seen = len(diag)
+    ut.wait_for(lambda: len(diag) >= seen + 2, 30, 'two more status reports')
+    assert len(odom) == 0 and len(clock) == 0
+    assert values['sim_time_s'] == '0.000'
+    res = probe.call(Trigger, names.SIM_RESUME_SERVICE, Trigger.Request())
+    assert res.success, res.message
+    ut.wait_for(lambda: len(odom) >= 30, 60, '30 states after the resume',
+                on_timeout=processes.report)
+    stamps = [stamp_ns(m) for m in list(odom)[:30]]
+    assert stamps[0] == 0  # the run starts at the plan's t = 0
+    assert all(b - a == NS // 100 for a, b in zip(stamps, stamps[1:], strict=False))
+    again = probe.call(Trigger, names.SIM_RESUME_SERVICE, Trigger.Request())
+    assert not again.success and 'not paused' in again.message
+    assert sim.stop(sig=signal.SIGINT) == 0, sim.output()
+
+
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize('mode', ['realtime', 'lockstep'])
 def test_silent_controller_zeroes_the_actuators_when_configured(processes, probe, mode):

@@ -41,6 +41,7 @@ from trajectory_msgs.msg import JointTrajectory
 from uvms_model import ModelConfigError, UvmsModel
 from uvms_msgs_py import convert, diagnostics, names, paths, qos
 from uvms_msgs_py.env import apply_ros_env_defaults
+from uvms_msgs_py.shutdown import make_executor
 import uvms_planner as up
 from uvms_planner.bands import derive_bands
 
@@ -242,6 +243,15 @@ class PlannerNode(Node):
         self._want_state = False  # a replan waits for a state: subscribe (main loop)
         group = ReentrantCallbackGroup()
         self._group = group
+        # ~/replan blocks until it has planned (its answer says how it went) and waits
+        # for a measured state meanwhile, so it and the state subscriptions live on a
+        # node of their own, spun by a multi-threaded executor (main); this node (plan
+        # topics, parameters, /diagnostics, /clock) spins the single-threaded events
+        # executor every node spins: rclpy's MultiThreadedExecutor cost about 1 ms of
+        # CPU per /clock message, about half a core in a lockstep run (issue 17).
+        self.worker = Node(f'{self.get_name()}_replan', namespace=self.get_namespace(),
+                           context=self.context, start_parameter_services=False,
+                           parameter_overrides=[Parameter('use_sim_time', value=False)])
         self.traj_pub = self.create_publisher(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
                                               qos.QOS_LATCHED)
         self.path_pub = self.create_publisher(Path, names.REFERENCE_TASK_PATH_TOPIC,
@@ -249,7 +259,8 @@ class PlannerNode(Node):
         self.exact_pub = self.create_publisher(Path, names.REFERENCE_EXACT_TASK_PATH_TOPIC,
                                                qos.QOS_LATCHED)
         self.update_subscriptions()
-        self.create_service(Trigger, '~/replan', self._on_replan, callback_group=group)
+        self.worker.create_service(Trigger, f'{self.get_fully_qualified_name()}/replan',
+                                   self._on_replan, callback_group=group)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if self.config.initial_state_source == 'configured':
             self._start_worker(None, self.config.start_time, 'initial plan (configured q0)')
@@ -335,7 +346,8 @@ class PlannerNode(Node):
     def update_subscriptions(self) -> None:
         """Drop the state subscriptions when idle, make them when a state is wanted.
 
-        Called from the spinning thread between ``spin_once`` calls only (creating or
+        The subscriptions are the worker node's (``self.worker``). Called from the
+        worker's spinning thread between ``spin_once`` calls only (creating or
         destroying entities from a callback thread while the executor waits is not
         safe in rclpy). Idle: a plan is published, a measured state is held, no plan is
         being computed, no replan for ``idle.after_s``: the simulator's 100 Hz state is
@@ -348,7 +360,7 @@ class PlannerNode(Node):
                     and time.monotonic() - self._last_replan_wall >= self._idle_after_s)
         if idle and self._state_subs:
             for sub in self._state_subs:
-                self.destroy_subscription(sub)
+                self.worker.destroy_subscription(sub)
             self._state_subs = []
             # a fresh state after idle needs both halves: odometry arriving first must
             # not be joined with the joint angles of before the idle time
@@ -356,11 +368,12 @@ class PlannerNode(Node):
             self._set_status(*self._status)
         elif not idle and not self._state_subs:
             self._state_subs = [
-                self.create_subscription(Odometry, names.STATE_ODOMETRY_TOPIC, self._on_odom,
-                                         qos.QOS_STREAM, callback_group=self._group),
-                self.create_subscription(JointState, names.STATE_JOINTS_TOPIC,
-                                         self._on_joints, qos.QOS_STREAM,
-                                         callback_group=self._group)]
+                self.worker.create_subscription(Odometry, names.STATE_ODOMETRY_TOPIC,
+                                                self._on_odom, qos.QOS_STREAM,
+                                                callback_group=self._group),
+                self.worker.create_subscription(JointState, names.STATE_JOINTS_TOPIC,
+                                                self._on_joints, qos.QOS_STREAM,
+                                                callback_group=self._group)]
             self._set_status(*self._status)
 
     def _set_status(self, level: Any, message: str, values: dict[str, Any]) -> None:
@@ -536,25 +549,43 @@ def main(args: list[str] | None = None) -> None:
         print(f'planner_node: invalid configuration: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(1)
-    # Multi-threaded: ~/replan plans inside its service callback (the answer says how it
-    # went) and, while it waits for a measured state, the state callbacks must run. The
-    # executor is off the control loop once the node is idle (no state subscription).
-    executor = MultiThreadedExecutor(num_threads=3)
+    # The node on the events executor (main thread); its worker (~/replan, the state
+    # subscriptions) on a multi-threaded one: ~/replan plans inside its service callback
+    # (the answer says how it went) and, while it waits for a measured state, the state
+    # callbacks must run. The worker is off the control loop once the node is idle.
+    executor = make_executor(node.context)
     executor.add_node(node)
+    worker_executor = MultiThreadedExecutor(num_threads=3, context=node.context)
+    worker_executor.add_node(node.worker)
+
+    def spin_worker() -> None:
+        try:
+            while not stop.is_set() and rclpy.ok(context=node.context):
+                worker_executor.spin_once(timeout_sec=0.05)
+                node.update_subscriptions()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            stop.set()  # a dead worker stops the node, never leaves it half up
+
+    worker = threading.Thread(target=spin_worker, name='planner-replan', daemon=True)
+    worker.start()
     try:
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
-            node.update_subscriptions()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):  # a second signal must not kill the stop
             signal.signal(sig, signal.SIG_IGN)
+        stop.set()
+        worker.join(timeout=10.0)
         node.close()
+        worker_executor.shutdown()
         executor.shutdown()
+        node.worker.destroy_node()
         node.destroy_node()
         rclpy.try_shutdown()
-
 
 if __name__ == '__main__':
     main()
