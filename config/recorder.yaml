@@ -10,7 +10,9 @@ recorder_node:
     topics: ['']        # [''] = every contract topic (uvms_msgs_py.names.TOPICS)
     flush_period_s: 1.0  # s (wall clock): chunk close + flush; the most a SIGKILL can lose
     history_depth: 10000  # messages per subscription kept by the middleware while a callback lags
-    control_period_s: 0.0  # s; 0 = infer the control grid from the stamps (smallest step)
+    control_period_s: 0.0  # s; 0 = infer the control grid from the stamps (median step)
+    clock_reliable: false  # true: /clock reliable (every tick of uvms sim_node's reliable
+                           # /clock; uvms run sets it); false: best effort, matches any
     metadata:           # stored in the bag's custom_data (metadata.yaml)
       scenario: ''
       method: ''

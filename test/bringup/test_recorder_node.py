@@ -349,3 +349,43 @@ def test_bad_messages_are_recorded_as_they_came_and_flagged(processes, probe, tm
     assert run.applied.t.max() == 1e7  # recorded, and an outlier of the report's check too
     check = report.message_check(run)[names.ACTUATORS_APPLIED_TOPIC]
     assert (check['grid_gaps'], check['outliers']) == (0, 1), check
+
+
+def test_clock_reliable_records_every_tick_of_a_reliable_clock(processes, probe, tmp_path):
+    """``clock_reliable``: against sim_node's reliable, deep ``/clock`` writer
+    (``QOS_CLOCK_WRITER``) every tick of a back-to-back burst within the writer's history
+    is recorded (what reliable keep-last QoS guarantees, whatever the load: a longer burst
+    may overwrite unacknowledged ticks, 414 of 3000 here once); a best-effort ``/clock``
+    writer does not match."""
+    from rosgraph_msgs.msg import Clock
+
+    out = tmp_path / 'bag'
+    diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
+    rec = start_recorder(processes, out, ('-p', 'clock_reliable:=true'))
+    clock = probe.node.create_publisher(Clock, names.CLOCK_TOPIC, qos.QOS_CLOCK_WRITER)
+    ut.wait_for(lambda: clock.get_subscription_count() >= 1, what='recorder on /clock',
+                on_timeout=processes.report)
+    key = f'recorded.{names.CLOCK_TOPIC}'
+
+    def warmed():  # stamp-0 ticks until one is recorded (the reader's side of the match)
+        clock.publish(Clock(clock=convert.time_to_msg(0.0)))
+        return int(recorder_values(diag).get(key, '0')) > 0
+
+    ut.wait_for(warmed, timeout_s=30, poll_s=0.1, what='first tick recorded')
+    best_effort = probe.node.create_publisher(Clock, names.CLOCK_TOPIC, qos.QOS_CLOCK)
+    warm = int(recorder_values(diag).get(key, '0'))
+    burst = qos.QOS_CLOCK_WRITER.depth // 2  # room for the warm-up ticks still held
+    assert warm < burst
+    for k in range(1, burst + 1):
+        clock.publish(Clock(clock=convert.time_to_msg(k * 1e-3)))
+    ut.wait_for(lambda: int(recorder_values(diag).get(key, '0')) >= burst + 1, timeout_s=120,
+                what=f'{burst} ticks recorded', on_timeout=lambda: str(recorder_values(diag)))
+    # matching is decided at discovery, which the reliable writer's match has done
+    assert best_effort.get_subscription_count() == 0
+    os.killpg(rec.proc.pid, signal.SIGINT)
+    assert rec.proc.wait(30) == 0, rec.output()
+    with Reader(out) as reader:
+        conns = [c for c in reader.connections if c.topic == names.CLOCK_TOPIC]
+        stamps = [s for _, s, _ in reader.messages(conns)]
+    ticks = [s for s in stamps if s > 0]
+    assert ticks == [k * 10**6 for k in range(1, burst + 1)]  # every tick, in order, once

@@ -174,6 +174,7 @@ def recorder_parameters(scenario: Scenario, method: str, run_dir: Path,
         'use_sim_time': True,
         'output_dir': str(run_dir / 'bag'),
         'control_period_s': scenario.control_period_s,
+        'clock_reliable': True,  # sim_node's /clock writer is reliable: every tick recorded
         'metadata.scenario': scenario.name,
         'metadata.method': method,
         'metadata.seed': str(scenario.noise_seed),

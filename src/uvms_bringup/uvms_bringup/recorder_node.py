@@ -70,6 +70,7 @@ class RecorderConfig:
     flush_period_s: float
     history_depth: int
     control_period_s: float
+    clock_reliable: bool = False
 
     @classmethod
     def from_parameters(cls, params: dict[str, Any]) -> RecorderConfig:
@@ -98,7 +99,11 @@ class RecorderConfig:
         if not 0.0 <= period <= 10.0:
             raise RecorderConfigError(f'control_period_s must be in [0, 10] s, got {period}')
         meta = {k: str(v) for k, v in (params.get('metadata') or {}).items()}
-        return cls(out, topics, meta, flush, depth, period)
+        clock_reliable = params.get('clock_reliable', False)
+        if not isinstance(clock_reliable, bool):
+            raise RecorderConfigError(f'clock_reliable must be true or false, got '
+                                      f'{clock_reliable!r}')
+        return cls(out, topics, meta, flush, depth, period, clock_reliable)
 
 
 def git_revision(cwd: str | None = None) -> str:
@@ -166,6 +171,12 @@ class RecorderNode(Node):
                             'from the stamps (median positive step)',
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)],
                 **ro)).value
+        p['clock_reliable'] = self.declare_parameter(
+            'clock_reliable', False, ParameterDescriptor(
+                description='subscribe to /clock reliable: every tick of a reliable /clock '
+                            'publisher (uvms sim_node; uvms run sets it); false: best '
+                            'effort, which matches any /clock publisher (ROS convention) '
+                            'and counts its losses', **ro)).value
         meta: dict[str, Any] = {}
         for key, default, text in (
             ('scenario', '', 'scenario name (stored in the bag custom_data)'),
@@ -191,7 +202,8 @@ class RecorderNode(Node):
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
             depth=depth,
-            reliability=(ReliabilityPolicy.BEST_EFFORT if kind == 'QOS_CLOCK'
+            reliability=(ReliabilityPolicy.BEST_EFFORT
+                         if kind == 'QOS_CLOCK' and not self.config.clock_reliable
                          else ReliabilityPolicy.RELIABLE),
             durability=(DurabilityPolicy.TRANSIENT_LOCAL if kind == 'QOS_LATCHED'
                         else DurabilityPolicy.VOLATILE),

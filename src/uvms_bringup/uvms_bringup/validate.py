@@ -50,7 +50,7 @@ _MESSAGE = re.compile(r'^(?:(?:sim_node|allocator_node|planner_node|recorder_nod
                       r'(?P<name>[A-Za-z_][\w.]*)(?P<index>\[\d+\])?(?::\s*|\s+)(?P<why>.*)$',
                       re.DOTALL)
 _RECORDER_KEYS = ('output_dir', 'topics', 'flush_period_s', 'history_depth',
-                  'control_period_s')
+                  'control_period_s', 'clock_reliable')
 
 
 def scenario_field(scenario: Scenario, section: str, name: str, index: str = '') -> str:
@@ -147,6 +147,8 @@ def _recorder(params: Mapping[str, Any]) -> None:
         if key in ('flush_period_s', 'control_period_s') and (
                 isinstance(value, bool) or not isinstance(value, int | float)):
             raise RecorderConfigError(f'{key}: must be a number (got {value!r})')
+        if key == 'clock_reliable' and not isinstance(value, bool):
+            raise RecorderConfigError(f'{key}: must be true or false (got {value!r})')
         if key == 'history_depth' and (isinstance(value, bool) or not isinstance(value, int)):
             raise RecorderConfigError(f'{key}: must be an integer (got {value!r})')
         if key == 'topics' and (not isinstance(value, list)

@@ -19,6 +19,12 @@
 - :data:`QOS_CLOCK`: ``/clock``, as ROS does it (``rclcpp::ClockQoS``, and the
   subscription rclpy's ``TimeSource`` makes): best effort, keep last 1, volatile. A
   stale tick is useless; the newest one wins.
+- :data:`QOS_CLOCK_WRITER`: the simulator's ``/clock`` *publisher*: reliable, keep last
+  1000. A reliable writer matches every ``/clock`` reader (the nodes' best-effort time
+  sources get best effort from it), and a reliable reader (the recorder with
+  ``clock_reliable``, as ``uvms run`` starts it) gets every tick: best-effort ``/clock``
+  lost 14-15 of 5454 messages in a lockstep run at 5x real time on 2 cores, where the
+  recorder's middleware threads were starved of CPU (issue 17).
 - :data:`QOS_DIAGNOSTICS`: reliable, keep last 10, volatile (low rate).
 """
 
@@ -48,6 +54,12 @@ QOS_CLOCK = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
     reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+QOS_CLOCK_WRITER = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
 QOS_DIAGNOSTICS = QoSProfile(

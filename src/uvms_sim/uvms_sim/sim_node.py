@@ -48,7 +48,7 @@ from uvms_model import ModelConfigError, UvmsModel
 from uvms_msgs_py import diagnostics, frames, names, paths
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
-from uvms_msgs_py.qos import QOS_CLOCK, QOS_STREAM, QOS_STREAM_WRITER
+from uvms_msgs_py.qos import QOS_CLOCK_WRITER, QOS_STREAM, QOS_STREAM_WRITER
 from uvms_msgs_py.shutdown import make_executor
 from uvms_msgs_py.streams import StreamEncoders
 from uvms_sim import markers
@@ -202,7 +202,7 @@ class SimNode(Node):
         # publishers first: the node's topics are on the graph while numba loads or,
         # on a fresh install, compiles the kernels (minutes)
         self._pubs: dict[str, Any] = {
-            names.CLOCK_TOPIC: self.create_publisher(Clock, names.CLOCK_TOPIC, QOS_CLOCK)}
+            names.CLOCK_TOPIC: self.create_publisher(Clock, names.CLOCK_TOPIC, QOS_CLOCK_WRITER)}
         for topic, kind in ((names.STATE_ODOMETRY_TOPIC, Odometry),
                             (names.STATE_JOINTS_TOPIC, JointState),
                             (names.STATE_END_EFFECTOR_TOPIC, PoseStamped),
