@@ -298,18 +298,84 @@ class BagWriter:
             self.flush()
 
     def write_many(self, items: Iterable[tuple[str, str, int, bytes]]) -> None:
-        """Write ``(topic, msgtype, stamp_ns, data)`` messages in order (one flush check)."""
-        connections, counts, append = self._connections, self.counts, self._append
-        for topic, msgtype, stamp_ns, data in items:
-            conn = connections.get(topic)
-            if conn is None:
-                self.add_topic(topic, msgtype)
-                conn = connections[topic]
-            append(conn, stamp_ns, data)
-            counts[topic] += 1
+        """Write ``(topic, msgtype, stamp_ns, data)`` messages in order (one flush check).
+
+        With the direct append (:meth:`_append_direct`), the batch's records are joined
+        and written to the chunk at once (:meth:`_write_many_direct`): the same bytes.
+        """
+        if self._append == self._append_direct:
+            self._write_many_direct(items)
+        else:
+            connections, counts, append = self._connections, self.counts, self._append
+            for topic, msgtype, stamp_ns, data in items:
+                conn = connections.get(topic)
+                if conn is None:
+                    self.add_topic(topic, msgtype)
+                    conn = connections[topic]
+                append(conn, stamp_ns, data)
+                counts[topic] += 1
         if (self._chunk_bio().tell() >= self.chunk_bytes
                 or time.monotonic() - self._last_flush >= self.flush_period_s):
             self.flush()
+
+    def _write_many_direct(self, items: Iterable[tuple[str, str, int, bytes]]) -> None:
+        """:meth:`_append_direct` of a batch: one chunk write, time ranges updated once.
+
+        The records, chunk message index, counts and time ranges are those of one
+        :meth:`_append_direct` per message, and rosbags' chunk rule (close the chunk once
+        it holds more than 1 MiB) is applied after each message as there.
+        """
+        writer: Any = self._writer
+        storage = writer.storage
+        connections, counts = self._connections, self.counts
+        stats, wcounts = storage.channel_stats, writer.counts
+        pack = _MCAP_MESSAGE.pack
+        chunk = storage.chunk
+        bio = chunk.bio
+        pos = bio.tell()
+        parts: list[bytes | memoryview] = []
+        lo, hi = _NO_START, -1  # stamp range of the records in ``parts``
+
+        def settle() -> None:  # write the pending records, merge their time range
+            bio.write(b''.join(parts))
+            parts.clear()
+            if hi >= 0:
+                chunk.message_start_time = min(chunk.message_start_time, lo)
+                chunk.message_end_time = max(chunk.message_end_time, hi)
+                storage.message_start_time = min(storage.message_start_time, lo)
+                storage.message_end_time = max(storage.message_end_time, hi)
+                writer.min_timestamp = min(writer.min_timestamp, lo)
+                writer.max_timestamp = max(writer.max_timestamp, hi)
+
+        for topic, msgtype, stamp_ns, data in items:
+            conn = connections.get(topic)
+            if conn is None:  # its schema and channel records go into the chunk first
+                settle()
+                lo, hi = _NO_START, -1
+                self.add_topic(topic, msgtype)
+                conn = connections[topic]
+                pos = bio.tell()
+            cid = conn.id
+            if stamp_ns < lo:
+                lo = stamp_ns
+            if stamp_ns > hi:
+                hi = stamp_ns
+            chunk.msgs[cid].append((stamp_ns, pos))
+            size = len(data)
+            parts.append(pack(0x05, 22 + size, cid, 0, stamp_ns, stamp_ns))
+            parts.append(data)
+            pos += _MCAP_MESSAGE.size + size
+            stats[cid] += 1
+            wcounts[cid] += 1
+            counts[topic] += 1
+            if pos > 2**20:  # rosbags' McapWriter.write closes the chunk here
+                settle()
+                lo, hi = _NO_START, -1
+                _close_chunk(storage)
+                chunk = storage.chunk
+                bio = chunk.bio
+                pos = 0
+        settle()
 
     def _chunk_bio(self) -> Any:
         storage: Any = self._writer.storage  # rosbags' McapWriter (pinned 0.11.9)
@@ -345,7 +411,7 @@ class BagWriter:
         bio.write(_MCAP_MESSAGE.pack(0x05, 22 + len(data), cid, 0, stamp_ns, stamp_ns))
         bio.write(data)
         if bio.tell() > 2**20:
-            storage.close_chunk()
+            _close_chunk(storage)
         writer.counts[cid] += 1
         if stamp_ns < writer.min_timestamp:
             writer.min_timestamp = stamp_ns
@@ -366,7 +432,7 @@ class BagWriter:
                                                          'max_timestamp'))
                     and all(hasattr(storage, a) for a in (
                         'message_start_time', 'message_end_time', 'channel_stats',
-                        'close_chunk'))
+                        'close_chunk', 'chunks', 'compression', 'compressor', 'bio'))
                     and all(hasattr(storage.chunk, a) for a in (
                         'message_start_time', 'message_end_time', 'msgs', 'bio')))
         except AttributeError:
@@ -399,7 +465,10 @@ class BagWriter:
         if storage is None:
             return
         if storage.chunk.bio.tell():
-            storage.close_chunk()
+            if self._append == self._append_direct:
+                _close_chunk(storage)
+            else:
+                storage.close_chunk()
             storage.bio.flush()
         self._last_flush = time.monotonic()
 
@@ -422,6 +491,52 @@ class BagWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+_NO_START = 2**63 - 1  # rosbags' "no message yet" start time
+_CHUNK_HEAD = struct.Struct('<BQQQQI')  # opcode, length, start, end, size, crc (0: none)
+_INDEX_HEAD = struct.Struct('<BQHI')  # opcode, length, channel id, byte length of entries
+
+
+def _close_chunk(storage: Any) -> None:
+    """``McapWriter.close_chunk`` of rosbags 0.11.9 with the record bytes packed at once.
+
+    Writes the pending chunk (Chunk record 0x06), one Message Index record (0x07) per
+    channel and keeps the Chunk Index record for the summary: the same bytes as rosbags'
+    own ``close_chunk`` (test_bag_io.py), without a ``struct`` call per message index
+    entry.
+    """
+    from collections import defaultdict
+    from io import BytesIO
+
+    from rosbags.rosbag2.storage_mcap import PendingChunk
+
+    chunk = storage.chunk
+    size = chunk.bio.tell()
+    compressed = storage.compressor(chunk.bio.getvalue())
+    name = storage.compression.encode()
+    start, end = chunk.message_start_time, chunk.message_end_time
+    tail = struct.pack('<I', len(name)) + name + struct.pack('<Q', len(compressed))
+    out = storage.bio
+    chunk_start = out.tell()
+    out.write(_CHUNK_HEAD.pack(0x06, 28 + len(tail) + len(compressed), start, end, size, 0))
+    out.write(tail)
+    out.write(compressed)
+    chunk_end = out.tell()
+    offsets = []
+    for cid, msgs in chunk.msgs.items():
+        offsets.append((cid, out.tell()))
+        entries = struct.pack(f'<{2 * len(msgs)}Q', *[v for entry in msgs for v in entry])
+        out.write(_INDEX_HEAD.pack(0x07, 6 + len(entries), cid, len(entries)))
+        out.write(entries)
+    rec = BytesIO()
+    rec.write(struct.pack('<QQQQI', start, end, chunk_start, chunk_end - chunk_start,
+                          10 * len(offsets)))
+    rec.write(b''.join(struct.pack('<HQ', cid, off) for cid, off in offsets))
+    rec.write(struct.pack('<Q', out.tell() - chunk_end) + tail
+              + struct.pack('<Q', size))
+    storage.chunks.append(rec)
+    storage.chunk = PendingChunk(_NO_START, 0, BytesIO(), defaultdict(list))
 
 
 def _atomic_write(path: Path, text: str) -> None:

@@ -7,8 +7,9 @@ in transport.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+import math
 from typing import Any
 
 import numpy as np
@@ -84,16 +85,16 @@ class StepRecorder:
     """The bag messages of one control period (the graph's topics), as pre-built CDR.
 
     Every stream of a period has a fixed layout (names, frame ids, lengths), so its
-    bytes are built by :mod:`uvms_msgs_py.cdr` from the wire values of
-    :mod:`uvms_msgs_py.convert` (the functions the nodes' messages are built from),
-    without message objects. The bytes equal the canonical CDR of the nodes' messages
-    (test/unit/test_cdr.py; graph = in-process in test/harness/test_harness_graph.py).
+    bytes are packed by :mod:`uvms_msgs_py.cdr` (``Encoder.pack``: one ``struct`` call a
+    message) from the wire values of :mod:`uvms_msgs_py.convert` (``*_wire``, the
+    functions the nodes' messages are built from), without message objects. The bytes
+    equal the canonical CDR of the nodes' messages (test/unit/test_cdr.py; graph =
+    in-process in test/harness/test_harness_graph.py).
     """
 
     def __init__(self, cores: CoreSet) -> None:
         model = cores.plant_model
-        self._cores = cores
-        self._types = {t.name: t.type for t in names.TOPICS}
+        types = {t.name: t.type for t in names.TOPICS}
         self._clock = cdr.clock()
         self._odom = cdr.odometry()
         self._joints = cdr.joint_state(names.joint_names(cores.n_joints))
@@ -101,46 +102,45 @@ class StepRecorder:
         self._act = cdr.joint_state(cores.actuator_names)
         self._setpoint = cdr.setpoint(model.coordinate_names)
         self._wrench = cdr.wrench_stamped()
-        self._nan_joints = cdr.f64(np.full(cores.n_joints, np.nan))
-        self._nan_act = cdr.f64(np.full(len(cores.actuator_names), np.nan))
+        self._nan_joints = [math.nan] * cores.n_joints
+        self._nan_act2 = [math.nan] * (2 * len(cores.actuator_names))
+        self._topics = tuple((topic, types[topic]) for topic in (
+            names.CLOCK_TOPIC, names.STATE_ODOMETRY_TOPIC, names.STATE_JOINTS_TOPIC,
+            names.STATE_END_EFFECTOR_TOPIC, names.GROUND_TRUTH_ODOMETRY_TOPIC,
+            names.GROUND_TRUTH_JOINTS_TOPIC, names.GROUND_TRUTH_END_EFFECTOR_TOPIC,
+            names.ACTUATORS_APPLIED_TOPIC, names.ACTUATORS_COMMAND_TOPIC,
+            names.ACTUATORS_DEMAND_TOPIC, names.REFERENCE_SETPOINT_TOPIC,
+            names.WRENCH_TOPIC))
 
-    def messages(self, stamp_ns: int, odom_m: tuple[np.ndarray, ...], q_m: np.ndarray,
+    def messages(self, stamp_ns: int, odom_m: Sequence[float], q_m: np.ndarray,
                  w_m: np.ndarray, pose_m: tuple[np.ndarray, np.ndarray], q_t: np.ndarray,
                  w_t: np.ndarray, pose_t: tuple[np.ndarray, np.ndarray],
                  applied: np.ndarray, out: Any) -> list[tuple[str, str, int, bytes]]:
         """Return ``(topic, msgtype, stamp_ns, cdr)`` of the period's messages.
 
-        ``odom_m`` are the measured state's odometry wire values
-        (:func:`uvms_msgs_py.convert.odometry_values`), ``pose_m``/``pose_t`` the
+        ``odom_m`` are the measured state's 13 odometry wire values
+        (:func:`uvms_msgs_py.convert.odometry_wire`), ``pose_m``/``pose_t`` the
         end-effector poses (``world_ned`` position, rotation) of the measured and true
         states, ``applied`` the plant's applied efforts, ``out`` the allocator's output.
         """
-        f64, types = cdr.f64, self._types
-        sb = cdr.stamp_bytes(stamp_ns)
-        p_o, q_o, tw_o = odom_m
-        p_g, q_g, tw_g = convert.odometry_values(q_t[:6], w_t[:6])
-        ee_m = convert.ee_pose_values(*pose_m)
-        ee_t = convert.ee_pose_values(*pose_t)
-        nan_j, nan_a = self._nan_joints, self._nan_act
-        q_d, qd_d, qdd_d = out.setpoint[0], out.setpoint[1], out.setpoint[2]
-        data = (
-            (names.CLOCK_TOPIC, self._clock.encode(sb)),
-            (names.STATE_ODOMETRY_TOPIC, self._odom.encode(sb, f64(p_o, q_o), f64(tw_o))),
-            (names.STATE_JOINTS_TOPIC,
-             self._joints.encode(sb, f64(q_m[6:]), f64(w_m[6:]), nan_j)),
-            (names.STATE_END_EFFECTOR_TOPIC, self._pose.encode(sb, f64(*ee_m))),
-            (names.GROUND_TRUTH_ODOMETRY_TOPIC,
-             self._odom.encode(sb, f64(p_g, q_g), f64(tw_g))),
-            (names.GROUND_TRUTH_JOINTS_TOPIC,
-             self._joints.encode(sb, f64(q_t[6:]), f64(w_t[6:]), nan_j)),
-            (names.GROUND_TRUTH_END_EFFECTOR_TOPIC, self._pose.encode(sb, f64(*ee_t))),
-            (names.ACTUATORS_APPLIED_TOPIC, self._act.encode(sb, nan_a, nan_a, f64(applied))),
-            (names.ACTUATORS_COMMAND_TOPIC,
-             self._act.encode(sb, nan_a, nan_a, f64(out.command))),
+        nan_j, nan_a2 = self._nan_joints, self._nan_act2
+        sp = out.setpoint
+        joints, act = self._joints.pack, self._act.pack
+        payloads = (
+            self._clock.pack(stamp_ns, ()),
+            self._odom.pack(stamp_ns, odom_m),
+            joints(stamp_ns, q_m[6:].tolist() + w_m[6:].tolist() + nan_j),
+            self._pose.pack(stamp_ns, convert.ee_pose_wire(*pose_m)),
+            self._odom.pack(stamp_ns, convert.odometry_wire(q_t[:6], w_t[:6])),
+            joints(stamp_ns, q_t[6:].tolist() + w_t[6:].tolist() + nan_j),
+            self._pose.pack(stamp_ns, convert.ee_pose_wire(*pose_t)),
+            act(stamp_ns, nan_a2 + applied.tolist()),
+            act(stamp_ns, nan_a2 + np.asarray(out.command, dtype=np.float64).tolist()),
             # the allocator node publishes the demand with the command's stamp
-            (names.ACTUATORS_DEMAND_TOPIC, self._act.encode(sb, nan_a, nan_a, f64(out.demand))),
-            (names.REFERENCE_SETPOINT_TOPIC,
-             self._setpoint.encode(sb, f64(q_d), f64(qd_d), f64(qdd_d))),
-            (names.WRENCH_TOPIC, self._wrench.encode(sb, f64(convert.wrench_values(out.wrench)))),
+            act(stamp_ns, nan_a2 + np.asarray(out.demand, dtype=np.float64).tolist()),
+            self._setpoint.pack(stamp_ns, np.concatenate(
+                (sp[0], sp[1], sp[2]), dtype=np.float64).tolist()),
+            self._wrench.pack(stamp_ns, convert.wrench_values(out.wrench).tolist()),
         )
-        return [(topic, types[topic], stamp_ns, payload) for topic, payload in data]
+        return [(topic, msgtype, stamp_ns, payload)
+                for (topic, msgtype), payload in zip(self._topics, payloads, strict=True)]

@@ -8,7 +8,7 @@ and the same canonical CDR on the command and ground-truth topics (tested).
 It writes the same bag layout as the recorder (the contract topics the loop produces).
 
 Speed: no message objects in the loop. The values go through the conversions'
-wire-value functions (``convert.odometry_values`` and friends, which the nodes'
+wire-value functions (``convert.odometry_wire`` and friends, which the nodes'
 ``*_to_msg`` use too) and, for the bag, into pre-built CDR layouts
 (:mod:`uvms_msgs_py.cdr`, :class:`uvms_bringup.cores.StepRecorder`) written with the
 bag writer's direct MCAP append; the round trip the allocator's input takes on the wire
@@ -170,8 +170,8 @@ def run_in_process(
             timer.lap('plant')
             # Odometry on the wire and back (float64 fields hold the wire values exactly,
             # so this is the allocator node's reading); joint states pass unchanged.
-            odom_m = convert.odometry_values(q_m[:6], w_m[:6])
-            eta, nu = convert.odometry_from_values(*odom_m)
+            odom_m = convert.odometry_wire(q_m[:6], w_m[:6])
+            eta, nu = convert.odometry_from_wire(odom_m)
             q_in = np.concatenate([eta, q_m[6:]])
             w_in = np.concatenate([nu, w_m[6:]])
             timer.lap('conversions')

@@ -49,6 +49,7 @@ class CdrLayout:
     def __init__(self) -> None:
         self._runs: list[bytearray] = [bytearray()]
         self._sizes: list[int] = []
+        self._kinds: list[str] = []  # 't' stamp, 'd' float64 values
         self._pos = 0  # offset after the encapsulation header (CDR alignment origin)
 
     def _put(self, data: bytes) -> None:
@@ -58,8 +59,9 @@ class CdrLayout:
     def _align(self, n: int) -> None:
         self._put(b'\x00' * ((-self._pos) % n))
 
-    def _slot(self, size: int) -> None:
+    def _slot(self, size: int, kind: str) -> None:
         self._sizes.append(size)
+        self._kinds.append(kind)
         self._runs.append(bytearray())
         self._pos += size
 
@@ -72,7 +74,7 @@ class CdrLayout:
     def time(self) -> CdrLayout:
         """Append a ``builtin_interfaces/Time`` slot (``int32 sec``, ``uint32 nanosec``)."""
         self._align(4)
-        self._slot(8)
+        self._slot(8, 't')
         return self
 
     def zero_duration(self) -> CdrLayout:
@@ -100,7 +102,7 @@ class CdrLayout:
         if sequence:
             self.uint32(n)
         self._align(8)
-        self._slot(8 * n)
+        self._slot(8 * n, 'd')
         return self
 
     def constant_doubles(self, values: Sequence[float], sequence: bool) -> CdrLayout:
@@ -115,18 +117,34 @@ class CdrLayout:
         """Return the :class:`Encoder` of this layout."""
         runs = [bytes(r) for r in self._runs]
         runs[0] = _ENCAPSULATION + runs[0]
-        return Encoder(runs, tuple(self._sizes))
+        return Encoder(runs, tuple(self._sizes), tuple(self._kinds))
 
 
 class Encoder:
-    """Joins constant runs and slot values into the CDR bytes of one message."""
+    """Joins constant runs and slot values into the CDR bytes of one message.
 
-    def __init__(self, runs: list[bytes], sizes: tuple[int, ...]) -> None:
+    Two ways in: :meth:`encode` (each slot's bytes) and :meth:`pack` (the stamp and the
+    float64 values of every slot after it, flat: one ``struct`` call, the per-period path).
+    """
+
+    def __init__(self, runs: list[bytes], sizes: tuple[int, ...],
+                 kinds: tuple[str, ...] | None = None) -> None:
         self.sizes = sizes
         self.size = sum(len(r) for r in runs) + sum(sizes)
         # runs interleaved with placeholders for the slot values: [r0, -, r1, -, r2, ...]
         self._parts: list[bytes] = [b''] * (2 * len(runs) - 1)
         self._parts[0::2] = runs
+        # pack(): the whole message as one struct, the constant runs as bytes fields;
+        # slot 0 the stamp ('iI'), the others float64 ('<n>d').
+        self._runs = runs
+        self._counts = tuple(s // 8 for s in sizes[1:])
+        self.n_values = sum(self._counts)
+        self._struct: struct.Struct | None = None
+        if kinds is not None and kinds[:1] == ('t',) and set(kinds[1:]) <= {'d'}:
+            fmt = f'<{len(runs[0])}siI{len(runs[1])}s' + ''.join(
+                f'{count}d{len(run)}s' for count, run in zip(self._counts, runs[2:],
+                                                             strict=True))
+            self._struct = struct.Struct(fmt)
 
     def encode(self, *values: bytes) -> bytes:
         """Return the message of the slot values (bytes, in slot order, exact sizes)."""
@@ -141,6 +159,29 @@ class Encoder:
             got = tuple(len(v) for v in values)
             raise ValueError(f'slot values have {got} bytes, expected {self.sizes}')
         return data
+
+    def pack(self, stamp_ns: int, values: Sequence[float]) -> bytes:
+        """Return the message of a stamp (ns, >= 0) and the float64 slot values, flat.
+
+        ``values`` are the floats of slots 1, 2, ... in order (:attr:`n_values` of them);
+        the bytes equal :meth:`encode` of the same values (``stamp_bytes``, ``f64``).
+        """
+        st = self._struct
+        if st is None:
+            raise ValueError('pack needs a layout of a stamp followed by float64 slots')
+        sec, nsec = divmod(stamp_ns, _NS)
+        if sec < 0:
+            raise ValueError(f'stamp must be >= 0 ns, got {stamp_ns}')
+        if len(values) != self.n_values:
+            raise ValueError(f'{self.n_values} float64 values expected, got {len(values)}')
+        runs = self._runs
+        args: list[object] = [runs[0], sec, nsec, runs[1]]
+        i = 0
+        for count, run in zip(self._counts, runs[2:]):
+            args += values[i:i + count]
+            args.append(run)
+            i += count
+        return st.pack(*args)
 
 
 _F8 = np.dtype('<f8')

@@ -112,25 +112,54 @@ def _pose_arrays(pose: Pose) -> tuple[FloatArray, FloatArray]:
 
 
 # --- vehicle odometry -------------------------------------------------------------------
+#: Number of float64 wire values of a vehicle state: ENU position (3), quaternion (4), twist (6).
+ODOMETRY_WIRE_SIZE = 13
+
+
+def odometry_wire(eta: ArrayLike, nu: ArrayLike) -> tuple[float, ...]:
+    """Return the wire values of the vehicle state as 13 floats (the per-message path).
+
+    ``(px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz)``: ENU position (m), FLU
+    attitude quaternion ``(x, y, z, w)``, ``w >= 0``, and ``[linear (m/s), angular
+    (rad/s)]`` twist in ``base_link`` (FLU), the order of the ``Odometry`` fields
+    (:mod:`uvms_msgs_py.cdr` packs them as they are). ``eta`` and ``nu`` as in
+    :func:`odometry_to_msg`.
+    """
+    eta_a = _array('eta', eta, (6,))
+    u, v, w, p, q, r = _array('nu', nu, (6,)).tolist()
+    # FRD -> FLU of a body 6-vector (frames.body6_frd_to_flu): y and z negated, exact
+    return (*frames.pose_values_ned_to_enu(*eta_a.tolist()), u, -v, -w, p, -q, -r)
+
+
 def odometry_values(eta: ArrayLike, nu: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Return the wire values of the vehicle state: ``(p_enu, q_xyzw, twist_flu)``.
 
     The numbers :func:`odometry_to_msg` puts into the message (ENU position (m), FLU
     attitude quaternion ``(x, y, z, w)`` and ``[linear (m/s), angular (rad/s)]`` twist in
-    ``base_link``), for encoders that write the CDR bytes without a message object
-    (:mod:`uvms_msgs_py.cdr`).
+    ``base_link``): :func:`odometry_wire` as arrays.
     """
-    eta_a = _array('eta', eta, (6,))
-    nu_a = _array('nu', nu, (6,))
-    p_enu, q = frames.pose_ned_to_enu(eta_a)
-    return p_enu, q, frames.body6_frd_to_flu(nu_a)
+    v = odometry_wire(eta, nu)
+    return np.array(v[:3]), np.array(v[3:7]), np.array(v[7:])
+
+
+def odometry_from_wire(values: Sequence[float]) -> tuple[FloatArray, FloatArray]:
+    """Return ``(eta, nu)`` of the 13 wire values (inverse of :func:`odometry_wire`)."""
+    if len(values) != ODOMETRY_WIRE_SIZE:
+        raise ValueError(f'odometry wire values: {ODOMETRY_WIRE_SIZE} floats expected, '
+                         f'got {len(values)}')
+    px, py, pz, qx, qy, qz, qw, u, v, w, p, q, r = values
+    eta = np.array(frames.pose_values_enu_to_ned(px, py, pz, qx, qy, qz, qw))
+    # FLU -> FRD (frames.body6_flu_to_frd): the same negations
+    return eta, np.array((u, -v, -w, p, -q, -r), dtype=np.float64)
 
 
 def odometry_from_values(
     p_enu: FloatArray, q_xyzw: FloatArray, twist_flu: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
     """Return ``(eta, nu)`` of the wire values (inverse of :func:`odometry_values`)."""
-    return frames.pose_enu_to_ned(p_enu, q_xyzw), frames.body6_flu_to_frd(twist_flu)
+    return odometry_from_wire((*_array('p_enu', p_enu, (3,)).tolist(),
+                               *_array('q_xyzw', q_xyzw, (4,)).tolist(),
+                               *_array('twist_flu', twist_flu, (6,)).tolist()))
 
 
 def odometry_round_trip(eta: ArrayLike, nu: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -139,7 +168,7 @@ def odometry_round_trip(eta: ArrayLike, nu: ArrayLike) -> tuple[FloatArray, Floa
     The message carries float64 fields, which hold the wire values exactly, so this is
     bit for bit what a node reads back (tested); the in-process loop uses it.
     """
-    return odometry_from_values(*odometry_values(eta, nu))
+    return odometry_from_wire(odometry_wire(eta, nu))
 
 
 def odometry_to_msg(
@@ -288,15 +317,23 @@ def wrench_from_msg(msg: WrenchStamped) -> FloatArray:
 
 
 # --- end-effector pose and task path ----------------------------------------------------
+def ee_pose_wire(position: ArrayLike, rotation: ArrayLike) -> tuple[float, ...]:
+    """Return the wire values of an end-effector pose as 7 floats (the per-message path).
+
+    ``(px, py, pz, qx, qy, qz, qw)``: ENU position (m) and the quaternion of
+    ``T_ENU_NED @ R_ned_ee`` (``frames.ee_pose_values_ned_to_enu``); ``position`` (3,) in
+    ``world_ned`` (m), ``rotation`` (3, 3) ``R_ned_ee``, see :func:`ee_pose_to_msg`.
+    """
+    return frames.ee_pose_values_ned_to_enu(position, rotation)  # checks both shapes
+
+
 def ee_pose_values(position: ArrayLike, rotation: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Return the wire values ``(p_enu, q_xyzw)`` of an end-effector pose.
 
-    ``position`` (3,) in ``world_ned`` (m), ``rotation`` (3, 3) ``R_ned_ee``; see
-    :func:`ee_pose_to_msg`.
+    :func:`ee_pose_wire` as arrays; see :func:`ee_pose_to_msg`.
     """
-    p = frames.ned_to_enu(_array('position', position, (3,)))
-    R = frames.rotation_ned_to_enu(_array('rotation', rotation, (3, 3)))
-    return p, frames.quaternion_from_rotation(R)
+    v = ee_pose_wire(position, rotation)
+    return np.array(v[:3]), np.array(v[3:])
 
 
 def ee_pose_to_msg(

@@ -57,6 +57,9 @@ def _mat3(name: str, value: ArrayLike) -> FloatArray:
 # --- vectors ----------------------------------------------------------------------------
 def ned_to_enu(p_ned: ArrayLike) -> FloatArray:
     """Convert world vectors (positions, velocities) from NED to ENU, shape ``(..., 3)``."""
+    if type(p_ned) is np.ndarray and p_ned.shape == (3,) and p_ned.dtype == np.float64:
+        x, y, z = p_ned.tolist()  # the per-message case: scalar, the same values
+        return np.array((y, x, -z))
     p = _vec('p_ned', p_ned, 3)
     return np.stack((p[..., 1], p[..., 0], -p[..., 2]), axis=-1)
 
@@ -119,31 +122,46 @@ def euler_from_rotation(R: ArrayLike) -> FloatArray:
     return np.array([roll, pitch, yaw])
 
 
-def quaternion_from_rotation(R: ArrayLike) -> FloatArray:
-    """Return the unit quaternion ``(x, y, z, w)``, ``w >= 0``, of a rotation matrix."""
-    Rm = _mat3('R', R)
-    m00, m11, m22 = Rm[0, 0], Rm[1, 1], Rm[2, 2]
+def quaternion_from_matrix(
+    m00: float, m01: float, m02: float,
+    m10: float, m11: float, m12: float,
+    m20: float, m21: float, m22: float,
+) -> tuple[float, float, float, float]:
+    """Return the unit quaternion ``(x, y, z, w)``, ``w >= 0``, of a rotation matrix.
+
+    Scalar form of :func:`quaternion_from_rotation` (the per-message path): the nine
+    entries ``m_ij`` of ``R`` row by row. Shepperd's method: the branch of the largest
+    of ``trace(R)`` and the diagonal terms, for numerical stability; then normalized.
+    """
     trace = m00 + m11 + m22
-    # Shepperd's method: pick the largest diagonal term for numerical stability.
     if trace > max(m00, m11, m22):
-        s = 2.0 * np.sqrt(1.0 + trace)
-        q = [(Rm[2, 1] - Rm[1, 2]) / s, (Rm[0, 2] - Rm[2, 0]) / s,
-             (Rm[1, 0] - Rm[0, 1]) / s, 0.25 * s]
+        s = 2.0 * math.sqrt(1.0 + trace)
+        x, y, z, w = (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s
     elif m00 >= m11 and m00 >= m22:
-        s = 2.0 * np.sqrt(1.0 + m00 - m11 - m22)
-        q = [0.25 * s, (Rm[0, 1] + Rm[1, 0]) / s, (Rm[0, 2] + Rm[2, 0]) / s,
-             (Rm[2, 1] - Rm[1, 2]) / s]
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        x, y, z, w = 0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s
     elif m11 >= m22:
-        s = 2.0 * np.sqrt(1.0 - m00 + m11 - m22)
-        q = [(Rm[0, 1] + Rm[1, 0]) / s, 0.25 * s, (Rm[1, 2] + Rm[2, 1]) / s,
-             (Rm[0, 2] - Rm[2, 0]) / s]
+        s = 2.0 * math.sqrt(1.0 - m00 + m11 - m22)
+        x, y, z, w = (m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s
     else:
-        s = 2.0 * np.sqrt(1.0 - m00 - m11 + m22)
-        q = [(Rm[0, 2] + Rm[2, 0]) / s, (Rm[1, 2] + Rm[2, 1]) / s, 0.25 * s,
-             (Rm[1, 0] - Rm[0, 1]) / s]
-    quat = np.asarray(q, dtype=np.float64)
-    quat /= np.linalg.norm(quat)
-    return -quat if quat[3] < 0.0 else quat
+        s = 2.0 * math.sqrt(1.0 - m00 - m11 + m22)
+        x, y, z, w = (m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if w < 0.0:
+        norm = -norm
+    return x / norm, y / norm, z / norm, w / norm
+
+
+def quaternion_from_rotation(R: ArrayLike) -> FloatArray:
+    """Return the unit quaternion ``(x, y, z, w)``, ``w >= 0``, of a rotation matrix.
+
+    ``R`` has shape ``(3, 3)``; see :func:`quaternion_from_matrix` (the same numbers).
+    """
+    Rm = _mat3('R', R)
+    if Rm.ndim != 2:
+        raise ValueError(f'R must have shape (3, 3), got {Rm.shape}')
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = Rm.tolist()
+    return np.array(quaternion_from_matrix(m00, m01, m02, m10, m11, m12, m20, m21, m22))
 
 
 def rotation_from_quaternion(q_xyzw: ArrayLike) -> FloatArray:
@@ -240,6 +258,20 @@ def _canonical(q: tuple[float, float, float, float]) -> tuple[float, float, floa
 
 
 # --- vehicle pose and twist ---------------------------------------------------------------
+def pose_values_ned_to_enu(
+    x: float, y: float, z: float, roll: float, pitch: float, yaw: float
+) -> tuple[float, float, float, float, float, float, float]:
+    """Scalar form of :func:`pose_ned_to_enu`: ``(px, py, pz, qx, qy, qz, qw)`` (ENU/FLU).
+
+    ``(x, y, z)`` body origin in ``world_ned`` (m), ZYX Euler angles of ``base_link_frd``
+    (rad); returns the ENU position (m) and the ``base_link`` (FLU) quaternion, ``w >= 0``.
+    """
+    q_ned = quaternion_from_euler(roll, pitch, yaw)
+    qx, qy, qz, qw = _canonical(
+        quaternion_multiply(quaternion_multiply(Q_ENU_NED, q_ned), Q_FLU_FRD))
+    return y, x, -z, qx, qy, qz, qw
+
+
 def pose_ned_to_enu(eta: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Convert the vehicle pose ``eta = [x, y, z, roll, pitch, yaw]`` (NED/FRD).
 
@@ -253,15 +285,52 @@ def pose_ned_to_enu(eta: ArrayLike) -> tuple[FloatArray, FloatArray]:
     Notes
     -----
     ``q_enu_flu = Q_ENU_NED * q_ned_frd * Q_FLU_FRD``, the quaternion form of
-    ``R_enu_flu = T_ENU_NED R_ned_frd T_FLU_FRD``.
+    ``R_enu_flu = T_ENU_NED R_ned_frd T_FLU_FRD`` (:func:`pose_values_ned_to_enu`).
     """
     e = np.asarray(eta, dtype=np.float64)
     if e.shape != (6,):
         raise ValueError(f'eta must have shape (6,), got {e.shape}')
-    x, y, z, roll, pitch, yaw = e.tolist()
-    q_ned = quaternion_from_euler(roll, pitch, yaw)
-    q = _canonical(quaternion_multiply(quaternion_multiply(Q_ENU_NED, q_ned), Q_FLU_FRD))
-    return np.array([y, x, -z]), np.array(q)
+    v = pose_values_ned_to_enu(*e.tolist())
+    return np.array(v[:3]), np.array(v[3:])
+
+
+def ee_pose_values_ned_to_enu(
+    position: FloatArray, rotation: FloatArray
+) -> tuple[float, float, float, float, float, float, float]:
+    """Return ``(px, py, pz, qx, qy, qz, qw)`` of a pose of frame x given in NED.
+
+    ``position`` (3,) in ``world_ned`` (m) and ``rotation`` (3, 3) ``R_ned_x``, both float64
+    arrays; the ENU position and the quaternion of ``T_ENU_NED @ R_ned_x`` (only the world
+    frame changes: :func:`ned_to_enu`, :func:`rotation_ned_to_enu`,
+    :func:`quaternion_from_matrix` in scalar form, the same numbers bit for bit).
+    ``T_ENU_NED @ R`` swaps the first two rows and negates the third: exact, but numpy's
+    product sums into a ``+0.0`` accumulator, so a zero entry comes out ``+0.0``; the
+    ``+ 0.0`` below does the same (so the quaternion's zero signs are those of the matrix
+    path too).
+    """
+    p = np.asarray(position, dtype=np.float64)
+    R = np.asarray(rotation, dtype=np.float64)
+    if p.shape != (3,):
+        raise ValueError(f'position must have shape (3,), got {p.shape}')
+    if R.shape != (3, 3):
+        raise ValueError(f'rotation must have shape (3, 3), got {R.shape}')
+    x, y, z = p.tolist()
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = R.tolist()
+    qx, qy, qz, qw = quaternion_from_matrix(
+        m10 + 0.0, m11 + 0.0, m12 + 0.0, m00 + 0.0, m01 + 0.0, m02 + 0.0,
+        0.0 - m20, 0.0 - m21, 0.0 - m22)
+    return y, x, -z, qx, qy, qz, qw
+
+
+def pose_values_enu_to_ned(
+    px: float, py: float, pz: float, qx: float, qy: float, qz: float, qw: float
+) -> tuple[float, float, float, float, float, float]:
+    """Scalar form of :func:`pose_enu_to_ned`: ``(x, y, z, roll, pitch, yaw)`` (NED/FRD)."""
+    q_enu = _canonical((qx, qy, qz, qw))
+    # Both fixed rotations are by pi: their inverses are their negatives (same rotation).
+    q_ned = quaternion_multiply(quaternion_multiply(Q_ENU_NED, q_enu), Q_FLU_FRD)
+    roll, pitch, yaw = euler_from_quaternion(_canonical(q_ned))
+    return py, px, -pz, roll, pitch, yaw
 
 
 def pose_enu_to_ned(position_enu: ArrayLike, q_xyzw: ArrayLike) -> FloatArray:
@@ -272,12 +341,7 @@ def pose_enu_to_ned(position_enu: ArrayLike, q_xyzw: ArrayLike) -> FloatArray:
         raise ValueError(f'position_enu must have shape (3,), got {p.shape}')
     if qa.shape != (4,):
         raise ValueError(f'q_xyzw must have shape (4,), got {qa.shape}')
-    qx, qy, qz, qw = qa.tolist()
-    q_enu = _canonical((qx, qy, qz, qw))
-    # Both fixed rotations are by pi: their inverses are their negatives (same rotation).
-    q_ned = quaternion_multiply(quaternion_multiply(Q_ENU_NED, q_enu), Q_FLU_FRD)
-    roll, pitch, yaw = euler_from_quaternion(_canonical(q_ned))
-    return np.array([p[1], p[0], -p[2], roll, pitch, yaw])
+    return np.array(pose_values_enu_to_ned(*p.tolist(), *qa.tolist()))
 
 
 def wrap_angle(angle: Any) -> Any:
