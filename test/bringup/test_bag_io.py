@@ -160,6 +160,54 @@ def test_direct_append_writes_the_bytes_of_rosbags_write(tmp_path):
     assert sorted(got) == sorted((t, s, d) for t, _, s, d in msgs)
 
 
+@pytest.mark.parametrize('chunk_bytes', [1 << 22, 1 << 16])
+def test_frame_writer_writes_the_bytes_of_rosbags_write(tmp_path, chunk_bytes):
+    """``BagWriter.frame`` (the in-process loop's path) = rosbags' ``Writer.write``.
+
+    Frames of four topics, all stamped alike, with fixed sizes that change once (the
+    frame's layout is rebuilt), more than 1 MiB of them (rosbags' chunk rule inside and
+    at the end of a frame), and with ``chunk_bytes`` below it (our flush closes the
+    chunks): the .mcap and metadata.yaml are those of rosbags' own write of the same
+    messages one by one, and the counts are right before and after the close.
+    """
+    rng = np.random.default_rng(6)
+    topics = [(names.STATE_ODOMETRY_TOPIC, 'nav_msgs/msg/Odometry'),
+              (names.ACTUATORS_APPLIED_TOPIC, 'sensor_msgs/msg/JointState'),
+              (names.CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock'),
+              (names.WRENCH_TOPIC, 'geometry_msgs/msg/WrenchStamped')]
+    frames = []
+    for k in range(3000):
+        sizes = (700, 320, 12, 90) if k < 1500 else (701, 300, 12, 91)
+        frames.append((k * 10_000_000, [rng.bytes(n) for n in sizes]))
+    files = []
+    for name in ('frame', 'rosbags'):
+        path = tmp_path / name / 'bag'
+        with bagmod.BagWriter(path, {'scenario': 'x'}, flush_period_s=3600.0,
+                              chunk_bytes=chunk_bytes) as bag:
+            frame = bag.frame(topics)
+            if name == 'rosbags':
+                bag._append = bag._append_rosbags  # noqa: SLF001 - the reference path
+            for stamp, payloads in frames:
+                frame.write(stamp, payloads)
+            # the frame path ran (its counts are deferred) or, for rosbags, did not
+            assert (frame._pending > 0) is (name == 'frame')  # noqa: SLF001
+            assert bag.counts == dict.fromkeys((t for t, _ in topics), len(frames))
+        assert bag.counts == dict.fromkeys((t for t, _ in topics), len(frames))
+        files.append(((path / 'bag.mcap').read_bytes(),
+                      (path / 'metadata.yaml').read_text()))
+    assert len(files[0][0]) > 2 * 2**20
+    assert files[0][0] == files[1][0]
+    assert files[0][1] == files[1][1]
+    got = [(m.topic, m.stamp_ns, m.data) for m in bagmod.iter_raw(tmp_path / 'frame' / 'bag')]
+    want = [(t, s, d) for s, payloads in frames for (t, _), d in zip(topics, payloads)]
+    assert sorted(got) == sorted(want)
+    info = bagmod.bag_info(tmp_path / 'frame' / 'bag')
+    assert info.counts == dict.fromkeys((t for t, _ in topics), len(frames))
+    with pytest.raises(ValueError, match='4 payloads expected, got 3'):
+        with bagmod.BagWriter(tmp_path / 'bad') as bag:
+            bag.frame(topics).write(0, frames[0][1][:3])
+
+
 def test_update_metadata_after_close(tmp_path):
     path = tmp_path / 'b'
     write_contract_bag(path, n=2)

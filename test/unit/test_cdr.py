@@ -119,3 +119,57 @@ def test_wrong_slot_refused():
         enc.encode(cdr.stamp_bytes(0))
     with pytest.raises(ValueError, match=r'expected \(8, 48\)'):
         enc.encode(cdr.stamp_bytes(0), cdr.f64(np.zeros(5)))
+
+
+def test_pack_equals_encode_and_rclpy():
+    """``Encoder.pack`` (one struct call, flat floats) = ``encode`` = rclpy's canonical CDR."""
+    from rosgraph_msgs.msg import Clock
+
+    n = 3
+    jn, an, coords = names.joint_names(n), names.actuator_names(n), names.coordinate_names(n)
+    na = len(an)
+    for i, rpy in enumerate(euler_cases()):
+        ns = STAMPS_NS[i % len(STAMPS_NS)]
+        sb = cdr.stamp_bytes(ns)
+        eta = np.concatenate([RNG.normal(size=3) * 10, rpy])
+        nu = RNG.normal(size=6)
+        wire = convert.odometry_wire(eta, nu)
+        p, q, tw = convert.odometry_values(eta, nu)
+        assert np.array(wire).tobytes() == cdr.f64(p, q, tw)
+        enc = cdr.odometry()
+        assert enc.pack(ns, wire) == enc.encode(sb, cdr.f64(p, q), cdr.f64(tw))
+        check(enc.pack(ns, wire), convert.odometry_to_msg(eta, nu, stamp(ns)),
+              'nav_msgs/msg/Odometry')
+        R = frames.rotation_from_euler(*rpy)
+        pos = RNG.normal(size=3)
+        ee = convert.ee_pose_wire(pos, R)
+        assert np.array(ee).tobytes() == cdr.f64(*convert.ee_pose_values(pos, R))
+        check(cdr.pose_stamped().pack(ns, ee), convert.ee_pose_to_msg(pos, R, stamp(ns)),
+              'geometry_msgs/msg/PoseStamped')
+        tau = RNG.normal(size=6) * 100
+        check(cdr.wrench_stamped().pack(ns, convert.wrench_values(tau).tolist()),
+              convert.wrench_to_msg(tau, stamp(ns)), 'geometry_msgs/msg/WrenchStamped')
+        pos_j, vel_j = RNG.normal(size=n), RNG.normal(size=n)
+        check(cdr.joint_state(jn).pack(ns, [*pos_j, *vel_j, *[math.nan] * n]),
+              convert.joint_state_to_msg(jn, pos_j, vel_j, stamp(ns)),
+              'sensor_msgs/msg/JointState')
+        effort = RNG.normal(size=na) * 50
+        check(cdr.joint_state(an).pack(ns, [*[math.nan] * (2 * na), *effort]),
+              convert.actuators_to_msg(an, effort, stamp(ns)), 'sensor_msgs/msg/JointState')
+        sp = [RNG.normal(size=6 + n) for _ in range(3)]
+        check(cdr.setpoint(coords).pack(ns, np.concatenate(sp).tolist()),
+              convert.setpoint_to_msg(coords, *sp, stamp(ns)),
+              'trajectory_msgs/msg/JointTrajectory')
+        check(cdr.clock().pack(ns, ()), Clock(clock=stamp(ns)), 'rosgraph_msgs/msg/Clock')
+
+
+def test_pack_refuses_bad_input():
+    enc = cdr.wrench_stamped()
+    assert enc.n_values == 6
+    with pytest.raises(ValueError, match='6 float64 values expected, got 5'):
+        enc.pack(0, [0.0] * 5)
+    with pytest.raises(ValueError, match='>= 0'):
+        enc.pack(-1, [0.0] * 6)
+    no_stamp = cdr.CdrLayout().doubles(2, False).encoder()
+    with pytest.raises(ValueError, match='a stamp followed by float64 slots'):
+        no_stamp.pack(0, [0.0, 0.0])

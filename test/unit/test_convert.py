@@ -186,3 +186,32 @@ def test_setpoint_round_trip():
     np.testing.assert_array_equal(qd2, qd)
     np.testing.assert_array_equal(qdd2, qdd)
     assert_rosbags_decodes(msg, 'trajectory_msgs/msg/JointTrajectory')
+
+
+def test_odometry_wire_and_its_inverse():
+    """13 flat wire values = the arrays of odometry_values; from_wire = the node's reading."""
+    from nav_msgs.msg import Odometry
+
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        eta = np.concatenate([rng.normal(size=3) * 20, rng.uniform(-3.1, 3.1, 3) * [1, 0.5, 1]])
+        nu = rng.normal(size=6)
+        wire = convert.odometry_wire(eta, nu)
+        assert len(wire) == convert.ODOMETRY_WIRE_SIZE
+        assert all(type(v) is float for v in wire)
+        p, q, tw = convert.odometry_values(eta, nu)
+        assert np.array(wire).tobytes() == np.concatenate([p, q, tw]).tobytes()
+        # closed form of the twist: FRD -> FLU negates y and z of both 3-vectors
+        assert wire[7:] == (nu[0], -nu[1], -nu[2], nu[3], -nu[4], -nu[5])
+        msg = deserialize_message(serialize_message(
+            convert.odometry_to_msg(eta, nu, convert.time_to_msg(1.0))), Odometry)
+        want_eta, want_nu = convert.odometry_from_msg(msg)
+        got_eta, got_nu = convert.odometry_from_wire(wire)
+        assert got_eta.tobytes() == want_eta.tobytes()
+        assert got_nu.tobytes() == want_nu.tobytes()
+        np.testing.assert_allclose(got_eta[:3], eta[:3], atol=1e-12)
+        np.testing.assert_allclose(got_nu, nu, atol=0)
+    with pytest.raises(ValueError, match='13 floats expected, got 12'):
+        convert.odometry_from_wire([0.0] * 12)
+    with pytest.raises(ValueError, match='nu'):
+        convert.odometry_wire(np.zeros(6), np.zeros(5))

@@ -1,5 +1,7 @@
 """NED/FRD <-> ENU/FLU conversions: known values and round trips (no ROS graph)."""
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
@@ -137,3 +139,109 @@ def test_scalar_quaternion_path_matches_matrix_path():
         _, q_enu = frames.pose_ned_to_enu([0, 0, 0, roll, pitch, yaw])
         np.testing.assert_allclose(frames.rotation_from_quaternion(q_enu),
                                    frames.rotation_ned_frd_to_enu_flu(R), atol=1e-12)
+
+
+# --- the scalar per-message path (frames.quaternion_from_matrix, *_values_*) --------------
+def reference_quaternion_from_rotation(R: np.ndarray) -> np.ndarray:
+    """The numpy implementation the scalar one replaced (Shepperd, np.linalg.norm)."""
+    m00, m11, m22 = R[0, 0], R[1, 1], R[2, 2]
+    trace = m00 + m11 + m22
+    if trace > max(m00, m11, m22):
+        s = 2.0 * np.sqrt(1.0 + trace)
+        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s,
+             0.25 * s]
+    elif m00 >= m11 and m00 >= m22:
+        s = 2.0 * np.sqrt(1.0 + m00 - m11 - m22)
+        q = [0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s,
+             (R[2, 1] - R[1, 2]) / s]
+    elif m11 >= m22:
+        s = 2.0 * np.sqrt(1.0 - m00 + m11 - m22)
+        q = [(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s,
+             (R[0, 2] - R[2, 0]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 - m00 - m11 + m22)
+        q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s,
+             (R[1, 0] - R[0, 1]) / s]
+    quat = np.asarray(q, dtype=np.float64)
+    quat /= np.linalg.norm(quat)
+    return -quat if quat[3] < 0.0 else quat
+
+
+def edge_rotations():
+    """Matrices with exact zeros, +-0.0 entries and every Shepperd branch (rounded ones
+    need not be rotations: the bit-for-bit checks hold for any input)."""
+    import itertools
+
+    angles = [0.0, -0.0, np.pi / 2, -np.pi / 2, np.pi, -np.pi, np.pi / 4]
+    for rpy in itertools.product(angles, repeat=3):
+        R = frames.rotation_from_euler(*rpy)
+        yield R
+        yield np.round(R)  # exact 0 / +-1 entries, signed zeros
+        yield -np.round(R) * np.array([1.0, 1.0, -1.0])
+
+
+def test_quaternion_from_matrix_against_scipy_and_the_numpy_version():
+    from scipy.spatial.transform import Rotation
+
+    Rs = [*Rotation.random(500, random_state=3).as_matrix(), *edge_rotations()]
+    for R in Rs:
+        q = frames.quaternion_from_rotation(R)
+        assert q.tobytes() == reference_quaternion_from_rotation(R).tobytes()
+        if np.allclose(R @ R.T, np.eye(3)) and np.linalg.det(R) > 0:  # scipy: rotations
+            want = Rotation.from_matrix(R).as_quat()
+            want = -want if want[3] < 0 else want
+            np.testing.assert_allclose(q, want, atol=1e-15 * 8)
+            assert q[3] >= 0.0
+    with pytest.raises(ValueError, match='R must have shape'):
+        frames.quaternion_from_rotation(np.eye(3)[None])
+
+
+def test_ee_pose_values_equal_the_matrix_path_bit_for_bit():
+    """``ee_pose_values_ned_to_enu`` = ned_to_enu + quaternion of ``T_ENU_NED @ R``.
+
+    Reference: the numpy matrix product and the numpy quaternion (signed zeros included,
+    so the wire bytes did not change with the scalar path).
+    """
+    from scipy.spatial.transform import Rotation
+
+    positions = [RNG.normal(size=3) * 10, np.array([0.0, -0.0, 1.0]),
+                 np.array([-0.0, 0.0, -0.0])]
+    Rs = [*Rotation.random(300, random_state=4).as_matrix(), *edge_rotations()]
+    for i, R in enumerate(Rs):
+        p = positions[i % len(positions)]
+        got = np.array(frames.ee_pose_values_ned_to_enu(p, R))
+        want = np.concatenate([np.stack((p[1], p[0], -p[2])),
+                               reference_quaternion_from_rotation(frames.T_ENU_NED @ R)])
+        assert got.tobytes() == want.tobytes()
+    with pytest.raises(ValueError, match='position'):
+        frames.ee_pose_values_ned_to_enu(np.zeros(2), np.eye(3))
+    with pytest.raises(ValueError, match='rotation'):
+        frames.ee_pose_values_ned_to_enu(np.zeros(3), np.eye(2))
+
+
+def test_ned_to_enu_fast_path_equals_the_general_one():
+    for p in [RNG.normal(size=3), np.array([0.0, -0.0, 0.0]), np.array([-0.0, 1.0, -0.0])]:
+        want = np.stack((p[..., 1], p[..., 0], -p[..., 2]), axis=-1)
+        assert frames.ned_to_enu(p).tobytes() == want.tobytes()
+        assert frames.ned_to_enu(p[None])[0].tobytes() == want.tobytes()  # batch path
+
+
+@given(st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50),
+       st.floats(-np.pi, np.pi), st.floats(-1.5, 1.5), st.floats(-np.pi, np.pi))
+@settings(max_examples=200, deadline=None)
+def test_pose_values_against_the_rotation_matrix(x, y, z, roll, pitch, yaw):
+    """Closed form: ``R(q_enu_flu) = T_ENU_NED R_zyx T_FLU_FRD``, position ``(y, x, -z)``;
+    and the inverse gives the pose back."""
+    v = frames.pose_values_ned_to_enu(x, y, z, roll, pitch, yaw)
+    assert v[:3] == (y, x, -z)
+    q = np.array(v[3:])
+    assert q[3] >= 0.0 and abs(np.linalg.norm(q) - 1.0) < 1e-15 * 4
+    R = frames.T_ENU_NED @ frames.rotation_from_euler(roll, pitch, yaw) @ frames.T_FLU_FRD
+    np.testing.assert_allclose(frames.rotation_from_quaternion(q), R, atol=1e-14)
+    back = frames.pose_values_enu_to_ned(*v)
+    assert back[:3] == (x, y, z)
+    R_back = frames.rotation_from_euler(*back[3:])
+    np.testing.assert_allclose(R_back, frames.rotation_from_euler(roll, pitch, yaw),
+                               atol=1e-12)
+    p_arr, q_arr = frames.pose_ned_to_enu([x, y, z, roll, pitch, yaw])
+    assert p_arr.tobytes() + q_arr.tobytes() == np.array(v).tobytes()

@@ -26,9 +26,10 @@ re-writes it as a complete bag. rosbags 0.11.9 (pinned) has no public "close chu
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 import importlib
+from itertools import chain
 import json
 import os
 from pathlib import Path
@@ -242,7 +243,8 @@ class BagWriter:
         self._metadata: dict[str, str] = {}
         self._connections: dict[str, Any] = {}
         self._types: dict[str, str] = {}
-        self.counts: dict[str, int] = {}
+        self._counts: dict[str, int] = {}
+        self._frames: list[FrameWriter] = []
         self._last_flush = time.monotonic()
         self._closed = False
         self._writer.open()
@@ -266,7 +268,7 @@ class BagWriter:
             offered_qos_profiles=contract_qos(topic) if qos is None else qos,
         )
         self._types[topic] = msgtype
-        self.counts[topic] = 0
+        self._counts[topic] = 0
 
     def update_metadata(self, values: Mapping[str, object]) -> None:
         """Set ``custom_data`` entries (str values kept, others stored as JSON)."""
@@ -276,6 +278,16 @@ class BagWriter:
             self._metadata[str(key)] = text
         if not self._closed:
             _atomic_write(self.path / SIDECAR, yaml.safe_dump({'custom_data': self._metadata}))
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written so far, per topic."""
+        self._settle_frames()
+        return self._counts
+
+    def _settle_frames(self) -> None:
+        for frame in self._frames:
+            frame._settle()  # noqa: SLF001 - the frames' deferred counts
 
     @property
     def metadata(self) -> dict[str, str]:
@@ -292,7 +304,7 @@ class BagWriter:
             self.add_topic(topic, msgtype)
             conn = self._connections[topic]
         self._append(conn, int(stamp_ns), data)
-        self.counts[topic] += 1
+        self._counts[topic] += 1
         if (self._chunk_bio().tell() >= self.chunk_bytes
                 or time.monotonic() - self._last_flush >= self.flush_period_s):
             self.flush()
@@ -306,7 +318,7 @@ class BagWriter:
         if self._append == self._append_direct:
             self._write_many_direct(items)
         else:
-            connections, counts, append = self._connections, self.counts, self._append
+            connections, counts, append = self._connections, self._counts, self._append
             for topic, msgtype, stamp_ns, data in items:
                 conn = connections.get(topic)
                 if conn is None:
@@ -327,7 +339,7 @@ class BagWriter:
         """
         writer: Any = self._writer
         storage = writer.storage
-        connections, counts = self._connections, self.counts
+        connections, counts = self._connections, self._counts
         stats, wcounts = storage.channel_stats, writer.counts
         pack = _MCAP_MESSAGE.pack
         chunk = storage.chunk
@@ -376,6 +388,19 @@ class BagWriter:
                 bio = chunk.bio
                 pos = 0
         settle()
+
+    def frame(self, topics: Sequence[tuple[str, str]]) -> FrameWriter:
+        """Return a :class:`FrameWriter` of ``(topic, msgtype)``: one message each per stamp.
+
+        The topics are registered now (contract QoS), in this order.
+        """
+        if not topics:
+            raise ValueError('frame: at least one (topic, msgtype) needed')
+        for topic, msgtype in topics:
+            self.add_topic(topic, msgtype)
+        frame = FrameWriter(self, tuple(topics))
+        self._frames.append(frame)
+        return frame
 
     def _chunk_bio(self) -> Any:
         storage: Any = self._writer.storage  # rosbags' McapWriter (pinned 0.11.9)
@@ -478,6 +503,7 @@ class BagWriter:
         if self._closed:
             return
         self._closed = True
+        self._settle_frames()  # rosbags' close reads its message counts
         self._writer.close()
         (self.path / SIDECAR).unlink(missing_ok=True)
 
@@ -493,6 +519,102 @@ class BagWriter:
         self.close()
 
 
+class FrameWriter:
+    """Writes a fixed set of topics, one message each, all with the same stamp (a "frame").
+
+    The in-process loop's period: the same topics every period, each message of a fixed
+    size. The frame's MCAP records are joined with precomputed record headers and written
+    to the chunk at once; the file is the one :meth:`BagWriter.write_many` of the same
+    messages writes (tested), which it falls back to when the sizes change, when the
+    frame would cross rosbags' 1 MiB chunk rule, or without the direct append.
+    """
+
+    def __init__(self, bag: BagWriter, topics: tuple[tuple[str, str], ...]) -> None:
+        self._bag = bag
+        self.topics = topics
+        self._conns = [bag._connections[topic] for topic, _ in topics]  # noqa: SLF001
+        self._sizes: tuple[int, ...] = ()
+        self._parts: list[bytes] = []
+        self._rel: list[int] = []  # offset of each record in the frame (bytes)
+        self._length = 0
+        self._chunk: Any = None  # the chunk whose message-index lists are cached
+        self._index: list[list[tuple[int, int]]] = []
+        self._pending = 0  # frames written whose counts are not yet added (_settle)
+
+    def _settle(self) -> None:
+        """Add the frames written since the last call to the bag's and rosbags' counts."""
+        n, self._pending = self._pending, 0
+        if n:
+            writer: Any = self._bag._writer  # noqa: SLF001
+            stats, wcounts = writer.storage.channel_stats, writer.counts
+            counts = self._bag._counts  # noqa: SLF001
+            for conn, (topic, _) in zip(self._conns, self.topics, strict=True):
+                stats[conn.id] += n
+                wcounts[conn.id] += n
+                counts[topic] += n
+
+    def _layout(self, sizes: tuple[int, ...]) -> None:
+        """Record headers (opcode, length, channel, sequence 0) and offsets of ``sizes``."""
+        self._sizes = sizes
+        self._parts = [b''] * (3 * len(sizes))
+        self._parts[0::3] = [_RECORD_HEAD.pack(0x05, 22 + n, conn.id, 0)
+                             for conn, n in zip(self._conns, sizes, strict=True)]
+        offsets, pos = [], 0
+        for n in sizes:
+            offsets.append(pos)
+            pos += _MCAP_MESSAGE.size + n
+        self._rel = offsets
+        self._length = pos
+
+    def write(self, stamp_ns: int, payloads: Sequence[bytes]) -> None:
+        """Write one frame: ``payloads`` (CDR) of :attr:`topics`, all stamped ``stamp_ns``."""
+        bag = self._bag
+        if len(payloads) != len(self.topics):
+            raise ValueError(f'frame: {len(self.topics)} payloads expected, got {len(payloads)}')
+        writer: Any = bag._writer  # noqa: SLF001
+        storage = writer.storage
+        chunk = storage.chunk
+        bio = chunk.bio
+        pos = bio.tell()
+        sizes = tuple(map(len, payloads))
+        if sizes != self._sizes:
+            self._layout(sizes)
+        if (bag._append != bag._append_direct  # noqa: SLF001
+                or pos + self._rel[-1] > 2**20):  # rosbags would close the chunk inside
+            bag.write_many([(topic, msgtype, stamp_ns, data) for (topic, msgtype), data
+                            in zip(self.topics, payloads, strict=True)])
+            return
+        parts = self._parts
+        parts[1::3] = [_STAMPS.pack(stamp_ns, stamp_ns)] * len(sizes)
+        parts[2::3] = payloads
+        bio.write(b''.join(parts))
+        if chunk is not self._chunk:  # a new chunk: its message-index lists
+            self._chunk = chunk
+            self._index = [chunk.msgs[conn.id] for conn in self._conns]
+        for entries, rel in zip(self._index, self._rel):
+            entries.append((stamp_ns, pos + rel))
+        self._pending += 1  # counts: added by _settle (close, BagWriter.counts)
+        if stamp_ns < chunk.message_start_time:
+            chunk.message_start_time = stamp_ns
+        if stamp_ns > chunk.message_end_time:
+            chunk.message_end_time = stamp_ns
+        if stamp_ns < storage.message_start_time:
+            storage.message_start_time = stamp_ns
+        if stamp_ns > storage.message_end_time:
+            storage.message_end_time = stamp_ns
+        if stamp_ns < writer.min_timestamp:
+            writer.min_timestamp = stamp_ns
+        if stamp_ns > writer.max_timestamp:
+            writer.max_timestamp = stamp_ns
+        if pos + self._length > 2**20:  # rosbags' rule after the frame's last message
+            _close_chunk(storage)
+        if (storage.chunk.bio.tell() >= bag.chunk_bytes
+                or time.monotonic() - bag._last_flush >= bag.flush_period_s):  # noqa: SLF001
+            bag.flush()
+
+
+_RECORD_HEAD = struct.Struct('<BQHI')  # Message record: opcode, length, channel, sequence
+_STAMPS = struct.Struct('<QQ')  # Message record: log time, publish time (ns)
 _NO_START = 2**63 - 1  # rosbags' "no message yet" start time
 _CHUNK_HEAD = struct.Struct('<BQQQQI')  # opcode, length, start, end, size, crc (0: none)
 _INDEX_HEAD = struct.Struct('<BQHI')  # opcode, length, channel id, byte length of entries
@@ -513,7 +635,9 @@ def _close_chunk(storage: Any) -> None:
 
     chunk = storage.chunk
     size = chunk.bio.tell()
-    compressed = storage.compressor(chunk.bio.getvalue())
+    # uncompressed: the chunk's buffer as it is (rosbags copies it first)
+    compressed = (chunk.bio.getbuffer() if storage.compression == ''
+                  else storage.compressor(chunk.bio.getvalue()))
     name = storage.compression.encode()
     start, end = chunk.message_start_time, chunk.message_end_time
     tail = struct.pack('<I', len(name)) + name + struct.pack('<Q', len(compressed))
@@ -526,7 +650,7 @@ def _close_chunk(storage: Any) -> None:
     offsets = []
     for cid, msgs in chunk.msgs.items():
         offsets.append((cid, out.tell()))
-        entries = struct.pack(f'<{2 * len(msgs)}Q', *[v for entry in msgs for v in entry])
+        entries = struct.pack(f'<{2 * len(msgs)}Q', *chain.from_iterable(msgs))
         out.write(_INDEX_HEAD.pack(0x07, 6 + len(entries), cid, len(entries)))
         out.write(entries)
     rec = BytesIO()
@@ -536,6 +660,7 @@ def _close_chunk(storage: Any) -> None:
     rec.write(struct.pack('<Q', out.tell() - chunk_end) + tail
               + struct.pack('<Q', size))
     storage.chunks.append(rec)
+    del compressed  # release the buffer of the chunk's BytesIO
     storage.chunk = PendingChunk(_NO_START, 0, BytesIO(), defaultdict(list))
 
 

@@ -104,7 +104,8 @@ class StepRecorder:
         self._wrench = cdr.wrench_stamped()
         self._nan_joints = [math.nan] * cores.n_joints
         self._nan_act2 = [math.nan] * (2 * len(cores.actuator_names))
-        self._topics = tuple((topic, types[topic]) for topic in (
+        #: ``(topic, msgtype)`` of the period's messages, in :meth:`payloads` order.
+        self.topics = tuple((topic, types[topic]) for topic in (
             names.CLOCK_TOPIC, names.STATE_ODOMETRY_TOPIC, names.STATE_JOINTS_TOPIC,
             names.STATE_END_EFFECTOR_TOPIC, names.GROUND_TRUTH_ODOMETRY_TOPIC,
             names.GROUND_TRUTH_JOINTS_TOPIC, names.GROUND_TRUTH_END_EFFECTOR_TOPIC,
@@ -112,11 +113,11 @@ class StepRecorder:
             names.ACTUATORS_DEMAND_TOPIC, names.REFERENCE_SETPOINT_TOPIC,
             names.WRENCH_TOPIC))
 
-    def messages(self, stamp_ns: int, odom_m: Sequence[float], q_m: np.ndarray,
+    def payloads(self, stamp_ns: int, odom_m: Sequence[float], q_m: np.ndarray,
                  w_m: np.ndarray, pose_m: tuple[np.ndarray, np.ndarray], q_t: np.ndarray,
                  w_t: np.ndarray, pose_t: tuple[np.ndarray, np.ndarray],
-                 applied: np.ndarray, out: Any) -> list[tuple[str, str, int, bytes]]:
-        """Return ``(topic, msgtype, stamp_ns, cdr)`` of the period's messages.
+                 applied: np.ndarray, out: Any) -> tuple[bytes, ...]:
+        """Return the CDR of the period's messages, in :attr:`topics` order.
 
         ``odom_m`` are the measured state's 13 odometry wire values
         (:func:`uvms_msgs_py.convert.odometry_wire`), ``pose_m``/``pose_t`` the
@@ -126,7 +127,7 @@ class StepRecorder:
         nan_j, nan_a2 = self._nan_joints, self._nan_act2
         sp = out.setpoint
         joints, act = self._joints.pack, self._act.pack
-        payloads = (
+        return (
             self._clock.pack(stamp_ns, ()),
             self._odom.pack(stamp_ns, odom_m),
             joints(stamp_ns, q_m[6:].tolist() + w_m[6:].tolist() + nan_j),
@@ -142,5 +143,3 @@ class StepRecorder:
                 (sp[0], sp[1], sp[2]), dtype=np.float64).tolist()),
             self._wrench.pack(stamp_ns, convert.wrench_values(out.wrench).tolist()),
         )
-        return [(topic, msgtype, stamp_ns, payload)
-                for (topic, msgtype), payload in zip(self._topics, payloads, strict=True)]

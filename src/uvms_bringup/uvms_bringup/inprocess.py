@@ -131,6 +131,7 @@ def run_in_process(
 
     writer = None
     recorder = None
+    frame = None
     if write_bag:
         from uvms_bringup.bag import BagWriter
 
@@ -140,6 +141,7 @@ def run_in_process(
         writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
                      _ns(start))
         recorder = cores.StepRecorder(setup)
+        frame = writer.frame(recorder.topics)
     setup_time = time.monotonic() - t_setup
 
     ee = np.empty((steps, 3))
@@ -180,12 +182,12 @@ def run_in_process(
             timer.lap('allocator')
             pose_t = model.end_effector_pose(q_t)
             ee[k] = pose_t[0]
-            if writer is not None and recorder is not None:
-                batch = recorder.messages(stamp_ns, odom_m, q_m, w_m,
-                                          model.end_effector_pose(q_m), q_t, w_t, pose_t,
-                                          plant.applied_efforts(), out)
+            if frame is not None and recorder is not None:
+                payloads = recorder.payloads(stamp_ns, odom_m, q_m, w_m,
+                                             model.end_effector_pose(q_m), q_t, w_t, pose_t,
+                                             plant.applied_efforts(), out)
                 timer.lap('conversions')
-                writer.write_many(batch)
+                frame.write(stamp_ns, payloads)
                 timer.lap('bag')
             else:
                 timer.lap('conversions')
