@@ -199,7 +199,8 @@ def test_frame_writer_writes_the_bytes_of_rosbags_write(tmp_path, chunk_bytes):
     assert files[0][0] == files[1][0]
     assert files[0][1] == files[1][1]
     got = [(m.topic, m.stamp_ns, m.data) for m in bagmod.iter_raw(tmp_path / 'frame' / 'bag')]
-    want = [(t, s, d) for s, payloads in frames for (t, _), d in zip(topics, payloads)]
+    want = [(t, s, d) for s, payloads in frames
+            for (t, _), d in zip(topics, payloads, strict=True)]
     assert sorted(got) == sorted(want)
     info = bagmod.bag_info(tmp_path / 'frame' / 'bag')
     assert info.counts == dict.fromkeys((t for t, _ in topics), len(frames))

@@ -591,7 +591,7 @@ class FrameWriter:
         if chunk is not self._chunk:  # a new chunk: its message-index lists
             self._chunk = chunk
             self._index = [chunk.msgs[conn.id] for conn in self._conns]
-        for entries, rel in zip(self._index, self._rel):
+        for entries, rel in zip(self._index, self._rel, strict=True):
             entries.append((stamp_ns, pos + rel))
         self._pending += 1  # counts: added by _settle (close, BagWriter.counts)
         if stamp_ns < chunk.message_start_time:

@@ -177,7 +177,7 @@ class Encoder:
         runs = self._runs
         args: list[object] = [runs[0], sec, nsec, runs[1]]
         i = 0
-        for count, run in zip(self._counts, runs[2:]):
+        for count, run in zip(self._counts, runs[2:], strict=True):
             args += values[i:i + count]
             args.append(run)
             i += count
