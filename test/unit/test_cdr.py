@@ -173,3 +173,22 @@ def test_pack_refuses_bad_input():
     no_stamp = cdr.CdrLayout().doubles(2, False).encoder()
     with pytest.raises(ValueError, match='a stamp followed by float64 slots'):
         no_stamp.pack(0, [0.0, 0.0])
+
+
+@pytest.mark.parametrize('n', [1, 3, 11])
+def test_joint_state_with_constant_nan_fields(n):
+    """NaN-filled fields baked into the layout = the NaN-filled messages of convert."""
+    jn = names.joint_names(n)
+    state = cdr.joint_state(jn, nan_fields=('effort',))
+    act = cdr.joint_state(jn, nan_fields=('position', 'velocity'))
+    assert (state.n_values, act.n_values) == (2 * n, n)
+    for ns in STAMPS_NS:
+        pos, vel, effort = RNG.normal(size=n), RNG.normal(size=n), RNG.normal(size=n) * 50
+        check(state.pack(ns, [*pos, *vel]), convert.joint_state_to_msg(jn, pos, vel, stamp(ns)),
+              'sensor_msgs/msg/JointState')
+        check(act.pack(ns, effort.tolist()), convert.actuators_to_msg(jn, effort, stamp(ns)),
+              'sensor_msgs/msg/JointState')
+        full = cdr.joint_state(jn)
+        assert act.pack(ns, effort.tolist()) == full.pack(ns, [*[math.nan] * (2 * n), *effort])
+    with pytest.raises(ValueError, match=r"nan_fields: unknown JointState field\(s\) \['name'\]"):
+        cdr.joint_state(jn, nan_fields=('name',))

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-import math
 from typing import Any
 
 import numpy as np
@@ -97,13 +96,13 @@ class StepRecorder:
         types = {t.name: t.type for t in names.TOPICS}
         self._clock = cdr.clock()
         self._odom = cdr.odometry()
-        self._joints = cdr.joint_state(names.joint_names(cores.n_joints))
+        # joint states carry no effort, actuator streams only the effort (NaN-filled)
+        self._joints = cdr.joint_state(names.joint_names(cores.n_joints),
+                                       nan_fields=('effort',))
         self._pose = cdr.pose_stamped()
-        self._act = cdr.joint_state(cores.actuator_names)
+        self._act = cdr.joint_state(cores.actuator_names, nan_fields=('position', 'velocity'))
         self._setpoint = cdr.setpoint(model.coordinate_names)
         self._wrench = cdr.wrench_stamped()
-        self._nan_joints = [math.nan] * cores.n_joints
-        self._nan_act2 = [math.nan] * (2 * len(cores.actuator_names))
         #: ``(topic, msgtype)`` of the period's messages, in :meth:`payloads` order.
         self.topics = tuple((topic, types[topic]) for topic in (
             names.CLOCK_TOPIC, names.STATE_ODOMETRY_TOPIC, names.STATE_JOINTS_TOPIC,
@@ -124,21 +123,20 @@ class StepRecorder:
         end-effector poses (``world_ned`` position, rotation) of the measured and true
         states, ``applied`` the plant's applied efforts, ``out`` the allocator's output.
         """
-        nan_j, nan_a2 = self._nan_joints, self._nan_act2
         sp = out.setpoint
         joints, act = self._joints.pack, self._act.pack
         return (
             self._clock.pack(stamp_ns, ()),
             self._odom.pack(stamp_ns, odom_m),
-            joints(stamp_ns, q_m[6:].tolist() + w_m[6:].tolist() + nan_j),
+            joints(stamp_ns, q_m[6:].tolist() + w_m[6:].tolist()),
             self._pose.pack(stamp_ns, convert.ee_pose_wire(*pose_m)),
             self._odom.pack(stamp_ns, convert.odometry_wire(q_t[:6], w_t[:6])),
-            joints(stamp_ns, q_t[6:].tolist() + w_t[6:].tolist() + nan_j),
+            joints(stamp_ns, q_t[6:].tolist() + w_t[6:].tolist()),
             self._pose.pack(stamp_ns, convert.ee_pose_wire(*pose_t)),
-            act(stamp_ns, nan_a2 + applied.tolist()),
-            act(stamp_ns, nan_a2 + np.asarray(out.command, dtype=np.float64).tolist()),
+            act(stamp_ns, applied.tolist()),
+            act(stamp_ns, np.asarray(out.command, dtype=np.float64).tolist()),
             # the allocator node publishes the demand with the command's stamp
-            act(stamp_ns, nan_a2 + np.asarray(out.demand, dtype=np.float64).tolist()),
+            act(stamp_ns, np.asarray(out.demand, dtype=np.float64).tolist()),
             self._setpoint.pack(stamp_ns, np.concatenate(
                 (sp[0], sp[1], sp[2]), dtype=np.float64).tolist()),
             self._wrench.pack(stamp_ns, convert.wrench_values(out.wrench).tolist()),

@@ -17,7 +17,8 @@ the same functions the nodes' ``*_to_msg`` use.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from operator import itemgetter
 import struct
 
 import numpy as np
@@ -135,16 +136,23 @@ class Encoder:
         self._parts: list[bytes] = [b''] * (2 * len(runs) - 1)
         self._parts[0::2] = runs
         # pack(): the whole message as one struct, the constant runs as bytes fields;
-        # slot 0 the stamp ('iI'), the others float64 ('<n>d').
-        self._runs = runs
-        self._counts = tuple(s // 8 for s in sizes[1:])
-        self.n_values = sum(self._counts)
+        # slot 0 the stamp ('iI'), the others float64 ('<n>d'). Its arguments are picked
+        # by one itemgetter from (sec, nsec, *values, *runs): no Python loop per slot.
+        self._runs = tuple(runs)
+        counts = tuple(s // 8 for s in sizes[1:])
+        self.n_values = sum(counts)
         self._struct: struct.Struct | None = None
+        self._pick: Callable[[tuple[object, ...]], tuple[object, ...]] | None = None
         if kinds is not None and kinds[:1] == ('t',) and set(kinds[1:]) <= {'d'}:
-            fmt = f'<{len(runs[0])}siI{len(runs[1])}s' + ''.join(
-                f'{count}d{len(run)}s' for count, run in zip(self._counts, runs[2:],
-                                                             strict=True))
-            self._struct = struct.Struct(fmt)
+            self._struct = struct.Struct(f'<{len(runs[0])}siI{len(runs[1])}s' + ''.join(
+                f'{count}d{len(run)}s' for count, run in zip(counts, runs[2:], strict=True)))
+            run0 = 2 + self.n_values  # index of runs[0] in (sec, nsec, *values, *runs)
+            order, i = [run0, 0, 1, run0 + 1], 2
+            for k, count in enumerate(counts):
+                order += range(i, i + count)
+                order.append(run0 + 2 + k)
+                i += count
+            self._pick = itemgetter(*order)
 
     def encode(self, *values: bytes) -> bytes:
         """Return the message of the slot values (bytes, in slot order, exact sizes)."""
@@ -166,22 +174,15 @@ class Encoder:
         ``values`` are the floats of slots 1, 2, ... in order (:attr:`n_values` of them);
         the bytes equal :meth:`encode` of the same values (``stamp_bytes``, ``f64``).
         """
-        st = self._struct
-        if st is None:
+        st, pick = self._struct, self._pick
+        if st is None or pick is None:
             raise ValueError('pack needs a layout of a stamp followed by float64 slots')
         sec, nsec = divmod(stamp_ns, _NS)
         if sec < 0:
             raise ValueError(f'stamp must be >= 0 ns, got {stamp_ns}')
         if len(values) != self.n_values:
             raise ValueError(f'{self.n_values} float64 values expected, got {len(values)}')
-        runs = self._runs
-        args: list[object] = [runs[0], sec, nsec, runs[1]]
-        i = 0
-        for count, run in zip(self._counts, runs[2:], strict=True):
-            args += values[i:i + count]
-            args.append(run)
-            i += count
-        return st.pack(*args)
+        return st.pack(*pick((sec, nsec, *values, *self._runs)))
 
 
 _F8 = np.dtype('<f8')
@@ -216,11 +217,26 @@ def odometry(frame_id: str = WORLD_FRAME, child_frame_id: str = BASE_FRAME) -> E
             .doubles(6, False).constant_doubles(zeros, False).encoder())
 
 
-def joint_state(names: Sequence[str], frame_id: str = '') -> Encoder:
-    """``sensor_msgs/JointState``: slots ``stamp, position (n), velocity (n), effort (n)``."""
+def joint_state(names: Sequence[str], frame_id: str = '',
+                nan_fields: Sequence[str] = ()) -> Encoder:
+    """``sensor_msgs/JointState``: slots ``stamp, position (n), velocity (n), effort (n)``.
+
+    The fields named in ``nan_fields`` (``'position'``, ``'velocity'``, ``'effort'``) are
+    constant NaN-filled runs instead of slots (the streams that do not carry them, as
+    :func:`uvms_msgs_py.convert.joint_state_to_msg` fills them): the same bytes, fewer
+    values to pack.
+    """
+    unknown = set(nan_fields) - {'position', 'velocity', 'effort'}
+    if unknown:
+        raise ValueError(f'nan_fields: unknown JointState field(s) {sorted(unknown)}')
     n = len(names)
-    return (CdrLayout().time().string(frame_id).strings(names)
-            .doubles(n, True).doubles(n, True).doubles(n, True).encoder())
+    layout = CdrLayout().time().string(frame_id).strings(names)
+    for field in ('position', 'velocity', 'effort'):
+        if field in nan_fields:
+            layout.constant_doubles([float('nan')] * n, True)
+        else:
+            layout.doubles(n, True)
+    return layout.encoder()
 
 
 def pose_stamped(frame_id: str = WORLD_FRAME) -> Encoder:
