@@ -29,6 +29,11 @@ def run() -> list[dict[str, Any]]:
     times = np.linspace(0, 10, n_traj)
     traj = convert.trajectory_to_msg(coords, times, *traj_arrays, stamp)
 
+    from uvms_msgs_py import cdr, frames
+
+    R = frames.rotation_from_euler(0.1, 0.2, 0.3)
+    odom_enc, pose_enc = cdr.odometry(), cdr.pose_stamped()
+    act_enc = cdr.joint_state(actuators, nan_fields=('position', 'velocity'))
     rows = [
         ('odometry_to_msg', lambda: convert.odometry_to_msg(eta, nu, stamp)),
         ('odometry_from_msg', lambda: convert.odometry_from_msg(odom)),
@@ -40,6 +45,15 @@ def run() -> list[dict[str, Any]]:
         ('setpoint_from_msg (9 coordinates)', lambda: convert.setpoint_from_msg(setpoint)),
         ('serialize_message(setpoint) (rclpy CDR, reference)',
          lambda: serialize_message(setpoint)),
+        # the in-process twin's per-message path: wire values + pre-built CDR (cdr.pack)
+        ('odometry_wire + cdr odometry pack (twin path)',
+         lambda: odom_enc.pack(1_000_000_000, convert.odometry_wire(eta, nu))),
+        ('serialize_message(odometry_to_msg) (rclpy, reference)',
+         lambda: serialize_message(convert.odometry_to_msg(eta, nu, stamp))),
+        ('ee_pose_wire + cdr pose pack (twin path)',
+         lambda: pose_enc.pack(1_000_000_000, convert.ee_pose_wire(eta[:3], R))),
+        ('cdr actuators pack (11 efforts, NaN fields constant; twin path)',
+         lambda: act_enc.pack(1_000_000_000, effort.tolist())),
     ]
     out: list[dict[str, Any]] = [
         {'name': name, 'value': per_call_us(func), 'unit': 'us/call', 'note': ''}
