@@ -1,7 +1,8 @@
 """Run bags: a rosbag2 (MCAP storage) writer and a raw reader, both built on ``rosbags``.
 
 One writer serves the recorder node (raw CDR bytes from its subscriptions) and the
-in-process run (rclpy messages, no DDS): the same bag layout either way.
+in-process run (pre-built CDR, one :class:`FrameWriter` frame a control period, no DDS):
+the same bag layout either way.
 
 Layout (rosbag2 version 9, readable by ``ros2 bag``, ``rosbags`` and the ``mcap`` readers)::
 

@@ -10,11 +10,13 @@ It writes the same bag layout as the recorder (the contract topics the loop prod
 Speed: no message objects in the loop. The values go through the conversions'
 wire-value functions (``convert.odometry_wire`` and friends, which the nodes'
 ``*_to_msg`` use too) and, for the bag, into pre-built CDR layouts
-(:mod:`uvms_msgs_py.cdr`, :class:`uvms_bringup.cores.StepRecorder`) written with the
-bag writer's direct MCAP append; the round trip the allocator's input takes on the wire
-(odometry ENU/FLU and back) is computed without the message, which holds float64 values
-exactly. :class:`StageTimer` splits each period's cost (``run.json``,
-``stage_us_per_period``; ``benchmarks/bench_loop.py``).
+(:mod:`uvms_msgs_py.cdr`, :class:`uvms_bringup.cores.StepRecorder`: one ``struct`` call
+a message) written as one frame a period (:meth:`uvms_bringup.bag.BagWriter.frame`: one
+chunk write); the round trip the allocator's input takes on the wire (odometry ENU/FLU
+and back) is computed without the message, which holds float64 values exactly.
+:class:`StageTimer` splits each period's cost (``run.json``, ``stage_us_per_period``;
+``benchmarks/bench_loop.py``; ``docs/architecture.md``, "The in-process twin's control
+period").
 """
 
 from __future__ import annotations
