@@ -160,15 +160,17 @@ def test_direct_append_writes_the_bytes_of_rosbags_write(tmp_path):
     assert sorted(got) == sorted((t, s, d) for t, _, s, d in msgs)
 
 
-@pytest.mark.parametrize('chunk_bytes', [1 << 22, 1 << 16])
-def test_frame_writer_writes_the_bytes_of_rosbags_write(tmp_path, chunk_bytes):
+@pytest.mark.parametrize(('chunk_bytes', 'compression'),
+                         [(1 << 22, False), (1 << 16, False), (1 << 16, True)])
+def test_frame_writer_writes_the_bytes_of_rosbags_write(tmp_path, chunk_bytes, compression):
     """``BagWriter.frame`` (the in-process loop's path) = rosbags' ``Writer.write``.
 
     Frames of four topics, all stamped alike, with fixed sizes that change once (the
     frame's layout is rebuilt), more than 1 MiB of them (rosbags' chunk rule inside and
     at the end of a frame), and with ``chunk_bytes`` below it (our flush closes the
-    chunks): the .mcap and metadata.yaml are those of rosbags' own write of the same
-    messages one by one, and the counts are right before and after the close.
+    chunks; also zstd-compressed): the .mcap and metadata.yaml are those of rosbags' own
+    write of the same messages one by one, and the counts are right before and after the
+    close.
     """
     rng = np.random.default_rng(6)
     topics = [(names.STATE_ODOMETRY_TOPIC, 'nav_msgs/msg/Odometry'),
@@ -183,7 +185,7 @@ def test_frame_writer_writes_the_bytes_of_rosbags_write(tmp_path, chunk_bytes):
     for name in ('frame', 'rosbags'):
         path = tmp_path / name / 'bag'
         with bagmod.BagWriter(path, {'scenario': 'x'}, flush_period_s=3600.0,
-                              chunk_bytes=chunk_bytes) as bag:
+                              chunk_bytes=chunk_bytes, compression=compression) as bag:
             frame = bag.frame(topics)
             if name == 'rosbags':
                 bag._append = bag._append_rosbags  # noqa: SLF001 - the reference path
@@ -195,7 +197,7 @@ def test_frame_writer_writes_the_bytes_of_rosbags_write(tmp_path, chunk_bytes):
         assert bag.counts == dict.fromkeys((t for t, _ in topics), len(frames))
         files.append(((path / 'bag.mcap').read_bytes(),
                       (path / 'metadata.yaml').read_text()))
-    assert len(files[0][0]) > 2 * 2**20
+    assert len(files[0][0]) > 2 * 2**20  # random payloads: zstd cannot shrink them
     assert files[0][0] == files[1][0]
     assert files[0][1] == files[1][1]
     got = [(m.topic, m.stamp_ns, m.data) for m in bagmod.iter_raw(tmp_path / 'frame' / 'bag')]
