@@ -8,13 +8,15 @@ and the same canonical CDR on the command and ground-truth topics (tested).
 It writes the same bag layout as the recorder (the contract topics the loop produces).
 
 Speed: no message objects in the loop. The values go through the conversions'
-wire-value functions (``convert.odometry_values`` and friends, which the nodes'
+wire-value functions (``convert.odometry_wire`` and friends, which the nodes'
 ``*_to_msg`` use too) and, for the bag, into pre-built CDR layouts
-(:mod:`uvms_msgs_py.cdr`, :class:`uvms_bringup.cores.StepRecorder`) written with the
-bag writer's direct MCAP append; the round trip the allocator's input takes on the wire
-(odometry ENU/FLU and back) is computed without the message, which holds float64 values
-exactly. :class:`StageTimer` splits each period's cost (``run.json``,
-``stage_us_per_period``; ``benchmarks/bench_loop.py``).
+(:mod:`uvms_msgs_py.cdr`, :class:`uvms_bringup.cores.StepRecorder`: one ``struct`` call
+a message) written as one frame a period (:meth:`uvms_bringup.bag.BagWriter.frame`: one
+chunk write); the round trip the allocator's input takes on the wire (odometry ENU/FLU
+and back) is computed without the message, which holds float64 values exactly.
+:class:`StageTimer` splits each period's cost (``run.json``, ``stage_us_per_period``;
+``benchmarks/bench_loop.py``; ``docs/architecture.md``, "The in-process twin's control
+period").
 """
 
 from __future__ import annotations
@@ -131,6 +133,7 @@ def run_in_process(
 
     writer = None
     recorder = None
+    frame = None
     if write_bag:
         from uvms_bringup.bag import BagWriter
 
@@ -140,6 +143,7 @@ def run_in_process(
         writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
                      _ns(start))
         recorder = cores.StepRecorder(setup)
+        frame = writer.frame(recorder.topics)
     setup_time = time.monotonic() - t_setup
 
     ee = np.empty((steps, 3))
@@ -170,8 +174,8 @@ def run_in_process(
             timer.lap('plant')
             # Odometry on the wire and back (float64 fields hold the wire values exactly,
             # so this is the allocator node's reading); joint states pass unchanged.
-            odom_m = convert.odometry_values(q_m[:6], w_m[:6])
-            eta, nu = convert.odometry_from_values(*odom_m)
+            odom_m = convert.odometry_wire(q_m[:6], w_m[:6])
+            eta, nu = convert.odometry_from_wire(odom_m)
             q_in = np.concatenate([eta, q_m[6:]])
             w_in = np.concatenate([nu, w_m[6:]])
             timer.lap('conversions')
@@ -180,12 +184,12 @@ def run_in_process(
             timer.lap('allocator')
             pose_t = model.end_effector_pose(q_t)
             ee[k] = pose_t[0]
-            if writer is not None and recorder is not None:
-                batch = recorder.messages(stamp_ns, odom_m, q_m, w_m,
-                                          model.end_effector_pose(q_m), q_t, w_t, pose_t,
-                                          plant.applied_efforts(), out)
+            if frame is not None and recorder is not None:
+                payloads = recorder.payloads(stamp_ns, odom_m, q_m, w_m,
+                                             model.end_effector_pose(q_m), q_t, w_t, pose_t,
+                                             plant.applied_efforts(), out)
                 timer.lap('conversions')
-                writer.write_many(batch)
+                frame.write(stamp_ns, payloads)
                 timer.lap('bag')
             else:
                 timer.lap('conversions')
