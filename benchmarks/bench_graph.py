@@ -9,11 +9,12 @@ grid), and the CPU each process used per control period in the loop (``run.json`
 ``loop_cpu_s``, from ``/proc/<pid>/stat``). ``UVMS_BENCH_GRAPH_EXECUTORS=events,single``
 also times the ``SingleThreadedExecutor`` fallback (``UVMS_EXECUTOR``).
 
-Then one run of the same scenario in ``timing: realtime`` (the vehicle's mode, about
-66 s of wall time; ``UVMS_BENCH_GRAPH_REALTIME=0`` skips it): the share of states answered
-within their period, the missed deadlines the simulator counted, the control latency
-(state out to command in) p50 / p99, lost messages, and the end-effector RMS error
-against the lockstep run's.
+Then one run in ``timing: realtime`` (the vehicle's mode, 60 s: the same scenario with a
+lead-out of 0.67 periods, a 60.2 s plan; about 80 s of wall time;
+``UVMS_BENCH_GRAPH_REALTIME=0`` skips it): the share of states answered within their
+period, the missed deadlines the simulator counted, the control latency (state out to
+command in) p50 / p99, lost messages, and the end-effector RMS error against a lockstep
+run of that same scenario.
 """
 
 from __future__ import annotations
@@ -90,9 +91,21 @@ def _lockstep(scenario: object, out: Path, executor: str, repeats: int
     return rows, bag
 
 
-def _realtime(scenario: object, out: Path, lockstep_bag: Path) -> list[dict]:
+REALTIME_LEAD_OUT_PERIODS = 0.67  # the plan lasts 60.2 s: the issue's 60 s real-time run
+
+
+def _realtime(scenario: object, out: Path) -> list[dict]:
     os.environ['UVMS_EXECUTOR'] = 'events'
-    rt = dataclasses.replace(scenario, timing='realtime')  # type: ignore[type-var]
+    # 60 s of real time: the same scenario with a longer lead-out to rest (0.67 periods
+    # instead of 0.5: a gentler end, the common period unchanged), and its lockstep run
+    # as the reference of the tracking error
+    overrides = dict(scenario.overrides)  # type: ignore[attr-defined]
+    overrides['planner'] = {**overrides.get('planner', {}),
+                            'lead.out_periods': REALTIME_LEAD_OUT_PERIODS}
+    longer = dataclasses.replace(scenario, overrides=overrides)  # type: ignore[type-var]
+    ref_summary, _ = _graph_run(longer, out / 'realtime_reference_lockstep')
+    lockstep_bag = ref_summary.run_dir / 'bag'  # type: ignore[attr-defined]
+    rt = dataclasses.replace(longer, timing='realtime')
     summary, info = _graph_run(rt, out / 'realtime')
     sim = info['final_status'].get('sim_node', {})
     answered = int(sim.get('states_answered_in_period', 0))
@@ -135,7 +148,7 @@ def run() -> list[dict]:
             rows += more
             bag = bag or last
         if os.environ.get('UVMS_BENCH_GRAPH_REALTIME', '1') != '0' and bag is not None:
-            rows += _realtime(scenario, out, bag)
+            rows += _realtime(scenario, out)
     finally:
         if before is None:
             os.environ.pop('UVMS_EXECUTOR', None)

@@ -45,18 +45,18 @@ def test_state_streams_equal_the_convert_messages(enc, ns):
     from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock
 
-    sb = enc.stamp(ns)
+
     assert convert.time_from_msg(stamp(ns)) == pytest.approx(ns * 1e-9, abs=1e-9)
-    assert enc.clock(sb) == canonical(Clock(clock=stamp(ns)))
+    assert enc.clock(ns) == canonical(Clock(clock=stamp(ns)))
     eta = np.concatenate([RNG.normal(size=3), RNG.uniform(-3.0, 3.0, size=3)])
     nu = RNG.normal(size=6)
-    data = enc.odometry(sb, eta, nu)
+    data = enc.odometry(ns, eta, nu)
     assert data == canonical(convert.odometry_to_msg(eta, nu, stamp(ns)))
     back_eta, back_nu = convert.odometry_from_msg(deserialize_message(data, Odometry))
     np.testing.assert_allclose(back_nu, nu, atol=1e-12)
     np.testing.assert_allclose(back_eta[:3], eta[:3], atol=1e-12)
     q, w = RNG.normal(size=3), RNG.normal(size=3)
-    assert enc.joints(sb, q, w) == canonical(convert.joint_state_to_msg(JOINTS, q, w,
+    assert enc.joints(ns, q, w) == canonical(convert.joint_state_to_msg(JOINTS, q, w,
                                                                         stamp(ns)))
 
 
@@ -64,12 +64,12 @@ def test_state_streams_equal_the_convert_messages(enc, ns):
 def test_end_effector_and_actuator_streams_equal_the_convert_messages(enc, ns):
     from sensor_msgs.msg import JointState
 
-    sb = enc.stamp(ns)
+
     rot = frames.rotation_from_euler(*RNG.uniform(-3.0, 3.0, size=3))
     pos = RNG.normal(size=3)
-    assert enc.ee_pose(sb, pos, rot) == canonical(convert.ee_pose_to_msg(pos, rot, stamp(ns)))
+    assert enc.ee_pose(ns, pos, rot) == canonical(convert.ee_pose_to_msg(pos, rot, stamp(ns)))
     u = RNG.normal(size=len(ACTUATORS))
-    data = enc.actuators(sb, u)
+    data = enc.actuators(ns, u)
     assert data == canonical(convert.actuators_to_msg(ACTUATORS, u, stamp(ns)))
     got_names, got = convert.actuators_from_msg(deserialize_message(data, JointState))
     assert got_names == list(ACTUATORS)
@@ -78,17 +78,20 @@ def test_end_effector_and_actuator_streams_equal_the_convert_messages(enc, ns):
 
 @pytest.mark.parametrize('ns', STAMPS_NS)
 def test_allocator_streams_equal_the_convert_messages(enc, ns):
-    sb = enc.stamp(ns)
+
     q, qd, qdd = (RNG.normal(size=len(COORDINATES)) for _ in range(3))
-    assert enc.setpoint(sb, q, qd, qdd) == canonical(
+    assert enc.setpoint(ns, q, qd, qdd) == canonical(
         convert.setpoint_to_msg(COORDINATES, q, qd, qdd, stamp(ns)))
     tau = RNG.normal(size=6)
-    assert enc.wrench(sb, tau) == canonical(convert.wrench_to_msg(tau, stamp(ns)))
+    assert enc.wrench(ns, tau) == canonical(convert.wrench_to_msg(tau, stamp(ns)))
 
 
 def test_a_stream_refuses_values_of_the_wrong_length(enc):
-    sb = enc.stamp(0)
     with pytest.raises(ValueError):
-        enc.actuators(sb, np.zeros(len(ACTUATORS) + 1))
+        enc.actuators(0, np.zeros(len(ACTUATORS) + 1))
     with pytest.raises(ValueError):
-        enc.joints(sb, np.zeros(2), np.zeros(3))
+        enc.joints(0, np.zeros(2), np.zeros(3))
+    with pytest.raises(ValueError, match='joint positions and velocities'):
+        enc.joints(0, np.zeros(2), np.zeros(4))  # the right total, the wrong split
+    with pytest.raises(ValueError, match='>= 0'):
+        enc.clock(-1)

@@ -313,15 +313,15 @@ class AllocatorNode(Node):
         ns = round(float(out.t) * 1e9)  # convert.time_to_msg's rounding
         if ns < 0:
             return
-        enc, sb = self._streams, self._streams.stamp(ns)
-        self.pub_cmd.publish(enc.actuators(sb, out.command))
+        enc = self._streams
+        self.pub_cmd.publish(enc.actuators(ns, out.command))
         self.published[names.ACTUATORS_COMMAND_TOPIC] += 1
         q_d, qd_d, qdd_d, _ = out.setpoint
-        self.pub_sp.publish(enc.setpoint(sb, q_d, qd_d, qdd_d))
+        self.pub_sp.publish(enc.setpoint(ns, q_d, qd_d, qdd_d))
         self.published[names.REFERENCE_SETPOINT_TOPIC] += 1
-        self.pub_wrench.publish(enc.wrench(sb, out.wrench))
+        self.pub_wrench.publish(enc.wrench(ns, out.wrench))
         self.published[names.WRENCH_TOPIC] += 1
-        self.pub_demand.publish(enc.actuators(sb, out.demand))
+        self.pub_demand.publish(enc.actuators(ns, out.demand))
         self.published[names.ACTUATORS_DEMAND_TOPIC] += 1
         if out.status.safe_output:
             self.get_logger().warning(f'safe output: {out.status.reason}',

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from uvms_msgs_py import cdr, convert, names
+from uvms_msgs_py import names
+from uvms_msgs_py.streams import StreamEncoders
 
 
 @dataclass
@@ -83,26 +84,16 @@ def apply_event(cores: CoreSet, event: Any) -> None:
 class StepRecorder:
     """The bag messages of one control period (the graph's topics), as pre-built CDR.
 
-    Every stream of a period has a fixed layout (names, frame ids, lengths), so its
-    bytes are packed by :mod:`uvms_msgs_py.cdr` (``Encoder.pack``: one ``struct`` call a
-    message) from the wire values of :mod:`uvms_msgs_py.convert` (``*_wire``, the
-    functions the nodes' messages are built from), without message objects. The bytes
-    equal the canonical CDR of the nodes' messages (test/unit/test_cdr.py; graph =
-    in-process in test/harness/test_harness_graph.py).
+    The bytes the nodes publish: :class:`uvms_msgs_py.streams.StreamEncoders` (one
+    ``struct`` call a message, from the wire values of :mod:`uvms_msgs_py.convert`), so
+    the twin's bag equals the graph's by construction (test/unit/test_streams.py; graph
+    = in-process in test/harness/test_harness_graph.py).
     """
 
     def __init__(self, cores: CoreSet) -> None:
-        model = cores.plant_model
         types = {t.name: t.type for t in names.TOPICS}
-        self._clock = cdr.clock()
-        self._odom = cdr.odometry()
-        # joint states carry no effort, actuator streams only the effort (NaN-filled)
-        self._joints = cdr.joint_state(names.joint_names(cores.n_joints),
-                                       nan_fields=('effort',))
-        self._pose = cdr.pose_stamped()
-        self._act = cdr.joint_state(cores.actuator_names, nan_fields=('position', 'velocity'))
-        self._setpoint = cdr.setpoint(model.coordinate_names)
-        self._wrench = cdr.wrench_stamped()
+        self._enc = StreamEncoders(cores.actuator_names, names.joint_names(cores.n_joints),
+                                   cores.plant_model.coordinate_names)
         #: ``(topic, msgtype)`` of the period's messages, in :meth:`payloads` order.
         self.topics = tuple((topic, types[topic]) for topic in (
             names.CLOCK_TOPIC, names.STATE_ODOMETRY_TOPIC, names.STATE_JOINTS_TOPIC,
@@ -123,21 +114,19 @@ class StepRecorder:
         end-effector poses (``world_ned`` position, rotation) of the measured and true
         states, ``applied`` the plant's applied efforts, ``out`` the allocator's output.
         """
-        sp = out.setpoint
-        joints, act = self._joints.pack, self._act.pack
+        enc, ns, sp = self._enc, stamp_ns, out.setpoint
         return (
-            self._clock.pack(stamp_ns, ()),
-            self._odom.pack(stamp_ns, odom_m),
-            joints(stamp_ns, q_m[6:].tolist() + w_m[6:].tolist()),
-            self._pose.pack(stamp_ns, convert.ee_pose_wire(*pose_m)),
-            self._odom.pack(stamp_ns, convert.odometry_wire(q_t[:6], w_t[:6])),
-            joints(stamp_ns, q_t[6:].tolist() + w_t[6:].tolist()),
-            self._pose.pack(stamp_ns, convert.ee_pose_wire(*pose_t)),
-            act(stamp_ns, applied.tolist()),
-            act(stamp_ns, np.asarray(out.command, dtype=np.float64).tolist()),
+            enc.clock(ns),
+            enc.odometry_wire(ns, odom_m),
+            enc.joints(ns, q_m[6:], w_m[6:]),
+            enc.ee_pose(ns, *pose_m),
+            enc.odometry(ns, q_t[:6], w_t[:6]),
+            enc.joints(ns, q_t[6:], w_t[6:]),
+            enc.ee_pose(ns, *pose_t),
+            enc.actuators(ns, applied),
+            enc.actuators(ns, out.command),
             # the allocator node publishes the demand with the command's stamp
-            act(stamp_ns, np.asarray(out.demand, dtype=np.float64).tolist()),
-            self._setpoint.pack(stamp_ns, np.concatenate(
-                (sp[0], sp[1], sp[2]), dtype=np.float64).tolist()),
-            self._wrench.pack(stamp_ns, convert.wrench_values(out.wrench).tolist()),
+            enc.actuators(ns, out.demand),
+            enc.setpoint(ns, sp[0], sp[1], sp[2]),
+            enc.wrench(ns, out.wrench),
         )

@@ -15,6 +15,7 @@ callback; a message round trip between two processes about 365 us against 567 us
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import threading
@@ -63,6 +64,20 @@ def make_executor(context: Any = None) -> Any:
     return SingleThreadedExecutor(context=context)
 
 
+def freeze_startup_heap() -> None:
+    """Collect once, then keep the start-up heap out of the cyclic collector's reach.
+
+    A node process holds about 70 000 objects after its imports (rclpy, numpy, numba's
+    dispatchers, the node): a full collection over them took 17-22 ms here, two control
+    periods, at a moment the loop does not choose (a missed deadline in real time).
+    ``gc.freeze`` moves them to a permanent generation, so a collection in the loop walks
+    only what the loop allocated (0.002 ms measured right after the freeze). Called by
+    every node's ``main`` once the node is built, before it spins.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 class StopSignal:
     """``init`` rclpy without its signal handlers and catch SIGINT/SIGTERM into an event."""
 
@@ -84,7 +99,11 @@ class StopSignal:
         return self.event.is_set()
 
     def spin(self, executor: Any) -> None:
-        """Spin ``executor`` until a stop is requested or the context ends."""
+        """Spin ``executor`` until a stop is requested or the context ends.
+
+        The start-up heap is frozen first (:func:`freeze_startup_heap`).
+        """
+        freeze_startup_heap()
         while not self.event.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
 

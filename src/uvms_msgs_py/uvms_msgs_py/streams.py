@@ -5,9 +5,10 @@ period. Building each as an rclpy message and handing it to ``Publisher.publish`
 15-40 us a message in rclpy's Python-to-C conversion alone (issue 17: half of the
 simulator's CPU); ``Publisher.publish`` also takes the serialized bytes
 (``publish_raw``), 2-8 us. :class:`StreamEncoders` builds those bytes from the nodes'
-values with :mod:`uvms_msgs_py.cdr` (the layout laid out once) and the wire values of
-:mod:`uvms_msgs_py.convert` (the frame conversions of the ``*_to_msg`` functions), so the
-graph's nodes and the in-process twin send and record the same bytes by construction.
+values with :mod:`uvms_msgs_py.cdr` (the layout laid out once, one ``struct`` call a
+message) and the wire values of :mod:`uvms_msgs_py.convert` (the frame conversions of
+the ``*_to_msg`` functions), so the graph's nodes and the in-process twin
+(``uvms_bringup.cores.StepRecorder``) send and record the same bytes by construction.
 """
 
 from __future__ import annotations
@@ -37,52 +38,50 @@ class StreamEncoders:
 
     def __init__(self, actuator_names: Sequence[str], joint_names: Sequence[str] = (),
                  coordinate_names: Sequence[str] = ()) -> None:
+        self._n_joints = len(joint_names)
         self._clock = cdr.clock()
         self._odom = cdr.odometry()
-        self._joints = cdr.joint_state(list(joint_names))
+        # joint states carry no effort, actuator streams only the effort (NaN-filled)
+        self._joints = cdr.joint_state(list(joint_names), nan_fields=('effort',))
         self._pose = cdr.pose_stamped()
-        self._act = cdr.joint_state(list(actuator_names))
+        self._act = cdr.joint_state(list(actuator_names), nan_fields=('position', 'velocity'))
         self._setpoint = cdr.setpoint(list(coordinate_names))
         self._wrench = cdr.wrench_stamped()
-        self._nan_joints = cdr.f64(np.full(len(joint_names), np.nan))
-        self._nan_act = cdr.f64(np.full(len(actuator_names), np.nan))
 
-    @staticmethod
-    def stamp(stamp_ns: int) -> bytes:
-        """Return the CDR of a stamp (ns): the first argument of every encoder below."""
-        return cdr.stamp_bytes(stamp_ns)
+    def clock(self, stamp_ns: int) -> bytes:
+        """``rosgraph_msgs/Clock`` of a stamp (ns, as every encoder below)."""
+        return self._clock.pack(stamp_ns, ())
 
-    def clock(self, sb: bytes) -> bytes:
-        """``rosgraph_msgs/Clock``."""
-        return self._clock.encode(sb)
+    def odometry_wire(self, stamp_ns: int, wire: Sequence[float]) -> bytes:
+        """``nav_msgs/Odometry`` of the 13 wire values of :func:`convert.odometry_wire`."""
+        return self._odom.pack(stamp_ns, wire)
 
-    def odometry_values(self, sb: bytes, values: tuple[FloatArray, FloatArray, FloatArray]
-                        ) -> bytes:
-        """``nav_msgs/Odometry`` of :func:`convert.odometry_values`' wire values."""
-        p, q, twist = values
-        return self._odom.encode(sb, cdr.f64(p, q), cdr.f64(twist))
-
-    def odometry(self, sb: bytes, eta: FloatArray, nu: FloatArray) -> bytes:
+    def odometry(self, stamp_ns: int, eta: FloatArray, nu: FloatArray) -> bytes:
         """``nav_msgs/Odometry`` of a pose ``eta`` (world_ned) and twist ``nu`` (FRD)."""
-        return self.odometry_values(sb, convert.odometry_values(eta, nu))
+        return self._odom.pack(stamp_ns, convert.odometry_wire(eta, nu))
 
-    def joints(self, sb: bytes, position: FloatArray, velocity: FloatArray) -> bytes:
+    def joints(self, stamp_ns: int, position: FloatArray, velocity: FloatArray) -> bytes:
         """``sensor_msgs/JointState`` of the arm (effort NaN, as ``joint_state_to_msg``)."""
-        return self._joints.encode(sb, cdr.f64(position), cdr.f64(velocity),
-                                   self._nan_joints)
+        if len(position) != self._n_joints or len(velocity) != self._n_joints:
+            raise ValueError(f'{self._n_joints} joint positions and velocities expected, '
+                             f'got {len(position)} and {len(velocity)}')
+        return self._joints.pack(stamp_ns, np.concatenate(
+            (position, velocity), dtype=np.float64).tolist())
 
-    def ee_pose(self, sb: bytes, position: FloatArray, rotation: FloatArray) -> bytes:
+    def ee_pose(self, stamp_ns: int, position: FloatArray, rotation: FloatArray) -> bytes:
         """``geometry_msgs/PoseStamped`` of an end-effector pose (world_ned)."""
-        return self._pose.encode(sb, cdr.f64(*convert.ee_pose_values(position, rotation)))
+        return self._pose.pack(stamp_ns, convert.ee_pose_wire(position, rotation))
 
-    def actuators(self, sb: bytes, efforts: FloatArray) -> bytes:
+    def actuators(self, stamp_ns: int, efforts: FloatArray) -> bytes:
         """``sensor_msgs/JointState`` of actuator efforts (as ``actuators_to_msg``)."""
-        return self._act.encode(sb, self._nan_act, self._nan_act, cdr.f64(efforts))
+        return self._act.pack(stamp_ns, np.asarray(efforts, dtype=np.float64).tolist())
 
-    def setpoint(self, sb: bytes, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> bytes:
+    def setpoint(self, stamp_ns: int, q: FloatArray, qd: FloatArray, qdd: FloatArray
+                 ) -> bytes:
         """One-point ``trajectory_msgs/JointTrajectory`` (as ``setpoint_to_msg``)."""
-        return self._setpoint.encode(sb, cdr.f64(q), cdr.f64(qd), cdr.f64(qdd))
+        return self._setpoint.pack(stamp_ns, np.concatenate((q, qd, qdd),
+                                                            dtype=np.float64).tolist())
 
-    def wrench(self, sb: bytes, wrench_frd: FloatArray) -> bytes:
+    def wrench(self, stamp_ns: int, wrench_frd: FloatArray) -> bytes:
         """``geometry_msgs/WrenchStamped`` of a body wrench (FRD; as ``wrench_to_msg``)."""
-        return self._wrench.encode(sb, cdr.f64(convert.wrench_values(wrench_frd)))
+        return self._wrench.pack(stamp_ns, convert.wrench_values(wrench_frd).tolist())

@@ -41,7 +41,7 @@ from trajectory_msgs.msg import JointTrajectory
 from uvms_model import ModelConfigError, UvmsModel
 from uvms_msgs_py import convert, diagnostics, names, paths, qos
 from uvms_msgs_py.env import apply_ros_env_defaults
-from uvms_msgs_py.shutdown import make_executor
+from uvms_msgs_py.shutdown import freeze_startup_heap, make_executor
 import uvms_planner as up
 from uvms_planner.bands import derive_bands
 
@@ -568,6 +568,7 @@ def main(args: list[str] | None = None) -> None:
         finally:
             stop.set()  # a dead worker stops the node, never leaves it half up
 
+    freeze_startup_heap()  # no full collection over the start-up heap in the loop
     worker = threading.Thread(target=spin_worker, name='planner-replan', daemon=True)
     worker.start()
     try:

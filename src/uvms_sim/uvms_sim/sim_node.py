@@ -49,7 +49,7 @@ from uvms_msgs_py import diagnostics, frames, names, paths
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
 from uvms_msgs_py.qos import QOS_CLOCK_WRITER, QOS_STREAM, QOS_STREAM_WRITER
-from uvms_msgs_py.shutdown import make_executor
+from uvms_msgs_py.shutdown import freeze_startup_heap, make_executor
 from uvms_msgs_py.streams import StreamEncoders
 from uvms_sim import markers
 from uvms_sim.command import CommandValidator
@@ -366,22 +366,22 @@ class SimNode(Node):
         Pre-built CDR (:class:`uvms_msgs_py.streams.StreamEncoders`): the bytes the
         in-process twin records, without rclpy's message conversion.
         """
-        enc, sb = self._streams, self._streams.stamp(self._now_ns)
-        return [(names.CLOCK_TOPIC, enc.clock(sb)),
-                (names.STATE_ODOMETRY_TOPIC, enc.odometry(sb, q_m[:6], w_m[:6])),
-                (names.STATE_JOINTS_TOPIC, enc.joints(sb, q_m[6:], w_m[6:]))]
+        enc, ns = self._streams, self._now_ns
+        return [(names.CLOCK_TOPIC, enc.clock(ns)),
+                (names.STATE_ODOMETRY_TOPIC, enc.odometry(ns, q_m[:6], w_m[:6])),
+                (names.STATE_JOINTS_TOPIC, enc.joints(ns, q_m[6:], w_m[6:]))]
 
     def _record_messages(self, q_m: np.ndarray) -> list[tuple[str, bytes]]:
         """Return the measured end effector, the ground truth and the applied efforts."""
-        enc, sb = self._streams, self._streams.stamp(self._now_ns)
+        enc, ns = self._streams, self._now_ns
         q, w = self.plant.true_state()
         return [
-            (names.STATE_END_EFFECTOR_TOPIC, enc.ee_pose(sb, *self.model.end_effector_pose(q_m))),
-            (names.GROUND_TRUTH_ODOMETRY_TOPIC, enc.odometry(sb, q[:6], w[:6])),
-            (names.GROUND_TRUTH_JOINTS_TOPIC, enc.joints(sb, q[6:], w[6:])),
+            (names.STATE_END_EFFECTOR_TOPIC, enc.ee_pose(ns, *self.model.end_effector_pose(q_m))),
+            (names.GROUND_TRUTH_ODOMETRY_TOPIC, enc.odometry(ns, q[:6], w[:6])),
+            (names.GROUND_TRUTH_JOINTS_TOPIC, enc.joints(ns, q[6:], w[6:])),
             (names.GROUND_TRUTH_END_EFFECTOR_TOPIC,
-             enc.ee_pose(sb, *self.model.end_effector_pose(q))),
-            (names.ACTUATORS_APPLIED_TOPIC, enc.actuators(sb, self.plant.applied_efforts()))]
+             enc.ee_pose(ns, *self.model.end_effector_pose(q))),
+            (names.ACTUATORS_APPLIED_TOPIC, enc.actuators(ns, self.plant.applied_efforts()))]
 
     def _note_latency(self, stamp_ns: int) -> None:
         """Record the control latency of a command stamped ``stamp_ns`` (received now)."""
@@ -700,6 +700,7 @@ def main(args: list[str] | None = None) -> None:
     try:
         node = SimNode()
         executor.add_node(node)
+        freeze_startup_heap()  # no full collection over the start-up heap in the loop
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
     except (SimConfigError, ModelConfigError) as exc:
