@@ -224,3 +224,110 @@ def box_lsq(Q: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray,
             return BoxLsqResult(x, it, True)
         active[j] = at_lo[j] = at_hi[j] = False
     return BoxLsqResult(x, max_iter, False)
+
+
+# --------------------------------------------------------------------------------------
+# The strict-priority allocation as the package computed it before issue 17's fourth
+# session (commit c2fe41f): the KKT system of each active-set iteration solved by an SVD
+# least squares (``np.linalg.lstsq``). The kernels now solve it by the range space
+# (Cholesky of the free Hessian and the Schur complement); this is their oracle.
+# --------------------------------------------------------------------------------------
+def box_lsq_equality(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
+                     hi: FloatArray, x0: FloatArray, max_iter: int = 60) -> BoxLsqResult:
+    """Minimize ``1/2 x^T Q x - g^T x`` on ``lo <= x <= hi`` with ``C x = C x0``.
+
+    The previous ``kernels.box_lsq_kernel``: primal active set (Nocedal & Wright
+    Alg. 16.3), each step from ``[Q_ff C_f^T; C_f 0] [s; lambda] = [-grad_f; 0]`` by
+    least squares; ``x0`` feasible.
+    """
+    x = np.minimum(np.maximum(x0, lo), hi)
+    fixed = lo >= hi
+    at_lo = (x <= lo) & ~fixed
+    at_hi = (x >= hi) & ~fixed & ~at_lo
+    active = fixed | at_lo | at_hi
+    gscale = 1.0 + np.max(np.abs(g)) + np.max(np.abs(Q @ x))
+    m = C.shape[0]
+    for it in range(1, max_iter + 1):
+        idx = np.flatnonzero(~active)
+        grad = Q @ x - g
+        lam = np.zeros(m)
+        if idx.size:
+            nf = idx.size
+            K = np.zeros((nf + m, nf + m))
+            K[:nf, :nf] = Q[np.ix_(idx, idx)]
+            K[:nf, nf:] = C[:, idx].T
+            K[nf:, :nf] = C[:, idx]
+            sol = np.linalg.lstsq(K, np.concatenate([-grad[idx], np.zeros(m)]), rcond=1e-13)[0]
+            step, lam = sol[:nf], sol[nf:]
+            if np.max(np.abs(step)) > 1e-13 * (1.0 + np.max(np.abs(x))):
+                alpha, blocking = 1.0, -1
+                for a, i in enumerate(idx):
+                    if step[a] > 0.0 and x[i] + step[a] > hi[i]:
+                        al = (hi[i] - x[i]) / step[a]
+                    elif step[a] < 0.0 and x[i] + step[a] < lo[i]:
+                        al = (lo[i] - x[i]) / step[a]
+                    else:
+                        continue
+                    if al < alpha:
+                        alpha, blocking = al, a
+                x[idx] = np.minimum(np.maximum(x[idx] + alpha * step, lo[idx]), hi[idx])
+                if blocking >= 0:
+                    ib = idx[blocking]
+                    active[ib] = True
+                    at_hi[ib] = step[blocking] > 0.0
+                    at_lo[ib] = step[blocking] < 0.0
+                    continue
+                grad = Q @ x - g
+        mult = grad + C.T @ lam
+        mu = np.where(at_lo, mult, np.where(at_hi, -mult, np.inf))
+        mu[fixed] = np.inf
+        j = int(np.argmin(mu))
+        if not np.isfinite(mu[j]) or mu[j] >= -1e-12 * gscale:
+            return BoxLsqResult(x, it, True)
+        active[j] = at_lo[j] = at_hi[j] = False
+    return BoxLsqResult(x, max_iter, False)
+
+
+def lexicographic_reference(A: FloatArray, y: FloatArray, level: NDArray[np.int64],
+                            n_levels: int, reg: FloatArray, x_ref: FloatArray,
+                            lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """Strict priority, level by level, each optimum kept as an equality (previous kernel)."""
+    x = np.minimum(np.maximum(x_ref, lo), hi)
+    C = np.zeros((0, A.shape[1]))
+    for k in range(n_levels):
+        rows = np.flatnonzero(level == k)
+        if rows.size == 0:
+            continue
+        Ak = A[rows]
+        Q = Ak.T @ Ak + np.diag(reg)
+        g = Ak.T @ y[rows] + reg * x_ref
+        if C.shape[0] == 0:
+            x = np.minimum(np.maximum(np.linalg.solve(Q, g), lo), hi)
+        x = box_lsq_equality(Q, g, C, lo, hi, x).x
+        C = np.vstack([C, Ak])
+    return x
+
+
+def priority_reference(eta_e: FloatArray, b: FloatArray, scale: FloatArray,
+                       half_range: FloatArray, regularization: float, hbar: FloatArray,
+                       F0: FloatArray, lo: FloatArray, hi: FloatArray, assist: FloatArray,
+                       level: NDArray[np.int64], nt: int, rounds: int) -> FloatArray:
+    """The previous ``kernels.priority_allocation`` (docs/allocator.md, strict priority)."""
+    A0 = eta_e * scale[:, None]
+    y0 = b * scale
+    p = A0.shape[1]
+    c = float(np.sum((A0 * A0).sum(axis=0) * half_range ** 2)) / p
+    reg = regularization * c * hbar / half_range ** 2
+    F = np.minimum(np.maximum(F0, lo), hi)
+    lo_b, hi_b = lo.copy(), hi.copy()
+    for _ in range(rounds):
+        Aj = A0[6:, nt:]
+        yj = y0[6:] - A0[6:, :nt] @ F[:nt]
+        Q = Aj.T @ Aj + np.diag(reg[nt:])
+        g = Aj.T @ yj + reg[nt:] * F[nt:]
+        xj0 = np.minimum(np.maximum(np.linalg.solve(Q, g), lo[nt:]), hi[nt:])
+        Fj = box_lsq_equality(Q, g, np.zeros((0, p - nt)), lo[nt:], hi[nt:], xj0).x
+        lo_b[nt:] = np.maximum(lo[nt:], Fj - assist)
+        hi_b[nt:] = np.minimum(hi[nt:], Fj + assist)
+        F = lexicographic_reference(A0, y0, level, 3, reg, F0, lo_b, hi_b)
+    return F

@@ -7,8 +7,10 @@ actuator kernels are checked against the plant's own kernel (``uvms_model``).
 
 from allocation_reference import (
     box_lsq,
+    box_lsq_equality,
     fault_saturation_matrix,
     least_change_step,
+    priority_reference,
     saturation_gradient,
     saturation_weights,
     weighted_pinv,
@@ -16,8 +18,9 @@ from allocation_reference import (
 import allocator_support as s
 import numpy as np
 import pytest
+from scipy.optimize import lsq_linear
 
-from uvms_allocator import kernels
+from uvms_allocator import Allocator, AllocatorConfig, kernels
 from uvms_model import kernels as model_kernels
 
 MODEL = s.load_model()
@@ -200,3 +203,133 @@ def test_yoerger_inverse_is_bit_for_bit_the_plain_bisection():
         checked += 1
     assert checked >= 100
 
+
+
+def test_box_lsq_kernel_equals_the_lstsq_formulation_ill_conditioned():
+    """The range-space KKT step (Cholesky, Schur complement, one refinement) against the
+    SVD least squares of the previous kernel, on problems like the priority levels:
+    low-rank ``A`` with a regularization of 1e-8 to 1e-2, equalities (also more rows
+    than free variables: no freedom), fixed variables. Same optimum (1e-9 relative),
+    equalities kept to 1e-9, both converged."""
+    rng = np.random.default_rng(5)
+    for _ in range(400):
+        p, m, r = int(rng.integers(3, 12)), int(rng.integers(0, 4)), int(rng.integers(1, 6))
+        A = rng.normal(size=(r, p))
+        Q = A.T @ A + np.diag(10.0 ** rng.uniform(-8, -2, p))
+        g = rng.normal(0.0, 3.0, p)
+        C = rng.normal(size=(m, p))
+        lo, hi = -np.ones(p), np.ones(p)
+        nfix = int(rng.integers(0, 3))
+        lo[:nfix] = hi[:nfix] = 0.0
+        x0 = np.minimum(np.maximum(rng.uniform(-1.0, 1.0, p), lo), hi)
+        x, _, conv = kernels.box_lsq_kernel(Q, g, C, lo, hi, x0, 100)
+        ref = box_lsq_equality(Q, g, C, lo, hi, x0, 100)
+        assert conv and ref.converged
+        f_x, f_ref = 0.5 * x @ Q @ x - g @ x, 0.5 * ref.x @ Q @ ref.x - g @ ref.x
+        assert abs(f_x - f_ref) <= 1e-9 * (1.0 + abs(f_ref))
+        assert np.all(x >= lo) and np.all(x <= hi) and np.all(x[:nfix] == 0.0)
+        if m:
+            assert np.max(np.abs(C @ x - C @ x0)) < 1e-9
+
+
+def _priority_problems(monkeypatch, fault: bool) -> list[tuple]:
+    """The strict-priority problems of a closed loop on the infeasible L = 5 s square.
+
+    Every ``kernels.control_step`` call of 250 steps (model as plant), the law's target
+    and weights recomputed from its arguments, kept where the allocation is the strict
+    priority: the benchmark's inputs (``benchmarks/bench_allocator.py``).
+    """
+    calls = []
+    step = kernels.control_step
+
+    def record(*args):
+        calls.append(args)
+        return step(*args)
+
+    monkeypatch.setattr(kernels, 'control_step', record)
+    alloc = Allocator(MODEL, AllocatorConfig())
+    if fault:
+        alloc.report_fault('thruster_1', 0.0)
+        alloc.report_fault('thruster_5', 0.0)
+    alloc.set_trajectory(0.0, *SQUARE)
+    q, w = Q0.copy(), np.zeros(N)
+    T = alloc.config.period
+    for k in range(250):
+        q, w = MODEL.rk4_steps(q, w, alloc.step(k * T, q, w).command, T / 2, 2)
+    monkeypatch.undo()
+    problems = []
+    for (q, w, setpoint, F, z, _xa, e_prev, fault_args, fresh, law, _lim, alloc_args,
+         _act, angles, T, h, act, mdl) in calls:
+        b, _, eta, M, B = kernels.law_target(q, w, setpoint, F, e_prev, fresh, z, law,
+                                             angles, T, h, act, mdl)
+        lo, hi, _, psi, e, baseline = fault_args
+        c, scale, tol, prio = alloc_args
+        eta_e = eta * e
+        _, _, mode, _, hbar, _ = kernels.allocate(eta_e, b, M, B, F, lo, hi, psi, c, scale,
+                                                  tol, baseline, prio)
+        if mode == kernels.MODE_PRIORITY:
+            half_range, regularization, assist, level, nt, rounds = prio
+            problems.append((eta_e, b, scale, half_range, regularization, hbar,
+                             np.minimum(np.maximum(F, lo), hi), lo, hi, assist, level, nt,
+                             rounds))
+    return problems
+
+
+SQUARE = s.clik_square(MODEL, Q0, 5.0, 10.0, dt=0.005, every=4)[:4]
+
+
+@pytest.mark.parametrize('fault', [False, True])
+def test_priority_allocation_equals_the_previous_formulation_in_closed_loop(monkeypatch,
+                                                                             fault):
+    """The range-space KKT solve against the SVD least squares it replaced (and SciPy).
+
+    Same efforts to 1e-6 N (measured: 1.5e-8 N worst) on the benchmark's saturated
+    closed loop, healthy and with thrusters 1 and 5 failed; inside the limits, failed
+    actuators exactly 0; the roll/pitch accelerations (the first level) those of SciPy's
+    BVLS optimum of the same regularized level, with the joints at their efforts.
+    """
+    problems = _priority_problems(monkeypatch, fault)
+    assert len(problems) >= 50  # the square saturates: the strict priority is exercised
+    for prob in problems:
+        (eta_e, b, scale, half_range, regularization, hbar, F0, lo, hi, _, level, nt,
+         _) = prob
+        x = kernels.priority_allocation(*prob)
+        ref = priority_reference(*prob)
+        assert np.max(np.abs(x - ref)) < 1e-6
+        assert np.all(x >= lo) and np.all(x <= hi)
+        assert np.all(x[hi <= lo] == 0.0)
+        # Level 0 (roll, pitch) of the last thruster solve, joints at their efforts: the
+        # same regularized problem by SciPy's BVLS.
+        A, y = eta_e * scale[:, None], b * scale
+        reg = regularization * np.sum((A * A).sum(axis=0) * half_range ** 2) / A.shape[1] \
+            * hbar / half_range ** 2
+        rp, t = np.flatnonzero(level == 0), np.flatnonzero(hi[:nt] > lo[:nt])
+        sq = np.sqrt(reg[t])
+        M = np.vstack([A[np.ix_(rp, t)], np.diag(sq)])
+        rhs = np.concatenate([y[rp] - A[rp, nt:] @ x[nt:], sq * F0[t]])
+        opt = lsq_linear(M, rhs, bounds=(lo[t], hi[t]), method='bvls', tol=1e-14)
+        k = rp.size  # the later level keeps A_rp x at the level's (unique) optimum
+        np.testing.assert_allclose(M[:k] @ x[t], M[:k] @ opt.x, rtol=0.0,
+                                   atol=1e-6 * (1.0 + np.abs(rhs[:k]).max()))
+
+
+def test_priority_allocation_equals_the_previous_formulation_on_random_problems(monkeypatch):
+    """Random targets far beyond the limits, random faults and weights (seeded)."""
+    rng = np.random.default_rng(11)
+    # The allocator's own constant arguments, from one of its closed-loop problems.
+    _, _, scale, half_range, regularization, _, _, _, _, assist, level, nt, rounds = \
+        _priority_problems(monkeypatch, False)[0]
+    eta = MODEL.control_terms(Q0, np.zeros(N)).eta
+    lo0, hi0 = Allocator(MODEL, AllocatorConfig()).limits()
+    for _ in range(40):
+        e = np.ones(P)
+        e[rng.choice(nt, size=int(rng.integers(0, 3)), replace=False)] = 0.0
+        lo, hi = np.where(e > 0, lo0, 0.0), np.where(e > 0, hi0, 0.0)
+        b = rng.normal(0.0, 3.0, N)
+        hbar = 1.0 + rng.exponential(2.0, P)
+        F0 = rng.uniform(lo, hi)
+        prob = (eta * e, b, scale, half_range, regularization, hbar, F0, lo, hi, assist,
+                level, nt, rounds)
+        x = kernels.priority_allocation(*prob)
+        assert np.max(np.abs(x - priority_reference(*prob))) < 1e-6
+        assert np.all(x[e == 0] == 0.0)

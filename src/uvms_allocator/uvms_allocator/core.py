@@ -713,12 +713,12 @@ class Allocator:
             self._F = np.zeros(self.p)
             self._z = np.zeros(self.n)
         assert self._xa is not None
-        u, demand, Fn, mode_i, hbar, cond, z_new, wrench, sat, eta_e = kernels.control_step(
-            q, w, setpoint, self._F, self._z, self._xa, self._e_applied,
-            self._fault_args(), self._fresh, self._law, self._lim, self._alloc_args,
-            self._act_model, self._angles, self._T, DERIVATIVE_STEP, self._E_ro,
-            self._mdl)
-        if not (math.isfinite(float(u.sum())) and math.isfinite(float(demand.sum()))):
+        u, demand, Fn, mode_i, hbar, cond, z_new, wrench, sat, eta_e, finite = \
+            kernels.control_step(q, w, setpoint, self._F, self._z, self._xa, self._e_applied,
+                                 self._fault_args(), self._fresh, self._law, self._lim,
+                                 self._alloc_args, self._act_model, self._angles, self._T,
+                                 DERIVATIVE_STEP, self._E_ro, self._mdl)
+        if not finite:
             return self._safe(t, 'non-finite command computed (held the last command)')
         # Integral action with anti-windup (in the kernel): integrate only while the
         # allocation delivers the law's demand, and clamp |K0 z| <= K1 max_bias.
@@ -729,8 +729,8 @@ class Allocator:
         self._fresh = False
         lost = self._lost(eta_e, psi) if bool(failed.any()) else ()
         holding = not self._planned
-        saturated = tuple(self.actuator_names[i] for i in np.flatnonzero(sat)) \
-            if sat.any() else ()
+        names = self.actuator_names
+        saturated = tuple(names[i] for i in sat) if sat.size else ()
         status = AllocatorStatus(kernels.MODE_NAMES[mode_i], saturated, dict(faults),
                                  float(cond), lost, hbar=hbar, effort=Fn.copy(),
                                  waiting_for_plan=holding,

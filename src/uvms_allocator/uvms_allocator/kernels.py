@@ -171,26 +171,183 @@ def _box_start(Q: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray,
 
 
 @_jit
+def _dot(a: FloatArray, b: FloatArray) -> float:
+    """Return ``a . b`` of two 1-D arrays (a loop: no BLAS call for a handful of values)."""
+    s = 0.0
+    for i in range(a.size):
+        s += a[i] * b[i]
+    return s
+
+
+@_jit
+def _gradient(Q: FloatArray, g: FloatArray, x: FloatArray, C: FloatArray,
+              lam: FloatArray) -> FloatArray:
+    """Return ``Q x - g + C^T lambda`` (the gradient; with ``lambda``: the multipliers)."""
+    out = np.empty(g.size)
+    for i in range(g.size):
+        out[i] = _dot(Q[i], x) - g[i]
+    for j in range(lam.size):
+        for i in range(g.size):
+            out[i] += C[j, i] * lam[j]
+    return out
+
+
+@_jit
+def _forward_into(L: FloatArray, b: FloatArray) -> None:
+    """Overwrite ``b`` with ``L^-1 b`` (``L`` lower triangular)."""
+    for i in range(L.shape[0]):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * b[k]
+        b[i] = s / L[i, i]
+
+
+@_jit
+def _backward_into(L: FloatArray, b: FloatArray) -> None:
+    """Overwrite ``b`` with ``L^-T b`` (``L`` lower triangular)."""
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * b[k]
+        b[i] = s / L[i, i]
+
+
+@_jit
+def _cholesky(A: FloatArray) -> Any:
+    """Return ``(L, ok)``, ``A = L L^T`` (``ok`` False at a pivot <= 0: not positive definite)."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return L, False
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / L[j, j]
+    return L, True
+
+
+@_jit
+def _psd_solve(S: FloatArray, b: FloatArray) -> Any:
+    """Return ``(x, rank)``: a solution of the consistent ``S x = b``, ``S`` positive semidefinite.
+
+    Cholesky with diagonal pivoting; pivots below ``1e-13`` of the largest diagonal end
+    the factor (their unknowns 0: a rank-deficient ``S``).
+    """
+    m = S.shape[0]
+    A = S.copy()
+    perm = np.arange(m)
+    x = np.zeros(m)
+    tol = 1e-13 * max(np.max(np.diag(S)), 0.0) if m > 0 else 0.0
+    r = 0
+    for j in range(m):
+        piv = j
+        for i in range(j + 1, m):
+            if A[i, i] > A[piv, piv]:
+                piv = i
+        if not A[piv, piv] > tol:
+            break
+        if piv != j:  # symmetric swap of row/column j and piv
+            for k in range(m):
+                A[j, k], A[piv, k] = A[piv, k], A[j, k]
+            for k in range(m):
+                A[k, j], A[k, piv] = A[k, piv], A[k, j]
+            perm[j], perm[piv] = perm[piv], perm[j]
+        A[j, j] = math.sqrt(A[j, j])
+        for i in range(j + 1, m):
+            A[i, j] /= A[j, j]
+        for i in range(j + 1, m):  # the whole trailing block (both halves: later swaps)
+            for k in range(j + 1, m):
+                A[i, k] -= A[i, j] * A[k, j]
+        r += 1
+    y = np.empty(r)
+    for i in range(r):
+        y[i] = b[perm[i]]
+    Lr = np.ascontiguousarray(A[:r, :r])
+    _forward_into(Lr, y)
+    _backward_into(Lr, y)
+    for i in range(r):
+        x[perm[i]] = y[i]
+    return x, r
+
+
+@_jit
+def _range_space_solve(L: FloatArray, W: FloatArray, a: FloatArray, c: FloatArray) -> Any:
+    """Return ``(s, lambda, rank)`` of ``[L L^T W^T L^T; L W 0] [s; lambda] = [a; c]``.
+
+    I.e. ``Q s + C^T lambda = a``, ``C s = c`` with ``Q = L L^T``, ``W = L^-1 C^T`` (rows
+    ``j``: column ``j``): ``W^T W lambda = W^T L^-1 a - c`` (:func:`_psd_solve`), ``s =
+    L^-T (L^-1 a - W lambda)``; ``rank`` of ``W^T W``.
+    """
+    m, nf = W.shape
+    u = a.copy()
+    _forward_into(L, u)
+    lam = np.zeros(m)
+    rank = 0
+    if m > 0:
+        S = np.empty((m, m))
+        rhs = np.empty(m)
+        for j in range(m):
+            rhs[j] = _dot(W[j], u) - c[j]
+            for k in range(j + 1):
+                S[j, k] = S[k, j] = _dot(W[j], W[k])
+        lam, rank = _psd_solve(S, rhs)
+    for j in range(m):
+        for i in range(nf):
+            u[i] -= W[j, i] * lam[j]
+    _backward_into(L, u)
+    return u, lam, rank
+
+
+@_jit
 def _free_kkt_step(Q: FloatArray, C: FloatArray, grad: FloatArray,
                    idx: NDArray[np.int64]) -> Any:
-    """Return ``(step, lambda)`` of the equality-constrained step on the free set ``idx``.
+    """Return ``(step, lambda, ok)`` of the equality-constrained step on the free set ``idx``.
 
-    ``[Q_ff C_f^T; C_f 0] [step; lambda] = [-grad_f; 0]`` by least squares (dependent
-    rows of ``C`` are harmless).
+    ``[Q_ff C_f^T; C_f 0] [step; lambda] = [-grad_f; 0]`` by the range space
+    (:func:`_range_space_solve`: ``Q_ff = L L^T``, positive definite as the levels are
+    regularized) and one step of iterative refinement (the residual of the whole KKT
+    system; ``Q_ff`` may be ill-conditioned). Dependent rows of ``C`` are harmless
+    (``step`` and ``C^T lambda`` are unique); ``step`` is exactly 0 when ``C_f`` leaves
+    no freedom (rank ``nf``). ``ok`` False if ``Q_ff`` is not numerically positive
+    definite.
     """
     nf = idx.size
     m = C.shape[0]
-    K = np.zeros((nf + m, nf + m))
-    rhs = np.zeros(nf + m)
-    for a in range(nf):
-        rhs[a] = -grad[idx[a]]
-        for b in range(nf):
-            K[a, b] = Q[idx[a], idx[b]]
+    Qf = np.empty((nf, nf))
+    Cf = np.empty((m, nf))
+    a = np.empty(nf)
+    for i in range(nf):
+        a[i] = -grad[idx[i]]
+        for k in range(nf):
+            Qf[i, k] = Q[idx[i], idx[k]]
         for j in range(m):
-            K[a, nf + j] = C[j, idx[a]]
-            K[nf + j, a] = C[j, idx[a]]
-    sol = np.linalg.lstsq(K, rhs, 1e-13)[0]
-    return sol[:nf], sol[nf:]
+            Cf[j, i] = C[j, idx[i]]
+    L, ok = _cholesky(Qf)
+    if not ok:
+        return a, np.zeros(m), False
+    W = Cf.copy()
+    for j in range(m):
+        _forward_into(L, W[j])
+    step, lam, rank = _range_space_solve(L, W, a, np.zeros(m))
+    if rank >= nf:
+        return np.zeros(nf), lam, True
+    ra = a.copy()  # residual of the KKT system, solved once more (refinement)
+    rc = np.empty(m)
+    for i in range(nf):
+        ra[i] -= _dot(Qf[i], step)
+        for j in range(m):
+            ra[i] -= Cf[j, i] * lam[j]
+    for j in range(m):
+        rc[j] = -_dot(Cf[j], step)
+    ds, dl, _ = _range_space_solve(L, W, ra, rc)
+    return step + ds, lam + dl, True
 
 
 @_jit
@@ -257,8 +414,9 @@ def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
     (:func:`_step_to_bound`) or, at a stationary point, releases the active bound with
     the most negative multiplier (:func:`_most_negative_multiplier`). ``x0`` must be
     feasible (inside the box); every iterate is, and keeps ``C x`` (so an early stop
-    still returns a feasible point). ``Q`` must be positive definite on the null space
-    of ``C``.
+    still returns a feasible point). ``Q`` must be positive definite (the levels are
+    regularized); if its free block is not numerically, the iteration stops there
+    (``converged`` False, ``x`` feasible).
 
     Returns
     -------
@@ -271,10 +429,12 @@ def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
     while it < max_iter:
         it += 1
         idx = np.flatnonzero(~active)
-        grad = Q @ x - g
         lam = np.zeros(m)
+        grad = _gradient(Q, g, x, C, lam)
         if idx.size > 0:
-            step, lam = _free_kkt_step(Q, C, grad, idx)
+            step, lam, ok = _free_kkt_step(Q, C, grad, idx)
+            if not ok:
+                return x, it, False
             if np.max(np.abs(step)) > 1e-13 * (1.0 + np.max(np.abs(x))):
                 blocking = _step_to_bound(x, step, idx, lo, hi)
                 if blocking >= 0:
@@ -285,15 +445,33 @@ def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
                     continue
                 # A full step: x is the minimizer on this free set and lambda its
                 # multiplier (Q is quadratic: grad(x + p) + C^T lambda = 0 there).
-                grad = Q @ x - g
         # Stationary on the free set: release the most negative multiplier, if any.
-        jmin, mmin = _most_negative_multiplier(grad + C.T @ lam, fixed, at_lo, at_hi)
+        mult = _gradient(Q, g, x, C, lam)
+        jmin, mmin = _most_negative_multiplier(mult, fixed, at_lo, at_hi)
         if jmin < 0 or mmin >= -1e-12 * gscale:
             return x, it, True
         active[jmin] = False
         at_lo[jmin] = False
         at_hi[jmin] = False
     return x, it, False
+
+
+@_jit
+def _level_terms(Ak: FloatArray, yk: FloatArray, reg: FloatArray, x_ref: FloatArray) -> Any:
+    """Return ``(Q, g)`` of a level: ``Ak^T Ak + diag(reg)``, ``Ak^T yk + reg x_ref``."""
+    r, p = Ak.shape
+    Q = np.zeros((p, p))
+    g = reg * x_ref
+    for a in range(p):
+        for b in range(a + 1):
+            s = 0.0
+            for j in range(r):
+                s += Ak[j, a] * Ak[j, b]
+            Q[a, b] = Q[b, a] = s
+        Q[a, a] += reg[a]
+        for j in range(r):
+            g[a] += Ak[j, a] * yk[j]
+    return Q, g
 
 
 @_jit
@@ -315,7 +493,6 @@ def lexicographic_lsq(A: FloatArray, y: FloatArray, level: NDArray[np.int64],
     x : (p,) inside ``[lo, hi]``. iterations : int (all levels). converged : bool.
     """
     n, p = A.shape
-    Qr = np.diag(reg)
     # Level 0 starts at the clipped free minimizer of its own problem.
     x = np.minimum(np.maximum(x_ref, lo), hi)
     C = np.zeros((0, p))
@@ -326,11 +503,15 @@ def lexicographic_lsq(A: FloatArray, y: FloatArray, level: NDArray[np.int64],
         if rows.size == 0:
             continue
         Ak = A[rows]
-        yk = y[rows]
-        Q = Ak.T @ Ak + Qr
-        g = Ak.T @ yk + reg * x_ref
+        Q, g = _level_terms(Ak, y[rows], reg, x_ref)
         if C.shape[0] == 0:
-            x = np.minimum(np.maximum(np.linalg.solve(Q, g), lo), hi)
+            L, pd = _cholesky(Q)
+            if not pd:
+                return x, total, False
+            x = g.copy()
+            _forward_into(L, x)
+            _backward_into(L, x)
+            x = np.minimum(np.maximum(x, lo), hi)
         x, it, conv = box_lsq_kernel(Q, g, C, lo, hi, x, max_iter)
         total += it
         ok = ok and conv
@@ -721,11 +902,12 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
 
     Returns
     -------
-    (u, demand, Fn, mode, hbar, cond, z_new, wrench, saturated, eta_e): the command,
-    the unclipped demand as a command (``u`` when inside the limits), the efforts,
-    :data:`MODE_NAMES` index, Eq. 20's weights, ``cond``, the integral after this
-    period (anti-windup: unchanged under the strict priority or at a start), the body
-    wrench ``E[:6] diag(e) u`` and :func:`saturated_mask`.
+    (u, demand, Fn, mode, hbar, cond, z_new, wrench, saturated, eta_e, finite): the
+    command, the unclipped demand as a command (``u`` when inside the limits), the
+    efforts, :data:`MODE_NAMES` index, Eq. 20's weights, ``cond``, the integral after
+    this period (anti-windup: unchanged under the strict priority or at a start), the
+    body wrench ``E[:6] diag(e) u``, the indices of :func:`saturated_mask`, ``eta_e``
+    and whether command and demand are finite.
     """
     lo, hi, failed, psi, e, baseline = fault
     z_max, wide, band = lim
@@ -751,8 +933,9 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
     if mode != MODE_PRIORITY and not fresh:
         z_new = np.minimum(np.maximum(z + T * e_sat, -z_max), z_max)
     wrench = np.ascontiguousarray(act[:6]) @ (e * u)
+    finite = math.isfinite(np.sum(u)) and math.isfinite(np.sum(demand))
     return (u, demand, Fn, mode, hbar, cond, z_new, wrench,
-            saturated_mask(u, lo, hi, band), eta_e)
+            np.flatnonzero(saturated_mask(u, lo, hi, band)), eta_e, finite)
 
 
 @_jit
