@@ -629,7 +629,7 @@ def _yoerger_inverse(x: float, target: float, lo: float, hi: float, alpha: float
     The output is increasing in the command, so a command ``u_m`` verified below the
     target (``u_p`` verified at or above it) decides every midpoint on its side without
     evaluating it: the same midpoints, decisions and result as the plain bisection, with
-    the evaluations only within ``2 delta`` of a Newton estimate (``delta = 1e-11`` of
+    the evaluations only within ``2 delta`` of a Newton estimate (``delta = 2e-12`` of
     the range; its margin ``delta dy/du`` is orders above the rounding of the output).
     """
     rng = hi - lo
@@ -643,7 +643,7 @@ def _yoerger_inverse(x: float, target: float, lo: float, hi: float, alpha: float
         u = un
         if done:
             break
-    delta = 1e-11 * rng
+    delta = 2e-12 * rng
     u_m, u_p = u - delta, u + delta
     if not _yoerger_below(x, u_m, target, alpha, ct, hs, substeps):
         u_m = -np.inf
