@@ -84,6 +84,16 @@ def test_planner_goes_idle_and_replans_from_a_fresh_state(processes, probe):
                     on_timeout=processes.report)
         ut.wait_for(lambda: (planner_status(diag) or ('', {}))[1].get('state_subscription')
                     == 'off', 30, 'the idle status')
+        # the process: planner_node (events executor) keeps the sim clock; its worker
+        # node (~/replan and the state subscriptions, multi-threaded executor) has none
+        def clock_readers():
+            return {f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in
+                    probe.node.get_subscriptions_info_by_topic(names.CLOCK_TOPIC)}
+
+        ut.wait_for(lambda: f'/{names.PLANNER_NODE}' in clock_readers(), 30,
+                    'planner_node on /clock')
+        assert f'/{names.PLANNER_NODE}_replan' in probe.node_names()
+        assert f'/{names.PLANNER_NODE}_replan' not in clock_readers()
 
         # idle replan: subscribes again, plans from the next state it receives
         states.q = np.array([0.4, -0.2, 0.1, 0.0, 0.0, 0.2, 1.0, -1.5, -0.5])
