@@ -194,3 +194,34 @@ def test_graph_and_in_process_record_the_same_bytes(runs):
         assert sorted(g) == sorted(p), f'{topic}: stamps differ'
         differ = [s for s in sorted(p) if g[s] != {p[s]}]
         assert not differ, f'{topic}: {len(differ)} messages differ, first at {differ[0]} ns'
+
+
+@pytest.mark.timeout(600)
+def test_realtime_run_starts_at_the_plans_first_instant(tmp_path: Path):
+    """``timing: realtime`` through ``uvms run``: the simulator is held at t = 0 while the
+    graph starts and plans (``realtime.start_paused``) and resumed once the allocator holds
+    the plan, so the run starts at the plan's t = 0. Before, the clock ran through the
+    planning and the first state came seconds into a plan already under way."""
+    text = SMOKE.read_text()
+    assert 'timing: lockstep' in text
+    scenario = tmp_path / 'scenario' / 'smoke.yaml'
+    scenario.parent.mkdir()
+    scenario.write_text(text.replace('timing: lockstep', 'timing: realtime'))
+    res = _uvms([str(scenario), '--method', 'udmp_partial'], tmp_path / 'out')
+    assert res.returncode == 0, res.stdout + res.stderr
+    run_dir = tmp_path / 'out' / 'smoke' / 'udmp_partial'
+    params = (run_dir / 'params' / 'sim_node.yaml').read_text()
+    assert 'timing_mode: realtime' in params and 'realtime.start_paused: true' in params
+    run = load_run(run_dir / 'bag')
+    assert run.plan is not None and run.plan.start_time == 0.0
+    assert run.state is not None and run.command is not None
+    assert run.state.t[0] == 0.0  # the first state is the plan's first instant
+    # the allocator held the plan while sim time was still 0 (the clock held): its
+    # first status with the plan ('<n> points, <T> s') is stamped 0, not seconds in
+    held = [r for r in run.diagnostics.records if r.name == f'/{names.ALLOCATOR_NODE}'
+            and 'points' in r.values.get('plan', '')]
+    assert held and held[0].t == 0.0, [(r.t, r.message) for r in held[:3]]
+    assert run.command.t[0] == 0.0  # and the allocator, holding the plan, answered it
+    # one state a tick from there, whatever the wall-clock jitter (sim time per tick)
+    np.testing.assert_allclose(np.diff(run.state.t), 0.01, atol=1e-9)
+    assert run.state.t[-1] >= 2.0 - 0.01 - 1e-9
