@@ -72,6 +72,12 @@ class Rig:
         self.plan_pub.publish(msg)
         return msg
 
+    def plan_received(self):
+        """Publish the default plan and wait until the allocator says it received it."""
+        self.plan()
+        ut.wait_for(lambda: 'plan received' in self.messages(), what='plan received',
+                    on_timeout=self.processes.report)
+
     def state(self, t, stamp_t=None, odom=None, joints=None, clock=True):
         if clock:
             self.clock_pub.publish(Clock(clock=convert.time_to_msg(t)))
@@ -173,9 +179,7 @@ BAD_STATES = {
 
 def test_bad_messages_on_every_topic_never_reach_an_actuator(processes, probe):
     rig = Rig(processes, probe)
-    rig.plan()
-    ut.wait_for(lambda: 'plan received' in rig.messages(), what='plan received',
-                on_timeout=processes.report)
+    rig.plan_received()
     k = 0
     good = None
     for k in range(1, 6):
@@ -287,9 +291,7 @@ def test_service_and_parameter_misuse_is_answered_and_idempotent(processes, prob
     assert all(a.success and a.message for a in answers)
     probe.call(SetBool, names.allocator_fault_report_service('thruster_1'),
                SetBool.Request(data=False))  # a known end state
-    rig.plan()
-    ut.wait_for(lambda: 'plan received' in rig.messages(), what='plan received',
-                on_timeout=processes.report)
+    rig.plan_received()
     rig.state(T)
     cmd = rig.answered(T, 'first command')
     assert _safe(cmd)
@@ -311,9 +313,7 @@ def test_clock_jumping_backwards_is_bounded(processes, probe):
     after the state timeout the allocator answers states of the new line.
     """
     rig = Rig(processes, probe)
-    rig.plan()
-    ut.wait_for(lambda: 'plan received' in rig.messages(), what='plan received',
-                on_timeout=processes.report)
+    rig.plan_received()
     k = 0
     good = None
     for k in range(6000, 6006):  # at 60 s

@@ -34,6 +34,11 @@ def test_time_round_trip_ns():
         msg = convert.time_to_msg(t)
         assert 0 <= msg.nanosec < 1_000_000_000
         assert convert.time_from_msg(msg) == pytest.approx(t, abs=1e-9)
+        # one rounding for every stamp: the message and the nodes' raw-CDR stamps agree
+        assert msg.sec * 1_000_000_000 + msg.nanosec == convert.time_to_ns(t)
+    assert convert.time_to_ns(1.999999999) == 1_999_999_999
+    with pytest.raises(ValueError, match='t must be'):
+        convert.time_to_ns(-1e-6)
     assert convert.clock_from_msg(convert.clock_to_msg(3.25)) == 3.25
     assert convert.time_from_msg(convert.duration_to_msg(0.75)) == 0.75
     with pytest.raises(ValueError, match='t must be'):

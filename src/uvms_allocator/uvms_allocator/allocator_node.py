@@ -310,9 +310,9 @@ class AllocatorNode(Node):
         if not math.isfinite(out.t):
             return
         # pre-built CDR: the twin's bytes, without rclpy's message conversion (issue 17)
-        ns = round(float(out.t) * 1e9)  # convert.time_to_msg's rounding
-        if ns < 0:
+        if out.t < 0.0:
             return
+        ns = convert.time_to_ns(out.t)
         enc = self._streams
         self.pub_cmd.publish(enc.actuators(ns, out.command))
         self.published[names.ACTUATORS_COMMAND_TOPIC] += 1

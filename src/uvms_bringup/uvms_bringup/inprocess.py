@@ -158,7 +158,7 @@ def run_in_process(
         for k in range(steps):
             # the stamp of t_k at 1 ns, and its time in s as a node reads it back
             # (convert.time_to_msg / time_from_msg without the message)
-            stamp_ns = round(float(k / rate) * 1e9)
+            stamp_ns = convert.time_to_ns(k / rate)
             sec, nsec = divmod(stamp_ns, 1_000_000_000)
             t = sec + nsec * 1e-9
             # 1. scenario events at t_k

@@ -34,11 +34,17 @@ _NS = 1_000_000_000
 
 
 # --- time -----------------------------------------------------------------------------
-def time_to_msg(t: float) -> Time:
-    """Return a ``builtin_interfaces/Time`` for ``t`` seconds (rounded to 1 ns, t >= 0)."""
+def time_to_ns(t: float) -> int:
+    """Return ``t`` seconds as a stamp in ns (rounded to 1 ns, t >= 0): every stamp's rounding."""
     ns = round(float(t) * _NS)
     if ns < 0:
         raise ValueError(f't must be >= 0 s, got {t}')
+    return ns
+
+
+def time_to_msg(t: float) -> Time:
+    """Return a ``builtin_interfaces/Time`` for ``t`` seconds (rounded to 1 ns, t >= 0)."""
+    ns = time_to_ns(t)
     return Time(sec=ns // _NS, nanosec=ns % _NS)
 
 
