@@ -71,21 +71,28 @@ DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=N,
 WARM = convert.actuators_to_msg(ACT, np.full(11, -1.0), convert.time_to_msg(0.0))
 
 
-def subscribed_and_warm(processes, diag, applied, pubs) -> None:
+def subscribed_and_warm(processes, diag, applied, pubs, markers=None) -> None:
     """Wait until the recorder reads ``pubs`` and has recorded a warm-up on ``applied``.
 
     The publisher sees the match before the recorder's reader does (volatile: samples in
     between are not delivered, TOOLCHAIN.md): warm up with stamp-0 samples until one is
-    recorded, as a harness waits for matched endpoints on both sides.
+    recorded, as a harness waits for matched endpoints on both sides. ``markers``, when
+    given, is warmed up the same way (one sample published once the publisher saw the
+    match was lost once under load in CI).
     """
     for p in pubs:
         ut.wait_for(lambda p=p: p.get_subscription_count() >= 1, what='recorder subscribed',
                     on_timeout=processes.report)
-    key = f'recorded.{names.ACTUATORS_APPLIED_TOPIC}'
+    keys = [f'recorded.{names.ACTUATORS_APPLIED_TOPIC}']
+    if markers is not None:
+        keys.append(f'recorded.{names.VISUALIZATION_MARKERS_TOPIC}')
 
     def warmed():
         applied.publish(WARM)
-        return int(recorder_values(diag).get(key, '0')) > 0
+        if markers is not None:
+            markers.publish(MarkerArray(markers=[Marker(ns='hull')]))
+        values = recorder_values(diag)
+        return all(int(values.get(k, '0')) > 0 for k in keys)
 
     ut.wait_for(warmed, timeout_s=30, poll_s=0.1, what='first sample recorded')
 
@@ -106,7 +113,7 @@ def record_burst(processes, probe, out, pub_qos=DEEP, rate_hz=None):
                                        qos.QOS_STREAM)
     diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
     rec = start_recorder(processes, out)
-    subscribed_and_warm(processes, diag, pub, (pub, diag_pub, marker_pub))
+    subscribed_and_warm(processes, diag, pub, (pub, diag_pub, marker_pub), marker_pub)
     key = f'recorded.{names.ACTUATORS_APPLIED_TOPIC}'
     msgs = [convert.actuators_to_msg(ACT, np.full(11, float(k)), convert.time_to_msg(k * 1e-3))
             for k in range(1, N + 1)]
@@ -116,7 +123,6 @@ def record_burst(processes, probe, out, pub_qos=DEEP, rate_hz=None):
             while time.monotonic() < t0 + k / rate_hz:
                 pass  # pace without sleeping (sleep granularity is coarser than 0.5 ms)
         pub.publish(m)
-    marker_pub.publish(MarkerArray(markers=[Marker(ns='hull')]))
 
     def burst_recorded():  # recorded minus the warm-ups (stamp 0: 1 + the grid's repeats)
         values = recorder_values(diag)
@@ -158,7 +164,7 @@ def check_bag(out, complete=True):
         rows = [(s, deserialize_message(bytes(d), JointState).effort[0])
                 for _, s, d in reader.messages(conns)]
     assert counts[names.REFERENCE_TRAJECTORY_TOPIC] == 1
-    assert counts[names.VISUALIZATION_MARKERS_TOPIC] == 1
+    assert counts[names.VISUALIZATION_MARKERS_TOPIC] >= 1  # the warm-up's, recorded
     n_warm = sum(1 for s, _ in rows if s == 0)
     assert n_warm >= 1 and rows[:n_warm] == [(0, -1.0)] * n_warm  # warm-ups first, t = 0
     burst = rows[n_warm:]
