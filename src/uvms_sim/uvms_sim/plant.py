@@ -79,6 +79,8 @@ class Plant:
         self._period = config.control_period
         self._dt = config.plant_dt
         self._rng = np.random.default_rng(config.noise.seed)
+        self._noise_enabled = config.noise.enabled  # the config is frozen
+        self._dof = model.dof
         n = config.noise
         dof = model.dof
         nj = dof - 6
@@ -122,12 +124,11 @@ class Plant:
         Linear quantities get the position / linear-velocity noise, angles and joint
         angles the angular noise, angular and joint rates the angular-velocity noise.
         """
-        q, w = self.true_state()
-        if not self.config.noise.enabled:
-            return q, w
-        draw = self._noise_mean + self._noise_sd * self._rng.standard_normal(2 * self.model.dof)
-        dof = self.model.dof
-        return q + draw[:dof], w + draw[dof:]
+        if not self._noise_enabled:
+            return self.true_state()
+        dof = self._dof
+        draw = self._noise_mean + self._noise_sd * self._rng.standard_normal(2 * dof)
+        return self._q + draw[:dof], self._w + draw[dof:]  # new arrays: no copies needed
 
     def current_velocity(self) -> FloatArray:
         """Water current now (``world_ned``, m/s)."""
