@@ -258,8 +258,10 @@ def _priority_problems(monkeypatch, fault: bool) -> list[tuple]:
         q, w = MODEL.rk4_steps(q, w, alloc.step(k * T, q, w).command, T / 2, 2)
     monkeypatch.undo()
     problems = []
-    for (q, w, setpoint, F, z, _xa, e_prev, fault_args, fresh, law, _lim, alloc_args,
-         _act, angles, T, h, act, mdl) in calls:
+    for (q, w, setpoint, plan, tau, F, z, _xa, _u, _adv, e_prev, fault_args, fresh, law,
+         _lim, alloc_args, _act, angles, T, h, act, mdl) in calls:
+        if plan[0].size:
+            setpoint = kernels.plan_sample(plan, tau)
         b, _, eta, M, B = kernels.law_target(q, w, setpoint, F, e_prev, fresh, z, law,
                                              angles, T, h, act, mdl)
         lo, hi, _, psi, e, baseline = fault_args

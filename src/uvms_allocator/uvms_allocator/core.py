@@ -59,6 +59,9 @@ PRIORITY_ROUNDS = 3
 
 __all__ = ['Allocator', 'AllocatorStatus', 'StateCheck', 'StepOutput']
 
+_F64 = np.dtype(np.float64)
+HOLDING_REASON = 'waiting for plan: holding the first measured state'
+
 # (lo, hi, failed, psi, e, faults) of one efficiency state (Allocator._fault_terms).
 FaultTerms = tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, FloatArray,
                    dict[str, float]]
@@ -165,6 +168,7 @@ class Allocator:
         self.config = config
         n, p = model.dof, model.n_actuators
         self.n, self.p = n, p
+        self._shape = (n,)
         self.actuator_names: tuple[str, ...] = tuple(model.actuator_names)
         self.coordinate_names: tuple[str, ...] = tuple(model.coordinate_names)
         self.joint_names: tuple[str, ...] = self.coordinate_names[6:]
@@ -224,6 +228,7 @@ class Allocator:
         self._after_stale = False  # stale_output since the last valid state
         self._fault_args_cache: tuple[bytes, tuple[Any, ...]] | None = None
         self._fault_cache: tuple[bytes, FaultTerms] | None = None
+        self._any_failed = False  # of the cached efficiency state (_fault_terms)
         self._lost_cache: tuple[bytes, tuple[str, ...]] | None = None
         # Controller state: internal actuator model (states, last command, its time, the
         # efficiency that command is applied with), integral of the error; None: start.
@@ -254,6 +259,12 @@ class Allocator:
         self._act_model = (np.ascontiguousarray(self._kind, dtype=np.int64), f64(self._p1),
                            f64(self._p2), f64(self._lead), int(self._substeps))
         self._T = float(self._T)
+        # The reference argument of control_step when it is not a PlanSampler's (no
+        # segments: the setpoint given is tracked), and the setpoint given when it is.
+        zn = np.zeros(n)
+        self._no_plan = (np.zeros(0), np.zeros((0, 6, n)), zn, zn.copy())
+        self._no_setpoint = (zn.copy(), zn.copy(), zn.copy(), zn.copy())
+        self._sat_names: dict[bytes, tuple[str, ...]] = {}
         kernels.warm_up(n, p)  # compile or load from numba's cache now
         self._warm_up_step()
 
@@ -265,11 +276,14 @@ class Allocator:
         """
         n, p = self.n, self.p
         zn = np.zeros(n)
-        kernels.control_step(zn, zn.copy(), (zn.copy(), zn.copy(), zn.copy(), zn.copy()),
-                             np.zeros(p), zn.copy(), np.zeros(p), np.ones(p),
-                             self._fault_args(), True, self._law, self._lim,
-                             self._alloc_args, self._act_model, self._angles, self._T,
-                             DERIVATIVE_STEP, self._E_ro, self._mdl)
+        sp = (zn.copy(), zn.copy(), zn.copy(), zn.copy())
+        for plan in (self._no_plan, (np.arange(2.0), np.zeros((1, 6, n)), zn.copy(),
+                                     zn.copy())):
+            kernels.control_step(zn, zn.copy(), sp, plan, 0.5, np.zeros(p), zn.copy(),
+                                 np.zeros(p), np.zeros(p), (0.01, 10), np.ones(p),
+                                 self._fault_args(), True, self._law, self._lim,
+                                 self._alloc_args, self._act_model, self._angles, self._T,
+                                 DERIVATIVE_STEP, self._E_ro, self._mdl)
 
     @staticmethod
     def _actuator_models(config: AllocatorConfig, nt: int, nj: int
@@ -451,39 +465,72 @@ class Allocator:
         joint_names : sequence of str, optional
             Names of the joint entries (reordered to the model's; must match as a set).
         """
+        reason, qa, wa = self._check(t, q, w, state_time, now, joint_names)
+        return StateCheck(False, reason) if reason else StateCheck(True, '', qa, wa)
+
+    def _check(self, t: float, q: ArrayLike, w: ArrayLike, state_time: float | None,
+               now: float | None, joint_names: Sequence[str] | None
+               ) -> tuple[str, FloatArray | None, FloatArray | None]:
+        """Return ``(reason, q, w)`` of :meth:`check_state` (``reason`` empty: valid).
+
+        Fast path for the common input (float64 arrays of shape ``(6+n,)``, no joint
+        names): copies and one scalar finiteness test (a sum of finite values that is
+        not finite, an overflow, takes the exact per-element test); any other input the
+        general conversion. Same decisions and reasons either way (tested).
+        """
         if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
-            return StateCheck(False, f'time is not finite ({t!r})')
-        try:
-            qa = np.array(q, dtype=np.float64).reshape(-1)
-            wa = np.array(w, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            return StateCheck(False, 'state is not numeric')
-        if qa.size != self.n or wa.size != self.n:
-            return StateCheck(False, f'state has {qa.size} coordinates and {wa.size} '
-                                     f'velocities, expected {self.n}')
-        if joint_names is not None:
-            jn = list(joint_names)
-            if len(jn) != len(self.joint_names) or set(jn) != set(self.joint_names):
-                return StateCheck(False, f'joint names {jn} are not {list(self.joint_names)}')
-            order = [6 + jn.index(j) for j in self.joint_names]
-            qa[6:] = qa[order]
-            wa[6:] = wa[order]
-        if not (np.isfinite(qa).all() and np.isfinite(wa).all()):
-            return StateCheck(False, 'state has NaN or Inf')
-        if abs(qa[4]) > PITCH_LIMIT:
-            return StateCheck(False, f'pitch {math.degrees(qa[4]):.1f} deg is beyond '
-                                     f'{math.degrees(PITCH_LIMIT):.0f} deg')
+            return f'time is not finite ({t!r})', None, None
+        if joint_names is None and type(q) is np.ndarray and type(w) is np.ndarray and \
+                q.dtype == _F64 and w.dtype == _F64 and q.shape == self._shape and \
+                w.shape == self._shape:
+            qa, wa = q.copy(), w.copy()
+            ql = qa.tolist()
+            if not math.isfinite(sum(ql) + sum(wa.tolist())) and not (
+                    np.isfinite(qa).all() and np.isfinite(wa).all()):
+                return 'state has NaN or Inf', None, None
+            pitch = ql[4]
+        else:
+            reason, qa, wa = self._state_arrays(q, w, joint_names)
+            if reason:
+                return reason, None, None
+            pitch = float(qa[4])
+        if abs(pitch) > PITCH_LIMIT:
+            return (f'pitch {math.degrees(pitch):.1f} deg is beyond '
+                    f'{math.degrees(PITCH_LIMIT):.0f} deg'), None, None
         if now is not None and math.isfinite(float(now)) and \
                 t > float(now) + self.config.future_tolerance:
-            return StateCheck(False, f'state stamped {t - float(now):.3f} s in the future '
-                                     f'(future_tolerance {self.config.future_tolerance} s)')
+            return (f'state stamped {t - float(now):.3f} s in the future '
+                    f'(future_tolerance {self.config.future_tolerance} s)'), None, None
         st = t if state_time is None else float(state_time)
         ref = t if now is None else max(t, float(now))
         age = ref - st
         if not math.isfinite(age) or age > self.config.max_state_age:
-            return StateCheck(False, f'state is {age:.3f} s old (max_state_age '
-                                     f'{self.config.max_state_age} s)')
-        return StateCheck(True, '', qa, wa)
+            return (f'state is {age:.3f} s old (max_state_age '
+                    f'{self.config.max_state_age} s)'), None, None
+        return '', qa, wa
+
+    def _state_arrays(self, q: ArrayLike, w: ArrayLike, joint_names: Sequence[str] | None
+                      ) -> tuple[str, FloatArray, FloatArray]:
+        """Return ``(reason, q, w)``: any input as float64 copies in model order, finite."""
+        empty = np.zeros(0)
+        try:
+            qa = np.array(q, dtype=np.float64).reshape(-1)
+            wa = np.array(w, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            return 'state is not numeric', empty, empty
+        if qa.size != self.n or wa.size != self.n:
+            return (f'state has {qa.size} coordinates and {wa.size} velocities, expected '
+                    f'{self.n}'), empty, empty
+        if joint_names is not None:
+            jn = list(joint_names)
+            if len(jn) != len(self.joint_names) or set(jn) != set(self.joint_names):
+                return f'joint names {jn} are not {list(self.joint_names)}', empty, empty
+            order = [6 + jn.index(j) for j in self.joint_names]
+            qa[6:] = qa[order]
+            wa[6:] = wa[order]
+        if not (np.isfinite(qa).all() and np.isfinite(wa).all()):
+            return 'state has NaN or Inf', empty, empty
+        return '', qa, wa
 
     # ------------------------------------------------------------------ the step
     def step(self, t: float, q: ArrayLike, w: ArrayLike, *, state_time: float | None = None,
@@ -522,18 +569,16 @@ class Allocator:
         last = self._last
         if last is not None and t == last.t:
             return self._resend(last)
-        check = self.check_state(t, q, w, state_time=state_time, now=now,
-                                 joint_names=joint_names)
-        if check.ok and self._after_stale:
+        reason, qa, wa = self._check(t, q, w, state_time, now, joint_names)
+        if not reason and self._after_stale:
             self._last_time = -math.inf  # after a stale period any stamp may resume
-        if check.ok and t < self._last_time:
-            check = StateCheck(False, f'stamp {t} s is older than the last answered '
-                                      f'{self._last_time} s')
-        if not check.ok or check.q is None or check.w is None:
-            return self._safe(t, check.reason)
+        if not reason and t < self._last_time:
+            reason = f'stamp {t} s is older than the last answered {self._last_time} s'
+        if reason or qa is None or wa is None:
+            return self._safe(t, reason)
         if not self.has_plan and self.config.before_plan == 'wait':
             return self._waiting(t)
-        out = self._control(t, check.q, check.w)
+        out = self._control(t, qa, wa)
         self._after_stale = False
         self._last = out
         self._last_eff = self._fault_key()
@@ -575,6 +620,7 @@ class Allocator:
             hi = np.where(failed, 0.0, self._fmax0)
             cache = (key, (lo, hi, failed, psi, e, self._faults()))
             self._fault_cache = cache
+            self._any_failed = bool(failed.any())
         return cache[1]
 
     def _faults(self) -> dict[str, float]:
@@ -684,40 +730,55 @@ class Allocator:
         """Advance the internal actuator model to ``t`` with the last command held."""
         if self._xa is None or self._u is None:
             return
-        dt = t - self._t_act
+        dt, sub = self._advance_args(t)
         if dt <= 0.0:
             return
-        dt = min(dt, ACTUATOR_MAX_GAP)
-        sub = max(1, math.ceil(dt / ACTUATOR_STEP - 1e-9))
         self._xa = kernels.actuator_advance(self._xa, self._u, self._kind, self._p1,
                                             self._p2, dt, sub)
         self._t_act = t
+
+    def _advance_args(self, t: float) -> tuple[float, int]:
+        """Return ``(dt, substeps)`` of the actuator model's advance to ``t`` (``dt <= 0``: none).
+
+        ``dt`` at most ``ACTUATOR_MAX_GAP`` (the actuators have settled long before),
+        RK4 steps of at most ``ACTUATOR_STEP``.
+        """
+        dt = t - self._t_act
+        if not dt > 0.0:
+            return 0.0, 1
+        dt = min(dt, ACTUATOR_MAX_GAP)
+        return dt, max(1, math.ceil(dt / ACTUATOR_STEP - 1e-9))
 
     # ------------------------------------------------------------------ the law
     def _control(self, t: float, q: FloatArray, w: FloatArray) -> StepOutput:
         """One period of the law and the allocation from the validated state ``(q, w)``.
 
-        The math is one compiled call, :func:`kernels.control_step` (the law, Eqs. 13,
-        17, 23; the allocation, Eqs. 15, 19-23 or the strict priority; the actuator
-        inversion); what changes only with the efficiency is cached
-        (:meth:`_fault_terms`), the model's packed arrays are taken once.
+        The math is one compiled call, :func:`kernels.control_step` (the actuator model's
+        advance, the plan's sample, the law, Eqs. 13, 17, 23; the allocation, Eqs. 15,
+        19-23 or the strict priority; the actuator inversion); what changes only with
+        the efficiency is cached (:meth:`_fault_terms`, :meth:`_fault_args`), the
+        model's packed arrays are taken once.
         """
-        setpoint = self._reference(t, q)
-        lo, hi, failed, psi, e, faults = self._fault_terms()
+        plan, tau, setpoint = self._reference_args(t, q)
+        fault = self._fault_args()
         if self._xa is None or self._u is None:
             # The plant's actuators start at rest (uvms_sim: zero states).
             self._xa, self._u, self._t_act = np.zeros(self.p), np.zeros(self.p), t
-            self._e_applied = e.copy()
-        self._advance_actuators(t)
+            self._e_applied = fault[4].copy()
         if self._fresh or self._F is None:
             self._F = np.zeros(self.p)
             self._z = np.zeros(self.n)
-        assert self._xa is not None
-        u, demand, Fn, mode_i, hbar, cond, z_new, wrench, sat, eta_e, finite = \
-            kernels.control_step(q, w, setpoint, self._F, self._z, self._xa, self._e_applied,
-                                 self._fault_args(), self._fresh, self._law, self._lim,
-                                 self._alloc_args, self._act_model, self._angles, self._T,
-                                 DERIVATIVE_STEP, self._E_ro, self._mdl)
+        advance = self._advance_args(t)
+        u, demand, Fn, mode_i, hbar, cond, z_new, wrench, sat, eta_e, finite, xa, sp = \
+            kernels.control_step(q, w, setpoint, plan, tau, self._F, self._z, self._xa,
+                                 self._u, advance, self._e_applied, fault, self._fresh,
+                                 self._law, self._lim, self._alloc_args, self._act_model,
+                                 self._angles, self._T, DERIVATIVE_STEP, self._E_ro,
+                                 self._mdl)
+        if advance[0] > 0.0:
+            self._xa, self._t_act = xa, t
+        if plan is not self._no_plan:
+            setpoint = sp
         if not finite:
             return self._safe(t, 'non-finite command computed (held the last command)')
         # Integral action with anti-windup (in the kernel): integrate only while the
@@ -725,18 +786,42 @@ class Allocator:
         self._z = z_new
         self._F = Fn
         self._u = u
-        self._e_applied = e.copy()
+        self._e_applied = fault[4].copy()
         self._fresh = False
-        lost = self._lost(eta_e, psi) if bool(failed.any()) else ()
+        _, _, _, psi, _, faults = self._fault_terms()
+        lost = self._lost(eta_e, psi) if self._any_failed else ()
         holding = not self._planned
-        names = self.actuator_names
-        saturated = tuple(names[i] for i in sat) if sat.size else ()
-        status = AllocatorStatus(kernels.MODE_NAMES[mode_i], saturated, dict(faults),
-                                 float(cond), lost, hbar=hbar, effort=Fn.copy(),
-                                 waiting_for_plan=holding,
-                                 reason='waiting for plan: holding the first measured state'
-                                 if holding else '')
+        status = AllocatorStatus(kernels.MODE_NAMES[mode_i], self._saturated_names(sat),
+                                 dict(faults), float(cond), lost, hbar=hbar,
+                                 effort=Fn.copy(), waiting_for_plan=holding,
+                                 reason=HOLDING_REASON if holding else '')
         return StepOutput(t, u.copy(), setpoint, wrench, status, demand)
+
+    def _reference_args(self, t: float, q: FloatArray
+                        ) -> tuple[tuple[FloatArray, ...], float, Setpoint]:
+        """Return ``(plan, tau, setpoint)``, the reference arguments of ``control_step``.
+
+        A plan being followed is sampled inside the compiled call (its segments, ``tau``
+        s after its start: :func:`kernels.plan_sample`, as :meth:`PlanSampler.sample`);
+        anything else (a new plan, a blend, the hold before the plan) through
+        :meth:`_reference` here (no segments).
+        """
+        ref = self._ref
+        if self._pending is None and type(ref) is PlanSampler:
+            return ref.segments, t - ref.start_time, self._no_setpoint
+        return self._no_plan, 0.0, self._reference(t, q)
+
+    def _saturated_names(self, sat: NDArray[np.int64]) -> tuple[str, ...]:
+        """Names of the actuators at the indices ``sat`` (cached per set)."""
+        if not sat.size:
+            return ()
+        key = sat.tobytes()
+        names = self._sat_names.get(key)
+        if names is None:
+            names = tuple(self.actuator_names[i] for i in sat)
+            if len(self._sat_names) < 4096:
+                self._sat_names[key] = names
+        return names
 
     def _fault_args(self) -> tuple[Any, ...]:
         """``(lo, hi, failed, psi, e, baseline)`` of :func:`kernels.control_step`.

@@ -15,7 +15,7 @@ kernels against the references, closed forms and SciPy.
   Eqs. 13, 17, 22) around the second model call, with integral action.
 - :func:`actuator_advance`, :func:`actuator_inverse`: the plant's actuator models
   (first-order lag; Yoerger, Cooke & Slotine 1990), predicted and inverted over a period.
-- :func:`quintic_eval`: the plan's quintic Hermite segment.
+- :func:`quintic_eval`, :func:`plan_sample`: the plan's quintic Hermite segments.
 - :func:`control_step`: the whole compiled step of ``Allocator`` (issue 17: one call per
   period): :func:`law_target` (the model's Eq. 13 terms from
   ``uvms_model.kernels.evaluate`` on ``UvmsModel.kernel_arrays()``, twice),
@@ -886,33 +886,42 @@ def saturated_mask(u: FloatArray, lo: FloatArray, hi: FloatArray,
 
 
 @_jit
-def control_step(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
-                 z: FloatArray, xa: FloatArray, e_prev: FloatArray, fault: Any,
-                 fresh: bool, law: Any, lim: Any, alloc: Any, act_model: Any,
-                 angles: NDArray[np.bool_], T: float, h: float, act: FloatArray,
-                 mdl: Any) -> Any:
+def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: float,
+                 F: FloatArray, z: FloatArray, xa: FloatArray, u_prev: FloatArray,
+                 advance: Any, e_prev: FloatArray, fault: Any, fresh: bool, law: Any,
+                 lim: Any, alloc: Any, act_model: Any, angles: NDArray[np.bool_], T: float,
+                 h: float, act: FloatArray, mdl: Any) -> Any:
     """One period of the law and the allocation: the whole compiled step of ``Allocator``.
 
-    :func:`law_target` (Eqs. 13, 17, 23), :func:`allocate` (Eqs. 15, 19-23 or the strict
-    priority), then the commands whose actuator outputs after ``T`` are the efforts
-    (:func:`actuator_inverse`, each within ``lead`` of its target), failed actuators
-    exactly 0. ``fault = (lo, hi, failed, psi, e, baseline)``, ``lim = (z_max, wide,
-    band)``, ``alloc = (c, scale, tolerance, prio)``, ``act_model = (kind, p1, p2,
-    lead, substeps)``.
+    The internal actuator model advanced over ``advance = (dt, substeps)`` (s; ``dt <=
+    0``: not) with the last command ``u_prev`` held (:func:`actuator_advance`); the
+    reference sampled from ``plan`` (:func:`plan_sample` at ``tau`` s after its start;
+    an empty ``plan[0]``: ``setpoint`` is the reference); :func:`law_target` (Eqs. 13,
+    17, 23), :func:`allocate` (Eqs. 15, 19-23 or the strict priority), then the commands
+    whose actuator outputs after ``T`` are the efforts (:func:`actuator_inverse`, each
+    within ``lead`` of its target), failed actuators exactly 0. ``fault = (lo, hi,
+    failed, psi, e, baseline)``, ``lim = (z_max, wide, band)``, ``alloc = (c, scale,
+    tolerance, prio)``, ``act_model = (kind, p1, p2, lead, substeps)``.
 
     Returns
     -------
-    (u, demand, Fn, mode, hbar, cond, z_new, wrench, saturated, eta_e, finite): the
-    command, the unclipped demand as a command (``u`` when inside the limits), the
-    efforts, :data:`MODE_NAMES` index, Eq. 20's weights, ``cond``, the integral after
-    this period (anti-windup: unchanged under the strict priority or at a start), the
-    body wrench ``E[:6] diag(e) u``, the indices of :func:`saturated_mask`, ``eta_e``
-    and whether command and demand are finite.
+    (u, demand, Fn, mode, hbar, cond, z_new, wrench, saturated, eta_e, finite, xa,
+    setpoint): the command, the unclipped demand as a command (``u`` when inside the
+    limits), the efforts, :data:`MODE_NAMES` index, Eq. 20's weights, ``cond``, the
+    integral after this period (anti-windup: unchanged under the strict priority or at a
+    start), the body wrench ``E[:6] diag(e) u``, the indices of :func:`saturated_mask`,
+    ``eta_e``, whether command and demand are finite, the advanced actuator states and
+    the reference tracked.
     """
     lo, hi, failed, psi, e, baseline = fault
     z_max, wide, band = lim
     c, scale, tolerance, prio = alloc
     kind, p1, p2, lead, substeps = act_model
+    dt_adv, sub_adv = advance
+    if dt_adv > 0.0:
+        xa = actuator_advance(xa, u_prev, kind, p1, p2, dt_adv, sub_adv)
+    if plan[0].size > 0:
+        setpoint = plan_sample(plan, tau)
     b, e_sat, eta, M, B = law_target(q, w, setpoint, F, e_prev, fresh, z, law, angles, T,
                                      h, act, mdl)
     eta_e = eta * e
@@ -935,7 +944,7 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
     wrench = np.ascontiguousarray(act[:6]) @ (e * u)
     finite = math.isfinite(np.sum(u)) and math.isfinite(np.sum(demand))
     return (u, demand, Fn, mode, hbar, cond, z_new, wrench,
-            np.flatnonzero(saturated_mask(u, lo, hi, band)), eta_e, finite)
+            np.flatnonzero(saturated_mask(u, lo, hi, band)), eta_e, finite, xa, setpoint)
 
 
 @_jit
@@ -946,6 +955,33 @@ def quintic_eval(c: FloatArray, s: float) -> Any:
     qdd = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
     qddd = 6.0 * c[3] + s * (24.0 * c[4] + s * 60.0 * c[5])
     return q, qd, qdd, qddd
+
+
+@_jit
+def plan_sample(plan: Any, tau: float) -> Any:
+    """Return ``(q, qd, qdd, qddd)`` of a plan's quintic Hermite segments at ``tau`` (s).
+
+    ``plan = (times, coef, q_first, q_last)`` (``trajectory.PlanSampler.segments``:
+    ``times`` (N,) s from the plan's start, ``coef`` (N-1, 6, n) of
+    :func:`quintic_eval` per segment). Before ``times[0]`` (or a one-point plan) the
+    first pose is held, from ``times[-1]`` on the last, with zero derivatives; else the
+    segment ``i`` with ``times[i] <= tau < times[i+1]`` (``searchsorted(tau, 'right') -
+    1``, by bisection).
+    """
+    times, coef, q_first, q_last = plan
+    m = times.size
+    if tau < times[0] or m == 1 or tau >= times[m - 1]:
+        z = np.zeros(q_first.size)
+        q0 = q_first.copy() if tau < times[0] or m == 1 else q_last.copy()
+        return q0, z, z.copy(), z.copy()
+    lo, hi = 0, m - 1  # times[lo] <= tau < times[hi]
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if times[mid] <= tau:
+            lo = mid
+        else:
+            hi = mid
+    return quintic_eval(coef[lo], tau - times[lo])
 
 
 def warm_up(n: int = 9, p: int = 11, model: Any = None) -> None:
@@ -964,6 +1000,7 @@ def warm_up(n: int = 9, p: int = 11, model: Any = None) -> None:
     level[n // 2:] = 1
     lexicographic_lsq(eta, ones_n, level, 2, 1e-6 * ones_p, np.zeros(p), lo, hi, 60)
     quintic_eval(np.ones((6, n)), 0.5)
+    plan_sample((np.arange(2.0), np.ones((1, 6, n)), ones_n, ones_n.copy()), 0.5)
     eye = np.eye(n)
     z = np.zeros(n)
     derivative_point(eta, z, eye, z, eta.copy(), eye, np.zeros(p), z, z, 1e-3)

@@ -15,7 +15,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from uvms_allocator.kernels import quintic_eval
+from uvms_allocator.kernels import plan_sample
 
 FloatArray = NDArray[np.float64]
 Setpoint = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
@@ -94,24 +94,21 @@ class PlanSampler:
         q_, qd_, qdd_ = self.q, self.qd, self.qdd
         coef = quintic_coefficients(h, q_[:-1], qd_[:-1], qdd_[:-1], q_[1:], qd_[1:],
                                     qdd_[1:])
-        self._coef = np.ascontiguousarray(coef.transpose(1, 0, 2))
-        self._zero = np.zeros(n)
-        self._zero.setflags(write=False)
+        coef = np.ascontiguousarray(coef.transpose(1, 0, 2))
+        #: ``(times, coef, q_first, q_last)``: the segments as :func:`kernels.plan_sample`
+        #: takes them (``coef`` (N-1, 6, n) per segment; float64, contiguous). Not to be
+        #: modified.
+        self.segments = (tt, coef, self.q[0].copy(), self.q[-1].copy())
 
     def sample(self, t: float) -> Setpoint:
-        """Return ``(q, qd, qdd, qddd)`` at sim time ``t`` (s)."""
-        tau = float(t) - self.start_time
-        tt = self.times
-        if tau < tt[0] or tt.size == 1:  # before the plan: hold its first pose
-            return self.q[0].copy(), self._zero.copy(), self._zero.copy(), self._zero.copy()
-        if tau >= tt[-1]:
-            return self.q[-1].copy(), self._zero.copy(), self._zero.copy(), self._zero.copy()
-        i = int(tt.searchsorted(tau, side='right')) - 1
-        c = self._coef[i]
-        s = tau - tt[i]
-        # Horner forms of the quintic and its derivatives, one compiled call.
-        q, qd, qdd, qddd = quintic_eval(c, s)
-        return q, qd, qdd, qddd
+        """Return ``(q, qd, qdd, qddd)`` at sim time ``t`` (s).
+
+        Before the first point the first pose, from the last point on the last pose
+        (zero derivatives); between, the quintic Hermite segment
+        (:func:`kernels.plan_sample`, one compiled call; ``Allocator`` samples inside its
+        step's compiled call with the same function).
+        """
+        return plan_sample(self.segments, float(t) - self.start_time)
 
 
 class HoldSampler:
