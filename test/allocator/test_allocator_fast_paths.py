@@ -28,6 +28,8 @@ AMP = np.array([0.5, 0.3, 0.2, 0, 0, 0.2, 0.1, -0.1, 0.1])
 def assert_same_output(a, b, where=''):
     """Every field of two ``StepOutput`` bit for bit equal (NaN equal to NaN)."""
     assert a.t == b.t, where
+    for obj in (a, a.status):  # every field set, nothing else (core._frozen)
+        assert set(vars(obj)) == {f.name for f in fields(obj)}, where
     for x, y in ((a.command, b.command), (a.demand, b.demand), (a.wrench, b.wrench),
                  *zip(a.setpoint, b.setpoint, strict=True)):
         assert np.array_equal(x, y), where

@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 import math
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -35,6 +35,7 @@ from uvms_allocator.trajectory import (
 from uvms_model import UvmsModel
 
 FloatArray = NDArray[np.float64]
+_T = TypeVar('_T')
 
 # Step (s) of the directional differences that give etadot and lambda_ddot along the
 # model's own motion (q + h qdot, w + h wdot): small against the 10 ms period, large
@@ -147,6 +148,18 @@ class StepOutput:
     wrench: FloatArray
     status: AllocatorStatus
     demand: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+
+def _frozen(cls: type[_T], values: dict[str, Any]) -> _T:
+    """Return the frozen dataclass ``cls`` with the field ``values`` (every field given).
+
+    What its ``__init__`` makes, without the per-field ``object.__setattr__`` of a frozen
+    dataclass (2.7 us for ``AllocatorStatus``, 0.5 us this way; once per step). Tested:
+    the same fields as the constructor's (``test_allocator_fast_paths.py``).
+    """
+    obj = object.__new__(cls)
+    obj.__dict__.update(values)
+    return obj
 
 
 class Allocator:
@@ -791,11 +804,14 @@ class Allocator:
         _, _, _, psi, _, faults = self._fault_terms()
         lost = self._lost(eta_e, psi) if self._any_failed else ()
         holding = not self._planned
-        status = AllocatorStatus(kernels.MODE_NAMES[mode_i], self._saturated_names(sat),
-                                 dict(faults), float(cond), lost, hbar=hbar,
-                                 effort=Fn.copy(), waiting_for_plan=holding,
-                                 reason=HOLDING_REASON if holding else '')
-        return StepOutput(t, u.copy(), setpoint, wrench, status, demand)
+        status = _frozen(AllocatorStatus, {
+            'mode': kernels.MODE_NAMES[mode_i], 'saturated': self._saturated_names(sat),
+            'faults': dict(faults), 'cond': float(cond), 'lost_directions': lost,
+            'safe_output': False, 'reason': HOLDING_REASON if holding else '',
+            'waiting_for_plan': holding, 'hbar': hbar, 'has_command': True,
+            'effort': Fn.copy()})
+        return _frozen(StepOutput, {'t': t, 'command': u.copy(), 'setpoint': setpoint,
+                                    'wrench': wrench, 'status': status, 'demand': demand})
 
     def _reference_args(self, t: float, q: FloatArray
                         ) -> tuple[tuple[FloatArray, ...], float, Setpoint]:
