@@ -180,10 +180,22 @@ def _dot(a: FloatArray, b: FloatArray) -> float:
 
 
 @_jit
+def _max_abs(a: FloatArray) -> float:
+    """``np.max(np.abs(a))`` of a non-empty 1-D array without the temporary (NaN: NaN)."""
+    m = abs(a[0])
+    for i in range(1, a.size):
+        v = abs(a[i])
+        if v > m or v != v:
+            m = v
+        if m != m:
+            return m
+    return m
+
+
+@_jit
 def _gradient(Q: FloatArray, g: FloatArray, x: FloatArray, C: FloatArray,
-              lam: FloatArray) -> FloatArray:
-    """Return ``Q x - g + C^T lambda`` (the gradient; with ``lambda``: the multipliers)."""
-    out = np.empty(g.size)
+              lam: FloatArray, out: FloatArray) -> FloatArray:
+    """Return ``out = Q x - g + C^T lambda`` (the gradient; with ``lambda``: the multipliers)."""
     for i in range(g.size):
         out[i] = _dot(Q[i], x) - g[i]
     for j in range(lam.size):
@@ -244,7 +256,13 @@ def _psd_solve(S: FloatArray, b: FloatArray) -> Any:
     A = S.copy()
     perm = np.arange(m)
     x = np.zeros(m)
-    tol = 1e-13 * max(np.max(np.diag(S)), 0.0) if m > 0 else 0.0
+    dmax = S[0, 0] if m > 0 else 0.0
+    for j in range(1, m):
+        if S[j, j] > dmax or S[j, j] != S[j, j]:
+            dmax = S[j, j]
+        if dmax != dmax:
+            break
+    tol = 1e-13 * max(dmax, 0.0) if m > 0 else 0.0
     r = 0
     for j in range(m):
         piv = j
@@ -269,7 +287,7 @@ def _psd_solve(S: FloatArray, b: FloatArray) -> Any:
     y = np.empty(r)
     for i in range(r):
         y[i] = b[perm[i]]
-    Lr = np.ascontiguousarray(A[:r, :r])
+    Lr = A[:r, :r]
     _forward_into(Lr, y)
     _backward_into(Lr, y)
     for i in range(r):
@@ -422,20 +440,27 @@ def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
     -------
     x : (p,) the minimizer. iterations : int. converged : bool.
     """
-    m = C.shape[0]
+    m, p = C.shape
     x, fixed, at_lo, at_hi, gscale = _box_start(Q, g, lo, hi, x0)
     active = fixed | at_lo | at_hi
+    free = np.empty(p, dtype=np.int64)
+    grad, mult, lam0 = np.empty(p), np.empty(p), np.zeros(m)
     it = 0
     while it < max_iter:
         it += 1
-        idx = np.flatnonzero(~active)
-        lam = np.zeros(m)
-        grad = _gradient(Q, g, x, C, lam)
-        if idx.size > 0:
+        nf = 0
+        for i in range(p):
+            if not active[i]:
+                free[nf] = i
+                nf += 1
+        idx = free[:nf]
+        lam = lam0
+        _gradient(Q, g, x, C, lam, grad)
+        if nf > 0:
             step, lam, ok = _free_kkt_step(Q, C, grad, idx)
             if not ok:
                 return x, it, False
-            if np.max(np.abs(step)) > 1e-13 * (1.0 + np.max(np.abs(x))):
+            if _max_abs(step) > 1e-13 * (1.0 + _max_abs(x)):
                 blocking = _step_to_bound(x, step, idx, lo, hi)
                 if blocking >= 0:
                     ib = idx[blocking]
@@ -446,7 +471,7 @@ def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
                 # A full step: x is the minimizer on this free set and lambda its
                 # multiplier (Q is quadratic: grad(x + p) + C^T lambda = 0 there).
         # Stationary on the free set: release the most negative multiplier, if any.
-        mult = _gradient(Q, g, x, C, lam)
+        _gradient(Q, g, x, C, lam, mult)
         jmin, mmin = _most_negative_multiplier(mult, fixed, at_lo, at_hi)
         if jmin < 0 or mmin >= -1e-12 * gscale:
             return x, it, True
