@@ -204,6 +204,36 @@ def test_yoerger_inverse_is_bit_for_bit_the_plain_bisection():
     assert checked >= 100
 
 
+def test_yoerger_inverse_of_all_thrusters_at_once_is_each_plain_bisection():
+    """The lockstep bisection of every thruster of a step (issue 17) gives each one's
+    plain bisection exactly: mixed brackets (lead caps, full range, failed [0, 0]),
+    targets beyond reach and around zero, joints (first order) in the same call."""
+    rng = np.random.default_rng(23)
+    lo0, hi0 = np.array(MODEL.actuator_min), np.array(MODEL.actuator_max)
+    nt = P - (N - 6)
+    kind = np.full(P, kernels.ACTUATOR_YOERGER, dtype=np.int64)
+    kind[nt:] = kernels.ACTUATOR_FIRST_ORDER
+    p1 = np.where(kind == kernels.ACTUATOR_YOERGER, 0.064, 0.02)
+    p2 = np.where(kind == kernels.ACTUATOR_YOERGER, 0.0162, 1.0)
+    for case in range(40):
+        x = rng.uniform(-150.0, 150.0, P) if case % 3 else rng.uniform(-1.0, 1.0, P)
+        target = rng.uniform(-450.0, 450.0, P) if case % 2 else rng.uniform(-2.0, 2.0, P)
+        lead = rng.uniform(0.02, 1.0, P) * 0.5 * (hi0 - lo0)
+        lo, hi = np.maximum(lo0, target - lead), np.minimum(hi0, target + lead)
+        wide = rng.random(P) < 0.3
+        lo[wide], hi[wide] = lo0[wide], hi0[wide]
+        lo[case % nt] = hi[case % nt] = 0.0  # a failed thruster
+        got = kernels.actuator_inverse(x, target, lo, hi, kind, p1, p2, 0.01, 10)
+        for i in range(nt):
+            want = lo[i] if lo[i] >= hi[i] else _plain_bisection(
+                x[i], target[i], lo[i], hi[i], p1[i], p2[i], 0.01, 10)
+            assert got[i] == want, (case, i)
+        a = np.exp(-0.01 / p1[nt:])
+        joints = np.where(lo[nt:] >= hi[nt:], lo[nt:], np.minimum(np.maximum(
+            (target[nt:] - x[nt:] * a) / (1.0 - a), lo[nt:]), hi[nt:]))
+        assert np.array_equal(got[nt:], joints)
+
+
 
 def test_box_lsq_kernel_equals_the_lstsq_formulation_ill_conditioned():
     """The range-space KKT step (Cholesky, Schur complement, one refinement) against the

@@ -101,7 +101,10 @@ def weighted_pinv(eta: FloatArray, gamma: FloatArray, scale: FloatArray,
     eigenvalues ``d < eps = tolerance d_max`` of ``S eta Gamma eta^T S`` are damped
     (``1/d -> d / eps^2``, selectively damped least squares, Maciejewski & Klein 1988):
     continuous, bounded by ``1/eps``, zero for a lost direction. ``cond`` is
-    ``d_max / d_min`` (inf if singular); ``d`` ascending, ``V`` the eigenvectors.
+    ``d_max / d_min`` (inf if singular); ``d`` ascending, ``V`` the eigenvectors where
+    an eigenvalue is damped, else zeros (none is needed: with no eigenvalue below
+    ``eps`` the inverse is the exact one, by a solve instead of the eigenvectors; the
+    same to rounding, issue 17: the Cholesky solve instead of the eigenvectors).
     """
     n, p = eta.shape
     se = np.empty((n, p))
@@ -109,9 +112,25 @@ def weighted_pinv(eta: FloatArray, gamma: FloatArray, scale: FloatArray,
         for i in range(p):
             se[j, i] = eta[j, i] * scale[j]
     A = (se * gamma) @ se.T
-    d, V = np.linalg.eigh(A)
+    d = np.linalg.eigvalsh(A)
     dmax = d[n - 1] if d[n - 1] > 0.0 else 0.0
     eps = tolerance * dmax if dmax > 0.0 else 1.0
+    cond = dmax / d[0] if d[0] > 0.0 and dmax > 0.0 else np.inf
+    if d[0] >= eps:  # nothing damped: Gamma (S eta)^T A^-1 S, A^-1 (S eta) by Cholesky
+        L, ok = _cholesky(A)
+        if ok:
+            mat = np.empty((p, n))
+            col = np.empty(n)
+            for i in range(p):
+                for j in range(n):
+                    col[j] = se[j, i]
+                _forward_into(L, col)
+                _backward_into(L, col)
+                for j in range(n):
+                    mat[i, j] = gamma[i] * col[j] * scale[j]
+            return mat, cond, d, np.zeros((n, n))
+    d, V = np.linalg.eigh(A)
+    V = np.ascontiguousarray(V)
     inv = np.empty(n)
     for j in range(n):
         dp = max(d[j], 0.0)
@@ -121,7 +140,6 @@ def weighted_pinv(eta: FloatArray, gamma: FloatArray, scale: FloatArray,
     for i in range(p):
         for j in range(n):
             mat[i, j] *= scale[j]
-    cond = dmax / d[0] if d[0] > 0.0 and dmax > 0.0 else np.inf
     return mat, cond, d, V
 
 
@@ -593,8 +611,42 @@ def law_rhs(eta: FloatArray, lam: FloatArray, eta_h: FloatArray, lam_h: FloatArr
 
 
 @_jit
-def _yoerger_rate(x: float, u: float, alpha: float, ct: float) -> float:
-    return alpha * (u / ct - x * abs(x))
+def _yoerger_rate(x: float, uc: float, alpha: float) -> float:
+    """``dOmega/dt = alpha (u / C_t - Omega |Omega|)`` with ``uc = u / C_t``."""
+    return alpha * (uc - x * abs(x))
+
+
+@_jit
+def _yoerger_rk4(x: float, uc: float, alpha: float, hs: float) -> float:
+    """Return the Yoerger state after one RK4 step of ``hs`` (s), ``uc = u / C_t`` held."""
+    k1 = _yoerger_rate(x, uc, alpha)
+    k2 = _yoerger_rate(x + 0.5 * hs * k1, uc, alpha)
+    k3 = _yoerger_rate(x + 0.5 * hs * k2, uc, alpha)
+    k4 = _yoerger_rate(x + hs * k3, uc, alpha)
+    return x + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@_jit
+def _yoerger_rk4_slope(x: float, s: float, uc: float, alpha: float, du: float,
+                       hs: float) -> Any:
+    """One RK4 step of the state and its forward sensitivity ``s = dOmega/du``.
+
+    ``ds/dt = -2 alpha |Omega| s + du``, ``du = alpha / C_t``, ``uc = u / C_t``; returns
+    ``(x, s)`` after ``hs`` (s).
+    """
+    k1 = _yoerger_rate(x, uc, alpha)
+    d1 = du - 2.0 * alpha * abs(x) * s
+    x2, s2 = x + 0.5 * hs * k1, s + 0.5 * hs * d1
+    k2 = _yoerger_rate(x2, uc, alpha)
+    d2 = du - 2.0 * alpha * abs(x2) * s2
+    x3, s3 = x + 0.5 * hs * k2, s + 0.5 * hs * d2
+    k3 = _yoerger_rate(x3, uc, alpha)
+    d3 = du - 2.0 * alpha * abs(x3) * s3
+    x4, s4 = x + hs * k3, s + hs * d3
+    k4 = _yoerger_rate(x4, uc, alpha)
+    d4 = du - 2.0 * alpha * abs(x4) * s4
+    return (x + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4),
+            s + hs / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4))
 
 
 @_jit
@@ -602,93 +654,138 @@ def _yoerger_advance(x: float, u: float, alpha: float, ct: float, hs: float,
                      substeps: int) -> float:
     """Return the Yoerger state after ``substeps`` RK4 steps of ``hs`` (s), ``u`` held."""
     xi = x
+    uc = u / ct
     for _ in range(substeps):
-        k1 = _yoerger_rate(xi, u, alpha, ct)
-        k2 = _yoerger_rate(xi + 0.5 * hs * k1, u, alpha, ct)
-        k3 = _yoerger_rate(xi + 0.5 * hs * k2, u, alpha, ct)
-        k4 = _yoerger_rate(xi + hs * k3, u, alpha, ct)
-        xi += hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        xi = _yoerger_rk4(xi, uc, alpha, hs)
     return xi
 
 
 @_jit
-def _yoerger_output_slope(x: float, u: float, alpha: float, ct: float, hs: float,
-                          substeps: int) -> Any:
-    """Return the output ``C_t Omega |Omega|`` after :func:`_yoerger_advance` and ``d/du``.
+def _yoerger_periods(x: FloatArray, u: FloatArray, alpha: FloatArray, ct: FloatArray,
+                     hs: float, substeps: int, sel: NDArray[np.int64], m: int,
+                     slope: bool, y: FloatArray, dy: FloatArray) -> None:
+    """Outputs ``y = C_t Omega |Omega|`` after the period of the entries ``sel[:m]``.
 
-    The RK4 steps with their forward sensitivity ``s = dOmega/du`` (``ds/dt = -2 alpha
-    |Omega| s + alpha / C_t``); only the starting guess of :func:`_yoerger_inverse`.
+    All selected thrusters in lockstep (:func:`_yoerger_rk4` per substep, the thrusters
+    innermost: independent chains the processor overlaps; each entry's arithmetic is
+    that of :func:`_yoerger_advance`). ``slope``: with the sensitivity
+    (:func:`_yoerger_rk4_slope`), ``dy = d y / d u``. Written at the entries' indices.
     """
-    xi, sv = x, 0.0
-    du = alpha / ct
-    for _ in range(substeps):
-        k1 = _yoerger_rate(xi, u, alpha, ct)
-        d1 = du - 2.0 * alpha * abs(xi) * sv
-        x2, s2 = xi + 0.5 * hs * k1, sv + 0.5 * hs * d1
-        k2 = _yoerger_rate(x2, u, alpha, ct)
-        d2 = du - 2.0 * alpha * abs(x2) * s2
-        x3, s3 = xi + 0.5 * hs * k2, sv + 0.5 * hs * d2
-        k3 = _yoerger_rate(x3, u, alpha, ct)
-        d3 = du - 2.0 * alpha * abs(x3) * s3
-        x4, s4 = xi + hs * k3, sv + hs * d3
-        k4 = _yoerger_rate(x4, u, alpha, ct)
-        d4 = du - 2.0 * alpha * abs(x4) * s4
-        xi += hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        sv += hs / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-    return ct * xi * abs(xi), 2.0 * ct * abs(xi) * sv
+    xi, sv = np.empty(m), np.zeros(m)
+    uc, al, du = np.empty(m), np.empty(m), np.empty(m)
+    for a in range(m):
+        b = sel[a]
+        xi[a], uc[a], al[a], du[a] = x[b], u[b] / ct[b], alpha[b], alpha[b] / ct[b]
+    if slope:
+        for _ in range(substeps):
+            for a in range(m):
+                xi[a], sv[a] = _yoerger_rk4_slope(xi[a], sv[a], uc[a], al[a], du[a], hs)
+    else:
+        for _ in range(substeps):
+            for a in range(m):
+                xi[a] = _yoerger_rk4(xi[a], uc[a], al[a], hs)
+    for a in range(m):
+        b = sel[a]
+        y[b] = ct[b] * xi[a] * abs(xi[a])
+        if slope:
+            dy[b] = 2.0 * ct[b] * abs(xi[a]) * sv[a]
 
 
 @_jit
-def _yoerger_below(x: float, u: float, target: float, alpha: float, ct: float, hs: float,
-                   substeps: int) -> bool:
-    """Whether the Yoerger output after the period with command ``u`` is below ``target``."""
-    xi = _yoerger_advance(x, u, alpha, ct, hs, substeps)
-    return ct * xi * abs(xi) < target
+def _yoerger_newton(x: FloatArray, target: FloatArray, lo: FloatArray, hi: FloatArray,
+                    alpha: FloatArray, ct: FloatArray, hs: float, substeps: int) -> FloatArray:
+    """Newton estimates of the commands whose outputs are ``target`` (a guess only).
+
+    Up to 8 steps per thruster from the clipped target, each stopped when its step is
+    within ``1e-13`` of its range or its slope vanishes; all in lockstep.
+    """
+    k = x.size
+    u = np.empty(k)
+    for b in range(k):
+        u[b] = min(max(target[b], lo[b]), hi[b])
+    sel = np.arange(k)
+    y, dy = np.empty(k), np.empty(k)
+    m = k
+    for _ in range(8):
+        if m == 0:
+            break
+        _yoerger_periods(x, u, alpha, ct, hs, substeps, sel, m, True, y, dy)
+        m2 = 0
+        for a in range(m):
+            b = sel[a]
+            if not (dy[b] > 0.0 and math.isfinite(y[b])):
+                continue
+            un = min(max(u[b] - (y[b] - target[b]) / dy[b], lo[b]), hi[b])
+            done = abs(un - u[b]) <= 1e-13 * (hi[b] - lo[b])
+            u[b] = un
+            if not done:
+                sel[m2] = b
+                m2 += 1
+        m = m2
+    return u
 
 
 @_jit
-def _yoerger_inverse(x: float, target: float, lo: float, hi: float, alpha: float, ct: float,
-                     hs: float, substeps: int) -> float:
-    """Bisection for the Yoerger command in ``[lo, hi]`` whose output is ``target``.
+def _yoerger_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: FloatArray,
+                     alpha: FloatArray, ct: FloatArray, hs: float,
+                     substeps: int) -> FloatArray:
+    """Bisection for the Yoerger commands in ``[lo, hi]`` whose outputs are ``target``.
 
-    The output is increasing in the command, so a command ``u_m`` verified below the
+    Per thruster (arrays: one entry each, all in lockstep, :func:`_yoerger_periods`):
+    the output is increasing in the command, so a command ``u_m`` verified below the
     target (``u_p`` verified at or above it) decides every midpoint on its side without
     evaluating it: the same midpoints, decisions and result as the plain bisection, with
-    the evaluations only within ``2 delta`` of a Newton estimate (``delta = 2e-12`` of
-    the range; its margin ``delta dy/du`` is orders above the rounding of the output).
+    the evaluations only within ``2 delta`` of a Newton estimate
+    (:func:`_yoerger_newton`; ``delta = 2e-12`` of the range; its margin ``delta
+    dy/du`` is orders above the rounding of the output).
     """
+    k = x.size
     rng = hi - lo
-    u = min(max(target, lo), hi)
-    for _ in range(8):  # Newton on the output (a guess only: verified below)
-        y, dy = _yoerger_output_slope(x, u, alpha, ct, hs, substeps)
-        if not (dy > 0.0 and math.isfinite(y)):
-            break
-        un = min(max(u - (y - target) / dy, lo), hi)
-        done = abs(un - u) <= 1e-13 * rng
-        u = un
-        if done:
-            break
+    u = _yoerger_newton(x, target, lo, hi, alpha, ct, hs, substeps)
     delta = 2e-12 * rng
     u_m, u_p = u - delta, u + delta
-    if not _yoerger_below(x, u_m, target, alpha, ct, hs, substeps):
-        u_m = -np.inf
-    if _yoerger_below(x, u_p, target, alpha, ct, hs, substeps):
-        u_p = np.inf
-    a_lo, a_hi = lo, hi
+    sel = np.arange(k)
+    y, y_p = np.empty(k), np.empty(k)
+    _yoerger_periods(x, u_m, alpha, ct, hs, substeps, sel, k, False, y, y)
+    _yoerger_periods(x, u_p, alpha, ct, hs, substeps, sel, k, False, y_p, y_p)
+    for b in range(k):
+        if not y[b] < target[b]:
+            u_m[b] = -np.inf
+        if y_p[b] < target[b]:
+            u_p[b] = np.inf
+    a_lo, a_hi = lo.copy(), hi.copy()
+    mid, below = np.empty(k), np.zeros(k, dtype=np.bool_)
+    need = np.empty(k, dtype=np.int64)
+    m = k
     for _ in range(60):
-        mid = 0.5 * (a_lo + a_hi)
-        if mid <= u_m:
-            below = True
-        elif mid >= u_p:
-            below = False
-        else:
-            below = _yoerger_below(x, mid, target, alpha, ct, hs, substeps)
-        if below:
-            a_lo = mid
-        else:
-            a_hi = mid
-        if a_hi - a_lo <= 1e-12 * rng:
+        if m == 0:
             break
+        ne = 0
+        for a in range(m):
+            b = sel[a]
+            mid[b] = 0.5 * (a_lo[b] + a_hi[b])
+            if mid[b] <= u_m[b]:
+                below[b] = True
+            elif mid[b] >= u_p[b]:
+                below[b] = False
+            else:
+                need[ne] = b
+                ne += 1
+        if ne > 0:
+            _yoerger_periods(x, mid, alpha, ct, hs, substeps, need, ne, False, y, y)
+            for a in range(ne):
+                below[need[a]] = y[need[a]] < target[need[a]]
+        m2 = 0
+        for a in range(m):
+            b = sel[a]
+            if below[b]:
+                a_lo[b] = mid[b]
+            else:
+                a_hi[b] = mid[b]
+            if not a_hi[b] - a_lo[b] <= 1e-12 * rng[b]:
+                sel[m2] = b
+                m2 += 1
+        m = m2
     return 0.5 * (a_lo + a_hi)
 
 
@@ -733,11 +830,24 @@ def actuator_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: Floa
     One period ahead, the inverse of :func:`actuator_advance` (deadbeat): ideal
     ``u = target``; first order ``u = (target - y a) / (1 - a)``, ``a = exp(-dt/tau)``
     (the continuous-time ``u = F + tau Fdot`` in the limit ``dt -> 0``); Yoerger by
-    bisection (the output after ``dt`` is increasing in ``u``). A target beyond reach
+    bisection (the output after ``dt`` is increasing in ``u``; all thrusters in one
+    lockstep bisection, :func:`_yoerger_inverse`). A target beyond reach
     gives the limit (the reachable output is :func:`actuator_advance` at ``lo``/``hi``).
     """
     u = np.empty(x.size)
     hs = dt / substeps
+    yo = np.empty(x.size, dtype=np.int64)  # the Yoerger thrusters: one lockstep bisection
+    k = 0
+    for i in range(x.size):
+        if lo[i] < hi[i] and kind[i] == ACTUATOR_YOERGER:
+            yo[k] = i
+            k += 1
+    if k > 0:
+        idx = yo[:k]
+        uy = _yoerger_inverse(x[idx], target[idx], lo[idx], hi[idx], p1[idx], p2[idx], hs,
+                              substeps)
+        for a in range(k):
+            u[idx[a]] = uy[a]
     for i in range(x.size):
         if lo[i] >= hi[i]:
             u[i] = lo[i]
@@ -746,7 +856,7 @@ def actuator_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: Floa
             a = np.exp(-dt / p1[i])
             ui = (target[i] - x[i] * a) / (1.0 - a)
         elif kind[i] == ACTUATOR_YOERGER:
-            ui = _yoerger_inverse(x[i], target[i], lo[i], hi[i], p1[i], p2[i], hs, substeps)
+            ui = u[i]
         else:
             ui = target[i]
         u[i] = min(max(ui, lo[i]), hi[i])
