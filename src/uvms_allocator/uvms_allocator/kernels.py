@@ -664,7 +664,7 @@ def _yoerger_advance(x: float, u: float, alpha: float, ct: float, hs: float,
 def _yoerger_periods(x: FloatArray, u: FloatArray, alpha: FloatArray, ct: FloatArray,
                      hs: float, substeps: int, sel: NDArray[np.int64], m: int,
                      slope: bool, y: FloatArray, dy: FloatArray) -> None:
-    """Outputs ``y = C_t Omega |Omega|`` after the period of the entries ``sel[:m]``.
+    """Write the outputs ``y = C_t Omega |Omega|`` after the period of the ``sel[:m]``.
 
     All selected thrusters in lockstep (:func:`_yoerger_rk4` per substep, the thrusters
     innermost: independent chains the processor overlaps; each entry's arithmetic is
