@@ -5,9 +5,10 @@ Python of one period (session 4): :meth:`check_state` by the general conversion 
 (``np.array`` copies, per-element finiteness), the reference sampled in Python before
 the compiled call (:func:`previous_plan_sample`: ``searchsorted`` and
 ``kernels.quintic_eval``), the internal actuator model advanced by its own compiled
-call, and the status built from scratch. The compiled ``control_step`` is called with no
-plan segments and no advance (the folded parts off), so what is compared is exactly the
-fast paths of the package against this formulation.
+call, the outputs as the compiled period returns them (``kernels.control_period``, not
+packed into one array) and the status built from scratch. The compiled period is called
+with no plan segments and no advance (the folded parts off), so what is compared is
+exactly the fast paths of the package against this formulation.
 """
 
 from __future__ import annotations
@@ -114,11 +115,11 @@ class PreviousAllocator(Allocator):
             self._F = np.zeros(self.p)
             self._z = np.zeros(self.n)
         u, demand, Fn, mode_i, hbar, cond, z_new, wrench, sat, eta_e, finite, _, _ = \
-            kernels.control_step(q, w, setpoint, self._no_plan, 0.0, self._F, self._z,
-                                 self._xa, self._u, (0.0, 1), self._e_applied,
-                                 self._fault_args(), self._fresh, self._law, self._lim,
-                                 self._alloc_args, self._act_model, self._angles, self._T,
-                                 DERIVATIVE_STEP, self._E_ro, self._mdl)
+            kernels.control_period(q, w, setpoint, self._no_plan, 0.0, self._F, self._z,
+                                   self._xa, self._u, (0.0, 1), self._e_applied,
+                                   self._fault_args(), self._fresh, self._law, self._lim,
+                                   self._alloc_args, self._act_model, self._angles,
+                                   self._T, DERIVATIVE_STEP, self._E_ro, self._mdl)
         if not finite:
             return self._safe(t, 'non-finite command computed (held the last command)')
         self._z = z_new

@@ -278,6 +278,7 @@ class Allocator:
         self._no_plan = (np.zeros(0), np.zeros((0, 6, n)), zn, zn.copy())
         self._no_setpoint = (zn.copy(), zn.copy(), zn.copy(), zn.copy())
         self._sat_names: dict[bytes, tuple[str, ...]] = {}
+        self._layout = kernels.step_layout(n, p)
         kernels.warm_up(n, p)  # compile or load from numba's cache now
         self._warm_up_step()
 
@@ -782,36 +783,41 @@ class Allocator:
             self._F = np.zeros(self.p)
             self._z = np.zeros(self.n)
         advance = self._advance_args(t)
-        u, demand, Fn, mode_i, hbar, cond, z_new, wrench, sat, eta_e, finite, xa, sp = \
+        buf, mode_i, cond, finite, n_sat = \
             kernels.control_step(q, w, setpoint, plan, tau, self._F, self._z, self._xa,
                                  self._u, advance, self._e_applied, fault, self._fresh,
                                  self._law, self._lim, self._alloc_args, self._act_model,
                                  self._angles, self._T, DERIVATIVE_STEP, self._E_ro,
                                  self._mdl)
+        # Views of the one new output array (disjoint; nothing else refers to it).
+        at = self._layout
         if advance[0] > 0.0:
-            self._xa, self._t_act = xa, t
+            self._xa, self._t_act = buf[at['actuator_state']], t
         if plan is not self._no_plan:
-            setpoint = sp
+            setpoint = (buf[at['q_d']], buf[at['qd_d']], buf[at['qdd_d']], buf[at['qddd_d']])
         if not finite:
             return self._safe(t, 'non-finite command computed (held the last command)')
         # Integral action with anti-windup (in the kernel): integrate only while the
         # allocation delivers the law's demand, and clamp |K0 z| <= K1 max_bias.
-        self._z = z_new
-        self._F = Fn
-        self._u = u
+        self._z = buf[at['integral']]
+        self._F = Fn = buf[at['effort']]
+        self._u = u = buf[at['command']]
         self._e_applied = fault[4].copy()
         self._fresh = False
         _, _, _, psi, _, faults = self._fault_terms()
-        lost = self._lost(eta_e, psi) if self._any_failed else ()
+        lost = self._lost(buf[at['eta_e']].reshape(self.n, self.p), psi) \
+            if self._any_failed else ()
         holding = not self._planned
+        saturated = self._saturated_names(buf[at['saturated']][:n_sat]) if n_sat else ()
         status = _frozen(AllocatorStatus, {
-            'mode': kernels.MODE_NAMES[mode_i], 'saturated': self._saturated_names(sat),
+            'mode': kernels.MODE_NAMES[mode_i], 'saturated': saturated,
             'faults': dict(faults), 'cond': float(cond), 'lost_directions': lost,
             'safe_output': False, 'reason': HOLDING_REASON if holding else '',
-            'waiting_for_plan': holding, 'hbar': hbar, 'has_command': True,
+            'waiting_for_plan': holding, 'hbar': buf[at['hbar']], 'has_command': True,
             'effort': Fn.copy()})
         return _frozen(StepOutput, {'t': t, 'command': u.copy(), 'setpoint': setpoint,
-                                    'wrench': wrench, 'status': status, 'demand': demand})
+                                    'wrench': buf[at['wrench']], 'status': status,
+                                    'demand': buf[at['demand']]})
 
     def _reference_args(self, t: float, q: FloatArray
                         ) -> tuple[tuple[FloatArray, ...], float, Setpoint]:
@@ -827,14 +833,12 @@ class Allocator:
             return ref.segments, t - ref.start_time, self._no_setpoint
         return self._no_plan, 0.0, self._reference(t, q)
 
-    def _saturated_names(self, sat: NDArray[np.int64]) -> tuple[str, ...]:
-        """Names of the actuators at the indices ``sat`` (cached per set)."""
-        if not sat.size:
-            return ()
+    def _saturated_names(self, sat: FloatArray) -> tuple[str, ...]:
+        """Names of the actuators at the indices ``sat`` (floats; cached per set)."""
         key = sat.tobytes()
         names = self._sat_names.get(key)
         if names is None:
-            names = tuple(self.actuator_names[i] for i in sat)
+            names = tuple(self.actuator_names[int(i)] for i in sat)
             if len(self._sat_names) < 4096:
                 self._sat_names[key] = names
         return names

@@ -903,15 +903,38 @@ def joint_efforts(A0: FloatArray, y0: FloatArray, F: FloatArray, lo: FloatArray,
     """Joint efforts (box LSQ) for the joint rows of ``A0 F = y0``, thrusters held at ``F``.
 
     ``min ||A_j x - (y_j - A_jt F_t)||^2 + sum reg_i (x_i - F_i)^2`` on the joints' box
-    (:func:`box_lsq_kernel`), from the clipped unconstrained minimizer.
+    (:func:`box_lsq_kernel`), from the clipped unconstrained minimizer (a Cholesky
+    solve: ``Q`` is positive definite, ``reg > 0``). Small loops instead of BLAS and
+    LAPACK calls on 3 x 3 blocks (issue 17: same to rounding).
     """
-    Aj = np.ascontiguousarray(A0[6:, nt:])
-    yj = y0[6:] - np.ascontiguousarray(A0[6:, :nt]) @ np.ascontiguousarray(F[:nt])
-    Q = Aj.T @ Aj + np.diag(reg[nt:])
-    g = Aj.T @ yj + reg[nt:] * F[nt:]
+    n, p = A0.shape
+    nj = p - nt
+    yj = np.empty(n - 6)
+    for r in range(n - 6):
+        yj[r] = y0[6 + r] - _dot(A0[6 + r, :nt], F[:nt])
+    Q = np.empty((nj, nj))
+    g = np.empty(nj)
+    for a in range(nj):
+        for b in range(a + 1):
+            sq = 0.0
+            for r in range(n - 6):
+                sq += A0[6 + r, nt + a] * A0[6 + r, nt + b]
+            Q[a, b] = Q[b, a] = sq
+        Q[a, a] += reg[nt + a]
+        sg = 0.0
+        for r in range(n - 6):
+            sg += A0[6 + r, nt + a] * yj[r]
+        g[a] = sg + reg[nt + a] * F[nt + a]
     lj, hj = np.ascontiguousarray(lo[nt:]), np.ascontiguousarray(hi[nt:])
-    x0 = np.minimum(np.maximum(np.linalg.solve(Q, g), lj), hj)
-    x, _, _ = box_lsq_kernel(Q, g, np.zeros((0, Aj.shape[1])), lj, hj, x0, 60)
+    L, ok = _cholesky(Q)
+    if ok:
+        xf = g.copy()
+        _forward_into(L, xf)
+        _backward_into(L, xf)
+    else:
+        xf = np.linalg.solve(Q, g)
+    x0 = np.minimum(np.maximum(xf, lj), hj)
+    x, _, _ = box_lsq_kernel(Q, g, np.zeros((0, nj)), lj, hj, x0, 60)
     return x
 
 
@@ -1021,12 +1044,12 @@ def saturated_mask(u: FloatArray, lo: FloatArray, hi: FloatArray,
 
 
 @_jit
-def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: float,
+def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: float,
                  F: FloatArray, z: FloatArray, xa: FloatArray, u_prev: FloatArray,
                  advance: Any, e_prev: FloatArray, fault: Any, fresh: bool, law: Any,
                  lim: Any, alloc: Any, act_model: Any, angles: NDArray[np.bool_], T: float,
                  h: float, act: FloatArray, mdl: Any) -> Any:
-    """One period of the law and the allocation: the whole compiled step of ``Allocator``.
+    """One period of the law and the allocation (:func:`control_step` packs its outputs).
 
     The internal actuator model advanced over ``advance = (dt, substeps)`` (s; ``dt <=
     0``: not) with the last command ``u_prev`` held (:func:`actuator_advance`); the
@@ -1080,6 +1103,68 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: fl
     finite = math.isfinite(np.sum(u)) and math.isfinite(np.sum(demand))
     return (u, demand, Fn, mode, hbar, cond, z_new, wrench,
             np.flatnonzero(saturated_mask(u, lo, hi, band)), eta_e, finite, xa, setpoint)
+
+
+# Fields of control_step's packed output, in order, and their sizes (n coordinates,
+# p actuators): step_layout gives their slices.
+STEP_FIELDS = (('command', 'p'), ('demand', 'p'), ('effort', 'p'), ('hbar', 'p'),
+               ('actuator_state', 'p'), ('saturated', 'p'), ('integral', 'n'),
+               ('q_d', 'n'), ('qd_d', 'n'), ('qdd_d', 'n'), ('qddd_d', 'n'), ('wrench', '6'),
+               ('eta_e', 'np'))
+
+
+def step_layout(n: int, p: int) -> dict[str, slice]:
+    """Return the slice of each field of :func:`control_step`'s packed output."""
+    size = {'p': p, 'n': n, '6': 6, 'np': n * p}
+    out, at = {}, 0
+    for name, kind in STEP_FIELDS:
+        out[name] = slice(at, at + size[kind])
+        at += size[kind]
+    return out
+
+
+@_jit
+def _pack(buf: FloatArray, at: int, a: FloatArray) -> int:
+    """Copy the 1-D ``a`` into ``buf`` from ``at``; return the next offset."""
+    for i in range(a.size):
+        buf[at + i] = a[i]
+    return at + a.size
+
+
+@_jit
+def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: float,
+                 F: FloatArray, z: FloatArray, xa: FloatArray, u_prev: FloatArray,
+                 advance: Any, e_prev: FloatArray, fault: Any, fresh: bool, law: Any,
+                 lim: Any, alloc: Any, act_model: Any, angles: NDArray[np.bool_], T: float,
+                 h: float, act: FloatArray, mdl: Any) -> Any:
+    """Run the whole compiled step of ``Allocator``: :func:`control_period`, packed.
+
+    Returns ``(out, mode, cond, finite, n_saturated)``: ``out`` one new float64 array
+    holding the period's arrays in the order of :data:`STEP_FIELDS` (slices:
+    :func:`step_layout`; ``saturated``: the first ``n_saturated`` entries are the
+    indices of :func:`saturated_mask`), so that one array crosses back to Python
+    instead of twelve (each boxed array costs about 0.5 us; issue 17).
+    """
+    (u, demand, Fn, mode, hbar, cond, z_new, wrench, sat, eta_e, finite, xa_new,
+     sp) = control_period(q, w, setpoint, plan, tau, F, z, xa, u_prev, advance, e_prev,
+                          fault, fresh, law, lim, alloc, act_model, angles, T, h, act, mdl)
+    n, p = eta_e.shape
+    buf = np.empty(6 * p + 5 * n + 6 + n * p)
+    at = _pack(buf, 0, u)
+    at = _pack(buf, at, demand)
+    at = _pack(buf, at, Fn)
+    at = _pack(buf, at, hbar)
+    at = _pack(buf, at, xa_new)
+    for i in range(sat.size):
+        buf[at + i] = sat[i]
+    at += p
+    at = _pack(buf, at, z_new)
+    for k in range(4):
+        at = _pack(buf, at, sp[k])
+    at = _pack(buf, at, wrench)
+    for j in range(n):
+        at = _pack(buf, at, eta_e[j])
+    return buf, mode, cond, finite, sat.size
 
 
 @_jit
