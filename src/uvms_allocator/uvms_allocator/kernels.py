@@ -56,6 +56,45 @@ MODE_NAMES = ('weighted', 'priority', 'baseline')
 
 
 @_jit
+def _matvec(A: FloatArray, x: FloatArray) -> FloatArray:
+    """Return ``A x`` by loops (no BLAS call for a handful of values; issue 17)."""
+    m, k = A.shape
+    out = np.empty(m)
+    for i in range(m):
+        s = 0.0
+        for j in range(k):
+            s += A[i, j] * x[j]
+        out[i] = s
+    return out
+
+
+@_jit
+def _gram(se: FloatArray, wgt: FloatArray) -> FloatArray:
+    """Return ``(se diag(wgt)) se^T`` by loops (symmetric, n x n)."""
+    n, p = se.shape
+    A = np.empty((n, n))
+    for j in range(n):
+        for k in range(j + 1):
+            s = 0.0
+            for i in range(p):
+                s += se[j, i] * wgt[i] * se[k, i]
+            A[j, k] = A[k, j] = s
+    return A
+
+
+@_jit
+def _spd_solve(A: FloatArray, b: FloatArray) -> FloatArray:
+    """Return ``A^-1 b`` for a symmetric positive definite ``A`` (Cholesky; LU if not)."""
+    L, ok = _cholesky(A)
+    if not ok:
+        return np.asarray(np.linalg.solve(A, b), dtype=np.float64)
+    x = b.copy()
+    _forward_into(L, x)
+    _backward_into(L, x)
+    return x
+
+
+@_jit
 def saturation_gradient(F: FloatArray, lo: FloatArray, hi: FloatArray,
                         c: FloatArray) -> FloatArray:
     """Return ``dH/dF_i`` (Eq. 19) of the corrected Eq. 18, per actuator.
@@ -111,7 +150,7 @@ def weighted_pinv(eta: FloatArray, gamma: FloatArray, scale: FloatArray,
     for j in range(n):
         for i in range(p):
             se[j, i] = eta[j, i] * scale[j]
-    A = (se * gamma) @ se.T
+    A = (se * gamma) @ se.T  # BLAS, as the reference: the rank decisions at a singular A
     d = np.linalg.eigvalsh(A)
     dmax = d[n - 1] if d[n - 1] > 0.0 else 0.0
     eps = tolerance * dmax if dmax > 0.0 else 1.0
@@ -129,8 +168,11 @@ def weighted_pinv(eta: FloatArray, gamma: FloatArray, scale: FloatArray,
                 for j in range(n):
                     mat[i, j] = gamma[i] * col[j] * scale[j]
             return mat, cond, d, np.zeros((n, n))
-    d, V = np.linalg.eigh(A)
+    d, V = np.linalg.eigh(A)  # a damped direction: the eigenvectors (and cond from them)
     V = np.ascontiguousarray(V)
+    dmax = d[n - 1] if d[n - 1] > 0.0 else 0.0
+    eps = tolerance * dmax if dmax > 0.0 else 1.0
+    cond = dmax / d[0] if d[0] > 0.0 and dmax > 0.0 else np.inf
     inv = np.empty(n)
     for j in range(n):
         dp = max(d[j], 0.0)
@@ -159,13 +201,13 @@ def weighted_terms(eta: FloatArray, scale: FloatArray, psi: FloatArray, r: Float
     for j in range(n):
         for i in range(p):
             se[j, i] = eta[j, i] * scale[j]
-    A = (se * psi) @ se.T
+    A = _gram(se, psi)
     tr = 0.0
     for j in range(n):
         tr += A[j, j]
     for j in range(n):
         A[j, j] += 1e-12 * tr + 1e-300
-    cand = psi * (se.T @ np.linalg.solve(A, scale * r))
+    cand = psi * _matvec(se.T, _spd_solve(A, scale * r))
     hbar = saturation_weights(grad, cand)
     mat, cond, d, V = weighted_pinv(eta, psi / hbar, scale, tolerance)
     return hbar, mat, cond, d, V
@@ -184,7 +226,7 @@ def _box_start(Q: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray,
         if not fixed[i]:
             at_lo[i] = x[i] <= lo[i]
             at_hi[i] = x[i] >= hi[i] and not at_lo[i]
-    gscale = 1.0 + np.max(np.abs(g)) + np.max(np.abs(Q @ x))
+    gscale = 1.0 + _max_abs(g) + _max_abs(_matvec(Q, x))
     return x, fixed, at_lo, at_hi, gscale
 
 
@@ -576,9 +618,9 @@ def derivative_point(eta: FloatArray, lam: FloatArray, M: FloatArray, bias: Floa
     (E F - xi)`` and the point ``(q + h qd, w + h wdot)`` of the directional differences
     that give ``etadot`` and ``lambda_ddot``.
     """
-    qd = B @ w
-    qdd = eta @ F + lam
-    wdot = np.linalg.solve(M, E @ F - bias)
+    qd = _matvec(B, w)
+    qdd = _matvec(eta, F) + lam
+    wdot = np.linalg.solve(M, _matvec(E, F) - bias)
     return qd, qdd, q + h * qd, w + h * wdot
 
 
@@ -607,7 +649,7 @@ def law_rhs(eta: FloatArray, lam: FloatArray, eta_h: FloatArray, lam_h: FloatArr
     s = qd_d - qd + (K3 / K2) * e_sat
     s = np.minimum(np.maximum(s, -v_max), v_max)
     v = qddd_d + K1 * (qdd_d - qdd) + K2 * s + K0 * z
-    return v - eta_dot @ F - lam_dd, e_sat
+    return v - _matvec(eta_dot, F) - lam_dd, e_sat
 
 
 @_jit
@@ -893,7 +935,7 @@ def law_target(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
     if fresh:
         b = qdd_d - lam
     else:
-        b = eta_prev @ F + T * r
+        b = _matvec(eta_prev, F) + T * r
     return b, e_sat, eta, M, B
 
 
@@ -1013,13 +1055,13 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
     unclipped demand, ``inside`` whether it is within ``[lo, hi]``.
     """
     Fc = np.minimum(np.maximum(F, lo), hi)  # failed: 0
-    db = b - eta_e @ Fc
+    db = b - _matvec(eta_e, Fc)
     hbar, winv, cond, _, _ = weighted_terms(eta_e, scale, psi, db, Fc, lo, hi, c, tolerance)
     if baseline.shape[0] > 0:
         want = baseline @ (M @ np.linalg.solve(B, b))
         mode = MODE_BASELINE
     else:
-        want = Fc + winv @ db
+        want = Fc + _matvec(winv, db)
         mode = MODE_WEIGHTED
     inside = bool(np.all(want >= lo) and np.all(want <= hi))
     if inside or mode == MODE_BASELINE:
@@ -1099,7 +1141,7 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
     z_new = z.copy()
     if mode != MODE_PRIORITY and not fresh:
         z_new = np.minimum(np.maximum(z + T * e_sat, -z_max), z_max)
-    wrench = np.ascontiguousarray(act[:6]) @ (e * u)
+    wrench = _matvec(act[:6], e * u)
     finite = math.isfinite(np.sum(u)) and math.isfinite(np.sum(demand))
     return (u, demand, Fn, mode, hbar, cond, z_new, wrench,
             np.flatnonzero(saturated_mask(u, lo, hi, band)), eta_e, finite, xa, setpoint)
