@@ -774,7 +774,9 @@ class Allocator:
         model's packed arrays are taken once.
         """
         plan, tau, setpoint = self._reference_args(t, q)
-        fault = self._fault_args()
+        key = self._fault_key()
+        fc, tc = self._fault_args_cache, self._fault_cache
+        fault = fc[1] if fc is not None and fc[0] == key else self._fault_args()
         if self._xa is None or self._u is None:
             # The plant's actuators start at rest (uvms_sim: zero states).
             self._xa, self._u, self._t_act = np.zeros(self.p), np.zeros(self.p), t
@@ -804,9 +806,11 @@ class Allocator:
         self._u = u = buf[at['command']]
         self._e_applied = fault[4].copy()
         self._fresh = False
-        _, _, _, psi, _, faults = self._fault_terms()
-        lost = self._lost(buf[at['eta_e']].reshape(self.n, self.p), psi) \
-            if self._any_failed else ()
+        _, _, _, psi, _, faults = tc[1] if tc is not None and tc[0] == key \
+            else self._fault_terms()
+        lc = self._lost_cache
+        lost = () if not self._any_failed else lc[1] if lc is not None and lc[0] == key \
+            else self._lost(buf[at['eta_e']].reshape(self.n, self.p), psi)
         holding = not self._planned
         saturated = self._saturated_names(buf[at['saturated']][:n_sat]) if n_sat else ()
         status = _frozen(AllocatorStatus, {
