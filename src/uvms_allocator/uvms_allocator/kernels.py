@@ -15,7 +15,7 @@ kernels against the references, closed forms and SciPy.
   Eqs. 13, 17, 22) around the second model call, with integral action.
 - :func:`actuator_advance`, :func:`actuator_inverse`: the plant's actuator models
   (first-order lag; Yoerger, Cooke & Slotine 1990), predicted and inverted over a period.
-- :func:`quintic_eval`: the plan's quintic Hermite segment.
+- :func:`quintic_eval`, :func:`plan_sample`: the plan's quintic Hermite segments.
 - :func:`control_step`: the whole compiled step of ``Allocator`` (issue 17: one call per
   period): :func:`law_target` (the model's Eq. 13 terms from
   ``uvms_model.kernels.evaluate`` on ``UvmsModel.kernel_arrays()``, twice),
@@ -53,6 +53,45 @@ ACTUATOR_YOERGER = 2  # Omega' = alpha (u / C_t - Omega |Omega|), y = C_t Omega 
 # Allocation modes of :func:`control_step` (``AllocatorStatus.mode``: MODE_NAMES).
 MODE_WEIGHTED, MODE_PRIORITY, MODE_BASELINE = 0, 1, 2
 MODE_NAMES = ('weighted', 'priority', 'baseline')
+
+
+@_jit
+def _matvec(A: FloatArray, x: FloatArray) -> FloatArray:
+    """Return ``A x`` by loops (no BLAS call for a handful of values; issue 17)."""
+    m, k = A.shape
+    out = np.empty(m)
+    for i in range(m):
+        s = 0.0
+        for j in range(k):
+            s += A[i, j] * x[j]
+        out[i] = s
+    return out
+
+
+@_jit
+def _gram(se: FloatArray, wgt: FloatArray) -> FloatArray:
+    """Return ``(se diag(wgt)) se^T`` by loops (symmetric, n x n)."""
+    n, p = se.shape
+    A = np.empty((n, n))
+    for j in range(n):
+        for k in range(j + 1):
+            s = 0.0
+            for i in range(p):
+                s += se[j, i] * wgt[i] * se[k, i]
+            A[j, k] = A[k, j] = s
+    return A
+
+
+@_jit
+def _spd_solve(A: FloatArray, b: FloatArray) -> FloatArray:
+    """Return ``A^-1 b`` for a symmetric positive definite ``A`` (Cholesky; LU if not)."""
+    L, ok = _cholesky(A)
+    if not ok:
+        return np.asarray(np.linalg.solve(A, b), dtype=np.float64)
+    x = b.copy()
+    _forward_into(L, x)
+    _backward_into(L, x)
+    return x
 
 
 @_jit
@@ -101,17 +140,39 @@ def weighted_pinv(eta: FloatArray, gamma: FloatArray, scale: FloatArray,
     eigenvalues ``d < eps = tolerance d_max`` of ``S eta Gamma eta^T S`` are damped
     (``1/d -> d / eps^2``, selectively damped least squares, Maciejewski & Klein 1988):
     continuous, bounded by ``1/eps``, zero for a lost direction. ``cond`` is
-    ``d_max / d_min`` (inf if singular); ``d`` ascending, ``V`` the eigenvectors.
+    ``d_max / d_min`` (inf if singular); ``d`` ascending, ``V`` the eigenvectors where
+    an eigenvalue is damped, else zeros (none is needed: with no eigenvalue below
+    ``eps`` the inverse is the exact one, by a solve instead of the eigenvectors; the
+    same to rounding, issue 17: the Cholesky solve instead of the eigenvectors).
     """
     n, p = eta.shape
     se = np.empty((n, p))
     for j in range(n):
         for i in range(p):
             se[j, i] = eta[j, i] * scale[j]
-    A = (se * gamma) @ se.T
-    d, V = np.linalg.eigh(A)
+    A = (se * gamma) @ se.T  # BLAS, as the reference: the rank decisions at a singular A
+    d = np.linalg.eigvalsh(A)
     dmax = d[n - 1] if d[n - 1] > 0.0 else 0.0
     eps = tolerance * dmax if dmax > 0.0 else 1.0
+    cond = dmax / d[0] if d[0] > 0.0 and dmax > 0.0 else np.inf
+    if d[0] >= eps:  # nothing damped: Gamma (S eta)^T A^-1 S, A^-1 (S eta) by Cholesky
+        L, ok = _cholesky(A)
+        if ok:
+            mat = np.empty((p, n))
+            col = np.empty(n)
+            for i in range(p):
+                for j in range(n):
+                    col[j] = se[j, i]
+                _forward_into(L, col)
+                _backward_into(L, col)
+                for j in range(n):
+                    mat[i, j] = gamma[i] * col[j] * scale[j]
+            return mat, cond, d, np.zeros((n, n))
+    d, V = np.linalg.eigh(A)  # a damped direction: the eigenvectors (and cond from them)
+    V = np.ascontiguousarray(V)
+    dmax = d[n - 1] if d[n - 1] > 0.0 else 0.0
+    eps = tolerance * dmax if dmax > 0.0 else 1.0
+    cond = dmax / d[0] if d[0] > 0.0 and dmax > 0.0 else np.inf
     inv = np.empty(n)
     for j in range(n):
         dp = max(d[j], 0.0)
@@ -121,7 +182,6 @@ def weighted_pinv(eta: FloatArray, gamma: FloatArray, scale: FloatArray,
     for i in range(p):
         for j in range(n):
             mat[i, j] *= scale[j]
-    cond = dmax / d[0] if d[0] > 0.0 and dmax > 0.0 else np.inf
     return mat, cond, d, V
 
 
@@ -141,13 +201,13 @@ def weighted_terms(eta: FloatArray, scale: FloatArray, psi: FloatArray, r: Float
     for j in range(n):
         for i in range(p):
             se[j, i] = eta[j, i] * scale[j]
-    A = (se * psi) @ se.T
+    A = _gram(se, psi)
     tr = 0.0
     for j in range(n):
         tr += A[j, j]
     for j in range(n):
         A[j, j] += 1e-12 * tr + 1e-300
-    cand = psi * (se.T @ np.linalg.solve(A, scale * r))
+    cand = psi * _matvec(se.T, _spd_solve(A, scale * r))
     hbar = saturation_weights(grad, cand)
     mat, cond, d, V = weighted_pinv(eta, psi / hbar, scale, tolerance)
     return hbar, mat, cond, d, V
@@ -166,7 +226,7 @@ def _box_start(Q: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray,
         if not fixed[i]:
             at_lo[i] = x[i] <= lo[i]
             at_hi[i] = x[i] >= hi[i] and not at_lo[i]
-    gscale = 1.0 + np.max(np.abs(g)) + np.max(np.abs(Q @ x))
+    gscale = 1.0 + _max_abs(g) + _max_abs(_matvec(Q, x))
     return x, fixed, at_lo, at_hi, gscale
 
 
@@ -180,10 +240,22 @@ def _dot(a: FloatArray, b: FloatArray) -> float:
 
 
 @_jit
+def _max_abs(a: FloatArray) -> float:
+    """``np.max(np.abs(a))`` of a non-empty 1-D array without the temporary (NaN: NaN)."""
+    m = abs(a[0])
+    for i in range(1, a.size):
+        v = abs(a[i])
+        if v > m or v != v:
+            m = v
+        if m != m:
+            return m
+    return m
+
+
+@_jit
 def _gradient(Q: FloatArray, g: FloatArray, x: FloatArray, C: FloatArray,
-              lam: FloatArray) -> FloatArray:
-    """Return ``Q x - g + C^T lambda`` (the gradient; with ``lambda``: the multipliers)."""
-    out = np.empty(g.size)
+              lam: FloatArray, out: FloatArray) -> FloatArray:
+    """Return ``out = Q x - g + C^T lambda`` (the gradient; with ``lambda``: the multipliers)."""
     for i in range(g.size):
         out[i] = _dot(Q[i], x) - g[i]
     for j in range(lam.size):
@@ -244,7 +316,13 @@ def _psd_solve(S: FloatArray, b: FloatArray) -> Any:
     A = S.copy()
     perm = np.arange(m)
     x = np.zeros(m)
-    tol = 1e-13 * max(np.max(np.diag(S)), 0.0) if m > 0 else 0.0
+    dmax = S[0, 0] if m > 0 else 0.0
+    for j in range(1, m):
+        if S[j, j] > dmax or S[j, j] != S[j, j]:
+            dmax = S[j, j]
+        if dmax != dmax:
+            break
+    tol = 1e-13 * max(dmax, 0.0) if m > 0 else 0.0
     r = 0
     for j in range(m):
         piv = j
@@ -269,7 +347,7 @@ def _psd_solve(S: FloatArray, b: FloatArray) -> Any:
     y = np.empty(r)
     for i in range(r):
         y[i] = b[perm[i]]
-    Lr = np.ascontiguousarray(A[:r, :r])
+    Lr = A[:r, :r]
     _forward_into(Lr, y)
     _backward_into(Lr, y)
     for i in range(r):
@@ -422,20 +500,27 @@ def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
     -------
     x : (p,) the minimizer. iterations : int. converged : bool.
     """
-    m = C.shape[0]
+    m, p = C.shape
     x, fixed, at_lo, at_hi, gscale = _box_start(Q, g, lo, hi, x0)
     active = fixed | at_lo | at_hi
+    free = np.empty(p, dtype=np.int64)
+    grad, mult, lam0 = np.empty(p), np.empty(p), np.zeros(m)
     it = 0
     while it < max_iter:
         it += 1
-        idx = np.flatnonzero(~active)
-        lam = np.zeros(m)
-        grad = _gradient(Q, g, x, C, lam)
-        if idx.size > 0:
+        nf = 0
+        for i in range(p):
+            if not active[i]:
+                free[nf] = i
+                nf += 1
+        idx = free[:nf]
+        lam = lam0
+        _gradient(Q, g, x, C, lam, grad)
+        if nf > 0:
             step, lam, ok = _free_kkt_step(Q, C, grad, idx)
             if not ok:
                 return x, it, False
-            if np.max(np.abs(step)) > 1e-13 * (1.0 + np.max(np.abs(x))):
+            if _max_abs(step) > 1e-13 * (1.0 + _max_abs(x)):
                 blocking = _step_to_bound(x, step, idx, lo, hi)
                 if blocking >= 0:
                     ib = idx[blocking]
@@ -446,7 +531,7 @@ def box_lsq_kernel(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
                 # A full step: x is the minimizer on this free set and lambda its
                 # multiplier (Q is quadratic: grad(x + p) + C^T lambda = 0 there).
         # Stationary on the free set: release the most negative multiplier, if any.
-        mult = _gradient(Q, g, x, C, lam)
+        _gradient(Q, g, x, C, lam, mult)
         jmin, mmin = _most_negative_multiplier(mult, fixed, at_lo, at_hi)
         if jmin < 0 or mmin >= -1e-12 * gscale:
             return x, it, True
@@ -533,9 +618,9 @@ def derivative_point(eta: FloatArray, lam: FloatArray, M: FloatArray, bias: Floa
     (E F - xi)`` and the point ``(q + h qd, w + h wdot)`` of the directional differences
     that give ``etadot`` and ``lambda_ddot``.
     """
-    qd = B @ w
-    qdd = eta @ F + lam
-    wdot = np.linalg.solve(M, E @ F - bias)
+    qd = _matvec(B, w)
+    qdd = _matvec(eta, F) + lam
+    wdot = np.linalg.solve(M, _matvec(E, F) - bias)
     return qd, qdd, q + h * qd, w + h * wdot
 
 
@@ -564,12 +649,46 @@ def law_rhs(eta: FloatArray, lam: FloatArray, eta_h: FloatArray, lam_h: FloatArr
     s = qd_d - qd + (K3 / K2) * e_sat
     s = np.minimum(np.maximum(s, -v_max), v_max)
     v = qddd_d + K1 * (qdd_d - qdd) + K2 * s + K0 * z
-    return v - eta_dot @ F - lam_dd, e_sat
+    return v - _matvec(eta_dot, F) - lam_dd, e_sat
 
 
 @_jit
-def _yoerger_rate(x: float, u: float, alpha: float, ct: float) -> float:
-    return alpha * (u / ct - x * abs(x))
+def _yoerger_rate(x: float, uc: float, alpha: float) -> float:
+    """``dOmega/dt = alpha (u / C_t - Omega |Omega|)`` with ``uc = u / C_t``."""
+    return alpha * (uc - x * abs(x))
+
+
+@_jit
+def _yoerger_rk4(x: float, uc: float, alpha: float, hs: float) -> float:
+    """Return the Yoerger state after one RK4 step of ``hs`` (s), ``uc = u / C_t`` held."""
+    k1 = _yoerger_rate(x, uc, alpha)
+    k2 = _yoerger_rate(x + 0.5 * hs * k1, uc, alpha)
+    k3 = _yoerger_rate(x + 0.5 * hs * k2, uc, alpha)
+    k4 = _yoerger_rate(x + hs * k3, uc, alpha)
+    return x + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@_jit
+def _yoerger_rk4_slope(x: float, s: float, uc: float, alpha: float, du: float,
+                       hs: float) -> Any:
+    """One RK4 step of the state and its forward sensitivity ``s = dOmega/du``.
+
+    ``ds/dt = -2 alpha |Omega| s + du``, ``du = alpha / C_t``, ``uc = u / C_t``; returns
+    ``(x, s)`` after ``hs`` (s).
+    """
+    k1 = _yoerger_rate(x, uc, alpha)
+    d1 = du - 2.0 * alpha * abs(x) * s
+    x2, s2 = x + 0.5 * hs * k1, s + 0.5 * hs * d1
+    k2 = _yoerger_rate(x2, uc, alpha)
+    d2 = du - 2.0 * alpha * abs(x2) * s2
+    x3, s3 = x + 0.5 * hs * k2, s + 0.5 * hs * d2
+    k3 = _yoerger_rate(x3, uc, alpha)
+    d3 = du - 2.0 * alpha * abs(x3) * s3
+    x4, s4 = x + hs * k3, s + hs * d3
+    k4 = _yoerger_rate(x4, uc, alpha)
+    d4 = du - 2.0 * alpha * abs(x4) * s4
+    return (x + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4),
+            s + hs / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4))
 
 
 @_jit
@@ -577,93 +696,138 @@ def _yoerger_advance(x: float, u: float, alpha: float, ct: float, hs: float,
                      substeps: int) -> float:
     """Return the Yoerger state after ``substeps`` RK4 steps of ``hs`` (s), ``u`` held."""
     xi = x
+    uc = u / ct
     for _ in range(substeps):
-        k1 = _yoerger_rate(xi, u, alpha, ct)
-        k2 = _yoerger_rate(xi + 0.5 * hs * k1, u, alpha, ct)
-        k3 = _yoerger_rate(xi + 0.5 * hs * k2, u, alpha, ct)
-        k4 = _yoerger_rate(xi + hs * k3, u, alpha, ct)
-        xi += hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        xi = _yoerger_rk4(xi, uc, alpha, hs)
     return xi
 
 
 @_jit
-def _yoerger_output_slope(x: float, u: float, alpha: float, ct: float, hs: float,
-                          substeps: int) -> Any:
-    """Return the output ``C_t Omega |Omega|`` after :func:`_yoerger_advance` and ``d/du``.
+def _yoerger_periods(x: FloatArray, u: FloatArray, alpha: FloatArray, ct: FloatArray,
+                     hs: float, substeps: int, sel: NDArray[np.int64], m: int,
+                     slope: bool, y: FloatArray, dy: FloatArray) -> None:
+    """Write the outputs ``y = C_t Omega |Omega|`` after the period of the ``sel[:m]``.
 
-    The RK4 steps with their forward sensitivity ``s = dOmega/du`` (``ds/dt = -2 alpha
-    |Omega| s + alpha / C_t``); only the starting guess of :func:`_yoerger_inverse`.
+    All selected thrusters in lockstep (:func:`_yoerger_rk4` per substep, the thrusters
+    innermost: independent chains the processor overlaps; each entry's arithmetic is
+    that of :func:`_yoerger_advance`). ``slope``: with the sensitivity
+    (:func:`_yoerger_rk4_slope`), ``dy = d y / d u``. Written at the entries' indices.
     """
-    xi, sv = x, 0.0
-    du = alpha / ct
-    for _ in range(substeps):
-        k1 = _yoerger_rate(xi, u, alpha, ct)
-        d1 = du - 2.0 * alpha * abs(xi) * sv
-        x2, s2 = xi + 0.5 * hs * k1, sv + 0.5 * hs * d1
-        k2 = _yoerger_rate(x2, u, alpha, ct)
-        d2 = du - 2.0 * alpha * abs(x2) * s2
-        x3, s3 = xi + 0.5 * hs * k2, sv + 0.5 * hs * d2
-        k3 = _yoerger_rate(x3, u, alpha, ct)
-        d3 = du - 2.0 * alpha * abs(x3) * s3
-        x4, s4 = xi + hs * k3, sv + hs * d3
-        k4 = _yoerger_rate(x4, u, alpha, ct)
-        d4 = du - 2.0 * alpha * abs(x4) * s4
-        xi += hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        sv += hs / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-    return ct * xi * abs(xi), 2.0 * ct * abs(xi) * sv
+    xi, sv = np.empty(m), np.zeros(m)
+    uc, al, du = np.empty(m), np.empty(m), np.empty(m)
+    for a in range(m):
+        b = sel[a]
+        xi[a], uc[a], al[a], du[a] = x[b], u[b] / ct[b], alpha[b], alpha[b] / ct[b]
+    if slope:
+        for _ in range(substeps):
+            for a in range(m):
+                xi[a], sv[a] = _yoerger_rk4_slope(xi[a], sv[a], uc[a], al[a], du[a], hs)
+    else:
+        for _ in range(substeps):
+            for a in range(m):
+                xi[a] = _yoerger_rk4(xi[a], uc[a], al[a], hs)
+    for a in range(m):
+        b = sel[a]
+        y[b] = ct[b] * xi[a] * abs(xi[a])
+        if slope:
+            dy[b] = 2.0 * ct[b] * abs(xi[a]) * sv[a]
 
 
 @_jit
-def _yoerger_below(x: float, u: float, target: float, alpha: float, ct: float, hs: float,
-                   substeps: int) -> bool:
-    """Whether the Yoerger output after the period with command ``u`` is below ``target``."""
-    xi = _yoerger_advance(x, u, alpha, ct, hs, substeps)
-    return ct * xi * abs(xi) < target
+def _yoerger_newton(x: FloatArray, target: FloatArray, lo: FloatArray, hi: FloatArray,
+                    alpha: FloatArray, ct: FloatArray, hs: float, substeps: int) -> FloatArray:
+    """Newton estimates of the commands whose outputs are ``target`` (a guess only).
+
+    Up to 8 steps per thruster from the clipped target, each stopped when its step is
+    within ``1e-13`` of its range or its slope vanishes; all in lockstep.
+    """
+    k = x.size
+    u = np.empty(k)
+    for b in range(k):
+        u[b] = min(max(target[b], lo[b]), hi[b])
+    sel = np.arange(k)
+    y, dy = np.empty(k), np.empty(k)
+    m = k
+    for _ in range(8):
+        if m == 0:
+            break
+        _yoerger_periods(x, u, alpha, ct, hs, substeps, sel, m, True, y, dy)
+        m2 = 0
+        for a in range(m):
+            b = sel[a]
+            if not (dy[b] > 0.0 and math.isfinite(y[b])):
+                continue
+            un = min(max(u[b] - (y[b] - target[b]) / dy[b], lo[b]), hi[b])
+            done = abs(un - u[b]) <= 1e-13 * (hi[b] - lo[b])
+            u[b] = un
+            if not done:
+                sel[m2] = b
+                m2 += 1
+        m = m2
+    return u
 
 
 @_jit
-def _yoerger_inverse(x: float, target: float, lo: float, hi: float, alpha: float, ct: float,
-                     hs: float, substeps: int) -> float:
-    """Bisection for the Yoerger command in ``[lo, hi]`` whose output is ``target``.
+def _yoerger_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: FloatArray,
+                     alpha: FloatArray, ct: FloatArray, hs: float,
+                     substeps: int) -> FloatArray:
+    """Bisection for the Yoerger commands in ``[lo, hi]`` whose outputs are ``target``.
 
-    The output is increasing in the command, so a command ``u_m`` verified below the
+    Per thruster (arrays: one entry each, all in lockstep, :func:`_yoerger_periods`):
+    the output is increasing in the command, so a command ``u_m`` verified below the
     target (``u_p`` verified at or above it) decides every midpoint on its side without
     evaluating it: the same midpoints, decisions and result as the plain bisection, with
-    the evaluations only within ``2 delta`` of a Newton estimate (``delta = 2e-12`` of
-    the range; its margin ``delta dy/du`` is orders above the rounding of the output).
+    the evaluations only within ``2 delta`` of a Newton estimate
+    (:func:`_yoerger_newton`; ``delta = 2e-12`` of the range; its margin ``delta
+    dy/du`` is orders above the rounding of the output).
     """
+    k = x.size
     rng = hi - lo
-    u = min(max(target, lo), hi)
-    for _ in range(8):  # Newton on the output (a guess only: verified below)
-        y, dy = _yoerger_output_slope(x, u, alpha, ct, hs, substeps)
-        if not (dy > 0.0 and math.isfinite(y)):
-            break
-        un = min(max(u - (y - target) / dy, lo), hi)
-        done = abs(un - u) <= 1e-13 * rng
-        u = un
-        if done:
-            break
+    u = _yoerger_newton(x, target, lo, hi, alpha, ct, hs, substeps)
     delta = 2e-12 * rng
     u_m, u_p = u - delta, u + delta
-    if not _yoerger_below(x, u_m, target, alpha, ct, hs, substeps):
-        u_m = -np.inf
-    if _yoerger_below(x, u_p, target, alpha, ct, hs, substeps):
-        u_p = np.inf
-    a_lo, a_hi = lo, hi
+    sel = np.arange(k)
+    y, y_p = np.empty(k), np.empty(k)
+    _yoerger_periods(x, u_m, alpha, ct, hs, substeps, sel, k, False, y, y)
+    _yoerger_periods(x, u_p, alpha, ct, hs, substeps, sel, k, False, y_p, y_p)
+    for b in range(k):
+        if not y[b] < target[b]:
+            u_m[b] = -np.inf
+        if y_p[b] < target[b]:
+            u_p[b] = np.inf
+    a_lo, a_hi = lo.copy(), hi.copy()
+    mid, below = np.empty(k), np.zeros(k, dtype=np.bool_)
+    need = np.empty(k, dtype=np.int64)
+    m = k
     for _ in range(60):
-        mid = 0.5 * (a_lo + a_hi)
-        if mid <= u_m:
-            below = True
-        elif mid >= u_p:
-            below = False
-        else:
-            below = _yoerger_below(x, mid, target, alpha, ct, hs, substeps)
-        if below:
-            a_lo = mid
-        else:
-            a_hi = mid
-        if a_hi - a_lo <= 1e-12 * rng:
+        if m == 0:
             break
+        ne = 0
+        for a in range(m):
+            b = sel[a]
+            mid[b] = 0.5 * (a_lo[b] + a_hi[b])
+            if mid[b] <= u_m[b]:
+                below[b] = True
+            elif mid[b] >= u_p[b]:
+                below[b] = False
+            else:
+                need[ne] = b
+                ne += 1
+        if ne > 0:
+            _yoerger_periods(x, mid, alpha, ct, hs, substeps, need, ne, False, y, y)
+            for a in range(ne):
+                below[need[a]] = y[need[a]] < target[need[a]]
+        m2 = 0
+        for a in range(m):
+            b = sel[a]
+            if below[b]:
+                a_lo[b] = mid[b]
+            else:
+                a_hi[b] = mid[b]
+            if not a_hi[b] - a_lo[b] <= 1e-12 * rng[b]:
+                sel[m2] = b
+                m2 += 1
+        m = m2
     return 0.5 * (a_lo + a_hi)
 
 
@@ -708,11 +872,24 @@ def actuator_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: Floa
     One period ahead, the inverse of :func:`actuator_advance` (deadbeat): ideal
     ``u = target``; first order ``u = (target - y a) / (1 - a)``, ``a = exp(-dt/tau)``
     (the continuous-time ``u = F + tau Fdot`` in the limit ``dt -> 0``); Yoerger by
-    bisection (the output after ``dt`` is increasing in ``u``). A target beyond reach
+    bisection (the output after ``dt`` is increasing in ``u``; all thrusters in one
+    lockstep bisection, :func:`_yoerger_inverse`). A target beyond reach
     gives the limit (the reachable output is :func:`actuator_advance` at ``lo``/``hi``).
     """
     u = np.empty(x.size)
     hs = dt / substeps
+    yo = np.empty(x.size, dtype=np.int64)  # the Yoerger thrusters: one lockstep bisection
+    k = 0
+    for i in range(x.size):
+        if lo[i] < hi[i] and kind[i] == ACTUATOR_YOERGER:
+            yo[k] = i
+            k += 1
+    if k > 0:
+        idx = yo[:k]
+        uy = _yoerger_inverse(x[idx], target[idx], lo[idx], hi[idx], p1[idx], p2[idx], hs,
+                              substeps)
+        for a in range(k):
+            u[idx[a]] = uy[a]
     for i in range(x.size):
         if lo[i] >= hi[i]:
             u[i] = lo[i]
@@ -721,7 +898,7 @@ def actuator_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: Floa
             a = np.exp(-dt / p1[i])
             ui = (target[i] - x[i] * a) / (1.0 - a)
         elif kind[i] == ACTUATOR_YOERGER:
-            ui = _yoerger_inverse(x[i], target[i], lo[i], hi[i], p1[i], p2[i], hs, substeps)
+            ui = u[i]
         else:
             ui = target[i]
         u[i] = min(max(ui, lo[i]), hi[i])
@@ -758,7 +935,7 @@ def law_target(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
     if fresh:
         b = qdd_d - lam
     else:
-        b = eta_prev @ F + T * r
+        b = _matvec(eta_prev, F) + T * r
     return b, e_sat, eta, M, B
 
 
@@ -768,15 +945,38 @@ def joint_efforts(A0: FloatArray, y0: FloatArray, F: FloatArray, lo: FloatArray,
     """Joint efforts (box LSQ) for the joint rows of ``A0 F = y0``, thrusters held at ``F``.
 
     ``min ||A_j x - (y_j - A_jt F_t)||^2 + sum reg_i (x_i - F_i)^2`` on the joints' box
-    (:func:`box_lsq_kernel`), from the clipped unconstrained minimizer.
+    (:func:`box_lsq_kernel`), from the clipped unconstrained minimizer (a Cholesky
+    solve: ``Q`` is positive definite, ``reg > 0``). Small loops instead of BLAS and
+    LAPACK calls on 3 x 3 blocks (issue 17: same to rounding).
     """
-    Aj = np.ascontiguousarray(A0[6:, nt:])
-    yj = y0[6:] - np.ascontiguousarray(A0[6:, :nt]) @ np.ascontiguousarray(F[:nt])
-    Q = Aj.T @ Aj + np.diag(reg[nt:])
-    g = Aj.T @ yj + reg[nt:] * F[nt:]
+    n, p = A0.shape
+    nj = p - nt
+    yj = np.empty(n - 6)
+    for r in range(n - 6):
+        yj[r] = y0[6 + r] - _dot(A0[6 + r, :nt], F[:nt])
+    Q = np.empty((nj, nj))
+    g = np.empty(nj)
+    for a in range(nj):
+        for b in range(a + 1):
+            sq = 0.0
+            for r in range(n - 6):
+                sq += A0[6 + r, nt + a] * A0[6 + r, nt + b]
+            Q[a, b] = Q[b, a] = sq
+        Q[a, a] += reg[nt + a]
+        sg = 0.0
+        for r in range(n - 6):
+            sg += A0[6 + r, nt + a] * yj[r]
+        g[a] = sg + reg[nt + a] * F[nt + a]
     lj, hj = np.ascontiguousarray(lo[nt:]), np.ascontiguousarray(hi[nt:])
-    x0 = np.minimum(np.maximum(np.linalg.solve(Q, g), lj), hj)
-    x, _, _ = box_lsq_kernel(Q, g, np.zeros((0, Aj.shape[1])), lj, hj, x0, 60)
+    L, ok = _cholesky(Q)
+    if ok:
+        xf = g.copy()
+        _forward_into(L, xf)
+        _backward_into(L, xf)
+    else:
+        xf = np.linalg.solve(Q, g)
+    x0 = np.minimum(np.maximum(xf, lj), hj)
+    x, _, _ = box_lsq_kernel(Q, g, np.zeros((0, nj)), lj, hj, x0, 60)
     return x
 
 
@@ -855,13 +1055,13 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
     unclipped demand, ``inside`` whether it is within ``[lo, hi]``.
     """
     Fc = np.minimum(np.maximum(F, lo), hi)  # failed: 0
-    db = b - eta_e @ Fc
+    db = b - _matvec(eta_e, Fc)
     hbar, winv, cond, _, _ = weighted_terms(eta_e, scale, psi, db, Fc, lo, hi, c, tolerance)
     if baseline.shape[0] > 0:
         want = baseline @ (M @ np.linalg.solve(B, b))
         mode = MODE_BASELINE
     else:
-        want = Fc + winv @ db
+        want = Fc + _matvec(winv, db)
         mode = MODE_WEIGHTED
     inside = bool(np.all(want >= lo) and np.all(want <= hi))
     if inside or mode == MODE_BASELINE:
@@ -886,33 +1086,42 @@ def saturated_mask(u: FloatArray, lo: FloatArray, hi: FloatArray,
 
 
 @_jit
-def control_step(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
-                 z: FloatArray, xa: FloatArray, e_prev: FloatArray, fault: Any,
-                 fresh: bool, law: Any, lim: Any, alloc: Any, act_model: Any,
-                 angles: NDArray[np.bool_], T: float, h: float, act: FloatArray,
-                 mdl: Any) -> Any:
-    """One period of the law and the allocation: the whole compiled step of ``Allocator``.
+def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: float,
+                 F: FloatArray, z: FloatArray, xa: FloatArray, u_prev: FloatArray,
+                 advance: Any, e_prev: FloatArray, fault: Any, fresh: bool, law: Any,
+                 lim: Any, alloc: Any, act_model: Any, angles: NDArray[np.bool_], T: float,
+                 h: float, act: FloatArray, mdl: Any) -> Any:
+    """One period of the law and the allocation (:func:`control_step` packs its outputs).
 
-    :func:`law_target` (Eqs. 13, 17, 23), :func:`allocate` (Eqs. 15, 19-23 or the strict
-    priority), then the commands whose actuator outputs after ``T`` are the efforts
-    (:func:`actuator_inverse`, each within ``lead`` of its target), failed actuators
-    exactly 0. ``fault = (lo, hi, failed, psi, e, baseline)``, ``lim = (z_max, wide,
-    band)``, ``alloc = (c, scale, tolerance, prio)``, ``act_model = (kind, p1, p2,
-    lead, substeps)``.
+    The internal actuator model advanced over ``advance = (dt, substeps)`` (s; ``dt <=
+    0``: not) with the last command ``u_prev`` held (:func:`actuator_advance`); the
+    reference sampled from ``plan`` (:func:`plan_sample` at ``tau`` s after its start;
+    an empty ``plan[0]``: ``setpoint`` is the reference); :func:`law_target` (Eqs. 13,
+    17, 23), :func:`allocate` (Eqs. 15, 19-23 or the strict priority), then the commands
+    whose actuator outputs after ``T`` are the efforts (:func:`actuator_inverse`, each
+    within ``lead`` of its target), failed actuators exactly 0. ``fault = (lo, hi,
+    failed, psi, e, baseline)``, ``lim = (z_max, wide, band)``, ``alloc = (c, scale,
+    tolerance, prio)``, ``act_model = (kind, p1, p2, lead, substeps)``.
 
     Returns
     -------
-    (u, demand, Fn, mode, hbar, cond, z_new, wrench, saturated, eta_e, finite): the
-    command, the unclipped demand as a command (``u`` when inside the limits), the
-    efforts, :data:`MODE_NAMES` index, Eq. 20's weights, ``cond``, the integral after
-    this period (anti-windup: unchanged under the strict priority or at a start), the
-    body wrench ``E[:6] diag(e) u``, the indices of :func:`saturated_mask`, ``eta_e``
-    and whether command and demand are finite.
+    (u, demand, Fn, mode, hbar, cond, z_new, wrench, saturated, eta_e, finite, xa,
+    setpoint): the command, the unclipped demand as a command (``u`` when inside the
+    limits), the efforts, :data:`MODE_NAMES` index, Eq. 20's weights, ``cond``, the
+    integral after this period (anti-windup: unchanged under the strict priority or at a
+    start), the body wrench ``E[:6] diag(e) u``, the indices of :func:`saturated_mask`,
+    ``eta_e``, whether command and demand are finite, the advanced actuator states and
+    the reference tracked.
     """
     lo, hi, failed, psi, e, baseline = fault
     z_max, wide, band = lim
     c, scale, tolerance, prio = alloc
     kind, p1, p2, lead, substeps = act_model
+    dt_adv, sub_adv = advance
+    if dt_adv > 0.0:
+        xa = actuator_advance(xa, u_prev, kind, p1, p2, dt_adv, sub_adv)
+    if plan[0].size > 0:
+        setpoint = plan_sample(plan, tau)
     b, e_sat, eta, M, B = law_target(q, w, setpoint, F, e_prev, fresh, z, law, angles, T,
                                      h, act, mdl)
     eta_e = eta * e
@@ -932,10 +1141,72 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
     z_new = z.copy()
     if mode != MODE_PRIORITY and not fresh:
         z_new = np.minimum(np.maximum(z + T * e_sat, -z_max), z_max)
-    wrench = np.ascontiguousarray(act[:6]) @ (e * u)
+    wrench = _matvec(act[:6], e * u)
     finite = math.isfinite(np.sum(u)) and math.isfinite(np.sum(demand))
     return (u, demand, Fn, mode, hbar, cond, z_new, wrench,
-            np.flatnonzero(saturated_mask(u, lo, hi, band)), eta_e, finite)
+            np.flatnonzero(saturated_mask(u, lo, hi, band)), eta_e, finite, xa, setpoint)
+
+
+# Fields of control_step's packed output, in order, and their sizes (n coordinates,
+# p actuators): step_layout gives their slices.
+STEP_FIELDS = (('command', 'p'), ('demand', 'p'), ('effort', 'p'), ('hbar', 'p'),
+               ('actuator_state', 'p'), ('saturated', 'p'), ('integral', 'n'),
+               ('q_d', 'n'), ('qd_d', 'n'), ('qdd_d', 'n'), ('qddd_d', 'n'), ('wrench', '6'),
+               ('eta_e', 'np'))
+
+
+def step_layout(n: int, p: int) -> dict[str, slice]:
+    """Return the slice of each field of :func:`control_step`'s packed output."""
+    size = {'p': p, 'n': n, '6': 6, 'np': n * p}
+    out, at = {}, 0
+    for name, kind in STEP_FIELDS:
+        out[name] = slice(at, at + size[kind])
+        at += size[kind]
+    return out
+
+
+@_jit
+def _pack(buf: FloatArray, at: int, a: FloatArray) -> int:
+    """Copy the 1-D ``a`` into ``buf`` from ``at``; return the next offset."""
+    for i in range(a.size):
+        buf[at + i] = a[i]
+    return at + a.size
+
+
+@_jit
+def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: float,
+                 F: FloatArray, z: FloatArray, xa: FloatArray, u_prev: FloatArray,
+                 advance: Any, e_prev: FloatArray, fault: Any, fresh: bool, law: Any,
+                 lim: Any, alloc: Any, act_model: Any, angles: NDArray[np.bool_], T: float,
+                 h: float, act: FloatArray, mdl: Any) -> Any:
+    """Run the whole compiled step of ``Allocator``: :func:`control_period`, packed.
+
+    Returns ``(out, mode, cond, finite, n_saturated)``: ``out`` one new float64 array
+    holding the period's arrays in the order of :data:`STEP_FIELDS` (slices:
+    :func:`step_layout`; ``saturated``: the first ``n_saturated`` entries are the
+    indices of :func:`saturated_mask`), so that one array crosses back to Python
+    instead of twelve (each boxed array costs about 0.5 us; issue 17).
+    """
+    (u, demand, Fn, mode, hbar, cond, z_new, wrench, sat, eta_e, finite, xa_new,
+     sp) = control_period(q, w, setpoint, plan, tau, F, z, xa, u_prev, advance, e_prev,
+                          fault, fresh, law, lim, alloc, act_model, angles, T, h, act, mdl)
+    n, p = eta_e.shape
+    buf = np.empty(6 * p + 5 * n + 6 + n * p)
+    at = _pack(buf, 0, u)
+    at = _pack(buf, at, demand)
+    at = _pack(buf, at, Fn)
+    at = _pack(buf, at, hbar)
+    at = _pack(buf, at, xa_new)
+    for i in range(sat.size):
+        buf[at + i] = sat[i]
+    at += p
+    at = _pack(buf, at, z_new)
+    for k in range(4):
+        at = _pack(buf, at, sp[k])
+    at = _pack(buf, at, wrench)
+    for j in range(n):
+        at = _pack(buf, at, eta_e[j])
+    return buf, mode, cond, finite, sat.size
 
 
 @_jit
@@ -946,6 +1217,33 @@ def quintic_eval(c: FloatArray, s: float) -> Any:
     qdd = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
     qddd = 6.0 * c[3] + s * (24.0 * c[4] + s * 60.0 * c[5])
     return q, qd, qdd, qddd
+
+
+@_jit
+def plan_sample(plan: Any, tau: float) -> Any:
+    """Return ``(q, qd, qdd, qddd)`` of a plan's quintic Hermite segments at ``tau`` (s).
+
+    ``plan = (times, coef, q_first, q_last)`` (``trajectory.PlanSampler.segments``:
+    ``times`` (N,) s from the plan's start, ``coef`` (N-1, 6, n) of
+    :func:`quintic_eval` per segment). Before ``times[0]`` (or a one-point plan) the
+    first pose is held, from ``times[-1]`` on the last, with zero derivatives; else the
+    segment ``i`` with ``times[i] <= tau < times[i+1]`` (``searchsorted(tau, 'right') -
+    1``, by bisection).
+    """
+    times, coef, q_first, q_last = plan
+    m = times.size
+    if tau < times[0] or m == 1 or tau >= times[m - 1]:
+        z = np.zeros(q_first.size)
+        q0 = q_first.copy() if tau < times[0] or m == 1 else q_last.copy()
+        return q0, z, z.copy(), z.copy()
+    lo, hi = 0, m - 1  # times[lo] <= tau < times[hi]
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if times[mid] <= tau:
+            lo = mid
+        else:
+            hi = mid
+    return quintic_eval(coef[lo], tau - times[lo])
 
 
 def warm_up(n: int = 9, p: int = 11, model: Any = None) -> None:
@@ -964,6 +1262,7 @@ def warm_up(n: int = 9, p: int = 11, model: Any = None) -> None:
     level[n // 2:] = 1
     lexicographic_lsq(eta, ones_n, level, 2, 1e-6 * ones_p, np.zeros(p), lo, hi, 60)
     quintic_eval(np.ones((6, n)), 0.5)
+    plan_sample((np.arange(2.0), np.ones((1, 6, n)), ones_n, ones_n.copy()), 0.5)
     eye = np.eye(n)
     z = np.zeros(n)
     derivative_point(eta, z, eye, z, eta.copy(), eye, np.zeros(p), z, z, 1e-3)
