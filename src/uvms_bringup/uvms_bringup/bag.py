@@ -613,6 +613,76 @@ class FrameWriter:
                 or time.monotonic() - bag._last_flush >= bag.flush_period_s):  # noqa: SLF001
             bag.flush()
 
+    def write_block(self, stamps_ns: Any, payloads: Sequence[Any]) -> None:
+        """Write N frames at once: ``payloads[i]`` (N, size_i) ``uint8`` rows of topic ``i``.
+
+        Frame ``k`` is the messages ``payloads[i][k]`` of :attr:`topics`, all stamped
+        ``stamps_ns[k]`` (ns): the same messages, stamps and order per topic as N
+        :meth:`write` calls. The records of the frames are laid out with numpy (the
+        record headers are constant, the stamps go into their columns) and written as
+        whole MCAP chunks of at most about 1 MiB (rosbags' chunk size), each with its
+        message index built as an array; any chunk pending before is closed first; the
+        file is flushed after the block (what a SIGKILL leaves: every block written).
+        Without the direct append (another rosbags) it falls back to :meth:`write` a
+        frame at a time.
+        """
+        import numpy as np
+
+        bag = self._bag
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        n = len(stamps)
+        if len(payloads) != len(self.topics):
+            raise ValueError(f'frame block: {len(self.topics)} payload arrays expected, '
+                             f'got {len(payloads)}')
+        rows = [np.asarray(p, dtype=np.uint8) for p in payloads]
+        for (topic, _), p in zip(self.topics, rows, strict=True):
+            if p.ndim != 2 or len(p) != n:
+                raise ValueError(f'frame block: {topic}: ({n}, size) bytes expected, '
+                                 f'got {p.shape}')
+        if n == 0:
+            return
+        if n and stamps.min() < 0:
+            raise ValueError('frame block: stamps must be >= 0 ns')
+        if bag._append != bag._append_direct:  # noqa: SLF001 - fall back: frame by frame
+            for k in range(n):
+                self.write(int(stamps[k]), [p[k].tobytes() for p in rows])
+            return
+        sizes = tuple(p.shape[1] for p in rows)
+        if sizes != self._sizes:
+            self._layout(sizes)
+        writer: Any = bag._writer  # noqa: SLF001
+        storage = writer.storage
+        if storage.chunk.bio.tell():  # the messages written before: their own chunk
+            _close_chunk(storage)
+        frame = self._length
+        block = np.empty((n, frame), dtype=np.uint8)
+        stamp_pairs = np.repeat(stamps.astype('<u8'), 2).view(np.uint8).reshape(n, 16)
+        for head, rel, p in zip(self._parts[0::3], self._rel, rows, strict=True):
+            block[:, rel:rel + 15] = np.frombuffer(head, dtype=np.uint8)
+            block[:, rel + 15:rel + 31] = stamp_pairs
+            block[:, rel + 31:rel + 31 + p.shape[1]] = p
+        per_chunk = max(1, 2**20 // frame)
+        for a in range(0, n, per_chunk):
+            b = min(a + per_chunk, n)
+            ts = stamps[a:b].astype('<u8')
+            base = np.arange(b - a, dtype='<u8') * frame
+            index = [(conn.id, np.column_stack((ts, base + rel)).astype('<u8').tobytes())
+                     for conn, rel in zip(self._conns, self._rel, strict=True)]
+            _put_chunk(storage, memoryview(block[a:b].reshape(-1)), int(ts.min()),
+                       int(ts.max()), index)
+        lo, hi = int(stamps.min()), int(stamps.max())
+        storage.message_start_time = min(storage.message_start_time, lo)
+        storage.message_end_time = max(storage.message_end_time, hi)
+        writer.min_timestamp = min(writer.min_timestamp, lo)
+        writer.max_timestamp = max(writer.max_timestamp, hi)
+        stats, wcounts, counts = storage.channel_stats, writer.counts, bag._counts  # noqa: SLF001
+        for conn, (topic, _) in zip(self._conns, self.topics, strict=True):
+            stats[conn.id] += n
+            wcounts[conn.id] += n
+            counts[topic] += n
+        storage.bio.flush()
+        bag._last_flush = time.monotonic()  # noqa: SLF001
+
 
 _RECORD_HEAD = struct.Struct('<BQHI')  # Message record: opcode, length, channel, sequence
 _STAMPS = struct.Struct('<QQ')  # Message record: log time, publish time (ns)
@@ -635,12 +705,28 @@ def _close_chunk(storage: Any) -> None:
     from rosbags.rosbag2.storage_mcap import PendingChunk
 
     chunk = storage.chunk
-    size = chunk.bio.tell()
-    # uncompressed: the chunk's buffer as it is (rosbags copies it first)
-    compressed = (chunk.bio.getbuffer() if storage.compression == ''
-                  else storage.compressor(chunk.bio.getvalue()))
+    index = [(cid, struct.pack(f'<{2 * len(msgs)}Q', *chain.from_iterable(msgs)))
+             for cid, msgs in chunk.msgs.items()]
+    _put_chunk(storage, chunk.bio.getbuffer(), chunk.message_start_time,
+               chunk.message_end_time, index)
+    storage.chunk = PendingChunk(_NO_START, 0, BytesIO(), defaultdict(list))
+
+
+def _put_chunk(storage: Any, body: Any, start: int, end: int,
+               index: Sequence[tuple[int, bytes | memoryview]]) -> None:
+    """Write one MCAP chunk of ``body`` (the records) to rosbags 0.11.9's file, as its own.
+
+    The Chunk record (0x06; compressed as the storage is, CRC 0 as rosbags), a Message
+    Index record (0x07) per ``(channel id, entries)`` (``entries``: the little-endian
+    uint64 pairs ``(log time, offset in body)``), and the Chunk Index record the summary
+    writes (``storage.chunks``). ``start``/``end``: the messages' time range (ns).
+    """
+    from io import BytesIO
+
+    size = len(body)
+    # uncompressed: the buffer as it is (rosbags copies it first)
+    compressed = body if storage.compression == '' else storage.compressor(bytes(body))
     name = storage.compression.encode()
-    start, end = chunk.message_start_time, chunk.message_end_time
     tail = struct.pack('<I', len(name)) + name + struct.pack('<Q', len(compressed))
     out = storage.bio
     chunk_start = out.tell()
@@ -649,9 +735,8 @@ def _close_chunk(storage: Any) -> None:
     out.write(compressed)
     chunk_end = out.tell()
     offsets = []
-    for cid, msgs in chunk.msgs.items():
+    for cid, entries in index:
         offsets.append((cid, out.tell()))
-        entries = struct.pack(f'<{2 * len(msgs)}Q', *chain.from_iterable(msgs))
         out.write(_INDEX_HEAD.pack(0x07, 6 + len(entries), cid, len(entries)))
         out.write(entries)
     rec = BytesIO()
@@ -661,8 +746,7 @@ def _close_chunk(storage: Any) -> None:
     rec.write(struct.pack('<Q', out.tell() - chunk_end) + tail
               + struct.pack('<Q', size))
     storage.chunks.append(rec)
-    del compressed  # release the buffer of the chunk's BytesIO
-    storage.chunk = PendingChunk(_NO_START, 0, BytesIO(), defaultdict(list))
+    del compressed  # release the buffer (of the chunk's BytesIO)
 
 
 def _atomic_write(path: Path, text: str) -> None:

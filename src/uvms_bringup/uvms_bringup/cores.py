@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from uvms_msgs_py import names
+from uvms_msgs_py import convert, names
 from uvms_msgs_py.streams import StreamEncoders
 
 
@@ -82,19 +82,36 @@ def apply_event(cores: CoreSet, event: Any) -> None:
 
 
 class StepRecorder:
-    """The bag messages of one control period (the graph's topics), as pre-built CDR.
+    """The bag messages of the control periods (the graph's topics), a block at a time.
 
-    The bytes the nodes publish: :class:`uvms_msgs_py.streams.StreamEncoders` (one
-    ``struct`` call a message, from the wire values of :mod:`uvms_msgs_py.convert`), so
-    the twin's bag equals the graph's by construction (test/unit/test_streams.py; graph
-    = in-process in test/harness/test_harness_graph.py).
+    Each period :meth:`record` copies the period's numbers into one row of a
+    preallocated block (a copy: nothing the cores hand out is kept by reference);
+    :meth:`take` encodes the block's rows at once into the bytes the nodes publish:
+    :class:`uvms_msgs_py.streams.StreamEncoders`' ``*_block`` methods, row ``k`` bit for
+    bit the per-message encoder of period ``k`` (test/unit/test_stream_blocks.py), so the
+    twin's bag equals the graph's by construction (graph = in-process in
+    test/harness/test_harness_graph.py). The vehicle's true odometry (a quaternion from
+    Euler angles: ``sin``/``cos``) is converted by the scalar ``convert.odometry_wire``
+    row by row in :meth:`take`, and so is the measured state's end-effector pose (the
+    model's kernel, as the simulator node computes it); the measured odometry is the
+    loop's own wire values (the allocator's input).
+
+    Parameters
+    ----------
+    cores : CoreSet
+        The run's cores (actuator, joint and coordinate names, dof).
+    block_periods : int
+        Rows of a block (periods encoded and written together; the twin: 1 s of sim time).
     """
 
-    def __init__(self, cores: CoreSet) -> None:
+    def __init__(self, cores: CoreSet, block_periods: int = 100) -> None:
+        if block_periods < 1:
+            raise ValueError(f'block_periods must be >= 1, got {block_periods}')
         types = {t.name: t.type for t in names.TOPICS}
+        coordinates = cores.plant_model.coordinate_names
         self._enc = StreamEncoders(cores.actuator_names, names.joint_names(cores.n_joints),
-                                   cores.plant_model.coordinate_names)
-        #: ``(topic, msgtype)`` of the period's messages, in :meth:`payloads` order.
+                                   coordinates)
+        #: ``(topic, msgtype)`` of the period's messages, in :meth:`take` order.
         self.topics = tuple((topic, types[topic]) for topic in (
             names.CLOCK_TOPIC, names.STATE_ODOMETRY_TOPIC, names.STATE_JOINTS_TOPIC,
             names.STATE_END_EFFECTOR_TOPIC, names.GROUND_TRUTH_ODOMETRY_TOPIC,
@@ -102,31 +119,82 @@ class StepRecorder:
             names.ACTUATORS_APPLIED_TOPIC, names.ACTUATORS_COMMAND_TOPIC,
             names.ACTUATORS_DEMAND_TOPIC, names.REFERENCE_SETPOINT_TOPIC,
             names.WRENCH_TOPIC))
+        dof, p, nc = 6 + cores.n_joints, len(cores.actuator_names), len(coordinates)
+        # columns of a row, in record() order
+        widths = (('odom_m', 13), ('q_m', dof), ('w_m', dof), ('q_t', dof), ('w_t', dof),
+                  ('p_t', 3), ('r_t', 9), ('applied', p), ('command', p), ('demand', p),
+                  ('sp_q', nc), ('sp_qd', nc), ('sp_qdd', nc), ('wrench', 6))
+        self._model = cores.plant_model
+        self._cols: dict[str, slice] = {}
+        pos = 0
+        for key, width in widths:
+            self._cols[key] = slice(pos, pos + width)
+            pos += width
+        self._rows = np.empty((block_periods, pos))
+        self._stamps = np.empty(block_periods, dtype=np.int64)
+        self._k = 0
 
-    def payloads(self, stamp_ns: int, odom_m: Sequence[float], q_m: np.ndarray,
-                 w_m: np.ndarray, pose_m: tuple[np.ndarray, np.ndarray], q_t: np.ndarray,
-                 w_t: np.ndarray, pose_t: tuple[np.ndarray, np.ndarray],
-                 applied: np.ndarray, out: Any) -> tuple[bytes, ...]:
-        """Return the CDR of the period's messages, in :attr:`topics` order.
+    @property
+    def pending(self) -> int:
+        """Periods recorded and not yet taken."""
+        return self._k
+
+    def record(self, stamp_ns: int, odom_m: Sequence[float], q_m: np.ndarray,
+               w_m: np.ndarray, q_t: np.ndarray,
+               w_t: np.ndarray, pose_t: tuple[np.ndarray, np.ndarray],
+               applied: np.ndarray, out: Any) -> bool:
+        """Copy one period's values into the block; return whether the block is full.
 
         ``odom_m`` are the measured state's 13 odometry wire values
-        (:func:`uvms_msgs_py.convert.odometry_wire`), ``pose_m``/``pose_t`` the
-        end-effector poses (``world_ned`` position, rotation) of the measured and true
-        states, ``applied`` the plant's applied efforts, ``out`` the allocator's output.
+        (:func:`uvms_msgs_py.convert.odometry_wire`), ``q_m, w_m`` / ``q_t, w_t`` the
+        measured / true coordinates and velocities, ``pose_t`` the true state's
+        end-effector pose (``world_ned`` position, rotation; the loop computes it for its
+        log; the measured state's is computed in :meth:`take`), ``applied`` the plant's
+        applied efforts, ``out`` the allocator's output (command, demand, setpoint,
+        wrench). A full block must be taken (:meth:`take`) before the next period.
         """
-        enc, ns, sp = self._enc, stamp_ns, out.setpoint
-        return (
-            enc.clock(ns),
-            enc.odometry_wire(ns, odom_m),
-            enc.joints(ns, q_m[6:], w_m[6:]),
-            enc.ee_pose(ns, *pose_m),
-            enc.odometry(ns, q_t[:6], w_t[:6]),
-            enc.joints(ns, q_t[6:], w_t[6:]),
-            enc.ee_pose(ns, *pose_t),
-            enc.actuators(ns, applied),
-            enc.actuators(ns, out.command),
+        k = self._k
+        if k == len(self._stamps):
+            raise RuntimeError('StepRecorder: the block is full; take() it first')
+        sp = out.setpoint
+        np.concatenate((odom_m, q_m, w_m, q_t, w_t,
+                        pose_t[0], pose_t[1].reshape(9), applied, out.command, out.demand,
+                        sp[0], sp[1], sp[2], out.wrench), out=self._rows[k])
+        self._stamps[k] = stamp_ns
+        self._k = k + 1
+        return self._k == len(self._stamps)
+
+    def take(self) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Return the recorded periods' stamps (N,) and messages, and empty the block.
+
+        The messages are one (N, size) ``uint8`` array per topic of :attr:`topics`
+        (:meth:`uvms_bringup.bag.FrameWriter.write_block` writes them).
+        """
+        n, self._k = self._k, 0
+        rows, c, enc = self._rows[:n], self._cols, self._enc
+        stamps = self._stamps[:n].copy()
+        q_t, w_t = rows[:, c['q_t']], rows[:, c['w_t']]
+        q_m, w_m = rows[:, c['q_m']], rows[:, c['w_m']]
+        # the measured end-effector pose (the simulator's state topic: the model's pose of
+        # q_m, the same kernel call on the same values, here in a tight loop)
+        pose_m = [self._model.end_effector_pose(q) for q in q_m]
+        p_m = np.array([pose[0] for pose in pose_m]).reshape(n, 3)
+        r_m = np.array([pose[1] for pose in pose_m]).reshape(n, 3, 3)
+        odom_t = np.array([convert.odometry_wire(q[:6], w[:6]) for q, w in zip(q_t, w_t,
+                                                                                strict=True)])
+        return stamps, [
+            enc.clock_block(stamps),
+            enc.odometry_wire_block(stamps, rows[:, c['odom_m']]),
+            enc.joints_block(stamps, q_m[:, 6:], w_m[:, 6:]),
+            enc.ee_pose_block(stamps, p_m, r_m),
+            enc.odometry_wire_block(stamps, odom_t.reshape(n, 13)),
+            enc.joints_block(stamps, q_t[:, 6:], w_t[:, 6:]),
+            enc.ee_pose_block(stamps, rows[:, c['p_t']], rows[:, c['r_t']].reshape(n, 3, 3)),
+            enc.actuators_block(stamps, rows[:, c['applied']]),
+            enc.actuators_block(stamps, rows[:, c['command']]),
             # the allocator node publishes the demand with the command's stamp
-            enc.actuators(ns, out.demand),
-            enc.setpoint(ns, sp[0], sp[1], sp[2]),
-            enc.wrench(ns, out.wrench),
-        )
+            enc.actuators_block(stamps, rows[:, c['demand']]),
+            enc.setpoint_block(stamps, rows[:, c['sp_q']], rows[:, c['sp_qd']],
+                               rows[:, c['sp_qdd']]),
+            enc.wrench_block(stamps, rows[:, c['wrench']]),
+        ]

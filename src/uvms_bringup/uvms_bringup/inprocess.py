@@ -142,7 +142,8 @@ def run_in_process(
         writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
         writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
                      _ns(start))
-        recorder = cores.StepRecorder(setup)
+        # one block = 1 s of sim time: encoded and written (and flushed) together
+        recorder = cores.StepRecorder(setup, block_periods=max(1, round(rate)))
         frame = writer.frame(recorder.topics)
     setup_time = time.monotonic() - t_setup
 
@@ -185,12 +186,12 @@ def run_in_process(
             pose_t = model.end_effector_pose(q_t)
             ee[k] = pose_t[0]
             if frame is not None and recorder is not None:
-                payloads = recorder.payloads(stamp_ns, odom_m, q_m, w_m,
-                                             model.end_effector_pose(q_m), q_t, w_t, pose_t,
-                                             plant.applied_efforts(), out)
+                full = recorder.record(stamp_ns, odom_m, q_m, w_m, q_t, w_t, pose_t,
+                                       plant.applied_efforts(), out)
                 timer.lap('conversions')
-                frame.write(stamp_ns, payloads)
-                timer.lap('bag')
+                if full:  # the block's messages: encoded and written at once
+                    frame.write_block(*recorder.take())
+                    timer.lap('bag')
             else:
                 timer.lap('conversions')
             if progress is not None and k % 50 == 0:
@@ -203,6 +204,9 @@ def run_in_process(
         # The loop's wall time ends with its last message written, as the graph's ends at
         # the final pause (the recorder closes its bag afterwards); the close is timed
         # on its own (rosbags writes the summary and metadata.yaml: 0.1-0.3 s).
+        if frame is not None and recorder is not None and recorder.pending:
+            frame.write_block(*recorder.take())  # the last, partial block
+            timer.lap('bag')
         wall = time.monotonic() - wall0
         close_s = 0.0
         if writer is not None:

@@ -29,6 +29,8 @@ from uvms_msgs_py.names import BASE_FRAME, WORLD_FRAME
 _ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian, no options
 _TIME = struct.Struct('<iI')
 _NS = 1_000_000_000
+_F8 = np.dtype('<f8')
+_TIME_DTYPE = np.dtype([('sec', '<i4'), ('nanosec', '<u4')])
 
 
 def stamp_bytes(stamp_ns: int) -> bytes:
@@ -153,6 +155,10 @@ class Encoder:
                 order.append(run0 + 2 + k)
                 i += count
             self._pick = itemgetter(*order)
+        # pack_block(): each slot's byte offset in the message, the zero-slot template
+        self._offsets: tuple[int, ...] = tuple(
+            sum(len(r) for r in runs[:i + 1]) + sum(sizes[:i]) for i in range(len(sizes)))
+        self._template: NDArray[np.uint8] | None = None
 
     def encode(self, *values: bytes) -> bytes:
         """Return the message of the slot values (bytes, in slot order, exact sizes)."""
@@ -184,8 +190,48 @@ class Encoder:
             raise ValueError(f'{self.n_values} float64 values expected, got {len(values)}')
         return st.pack(*pick((sec, nsec, *values, *self._runs)))
 
+    def pack_block(self, stamps_ns: NDArray[np.int64] | Sequence[int],
+                   values: NDArray[np.float64]) -> NDArray[np.uint8]:
+        """Return ``N`` messages at once: row ``k`` is ``pack(stamps_ns[k], values[k])``.
 
-_F8 = np.dtype('<f8')
+        ``stamps_ns`` (N,) stamps (ns, >= 0, seconds within ``int32``), ``values``
+        (N, :attr:`n_values`) the float64 slot values. The template (the constant runs,
+        zeroed slots) is copied into every row and each slot's bytes are copied into
+        their columns: the same bytes as :meth:`pack`, byte for byte (IEEE float64 bits
+        are copied, NaN payloads and zero signs included; test/unit/test_stream_blocks.py).
+        Returns an (N, :attr:`size`) ``uint8`` array, C-contiguous.
+        """
+        if self._struct is None:
+            raise ValueError('pack_block needs a layout of a stamp followed by float64 slots')
+        stamps = np.asarray(stamps_ns)
+        if stamps.ndim != 1 or stamps.dtype.kind not in 'iu':
+            raise ValueError(f'stamps_ns must be a 1-d integer array, got {stamps.dtype} '
+                             f'{stamps.shape}')
+        n = len(stamps)
+        vals = np.ascontiguousarray(values, dtype=_F8)
+        if vals.shape != (n, self.n_values):
+            raise ValueError(f'values must have shape ({n}, {self.n_values}), got {vals.shape}')
+        sec, nsec = np.divmod(stamps.astype(np.int64), _NS)
+        if n and (sec.min() < 0 or sec.max() > 2**31 - 1):
+            raise ValueError('stamps must be >= 0 ns with seconds within int32')
+        if self._template is None:
+            self._template = np.frombuffer(b''.join(
+                part if i % 2 == 0 else bytes(self.sizes[i // 2])
+                for i, part in enumerate(self._parts)), dtype=np.uint8)
+        out = np.empty((n, self.size), dtype=np.uint8)
+        out[:] = self._template
+        time = np.empty(n, dtype=_TIME_DTYPE)
+        time['sec'], time['nanosec'] = sec, nsec
+        offsets = self._offsets
+        out[:, offsets[0]:offsets[0] + 8] = time.view(np.uint8).reshape(n, 8)
+        raw = vals.view(np.uint8).reshape(n, 8 * self.n_values)
+        col = 0
+        for off, size in zip(offsets[1:], self.sizes[1:], strict=True):
+            out[:, off:off + size] = raw[:, col:col + size]
+            col += size
+        return out
+
+
 
 
 def f64(*arrays: NDArray[np.float64] | Sequence[float]) -> bytes:

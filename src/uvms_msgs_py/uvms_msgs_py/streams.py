@@ -18,9 +18,11 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from uvms_msgs_py import cdr, convert
+from uvms_msgs_py import cdr, convert, frames, wire_blocks
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+ByteRows = NDArray[np.uint8]
 
 
 class StreamEncoders:
@@ -85,3 +87,48 @@ class StreamEncoders:
     def wrench(self, stamp_ns: int, wrench_frd: FloatArray) -> bytes:
         """``geometry_msgs/WrenchStamped`` of a body wrench (FRD; as ``wrench_to_msg``)."""
         return self._wrench.pack(stamp_ns, convert.wrench_values(wrench_frd).tolist())
+
+    # --- N messages at once (the twin's bag blocks) --------------------------------------
+    def clock_block(self, stamps_ns: IntArray) -> ByteRows:
+        """:meth:`clock` of N stamps: (N, size) bytes."""
+        return self._clock.pack_block(stamps_ns, np.empty((len(stamps_ns), 0)))
+
+    def odometry_wire_block(self, stamps_ns: IntArray, wire: FloatArray) -> ByteRows:
+        """:meth:`odometry_wire` of N rows of the 13 wire values."""
+        return self._odom.pack_block(stamps_ns, wire)
+
+    def joints_block(self, stamps_ns: IntArray, position: FloatArray, velocity: FloatArray
+                     ) -> ByteRows:
+        """:meth:`joints` of N rows of joint positions and velocities, (N, n) each."""
+        n = len(stamps_ns)
+        if np.shape(position) != (n, self._n_joints) or np.shape(velocity) != (
+                n, self._n_joints):
+            raise ValueError(f'({n}, {self._n_joints}) joint positions and velocities '
+                             f'expected, got {np.shape(position)} and {np.shape(velocity)}')
+        return self._joints.pack_block(stamps_ns, np.hstack((position, velocity)))
+
+    def ee_pose_block(self, stamps_ns: IntArray, positions: FloatArray,
+                      rotations: FloatArray) -> ByteRows:
+        """:meth:`ee_pose` of N poses: positions (N, 3), rotations (N, 3, 3)."""
+        return self._pose.pack_block(stamps_ns,
+                                     wire_blocks.ee_pose_wire_block(positions, rotations))
+
+    def actuators_block(self, stamps_ns: IntArray, efforts: FloatArray) -> ByteRows:
+        """:meth:`actuators` of N rows of actuator efforts."""
+        return self._act.pack_block(stamps_ns, efforts)
+
+    def setpoint_block(self, stamps_ns: IntArray, q: FloatArray, qd: FloatArray,
+                       qdd: FloatArray) -> ByteRows:
+        """:meth:`setpoint` of N rows of ``q``, ``qd``, ``qdd``."""
+        return self._setpoint.pack_block(stamps_ns, np.hstack((q, qd, qdd)))
+
+    def wrench_block(self, stamps_ns: IntArray, wrench_frd: FloatArray) -> ByteRows:
+        """:meth:`wrench` of N body wrenches (FRD), (N, 6).
+
+        ``frames.body6_frd_to_flu`` of all rows at once: the same function (a product
+        with the constant sign vector) as the per-message ``convert.wrench_values``.
+        """
+        w = np.asarray(wrench_frd, dtype=np.float64)
+        if w.shape != (len(stamps_ns), 6):
+            raise ValueError(f'wrench_frd must have shape ({len(stamps_ns)}, 6), got {w.shape}')
+        return self._wrench.pack_block(stamps_ns, frames.body6_frd_to_flu(w))
