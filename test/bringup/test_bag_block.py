@@ -121,5 +121,5 @@ def test_killed_after_a_block_leaves_it_readable(tmp_path):
     assert info.counts == dict.fromkeys((t for t, _ in TOPICS), 57)
     got = [(m.topic, m.stamp_ns, m.data) for m in bagmod.iter_raw(tmp_path / 'killed')]
     want = [(t, int(s), p[k].tobytes()) for stamps, payloads in data
-            for k, s in enumerate(stamps) for (t, _), p in zip(TOPICS, payloads)]
+            for k, s in enumerate(stamps) for (t, _), p in zip(TOPICS, payloads, strict=True)]
     assert got == want  # storage order: frame by frame, topics in order

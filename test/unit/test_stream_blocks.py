@@ -57,7 +57,8 @@ def check_rows(block: np.ndarray, want: list[bytes]) -> None:
 def test_odometry_block(rows):
     stamps, values = np.array(rows[0]), np.array(rows[1])
     check_rows(ENC.odometry_wire_block(stamps, values),
-               [ENC.odometry_wire(int(s), v.tolist()) for s, v in zip(stamps, values)])
+               [ENC.odometry_wire(int(s), v.tolist())
+                for s, v in zip(stamps, values, strict=True)])
     check_rows(ENC.clock_block(stamps), [ENC.clock(int(s)) for s in stamps])
 
 
@@ -67,13 +68,13 @@ def test_joint_actuator_wrench_blocks(joints, actuators, wrench):
     stamps, v = np.array(joints[0]), np.array(joints[1])
     n = len(JOINTS)
     check_rows(ENC.joints_block(stamps, v[:, :n], v[:, n:]),
-               [ENC.joints(int(s), r[:n], r[n:]) for s, r in zip(stamps, v)])
+               [ENC.joints(int(s), r[:n], r[n:]) for s, r in zip(stamps, v, strict=True)])
     stamps, v = np.array(actuators[0]), np.array(actuators[1])
     check_rows(ENC.actuators_block(stamps, v), [ENC.actuators(int(s), r)
-                                                for s, r in zip(stamps, v)])
+                                                for s, r in zip(stamps, v, strict=True)])
     stamps, v = np.array(wrench[0]), np.array(wrench[1])
     check_rows(ENC.wrench_block(stamps, v), [ENC.wrench(int(s), r)
-                                             for s, r in zip(stamps, v)])
+                                             for s, r in zip(stamps, v, strict=True)])
 
 
 @settings(max_examples=60, deadline=None)
@@ -83,7 +84,7 @@ def test_setpoint_block(rows):
     n = len(COORDINATES)
     check_rows(ENC.setpoint_block(stamps, v[:, :n], v[:, n:2 * n], v[:, 2 * n:]),
                [ENC.setpoint(int(s), r[:n], r[n:2 * n], r[2 * n:])
-                for s, r in zip(stamps, v)])
+                for s, r in zip(stamps, v, strict=True)])
 
 
 def branch_rotations() -> list[np.ndarray]:
@@ -116,7 +117,7 @@ def branch_rotations() -> list[np.ndarray]:
 
 
 def ee_reference(positions, rotations) -> list[bytes]:
-    return [ENC.ee_pose(0, p, R) for p, R in zip(positions, rotations)]
+    return [ENC.ee_pose(0, p, R) for p, R in zip(positions, rotations, strict=True)]
 
 
 def test_ee_pose_block_at_branch_switches():
@@ -156,7 +157,7 @@ def test_ee_pose_block_random_rotations_and_nan(cases):
         rotations.append(R)
     P, R = np.array(positions, dtype=float), np.array(rotations)
     got = ENC.ee_pose_block(np.arange(len(P)), P, R)
-    want = [ENC.ee_pose(k, p, r) for k, (p, r) in enumerate(zip(P, R))]
+    want = [ENC.ee_pose(k, p, r) for k, (p, r) in enumerate(zip(P, R, strict=True))]
     check_rows(got, want)
 
 
