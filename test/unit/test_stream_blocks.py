@@ -230,7 +230,7 @@ def test_step_recorder_blocks_equal_the_per_period_messages():
     rng = np.random.default_rng(8)
     dof, p = model.dof, len(acts)
     want: list[list[bytes]] = []
-    stamps = []
+    stamps, ee_true = [], []
     for k in range(10):
         q_m, w_m = rng.uniform(-3, 3, dof), rng.normal(size=dof)
         q_t, w_t = q_m + rng.normal(size=dof) * 1e-3, w_m + rng.normal(size=dof) * 1e-3
@@ -247,18 +247,22 @@ def test_step_recorder_blocks_equal_the_per_period_messages():
         pose_t = model.end_effector_pose(q_t)
         want.append(per_period_reference(enc, model, stamp_ns, odom_m, q_m, w_m, q_t, w_t,
                                          pose_t, applied, out))
+        ee_true.append(pose_t[0])
         stamps.append(stamp_ns)
-        full = rec.record(stamp_ns, odom_m, q_m, w_m, q_t, w_t, pose_t, applied, out)
+        full = rec.record(stamp_ns, odom_m, q_m, w_m, q_t, w_t, applied, out)
         assert full is (k == 6)
         # the recorder copied the values: changing the caller's arrays changes nothing
         out.command[:] = out.demand[:] = q_m[:] = 1e9
         if full:
             with pytest.raises(RuntimeError, match='full'):
-                rec.record(stamp_ns, odom_m, q_m, w_m, q_t, w_t, pose_t, applied, out)
+                rec.record(stamp_ns, odom_m, q_m, w_m, q_t, w_t, applied, out)
             first = rec.take()
     assert rec.pending == 3
-    got_stamps = np.concatenate([first[0], (second := rec.take())[0]])
+    second = rec.take()
+    got_stamps = np.concatenate([first.stamps_ns, second.stamps_ns])
     assert got_stamps.tolist() == stamps and rec.pending == 0
+    got_ee = np.concatenate([first.ee_true, second.ee_true])
+    assert got_ee.tobytes() == np.array(ee_true).tobytes()
     for i in range(len(rec.topics)):
-        rows = np.concatenate([first[1][i], second[1][i]])
+        rows = np.concatenate([first.payloads[i], second.payloads[i]])
         assert [r.tobytes() for r in rows] == [w[i] for w in want], rec.topics[i]

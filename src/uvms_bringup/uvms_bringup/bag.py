@@ -664,12 +664,15 @@ class FrameWriter:
         per_chunk = max(1, 2**20 // frame)
         for a in range(0, n, per_chunk):
             b = min(a + per_chunk, n)
-            ts = stamps[a:b].astype('<u8')
+            entries = np.empty((b - a, 2), dtype='<u8')  # (log time, offset) per message
+            entries[:, 0] = stamps[a:b]
             base = np.arange(b - a, dtype='<u8') * frame
-            index = [(conn.id, np.column_stack((ts, base + rel)).astype('<u8').tobytes())
-                     for conn, rel in zip(self._conns, self._rel, strict=True)]
-            _put_chunk(storage, memoryview(block[a:b].reshape(-1)), int(ts.min()),
-                       int(ts.max()), index)
+            index = []
+            for conn, rel in zip(self._conns, self._rel, strict=True):
+                entries[:, 1] = base + rel
+                index.append((conn.id, entries.tobytes()))
+            _put_chunk(storage, memoryview(block[a:b].reshape(-1)), int(stamps[a:b].min()),
+                       int(stamps[a:b].max()), index)
         lo, hi = int(stamps.min()), int(stamps.max())
         storage.message_start_time = min(storage.message_start_time, lo)
         storage.message_end_time = max(storage.message_end_time, hi)

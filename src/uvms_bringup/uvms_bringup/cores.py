@@ -8,12 +8,13 @@ in transport.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from itertools import chain
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from uvms_msgs_py import convert, names
+from uvms_msgs_py import convert, names, wire_blocks
 from uvms_msgs_py.streams import StreamEncoders
 
 
@@ -81,6 +82,20 @@ def apply_event(cores: CoreSet, event: Any) -> None:
         raise ValueError(f'unknown event kind {kind!r}')
 
 
+@dataclass
+class RecordedBlock:
+    """A block of recorded control periods (:meth:`StepRecorder.take`).
+
+    ``stamps_ns`` (N,) stamps (ns), ``payloads`` one (N, size) ``uint8`` array of CDR
+    messages per topic of :attr:`StepRecorder.topics`, ``ee_true`` (N, 3) the true
+    end-effector positions (``world_ned``, m) the twin logs.
+    """
+
+    stamps_ns: np.ndarray
+    payloads: list[np.ndarray]
+    ee_true: np.ndarray
+
+
 class StepRecorder:
     """The bag messages of the control periods (the graph's topics), a block at a time.
 
@@ -122,7 +137,7 @@ class StepRecorder:
         dof, p, nc = 6 + cores.n_joints, len(cores.actuator_names), len(coordinates)
         # columns of a row, in record() order
         widths = (('odom_m', 13), ('q_m', dof), ('w_m', dof), ('q_t', dof), ('w_t', dof),
-                  ('p_t', 3), ('r_t', 9), ('applied', p), ('command', p), ('demand', p),
+                  ('applied', p), ('command', p), ('demand', p),
                   ('sp_q', nc), ('sp_qd', nc), ('sp_qdd', nc), ('wrench', 6))
         self._model = cores.plant_model
         self._cols: dict[str, slice] = {}
@@ -140,16 +155,14 @@ class StepRecorder:
         return self._k
 
     def record(self, stamp_ns: int, odom_m: Sequence[float], q_m: np.ndarray,
-               w_m: np.ndarray, q_t: np.ndarray,
-               w_t: np.ndarray, pose_t: tuple[np.ndarray, np.ndarray],
-               applied: np.ndarray, out: Any) -> bool:
+               w_m: np.ndarray, q_t: np.ndarray, w_t: np.ndarray, applied: np.ndarray,
+               out: Any) -> bool:
         """Copy one period's values into the block; return whether the block is full.
 
         ``odom_m`` are the measured state's 13 odometry wire values
         (:func:`uvms_msgs_py.convert.odometry_wire`), ``q_m, w_m`` / ``q_t, w_t`` the
-        measured / true coordinates and velocities, ``pose_t`` the true state's
-        end-effector pose (``world_ned`` position, rotation; the loop computes it for its
-        log; the measured state's is computed in :meth:`take`), ``applied`` the plant's
+        measured / true coordinates and velocities (their end-effector poses are
+        computed in :meth:`take`), ``applied`` the plant's
         applied efforts, ``out`` the allocator's output (command, demand, setpoint,
         wrench). A full block must be taken (:meth:`take`) before the next period.
         """
@@ -157,39 +170,40 @@ class StepRecorder:
         if k == len(self._stamps):
             raise RuntimeError('StepRecorder: the block is full; take() it first')
         sp = out.setpoint
-        np.concatenate((odom_m, q_m, w_m, q_t, w_t,
-                        pose_t[0], pose_t[1].reshape(9), applied, out.command, out.demand,
+        np.concatenate((odom_m, q_m, w_m, q_t, w_t, applied, out.command, out.demand,
                         sp[0], sp[1], sp[2], out.wrench), out=self._rows[k])
         self._stamps[k] = stamp_ns
         self._k = k + 1
         return self._k == len(self._stamps)
 
-    def take(self) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Return the recorded periods' stamps (N,) and messages, and empty the block.
+    def take(self) -> RecordedBlock:
+        """Return the recorded periods' stamps, messages and true end-effector positions.
 
-        The messages are one (N, size) ``uint8`` array per topic of :attr:`topics`
-        (:meth:`uvms_bringup.bag.FrameWriter.write_block` writes them).
+        Empties the block. The messages are one (N, size) ``uint8`` array per topic of
+        :attr:`topics` (:meth:`uvms_bringup.bag.FrameWriter.write_block` writes them).
         """
         n, self._k = self._k, 0
         rows, c, enc = self._rows[:n], self._cols, self._enc
         stamps = self._stamps[:n].copy()
         q_t, w_t = rows[:, c['q_t']], rows[:, c['w_t']]
         q_m, w_m = rows[:, c['q_m']], rows[:, c['w_m']]
-        # the measured end-effector pose (the simulator's state topic: the model's pose of
-        # q_m, the same kernel call on the same values, here in a tight loop)
-        pose_m = [self._model.end_effector_pose(q) for q in q_m]
-        p_m = np.array([pose[0] for pose in pose_m]).reshape(n, 3)
-        r_m = np.array([pose[1] for pose in pose_m]).reshape(n, 3, 3)
+        # the end-effector poses of the measured and the true states (the simulator's
+        # state and ground-truth topics): the model's kernel on the same values, here in
+        # a tight loop; their wire values in one vectorised call
+        poses = [self._model.end_effector_pose(q) for q in chain(q_m, q_t)]
+        positions = np.array([pose[0] for pose in poses]).reshape(2 * n, 3)
+        ee_wire = wire_blocks.ee_pose_wire_block(
+            positions, np.array([pose[1] for pose in poses]).reshape(2 * n, 3, 3))
         odom_t = np.array([convert.odometry_wire(q[:6], w[:6]) for q, w in zip(q_t, w_t,
                                                                                 strict=True)])
-        return stamps, [
+        return RecordedBlock(stamps, [
             enc.clock_block(stamps),
             enc.odometry_wire_block(stamps, rows[:, c['odom_m']]),
             enc.joints_block(stamps, q_m[:, 6:], w_m[:, 6:]),
-            enc.ee_pose_block(stamps, p_m, r_m),
+            enc.ee_pose_wire_block(stamps, ee_wire[:n]),
             enc.odometry_wire_block(stamps, odom_t.reshape(n, 13)),
             enc.joints_block(stamps, q_t[:, 6:], w_t[:, 6:]),
-            enc.ee_pose_block(stamps, rows[:, c['p_t']], rows[:, c['r_t']].reshape(n, 3, 3)),
+            enc.ee_pose_wire_block(stamps, ee_wire[n:]),
             enc.actuators_block(stamps, rows[:, c['applied']]),
             enc.actuators_block(stamps, rows[:, c['command']]),
             # the allocator node publishes the demand with the command's stamp
@@ -197,4 +211,4 @@ class StepRecorder:
             enc.setpoint_block(stamps, rows[:, c['sp_q']], rows[:, c['sp_qd']],
                                rows[:, c['sp_qdd']]),
             enc.wrench_block(stamps, rows[:, c['wrench']]),
-        ]
+        ], positions[n:])

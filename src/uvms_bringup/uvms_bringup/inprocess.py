@@ -103,6 +103,18 @@ def _exact_path(plan: Any) -> Any:
         plan.config.model_config))
 
 
+def _write_block(frame: Any, recorder: Any, ee: np.ndarray, written: int) -> int:
+    """Encode and write the recorder's block, log its true end-effector positions.
+
+    Returns the periods written so far (``written`` plus the block's).
+    """
+    block = recorder.take()
+    frame.write_block(block.stamps_ns, block.payloads)
+    n = len(block.stamps_ns)
+    ee[written:written + n] = block.ee_true
+    return written + n
+
+
 def run_in_process(
     run_dir: Path,
     params: Mapping[str, Mapping[str, Any]],
@@ -150,6 +162,7 @@ def run_in_process(
     ee = np.empty((steps, 3))
     plant, allocator, model = setup.plant, setup.allocator, setup.plant_model
     dt = 1.0 / rate
+    written = 0  # periods whose block is written (ee logged)
     timer = StageTimer()
     wall0 = time.monotonic()  # the loop only, as the graph's wall time starts at t = 0
     timer.restart()
@@ -183,16 +196,16 @@ def run_in_process(
             # 4. the allocator's command for t_k (on the wire: float64, unchanged)
             out = allocator.step(t, q_in, w_in)
             timer.lap('allocator')
-            pose_t = model.end_effector_pose(q_t)
-            ee[k] = pose_t[0]
             if frame is not None and recorder is not None:
-                full = recorder.record(stamp_ns, odom_m, q_m, w_m, q_t, w_t, pose_t,
+                # the end-effector poses (bag and ee log) are computed with the block
+                full = recorder.record(stamp_ns, odom_m, q_m, w_m, q_t, w_t,
                                        plant.applied_efforts(), out)
                 timer.lap('conversions')
                 if full:  # the block's messages: encoded and written at once
-                    frame.write_block(*recorder.take())
+                    written = _write_block(frame, recorder, ee, written)
                     timer.lap('bag')
             else:
+                ee[k] = model.end_effector_pose(q_t)[0]
                 timer.lap('conversions')
             if progress is not None and k % 50 == 0:
                 progress(t, end)
@@ -205,7 +218,7 @@ def run_in_process(
         # the final pause (the recorder closes its bag afterwards); the close is timed
         # on its own (rosbags writes the summary and metadata.yaml: 0.1-0.3 s).
         if frame is not None and recorder is not None and recorder.pending:
-            frame.write_block(*recorder.take())  # the last, partial block
+            written = _write_block(frame, recorder, ee, written)  # the last, partial one
             timer.lap('bag')
         wall = time.monotonic() - wall0
         close_s = 0.0

@@ -113,6 +113,11 @@ class StreamEncoders:
         return self._pose.pack_block(stamps_ns,
                                      wire_blocks.ee_pose_wire_block(positions, rotations))
 
+    def ee_pose_wire_block(self, stamps_ns: IntArray, wire: FloatArray) -> ByteRows:
+        """:meth:`ee_pose` of N rows of the 7 wire values of
+        :func:`uvms_msgs_py.wire_blocks.ee_pose_wire_block`."""
+        return self._pose.pack_block(stamps_ns, wire)
+
     def actuators_block(self, stamps_ns: IntArray, efforts: FloatArray) -> ByteRows:
         """:meth:`actuators` of N rows of actuator efforts."""
         return self._act.pack_block(stamps_ns, efforts)
