@@ -8,8 +8,8 @@ in transport.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from itertools import chain
 from dataclasses import dataclass
+from itertools import chain
 from typing import Any
 
 import numpy as np

@@ -114,8 +114,7 @@ class StreamEncoders:
                                      wire_blocks.ee_pose_wire_block(positions, rotations))
 
     def ee_pose_wire_block(self, stamps_ns: IntArray, wire: FloatArray) -> ByteRows:
-        """:meth:`ee_pose` of N rows of the 7 wire values of
-        :func:`uvms_msgs_py.wire_blocks.ee_pose_wire_block`."""
+        """:meth:`ee_pose` of N rows of 7 wire values (``wire_blocks.ee_pose_wire_block``)."""
         return self._pose.pack_block(stamps_ns, wire)
 
     def actuators_block(self, stamps_ns: IntArray, efforts: FloatArray) -> ByteRows:
