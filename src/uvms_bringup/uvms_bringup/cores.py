@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from uvms_msgs_py import convert, names, wire_blocks
+from uvms_msgs_py import cdr, names, wire_blocks
 from uvms_msgs_py.streams import StreamEncoders
 
 
@@ -106,10 +106,11 @@ class StepRecorder:
     bit the per-message encoder of period ``k`` (test/unit/test_stream_blocks.py), so the
     twin's bag equals the graph's by construction (graph = in-process in
     test/harness/test_harness_graph.py). The vehicle's true odometry (a quaternion from
-    Euler angles: ``sin``/``cos``) is converted by the scalar ``convert.odometry_wire``
-    row by row in :meth:`take`, and so is the measured state's end-effector pose (the
-    model's kernel, as the simulator node computes it); the measured odometry is the
-    loop's own wire values (the allocator's input).
+    Euler angles) takes ``math.sin``/``math.cos`` row by row and the rest vectorised
+    (:func:`uvms_msgs_py.wire_blocks.odometry_wire_block`, = ``convert.odometry_wire``
+    bit for bit); the end-effector poses of
+    both states are the model's kernel a state, in :meth:`take`; the measured
+    odometry is the loop's own wire values (the allocator's input).
 
     Parameters
     ----------
@@ -184,24 +185,24 @@ class StepRecorder:
         """
         n, self._k = self._k, 0
         rows, c, enc = self._rows[:n], self._cols, self._enc
-        stamps = self._stamps[:n].copy()
+        stamps = cdr.StampBlock(self._stamps[:n])  # checked and converted once
         q_t, w_t = rows[:, c['q_t']], rows[:, c['w_t']]
         q_m, w_m = rows[:, c['q_m']], rows[:, c['w_m']]
         # the end-effector poses of the measured and the true states (the simulator's
-        # state and ground-truth topics): the model's kernel on the same values, here in
-        # a tight loop; their wire values in one vectorised call
-        poses = [self._model.end_effector_pose(q) for q in chain(q_m, q_t)]
-        positions = np.array([pose[0] for pose in poses]).reshape(2 * n, 3)
+        # state and ground-truth topics): the model's kernel on the same values
+        # (link_poses, whose last frame end_effector_pose copies), in a tight loop;
+        # their wire values in one vectorised call
+        poses = [self._model.link_poses(q) for q in chain(q_m, q_t)]
+        positions = np.array([pose[0][-1] for pose in poses]).reshape(2 * n, 3)
         ee_wire = wire_blocks.ee_pose_wire_block(
-            positions, np.array([pose[1] for pose in poses]).reshape(2 * n, 3, 3))
-        odom_t = np.array([convert.odometry_wire(q[:6], w[:6]) for q, w in zip(q_t, w_t,
-                                                                                strict=True)])
-        return RecordedBlock(stamps, [
+            positions, np.array([pose[1][-1] for pose in poses]).reshape(2 * n, 3, 3))
+        odom_t = wire_blocks.odometry_wire_block(q_t[:, :6], w_t[:, :6])
+        return RecordedBlock(stamps.ns, [
             enc.clock_block(stamps),
             enc.odometry_wire_block(stamps, rows[:, c['odom_m']]),
             enc.joints_block(stamps, q_m[:, 6:], w_m[:, 6:]),
             enc.ee_pose_wire_block(stamps, ee_wire[:n]),
-            enc.odometry_wire_block(stamps, odom_t.reshape(n, 13)),
+            enc.odometry_wire_block(stamps, odom_t),
             enc.joints_block(stamps, q_t[:, 6:], w_t[:, 6:]),
             enc.ee_pose_wire_block(stamps, ee_wire[n:]),
             enc.actuators_block(stamps, rows[:, c['applied']]),

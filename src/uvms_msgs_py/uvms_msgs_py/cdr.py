@@ -123,6 +123,33 @@ class CdrLayout:
         return Encoder(runs, tuple(self._sizes), tuple(self._kinds))
 
 
+class StampBlock:
+    """N stamps (ns) and their ``builtin_interfaces/Time`` CDR, checked and converted once.
+
+    ``ns`` (N,) int64 (a read-only copy), ``time`` (N, 8) ``uint8``: ``int32 sec``,
+    ``uint32 nanosec`` little endian, as :func:`stamp_bytes` of each stamp. Stamps must
+    be >= 0 with seconds within ``int32`` (``ValueError`` otherwise).
+    """
+
+    def __init__(self, stamps_ns: NDArray[np.int64] | Sequence[int]) -> None:
+        stamps = np.asarray(stamps_ns)
+        if stamps.ndim != 1 or stamps.dtype.kind not in 'iu':
+            raise ValueError(f'stamps_ns must be a 1-d integer array, got {stamps.dtype} '
+                             f'{stamps.shape}')
+        self.ns = stamps.astype(np.int64)  # a copy
+        self.ns.setflags(write=False)
+        sec, nsec = np.divmod(self.ns, _NS)
+        if len(sec) and (sec.min() < 0 or sec.max() > 2**31 - 1):
+            raise ValueError('stamps must be >= 0 ns with seconds within int32')
+        time = np.empty(len(sec), dtype=_TIME_DTYPE)
+        time['sec'], time['nanosec'] = sec, nsec
+        self.time = time.view(np.uint8).reshape(len(sec), 8)
+        self.time.setflags(write=False)
+
+    def __len__(self) -> int:
+        return len(self.ns)
+
+
 class Encoder:
     """Joins constant runs and slot values into the CDR bytes of one message.
 
@@ -190,11 +217,12 @@ class Encoder:
             raise ValueError(f'{self.n_values} float64 values expected, got {len(values)}')
         return st.pack(*pick((sec, nsec, *values, *self._runs)))
 
-    def pack_block(self, stamps_ns: NDArray[np.int64] | Sequence[int],
+    def pack_block(self, stamps_ns: StampBlock | NDArray[np.int64] | Sequence[int],
                    values: NDArray[np.float64]) -> NDArray[np.uint8]:
         """Return ``N`` messages at once: row ``k`` is ``pack(stamps_ns[k], values[k])``.
 
-        ``stamps_ns`` (N,) stamps (ns, >= 0, seconds within ``int32``), ``values``
+        ``stamps_ns`` (N,) stamps (ns, >= 0, seconds within ``int32``; or their
+        :class:`StampBlock`, converted once for all streams of a block), ``values``
         (N, :attr:`n_values`) the float64 slot values. The template (the constant runs,
         zeroed slots) is copied into every row and each slot's bytes are copied into
         their columns: the same bytes as :meth:`pack`, byte for byte (IEEE float64 bits
@@ -203,27 +231,19 @@ class Encoder:
         """
         if self._struct is None:
             raise ValueError('pack_block needs a layout of a stamp followed by float64 slots')
-        stamps = np.asarray(stamps_ns)
-        if stamps.ndim != 1 or stamps.dtype.kind not in 'iu':
-            raise ValueError(f'stamps_ns must be a 1-d integer array, got {stamps.dtype} '
-                             f'{stamps.shape}')
-        n = len(stamps)
+        block = stamps_ns if isinstance(stamps_ns, StampBlock) else StampBlock(stamps_ns)
+        n = len(block.ns)
         vals = np.ascontiguousarray(values, dtype=_F8)
         if vals.shape != (n, self.n_values):
             raise ValueError(f'values must have shape ({n}, {self.n_values}), got {vals.shape}')
-        sec, nsec = np.divmod(stamps.astype(np.int64), _NS)
-        if n and (sec.min() < 0 or sec.max() > 2**31 - 1):
-            raise ValueError('stamps must be >= 0 ns with seconds within int32')
         if self._template is None:
             self._template = np.frombuffer(b''.join(
                 part if i % 2 == 0 else bytes(self.sizes[i // 2])
                 for i, part in enumerate(self._parts)), dtype=np.uint8)
         out = np.empty((n, self.size), dtype=np.uint8)
         out[:] = self._template
-        time = np.empty(n, dtype=_TIME_DTYPE)
-        time['sec'], time['nanosec'] = sec, nsec
         offsets = self._offsets
-        out[:, offsets[0]:offsets[0] + 8] = time.view(np.uint8).reshape(n, 8)
+        out[:, offsets[0]:offsets[0] + 8] = block.time
         raw = vals.view(np.uint8).reshape(n, 8 * self.n_values)
         col = 0
         for off, size in zip(offsets[1:], self.sizes[1:], strict=True):

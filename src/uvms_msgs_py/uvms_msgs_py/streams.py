@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from uvms_msgs_py import cdr, convert, frames, wire_blocks
 
 FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+IntArray = NDArray[np.int64] | cdr.StampBlock  # the stamps (ns) of a block
 ByteRows = NDArray[np.uint8]
 
 
