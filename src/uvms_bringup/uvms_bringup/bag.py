@@ -541,6 +541,7 @@ class FrameWriter:
         self._chunk: Any = None  # the chunk whose message-index lists are cached
         self._index: list[list[tuple[int, int]]] = []
         self._pending = 0  # frames written whose counts are not yet added (_settle)
+        self._heads: Any = None  # write_block: a frame's bytes with only the record heads
 
     def _settle(self) -> None:
         """Add the frames written since the last call to the bag's and rosbags' counts."""
@@ -557,6 +558,7 @@ class FrameWriter:
     def _layout(self, sizes: tuple[int, ...]) -> None:
         """Record headers (opcode, length, channel, sequence 0) and offsets of ``sizes``."""
         self._sizes = sizes
+        self._heads = None
         self._parts = [b''] * (3 * len(sizes))
         self._parts[0::3] = [_RECORD_HEAD.pack(0x05, 22 + n, conn.id, 0)
                              for conn, n in zip(self._conns, sizes, strict=True)]
@@ -655,13 +657,19 @@ class FrameWriter:
         if storage.chunk.bio.tell():  # the messages written before: their own chunk
             _close_chunk(storage)
         frame = self._length
+        if self._heads is None or len(self._heads) != frame:  # the record heads, zero rest
+            heads = np.zeros(frame, dtype=np.uint8)
+            for head, rel in zip(self._parts[0::3], self._rel, strict=True):
+                heads[rel:rel + 15] = np.frombuffer(head, dtype=np.uint8)
+            self._heads = heads
         block = np.empty((n, frame), dtype=np.uint8)
+        block[:] = self._heads
         stamp_pairs = np.repeat(stamps.astype('<u8'), 2).view(np.uint8).reshape(n, 16)
-        for head, rel, p in zip(self._parts[0::3], self._rel, rows, strict=True):
-            block[:, rel:rel + 15] = np.frombuffer(head, dtype=np.uint8)
+        for rel, p in zip(self._rel, rows, strict=True):
             block[:, rel + 15:rel + 31] = stamp_pairs
             block[:, rel + 31:rel + 31 + p.shape[1]] = p
-        per_chunk = max(1, 2**20 // frame)
+        per_chunk = max(1, 2**20 // frame)  # frames a chunk of <= 1 MiB holds
+        per_chunk = -(-n // -(-n // per_chunk))  # the block split into equal chunks
         for a in range(0, n, per_chunk):
             b = min(a + per_chunk, n)
             entries = np.empty((b - a, 2), dtype='<u8')  # (log time, offset) per message

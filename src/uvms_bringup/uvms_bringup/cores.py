@@ -100,7 +100,8 @@ class StepRecorder:
     """The bag messages of the control periods (the graph's topics), a block at a time.
 
     Each period :meth:`record` copies the period's numbers into one row of a
-    preallocated block (a copy: nothing the cores hand out is kept by reference);
+    preallocated block (a copy: no array the cores hand out is kept by reference; the
+    measured odometry's wire values are an immutable tuple, kept as it is);
     :meth:`take` encodes the block's rows at once into the bytes the nodes publish:
     :class:`uvms_msgs_py.streams.StreamEncoders`' ``*_block`` methods, row ``k`` bit for
     bit the per-message encoder of period ``k`` (test/unit/test_stream_blocks.py), so the
@@ -137,7 +138,7 @@ class StepRecorder:
             names.WRENCH_TOPIC))
         dof, p, nc = 6 + cores.n_joints, len(cores.actuator_names), len(coordinates)
         # columns of a row, in record() order
-        widths = (('odom_m', 13), ('q_m', dof), ('w_m', dof), ('q_t', dof), ('w_t', dof),
+        widths = (('q_m', dof), ('w_m', dof), ('q_t', dof), ('w_t', dof),
                   ('applied', p), ('command', p), ('demand', p),
                   ('sp_q', nc), ('sp_qd', nc), ('sp_qdd', nc), ('wrench', 6))
         self._model = cores.plant_model
@@ -148,6 +149,7 @@ class StepRecorder:
             pos += width
         self._rows = np.empty((block_periods, pos))
         self._stamps = np.empty(block_periods, dtype=np.int64)
+        self._odom_m: list[Sequence[float]] = []  # the wire tuples (immutable floats)
         self._k = 0
 
     @property
@@ -160,7 +162,7 @@ class StepRecorder:
                out: Any) -> bool:
         """Copy one period's values into the block; return whether the block is full.
 
-        ``odom_m`` are the measured state's 13 odometry wire values
+        ``odom_m`` is the tuple of the measured state's 13 odometry wire values
         (:func:`uvms_msgs_py.convert.odometry_wire`), ``q_m, w_m`` / ``q_t, w_t`` the
         measured / true coordinates and velocities (their end-effector poses are
         computed in :meth:`take`), ``applied`` the plant's
@@ -171,9 +173,13 @@ class StepRecorder:
         if k == len(self._stamps):
             raise RuntimeError('StepRecorder: the block is full; take() it first')
         sp = out.setpoint
-        np.concatenate((odom_m, q_m, w_m, q_t, w_t, applied, out.command, out.demand,
+        if type(odom_m) is not tuple or len(odom_m) != 13:
+            raise ValueError(f'odom_m: the 13-tuple of convert.odometry_wire expected, '
+                             f'got {type(odom_m).__name__} of {len(odom_m)}')
+        np.concatenate((q_m, w_m, q_t, w_t, applied, out.command, out.demand,
                         sp[0], sp[1], sp[2], out.wrench), out=self._rows[k])
         self._stamps[k] = stamp_ns
+        self._odom_m.append(odom_m)
         self._k = k + 1
         return self._k == len(self._stamps)
 
@@ -197,9 +203,11 @@ class StepRecorder:
         ee_wire = wire_blocks.ee_pose_wire_block(
             positions, np.array([pose[1][-1] for pose in poses]).reshape(2 * n, 3, 3))
         odom_t = wire_blocks.odometry_wire_block(q_t[:, :6], w_t[:, :6])
+        odom_m = np.array(self._odom_m, dtype=np.float64).reshape(n, 13)
+        self._odom_m.clear()
         return RecordedBlock(stamps.ns, [
             enc.clock_block(stamps),
-            enc.odometry_wire_block(stamps, rows[:, c['odom_m']]),
+            enc.odometry_wire_block(stamps, odom_m),
             enc.joints_block(stamps, q_m[:, 6:], w_m[:, 6:]),
             enc.ee_pose_wire_block(stamps, ee_wire[:n]),
             enc.odometry_wire_block(stamps, odom_t),

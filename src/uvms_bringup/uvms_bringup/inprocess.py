@@ -34,6 +34,10 @@ from uvms_msgs_py import convert, names
 
 #: Stages of a control period in :class:`StageTimer` (the loop benchmark's split).
 STAGES = ('plant', 'allocator', 'conversions', 'bag', 'other')
+#: Sim time (s) of a bag block: its periods are encoded, written and flushed together,
+#: so a killed twin loses at most this much of its bag (docs/architecture.md: a block
+#: costs about 0.5 ms besides its periods, so 5 s, about 0.13 s of wall time at 40x).
+BLOCK_S = 5.0
 
 
 class StageTimer:
@@ -154,8 +158,8 @@ def run_in_process(
         writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
         writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
                      _ns(start))
-        # one block = 1 s of sim time: encoded and written (and flushed) together
-        recorder = cores.StepRecorder(setup, block_periods=max(1, round(rate)))
+        # one block = BLOCK_S of sim time: encoded and written (and flushed) together
+        recorder = cores.StepRecorder(setup, block_periods=max(1, round(rate * BLOCK_S)))
         frame = writer.frame(recorder.topics)
     setup_time = time.monotonic() - t_setup
 
@@ -190,8 +194,10 @@ def run_in_process(
             # so this is the allocator node's reading); joint states pass unchanged.
             odom_m = convert.odometry_wire(q_m[:6], w_m[:6])
             eta, nu = convert.odometry_from_wire(odom_m)
-            q_in = np.concatenate([eta, q_m[6:]])
-            w_in = np.concatenate([nu, w_m[6:]])
+            q_in = q_m.copy()  # the joints as measured, the vehicle as read back
+            q_in[:6] = eta
+            w_in = w_m.copy()
+            w_in[:6] = nu
             timer.lap('conversions')
             # 4. the allocator's command for t_k (on the wire: float64, unchanged)
             out = allocator.step(t, q_in, w_in)

@@ -24,6 +24,12 @@ from uvms_msgs_py import frames
 FloatArray = NDArray[np.float64]
 
 
+def _pick(b1: NDArray[np.bool_], b2: NDArray[np.bool_], b3: NDArray[np.bool_],
+          v1: FloatArray, v2: FloatArray, v3: FloatArray, v4: FloatArray) -> FloatArray:
+    """Per row, the value of the first true branch (``v4`` where none is): a selection."""
+    return np.where(b1, v1, np.where(b2, v2, np.where(b3, v3, v4)))
+
+
 def ee_pose_wire_block(positions: FloatArray, rotations: FloatArray) -> FloatArray:
     """Return the (N, 7) wire values of N end-effector poses (``convert.ee_pose_wire``).
 
@@ -65,16 +71,16 @@ def ee_pose_wire_block(positions: FloatArray, rotations: FloatArray) -> FloatArr
         b1 = trace > largest
         b2 = ~b1 & (a00 >= a11) & (a00 >= a22)
         b3 = ~b1 & ~b2 & (a11 >= a22)
-        arg = np.select([b1, b2, b3], [1.0 + trace, 1.0 + a00 - a11 - a22,
-                                       1.0 - a00 + a11 - a22], 1.0 - a00 - a11 + a22)
+        arg = _pick(b1, b2, b3, 1.0 + trace, 1.0 + a00 - a11 - a22,
+                    1.0 - a00 + a11 - a22, 1.0 - a00 - a11 + a22)
         s = 2.0 * np.sqrt(arg)
         quarter = 0.25 * s
         d21, d02, d10 = (a21 - a12) / s, (a02 - a20) / s, (a10 - a01) / s
         s01, s02, s12 = (a01 + a10) / s, (a02 + a20) / s, (a12 + a21) / s
-        x = np.select([b1, b2, b3], [d21, quarter, s01], s02)
-        y = np.select([b1, b2, b3], [d02, s01, quarter], s12)
-        z = np.select([b1, b2, b3], [d10, s02, s12], quarter)
-        w = np.select([b1, b2, b3], [quarter, d21, d02], d10)
+        x = _pick(b1, b2, b3, d21, quarter, s01, s02)
+        y = _pick(b1, b2, b3, d02, s01, quarter, s12)
+        z = _pick(b1, b2, b3, d10, s02, s12, quarter)
+        w = _pick(b1, b2, b3, quarter, d21, d02, d10)
         norm = np.sqrt(x * x + y * y + z * z + w * w)
         norm = np.where(w < 0.0, -norm, norm)
         out[:, 3], out[:, 4], out[:, 5], out[:, 6] = x / norm, y / norm, z / norm, w / norm
