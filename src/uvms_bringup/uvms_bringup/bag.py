@@ -17,7 +17,9 @@ Timestamps: every message is stored with the **sim time of the message** (its
 sim clock at reception). MCAP ``log_time`` and ``publish_time`` are both that stamp.
 
 Crash safety: the writer closes the pending MCAP chunk and flushes the file every
-``flush_period_s`` seconds (wall clock) and whenever the chunk reaches ``chunk_bytes``.
+``flush_period_s`` seconds (wall clock) and whenever the chunk reaches ``chunk_bytes``;
+:meth:`FrameWriter.write_block` (the in-process twin) writes whole chunks and flushes
+after each block.
 A process killed with SIGKILL leaves every closed chunk on disk but no summary and no
 ``metadata.yaml``; :func:`iter_raw`/:func:`bag_info` read such a bag with the ``mcap``
 package's stream reader (up to the last complete record) and :func:`recover_bag`
@@ -541,7 +543,7 @@ class FrameWriter:
         self._chunk: Any = None  # the chunk whose message-index lists are cached
         self._index: list[list[tuple[int, int]]] = []
         self._pending = 0  # frames written whose counts are not yet added (_settle)
-        self._heads: Any = None  # write_block: a frame's bytes with only the record heads
+        self._heads: Any = None  # write_block's buffer of frames (record heads in place)
 
     def _settle(self) -> None:
         """Add the frames written since the last call to the bag's and rosbags' counts."""
@@ -657,13 +659,15 @@ class FrameWriter:
         if storage.chunk.bio.tell():  # the messages written before: their own chunk
             _close_chunk(storage)
         frame = self._length
-        if self._heads is None or len(self._heads) != frame:  # the record heads, zero rest
+        # the frames' buffer, kept from block to block (the file write copies it out):
+        # its constant record heads are written once, the stamps and payloads each time
+        if self._heads is None or len(self._heads) < n:
             heads = np.zeros(frame, dtype=np.uint8)
             for head, rel in zip(self._parts[0::3], self._rel, strict=True):
                 heads[rel:rel + 15] = np.frombuffer(head, dtype=np.uint8)
-            self._heads = heads
-        block = np.empty((n, frame), dtype=np.uint8)
-        block[:] = self._heads
+            self._heads = np.empty((n, frame), dtype=np.uint8)
+            self._heads[:] = heads
+        block = self._heads[:n]
         stamp_pairs = np.repeat(stamps.astype('<u8'), 2).view(np.uint8).reshape(n, 16)
         for rel, p in zip(self._rel, rows, strict=True):
             block[:, rel + 15:rel + 31] = stamp_pairs

@@ -7,13 +7,14 @@ oracle of the graph run: same scenario and seed, same ground truth (tested to 1e
 and the same canonical CDR on the command and ground-truth topics (tested).
 It writes the same bag layout as the recorder (the contract topics the loop produces).
 
-Speed: no message objects in the loop. The values go through the conversions'
-wire-value functions (``convert.odometry_wire`` and friends, which the nodes'
-``*_to_msg`` use too) and, for the bag, into pre-built CDR layouts
-(:mod:`uvms_msgs_py.cdr`, :class:`uvms_bringup.cores.StepRecorder`: one ``struct`` call
-a message) written as one frame a period (:meth:`uvms_bringup.bag.BagWriter.frame`: one
-chunk write); the round trip the allocator's input takes on the wire (odometry ENU/FLU
-and back) is computed without the message, which holds float64 values exactly.
+Speed: no message objects in the loop. The allocator's input takes the odometry round
+trip on the wire values (``convert.odometry_wire`` / ``odometry_from_wire``, which the
+nodes use too; the message holds float64 values exactly). For the bag a period only
+copies its numbers into a row of :class:`uvms_bringup.cores.StepRecorder`'s block; every
+:data:`BLOCK_S` of sim time the block is encoded at once into the bytes the nodes publish
+(``StreamEncoders.*_block``, bit for bit the per-message encoders) and written as whole
+MCAP chunks (:meth:`uvms_bringup.bag.FrameWriter.write_block`), then flushed: a killed
+run leaves its bag readable up to the last block.
 :class:`StageTimer` splits each period's cost (``run.json``, ``stage_us_per_period``;
 ``benchmarks/bench_loop.py``; ``docs/architecture.md``, "The in-process twin's control
 period").
