@@ -7,13 +7,14 @@ oracle of the graph run: same scenario and seed, same ground truth (tested to 1e
 and the same canonical CDR on the command and ground-truth topics (tested).
 It writes the same bag layout as the recorder (the contract topics the loop produces).
 
-Speed: no message objects in the loop. The values go through the conversions'
-wire-value functions (``convert.odometry_wire`` and friends, which the nodes'
-``*_to_msg`` use too) and, for the bag, into pre-built CDR layouts
-(:mod:`uvms_msgs_py.cdr`, :class:`uvms_bringup.cores.StepRecorder`: one ``struct`` call
-a message) written as one frame a period (:meth:`uvms_bringup.bag.BagWriter.frame`: one
-chunk write); the round trip the allocator's input takes on the wire (odometry ENU/FLU
-and back) is computed without the message, which holds float64 values exactly.
+Speed: no message objects in the loop. The allocator's input takes the odometry round
+trip on the wire values (``convert.odometry_wire`` / ``odometry_from_wire``, which the
+nodes use too; the message holds float64 values exactly). For the bag a period only
+copies its numbers into a row of :class:`uvms_bringup.cores.StepRecorder`'s block; every
+:data:`BLOCK_S` of sim time the block is encoded at once into the bytes the nodes publish
+(``StreamEncoders.*_block``, bit for bit the per-message encoders) and written as whole
+MCAP chunks (:meth:`uvms_bringup.bag.FrameWriter.write_block`), then flushed: a killed
+run leaves its bag readable up to the last block.
 :class:`StageTimer` splits each period's cost (``run.json``, ``stage_us_per_period``;
 ``benchmarks/bench_loop.py``; ``docs/architecture.md``, "The in-process twin's control
 period").
@@ -34,6 +35,10 @@ from uvms_msgs_py import convert, names
 
 #: Stages of a control period in :class:`StageTimer` (the loop benchmark's split).
 STAGES = ('plant', 'allocator', 'conversions', 'bag', 'other')
+#: Sim time (s) of a bag block: its periods are encoded, written and flushed together,
+#: so a killed twin loses at most this much of its bag (docs/architecture.md: a block
+#: costs about 0.5 ms besides its periods, so 5 s, about 0.13 s of wall time at 40x).
+BLOCK_S = 5.0
 
 
 class StageTimer:
@@ -103,6 +108,18 @@ def _exact_path(plan: Any) -> Any:
         plan.config.model_config))
 
 
+def _write_block(frame: Any, recorder: Any, ee: np.ndarray, written: int) -> int:
+    """Encode and write the recorder's block, log its true end-effector positions.
+
+    Returns the periods written so far (``written`` plus the block's).
+    """
+    block = recorder.take()
+    frame.write_block(block.stamps_ns, block.payloads)
+    n = len(block.stamps_ns)
+    ee[written:written + n] = block.ee_true
+    return written + n
+
+
 def run_in_process(
     run_dir: Path,
     params: Mapping[str, Mapping[str, Any]],
@@ -142,13 +159,15 @@ def run_in_process(
         writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
         writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
                      _ns(start))
-        recorder = cores.StepRecorder(setup)
+        # one block = BLOCK_S of sim time: encoded and written (and flushed) together
+        recorder = cores.StepRecorder(setup, block_periods=max(1, round(rate * BLOCK_S)))
         frame = writer.frame(recorder.topics)
     setup_time = time.monotonic() - t_setup
 
     ee = np.empty((steps, 3))
     plant, allocator, model = setup.plant, setup.allocator, setup.plant_model
     dt = 1.0 / rate
+    written = 0  # periods whose block is written (ee logged)
     timer = StageTimer()
     wall0 = time.monotonic()  # the loop only, as the graph's wall time starts at t = 0
     timer.restart()
@@ -176,22 +195,24 @@ def run_in_process(
             # so this is the allocator node's reading); joint states pass unchanged.
             odom_m = convert.odometry_wire(q_m[:6], w_m[:6])
             eta, nu = convert.odometry_from_wire(odom_m)
-            q_in = np.concatenate([eta, q_m[6:]])
-            w_in = np.concatenate([nu, w_m[6:]])
+            q_in = q_m.copy()  # the joints as measured, the vehicle as read back
+            q_in[:6] = eta
+            w_in = w_m.copy()
+            w_in[:6] = nu
             timer.lap('conversions')
             # 4. the allocator's command for t_k (on the wire: float64, unchanged)
             out = allocator.step(t, q_in, w_in)
             timer.lap('allocator')
-            pose_t = model.end_effector_pose(q_t)
-            ee[k] = pose_t[0]
             if frame is not None and recorder is not None:
-                payloads = recorder.payloads(stamp_ns, odom_m, q_m, w_m,
-                                             model.end_effector_pose(q_m), q_t, w_t, pose_t,
-                                             plant.applied_efforts(), out)
+                # the end-effector poses (bag and ee log) are computed with the block
+                full = recorder.record(stamp_ns, odom_m, q_m, w_m, q_t, w_t,
+                                       plant.applied_efforts(), out)
                 timer.lap('conversions')
-                frame.write(stamp_ns, payloads)
-                timer.lap('bag')
+                if full:  # the block's messages: encoded and written at once
+                    written = _write_block(frame, recorder, ee, written)
+                    timer.lap('bag')
             else:
+                ee[k] = model.end_effector_pose(q_t)[0]
                 timer.lap('conversions')
             if progress is not None and k % 50 == 0:
                 progress(t, end)
@@ -203,6 +224,9 @@ def run_in_process(
         # The loop's wall time ends with its last message written, as the graph's ends at
         # the final pause (the recorder closes its bag afterwards); the close is timed
         # on its own (rosbags writes the summary and metadata.yaml: 0.1-0.3 s).
+        if frame is not None and recorder is not None and recorder.pending:
+            written = _write_block(frame, recorder, ee, written)  # the last, partial one
+            timer.lap('bag')
         wall = time.monotonic() - wall0
         close_s = 0.0
         if writer is not None:
