@@ -75,11 +75,13 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
 	    echo "   file list changed (or first build): clean build"; rm -rf build install; fi
 	$(COLCON_BUILD)
 	@echo "== compiling the model, planner and allocator kernels into numba's cache (about 2 minutes after a kernel change)"
-	@# numba keys a cache on its own source file only, and the allocator's and planner's
-	@# kernels compile the model's into theirs: a newer model kernel file drops their caches.
+	@# numba keys a cache on its own source file only, and the allocator's, the planner's and
+	@# the model's batch kernels compile the model's into theirs: a newer model kernel file
+	@# drops their caches.
 	@model_kernels="$$(ls install/uvms_model/lib/python*/site-packages/uvms_model/kernels.py)"; \
 	  find install/uvms_allocator install/uvms_planner \( -name '*.nbi' -o -name '*.nbc' \) \
-	    ! -newer "$$model_kernels" -delete
+	    ! -newer "$$model_kernels" -delete; \
+	  find install/uvms_model -name 'batch_kernels*.nb[ic]' ! -newer "$$model_kernels" -delete
 	@# two processes, one per core: the allocator's kernels beside the model's and then the
 	@# planner's (the allocator's step calls the model's evaluate; a lost cache-index entry
 	@# of a concurrent write costs a recompile later, never a wrong result)
@@ -90,7 +92,8 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
 	  $(IN_INSTALL) $(VPY) -c 'from uvms_model import UvmsModel; \
 	    from uvms_msgs_py.paths import model_config_path; \
 	    model = UvmsModel.from_yaml(model_config_path()); model.warm_up(); \
-	    import uvms_planner; uvms_planner.warm_up(model)'; \
+	    import uvms_planner; uvms_planner.warm_up(model); \
+	    from uvms_bringup import wire_kernels; wire_kernels.warm_up(model.dof)'; \
 	  wait $$alloc
 	touch $@
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -195,13 +194,10 @@ class StepRecorder:
         q_t, w_t = rows[:, c['q_t']], rows[:, c['w_t']]
         q_m, w_m = rows[:, c['q_m']], rows[:, c['w_m']]
         # the end-effector poses of the measured and the true states (the simulator's
-        # state and ground-truth topics): the model's kernel on the same values
-        # (link_poses, whose last frame end_effector_pose copies), in a tight loop;
-        # their wire values in one vectorised call
-        poses = [self._model.link_poses(q) for q in chain(q_m, q_t)]
-        positions = np.array([pose[0][-1] for pose in poses]).reshape(2 * n, 3)
-        ee_wire = wire_blocks.ee_pose_wire_block(
-            positions, np.array([pose[1][-1] for pose in poses]).reshape(2 * n, 3, 3))
+        # state and ground-truth topics): one compiled call over the block, bit for bit
+        # end_effector_pose of each row; their wire values in one vectorised call
+        positions, rotations = self._model.end_effector_poses(np.concatenate((q_m, q_t)))
+        ee_wire = wire_blocks.ee_pose_wire_block(positions, rotations)
         odom_t = wire_blocks.odometry_wire_block(q_t[:, :6], w_t[:, :6])
         odom_m = np.array(self._odom_m, dtype=np.float64).reshape(n, 13)
         self._odom_m.clear()

@@ -134,7 +134,7 @@ def run_in_process(
     Parameters are those of :func:`uvms_bringup.harness.run_graph`: ``params`` holds the
     ``ros__parameters`` of each node (the same dicts the graph's params files hold).
     """
-    from uvms_bringup import cores
+    from uvms_bringup import cores, wire_kernels
 
     t_setup = time.monotonic()
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -165,6 +165,7 @@ def run_in_process(
     setup_time = time.monotonic() - t_setup
 
     ee = np.empty((steps, 3))
+    wire = np.empty(convert.ODOMETRY_WIRE_SIZE)  # the measured odometry's wire values
     plant, allocator, model = setup.plant, setup.allocator, setup.plant_model
     dt = 1.0 / rate
     written = 0  # periods whose block is written (ee logged)
@@ -193,12 +194,11 @@ def run_in_process(
             timer.lap('plant')
             # Odometry on the wire and back (float64 fields hold the wire values exactly,
             # so this is the allocator node's reading); joint states pass unchanged.
-            odom_m = convert.odometry_wire(q_m[:6], w_m[:6])
-            eta, nu = convert.odometry_from_wire(odom_m)
-            q_in = q_m.copy()  # the joints as measured, the vehicle as read back
-            q_in[:6] = eta
-            w_in = w_m.copy()
-            w_in[:6] = nu
+            # (wire_kernels: convert.odometry_wire and odometry_from_wire compiled, bit
+            # for bit; the joints as measured, the vehicle as read back)
+            q_in, w_in = np.empty_like(q_m), np.empty_like(w_m)
+            wire_kernels.odometry_round_trip(q_m, w_m, wire, q_in, w_in)
+            odom_m = tuple(wire.tolist())
             timer.lap('conversions')
             # 4. the allocator's command for t_k (on the wire: float64, unchanged)
             out = allocator.step(t, q_in, w_in)

@@ -228,6 +228,19 @@ class UvmsModel:
         pos, rot = self.link_poses(q)
         return pos[-1].copy(), rot[-1].copy()
 
+    def end_effector_poses(self, q_rows: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """End-effector positions ``(N, 3)`` (m) and rotations ``(N, 3, 3)`` of ``N`` states.
+
+        Row ``i`` is :meth:`end_effector_pose` of ``q_rows[i]`` bit for bit, in one
+        compiled call (the in-process twin's block of periods).
+        """
+        from uvms_model import batch_kernels
+
+        rows = np.ascontiguousarray(q_rows, dtype=np.float64)
+        if rows.ndim != 2 or rows.shape[1] != self.dof:
+            raise ValueError(f"q_rows: shape (N, {self.dof}) expected, got {rows.shape}")
+        return batch_kernels.end_effector_poses(rows, self._tree, self._axes, self._ee)
+
     def task_coordinates(self, q: ArrayLike) -> FloatArray:
         """Task-space coordinates ``x = [p_ee; roll, pitch, yaw of the end effector]``."""
         pos, rot = self.end_effector_pose(q)
@@ -506,6 +519,7 @@ class UvmsModel:
         self.control_terms(q, w)
         self.end_effector_kinematics(q, w)
         self.link_poses(q)
+        self.end_effector_poses(q[None, :])
         self.mass_matrix(q)
         self.bias(q, w)
         self.velocity_transform_dot(q, w)

@@ -1,0 +1,99 @@
+"""The in-process twin's vehicle-odometry round trip, compiled (numba).
+
+Every control period the twin gives the allocator what the allocator node reads from the
+simulator's ``nav_msgs/Odometry``: ``convert.odometry_from_wire(convert.odometry_wire(
+eta, nu))`` (NED/FRD -> ENU/FLU wire values -> NED/FRD). In Python those two calls cost
+about 17 us of the twin's 200 us budget a period (issue 17); this kernel does the same
+operations in the same order on the same libm functions (``sin``, ``cos``, ``atan2``,
+``asin``; ``sqrt`` is correctly rounded), without fast-math, so its values are those of
+the Python functions bit for bit: tested against them on random and special values
+(``test/bringup/test_wire_kernels.py``). :mod:`uvms_msgs_py.frames` stays the one
+definition of the conversion; this is its compiled mirror for the twin's loop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from uvms_msgs_py.frames import Q_ENU_NED, Q_FLU_FRD
+
+_jit = numba.njit(cache=True, nogil=True)  # strict IEEE: no fast-math, no FMA contraction
+
+_AX, _AY, _AZ, _AW = Q_ENU_NED
+_BX, _BY, _BZ, _BW = Q_FLU_FRD
+
+
+@_jit
+def _multiply(ax: float, ay: float, az: float, aw: float, bx: float, by: float, bz: float,
+              bw: float) -> tuple[float, float, float, float]:
+    """``frames.quaternion_multiply`` (Hamilton product, ``(x, y, z, w)``)."""
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
+@_jit
+def _fixed_frames(x: float, y: float, z: float, w: float
+                  ) -> tuple[float, float, float, float]:
+    """``Q_ENU_NED * q * Q_FLU_FRD`` (``frames.pose_values_*``: the same in both ways)."""
+    ax, ay, az, aw = _multiply(_AX, _AY, _AZ, _AW, x, y, z, w)
+    return _multiply(ax, ay, az, aw, _BX, _BY, _BZ, _BW)
+
+
+@_jit
+def _canonical(x: float, y: float, z: float, w: float) -> tuple[float, float, float, float]:
+    """``frames._canonical``: unit norm, ``w >= 0``."""
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not math.isfinite(norm) or norm < 1e-12:
+        raise ValueError('q_xyzw must be a non-zero finite quaternion')
+    k = (-1.0 if w < 0.0 else 1.0) / norm
+    return x * k, y * k, z * k, w * k
+
+
+@_jit
+def odometry_round_trip(q: np.ndarray, w: np.ndarray, wire: np.ndarray, q_in: np.ndarray,
+                        w_in: np.ndarray) -> None:
+    """Write the odometry wire values of ``(q, w)`` and what a node reads back from them.
+
+    ``wire`` (13,) receives ``convert.odometry_wire(q[:6], w[:6])``; ``q_in``, ``w_in``
+    (``6 + n``) receive ``q``, ``w`` with the vehicle part replaced by
+    ``convert.odometry_from_wire(wire)`` (the joints pass unchanged, as on the wire).
+    """
+    # odometry_wire: frames.pose_values_ned_to_enu and the FRD -> FLU negations
+    hr, hp, hy = 0.5 * q[3], 0.5 * q[4], 0.5 * q[5]
+    cr, sr = math.cos(hr), math.sin(hr)
+    cp, sp = math.cos(hp), math.sin(hp)
+    cy, sy = math.cos(hy), math.sin(hy)
+    ex, ey, ez, ew = _fixed_frames(sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                                   cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+    qx, qy, qz, qw = _canonical(ex, ey, ez, ew)
+    wire[0], wire[1], wire[2] = q[1], q[0], -q[2]
+    wire[3], wire[4], wire[5], wire[6] = qx, qy, qz, qw
+    wire[7], wire[8], wire[9] = w[0], -w[1], -w[2]
+    wire[10], wire[11], wire[12] = w[3], -w[4], -w[5]
+    # odometry_from_wire: frames.pose_values_enu_to_ned and the FLU -> FRD negations
+    ux, uy, uz, uw = _canonical(qx, qy, qz, qw)
+    nx, ny, nz, nw = _fixed_frames(ux, uy, uz, uw)
+    x, y, z, v = _canonical(nx, ny, nz, nw)
+    s = 2.0 * (v * y - z * x)
+    s = s if s < 1.0 else 1.0  # Python's min(1.0, s) and max(-1.0, .): the same choices
+    s = s if s > -1.0 else -1.0
+    for i in range(q.shape[0]):
+        q_in[i] = q[i]
+        w_in[i] = w[i]
+    q_in[0], q_in[1], q_in[2] = wire[1], wire[0], -wire[2]
+    q_in[3] = math.atan2(2.0 * (v * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    q_in[4] = math.asin(s)
+    q_in[5] = math.atan2(2.0 * (v * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    w_in[0], w_in[1], w_in[2] = wire[7], -wire[8], -wire[9]
+    w_in[3], w_in[4], w_in[5] = wire[10], -wire[11], -wire[12]
+
+
+def warm_up(dof: int = 9) -> None:
+    """Compile (or load from numba's cache) :func:`odometry_round_trip` now (``make setup``)."""
+    z = np.zeros(dof)
+    odometry_round_trip(z, z.copy(), np.empty(13), np.empty(dof), np.empty(dof))
