@@ -9,7 +9,9 @@ It writes the same bag layout as the recorder (the contract topics the loop prod
 
 Speed: no message objects in the loop. The allocator's input takes the odometry round
 trip on the wire values (``convert.odometry_wire`` / ``odometry_from_wire``, which the
-nodes use too; the message holds float64 values exactly). For the bag a period only
+nodes use; the message holds float64 values exactly), in one compiled call
+(:func:`uvms_bringup.wire_kernels.odometry_round_trip`, bit for bit those functions,
+tested). For the bag a period only
 copies its numbers into a row of :class:`uvms_bringup.cores.StepRecorder`'s block; every
 :data:`BLOCK_S` of sim time the block is encoded at once into the bytes the nodes publish
 (``StreamEncoders.*_block``, bit for bit the per-message encoders) and written as whole
