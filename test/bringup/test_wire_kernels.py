@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -72,3 +73,50 @@ def test_a_non_finite_attitude_raises_as_the_python_path_does(bad):
         convert.odometry_wire(q[:6], np.zeros(6))
     with pytest.raises(ValueError, match='quaternion'):
         compiled_round_trip(q, np.zeros(9))
+
+
+# The block of periods' true odometry (cores.StepRecorder.take): the same kernel code.
+ODD_NANS = [struct.unpack('<d', struct.pack('<Q', bits))[0] for bits in (
+    0xFFF8000000000000, 0x7FF8000000000001, 0xFFF0000000000001, 0x7FF4000000000000)]
+any_float = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(
+    [0.0, -0.0, *ODD_NANS]))
+
+
+def euler_edges() -> list[list[float]]:
+    """Attitudes where the quaternion's sign flips or terms vanish: 0, +-pi, +-pi/2."""
+    edges = [0.0, -0.0, math.pi, -math.pi, math.pi / 2, -math.pi / 2, 3.0, -3.0,
+             math.nextafter(math.pi, 0.0), 1e-300]
+    rng = np.random.default_rng(12)
+    return [[*rng.normal(size=3), *rng.choice(edges, 3)] for _ in range(60)]
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.lists(any_float, min_size=6, max_size=6),
+                          st.lists(any_float, min_size=6, max_size=6)), min_size=1,
+                max_size=8))
+def test_odometry_wire_rows_any_state(states):
+    """Any floats: the same wire values as ``convert.odometry_wire``, or the same error."""
+    eta = np.array([s[0] for s in states]).reshape(-1, 6)
+    nu = np.array([s[1] for s in states]).reshape(-1, 6)
+    want, error = [], None
+    for e, v in zip(eta, nu, strict=True):
+        try:
+            want.append(convert.odometry_wire(e, v))
+        except ValueError as exc:
+            error = type(exc)
+            break
+    if error is not None:
+        with pytest.raises(error):
+            wire_kernels.odometry_wire_rows(eta, nu)
+    else:
+        got = wire_kernels.odometry_wire_rows(eta, nu)
+        assert got.view(np.uint64).tolist() == np.array(want).view(np.uint64).tolist()
+
+
+def test_odometry_wire_rows_edge_attitudes():
+    eta = np.array(euler_edges())
+    nu = np.random.default_rng(13).normal(size=eta.shape)
+    got = wire_kernels.odometry_wire_rows(eta, nu)
+    want = np.array([convert.odometry_wire(e, v) for e, v in zip(eta, nu, strict=True)])
+    assert got.view(np.uint64).tolist() == want.view(np.uint64).tolist()
+    assert (want[:, 6] < 0.0).sum() == 0 and (want[:, 3:7] == 0.0).any()

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 
-from uvms_msgs_py import cdr, frames, names, wire_blocks
+from uvms_msgs_py import cdr, frames, names
 from uvms_msgs_py.streams import StreamEncoders
 from uvms_msgs_py.wire_blocks import ee_pose_wire_block
 
@@ -266,47 +266,3 @@ def test_step_recorder_blocks_equal_the_per_period_messages():
     for i in range(len(rec.topics)):
         rows = np.concatenate([first.payloads[i], second.payloads[i]])
         assert [r.tobytes() for r in rows] == [w[i] for w in want], rec.topics[i]
-
-
-def euler_edges() -> list[list[float]]:
-    """Attitudes where the quaternion's sign flips or terms vanish: 0, +-pi, +-pi/2."""
-    edges = [0.0, -0.0, math.pi, -math.pi, math.pi / 2, -math.pi / 2, 3.0, -3.0,
-             math.nextafter(math.pi, 0.0), 1e-300]
-    rng = np.random.default_rng(12)
-    return [[*rng.normal(size=3), *rng.choice(edges, 3)] for _ in range(60)]
-
-
-@settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(st.lists(any_float, min_size=6, max_size=6),
-                          st.lists(any_float, min_size=6, max_size=6)), min_size=1,
-                max_size=8))
-def test_odometry_wire_block_any_state(states):
-    """Any floats: the same wire values as ``convert.odometry_wire``, or the same error."""
-    from uvms_msgs_py import convert
-
-    eta = np.array([s[0] for s in states]).reshape(-1, 6)
-    nu = np.array([s[1] for s in states]).reshape(-1, 6)
-    want, error = [], None
-    for e, v in zip(eta, nu, strict=True):
-        try:
-            want.append(convert.odometry_wire(e, v))
-        except ValueError as exc:
-            error = type(exc)
-            break
-    if error is not None:
-        with pytest.raises(error):
-            wire_blocks.odometry_wire_block(eta, nu)
-    else:
-        got = wire_blocks.odometry_wire_block(eta, nu)
-        assert got.view(np.uint64).tolist() == np.array(want).view(np.uint64).tolist()
-
-
-def test_odometry_wire_block_edge_attitudes():
-    from uvms_msgs_py import convert
-
-    eta = np.array(euler_edges())
-    nu = np.random.default_rng(13).normal(size=eta.shape)
-    got = wire_blocks.odometry_wire_block(eta, nu)
-    want = np.array([convert.odometry_wire(e, v) for e, v in zip(eta, nu, strict=True)])
-    assert got.view(np.uint64).tolist() == want.view(np.uint64).tolist()
-    assert (want[:, 6] < 0.0).sum() == 0 and (want[:, 3:7] == 0.0).any()

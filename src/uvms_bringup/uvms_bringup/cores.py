@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from uvms_bringup import wire_kernels
 from uvms_msgs_py import cdr, names, wire_blocks
 from uvms_msgs_py.streams import StreamEncoders
 
@@ -106,11 +107,11 @@ class StepRecorder:
     bit the per-message encoder of period ``k`` (test/unit/test_stream_blocks.py), so the
     twin's bag equals the graph's by construction (graph = in-process in
     test/harness/test_harness_graph.py). The vehicle's true odometry (a quaternion from
-    Euler angles) takes ``math.sin``/``math.cos`` row by row and the rest vectorised
-    (:func:`uvms_msgs_py.wire_blocks.odometry_wire_block`, = ``convert.odometry_wire``
-    bit for bit); the end-effector poses of
-    both states are the model's kernel a state, in :meth:`take`; the measured
-    odometry is the loop's own wire values (the allocator's input).
+    Euler angles) is compiled (:func:`uvms_bringup.wire_kernels.odometry_wire_rows`,
+    ``convert.odometry_wire`` bit for bit, as the loop's measured odometry); the
+    end-effector poses of both states are one model call over the block
+    (``UvmsModel.end_effector_poses``), in :meth:`take`; the measured odometry is the
+    loop's own wire values (the allocator's input).
 
     Parameters
     ----------
@@ -198,7 +199,8 @@ class StepRecorder:
         # end_effector_pose of each row; their wire values in one vectorised call
         positions, rotations = self._model.end_effector_poses(np.concatenate((q_m, q_t)))
         ee_wire = wire_blocks.ee_pose_wire_block(positions, rotations)
-        odom_t = wire_blocks.odometry_wire_block(q_t[:, :6], w_t[:, :6])
+        odom_t = wire_kernels.odometry_wire_rows(np.ascontiguousarray(q_t[:, :6]),
+                                                 np.ascontiguousarray(w_t[:, :6]))
         odom_m = np.array(self._odom_m, dtype=np.float64).reshape(n, 13)
         self._odom_m.clear()
         return RecordedBlock(stamps.ns, [

@@ -1,4 +1,4 @@
-"""The in-process twin's vehicle-odometry round trip, compiled (numba).
+"""The in-process twin's vehicle-odometry conversions, compiled (numba).
 
 Every control period the twin gives the allocator what the allocator node reads from the
 simulator's ``nav_msgs/Odometry``: ``convert.odometry_from_wire(convert.odometry_wire(
@@ -7,8 +7,9 @@ about 17 us of the twin's 200 us budget a period (issue 17); this kernel does th
 operations in the same order on the same libm functions (``sin``, ``cos``, ``atan2``,
 ``asin``; ``sqrt`` is correctly rounded), without fast-math, so its values are those of
 the Python functions bit for bit: tested against them on random and special values
-(``test/bringup/test_wire_kernels.py``). :mod:`uvms_msgs_py.frames` stays the one
-definition of the conversion; this is its compiled mirror for the twin's loop.
+(``test/bringup/test_wire_kernels.py``). The block of periods' true odometry for the
+bag takes the same code (:func:`odometry_wire_rows`). :mod:`uvms_msgs_py.frames` stays
+the one definition of the conversion; this is its compiled mirror for the twin.
 """
 
 from __future__ import annotations
@@ -55,15 +56,12 @@ def _canonical(x: float, y: float, z: float, w: float) -> tuple[float, float, fl
 
 
 @_jit
-def odometry_round_trip(q: np.ndarray, w: np.ndarray, wire: np.ndarray, q_in: np.ndarray,
-                        w_in: np.ndarray) -> None:
-    """Write the odometry wire values of ``(q, w)`` and what a node reads back from them.
+def _odometry_wire_into(q: np.ndarray, w: np.ndarray, wire: np.ndarray) -> None:
+    """Write ``convert.odometry_wire(q[:6], w[:6])`` into ``wire`` (13,).
 
-    ``wire`` (13,) receives ``convert.odometry_wire(q[:6], w[:6])``; ``q_in``, ``w_in``
-    (``6 + n``) receive ``q``, ``w`` with the vehicle part replaced by
-    ``convert.odometry_from_wire(wire)`` (the joints pass unchanged, as on the wire).
+    ``frames.pose_values_ned_to_enu`` (``quaternion_from_euler``, the two fixed
+    rotations, ``_canonical``) and the FRD -> FLU negations of the twist.
     """
-    # odometry_wire: frames.pose_values_ned_to_enu and the FRD -> FLU negations
     hr, hp, hy = 0.5 * q[3], 0.5 * q[4], 0.5 * q[5]
     cr, sr = math.cos(hr), math.sin(hr)
     cp, sp = math.cos(hp), math.sin(hp)
@@ -75,6 +73,32 @@ def odometry_round_trip(q: np.ndarray, w: np.ndarray, wire: np.ndarray, q_in: np
     wire[3], wire[4], wire[5], wire[6] = qx, qy, qz, qw
     wire[7], wire[8], wire[9] = w[0], -w[1], -w[2]
     wire[10], wire[11], wire[12] = w[3], -w[4], -w[5]
+
+
+@_jit
+def odometry_wire_rows(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """Return the (N, 13) ``convert.odometry_wire`` values of N states, ``(N, 6)`` each.
+
+    The twin's true odometry of a block of periods. A state whose quaternion cannot be
+    normalized raises ``ValueError``, as the Python function does.
+    """
+    out = np.empty((eta.shape[0], 13))
+    for i in range(eta.shape[0]):
+        _odometry_wire_into(eta[i], nu[i], out[i])
+    return out
+
+
+@_jit
+def odometry_round_trip(q: np.ndarray, w: np.ndarray, wire: np.ndarray, q_in: np.ndarray,
+                        w_in: np.ndarray) -> None:
+    """Write the odometry wire values of ``(q, w)`` and what a node reads back from them.
+
+    ``wire`` (13,) receives ``convert.odometry_wire(q[:6], w[:6])``; ``q_in``, ``w_in``
+    (``6 + n``) receive ``q``, ``w`` with the vehicle part replaced by
+    ``convert.odometry_from_wire(wire)`` (the joints pass unchanged, as on the wire).
+    """
+    _odometry_wire_into(q, w, wire)
+    qx, qy, qz, qw = wire[3], wire[4], wire[5], wire[6]
     # odometry_from_wire: frames.pose_values_enu_to_ned and the FLU -> FRD negations
     ux, uy, uz, uw = _canonical(qx, qy, qz, qw)
     nx, ny, nz, nw = _fixed_frames(ux, uy, uz, uw)
@@ -94,6 +118,7 @@ def odometry_round_trip(q: np.ndarray, w: np.ndarray, wire: np.ndarray, q_in: np
 
 
 def warm_up(dof: int = 9) -> None:
-    """Compile (or load from numba's cache) :func:`odometry_round_trip` now (``make setup``)."""
+    """Compile (or load from numba's cache) this module's kernels now (``make setup``)."""
     z = np.zeros(dof)
     odometry_round_trip(z, z.copy(), np.empty(13), np.empty(dof), np.empty(dof))
+    odometry_wire_rows(np.zeros((1, 6)), np.zeros((1, 6)))

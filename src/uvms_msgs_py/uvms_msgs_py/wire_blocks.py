@@ -8,13 +8,11 @@ operations (``+``, ``-``, ``*``, ``/``, ``sqrt``: correctly rounded, so numpy's 
 loops give what Python's floats give) in the same order, the same comparisons for the
 branches (NaN compares false in both), copies and sign flips. Nothing here uses
 ``sin``/``cos``/``atan2`` (numpy's SIMD versions may differ from libm by ULPs): the
-vehicle odometry, whose quaternion comes from Euler angles, stays on the scalar
-:func:`uvms_msgs_py.convert.odometry_wire`. Numpy only.
+vehicle odometry, whose quaternion comes from Euler angles, is not here (the twin
+compiles it on libm's functions: ``uvms_bringup.wire_kernels``). Numpy only.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -87,54 +85,4 @@ def ee_pose_wire_block(positions: FloatArray, rotations: FloatArray) -> FloatArr
     # where Python raises (math domain error, ZeroDivisionError): the scalar path itself
     for k in np.flatnonzero((arg < 0.0) | (s == 0.0) | (norm == 0.0)):
         out[k] = frames.ee_pose_values_ned_to_enu(p[k], R[k])
-    return out
-
-
-def odometry_wire_block(eta: FloatArray, nu: FloatArray) -> FloatArray:
-    """Return the (N, 13) wire values of N vehicle states (``convert.odometry_wire``).
-
-    Row ``k`` is ``convert.odometry_wire(eta[k], nu[k])`` bit for bit. The half-angle
-    ``cos``/``sin`` are Python's ``math`` functions row by row (libm, as the scalar
-    :func:`uvms_msgs_py.frames.quaternion_from_euler`; never numpy's SIMD ones); the
-    rest is its arithmetic on arrays in the same order: the Euler product, the two
-    fixed rotations with :func:`uvms_msgs_py.frames.quaternion_multiply` itself (plain
-    arithmetic, so it runs elementwise on arrays), the normalization with the sign of
-    ``w`` made >= 0 (``frames._canonical``), then the ENU position ``(y, x, -z)`` and
-    the FLU twist ``(u, -v, -w, p, -q, -r)``. Rows whose quaternion the scalar path
-    refuses (a non-finite or zero norm: ``ValueError``) are handed to it, so it raises
-    as the per-message path.
-
-    Parameters
-    ----------
-    eta : ndarray, shape (N, 6)
-        ``[x, y, z, roll, pitch, yaw]`` (``world_ned``, m; ZYX Euler angles, rad).
-    nu : ndarray, shape (N, 6)
-        ``[u, v, w, p, q, r]`` body velocities (FRD, m/s and rad/s).
-    """
-    e = np.asarray(eta, dtype=np.float64)
-    v = np.asarray(nu, dtype=np.float64)
-    n = len(e)
-    if e.shape != (n, 6) or v.shape != (n, 6):
-        raise ValueError(f'eta and nu must have shape (N, 6), got {e.shape} and {v.shape}')
-    cos, sin = math.cos, math.sin
-    trig = np.array([(cos(0.5 * r), sin(0.5 * r), cos(0.5 * p), sin(0.5 * p),
-                      cos(0.5 * y), sin(0.5 * y)) for r, p, y in e[:, 3:6].tolist()],
-                    dtype=np.float64).reshape(n, 6)
-    cr, sr, cp, sp, cy, sy = trig.T
-    with np.errstate(all='ignore'):  # NaN, inf: the values, as Python's floats give them
-        q_ned = (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-                 cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
-        q = frames.quaternion_multiply(frames.quaternion_multiply(frames.Q_ENU_NED, q_ned),
-                                       frames.Q_FLU_FRD)
-        qx, qy, qz, qw = (np.asarray(c, dtype=np.float64) for c in q)
-        norm = np.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-        k = np.where(qw < 0.0, -1.0, 1.0) / norm
-        out = np.empty((n, 13))
-        out[:, 0], out[:, 1], out[:, 2] = e[:, 1], e[:, 0], -e[:, 2]
-        out[:, 3], out[:, 4], out[:, 5], out[:, 6] = qx * k, qy * k, qz * k, qw * k
-    out[:, 7], out[:, 8], out[:, 9] = v[:, 0], -v[:, 1], -v[:, 2]
-    out[:, 10], out[:, 11], out[:, 12] = v[:, 3], -v[:, 4], -v[:, 5]
-    # where frames._canonical raises (non-finite or tiny norm): the scalar path itself
-    for row in np.flatnonzero(~np.isfinite(norm) | (norm < 1e-12)):
-        out[row] = frames.pose_values_ned_to_enu(*e[row].tolist()) + tuple(out[row, 7:])
     return out
