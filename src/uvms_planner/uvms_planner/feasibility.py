@@ -13,11 +13,14 @@ allocated with the actuators it has:
   ``F = Gamma E_eff^T (E_eff Gamma E_eff^T)^-1 tau`` with ``Gamma = diag(psi)``,
   ``psi_i = 1`` for a working and 0 for a failed actuator (Eqs. 14-15; ``eta F = c`` is
   ``E F = M B^-1 c``, so the minimum-norm solution in ``eta`` is that of ``E``);
-- the *bound* is an independent min-max linear programme per sample (scipy's HiGHS):
+- the *bound* is an independent min-max linear programme per sample:
   ``min t`` s.t. ``E_eff F = tau``, ``-t |F_min,i| <= F_i <= t F_max,i``: no allocator can
-  need less of its most loaded actuator than ``t``. Where the allocation is unique (as
-  many working actuators as rows in each block, e.g. thrusters 1 and 5 failed) the rule
-  and the bound agree; elsewhere the bound is lower or equal.
+  need less of its most loaded actuator than ``t``. It is solved in closed form per
+  block of ``E_eff`` with a null space of dimension 0 or 1 (every block of the paper's
+  vehicle, healthy or not), by scipy's HiGHS otherwise (:func:`minmax_bound`). Where
+  the allocation is unique (as many working actuators as rows in each block, e.g.
+  thrusters 1 and 5 failed) the rule and the bound agree; elsewhere the bound is lower
+  or equal.
 
 The demand can include a model-error ensemble (the worst over perturbed copies of the
 model) and the lead a lag-compensating controller commands (``tau + T_c dtau/dt``, the
@@ -225,18 +228,194 @@ def allocate_min_norm(E: FloatArray, efficiency: FloatArray, tau: FloatArray
     return np.asarray(F), np.asarray(res)
 
 
-def minmax_bound(E: FloatArray, efficiency: FloatArray, lo: FloatArray, hi: FloatArray,
-                 tau: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Per-sample min-max demand (LP, HiGHS): no allocation needs less than this.
 
-    ``min t`` s.t. ``E_eff F = tau``, ``-t |lo_i| <= F_i <= t hi_i``, failed actuators
-    fixed at 0. Returns ``t`` (K,) (inf where infeasible) and the solution's per-actuator
-    demand (K, p).
+# --- the min-max bound --------------------------------------------------------------------
+# Relative size below which an entry of E_eff, a singular value or a null-space component
+# counts as zero in the structure detection (E's entries are O(1) lever arms and cosines;
+# the model's "-0." entries are 1e-17 round-off of r x d).
+_STRUCT_TOL = 1e-12
+# Least-squares residual above which a block's tau is out of its range (infeasible), as a
+# fraction of max(1, |tau_block|) (N, N m).
+_RANGE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class _Block:
+    """One independent block of ``E_eff``: ``rows`` x working ``cols``, null space ``null``.
+
+    ``pinv`` (c, r) gives the minimum-norm particular solution, ``null`` (c, d) an
+    orthonormal basis of the null space (d = 0 or 1 for the closed form).
     """
+
+    rows: NDArray[np.int64]
+    cols: NDArray[np.int64]
+    ee: FloatArray
+    pinv: FloatArray
+    null: FloatArray
+
+
+def _blocks(ee: FloatArray, working: NDArray[np.bool_]) -> tuple[list[_Block],
+                                                                 NDArray[np.int64]]:
+    """Split ``E_eff`` into independent blocks (connected components rows <-> columns).
+
+    Returns the blocks (rows with at least one working actuator) and the rows no working
+    actuator reaches.
+    """
+    dof, p = ee.shape
+    scale = float(np.max(np.abs(ee), initial=0.0))
+    nz = (np.abs(ee) > _STRUCT_TOL * scale) & working[None, :] if scale > 0 else (
+        np.zeros_like(ee, dtype=bool))
+    seen_r = np.zeros(dof, bool)
+    blocks: list[_Block] = []
+    for r0 in range(dof):
+        if seen_r[r0] or not nz[r0].any():
+            continue
+        rows = np.zeros(dof, bool)
+        cols = np.zeros(p, bool)
+        rows[r0] = True
+        while True:  # grow the component until it closes
+            c_new = nz[rows].any(axis=0) | cols
+            r_new = nz[:, c_new].any(axis=1) | rows
+            if c_new.sum() == cols.sum() and r_new.sum() == rows.sum():
+                break
+            rows, cols = r_new, c_new
+        seen_r |= rows
+        ri, ci = np.flatnonzero(rows), np.flatnonzero(cols)
+        sub = ee[np.ix_(ri, ci)]
+        u, sv, vt = np.linalg.svd(sub)
+        rank = int(np.sum(sv > _STRUCT_TOL * max(float(sv[0]), 1e-300)))
+        pinv = (vt[:rank].T / sv[:rank]) @ u[:, :rank].T
+        blocks.append(_Block(ri.astype(np.int64), ci.astype(np.int64), sub, pinv,
+                             np.ascontiguousarray(vt[rank:].T)))
+    dead = np.flatnonzero(~seen_r).astype(np.int64)
+    return blocks, dead
+
+
+def _block_minmax_1d(fp: FloatArray, n: FloatArray, lo: FloatArray, hi: FloatArray
+                     ) -> tuple[FloatArray, FloatArray]:
+    """``min_alpha max_i`` demand of ``F = fp + alpha n`` (K samples), exact.
+
+    The demand of actuator ``i`` is ``max(F_i / hi_i, -F_i / |lo_i|)``: two lines in
+    ``alpha`` per actuator, slopes ``n_i / hi_i`` and ``-n_i / |lo_i|`` (the same for
+    every sample), intercepts ``fp_i / hi_i``, ``-fp_i / |lo_i|``. The minimum of the
+    upper envelope ``max_j (s_j alpha + b_j)`` is, by LP duality (the dual's vertices
+    have one multiplier on a flat line or two on lines of opposite slope), the largest of
+    ``b_j`` over flat lines and of ``(s_j b_l - s_l b_j) / (s_j - s_l)`` over pairs
+    ``s_j > 0 > s_l``, reached at the best pair's crossing ``alpha = (b_l - b_j) /
+    (s_j - s_l)``. Returns ``t`` (K,) and that ``alpha`` (K,).
+    """
+    s = np.concatenate([n / hi, -n / np.abs(lo)])
+    b = np.concatenate([fp / hi, -fp / np.abs(lo)], axis=1)  # (K, 2c)
+    flat = np.abs(n) <= _STRUCT_TOL * float(np.max(np.abs(n)))
+    flat2 = np.concatenate([flat, flat])
+    pos = np.flatnonzero((s > 0.0) & ~flat2)
+    neg = np.flatnonzero((s < 0.0) & ~flat2)
+    jj, ll = np.repeat(pos, neg.size), np.tile(neg, pos.size)
+    sj, sl = s[jj], s[ll]
+    cross = (b[:, ll] * sj - b[:, jj] * sl) / (sj - sl)  # (K, pairs)
+    best = np.argmax(cross, axis=1)
+    rows = np.arange(fp.shape[0])
+    t = cross[rows, best]
+    alpha = (b[rows, ll[best]] - b[rows, jj[best]]) / (sj[best] - sl[best])
+    if flat2.any():
+        t = np.maximum(t, b[:, flat2].max(axis=1))
+    return t, alpha
+
+
+def minmax_bound(E: FloatArray, efficiency: FloatArray, lo: FloatArray, hi: FloatArray,
+                 tau: FloatArray, method: str = "auto") -> tuple[FloatArray, FloatArray]:
+    """Per-sample min-max demand: no allocation needs less of its most loaded actuator.
+
+    The linear programme ``min t`` s.t. ``E_eff F = tau``, ``-t |lo_i| <= F_i <= t hi_i``,
+    failed actuators (``e_i = 0``) fixed at 0, for every row of ``tau`` (K, 6+n) (N, N m).
+
+    ``E_eff = E diag(e)`` separates into independent blocks (rows and working columns
+    connected by nonzero entries, detected from ``E_eff``: for the paper's vehicle the
+    horizontal thrusters on X, Y, N, the vertical ones on Z, K, M, one joint per joint
+    row). The LP separates with them, ``t = max_b t_b``, and each block is solved by
+    the path its null-space dimension ``d`` allows:
+
+    - ``d = 0`` (as many independent working actuators as rows; a joint; a bracket or a
+      single thruster lost): the allocation is unique, ``F = E_b^+ tau_b``;
+    - ``d = 1`` (healthy thruster groups): ``F = F_p + alpha n`` and the min-max over
+      ``alpha`` is a one-dimensional convex piecewise-linear minimisation, solved exactly
+      by its breakpoints (:func:`_block_minmax_1d`), vectorised over the samples;
+    - ``d >= 2``, or a working actuator whose limits do not bracket 0, or
+      ``method="highs"``: scipy's HiGHS per sample on that block (the general path; also
+      the closed form's test oracle).
+
+    A block whose ``tau_b`` is out of the range of its working columns (least-squares
+    residual above ``1e-9 max(1, |tau_b|)``), or a row no working actuator reaches with
+    ``tau != 0`` there, makes the sample infeasible.
+
+    Parameters
+    ----------
+    E : (6+n, p) array
+        Actuator matrix (Eq. 9).
+    efficiency : (p,) array
+        0 failed, 1 healthy, between: partial (the column is scaled, limits kept).
+    lo, hi : (p,) arrays
+        Command limits (N, N m), ``lo < 0 < hi`` for the closed form.
+    tau : (K, 6+n) array
+    method : {"auto", "highs"}
+        ``highs`` forces the LP on every block.
+
+    Returns
+    -------
+    t : (K,) array
+        The bound (fraction of the limits; ``inf`` where infeasible).
+    demand : (K, p) array
+        One optimal allocation's demand per actuator (fraction of the limit on its side;
+        the optimum is not unique); NaN rows where infeasible.
+    """
+    e = np.asarray(efficiency, dtype=np.float64)
+    ee = np.asarray(E, dtype=np.float64) * e
+    tau = np.atleast_2d(np.asarray(tau, dtype=np.float64))
+    K, p = tau.shape[0], ee.shape[1]
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    working = e > 0.0
+    F = np.zeros((K, p))
+    t = np.zeros(K)
+    ok = np.ones(K, bool)
+    blocks, dead = _blocks(ee, working)
+    if dead.size:
+        ok &= ~np.any(tau[:, dead] != 0.0, axis=1)
+    for blk in blocks:
+        tb = tau[:, blk.rows]
+        lo_b, hi_b = lo[blk.cols], hi[blk.cols]
+        closed = (method != "highs" and blk.null.shape[1] <= 1 and np.all(hi_b > 0.0)
+                  and np.all(lo_b < 0.0) and bool(np.all(np.isfinite(lo_b)))
+                  and bool(np.all(np.isfinite(hi_b))))
+        if not closed:
+            t_b, f_b = _highs_block(blk.ee, lo_b, hi_b, tb)
+            ok &= np.isfinite(t_b)
+            F[:, blk.cols] = np.where(np.isfinite(t_b)[:, None], f_b, 0.0)
+            t = np.maximum(t, np.where(np.isfinite(t_b), t_b, 0.0))
+            continue
+        fp = tb @ blk.pinv.T  # (K, c) minimum-norm particular solution
+        res = np.linalg.norm(fp @ blk.ee.T - tb, axis=1)
+        ok &= res <= _RANGE_TOL * np.maximum(1.0, np.linalg.norm(tb, axis=1))
+        if blk.null.shape[1] == 1:
+            n = blk.null[:, 0]
+            t_b, alpha = _block_minmax_1d(fp, n, lo_b, hi_b)
+            f_b = fp + alpha[:, None] * n[None, :]
+        else:
+            f_b = fp
+            t_b = np.max(np.maximum(fp / hi_b, fp / lo_b), axis=1)
+        F[:, blk.cols] = f_b
+        t = np.maximum(t, t_b)
+    t = np.where(ok, t, np.inf)
+    dem = np.where(F >= 0.0, F / hi, F / lo)
+    dem[~ok] = np.nan
+    return t, dem
+
+
+def _highs_block(ee: FloatArray, lo: FloatArray, hi: FloatArray, tau: FloatArray
+                 ) -> tuple[FloatArray, FloatArray]:
+    """Solve the min-max LP by scipy's HiGHS per sample: ``t`` (inf where infeasible), ``F``."""
     from scipy.optimize import linprog
 
-    e = np.asarray(efficiency, dtype=np.float64)
-    ee = E * e
     dof, p = ee.shape
     a_eq = np.hstack([ee, np.zeros((dof, 1))])
     a_ub = np.vstack([np.hstack([np.eye(p), -hi[:, None]]),
@@ -244,17 +423,16 @@ def minmax_bound(E: FloatArray, efficiency: FloatArray, lo: FloatArray, hi: Floa
     b_ub = np.zeros(2 * p)
     c = np.zeros(p + 1)
     c[-1] = 1.0
-    bounds = [(None, None) if e[i] > 0.0 else (0.0, 0.0) for i in range(p)] + [(0.0, None)]
+    bounds = [(None, None)] * p + [(0.0, None)]
     t = np.full(tau.shape[0], np.inf)
-    dem = np.full((tau.shape[0], p), np.nan)
+    F = np.zeros((tau.shape[0], p))
     for k in range(tau.shape[0]):
         r = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=tau[k], bounds=bounds,
                     method="highs")
         if r.status == 0:
             t[k] = r.x[-1]
-            F = r.x[:-1]
-            dem[k] = np.where(F >= 0.0, F / hi, F / lo)
-    return t, dem
+            F[k] = r.x[:-1]
+    return t, F
 
 
 def demand_fraction(F: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
@@ -309,7 +487,8 @@ def feasibility(model: UvmsModel, times: FloatArray, q: FloatArray, qd: FloatArr
     phases : phases of availability (default: one phase, all healthy)
     ensemble : further (perturbed) models; the demand is the worst over them and ``model``
     time_constants : (6+n,) first-order lag per row (s) compensated by the controller
-    bound : evaluate the min-max LP per sample (slow: about 1 ms per sample)
+    bound : evaluate the min-max bound per sample (:func:`minmax_bound`; closed form,
+        a few microseconds per sample, for the paper's vehicle)
     """
     dt = float(times[1] - times[0]) if times.size > 1 else 0.0
     if phases is None:
@@ -344,7 +523,11 @@ def feasibility(model: UvmsModel, times: FloatArray, q: FloatArray, qd: FloatArr
         if bound:
             t_lp, d_lp = minmax_bound(E, ph.efficiency, lo, hi, taus[0][sel])
             lp[sel] = np.fmax(lp[sel], t_lp)
-            peak_b, bdem = float(np.max(t_lp)), np.nanmax(d_lp, axis=0)
+            reach = np.isfinite(t_lp)
+            # samples the working actuators cannot produce have no allocation (NaN
+            # rows): the demand is over the others, NaN when there are none
+            peak_b = float(np.max(t_lp))
+            bdem = d_lp[reach].max(axis=0) if reach.any() else np.full(p, np.nan)
         else:
             peak_b, bdem = math.nan, np.full(p, np.nan)
         reports.append(PhaseReport(ph.name, ph.start, ph.end, np.asarray(ph.efficiency),
