@@ -101,7 +101,7 @@ def test_auto_is_feasible_in_every_phase(plans):
     # the same period is feasible without the fault, and the fault-free auto is shorter
     free = plans(time_scaling__mode="auto", periods=1)
     assert free.period < plan.period
-    # every shorter trial failed in some phase (the scan's guarantee)
+    # every shorter trial failed in some phase (the search's guarantee)
     shorter = [p for p, _, _ in ts.trials if p < ts.period * (1 - 1e-9)]
     assert shorter and max(shorter) >= ts.period * (1 - cfg.scale_tolerance) - 1e-9
     below = plans(periods=1, path__period=max(shorter), **FAULTS)

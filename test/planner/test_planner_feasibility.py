@@ -6,6 +6,8 @@ model's minimum-norm allocation (the allocator's rule inside the limits)."""
 import numpy as np
 import pytest
 
+import uvms_planner as up
+
 
 def _independent_demand(model, plan, stride=10):
     """tau = M wdot + xi with w, wdot from finite differences of q (not the plan's qd)."""
@@ -46,18 +48,49 @@ def test_auto_time_scaling_returns_a_plan_within_the_limits(plans, paper_model):
     assert demand.max() <= cfg.limit_fraction * 1.05
     # the geometry is unchanged: same path, slower
     np.testing.assert_allclose(plan.requested_task_path[0], plans().requested_task_path[0])
-    # the scan: every scanned period below the result is infeasible, and so is a tried
-    # period within the tolerance below it (the bisection's other end)
+    # every tried period below the result is infeasible; the result is bracketed by the
+    # grid point below it (tried, infeasible) and a period within the tolerance below
     assert ts.scan_step == cfg.scan_step
     shorter = [(p, peak) for p, peak, _ in ts.trials if p < ts.period * (1 - 1e-9)]
     assert shorter and all(peak > cfg.limit_fraction for _, peak in shorter)
-    grid = [10.0 * (1 + cfg.scan_step) ** i for i in range(1, 200)
-            if 10.0 * (1 + cfg.scan_step) ** i < ts.period * (1 - 1e-9)]
+    grid = [10.0 * (1 + cfg.scan_step) ** i for i in range(0, 200)]
+    below = max(g for g in grid if g < ts.period * (1 - 1e-9))
     tried = [p for p, _ in shorter]
-    assert all(min(abs(g - p) for p in tried) < 1e-9 for g in grid)  # none skipped
+    assert min(abs(below - p) for p in tried) < 1e-9
     nearest = max(tried)
     assert nearest >= ts.period * (1 - cfg.scale_tolerance) - 1e-9
-    assert "shortest feasible period on a scan" in ts.reason
+    assert "shortest feasible period on a grid" in ts.reason
+    # a few plans, counted (each trial once; the final plan reuses the last feasible one)
+    assert ts.plans <= len({p for p, _, _ in ts.trials}) + 1 and ts.plans <= 10
+
+
+def _scan_and_bisect(paper_model, cfg):
+    """The search as it was (every grid point up to the first feasible, then bisection)."""
+    def feasible(scale):
+        return up.plan_once(paper_model, cfg.with_period(10.0 * scale), bound=False
+                            ).feasibility.feasible
+
+    lo, i = 1.0, 0
+    while True:
+        i += 1
+        hi = min(cfg.max_scale, (1.0 + cfg.scan_step) ** i)
+        if feasible(hi):
+            break
+        lo = hi
+    while (hi - lo) / hi > cfg.scale_tolerance:
+        mid = 0.5 * (lo + hi)
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    return 10.0 * hi
+
+
+def test_the_model_based_search_finds_the_scan_and_bisect_period(plans, paper_model):
+    """Bit for bit the period of the exhaustive scan (the oracle), with far fewer plans."""
+    plan = plans(time_scaling__mode="auto", periods=1)
+    assert plan.period == _scan_and_bisect(paper_model, plan.config)
+    assert plan.time_scaling.plans < 10
 
 
 def test_a_slightly_shorter_period_is_infeasible_independently(plans, paper_model):

@@ -8,6 +8,7 @@ split, and the realizability, feasibility and time-scaling reports. See
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 import math
 import weakref
@@ -108,8 +109,10 @@ class TimeScalingReport:
         Whether the chosen plan keeps every actuator within ``limit_fraction``.
     reason : str
     scan_step : float
-        Relative step of the period scan (``auto``; 0 for ``none``): the resolution at
+        Relative step of the period grid (``auto``; 0 for ``none``): the resolution at
         which shorter feasible periods are excluded.
+    plans : int
+        Plans computed to choose the period, the final one included (1 for ``none``).
     """
 
     mode: str
@@ -119,6 +122,7 @@ class TimeScalingReport:
     feasible: bool
     reason: str
     scan_step: float = 0.0
+    plans: int = 1
 
 
 @dataclass(frozen=True)
@@ -222,6 +226,7 @@ class Plan:
             "time_scaling": self.time_scaling.mode,
             "time_scaling_reason": self.time_scaling.reason,
             "time_scaling_scan_step": self.time_scaling.scan_step,
+            "time_scaling_plans": float(self.time_scaling.plans),
             "periods": float(self.config.periods),
             "duration_s": self.duration,
             "harmonics": float(self.config.harmonics),
@@ -771,18 +776,26 @@ def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
     availability (``feasibility.faults.*`` / ``worst_bracket``), lead-in and lead-out
     included; bands are re-derived for each trial period (trials without the LP bound,
     one period when no fault is scheduled, else the whole plan; the final plan has all
-    periods and the bound). The demand is not monotonic in ``s`` (the band split jumps
-    when a harmonic crosses a natural frequency), so the search is a scan, then a
-    bisection:
+    periods and the bound). The candidates are the scan grid ``s_i = (1 + scan_step)^i``
+    (``i >= 0``, capped at ``max_scale``) and the result is the one the scan-and-bisect
+    search gives (docs/planner.md, "Period search"):
 
-    1. scan ``s_i = (1 + scan_step)^i`` (and ``max_scale``) upward from 1 until the first
-       feasible ``s_k``;
-    2. bisect ``[s_(k-1), s_k]`` (infeasible, feasible) down to ``tolerance``.
+    1. find the first feasible grid point ``s_k`` with ``s_(k-1)`` infeasible, by the
+       demand model ``peak(s) = a + b / s^2`` (accelerations and quadratic drag scale
+       with ``1/T^2``, restoring forces not): a secant in ``u = 1/s^2`` through the two
+       measured peaks nearest to the limit predicts the grid index, which is planned
+       and measured; the bracket of known (infeasible, feasible) indices shrinks until
+       they are adjacent;
+    2. bisect ``[s_(k-1), s_k]`` (infeasible, feasible) down to ``tolerance``, as the
+       scan did.
 
-    Guarantee: the returned period is feasible, every scanned shorter period is
-    infeasible, and a period within ``tolerance`` below the returned one was tried and
-    is infeasible. Not guaranteed: a feasible window narrower than one scan step below
-    the result can be missed (the result is the shortest on the scan grid, refined).
+    Guarantee: the returned period is feasible (planned and checked), the grid point
+    below its bracket and a period within ``tolerance`` below it were planned and are
+    infeasible. Not guaranteed: a feasible period below ``s_(k-1)`` that the model does
+    not predict (the demand is not monotonic in ``s``: the band split jumps when a
+    harmonic crosses a natural frequency); the scan before it planned every grid point
+    but could also miss a feasible window narrower than one step. The number of plans
+    is ``TimeScalingReport.plans``.
     """
     if config.time_scaling == "none":
         return _level_check(plan_once(model, config, q0, start_time))
@@ -790,51 +803,117 @@ def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
     timed = bool(config.fault_times) and config.availability == "scheduled"
     search = config if (config.periods == 1 or timed) else replace(config, periods=1)
     trials: list[tuple[float, float, str]] = []
+    planned: dict[float, Plan] = {}
+    results: dict[float, tuple[float, bool]] = {}
+    count = [0]  # plans computed
 
     def trial(scale: float) -> bool:
-        p = plan_once(model, search.with_period(T0 * scale), q0, start_time, bound=False)
-        trials.append((T0 * scale, p.feasibility.worst[1], p.feasibility.worst[0]))
-        return p.feasibility.feasible
+        if scale not in results:
+            count[0] += 1
+            p = plan_once(model, search.with_period(T0 * scale), q0, start_time, bound=False)
+            trials.append((T0 * scale, p.feasibility.worst[1], p.feasibility.worst[0]))
+            results[scale] = (p.feasibility.worst[1], p.feasibility.feasible)
+            if search is config:
+                planned[scale] = p
+        return results[scale][1]
+
+    def final_at(scale: float) -> Plan:
+        """Return the final plan: the trial's own when it is the whole plan (bound added)."""
+        p = planned.get(scale)
+        if p is None:
+            count[0] += 1
+            return plan_once(model, config.with_period(T0 * scale), q0, start_time)
+        if not config.bound_lp:
+            return p
+        idx = np.searchsorted(p.times, p.feasibility.times)
+        return replace(p, feasibility=plan_feasibility(
+            model, config, p.feasibility.times, p.q[idx], p.qd[idx], p.qdd[idx],
+            p.start_time, True))
+
+    def report(p: Plan, scale: float, feasible: bool, reason: str) -> Plan:
+        return _level_check(_with_scaling(p, TimeScalingReport(
+            "auto", T0, T0 * scale, tuple(trials), feasible, reason, config.scan_step,
+            count[0])))
 
     if trial(1.0):
-        final = plan_once(model, config, q0, start_time)
-        return _level_check(_with_scaling(final, TimeScalingReport(
-            "auto", T0, T0, tuple(trials), final.feasibility.feasible,
-            f"the requested period is feasible (peak {trials[0][1]:.2f} of the limit, "
-            f"{trials[0][2]})", config.scan_step)))
-    lo, hi = 1.0, None
-    i = 0
-    while hi is None and lo < config.max_scale:
-        i += 1
-        scale = min(config.max_scale, (1.0 + config.scan_step) ** i)
-        if trial(scale):
-            hi = scale
-        else:
-            lo = scale
-    if hi is None:
-        final = plan_once(model, config.with_period(T0 * lo), q0, start_time)
-        return _level_check(_with_scaling(final, TimeScalingReport(
-            "auto", T0, T0 * lo, tuple(trials), False,
-            f"no feasible period up to time_scaling.max_scale x {config.max_scale:g} on a "
-            f"scan of x{1 + config.scan_step:g} steps (peak {final.feasibility.worst[1]:.2f},"
-            f" {final.feasibility.worst[0]})", config.scan_step)))
-    n_scan = len(trials) - 1
+        final = final_at(1.0)
+        return report(final, 1.0, final.feasibility.feasible,
+                      f"the requested period is feasible (peak {trials[0][1]:.2f} of the "
+                      f"limit, {trials[0][2]})")
+    k, hi_k = _grid_bracket(config, trial, results)
+    if hi_k is None:
+        lo = _grid_scale(config, k)
+        final = final_at(lo)
+        return report(final, lo, False,
+                      f"no feasible period up to time_scaling.max_scale x {config.max_scale:g} "
+                      f"(grid of x{1 + config.scan_step:g} steps; peak "
+                      f"{final.feasibility.worst[1]:.2f}, {final.feasibility.worst[0]})")
+    lo, hi = _grid_scale(config, k), _grid_scale(config, hi_k)
     while (hi - lo) / hi > config.scale_tolerance:
         mid = 0.5 * (lo + hi)
         if trial(mid):
             hi = mid
         else:
             lo = mid
-    final = plan_once(model, config.with_period(T0 * hi), q0, start_time)
-    trials.append((T0 * hi, final.feasibility.worst[1], final.feasibility.worst[0]))
-    reason = (f"shortest feasible period on a scan of x{1 + config.scan_step:g} steps "
-              f"({n_scan} scanned, every shorter one infeasible), bisected to "
-              f"{config.scale_tolerance:.0%}: {T0 * hi:.2f} s (x{hi:.3f}); peak "
-              f"{final.feasibility.worst[1]:.2f} of the limit ({final.feasibility.worst[0]}) "
-              f"against {trials[0][1]:.2f} ({trials[0][2]}) at {T0:g} s")
-    return _level_check(_with_scaling(final, TimeScalingReport(
-        "auto", T0, T0 * hi, tuple(trials), final.feasibility.feasible, reason,
-        config.scan_step)))
+    final = final_at(hi)
+    if hi not in planned:
+        trials.append((T0 * hi, final.feasibility.worst[1], final.feasibility.worst[0]))
+    reason = (f"shortest feasible period on a grid of x{1 + config.scan_step:g} steps "
+              f"(grid point {k} infeasible, {hi_k} feasible, found by the demand model "
+              f"a + b/T^2), bisected to {config.scale_tolerance:.0%}: {T0 * hi:.2f} s "
+              f"(x{hi:.3f}); peak {final.feasibility.worst[1]:.2f} of the limit "
+              f"({final.feasibility.worst[0]}) against {trials[0][1]:.2f} ({trials[0][2]}) "
+              f"at {T0:g} s")
+    return report(final, hi, final.feasibility.feasible, reason)
+
+
+def _grid_scale(config: PlannerConfig, i: int) -> float:
+    """Scale of grid point ``i``: ``min(max_scale, (1 + scan_step)^i)`` (as the scan had it)."""
+    return 1.0 if i == 0 else min(config.max_scale, (1.0 + config.scan_step) ** i)
+
+
+def _grid_bracket(config: PlannerConfig, trial: Callable[[float], bool],
+                  results: dict[float, tuple[float, bool]]) -> tuple[int, int | None]:
+    """Adjacent grid indices ``(k, k + 1)``: ``k`` infeasible, ``k + 1`` feasible.
+
+    Grid point 0 (the requested period) is known infeasible. The next index is the
+    first grid point at or above the period the demand model predicts: a secant of the
+    measured peaks in ``u = s^-2`` (``peak = a + b u``) through the two points nearest
+    to the limit (with one point, ``a = 0``), clamped strictly inside the known bracket
+    of (infeasible, feasible) indices. Where the model has no answer (the peak does not
+    fall with ``s`` between those points) the index doubles (no feasible point yet) or
+    the bracket is halved. Every index planned is a grid point; every one below the
+    returned ``k`` that was planned is infeasible. Returns ``(k, None)`` when the last
+    grid point (``max_scale``) is infeasible.
+    """
+    step = math.log1p(config.scan_step)
+    i_max = max(1, math.ceil(math.log(config.max_scale) / step - 1e-9))
+    limit = config.limit_fraction
+    lo_i, hi_i = 0, None
+    while hi_i is None or hi_i - lo_i > 1:
+        pts = sorted(((s ** -2, pk) for s, (pk, _) in results.items()),
+                     key=lambda x: abs(x[1] - limit))
+        s_star = math.nan
+        if len(pts) == 1 and pts[0][1] > limit:
+            s_star = math.sqrt(pts[0][1] / limit / pts[0][0])
+        elif len(pts) >= 2 and pts[0][0] != pts[1][0]:
+            (u1, p1), (u2, p2) = pts[0], pts[1]
+            b = (p1 - p2) / (u1 - u2)
+            u_star = u1 + (limit - p1) / b if b > 0.0 else math.nan
+            s_star = u_star ** -0.5 if u_star > 0.0 else math.nan
+        top = i_max if hi_i is None else hi_i - 1
+        if math.isfinite(s_star):
+            i = math.ceil(math.log(max(s_star, 1.0)) / step - 1e-9)
+        else:
+            i = lo_i + max(1, lo_i) if hi_i is None else (lo_i + hi_i) // 2
+        i = min(max(i, lo_i + 1), top)
+        if trial(_grid_scale(config, i)):
+            hi_i = i
+        else:
+            lo_i = i
+            if i >= i_max:
+                return lo_i, None
+    return lo_i, hi_i
 
 
 def _with_scaling(p: Plan, report: TimeScalingReport) -> Plan:
