@@ -165,3 +165,48 @@ def test_worst_bracket_checks_the_plan_without_each_bracket(plans):
     np.testing.assert_allclose(rep.peak_fraction, worst)
     assert worst.max() >= healthy.feasibility.peak_fraction.max()
     assert rep.feasible == bool(worst.max() <= plan.config.limit_fraction)
+
+
+def test_start_when_ready_keeps_the_schedule_in_sim_time(plans, paper_model):
+    """``start_time: -1`` (issue 23, item 7): a fault at sim 106 s, the plan ready at 101 s.
+
+    The phases must change at plan time 5 s (106 - 101), as in a plan started at 101 s;
+    the bug placed them from sim time 0 and restamped the plan, so the fault fell at
+    plan time 106 s (beyond this 20 s plan: no fault phase at all).
+    """
+    base = plans(periods=1, **FAULTS)
+    cfg = base.config.with_period(10.0)
+    cfg = up.PlannerConfig.from_parameters({
+        **cfg.to_parameters(), "start_time": -1.0,
+        "feasibility.faults.times": [106.0, 106.0]})
+    clock = iter([100.0, 101.0])  # when planning starts, when the plan is ready
+    p = up.plan_when_ready(paper_model, cfg, None, -1.0, lambda: next(clock))
+    assert p.start_time == 101.0
+    assert len(p.feasibility.phases) == 2
+    assert p.feasibility.phases[1].start == pytest.approx(5.0)
+    assert p.feasibility.phases[1].efficiency[[0, 4]].tolist() == [0.0, 0.0]
+    ref = up.plan(paper_model, cfg, start_time=101.0)  # the same plan, started at 101 s
+    np.testing.assert_array_equal(p.q, ref.q)
+    np.testing.assert_array_equal(p.feasibility.demand, ref.feasibility.demand)
+    assert p.feasibility.feasible == ref.feasibility.feasible == p.time_scaling.feasible
+    # a fixed start is planned as it was
+    fixed = up.plan_when_ready(paper_model, cfg, None, 3.0, lambda: 1e9)
+    assert fixed.start_time == 3.0 and len(fixed.feasibility.phases) == 1  # 106 s: after it
+
+
+def test_an_infeasible_plan_is_said_in_one_line(plans):
+    """Issue 23, item 7: the phase and the actuators, one line (what ``uvms run`` prints)."""
+    from uvms_planner.planner import infeasibility_line
+
+    plan = plans(periods=1, **FAULTS)  # the literal square at L = 5 s: far beyond the limits
+    line = infeasibility_line(plan)
+    assert "\n" not in line and line.startswith("udmp_partial plan INFEASIBLE")
+    worst, _ = plan.feasibility.worst
+    assert "phase 6.0-" in line and f"{worst} " in line
+    beyond = plans(periods=1, feasibility__faults__times=(6.0, 6.0, 6.0),
+                   feasibility__faults__actuators=("thruster_1", "thruster_5", "thruster_2"),
+                   feasibility__faults__efficiencies=(0.0, 0.0, 0.0), feasibility__bound_lp=True)
+    line = infeasibility_line(beyond)
+    assert "\n" not in line and "cannot produce the demand" in line
+    assert "thruster_2 0" in line  # the phase's name lists the failed thrusters
+    assert infeasibility_line(plans(periods=1, path__period=60.0)) == ""

@@ -124,3 +124,35 @@ def test_vehicle_stays_level_and_the_bound_is_enforced(plans, base_config, paper
                    "level.policy": "refuse", "harmonics": 10})
     with pytest.raises(up.PlanningError, match="level.max_roll_pitch"):
         up.plan(paper_model, up.PlannerConfig.from_parameters(params))
+
+
+def test_level_check_checks_what_the_configuration_claims(plans):
+    """Issue 23, item 7: the level check must be able to fail with the default subsystems.
+
+    The default bands give roll and pitch zero inverse weight (the vehicle is kept
+    level): a plan that moves them, even well within level.max_roll_pitch, breaks that
+    claim and is flagged; a tilted initial state held by the plan is said as such.
+    """
+    from dataclasses import replace
+
+    from uvms_planner.planner import _level_check, level_held
+
+    plan = plans(periods=1)
+    assert level_held(plan) and not plan.level_warning
+    assert plan.summary()["plan_roll_pitch_motion_rad"] == 0.0
+    moved = plan.q.copy()
+    moved[:, 3] += 0.005 * np.sin(np.linspace(0.0, np.pi, moved.shape[0]))  # 0.3 deg < 3 deg
+    flagged = _level_check(replace(plan, q=moved))
+    assert "zero inverse weight" in flagged.level_warning
+    assert flagged.summary()["level_ok"] == "false"
+    with pytest.raises(up.PlanningError, match="zero inverse weight"):
+        _level_check(replace(plan, q=moved, config=replace(plan.config, level_policy="refuse")))
+    tilted = plan.q.copy()
+    tilted[:, 4] = 0.1  # held 5.7 deg from the start, no motion
+    held = _level_check(replace(plan, q=tilted))
+    assert "initial state is tilted" in held.level_warning
+    assert "zero inverse weight" not in held.level_warning
+    # roll and pitch freed: no longer claimed level, only the bound applies
+    rolling = plans(periods=1, subsystems__vehicle__coordinates=(
+        "x", "y", "z", "roll", "pitch", "yaw"))
+    assert not level_held(rolling) and "rolls/pitches the vehicle" in rolling.level_warning

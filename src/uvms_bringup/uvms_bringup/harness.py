@@ -382,10 +382,17 @@ def run_graph(
     exit_codes: dict[str, int] = {}
     failure: BaseException | None = None
     try:
+        planned = params.get('_run', {}).get('planned')
         for package, node in NODES:
             exe = resolve_executable(package, node)
             params_file = run_dir / 'params' / f'{node}.yaml'
-            write_params(params_file, node, params[node])
+            node_params = params[node]
+            if node == names.PLANNER_NODE and planned is not None:
+                # one plan per run: planner_node reads the plan node_parameters computed
+                from uvms_bringup import params as params_mod
+
+                node_params = params_mod.store_plan(run_dir / 'plan', node_params, planned[0])
+            write_params(params_file, node, node_params)
             args = [str(exe), '--ros-args', '--params-file', str(params_file)]
             log_path = run_dir / 'logs' / f'{node}.log'
             with open(log_path, 'wb') as out:

@@ -388,13 +388,43 @@ def build_planner(params: Mapping[str, Any]) -> tuple[Any, Any, Any]:
     return planned
 
 
+def planner_config(params: Mapping[str, Any]) -> Any:
+    """Return the ``PlannerConfig`` planner_node builds from these ``ros__parameters``."""
+    import uvms_planner
+
+    values = uvms_planner.PlannerConfig().to_parameters()
+    values.update({k: v for k, v in params.items() if k not in _NODE_ONLY_PLANNER_KEYS})
+    return uvms_planner.PlannerConfig.from_parameters(values)
+
+
+# planner_node parameters that are not the planner core's
+_NODE_ONLY_PLANNER_KEYS = ('use_sim_time', 'plan_cache_dir')
+
+
+def store_plan(folder: Path, params: Mapping[str, Any], plan: Any) -> dict[str, Any]:
+    """Store ``plan`` for planner_node; return its parameters naming the folder.
+
+    One plan per run: the node started with the returned parameters takes ``plan`` from
+    ``folder`` (:mod:`uvms_planner.plan_cache`, keyed by its own configuration and the
+    model file) instead of planning again. A plan that depends on the run (measured
+    initial state, ``start_time: -1``) is not stored and the parameters are unchanged.
+    """
+    from uvms_planner import plan_cache
+    from uvms_planner.planner_node import model_path as planner_model_path
+
+    config = planner_config(params)
+    if not plan_cache.cacheable(config):
+        return dict(params)
+    key = plan_cache.plan_key(config, planner_model_path(config.model_config).read_bytes())
+    plan_cache.store(folder, key, plan)
+    return {**params, 'plan_cache_dir': str(folder)}
+
+
 def _build_planner(params: Mapping[str, Any]) -> tuple[Any, Any, Any]:
     import uvms_planner
     from uvms_planner import planner_node
 
-    values = uvms_planner.PlannerConfig().to_parameters()
-    values.update({k: v for k, v in params.items() if k != 'use_sim_time'})
-    config = uvms_planner.PlannerConfig.from_parameters(values)
+    config = planner_config(params)
     model = planner_node.load_model(config.model_config)
     plan = uvms_planner.plan(model, config)
     trajectory, path = planner_node.plan_messages(plan, model)

@@ -118,6 +118,9 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
         label = f'{scenario.name}/{method}'
         mode = 'in_process' if in_process else scenario.timing
         log(f'== {label} ({mode}) -> {run_dir}')
+        infeasible = _infeasibility_line(node_params)
+        if infeasible:
+            log(f'   {infeasible}')
         _clear_bag(run_dir)
         with progress_bar(show_progress, label) as update:
             if in_process:
@@ -135,6 +138,14 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
             f'{summary.real_time_factor:.1f}x real time')
         summaries.append(summary)
     return summaries
+
+
+def _infeasibility_line(node_params: Any) -> str:
+    """Return the planner's one line on an infeasible plan of this run ('' when feasible)."""
+    from uvms_planner.planner import infeasibility_line
+
+    planned = node_params.get('_run', {}).get('planned')
+    return infeasibility_line(planned[0]) if planned else ''
 
 
 def _clear_bag(run_dir: Path) -> None:

@@ -16,8 +16,10 @@ from uvms_planner.planner import (
     Plan,
     plan,
     plan_once,
+    plan_when_ready,
     PlanningError,
     RealizabilityReport,
+    restamp,
     TimeScalingReport,
     warm_up,
 )
@@ -36,6 +38,8 @@ __all__ = [
     "derive_bands",
     "plan",
     "plan_once",
+    "plan_when_ready",
     "quintic_hermite",
+    "restamp",
     "warm_up",
 ]

@@ -248,6 +248,8 @@ class Plan:
             "lead_out_s": self.lead_out,
             "plan_roll_peak_rad": float(np.max(np.abs(self.q[:, 3]), initial=0.0)),
             "plan_pitch_peak_rad": float(np.max(np.abs(self.q[:, 4]), initial=0.0)),
+            "plan_roll_pitch_motion_rad": float(np.max(np.abs(self.q[:, 3:5] - self.q[:1, 3:5]),
+                                                       initial=0.0)),
             "level_bound_rad": self.config.level_max_angle,
             "level_ok": "false" if self.level_warning else "true",
             "level_warning": self.level_warning,
@@ -729,8 +731,8 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, timing: P
         np.sqrt(np.mean(dev ** 2, axis=0)), np.max(np.abs(dev), axis=0),
         np.max(np.abs(a.lost), axis=0), np.min(damping.sigma, axis=1), damping.time,
         damping.peak, damping.rms, damping.max_abs)
-    # start_time -1: "when the plan is ready" (planner_node restamps it); the core plans
-    # the availability from 0
+    # start_time -1: "when the plan is ready" (plan_when_ready places the schedule from
+    # the clock and restamps the plan); a bare -1 here plans the availability from 0
     st = max(0.0, config.start_time if start_time is None else float(start_time))
     stride = max(1, int(round(config.internal_rate_hz / config.feasibility_rate_hz)))
     idx = np.arange(0, timing.n, stride)
@@ -754,14 +756,74 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, timing: P
                 timing.phase())
 
 
+def infeasibility_line(p: Plan) -> str:
+    """One line naming each infeasible phase and its actuators ('' for a feasible plan).
+
+    e.g. ``cmp plan INFEASIBLE (period 24.00 s, reserve 0.80): phase 6.0-36.0 s:
+    thruster_1 0, thruster_5 0: thruster_2 1.24, thruster_6 0.91 x limit``; a phase the
+    working actuators cannot produce at all says so with its residual (N, N m).
+    """
+    fe = p.feasibility
+    if fe.feasible:
+        return ""
+    parts = []
+    for ph in fe.phases:
+        over = [(fe.actuator_names[i], float(ph.peak_rule[i]))
+                for i in np.argsort(-ph.peak_rule) if ph.peak_rule[i] > fe.limit_fraction]
+        what = ", ".join(f"{a} {v:.2f}" for a, v in over[:4]) + (
+            f" (+{len(over) - 4} more)" if len(over) > 4 else "") + (" x limit" if over else "")
+        if ph.residual > 1e-6:
+            what = (f"the working actuators cannot produce the demand (residual "
+                    f"{ph.residual:.3g})" + (f"; {what}" if what else ""))
+        if what:
+            parts.append(f"phase {ph.name}: {what}")
+    return (f"{p.method} plan INFEASIBLE (period {p.period:.2f} s, reserve "
+            f"{fe.limit_fraction:.2f}): " + "; ".join(parts))
+
+
+# Roll/pitch motion (rad) above which a plan whose bands all give roll and pitch zero
+# inverse weight has moved them (the planner's own invariant; about 1e-15 in practice).
+LEVEL_MOTION_TOL = 1e-9
+
+
+def level_held(p: Plan) -> bool:
+    """Whether the configuration keeps the vehicle level: roll and pitch are no band's resource.
+
+    True when every band gives the ``roll`` and ``pitch`` coordinates zero inverse
+    weight (the default subsystems, docs/planner.md item 15): the plan may then not move
+    them at all.
+    """
+    cols = [i for i, c in enumerate(p.coordinate_names) if c in ("roll", "pitch")]
+    return bool(cols) and bool(np.all(p.bands.inverse_weights[:, cols] == 0.0))
+
+
 def _level_check(p: Plan) -> Plan:
-    """Roll/pitch of the plan against ``level.max_roll_pitch`` (warn or refuse)."""
-    peak = float(np.max(np.abs(p.q[:, 3:5]), initial=0.0))
+    """Check the plan's roll and pitch (``level.*``; warn or refuse).
+
+    Two claims, both checked:
+
+    - where :func:`level_held` (the configuration keeps the vehicle level), the plan does
+      not move roll or pitch: their excursion from the first sample stays within
+      :data:`LEVEL_MOTION_TOL`;
+    - the roll and pitch of the whole plan stay within ``level.max_roll_pitch`` (a plan
+      from a tilted initial state holds the tilt: said as such).
+    """
+    rp = p.q[:, 3:5]
+    motion = float(np.max(np.abs(rp - rp[:1]), initial=0.0))
+    peak = float(np.max(np.abs(rp), initial=0.0))
     bound = p.config.level_max_angle
-    if peak <= bound:
+    problems = []
+    if level_held(p) and motion > LEVEL_MOTION_TOL:
+        problems.append(f"the plan moves roll/pitch by {math.degrees(motion):.3g} deg although "
+                        "no band may move them (zero inverse weight in every band)")
+    if peak > bound:
+        what = ("the plan rolls/pitches the vehicle" if motion > LEVEL_MOTION_TOL else
+                "the initial state is tilted and the plan holds it at")
+        problems.append(f"{what} {math.degrees(peak):.1f} deg, beyond level.max_roll_pitch "
+                        f"({math.degrees(bound):.1f} deg)")
+    if not problems:
         return p
-    msg = (f"the plan rolls/pitches the vehicle {math.degrees(peak):.1f} deg, beyond "
-           f"level.max_roll_pitch ({math.degrees(bound):.1f} deg)")
+    msg = "; ".join(problems)
     if p.config.level_policy == "refuse":
         raise PlanningError(msg + " (level.policy: refuse)")
     return replace(p, level_warning=msg)
@@ -823,12 +885,7 @@ def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
         if p is None:
             count[0] += 1
             return plan_once(model, config.with_period(T0 * scale), q0, start_time)
-        if not config.bound_lp:
-            return p
-        idx = np.searchsorted(p.times, p.feasibility.times)
-        return replace(p, feasibility=plan_feasibility(
-            model, config, p.feasibility.times, p.q[idx], p.qd[idx], p.qdd[idx],
-            p.start_time, True))
+        return _evaluated(model, p, p.start_time, True) if config.bound_lp else p
 
     def report(p: Plan, scale: float, feasible: bool, reason: str) -> Plan:
         return _level_check(_with_scaling(p, TimeScalingReport(
@@ -914,6 +971,45 @@ def _grid_bracket(config: PlannerConfig, trial: Callable[[float], bool],
             if i >= i_max:
                 return lo_i, None
     return lo_i, hi_i
+
+
+def _evaluated(model: UvmsModel, p: Plan, start_time: float, bound: bool) -> Plan:
+    """``p`` with its feasibility report evaluated again for ``start_time`` (sim s)."""
+    idx = np.searchsorted(p.times, p.feasibility.times)
+    return replace(p, feasibility=plan_feasibility(
+        model, p.config, p.feasibility.times, p.q[idx], p.qd[idx], p.qdd[idx], start_time,
+        bound))
+
+
+def restamp(model: UvmsModel, p: Plan, start_time: float) -> Plan:
+    """Return the same motion starting at sim time ``start_time`` (s), reported for it.
+
+    The plan's motion does not depend on its start; the availability phases do (the
+    schedule ``feasibility.faults.times`` is in sim time): the feasibility report (LP
+    bound as configured) is evaluated again with the schedule placed from the new start,
+    and the time-scaling report's ``feasible`` follows it.
+    """
+    st = float(start_time)
+    out = _evaluated(model, p, st, p.config.bound_lp)
+    return replace(out, start_time=st, time_scaling=replace(
+        p.time_scaling, feasible=out.feasibility.feasible))
+
+
+def plan_when_ready(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None,
+                    start_time: float, now: Callable[[], float]) -> Plan:
+    """:func:`plan` with the start rule of planner_node's ``start_time`` (s).
+
+    ``start_time >= 0``: the plan starts then. ``-1``: it starts when it is ready: the
+    availability schedule is placed from the sim time ``now()`` when planning begins
+    (the period search sees the faults where they will be), and the finished plan is
+    stamped ``now()`` again and its report evaluated for that start (:func:`restamp`),
+    so a scheduled fault stays at its sim time (it was placed from sim time 0 and the
+    plan then restamped, shifting the schedule by "now").
+    """
+    if start_time >= 0.0:
+        return plan(model, config, q0, start_time=start_time)
+    p = plan(model, config, q0, start_time=float(now()))
+    return restamp(model, p, float(now()))
 
 
 def _with_scaling(p: Plan, report: TimeScalingReport) -> Plan:

@@ -13,7 +13,6 @@ replan. ``/diagnostics`` carries :meth:`~uvms_planner.planner.Plan.summary`.
 
 from __future__ import annotations
 
-import dataclasses
 import signal
 import sys
 import threading
@@ -43,6 +42,7 @@ from uvms_msgs_py import convert, diagnostics, names, paths, qos
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.shutdown import freeze_startup_heap, make_executor
 import uvms_planner as up
+from uvms_planner import plan_cache
 from uvms_planner.bands import derive_bands
 
 ROLE = (
@@ -160,12 +160,16 @@ def base_names(defaults: dict[str, Any], sub_names: list[str]) -> set[str]:
     return out
 
 
-def _load_model(value: str) -> UvmsModel:
+def model_path(value: str) -> Any:
+    """Resolve the planner's model file (``share/uvms_model/config/`` or ``uvms_planner``'s)."""
     try:
-        path = paths.resolve_config(value, 'uvms_model')
+        return paths.resolve_config(value, 'uvms_model')
     except paths.ConfigNotFoundError:
-        path = paths.resolve_config(value, 'uvms_planner')
-    return UvmsModel.from_yaml(path)
+        return paths.resolve_config(value, 'uvms_planner')
+
+
+def _load_model(value: str) -> UvmsModel:
+    return UvmsModel.from_yaml(model_path(value))
 
 
 def plan_messages(plan: up.Plan, model: UvmsModel) -> tuple[JointTrajectory, Path]:
@@ -238,6 +242,11 @@ class PlannerNode(Node):
                 description=text, read_only=True, floating_point_range=[
                     FloatingPointRange(from_value=-1.0, to_value=1e6)])).value)
             for name, (default, text) in NODE_PARAMETERS.items())
+        self._plan_cache_dir = str(self.declare_parameter(
+            'plan_cache_dir', '', ParameterDescriptor(
+                description='folder of plans the harness computed (uvms_planner.plan_cache): '
+                'the initial plan is taken from it when the key of this configuration '
+                "matches; '': always plan", read_only=True)).value)
         self._state_count = 0  # measured states received (odometry and joints paired)
         self._last_replan_wall = time.monotonic()
         self._want_state = False  # a replan waits for a state: subscribe (main loop)
@@ -439,13 +448,12 @@ class PlannerNode(Node):
                               start_time: float, why: str) -> tuple[bool, str]:
         try:
             self._set_status(diagnostics.OK, f'planning: {why}', {'plan': 'computing'})
-            plan = up.plan(self.model, config, q0, start_time=start_time)
-            if start_time < 0.0:
+            plan = self._cached_plan(config, q0, start_time)
+            if plan is None:
                 # start_time -1 (the installed default for the by-hand, real-time path):
-                # the plan starts when it is ready (it starts at rest at q0), not at a
-                # sim time the clock has passed while it was computed
-                now = self.get_clock().now().nanoseconds * 1e-9
-                plan = dataclasses.replace(plan, start_time=float(now))
+                # the plan starts when it is ready, the schedule placed in sim time
+                plan = up.plan_when_ready(self.model, config, q0, start_time,
+                                          lambda: self.get_clock().now().nanoseconds * 1e-9)
             self._publish(plan)
             self.plan = plan
             summary = plan.summary()
@@ -466,6 +474,19 @@ class PlannerNode(Node):
             self.get_logger().error(msg)
             self._set_status(diagnostics.ERROR, msg, {'plan': 'failed'})
             return False, msg
+
+    def _cached_plan(self, config: up.PlannerConfig, q0: np.ndarray | None,
+                     start_time: float) -> up.Plan | None:
+        """Return the harness's plan of this very configuration (``plan_cache_dir``), else None."""
+        if (not self._plan_cache_dir or q0 is not None or start_time != config.start_time
+                or not plan_cache.cacheable(config)):
+            return None
+        key = plan_cache.plan_key(config, model_path(config.model_config).read_bytes())
+        plan = plan_cache.load(self._plan_cache_dir, key)
+        if plan is not None:
+            self.get_logger().info(f'plan {key[:12]} from {self._plan_cache_dir} (not planned '
+                                   'again)')
+        return plan
 
     def _publish(self, plan: up.Plan) -> None:
         trajectory, path = plan_messages(plan, self.model)
