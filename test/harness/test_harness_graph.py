@@ -16,6 +16,7 @@ import subprocess
 import numpy as np
 import pytest
 import uvms_testing as ut
+import yaml
 
 from uvms_bringup.rundata import load_run
 from uvms_msgs_py import names
@@ -194,6 +195,16 @@ def test_graph_and_in_process_record_the_same_bytes(runs):
         assert sorted(g) == sorted(p), f'{topic}: stamps differ'
         differ = [s for s in sorted(p) if g[s] != {p[s]}]
         assert not differ, f'{topic}: {len(differ)} messages differ, first at {differ[0]} ns'
+
+
+@pytest.mark.timeout(600)
+def test_the_graph_plans_once(runs):
+    """Issue 23: planner_node publishes the harness's plan (plan_cache_dir), not its own."""
+    params = yaml.safe_load((runs['graph'] / 'params' / 'planner_node.yaml').read_text())
+    folder = Path(params['planner_node']['ros__parameters']['plan_cache_dir'])
+    assert folder == runs['graph'] / 'plan' and list(folder.glob('*.plan.pickle'))
+    log = (runs['graph'] / 'logs' / 'planner_node.log').read_text()
+    assert f'from {folder} (not planned again)' in log, log[-2000:]
 
 
 @pytest.mark.timeout(600)

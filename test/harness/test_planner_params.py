@@ -1,5 +1,6 @@
 """Scenario -> planner parameters: the fault schedule, the run's end, the common period."""
 
+import json
 from pathlib import Path
 
 import pytest
@@ -70,3 +71,45 @@ def test_auto_common_runs_every_method_at_the_longest_auto_period(tmp_path: Path
     # a run of one method gets the same period (the common period covers every method)
     one = scenario_from_dict(data, 'common')
     assert params.common_period(one) == pytest.approx(common)
+
+
+def test_auto_common_rechecks_the_common_period(monkeypatch):
+    """Issue 23: a method infeasible at the longest auto period lengthens the common one.
+
+    The planner is replaced by a stub whose feasibility is known: udmp_total's own auto
+    period is 30 s, cmp's 20 s, but cmp is infeasible at 30 s and feasible from 30.6 s
+    (the demand is not monotonic in the period). The re-check's plans are the runs'.
+    """
+    from types import SimpleNamespace
+
+    data = yaml.safe_load((SCEN / 'paper_square_feasible.yaml').read_text())
+    data['scenario']['methods'] = ['udmp_total', 'cmp']
+    data['scenario']['planner'] = CHEAP
+    s = scenario_from_dict(data, 'recheck')
+    calls = []
+
+    def fake(_scenario, p):
+        calls.append((p['method'], p['time_scaling.mode'], p.get('path.period')))
+        if p['time_scaling.mode'] == 'auto':
+            period = {'udmp_total': 30.0, 'cmp': 20.0}[p['method']]
+            ok = True
+        else:
+            period = p['path.period']
+            ok = p['method'] != 'cmp' or period > 30.5
+        plan = SimpleNamespace(period=period, feasibility=SimpleNamespace(feasible=ok))
+        return plan, None, None
+
+    monkeypatch.setattr(params, '_plan', fake)
+    monkeypatch.setattr(params, '_COMMON_CACHE', {})
+    monkeypatch.setattr(params, '_COMMON_PERIOD', {})
+    monkeypatch.setattr(params, '_RECHECKED', {})
+    common = params.common_period(s)
+    assert common == pytest.approx(30.0 * 1.02)  # the first candidate above 30.5 s
+    rechecked = [c for c in calls if c[1] == 'none']
+    assert {c[0] for c in rechecked} == {'udmp_total', 'cmp'}
+    # node_parameters' own plan of the run is the re-check's (not planned again)
+    n_before = len(calls)
+    planner = params._common_run_parameters(s, 'cmp', common)
+    key = json.dumps(planner, sort_keys=True, default=str)
+    assert key in params._RECHECKED
+    assert len(calls) == n_before

@@ -215,7 +215,8 @@ def node_parameters(scenario: Scenario, method: str, run_dir: Path,
     if scenario.time_scaling == 'auto_common':
         planner['time_scaling.mode'] = 'none'
         planner['path.period'] = common_period(scenario)
-    planned = _plan(scenario, planner)
+    planned = (_RECHECKED.pop(json.dumps(planner, sort_keys=True, default=str), None)
+               or _plan(scenario, planner))
     plan = planned[0]
     end = run_end(plan, scenario.duration_periods)
     end = round(end * scenario.control_rate_hz) / scenario.control_rate_hz
@@ -262,24 +263,64 @@ def _planner_with_overrides(scenario: Scenario, method: str) -> dict[str, Any]:
 
 
 _COMMON_CACHE: dict[str, float] = {}
+_COMMON_PERIOD: dict[str, float] = {}
+# The plans of the common-period re-check, as each method's run plans them: taken (once)
+# by node_parameters instead of planning the same parameters again.
+_RECHECKED: dict[str, tuple[Any, Any, Any]] = {}
+COMMON_RECHECK_STEPS = 10  # longer candidates tried when a method fails at the common period
 
 
 def common_period(scenario: Scenario) -> float:
-    """``time_scaling: auto_common``: the longest of the methods' ``auto`` periods (s).
+    """``time_scaling: auto_common``: the longest of the methods' ``auto`` periods (s), re-checked.
 
     Every method of the scenario (not only the ones run) is planned with ``auto``, so a
     run of one method gets the same period as a run of all; memoized per process on the
-    planner parameters.
+    planner parameters. The demand is not monotonic in the period, so the longest period
+    is then planned for every method as its run will plan it (``mode: none``, the LP
+    bound) and checked feasible; where one is not, the period is lengthened by
+    ``time_scaling.tolerance`` steps (at most :data:`COMMON_RECHECK_STEPS`) until every
+    method is; if none is found the longest ``auto`` period stays (and the run says its
+    plan is infeasible).
     """
     periods = []
+    keys = []
+    tolerance = 0.0
     for m in scenario.methods:
         params = _planner_with_overrides(scenario, m)
         params['feasibility.bound_lp'] = False  # only the period is needed here
         key = json.dumps(params, sort_keys=True, default=str)
+        keys.append(key)
         if key not in _COMMON_CACHE:
             _COMMON_CACHE[key] = _plan_period(_plan(scenario, params)[0])
         periods.append(_COMMON_CACHE[key])
-    return float(max(periods))
+        tolerance = max(tolerance, float(planner_config(params).scale_tolerance))
+    common = float(max(periods))
+    set_key = json.dumps(keys)
+    if set_key not in _COMMON_PERIOD:
+        _COMMON_PERIOD[set_key] = _recheck_common(scenario, common, tolerance)
+    return _COMMON_PERIOD[set_key]
+
+
+def _common_run_parameters(scenario: Scenario, method: str, period: float) -> dict[str, Any]:
+    planner = _planner_with_overrides(scenario, method)
+    planner['time_scaling.mode'] = 'none'
+    planner['path.period'] = period
+    return planner
+
+
+def _recheck_common(scenario: Scenario, period: float, tolerance: float) -> float:
+    """Return the first of ``period (1 + tolerance)^i`` at which every method is feasible."""
+    for i in range(COMMON_RECHECK_STEPS + 1):
+        candidate = period * (1.0 + tolerance) ** i
+        planned = {}
+        for m in scenario.methods:
+            params = _common_run_parameters(scenario, m, candidate)
+            planned[json.dumps(params, sort_keys=True, default=str)] = _plan(scenario, params)
+        if all(p[0].feasibility.feasible for p in planned.values()):
+            _RECHECKED.clear()  # at most one scenario's plans held (tens of MB each)
+            _RECHECKED.update(planned)
+            return candidate
+    return period
 
 
 def run_end(plan: Any, duration_periods: float) -> float:
