@@ -2,7 +2,8 @@
 
 - the 54.5 s plan (``udmp_partial`` at the scenario's common period, 33.06 s): without
   and with the LP bound (closed form); the bound alone per sample, closed form against
-  scipy's HiGHS (the way it was solved before, on a subsample);
+  scipy's HiGHS on the whole LP per sample (the way it was solved before, on a
+  subsample);
 - ``auto`` for Case I: the model-based search (plans, time) against the scan and
   bisection it replaces (run once: about 27 plans);
 - a 40 s plan (the same scenario at the period that makes the plan 40 s long): the
@@ -26,7 +27,12 @@ SCENARIO = (Path(__file__).resolve().parents[1] / 'config' / 'scenarios'
             / 'paper_square_feasible.yaml')
 METHOD = 'udmp_partial'
 REPEATS = 3
-HIGHS_SAMPLES = 300
+HIGHS_SAMPLES = 100
+
+
+def _fmt(times: list[float]) -> str:
+    return (f'median of {len(times)}, min {min(times):.2f}: '
+            + ', '.join(f'{t:.2f}' for t in times))
 
 
 def _timed(fn: Any, repeats: int = REPEATS) -> tuple[float, list[float], Any]:
@@ -36,6 +42,28 @@ def _timed(fn: Any, repeats: int = REPEATS) -> tuple[float, list[float], Any]:
         out = fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times), times, out
+
+
+def _old_highs(E: Any, e: Any, lo: Any, hi: Any, tau: Any) -> Any:
+    """The bound as it was solved before issue 23: HiGHS on the whole LP, per sample."""
+    import numpy as np
+    from scipy.optimize import linprog
+
+    ee = E * e
+    dof, p = ee.shape
+    a_eq = np.hstack([ee, np.zeros((dof, 1))])
+    a_ub = np.vstack([np.hstack([np.eye(p), -hi[:, None]]),
+                      np.hstack([-np.eye(p), -np.abs(lo)[:, None]])])
+    c = np.zeros(p + 1)
+    c[-1] = 1.0
+    bounds = [(None, None) if e[i] > 0.0 else (0.0, 0.0) for i in range(p)] + [(0.0, None)]
+    t = np.full(tau.shape[0], np.inf)
+    for k in range(tau.shape[0]):
+        r = linprog(c, A_ub=a_ub, b_ub=np.zeros(2 * p), A_eq=a_eq, b_eq=tau[k],
+                    bounds=bounds, method='highs')
+        if r.status == 0:
+            t[k] = r.x[-1]
+    return t
 
 
 def _old_search(model: Any, config: Any) -> tuple[int, float]:
@@ -92,12 +120,11 @@ def run() -> list[dict[str, Any]]:
     med, all_t, p0 = _timed(lambda: up.plan_once(model, fixed, bound=False))
     rows.append({'name': f'Case I {p0.duration:.1f} s plan (period {common:.2f} s), no LP '
                  'bound', 'value': med, 'unit': 's',
-                 'note': f'median of {REPEATS}: ' + ', '.join(f'{t:.2f}' for t in all_t)})
+                 'note': _fmt(all_t)})
     med_b, all_b, p1 = _timed(lambda: up.plan_once(model, fixed, bound=True))
     rows.append({'name': f'Case I {p1.duration:.1f} s plan, with the LP bound (closed form)',
                  'value': med_b, 'unit': 's',
-                 'note': f'target <= 1 s; median of {REPEATS}: '
-                         + ', '.join(f'{t:.2f}' for t in all_b)})
+                 'note': 'target <= 1 s; ' + _fmt(all_b)})
     # the bound alone, on the plan's own demand, per phase
     fe = p1.feasibility
     E = model.actuator_matrix()
@@ -110,16 +137,20 @@ def run() -> list[dict[str, Any]]:
         med_c, _, (t_c, _) = _timed(lambda tau=tau, ph=ph: fz.minmax_bound(
             E, ph.efficiency, lo, hi, tau), 5)
         sub = tau[:: max(1, tau.shape[0] // HIGHS_SAMPLES)]
+        _old_highs(E, ph.efficiency, lo, hi, sub[:3])  # scipy/HiGHS first-call cost
         t_h0 = time.perf_counter()
-        t_h, _ = fz.minmax_bound(E, ph.efficiency, lo, hi, sub, method='highs')
+        t_h = _old_highs(E, ph.efficiency, lo, hi, sub)
         t_h1 = time.perf_counter()
         t_cs, _ = fz.minmax_bound(E, ph.efficiency, lo, hi, sub)
         per_closed.append(med_c / max(1, tau.shape[0]))
         per_highs.append((t_h1 - t_h0) / max(1, sub.shape[0]))
-        rows.append({'name': f'LP bound per sample, phase {ph.name}: closed form / HiGHS',
+        rows.append({'name': f'LP bound per sample, phase {ph.name}: closed form',
                      'value': per_closed[-1] * 1e6, 'unit': 'us',
-                     'note': f'HiGHS {per_highs[-1] * 1e6:.0f} us ({sub.shape[0]} samples); '
-                             f'max rel. difference {np.max(np.abs(t_cs - t_h) / t_h):.1e}'})
+                     'note': f'{tau.shape[0]} samples, median of 5'})
+        rows.append({'name': f'LP bound per sample, phase {ph.name}: HiGHS (before)',
+                     'value': per_highs[-1] * 1e6, 'unit': 'us',
+                     'note': f'{sub.shape[0]} samples; max relative difference to the closed '
+                             f'form {np.max(np.abs(t_cs - t_h) / t_h):.1e}'})
     rows.append({'name': f'LP bound of the whole plan ({k} samples), HiGHS (before)',
                  'value': float(np.mean(per_highs)) * k, 'unit': 's',
                  'note': 'per-sample HiGHS time x samples (the old per-sample loop)'})
@@ -128,8 +159,7 @@ def run() -> list[dict[str, Any]]:
     med_a, all_a, pa = _timed(lambda: up.plan(model, auto_cfg))
     rows.append({'name': 'Case I auto (model-based search)', 'value': med_a, 'unit': 's',
                  'note': f'target <= 3 s; {pa.time_scaling.plans} plans, period '
-                         f'{pa.period:.2f} s; median of {REPEATS}: '
-                         + ', '.join(f'{t:.1f}' for t in all_a)})
+                         f'{pa.period:.2f} s; ' + _fmt(all_a)})
     t0 = time.perf_counter()
     n_old, period_old = _old_search(model, dataclasses.replace(auto_cfg, bound_lp=True))
     t_old = time.perf_counter() - t0
@@ -143,8 +173,7 @@ def run() -> list[dict[str, Any]]:
         med4, all4, p4 = _timed(lambda b=bound: up.plan_once(model, c40, bound=b))
         rows.append({'name': f'{p4.duration:.1f} s plan (re-plan proxy), '
                      + ('with' if bound else 'without') + ' the LP bound', 'value': med4,
-                     'unit': 's', 'note': 'target <= 0.3 s wall; median of '
-                     f'{REPEATS}: ' + ', '.join(f'{t:.2f}' for t in all4)})
+                     'unit': 's', 'note': 'target <= 0.3 s wall; ' + _fmt(all4)})
     rows.append({'name': 'paper_square_feasible auto_common (3 methods, re-check)',
                  'value': t_common, 'unit': 's',
                  'note': f'common period {common:.2f} s; one run, first in the process'})
