@@ -202,9 +202,10 @@ def test_the_graph_plans_once(runs):
     """Issue 23: planner_node publishes the harness's plan (plan_cache_dir), not its own."""
     params = yaml.safe_load((runs['graph'] / 'params' / 'planner_node.yaml').read_text())
     folder = Path(params['planner_node']['ros__parameters']['plan_cache_dir'])
-    assert folder == runs['graph'] / 'plan' and list(folder.glob('*.plan.pickle'))
+    assert folder == runs['graph'] / 'plan'
     log = (runs['graph'] / 'logs' / 'planner_node.log').read_text()
     assert f'from {folder} (not planned again)' in log, log[-2000:]
+    assert not folder.exists()  # removed after the run (tens of MB)
 
 
 @pytest.mark.timeout(600)

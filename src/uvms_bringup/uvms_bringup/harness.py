@@ -23,6 +23,7 @@ import json
 import os
 from pathlib import Path
 import re
+import shutil
 import signal
 import subprocess
 import threading
@@ -529,6 +530,7 @@ def run_graph(
         'error': None if failure is None else str(failure),
     }
     (run_dir / 'run.json').write_text(json.dumps(summary, indent=2))
+    shutil.rmtree(run_dir / 'plan', ignore_errors=True)  # the plan for planner_node (43 MB)
     if failure is not None:
         if isinstance(failure, RunError):
             raise failure
