@@ -210,3 +210,15 @@ def test_an_infeasible_plan_is_said_in_one_line(plans):
     assert "\n" not in line and "cannot produce the demand" in line
     assert "thruster_2 0" in line  # the phase's name lists the failed thrusters
     assert infeasibility_line(plans(periods=1, path__period=60.0)) == ""
+
+
+def test_auto_final_plan_is_the_plan_at_its_period(plans, paper_model):
+    """The final plan reuses the last feasible trial (faults scheduled: a whole plan) and
+    adds the bound: identical to planning the chosen period afresh."""
+    plan = plans(time_scaling__mode="auto", periods=1, feasibility__bound_lp=True, **FAULTS)
+    ref = up.plan_once(paper_model, plan.config)  # the chosen period, the bound configured
+    np.testing.assert_array_equal(plan.q, ref.q)
+    np.testing.assert_array_equal(plan.feasibility.demand, ref.feasibility.demand)
+    np.testing.assert_array_equal(plan.feasibility.bound, ref.feasibility.bound)
+    assert np.all(np.isfinite(plan.feasibility.bound))
+    assert plan.time_scaling.plans == len(plan.time_scaling.trials)  # no extra plan
