@@ -1,0 +1,478 @@
+"""Onboard fault response: the rest of a plan re-planned from its own state (issue 23).
+
+When the availability of the actuators changes during a run (a fault reported to the
+allocator, a partial efficiency, a restore), :func:`respond` decides, from the published
+plan and the new availability alone (nothing known in advance), how the rest of the task
+goes on, and returns the continuation:
+
+- ``keep``: the rest of the plan is feasible with what is left; it goes on unchanged
+  (republished, with the new availability in its feasibility report);
+- ``retime``: within redundancy (every wrench direction of the vehicle can still be
+  produced) but too fast for the remaining actuators: the path phase rate is ramped from
+  1 to the fastest rate ``r < 1`` whose remainder is feasible, by the same phase-wise
+  check with the reserve the planner uses (:func:`uvms_planner.feasibility.feasibility`);
+- ``stop``: beyond redundancy (a wrench direction the task needs is gone) or no rate
+  down to ``min_rate`` is feasible: a planned, controlled stop on the path (the phase
+  rate ramped to 0, vehicle and arm to rest at the pose reached, the plan's level attitude
+  kept), reported.
+
+The continuation is a *time warp* of the published plan: ``q_new(t) = q(sigma(t))``
+with ``sigma(t) = t`` up to the splice time ``t_s``, then ``sigma' `` ramped by the
+lead-in's quintic smoothstep from 1 to ``r`` over ``ramp_s``. So the end effector stays
+on exactly the planned path (the same geometric split between vehicle and arm), the
+splice is continuous in position, velocity, acceleration and jerk by construction
+(``sigma' = 1``, ``sigma'' = sigma''' = 0`` at ``t_s``), the samples up to ``t_s`` are
+the published ones bit for bit, and the re-plan costs milliseconds (no re-integration
+of the band kernel). docs/planner.md, "Fault response", says why this over a full
+re-plan and what it leaves out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+import math
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uvms_model import UvmsModel
+from uvms_planner.feasibility import FeasibilityReport, Phase, feasibility
+from uvms_planner.hermite import quintic_hermite
+from uvms_planner.planner import Plan, model_ensemble, ramp, ramp_integral, ramp_rate
+
+FloatArray = NDArray[np.float64]
+
+MODES = ("replan", "none")
+ACTIONS = ("keep", "retime", "stop")
+#: wrench directions of the vehicle (body FRD), in the order of the rows of ``E``
+WRENCH_DIRECTIONS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+
+
+class FaultResponseConfigError(ValueError):
+    """An invalid ``fault_response.*`` parameter (the message names it)."""
+
+
+@dataclass(frozen=True)
+class FaultResponseConfig:
+    """Parameters of the onboard fault response (``fault_response.*``).
+
+    Attributes
+    ----------
+    mode : str
+        ``replan`` (answer every availability change with a continuation) or ``none``.
+    delay_s : float
+        Splice time after the report (s of sim time): the part of the plan before it is
+        kept as published, so a plan computed and delivered within it takes effect
+        without a transient.
+    ramp_s : float
+        Duration of the phase-rate ramp from 1 to the new rate (s).
+    stop_s : float
+        Duration of the ramp to rest of a controlled stop (s).
+    min_rate : float
+        Slowest phase rate tried (-); below it the task is stopped.
+    rate_tolerance : float
+        Relative accuracy of the rate search (-).
+    search_rate_hz : float
+        Sample rate of the demand while the rate is searched (Hz; nominal model only);
+        the rate found is checked at ``feasibility.rate_hz`` with the ensemble.
+    rank_tolerance : float
+        Singular value of the vehicle's thruster matrix (relative to the healthy one's
+        largest) below which a wrench direction counts as lost (-).
+    """
+
+    mode: str = "replan"
+    delay_s: float = 0.1
+    ramp_s: float = 1.0
+    stop_s: float = 6.0
+    min_rate: float = 0.2
+    rate_tolerance: float = 0.02
+    search_rate_hz: float = 25.0
+    rank_tolerance: float = 1e-6
+
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, Any]) -> FaultResponseConfig:
+        """Build from ``fault_response.*`` parameters (dotted names, prefix optional)."""
+        kw: dict[str, Any] = {}
+        known = {f: f for f in cls.__dataclass_fields__}
+        for name, value in params.items():
+            key = name.removeprefix("fault_response.")
+            if key not in known:
+                raise FaultResponseConfigError(
+                    f"fault_response.{key}: unknown parameter (known: {', '.join(known)})")
+            kw[key] = value
+        cfg = cls(**kw)
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        """Raise :class:`FaultResponseConfigError` naming the first invalid field."""
+        if self.mode not in MODES:
+            raise FaultResponseConfigError(
+                f"fault_response.mode: must be one of {', '.join(MODES)} (got {self.mode!r})")
+        for name, lo, hi in (("delay_s", 0.0, 60.0), ("ramp_s", 0.0, 600.0),
+                             ("stop_s", 0.0, 600.0), ("min_rate", 0.0, 1.0),
+                             ("rate_tolerance", 1e-6, 0.5),
+                             ("search_rate_hz", 1.0, 1000.0), ("rank_tolerance", 0.0, 1.0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
+                    or not lo <= v <= hi:
+                raise FaultResponseConfigError(
+                    f"fault_response.{name}: must be a number in [{lo:g}, {hi:g}] (got {v!r})")
+        if self.min_rate <= 0.0:
+            raise FaultResponseConfigError("fault_response.min_rate: must be > 0")
+        if self.ramp_s <= 0.0 or self.stop_s <= 0.0:
+            raise FaultResponseConfigError(
+                "fault_response.ramp_s, fault_response.stop_s: must be > 0")
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What :func:`respond` decided, and why (diagnostics and ``uvms report`` read it).
+
+    Attributes
+    ----------
+    action : str
+        ``keep``, ``retime`` or ``stop``.
+    reason : str
+        One line for people.
+    report_time, splice_time : float
+        Sim time of the availability change and of the splice (s).
+    rate : float
+        Path phase rate after the ramp (1 keep, 0 stop).
+    efficiency : tuple of float
+        The availability answered (per actuator).
+    lost_directions : tuple of str
+        Vehicle wrench directions no working thruster can produce.
+    peak_demand : float
+        Peak demand of the continuation after the splice (fraction of the limits; inf
+        where a needed wrench cannot be produced).
+    trials : int
+        Continuations evaluated.
+    wall_s : float
+        Wall time of the decision (s).
+    """
+
+    action: str
+    reason: str
+    report_time: float
+    splice_time: float
+    rate: float
+    efficiency: tuple[float, ...]
+    lost_directions: tuple[str, ...]
+    peak_demand: float
+    trials: int
+    wall_s: float
+    extra: dict[str, float] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, str | float]:
+        """Flat key/values for ``/diagnostics`` (``fault_response.*``)."""
+        return {
+            "fault_response.action": self.action,
+            "fault_response.reason": self.reason,
+            "fault_response.report_time_s": self.report_time,
+            "fault_response.splice_time_s": self.splice_time,
+            "fault_response.rate": self.rate,
+            "fault_response.lost_directions": ", ".join(self.lost_directions) or "none",
+            "fault_response.peak_demand": self.peak_demand,
+            "fault_response.trials": float(self.trials),
+            "fault_response.wall_s": self.wall_s,
+        }
+
+
+# --- the time warp -------------------------------------------------------------------------
+def phase_warp(t: FloatArray, t_s: float, rate: float, ramp_s: float
+               ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Old plan time ``sigma(t)`` and ``sigma', sigma'', sigma'''`` at new plan times ``t``.
+
+    ``sigma = t`` for ``t <= t_s``; on ``[t_s, t_s + D]`` (``D = ramp_s``, ``u = (t -
+    t_s) / D``) ``sigma' = 1 - (1 - r) s(u)`` with the quintic smoothstep ``s``
+    (:func:`uvms_planner.planner.ramp`), after it ``sigma' = r``. ``sigma', sigma''`` and
+    ``sigma'''`` are continuous (``s'(0) = s''(0) = s'(1) = s''(1) = 0``).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    u = np.clip((t - t_s) / ramp_s, 0.0, 1.0)
+    k = 1.0 - rate
+    s = ramp(u)
+    after = np.maximum(t - t_s - ramp_s, 0.0)
+    sigma = np.where(t <= t_s, t, t_s + ramp_s * (u - k * ramp_integral(u)) + rate * after)
+    sd = np.where(t <= t_s, 1.0, 1.0 - k * s)
+    inside = (t > t_s) & (t < t_s + ramp_s)
+    sdd = np.where(inside, -k * ramp_rate(u) / ramp_s, 0.0)
+    # s''(u) = 60u - 180u^2 + 120u^3
+    sddd = np.where(inside, -k * (60.0 * u - 180.0 * u * u + 120.0 * u ** 3) / ramp_s ** 2,
+                    0.0)
+    return sigma, sd, sdd, sddd
+
+
+def warped_plan(p: Plan, splice_index: int, rate: float, ramp_s: float) -> Plan:
+    """The continuation of ``p``: its samples up to ``splice_index``, then time-warped.
+
+    Same time step as ``p``; the new plan ends when the warped time reaches ``p``'s end
+    (``rate > 0``), or ``ramp_s`` after the splice at rest (``rate = 0``: a stop). Chain
+    rule: ``q' = q_p'(sigma) sigma'``, ``q'' = q_p'' sigma'^2 + q_p' sigma''``,
+    ``q''' = q_p''' sigma'^3 + 3 q_p'' sigma' sigma'' + q_p' sigma'''``; task arrays
+    (positions) are resampled at ``sigma``, task velocities scaled by ``sigma'``.
+    """
+    t_old = p.times
+    dt = float(t_old[1] - t_old[0])
+    k_s = int(splice_index)
+    t_s = float(t_old[k_s])
+    end = _new_end(p, t_s, rate, ramp_s)
+    n_new = k_s + 1 + int(math.ceil((end - t_s) / dt - 1e-9))
+    t_new = np.arange(n_new, dtype=np.float64) * dt
+    tail = t_new[k_s + 1:]
+    sigma, sd, sdd, sddd = phase_warp(tail, t_s, rate, ramp_s)
+    sigma = np.minimum(sigma, p.duration)
+    q_o, qd_o, qdd_o, qddd_o = p.sample(sigma)
+    sd_, sdd_, sddd_ = sd[:, None], sdd[:, None], sddd[:, None]
+    q_t = q_o
+    qd_t = qd_o * sd_
+    qdd_t = qdd_o * sd_ ** 2 + qd_o * sdd_
+    qddd_t = qddd_o * sd_ ** 3 + 3.0 * qdd_o * sd_ * sdd_ + qd_o * sddd_
+    # linear interpolation weights of sigma on the old grid, shared by every task array
+    i = np.clip(np.searchsorted(t_old, sigma, side="right") - 1, 0, t_old.size - 2)
+    w = (sigma - t_old[i]) / (t_old[i + 1] - t_old[i])
+
+    def cat(head: FloatArray, new: FloatArray) -> FloatArray:
+        return np.ascontiguousarray(np.concatenate([head[:k_s + 1], new]))
+
+    def at(a: FloatArray) -> FloatArray:  # rows of ``a`` (over p.times) at sigma
+        ww = w.reshape((-1,) + (1,) * (a.ndim - 1))
+        return a[i] * (1.0 - ww) + a[i + 1] * ww
+
+    def banded(a: FloatArray, scale: FloatArray) -> FloatArray:  # (nb, N, ...) arrays
+        return np.stack([cat(a[j], at(a[j]) * scale.reshape((-1,) + (1,) * (a.ndim - 2)))
+                         for j in range(a.shape[0])])
+
+    band_qdd = np.stack([cat(p.band_qdd[j], at(p.band_qdd[j]) * sd_ ** 2
+                             + at(p.band_qd[j]) * sdd_) for j in range(p.band_qdd.shape[0])])
+    phase = None if p.path_phase is None else cat(p.path_phase, at(p.path_phase))
+    return replace(
+        p, times=t_new, q=cat(p.q, q_t), qd=cat(p.qd, qd_t), qdd=cat(p.qdd, qdd_t),
+        qddd=cat(p.qddd, qddd_t), task_path=cat(p.task_path, at(p.task_path)),
+        requested_task_path=cat(p.requested_task_path, at(p.requested_task_path)),
+        raw_task_path=cat(p.raw_task_path, at(p.raw_task_path)),
+        task_fk=cat(p.task_fk, at(p.task_fk)),
+        task_velocity_fk=cat(p.task_velocity_fk, at(p.task_velocity_fk) * sd_),
+        task_velocity=cat(p.task_velocity, at(p.task_velocity) * sd_),
+        band_qd=banded(p.band_qd, sd), band_qdd=band_qdd,
+        unrealized=banded(p.unrealized, sd ** 2), band_sigma=banded(p.band_sigma,
+                                                                    np.ones_like(sd)),
+        path_phase=phase, lead_out=p.lead_out / rate if rate > 0.0 else ramp_s)
+
+
+# --- availability --------------------------------------------------------------------------
+def lost_directions(model: UvmsModel, efficiency: Sequence[float], rank_tolerance: float
+                    ) -> tuple[str, ...]:
+    """Vehicle wrench directions (body FRD) that no working thruster produces.
+
+    The singular vectors of ``E_v diag(e)`` (the vehicle rows of the thruster columns)
+    with a singular value below ``rank_tolerance`` times the healthy ``E_v``'s largest;
+    each is named by its dominant component (``sway+yaw`` when two share it).
+    """
+    nt = model.n_thrusters
+    E = np.asarray(model.actuator_matrix())[:6, :nt]
+    e = np.asarray(efficiency, dtype=np.float64)[:nt]
+    u, s, _ = np.linalg.svd(E * e, full_matrices=True)
+    scale = float(np.linalg.svd(E, compute_uv=False)[0])
+    s_full = np.zeros(6)
+    s_full[:s.size] = s
+    out = []
+    for i in np.flatnonzero(s_full <= rank_tolerance * scale):
+        v = np.abs(u[:, i])
+        big = np.flatnonzero(v >= 0.3 * v.max())
+        out.append("+".join(WRENCH_DIRECTIONS[j] for j in big))
+    return tuple(out)
+
+
+def _new_end(p: Plan, t_s: float, rate: float, ramp_s: float) -> float:
+    """Plan time (s) at which the continuation ends (its warped time reaches ``p``'s end)."""
+    if rate <= 0.0:
+        return t_s + ramp_s
+    rest = max(0.0, p.duration - (t_s + ramp_s * (1.0 + rate) / 2.0))
+    return t_s + ramp_s + rest / rate
+
+
+def _warped_samples(p: Plan, t_s: float, rate: float, ramp_s: float, t: FloatArray
+                    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``q, qd, qdd`` of the continuation at new plan times ``t >= t_s`` (chain rule)."""
+    sigma, sd, sdd, _ = phase_warp(t, t_s, rate, ramp_s)
+    q, qd, qdd, _ = quintic_hermite(p.times, p.q, p.qd, p.qdd, np.minimum(sigma, p.duration))
+    return q, qd * sd[:, None], qdd * (sd * sd)[:, None] + qd * sdd[:, None]
+
+
+@dataclass(frozen=True)
+class _Check:
+    """Demand of a continuation after the splice: the ramp and the steady rest."""
+
+    ramp_peak: float  # peak demand fraction during the ramp (-)
+    steady_peak: float  # after the ramp (-); inf where a wrench cannot be produced
+    feasible: bool
+
+
+def _check(model: UvmsModel, p: Plan, t_s: float, rate: float, ramp_s: float,
+           efficiency: FloatArray, ensemble: bool, rate_hz: float | None = None) -> _Check:
+    """The planner's check (:func:`feasibility.feasibility`) of a continuation.
+
+    The allocator's rule, the compensated lag and (``ensemble``) the model-error
+    ensemble, at ``feasibility.rate_hz``, with ``efficiency`` from ``t_s`` on. The rest
+    after the ramp must keep within ``time_scaling.limit_fraction`` (the plan's reserve);
+    the ramp itself starts at the demand the fault left at full speed (whatever the new
+    rate), so it is reported, not judged.
+    """
+    cfg = p.config
+    end = _new_end(p, t_s, rate, ramp_s)
+    t = np.arange(t_s, end, 1.0 / (rate_hz or cfg.feasibility_rate_hz))
+    t = np.append(t, end) if t[-1] < end - 1e-9 else t
+    q, qd, qdd = _warped_samples(p, t_s, rate, ramp_s, t)
+    tc = np.full(model.dof, cfg.joint_time_constant)
+    tc[:6] = cfg.thruster_time_constant
+    ens = model_ensemble(model, cfg.ensemble_size, cfg.ensemble_scale,
+                         cfg.ensemble_seed) if ensemble else ()
+    rep = feasibility(model, t, q, qd, qdd, cfg.limit_fraction,
+                      [Phase("after the change", float(t[0]), float(t[-1]), efficiency)],
+                      ens, tc, False)
+    demand = rep.demand.max(axis=1)
+    in_ramp = t < t_s + ramp_s
+    ramp_peak = float(demand[in_ramp].max(initial=0.0))
+    steady = float(demand[~in_ramp].max(initial=0.0))
+    if rep.phases[0].residual > 1e-6:
+        steady = math.inf
+    return _Check(ramp_peak, steady, steady <= cfg.limit_fraction)
+
+
+def respond(model: UvmsModel, p: Plan, efficiency: Sequence[float], report_time: float,
+            config: FaultResponseConfig) -> tuple[Plan, Decision]:
+    """Answer an availability change at sim time ``report_time`` (s) with a continuation.
+
+    Parameters
+    ----------
+    model : UvmsModel
+        The planner's model.
+    p : Plan
+        The plan in force (its ``start_time`` is sim time of its first sample).
+    efficiency : sequence of float
+        The reported efficiency of every actuator from ``report_time`` on (1 healthy,
+        0 failed).
+    report_time : float
+        Sim time (s) from which the allocator uses the new availability.
+    config : FaultResponseConfig
+
+    Returns
+    -------
+    (Plan, Decision)
+        The continuation (``p`` itself when nothing changes) and what was decided.
+    """
+    wall0 = time.perf_counter()
+    e = np.asarray(efficiency, dtype=np.float64)
+    if e.shape != (model.n_actuators,) or not np.all(np.isfinite(e)):
+        raise ValueError(f"efficiency: {model.n_actuators} finite values expected, got "
+                         f"{e.tolist()}")
+    lost = lost_directions(model, e, config.rank_tolerance)
+    dt = float(p.times[1] - p.times[0])
+    k_s = max(0, int(math.ceil((report_time + config.delay_s - p.start_time) / dt - 1e-9)))
+    t_splice = p.start_time + k_s * dt
+    trials = 0
+
+    def decided(action: str, reason: str, rate: float, peak: float, plan: Plan
+                ) -> tuple[Plan, Decision]:
+        return plan, Decision(action, reason, float(report_time), float(t_splice),
+                              float(rate), tuple(float(v) for v in e), lost, float(peak),
+                              trials, time.perf_counter() - wall0)
+
+    if k_s >= p.times.size - 1:
+        return decided("keep", "the plan has ended (at rest): nothing to re-plan", 1.0,
+                       0.0, p)
+    t_s = float(p.times[k_s])
+    limit = p.config.limit_fraction
+    if lost:
+        return decided("stop", f"beyond redundancy: no working thruster produces "
+                       f"{', '.join(lost)}; controlled stop on the path over "
+                       f"{config.stop_s:g} s", 0.0, math.inf,
+                       warped_plan(p, k_s, 0.0, config.stop_s))
+    now = _check(model, p, t_s, 1.0, config.ramp_s, e, ensemble=True)
+    trials = 1
+    if now.feasible:
+        return decided("keep", f"the rest is feasible with what is left (peak "
+                       f"{now.steady_peak:.2f} of the limits, reserve {limit:g})", 1.0,
+                       now.steady_peak, p)
+
+    def peak(r: float) -> float:
+        nonlocal trials
+        trials += 1
+        return _check(model, p, t_s, r, config.ramp_s, e, ensemble=False,
+                      rate_hz=config.search_rate_hz).steady_peak
+
+    rate = _search_rate(peak, now.steady_peak, limit, config)
+    if rate is not None:  # found on the nominal model at the search rate: checked fully
+        trials += 1
+        final = _check(model, p, t_s, rate, config.ramp_s, e, ensemble=True)
+        while not final.feasible and rate * 0.97 >= config.min_rate:
+            rate *= 0.97
+            trials += 1
+            final = _check(model, p, t_s, rate, config.ramp_s, e, ensemble=True)
+        if final.feasible:
+            return decided("retime", f"re-timed: phase rate 1 -> {rate:.3f} over "
+                           f"{config.ramp_s:g} s (peak {now.steady_peak:.2f} -> "
+                           f"{final.steady_peak:.2f} of the limits, reserve {limit:g}; "
+                           f"ramp peak {final.ramp_peak:.2f})", rate, final.steady_peak,
+                           warped_plan(p, k_s, rate, config.ramp_s))
+    return decided("stop", f"no phase rate down to {config.min_rate:g} keeps the rest "
+                   f"within {limit:g} of the limits (at 1: {now.steady_peak:.2f}); "
+                   f"controlled stop on the path over {config.stop_s:g} s", 0.0,
+                   now.steady_peak, warped_plan(p, k_s, 0.0, config.stop_s))
+
+
+def _search_rate(peak: Any, peak_at_1: float, limit: float,
+                 config: FaultResponseConfig) -> float | None:
+    """Fastest phase rate in ``[min_rate, 1)`` with ``peak(rate) <= limit``; None if none.
+
+    Model-based: the peak demand of a time-warped plan is close to ``a + b r^2``
+    (inertia and quadratic drag scale with ``r^2``, restoring forces do not). The first
+    guess takes ``a = 0``; each next one fits ``a, b`` through the two measured rates
+    nearest the limit and aims 1 % inside it. Stops when the fastest feasible rate is
+    within ``rate_tolerance`` of the slowest infeasible one or of the fit's prediction
+    (a few trials); ``min_rate`` is tried when nothing faster was feasible.
+    """
+    target = 0.99 * limit
+    known: dict[float, float] = {1.0: peak_at_1}
+    lo_r, hi_r = config.min_rate, 0.995
+
+    def clamp(r: float) -> float:
+        return min(max(r, lo_r), hi_r)
+
+    guess = clamp(math.sqrt(target / peak_at_1)) if peak_at_1 > 0.0 else hi_r
+    for _ in range(5):
+        known[guess] = peak(guess)
+        ok = [r for r, v in known.items() if v <= limit]
+        bad = [r for r, v in known.items() if v > limit]
+        best = max(ok) if ok else None
+        worst = min(bad)
+        if best is not None and worst - best <= config.rate_tolerance * worst:
+            return best
+        # the two rates nearest the limit (one each side when there are both)
+        pair = sorted(known, key=lambda r: abs(known[r] - limit))[:2]
+        if best is not None:
+            pair = [best, worst]
+        (r1, p1), (r2, p2) = ((r, known[r]) for r in pair)
+        if not (math.isfinite(p1) and math.isfinite(p2)) or r1 == r2:
+            break
+        b = (p1 - p2) / (r1 * r1 - r2 * r2)
+        a = p1 - b * r1 * r1
+        nxt = clamp(math.sqrt((target - a) / b)) if b > 0.0 and target > a else lo_r
+        if best is not None:
+            nxt = min(max(nxt, best), worst)
+            if abs(nxt - best) <= config.rate_tolerance * worst:
+                return best
+        if nxt in known:
+            break
+        guess = nxt
+    ok = [r for r, v in known.items() if v <= limit]
+    if ok:
+        return max(ok)
+    if lo_r not in known and peak(lo_r) <= limit:
+        return lo_r
+    return None
