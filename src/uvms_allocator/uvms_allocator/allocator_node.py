@@ -113,6 +113,14 @@ _RANGES = {
 }
 
 
+#: Node-only parameter (not the core's): the lockstep rule of the fault response.
+AWAIT_PLAN_PARAMETER = 'fault_response.await_plan_s'
+AWAIT_PLAN_DESCRIPTION = (
+    'lockstep with the planner\'s fault response: the first state of a new availability is '
+    f'answered only once a new plan arrived on {names.REFERENCE_TRAJECTORY_TOPIC}, or after '
+    'this long (s, wall; then with the plan held); 0: never wait (real time)')
+
+
 class AllocatorNode(Node):
     """Thin ROS wrapper of :class:`uvms_allocator.Allocator`."""
 
@@ -130,6 +138,11 @@ class AllocatorNode(Node):
                 default = list(names.actuator_names(names.PAPER_NUM_JOINTS))
             values[name] = self.declare_parameter(name, default, desc).value
         self.config = AllocatorConfig.from_parameters(values)
+        self._await_plan_s = float(self.declare_parameter(
+            AWAIT_PLAN_PARAMETER, 0.0, ParameterDescriptor(
+                description=AWAIT_PLAN_DESCRIPTION, read_only=True,
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0)])
+        ).value)
         model = UvmsModel.from_yaml(paths.resolve_config(self.config.model_config,
                                                          'uvms_model'))
         self.alloc = Allocator(model, self.config)
@@ -164,6 +177,13 @@ class AllocatorNode(Node):
                                  qos.QOS_STREAM)
         self.create_subscription(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
                                  self._on_plan, qos.QOS_LATCHED)
+        self.pub_availability = self.create_publisher(
+            JointState, names.ACTUATORS_AVAILABILITY_TOPIC, qos.QOS_LATCHED)
+        self._published_eff = self.alloc.efficiency  # what /uvms/actuators/availability says
+        self._plans_received = 0
+        self._awaiting: tuple[int, float] | None = None  # (plans received, wall deadline)
+        self.replan_waits = 0
+        self.replan_timeouts = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.status = diagnostics.StatusReporter(self, ROLE)
         self.faults = FaultServices(self, list(self.alloc.actuator_names),
@@ -211,7 +231,11 @@ class AllocatorNode(Node):
         else:
             self._plan_info = f'{len(times)} points, {times[-1]:.2f} s'
             self.get_logger().info(f'plan received: {self._plan_info}')
+        self._plans_received += 1
         self._report(None, force=True)
+        if self._awaiting is not None:  # the planner's answer: the held state goes on
+            self._awaiting = None
+            self._try_step()
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
@@ -259,6 +283,8 @@ class AllocatorNode(Node):
         # where 0.5 let every second one through)
         if t < self._last_answered + 0.9 * self.config.period and t != self._last_answered:
             return
+        if self._availability_changed(t):
+            return  # held for the planner's answer (lockstep rule)
         q = np.concatenate((eta, np.asarray(pos, dtype=float)))
         w = np.concatenate((nu, np.asarray(vel, dtype=float)))
         now = self._clock_now()
@@ -277,6 +303,28 @@ class AllocatorNode(Node):
         self._publish(out)
         self._report(out)
 
+    def _availability_changed(self, t: float) -> bool:
+        """Publish a changed availability (stamped ``t``); True: hold the state of ``t``.
+
+        The first state a new availability applies to is held (with
+        ``fault_response.await_plan_s > 0``, lockstep) until a new plan arrives or the
+        wait ends (watchdog), so that the planner's continuation is in force from that
+        state on, in the graph as in the twin (docs/planner.md, "Fault response").
+        """
+        if self._awaiting is not None:
+            return True
+        eff = self.alloc.efficiency
+        if np.array_equal(eff, self._published_eff):
+            return False
+        self._published_eff = eff
+        self.pub_availability.publish(convert.availability_to_msg(
+            self.alloc.actuator_names, eff, convert.time_to_msg(t)))
+        if self._await_plan_s <= 0.0 or not self.alloc.has_plan:
+            return False
+        self.replan_waits += 1
+        self._awaiting = (self._plans_received, time.monotonic() + self._await_plan_s)
+        return True
+
     def _clock_now(self) -> float | None:
         """Return the node clock (s), None while sim time has no /clock yet.
 
@@ -288,6 +336,15 @@ class AllocatorNode(Node):
 
     def _watchdog(self) -> None:
         """Steady-clock watchdog: no valid state for ``state_timeout`` gives the safe output."""
+        if self._awaiting is not None:
+            if time.monotonic() <= self._awaiting[1]:
+                return  # holding a state for the planner's answer: not a silent simulator
+            self._awaiting = None
+            self.replan_timeouts += 1
+            self.get_logger().warning(f'no new plan within {self._await_plan_s:g} s of the '
+                                      'availability change: going on with the plan held')
+            self._try_step()
+            return
         if self._last_state_wall is None or not self.alloc.commanding:
             return  # nothing answered yet: the graph is starting
         age = time.monotonic() - self._last_state_wall
@@ -371,6 +428,8 @@ class AllocatorNode(Node):
             'loop_overruns': self._overruns,
             'refused_inputs': self._refused_inputs,
             'state_stale': 'yes' if self._stale else 'no',
+            'replan_waits': self.replan_waits,
+            'replan_timeouts': self.replan_timeouts,
         }
         for topic, count in self.published.items():
             values[f'published.{topic}'] = count

@@ -8,7 +8,7 @@ in transport.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -33,6 +33,10 @@ class CoreSet:
     n_joints: int
     efficiency_plant: dict[str, float]
     failed: set[str]
+    planner_model: Any = None
+    response: Any = None  # uvms_planner.replan.FaultResponseConfig of planner_node
+    answered_efficiency: Any = None  # the availability last published (allocator_node)
+    decisions: list[Any] = field(default_factory=list)  # replan.Decision of each answer
 
 
 def build(params: Mapping[str, Mapping[str, Any]]) -> CoreSet:
@@ -46,13 +50,56 @@ def build(params: Mapping[str, Mapping[str, Any]]) -> CoreSet:
     allocator, controller_model = params_mod.build_allocator(params[names.ALLOCATOR_NODE])
     plant, plant_model = params_mod.build_plant(params[names.SIM_NODE])
     actuators = tuple(plant_model.actuator_names)
+    from uvms_planner import planner_node
+    from uvms_planner.replan import FaultResponseConfig, split_parameters
+
+    _core, response = split_parameters(params[names.PLANNER_NODE])
     return CoreSet(
         plan=plan, allocator=allocator, plant=plant, plant_model=plant_model,
         controller_model=controller_model, trajectory_msg=traj_msg, task_path_msg=path_msg,
         actuator_names=actuators, n_joints=plant_model.n_joints,
         efficiency_plant=dict.fromkeys(actuators, 1.0),
         failed=set(),
+        planner_model=planner_node.load_model(plan.config.model_config),
+        response=FaultResponseConfig.from_parameters(response),
+        answered_efficiency=allocator.efficiency,
     )
+
+
+def answer_availability(cores: CoreSet, t: float) -> list[tuple[str, Any]]:
+    """Answer a changed availability before the state of ``t`` (twin).
+
+    As allocator_node publishes ``/uvms/actuators/availability`` (stamped ``t``, the
+    first state it applies to) and, with ``fault_response.mode: replan``, planner_node
+    answers it with a continuation (:func:`uvms_planner.replan.respond`) that the
+    allocator takes before it answers that state (the lockstep rule,
+    docs/planner.md). Returns the messages the graph publishes, ``(topic, msg)``.
+    """
+    from uvms_msgs_py import convert
+    from uvms_planner import planner_node, replan
+
+    eff = cores.allocator.efficiency
+    if np.array_equal(eff, cores.answered_efficiency):
+        return []
+    cores.answered_efficiency = eff
+    stamp = convert.time_to_msg(t)
+    out: list[tuple[str, Any]] = [(names.ACTUATORS_AVAILABILITY_TOPIC,
+                                   convert.availability_to_msg(cores.actuator_names, eff,
+                                                               stamp))]
+    if cores.response is None or cores.response.mode != 'replan':
+        return out
+    plan, decision = replan.respond(cores.planner_model, cores.plan, eff, t, cores.response)
+    cores.decisions.append(decision)
+    cores.plan = plan
+    traj, path = planner_node.plan_messages(plan, cores.planner_model)
+    exact = planner_node.exact_path_message(plan, cores.planner_model)
+    _names, times, q, qd, qdd = convert.trajectory_from_msg(traj)
+    cores.allocator.set_trajectory(convert.time_from_msg(traj.header.stamp), times, q, qd,
+                                   qdd, names=_names)
+    out += [(names.REFERENCE_TRAJECTORY_TOPIC, traj), (names.REFERENCE_TASK_PATH_TOPIC, path),
+            (names.REFERENCE_EXACT_TASK_PATH_TOPIC, exact),
+            (names.DIAGNOSTICS_TOPIC, planner_node.decision_diagnostics(decision, stamp))]
+    return out
 
 
 def apply_event(cores: CoreSet, event: Any) -> None:

@@ -166,6 +166,7 @@ def run_in_process(
         frame = writer.frame(recorder.topics)
     setup_time = time.monotonic() - t_setup
 
+    answers: list[tuple[str, Any, int]] = []  # messages of fault responses (bag, at the end)
     ee = np.empty((steps, 3))
     wire = np.empty(convert.ODOMETRY_WIRE_SIZE)  # the measured odometry's wire values
     plant, allocator, model = setup.plant, setup.allocator, setup.plant_model
@@ -189,6 +190,10 @@ def run_in_process(
             # 2. health-monitor reports due at t_k
             for actuator, efficiency in plant.due_fault_reports():
                 allocator.report_fault(actuator, efficiency)
+            # 2b. the allocator's new availability and the planner's answer to it
+            if not np.array_equal(allocator.efficiency, setup.answered_efficiency):
+                answers += [(topic, msg, stamp_ns) for topic, msg in
+                            cores.answer_availability(setup, t)]
             timer.lap('other')
             # 3. measure (noise drawn) and convert as the nodes do
             q_m, w_m = plant.measure()
@@ -232,6 +237,8 @@ def run_in_process(
         wall = time.monotonic() - wall0
         close_s = 0.0
         if writer is not None:
+            for topic, msg, ns in answers:
+                writer.write(topic, msg, ns)
             t_close = time.monotonic()
             writer.update_metadata({'wall_time_s': f'{wall:.6f}', 'sim_time_s': f'{end:.6f}',
                                     'real_time_factor': f'{end / wall:.6f}'})
@@ -241,7 +248,8 @@ def run_in_process(
     (run_dir / 'run.json').write_text(json.dumps({
         'mode': 'in_process', 'wall_time_s': wall, 'sim_time_s': end, 'steps': steps,
         'real_time_factor': end / wall if wall > 0 else None, 'setup_time_s': setup_time,
-        'bag_close_s': close_s, 'stage_us_per_period': stage_us}, indent=2))
+        'bag_close_s': close_s, 'stage_us_per_period': stage_us,
+        'fault_responses': [dict(d.summary()) for d in setup.decisions]}, indent=2))
     if progress is not None:
         progress(end, end)
     return InProcessResult(run_dir, run_dir / 'bag', wall, end, steps, ee, setup_time,

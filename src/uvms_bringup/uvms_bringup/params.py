@@ -8,7 +8,7 @@ cores from the same dicts (:func:`build_planner`, :func:`build_allocator`,
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 import json
 import math
 from pathlib import Path
@@ -76,11 +76,14 @@ def availability_schedule(scenario: Scenario) -> dict[str, list[Any]]:
             'feasibility.faults.efficiencies': values}
 
 
-def planner_parameters(scenario: Scenario, method: str) -> dict[str, Any]:
+def planner_parameters(scenario: Scenario, method: str,
+                       response: str = 'none') -> dict[str, Any]:
     """``ros__parameters`` of planner_node (flat, dotted).
 
     ``time_scaling: auto_common`` is planned here as ``auto`` (each method's shortest
-    feasible period); :func:`node_parameters` then fixes the common period.
+    feasible period); :func:`node_parameters` then fixes the common period. The
+    availability schedule is given only with ``fault_foresight: scheduled``;
+    ``fault_response.mode`` is ``response`` (the run's variant).
     """
     mode = 'auto' if scenario.time_scaling == 'auto_common' else scenario.time_scaling
     p: dict[str, Any] = {
@@ -92,8 +95,10 @@ def planner_parameters(scenario: Scenario, method: str) -> dict[str, Any]:
         'periods': max(1, math.ceil(scenario.duration_periods - 1e-9)),
         'time_scaling.mode': mode,
         'feasibility.bound_lp': True,  # the LP bound in the run's plan report
+        'fault_response.mode': response,
     }
-    schedule = availability_schedule(scenario)
+    schedule = availability_schedule(scenario) if scenario.fault_foresight == 'scheduled' \
+        else {'feasibility.faults.times': []}
     if schedule['feasibility.faults.times']:  # rcl's params files refuse empty arrays
         p.update(schedule)
     for key, value in scenario.path.items():
@@ -118,7 +123,14 @@ _SIM_ACTUATOR_KEYS = ('thrusters.model', 'thrusters.yoerger.alpha',
                       'joints.time_constant_s')
 
 
-def allocator_parameters(scenario: Scenario) -> dict[str, Any]:
+#: lockstep with a fault response: how long (s, wall) the allocator holds the first state
+#: of a new availability for the planner's answer, and the simulator's wait for a command
+#: then (docs/planner.md, "Fault response": the lockstep rule)
+AWAIT_PLAN_S = 5.0
+AWAIT_LOCKSTEP_TIMEOUT_S = 8.0
+
+
+def allocator_parameters(scenario: Scenario, response: str = 'none') -> dict[str, Any]:
     """``ros__parameters`` of allocator_node.
 
     The controller knows the plant's actuator dynamics: a scenario that overrides them
@@ -134,6 +146,8 @@ def allocator_parameters(scenario: Scenario) -> dict[str, Any]:
         'model_error.scale': scenario.model_error_scale,
         'model_error.seed': scenario.model_error_seed,
     }
+    if response == 'replan' and scenario.timing == 'lockstep':
+        p['fault_response.await_plan_s'] = AWAIT_PLAN_S
     sim = _flatten(scenario.overrides.get('sim', {}) or {})
     for key in _SIM_ACTUATOR_KEYS:
         if key in sim:
@@ -144,7 +158,8 @@ def allocator_parameters(scenario: Scenario) -> dict[str, Any]:
     return p
 
 
-def sim_parameters(scenario: Scenario, pause_times: list[float]) -> dict[str, Any]:
+def sim_parameters(scenario: Scenario, pause_times: list[float],
+                   response: str = 'none') -> dict[str, Any]:
     """``ros__parameters`` of sim_node."""
     p: dict[str, Any] = {
         'use_sim_time': False,
@@ -162,6 +177,8 @@ def sim_parameters(scenario: Scenario, pause_times: list[float]) -> dict[str, An
         'fault_report': scenario.fault_detection_delay_s is not None,
         'fault_detection_delay_s': float(scenario.fault_detection_delay_s or 0.0),
     }
+    if response == 'replan' and scenario.timing == 'lockstep':
+        p['lockstep.timeout_s'] = AWAIT_LOCKSTEP_TIMEOUT_S
     if scenario.initial_joints is not None:
         p['initial_q'] = [0.0] * 6 + list(scenario.initial_joints)
     return p
@@ -197,8 +214,23 @@ def run_metadata(scenario: Scenario, method: str, revision: str) -> dict[str, An
     }
 
 
+def run_variants(scenario: Scenario, methods: Sequence[str]) -> list[tuple[str, str, str]]:
+    """``(run name, method, fault response)`` of every run of ``methods``.
+
+    One run per method and ``fault_response`` entry; with more than one entry the runs
+    without a response are named ``<method>_no_response``.
+    """
+    out = []
+    for method in methods:
+        for response in scenario.fault_response:
+            name = method if (len(scenario.fault_response) == 1 or response == 'replan') \
+                else f'{method}_no_response'
+            out.append((name, method, response))
+    return out
+
+
 def node_parameters(scenario: Scenario, method: str, run_dir: Path,
-                    revision: str) -> dict[str, dict[str, Any]]:
+                    revision: str, response: str | None = None) -> dict[str, dict[str, Any]]:
     """``ros__parameters`` of every node for one run; scenario overrides applied last.
 
     The plan is computed here once (the planner core, as planner_node will compute it)
@@ -207,37 +239,42 @@ def node_parameters(scenario: Scenario, method: str, run_dir: Path,
     """
     from uvms_bringup import validate
 
-    planner = _planner_with_overrides(scenario, method)
+    response = scenario.fault_response[0] if response is None else response
+    planner = _planner_with_overrides(scenario, method, response)
     # Every node's parameters through its own config class before anything is planned
     # or started (the pause times are the run's end's only dependence on the plan).
     validate.check_node_parameters(scenario, _nodes(
-        scenario, method, run_dir, revision, planner, sorted({0.0, *scenario.event_times()})))
+        scenario, method, run_dir, revision, planner, sorted({0.0, *scenario.event_times()}),
+        response))
     if scenario.time_scaling == 'auto_common':
         planner['time_scaling.mode'] = 'none'
         planner['path.period'] = common_period(scenario)
     planned = _plan(scenario, planner)
     plan = planned[0]
-    end = run_end(plan, scenario.duration_periods)
+    end = run_end(plan, scenario.duration_periods) + scenario.extra_time_s
     end = round(end * scenario.control_rate_hz) / scenario.control_rate_hz
     late = [e for e in scenario.events if e.at > end + 1e-9]
     if late:
         raise ScenarioError(f'scenario.events: {late[0].describe()} is after the run ends '
                             f'at t = {end:.3f} s')
     out = _nodes(scenario, method, run_dir, revision, planner,
-                 sorted({0.0, *scenario.event_times(), end}))
+                 sorted({0.0, *scenario.event_times(), end}), response)
+    if len(scenario.fault_response) > 1 and response == 'none':  # the run's name and label
+        out[names.RECORDER_NODE]['metadata.method'] = f'{method}_no_response'
     # Not a node's parameters: what the run needs besides (never written to a params file).
     out['_run'] = {'end_time_s': end, 'planned': planned}
     return out
 
 
 def _nodes(scenario: Scenario, method: str, run_dir: Path, revision: str,
-           planner: dict[str, Any], stops: list[float]) -> dict[str, Any]:
+           planner: dict[str, Any], stops: list[float], response: str = 'none'
+           ) -> dict[str, Any]:
     del method
     return {
         names.PLANNER_NODE: planner,
-        names.ALLOCATOR_NODE: deep_merge(allocator_parameters(scenario),
+        names.ALLOCATOR_NODE: deep_merge(allocator_parameters(scenario, response),
                                          _flatten(scenario.overrides.get('allocator', {}))),
-        names.SIM_NODE: deep_merge(sim_parameters(scenario, stops),
+        names.SIM_NODE: deep_merge(sim_parameters(scenario, stops, response),
                                    _flatten(scenario.overrides.get('sim', {}))),
         names.RECORDER_NODE: deep_merge(recorder_parameters(scenario, planner['method'],
                                                             run_dir, revision),
@@ -256,8 +293,9 @@ def _plan(scenario: Scenario, planner: Mapping[str, Any]) -> tuple[Any, Any, Any
         raise validate.as_scenario_error(scenario, 'planner', exc) from None
 
 
-def _planner_with_overrides(scenario: Scenario, method: str) -> dict[str, Any]:
-    return deep_merge(planner_parameters(scenario, method),
+def _planner_with_overrides(scenario: Scenario, method: str,
+                            response: str = 'none') -> dict[str, Any]:
+    return deep_merge(planner_parameters(scenario, method, response),
                       _flatten(scenario.overrides.get('planner', {})))
 
 
@@ -362,7 +400,9 @@ def plan_key(params: Mapping[str, Any]) -> str:
     """Hash of what a plan depends on: the planner parameters and the model file's bytes."""
     import hashlib
 
-    text = json.dumps({k: v for k, v in params.items() if k != 'use_sim_time'},
+    # the fault response does not change the plan (planner_node answers faults with it)
+    text = json.dumps({k: v for k, v in params.items() if k != 'use_sim_time'
+                       and not k.startswith('fault_response.')},
                       sort_keys=True, default=str)
     digest = hashlib.sha256(text.encode())
     try:
@@ -391,9 +431,11 @@ def build_planner(params: Mapping[str, Any]) -> tuple[Any, Any, Any]:
 def _build_planner(params: Mapping[str, Any]) -> tuple[Any, Any, Any]:
     import uvms_planner
     from uvms_planner import planner_node
+    from uvms_planner.replan import split_parameters
 
     values = uvms_planner.PlannerConfig().to_parameters()
-    values.update({k: v for k, v in params.items() if k != 'use_sim_time'})
+    core, _response = split_parameters(params)
+    values.update({k: v for k, v in core.items() if k != 'use_sim_time'})
     config = uvms_planner.PlannerConfig.from_parameters(values)
     model = planner_node.load_model(config.model_config)
     plan = uvms_planner.plan(model, config)
@@ -412,7 +454,8 @@ def build_allocator(params: Mapping[str, Any]) -> tuple[Any, Any]:
 
     values = AllocatorConfig().parameters()
     values['actuator_names'] = list(names.actuator_names(names.PAPER_NUM_JOINTS))
-    values.update({k: v for k, v in params.items() if k != 'use_sim_time'})
+    values.update({k: v for k, v in params.items() if k != 'use_sim_time'
+                   and not k.startswith('fault_response.')})  # the node's, not the core's
     config = AllocatorConfig.from_parameters(values)
     model = UvmsModel.from_yaml(model_path(config.model_config))
     allocator = Allocator(model, config)

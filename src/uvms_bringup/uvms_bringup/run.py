@@ -108,14 +108,14 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
     revision = git_revision()
     summaries = []
     # Every method's parameters are validated (and planned) before the first run starts.
-    prepared = [(method, params_mod.node_parameters(scenario, method,
-                                                    out / scenario.name / method, revision))
-                for method in methods]
-    for method, node_params in prepared:
-        run_dir = out / scenario.name / method
-        metadata = params_mod.run_metadata(scenario, method, revision)
+    prepared = [(name, method, params_mod.node_parameters(
+        scenario, method, out / scenario.name / name, revision, response))
+        for name, method, response in params_mod.run_variants(scenario, methods)]
+    for name, _method, node_params in prepared:
+        run_dir = out / scenario.name / name
+        metadata = params_mod.run_metadata(scenario, name, revision)
         end = params_mod.end_time(scenario, node_params)
-        label = f'{scenario.name}/{method}'
+        label = f'{scenario.name}/{name}'
         mode = 'in_process' if in_process else scenario.timing
         log(f'== {label} ({mode}) -> {run_dir}')
         _clear_bag(run_dir)
@@ -129,7 +129,7 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
                                         scenario.timing == 'lockstep', update, log)
                 params_mod.finish_bag_metadata(run_dir / 'bag', res.wall_time_s,
                                                res.sim_time_s)
-        summary = RunSummary(scenario.name, method, mode, run_dir, res.wall_time_s,
+        summary = RunSummary(scenario.name, name, mode, run_dir, res.wall_time_s,
                              res.sim_time_s)
         log(f'   {summary.sim_time_s:.2f} s simulated in {summary.wall_time_s:.2f} s wall: '
             f'{summary.real_time_factor:.1f}x real time')

@@ -23,6 +23,8 @@ METHODS: tuple[str, ...] = ('udmp_partial', 'udmp_total', 'cmp')
 ALLOCATIONS: tuple[str, ...] = ('fault_saturation', 'baseline')
 TIMINGS: tuple[str, ...] = ('lockstep', 'realtime')
 TIME_SCALINGS: tuple[str, ...] = ('none', 'auto', 'auto_common')
+FORESIGHTS: tuple[str, ...] = ('scheduled', 'none')
+RESPONSES: tuple[str, ...] = ('replan', 'none')
 EVENT_KINDS: tuple[str, ...] = (
     'inject_fault',  # the plant's actuator fails (simulator service)
     'restore',  # the plant's actuator recovers (simulator service)
@@ -35,7 +37,8 @@ NODE_SECTIONS: tuple[str, ...] = ('planner', 'allocator', 'sim', 'recorder')
 _TOP_KEYS = frozenset({
     'description', 'model', 'methods', 'path', 'time_scaling', 'allocation',
     'duration_periods', 'timing', 'noise', 'model_error', 'rates',
-    'fault_detection_delay_s', 'events', 'initial_joints', *NODE_SECTIONS,
+    'fault_detection_delay_s', 'events', 'initial_joints', 'fault_foresight',
+    'fault_response', 'extra_time_s', *NODE_SECTIONS,
 })
 
 
@@ -101,6 +104,9 @@ class Scenario:
     events: tuple[Event, ...]
     initial_joints: tuple[float, ...] | None
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    fault_foresight: str = 'scheduled'  # the planner is given the schedule, or nothing
+    fault_response: tuple[str, ...] = ('none',)  # planner_node's answer to faults, per run
+    extra_time_s: float = 0.0  # the run goes on this long after the first plan's end
 
     @property
     def control_period_s(self) -> float:
@@ -307,6 +313,14 @@ def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
     model = s.get('model', 'uvms.yaml')
     if not isinstance(model, str) or not model:
         raise _fail(f'{where}.model', 'must be a model file name or path')
+    response_raw = s.get('fault_response', 'none')
+    if isinstance(response_raw, str):
+        response_raw = [response_raw]
+    if not isinstance(response_raw, list) or not response_raw or any(
+            r not in RESPONSES for r in response_raw) or len(set(response_raw)) != len(
+            response_raw):
+        raise _fail(f'{where}.fault_response', f'must be one of {", ".join(RESPONSES)} or a '
+                    f'list of distinct ones, got {show(response_raw)}')
     description = s.get('description', '')
     if not isinstance(description, str):
         raise _fail(f'{where}.description', 'must be a string')
@@ -332,6 +346,9 @@ def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
         events=events,
         initial_joints=joints,
         overrides=overrides,
+        fault_foresight=_choice(s, 'fault_foresight', where, FORESIGHTS, 'scheduled'),
+        fault_response=tuple(response_raw),
+        extra_time_s=_number(s, 'extra_time_s', where, 0.0, low=0.0),
     )
 
 

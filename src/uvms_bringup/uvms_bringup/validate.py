@@ -110,10 +110,13 @@ def _model(scenario: Scenario) -> Any:
 
 def _planner(params: Mapping[str, Any]) -> None:
     import uvms_planner
+    from uvms_planner.replan import FaultResponseConfig, split_parameters
 
+    core, response = split_parameters(params)
     values = uvms_planner.PlannerConfig().to_parameters()
-    values.update({k: v for k, v in params.items() if k != 'use_sim_time'})
+    values.update({k: v for k, v in core.items() if k != 'use_sim_time'})
     uvms_planner.PlannerConfig.from_parameters(values)
+    FaultResponseConfig.from_parameters(response)
 
 
 def _allocator(params: Mapping[str, Any]) -> None:
@@ -121,7 +124,8 @@ def _allocator(params: Mapping[str, Any]) -> None:
 
     values = AllocatorConfig().parameters()
     values['actuator_names'] = list(names.actuator_names(names.PAPER_NUM_JOINTS))
-    values.update({k: v for k, v in params.items() if k != 'use_sim_time'})
+    values.update({k: v for k, v in params.items() if k != 'use_sim_time'
+                   and not k.startswith('fault_response.')})  # allocator_node's own
     AllocatorConfig.from_parameters(values)
 
 

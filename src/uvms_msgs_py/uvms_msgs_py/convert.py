@@ -295,6 +295,33 @@ def actuators_from_msg(
     return out_names, effort
 
 
+def availability_to_msg(names: Sequence[str], efficiency: ArrayLike, stamp: Time) -> JointState:
+    """Return the availability message: ``JointState`` with ``position`` = efficiency (0..1).
+
+    ``velocity`` and ``effort`` are NaN-filled (not carried; never empty).
+    """
+    n_list = _names('names', names)
+    e = _array('efficiency', efficiency, (len(n_list),))
+    if not np.all(np.isfinite(e)) or np.any(e < 0.0) or np.any(e > 1.0):
+        raise ValueError(f'efficiency: values in [0, 1] expected, got {e.tolist()}')
+    return joint_state_to_msg(n_list, e, None, stamp, None)
+
+
+def availability_from_msg(
+    msg: JointState, names: Sequence[str] | None = None
+) -> tuple[float, list[str], FloatArray]:
+    """Return ``(stamp (s), names, efficiency)`` of an availability message.
+
+    Raises ``ValueError`` (or ``KeyError`` for a missing name) for an efficiency that is
+    not a finite number in ``[0, 1]``.
+    """
+    out_names, e, _, _ = joint_state_from_msg(msg, names)
+    if not np.all(np.isfinite(e)) or np.any(e < 0.0) or np.any(e > 1.0):
+        raise ValueError(f'availability: efficiency values in [0, 1] expected, got '
+                         f'{e.tolist()}')
+    return time_from_msg(msg.header.stamp), out_names, e
+
+
 # --- wrench -------------------------------------------------------------------------------
 def wrench_values(tau: ArrayLike) -> FloatArray:
     """Return the wire values ``[force, torque]`` (FLU, N and N m) of a body wrench (FRD)."""

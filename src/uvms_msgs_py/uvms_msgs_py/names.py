@@ -101,6 +101,7 @@ ACTUATORS_COMMAND_TOPIC = '/uvms/actuators/command'
 ACTUATORS_APPLIED_TOPIC = '/uvms/actuators/applied'
 ACTUATORS_DEMAND_TOPIC = '/uvms/actuators/demand'
 WRENCH_TOPIC = '/uvms/wrench'
+ACTUATORS_AVAILABILITY_TOPIC = '/uvms/actuators/availability'
 VISUALIZATION_MARKERS_TOPIC = '/uvms/visualization/markers'
 
 # --- services -------------------------------------------------------------------------
@@ -238,6 +239,11 @@ TOPICS: tuple[Topic, ...] = (
           'per actuator (name)', 'effort: N (thrusters), N m (joints)', ALLOCATOR_NODE,
           'efforts the allocation asked for before clipping to the limits (saturation '
           'depth); equal to the command inside the limits'),
+    Topic(ACTUATORS_AVAILABILITY_TOPIC, 'sensor_msgs/msg/JointState', 'QOS_LATCHED',
+          'per actuator (name)', 'position: efficiency 0..1 (-)', ALLOCATOR_NODE,
+          'what the allocator has been told (fault reports, reported efficiencies, '
+          'restores): one message per change, stamped with the first state it applies to; '
+          'the planner answers it (fault_response)'),
     Topic(WRENCH_TOPIC, 'geometry_msgs/msg/WrenchStamped', 'QOS_STREAM', BASE_FRAME,
           'N, N m', ALLOCATOR_NODE,
           'net body wrench of the commanded thrusts on the vehicle'),

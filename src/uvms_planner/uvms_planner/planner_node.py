@@ -20,6 +20,8 @@ import threading
 import time
 from typing import Any
 
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rcl_interfaces.msg import (
@@ -43,6 +45,7 @@ from uvms_msgs_py import convert, diagnostics, names, paths, qos
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.shutdown import freeze_startup_heap, make_executor
 import uvms_planner as up
+from uvms_planner import replan
 from uvms_planner.bands import derive_bands
 
 ROLE = (
@@ -116,6 +119,27 @@ NODE_PARAMETERS: dict[str, tuple[float, str]] = {
                      'is then not delivered to it: off the control loop); -1: never'),
     'idle.replan_state_wait_s': (2.0, 'an idle ~/replan subscribes again and waits this '
                                  'long (s, wall) for a measured state'),
+}
+# The onboard fault response (uvms_planner.replan, docs/planner.md "Fault response"):
+# (default, description, (lo, hi) or None); validated by FaultResponseConfig.
+_FR = replan.FaultResponseConfig()
+RESPONSE_PARAMETERS: dict[str, tuple[Any, str, tuple[float, float] | None]] = {
+    'fault_response.mode': (_FR.mode, 'replan (answer every availability change on '
+                            f'{names.ACTUATORS_AVAILABILITY_TOPIC} with a continuation of '
+                            'the plan) or none', None),
+    'fault_response.delay_s': (_FR.delay_s, 'splice time after the change (s of sim time)',
+                               (0.0, 60.0)),
+    'fault_response.ramp_s': (_FR.ramp_s, 'phase-rate ramp of a re-timing (s)', (1e-3, 600.0)),
+    'fault_response.stop_s': (_FR.stop_s, 'ramp to rest of a controlled stop (s)',
+                              (1e-3, 600.0)),
+    'fault_response.min_rate': (_FR.min_rate, 'slowest phase rate tried before a stop (-)',
+                                (1e-3, 1.0)),
+    'fault_response.rate_tolerance': (_FR.rate_tolerance, 'relative accuracy of the rate (-)',
+                                      (1e-6, 0.5)),
+    'fault_response.search_rate_hz': (_FR.search_rate_hz, 'demand sample rate of the rate '
+                                      'search (Hz)', (1.0, 1000.0)),
+    'fault_response.rank_tolerance': (_FR.rank_tolerance, 'relative singular value below '
+                                      'which a wrench direction is lost (-)', (0.0, 1.0)),
 }
 RANGES: dict[str, tuple[float, float]] = {
     'path.size': (0.0, 100.0), 'path.period': (0.1, 1e5), 'internal_rate_hz': (50.0, 20000.0),
@@ -210,6 +234,21 @@ def exact_path_message(plan: up.Plan, model: UvmsModel) -> Path:
     return convert.path_to_msg(times, pos, rot, stamp)
 
 
+def decision_diagnostics(decision: replan.Decision, stamp: Time) -> DiagnosticArray:
+    """Return the planner's ``/diagnostics`` status of a fault response (twin: in its bag)."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    level = diagnostics.OK if decision.action == 'keep' else diagnostics.WARN
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    values = [KeyValue(key='role', value=ROLE)] + [
+        KeyValue(key=k, value=str(v)) for k, v in decision.summary().items()]
+    msg.status = [DiagnosticStatus(level=level, name=f'/{names.PLANNER_NODE}',
+                                   message=f'fault response: {decision.reason}',
+                                   hardware_id=diagnostics.HARDWARE_ID, values=values)]
+    return msg
+
+
 def load_model(value: str) -> UvmsModel:
     """Load the planner's model file (``share/uvms_model/config/`` or ``uvms_planner``'s)."""
     return _load_model(value)
@@ -232,6 +271,10 @@ class PlannerNode(Node):
         self._closed = False
         self._publish_lock = threading.Lock()
         self.config, self.model = self._declare_and_validate()
+        self.response = self._declare_response()
+        self._answered = np.ones(self.model.n_actuators)  # the availability planned for
+        self._availability: tuple[float, np.ndarray] | None = None  # latest, unanswered
+        self._decisions: list[replan.Decision] = []
         self._pending: up.PlannerConfig | None = None
         self._idle_after_s, self._replan_wait_s = (
             float(self.declare_parameter(name, default, ParameterDescriptor(
@@ -258,6 +301,8 @@ class PlannerNode(Node):
                                               qos.QOS_LATCHED)
         self.exact_pub = self.create_publisher(Path, names.REFERENCE_EXACT_TASK_PATH_TOPIC,
                                                qos.QOS_LATCHED)
+        self.create_subscription(JointState, names.ACTUATORS_AVAILABILITY_TOPIC,
+                                 self._on_availability, qos.QOS_LATCHED)
         self.update_subscriptions()
         self.worker.create_service(Trigger, f'{self.get_fully_qualified_name()}/replan',
                                    self._on_replan, callback_group=group)
@@ -305,6 +350,66 @@ class PlannerNode(Node):
         model = _load_model(config.model_config)
         self._check_against_model(config, model)
         return config, model
+
+    def _declare_response(self) -> replan.FaultResponseConfig:
+        values = {}
+        for name, (default, text, bounds) in RESPONSE_PARAMETERS.items():
+            desc = ParameterDescriptor(description=text, read_only=True)
+            if bounds is not None:
+                desc.floating_point_range = [FloatingPointRange(from_value=bounds[0],
+                                                                to_value=bounds[1])]
+            values[name] = self.declare_parameter(name, default, desc).value
+        return replan.FaultResponseConfig.from_parameters(values)
+
+    # ------------------------------------------------------------------ faults
+    def _on_availability(self, msg: JointState) -> None:
+        """Take a new availability from the allocator; answer it with a continuation (thread)."""
+        try:
+            t, _, eff = convert.availability_from_msg(msg, self.model.actuator_names)
+        except (KeyError, ValueError) as exc:
+            self.get_logger().warning(f'ignoring availability: {exc}')
+            return
+        self._availability = (t, eff)
+        self._answer_availability()
+
+    def _answer_availability(self) -> None:
+        if (self.response.mode != 'replan' or self._availability is None
+                or self.plan is None):
+            return  # answered once a plan exists (_plan_and_publish_now calls again)
+        t, eff = self._availability
+        if np.array_equal(eff, self._answered):
+            return
+        with self._lock:
+            if self._busy:
+                return  # the running plan's end calls again
+            self._busy = True
+        threading.Thread(target=self._respond, args=(t, eff), daemon=True).start()
+
+    def _respond(self, t: float, eff: np.ndarray) -> None:
+        try:
+            assert self.plan is not None
+            plan, decision = replan.respond(self.model, self.plan, eff, t, self.response)
+            self._answered = eff
+            self._availability = None if self._availability is not None and np.array_equal(
+                self._availability[1], eff) else self._availability
+            self._publish(plan)
+            self.plan = plan
+            self._decisions.append(decision)
+            level = diagnostics.OK if decision.action == 'keep' else diagnostics.WARN
+            summary = {**plan.summary(), **decision.summary(),
+                       'fault_response.answers': len(self._decisions)}
+            self._set_status(level, f'fault response: {decision.reason}',
+                             {'plan': 'published', **summary})
+            self.get_logger().info(f'fault response at t = {t:.3f} s ({decision.wall_s:.3f} s '
+                                   f'wall): {decision.reason}')
+        except (ValueError, FloatingPointError) as exc:
+            self.get_logger().error(f'fault response failed: {exc}')
+            self._set_status(diagnostics.ERROR, f'fault response failed: {exc}',
+                             {'plan': 'published'})
+        finally:
+            with self._lock:
+                self._busy = False
+        self._answer_availability()  # a change that came in meanwhile
 
     @staticmethod
     def _check_against_model(config: up.PlannerConfig, model: UvmsModel) -> None:
@@ -460,12 +565,22 @@ class PlannerNode(Node):
                      else diagnostics.WARN)
             self._set_status(level, msg, {'plan': 'published', **summary})
             self.get_logger().info(msg)
+            threading.Thread(target=self._after_plan, daemon=True).start()
             return True, msg
         except (ValueError, FloatingPointError) as exc:
             msg = f'planning failed: {exc}'
             self.get_logger().error(msg)
             self._set_status(diagnostics.ERROR, msg, {'plan': 'failed'})
             return False, msg
+
+    def _after_plan(self) -> None:
+        """Answer an availability that came before the plan (once ``_busy`` is cleared)."""
+        for _ in range(200):
+            with self._lock:
+                if not self._busy:
+                    break
+            time.sleep(0.005)
+        self._answer_availability()
 
     def _publish(self, plan: up.Plan) -> None:
         trajectory, path = plan_messages(plan, self.model)

@@ -39,9 +39,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uvms_model import UvmsModel
-from uvms_planner.feasibility import FeasibilityReport, Phase, feasibility
+from uvms_planner.feasibility import feasibility, Phase
 from uvms_planner.hermite import quintic_hermite
-from uvms_planner.planner import Plan, model_ensemble, ramp, ramp_integral, ramp_rate
+from uvms_planner.planner import model_ensemble, Plan, ramp, ramp_integral, ramp_rate
 
 FloatArray = NDArray[np.float64]
 
@@ -182,6 +182,13 @@ class Decision:
         }
 
 
+def split_parameters(params: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split node parameters into the planner core's and the ``fault_response.*`` ones."""
+    core = {k: v for k, v in params.items() if not k.startswith("fault_response.")}
+    response = {k: v for k, v in params.items() if k.startswith("fault_response.")}
+    return core, response
+
+
 # --- the time warp -------------------------------------------------------------------------
 def phase_warp(t: FloatArray, t_s: float, rate: float, ramp_s: float
                ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -208,7 +215,7 @@ def phase_warp(t: FloatArray, t_s: float, rate: float, ramp_s: float
 
 
 def warped_plan(p: Plan, splice_index: int, rate: float, ramp_s: float) -> Plan:
-    """The continuation of ``p``: its samples up to ``splice_index``, then time-warped.
+    """Return the continuation of ``p``: its samples up to ``splice_index``, then time-warped.
 
     Same time step as ``p``; the new plan ends when the warped time reaches ``p``'s end
     (``rate > 0``), or ``ramp_s`` after the splice at rest (``rate = 0``: a stop). Chain
@@ -220,12 +227,12 @@ def warped_plan(p: Plan, splice_index: int, rate: float, ramp_s: float) -> Plan:
     dt = float(t_old[1] - t_old[0])
     k_s = int(splice_index)
     t_s = float(t_old[k_s])
-    end = _new_end(p, t_s, rate, ramp_s)
-    n_new = k_s + 1 + int(math.ceil((end - t_s) / dt - 1e-9))
-    t_new = np.arange(n_new, dtype=np.float64) * dt
+    rate, ramp_s, n_tail = on_grid(p, t_s, rate, ramp_s)
+    t_new = np.arange(k_s + 1 + n_tail, dtype=np.float64) * dt
     tail = t_new[k_s + 1:]
     sigma, sd, sdd, sddd = phase_warp(tail, t_s, rate, ramp_s)
     sigma = np.minimum(sigma, p.duration)
+    sigma[-1] = p.duration if rate > 0.0 else sigma[-1]  # exactly p's last sample (at rest)
     q_o, qd_o, qdd_o, qddd_o = p.sample(sigma)
     sd_, sdd_, sddd_ = sd[:, None], sdd[:, None], sddd[:, None]
     q_t = q_o
@@ -265,7 +272,8 @@ def warped_plan(p: Plan, splice_index: int, rate: float, ramp_s: float) -> Plan:
 
 
 # --- availability --------------------------------------------------------------------------
-def lost_directions(model: UvmsModel, efficiency: Sequence[float], rank_tolerance: float
+def lost_directions(model: UvmsModel, efficiency: Sequence[float] | FloatArray,
+                    rank_tolerance: float
                     ) -> tuple[str, ...]:
     """Vehicle wrench directions (body FRD) that no working thruster produces.
 
@@ -288,12 +296,25 @@ def lost_directions(model: UvmsModel, efficiency: Sequence[float], rank_toleranc
     return tuple(out)
 
 
-def _new_end(p: Plan, t_s: float, rate: float, ramp_s: float) -> float:
-    """Plan time (s) at which the continuation ends (its warped time reaches ``p``'s end)."""
+def on_grid(p: Plan, t_s: float, rate: float, ramp_s: float) -> tuple[float, float, int]:
+    """``(rate, ramp_s, n)``: the warp adjusted so that the continuation ends on the grid.
+
+    The continuation's last sample must be ``p``'s last (at rest) exactly, ``n`` plan
+    steps after ``t_s``: a stop's ramp is rounded to whole steps; a re-timing's rate is
+    lowered (never raised) so that the warped time reaches ``p``'s end after a whole
+    number of steps: ``r (N - D/2) = T_end - t_s - D/2`` with ``N = n dt``.
+    """
+    dt = float(p.times[1] - p.times[0])
     if rate <= 0.0:
-        return t_s + ramp_s
-    rest = max(0.0, p.duration - (t_s + ramp_s * (1.0 + rate) / 2.0))
-    return t_s + ramp_s + rest / rate
+        n = max(2, int(round(ramp_s / dt)))
+        return 0.0, n * dt, n
+    ramp_s = max(2, int(round(ramp_s / dt))) * dt
+    left = p.duration - t_s - 0.5 * ramp_s  # old time left after the ramp, at rate 1 in it
+    if left <= 0.5 * ramp_s * rate:  # the plan ends within the ramp: no room to slow down
+        n = max(1, int(math.ceil((p.duration - t_s) / dt - 1e-9)))
+        return 1.0, ramp_s, n
+    n = int(math.ceil((ramp_s + (left - 0.5 * ramp_s * rate) / rate) / dt - 1e-9))
+    return left / (n * dt - 0.5 * ramp_s), ramp_s, n
 
 
 def _warped_samples(p: Plan, t_s: float, rate: float, ramp_s: float, t: FloatArray
@@ -315,7 +336,7 @@ class _Check:
 
 def _check(model: UvmsModel, p: Plan, t_s: float, rate: float, ramp_s: float,
            efficiency: FloatArray, ensemble: bool, rate_hz: float | None = None) -> _Check:
-    """The planner's check (:func:`feasibility.feasibility`) of a continuation.
+    """Check a continuation as the planner does (:func:`feasibility.feasibility`).
 
     The allocator's rule, the compensated lag and (``ensemble``) the model-error
     ensemble, at ``feasibility.rate_hz``, with ``efficiency`` from ``t_s`` on. The rest
@@ -324,7 +345,8 @@ def _check(model: UvmsModel, p: Plan, t_s: float, rate: float, ramp_s: float,
     rate), so it is reported, not judged.
     """
     cfg = p.config
-    end = _new_end(p, t_s, rate, ramp_s)
+    rate, ramp_s, n_tail = on_grid(p, t_s, rate, ramp_s)
+    end = t_s + n_tail * float(p.times[1] - p.times[0])
     t = np.arange(t_s, end, 1.0 / (rate_hz or cfg.feasibility_rate_hz))
     t = np.append(t, end) if t[-1] < end - 1e-9 else t
     q, qd, qdd = _warped_samples(p, t_s, rate, ramp_s, t)
@@ -415,6 +437,7 @@ def respond(model: UvmsModel, p: Plan, efficiency: Sequence[float], report_time:
             trials += 1
             final = _check(model, p, t_s, rate, config.ramp_s, e, ensemble=True)
         if final.feasible:
+            rate = on_grid(p, t_s, rate, config.ramp_s)[0]
             return decided("retime", f"re-timed: phase rate 1 -> {rate:.3f} over "
                            f"{config.ramp_s:g} s (peak {now.steady_peak:.2f} -> "
                            f"{final.steady_peak:.2f} of the limits, reserve {limit:g}; "

@@ -1,0 +1,180 @@
+"""The onboard fault response (uvms_planner.replan) against independent oracles.
+
+- the phase warp against finite differences of itself and its closed-form end values;
+- continuity at the splice: samples before it bit for bit, position / velocity /
+  acceleration of the continuation against the published plan's at the splice (1e-9);
+- the continuation is the same geometric path: FK of every new sample lies on the old
+  plan's end-effector path (the old plan at the warped time);
+- the re-timed remainder within the limits by the LP bound (scipy's HiGHS, no allocator
+  code), and the plan at full speed beyond them;
+- lost wrench directions against the rank of the thruster matrix (numpy's matrix_rank);
+- a stop ends at rest on the path.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from uvms_planner import replan
+from uvms_planner.feasibility import generalized_forces
+
+
+@pytest.fixture(scope="module")
+def plan(plans):
+    # a 20 s square at the paper's speed ratio: feasible healthy (the tests' base plan),
+    # too fast for three horizontal thrusters
+    return plans(path__period=20.0, lead__in_periods=0.25, lead__out_periods=0.25)
+
+
+def _efficiency(model, lost):
+    e = np.ones(model.n_actuators)
+    for name in lost:
+        e[model.actuator_names.index(name)] = 0.0
+    return e
+
+
+def test_phase_warp_derivatives_by_finite_differences():
+    t = np.linspace(0.0, 10.0, 200001)
+    sigma, sd, sdd, sddd = replan.phase_warp(t, 2.0, 0.4, 3.0)
+    h = t[1] - t[0]
+    np.testing.assert_allclose(np.gradient(sigma, h)[1:-1], sd[1:-1], atol=1e-6)
+    np.testing.assert_allclose(np.gradient(sd, h)[1:-1], sdd[1:-1], atol=1e-4)
+    np.testing.assert_allclose(np.gradient(sdd, h)[2:-2], sddd[2:-2], atol=2e-3)
+    # closed forms: identity before the splice; rate r after the ramp, the ramp costing
+    # D (1 - r) / 2 of old time
+    before = t <= 2.0
+    np.testing.assert_array_equal(sigma[before], t[before])
+    after = t >= 5.0
+    np.testing.assert_allclose(sd[after], 0.4)
+    np.testing.assert_allclose(sigma[after], 2.0 + 3.0 * (1 + 0.4) / 2 + 0.4 * (t[after] - 5.0),
+                               atol=1e-12)
+
+
+def test_splice_is_continuous_and_the_head_unchanged(plan, paper_model):
+    k_s = plan.times.size // 3
+    new = replan.warped_plan(plan, k_s, 0.6, 1.0)
+    for name in ("q", "qd", "qdd", "qddd", "task_path", "raw_task_path"):
+        np.testing.assert_array_equal(getattr(new, name)[:k_s + 1],
+                                      getattr(plan, name)[:k_s + 1])
+    # the continuation's own value at the splice (the warp evaluated at t_s, not the
+    # copied head sample) equals the published plan's: position, velocity, acceleration
+    t_s = float(plan.times[k_s])
+    sigma, sd, sdd, _ = replan.phase_warp(np.array([t_s + 1e-12]), t_s, 0.6, 1.0)
+    q, qd, qdd, _ = plan.sample(sigma)
+    np.testing.assert_allclose(q[0], plan.q[k_s], atol=1e-9)
+    np.testing.assert_allclose(qd[0] * sd[0], plan.qd[k_s], atol=1e-9)
+    np.testing.assert_allclose(qdd[0] * sd[0] ** 2 + qd[0] * sdd[0], plan.qdd[k_s], atol=1e-9)
+    # and the step after the splice is as smooth as the plan's own steps
+    dq_new = np.abs(new.qd[k_s + 1] - new.qd[k_s]).max()
+    dq_old = np.abs(plan.qd[k_s + 1] - plan.qd[k_s]).max()
+    assert dq_new <= 2.0 * dq_old + 1e-12
+
+
+def test_continuation_is_the_same_path_slower(plan, paper_model):
+    k_s = plan.times.size // 3
+    new = replan.warped_plan(plan, k_s, 0.5, 1.0)
+    assert new.duration > plan.duration
+    # FK of the new joint samples against FK of the old plan at the warped times
+    t_new = new.times[k_s + 1::50]
+    sigma, *_ = replan.phase_warp(t_new, float(plan.times[k_s]), 0.5, 1.0)
+    q_old = plan.sample(np.minimum(sigma, plan.duration))[0]
+    q_new = new.q[k_s + 1::50]
+    for a, b in zip(q_new, q_old, strict=True):
+        np.testing.assert_allclose(paper_model.end_effector_pose(a)[0],
+                                   paper_model.end_effector_pose(b)[0], atol=1e-6)
+    # ends at the old plan's final pose, at rest
+    np.testing.assert_allclose(new.q[-1], plan.q[-1], atol=1e-12)
+    assert np.abs(new.qd[-1]).max() <= np.abs(plan.qd[-1]).max() + 1e-12
+
+
+def _lp_peak(E, e, lo, hi, tau):
+    """min t: E diag(e) F = tau, -t |lo| <= F <= t hi, failed F = 0 (HiGHS)."""
+    ee = E * e
+    dof, p = ee.shape
+    a_eq = np.hstack([ee, np.zeros((dof, 1))])
+    a_ub = np.vstack([np.hstack([np.eye(p), -hi[:, None]]),
+                      np.hstack([-np.eye(p), -np.abs(lo)[:, None]])])
+    c = np.zeros(p + 1)
+    c[-1] = 1.0
+    bounds = [(None, None) if e[i] > 0 else (0.0, 0.0) for i in range(p)] + [(0.0, None)]
+    r = linprog(c, A_ub=a_ub, b_ub=np.zeros(2 * p), A_eq=a_eq, b_eq=tau, bounds=bounds,
+                method="highs")
+    return r.x[-1] if r.status == 0 else math.inf
+
+
+def test_retimed_rest_is_within_the_limits_by_the_lp_bound(plan, paper_model):
+    e = _efficiency(paper_model, ["thruster_1", "thruster_5"])
+    cfg = replan.FaultResponseConfig()
+    t_report = plan.start_time + 0.4 * plan.duration
+    new, decision = replan.respond(paper_model, plan, e, t_report, cfg)
+    E = np.asarray(paper_model.actuator_matrix())
+    lo, hi = np.asarray(paper_model.actuator_min), np.asarray(paper_model.actuator_max)
+    k_s = int(round((decision.splice_time - plan.start_time) / (plan.times[1] - plan.times[0])))
+    idx = np.arange(k_s, plan.times.size, 40)
+    tau_old = generalized_forces(paper_model, plan.q[idx], plan.qd[idx], plan.qdd[idx])
+    peak_old = max(_lp_peak(E, e, lo, hi, tau) for tau in tau_old)
+    if decision.action == "keep":
+        assert peak_old <= plan.config.limit_fraction + 1e-6
+        pytest.skip("this plan needs no re-timing after the loss")  # pragma: no cover
+    assert decision.action == "retime", decision.reason
+    assert 0.0 < decision.rate < 1.0
+    assert peak_old > 1.0  # at full speed the rest is beyond what the thrusters can give
+    ramp_end = decision.splice_time + cfg.ramp_s - plan.start_time
+    k_r = int(math.ceil(ramp_end / (new.times[1] - new.times[0])))
+    idx = np.arange(k_r, new.times.size, 40)
+    tau_new = generalized_forces(paper_model, new.q[idx], new.qd[idx], new.qdd[idx])
+    peak_new = max(_lp_peak(E, e, lo, hi, tau) for tau in tau_new)
+    # the LP bound is below the allocator's rule the planner checks with (reserve 0.8)
+    assert peak_new <= plan.config.limit_fraction + 1e-6
+
+
+def test_beyond_redundancy_stops_at_rest_on_the_path(plan, paper_model):
+    e = _efficiency(paper_model, ["thruster_1", "thruster_5", "thruster_2"])
+    E = np.asarray(paper_model.actuator_matrix())[:6, :paper_model.n_thrusters]
+    assert np.linalg.matrix_rank(E * e[:paper_model.n_thrusters]) == 5  # one direction gone
+    cfg = replan.FaultResponseConfig(stop_s=4.0)
+    t_report = plan.start_time + 0.4 * plan.duration
+    new, decision = replan.respond(paper_model, plan, e, t_report, cfg)
+    assert decision.action == "stop" and decision.lost_directions
+    assert "sway" in decision.lost_directions[0] and "yaw" in decision.lost_directions[0]
+    np.testing.assert_allclose(new.duration, decision.splice_time - plan.start_time + 4.0,
+                               atol=1.5 * (plan.times[1] - plan.times[0]))
+    np.testing.assert_allclose(new.qd[-1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(new.qdd[-1], 0.0, atol=1e-12)
+    # the pose where it stops is a pose of the old plan (on the path)
+    d = np.abs(plan.q - new.q[-1]).max(axis=1)
+    assert d.min() <= 1e-6
+
+
+@pytest.mark.parametrize("lost, expected", [
+    ([], 6), (["thruster_1"], 6), (["thruster_1", "thruster_5"], 6),
+    (["thruster_1", "thruster_5", "thruster_2"], 5), (["thruster_5", "thruster_6"], 5),
+    (["thruster_5", "thruster_6", "thruster_7"], 4),
+])
+def test_lost_directions_against_the_rank(paper_model, lost, expected):
+    e = _efficiency(paper_model, lost)
+    nt = paper_model.n_thrusters
+    E = np.asarray(paper_model.actuator_matrix())[:6, :nt]
+    rank = np.linalg.matrix_rank(E * e[:nt])
+    assert rank == expected
+    assert len(replan.lost_directions(paper_model, e, 1e-6)) == 6 - rank
+
+
+def test_healthy_plan_is_kept(plan, paper_model):
+    new, decision = replan.respond(paper_model, plan, np.ones(paper_model.n_actuators),
+                                   plan.start_time + 3.0, replan.FaultResponseConfig())
+    assert decision.action == "keep" and new is plan
+
+
+@pytest.mark.parametrize("field, value", [
+    ("fault_response.mode", "sometimes"), ("fault_response.delay_s", -1.0),
+    ("fault_response.min_rate", 0.0), ("fault_response.ramp_s", float("nan")),
+    ("fault_response.bogus", 1.0),
+])
+def test_config_errors_name_the_field(field, value):
+    with pytest.raises(replan.FaultResponseConfigError, match=field.replace(".", r"\.")):
+        replan.FaultResponseConfig.from_parameters({field: value})
