@@ -180,6 +180,9 @@ class AllocatorNode(Node):
         self.pub_availability = self.create_publisher(
             JointState, names.ACTUATORS_AVAILABILITY_TOPIC, qos.QOS_LATCHED)
         self._published_eff = self.alloc.efficiency  # what /uvms/actuators/availability says
+        # the availability at start (stamp 0), for late joiners (latched)
+        self.pub_availability.publish(convert.availability_to_msg(
+            self.alloc.actuator_names, self._published_eff, convert.time_to_msg(0.0)))
         self._plans_received = 0
         self._awaiting: tuple[int, float] | None = None  # (plans received, wall deadline)
         self.replan_waits = 0

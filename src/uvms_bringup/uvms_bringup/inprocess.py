@@ -161,6 +161,8 @@ def run_in_process(
         writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
         writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
                      _ns(start))
+        writer.write(names.ACTUATORS_AVAILABILITY_TOPIC, convert.availability_to_msg(
+            setup.actuator_names, setup.answered_efficiency, convert.time_to_msg(0.0)), 0)
         # one block = BLOCK_S of sim time: encoded and written (and flushed) together
         recorder = cores.StepRecorder(setup, block_periods=max(1, round(rate * BLOCK_S)))
         frame = writer.frame(recorder.topics)
