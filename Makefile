@@ -118,6 +118,7 @@ bench: setup
 # (lockstep), then the report: runs/demo/report.md, runs/demo/metrics.json, figures.
 DEMO_OUT := runs/demo
 DEMO_SCENARIOS := config/scenarios/paper_square.yaml config/scenarios/paper_square_feasible.yaml \
+	config/scenarios/paper_square_unforeseen.yaml config/scenarios/paper_square_beyond_redundancy.yaml \
 	config/scenarios/paper_square_partial.yaml
 demo: setup
 	rm -rf $(DEMO_OUT)

@@ -5,7 +5,7 @@
 # allocator's /uvms/actuators/availability. Each method runs twice: with the onboard
 # fault response (planner_node re-times the rest of the task from the plan's own state,
 # docs/planner.md "Fault response") and without it (`<method>_no_response`), so the
-# report puts them side by side. `extra_time_s` lets a re-timed (slower) rest finish.
+# report puts them side by side. The stop ends the plan early: no extra time is needed.
 # Schema: docs/scenarios.md.
 scenario:
   description: >
@@ -22,7 +22,7 @@ scenario:
   time_scaling: auto
   fault_foresight: none
   fault_response: [replan, none]
-  extra_time_s: 15.0
+  extra_time_s: 0.0
   allocation: fault_saturation
   duration_periods: 1
   timing: lockstep

@@ -22,7 +22,7 @@ scenario:
   time_scaling: auto
   fault_foresight: none
   fault_response: [replan, none]
-  extra_time_s: 15.0
+  extra_time_s: 12.0
   allocation: fault_saturation
   duration_periods: 1
   timing: lockstep

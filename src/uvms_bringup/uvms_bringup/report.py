@@ -108,6 +108,29 @@ def planner_numbers(run: Run) -> dict[str, Any]:
     return out
 
 
+def fault_response(run: Run) -> dict[str, Any]:
+    """Return the planner's last fault response (``fault_response.*`` of its status).
+
+    Empty when the planner answered no availability change (docs/fault_response.md).
+    """
+    latest = run.diagnostics.latest(f'/{names.PLANNER_NODE}')
+    return {k[len('fault_response.'):]: _num(v) for k, v in latest.items()
+            if k.startswith('fault_response.')}
+
+
+def _response_cell(r: dict[str, Any]) -> str:
+    fr = r.get('fault_response') or {}
+    if not fr:
+        return 'none'
+    action = fr.get('action', '?')
+    head = {'retime': f'retime to rate {_fmt(fr.get("rate"), 3)}', 'stop': 'stop',
+            'keep': 'keep'}.get(str(action), str(action))
+    lost = fr.get('lost_directions')
+    lost_text = f', lost {lost}' if lost and lost != 'none' else ''
+    return (f'{head} at {_fmt(fr.get("splice_time_s"), 4)} s{lost_text} '
+            f'({_fmt(fr.get("wall_s"), 2)} s wall)')
+
+
 def message_check(run: Run) -> dict[str, dict[str, int]]:
     """Return the loss check per topic.
 
@@ -347,6 +370,7 @@ def compute_metrics(
     out.update(_actuator_metrics(run, model, at_limit_band))
     out.update(_energy_metrics(run, model))
     out['planner'] = planner_numbers(run)
+    out['fault_response'] = fault_response(run)
     out['planner_infeasible'] = analysis.infeasibility(out['planner'], model.actuator_names)
     if not out['planner_infeasible'] and str(out['planner'].get('feasible', '')).lower() \
             == 'false':
@@ -524,6 +548,8 @@ def table_rows(results: Sequence[dict[str, Any]]) -> list[tuple[str, list[str]]]
             peak = a.get('peak_demand_ratio')
             cells.append(f'{_fmt(peak, 3)} / {_pct(a.get("share_applied_at_limit"))}')
         rows.append((f'{name}: peak demand/limit / time at limit', cells))
+    if any(r.get('fault_response') for r in results):
+        rows.append(("planner's fault response (splice)", [_response_cell(r) for r in results]))
     rows.append(('plan infeasible (phase: actuator demand/limit)',
                  [_infeasible_cell(r) for r in results]))
     rows.append(('streams checked by the grid only (no published count)',
