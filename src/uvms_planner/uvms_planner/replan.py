@@ -250,12 +250,17 @@ def warped_plan(p: Plan, splice_index: int, rate: float, ramp_s: float) -> Plan:
         ww = w.reshape((-1,) + (1,) * (a.ndim - 1))
         return a[i] * (1.0 - ww) + a[i + 1] * ww
 
-    def banded(a: FloatArray, scale: FloatArray) -> FloatArray:  # (nb, N, ...) arrays
-        return np.stack([cat(a[j], at(a[j]) * scale.reshape((-1,) + (1,) * (a.ndim - 2)))
-                         for j in range(a.shape[0])])
+    def at_bands(a: FloatArray) -> FloatArray:  # (nb, N, ...) arrays at sigma, all bands
+        ww = w.reshape((1, -1) + (1,) * (a.ndim - 2))
+        return a[:, i] * (1.0 - ww) + a[:, i + 1] * ww
 
-    band_qdd = np.stack([cat(p.band_qdd[j], at(p.band_qdd[j]) * sd_ ** 2
-                             + at(p.band_qd[j]) * sdd_) for j in range(p.band_qdd.shape[0])])
+    def banded(a: FloatArray, new: FloatArray) -> FloatArray:
+        return np.ascontiguousarray(np.concatenate([a[:, :k_s + 1], new], axis=1))
+
+    sd_b, sdd_b = sd[None, :, None], sdd[None, :, None]
+    bqd = at_bands(p.band_qd)
+    band_qd = banded(p.band_qd, bqd * sd_b)
+    band_qdd = banded(p.band_qdd, at_bands(p.band_qdd) * sd_b ** 2 + bqd * sdd_b)
     phase = None if p.path_phase is None else cat(p.path_phase, at(p.path_phase))
     return replace(
         p, times=t_new, q=cat(p.q, q_t), qd=cat(p.qd, qd_t), qdd=cat(p.qdd, qdd_t),
@@ -265,9 +270,9 @@ def warped_plan(p: Plan, splice_index: int, rate: float, ramp_s: float) -> Plan:
         task_fk=cat(p.task_fk, at(p.task_fk)),
         task_velocity_fk=cat(p.task_velocity_fk, at(p.task_velocity_fk) * sd_),
         task_velocity=cat(p.task_velocity, at(p.task_velocity) * sd_),
-        band_qd=banded(p.band_qd, sd), band_qdd=band_qdd,
-        unrealized=banded(p.unrealized, sd ** 2), band_sigma=banded(p.band_sigma,
-                                                                    np.ones_like(sd)),
+        band_qd=band_qd, band_qdd=band_qdd,
+        unrealized=banded(p.unrealized, at_bands(p.unrealized) * sd_b ** 2),
+        band_sigma=banded(p.band_sigma, at_bands(p.band_sigma)),
         path_phase=phase, lead_out=p.lead_out / rate if rate > 0.0 else ramp_s)
 
 
@@ -415,8 +420,14 @@ def respond(model: UvmsModel, p: Plan, efficiency: Sequence[float], report_time:
                        f"{', '.join(lost)}; controlled stop on the path over "
                        f"{config.stop_s:g} s", 0.0, math.inf,
                        warped_plan(p, k_s, 0.0, config.stop_s))
-    now = _check(model, p, t_s, 1.0, config.ramp_s, e, ensemble=True)
+    # the rest as it is: the nominal model at the search rate first (cheap), the full check
+    # (ensemble, feasibility.rate_hz) only where that passes
+    now = _check(model, p, t_s, 1.0, config.ramp_s, e, ensemble=False,
+                 rate_hz=config.search_rate_hz)
     trials = 1
+    if now.feasible:
+        now = _check(model, p, t_s, 1.0, config.ramp_s, e, ensemble=True)
+        trials += 1
     if now.feasible:
         return decided("keep", f"the rest is feasible with what is left (peak "
                        f"{now.steady_peak:.2f} of the limits, reserve {limit:g})", 1.0,
