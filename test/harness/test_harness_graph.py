@@ -111,8 +111,16 @@ def test_run_json_has_the_loop_cpu_and_final_statuses(runs):
     info = json.loads((runs['graph'] / 'run.json').read_text())
     cpu = info['loop_cpu_s']
     assert set(cpu) == {n for _p, n in names.NODE_EXECUTABLES} | {'harness'}, cpu
-    assert all(v is not None and 0.0 <= v < 10 * info['wall_time_s'] for v in cpu.values())
+    # what the processes can have used over the loop: the host's cores for its wall time
+    # (plus a clock tick of /proc's resolution per process): a larger sum is no CPU time
+    tick = 1.0 / os.sysconf('SC_CLK_TCK')
+    assert all(v is not None and v >= 0.0 for v in cpu.values()), cpu
+    assert sum(cpu.values()) <= (os.cpu_count() or 1) * info['wall_time_s'] + len(cpu) * tick
     assert cpu[names.SIM_NODE] > 0.0 and cpu[names.ALLOCATOR_NODE] > 0.0, cpu
+    # the loop's timing verdict (lockstep: nothing waited in vain) and the supervision
+    assert info['missed_deadlines'] == 0 and info['verdict'] == 'ok: no missed deadline'
+    sup = info['supervision']
+    assert sup['hung'] is None and sup['bound_s'] == pytest.approx(1.0 + 1.0 + 0.01 + 2.0)
     sim = info['final_status'][names.SIM_NODE]
     assert sim['message'].startswith('lockstep: paused at t = 2.0'), sim['message']
     recorded = info['final_status'][names.RECORDER_NODE]

@@ -93,6 +93,10 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument('--in-process', action='store_true',
                    help='step the cores in this process (no DDS), same bag layout')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.add_argument('--fail-on-missed-deadlines', action='store_true',
+                   help='exit 1 when the simulator counted a missed deadline (real time: a '
+                   'period run on a stale command; lockstep: no command within '
+                   'lockstep.timeout_s); the run, its bag and run.json are kept')
 
 
 def _add_report(p: argparse.ArgumentParser) -> None:

@@ -8,6 +8,13 @@ stops at the scenario's end and shuts every process down (SIGINT, then SIGKILL f
 that hang). A node that dies or never comes up fails the run with its name; the
 recorder is still closed cleanly, so the bag up to that point stays readable.
 
+Supervision (:class:`Supervisor`, ``docs/robustness.md`` "Supervision"): from the start of
+the loop the harness also watches that every node still answers (its ``/diagnostics``
+heartbeat, 1 Hz on the steady clock), that sim time advances and that the simulator gets
+commands. A node that stops answering (SIGSTOP, a deadlock) fails the run within
+:func:`supervision_bound_s` naming it; it is killed at once (the recorder is continued and
+stopped cleanly, so its MCAP is closed) and every other process is stopped as usual.
+
 Lockstep determinism: the simulator pauses at every event time (``lockstep`` pause times
 written into its parameters) before it publishes the state of that instant; the harness
 calls the fault services while it waits, then ``/sim_node/resume``. The events thus take
@@ -22,7 +29,6 @@ from dataclasses import dataclass, field
 import json
 import os
 from pathlib import Path
-import re
 import signal
 import subprocess
 import threading
@@ -39,6 +45,10 @@ GRAPH_TIMEOUT_S = 60.0  # discovery is usually 0.1 s, sometimes 2.3 s; plans tak
 PLAN_TIMEOUT_S = 600.0  # a plan takes seconds, over 60 s on a 2-core host shared by five
 STOP_TIMEOUT_S = 15.0  # SIGINT -> exit; then SIGKILL
 DRAIN_TIMEOUT_S = 10.0  # wall: the recorder catches up with the paused graph (about 1-2 s)
+HEARTBEAT_PERIOD_S = 1.0  # every node's /diagnostics period (steady clock, docs/interfaces.md)
+DELIVERY_MARGIN_S = 2.0  # a heartbeat late on a loaded host (largest gap seen 1.01 s; docs)
+CONFIRM_S = 0.5  # a suspected silence must last this long more, other nodes heard meanwhile
+SILENT_GRAPH_S = 30.0  # no node at all heard for this long: the graph (or host) is stuck
 
 # Start order: the recorder first, so it matches every publisher before data flows.
 NODES: tuple[tuple[str, str], ...] = (
@@ -148,6 +158,7 @@ class _Watch:
     plan_end: float | None = None
     statuses: dict[str, tuple[str, dict[str, str]]] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
+    supervisor: Supervisor | None = None
 
 
 class _HarnessNode:
@@ -163,6 +174,7 @@ class _HarnessNode:
         from diagnostic_msgs.msg import DiagnosticArray
         import rclpy
         from rclpy.context import Context
+        from rclpy.qos import QoSProfile
         from rosgraph_msgs.msg import Clock
         from trajectory_msgs.msg import JointTrajectory
 
@@ -179,6 +191,8 @@ class _HarnessNode:
         def on_clock(msg: Clock) -> None:
             with self.watch.lock:
                 self.watch.clock = convert.clock_from_msg(msg)
+                if self.watch.supervisor is not None:
+                    self.watch.supervisor.clock(self.watch.clock, time.monotonic())
 
         def on_plan(msg: JointTrajectory) -> None:
             if msg.points:
@@ -188,18 +202,26 @@ class _HarnessNode:
                     self.watch.plan_end = end
 
         def on_diag(msg: DiagnosticArray) -> None:
+            now = time.monotonic()
             with self.watch.lock:
                 for st in msg.status:
-                    self.watch.statuses[st.name.lstrip('/')] = (
-                        st.message, {kv.key: kv.value for kv in st.values})
+                    status = (st.message, {kv.key: kv.value for kv in st.values})
+                    self.watch.statuses[st.name.lstrip('/')] = status
+                    if self.watch.supervisor is not None:
+                        self.watch.supervisor.heard(st.name.lstrip('/'), status, now)
 
         self._has_clock = clock
         if clock:
             self.node.create_subscription(Clock, names.CLOCK_TOPIC, on_clock, QOS_CLOCK)
         self.node.create_subscription(JointTrajectory, names.REFERENCE_TRAJECTORY_TOPIC,
                                       on_plan, QOS_LATCHED)
+        # Deeper than the publishers' 10: a harness starved for seconds must still see
+        # every node's heartbeat of that time (the allocator also reports on changes).
+        diag_qos = QoSProfile(reliability=QOS_DIAGNOSTICS.reliability,
+                              durability=QOS_DIAGNOSTICS.durability,
+                              history=QOS_DIAGNOSTICS.history, depth=1000)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS_TOPIC, on_diag,
-                                      QOS_DIAGNOSTICS)
+                                      diag_qos)
         # Every client the run needs, made before the executor thread starts: creating or
         # destroying entities while another thread spins the node is not thread-safe in
         # rclpy (a client destroyed during a call to a node that died crashed the process).
@@ -318,21 +340,233 @@ class GraphRunResult:
     wall_time_s: float
     sim_time_s: float
     exit_codes: dict[str, int]
+    missed_deadlines: int | None = None
+    verdict: str = ''
 
     @property
     def real_time_factor(self) -> float:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float('nan')
 
 
-_PAUSED_RE = re.compile(r'paused at t = ([-+0-9.eE]+) s')
-
-
 def paused_at(status: tuple[str, dict[str, str]] | None) -> float | None:
-    """Return the sim time the simulator says (on /diagnostics) it is paused at, or None."""
+    """Return the sim time the simulator says it is paused at, or None.
+
+    From the structured ``paused_at_s`` key of its ``/diagnostics`` status (``none`` while
+    it runs; ``docs/sim.md``), never from the message text.
+    """
     if status is None:
         return None
-    match = _PAUSED_RE.search(status[0])
-    return float(match.group(1)) if match else None
+    value = status[1].get('paused_at_s', 'none')
+    if value == 'none':
+        return None
+    try:
+        return float(value)
+    except ValueError:
+        return None
+
+
+class NodeHungError(RunError):
+    """A node stopped answering (``node``: its name); the message says what was missed."""
+
+    def __init__(self, node: str, message: str) -> None:
+        super().__init__(message)
+        self.node = node
+
+
+def supervision_bound_s(control_period_s: float, watchdog_s: float,
+                        heartbeat_period_s: float = HEARTBEAT_PERIOD_S,
+                        margin_s: float = DELIVERY_MARGIN_S) -> float:
+    """Return how long (s, wall) a node may stay silent before the run fails.
+
+    The sum of what a live node may legitimately take before the harness hears from it:
+    its heartbeat period (``/diagnostics`` at 1 Hz on the steady clock), the simulator's
+    command watchdog (lockstep: ``lockstep.timeout_s`` of wall time before it runs a
+    period on the held command; real time: ``command_timeout.realtime_s`` of sim time),
+    one control period, and a delivery margin for a heartbeat late on a loaded host (a
+    matched endpoint: no discovery, which took 0.1-2.3 s; the largest heartbeat gap seen
+    in loaded runs was 1.01 s, ``run.json`` ``supervision.heartbeat_max_gap_s``).
+    Defaults (lockstep, 100 Hz): 1 + 1 + 0.01 + 2 = 4.01 s.
+    """
+    for name, value in (('control_period_s', control_period_s), ('watchdog_s', watchdog_s),
+                        ('heartbeat_period_s', heartbeat_period_s), ('margin_s', margin_s)):
+        if not value >= 0.0:
+            raise ValueError(f'supervision_bound_s: {name} must be >= 0 (got {value})')
+    return heartbeat_period_s + watchdog_s + control_period_s + margin_s
+
+
+def _int_value(values: Mapping[str, str], key: str) -> int | None:
+    try:
+        return int(float(values[key]))
+    except (KeyError, ValueError):
+        return None
+
+
+class Supervisor:
+    """Liveness and progress of the graph's nodes, judged from what the harness hears.
+
+    Fed from the harness's ``/diagnostics`` (and ``/clock``) callbacks; every judgement is
+    made on the arrival of a message (receipt times, monotonic). A rule that holds makes
+    its node a suspect; the run fails only if the rule still holds at an arrival
+    ``confirm_s`` later: a harness that was itself starved of CPU reads its backlog within
+    milliseconds, and the heartbeat of a live node further down that backlog clears it.
+    Three rules, each with the same bound (:func:`supervision_bound_s`), from :meth:`arm`
+    on:
+
+    - **heartbeat**: a node not heard for longer than the bound while another node is
+      heard has stopped answering (SIGSTOP, a deadlocked executor: every node's status
+      timer runs on its executor, so a blocked node stops its heartbeat too);
+    - **sim time**: the simulator reports the same ``sim_time_s`` (and ``/clock`` does not
+      advance) for longer than the bound without being paused (``paused_at_s``): it no
+      longer steps;
+    - **commands**: lockstep: the simulator's ``missed_deadlines`` keeps rising for longer
+      than the bound (every period waits ``lockstep.timeout_s`` for a command in vain);
+      real time: ``controller_silent`` stays ``yes`` for longer than the bound. The
+      allocator is named.
+
+    A run in which no node at all is heard for ``silent_graph_s`` fails too (the main
+    thread's :meth:`check`; it cannot tell which node).
+    """
+
+    def __init__(self, nodes: tuple[str, ...], bound_s: float, lockstep: bool,
+                 silent_graph_s: float = SILENT_GRAPH_S, confirm_s: float = CONFIRM_S) -> None:
+        self.nodes = nodes
+        self.bound_s = bound_s
+        self.confirm_s = confirm_s
+        self._suspects: dict[str, tuple[float, str]] = {}
+        self.lockstep = lockstep
+        self.silent_graph_s = silent_graph_s
+        self.armed_at: float | None = None
+        self.last: dict[str, float] = {}
+        self.max_gap: dict[str, float] = {}
+        self.failure: NodeHungError | None = None
+        self._heard_any: float | None = None
+        self._sim_time: float | None = None
+        self._clock: float | None = None
+        self._sim_progress_at = 0.0
+        self._missed: int | None = None
+        self._command_progress_at = 0.0
+        self.missed_deadlines: int | None = None
+
+    def arm(self, now: float) -> None:
+        """Start judging (the loop starts): silences count from ``now`` at the earliest."""
+        self.armed_at = now
+        self._heard_any = now
+        self._sim_progress_at = self._command_progress_at = now
+
+    def _since(self, node: str) -> float:
+        assert self.armed_at is not None
+        return max(self.last.get(node, self.armed_at), self.armed_at)
+
+    def heard(self, node: str, status: tuple[str, dict[str, str]], now: float) -> None:
+        """Take a ``/diagnostics`` status of ``node`` that arrived at ``now`` (monotonic s)."""
+        if node not in self.nodes:
+            return
+        if self.armed_at is not None:
+            gap = now - self._since(node)
+            self.max_gap[node] = max(self.max_gap.get(node, 0.0), gap)
+        self.last[node] = now
+        if node == names.SIM_NODE:
+            self._sim_status(status, now)
+        if self.armed_at is None or self.failure is not None:
+            return
+        self._heard_any = now
+        self._judge(now, node)
+
+    def _judge(self, now: float, heard: str) -> None:
+        """Apply the rules at an arrival; confirm or clear the suspects."""
+        found: dict[str, str] = {}
+        for other in self.nodes:
+            silent = now - self._since(other)
+            if other != heard and silent > self.bound_s:
+                found[other] = (f'node {other} stopped answering: no /diagnostics heartbeat '
+                                f'for {silent:.1f} s (bound {self.bound_s:.2f} s) while '
+                                f'{heard} still answers')
+        stuck = now - self._sim_progress_at
+        if stuck > self.bound_s and names.SIM_NODE not in found:
+            found[names.SIM_NODE] = (
+                f'node {names.SIM_NODE} stopped advancing sim time: t = {self._sim_time} s '
+                f'for {stuck:.1f} s (bound {self.bound_s:.2f} s), not paused')
+        silent = now - self._command_progress_at
+        if silent > self.bound_s and names.ALLOCATOR_NODE not in found:
+            what = (f'{self._missed} missed deadlines, still rising' if self.lockstep
+                    else 'controller_silent: yes')
+            found[names.ALLOCATOR_NODE] = (
+                f'node {names.ALLOCATOR_NODE} stopped commanding: the simulator got no '
+                f'command for {silent:.1f} s (bound {self.bound_s:.2f} s; {what})')
+        for node in list(self._suspects):
+            if node not in found:
+                del self._suspects[node]
+        for node, message in found.items():
+            since, _ = self._suspects.setdefault(node, (now, message))
+            if now - since >= self.confirm_s:
+                self.failure = NodeHungError(node, message)
+                return
+
+    def clock(self, value: float, now: float) -> None:
+        """Take a ``/clock`` tick (real time): sim time advances if it changed."""
+        if value != self._clock:
+            self._clock = value
+            self._sim_progress_at = now
+
+    def _sim_status(self, status: tuple[str, dict[str, str]], now: float) -> None:
+        values = status[1]
+        paused = paused_at(status) is not None
+        try:
+            sim_time: float | None = float(values.get('sim_time_s', 'nan'))
+        except ValueError:
+            sim_time = None
+        if paused or sim_time != self._sim_time:
+            self._sim_progress_at = now
+        self._sim_time = sim_time
+        missed = _int_value(values, 'missed_deadlines')
+        if missed is not None:
+            self.missed_deadlines = missed
+        if self.lockstep:
+            commands_ok = paused or missed is None or missed == self._missed
+        else:
+            commands_ok = values.get('controller_silent', 'no') != 'yes'
+        if commands_ok:
+            self._command_progress_at = now
+        self._missed = missed
+
+    def check(self, now: float) -> None:
+        """Raise the failure found so far (:class:`NodeHungError`), or if nothing is heard."""
+        if self.failure is not None:
+            raise self.failure
+        if self.armed_at is not None and self._heard_any is not None \
+                and now - self._heard_any > self.silent_graph_s:
+            raise RunError(f'no node answered for {now - self._heard_any:.0f} s (every '
+                           f'/diagnostics heartbeat stopped; nodes: {", ".join(self.nodes)})')
+
+    def summary(self) -> dict[str, Any]:
+        """Return what ``run.json`` keeps: the bound, the largest heartbeat gaps, who hung."""
+        return {'bound_s': round(self.bound_s, 4),
+                'heartbeat_max_gap_s': {n: round(g, 3)
+                                        for n, g in sorted(self.max_gap.items())},
+                'hung': None if self.failure is None else self.failure.node}
+
+
+def _supervisor_for(params: Mapping[str, Mapping[str, Any]], lockstep: bool) -> Supervisor:
+    sim = params.get(names.SIM_NODE, {})
+    period = 1.0 / float(sim.get('control_rate_hz', 100.0))
+    if lockstep:
+        watchdog = float(sim.get('lockstep.timeout_s', 1.0))
+    else:
+        factor = float(sim.get('realtime_factor', 1.0))
+        watchdog = float(sim.get('command_timeout.realtime_s', 0.2)) / max(factor, 1e-9)
+    return Supervisor(tuple(n for _p, n in NODES), supervision_bound_s(period, watchdog),
+                      lockstep)
+
+
+def verdict(missed_deadlines: int | None, periods: int | None, lockstep: bool) -> str:
+    """One line on the loop's timing: ``ok``, or how many periods ran on a stale command."""
+    if not missed_deadlines:
+        return 'ok: no missed deadline' if missed_deadlines == 0 else 'ok (deadlines unknown)'
+    share = (f' of {periods} periods ({100.0 * missed_deadlines / periods:.2f} %)'
+             if periods else '')
+    what = ('the simulator waited lockstep.timeout_s in vain' if lockstep
+            else 'periods ran on a stale command')
+    return f'MISSED DEADLINES: {missed_deadlines}{share} ({what})'
 
 
 def run_graph(
@@ -381,6 +615,7 @@ def run_graph(
     final_status: dict[str, dict[str, str]] = {}
     exit_codes: dict[str, int] = {}
     failure: BaseException | None = None
+    sup = _supervisor_for(params, lockstep)
     try:
         for package, node in NODES:
             exe = resolve_executable(package, node)
@@ -393,12 +628,17 @@ def run_graph(
                                         stderr=subprocess.STDOUT, start_new_session=True)
             procs[node] = NodeProc(node, args, log_path, proc)
         harness = _HarnessNode(lease.domain_id, efficiency_names, clock=not lockstep)
+        watch = harness.watch
+        with watch.lock:
+            watch.supervisor = sup
 
         def check() -> None:
             for p in procs.values():
                 if not p.alive():
                     raise RunError(f'node {p.name} exited with status {p.proc.returncode} '
                                    f'during the run; last lines of {p.log_path}:\n{p.tail()}')
+            with watch.lock:
+                sup.check(time.monotonic())
 
         def wait(predicate: Callable[[], Any], what: str, timeout_s: float = GRAPH_TIMEOUT_S,
                  poll_s: float = 0.01) -> Any:
@@ -438,6 +678,8 @@ def run_graph(
         log(f'graph complete in {time.monotonic() - wall0:.1f} s (domain {lease.domain_id}); '
             f'running to t = {end:.3f} s')
         wall0 = time.monotonic()
+        with h.watch.lock:  # supervision from here on (docs/robustness.md)
+            sup.arm(wall0)
         cpu0 = _cpu_snapshot(procs)
 
         def apply(event: Any) -> None:
@@ -493,8 +735,17 @@ def run_graph(
                 final_status = {n: {'message': m, **v}
                                 for n, (m, v) in harness.watch.statuses.items()}
             harness.close()
-        # Data producers first, the recorder last, so it writes everything and closes.
-        for name in (names.SIM_NODE, names.ALLOCATOR_NODE, names.PLANNER_NODE):
+        if isinstance(failure, NodeHungError) and failure.node in procs:
+            if failure.node == names.RECORDER_NODE:
+                # continued (a SIGSTOP) and stopped last as usual: its MCAP gets closed
+                procs[failure.node].signal(signal.SIGCONT)
+            else:  # it does not answer: waiting for its SIGINT would only cost time
+                procs[failure.node].signal(signal.SIGKILL)
+        # Data producers first, the recorder last, so it writes everything and closes; a
+        # failed run stops them all at once (the bag up to the failure is what counts).
+        first = (names.SIM_NODE, names.ALLOCATOR_NODE, names.PLANNER_NODE) + (
+            (names.RECORDER_NODE,) if failure is not None else ())
+        for name in first:
             if name in procs:
                 procs[name].signal(signal.SIGINT)
         hung = []
@@ -503,9 +754,16 @@ def run_graph(
             if name in procs:
                 rc, killed = procs[name].stop()
                 exit_codes[name] = rc
-                if killed:
+                if killed or (isinstance(failure, NodeHungError) and failure.node == name
+                              and name != names.RECORDER_NODE):
                     hung.append(name)
         lease.release()
+    sim_final = final_status.get(names.SIM_NODE, {})
+    missed = _int_value(sim_final, 'missed_deadlines')
+    if missed is None:
+        missed = sup.missed_deadlines
+    periods = _int_value(sim_final, 'periods_after_first_command')
+    run_verdict = verdict(missed, periods, lockstep)
     summary = {
         'wall_time_s': wall,
         'sim_time_s': sim_end,
@@ -520,6 +778,10 @@ def run_graph(
         'hung_and_killed': hung,
         'domain_id': lease.domain_id,
         'error': None if failure is None else str(failure),
+        'supervision': sup.summary(),
+        'missed_deadlines': missed,
+        'periods_after_first_command': periods,
+        'verdict': (run_verdict if failure is None else f'FAILED: {failure}'),
     }
     (run_dir / 'run.json').write_text(json.dumps(summary, indent=2))
     if failure is not None:
@@ -530,7 +792,8 @@ def run_graph(
     if bad or hung:
         details = '; '.join(f'{n} exit {rc}: {procs[n].tail(8)}' for n, rc in bad.items())
         raise RunError(f'unclean shutdown (hung: {hung or "none"}): {details}')
-    return GraphRunResult(run_dir, run_dir / 'bag', wall, sim_end, exit_codes)
+    return GraphRunResult(run_dir, run_dir / 'bag', wall, sim_end, exit_codes, missed,
+                          run_verdict)
 
 
 def _recorded_counts(status: tuple[str, dict[str, str]] | None) -> dict[str, str]:

@@ -27,6 +27,8 @@ class RunSummary:
     run_dir: Path
     wall_time_s: float
     sim_time_s: float
+    missed_deadlines: int | None = 0
+    verdict: str = 'ok: no missed deadline'
 
     @property
     def real_time_factor(self) -> float:
@@ -99,14 +101,72 @@ def progress_bar(enabled: bool, label: str) -> Iterator[Callable[[float, float],
         yield update
 
 
+def end_before_planning(scenario: Scenario, method: str) -> float | None:
+    """Return the run's end (s) where it is known before planning, else None.
+
+    Known when the period is fixed (``time_scaling: none``): the planner's own phase grid
+    (:func:`uvms_planner.planner.phase_timing`) gives the lead-in and, for a run of all
+    the plan's periods, the lead-out, as :func:`uvms_bringup.params.run_end` reads them
+    off the plan; rounded to the control grid as the run's end is. ``auto`` and
+    ``auto_common`` choose the period by planning: None.
+    """
+    if scenario.time_scaling != 'none':
+        return None
+    import uvms_planner
+    from uvms_planner.planner import phase_timing
+
+    values = uvms_planner.PlannerConfig().to_parameters()
+    values.update({k: v for k, v in params_mod._planner_with_overrides(scenario, method).items()
+                   if k != 'use_sim_time'})
+    try:
+        config = uvms_planner.PlannerConfig.from_parameters(values)
+    except (ValueError, TypeError, KeyError):
+        return None  # planning names the bad field
+    if config.time_scaling != 'none':
+        return None
+    period = float(config.path_period)
+    timing = phase_timing(config, period)
+    start = float(config.start_time)
+    if start < 0.0:  # the first measured state's time: known only at run time
+        return None
+    if scenario.duration_periods >= config.periods - 1e-9:
+        end = start + (timing.n_in + timing.n_periodic + timing.n_out) * timing.dt
+    else:
+        end = start + timing.n_in * timing.dt + scenario.duration_periods * period
+    return round(end * scenario.control_rate_hz) / scenario.control_rate_hz
+
+
+def refuse_late_events(scenario: Scenario, methods: Sequence[str]) -> None:
+    """Raise :class:`ScenarioError` for an event after the run's end, before planning.
+
+    Where the end is known before planning (:func:`end_before_planning`); elsewhere
+    :func:`uvms_bringup.params.node_parameters` refuses it after planning.
+    """
+    for method in methods:
+        end = end_before_planning(scenario, method)
+        if end is None:
+            continue
+        late = [e for e in scenario.events if e.at > end + 1e-9]
+        if late:
+            raise ScenarioError(f'scenario.events: {late[0].describe()} is after the run '
+                                f'ends at t = {end:.3f} s ({method}; known before planning: '
+                                'time_scaling none)')
+
+
 def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_process: bool,
-                 show_progress: bool = True, log: Callable[[str], None] = print
-                 ) -> list[RunSummary]:
-    """Run ``scenario`` once per method; return the summaries (raises on failure)."""
+                 show_progress: bool = True, log: Callable[[str], None] = print,
+                 fail_on_missed_deadlines: bool = False) -> list[RunSummary]:
+    """Run ``scenario`` once per method; return the summaries (raises on failure).
+
+    ``fail_on_missed_deadlines``: a graph run whose simulator counted a missed deadline
+    (``run.json`` ``missed_deadlines``; real time: a period run on a stale command) raises
+    :class:`~uvms_bringup.harness.RunError` after its bag is finished.
+    """
     from uvms_bringup import harness, inprocess
 
     revision = git_revision()
     summaries = []
+    refuse_late_events(scenario, methods)  # seconds of planning saved where it can
     # Every method's parameters are validated (and planned) before the first run starts.
     prepared = [(method, params_mod.node_parameters(scenario, method,
                                                     out / scenario.name / method, revision))
@@ -129,12 +189,28 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
                                         scenario.timing == 'lockstep', update, log)
                 params_mod.finish_bag_metadata(run_dir / 'bag', res.wall_time_s,
                                                res.sim_time_s)
+        # the grid of the report's loss check (docs/report.md, "Lost messages")
+        _add_bag_metadata(run_dir / 'bag', {'control_period_s': repr(scenario.control_period_s),
+                                            'verdict': getattr(res, 'verdict', '') or 'ok'})
+        # in process the loop cannot miss a deadline: every command is computed in line
+        missed = getattr(res, 'missed_deadlines', 0)
+        verdict = getattr(res, 'verdict', '') or 'ok: no missed deadline'
         summary = RunSummary(scenario.name, method, mode, run_dir, res.wall_time_s,
-                             res.sim_time_s)
+                             res.sim_time_s, missed, verdict)
         log(f'   {summary.sim_time_s:.2f} s simulated in {summary.wall_time_s:.2f} s wall: '
-            f'{summary.real_time_factor:.1f}x real time')
+            f'{summary.real_time_factor:.1f}x real time; {verdict}')
+        if fail_on_missed_deadlines and missed:
+            raise harness.RunError(f'{label}: {verdict} (--fail-on-missed-deadlines; '
+                                   f'{run_dir / "run.json"})')
         summaries.append(summary)
     return summaries
+
+
+def _add_bag_metadata(bag_dir: Path, values: dict[str, object]) -> None:
+    from uvms_bringup import bag
+
+    if (bag_dir / 'metadata.yaml').is_file():
+        bag.update_metadata(bag_dir, values)
 
 
 def _clear_bag(run_dir: Path) -> None:
@@ -157,18 +233,23 @@ def run_cli(args: argparse.Namespace) -> str | None:
     methods = args.method or list(scenario.methods)
     try:
         summaries = run_scenario(scenario, methods, Path(args.out), args.in_process,
-                                 show_progress=not args.no_progress and sys.stderr.isatty())
+                                 show_progress=not args.no_progress and sys.stderr.isatty(),
+                                 fail_on_missed_deadlines=getattr(
+                                     args, 'fail_on_missed_deadlines', False))
     except (RunError, ScenarioError, ValueError) as exc:
         return str(exc)
     for s in summaries:
         print(f'{s.scenario}/{s.method}: wall {s.wall_time_s:.2f} s, sim {s.sim_time_s:.2f} s, '
-              f'real-time factor {s.real_time_factor:.1f}x, bag {s.run_dir / "bag"}')
+              f'real-time factor {s.real_time_factor:.1f}x, {s.verdict}, '
+              f'bag {s.run_dir / "bag"}')
     index = Path(args.out) / scenario.name / 'runs.json'
     index.write_text(json.dumps([{
         'scenario': s.scenario, 'method': s.method, 'mode': s.mode, 'run_dir': str(s.run_dir),
         'wall_time_s': s.wall_time_s, 'sim_time_s': s.sim_time_s,
-        'real_time_factor': s.real_time_factor} for s in summaries], indent=2))
+        'real_time_factor': s.real_time_factor, 'missed_deadlines': s.missed_deadlines,
+        'verdict': s.verdict} for s in summaries], indent=2))
     return None
 
 
-__all__ = ['RunSummary', 'resolve_scenario', 'run_cli', 'run_scenario']
+__all__ = ['RunSummary', 'end_before_planning', 'refuse_late_events', 'resolve_scenario',
+           'run_cli', 'run_scenario']
