@@ -38,11 +38,12 @@ def error_profile(t):
 
 
 def write_synthetic_bag(path: Path, *, repeats: bool = True, drop: int | None = None,
-                        extra: tuple = ()) -> dict:
+                        extra: tuple = (), exact: bool = False) -> dict:
     """Write the bag; return the ground arrays used (for independent checks).
 
     ``extra``: ``(after_index, topic, message, stamp_ns)`` written right after sample
-    ``after_index`` (bad input as a recorder stores it).
+    ``after_index`` (bad input as a recorder stores it). ``exact``: also write the
+    requested path as the scenario's exact task path (what a campaign cell scores against).
     """
     k = np.arange(int(DURATION_S * RATE_HZ) + 1)
     t = k / RATE_HZ
@@ -79,6 +80,9 @@ def write_synthetic_bag(path: Path, *, repeats: bool = True, drop: int | None = 
             COORDS, path_t, q_plan, q_plan * 0, q_plan * 0, stamp0))
         bag.write(names.REFERENCE_TASK_PATH_TOPIC, convert.path_to_msg(
             path_t, desired(path_t), R, stamp0))
+        if exact:
+            bag.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, convert.path_to_msg(
+                path_t, desired(path_t), R, stamp0))
         for i, ti in enumerate(t):
             if drop is not None and i == drop:
                 continue

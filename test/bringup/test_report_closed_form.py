@@ -311,16 +311,53 @@ def test_figures_with_the_new_streams(tmp_path, model):
     assert all(p.read_bytes()[:4] == b'\x89PNG' for p in figs)
 
 
-def test_plots_do_not_import_report():
+def _imports_report(source: str) -> bool:
+    """Whether ``source`` (a module of uvms_bringup) imports ``uvms_bringup.report``.
+
+    Every spelling: ``import uvms_bringup.report``, ``from uvms_bringup import report``,
+    ``from uvms_bringup.report import x``, relative ``from . import report`` /
+    ``from .report import x``, and ``importlib.import_module('uvms_bringup.report')``.
+    """
     import ast
+
+    for n in ast.walk(ast.parse(source)):
+        if isinstance(n, ast.Import) and any(
+                a.name == 'uvms_bringup.report' or a.name.startswith('uvms_bringup.report.')
+                for a in n.names):
+            return True
+        if isinstance(n, ast.ImportFrom):
+            module = ('.' * n.level) + (n.module or '')
+            if module in ('uvms_bringup.report', '.report') or module.startswith(
+                    ('uvms_bringup.report.', '.report.')):
+                return True
+            if module in ('uvms_bringup', '.') and any(a.name == 'report' for a in n.names):
+                return True
+        if isinstance(n, ast.Constant) and n.value in ('uvms_bringup.report', '.report'):
+            return True  # importlib.import_module / __import__ by name
+    return False
+
+
+@pytest.mark.parametrize('source', [
+    'import uvms_bringup.report',
+    'from uvms_bringup import report',
+    'from uvms_bringup import plots, report as r',
+    'from uvms_bringup.report import compute_metrics',
+    'from . import report',
+    'from .report import ee_errors',
+    'def f():\n    from uvms_bringup import report\n',
+    "import importlib\nimportlib.import_module('uvms_bringup.report')",
+])
+def test_the_import_check_sees_every_spelling(source):
+    assert _imports_report(source)
+
+
+def test_plots_do_not_import_report():
     import inspect
 
     from uvms_bringup import plots
 
-    tree = ast.parse(inspect.getsource(plots))
-    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
-    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-    assert 'uvms_bringup.report' not in imported
+    assert not _imports_report('from uvms_bringup import rundata, analysis\nimport numpy')
+    assert not _imports_report(inspect.getsource(plots))
 
 
 def test_grouped_markdown_report_finds_the_fault_free_twin_across_scenarios(tmp_path):

@@ -186,6 +186,39 @@ def test_power_and_energy(metrics, oracle, model):
     assert metrics['mech_peak_power_W'] == pytest.approx(positive.max(), rel=1e-9)
     assert metrics['mech_work_positive_J'] > 0.0
 
+    # The ranked number, "energy paid": each thruster's ideal propulsive power from the
+    # momentum balance solved numerically (scipy: T = 2 rho A (V + u) u for the induced
+    # speed u >= 0, P = T (V + u)), V the speed along the thrust's own direction, plus the
+    # joints' positive mechanical power.
+    from scipy.optimize import brentq
+
+    nt = int(model.n_thrusters)
+    rho = float(model.config.environment.water_density)
+    area = np.pi * np.array([th.propeller_diameter for th in model.config.thrusters]) ** 2 / 4
+    F = oracle['F'][:, order]
+    v_axis = w @ model.actuator_matrix()
+    disk = np.zeros(F.shape[0])
+    for k in range(F.shape[0]):
+        for i in range(nt):
+            T = abs(F[k, i])
+            if T == 0.0:
+                continue
+            V = np.sign(F[k, i]) * v_axis[k, i]
+            lo = max(0.0, -V)  # the flow through the disk goes the thrust's way: V + u > 0
+            u = brentq(lambda u, a, V, T: 2 * rho * a * (V + u) * u - T, lo, lo + 1e3,
+                       args=(area[i], V, T), xtol=1e-14, rtol=1e-14)
+            disk[k] += T * (V + u)
+    joints = np.maximum(Pi[:, nt:], 0.0).sum(axis=1)
+    paid = disk + joints
+    assert metrics['thruster_propulsive_energy_J'] == pytest.approx(
+        np.trapezoid(disk, oracle['t']), rel=1e-7)
+    assert metrics['joint_positive_energy_J'] == pytest.approx(
+        np.trapezoid(joints, oracle['t']), rel=1e-9)
+    assert metrics['actuator_energy_J'] == pytest.approx(np.trapezoid(paid, oracle['t']),
+                                                         rel=1e-7)
+    assert metrics['actuator_peak_power_W'] == pytest.approx(paid.max(), rel=1e-7)
+    assert metrics['actuator_energy_J'] > metrics['mech_work_positive_J'] > 0.0
+
 
 def test_limits(metrics, oracle):
     t = oracle['t']
@@ -270,6 +303,45 @@ def test_plots_written(bag, tmp_path, model):
         'fig5_joint_trajectories.png', 'attitude.png', 'fig6_actuator_forces.png',
         'saturation_depth.png', 'fig7_vehicle_path_power_energy.png'])
     assert all(p.stat().st_size > 10_000 and p.read_bytes()[:4] == b'\x89PNG' for p in figs)
+
+
+@pytest.mark.slow  # matplotlib: about 10 s on a loaded 2-core machine
+def test_figures_draw_the_runs_numbers(bag, tmp_path, model, metrics, oracle, monkeypatch):
+    """What the figures draw, not only that they exist: every line of each figure is
+    captured as it is saved and compared with the oracle's decode of the bag (Figure 3:
+    the ground-truth end-effector path, East right, North up) and with the report's
+    numbers (Figure 7: the cumulative energy paid ends at ``actuator_energy_J``)."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    from matplotlib.figure import Figure
+
+    from uvms_bringup.plots import make_figures
+
+    drawn: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    save = Figure.savefig
+
+    def capture(fig, path, *args, **kwargs):
+        drawn[Path(path).name] = [(np.asarray(ln.get_xdata(), float),
+                                   np.asarray(ln.get_ydata(), float))
+                                  for ax in fig.axes for ln in ax.get_lines()]
+        return save(fig, path, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, 'savefig', capture)
+    run = load_run(bag)
+    make_figures([run], [report.compute_metrics(run, model)], tmp_path / 'figs', model)
+    east, north = oracle['p'][:, 1], oracle['p'][:, 0]
+    assert any(x.shape == east.shape and np.allclose(x, east, atol=1e-12)
+               and np.allclose(y, north, atol=1e-12)
+               for x, y in drawn['fig3_ee_path.png']), 'fig3 lacks the actual path'
+    finals = [y[-1] for _x, y in drawn['fig7_vehicle_path_power_energy.png'] if y.size > 1]
+    assert any(v == pytest.approx(metrics['actuator_energy_J'], rel=1e-9) for v in finals), \
+        (finals, metrics['actuator_energy_J'])
+    assert any(v == pytest.approx(metrics['mech_work_positive_J'], rel=1e-9) for v in finals)
+    # the error figure draws the time-indexed error whose RMS is the report's
+    t_err = [(x, y) for x, y in drawn['ee_error.png'] if x.size == oracle['t'].size]
+    assert any(np.sqrt(np.mean(y ** 2)) == pytest.approx(metrics['ee_rms_error_m'], rel=1e-6)
+               for _x, y in t_err), 'ee_error.png lacks the error series'
 
 
 def test_report_main_bad_bag(tmp_path, capsys):

@@ -113,16 +113,118 @@ def test_unreadable_campaign_files(tmp_path: Path):
         assert '\n' not in str(info.value)
 
 
-def test_recovery_after_closed_forms():
-    t = np.arange(0.0, 10.0, 0.01)
-    # error jumps to 0.2 m at 2 s and decays linearly to 0 at 4 s: inside 0.05 m from 3.5 s
-    e = np.where(t < 2.0, 0.01, np.clip(0.2 - 0.1 * (t - 2.0), 0.0, None))
-    assert campaign.recovery_after(t, e, 2.0, 0.05) == pytest.approx(1.5 + 0.01, abs=0.011)
-    assert campaign.recovery_after(t, np.full_like(t, 0.01), 2.0, 0.05) == 0.0
-    assert campaign.recovery_after(t, np.where(t < 2.0, 0.0, 0.3), 2.0, 0.05) is None
-    # re-enters the band only 0.5 s before the end: not held for 1 s, not recovered
-    late = np.where(t < 9.5, 0.3, 0.0)
-    assert campaign.recovery_after(t, late, 2.0, 0.05) is None
+def _recovery(t, e, t_fault, band, hold=1.0, later=()):
+    """The campaign's recovery: the report's code (report.fault_recoveries)."""
+    from uvms_bringup import report
+
+    faults = [{'time_s': t_fault}] + [{'time_s': x} for x in later]
+    report.fault_recoveries({'t': t, 'e': e}, faults, band, hold)
+    return faults[0]['recovery_time_s']
+
+
+def test_recovery_closed_forms_with_non_monotone_errors():
+    t = np.round(np.arange(0.0, 30.0, 0.01), 10)
+    base = np.full_like(t, 0.01)
+    # the issue's case: a 2 s fault bump (5 s to 7 s), later a 0.3 s corner at 20 s. The
+    # error is back in the band from 7.00 s for 13 s: recovered after 2.0 s. (The last
+    # exit from the band, the campaign's old definition, said 15.3 s.)
+    bump = np.where((t >= 5.0) & (t < 7.0), 0.2, 0.0)
+    corner = np.where((t >= 20.0) & (t < 20.3), 0.1, 0.0)
+    e = base + bump + corner
+    assert _recovery(t, e, 5.0, 0.05) == pytest.approx(2.0, abs=1e-9)
+    # a non-monotone bump: into the band for 0.5 s at 6 s (not held 1 s), out again until
+    # 7.5 s: recovery is 2.5 s, the first entry that holds, not the first entry
+    dip = e.copy()
+    dip[(t >= 6.0) & (t < 6.5)] = 0.02
+    dip[(t >= 7.0) & (t < 7.5)] = 0.12
+    assert _recovery(t, dip, 5.0, 0.05) == pytest.approx(2.5, abs=1e-9)
+    # the same dip held for exactly 1.2 s: recovered at its start (1.0 s)
+    held = e.copy()
+    held[(t >= 6.0) & (t < 7.2)] = 0.02
+    held[(t >= 7.2) & (t < 7.5)] = 0.12
+    assert _recovery(t, held, 5.0, 0.05) == pytest.approx(1.0, abs=1e-9)
+    # an oscillation around the band edge that never holds 1 s inside: not recovered
+    osc = np.where(t >= 5.0, 0.05 + 0.02 * np.sign(np.sin(2 * np.pi * 1.5 * (t - 5.0))
+                                                   + 1e-12), 0.01)
+    assert _recovery(t, osc, 5.0, 0.05) is None
+    # never out of the band after the fault: 0; out until the end: None
+    assert _recovery(t, base, 5.0, 0.05) == 0.0
+    assert _recovery(t, np.where(t < 5.0, 0.0, 0.3), 5.0, 0.05) is None
+    # back in the band only 0.5 s before the end: not held for 1 s, not recovered
+    assert _recovery(t, np.where(t < 29.5, 0.3, 0.0), 5.0, 0.05) is None
+    # a second fault at 6.5 s ends the first one's span: it is judged up to there only
+    assert _recovery(t, e, 5.0, 0.05, later=(6.5,)) is None
+
+
+def test_cell_metrics_take_the_reports_recovery(tmp_path: Path, monkeypatch):
+    """A campaign cell's numbers of a synthetic bag are the report's, recovery included.
+
+    The bag (test/bringup/closedform.py) holds an end-effector error of 2 mm, a 10 cm
+    bump for 1 s after a fault at 2 s, then a 6 cm "corner" for 0.3 s at 5 s: the
+    report's recovery into 3 cm is 1.0 s (the first entry held 1 s); the last exit from
+    the band, the campaign's old definition, was 3.3 s."""
+    monkeypatch.syspath_prepend(str(ut.REPO / 'test' / 'bringup'))
+    import closedform as cf
+
+    from uvms_bringup import report
+    from uvms_bringup.rundata import load_run
+
+    run = cf.at_rest()
+    t = run.t
+    pt = np.linspace(0.0, cf.DURATION_S, 101)
+    run.exact = run.task = (pt, np.stack([0.1 * pt, 0 * pt, 0 * pt], axis=1))
+    y = (0.002 + np.where((t >= 2.0) & (t < 3.0), 0.1, 0.0)
+         + np.where((t >= 5.0) & (t < 5.3), 0.06, 0.0))
+    run.ee = np.stack([0.1 * t, y, 0 * t], axis=1)
+    run.events = [{'at': 2.0, 'inject_fault': 'thruster_1'}]
+    cf.write_run(tmp_path / 'bag', run)
+    for band, expected in ((0.03, 1.0), (0.07, 1.0), (0.2, 0.0)):
+        cell = campaign.cell_metrics(tmp_path / 'bag', band, [], None, 0.02)
+        whole = report.compute_metrics(load_run(tmp_path / 'bag'), recovery_band_m=band)
+        first = min(whole['faults'], key=lambda f: f['time_s'])
+        assert cell['first_fault_s'] == first['time_s'] == 2.0
+        assert cell['recovery_time_s'] == first['recovery_time_s'], band
+        assert cell['recovery_time_s'] == pytest.approx(expected, abs=1e-9), band
+        for key in ('ee_rms_error_m', 'ee_after_fault_rms_error_m', 'lost_messages'):
+            assert cell[key] == whole[key], key
+
+
+def test_cells_are_keyed_by_spec_base_scenario_and_code(tmp_path: Path, monkeypatch):
+    """A resumed campaign reuses a finished cell only under the same key: a changed base
+    scenario, campaign setting or installed code reruns it (the cell id stays)."""
+    base = _smoke_base(tmp_path)
+    body = {'scenario': str(base), 'methods': ['udmp_partial'], 'seeds': [3],
+            'common_period': False, 'recovery_band_m': 0.05,
+            'faults': [{'class': 'single', 'actuators': ['thruster_1'], 'at': [0.25]}]}
+    path = _write(tmp_path, body)
+    cells = campaign.expand(campaign.load_campaign(path), 2.0, None)
+    again = campaign.expand(campaign.load_campaign(path), 2.0, None)
+    assert [c.key for c in cells] == [c.key for c in again]
+    assert all(len(c.key) == 16 for c in cells)
+    out = tmp_path / 'out'
+    folder = campaign.cell_dir(out, cells[0])
+    folder.mkdir(parents=True)
+    result = folder / campaign.RESULT_FILE
+    result.write_text(json.dumps({'status': 'ok', 'cell_key': cells[0].key}))
+    assert campaign.finished(out, cells[0]) is not None
+    # the base scenario changed (the plant's rate): same cell id, another key, rerun
+    doc = yaml.safe_load(base.read_text())
+    doc['scenario']['rates']['plant_hz'] = 500.0
+    base.write_text(yaml.safe_dump(doc))
+    changed = campaign.expand(campaign.load_campaign(path), 2.0, None)[0]
+    assert changed.cell_id == cells[0].cell_id and changed.key != cells[0].key
+    assert campaign.finished(out, changed) is None
+    # a campaign setting that enters the numbers
+    band = campaign.expand(campaign.load_campaign(
+        _write(tmp_path, {**body, 'recovery_band_m': 0.03}, 'band.yaml')), 2.0, None)[0]
+    assert band.key not in (cells[0].key, changed.key)
+    # the installed code
+    monkeypatch.setattr(campaign, '_code_digest', lambda *a, **k: 'other code')
+    code = campaign.expand(campaign.load_campaign(path), 2.0, None)[0]
+    assert code.key not in (cells[0].key, changed.key)
+    # an old result without a key is not reused either
+    result.write_text(json.dumps({'status': 'ok'}))
+    assert campaign.finished(out, cells[0]) is None
 
 
 def test_failed_actuator_commands_are_checked_from_the_report_on():
@@ -172,6 +274,11 @@ def test_campaign_on_a_local_dask_cluster_resumes_and_reports_crashes(tmp_path: 
                 'ee_after_fault_max_error_m', 'ee_rms_path_distance_m', 'lost_messages',
                 'limit_violations', 'bag_complete'):
         assert single[key] == whole[key], key
+    # and the recovery is the report's, on every cell (the campaign's band)
+    for r in res.results:
+        rep = report.compute_metrics(load_run(r['bag']), recovery_band_m=0.05)
+        first = min(rep['faults'], key=lambda f: f['time_s'])
+        assert r['recovery_time_s'] == first['recovery_time_s'], r['case']
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['cells_done'] == 2 and len(summary['by_class']) == 2
     assert (out / 'summary.csv').read_text().count('\n') == 3

@@ -49,15 +49,34 @@ def test_auto_common_runs_every_method_at_the_longest_auto_period(tmp_path: Path
     sc['planner'] = CHEAP
     s = scenario_from_dict(data, 'common')
     assert s.time_scaling == 'auto_common'
-    # independently: each method planned with auto on its own
-    auto = {}
+    # independently of uvms_bringup's planning path (params._plan, build_planner, the
+    # period memo): each method planned with `auto` by the planner core itself, from the
+    # planner's defaults and the scenario's parameters
+    import uvms_planner
+    from uvms_planner import planner_node
+
+    auto, core = {}, {}
     for m in s.methods:
         p = params.planner_parameters(s, m)
         p.update(params._flatten(CHEAP))
         assert p['time_scaling.mode'] == 'auto'
-        auto[m] = params.build_planner(p)[0].period
+        values = uvms_planner.PlannerConfig().to_parameters()
+        values.update({k: v for k, v in p.items() if k != 'use_sim_time'})
+        config = uvms_planner.PlannerConfig.from_parameters(values)
+        model = planner_node.load_model(config.model_config)
+        core[m] = (model, config)
+        auto[m] = float(uvms_planner.plan(model, config).period)
     common = max(auto.values())
-    assert params.common_period(s) == pytest.approx(common)
+    assert params.common_period(s) == pytest.approx(common, rel=1e-12)
+    # and what the common period must be: every method's plan at that fixed period is
+    # within its limits in every phase (the feasibility check, not the period search)
+    for m, (model, config) in core.items():
+        fixed = uvms_planner.PlannerConfig.from_parameters(
+            {**config.to_parameters(), 'time_scaling.mode': 'none', 'path.period': common})
+        assert fixed.time_scaling == 'none'
+        plan = uvms_planner.plan(model, fixed)
+        assert plan.period == pytest.approx(common)
+        assert plan.feasibility.feasible, (m, plan.feasibility)
     for m in s.methods:
         node = params.node_parameters(s, m, tmp_path / m, 'test')
         planner = node[names.PLANNER_NODE]

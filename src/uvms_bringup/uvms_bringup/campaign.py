@@ -27,6 +27,7 @@ import contextlib
 import copy
 import csv
 from dataclasses import dataclass, field
+import functools
 import json
 import math
 import os
@@ -80,6 +81,7 @@ class Cell:
     seed: int
     scenario: dict[str, Any]  # the full scenario document ({'scenario': {...}})
     mode: str  # in_process | graph
+    key: str = ''  # cell_key: a finished cell is reused only under the same key
 
 
 @dataclass(frozen=True)
@@ -320,8 +322,40 @@ def expand(spec: CampaignSpec, run_end_s: float, period_s: float | None,
                                               'bound_lp': False}
                     s['planner'] = planner
                 cells.append(Cell(_cell_id(case, method, seed), case.fault_class, case.label,
-                                  method, int(seed), doc, mode))
+                                  method, int(seed), doc, mode,
+                                  cell_key(spec, doc, mode)))
     return cells
+
+
+#: The packages whose installed code (and config files) a cell's result depends on.
+CELL_CODE_PACKAGES = ('uvms_model', 'uvms_planner', 'uvms_allocator', 'uvms_sim',
+                      'uvms_msgs_py', 'uvms_bringup')
+
+
+def cell_key(spec: CampaignSpec, scenario: Mapping[str, Any], mode: str) -> str:
+    """Hash of everything a cell's result depends on (16 hex digits).
+
+    The cell's whole scenario document (the base scenario with the case's events, the
+    method, the seed, the common period), the run mode, the campaign settings that enter
+    its numbers (``recovery_band_m``, ``plan_lp_bound``), the model file the scenario
+    names and the installed code and config files of every workspace package. A resumed
+    campaign reruns a cell whose stored result has another key (a changed spec, base
+    scenario or code), instead of reusing a stale one.
+    """
+    import hashlib
+
+    from uvms_bringup import params as params_mod
+
+    model = str((scenario.get('scenario') or {}).get('model', 'uvms.yaml'))
+    try:
+        model_text = params_mod.model_path(model).read_bytes().hex()
+    except (OSError, ValueError, LookupError):
+        model_text = model
+    doc = {'scenario': scenario, 'mode': mode, 'recovery_band_m': spec.recovery_band_m,
+           'plan_lp_bound': spec.plan_lp_bound, 'model': model_text,
+           'code': _code_digest(CELL_CODE_PACKAGES, configs=True)}
+    text = json.dumps(doc, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def common_plan(spec: CampaignSpec) -> tuple[float, float]:
@@ -346,13 +380,19 @@ def cell_dir(out: Path, cell: Cell) -> Path:
 
 
 def finished(out: Path, cell: Cell) -> dict[str, Any] | None:
-    """Return the cell's stored result if it finished (status ``ok``), else ``None``."""
+    """Return the cell's stored result if it is finished and current, else ``None``.
+
+    Finished: status ``ok``; current: stored under the cell's key (:func:`cell_key`).
+    ``None``: not run, crashed, or stale (run it again).
+    """
     path = cell_dir(out, cell) / RESULT_FILE
     try:
         result = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    return result if result.get('status') == 'ok' else None
+    if result.get('status') != 'ok' or result.get('cell_key') != cell.key:
+        return None
+    return result
 
 
 class CellProcess:
@@ -555,7 +595,8 @@ def _run_cell_here(payload: dict[str, Any]) -> None:
                                  payload['mode'] == 'in_process', show_progress=False)
         bag = summaries[0].run_dir / 'bag'
         result = {'status': 'ok', 'bag': str(bag), 'wall_time_s': summaries[0].wall_time_s,
-                  'sim_time_s': summaries[0].sim_time_s}
+                  'sim_time_s': summaries[0].sim_time_s,
+                  'cell_key': payload.get('cell_key', '')}
         result.update(cell_metrics(bag, payload['recovery_band_m'], scenario.events,
                                    scenario.fault_detection_delay_s,
                                    scenario.control_period_s))
@@ -567,26 +608,6 @@ def _run_cell_here(payload: dict[str, Any]) -> None:
 
 
 # --- metrics of one cell -------------------------------------------------------------------
-def recovery_after(t: np.ndarray, err: np.ndarray, t_fault: float, band_m: float,
-                   hold_s: float = 1.0) -> float | None:
-    """Time (s) after ``t_fault`` until ``err`` enters ``band_m`` and stays ``hold_s`` there.
-
-    0 when the error never leaves the band after the fault; ``None`` when it never
-    recovers within the run (or the run ends less than ``hold_s`` after it re-enters).
-    """
-    after = t >= t_fault
-    ta, ea = t[after], err[after]
-    if ta.size == 0:
-        return None
-    outside = ~(ea <= band_m)
-    if not outside.any():
-        return 0.0
-    last_out = int(np.flatnonzero(outside)[-1])
-    if last_out + 1 >= ta.size or ta[-1] - ta[last_out + 1] < hold_s:
-        return None
-    return float(ta[last_out + 1] - t_fault)
-
-
 # The streams a cell's numbers need: ground-truth end effector against the exact path,
 # commands and applied efforts (limits, failed actuators), diagnostics (published counts
 # for the loss check; every topic's stamps are read without decoding).
@@ -612,9 +633,10 @@ def cell_metrics(bag: Path, band_m: float, events: Sequence[Any],
     except Exception as exc:  # noqa: BLE001 - an unreadable bag is a finding, not a crash
         return {'bag_readable': False, 'bag_error': f'{type(exc).__name__}: {exc}'}
     model = report.load_model()
-    t_fault = min((e.at for e in events if e.kind in ('inject_fault', 'efficiency')),
-                  default=None)
+    # The report's faults and recovery (report.fault_recoveries): one definition.
     err = report.ee_errors(run)
+    faults = sorted(report.fault_events(run), key=lambda f: f['time_s'])
+    t_fault = faults[0]['time_s'] if faults else None
     m = report.ee_error_metrics(err, t_fault)
     out: dict[str, Any] = {'bag_readable': True, 'bag_complete': bool(run.info.complete)}
     for key in ('ee_rms_error_m', 'ee_max_error_m', 'ee_after_fault_rms_error_m',
@@ -622,12 +644,9 @@ def cell_metrics(bag: Path, band_m: float, events: Sequence[Any],
         out[key] = m[key]
     out['lost_messages'] = report.loss_metrics(run)['lost_messages']
     out['first_fault_s'] = t_fault
-    if err is not None and t_fault is not None:
-        scored = err['scored']  # inside the reference's span, finite
-        out['recovery_time_s'] = recovery_after(err['t'][scored], err['e'][scored], t_fault,
-                                                band_m)
-    else:
-        out['recovery_time_s'] = None
+    report.fault_recoveries(err, faults, band_m, report.RECOVERY_HOLD_S)
+    # the first fault's recovery (None: not recovered, or no fault, or no error)
+    out['recovery_time_s'] = faults[0].get('recovery_time_s') if faults else None
     # Hard limits: every command and every applied effort inside the model's limits.
     lo = dict(zip(model.actuator_names, model.actuator_min.tolist(), strict=True))
     hi = dict(zip(model.actuator_names, model.actuator_max.tolist(), strict=True))
@@ -686,18 +705,35 @@ def failed_commands(cmd: Any, reported: Mapping[str, float], control_period_s: f
 PLANS_DIR = 'plans'
 
 
-def _code_digest() -> str:
-    """Hash of the installed code a plan depends on (model, planner, message conversions)."""
+@functools.lru_cache(maxsize=8)
+def _code_digest(packages: tuple[str, ...] = ('uvms_model', 'uvms_planner', 'uvms_msgs_py'),
+                 configs: bool = False) -> str:
+    """Hash of the installed code of ``packages``.
+
+    Default: what a plan depends on (model, planner, message conversions); ``configs``:
+    their installed config files too.
+    """
     import hashlib
     import importlib.util
 
+    from uvms_msgs_py import paths
+
     digest = hashlib.sha256()
-    for package in ('uvms_model', 'uvms_planner', 'uvms_msgs_py'):
+    for package in packages:
         spec = importlib.util.find_spec(package)
         for folder in (spec.submodule_search_locations or []) if spec else []:
             for path in sorted(Path(folder).glob('*.py')):
                 digest.update(path.name.encode())
                 digest.update(path.read_bytes())
+        if configs:
+            try:
+                config_dir = paths.package_config_dir(package)
+            except paths.ConfigNotFoundError:
+                continue
+            for path in sorted(config_dir.rglob('*')):
+                if path.is_file():
+                    digest.update(str(path.relative_to(config_dir)).encode())
+                    digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 
@@ -761,7 +797,8 @@ def _payload(spec: CampaignSpec, out: Path, cell: Cell) -> dict[str, Any]:
             'scenario_name': spec.base_name, 'base_source': str(spec.source),
             'mode': cell.mode, 'run_dir': str(cell_dir(out, cell)),
             'plans_dir': str(out / PLANS_DIR),
-            'recovery_band_m': spec.recovery_band_m, 'timeout_s': spec.cell_timeout_s}
+            'recovery_band_m': spec.recovery_band_m, 'timeout_s': spec.cell_timeout_s,
+            'cell_key': cell.key}
 
 
 @dataclass
@@ -1110,7 +1147,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 __all__ = ['CampaignError', 'CampaignSpec', 'Cell', 'CellProcess', 'FaultCase', 'PlanStore',
            'aggregate', 'cell_metrics',
-           'expand', 'execute_cell', 'load_campaign', 'recovery_after', 'run_campaign',
+           'expand', 'execute_cell', 'load_campaign', 'run_campaign',
            'write_summary']
 
 if __name__ == '__main__':

@@ -38,9 +38,12 @@ class GridGaps:
     Attributes
     ----------
     period_ns : int
-        Grid period used (ns): given, or the median positive stamp step.
+        Grid period used (ns): given (the control period), else the median positive stamp
+        step, which hides a stream recorded at every other period (its median step is two
+        periods): give the period wherever it is known.
     missing : int
-        Grid points skipped between consecutive distinct stamps (outliers left out).
+        Grid points missing: skipped between consecutive distinct stamps (outliers left
+        out), plus ``head`` and ``tail``.
     repeats : int
         Samples whose stamp equals the previous one (lockstep re-publication).
     gap_starts_ns : ndarray
@@ -58,9 +61,17 @@ class GridGaps:
     gap_starts_ns: IntArray
     out_of_order: int
     outliers: int = 0
+    head: int = 0
+    tail: int = 0
 
 
-def grid_gaps(stamps_ns: ArrayLike, period_ns: int | None = None) -> GridGaps:
+def _edge_missing(gap_ns: int, period_ns: int) -> int:
+    """Grid points missing over ``gap_ns`` at an edge of the run (0 within half a period)."""
+    return max(0, int(np.rint(gap_ns / period_ns))) if period_ns > 0 else 0
+
+
+def grid_gaps(stamps_ns: ArrayLike, period_ns: int | None = None,
+              start_ns: int | None = None, end_ns: int | None = None) -> GridGaps:
     """Count missing control periods in a stream of stamps (ns, reception order).
 
     A step ``s`` between consecutive distinct stamps misses ``round(s / T) - 1`` grid
@@ -68,10 +79,20 @@ def grid_gaps(stamps_ns: ArrayLike, period_ns: int | None = None) -> GridGaps:
     ``period_ns``, ``T`` is the median forward step. A bad stamp recorded as it came (one
     message from the future or the past) is an outlier, counted and left out: it must not
     halve the grid, nor count the periods up to it and back as lost.
+
+    ``start_ns`` and ``end_ns``: the run's first and last grid instants (the stream
+    should have a sample at both). The ``round((first - start_ns) / T)`` points before
+    the stream's first stamp (``head``) and the ``round((end_ns - last) / T)`` after its
+    last (``tail``) are missing too; without them, losses at the edges are not seen.
     """
     s = np.asarray(stamps_ns, dtype=np.int64)
-    if s.size < 2:
+    if s.size == 0:
         return GridGaps(int(period_ns or 0), 0, 0, np.zeros(0, np.int64), 0)
+    if s.size < 2:
+        p = int(period_ns or 0)
+        head = _edge_missing(int(s[0]) - start_ns, p) if start_ns is not None else 0
+        tail = _edge_missing(end_ns - int(s[0]), p) if end_ns is not None else 0
+        return GridGaps(p, head + tail, 0, np.zeros(0, np.int64), 0, 0, head, tail)
     steps = np.diff(s)
     if period_ns is None or period_ns <= 0:
         forward = steps[steps > 0]
@@ -90,7 +111,10 @@ def grid_gaps(stamps_ns: ArrayLike, period_ns: int | None = None) -> GridGaps:
     n_steps = np.rint(steps / period_ns).astype(np.int64)
     gap = (steps > 0) & (n_steps > 1)
     missing = int(np.sum(n_steps[gap] - 1))
-    return GridGaps(int(period_ns), missing, repeats, s[:-1][gap], backwards, n_outliers)
+    head = _edge_missing(int(s.min()) - start_ns, period_ns) if start_ns is not None else 0
+    tail = _edge_missing(end_ns - int(s.max()), period_ns) if end_ns is not None else 0
+    return GridGaps(int(period_ns), missing + head + tail, repeats, s[:-1][gap], backwards,
+                    n_outliers, head, tail)
 
 
 # --- end-effector path error --------------------------------------------------------------

@@ -23,8 +23,8 @@ from uvms_bringup.analysis import ee_errors, json_safe, load_model, power_series
 from uvms_bringup.rundata import ACTUATORS_DEMAND_TOPIC, load_run, Run
 from uvms_msgs_py import names
 
-__all__ = ['compute_metrics', 'compare_fault_free', 'ee_errors', 'load_model', 'power_series',
-           'print_table', 'report_main', 'table_rows', 'to_json']
+__all__ = ['compute_metrics', 'compare_fault_free', 'ee_errors', 'fault_recoveries', 'load_model',
+           'power_series', 'print_table', 'report_main', 'table_rows', 'to_json']
 
 #: Topics whose stamps lie on the control grid (a missing grid point is a lost message).
 GRID_TOPICS = tuple(
@@ -112,8 +112,15 @@ def message_check(run: Run) -> dict[str, dict[str, int]]:
     """Return the loss check per topic.
 
     ``recorded`` count, ``published`` (last count a publisher reported),
-    ``grid_gaps`` (missing control periods in the stamps), ``repeats`` and ``outliers``
-    (stamps after the bag's last ``/clock`` or far out of sequence: not grid points).
+    ``grid_gaps`` (missing control periods in the stamps, those before the stream's first
+    and after its last stamp included), ``repeats`` and ``outliers`` (stamps after the
+    bag's last ``/clock`` or far out of sequence: not grid points).
+
+    The grid is the control period (:attr:`Run.control_period_s`; the median step only
+    where the bag does not say it: :func:`loss_metrics` ``grid_period_s`` is None) from
+    the run's first to its last grid instant: the first and last ``/clock`` stamps (the
+    simulator publishes ``/clock`` first in every period), else the extremes of the grid
+    streams' stamps.
     """
     published: dict[str, int] = {}
     for values in run.diagnostics.latest_values().values():
@@ -124,6 +131,9 @@ def message_check(run: Run) -> dict[str, dict[str, int]]:
                     published[key[len('published.'):]] = int(v)
     # A bag is read in stamp order: a stamp after the last /clock is from the future.
     clock_end_ns = int(np.rint(run.clock.max() * 1e9)) if run.clock.size else None
+    period = run.control_period_s
+    period_ns = int(np.rint(period * 1e9)) if period is not None else None
+    span = _grid_span_ns(run, clock_end_ns)
     out: dict[str, dict[str, int]] = {}
     for topic in sorted(set(run.info.counts) | set(published)):
         entry = {'recorded': int(run.info.counts.get(topic, 0))}
@@ -133,7 +143,8 @@ def message_check(run: Run) -> dict[str, dict[str, int]]:
         if topic in GRID_TOPICS and stamps is not None and stamps.size > 1:
             ns = np.rint(stamps * 1e9).astype(np.int64)
             future = ns > clock_end_ns if clock_end_ns is not None else np.zeros(ns.size, bool)
-            gaps = mt.grid_gaps(ns[~future])
+            start, end = span if period_ns is not None else (None, None)
+            gaps = mt.grid_gaps(ns[~future], period_ns, start, end)
             entry['grid_gaps'] = gaps.missing
             entry['repeats'] = gaps.repeats
             outliers = gaps.outliers + int(np.count_nonzero(future))
@@ -141,6 +152,21 @@ def message_check(run: Run) -> dict[str, dict[str, int]]:
                 entry['outliers'] = outliers
         out[topic] = entry
     return out
+
+
+def _grid_span_ns(run: Run, clock_end_ns: int | None) -> tuple[int | None, int | None]:
+    """Return the run's first and last grid instants (ns): ``/clock``, else the streams'."""
+    if run.clock.size:
+        return int(np.rint(run.clock.min() * 1e9)), clock_end_ns
+    firsts, lasts = [], []
+    for topic in GRID_TOPICS:
+        stamps = run.stamps.get(topic)
+        if stamps is not None and stamps.size:
+            firsts.append(float(stamps.min()))
+            lasts.append(float(stamps.max()))
+    if not firsts:
+        return None, None
+    return int(np.rint(min(firsts) * 1e9)), int(np.rint(max(lasts) * 1e9))
 
 
 def _stats(prefix: str, x: np.ndarray, unit: str) -> dict[str, float | None]:
@@ -234,8 +260,10 @@ def loss_metrics(run: Run) -> dict[str, Any]:
         lost += max(by_count, by_grid)
         if topic in GRID_TOPICS and 'published' not in entry:
             unchecked.append(topic)
+    # the grid of the loss check: the control period, None where the median step was used
     return {'messages': check, 'lost_messages': lost,
-            'streams_without_published_count': unchecked}
+            'streams_without_published_count': unchecked,
+            'grid_period_s': run.control_period_s}
 
 
 EE_ERROR_KEYS = ('ee_scored_samples', 'ee_rms_error_m', 'ee_max_error_m',
@@ -264,6 +292,33 @@ def ee_error_metrics(err: dict[str, Any] | None, t_first: float | None) -> dict[
         'ee_max_path_distance_m': mt.maximum(d),
         'ee_after_fault_rms_path_distance_m': mt.rms(d[after]) if after.any() else None,
     }
+
+
+def fault_recoveries(err: dict[str, Any] | None, faults: list[dict[str, Any]],
+                     band_m: float = RECOVERY_BAND_M,
+                     hold_s: float = RECOVERY_HOLD_S) -> list[dict[str, Any]]:
+    """Add each fault's recovery (``docs/report.md``, "Recovery") to ``faults``, in place.
+
+    The one definition of recovery, used by ``uvms report`` and the campaign alike: the
+    time from the fault until the end-effector error (``err`` of :func:`ee_errors`)
+    first enters ``band_m`` and stays there ``hold_s`` (:func:`metrics.settling_time`),
+    within the span up to the next fault; ``recovery_time_s`` None: not recovered. Also
+    ``peak_error_after_fault_m`` and ``pre_fault_error_m`` (max over the second before).
+    Without errors (``err`` None) the faults are returned unchanged.
+    """
+    if err is None:
+        return faults
+    e, t = err['e'], err['t']
+    fault_times = sorted({f['time_s'] for f in faults})
+    for f in faults:
+        later = [x for x in fault_times if x > f['time_s']]
+        rec, peak = mt.settling_time(t, e, f['time_s'], band_m,
+                                     later[0] if later else None, hold_s=hold_s)
+        before = e[(t < f['time_s']) & (t >= f['time_s'] - 1.0)]
+        f.update({'recovery_time_s': rec, 'peak_error_after_fault_m': peak,
+                  'pre_fault_error_m': mt.maximum(before),
+                  'recovery_vs_fault_free_s': None, 'fault_free_run': None})
+    return faults
 
 
 def compute_metrics(
@@ -316,16 +371,7 @@ def compute_metrics(
     out['recovery_band_m'] = recovery_band_m
     out['recovery_hold_s'] = recovery_hold_s
     out.update(ee_error_metrics(err, t_first))
-    if err is not None:
-        e, t = err['e'], err['t']
-        for f in faults:
-            later = [x for x in fault_times if x > f['time_s']]
-            rec, peak = mt.settling_time(t, e, f['time_s'], recovery_band_m,
-                                         later[0] if later else None, hold_s=recovery_hold_s)
-            before = e[(t < f['time_s']) & (t >= f['time_s'] - 1.0)]
-            f.update({'recovery_time_s': rec, 'peak_error_after_fault_m': peak,
-                      'pre_fault_error_m': mt.maximum(before),
-                      'recovery_vs_fault_free_s': None, 'fault_free_run': None})
+    fault_recoveries(err, faults, recovery_band_m, recovery_hold_s)
     out['faults'] = faults
     out['fault_free_note'] = None
 

@@ -236,6 +236,25 @@ class Run:
     malformed: Malformed = field(default_factory=lambda: Malformed())  # skipped messages
 
     @property
+    def control_period_s(self) -> float | None:
+        """The control period (s), the grid of the per-period streams; None if unknown.
+
+        The bag's ``control_period_s`` metadata (``uvms run`` writes it), else the
+        allocator's ``control_rate_hz`` on ``/diagnostics``.
+        """
+        for value, invert in ((self.metadata.get('control_period_s'), False),
+                              (self.diagnostics.latest_values().get(
+                                  '/' + names.ALLOCATOR_NODE, {}).get('control_rate_hz'),
+                               True)):
+            try:
+                x = float(value) if value is not None else float('nan')
+            except ValueError:
+                continue
+            if x > 0 and np.isfinite(x):
+                return 1.0 / x if invert else x
+        return None
+
+    @property
     def label(self) -> str:
         """``scenario/method`` from the metadata, else the bag's directory name."""
         parts = [self.metadata.get(k, '') for k in ('scenario', 'method')]
