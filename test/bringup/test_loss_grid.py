@@ -94,3 +94,4 @@ def test_grid_gaps_head_middle_tail_closed_form():
     # an edge within half a period of the grid instant misses nothing
     assert k[0] == HEAD and mt.grid_gaps(k[:10] * T_NS + 4_000_000, T_NS,
                         start_ns=HEAD * T_NS).head == 0
+

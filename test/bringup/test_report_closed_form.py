@@ -403,3 +403,25 @@ def test_propeller_diameter_in_the_model_config():
     data['uvms_model']['thrusters'][2]['propeller_diameter'] = 0.0
     with pytest.raises(ModelConfigError, match=r'thrusters.*propeller_diameter'):
         config_from_dict(data)
+
+
+def test_ducted_disk_power_solves_the_ideal_duct_momentum_balance():
+    """The ideal duct (exit area = disk area): |T| = rho A V_j (V_j - V), power the jet's
+    kinetic energy flux rho A V_j (V_j^2 - V^2) / 2, solved here with scipy; 1/sqrt(2) of
+    the open disk at V = 0."""
+    from scipy.optimize import brentq
+
+    from uvms_bringup import metrics as mt_
+
+    rho, d = 1025.0, 0.2
+    area = np.pi * d ** 2 / 4
+    for T, V in ((200.0, 0.0), (400.0, 0.3), (50.0, -0.2), (300.0, 1.5)):
+        vj = brentq(lambda x, V, T: rho * area * x * (x - V) - T, max(V, 0.0), 1e3,
+                    args=(V, T), xtol=1e-14)
+        expected = 0.5 * rho * area * vj * (vj * vj - V * V)
+        assert mt_.ducted_disk_power(T, V, rho, d) == pytest.approx(expected, rel=1e-10)
+        assert mt_.ducted_disk_power(-T, V, rho, d) == pytest.approx(expected, rel=1e-10)
+    ratio = mt_.ducted_disk_power(200.0, 0.0, rho, d) / mt_.actuator_disk_power(200.0, 0.0, rho, d)
+    assert ratio == pytest.approx(1.0 / np.sqrt(2.0), rel=1e-12)
+    assert mt_.ducted_disk_power(200.0, 0.0, rho, d) == pytest.approx(
+        200.0 ** 1.5 / np.sqrt(4 * rho * area), rel=1e-12)

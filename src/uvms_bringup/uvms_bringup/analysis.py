@@ -103,7 +103,8 @@ class PowerSeries:
     names : actuator names (model order)
     thruster : (p,) bool, which columns are thrusters
     mechanical : (N, p) W, signed ``F_i (E^T w)_i``
-    propulsive : (N, n_thr) W, actuator-disk power of each thruster
+    propulsive : (N, n_thr) W, open actuator-disk power of each thruster
+    ducted : (N, n_thr) W, ideal-duct power of each thruster (``metrics.ducted_disk_power``)
     effort_rate : (N,) -, ``sum_i (F_i / F_max,i)^2``
     """
 
@@ -113,6 +114,7 @@ class PowerSeries:
     mechanical: FloatArray
     propulsive: FloatArray
     effort_rate: FloatArray
+    ducted: FloatArray | None = None
 
     @property
     def mechanical_signed(self) -> FloatArray:
@@ -163,10 +165,11 @@ def power_series(run: Run, model: Any) -> PowerSeries | None:
     thruster = np.arange(F.shape[1]) < nt
     rho = float(model.config.environment.water_density)
     diam = np.array([th.propeller_diameter for th in model.config.thrusters])
-    prop = mt.actuator_disk_power(F[:, :nt], mt.thruster_advance_speed(F[:, :nt], v[:, :nt]),
-                                  rho, diam)
+    advance = mt.thruster_advance_speed(F[:, :nt], v[:, :nt])
+    prop = mt.actuator_disk_power(F[:, :nt], advance, rho, diam)
     return PowerSeries(t, tuple(model.actuator_names), thruster, F * v, prop,
-                       mt.effort_index_rate(F, model.actuator_min, model.actuator_max))
+                       mt.effort_index_rate(F, model.actuator_min, model.actuator_max),
+                       mt.ducted_disk_power(F[:, :nt], advance, rho, diam))
 
 
 # --- attitude ----------------------------------------------------------------------------------

@@ -1001,8 +1001,9 @@ def summary_markdown(spec: CampaignSpec, rows: Sequence[dict[str, Any]], done: i
     lines = [f'# Fault campaign `{spec.name}` on `{spec.base_name}`', '',
              f'{done} of {total} cells finished; methods {", ".join(spec.methods)}; seeds '
              f'{", ".join(map(str, spec.seeds))}. Error: end-effector RMS after the first '
-             f'fault (time-indexed, ground truth); recovery: time until the error stays '
-             f'within {spec.recovery_band_m * 100:g} cm for 1 s.', '',
+             f'fault (time-indexed, ground truth); recovery: time until the error first '
+             f'enters {spec.recovery_band_m * 100:g} cm and stays there 1 s (the report\'s '
+             'definition, docs/report.md).', '',
              '| fault class | method | cells | crashed | RMS error after fault, median / max '
              '(cm) | recovery median / max (s) | not recovered | limit violations | '
              'max command to a failed actuator | unreadable bags | lost messages |',

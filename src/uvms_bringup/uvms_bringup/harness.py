@@ -734,7 +734,6 @@ def run_graph(
             with harness.watch.lock:  # every node's last /diagnostics, for the benchmark
                 final_status = {n: {'message': m, **v}
                                 for n, (m, v) in harness.watch.statuses.items()}
-            harness.close()
         if isinstance(failure, NodeHungError) and failure.node in procs:
             if failure.node == names.RECORDER_NODE:
                 # continued (a SIGSTOP) and stopped last as usual: its MCAP gets closed
@@ -748,6 +747,8 @@ def run_graph(
         for name in first:
             if name in procs:
                 procs[name].signal(signal.SIGINT)
+        if harness is not None:  # while the nodes shut down (it costs a second under load)
+            harness.close()
         hung = []
         for name in (names.SIM_NODE, names.ALLOCATOR_NODE, names.PLANNER_NODE,
                      names.RECORDER_NODE):

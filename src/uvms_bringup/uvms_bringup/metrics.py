@@ -328,7 +328,8 @@ def actuator_disk_power(
 
     At ``V = 0`` (bollard) ``P = |T|^{3/2} / sqrt(2 rho A)``. ``P >= 0`` always: it is the
     kinetic energy put into the jet per unit time plus the useful work ``|T| V``, a lower
-    bound of any real propeller's shaft power (figure of merit <= 1). For ``V < 0`` the
+    bound of an *open* propeller's shaft power (figure of merit <= 1). A ducted thruster
+    can pay less (:func:`ducted_disk_power`, 0.71x at ``V = 0``). For ``V < 0`` the
     formula is the momentum-theory continuation (an estimate: the windmill and vortex-ring
     states are outside momentum theory).
     """
@@ -336,6 +337,29 @@ def actuator_disk_power(
     V = np.asarray(advance_speed, dtype=np.float64)
     area = np.pi * np.asarray(diameter, dtype=np.float64) ** 2 / 4.0
     return T * (0.5 * V + np.sqrt(0.25 * V * V + T / (2.0 * rho * area)))
+
+
+def ducted_disk_power(
+    thrust: ArrayLike, advance_speed: ArrayLike, rho: float, diameter: ArrayLike
+) -> FloatArray:
+    """Return the ideal power of ducted thrusters (W), elementwise: the lower bound of a duct.
+
+    Momentum theory of an ideal duct whose exit area equals the disk area ``A`` (no wake
+    contraction; the duct carries part of the thrust): the jet leaves at ``V_j`` with
+    ``|T| = rho A V_j (V_j - V)`` and the power is the jet's kinetic energy flux::
+
+        V_j = V / 2 + sqrt(V^2 / 4 + |T| / (rho A))
+        P   = rho A V_j (V_j^2 - V^2) / 2 = |T| (V + V_j) / 2
+
+    At ``V = 0``: ``P = |T|^{3/2} / sqrt(4 rho A)``, ``1 / sqrt(2)`` (0.71) of the open
+    actuator disk's :func:`actuator_disk_power`: a ducted thruster can pay less than the
+    open disk's "lower bound", so for ducted thrusters this is the bound.
+    """
+    T = np.abs(np.asarray(thrust, dtype=np.float64))
+    V = np.asarray(advance_speed, dtype=np.float64)
+    area = np.pi * np.asarray(diameter, dtype=np.float64) ** 2 / 4.0
+    vj = 0.5 * V + np.sqrt(0.25 * V * V + T / (rho * area))
+    return 0.5 * T * (V + vj)
 
 
 def thruster_advance_speed(

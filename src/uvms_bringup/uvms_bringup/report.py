@@ -177,6 +177,7 @@ def _energy_metrics(run: Run, model: Any) -> dict[str, Any]:
     """Power and energy as paid (``docs/report.md``, "Power and energy")."""
     keys = ('actuator_energy_J', 'actuator_peak_power_W', 'actuator_mean_power_W',
             'thruster_propulsive_energy_J', 'thruster_propulsive_peak_power_W',
+            'thruster_ducted_energy_J', 'actuator_energy_ducted_J',
             'joint_positive_energy_J', 'mech_work_signed_J', 'mech_work_positive_J',
             'mech_work_absolute_J', 'mech_peak_power_W', 'effort_index_s')
     ps = power_series(run, model)
@@ -191,6 +192,11 @@ def _energy_metrics(run: Run, model: Any) -> dict[str, Any]:
         'actuator_mean_power_W': mt.integral(t, paid) / span if span > 0 else None,
         'thruster_propulsive_energy_J': mt.integral(t, ps.thruster_propulsive),
         'thruster_propulsive_peak_power_W': mt.maximum(ps.thruster_propulsive),
+        # the same paid with ideal ducts (the bound for ducted thrusters, 0.71x static)
+        'thruster_ducted_energy_J': (None if ps.ducted is None
+                                     else mt.integral(t, np.sum(ps.ducted, axis=1))),
+        'actuator_energy_ducted_J': (None if ps.ducted is None else mt.integral(
+            t, np.sum(ps.ducted, axis=1) + ps.joint_positive)),
         'joint_positive_energy_J': mt.integral(t, ps.joint_positive),
         'mech_work_signed_J': mt.integral(t, ps.mechanical_signed),
         'mech_work_positive_J': mt.integral(t, ps.mechanical_positive),
@@ -494,8 +500,9 @@ TABLE_ROWS: tuple[tuple[str, str], ...] = (
     ('vehicle_travel_m', 'vehicle travel (m)'),
     ('vehicle_peak_speed_m_s', 'vehicle peak speed (m/s)'),
     ('vehicle_peak_acceleration_m_s2', 'vehicle peak accel. (m/s^2)'),
-    ('actuator_energy_J', 'energy paid: thrusters (actuator disk) + joints (J)'),
-    ('thruster_propulsive_energy_J', 'thruster propulsive energy, actuator disk (J)'),
+    ('actuator_energy_J', 'energy paid: thrusters (open actuator disk) + joints (J)'),
+    ('actuator_energy_ducted_J', 'energy paid with ideal ducts (0.71x static) + joints (J)'),
+    ('thruster_propulsive_energy_J', 'thruster propulsive energy, open actuator disk (J)'),
     ('joint_positive_energy_J', 'joint positive work (J)'),
     ('actuator_peak_power_W', 'peak power paid (W)'),
     ('effort_index_s', 'effort index int sum (F/Fmax)^2 dt (s)'),
