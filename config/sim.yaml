@@ -48,8 +48,11 @@ sim_node:
     actuator_efficiency: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
     timing_mode: lockstep   # lockstep (deterministic, as fast as the graph) | realtime
     realtime_factor: 1.0    # realtime: sim seconds per wall second
+    realtime:
+      start_paused: false   # realtime: sim time held at 0 until /sim_node/resume (uvms run)
     lockstep:
       timeout_s: 1.0        # s wall, then the period runs on command_timeout.action
+      first_command_timeout_s: 600.0  # s wall, the same for the first command (start-up)
       resend_interval_s: 0.1  # s wall, state re-published while waiting
       # pause_times_s: [6.0]  # s sim: pause until /sim_node/resume (scenario events)
     # The controller falls silent (lockstep: no command within lockstep.timeout_s, a missed
@@ -63,3 +66,4 @@ sim_node:
     fault_detection_delay_s: 0.0  # s sim, 0 = the paper's instant knowledge
     fault_flag_below: 0.5         # efficiency below which the driver flags a fault
     marker_rate_hz: 10.0          # Hz sim time, /uvms/visualization/markers (0: off)
+    marker_wall_rate_hz: 10.0     # Hz wall time: at most this often (0: no limit)

@@ -166,15 +166,19 @@ def test_lockstep_streams_faults_reset_pause_and_bad_commands(processes, probe):
     assert stamp_ns(odom[-1]) == t_wait  # none of them was integrated
     assert status.level == DiagnosticStatus.WARN  # says so
 
-    # reset: back to the initial state (vehicle at the origin, level), time kept
+    # reset: back to the initial state (vehicle at the origin, level), time kept; the
+    # restored state has a stamp of its own (one period on: a controller would answer the
+    # stamp it has seen with its cached pre-reset command), the old stamp is stale
     moved = truth[-1].pose.pose.position
     assert math.hypot(moved.x, moved.y) > 1e-4
     answer = probe.call(Trigger, names.SIM_RESET_SERVICE, Trigger.Request())
     assert answer.success and 'time and faults kept' in answer.message
+    t_reset = t_wait + NS // 100
+    ut.wait_for(lambda: stamp_ns(truth[-1]) == t_reset, 30, 'the reset state, next stamp')
+    echo.send(waiting, ACTUATORS, [0.0] * 11)  # an answer to the pre-reset state: stale
     echo.enabled.set()
-    echo.send(waiting, ACTUATORS, [0.0] * 11)  # an answer to the re-published state
-    ut.wait_for(lambda: stamp_ns(truth[-1]) > t_wait, 30, 'running again')
-    after = [m for m in truth if stamp_ns(m) == t_wait][-1].pose.pose.position
+    ut.wait_for(lambda: stamp_ns(truth[-1]) > t_reset, 30, 'running again')
+    after = [m for m in truth if stamp_ns(m) == t_reset][-1].pose.pose.position
     assert abs(after.x) < 1e-12 and abs(after.y) < 1e-12 and abs(after.z) < 1e-12
 
     # per-topic published counts for a recorder
@@ -325,13 +329,12 @@ def test_silent_controller_zeroes_the_actuators_when_configured(processes, probe
     ut.wait_for(lambda: int(sim_values(diag)[1].get('missed_deadlines', '0')) >= 1, 30,
                 'the missed deadline counted')
     assert sim_values(diag)[1]['command_timeout_action'] == 'zero'
-    if mode == 'realtime':
-        # The status that says so is the next one published after the timeout (1 Hz): the
-        # one read above may be older, and a late answer before the silence already counts
-        # a missed deadline in real time.
-        ut.wait_for(lambda: sim_values(diag)[1].get('controller_silent') == 'yes', 30,
-                    'controller_silent on /diagnostics',
-                    on_timeout=lambda: str(sim_values(diag)[1]))
+    # The status that says so is the next one published after the timeout (1 Hz): the
+    # one read above may be older, and a late answer before the silence already counts
+    # a missed deadline in real time. Lockstep says so too (issue 24: it never did).
+    ut.wait_for(lambda: sim_values(diag)[1].get('controller_silent') == 'yes', 30,
+                'controller_silent on /diagnostics',
+                on_timeout=lambda: str(sim_values(diag)[1]))
     echo.enabled.set()
     ut.wait_for(lambda: efforts()[0] == 30.0, 30, 'commands taken again',
                 on_timeout=processes.report)

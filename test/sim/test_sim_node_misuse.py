@@ -143,7 +143,8 @@ def test_services_and_parameter_misuse_are_answered(processes, probe):
                 30, 'the failed set in diagnostics', on_timeout=processes.report)
     efficiency = [float(v) for v in sim_values(diag)[1]['actuator_efficiency'].split(',')]
     assert 0.0 < efficiency[0] < 1e-300 and efficiency[1:3] == [1.0, 0.0]  # thruster_3 off
-    assert not odom or stamp_ns(odom[-1]) == 0  # nothing ran without a command
+    # nothing ran without a command (the reset gave its state the next stamp, t = T)
+    assert not odom or stamp_ns(odom[-1]) <= NS // 100
     assert sim.alive(), processes.report()
     assert sim.stop() == 0, sim.output()
     assert 'Traceback' not in sim.output()

@@ -1,7 +1,7 @@
 """Geometry of the visualization markers (hull, links, thrusters) in ``world_ned``.
 
-Pure numpy: ``sim_node`` converts these shapes to ``visualization_msgs/MarkerArray`` in the
-ROS ``world`` frame (ENU) through :mod:`uvms_msgs_py.frames`.
+Pure numpy: :func:`in_enu` gives a shape in the ROS ``world`` frame (ENU, through
+:mod:`uvms_msgs_py.frames`), which ``sim_node`` writes into a ``visualization_msgs/Marker``.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uvms_model.model import UvmsModel
+from uvms_msgs_py import frames
 
 FloatArray = NDArray[np.float64]
 
@@ -70,3 +71,16 @@ def shapes(model: UvmsModel, q: FloatArray, applied: FloatArray,
         out.append(Shape('arrow', th.name, start, np.eye(3), np.array([0.04, 0.08, 0.08]),
                          load_color(abs(applied[i]) / limit, efficiency[i] == 0.0), end))
     return out
+
+
+def in_enu(shape: Shape) -> tuple[list[FloatArray], FloatArray, tuple[float, ...]]:
+    """Return ``(points, position, quaternion)`` of ``shape`` in the ROS world frame (ENU).
+
+    An arrow is its two end points (position 0, identity orientation); any other shape
+    its centre and the orientation ``(x, y, z, w)`` of its axes.
+    """
+    if shape.end is not None:
+        return ([frames.ned_to_enu(shape.position), frames.ned_to_enu(shape.end)],
+                np.zeros(3), (0.0, 0.0, 0.0, 1.0))
+    quat = frames.quaternion_from_rotation(frames.rotation_ned_to_enu(shape.rotation))
+    return [], frames.ned_to_enu(shape.position), tuple(float(v) for v in quat)

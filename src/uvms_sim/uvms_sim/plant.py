@@ -232,12 +232,17 @@ class Plant:
         return due
 
     # ------------------------------------------------------------------ reset
-    def reset(self) -> None:
+    def reset(self, new_instant: bool = False) -> None:
         """Restore the initial state (config): ``q``, ``w``, actuator states, held command.
 
         Time, faults (efficiencies) and the noise generator go on (``/sim_node/reset``
-        keeps the clock monotonic and the injected faults).
+        keeps the clock monotonic and the injected faults). ``new_instant``: time moves
+        on by one control period (nothing integrated), so that the restored state has a
+        stamp of its own when the state of the present one was already published (a
+        controller answers a stamp it has seen with its cached command).
         """
+        if new_instant:
+            self._step_count += self._steps
         self._q = np.array(self.config.initial_q, dtype=np.float64)
         self._w = np.array(self.config.initial_w, dtype=np.float64)
         self._xa = np.zeros(self.model.n_actuators)
