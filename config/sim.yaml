@@ -67,3 +67,4 @@ sim_node:
     fault_flag_below: 0.5         # efficiency below which the driver flags a fault
     marker_rate_hz: 10.0          # Hz sim time, /uvms/visualization/markers (0: off)
     marker_wall_rate_hz: 10.0     # Hz wall time: at most this often (0: no limit)
+    autostart: true               # configure + activate at start (false: lifecycle by hand)

@@ -307,3 +307,21 @@ def test_efficiency_is_the_parameters_and_zero_where_a_fault_is_injected(model, 
     for bad in ([1.0] * 3, None, [math.nan] + [1.0] * (N - 1), [1.5] + [1.0] * (N - 1)):
         assert 'actuator_efficiency' in loop.set_base_efficiency(bad)
     assert loop.plant.efficiency()[1] == 0.5
+
+
+# ---------------------------------------------------------------- lifecycle
+def test_reactivation_restarts_the_deadline_clock(model, sim_params):
+    """Issue 26: time spent deactivated (the simulator paused) is no missed deadline."""
+    cfg = make_config(sim_params, **{'noise.enabled': False, 'marker_rate_hz': 0.0})
+    port, clock = FakePort(), WallClock()
+    loop = SimLoop(Plant(model, cfg), cfg, port, clock=clock)
+    loop.activate()  # the first activation starts: the state of t = 0 out
+    assert port.states == [0]
+    loop.on_command(names(loop), command(1.0), 0)
+    clock.t += 50.0  # deactivated for 50 s (no timer ran), then activated again
+    loop.activate()
+    loop.watchdog()
+    assert loop.missed_deadlines == 0 and loop.now_ns == T_NS and port.states == [0, T_NS]
+    clock.t += 1.5  # a deadline counts from the activation
+    loop.watchdog()
+    assert loop.missed_deadlines == 1

@@ -24,6 +24,10 @@ pytestmark = [pytest.mark.slow]
 
 ACTUATORS = list(names.actuator_names(names.PAPER_NUM_JOINTS))
 NS = 1_000_000_000
+# A reader as deep as the simulator's writer (reliable, keep last 1000): the stream
+# reader's depth of 10 drops states when the probe's thread falls 100 ms behind on a
+# loaded machine, which a test of "one state every period" would read as a skipped period.
+DEEP = qos.QOS_STREAM_WRITER
 
 
 def stamp_ns(msg):
@@ -257,7 +261,7 @@ def test_invalid_config_stops_at_start_naming_the_field(processes):
 
 @pytest.mark.timeout(90)
 def test_realtime_mode_streams_every_period_and_holds_the_latest_command(processes, probe):
-    odom = probe.collect(Odometry, names.STATE_ODOMETRY_TOPIC, qos.QOS_STREAM)
+    odom = probe.collect(Odometry, names.STATE_ODOMETRY_TOPIC, DEEP)
     applied = probe.collect(JointState, names.ACTUATORS_APPLIED_TOPIC, qos.QOS_STREAM)
     CommandEcho(probe, lambda t, msg: np.full(len(ACTUATORS), 30.0))
     sim = start_sim(processes, 'timing_mode:=realtime', 'thrusters.model:=ideal',
@@ -275,7 +279,7 @@ def test_realtime_start_paused_holds_time_zero_until_resumed(processes, probe):
     """``realtime.start_paused``: no state and no /clock while held at t = 0 (the harness
     plans meanwhile), the status says so; ``~/resume`` starts the clock at the state of
     t = 0, then one state a period; a second resume is refused."""
-    odom = probe.collect(Odometry, names.STATE_ODOMETRY_TOPIC, qos.QOS_STREAM)
+    odom = probe.collect(Odometry, names.STATE_ODOMETRY_TOPIC, DEEP)
     clock = probe.collect(Clock, names.CLOCK_TOPIC, qos.QOS_CLOCK)
     diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
     CommandEcho(probe, lambda t, msg: np.full(len(ACTUATORS), 30.0))

@@ -115,6 +115,7 @@ class SimConfig:
     fault_flag_below: float
     marker_rate_hz: float  # Hz sim
     marker_wall_rate_hz: float  # Hz wall
+    autostart: bool  # the node configures and activates itself
 
     # ------------------------------------------------------------------ derived
     @property
@@ -390,6 +391,7 @@ class _Reader:
             fault_flag_below=self.number('fault_flag_below'),
             marker_rate_hz=self.number('marker_rate_hz', hi=control_rate),
             marker_wall_rate_hz=self.number('marker_wall_rate_hz'),
+            autostart=self.flag('autostart'),
         )
         unknown = sorted(k for k in self.flat if k not in self.used and k not in _IGNORED
                          and not k.startswith('qos_overrides.'))

@@ -112,6 +112,7 @@ class SimLoop:
         self._pauses = list(config.pause_times_s)
         self.paused_at: float | None = None
         self._first_state_due = False  # realtime: resumed, the state of t = 0 not yet out
+        self._started = False
         # wall-clock bookkeeping
         self._t_first_publish = self._t_last_publish = 0.0
         self._wall_start: float | None = None
@@ -142,8 +143,22 @@ class SimLoop:
             self._logged[throttle] = now
         self._port.log('warning', message)
 
+    def activate(self) -> None:
+        """Start (the first activation), or go on after the node was inactive (lifecycle).
+
+        The time spent inactive is no controller's fault: the lockstep deadline and the
+        re-send count from now, the real-time factor from the next tick.
+        """
+        if not self._started:
+            self.start()
+            return
+        self._t_first_publish = self._t_last_publish = self._clock()
+        self._wall_start = None
+        self._port.status_changed()
+
     def start(self) -> None:
         """Begin: pause at t = 0 (realtime.start_paused), or the state of t = 0 out."""
+        self._started = True
         if self.config.timing_mode == 'realtime' and self.config.realtime_start_paused:
             # sim time stays at 0 until resume: a harness resumes once the controller
             # holds the plan, so the plan's t = 0 is the run's (planning takes seconds)

@@ -186,6 +186,9 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
        "efficiency below which the driver's fault flag is raised"),
     _S('marker_rate_hz', 10.0, DOUBLE, 'Hz (sim)', Range(0.0, 1e6),
        'marker rate in sim time (0: off), at most control_rate_hz'),
+    _S('autostart', True, BOOL, '', None,
+       'configure and activate at start (a managed node: false waits for the lifecycle '
+       'transitions)'),
     _S('marker_wall_rate_hz', 10.0, DOUBLE, 'Hz (wall)', Range(0.0, 1e6),
        'markers at most this often in wall time (0: no limit): a display rate, so a '
        'lockstep run at 5x real time does not draw 5x as many'),

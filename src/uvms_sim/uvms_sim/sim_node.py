@@ -1,12 +1,11 @@
-"""ROS node of the simulator (``ros2 run uvms_sim sim_node``): the plant on sim time.
+"""ROS node of the simulator (``ros2 run uvms_sim sim_node``), a managed (lifecycle) node.
 
-It publishes ``/clock``, the measured and exact state, end-effector poses, applied
-efforts, markers and ``/diagnostics``, stamped with the plant's time ``t_k = k T``. Every
-decision is in the core: ``uvms_sim.SimLoop`` (the lockstep protocol, real-time deadlines,
-command checks, fault reports; ``docs/sim.md``) and ``uvms_sim.Plant``; the parameters are
-declared from ``uvms_sim.parameters``. This node converts messages and runs the timers.
-Shutdown: rclpy's signal handlers are off; SIGINT and SIGTERM end the spin loop, and the
-context is shut down only after it, so no callback can publish on an invalid context.
+``configure`` validates the parameters and builds the plant, streams and services (a bad
+parameter: unconfigured, the field in the log and on ``/diagnostics``); ``activate`` steps
+and publishes; ``deactivate`` pauses the simulator; ``cleanup``/``shutdown`` release it
+all; ``autostart`` (default) configures and activates at start. Every decision is in the
+core (``uvms_sim.SimLoop``, ``Plant``, ``parameters``; ``docs/sim.md``). SIGINT/SIGTERM
+end the spin loop (exit 0 in every state) before the context is shut down.
 """
 
 from __future__ import annotations
@@ -18,44 +17,35 @@ import threading
 from typing import Any
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, PoseStamped
-from nav_msgs.msg import Odometry
-import numpy as np
 import rcl_interfaces.msg as rcl
 import rclpy
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
-from visualization_msgs.msg import Marker, MarkerArray
 
 from uvms_model import ModelConfigError, UvmsModel
 from uvms_msgs_py import diagnostics, names, paths
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
-from uvms_msgs_py.qos import QOS_CLOCK_WRITER, QOS_STREAM, QOS_STREAM_WRITER
+from uvms_msgs_py.qos import QOS_STREAM
 from uvms_msgs_py.shutdown import freeze_startup_heap, make_executor
-from uvms_msgs_py.streams import StreamEncoders
-from uvms_sim import markers, parameters
+from uvms_sim import parameters
 from uvms_sim.config import SimConfig, SimConfigError
 from uvms_sim.loop import SimLoop
 from uvms_sim.plant import Plant, plant_model
+from uvms_sim.sim_streams_node import ns_time, SimStreams
 
 ROLE = ('simulates the plant: /clock, measured and ground-truth state, applied actuator '
         f'efforts ({names.ACTUATORS_APPLIED_TOPIC}); injects actuator faults')
 PARAMETERS = parameters.PARAMETERS  # bringup reads the declarations here
-_STREAMS = {Odometry: (names.STATE_ODOMETRY_TOPIC, names.GROUND_TRUTH_ODOMETRY_TOPIC),
-            JointState: (names.STATE_JOINTS_TOPIC, names.GROUND_TRUTH_JOINTS_TOPIC,
-                         names.ACTUATORS_APPLIED_TOPIC),
-            PoseStamped: (names.STATE_END_EFFECTOR_TOPIC, names.GROUND_TRUTH_END_EFFECTOR_TOPIC),
-            MarkerArray: (names.VISUALIZATION_MARKERS_TOPIC,)}
-_MARKER_KINDS = {'ellipsoid': Marker.SPHERE, 'cylinder': Marker.CYLINDER, 'arrow': Marker.ARROW}
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+_CONFIG_ERRORS = (SimConfigError, ModelConfigError, paths.ConfigNotFoundError)
 
 
 def _descriptor(spec: parameters.ParameterSpec) -> rcl.ParameterDescriptor:
@@ -71,10 +61,6 @@ def _descriptor(spec: parameters.ParameterSpec) -> rcl.ParameterDescriptor:
     return desc
 
 
-def _ns_time(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def _succeeded(future: Any) -> bool:
     """Whether a report call was answered with success (a failed call: not)."""
     try:
@@ -83,61 +69,43 @@ def _succeeded(future: Any) -> bool:
         return False
 
 
-class SimNode(Node):
+class SimNode(LifecycleNode):
     """Simulator node: plant, sim time, state streams, faults, lockstep or real time."""
 
     def __init__(self) -> None:
         super().__init__(names.SIM_NODE)
-        self.config = SimConfig.from_parameters(self._declare())  # names a bad field
-        # publishers first: the node's topics are on the graph while numba loads or,
-        # on a fresh install, compiles the kernels (minutes)
-        self._pubs: dict[str, Any] = {
-            names.CLOCK_TOPIC: self.create_publisher(Clock, names.CLOCK_TOPIC, QOS_CLOCK_WRITER)}
-        self._pubs.update({topic: self.create_publisher(kind, topic, QOS_STREAM_WRITER)
-                           for kind, topics in _STREAMS.items() for topic in topics})
-        self.published = dict.fromkeys(self._pubs, 0)
-        # stamped on sim time (this node's own clock is the wall clock: the /clock source)
-        self.status = diagnostics.StatusReporter(self, ROLE, stamp=self._status_stamp)
-        cfg = self.config
-        model = plant_model(UvmsModel.from_yaml(
-            paths.resolve_config(cfg.model_config, 'uvms_model')), cfg)
-        model.warm_up()  # numba cache load now, not in the first period
-        self.model, self.plant = model, Plant(model, cfg)
-        joints = [n for n in cfg.actuator_names if not n.startswith('thruster_')]
-        self._streams = StreamEncoders(cfg.actuator_names, joints)
-        self._cached: list[tuple[str, Any]] = []
-        self._stopping = False
+        # ROS refuses a value outside a declared range here (the caller exits with 2)
+        self.autostart = bool(self._declare().get('autostart', True))
         self._lock = threading.RLock()  # a done callback may run inside a locked call
-        self.loop = SimLoop(self.plant, cfg, self)
-        self.create_subscription(JointState, names.ACTUATORS_COMMAND_TOPIC, self._on_command,
-                                 QOS_STREAM)
-        self.faults = FaultServices(self, list(cfg.actuator_names),
-                                    names.sim_fault_inject_service, 'failed',
-                                    on_change=self._locked(self.loop.set_failed))
-        self._report_clients = {
-            a: self.create_client(SetBool, names.allocator_fault_report_service(a))
-            for a in cfg.actuator_names}
-        self.create_service(Trigger, '~/reset', self._trigger(self.loop.reset))
-        self.create_service(Trigger, '~/resume', self._trigger(self.loop.resume))
+        self._stopping, self.refusal = False, ''  # refusal: why configure failed
+        self.loop: SimLoop | None = None
+        self.streams: SimStreams | None = None
+        self._entities: list[tuple[Callable[[Any], Any], Any]] = []  # (destroy, entity)
+        self._timer: Any = None
+        self.status = diagnostics.StatusReporter(self, ROLE, stamp=self._status_stamp)  # sim t
+        self.create_timer(1.0, self.status_changed,
+                          clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        steady = RclpyClock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(self.loop.timer_period_s, self._locked(self.loop.on_timer),
-                          clock=steady)
-        self.create_timer(1.0, self.status_changed, clock=steady)
-        with self._lock:
-            self.loop.start()
 
     def _declare(self) -> dict[str, Any]:
         """Declare every parameter of :data:`PARAMETERS`; return the values set."""
-        params: dict[str, Any] = {}
         empty = {parameters.DOUBLE_ARRAY: Parameter.Type.DOUBLE_ARRAY,
                  parameters.STRING_ARRAY: Parameter.Type.STRING_ARRAY}
         for spec in PARAMETERS:  # ROS infers no type from an empty array: given here
             default = empty[spec.type] if spec.default == [] else spec.default
-            value = self.declare_parameter(spec.name, default, _descriptor(spec)).value
-            if value is not None:
-                params[spec.name] = list(value) if isinstance(value, list | tuple) else value
-        return params
+            self.declare_parameter(spec.name, default, _descriptor(spec))
+        return self._values()
+
+    def _values(self) -> dict[str, Any]:
+        """Return the parameters' present values (an unset empty array: left out)."""
+        values: dict[str, Any] = {}
+        for spec in PARAMETERS:
+            try:
+                value = self.get_parameter(spec.name).value
+            except ParameterUninitializedException:
+                continue
+            values[spec.name] = list(value) if isinstance(value, list | tuple) else value
+        return values
 
     def _locked(self, call: Callable[..., Any]) -> Callable[..., Any]:
         def run(*args: Any) -> Any:
@@ -145,73 +113,87 @@ class SimNode(Node):
                 return call(*args)
         return run
 
-    def _trigger(self, call: Callable[[], tuple[bool, str]]) -> Callable[..., Any]:
-        def handle(_request: Trigger.Request, response: Trigger.Response) -> Any:
-            with self._lock:
-                response.success, response.message = call()
-            self.get_logger().info(response.message)
-            return response
-        return handle
+    def _keep(self, destroy: Callable[[Any], Any], entity: Any) -> Any:
+        self._entities.append((destroy, entity))
+        return entity
 
     def _status_stamp(self) -> Time:
-        # sim time; t = 0 while the plant is still being built (numba loading)
-        return _ns_time(self.loop.now_ns) if hasattr(self, 'loop') else Time()
+        return ns_time(self.loop.now_ns) if self.loop is not None else Time()  # sim time
 
-    def _publish(self, topic: str, msg: Any) -> None:
-        if self._stopping or not self.context.ok():  # never publish on a dying context
-            return
-        self._pubs[topic].publish(msg)
-        self.published[topic] += 1
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Validate the parameters, build the plant, its streams and services."""
+        try:
+            cfg = self.config = SimConfig.from_parameters(self._values())
+            # publishers first: the topics are on the graph while numba loads or, on a
+            # fresh install, compiles the kernels (minutes)
+            self.streams = SimStreams(self, cfg.actuator_names)
+            model = plant_model(UvmsModel.from_yaml(
+                paths.resolve_config(cfg.model_config, 'uvms_model')), cfg)
+            model.warm_up()  # numba cache load now, not in the first period
+        except _CONFIG_ERRORS as exc:
+            self.refusal = str(exc)
+            self.get_logger().error(f'configure refused: {exc}')
+            self._release()
+            self.status_changed()
+            return FAILURE
+        self.model, self.plant = model, Plant(model, cfg)
+        self.streams.plant, self.streams.model = self.plant, model
+        self.loop = SimLoop(self.plant, cfg, self.streams)  # the port: streams and node
+        self._keep(self.destroy_subscription, self.create_subscription(
+            JointState, names.ACTUATORS_COMMAND_TOPIC, self._on_command, QOS_STREAM))
+        known = list(self.services)
+        self.faults = FaultServices(self, list(cfg.actuator_names),
+                                    names.sim_fault_inject_service, 'failed',
+                                    on_change=self._locked(self.loop.set_failed))
+        for service in [s for s in self.services if s not in known]:
+            self._keep(self.destroy_service, service)
+        self._report_clients = {a: self._keep(self.destroy_client, self.create_client(
+            SetBool, names.allocator_fault_report_service(a))) for a in cfg.actuator_names}
+        for name, call in (('~/reset', self.loop.reset), ('~/resume', self.loop.resume)):
+            self._keep(self.destroy_service, self.create_service(Trigger, name,
+                                                                 self._trigger(call)))
+        self.refusal = ''
+        return SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start stepping and publishing (the first time: the state of t = 0 goes out)."""
+        assert self.loop is not None
+        self.streams.enabled = True
+        with self._lock:
+            self.loop.activate()
+        self._timer = self.create_timer(self.loop.timer_period_s,
+                                        self._locked(self.loop.on_timer),
+                                        clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+        return SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Pause the simulator: no stepping, no publishing, commands ignored."""
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        if self.streams is not None:
+            self.streams.enabled = False
+        self.status_changed()
+        return SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release the plant, the streams and the services (back to unconfigured)."""
+        self.on_deactivate(state)
+        self._release()
+        return SUCCESS
+
+    on_shutdown = on_cleanup  # release everything, from any state
+
+    def _release(self) -> None:
+        for destroy, entity in reversed(self._entities):
+            destroy(entity)
+        self._entities = []
+        if self.streams is not None:
+            self.streams.destroy()
+        self.streams, self.loop = None, None
 
     # ------------------------------------------------------------------ the loop's port
-    def publish_loop(self, stamp_ns: int, q_m: np.ndarray, w_m: np.ndarray) -> None:
-        """Publish ``/clock`` and the measured odometry and joints (pre-built CDR)."""
-        enc = self._streams
-        self._cached = [(names.CLOCK_TOPIC, enc.clock(stamp_ns)),
-                        (names.STATE_ODOMETRY_TOPIC, enc.odometry(stamp_ns, q_m[:6], w_m[:6])),
-                        (names.STATE_JOINTS_TOPIC, enc.joints(stamp_ns, q_m[6:], w_m[6:]))]
-        for topic, msg in self._cached:
-            self._publish(topic, msg)
-
-    def publish_record(self, stamp_ns: int, q_m: np.ndarray) -> None:
-        """Publish the measured end effector, the ground truth and the applied efforts."""
-        enc, ns = self._streams, stamp_ns
-        q, w = self.plant.true_state()
-        rest = [
-            (names.STATE_END_EFFECTOR_TOPIC, enc.ee_pose(ns, *self.model.end_effector_pose(q_m))),
-            (names.GROUND_TRUTH_ODOMETRY_TOPIC, enc.odometry(ns, q[:6], w[:6])),
-            (names.GROUND_TRUTH_JOINTS_TOPIC, enc.joints(ns, q[6:], w[6:])),
-            (names.GROUND_TRUTH_END_EFFECTOR_TOPIC,
-             enc.ee_pose(ns, *self.model.end_effector_pose(q))),
-            (names.ACTUATORS_APPLIED_TOPIC, enc.actuators(ns, self.plant.applied_efforts()))]
-        for topic, msg in rest:
-            self._publish(topic, msg)
-        self._cached = self._cached + rest
-
-    def republish(self) -> None:
-        """Re-send the last state's messages."""
-        for topic, msg in self._cached:
-            self._publish(topic, msg)
-
-    def publish_markers(self, stamp_ns: int) -> None:
-        """Publish hull, links and thrusters of the true state (``world`` frame, ENU)."""
-        q, _ = self.plant.true_state()
-        arr = MarkerArray()
-        for i, shape in enumerate(markers.shapes(self.model, q, self.plant.applied_efforts(),
-                                                 self.plant.efficiency())):
-            points, position, quat = markers.in_enu(shape)
-            m = Marker(ns=shape.name, id=i, type=_MARKER_KINDS[shape.kind], action=Marker.ADD,
-                       points=[Point(x=float(e[0]), y=float(e[1]), z=float(e[2]))
-                               for e in points])
-            m.header.stamp, m.header.frame_id = _ns_time(stamp_ns), names.WORLD_FRAME
-            m.scale.x, m.scale.y, m.scale.z = (float(v) for v in shape.scale)
-            m.color.r, m.color.g, m.color.b, m.color.a = shape.color
-            m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in position)
-            o = m.pose.orientation
-            o.x, o.y, o.z, o.w = quat
-            arr.markers.append(m)
-        self._publish(names.VISUALIZATION_MARKERS_TOPIC, arr)
-
     def send_report(self, actuator: str, faulty: bool,
                     on_answer: Callable[[bool], None] | None) -> bool:
         """Call the allocator's report service of ``actuator``; False: no server."""
@@ -236,20 +218,33 @@ class SimNode(Node):
         if self._stopping or not self.context.ok():
             return
         with self._lock:
+            if self.loop is None or self.streams is None:  # unconfigured: why, if refused
+                self.status.set(diagnostics.ERROR if self.refusal else diagnostics.OK,
+                                f'unconfigured: {self.refusal}'.rstrip(': '), {})
+                return
             warn, message, values = self.loop.status()
-        for topic, count in self.published.items():
-            values[f'published.{topic}'] = count
+            values.update({f'published.{t}': n for t, n in self.streams.published.items()})
+            message = message if self.streams.enabled else f'inactive ({message})'
         self.status.set(diagnostics.WARN if warn else diagnostics.OK, message, values)
 
     # ------------------------------------------------------------------ callbacks
+    def _trigger(self, call: Callable[[], tuple[bool, str]]) -> Callable[..., Any]:
+        def handle(_request: Trigger.Request, response: Trigger.Response) -> Any:
+            with self._lock:
+                response.success, response.message = call()
+            self.get_logger().info(response.message)
+            return response
+        return handle
+
     def _on_command(self, msg: JointState) -> None:
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with self._lock:
-            self.loop.on_command(list(msg.name), list(msg.effort), stamp_ns)
+            if self.loop is not None and self.streams is not None and self.streams.enabled:
+                self.loop.on_command(list(msg.name), list(msg.effort), stamp_ns)
 
     def _on_set_parameters(self, params: list[Parameter]) -> rcl.SetParametersResult:
         for p in params:
-            if p.name != 'actuator_efficiency':
+            if p.name != 'actuator_efficiency' or self.loop is None:
                 continue
             value = list(p.value) if p.type_ == Parameter.Type.DOUBLE_ARRAY \
                 and p.value is not None else None
@@ -273,13 +268,16 @@ def main(args: list[str] | None = None) -> None:
     try:
         node = SimNode()
         executor.add_node(node)
+        if node.autostart and node.trigger_configure() != SUCCESS:
+            print(f'sim_node: invalid configuration: {node.refusal}', file=sys.stderr)
+            code = 2
+        elif node.autostart:
+            node.trigger_activate()
         freeze_startup_heap()  # no full collection over the start-up heap in the loop
-        while not stop.is_set() and rclpy.ok():
+        while not code and not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
-    except (SimConfigError, ModelConfigError, InvalidParameterValueException,
-            paths.ConfigNotFoundError) as exc:
-        what = '' if isinstance(exc, paths.ConfigNotFoundError) else 'invalid configuration: '
-        print(f'sim_node: {what}{exc}', file=sys.stderr)
+    except InvalidParameterValueException as exc:
+        print(f'sim_node: invalid configuration: {exc}', file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -288,6 +286,8 @@ def main(args: list[str] | None = None) -> None:
             signal.signal(sig, signal.SIG_IGN)
         if node is not None:
             node._stopping = True  # no publish from here on
+            if node.streams is not None:
+                node.streams.enabled = False
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown()
