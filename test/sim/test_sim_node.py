@@ -24,6 +24,10 @@ pytestmark = [pytest.mark.slow]
 
 ACTUATORS = list(names.actuator_names(names.PAPER_NUM_JOINTS))
 NS = 1_000_000_000
+# A reader as deep as the simulator's writer (reliable, keep last 1000): the stream
+# reader's depth of 10 drops states when the probe's thread falls 100 ms behind on a
+# loaded machine, which a test of "one state every period" would read as a skipped period.
+DEEP = qos.QOS_STREAM_WRITER
 
 
 def stamp_ns(msg):
@@ -166,15 +170,19 @@ def test_lockstep_streams_faults_reset_pause_and_bad_commands(processes, probe):
     assert stamp_ns(odom[-1]) == t_wait  # none of them was integrated
     assert status.level == DiagnosticStatus.WARN  # says so
 
-    # reset: back to the initial state (vehicle at the origin, level), time kept
+    # reset: back to the initial state (vehicle at the origin, level), time kept; the
+    # restored state has a stamp of its own (one period on: a controller would answer the
+    # stamp it has seen with its cached pre-reset command), the old stamp is stale
     moved = truth[-1].pose.pose.position
     assert math.hypot(moved.x, moved.y) > 1e-4
     answer = probe.call(Trigger, names.SIM_RESET_SERVICE, Trigger.Request())
     assert answer.success and 'time and faults kept' in answer.message
+    t_reset = t_wait + NS // 100
+    ut.wait_for(lambda: stamp_ns(truth[-1]) == t_reset, 30, 'the reset state, next stamp')
+    echo.send(waiting, ACTUATORS, [0.0] * 11)  # an answer to the pre-reset state: stale
     echo.enabled.set()
-    echo.send(waiting, ACTUATORS, [0.0] * 11)  # an answer to the re-published state
-    ut.wait_for(lambda: stamp_ns(truth[-1]) > t_wait, 30, 'running again')
-    after = [m for m in truth if stamp_ns(m) == t_wait][-1].pose.pose.position
+    ut.wait_for(lambda: stamp_ns(truth[-1]) > t_reset, 30, 'running again')
+    after = [m for m in truth if stamp_ns(m) == t_reset][-1].pose.pose.position
     assert abs(after.x) < 1e-12 and abs(after.y) < 1e-12 and abs(after.z) < 1e-12
 
     # per-topic published counts for a recorder
@@ -253,7 +261,7 @@ def test_invalid_config_stops_at_start_naming_the_field(processes):
 
 @pytest.mark.timeout(90)
 def test_realtime_mode_streams_every_period_and_holds_the_latest_command(processes, probe):
-    odom = probe.collect(Odometry, names.STATE_ODOMETRY_TOPIC, qos.QOS_STREAM)
+    odom = probe.collect(Odometry, names.STATE_ODOMETRY_TOPIC, DEEP)
     applied = probe.collect(JointState, names.ACTUATORS_APPLIED_TOPIC, qos.QOS_STREAM)
     CommandEcho(probe, lambda t, msg: np.full(len(ACTUATORS), 30.0))
     sim = start_sim(processes, 'timing_mode:=realtime', 'thrusters.model:=ideal',
@@ -271,7 +279,7 @@ def test_realtime_start_paused_holds_time_zero_until_resumed(processes, probe):
     """``realtime.start_paused``: no state and no /clock while held at t = 0 (the harness
     plans meanwhile), the status says so; ``~/resume`` starts the clock at the state of
     t = 0, then one state a period; a second resume is refused."""
-    odom = probe.collect(Odometry, names.STATE_ODOMETRY_TOPIC, qos.QOS_STREAM)
+    odom = probe.collect(Odometry, names.STATE_ODOMETRY_TOPIC, DEEP)
     clock = probe.collect(Clock, names.CLOCK_TOPIC, qos.QOS_CLOCK)
     diag = probe.collect(DiagnosticArray, names.DIAGNOSTICS_TOPIC, qos.QOS_DIAGNOSTICS)
     CommandEcho(probe, lambda t, msg: np.full(len(ACTUATORS), 30.0))
@@ -325,13 +333,12 @@ def test_silent_controller_zeroes_the_actuators_when_configured(processes, probe
     ut.wait_for(lambda: int(sim_values(diag)[1].get('missed_deadlines', '0')) >= 1, 30,
                 'the missed deadline counted')
     assert sim_values(diag)[1]['command_timeout_action'] == 'zero'
-    if mode == 'realtime':
-        # The status that says so is the next one published after the timeout (1 Hz): the
-        # one read above may be older, and a late answer before the silence already counts
-        # a missed deadline in real time.
-        ut.wait_for(lambda: sim_values(diag)[1].get('controller_silent') == 'yes', 30,
-                    'controller_silent on /diagnostics',
-                    on_timeout=lambda: str(sim_values(diag)[1]))
+    # The status that says so is the next one published after the timeout (1 Hz): the
+    # one read above may be older, and a late answer before the silence already counts
+    # a missed deadline in real time. Lockstep says so too (issue 24: it never did).
+    ut.wait_for(lambda: sim_values(diag)[1].get('controller_silent') == 'yes', 30,
+                'controller_silent on /diagnostics',
+                on_timeout=lambda: str(sim_values(diag)[1]))
     echo.enabled.set()
     ut.wait_for(lambda: efforts()[0] == 30.0, 30, 'commands taken again',
                 on_timeout=processes.report)
