@@ -5,11 +5,20 @@ campaign:
   description: >
     Every single thruster failing at three times, every bracket pair (k, k+4), partial
     efficiency 25/50/75 % of one horizontal and one vertical thruster, detection delays
-    0 / 0.2 / 1 s of the bracket-1 failure; UDMP Case I and CMP; three noise seeds.
+    0 / 0.2 / 1 s of the bracket-1 failure, and every set of three thrusters whose loss
+    loses a wrench direction (beyond redundancy, one seed); UDMP Case I and CMP; three
+    noise seeds. Unforeseen: the planner is told nothing in advance (each method at the
+    healthy common period) and answers each fault on board (fault_response: replan).
   # The base: the feasible paper square (noise, 10 % model error). Its period is computed
   # once, as the base scenario plans it (common_period: true), and every cell runs at it.
   scenario: paper_square_feasible
   common_period: true
+  # issue 23: faults unforeseen (the period is planned healthy; the planner learns of a
+  # fault from the allocator as it happens) and answered on board by a re-plan; the cells
+  # run extra_time_s past the first plan's end so that a re-timed rest can finish.
+  fault_foresight: none
+  fault_response: replan
+  extra_time_s: 12.0
   # plan_lp_bound: false (default): the planner's LP bound, 90 % of a plan's time, is not
   # computed for the cells (no cell number reads it; docs/robustness.md).
   methods: [udmp_partial, cmp]
@@ -26,3 +35,6 @@ campaign:
        at: [0.5]}
     - {class: detection_delay, actuators: [thruster_1, thruster_5], delays_s: [0.0, 0.2, 1.0],
        at: [0.5]}
+    # every set of `size` thrusters whose loss loses a vehicle wrench direction (the rank of
+    # the working thrusters' columns below 6: with this model all 56 sets of three)
+    - {class: beyond_redundancy, size: 3, at: [0.5], seeds: [1]}

@@ -51,11 +51,35 @@ def test_shipped_campaign_expands_to_the_issue_matrix():
     assert sorted(c.events[0]['efficiency']['value'] for c in by_class['partial']) == [
         0.25, 0.25, 0.5, 0.5, 0.75, 0.75]
     assert sorted(c.detection_delay_s for c in by_class['detection_delay']) == [0.0, 0.2, 1.0]
+    # beyond redundancy: every 3-set whose loss drops the rank of the working thrusters'
+    # vehicle columns below 6, by brute force over all 56 sets (numpy's matrix_rank)
+    import itertools
+
+    import numpy as np
+
+    from uvms_bringup import params as params_mod
+    from uvms_model import UvmsModel
+
+    model = UvmsModel.from_yaml(params_mod.model_path('uvms.yaml'))
+    E = np.asarray(model.actuator_matrix())[:6, :8]
+    losing = set()
+    for combo in itertools.combinations(range(8), 3):
+        e = np.ones(8)
+        e[list(combo)] = 0.0
+        if np.linalg.matrix_rank(E * e) < 6:
+            losing.add(tuple(f'thruster_{i + 1}' for i in combo))
+    got = {tuple(e['inject_fault'] for e in c.events) for c in by_class['beyond_redundancy']}
+    assert got == losing and len(losing) > 0
+    assert all(c.seeds == (1,) for c in by_class['beyond_redundancy'])
+    # unforeseen, answered on board (issue 23)
+    assert (spec.fault_foresight, spec.fault_response) == ('none', 'replan')
     cells = campaign.expand(spec, run_end_s=30.0, period_s=25.0)
-    assert len(cells) == 37 * 2 * 3
+    assert len(cells) == 37 * 2 * 3 + len(losing) * 2 * 1
     assert len({c.cell_id for c in cells}) == len(cells)
     for c in cells:
         s = c.scenario['scenario']
+        assert s['fault_foresight'] == 'none' and s['fault_response'] == 'replan'
+        assert s['extra_time_s'] == spec.extra_time_s
         assert s['methods'] == [c.method] and s['noise']['seed'] == c.seed
         assert s['time_scaling'] == 'none' and s['path']['period_s'] == 25.0
         # the plan's LP bound is off (no cell number reads it), the base's overrides kept
@@ -91,6 +115,12 @@ def test_shipped_campaign_expands_to_the_issue_matrix():
     ({'scenario': 'SMOKE', 'plan_lp_bound': 1, 'faults': [{'class': 'single'}]},
      'campaign.plan_lp_bound'),
     ({'scenario': 'SMOKE', 'faults': []}, 'campaign.faults'),
+    ({'scenario': 'SMOKE', 'fault_foresight': 'psychic', 'faults': [{'class': 'single'}]},
+     'campaign.fault_foresight'),
+    ({'scenario': 'SMOKE', 'fault_response': 'panic', 'faults': [{'class': 'single'}]},
+     'campaign.fault_response'),
+    ({'scenario': 'SMOKE', 'faults': [{'class': 'beyond_redundancy', 'size': 0}]},
+     'campaign.faults[0].size'),
     ({'scenario': 'SMOKE', 'recovery_band_m': -1, 'faults': [{'class': 'single'}]},
      'campaign.recovery_band_m'),
 ])

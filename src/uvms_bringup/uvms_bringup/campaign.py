@@ -50,7 +50,7 @@ from uvms_msgs_py import names
 # A cell is given this long (s wall) before it is stopped and reported as timed out.
 DEFAULT_CELL_TIMEOUT_S = 900.0
 RESULT_FILE = 'result.json'
-FAULT_CLASSES = ('single', 'bracket', 'partial', 'detection_delay')
+FAULT_CLASSES = ('single', 'bracket', 'partial', 'detection_delay', 'beyond_redundancy')
 
 
 class CampaignError(ValueError):
@@ -68,6 +68,7 @@ class FaultCase:
     label: str
     events: tuple[dict[str, Any], ...]
     detection_delay_s: float | None = None
+    seeds: tuple[int, ...] | None = None  # the class's own seeds (None: the campaign's)
 
 
 @dataclass(frozen=True)
@@ -100,6 +101,10 @@ class CampaignSpec:
     common_period: bool
     plan_lp_bound: bool = False  # the planner's min-max LP bound in each cell's plan
     extra: dict[str, Any] = field(default_factory=dict)
+    # issue 23: what the planner knows in advance and whether it answers faults
+    fault_foresight: str = 'none'
+    fault_response: str = 'replan'
+    extra_time_s: float = 12.0
 
 
 # --- the campaign file ---------------------------------------------------------------------
@@ -148,7 +153,30 @@ def _thrusters(actuators: Sequence[str]) -> list[str]:
     return [a for a in actuators if a.startswith('thruster')]
 
 
-def _fault_cases(raw: Any, actuators: Sequence[str]) -> tuple[FaultCase, ...]:
+def direction_losing_sets(model: Any, size: int = 3) -> list[tuple[str, ...]]:
+    """Every set of ``size`` thrusters whose loss loses a vehicle wrench direction.
+
+    The rank of the working thrusters' vehicle columns ``E_v diag(e)`` (numpy's
+    ``matrix_rank``) below 6.
+    """
+    import itertools
+
+    import numpy as np
+
+    nt = model.n_thrusters
+    E = np.asarray(model.actuator_matrix())[:6, :nt]
+    names = list(model.actuator_names[:nt])
+    out = []
+    for combo in itertools.combinations(range(nt), size):
+        e = np.ones(nt)
+        e[list(combo)] = 0.0
+        if np.linalg.matrix_rank(E * e) < 6:
+            out.append(tuple(names[i] for i in combo))
+    return out
+
+
+def _fault_cases(raw: Any, actuators: Sequence[str], model: Any = None
+                 ) -> tuple[FaultCase, ...]:
     """Expand ``campaign.faults`` into cases (see ``docs/robustness.md``)."""
     where = 'campaign.faults'
     if not isinstance(raw, list) or not raw:
@@ -163,7 +191,8 @@ def _fault_cases(raw: Any, actuators: Sequence[str]) -> tuple[FaultCase, ...]:
         if kind not in FAULT_CLASSES:
             raise _fail(f'{w}.class', f'must be one of {", ".join(FAULT_CLASSES)} '
                                       f'(got {kind!r})')
-        known = {'class', 'actuators', 'at', 'efficiencies', 'delays_s', 'pairs'}
+        known = {'class', 'actuators', 'at', 'efficiencies', 'delays_s', 'pairs', 'size',
+                 'seeds'}
         unknown = sorted(set(entry) - known)
         if unknown:
             raise _fail(f'{w}.{unknown[0]}', 'unknown key')
@@ -194,6 +223,22 @@ def _fault_cases(raw: Any, actuators: Sequence[str]) -> tuple[FaultCase, ...]:
                 for a in at:
                     cases.append(FaultCase('bracket', f'{a_}+{b_}@{a:g}', (
                         {'at': a, 'inject_fault': a_}, {'at': a, 'inject_fault': b_})))
+        elif kind == 'beyond_redundancy':
+            size = entry.get('size', 3)
+            if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= len(
+                    thrusters):
+                raise _fail(f'{w}.size', f'must be a number of thrusters (got {size!r})')
+            seeds = entry.get('seeds')
+            if seeds is not None and (not isinstance(seeds, list) or not seeds or any(
+                    isinstance(v, bool) or not isinstance(v, int) for v in seeds)):
+                raise _fail(f'{w}.seeds', f'must be a non-empty list of integers (got {seeds!r})')
+            if model is None:
+                raise _fail(w, 'needs the scenario\'s model (to find the lost directions)')
+            for combo in direction_losing_sets(model, size):
+                for a in at:
+                    cases.append(FaultCase('beyond_redundancy', f'{"+".join(combo)}@{a:g}',
+                                           tuple({'at': a, 'inject_fault': n} for n in combo),
+                                           seeds=None if seeds is None else tuple(seeds)))
         elif kind == 'partial':
             effs = [float(v) for v in _list(entry, 'efficiencies', w, (int, float))]
             for j, e in enumerate(effs):
@@ -241,7 +286,8 @@ def load_campaign(path: str | Path) -> CampaignSpec:
         raise CampaignError(f'{p}: needs one top-level key `campaign` (a mapping)')
     c = data['campaign']
     known = {'description', 'scenario', 'methods', 'seeds', 'faults', 'recovery_band_m',
-             'cell_timeout_s', 'common_period', 'plan_lp_bound'}
+             'cell_timeout_s', 'common_period', 'plan_lp_bound', 'fault_foresight',
+             'fault_response', 'extra_time_s'}
     unknown = sorted(set(c) - known)
     if unknown:
         raise _fail(f'campaign.{unknown[0]}', f'unknown key (known: {", ".join(sorted(known))})')
@@ -273,9 +319,23 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     lp = c.get('plan_lp_bound', False)
     if not isinstance(lp, bool):
         raise _fail('campaign.plan_lp_bound', f'must be true or false (got {lp!r})')
-    cases = _fault_cases(c.get('faults'), actuators or ())
+    foresight = c.get('fault_foresight', 'none')
+    if foresight not in ('scheduled', 'none'):
+        raise _fail('campaign.fault_foresight', f'must be scheduled or none (got {foresight!r})')
+    response = c.get('fault_response', 'replan')
+    if response not in ('replan', 'none'):
+        raise _fail('campaign.fault_response', f'must be replan or none (got {response!r})')
+    extra = c.get('extra_time_s', 12.0)
+    if isinstance(extra, bool) or not isinstance(extra, int | float) or not extra >= 0.0:
+        raise _fail('campaign.extra_time_s', f'must be a number >= 0 (got {extra!r})')
+    from uvms_model import UvmsModel
+
+    model = UvmsModel.from_yaml(params_mod.model_path(base.model))
+    cases = _fault_cases(c.get('faults'), actuators or (), model)
     return CampaignSpec(p.stem, p, base_doc, base_path.stem, tuple(methods), tuple(seeds),
-                        cases, float(band), float(timeout), common, lp)
+                        cases, float(band), float(timeout), common, lp,
+                        fault_foresight=foresight, fault_response=response,
+                        extra_time_s=float(extra))
 
 
 # --- cells ---------------------------------------------------------------------------------
@@ -303,11 +363,14 @@ def expand(spec: CampaignSpec, run_end_s: float, period_s: float | None,
             e = copy.deepcopy(e)
             events.append(e)
         for method in spec.methods:
-            for seed in spec.seeds:
+            for seed in case.seeds or spec.seeds:
                 doc = copy.deepcopy(spec.base)
                 s = doc['scenario']
                 s['methods'] = [method]
                 s['events'] = events
+                s['fault_foresight'] = spec.fault_foresight
+                s['fault_response'] = spec.fault_response
+                s['extra_time_s'] = spec.extra_time_s
                 s['noise'] = {**(s.get('noise') or {}), 'seed': int(seed)}
                 if case.detection_delay_s is not None:
                     s['fault_detection_delay_s'] = case.detection_delay_s
@@ -367,7 +430,11 @@ def common_plan(spec: CampaignSpec) -> tuple[float, float]:
     from uvms_bringup import params as params_mod
 
     actuators = params_mod.model_actuators_for(spec.source)
-    base = scenario_from_dict(spec.base, spec.base_name, str(spec.source), actuators)
+    doc = copy.deepcopy(spec.base)
+    # the speed is planned with what the cells' planner knows in advance (unforeseen: no
+    # fault), the run's end without the cells' extra time (the faults' relative times)
+    doc['scenario']['fault_foresight'] = spec.fault_foresight
+    base = scenario_from_dict(doc, spec.base_name, str(spec.source), actuators)
     node_params = params_mod.node_parameters(base, spec.methods[0], Path('/nonexistent'),
                                              'campaign')
     plan = node_params['_run']['planned'][0]

@@ -240,7 +240,9 @@ _FIELD_OF_PARAM: dict[str, str] = {
     "cmp.vertices": "cmp_vertices",
 }
 _PARAM_OF_FIELD = {v: k for k, v in _FIELD_OF_PARAM.items()}
-_IGNORED = ("use_sim_time", "qos_overrides.")
+# not the core's: rclpy's, and planner_node's fault response (validated by
+# uvms_planner.replan.FaultResponseConfig, docs/fault_response.md)
+_IGNORED = ("use_sim_time", "qos_overrides.", "fault_response.")
 _SUBSYSTEM_KEYS = ("coordinates", "natural_frequency_hz", "damping_ratio", "kappa")
 
 
