@@ -12,6 +12,8 @@ allocator_node:
     # 100 Hz: >= 30x the highest closed-loop pole (8 rad/s = 1.3 Hz) and the plan's
     # highest harmonic (r = 30 at L = 5 s: 3 Hz); ZOH delay T/2 = 5 ms costs 2.3 deg of
     # phase at 1.3 Hz. The simulator publishes state at the same rate.
+    # Checked at load as a sampled loop with the gains and the actuator lag (docs/
+    # allocator.md "Sampled-data stability"): the default gains need >= 13.7 Hz.
     control_rate_hz: 100.0
     allocation: weighted      # weighted | baseline (plain pinv of the generalized force + clip)
     # Triple pole at -omega per coordinate: K1 = 3 w, K2 = 3 w^2, K3 = w^3 (Hurwitz).

@@ -18,6 +18,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from uvms_allocator import sampled
 from uvms_msgs_py.names import flatten_parameters
 
 FloatArray = NDArray[np.float64]
@@ -394,6 +395,7 @@ def _validate(c: AllocatorConfig) -> None:
         if not values or any(not math.isfinite(v) or v <= 0.0 for v in values):
             fail(name, f'must be finite and > 0, one value or one per actuator (got '
                        f'{list(values)})')
+    _check_sampled(c, fail)
     finite('blend_time', c.blend_time)
     if not 0.0 <= c.blend_time <= 60.0:
         fail('blend_time', f'must be in [0, 60] s (got {c.blend_time})')
@@ -405,6 +407,54 @@ def _validate(c: AllocatorConfig) -> None:
         fail('model_error.scale', f'must be in [0, 1) (got {c.model_error_scale})')
     if len(set(c.actuator_names)) != len(c.actuator_names):
         fail('actuator_names', f'must be unique (got {list(c.actuator_names)})')
+
+
+def coordinate_speeds(c: AllocatorConfig, i: int
+                      ) -> tuple[str, Any]:
+    """Return ``(field, speeds_at)`` of coordinate ``i``: its actuators' response shapes.
+
+    Vehicle coordinates (0-5) are driven by the thrusters, the others by the joint
+    motors (coordinate ``6 + j``: joint ``j``'s time constant, or the only one given).
+    ``speeds_at(T)`` is :func:`sampled.response_speeds` at period ``T``.
+    """
+    comp = c.compensate_actuators
+    if i < 6:
+        model = c.thruster_model
+        taus = c.thruster_time_constant
+        name = 'actuator_dynamics.thrusters'
+    else:
+        model = c.joint_model
+        j = i - 6
+        taus = (c.joint_time_constant[j],) if len(c.joint_time_constant) > j and len(
+            c.joint_time_constant) > 1 else c.joint_time_constant[:1]
+        name = 'actuator_dynamics.joints'
+
+    def speeds_at(period: float) -> tuple[float, ...]:
+        return sampled.response_speeds(model, period, taus, comp)
+
+    return name, speeds_at
+
+
+def _check_sampled(c: AllocatorConfig, fail: Any) -> None:
+    """Refuse gains, rate and actuator lag whose sampled error dynamics are unstable.
+
+    Per coordinate, the one-period transition matrix of the error with the law, the
+    control period and the actuator's response (:mod:`uvms_allocator.sampled`); its
+    spectral radius must be below 1. The message names the fields and the smallest
+    stable rate with these gains.
+    """
+    T = c.period
+    for i, (a, b, g, z) in enumerate(zip(c.k1, c.k2, c.k3, c.k0, strict=True)):
+        act, speeds_at = coordinate_speeds(c, i)
+        rho = sampled.spectral_radius(a, b, g, z, T, speeds_at(T), c.compensate_actuators)
+        if rho < sampled.STABLE_RADIUS:
+            continue
+        need = sampled.smallest_stable_rate(a, b, g, z, speeds_at, c.compensate_actuators)
+        fail('control_rate_hz', f'{c.control_rate_hz} Hz with gains.k1..k0 of coordinate '
+             f'{i} ({a}, {b}, {g}, {z}) and {act} is unstable as a sampled loop '
+             f'(spectral radius {rho:.3f} of the error dynamics over one period; '
+             f'docs/allocator.md "Sampled-data stability"); these gains need at least '
+             f'{need:.1f} Hz, or lower gains')
 
 
 def config_fields() -> tuple[str, ...]:
