@@ -66,6 +66,11 @@ allocator_node:
     actuator_dynamics:
       compensate: true
       max_lead: 0.5           # |command - aimed effort| <= half the half range (200 N at 400 N)
+      # The command is the effort plus the linear lead tau(y) fdot of its low-passed rate
+      # (tau the actuator's own time constant, Yoerger at most 0.5 s): noise in the
+      # effort is not amplified near zero thrust (issue 24; 0: the one-period inverse,
+      # which chattered +-100 N on the vertical thrusters). docs/allocator.md.
+      lead_filter_s: 0.15     # s
       thrusters:
         model: yoerger        # yoerger | first_order | ideal
         yoerger:              # Yoerger, Cooke & Slotine 1990 (IEEE J. Oceanic Eng. 15(3))
@@ -73,9 +78,16 @@ allocator_node:
           thrust_coefficient: [0.0162]   # N s^2/rad^2
         first_order:
           time_constant_s: [0.1]         # s
+        # Command-rate limit (N/s, one or per thruster). Source: none; no datasheet in
+        # this repository and the Yoerger model has no command-rate limit. Off by
+        # default (1e6): a binding limit (4000-40000 N/s tried) cost roll/pitch on the
+        # saturated square (20-44 deg) because the strict priority allocates in the
+        # limits' box, not in the rate-limited reach (docs/allocator.md, left open).
+        command_rate: [1000000.0]
       joints:
         model: first_order    # first_order | ideal
         time_constant_s: [0.02]          # s, one or per joint
+        command_rate: [1000000.0]        # N m/s, one or per joint (off, as the thrusters')
     reported_efficiency: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
     model_error:
       scale: 0.0              # the paper's 10 %: 0.1 (controller model = perturbed(0.1, seed))

@@ -18,7 +18,8 @@ import math
 import numpy as np
 
 from uvms_allocator import Allocator, kernels
-from uvms_allocator.core import (
+from uvms_allocator.core import (  # noqa: I001
+    _holding_reason,
     AllocatorStatus,
     DERIVATIVE_STEP,
     PITCH_LIMIT,
@@ -114,17 +115,22 @@ class PreviousAllocator(Allocator):
         if self._fresh or self._F is None:
             self._F = np.zeros(self.p)
             self._z = np.zeros(self.n)
-        u, demand, Fn, mode_i, hbar, cond, z_new, wrench, sat, eta_e, finite, _, _ = \
+            self._fdot = np.zeros(self.p)
+            self._prio_steps = 0
+        u, demand, Fn, mode_i, hbar, cond, z_new, wrench, sat, eta_e, finite, _, _, fdot = \
             kernels.control_period(q, w, setpoint, self._no_plan, 0.0, self._F, self._z,
                                    self._xa, self._u, (0.0, 1), self._e_applied,
                                    self._fault_args(), self._fresh, self._law, self._lim,
                                    self._alloc_args, self._act_model, self._angles,
-                                   self._T, DERIVATIVE_STEP, self._E_ro, self._mdl)
+                                   self._T, DERIVATIVE_STEP, self._E_ro, self._mdl,
+                                   self._fdot, self._prio_steps)
         if not finite:
             return self._safe(t, 'non-finite command computed (held the last command)')
         self._z = z_new
         self._F = Fn
         self._u = u
+        self._fdot = fdot
+        self._prio_steps = self._prio_steps + 1 if mode_i == kernels.MODE_PRIORITY else 0
         self._e_applied = e.copy()
         self._fresh = False
         lost = self._lost(eta_e, psi) if bool(failed.any()) else ()
@@ -134,6 +140,5 @@ class PreviousAllocator(Allocator):
         status = AllocatorStatus(kernels.MODE_NAMES[mode_i], saturated, dict(faults),
                                  float(cond), lost, hbar=hbar, effort=Fn.copy(),
                                  waiting_for_plan=holding,
-                                 reason='waiting for plan: holding the first measured state'
-                                 if holding else '')
+                                 reason=_holding_reason(saturated, lost) if holding else '')
         return StepOutput(t, u.copy(), setpoint, wrench, status, demand)

@@ -289,7 +289,7 @@ def _priority_problems(monkeypatch, fault: bool) -> list[tuple]:
     monkeypatch.undo()
     problems = []
     for (q, w, setpoint, plan, tau, F, z, _xa, _u, _adv, e_prev, fault_args, fresh, law,
-         _lim, alloc_args, _act, angles, T, h, act, mdl) in calls:
+         _lim, alloc_args, _act, angles, T, h, act, mdl, *_) in calls:
         if plan[0].size:
             setpoint = kernels.plan_sample(plan, tau)
         b, _, eta, M, B = kernels.law_target(q, w, setpoint, F, e_prev, fresh, z, law,
@@ -322,14 +322,18 @@ def test_priority_allocation_equals_the_previous_formulation_in_closed_loop(monk
     """
     problems = _priority_problems(monkeypatch, fault)
     assert len(problems) >= 50  # the square saturates: the strict priority is exercised
+    released = 0
     for prob in problems:
         (eta_e, b, scale, half_range, regularization, hbar, F0, lo, hi, _, level, nt,
          _) = prob
         x = kernels.priority_allocation(*prob)
         ref = priority_reference(*prob)
-        assert np.max(np.abs(x - ref)) < 1e-6
         assert np.all(x >= lo) and np.all(x <= hi)
         assert np.all(x[hi <= lo] == 0.0)
+        if _attitude_first(prob, x, ref):
+            released += 1
+            continue
+        assert np.max(np.abs(x - ref)) < 1e-6
         # Level 0 (roll, pitch) of the last thruster solve, joints at their efforts: the
         # same regularized problem by SciPy's BVLS.
         A, y = eta_e * scale[:, None], b * scale
@@ -343,6 +347,31 @@ def test_priority_allocation_equals_the_previous_formulation_in_closed_loop(monk
         k = rp.size  # the later level keeps A_rp x at the level's (unique) optimum
         np.testing.assert_allclose(M[:k] @ x[t], M[:k] @ opt.x, rtol=0.0,
                                    atol=1e-6 * (1.0 + np.abs(rhs[:k]).max()))
+    print('joints released for roll/pitch in', released, 'of', len(problems))
+
+
+def _attitude_first(prob, x, ref):
+    """Whether the reference (joints held at their own torques) misses roll/pitch.
+
+    Then (issue 23 item 3) the joints give way: ``x``'s roll/pitch residual must be
+    SciPy's optimum of that level over the whole box (BVLS, unregularized, to the
+    regularization's 1e-6) and below the reference's. Returns False when the reference
+    gives roll/pitch exactly (``x`` is then compared with it).
+    """
+    eta_e, b, scale, _, _, _, _, lo, hi, _, level, _, _ = prob
+    A, y = eta_e * scale[:, None], b * scale
+    rp = np.flatnonzero(level == 0)
+    r_ref = np.linalg.norm(A[rp] @ ref - y[rp])
+    if r_ref <= 1e-9 * (1.0 + np.linalg.norm(y[rp])):
+        return False
+    free = hi > lo
+    opt = lsq_linear(A[np.ix_(rp, np.flatnonzero(free))], y[rp],
+                     bounds=(lo[free], hi[free]), method='bvls', tol=1e-14)
+    r_opt = np.linalg.norm(A[np.ix_(rp, np.flatnonzero(free))] @ opt.x - y[rp])
+    r_x = np.linalg.norm(A[rp] @ x - y[rp])
+    assert r_x <= r_ref + 1e-12
+    assert r_x <= r_opt + 1e-6 * (1.0 + np.linalg.norm(y[rp]))
+    return True
 
 
 def test_priority_allocation_equals_the_previous_formulation_on_random_problems(monkeypatch):
@@ -363,5 +392,7 @@ def test_priority_allocation_equals_the_previous_formulation_on_random_problems(
         prob = (eta * e, b, scale, half_range, regularization, hbar, F0, lo, hi, assist,
                 level, nt, rounds)
         x = kernels.priority_allocation(*prob)
-        assert np.max(np.abs(x - priority_reference(*prob))) < 1e-6
+        ref = priority_reference(*prob)
+        if not _attitude_first(prob, x, ref):
+            assert np.max(np.abs(x - ref)) < 1e-6
         assert np.all(x[e == 0] == 0.0)

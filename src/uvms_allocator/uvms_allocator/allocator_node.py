@@ -77,6 +77,12 @@ _DESCRIPTIONS = {
     'actuator_dynamics.compensate': 'predict and invert the actuator dynamics',
     'actuator_dynamics.max_lead': 'largest |command - aimed effort|, fraction of the half '
                                   'range',
+    'actuator_dynamics.lead_filter_s': 'low-pass time constant of the effort rate whose '
+                                       'lead the command carries (s); 0: one-period inverse',
+    'actuator_dynamics.thrusters.command_rate': 'thruster command-rate limit (N/s), one or '
+                                                'per thruster',
+    'actuator_dynamics.joints.command_rate': 'joint command-rate limit (N m/s), one or per '
+                                             'joint',
     'actuator_dynamics.thrusters.model': 'thruster dynamics: yoerger | first_order | ideal '
                                          '(the plant\'s, config/sim.yaml)',
     'actuator_dynamics.thrusters.yoerger.alpha': 'Yoerger et al. 1990 alpha (1/rad), one or '

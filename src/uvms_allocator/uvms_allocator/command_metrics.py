@@ -9,8 +9,9 @@ run's command and applied series. Definitions (``docs/allocator.md`` "Command qu
 - ``flips_per_min``: swings of the command from beyond ``+25 %`` of the limit to beyond
   ``-25 %`` (or back), counted with that hysteresis (a command that stays on one side
   counts nothing), per minute of the series; ``own_flips_per_min`` counts only those
-  across which the applied effort did not change sign too (a swing that follows the
-  applied effort's own zero crossing is not chatter).
+  across which the applied effort did not change sign too, from the previous swing to
+  ``lag_s`` (0.5 s) after this one (a swing that leads the applied effort's own zero
+  crossing is not chatter).
 - ``tv_ratio``: total variation of the command over that of the applied effort (the
   applied effort interpolated at the command times), both ``sum |x[k] - x[k-1]|``.
 """
@@ -26,8 +27,14 @@ FloatArray = NDArray[np.float64]
 FLIP_FRACTION = 0.25
 
 
-def _flips(u: FloatArray, applied: FloatArray, level: float) -> tuple[int, int]:
-    """Return ``(flips, own)``: hysteresis sign swings beyond ``level`` (see module)."""
+def _flips(u: FloatArray, applied: FloatArray, level: float, window: int
+           ) -> tuple[int, int]:
+    """Return ``(flips, own)``: hysteresis sign swings beyond ``level`` (see module).
+
+    A swing is the applied effort's own when the applied effort takes the new side's
+    sign between the previous swing and ``window`` samples after this one (it lags the
+    command).
+    """
     side = 0
     side_at = -1
     flips = own = 0
@@ -37,8 +44,8 @@ def _flips(u: FloatArray, applied: FloatArray, level: float) -> tuple[int, int]:
             continue
         if side != 0:
             flips += 1
-            a0, a1 = applied[side_at], applied[k]
-            if not (np.sign(a0) != np.sign(a1) and a0 != 0.0 and a1 != 0.0):
+            a = applied[side_at:min(u.size, k + window + 1)]
+            if not (np.any(np.sign(a) == s) and np.sign(applied[side_at]) != s):
                 own += 1
         side, side_at = s, k
     return flips, own
@@ -46,7 +53,8 @@ def _flips(u: FloatArray, applied: FloatArray, level: float) -> tuple[int, int]:
 
 def command_metrics(t: ArrayLike, command: ArrayLike, applied_t: ArrayLike,
                     applied: ArrayLike, limit: ArrayLike,
-                    names: tuple[str, ...] | None = None) -> dict[str, dict[str, Any]]:
+                    names: tuple[str, ...] | None = None,
+                    lag_s: float = 0.5) -> dict[str, dict[str, Any]]:
     """Return the command-quality metrics of each actuator (module docstring).
 
     Parameters
@@ -57,6 +65,7 @@ def command_metrics(t: ArrayLike, command: ArrayLike, applied_t: ArrayLike,
     applied : (M, p) applied efforts (N, N m).
     limit : (p,) each actuator's limit ``max(|lo|, |hi|)`` (N, N m; > 0).
     names : optional actuator names (default ``actuator_<i>``).
+    lag_s : how long after a command swing the applied effort may cross zero (s).
 
     Returns
     -------
@@ -79,7 +88,9 @@ def command_metrics(t: ArrayLike, command: ArrayLike, applied_t: ArrayLike,
         du = np.abs(np.diff(ui))
         dy = np.abs(np.diff(yi))
         li = float(lim[i])
-        flips, own = _flips(ui, yi, FLIP_FRACTION * li)
+        window = int(round(lag_s / max(float(np.median(np.diff(ta))), 1e-9))) \
+            if ta.size > 1 else 0
+        flips, own = _flips(ui, yi, FLIP_FRACTION * li, window)
         tv_y = float(dy.sum())
         out[names[i]] = {
             'step_median_pct': float(100.0 * np.median(du) / li) if du.size else 0.0,

@@ -120,6 +120,13 @@ class AllocatorConfig:
     max_lead : float
         Largest difference between the command and the effort it aims at, as a fraction
         of the actuator's half range (bounds the inverse's gain near zero thrust).
+    lead_filter_s : float
+        Time constant (s) of the low-pass filter of the effort rate whose linear lead the
+        command carries (``u = F + tau fdot``); 0: the one-period-ahead inverse of the
+        actuator model (the previous design, noise amplified near zero thrust).
+    thruster_command_rate, joint_command_rate : tuple of float
+        Command-rate limits (N/s, N m/s), one value or one per thruster / joint: no
+        command changes by more than this times the period from the last one.
     reported_efficiency : tuple of float
         Initial efficiency per actuator (1 healthy, 0 failed, partial in between).
     model_error_scale, model_error_seed : float, int
@@ -159,6 +166,9 @@ class AllocatorConfig:
     joint_time_constant: tuple[float, ...] = (0.02,)
     compensate_actuators: bool = True
     max_lead: float = 0.5
+    lead_filter_s: float = 0.15
+    thruster_command_rate: tuple[float, ...] = (1.0e6,)
+    joint_command_rate: tuple[float, ...] = (1.0e6,)
     reported_efficiency: tuple[float, ...] = (1.0,) * 11
     model_error_scale: float = 0.0
     model_error_seed: int = 0
@@ -191,6 +201,9 @@ class AllocatorConfig:
         'min_efficiency': 'min_efficiency',
         'actuator_dynamics.compensate': 'compensate_actuators',
         'actuator_dynamics.max_lead': 'max_lead',
+        'actuator_dynamics.lead_filter_s': 'lead_filter_s',
+        'actuator_dynamics.thrusters.command_rate': 'thruster_command_rate',
+        'actuator_dynamics.joints.command_rate': 'joint_command_rate',
         'actuator_dynamics.thrusters.model': 'thruster_model',
         'actuator_dynamics.thrusters.yoerger.alpha': 'thruster_alpha',
         'actuator_dynamics.thrusters.yoerger.thrust_coefficient': 'thruster_coefficient',
@@ -259,13 +272,14 @@ class AllocatorConfig:
 _TUPLE_FLOAT = {'k1', 'k2', 'k3', 'k0', 'saturation_c', 'reported_efficiency',
                 'position_error_limit', 'velocity_error_limit', 'integral_max_bias',
                 'arm_assist', 'blend_acceleration', 'thruster_alpha', 'thruster_coefficient',
-                'thruster_time_constant', 'joint_time_constant'}
+                'thruster_time_constant', 'joint_time_constant', 'thruster_command_rate',
+                'joint_command_rate'}
 _FLOAT = {'control_rate_hz', 'rank_tolerance', 'regularization', 'blend_time',
           'max_state_age', 'model_error_scale', 'blend_tolerance', 'future_tolerance',
-          'state_timeout', 'min_efficiency', 'max_lead'}
+          'state_timeout', 'min_efficiency', 'max_lead', 'lead_filter_s'}
 # One value for all or one per actuator of the group (as uvms_sim reads them).
 _SCALAR_OR_TUPLE = {'thruster_alpha', 'thruster_coefficient', 'thruster_time_constant',
-                    'joint_time_constant'}
+                    'joint_time_constant', 'thruster_command_rate', 'joint_command_rate'}
 
 
 # Nested mappings -> dotted parameter names, as ROS reads a params file.
@@ -391,10 +405,16 @@ def _validate(c: AllocatorConfig) -> None:
                           c.thruster_coefficient),
                          ('actuator_dynamics.thrusters.first_order.time_constant_s',
                           c.thruster_time_constant),
-                         ('actuator_dynamics.joints.time_constant_s', c.joint_time_constant)):
+                         ('actuator_dynamics.joints.time_constant_s', c.joint_time_constant),
+                         ('actuator_dynamics.thrusters.command_rate',
+                          c.thruster_command_rate),
+                         ('actuator_dynamics.joints.command_rate', c.joint_command_rate)):
         if not values or any(not math.isfinite(v) or v <= 0.0 for v in values):
             fail(name, f'must be finite and > 0, one value or one per actuator (got '
                        f'{list(values)})')
+    finite('actuator_dynamics.lead_filter_s', c.lead_filter_s)
+    if not 0.0 <= c.lead_filter_s <= 10.0:
+        fail('actuator_dynamics.lead_filter_s', f'must be in [0, 10] s (got {c.lead_filter_s})')
     _check_sampled(c, fail)
     finite('blend_time', c.blend_time)
     if not 0.0 <= c.blend_time <= 60.0:

@@ -162,6 +162,33 @@ def _frozen(cls: type[_T], values: dict[str, Any]) -> _T:
     return obj
 
 
+def _holding_reason(saturated: tuple[str, ...], lost: tuple[str, ...]) -> str:
+    """Return the reason while holding before a plan, saturation and rank loss named."""
+    parts = [HOLDING_REASON]
+    if lost:
+        parts.append('rank lost: ' + '; '.join(lost))
+    if saturated:
+        parts.append('saturated: ' + ', '.join(saturated))
+    return '; '.join(parts)
+
+
+def _copied(out: StepOutput) -> StepOutput:
+    """Return ``out`` with fresh copies of its arrays (setpoint, status arrays included).
+
+    Built as :func:`_frozen` builds (about 3 us a step: the cache of a resend).
+    """
+    st = dict(out.status.__dict__)
+    for key in ('hbar', 'effort'):
+        if st[key] is not None:
+            st[key] = st[key].copy()
+    st['faults'] = dict(st['faults'])
+    o = dict(out.__dict__)
+    o.update(command=out.command.copy(), demand=out.demand.copy(),
+             wrench=out.wrench.copy(), setpoint=tuple(a.copy() for a in out.setpoint),
+             status=_frozen(AllocatorStatus, st))
+    return _frozen(StepOutput, o)
+
+
 class Allocator:
     """Third-order model-based controller with fault-tolerant, saturation-aware allocation.
 
@@ -251,6 +278,8 @@ class Allocator:
         self._e_applied = np.ones(p)
         self._z = np.zeros(n)
         self._F: FloatArray | None = None
+        self._fdot = np.zeros(p)  # low-passed effort rate (the command's lead)
+        self._prio_steps = 0  # strict-priority steps in a row (mode hysteresis)
         self._fresh = True  # next step starts bumplessly (first, or after zero_command)
         self.last_blend: tuple[float, float] | None = None  # (start, duration) or None
         # The constant arguments of kernels.control_step, built once (float64, contiguous:
@@ -269,8 +298,14 @@ class Allocator:
                 np.ascontiguousarray(self._level, dtype=np.int64), int(nt), PRIORITY_ROUNDS)
         self._alloc_args = (f64(self._c), f64(self._scale), float(config.rank_tolerance),
                             prio)
+        rate = np.concatenate([
+            self._actuator_values('actuator_dynamics.thrusters.command_rate',
+                                  config.thruster_command_rate, nt),
+            self._actuator_values('actuator_dynamics.joints.command_rate',
+                                  config.joint_command_rate, nj)])
         self._act_model = (np.ascontiguousarray(self._kind, dtype=np.int64), f64(self._p1),
-                           f64(self._p2), f64(self._lead), int(self._substeps))
+                           f64(self._p2), f64(self._lead), int(self._substeps),
+                           f64(rate * self._T), float(config.lead_filter_s))
         self._T = float(self._T)
         # The reference argument of control_step when it is not a PlanSampler's (no
         # segments: the setpoint given is tracked), and the setpoint given when it is.
@@ -297,7 +332,16 @@ class Allocator:
                                  np.zeros(p), np.zeros(p), (0.01, 10), np.ones(p),
                                  self._fault_args(), True, self._law, self._lim,
                                  self._alloc_args, self._act_model, self._angles, self._T,
-                                 DERIVATIVE_STEP, self._E_ro, self._mdl)
+                                 DERIVATIVE_STEP, self._E_ro, self._mdl, np.zeros(p), 0)
+
+    @staticmethod
+    def _actuator_values(name: str, values: tuple[float, ...], size: int) -> FloatArray:
+        """One value for all or one per actuator of the group (``name`` in the error)."""
+        if len(values) == 1:
+            return np.full(size, values[0])
+        if len(values) != size:
+            raise AllocatorConfigError(f'{name}: one value or {size} (got {len(values)})')
+        return np.array(values, dtype=np.float64)
 
     @staticmethod
     def _actuator_models(config: AllocatorConfig, nt: int, nj: int
@@ -594,15 +638,19 @@ class Allocator:
             return self._waiting(t)
         out = self._control(t, qa, wa)
         self._after_stale = False
-        self._last = out
+        self._last = _copied(out)  # a caller that writes into out changes no resend
         self._last_eff = self._fault_key()
         self._last_time = t
         return out
 
     def _resend(self, last: StepOutput) -> StepOutput:
-        """Return the cached output of a re-sent stamp (actuators failed since: 0)."""
+        """Return the cached output of a re-sent stamp (actuators failed since: 0).
+
+        Always a copy of the arrays: a caller that writes into an output never changes
+        what a later resend returns (issue 24 item 5).
+        """
         if self._fault_key() == self._last_eff:
-            return last
+            return _copied(last)
         failed = self._fault_terms()[2]
         cmd, dem = last.command.copy(), last.demand.copy()
         cmd[failed] = 0.0
@@ -613,7 +661,7 @@ class Allocator:
         out = replace(last, command=cmd, demand=dem, wrench=self._E[:6] @ (e * cmd))
         self._last = out
         self._last_eff = self._fault_key()
-        return out
+        return _copied(out)
 
     def _fault_key(self) -> bytes:
         return self._eff.tobytes()
@@ -660,7 +708,11 @@ class Allocator:
         if math.isfinite(t):
             self._advance_actuators(t)
         if self.config.safe_output == 'zero_rate' and self._u is not None:
-            cmd = np.minimum(np.maximum(self._u, lo), hi)
+            # Hold the effort the law had reached (the command that keeps an actuator's
+            # output there: its steady state is the command), not the last command,
+            # which carries the lead (up to max_lead from it; issue 24 item 5).
+            held = self._F if self._F is not None and not self._fresh else self._u
+            cmd = np.minimum(np.maximum(held, lo), hi)
         else:
             cmd = np.zeros(self.p)
             self._fresh = True  # resume bumplessly (law state re-initialized)
@@ -784,13 +836,15 @@ class Allocator:
         if self._fresh or self._F is None:
             self._F = np.zeros(self.p)
             self._z = np.zeros(self.n)
+            self._fdot = np.zeros(self.p)
+            self._prio_steps = 0
         advance = self._advance_args(t)
         buf, mode_i, cond, finite, n_sat = \
             kernels.control_step(q, w, setpoint, plan, tau, self._F, self._z, self._xa,
                                  self._u, advance, self._e_applied, fault, self._fresh,
                                  self._law, self._lim, self._alloc_args, self._act_model,
                                  self._angles, self._T, DERIVATIVE_STEP, self._E_ro,
-                                 self._mdl)
+                                 self._mdl, self._fdot, self._prio_steps)
         # Views of the one new output array (disjoint; nothing else refers to it).
         at = self._layout
         if advance[0] > 0.0:
@@ -804,6 +858,8 @@ class Allocator:
         self._z = buf[at['integral']]
         self._F = Fn = buf[at['effort']]
         self._u = u = buf[at['command']]
+        self._fdot = buf[at['effort_rate']]
+        self._prio_steps = self._prio_steps + 1 if mode_i == kernels.MODE_PRIORITY else 0
         self._e_applied = fault[4].copy()
         self._fresh = False
         _, _, _, psi, _, faults = tc[1] if tc is not None and tc[0] == key \
@@ -816,7 +872,7 @@ class Allocator:
         status = _frozen(AllocatorStatus, {
             'mode': kernels.MODE_NAMES[mode_i], 'saturated': saturated,
             'faults': dict(faults), 'cond': float(cond), 'lost_directions': lost,
-            'safe_output': False, 'reason': HOLDING_REASON if holding else '',
+            'safe_output': False, 'reason': _holding_reason(saturated, lost) if holding else '',
             'waiting_for_plan': holding, 'hbar': buf[at['hbar']], 'has_command': True,
             'effort': Fn.copy()})
         return _frozen(StepOutput, {'t': t, 'command': u.copy(), 'setpoint': setpoint,

@@ -53,6 +53,15 @@ ACTUATOR_YOERGER = 2  # Omega' = alpha (u / C_t - Omega |Omega|), y = C_t Omega 
 # Allocation modes of :func:`control_step` (``AllocatorStatus.mode``: MODE_NAMES).
 MODE_WEIGHTED, MODE_PRIORITY, MODE_BASELINE = 0, 1, 2
 MODE_NAMES = ('weighted', 'priority', 'baseline')
+# Back from the strict priority to the weighted law only with the demand this fraction
+# of each range inside the limits (hysteresis, issue 24 item 2).
+MODE_MARGIN = 0.05
+# ... and only after this many strict-priority steps in a row (a dwell: at most two mode
+# switches in MODE_DWELL + 1 steps; the strict priority of a feasible target is exact).
+MODE_DWELL = 50
+# Largest time constant (s) of the linear lead a Yoerger command carries (its own time
+# constant 1/(2 alpha |Omega|) is unbounded at zero thrust; docs/allocator.md).
+LEAD_TIME_CONSTANT_MAX = 0.5
 
 
 @_jit
@@ -1037,14 +1046,61 @@ def priority_allocation(eta_e: FloatArray, b: FloatArray, scale: FloatArray,
             lo_b[nt + a] = max(lo[nt + a], Fj[a] - assist[a])
             hi_b[nt + a] = min(hi[nt + a], Fj[a] + assist[a])
         F, _, _ = lexicographic_lsq(A0, y0, level, 3, reg, F0, lo_b, hi_b, 60)
+    # Attitude first (issue 23 item 3): if the thrusters cannot give roll and pitch with
+    # the joints at their own torques, the joints give up what roll and pitch need
+    # (roll/pitch, then the joints' rows, then x, y, z, yaw; lexicographic over all).
+    res = _attitude_residual(A0, y0, level, F)
+    if res > 1e-10 * (1.0 + _attitude_norm(y0, level)):
+        lev = level.copy()
+        for j in range(n):
+            if j >= 6 and lev[j] < 0:
+                lev[j] = 1
+        Fa, _, _ = lexicographic_lsq(A0, y0, lev, 3, reg, F0, lo, hi, 60)
+        if _attitude_residual(A0, y0, level, Fa) < res:
+            return Fa
     return F
+
+
+@_jit
+def _attitude_residual(A0: FloatArray, y0: FloatArray, level: NDArray[np.int64],
+                       F: FloatArray) -> float:
+    """``||A_0 F - y_0||`` of the first level's rows (roll and pitch), scaled."""
+    s = 0.0
+    for j in range(y0.size):
+        if level[j] == 0:
+            r = _dot(A0[j], F) - y0[j]
+            s += r * r
+    return math.sqrt(s)
+
+
+@_jit
+def _attitude_norm(y0: FloatArray, level: NDArray[np.int64]) -> float:
+    """``||y_0||`` of the first level's rows."""
+    s = 0.0
+    for j in range(y0.size):
+        if level[j] == 0:
+            s += y0[j] * y0[j]
+    return math.sqrt(s)
+
+
+@_jit
+def _inside(x: FloatArray, lo: FloatArray, hi: FloatArray, margin: float) -> bool:
+    """Whether ``x`` lies within ``[lo, hi]`` shrunk by ``margin`` of each range.
+
+    An empty range (a failed actuator) is inside when ``x`` equals it.
+    """
+    for i in range(x.size):
+        m = margin * (hi[i] - lo[i])
+        if not (lo[i] + m <= x[i] <= hi[i] - m):
+            return False
+    return True
 
 
 @_jit
 def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
              F: FloatArray, lo: FloatArray, hi: FloatArray, psi: FloatArray, c: FloatArray,
              scale: FloatArray, tolerance: float, baseline: FloatArray,
-             prio: Any) -> Any:
+             prio: Any, prio_steps: int = 0) -> Any:
     """Return ``(F, want, mode, inside, hbar, cond)``: the efforts for the target ``b``.
 
     Eqs. 15 (``psi``), 19-20 (``hbar``) and 22-23 (``F = F_c + eta+_WF (b - eta_e F_c)``,
@@ -1053,18 +1109,32 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
     the weighted law gives way to :func:`priority_allocation` (``prio``: its
     ``(half_range, regularization, assist, level, nt, rounds)``). ``want`` is the
     unclipped demand, ``inside`` whether it is within ``[lo, hi]``.
+
+    Mode hysteresis (issue 24 item 2): after ``prio_steps`` strict-priority steps in a
+    row the weighted law is taken back only when there were at least ``MODE_DWELL`` of
+    them and its demand is inside the limits by ``MODE_MARGIN`` of each range, so that
+    a priority step that leaves actuators on a limit is not followed by a weighted step
+    that jumps back inward and out again (the limit cycle of the literal square). With
+    a lost direction (a damped eigenvalue: the weighted law drops that direction's
+    target whatever coordinates it involves) the strict priority is used (issue 23
+    item 3: roll and pitch first).
     """
     Fc = np.minimum(np.maximum(F, lo), hi)  # failed: 0
     db = b - _matvec(eta_e, Fc)
-    hbar, winv, cond, _, _ = weighted_terms(eta_e, scale, psi, db, Fc, lo, hi, c, tolerance)
+    hbar, winv, cond, d, _ = weighted_terms(eta_e, scale, psi, db, Fc, lo, hi, c, tolerance)
     if baseline.shape[0] > 0:
         want = baseline @ (M @ np.linalg.solve(B, b))
         mode = MODE_BASELINE
     else:
         want = Fc + _matvec(winv, db)
         mode = MODE_WEIGHTED
-    inside = bool(np.all(want >= lo) and np.all(want <= hi))
-    if inside or mode == MODE_BASELINE:
+    inside = _inside(want, lo, hi, 0.0)
+    n = d.size
+    lost = not (d[0] >= tolerance * d[n - 1] and d[n - 1] > 0.0)
+    keep = inside and not lost
+    if keep and prio_steps > 0:
+        keep = prio_steps >= MODE_DWELL and _inside(want, lo, hi, MODE_MARGIN)
+    if keep or mode == MODE_BASELINE:
         Fn = np.minimum(np.maximum(want, lo), hi)
     else:
         half_range, regularization, assist, level, nt, rounds = prio
@@ -1086,37 +1156,78 @@ def saturated_mask(u: FloatArray, lo: FloatArray, hi: FloatArray,
 
 
 @_jit
+def lead_command(xa: FloatArray, Fn: FloatArray, fdot: FloatArray,
+                 kind: NDArray[np.int64], p1: FloatArray, p2: FloatArray) -> FloatArray:
+    """Return ``u = F + tau(y) fdot``: the effort plus the linear lead of its smooth rate.
+
+    ``tau`` the actuator's own time constant at its present state: first order ``p1``;
+    Yoerger ``1 / (2 alpha |Omega|)`` (``y' = (u - y) / tau`` exactly, ``Omega`` the
+    state), at most ``LEAD_TIME_CONSTANT_MAX``; ideal 0. Linear in ``fdot``: noise in
+    the effort is not amplified by the inverse's vanishing gain near zero thrust
+    (docs/allocator.md "Command quality").
+    """
+    u = Fn.copy()
+    for i in range(Fn.size):
+        if kind[i] == ACTUATOR_FIRST_ORDER:
+            tau = p1[i]
+        elif kind[i] == ACTUATOR_YOERGER:
+            om = abs(xa[i])
+            tau = LEAD_TIME_CONSTANT_MAX
+            if om > 0.0:
+                tau = min(tau, 1.0 / (2.0 * p1[i] * om))
+        else:
+            tau = 0.0
+        u[i] = Fn[i] + tau * fdot[i]
+    return u
+
+
+@_jit
 def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: float,
-                 F: FloatArray, z: FloatArray, xa: FloatArray, u_prev: FloatArray,
-                 advance: Any, e_prev: FloatArray, fault: Any, fresh: bool, law: Any,
-                 lim: Any, alloc: Any, act_model: Any, angles: NDArray[np.bool_], T: float,
-                 h: float, act: FloatArray, mdl: Any) -> Any:
+                   F: FloatArray, z: FloatArray, xa: FloatArray, u_prev: FloatArray,
+                   advance: Any, e_prev: FloatArray, fault: Any, fresh: bool, law: Any,
+                   lim: Any, alloc: Any, act_model: Any, angles: NDArray[np.bool_],
+                   T: float, h: float, act: FloatArray, mdl: Any, fdot: FloatArray,
+                   prio_steps: int) -> Any:
     """One period of the law and the allocation (:func:`control_step` packs its outputs).
 
     The internal actuator model advanced over ``advance = (dt, substeps)`` (s; ``dt <=
     0``: not) with the last command ``u_prev`` held (:func:`actuator_advance`); the
     reference sampled from ``plan`` (:func:`plan_sample` at ``tau`` s after its start;
     an empty ``plan[0]``: ``setpoint`` is the reference); :func:`law_target` (Eqs. 13,
-    17, 23), :func:`allocate` (Eqs. 15, 19-23 or the strict priority), then the commands
-    whose actuator outputs after ``T`` are the efforts (:func:`actuator_inverse`, each
-    within ``lead`` of its target), failed actuators exactly 0. ``fault = (lo, hi,
-    failed, psi, e, baseline)``, ``lim = (z_max, wide, band)``, ``alloc = (c, scale,
-    tolerance, prio)``, ``act_model = (kind, p1, p2, lead, substeps)``.
+    17, 23), :func:`allocate` (Eqs. 15, 19-23 or the strict priority, with the mode
+    hysteresis after ``prio_steps`` strict-priority steps in a row), then the command.
+    ``fault = (lo, hi, failed, psi, e, baseline)``, ``lim = (z_max, wide, band)``,
+    ``alloc = (c, scale, tolerance, prio)``, ``act_model = (kind, p1, p2, lead,
+    substeps, rate_step, filter_s)``.
+
+    The command (issue 24 item 1): with ``filter_s > 0`` the allocated effort plus the
+    linear lead of its low-passed rate ``fdot`` (:func:`lead_command`; ``fdot`` the
+    first-order filter, time constant ``filter_s``, of ``(F_alloc - F) / T``), within
+    ``lead`` of the effort, the limits and ``rate_step`` of the last command (the
+    actuator's command-rate limit); under the strict priority (beyond the limits, where
+    roll and pitch need the effort at once) and with ``filter_s = 0`` the
+    one-period-ahead inverse of the actuator model (:func:`actuator_inverse`, the
+    previous design), within the same bounds. Either way
+    the law's new state ``F`` is what the actuators will produce at ``t + T`` with that
+    command (the internal model's prediction): the law's estimate ``eta diag(e) F +
+    lambda_dot`` uses what the actuators give, and no effort beyond their one-period
+    reach is integrated (anti-windup).
 
     Returns
     -------
     (u, demand, Fn, mode, hbar, cond, z_new, wrench, saturated, eta_e, finite, xa,
-    setpoint): the command, the unclipped demand as a command (``u`` when inside the
-    limits), the efforts, :data:`MODE_NAMES` index, Eq. 20's weights, ``cond``, the
-    integral after this period (anti-windup: unchanged under the strict priority or at a
-    start), the body wrench ``E[:6] diag(e) u``, the indices of :func:`saturated_mask`,
-    ``eta_e``, whether command and demand are finite, the advanced actuator states and
-    the reference tracked.
+    setpoint, fdot): the command, the unclipped demand as a command (``u`` when inside
+    the limits), the predicted efforts, :data:`MODE_NAMES` index, Eq. 20's weights,
+    ``cond``, the integral after this period (anti-windup: integrated only while the
+    allocation's demand is inside the limits, in every mode, and not under the strict
+    priority), the body wrench ``E[:6] diag(e) u``, the indices of
+    :func:`saturated_mask`, ``eta_e``, whether command and demand are finite, the
+    advanced actuator states, the reference tracked and the filtered effort rate.
     """
     lo, hi, failed, psi, e, baseline = fault
     z_max, wide, band = lim
     c, scale, tolerance, prio = alloc
-    kind, p1, p2, lead, substeps = act_model
+    kind, p1, p2, lead, substeps, rate_step, filter_s = act_model
     dt_adv, sub_adv = advance
     if dt_adv > 0.0:
         xa = actuator_advance(xa, u_prev, kind, p1, p2, dt_adv, sub_adv)
@@ -1125,26 +1236,38 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
     b, e_sat, eta, M, B = law_target(q, w, setpoint, F, e_prev, fresh, z, law, angles, T,
                                      h, act, mdl)
     eta_e = eta * e
-    Fn, want, mode, inside, hbar, cond = allocate(eta_e, b, M, B, F, lo, hi, psi, c, scale,
-                                                  tolerance, baseline, prio)
-    Fn[failed] = 0.0
-    u = actuator_inverse(xa, Fn, np.maximum(lo, Fn - lead), np.minimum(hi, Fn + lead), kind,
-                         p1, p2, T, substeps)
+    Fa, want, mode, inside, hbar, cond = allocate(eta_e, b, M, B, F, lo, hi, psi, c, scale,
+                                                  tolerance, baseline, prio, prio_steps)
+    Fa[failed] = 0.0
+    ulo = np.maximum(lo, np.maximum(Fa - lead, u_prev - rate_step))
+    uhi = np.minimum(hi, np.minimum(Fa + lead, u_prev + rate_step))
+    for i in range(ulo.size):  # a command-rate bound never excludes the limits' range
+        if ulo[i] > uhi[i]:
+            ulo[i] = uhi[i] = min(max(u_prev[i], lo[i]), hi[i])
+    g = T / (filter_s + T) if filter_s > 0.0 else 1.0
+    fdot_new = np.zeros(F.size) if fresh else fdot + g * ((Fa - F) / T - fdot)
+    fdot_new[failed] = 0.0
+    if filter_s > 0.0 and mode != MODE_PRIORITY:
+        u = np.minimum(np.maximum(lead_command(xa, Fa, fdot_new, kind, p1, p2), ulo), uhi)
+    else:  # beyond the limits the strict priority's effort is reached at once
+        u = actuator_inverse(xa, Fa, ulo, uhi, kind, p1, p2, T, substeps)
     u[failed] = 0.0
+    Fn = actuator_output(actuator_advance(xa, u, kind, p1, p2, T, substeps), kind, p2)
+    Fn[failed] = 0.0
     if inside:
         demand = u.copy()
     else:
-        dlo, dhi = lo - wide, hi + wide
-        demand = actuator_inverse(xa, want, np.maximum(dlo, want - lead),
-                                  np.minimum(dhi, want + lead), kind, p1, p2, T, substeps)
+        demand = np.minimum(np.maximum(u + (want - Fa), lo - wide), hi + wide)
         demand[failed] = 0.0
     z_new = z.copy()
-    if mode != MODE_PRIORITY and not fresh:
+    if inside and mode != MODE_PRIORITY and not fresh:
         z_new = np.minimum(np.maximum(z + T * e_sat, -z_max), z_max)
     wrench = _matvec(act[:6], e * u)
-    finite = math.isfinite(np.sum(u)) and math.isfinite(np.sum(demand))
+    finite = math.isfinite(np.sum(u)) and math.isfinite(np.sum(demand)) and \
+        math.isfinite(np.sum(Fn))
     return (u, demand, Fn, mode, hbar, cond, z_new, wrench,
-            np.flatnonzero(saturated_mask(u, lo, hi, band)), eta_e, finite, xa, setpoint)
+            np.flatnonzero(saturated_mask(u, lo, hi, band)), eta_e, finite, xa, setpoint,
+            fdot_new)
 
 
 # Fields of control_step's packed output, in order, and their sizes (n coordinates,
@@ -1152,7 +1275,7 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
 STEP_FIELDS = (('command', 'p'), ('demand', 'p'), ('effort', 'p'), ('hbar', 'p'),
                ('actuator_state', 'p'), ('saturated', 'p'), ('integral', 'n'),
                ('q_d', 'n'), ('qd_d', 'n'), ('qdd_d', 'n'), ('qddd_d', 'n'), ('wrench', '6'),
-               ('eta_e', 'np'))
+               ('eta_e', 'np'), ('effort_rate', 'p'))
 
 
 def step_layout(n: int, p: int) -> dict[str, slice]:
@@ -1178,7 +1301,8 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: fl
                  F: FloatArray, z: FloatArray, xa: FloatArray, u_prev: FloatArray,
                  advance: Any, e_prev: FloatArray, fault: Any, fresh: bool, law: Any,
                  lim: Any, alloc: Any, act_model: Any, angles: NDArray[np.bool_], T: float,
-                 h: float, act: FloatArray, mdl: Any) -> Any:
+                 h: float, act: FloatArray, mdl: Any, fdot: FloatArray,
+                 prio_steps: int) -> Any:
     """Run the whole compiled step of ``Allocator``: :func:`control_period`, packed.
 
     Returns ``(out, mode, cond, finite, n_saturated)``: ``out`` one new float64 array
@@ -1188,10 +1312,11 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: fl
     instead of twelve (each boxed array costs about 0.5 us; issue 17).
     """
     (u, demand, Fn, mode, hbar, cond, z_new, wrench, sat, eta_e, finite, xa_new,
-     sp) = control_period(q, w, setpoint, plan, tau, F, z, xa, u_prev, advance, e_prev,
-                          fault, fresh, law, lim, alloc, act_model, angles, T, h, act, mdl)
+     sp, fdot_new) = control_period(q, w, setpoint, plan, tau, F, z, xa, u_prev, advance,
+                                    e_prev, fault, fresh, law, lim, alloc, act_model,
+                                    angles, T, h, act, mdl, fdot, prio_steps)
     n, p = eta_e.shape
-    buf = np.empty(6 * p + 5 * n + 6 + n * p)
+    buf = np.empty(7 * p + 5 * n + 6 + n * p)
     at = _pack(buf, 0, u)
     at = _pack(buf, at, demand)
     at = _pack(buf, at, Fn)
@@ -1206,6 +1331,7 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: fl
     at = _pack(buf, at, wrench)
     for j in range(n):
         at = _pack(buf, at, eta_e[j])
+    at = _pack(buf, at, fdot_new)
     return buf, mode, cond, finite, sat.size
 
 
