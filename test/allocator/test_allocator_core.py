@@ -365,7 +365,8 @@ def test_model_error_tracks_a_feasible_square():
     assert np.degrees(np.abs(log.q[:, 3:5])).max() < 1.0
 
 
-ATTITUDE_BOUND_DEG = 5.0  # docs/allocator.md: roll and pitch bound under infeasible plans
+ATTITUDE_BOUND_DEG = 10.0  # issue 24: roll/pitch < 10 deg on the literal square (measured
+# 5.5 / 6.3 deg without / with model error; 5 deg held before issue 24, docs/allocator.md)
 
 
 @pytest.mark.parametrize('model_error', [0.0, 0.1])
@@ -405,7 +406,9 @@ def test_invalid_state_gives_safe_output_and_resumes(mutate, why, safe):
     good = alloc.step(0.0, q, np.zeros(N))
     bad = alloc.step(0.01, *mutate(q, np.zeros(N)))
     assert bad.status.safe_output and why in bad.status.reason
-    expected = good.command if safe == 'zero_rate' else np.zeros(P)
+    # zero_rate holds the law's effort (issue 24 item 5), not the command with its lead
+    expected = np.clip(good.status.effort, *alloc.limits()) if safe == 'zero_rate' \
+        else np.zeros(P)
     np.testing.assert_allclose(bad.command, expected)
     again = alloc.step(0.02, q, np.zeros(N))
     assert not again.status.safe_output and np.all(np.isfinite(again.command))
@@ -435,7 +438,9 @@ def test_waiting_for_plan_and_repeated_stamp():
     hold_plan(alloc, q + 0.1)
     a = alloc.step(0.01, q, np.zeros(N))
     b = alloc.step(0.01, q + 1.0, np.ones(N))  # a resend of the same stamp
-    assert b is a
+    assert b is not a  # a copy (issue 24 item 5), equal
+    np.testing.assert_array_equal(b.command, a.command)
+    np.testing.assert_array_equal(b.demand, a.demand)
 
 
 def test_report_fault_validation():

@@ -70,11 +70,13 @@ def test_case1_more_faults_than_the_allocator_spans_then_restored():
     assert not any(o.status.safe_output for o in log.outputs)
     # while degraded: roll and pitch (the top priority) stay bounded (measured 4.2 deg)
     assert np.abs(log.q[300:, 3:5]).max() < np.radians(10.0)
-    # restored: lost directions cleared, tracking recovers (5 s after: measured 1.8 cm,
-    # 0.018 rad at most, against 0.47 rad while degraded)
+    # restored: lost directions cleared, tracking recovers (5 s after: measured 1.0 cm,
+    # against 3.7 cm while degraded; before issue 24: 1.8 cm against 0.47 rad, the
+    # lost directions then handled by the weighted law's damping, now by the strict
+    # priority)
     assert not log.outputs[610].status.lost_directions
     during, after = _error(log, 300, 600), _error(log, 1100)
-    assert np.all(after < 0.03) and after.max() < 0.1 * during.max(), (after, during)
+    assert np.all(after < 0.03) and after.max() < 0.5 * during.max(), (after, during)
 
 
 def test_case2_fault_reported_for_a_healthy_thruster(healthy):

@@ -353,24 +353,28 @@ def test_priority_allocation_equals_the_previous_formulation_in_closed_loop(monk
 def _attitude_first(prob, x, ref):
     """Whether the reference (joints held at their own torques) misses roll/pitch.
 
-    Then (issue 23 item 3) the joints give way: ``x``'s roll/pitch residual must be
-    SciPy's optimum of that level over the whole box (BVLS, unregularized, to the
-    regularization's 1e-6) and below the reference's. Returns False when the reference
-    gives roll/pitch exactly (``x`` is then compared with it).
+    Then (issue 23 item 3) the joints give way: ``x``'s roll/pitch accelerations must be
+    those of SciPy's BVLS optimum of the same regularized level over the whole box (all
+    actuators free) and its residual below the reference's. Returns False when the
+    reference gives roll/pitch exactly (``x`` is then compared with it).
     """
-    eta_e, b, scale, _, _, _, _, lo, hi, _, level, _, _ = prob
+    eta_e, b, scale, half_range, regularization, hbar, F0, lo, hi, _, level, _, _ = prob
     A, y = eta_e * scale[:, None], b * scale
     rp = np.flatnonzero(level == 0)
     r_ref = np.linalg.norm(A[rp] @ ref - y[rp])
     if r_ref <= 1e-9 * (1.0 + np.linalg.norm(y[rp])):
         return False
-    free = hi > lo
-    opt = lsq_linear(A[np.ix_(rp, np.flatnonzero(free))], y[rp],
-                     bounds=(lo[free], hi[free]), method='bvls', tol=1e-14)
-    r_opt = np.linalg.norm(A[np.ix_(rp, np.flatnonzero(free))] @ opt.x - y[rp])
+    reg = regularization * np.sum((A * A).sum(axis=0) * half_range ** 2) / A.shape[1] \
+        * hbar / half_range ** 2
+    t = np.flatnonzero(hi > lo)
+    sq = np.sqrt(reg[t])
+    M = np.vstack([A[np.ix_(rp, t)], np.diag(sq)])
+    rhs = np.concatenate([y[rp], sq * F0[t]])
+    opt = lsq_linear(M, rhs, bounds=(lo[t], hi[t]), method='bvls', tol=1e-14)
     r_x = np.linalg.norm(A[rp] @ x - y[rp])
-    assert r_x <= r_ref + 1e-12
-    assert r_x <= r_opt + 1e-6 * (1.0 + np.linalg.norm(y[rp]))
+    assert r_x <= r_ref + 1e-9 * (1.0 + np.linalg.norm(y[rp]))  # the kernel chose it
+    np.testing.assert_allclose(A[rp] @ x, A[np.ix_(rp, t)] @ opt.x, rtol=0.0,
+                               atol=1e-5 * (1.0 + np.abs(y[rp]).max()))  # cond ~1e12
     return True
 
 

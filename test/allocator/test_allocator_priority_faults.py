@@ -163,7 +163,9 @@ def test_stale_state_gives_the_safe_output_and_tracking_resumes(safe):
     assert stale.status.safe_output and 'watchdog' in stale.status.reason
     assert stale.command[3] == 0.0
     if safe == 'zero_rate':
-        np.testing.assert_array_equal(stale.command, last.command)
+        # the law's effort (issue 24 item 5), not the command with its lead
+        np.testing.assert_array_equal(stale.command, np.clip(last.status.effort,
+                                                             *alloc.limits()))
     else:
         assert np.all(stale.command == 0.0)
     back = alloc.step(0.0, Q0, np.zeros(N))  # a restarted simulator counts from 0

@@ -123,3 +123,12 @@ def test_smallest_stable_rates_of_the_defaults():
     ideal = AllocatorConfig(joint_model='ideal')
     _, speeds_at = coordinate_speeds(ideal, 6)
     assert sampled.smallest_stable_rate(*JOINT, speeds_at) == pytest.approx(15.2, abs=0.05)
+
+
+def test_no_integral_action_is_checked_without_the_integral_state():
+    """``k0 = 0``: the cubic alone (the integral's eigenvalue 1 feeds nothing back)."""
+    AllocatorConfig(k0=(0.0,) * 9, control_rate_hz=200.0)
+    rho = sampled.spectral_radius(24.0, 192.0, 512.0, 0.0, 0.01, (0.5,))
+    cubic = sampled.error_matrix(24.0, 192.0, 512.0, 0.0, 0.01, 0.5)[:3, :3]
+    assert rho == pytest.approx(np.max(np.abs(np.linalg.eigvals(cubic))))
+    assert rho < 1.0

@@ -112,9 +112,18 @@ def error_matrix(k1: float, k2: float, k3: float, k0: float, period: float,
 
 def spectral_radius(k1: float, k2: float, k3: float, k0: float, period: float,
                     speeds: Sequence[float], compensated: bool = True) -> float:
-    """Return the largest spectral radius over the response speeds ``speeds`` (``a``)."""
-    return max(float(np.max(np.abs(np.linalg.eigvals(
-        error_matrix(k1, k2, k3, k0, period, a, compensated))))) for a in speeds)
+    """Return the largest spectral radius over the response speeds ``speeds`` (``a``).
+
+    With ``k0 = 0`` (no integral action) the integral state is left out (it would be an
+    eigenvalue 1 that feeds nothing back).
+    """
+    def radius(a: float) -> float:
+        A = error_matrix(k1, k2, k3, k0, period, a, compensated)
+        if k0 == 0.0:
+            A = A[:-1, :-1]  # z is the last state
+        return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+    return max(radius(a) for a in speeds)
 
 
 def response_speeds(model: str, period: float, time_constants: Sequence[float],
