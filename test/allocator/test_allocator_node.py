@@ -109,11 +109,12 @@ def test_node_commands_in_lockstep_fault_flips_and_bad_state_held(processes, pro
     faulted = wait_cmd(k * T, 'command after fault')
     assert faulted[0] == 0.0 and cmds[-1][0] != 0.0
 
-    # Invalid state: NaN joint rates -> safe output (zero_rate: the last thrust held).
+    # Invalid state: NaN joint rates -> safe output (zero_rate: the law's last effort
+    # held, not the last command with its lead: issue 24 item 5; thruster_1 still 0).
     k += 1
     publish_state(k * T, vel=np.full(n - 6, np.nan))
     held = wait_cmd(k * T, 'safe output command')
-    np.testing.assert_array_equal(held, faulted)
+    assert held[0] == 0.0 and np.all(np.isfinite(held)) and not np.array_equal(held, faulted)
     ut.wait_for(lambda: any('safe output' in s.message and 'NaN' in s.message
                             for m in diag for s in m.status), what='safe output status')
     # Wrongly named joints -> safe output as well.

@@ -126,6 +126,10 @@ class Rig:
                                SetParameters.Request(parameters=[p])).results[0]
 
 
+# |effort - command| <= max_lead (0.5) of the half range (config/allocator.yaml)
+LEAD_CAP = 0.25 * (np.array(MODEL.actuator_max) - np.array(MODEL.actuator_min))
+
+
 def _safe(command):
     return bool(np.all(np.isfinite(command)) and np.all(command >= MODEL.actuator_min)
                 and np.all(command <= MODEL.actuator_max))
@@ -193,7 +197,9 @@ def test_bad_messages_on_every_topic_never_reach_an_actuator(processes, probe):
         rig.state(k * T, **bad)
         held = rig.answered(k * T, f'safe output for {what}')
         assert _safe(held), what
-        np.testing.assert_array_equal(held, good, err_msg=what)
+        # zero_rate holds the law's effort (issue 24 item 5): within the lead cap of the
+        # last command (max_lead 0.5 of the half range), not the command itself
+        assert np.all(np.abs(held - good) <= LEAD_CAP + 1e-9), what
         k += 1
         rig.state(k * T)  # the loop goes on
         good = rig.answered(k * T, f'tracking after {what}')
@@ -218,7 +224,8 @@ def test_bad_messages_on_every_topic_never_reach_an_actuator(processes, probe):
             if abs(t - k * T) > 1e-9:  # the answer to the bad stamp: refused, held command
                 # (the held thrust of the last step, which may be the half-new state's:
                 # within 1 mN of the last answer)
-                np.testing.assert_allclose(cmd, good, rtol=0.0, atol=1e-3)
+                # since issue 24 the held effort, within the lead cap of the command
+                assert np.all(np.abs(cmd - good) <= LEAD_CAP + 1e-9)
         good = after
     text = ' '.join(rig.messages())
     assert 'in the future' in text and 'old (max_state_age' in text, text
@@ -324,7 +331,7 @@ def test_clock_jumping_backwards_is_bounded(processes, probe):
     rig.clock_pub.publish(Clock(clock=convert.time_to_msg(k * T - 50.0)))
     rig.state(k * T, clock=False)
     held = rig.answered(k * T, 'the state ahead of the clock that jumped back')
-    np.testing.assert_allclose(held, good, rtol=0.0, atol=1e-3)
+    assert np.all(np.abs(held - good) <= LEAD_CAP + 1e-9)  # the effort held (issue 24)
     assert 'in the future' in ' '.join(rig.messages())
     for _ in range(3):
         k += 1
