@@ -12,6 +12,8 @@ allocator_node:
     # 100 Hz: >= 30x the highest closed-loop pole (8 rad/s = 1.3 Hz) and the plan's
     # highest harmonic (r = 30 at L = 5 s: 3 Hz); ZOH delay T/2 = 5 ms costs 2.3 deg of
     # phase at 1.3 Hz. The simulator publishes state at the same rate.
+    # Checked at load as a sampled loop with the gains and the actuator lag (docs/
+    # allocator.md "Sampled-data stability"): the default gains need >= 13.7 Hz.
     control_rate_hz: 100.0
     allocation: weighted      # weighted | baseline (plain pinv of the generalized force + clip)
     # Triple pole at -omega per coordinate: K1 = 3 w, K2 = 3 w^2, K3 = w^3 (Hurwitz).
@@ -64,6 +66,11 @@ allocator_node:
     actuator_dynamics:
       compensate: true
       max_lead: 0.5           # |command - aimed effort| <= half the half range (200 N at 400 N)
+      # The command is the effort plus the linear lead tau(y) fdot of its low-passed rate
+      # (tau the actuator's own time constant, Yoerger at most 0.5 s): noise in the
+      # effort is not amplified near zero thrust (issue 24; 0: the one-period inverse,
+      # which chattered +-100 N on the vertical thrusters). docs/allocator.md.
+      lead_filter_s: 0.15     # s
       thrusters:
         model: yoerger        # yoerger | first_order | ideal
         yoerger:              # Yoerger, Cooke & Slotine 1990 (IEEE J. Oceanic Eng. 15(3))
@@ -71,9 +78,16 @@ allocator_node:
           thrust_coefficient: [0.0162]   # N s^2/rad^2
         first_order:
           time_constant_s: [0.1]         # s
+        # Command-rate limit (N/s, one or per thruster). Source: none; no datasheet in
+        # this repository and the Yoerger model has no command-rate limit. Off by
+        # default (1e6): a binding limit (4000-40000 N/s tried) cost roll/pitch on the
+        # saturated square (20-44 deg) because the strict priority allocates in the
+        # limits' box, not in the rate-limited reach (docs/allocator.md, left open).
+        command_rate: [1000000.0]
       joints:
         model: first_order    # first_order | ideal
         time_constant_s: [0.02]          # s, one or per joint
+        command_rate: [1000000.0]        # N m/s, one or per joint (off, as the thrusters')
     reported_efficiency: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
     model_error:
       scale: 0.0              # the paper's 10 %: 0.1 (controller model = perturbed(0.1, seed))
