@@ -404,6 +404,12 @@ class AllocatorNode(Node):
         elif st.waiting_for_plan:
             level, message = diagnostics.OK, ('waiting for plan' if not st.has_command else
                                               'waiting for plan (holding the measured state)')
+            # the hold can saturate or lose rank too: not hidden while waiting (issue 24)
+            if st.lost_directions:
+                level, message = diagnostics.WARN, (
+                    f'{message}; rank lost: ' + '; '.join(st.lost_directions))
+            elif st.saturated:
+                level, message = diagnostics.WARN, f'{message}; saturated'
         elif st.safe_output:
             level, message = diagnostics.ERROR, f'safe output: {st.reason}'
         elif st.lost_directions:
