@@ -318,8 +318,9 @@ def test_campaign_on_a_local_dask_cluster_resumes_and_reports_crashes(tmp_path: 
     pids = {r['cell_pid'] for r in res.results}
     assert None not in pids and len(pids) <= 2
     _assert_gone(pids)
-    # the plans: the period search of the base and one plan per case (2), on disk
-    assert len(list((out / campaign.PLANS_DIR).glob('*/*.pickle'))) >= 3
+    # the plans, on disk: the period search of the base and the cells' plan; the faults
+    # are unforeseen (fault_foresight: none), so both cases plan the same (one plan)
+    assert len(list((out / campaign.PLANS_DIR).glob('*/*.pickle'))) >= 2
 
     again = campaign.run_campaign(spec, out, jobs=1)
     assert again.ran == 0 and again.skipped == 2  # finished cells are not rerun
