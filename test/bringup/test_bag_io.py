@@ -38,6 +38,8 @@ def write_contract_bag(path: Path, n: int = 50) -> dict[str, int]:
             times, np.zeros((5, 3)), np.repeat(np.eye(3)[None], 5, 0), st0))
         bag.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, convert.path_to_msg(
             times, np.zeros((5, 3)), np.repeat(np.eye(3)[None], 5, 0), st0))
+        bag.write(names.ACTUATORS_AVAILABILITY_TOPIC, convert.availability_to_msg(
+            ACT, np.r_[0.0, np.ones(10)], st0))
         for k in range(n):
             st = convert.time_to_msg(k * 0.01)
             bag.write(names.CLOCK_TOPIC, convert.clock_to_msg(k * 0.01))
