@@ -128,6 +128,8 @@ _SIM_ACTUATOR_KEYS = ('thrusters.model', 'thrusters.yoerger.alpha',
 #: then (docs/planner.md, "Fault response": the lockstep rule)
 AWAIT_PLAN_S = 5.0
 AWAIT_LOCKSTEP_TIMEOUT_S = 8.0
+#: lockstep: the allocator's state watchdog (s, steady clock), beyond any pause of a run
+LOCKSTEP_STATE_TIMEOUT_S = 60.0
 
 
 def allocator_parameters(scenario: Scenario, response: str = 'none') -> dict[str, Any]:
@@ -148,6 +150,13 @@ def allocator_parameters(scenario: Scenario, response: str = 'none') -> dict[str
     }
     if response == 'replan' and scenario.timing == 'lockstep':
         p['fault_response.await_plan_s'] = AWAIT_PLAN_S
+    if scenario.timing == 'lockstep':
+        # In lockstep the plant does not move without the allocator's answer: the
+        # simulator's lockstep watchdog and the harness's supervision judge liveness, and
+        # the allocator's steady-clock watchdog would only answer the pauses (events, the
+        # final drain) with a safe output at a stamp already answered (issue 24's
+        # zero_rate holds the effort, not the last command: two contents for one stamp).
+        p['state_timeout'] = LOCKSTEP_STATE_TIMEOUT_S
     sim = _flatten(scenario.overrides.get('sim', {}) or {})
     for key in _SIM_ACTUATOR_KEYS:
         if key in sim:
