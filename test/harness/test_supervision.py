@@ -219,7 +219,11 @@ def _wait_for_loop(proc: subprocess.Popen) -> list[str]:
 def test_sigstop_of_one_node_fails_the_run_naming_it(tmp_path: Path, node: str):
     out = tmp_path / 'out'
     run_dir = out / 'smoke' / 'udmp_partial'
-    proc = _start(_scenario(tmp_path), out)
+    # A stopped planner does not stall the loop (it idles after its plan): the run must
+    # outlast the bound however fast the loop is (about 60 s of sim time, >= 8 s wall
+    # at the fastest lockstep seen, 7x); the others stall it, 10 s of sim time suffice.
+    periods = '1.5' if node == names.PLANNER_NODE else '0.25'
+    proc = _start(_scenario(tmp_path, periods=periods), out)
     try:
         head = _wait_for_loop(proc)
         pid = _pids(str(run_dir / 'params' / f'{node}.yaml'))
