@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import linprog
+import uvms_testing as ut
 
 from uvms_planner import replan
 from uvms_planner.feasibility import generalized_forces
@@ -92,18 +92,8 @@ def test_continuation_is_the_same_path_slower(plan, paper_model):
 
 
 def _lp_peak(E, e, lo, hi, tau):
-    """min t: E diag(e) F = tau, -t |lo| <= F <= t hi, failed F = 0 (HiGHS)."""
-    ee = E * e
-    dof, p = ee.shape
-    a_eq = np.hstack([ee, np.zeros((dof, 1))])
-    a_ub = np.vstack([np.hstack([np.eye(p), -hi[:, None]]),
-                      np.hstack([-np.eye(p), -np.abs(lo)[:, None]])])
-    c = np.zeros(p + 1)
-    c[-1] = 1.0
-    bounds = [(None, None) if e[i] > 0 else (0.0, 0.0) for i in range(p)] + [(0.0, None)]
-    r = linprog(c, A_ub=a_ub, b_ub=np.zeros(2 * p), A_eq=a_eq, b_eq=tau, bounds=bounds,
-                method="highs")
-    return r.x[-1] if r.status == 0 else math.inf
+    """The LP bound of one sample (HiGHS, ``uvms_testing.highs_minmax``)."""
+    return float(ut.highs_minmax(E, e, lo, hi, tau[None])[0])
 
 
 def test_retimed_rest_is_within_the_limits_by_the_lp_bound(plan, paper_model):

@@ -285,3 +285,29 @@ def isolated_domain() -> Iterator[Any]:
         yield lease
     finally:
         lease.release()
+
+
+def highs_minmax(E, e, lo, hi, tau):
+    """Test oracle: per sample ``min t`` s.t. ``E diag(e) F = tau``, ``-t|lo| <= F <= t hi``.
+
+    Failed actuators (``e = 0``) fixed at 0; scipy's HiGHS, one LP per row of ``tau``
+    (inf where infeasible). Shared by the planner's bound and re-plan tests.
+    """
+    import numpy as np
+    from scipy.optimize import linprog
+
+    ee = E * e
+    dof, p = ee.shape
+    a_eq = np.hstack([ee, np.zeros((dof, 1))])
+    a_ub = np.vstack([np.hstack([np.eye(p), -hi[:, None]]),
+                      np.hstack([-np.eye(p), -np.abs(lo)[:, None]])])
+    c = np.zeros(p + 1)
+    c[-1] = 1.0
+    bounds = [(None, None) if e[i] > 0 else (0.0, 0.0) for i in range(p)] + [(0.0, None)]
+    out = np.full(tau.shape[0], np.inf)
+    for k in range(tau.shape[0]):
+        r = linprog(c, A_ub=a_ub, b_ub=np.zeros(2 * p), A_eq=a_eq, b_eq=tau[k],
+                    bounds=bounds, method='highs')
+        if r.status == 0:
+            out[k] = r.x[-1]
+    return out
