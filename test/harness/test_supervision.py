@@ -203,11 +203,11 @@ def _start(scenario: Path, out: Path, *extra: str) -> subprocess.Popen:
                             text=True, start_new_session=True)
 
 
-def _wait_for_loop(proc: subprocess.Popen) -> list[str]:
+def _wait_for_loop(proc: subprocess.Popen, marker: str = 'running to t =') -> list[str]:
     lines = []
     for line in proc.stdout:
         lines.append(line)
-        if 'running to t =' in line:
+        if marker in line:
             return lines
     raise AssertionError('the run never started its loop:\n' + ''.join(lines)
                          + proc.stderr.read())
@@ -257,8 +257,8 @@ def test_sigstop_of_one_node_fails_the_run_naming_it(tmp_path: Path, node: str):
 @pytest.mark.slow
 @pytest.mark.timeout(400)
 def test_realtime_missed_deadlines_show_in_the_verdict_and_can_fail_the_run(tmp_path: Path):
-    """The allocator is stopped for 0.3 s of a real-time run: the periods in that time run
-    on a stale command; the run completes (0.3 s is far below the supervision bound), its
+    """The allocator is stopped for 0.6 s of a real-time run: the periods in that time run
+    on a stale command; the run completes (0.6 s is far below the supervision bound), its
     verdict and run.json count them, and --fail-on-missed-deadlines turns them into exit 1.
     """
     out = tmp_path / 'out'
@@ -266,10 +266,12 @@ def test_realtime_missed_deadlines_show_in_the_verdict_and_can_fail_the_run(tmp_
     proc = _start(_scenario(tmp_path, timing='realtime', periods='0.1'), out,
                   '--fail-on-missed-deadlines')
     try:
-        head = _wait_for_loop(proc)
+        head = _wait_for_loop(proc, 'real-time loop running from t = 0')
         pid = _pids(str(run_dir / 'params' / f'{names.ALLOCATOR_NODE}.yaml'))
+        assert len(pid) == 1, pid
+        time.sleep(0.5)  # the stimulus mid-run (sim time runs from the line above) ...
         os.kill(pid[0], signal.SIGSTOP)
-        time.sleep(0.3)  # the stimulus (a stalled allocator), not a wait for a condition
+        time.sleep(0.6)  # ... a stalled allocator: 60 periods at 100 Hz, below its 1 s timeout
         os.kill(pid[0], signal.SIGCONT)
         stdout, stderr = proc.communicate(timeout=120)
     finally:

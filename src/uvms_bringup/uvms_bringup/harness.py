@@ -722,6 +722,7 @@ def run_graph(
                 wait(lambda: _at(paused_at(h.status(names.SIM_NODE)), 0.0),
                      f'{names.SIM_NODE} to hold t = 0 (realtime.start_paused)')
                 h.trigger(names.SIM_RESUME_SERVICE, check)
+            log('real-time loop running from t = 0')
             while h.clock() < end:
                 check()
                 now = h.clock()
