@@ -9,7 +9,7 @@ Rule (checked by an AST scan of every ``.py`` under ``src/<pkg>/<pkg>/``):
   cores) must not import ``rclpy``, ``rcl_interfaces``, ``rosidl_*``, ``rosbags``, any
   interface package (``*_msgs``, ``*_srvs``, ``*_interfaces``, ``*_actions``), a node
   module, ``uvms_bringup``, or a ROS-side ``uvms_msgs_py`` module. They may import the
-  pure ``uvms_msgs_py.names`` and ``uvms_msgs_py.frames`` (scanned to stay ROS-free),
+  pure ``uvms_msgs_py.names``, ``.frames`` and ``.parameter_spec`` (scanned to stay ROS-free),
   and ``ament_index_python`` (a file-system lookup, no middleware).
 """
 
@@ -20,7 +20,7 @@ import pytest
 import uvms_testing as ut
 
 SRC = ut.REPO / 'src'
-PURE_MSGS_MODULES = {'uvms_msgs_py.names', 'uvms_msgs_py.frames'}
+PURE_MSGS_MODULES = {'uvms_msgs_py.names', 'uvms_msgs_py.frames', 'uvms_msgs_py.parameter_spec'}
 
 
 def is_node_module(path: Path) -> bool:

@@ -19,7 +19,8 @@ from numpy.typing import NDArray
 import yaml
 
 from uvms_msgs_py.names import flatten_parameters
-from uvms_sim.parameters import DEFAULT_ARM_Q, ParameterSpec, SPECS
+from uvms_msgs_py.parameter_spec import SpecReader
+from uvms_sim.parameters import DEFAULT_ARM_Q, SPECS
 
 FloatArray = NDArray[np.float64]
 
@@ -170,92 +171,11 @@ _flatten = flatten_parameters
 _IGNORED = {'use_sim_time', 'start_type_description_service', 'qos_overrides'}
 
 
-class _Reader:
+class _Reader(SpecReader):
     """Reads the flat parameters; defaults, types and ranges from ``uvms_sim.parameters``."""
 
     def __init__(self, flat: dict[str, Any]) -> None:
-        self.flat = flat
-        self.used: set[str] = set()
-
-    def fail(self, key: str, why: str) -> SimConfigError:
-        return SimConfigError(f'{NODE_KEY}.{key}: {why}')
-
-    def spec(self, key: str) -> ParameterSpec:
-        return SPECS[key]
-
-    def get(self, key: str, default: Any = None) -> Any:
-        self.used.add(key)
-        if key in self.flat:
-            return self.flat[key]
-        return self.spec(key).default if default is None else default
-
-    def _bounds(self, key: str, hi: float | None) -> tuple[float | None, float | None, bool]:
-        rng = self.spec(key).range
-        if rng is None:
-            return None, hi, False
-        return rng.lo, rng.hi if hi is None else min(hi, rng.hi), rng.lo_open
-
-    def _check(self, key: str, val: float, hi: float | None, entries: bool = False) -> None:
-        lo, top, lo_open = self._bounds(key, hi)
-        what = 'entries must be' if entries else 'must be'
-        if lo is not None and (val < lo or (lo_open and val == lo)):
-            raise self.fail(key, f'{what} {">" if lo_open else ">="} {lo} (got {val})')
-        if top is not None and val > top:
-            raise self.fail(key, f'{what} <= {top} (got {val})')
-
-    def number(self, key: str, hi: float | None = None) -> float:
-        """Return a finite double in the declared range (``hi``: a tighter cross-field bound)."""
-        raw = self.get(key)
-        if isinstance(raw, bool) or not isinstance(raw, int | float):
-            raise self.fail(key, f'must be a number (got {raw!r})')
-        val = float(raw)
-        if not math.isfinite(val):
-            raise self.fail(key, f'must be finite (got {val})')
-        self._check(key, val, hi)
-        return val
-
-    def integer(self, key: str) -> int:
-        raw = self.get(key)
-        rng = self.spec(key).range
-        lo, hi = (int(rng.lo), int(rng.hi)) if rng is not None else (0, None)
-        if isinstance(raw, bool) or not isinstance(raw, int) or raw < lo \
-                or (hi is not None and raw > hi):
-            raise self.fail(key, f'must be an integer in [{lo}, {hi}] (got {raw!r})')
-        return int(raw)
-
-    def flag(self, key: str) -> bool:
-        raw = self.get(key)
-        if not isinstance(raw, bool):
-            raise self.fail(key, f'must be true or false (got {raw!r})')
-        return raw
-
-    def choice(self, key: str) -> str:
-        raw = self.get(key)
-        options = self.spec(key).choices
-        if raw not in options:
-            raise self.fail(key, f'must be one of {", ".join(options)} (got {raw!r})')
-        return str(raw)
-
-    def array(self, key: str, size: int | None, default: Sequence[float] | None = None,
-              broadcast: bool = False) -> tuple[float, ...]:
-        """Return finite doubles in the declared range; ``size`` entries (one broadcasts)."""
-        raw = self.get(key, default)
-        if broadcast and isinstance(raw, int | float) and not isinstance(raw, bool):
-            raw = [raw] * (size or 1)
-        if isinstance(raw, str | bytes) or not isinstance(raw, Sequence):
-            raise self.fail(key, f'must be an array of numbers (got {raw!r})')
-        vals = []
-        for v in raw:
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise self.fail(key, f'entries must be finite numbers (got {list(raw)!r})')
-            vals.append(float(v))
-        if broadcast and size is not None and len(vals) == 1:
-            vals = vals * size
-        if size is not None and len(vals) != size:
-            raise self.fail(key, f'needs {size} entries (got {len(vals)})')
-        for v in vals:
-            self._check(key, v, None, entries=True)
-        return tuple(vals)
+        super().__init__(flat, SPECS, NODE_KEY, SimConfigError)
 
     # ------------------------------------------------------------------ groups
     def actuators(self) -> tuple[str, ...]:

@@ -1,7 +1,8 @@
 """The one declaration of every ``sim_node`` parameter (no ROS imports).
 
-Each :class:`ParameterSpec` holds a parameter's name, default, type, unit, range (or
-choices), description and whether it is read-only. From this table alone come
+Each :class:`~uvms_msgs_py.parameter_spec.ParameterSpec` holds a parameter's name, default,
+type, unit, range (or choices), description and whether it is read-only. From this table
+alone come
 
 - the node's ``declare_parameter`` calls (``sim_node.SimNode``: default, type, range,
   description, read-only),
@@ -16,9 +17,21 @@ choices), description and whether it is read-only. From this table alone come
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import Any
 
-from uvms_msgs_py import names
+from uvms_msgs_py import names, parameter_spec
+from uvms_msgs_py.parameter_spec import (  # noqa: F401
+    BOOL,
+    DOUBLE,
+    DOUBLE_ARRAY,
+    DOUBLE_OR_ARRAY,
+    DOUBLE_OR_OFF,
+    INTEGER,
+    ParameterSpec,
+    Range,
+    STRING,
+    STRING_ARRAY,
+)
 
 # Choices of the string parameters (the config and the docs read them here).
 THRUSTER_MODELS = ('yoerger', 'first_order', 'ideal')
@@ -36,55 +49,6 @@ PAPER_ANGULAR_MEAN = math.radians(0.01)  # rad
 PAPER_ANGULAR_SD = math.radians(0.05)  # rad
 DEFAULT_ARM_Q = (1.0, -1.6, -0.4)  # rad, clear of singularities on the square (NOTES.md)
 SEED_MAX = 2**31 - 1  # ROS integer range of a seed
-
-# The parameter types (the ROS type; ``|`` marks a dynamically typed parameter).
-STRING, DOUBLE, INTEGER, BOOL = 'string', 'double', 'integer', 'bool'
-DOUBLE_ARRAY, STRING_ARRAY = 'double[]', 'string[]'
-DOUBLE_OR_ARRAY = 'double | double[]'  # one value for all, or one per actuator
-DOUBLE_OR_OFF = "double | 'off'"
-
-
-class Range(NamedTuple):
-    """Closed numeric range ``[lo, hi]``; ``lo_open``: ``lo`` itself is refused."""
-
-    lo: float
-    hi: float
-    lo_open: bool = False
-
-    def text(self) -> str:
-        """Return the range as the docs write it (``(0, 1e+06]``)."""
-        def num(v: float) -> str:
-            return str(v) if isinstance(v, int) else f'{v:g}'
-        return f'{"(" if self.lo_open else "["}{num(self.lo)}, {num(self.hi)}]'
-
-
-class ParameterSpec(NamedTuple):
-    """One ``sim_node`` parameter.
-
-    A tuple (``spec[0]`` is the name, ``spec[1]`` the default), as the earlier
-    ``PARAMETERS`` table was.
-    """
-
-    name: str
-    default: Any
-    type: str
-    unit: str
-    range: Range | None
-    description: str
-    read_only: bool = True
-    choices: tuple[str, ...] = ()
-
-    @property
-    def dynamic(self) -> bool:
-        """Whether ROS must allow more than one type (``double | double[]``)."""
-        return '|' in self.type
-
-    def ros_description(self) -> str:
-        """Return the descriptor's text: the description, the unit and the choices."""
-        unit = f' ({self.unit})' if self.unit and self.unit != '-' else ''
-        choices = f': {" | ".join(self.choices)}' if self.choices else ''
-        return self.description + unit + choices
-
 
 _PAPER_ACTUATORS = list(names.actuator_names(names.PAPER_NUM_JOINTS))
 _POSITIVE = Range(0.0, 1e6, lo_open=True)
@@ -199,44 +163,12 @@ SPECS: dict[str, ParameterSpec] = {p.name: p for p in PARAMETERS}
 
 def defaults() -> dict[str, Any]:
     """Return ``{name: default}`` of every parameter (lists copied)."""
-    return {p.name: list(p.default) if isinstance(p.default, list) else p.default
-            for p in PARAMETERS}
-
-
-def _format_value(value: Any) -> str:
-    """Return a default as the docs table writes it."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, str):
-        return f'`{value}`'
-    if isinstance(value, list):
-        if not value:
-            return 'none'
-        if len(value) > 4 and all(v == value[0] for v in value):
-            return f'{len(value)} x {_format_value(value[0])}'
-        if len(value) > 9:
-            return f'{_format_value(value[0])} ... {_format_value(value[-1])} ({len(value)})'
-        return '[' + ', '.join(_format_value(v) for v in value) + ']'
-    if isinstance(value, float):
-        return f'{value:.6g}'
-    return str(value)
-
-
-def _allowed(spec: ParameterSpec) -> str:
-    if spec.choices:
-        return ' \\| '.join(f'`{c}`' for c in spec.choices)
-    return spec.range.text() if spec.range is not None else ''
+    return parameter_spec.defaults(PARAMETERS)
 
 
 def docs_table() -> str:
     """Return the markdown table of every parameter (``docs/sim.md``, Configuration)."""
-    rows = ['| key | default | type | unit | range | meaning |',
-            '|---|---|---|---|---|---|']
-    for p in PARAMETERS:
-        meaning = p.description + ('' if p.read_only else ' (**not** read-only)')
-        rows.append(f'| `{p.name}` | {_format_value(p.default)} | {p.type.replace("|", "/")} '
-                    f'| {p.unit} | {_allowed(p)} | {meaning} |')
-    return '\n'.join(rows) + '\n'
+    return parameter_spec.docs_table(PARAMETERS)
 
 
 if __name__ == '__main__':

@@ -21,7 +21,7 @@ import rcl_interfaces.msg as rcl
 import rclpy
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
-from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -30,7 +30,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from uvms_model import ModelConfigError, UvmsModel
-from uvms_msgs_py import diagnostics, names, paths
+from uvms_msgs_py import diagnostics, names, paths, ros_parameters
 from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
 from uvms_msgs_py.qos import QOS_STREAM
@@ -46,19 +46,6 @@ ROLE = ('simulates the plant: /clock, measured and ground-truth state, applied a
 PARAMETERS = parameters.PARAMETERS  # bringup reads the declarations here
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 _CONFIG_ERRORS = (SimConfigError, ModelConfigError, paths.ConfigNotFoundError)
-
-
-def _descriptor(spec: parameters.ParameterSpec) -> rcl.ParameterDescriptor:
-    """Return the ROS descriptor of one declaration (its range where ROS holds one)."""
-    desc = rcl.ParameterDescriptor(description=spec.ros_description(),
-                                   read_only=spec.read_only, dynamic_typing=spec.dynamic)
-    lo, hi = spec.range[:2] if spec.range is not None else (None, None)
-    if lo is not None and spec.type == parameters.INTEGER:
-        desc.integer_range = [rcl.IntegerRange(from_value=int(lo), to_value=int(hi))]
-    elif lo is not None and spec.type == parameters.DOUBLE:
-        desc.floating_point_range = [rcl.FloatingPointRange(from_value=float(lo),
-                                                            to_value=float(hi))]
-    return desc
 
 
 def _succeeded(future: Any) -> bool:
@@ -89,23 +76,11 @@ class SimNode(LifecycleNode):
 
     def _declare(self) -> dict[str, Any]:
         """Declare every parameter of :data:`PARAMETERS`; return the values set."""
-        empty = {parameters.DOUBLE_ARRAY: Parameter.Type.DOUBLE_ARRAY,
-                 parameters.STRING_ARRAY: Parameter.Type.STRING_ARRAY}
-        for spec in PARAMETERS:  # ROS infers no type from an empty array: given here
-            default = empty[spec.type] if spec.default == [] else spec.default
-            self.declare_parameter(spec.name, default, _descriptor(spec))
-        return self._values()
+        return ros_parameters.declare(self, PARAMETERS)
 
     def _values(self) -> dict[str, Any]:
         """Return the parameters' present values (an unset empty array: left out)."""
-        values: dict[str, Any] = {}
-        for spec in PARAMETERS:
-            try:
-                value = self.get_parameter(spec.name).value
-            except ParameterUninitializedException:
-                continue
-            values[spec.name] = list(value) if isinstance(value, list | tuple) else value
-        return values
+        return ros_parameters.values(self, PARAMETERS)
 
     def _locked(self, call: Callable[..., Any]) -> Callable[..., Any]:
         def run(*args: Any) -> Any:
