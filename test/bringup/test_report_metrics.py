@@ -91,7 +91,8 @@ def oracle(bag):
     applied = d[names.ACTUATORS_APPLIED_TOPIC]
     F = np.array([list(m.effort) for _, m in applied])
     command = np.array([list(m.effort) for _, m in d[names.ACTUATORS_COMMAND_TOPIC]])
-    return {'t': t, 'p': p, 'pt': pt, 'pp': pp, 'pos_enu': pos_enu, 'R': R_enu_flu,
+    t_command = np.array([s for s, _ in d[names.ACTUATORS_COMMAND_TOPIC]])
+    return {'t_command': t_command, 't': t, 'p': p, 'pt': pt, 'pp': pp, 'pos_enu': pos_enu, 'R': R_enu_flu,
             'v_flu': v_flu, 'w_flu': w_flu, 'jrate': jrate, 'F': F, 'command': command,
             'names': list(applied[0][1].name)}
 
@@ -347,3 +348,39 @@ def test_figures_draw_the_runs_numbers(bag, tmp_path, model, metrics, oracle, mo
 def test_report_main_bad_bag(tmp_path, capsys):
     assert report.report_main([str(tmp_path / 'nope')]) == 2
     assert 'cannot read the bag' in capsys.readouterr().err
+
+
+def _hysteresis_flips(u: np.ndarray, level: float) -> int:
+    """Oracle: swings from beyond +level to beyond -level or back (a plain walk)."""
+    flips, side = 0, 0
+    for x in u:
+        s = 1 if x > level else (-1 if x < -level else 0)
+        if s and side and s != side:
+            flips += 1
+        side = s or side
+    return flips
+
+
+def test_command_quality_against_the_decoded_commands(metrics, oracle, model):
+    """Issue 24's command metrics in the report: step sizes in % of the limit and the sign
+    flips beyond 25 % per minute, from the bag's commands by plain numpy."""
+    u = oracle['command']
+    names_ = oracle['names']
+    lim = np.maximum(np.abs(model.actuator_min), np.abs(model.actuator_max))
+    lim = np.array([lim[list(model.actuator_names).index(n)] for n in names_])
+    steps = 100.0 * np.abs(np.diff(u, axis=0)) / lim
+    per = metrics['command_quality']
+    t_cmd = oracle['t_command']
+    minutes = (t_cmd[-1] - t_cmd[0]) / 60.0
+    for i, n in enumerate(names_):
+        assert per[n]['step_median_pct'] == pytest.approx(np.median(steps[:, i]), abs=1e-9)
+        assert per[n]['step_p99_pct'] == pytest.approx(np.percentile(steps[:, i], 99),
+                                                       abs=1e-9)
+        assert per[n]['flips_per_min'] == pytest.approx(
+            _hysteresis_flips(u[:, i], 0.25 * lim[i]) / minutes, rel=1e-9)
+    worst = int(np.argmax(np.percentile(steps, 99, axis=0)))
+    assert metrics['command_step_p99_pct_worst'] == names_[worst]
+    assert metrics['command_step_p99_pct_max'] == pytest.approx(
+        np.percentile(steps[:, worst], 99), abs=1e-9)
+    rows = dict(report.table_rows([metrics]))
+    assert any(title.startswith('commands: p99') for title in rows)

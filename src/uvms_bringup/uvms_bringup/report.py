@@ -277,6 +277,36 @@ def _actuator_metrics(run: Run, model: Any, band: float) -> dict[str, Any]:
                                    if (actuators[n].get('share_applied_at_limit') or 0.0) > 0.0]}
 
 
+def command_quality(run: Run, model: Any) -> dict[str, Any]:
+    """Return how well an actuator could follow the run's commands (issue 24 item 1).
+
+    Per actuator (``actuators.<name>.command_*``): median and p99 ``|u[k] - u[k-1]|`` in %
+    of the limit ``max(|lo|, |hi|)``, sign flips beyond 25 % of the limit per minute (all,
+    and those not matched by the applied effort's own zero crossing) and the command's
+    total variation over the applied effort's (definitions:
+    ``uvms_allocator.command_metrics``, docs/allocator.md "Command quality"). The worst
+    actuator of each is summarised (``command_step_median_pct_max`` ...); ``{}`` without
+    both the command and the applied stream.
+    """
+    from uvms_allocator.command_metrics import command_metrics
+
+    cmd, app = run.command, run.applied
+    if cmd is None or app is None or len(cmd) < 2 or len(app) < 2:
+        return {}
+    limit = dict(zip(model.actuator_names, np.maximum(
+        np.abs(model.actuator_min), np.abs(model.actuator_max)).tolist(), strict=True))
+    known = [n for n in cmd.names if n in limit and n in app.names]
+    u = cmd.effort[:, [cmd.names.index(n) for n in known]]
+    y = app.effort[:, [app.names.index(n) for n in known]]
+    per = command_metrics(cmd.t, u, app.t, y, [limit[n] for n in known], tuple(known))
+    out: dict[str, Any] = {'command_quality': per}
+    for key in ('step_median_pct', 'step_p99_pct', 'flips_per_min', 'own_flips_per_min'):
+        worst = max(known, key=lambda n, k=key: per[n][k])
+        out[f'command_{key}_max'] = per[worst][key]
+        out[f'command_{key}_worst'] = worst
+    return out
+
+
 def loss_metrics(run: Run) -> dict[str, Any]:
     """Messages lost per topic (``message_check``) and in all (``lost_messages``)."""
     check = message_check(run)
@@ -420,6 +450,7 @@ def compute_metrics(
         out['vehicle_peak_acceleration_m_s2'] = out['vehicle_peak_yaw_rate_rad_s'] = None
     out.update(_attitude_metrics(run))
     out.update(_actuator_metrics(run, model, at_limit_band))
+    out.update(command_quality(run, model))
     out.update(_energy_metrics(run, model))
     out['planner'] = planner_numbers(run)
     out['fault_response'] = fault_response(run)
@@ -538,6 +569,22 @@ TABLE_ROWS: tuple[tuple[str, str], ...] = (
     ('wall_time_s', 'wall time (s)'),
     ('real_time_factor', 'real-time factor (sim/wall)'),
 )
+#: Command quality rows (issue 24): the worst actuator of each metric (all in the JSON).
+COMMAND_ROWS: tuple[tuple[str, str], ...] = (
+    ('step_median_pct', 'commands: median |change| per period, worst (% of limit)'),
+    ('step_p99_pct', 'commands: p99 |change| per period, worst (% of limit)'),
+    ('flips_per_min', 'commands: sign flips beyond 25 % per min, worst'),
+    ('own_flips_per_min', "commands: flips not the applied effort's own per min, worst"),
+)
+
+
+def _worst_cell(r: dict[str, Any], key: str) -> str:
+    value = r.get(f'command_{key}_max')
+    if value is None:
+        return '-'
+    return f'{_fmt(value, 3)} ({r[f"command_{key}_worst"].replace("thruster_", "t")})'
+
+
 #: Planner summary keys shown in the table (all of them are in the JSON).
 PLANNER_SHOWN = ('period_s', 'requested_period_s', 'feasible', 'worst_actuator',
                  'worst_demand')
@@ -601,6 +648,9 @@ def table_rows(results: Sequence[dict[str, Any]]) -> list[tuple[str, list[str]]]
             peak = a.get('peak_demand_ratio')
             cells.append(f'{_fmt(peak, 3)} / {_pct(a.get("share_applied_at_limit"))}')
         rows.append((f'{name}: peak demand/limit / time at limit', cells))
+    for key, title in COMMAND_ROWS:
+        if any(f'command_{key}_max' in r for r in results):
+            rows.append((title, [_worst_cell(r, key) for r in results]))
     if any(r.get('fault_response') for r in results):
         rows.append(("planner's fault response (splice)", [_response_cell(r) for r in results]))
     rows.append(('plan infeasible (phase: actuator demand/limit)',
