@@ -120,10 +120,16 @@ DEMO_OUT := runs/demo
 DEMO_SCENARIOS := config/scenarios/paper_square.yaml config/scenarios/paper_square_feasible.yaml \
 	config/scenarios/paper_square_unforeseen.yaml config/scenarios/paper_square_beyond_redundancy.yaml \
 	config/scenarios/paper_square_partial.yaml
+# The energy-sensitivity variants (issue 27, docs/report.md): in process (the twin, bit for
+# bit the graph's runs: test_harness_graph.py), seconds each.
+DEMO_TWIN_SCENARIOS := config/scenarios/paper_square_feasible_free.yaml \
+	config/scenarios/paper_square_feasible_cmp_blend.yaml
 demo: setup
 	rm -rf $(DEMO_OUT)
 	@for s in $(DEMO_SCENARIOS); do \
 	    $(IN_INSTALL) uvms run $$s --out $(DEMO_OUT) || exit 1; done
+	@for s in $(DEMO_TWIN_SCENARIOS); do \
+	    $(IN_INSTALL) uvms run $$s --in-process --out $(DEMO_OUT) || exit 1; done
 	$(IN_INSTALL) uvms report $(DEMO_OUT) --json $(DEMO_OUT)/metrics.json \
 	    --plots $(DEMO_OUT)/figures --markdown $(DEMO_OUT)/report.md
 

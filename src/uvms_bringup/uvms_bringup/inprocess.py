@@ -110,6 +110,22 @@ def _exact_path(plan: Any) -> Any:
         plan.config.model_config))
 
 
+def _planner_status(plan: Any, start: float) -> Any:
+    """Return the ``/diagnostics`` message of planner_node's status after ``plan``."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    values = {'plan': 'published', **plan.summary()}
+    feasible = bool(plan.feasibility.feasible)
+    status = DiagnosticStatus(
+        level=DiagnosticStatus.OK if feasible else DiagnosticStatus.WARN,
+        name='/' + names.PLANNER_NODE, hardware_id='uvms',
+        message=f'{plan.method}: ' + ('feasible' if feasible else 'INFEASIBLE'),
+        values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = convert.time_to_msg(start)
+    return msg
+
+
 def _write_block(frame: Any, recorder: Any, ee: np.ndarray, written: int) -> int:
     """Encode and write the recorder's block, log its true end-effector positions.
 
@@ -161,6 +177,9 @@ def run_in_process(
         writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
         writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
                      _ns(start))
+        # the planner's status as planner_node reports its plan (the report reads the
+        # feasibility and realizability numbers from it)
+        writer.write(names.DIAGNOSTICS_TOPIC, _planner_status(setup.plan, start), _ns(start))
         writer.write(names.ACTUATORS_AVAILABILITY_TOPIC, convert.availability_to_msg(
             setup.actuator_names, setup.answered_efficiency, convert.time_to_msg(0.0)), 0)
         # one block = BLOCK_S of sim time: encoded and written (and flushed) together
