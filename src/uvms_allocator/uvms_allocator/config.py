@@ -18,31 +18,26 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from uvms_allocator import sampled
+from uvms_allocator import parameters, sampled
+from uvms_allocator.parameters import (  # noqa: F401 - re-exported
+    ALLOCATIONS,
+    BEFORE_PLAN,
+    DEFAULT_OMEGA,
+    INTEGRAL_FRACTION,
+    JOINT_MODELS,
+    SAFE_OUTPUTS,
+    THRUSTER_MODELS,
+)
 from uvms_msgs_py.names import flatten_parameters
+from uvms_msgs_py.parameter_spec import BOOL, DOUBLE, DOUBLE_OR_ARRAY, INTEGER, SpecReader, STRING
 
 FloatArray = NDArray[np.float64]
 
-ALLOCATIONS = ('weighted', 'baseline')
-SAFE_OUTPUTS = ('zero_rate', 'zero_command')
-BEFORE_PLAN = ('hold', 'wait')
-THRUSTER_MODELS = ('yoerger', 'first_order', 'ideal')  # the plant's (uvms_sim)
-JOINT_MODELS = ('first_order', 'ideal')
 NODE_KEY = 'allocator_node'
-# Parameters of the node that are not the core's (ROS declares use_sim_time itself).
-IGNORED_KEYS = frozenset({'use_sim_time'})
-
-# Closed-loop poles (rad/s), a triple pole at -omega per coordinate. Vehicle x, y, z,
-# roll, pitch, yaw: 2.0 rad/s (the model-based law cancels the modelled dynamics, so the
-# vehicle's 0.15 Hz = 0.94 rad/s natural frequency does not bound it; the compensated
-# thruster lag and the noise do; 1.0 for x, y, z, yaw tracked CMP to 3.5 cm, 2.0 to
-# 2.8 cm: docs/allocator.md "Gains"); joints: 8.0 rad/s, below the arm's 1.5 Hz
-# (9.4 rad/s) (paper Sec. 3.1).
-DEFAULT_OMEGA = (2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 8.0, 8.0, 8.0)
-# Integral gain K0 = 0.1 omega^4: s^4 + K1 s^3 + K2 s^2 + K3 s + K0 stays Hurwitz (with
-# the triple-pole K1..K3 the Routh bound is K0 < 8/9 omega^4); real slow poles at
-# -0.32 omega and -0.18 omega (no overshoot of the integral mode).
-INTEGRAL_FRACTION = 0.1
+# Parameters of the node that are not the core's (ROS declares use_sim_time itself; the
+# node's own are validated by uvms_allocator.loop.LoopConfig).
+IGNORED_KEYS = frozenset({'use_sim_time'}) | parameters.NODE_KEYS
+_D = parameters.default_of  # the defaults are the declarations' (parameters.py)
 
 
 class AllocatorConfigError(ValueError):
@@ -133,87 +128,47 @@ class AllocatorConfig:
         The controller's model is ``model.perturbed(scale, seed)`` if ``scale > 0``.
     """
 
-    model_config: str = 'uvms.yaml'
+    model_config: str = _D('model_config')
     actuator_names: tuple[str, ...] = ()
-    control_rate_hz: float = 100.0
-    allocation: str = 'weighted'
-    k1: tuple[float, ...] = tuple(3.0 * w for w in DEFAULT_OMEGA)
-    k2: tuple[float, ...] = tuple(3.0 * w * w for w in DEFAULT_OMEGA)
-    k3: tuple[float, ...] = tuple(w ** 3 for w in DEFAULT_OMEGA)
-    saturation_c: tuple[float, ...] = (1.0,) * 11
-    position_error_limit: tuple[float, ...] = (0.5, 0.5, 0.5, 0.3, 0.3, 0.5, 0.5, 0.5, 0.5)
-    velocity_error_limit: tuple[float, ...] = (0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 1.0, 1.0, 1.0)
-    k0: tuple[float, ...] = tuple(INTEGRAL_FRACTION * w ** 4 for w in DEFAULT_OMEGA)
-    integral_max_bias: tuple[float, ...] = (0.1, 0.1, 0.1, 0.2, 0.2, 0.1, 2.0, 2.0, 2.0)
-    arm_assist: tuple[float, ...] = (0.0, 0.0, 0.0)
-    rank_tolerance: float = 1e-6
-    regularization: float = 1e-6
-    blend_time: float = 1.0
-    blend_tolerance: float = 0.02
-    # a quarter of what all actuators give per coordinate at the rest pose (docs)
-    blend_acceleration: tuple[float, ...] = (0.3, 0.15, 0.15, 0.8, 0.6, 0.45, 2.0, 4.0, 8.0)
-    safe_output: str = 'zero_rate'
-    before_plan: str = 'hold'
-    max_state_age: float = 0.1
-    future_tolerance: float = 0.25
-    state_timeout: float = 0.5
-    min_efficiency: float = 1e-3
-    thruster_model: str = 'yoerger'
-    thruster_alpha: tuple[float, ...] = (0.064,)
-    thruster_coefficient: tuple[float, ...] = (0.0162,)
-    thruster_time_constant: tuple[float, ...] = (0.1,)
-    joint_model: str = 'first_order'
-    joint_time_constant: tuple[float, ...] = (0.02,)
-    compensate_actuators: bool = True
-    max_lead: float = 0.5
-    lead_filter_s: float = 0.15
-    thruster_command_rate: tuple[float, ...] = (1.0e6,)
-    joint_command_rate: tuple[float, ...] = (1.0e6,)
-    reported_efficiency: tuple[float, ...] = (1.0,) * 11
-    model_error_scale: float = 0.0
-    model_error_seed: int = 0
+    control_rate_hz: float = _D('control_rate_hz')
+    allocation: str = _D('allocation')
+    k1: tuple[float, ...] = _D('k1')
+    k2: tuple[float, ...] = _D('k2')
+    k3: tuple[float, ...] = _D('k3')
+    saturation_c: tuple[float, ...] = _D('saturation_c')
+    position_error_limit: tuple[float, ...] = _D('position_error_limit')
+    velocity_error_limit: tuple[float, ...] = _D('velocity_error_limit')
+    k0: tuple[float, ...] = _D('k0')
+    integral_max_bias: tuple[float, ...] = _D('integral_max_bias')
+    arm_assist: tuple[float, ...] = _D('arm_assist')
+    rank_tolerance: float = _D('rank_tolerance')
+    regularization: float = _D('regularization')
+    blend_time: float = _D('blend_time')
+    blend_tolerance: float = _D('blend_tolerance')
+    blend_acceleration: tuple[float, ...] = _D('blend_acceleration')
+    safe_output: str = _D('safe_output')
+    before_plan: str = _D('before_plan')
+    max_state_age: float = _D('max_state_age')
+    future_tolerance: float = _D('future_tolerance')
+    state_timeout: float = _D('state_timeout')
+    min_efficiency: float = _D('min_efficiency')
+    thruster_model: str = _D('thruster_model')
+    thruster_alpha: tuple[float, ...] = _D('thruster_alpha')
+    thruster_coefficient: tuple[float, ...] = _D('thruster_coefficient')
+    thruster_time_constant: tuple[float, ...] = _D('thruster_time_constant')
+    joint_model: str = _D('joint_model')
+    joint_time_constant: tuple[float, ...] = _D('joint_time_constant')
+    compensate_actuators: bool = _D('compensate_actuators')
+    max_lead: float = _D('max_lead')
+    lead_filter_s: float = _D('lead_filter_s')
+    thruster_command_rate: tuple[float, ...] = _D('thruster_command_rate')
+    joint_command_rate: tuple[float, ...] = _D('joint_command_rate')
+    reported_efficiency: tuple[float, ...] = _D('reported_efficiency')
+    model_error_scale: float = _D('model_error_scale')
+    model_error_seed: int = _D('model_error_seed')
 
-    # parameter name (ROS, dotted) -> attribute
-    PARAMETERS: ClassVar[dict[str, str]] = {
-        'model_config': 'model_config',
-        'actuator_names': 'actuator_names',
-        'control_rate_hz': 'control_rate_hz',
-        'allocation': 'allocation',
-        'gains.k1': 'k1',
-        'gains.k2': 'k2',
-        'gains.k3': 'k3',
-        'saturation.c': 'saturation_c',
-        'error_limits.position': 'position_error_limit',
-        'error_limits.velocity': 'velocity_error_limit',
-        'gains.k0': 'k0',
-        'integral.max_bias': 'integral_max_bias',
-        'arm_assist': 'arm_assist',
-        'rank_tolerance': 'rank_tolerance',
-        'regularization': 'regularization',
-        'blend_time': 'blend_time',
-        'blend_tolerance': 'blend_tolerance',
-        'blend_acceleration': 'blend_acceleration',
-        'safe_output': 'safe_output',
-        'before_plan': 'before_plan',
-        'max_state_age': 'max_state_age',
-        'future_tolerance': 'future_tolerance',
-        'state_timeout': 'state_timeout',
-        'min_efficiency': 'min_efficiency',
-        'actuator_dynamics.compensate': 'compensate_actuators',
-        'actuator_dynamics.max_lead': 'max_lead',
-        'actuator_dynamics.lead_filter_s': 'lead_filter_s',
-        'actuator_dynamics.thrusters.command_rate': 'thruster_command_rate',
-        'actuator_dynamics.joints.command_rate': 'joint_command_rate',
-        'actuator_dynamics.thrusters.model': 'thruster_model',
-        'actuator_dynamics.thrusters.yoerger.alpha': 'thruster_alpha',
-        'actuator_dynamics.thrusters.yoerger.thrust_coefficient': 'thruster_coefficient',
-        'actuator_dynamics.thrusters.first_order.time_constant_s': 'thruster_time_constant',
-        'actuator_dynamics.joints.model': 'joint_model',
-        'actuator_dynamics.joints.time_constant_s': 'joint_time_constant',
-        'reported_efficiency': 'reported_efficiency',
-        'model_error.scale': 'model_error_scale',
-        'model_error.seed': 'model_error_seed',
-    }
+    # parameter name (ROS, dotted) -> attribute (the declarations': parameters.py)
+    PARAMETERS: ClassVar[dict[str, str]] = parameters.ATTRIBUTES
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -334,25 +289,51 @@ def hurwitz(k1: float, k2: float, k3: float, k0: float = 0.0) -> bool:
     return cubic and k0 > 0.0 and k3 * (k1 * k2 - k3) > k1 * k1 * k0
 
 
+class _Reader(SpecReader):
+    """Single-field checks against the declarations; messages name the bare key."""
+
+    def fail(self, key: str, why: str) -> Exception:
+        """Return the config's error naming ``key`` (``control_rate_hz: ...``)."""
+        return self.error(f'{key}: {why}')
+
+
+def _fail(name: str, why: str) -> None:
+    raise AllocatorConfigError(f'{name}: {why}')
+
+
 def _validate(c: AllocatorConfig) -> None:
-    def fail(name: str, why: str) -> None:
-        raise AllocatorConfigError(f'{name}: {why}')
+    """Validate every field (declared ranges and choices), then the cross-field rules."""
+    _check_fields(c)
+    _check_gains(c)
+    _check_sampled(c, _fail)
+    if len(set(c.actuator_names)) != len(c.actuator_names):
+        _fail('actuator_names', f'must be unique (got {list(c.actuator_names)})')
 
-    def finite(name: str, v: float) -> None:
-        if not math.isfinite(v):
-            fail(name, f'must be finite (got {v})')
 
-    if not c.model_config:
-        fail('model_config', 'must not be empty')
-    finite('control_rate_hz', c.control_rate_hz)
-    if not 10.0 <= c.control_rate_hz <= 2000.0:
-        fail('control_rate_hz', f'must be in [10, 2000] Hz (got {c.control_rate_hz})')
-    if c.allocation not in ALLOCATIONS:
-        fail('allocation', f'must be one of {ALLOCATIONS} (got {c.allocation!r})')
-    if c.safe_output not in SAFE_OUTPUTS:
-        fail('safe_output', f'must be one of {SAFE_OUTPUTS} (got {c.safe_output!r})')
-    if c.before_plan not in BEFORE_PLAN:
-        fail('before_plan', f'must be one of {BEFORE_PLAN} (got {c.before_plan!r})')
+def _check_fields(c: AllocatorConfig) -> None:
+    """Check each field alone against its declaration (``parameters.py``)."""
+    reader = _Reader(c.parameters(), parameters.SPECS, '', AllocatorConfigError)
+    for name in c.PARAMETERS:
+        spec = reader.spec(name)
+        if spec.choices:
+            reader.choice(name)
+        elif spec.type == DOUBLE:
+            reader.number(name)
+        elif spec.type == INTEGER:
+            reader.integer(name)
+        elif spec.type == BOOL:
+            reader.flag(name)
+        elif spec.type == STRING:
+            if not reader.get(name):
+                _fail(name, 'must not be empty')
+        elif spec.range is not None:  # the double arrays
+            values = reader.array(name, None)
+            if spec.type == DOUBLE_OR_ARRAY and not values:
+                _fail(name, 'needs one value or one per actuator (got [])')
+
+
+def _check_gains(c: AllocatorConfig) -> None:
+    """One value per coordinate (as gains.k1) and a Hurwitz error polynomial each."""
     n = len(c.k1)
     for name, gains in (('gains.k1', c.k1), ('gains.k2', c.k2), ('gains.k3', c.k3),
                         ('gains.k0', c.k0), ('integral.max_bias', c.integral_max_bias),
@@ -360,73 +341,16 @@ def _validate(c: AllocatorConfig) -> None:
                         ('error_limits.position', c.position_error_limit),
                         ('error_limits.velocity', c.velocity_error_limit)):
         if len(gains) != n or n < 6:
-            fail(name, f'must have one value per coordinate, as gains.k1 ({n}) (got '
-                       f'{len(gains)})')
+            _fail(name, f'must have one value per coordinate, as gains.k1 ({n}) (got '
+                        f'{len(gains)})')
         for v in gains:
-            finite(name, v)
+            if not math.isfinite(v):
+                _fail(name, f'must be finite (got {v})')
     for i, (a, b, g, z) in enumerate(zip(c.k1, c.k2, c.k3, c.k0, strict=True)):
         if z < 0.0 or not hurwitz(a, b, g, z):
-            fail('gains', f'coordinate {i}: s^4 + {a} s^3 + {b} s^2 + {g} s + {z} is not '
-                          'Hurwitz (need k1, k2, k3 > 0, k1 k2 > k3, k0 >= 0 and '
-                          'k3 (k1 k2 - k3) > k1^2 k0)')
-    for name, values in (('integral.max_bias', c.integral_max_bias),
-                         ('blend_acceleration', c.blend_acceleration),
-                         ('error_limits.position', c.position_error_limit),
-                         ('error_limits.velocity', c.velocity_error_limit)):
-        if any(v <= 0.0 for v in values):
-            fail(name, f'must be > 0 (got {list(values)})')
-    if any(not math.isfinite(v) or v <= 0.0 for v in c.saturation_c):
-        fail('saturation.c', f'must be finite and > 0 (got {list(c.saturation_c)})')
-    if any(not math.isfinite(v) or not 0.0 <= v <= 1.0 for v in c.reported_efficiency):
-        fail('reported_efficiency', f'must be in [0, 1] (got {list(c.reported_efficiency)})')
-    for name, v, lo, hi in (('rank_tolerance', c.rank_tolerance, 0.0, 1.0),
-                            ('regularization', c.regularization, 0.0, 1.0)):
-        finite(name, v)
-        if not lo < v < hi:
-            fail(name, f'must be in ({lo}, {hi}) (got {v})')
-    if any(not math.isfinite(v) or v < 0.0 for v in c.arm_assist):
-        fail('arm_assist', f'must be finite and >= 0 N m (got {list(c.arm_assist)})')
-    for name, v, lo, hi in (('blend_tolerance', c.blend_tolerance, 0.0, 10.0),
-                            ('future_tolerance', c.future_tolerance, 0.0, 60.0),
-                            ('state_timeout', c.state_timeout, 0.0, 60.0),
-                            ('min_efficiency', c.min_efficiency, 0.0, 0.5),
-                            ('actuator_dynamics.max_lead', c.max_lead, 0.0, 2.0)):
-        finite(name, v)
-        if not lo < v <= hi:
-            fail(name, f'must be in ({lo}, {hi}] (got {v})')
-    if c.thruster_model not in THRUSTER_MODELS:
-        fail('actuator_dynamics.thrusters.model',
-             f'must be one of {THRUSTER_MODELS} (got {c.thruster_model!r})')
-    if c.joint_model not in JOINT_MODELS:
-        fail('actuator_dynamics.joints.model',
-             f'must be one of {JOINT_MODELS} (got {c.joint_model!r})')
-    for name, values in (('actuator_dynamics.thrusters.yoerger.alpha', c.thruster_alpha),
-                         ('actuator_dynamics.thrusters.yoerger.thrust_coefficient',
-                          c.thruster_coefficient),
-                         ('actuator_dynamics.thrusters.first_order.time_constant_s',
-                          c.thruster_time_constant),
-                         ('actuator_dynamics.joints.time_constant_s', c.joint_time_constant),
-                         ('actuator_dynamics.thrusters.command_rate',
-                          c.thruster_command_rate),
-                         ('actuator_dynamics.joints.command_rate', c.joint_command_rate)):
-        if not values or any(not math.isfinite(v) or v <= 0.0 for v in values):
-            fail(name, f'must be finite and > 0, one value or one per actuator (got '
-                       f'{list(values)})')
-    finite('actuator_dynamics.lead_filter_s', c.lead_filter_s)
-    if not 0.0 <= c.lead_filter_s <= 10.0:
-        fail('actuator_dynamics.lead_filter_s', f'must be in [0, 10] s (got {c.lead_filter_s})')
-    _check_sampled(c, fail)
-    finite('blend_time', c.blend_time)
-    if not 0.0 <= c.blend_time <= 60.0:
-        fail('blend_time', f'must be in [0, 60] s (got {c.blend_time})')
-    finite('max_state_age', c.max_state_age)
-    if not c.max_state_age > 0.0:
-        fail('max_state_age', f'must be > 0 s (got {c.max_state_age})')
-    finite('model_error.scale', c.model_error_scale)
-    if not 0.0 <= c.model_error_scale < 1.0:
-        fail('model_error.scale', f'must be in [0, 1) (got {c.model_error_scale})')
-    if len(set(c.actuator_names)) != len(c.actuator_names):
-        fail('actuator_names', f'must be unique (got {list(c.actuator_names)})')
+            _fail('gains', f'coordinate {i}: s^4 + {a} s^3 + {b} s^2 + {g} s + {z} is not '
+                           'Hurwitz (need k1, k2, k3 > 0, k1 k2 > k3, k0 >= 0 and '
+                           'k3 (k1 k2 - k3) > k1^2 k0)')
 
 
 def coordinate_speeds(c: AllocatorConfig, i: int
