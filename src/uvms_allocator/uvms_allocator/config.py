@@ -289,7 +289,7 @@ def hurwitz(k1: float, k2: float, k3: float, k0: float = 0.0) -> bool:
     return cubic and k0 > 0.0 and k3 * (k1 * k2 - k3) > k1 * k1 * k0
 
 
-class _Reader(SpecReader):
+class FieldReader(SpecReader):
     """Single-field checks against the declarations; messages name the bare key."""
 
     def fail(self, key: str, why: str) -> Exception:
@@ -312,7 +312,7 @@ def _validate(c: AllocatorConfig) -> None:
 
 def _check_fields(c: AllocatorConfig) -> None:
     """Check each field alone against its declaration (``parameters.py``)."""
-    reader = _Reader(c.parameters(), parameters.SPECS, '', AllocatorConfigError)
+    reader = FieldReader(c.parameters(), parameters.SPECS, '', AllocatorConfigError)
     for name in c.PARAMETERS:
         spec = reader.spec(name)
         if spec.choices:

@@ -610,17 +610,30 @@ class Allocator:
         except Exception as exc:  # noqa: BLE001 - every failure becomes the safe output
             return self._fallback(tf, f'control step failed: {type(exc).__name__}: {exc}')
 
-    def stale_output(self, t: float, reason: str) -> StepOutput:
+    def stale_output(self, t: float, reason: str, zero: bool = False) -> StepOutput:
         """Return the safe output for time ``t`` (s) without a state (the node's watchdog).
 
         The next valid state resumes tracking (bumplessly after ``zero_command``), whatever
-        its stamp (a restarted simulator may count from 0 again).
+        its stamp (a restarted simulator may count from 0 again). ``zero``: all zero
+        whatever ``safe_output`` says (the deactivated node's ``deactivate_output: zero``).
         """
         self._after_stale = True
         try:
-            return self._safe(float(t), reason)
+            return self._safe(float(t), reason, zero)
         except Exception as exc:  # noqa: BLE001 - the safe output must not raise
             return self._fallback(float(t), f'{reason}; {type(exc).__name__}: {exc}')
+
+    def resume(self) -> None:
+        """Re-enter the plan from the next measured state, as a new plan (a blend).
+
+        After a pause of the tracking (the node deactivated) the plan has moved on; the
+        next step blends from the measured state at rest into it (:meth:`_reference`)
+        instead of jumping to it. Before the first plan: nothing to re-enter.
+        """
+        ref = self._ref
+        if self._pending is None and self._planned and ref is not None:
+            self._pending = ref.new if isinstance(ref, BlendSampler) else ref
+            self._ref = None
 
     def _step(self, t: float, q: ArrayLike, w: ArrayLike, state_time: float | None,
               now: float | None, joint_names: Sequence[str] | None) -> StepOutput:
@@ -697,7 +710,7 @@ class Allocator:
                                                        reason=reason, has_command=False),
                           np.zeros(self.p))
 
-    def _safe(self, t: float, reason: str) -> StepOutput:
+    def _safe(self, t: float, reason: str, zero: bool = False) -> StepOutput:
         """Safe output: hold the last command (``zero_rate``) or all zero (``zero_command``).
 
         Failed actuators exactly 0; the internal actuator model follows the command.
@@ -707,7 +720,7 @@ class Allocator:
         lo, hi, failed, _, e, _ = self._fault_terms()
         if math.isfinite(t):
             self._advance_actuators(t)
-        if self.config.safe_output == 'zero_rate' and self._u is not None:
+        if self.config.safe_output == 'zero_rate' and self._u is not None and not zero:
             # Hold the effort the law had reached (the command that keeps an actuator's
             # output there: its steady state is the command), not the last command,
             # which carries the lead (up to max_lead from it; issue 24 item 5).
