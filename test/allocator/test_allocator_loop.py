@@ -1,0 +1,174 @@
+"""The node's period rules in ``uvms_allocator.loop.AllocatorLoop``, without ROS: a fake
+port records what the node would publish, a fake steady clock drives the watchdog and
+the fault-response hold. Each rule against its statement in docs/allocator.md
+("allocator_node"), on the real core."""
+
+from __future__ import annotations
+
+import allocator_support as s
+import numpy as np
+import pytest
+
+from uvms_allocator import Allocator, AllocatorConfig
+from uvms_allocator.loop import AllocatorLoop, LoopConfig
+
+MODEL = s.load_model()
+N, P = MODEL.dof, MODEL.n_actuators
+Q0 = s.rest_pose(MODEL)
+T = 0.01
+
+
+class Port:
+    """What the node would do: every output and availability recorded."""
+
+    def __init__(self):
+        self.outs, self.availability, self.logs, self.now = [], [], [], 0.0
+
+    def publish(self, out):
+        self.outs.append(out)
+
+    def publish_availability(self, eff, t):
+        self.availability.append((eff.copy(), t))
+
+    def report(self, out, force=False):
+        pass
+
+    def log(self, level, message):
+        self.logs.append((level, message))
+
+    def clock_now(self):
+        return self.now
+
+
+class Steady:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def make(own=LoopConfig(), **config):
+    clock = Steady()
+    loop = AllocatorLoop(Allocator(MODEL, AllocatorConfig(**config)), own, monotonic=clock)
+    loop.port = port = Port()
+    loop.activate()
+    return loop, port, clock
+
+
+def state(loop, t, t_joints=None, q=Q0):
+    loop.on_odometry(t, q[:6], np.zeros(6))
+    loop.on_joints(t if t_joints is None else t_joints, list(MODEL.coordinate_names[6:]),
+                   q[6:], np.zeros(N - 6))
+
+
+def plan(loop, dx=0.2):
+    target = Q0.copy()
+    target[0] += dx
+    loop.on_plan((0.0, list(MODEL.coordinate_names), np.array([0.0, 1.0]),
+                  np.stack([Q0, target]), np.zeros((2, N)), np.zeros((2, N))))
+
+
+def test_a_state_is_answered_once_both_halves_carry_its_stamp():
+    loop, port, _ = make()
+    loop.on_odometry(T, Q0[:6], np.zeros(6))
+    assert port.outs == []  # the joint half is on its way
+    state(loop, 2 * T, t_joints=T)  # within max_state_age: still waiting for the pair
+    assert port.outs == []
+    state(loop, 2 * T)
+    assert [o.t for o in port.outs] == [2 * T]
+
+
+def test_rate_gate_answers_at_most_one_state_a_period_resends_again():
+    loop, port, _ = make()
+    state(loop, T)
+    state(loop, T + 0.85 * T)  # less than 0.9 of a period later: not answered
+    assert [o.t for o in port.outs] == [T]
+    state(loop, T)  # the same stamp (a lockstep resend): answered again, same command
+    np.testing.assert_array_equal(port.outs[-1].command, port.outs[0].command)
+    state(loop, T + 0.95 * T)
+    assert [o.t for o in port.outs][-1] == pytest.approx(1.95 * T)
+
+
+def test_watchdog_gives_the_safe_output_after_state_timeout_then_resumes():
+    loop, port, clock = make()
+    state(loop, T)
+    clock.t += 0.5  # state_timeout 0.5 s: not yet
+    loop.watchdog()
+    assert len(port.outs) == 1 and not loop.stale
+    clock.t += 0.01
+    port.now = 7.0
+    loop.watchdog()
+    out = port.outs[-1]
+    assert out.status.safe_output and 'watchdog' in out.status.reason and out.t == 7.0
+    assert loop.stale and port.logs[-1][0] == 'error'
+    port.now = 0.0  # a restarted simulator: no clock yet, stamps from 0 again
+    state(loop, 0.5 * T)  # any stamp resumes after the watchdog
+    assert not port.outs[-1].status.safe_output and not loop.stale
+
+
+def test_availability_change_holds_the_state_for_the_plan_or_the_wait():
+    loop, port, clock = make(LoopConfig(await_plan_s=5.0))
+    plan(loop)
+    state(loop, T)
+    loop.on_fault('thruster_1', True)
+    state(loop, 2 * T)  # the first state of the new availability: held
+    assert [o.t for o in port.outs] == [T] and loop.replan_waits == 1
+    eff, stamp = port.availability[-1]
+    assert eff[0] == 0.0 and stamp == 2 * T
+    plan(loop, dx=0.1)  # the planner's answer: the held state is answered now
+    assert [o.t for o in port.outs] == [T, 2 * T] and port.outs[-1].command[0] == 0.0
+    loop.on_fault('thruster_2', True)
+    state(loop, 3 * T)
+    clock.t += 5.0
+    loop.watchdog()  # within the wait: still held, no safe output
+    assert [o.t for o in port.outs][-1] == 2 * T
+    clock.t += 0.01
+    loop.watchdog()  # the wait is over: answered with the plan held
+    assert port.outs[-1].t == 3 * T and loop.replan_timeouts == 1
+    assert not port.outs[-1].status.safe_output
+
+
+def test_no_hold_without_await_plan():
+    loop, port, _ = make()
+    plan(loop)
+    state(loop, T)
+    loop.on_fault('thruster_1', True)
+    state(loop, 2 * T)
+    assert [o.t for o in port.outs] == [T, 2 * T] and loop.replan_waits == 0
+
+
+def test_efficiency_write_applies_only_the_changed_entries():
+    loop, _, _ = make()
+    loop.on_fault('thruster_2', True)  # a report through the service
+    old = [1.0] * P  # the parameter as it was (the report does not change it)
+    assert loop.merge_efficiency(old, [0.5] + [1.0] * (P - 1)) is None
+    np.testing.assert_array_equal(loop.alloc.efficiency[:3], [0.5, 0.0, 1.0])
+    why = loop.merge_efficiency(old, [2.0] + [1.0] * (P - 1))
+    assert 'reported_efficiency' in why and '[0, 1]' in why
+    assert 'reported_efficiency' in loop.merge_efficiency(old, [1.0] * (P - 1))
+    np.testing.assert_array_equal(loop.alloc.efficiency[:3], [0.5, 0.0, 1.0])
+
+
+@pytest.mark.parametrize('output', ['safe_output', 'zero'])
+def test_inactive_answers_the_safe_output_and_resumes_from_the_measured_state(output):
+    loop, port, _ = make(LoopConfig(deactivate_output=output))
+    plan(loop)
+    for k in range(1, 21):
+        state(loop, k * T)
+    tracked = port.outs[-1]
+    loop.deactivate()
+    state(loop, 21 * T)
+    out = port.outs[-1]
+    assert out.t == 21 * T and out.status.safe_output
+    np.testing.assert_array_equal(out.setpoint[0], tracked.setpoint[0])
+    if output == 'zero':
+        assert np.all(out.command == 0.0)
+    else:  # zero_rate: the law's effort held
+        np.testing.assert_array_equal(out.command, loop.alloc._F)
+    loop.activate()
+    state(loop, 40 * T)
+    resumed = port.outs[-1]
+    assert not resumed.status.safe_output
+    np.testing.assert_allclose(resumed.setpoint[0], Q0, atol=1e-12)  # the blend starts here
+    assert loop.alloc.last_blend is not None and loop.alloc.last_blend[0] == 40 * T
