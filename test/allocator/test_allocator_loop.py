@@ -48,9 +48,10 @@ class Steady:
         return self.t
 
 
-def make(own=LoopConfig(), **config):
+def make(own=None, **config):
     clock = Steady()
-    loop = AllocatorLoop(Allocator(MODEL, AllocatorConfig(**config)), own, monotonic=clock)
+    loop = AllocatorLoop(Allocator(MODEL, AllocatorConfig(**config)), own or LoopConfig(),
+                         monotonic=clock)
     loop.port = port = Port()
     loop.activate()
     return loop, port, clock

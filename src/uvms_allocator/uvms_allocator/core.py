@@ -215,6 +215,14 @@ class Allocator:
         nj = n - 6
         nt = p - nj
         self.n_thrusters = nt
+        self._check_sizes(config, n, p)
+        self._init_law(model, config, n, p, nt, nj)
+        self._init_state(n, p)
+        self._init_kernel_args(model, config, n, p, nt, nj)
+
+    def _check_sizes(self, config: AllocatorConfig, n: int, p: int) -> None:
+        """Refuse a config whose per-coordinate or per-actuator sizes differ from the model."""
+        nj = n - 6
         if config.actuator_names and tuple(config.actuator_names) != self.actuator_names:
             raise AllocatorConfigError(
                 f'actuator_names: {list(config.actuator_names)} differ from the model\'s '
@@ -231,6 +239,10 @@ class Allocator:
             if len(values) != size:
                 raise AllocatorConfigError(f'{name}: needs {size} values for this model '
                                            f'(got {len(values)})')
+
+    def _init_law(self, model: UvmsModel, config: AllocatorConfig, n: int, p: int, nt: int,
+                  nj: int) -> None:
+        """Set the law's gains, limits, actuator models and row scalings (constants)."""
         self._K1, self._K2, self._K3, self._K0 = config.gains()
         self._z_max = np.where(self._K0 > 0.0, self._K1 * np.array(config.integral_max_bias)
                                / np.where(self._K0 > 0.0, self._K0, 1.0), 0.0)
@@ -259,6 +271,9 @@ class Allocator:
         level[3:5] = LEVEL_ATTITUDE
         level[6:] = LEVEL_JOINTS if np.any(self._assist > 0.0) else -1
         self._level = level
+
+    def _init_state(self, n: int, p: int) -> None:
+        """Set the reference and the controller state to the start (no plan, at rest)."""
         self._ref: Sampler | None = None  # the tracked reference (a hold before a plan)
         self._pending: PlanSampler | None = None
         self._planned = False  # a plan has been taken into the reference
@@ -282,6 +297,10 @@ class Allocator:
         self._prio_steps = 0  # strict-priority steps in a row (mode hysteresis)
         self._fresh = True  # next step starts bumplessly (first, or after zero_command)
         self.last_blend: tuple[float, float] | None = None  # (start, duration) or None
+
+    def _init_kernel_args(self, model: UvmsModel, config: AllocatorConfig, n: int, p: int,
+                          nt: int, nj: int) -> None:
+        """Build the constant arguments of :func:`kernels.control_step`; compile or load it."""
         # The constant arguments of kernels.control_step, built once (float64, contiguous:
         # one compiled signature); the model's packed arrays through its public API.
         def f64(a: ArrayLike) -> FloatArray:
@@ -630,9 +649,9 @@ class Allocator:
         next step blends from the measured state at rest into it (:meth:`_reference`)
         instead of jumping to it. Before the first plan: nothing to re-enter.
         """
-        ref = self._ref
-        if self._pending is None and self._planned and ref is not None:
-            self._pending = ref.new if isinstance(ref, BlendSampler) else ref
+        plan = self._ref.new if isinstance(self._ref, BlendSampler) else self._ref
+        if self._pending is None and self._planned and isinstance(plan, PlanSampler):
+            self._pending = plan
             self._ref = None
 
     def _step(self, t: float, q: ArrayLike, w: ArrayLike, state_time: float | None,
@@ -869,12 +888,18 @@ class Allocator:
         # Integral action with anti-windup (in the kernel): integrate only while the
         # allocation delivers the law's demand, and clamp |K0 z| <= K1 max_bias.
         self._z = buf[at['integral']]
-        self._F = Fn = buf[at['effort']]
-        self._u = u = buf[at['command']]
+        self._F = buf[at['effort']]
+        self._u = buf[at['command']]
         self._fdot = buf[at['effort_rate']]
         self._prio_steps = self._prio_steps + 1 if mode_i == kernels.MODE_PRIORITY else 0
         self._e_applied = fault[4].copy()
         self._fresh = False
+        return self._output(t, buf, setpoint, mode_i, cond, n_sat, key, tc)
+
+    def _output(self, t: float, buf: FloatArray, setpoint: Setpoint, mode_i: int,
+                cond: float, n_sat: int, key: bytes, tc: Any) -> StepOutput:
+        """Return the step's output from the kernel's buffer (status: mode, saturation)."""
+        at = self._layout
         _, _, _, psi, _, faults = tc[1] if tc is not None and tc[0] == key \
             else self._fault_terms()
         lc = self._lost_cache
@@ -887,8 +912,9 @@ class Allocator:
             'faults': dict(faults), 'cond': float(cond), 'lost_directions': lost,
             'safe_output': False, 'reason': _holding_reason(saturated, lost) if holding else '',
             'waiting_for_plan': holding, 'hbar': buf[at['hbar']], 'has_command': True,
-            'effort': Fn.copy()})
-        return _frozen(StepOutput, {'t': t, 'command': u.copy(), 'setpoint': setpoint,
+            'effort': buf[at['effort']].copy()})
+        return _frozen(StepOutput, {'t': t, 'command': buf[at['command']].copy(),
+                                    'setpoint': setpoint,
                                     'wrench': buf[at['wrench']], 'status': status,
                                     'demand': buf[at['demand']]})
 
