@@ -173,3 +173,21 @@ def test_inactive_answers_the_safe_output_and_resumes_from_the_measured_state(ou
     assert not resumed.status.safe_output
     np.testing.assert_allclose(resumed.setpoint[0], Q0, atol=1e-12)  # the blend starts here
     assert loop.alloc.last_blend is not None and loop.alloc.last_blend[0] == 40 * T
+
+
+def test_status_levels_are_the_diagnostic_levels():
+    """The status (level, message) the node publishes: levels of DiagnosticStatus."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    loop, port, clock = make()
+    assert loop.status(None)[:2] == (DiagnosticStatus.OK, 'waiting for plan')
+    plan(loop)
+    state(loop, T)
+    assert loop.status(port.outs[-1])[:2] == (DiagnosticStatus.OK, 'tracking')
+    clock.t += 1.0
+    loop.watchdog()
+    level, message, values = loop.status(port.outs[-1])
+    assert level == DiagnosticStatus.ERROR and message.startswith('safe output: no valid')
+    assert values['state_stale'] == 'yes'
+    loop.deactivate()
+    assert loop.status(None)[1] == 'inactive (plan received)'

@@ -28,7 +28,8 @@ FloatArray = NDArray[np.float64]
 #: What the 0.9 of the rate gate keeps: a flood at 10x the rate to one answer a period
 #: (0.5 let every second one through).
 RATE_GATE = 0.9
-OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels (uvms_msgs_py.diagnostics)
+# diagnostic_msgs/DiagnosticStatus levels (bytes, as uvms_msgs_py.diagnostics gives them)
+OK, WARN, ERROR = b'\x00', b'\x01', b'\x02'
 #: the four command streams, in the order they are published
 OUTPUTS = (names.ACTUATORS_COMMAND_TOPIC, names.REFERENCE_SETPOINT_TOPIC, names.WRENCH_TOPIC,
            names.ACTUATORS_DEMAND_TOPIC)
@@ -53,7 +54,7 @@ class LoopPort(Protocol):
         """Return the node clock (s); 0 while sim time has no ``/clock`` yet."""
 
 
-def _level_message(st: AllocatorStatus | None, has_plan: bool) -> tuple[int, str]:
+def _level_message(st: AllocatorStatus | None, has_plan: bool) -> tuple[bytes, str]:
     """Return the diagnostics level and message of a step's status (None: no step yet)."""
     if st is None:
         return OK, 'plan received' if has_plan else 'waiting for plan'
@@ -291,7 +292,7 @@ class AllocatorLoop:
 
     # ------------------------------------------------------------------ status
     def status(self, out: StepOutput | None, faulty: Sequence[str] = ()
-               ) -> tuple[int, str, dict[str, Any]]:
+               ) -> tuple[bytes, str, dict[str, Any]]:
         """Return ``(level, message, values)`` of ``/diagnostics`` after ``out``.
 
         ``level``: :data:`OK`, :data:`WARN`, :data:`ERROR` (the values of
