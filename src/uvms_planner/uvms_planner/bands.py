@@ -5,7 +5,8 @@ Harmonic ``r`` of the path (frequency ``r / 2L``) belongs to band ``k``, the ban
 slowest subsystem fast enough for it: ``f_(k-1) < r / 2L <= f_k``; harmonics faster than
 every subsystem go to the fastest band, the mean ``a0`` to the slowest. With the paper's
 numbers (0.15 Hz, 1.5 Hz, ``2L = 10 s``) band 0 is ``r = 1`` and band 1 is ``r = 2..30``
-(``r1 = 1``, Sec. 3.1).
+(``r1 = 1``, Sec. 3.1: the split of Eqs. 30-31, ``f_j1`` with ``a0`` and ``r = 1``,
+``f_j2`` with ``r = 2..30``, is :func:`derive_bands` with these numbers).
 
 Inverse weights (NOTES.md item 5: zeros go into ``W^-1``): band ``k`` of Case I
 (``udmp_partial``) lets subsystems ``k..s-1`` move, Case II (``udmp_total``) only
@@ -112,7 +113,7 @@ def rotation_length_factors(dof: int, rotation_length: float) -> FloatArray:
 
 def derive_bands(config: PlannerConfig, coordinate_names: tuple[str, ...],
                  period: float) -> BandSplit:
-    """Band split and inverse weights for ``config.method`` at path period ``period`` (s)."""
+    """Band split (Eqs. 30-31), inverse weights of ``config.method`` at period ``period`` (s)."""
     subs = config.subsystems
     dof = len(coordinate_names)
     idx = [coordinate_indices(s, coordinate_names) for s in subs]

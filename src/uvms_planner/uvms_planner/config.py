@@ -19,6 +19,16 @@ from typing import Any
 import yaml
 
 from uvms_msgs_py.names import flatten_parameters
+from uvms_msgs_py.parameter_spec import (
+    BOOL,
+    DOUBLE,
+    DOUBLE_ARRAY,
+    INTEGER,
+    ParameterSpec,
+    Range,
+    STRING,
+    STRING_ARRAY,
+)
 
 NODE_KEY = "planner_node"
 METHODS = ("udmp_partial", "udmp_total", "cmp")
@@ -33,6 +43,12 @@ LEVEL_POLICIES = ("warn", "refuse")
 INITIAL_SOURCES = ("configured", "measured")
 # NOTES.md: a bent arm keeps clear of the straight-arm singularity on the square.
 DEFAULT_INITIAL_Q = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, -1.6, -0.4)
+
+
+def _param_value(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return list(value)
+    return value
 
 
 class PlannerConfigError(ValueError):
@@ -64,70 +80,178 @@ class Subsystem:
     kappa: float
 
 
+def _p(default: Any, name: str, unit: str, rng: Range | None, description: str, *,
+       choices: tuple[str, ...] = (), type_: str = '', read_only: bool = False) -> Any:
+    """Return a :class:`PlannerConfig` field with its parameter declaration (``metadata['spec']``).
+
+    The one declaration of a planner parameter: its ROS name, unit, range or choices,
+    description and read-only flag sit beside the field's default; :data:`PARAMETERS`
+    is made from them (the node declares it, :func:`_build` validates with it, the docs
+    table is generated from it).
+    """
+    if not type_:
+        type_ = _type_of(default)
+    spec = ParameterSpec(name, _param_value(default), type_, unit, rng, description,
+                         read_only, choices)
+    return field(default=default, metadata={"spec": spec})
+
+
+def _type_of(value: Any) -> str:
+    if isinstance(value, bool):
+        return BOOL
+    if isinstance(value, int):
+        return INTEGER
+    if isinstance(value, float):
+        return DOUBLE
+    if isinstance(value, str):
+        return STRING
+    return STRING_ARRAY if value and isinstance(value[0], str) else DOUBLE_ARRAY
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
     """Validated planner parameters (all SI; see ``config/planner.yaml`` for each key)."""
 
-    method: str = "udmp_partial"
-    model_config: str = "uvms.yaml"
-    initial_state_source: str = "configured"
-    initial_q: tuple[float, ...] = DEFAULT_INITIAL_Q
-    start_time: float = -1.0
-    periods: int = 3
-    internal_rate_hz: float = 1000.0
-    output_rate_hz: float = 50.0
-    harmonics: int = 30
-    path_preset: str = "square"
-    path_size: float = 1.0
-    path_aspect: float = 0.5
-    path_depth_amplitude: float = 0.5
-    path_period: float = 24.0
-    path_anchor: str = "start"
-    path_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    path_coordinates: tuple[str, ...] = ("x", "y", "z")
+    method: str = _p("udmp_partial", "method", "", None,
+                     "udmp_partial (Case I), udmp_total (Case II) or cmp (baseline)",
+                     choices=METHODS)
+    model_config: str = _p("uvms.yaml", "model_config", "", None,
+                           "model YAML: bare name in share/uvms_model/config, or a path",
+                           read_only=True)
+    initial_state_source: str = _p("configured", "initial_state_source", "", None,
+                                   "configured (initial_q) or measured (first /uvms/state/*)",
+                                   choices=INITIAL_SOURCES)
+    initial_q: tuple[float, ...] = _p(DEFAULT_INITIAL_Q, "initial_q", "m, rad", None,
+                                      "initial generalized coordinates [x y z roll pitch yaw "
+                                      "joints]")
+    start_time: float = _p(-1.0, "start_time", "s", Range(-1.0, math.inf),
+                           "sim time of the first point of the plan; -1: when it is ready")
+    periods: int = _p(3, "periods", "", Range(1, 1000), "number of path periods planned")
+    internal_rate_hz: float = _p(1000.0, "internal_rate_hz", "Hz", Range(50.0, 20000.0),
+                                 "integration rate of the dense plan")
+    output_rate_hz: float = _p(50.0, "output_rate_hz", "Hz", Range(1.0, 1000.0),
+                               "rate of the JointTrajectory points")
+    harmonics: int = _p(30, "harmonics", "", Range(1, 500), "Fourier truncation order p1")
+    path_preset: str = _p("square", "path.preset", "", None,
+                          "square, rectangle, circle, figure_eight, depth_square or waypoints",
+                          choices=PRESETS)
+    path_size: float = _p(1.0, "path.size", "m", Range(0.0, 100.0, lo_open=True),
+                          "k: half side / radius")
+    path_aspect: float = _p(0.5, "path.aspect", "-", Range(0.0, 10.0, lo_open=True),
+                            "rectangle / figure-eight aspect ratio")
+    path_depth_amplitude: float = _p(0.5, "path.depth_amplitude", "m", Range(-100.0, 100.0),
+                                     "depth_square: z half side")
+    path_period: float = _p(24.0, "path.period", "s", Range(0.1, 1.0e5), "path period 2L")
+    path_anchor: str = _p("start", "path.anchor", "", None,
+                          "start (first point at the initial end effector) or center",
+                          choices=ANCHORS)
+    path_offset: tuple[float, float, float] = _p(
+        (0.0, 0.0, 0.0), "path.offset", "m", None,
+        "path centre offset from the initial end effector, anchor center")
+    path_coordinates: tuple[str, ...] = _p(("x", "y", "z"), "path.coordinates", "", None,
+                                           "task coordinates the path constrains (x y z roll "
+                                           "pitch yaw)")
     waypoints: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
     subsystems: tuple[Subsystem, ...] = (
         Subsystem("vehicle", ("x", "y", "z", "yaw"), 0.15, 0.7, 2.0e-3),
         Subsystem("arm", ("joints",), 1.5, 0.5, 2.0e-3),
     )
-    weight_exponent: float = 1.0
-    rotation_length: float = 1.0
-    drag_enabled: bool = True
-    drag_position_gradient_time: float = 0.0
-    drag_gradient_rate_hz: float = 200.0
-    posture_stiffness: float = 2.0
-    posture_damping: float = 3.0
-    clik_frequency: float = 20.0
-    exchange_frequency: float = 0.05
-    realizability_policy: str = "reassign"
-    rank_tolerance: float = 1e-3
-    singularity_damping_threshold: float = 0.15
-    singularity_max_damping: float = 0.1
-    singularity_avoidance_threshold: float = 0.8
-    singularity_avoidance_gain: float = 5.0
-    singularity_gradient_rate_hz: float = 200.0
-    time_scaling: str = "auto"
-    limit_fraction: float = 0.8
-    max_scale: float = 8.0
-    scale_tolerance: float = 0.02
-    scan_step: float = 0.05
-    feasibility_rate_hz: float = 100.0
-    fault_times: tuple[float, ...] = ()
-    fault_actuators: tuple[str, ...] = ()
-    fault_efficiencies: tuple[float, ...] = ()
-    availability: str = "scheduled"
-    ensemble_size: int = 3
-    ensemble_scale: float = 0.1
-    ensemble_seed: int = 11
-    thruster_time_constant: float = 0.1
-    joint_time_constant: float = 0.02
-    bound_lp: bool = False
-    lead_in_periods: float = 0.5
-    lead_out_periods: float = 0.5
-    level_max_angle: float = 0.0524
-    level_policy: str = "warn"
-    cmp_blend_fraction: float = 0.2
-    cmp_vertices: int = 64
+    weight_exponent: float = _p(1.0, "weights.damping_exponent", "-", Range(-4.0, 4.0),
+                                "h_i = (2 zeta_i)^e (0: unity weights)")
+    rotation_length: float = _p(1.0, "weights.rotation_length", "m", Range(1e-3, 100.0),
+                                "length that weighs rotations as speeds: h_rot = h l^2")
+    drag_enabled: bool = _p(True, "drag.enabled", "", None,
+                            "null-space drag minimization (Sec. 2.4)")
+    drag_position_gradient_time: float = _p(0.0, "drag.position_gradient_time", "s",
+                                            Range(0.0, 100.0), "weight of dp/dq in grad p")
+    drag_gradient_rate_hz: float = _p(200.0, "drag.gradient_rate_hz", "Hz",
+                                      Range(0.1, 20000.0),
+                                      "drag gradient evaluation rate; at most internal_rate_hz")
+    posture_stiffness: float = _p(2.0, "posture.stiffness", "1/s^2", Range(0.0, 1.0e4),
+                                  "null-space pull to the initial configuration")
+    posture_damping: float = _p(3.0, "posture.damping", "1/s", Range(0.0, 1.0e4),
+                                "null-space damping of each band")
+    clik_frequency: float = _p(20.0, "clik.frequency", "Hz", Range(0.0, 1.0e4, lo_open=True),
+                               "closed-loop inverse kinematics bandwidth")
+    exchange_frequency: float = _p(0.05, "clik.band_exchange_frequency", "Hz",
+                                   Range(0.0, 1.0e4),
+                                   "band-share feedback bandwidth; at most clik.frequency")
+    realizability_policy: str = _p("reassign", "realizability.policy", "", None,
+                                   "reassign (to the next slower band) or filter (remove)",
+                                   choices=POLICIES)
+    rank_tolerance: float = _p(1e-3, "realizability.rank_tolerance", "-", Range(1e-12, 0.5),
+                               "relative singular-value threshold")
+    singularity_damping_threshold: float = _p(
+        0.15, "singularity.damping_threshold", "m/rad", Range(0.0, 100.0),
+        "singular value below which a band is damped")
+    singularity_max_damping: float = _p(0.1, "singularity.max_damping", "m/rad",
+                                        Range(0.0, 100.0),
+                                        "damping factor lambda at the singularity")
+    singularity_avoidance_threshold: float = _p(
+        0.8, "singularity.avoidance_threshold", "m/rad", Range(0.0, 100.0),
+        "singular value below which the arm is pushed away")
+    singularity_avoidance_gain: float = _p(
+        5.0, "singularity.avoidance_gain", "rad^2/s^2", Range(0.0, 1.0e4),
+        "gain of the singularity-avoidance null-space term")
+    singularity_gradient_rate_hz: float = _p(
+        200.0, "singularity.gradient_rate_hz", "Hz", Range(0.1, 20000.0),
+        "avoidance gradient evaluation rate; at most internal_rate_hz")
+    time_scaling: str = _p("auto", "time_scaling.mode", "", None,
+                           "none or auto (stretch the period until feasible)",
+                           choices=SCALINGS)
+    limit_fraction: float = _p(0.8, "time_scaling.limit_fraction", "-",
+                               Range(0.0, 1.0, lo_open=True),
+                               "allowed fraction of every actuator limit")
+    max_scale: float = _p(8.0, "time_scaling.max_scale", "-", Range(1.0, 100.0),
+                          "longest period tried, x path.period")
+    scale_tolerance: float = _p(0.02, "time_scaling.tolerance", "-", Range(1e-4, 0.5),
+                                "relative accuracy of the chosen period")
+    scan_step: float = _p(0.05, "time_scaling.scan_step", "-", Range(1e-3, 1.0),
+                          "relative step of the period scan; at least time_scaling.tolerance")
+    feasibility_rate_hz: float = _p(100.0, "feasibility.rate_hz", "Hz", Range(1.0, 20000.0),
+                                    "sample rate of the feasibility report; at most "
+                                    "internal_rate_hz")
+    fault_times: tuple[float, ...] = _p((), "feasibility.faults.times", "s", None,
+                                        "availability schedule: sim time of each change",
+                                        type_=DOUBLE_ARRAY)
+    fault_actuators: tuple[str, ...] = _p((), "feasibility.faults.actuators", "", None,
+                                          "availability schedule: actuator of each change",
+                                          type_=STRING_ARRAY)
+    fault_efficiencies: tuple[float, ...] = _p(
+        (), "feasibility.faults.efficiencies", "-", None,
+        "availability schedule: efficiency from then (0..1)", type_=DOUBLE_ARRAY)
+    availability: str = _p("scheduled", "feasibility.availability", "", None,
+                           "scheduled (the faults above) or worst_bracket",
+                           choices=AVAILABILITY)
+    ensemble_size: int = _p(3, "feasibility.ensemble.size", "", Range(0, 32),
+                            "perturbed models in the demand ensemble")
+    ensemble_scale: float = _p(0.1, "feasibility.ensemble.scale", "-", Range(0.0, 0.5),
+                               "model error of the ensemble")
+    ensemble_seed: int = _p(11, "feasibility.ensemble.seed", "", Range(0, 2 ** 31 - 1),
+                            "seed of the first perturbed model")
+    thruster_time_constant: float = _p(0.1, "feasibility.lag.thruster_time_constant", "s",
+                                       Range(0.0, 10.0),
+                                       "thruster lag compensated by the law")
+    joint_time_constant: float = _p(0.02, "feasibility.lag.joint_time_constant", "s",
+                                    Range(0.0, 10.0),
+                                    "joint actuator lag compensated by the law")
+    bound_lp: bool = _p(False, "feasibility.bound_lp", "", None,
+                        "evaluate the min-max LP bound on the final plan")
+    lead_in_periods: float = _p(0.5, "lead.in_periods", "-", Range(0.0, 10.0),
+                                "lead-in from rest, in path periods")
+    lead_out_periods: float = _p(0.5, "lead.out_periods", "-", Range(0.0, 10.0),
+                                 "lead-out to rest, in path periods")
+    level_max_angle: float = _p(0.0524, "level.max_roll_pitch", "rad",
+                                Range(0.0, math.pi / 2, lo_open=True),
+                                "bound on the plan roll and pitch")
+    level_policy: str = _p("warn", "level.policy", "", None,
+                           "warn or refuse a plan beyond level.max_roll_pitch",
+                           choices=LEVEL_POLICIES)
+    cmp_blend_fraction: float = _p(0.2, "cmp.blend_fraction", "-",
+                                   Range(0.0, 1.0, lo_open=True),
+                                   "CMP parabolic blend time / shortest segment")
+    cmp_vertices: int = _p(64, "cmp.vertices", "", Range(3, 10000),
+                           "CMP polygon vertices of a smooth path")
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -181,75 +305,58 @@ class PlannerConfig:
 flatten = flatten_parameters
 
 
+# The declarations of the scalar and plain-array fields, in field order (the dataclass's).
+_FIELD_SPECS: dict[str, ParameterSpec] = {
+    f.name: f.metadata["spec"] for f in fields(PlannerConfig) if "spec" in f.metadata}
 # parameter name <-> dataclass field (scalars and plain arrays)
-_FIELD_OF_PARAM: dict[str, str] = {
-    "method": "method",
-    "model_config": "model_config",
-    "initial_state_source": "initial_state_source",
-    "initial_q": "initial_q",
-    "start_time": "start_time",
-    "periods": "periods",
-    "internal_rate_hz": "internal_rate_hz",
-    "output_rate_hz": "output_rate_hz",
-    "harmonics": "harmonics",
-    "path.preset": "path_preset",
-    "path.size": "path_size",
-    "path.aspect": "path_aspect",
-    "path.depth_amplitude": "path_depth_amplitude",
-    "path.period": "path_period",
-    "path.anchor": "path_anchor",
-    "path.offset": "path_offset",
-    "path.coordinates": "path_coordinates",
-    "weights.damping_exponent": "weight_exponent",
-    "weights.rotation_length": "rotation_length",
-    "drag.enabled": "drag_enabled",
-    "drag.position_gradient_time": "drag_position_gradient_time",
-    "drag.gradient_rate_hz": "drag_gradient_rate_hz",
-    "posture.stiffness": "posture_stiffness",
-    "posture.damping": "posture_damping",
-    "clik.frequency": "clik_frequency",
-    "clik.band_exchange_frequency": "exchange_frequency",
-    "realizability.policy": "realizability_policy",
-    "realizability.rank_tolerance": "rank_tolerance",
-    "singularity.damping_threshold": "singularity_damping_threshold",
-    "singularity.max_damping": "singularity_max_damping",
-    "singularity.avoidance_threshold": "singularity_avoidance_threshold",
-    "singularity.avoidance_gain": "singularity_avoidance_gain",
-    "singularity.gradient_rate_hz": "singularity_gradient_rate_hz",
-    "time_scaling.mode": "time_scaling",
-    "time_scaling.limit_fraction": "limit_fraction",
-    "time_scaling.max_scale": "max_scale",
-    "time_scaling.tolerance": "scale_tolerance",
-    "time_scaling.scan_step": "scan_step",
-    "feasibility.rate_hz": "feasibility_rate_hz",
-    "feasibility.faults.times": "fault_times",
-    "feasibility.faults.actuators": "fault_actuators",
-    "feasibility.faults.efficiencies": "fault_efficiencies",
-    "feasibility.availability": "availability",
-    "feasibility.ensemble.size": "ensemble_size",
-    "feasibility.ensemble.scale": "ensemble_scale",
-    "feasibility.ensemble.seed": "ensemble_seed",
-    "feasibility.lag.thruster_time_constant": "thruster_time_constant",
-    "feasibility.lag.joint_time_constant": "joint_time_constant",
-    "feasibility.bound_lp": "bound_lp",
-    "lead.in_periods": "lead_in_periods",
-    "lead.out_periods": "lead_out_periods",
-    "level.max_roll_pitch": "level_max_angle",
-    "level.policy": "level_policy",
-    "cmp.blend_fraction": "cmp_blend_fraction",
-    "cmp.vertices": "cmp_vertices",
-}
+_FIELD_OF_PARAM: dict[str, str] = {spec.name: name for name, spec in _FIELD_SPECS.items()}
 _PARAM_OF_FIELD = {v: k for k, v in _FIELD_OF_PARAM.items()}
 # not the core's: rclpy's, and planner_node's fault response (validated by
 # uvms_planner.replan.FaultResponseConfig, docs/fault_response.md)
 _IGNORED = ("use_sim_time", "qos_overrides.", "fault_response.")
 _SUBSYSTEM_KEYS = ("coordinates", "natural_frequency_hz", "damping_ratio", "kappa")
+# The declarations of one subsystem's parameters (``subsystems.<name>.<key>``; the name
+# and default filled per subsystem by :func:`parameter_specs`), in Subsystem field order.
+SUBSYSTEM_SPECS: dict[str, ParameterSpec] = {
+    "coordinates": ParameterSpec("subsystems.<name>.coordinates", [], STRING_ARRAY, "", None,
+                                 "generalized coordinates of this subsystem (or joints)",
+                                 True),
+    "natural_frequency_hz": ParameterSpec("subsystems.<name>.natural_frequency_hz", None,
+                                          DOUBLE, "Hz", Range(0.0, 1.0e4, lo_open=True),
+                                          "natural frequency", False),
+    "damping_ratio": ParameterSpec("subsystems.<name>.damping_ratio", None, DOUBLE, "-",
+                                   Range(0.0, 100.0, lo_open=True), "damping ratio zeta",
+                                   False),
+    "kappa": ParameterSpec("subsystems.<name>.kappa", None, DOUBLE, "1/kg",
+                           Range(0.0, 1.0e3), "drag null-space gain of its band", False),
+}
+SUBSYSTEM_NAMES_SPEC = ParameterSpec(
+    "subsystems.names", [s.name for s in PlannerConfig().subsystems], STRING_ARRAY, "", None,
+    "subsystems from the slowest to the fastest", True)
+WAYPOINT_SPECS: tuple[ParameterSpec, ...] = tuple(
+    ParameterSpec(f"path.waypoints.{key}", [], DOUBLE_ARRAY, "s" if key == "t" else "m, rad",
+                  None, "waypoint times" if key == "t" else "waypoint values", False)
+    for key in ("t", *TASK_COORDINATES))
 
 
-def _param_value(value: Any) -> Any:
-    if isinstance(value, tuple):
-        return list(value)
-    return value
+def parameter_specs(sub_names: Sequence[str] | None = None) -> tuple[ParameterSpec, ...]:
+    """Return the declaration of every planner-core parameter (:meth:`to_parameters`'s keys).
+
+    ``sub_names``: the subsystems declared (default: the default ones); a subsystem
+    without a default has no default value (``None``: declared by type only).
+    """
+    base = PlannerConfig()
+    defaults = {s.name: s for s in base.subsystems}
+    names = [s.name for s in base.subsystems] if sub_names is None else list(sub_names)
+    out = [*_FIELD_SPECS.values(), SUBSYSTEM_NAMES_SPEC._replace(default=names)]
+    for n in names:
+        d = defaults.get(n)
+        for key, spec in SUBSYSTEM_SPECS.items():
+            value = _param_value(getattr(d, key)) if d is not None else spec.default
+            out.append(spec._replace(name=f"subsystems.{n}.{key}", default=value))
+    return (*out, *WAYPOINT_SPECS)
+
+
 
 
 def _fail(name: str, why: str, value: Any) -> PlannerConfigError:
@@ -303,15 +410,15 @@ def _strings(name: str, value: Any) -> tuple[str, ...]:
     return tuple(value)
 
 
-def _build(params: dict[str, Any]) -> PlannerConfig:
-    base = PlannerConfig()
+def _sort(params: dict[str, Any], base: PlannerConfig) -> tuple[
+        dict[str, Any], tuple[str, ...], dict[str, dict[str, Any]], dict[str, tuple[float, ...]]]:
+    """Sort flat parameters into field values, subsystems and waypoints (unknown: refused)."""
     kw: dict[str, Any] = {}
     sub_names: tuple[str, ...] = tuple(s.name for s in base.subsystems)
     if "subsystems.names" in params:
         sub_names = _strings("subsystems.names", params.pop("subsystems.names"))
         if not sub_names:
             raise _fail("subsystems.names", "must name at least one subsystem", [])
-    defaults = {s.name: s for s in base.subsystems}
     sub_values: dict[str, dict[str, Any]] = {n: {} for n in sub_names}
     waypoints: dict[str, tuple[float, ...]] = {}
     for name, value in params.items():
@@ -336,66 +443,130 @@ def _build(params: dict[str, Any]) -> PlannerConfig:
             sub_values[parts[1]][parts[2]] = value
         else:
             raise _fail(name, "unknown parameter", value)
+    return kw, sub_names, sub_values, waypoints
 
+
+def _declared(spec: ParameterSpec, value: Any, hi: float | None = None) -> Any:
+    """Validate one scalar against its declaration (type, range or choices).
+
+    ``hi``: a tighter, cross-field upper bound (another field's value).
+    """
+    rng = spec.range
+    if spec.type == DOUBLE:
+        assert rng is not None
+        return _real(spec.name, value, rng.lo, rng.hi if hi is None else min(hi, rng.hi),
+                     lo_open=rng.lo_open)
+    if spec.type == INTEGER:
+        assert rng is not None
+        return _int(spec.name, value, int(rng.lo), int(rng.hi))
+    if spec.type == BOOL:
+        return _bool(spec.name, value)
+    return _choice(spec.name, value, spec.choices)
+
+
+# Cross-field upper bounds: field -> the field whose value bounds it.
+_BOUNDED_BY = {"drag_gradient_rate_hz": "internal_rate_hz",
+               "exchange_frequency": "clik_frequency",
+               "singularity_gradient_rate_hz": "internal_rate_hz",
+               "feasibility_rate_hz": "internal_rate_hz"}
+
+
+def _build(params: dict[str, Any]) -> PlannerConfig:
+    """Validate every field in declaration order; the first error names its field."""
+    base = PlannerConfig()
+    kw, sub_names, sub_values, waypoints = _sort(params, base)
     out: dict[str, Any] = {}
-    out["method"] = _choice("method", kw.get("method", base.method), METHODS)
-    mc = kw.get("model_config", base.model_config)
+    for f in fields(PlannerConfig):
+        value = kw.get(f.name, getattr(base, f.name))
+        if f.name in ("fault_actuators", "fault_efficiencies", "waypoints"):
+            continue  # with fault_times / path_coordinates
+        if f.name == "subsystems":
+            out["subsystems"] = _subsystems(sub_names, sub_values, base)
+        elif f.name == "fault_times":
+            _faults(kw, base, out)
+        elif f.name in _SPECIAL:
+            out[f.name] = _SPECIAL[f.name](value)
+            if f.name == "path_coordinates":
+                out["waypoints"] = _waypoints(waypoints, out)
+        else:
+            bound = _BOUNDED_BY.get(f.name)
+            out[f.name] = _declared(_FIELD_SPECS[f.name], value,
+                                    out[bound] if bound else None)
+        _cross_check(f.name, out)
+    return PlannerConfig(**out)
+
+
+def _model_config(mc: Any) -> str:
     if not isinstance(mc, str) or not mc:
         raise _fail("model_config", "must be a non-empty file name or path", mc)
-    out["model_config"] = mc
-    out["initial_state_source"] = _choice(
-        "initial_state_source", kw.get("initial_state_source", base.initial_state_source),
-        INITIAL_SOURCES)
-    iq = _reals("initial_q", kw.get("initial_q", base.initial_q))
+    return mc
+
+
+def _initial_q(value: Any) -> tuple[float, ...]:
+    iq = _reals("initial_q", value)
     if len(iq) < 6:
         raise _fail("initial_q", "needs 6 vehicle coordinates and one angle per joint", iq)
     if abs(iq[4]) > math.radians(80.0):
         raise _fail("initial_q", "vehicle pitch must stay within +-80 deg (Euler singularity)",
                     iq)
-    out["initial_q"] = iq
-    out["start_time"] = _real("start_time", kw.get("start_time", base.start_time), -1.0)
-    out["periods"] = _int("periods", kw.get("periods", base.periods), 1, 1000)
-    out["internal_rate_hz"] = _real("internal_rate_hz",
-                                    kw.get("internal_rate_hz", base.internal_rate_hz), 50.0,
-                                    20000.0)
-    out["output_rate_hz"] = _real("output_rate_hz", kw.get("output_rate_hz",
-                                                           base.output_rate_hz), 1.0, 1000.0)
-    if out["output_rate_hz"] > out["internal_rate_hz"]:
-        raise _fail("output_rate_hz", "must not exceed internal_rate_hz", out["output_rate_hz"])
-    out["harmonics"] = _int("harmonics", kw.get("harmonics", base.harmonics), 1, 500)
-    out["path_preset"] = _choice("path.preset", kw.get("path_preset", base.path_preset),
-                                 PRESETS)
-    out["path_size"] = _real("path.size", kw.get("path_size", base.path_size), 0.0, 100.0,
-                             lo_open=True)
-    out["path_aspect"] = _real("path.aspect", kw.get("path_aspect", base.path_aspect), 0.0,
-                               10.0, lo_open=True)
-    out["path_depth_amplitude"] = _real(
-        "path.depth_amplitude", kw.get("path_depth_amplitude", base.path_depth_amplitude),
-        -100.0, 100.0)
-    out["path_period"] = _real("path.period", kw.get("path_period", base.path_period), 0.1,
-                               1.0e5)
-    nyquist = out["harmonics"] / out["path_period"]
-    if out["internal_rate_hz"] < 20.0 * nyquist:
-        raise _fail("internal_rate_hz", f"must be >= 20 x the highest harmonic frequency "
-                    f"({20.0 * nyquist:g} Hz)", out["internal_rate_hz"])
-    out["path_anchor"] = _choice("path.anchor", kw.get("path_anchor", base.path_anchor),
-                                 ANCHORS)
-    out["path_offset"] = _reals("path.offset", kw.get("path_offset", base.path_offset), 3)
-    coords = _strings("path.coordinates", kw.get("path_coordinates", base.path_coordinates))
+    return iq
+
+
+def _path_coordinates(value: Any) -> tuple[str, ...]:
+    coords = _strings("path.coordinates", value)
     if not coords:
         raise _fail("path.coordinates", "must name at least one task coordinate", coords)
     for c in coords:
         if c not in TASK_COORDINATES:
             raise _fail("path.coordinates", f"entries must be in {', '.join(TASK_COORDINATES)}",
                         coords)
-    out["path_coordinates"] = tuple(c for c in TASK_COORDINATES if c in coords)
+    return tuple(c for c in TASK_COORDINATES if c in coords)
+
+
+_SPECIAL = {"model_config": _model_config, "initial_q": _initial_q,
+            "path_offset": lambda v: _reals("path.offset", v, 3),
+            "path_coordinates": _path_coordinates}
+
+
+def _waypoints(waypoints: dict[str, tuple[float, ...]], out: dict[str, Any]
+               ) -> dict[str, tuple[float, ...]]:
     if out["path_preset"] == "waypoints":
         _check_waypoints(waypoints, out["path_coordinates"], out["path_period"])
     elif waypoints:
         raise _fail("path.waypoints.t", "waypoints are used only with path.preset: waypoints",
                     waypoints.get("t"))
-    out["waypoints"] = waypoints
+    return waypoints
 
+
+def _cross_check(name: str, out: dict[str, Any]) -> None:
+    """Check the rules between fields, right after the later field of each."""
+    if name == "output_rate_hz" and out["output_rate_hz"] > out["internal_rate_hz"]:
+        raise _fail("output_rate_hz", "must not exceed internal_rate_hz", out["output_rate_hz"])
+    if name == "path_period":
+        nyquist = out["harmonics"] / out["path_period"]
+        if out["internal_rate_hz"] < 20.0 * nyquist:
+            raise _fail("internal_rate_hz", f"must be >= 20 x the highest harmonic frequency "
+                        f"({20.0 * nyquist:g} Hz)", out["internal_rate_hz"])
+    if name == "clik_frequency" and \
+            out["clik_frequency"] * 2.0 * math.pi > out["internal_rate_hz"] * 2.0:
+        raise _fail("clik.frequency", "too high for internal_rate_hz (omega dt must be < 2)",
+                    out["clik_frequency"])
+    if name == "singularity_max_damping" and out["singularity_damping_threshold"] > 0.0 \
+            and out["singularity_max_damping"] == 0.0:
+        raise _fail("singularity.max_damping", "must be > 0 when singularity.damping_threshold "
+                    "is > 0 (set the threshold to 0 to switch damping off)", 0.0)
+    if name == "singularity_avoidance_gain" and out["singularity_avoidance_gain"] > 0.0 \
+            and out["singularity_avoidance_threshold"] == 0.0:
+        raise _fail("singularity.avoidance_threshold", "must be > 0 when "
+                    "singularity.avoidance_gain is > 0", 0.0)
+    if name == "scan_step" and out["scan_step"] < out["scale_tolerance"]:
+        raise _fail("time_scaling.scan_step", "must be >= time_scaling.tolerance (the scan "
+                    "is refined by bisection down to the tolerance)", out["scan_step"])
+
+
+def _subsystems(sub_names: tuple[str, ...], sub_values: dict[str, dict[str, Any]],
+                base: PlannerConfig) -> tuple[Subsystem, ...]:
+    defaults = {s.name: s for s in base.subsystems}
     subs = []
     seen: dict[str, str] = {}
     for n in sub_names:
@@ -414,126 +585,15 @@ def _build(params: dict[str, Any]) -> PlannerConfig:
                 raise _fail(f"subsystems.{n}.coordinates",
                             f"{c!r} already belongs to subsystem {seen[c]!r}", cs)
             seen[c] = n
-        subs.append(Subsystem(
-            n, cs,
-            _real(f"subsystems.{n}.natural_frequency_hz",
-                  vals.get("natural_frequency_hz", d.natural_frequency_hz if d else None),
-                  0.0, 1.0e4, lo_open=True),
-            _real(f"subsystems.{n}.damping_ratio",
-                  vals.get("damping_ratio", d.damping_ratio if d else None), 0.0, 100.0,
-                  lo_open=True),
-            _real(f"subsystems.{n}.kappa", vals.get("kappa", d.kappa if d else None), 0.0,
-                  1.0e3)))
+        reals = [_declared(spec._replace(name=f"subsystems.{n}.{key}"),
+                           vals.get(key, getattr(d, key) if d else None))
+                 for key, spec in SUBSYSTEM_SPECS.items() if key != "coordinates"]
+        subs.append(Subsystem(n, cs, *reals))
     freqs = [s.natural_frequency_hz for s in subs]
     if sorted(freqs) != freqs or len(set(freqs)) != len(freqs):
         raise _fail("subsystems.names", "must list the subsystems from the slowest to the "
                     "fastest natural frequency, all different", [s.name for s in subs])
-    out["subsystems"] = tuple(subs)
-    out["weight_exponent"] = _real("weights.damping_exponent",
-                                   kw.get("weight_exponent", base.weight_exponent), -4.0, 4.0)
-    out["rotation_length"] = _real("weights.rotation_length",
-                                   kw.get("rotation_length", base.rotation_length), 1e-3, 100.0)
-    de = kw.get("drag_enabled", base.drag_enabled)
-    if not isinstance(de, bool):
-        raise _fail("drag.enabled", "must be true or false", de)
-    out["drag_enabled"] = de
-    out["drag_position_gradient_time"] = _real(
-        "drag.position_gradient_time",
-        kw.get("drag_position_gradient_time", base.drag_position_gradient_time), 0.0, 100.0)
-    out["drag_gradient_rate_hz"] = _real(
-        "drag.gradient_rate_hz", kw.get("drag_gradient_rate_hz", base.drag_gradient_rate_hz),
-        0.1, out["internal_rate_hz"])
-    out["posture_stiffness"] = _real("posture.stiffness",
-                                     kw.get("posture_stiffness", base.posture_stiffness), 0.0,
-                                     1.0e4)
-    out["posture_damping"] = _real("posture.damping",
-                                   kw.get("posture_damping", base.posture_damping), 0.0, 1.0e4)
-    out["clik_frequency"] = _real("clik.frequency", kw.get("clik_frequency",
-                                                           base.clik_frequency), 0.0, 1.0e4,
-                                  lo_open=True)
-    if out["clik_frequency"] * 2.0 * math.pi > out["internal_rate_hz"] * 2.0:
-        raise _fail("clik.frequency", "too high for internal_rate_hz (omega dt must be < 2)",
-                    out["clik_frequency"])
-    out["exchange_frequency"] = _real(
-        "clik.band_exchange_frequency", kw.get("exchange_frequency", base.exchange_frequency),
-        0.0, out["clik_frequency"])
-    out["realizability_policy"] = _choice(
-        "realizability.policy", kw.get("realizability_policy", base.realizability_policy),
-        POLICIES)
-    out["rank_tolerance"] = _real("realizability.rank_tolerance",
-                                  kw.get("rank_tolerance", base.rank_tolerance), 1e-12, 0.5)
-    out["singularity_damping_threshold"] = _real(
-        "singularity.damping_threshold",
-        kw.get("singularity_damping_threshold", base.singularity_damping_threshold), 0.0, 100.0)
-    out["singularity_max_damping"] = _real(
-        "singularity.max_damping",
-        kw.get("singularity_max_damping", base.singularity_max_damping), 0.0, 100.0)
-    if out["singularity_damping_threshold"] > 0.0 and out["singularity_max_damping"] == 0.0:
-        raise _fail("singularity.max_damping", "must be > 0 when singularity.damping_threshold "
-                    "is > 0 (set the threshold to 0 to switch damping off)", 0.0)
-    out["singularity_avoidance_threshold"] = _real(
-        "singularity.avoidance_threshold",
-        kw.get("singularity_avoidance_threshold", base.singularity_avoidance_threshold), 0.0,
-        100.0)
-    out["singularity_avoidance_gain"] = _real(
-        "singularity.avoidance_gain",
-        kw.get("singularity_avoidance_gain", base.singularity_avoidance_gain), 0.0, 1.0e4)
-    if out["singularity_avoidance_gain"] > 0.0 and out["singularity_avoidance_threshold"] == 0.0:
-        raise _fail("singularity.avoidance_threshold", "must be > 0 when "
-                    "singularity.avoidance_gain is > 0", 0.0)
-    out["singularity_gradient_rate_hz"] = _real(
-        "singularity.gradient_rate_hz",
-        kw.get("singularity_gradient_rate_hz", base.singularity_gradient_rate_hz), 0.1,
-        out["internal_rate_hz"])
-    out["time_scaling"] = _choice("time_scaling.mode",
-                                  kw.get("time_scaling", base.time_scaling), SCALINGS)
-    out["limit_fraction"] = _real("time_scaling.limit_fraction",
-                                  kw.get("limit_fraction", base.limit_fraction), 0.0, 1.0,
-                                  lo_open=True)
-    out["max_scale"] = _real("time_scaling.max_scale", kw.get("max_scale", base.max_scale),
-                             1.0, 100.0)
-    out["scale_tolerance"] = _real("time_scaling.tolerance",
-                                   kw.get("scale_tolerance", base.scale_tolerance), 1e-4, 0.5)
-    out["scan_step"] = _real("time_scaling.scan_step", kw.get("scan_step", base.scan_step),
-                             1e-3, 1.0)
-    if out["scan_step"] < out["scale_tolerance"]:
-        raise _fail("time_scaling.scan_step", "must be >= time_scaling.tolerance (the scan "
-                    "is refined by bisection down to the tolerance)", out["scan_step"])
-    out["feasibility_rate_hz"] = _real(
-        "feasibility.rate_hz", kw.get("feasibility_rate_hz", base.feasibility_rate_hz), 1.0,
-        out["internal_rate_hz"])
-    _faults(kw, base, out)
-    out["availability"] = _choice("feasibility.availability",
-                                  kw.get("availability", base.availability), AVAILABILITY)
-    out["ensemble_size"] = _int("feasibility.ensemble.size",
-                                kw.get("ensemble_size", base.ensemble_size), 0, 32)
-    out["ensemble_scale"] = _real("feasibility.ensemble.scale",
-                                  kw.get("ensemble_scale", base.ensemble_scale), 0.0, 0.5)
-    out["ensemble_seed"] = _int("feasibility.ensemble.seed",
-                                kw.get("ensemble_seed", base.ensemble_seed), 0, 2 ** 31 - 1)
-    out["thruster_time_constant"] = _real(
-        "feasibility.lag.thruster_time_constant",
-        kw.get("thruster_time_constant", base.thruster_time_constant), 0.0, 10.0)
-    out["joint_time_constant"] = _real(
-        "feasibility.lag.joint_time_constant",
-        kw.get("joint_time_constant", base.joint_time_constant), 0.0, 10.0)
-    out["bound_lp"] = _bool("feasibility.bound_lp", kw.get("bound_lp", base.bound_lp))
-    out["lead_in_periods"] = _real("lead.in_periods",
-                                   kw.get("lead_in_periods", base.lead_in_periods), 0.0, 10.0)
-    out["lead_out_periods"] = _real("lead.out_periods",
-                                    kw.get("lead_out_periods", base.lead_out_periods), 0.0,
-                                    10.0)
-    out["level_max_angle"] = _real("level.max_roll_pitch",
-                                   kw.get("level_max_angle", base.level_max_angle), 0.0,
-                                   math.pi / 2, lo_open=True)
-    out["level_policy"] = _choice("level.policy", kw.get("level_policy", base.level_policy),
-                                  LEVEL_POLICIES)
-    out["cmp_blend_fraction"] = _real(
-        "cmp.blend_fraction", kw.get("cmp_blend_fraction", base.cmp_blend_fraction), 0.0, 1.0,
-        lo_open=True)
-    out["cmp_vertices"] = _int("cmp.vertices", kw.get("cmp_vertices", base.cmp_vertices), 3,
-                               10000)
-    return PlannerConfig(**out)
+    return tuple(subs)
 
 
 def _bool(name: str, value: Any) -> bool:

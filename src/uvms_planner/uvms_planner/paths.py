@@ -101,6 +101,9 @@ def raw_path_function(config: PlannerConfig) -> tuple[PathFunction, FloatArray]:
 class FourierPath:
     """Truncated Fourier series of a periodic task path (Eq. 1, truncated as Eq. 2).
 
+    Eq. 29 is this series for the case study's square (``r = 1..30``); its split into
+    bands (Eqs. 30-31) is :func:`uvms_planner.bands.derive_bands`.
+
     ``x(t) = a0 + sum_r a_r cos(r pi t / L) + b_r sin(r pi t / L)``, ``r = 1..p1``: the sum
     ``f_1 + ... + f_p1`` of Eq. 2 (``f_1`` carries ``a0``).
 

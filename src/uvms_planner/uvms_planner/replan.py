@@ -39,6 +39,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uvms_model import UvmsModel
+from uvms_msgs_py.names import ACTUATORS_AVAILABILITY_TOPIC
+from uvms_msgs_py.parameter_spec import DOUBLE, ParameterSpec, Range, STRING
 from uvms_planner.feasibility import feasibility, Phase
 from uvms_planner.hermite import quintic_hermite
 from uvms_planner.planner import model_ensemble, Plan, ramp, ramp_integral, ramp_rate
@@ -112,10 +114,10 @@ class FaultResponseConfig:
         if self.mode not in MODES:
             raise FaultResponseConfigError(
                 f"fault_response.mode: must be one of {', '.join(MODES)} (got {self.mode!r})")
-        for name, lo, hi in (("delay_s", 0.0, 60.0), ("ramp_s", 0.0, 600.0),
-                             ("stop_s", 0.0, 600.0), ("min_rate", 0.0, 1.0),
-                             ("rate_tolerance", 1e-6, 0.5),
-                             ("search_rate_hz", 1.0, 1000.0), ("rank_tolerance", 0.0, 1.0)):
+        for spec in FAULT_RESPONSE_SPECS[1:]:
+            name = spec.name.removeprefix("fault_response.")
+            assert spec.range is not None
+            lo, hi = spec.range.lo, spec.range.hi
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
                     or not lo <= v <= hi:
@@ -126,6 +128,31 @@ class FaultResponseConfig:
         if self.ramp_s <= 0.0 or self.stop_s <= 0.0:
             raise FaultResponseConfigError(
                 "fault_response.ramp_s, fault_response.stop_s: must be > 0")
+
+
+_FR = FaultResponseConfig()
+#: The one declaration of every ``fault_response.*`` parameter (the node declares them,
+#: :meth:`FaultResponseConfig.validate` checks the ranges, docs/planner.md lists them).
+FAULT_RESPONSE_SPECS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("fault_response.mode", _FR.mode, STRING, "", None,
+                  f"replan (answer every availability change on {ACTUATORS_AVAILABILITY_TOPIC} "
+                  "with a continuation of the plan) or none", True, MODES),
+    ParameterSpec("fault_response.delay_s", _FR.delay_s, DOUBLE, "s", Range(0.0, 60.0),
+                  "splice time after the change (sim time)"),
+    ParameterSpec("fault_response.ramp_s", _FR.ramp_s, DOUBLE, "s",
+                  Range(0.0, 600.0, lo_open=True), "phase-rate ramp of a re-timing"),
+    ParameterSpec("fault_response.stop_s", _FR.stop_s, DOUBLE, "s",
+                  Range(0.0, 600.0, lo_open=True), "ramp to rest of a controlled stop"),
+    ParameterSpec("fault_response.min_rate", _FR.min_rate, DOUBLE, "-",
+                  Range(0.0, 1.0, lo_open=True), "slowest phase rate tried before a stop"),
+    ParameterSpec("fault_response.rate_tolerance", _FR.rate_tolerance, DOUBLE, "-",
+                  Range(1e-6, 0.5), "relative accuracy of the rate"),
+    ParameterSpec("fault_response.search_rate_hz", _FR.search_rate_hz, DOUBLE, "Hz",
+                  Range(1.0, 1000.0), "demand sample rate of the rate search"),
+    ParameterSpec("fault_response.rank_tolerance", _FR.rank_tolerance, DOUBLE, "-",
+                  Range(0.0, 1.0), "relative singular value below which a wrench direction "
+                  "is lost"),
+)
 
 
 @dataclass(frozen=True)
@@ -371,8 +398,8 @@ def _check(model: UvmsModel, p: Plan, t_s: float, rate: float, ramp_s: float,
     return _Check(ramp_peak, steady, steady <= cfg.limit_fraction)
 
 
-def respond(model: UvmsModel, p: Plan, efficiency: Sequence[float], report_time: float,
-            config: FaultResponseConfig) -> tuple[Plan, Decision]:
+def respond(model: UvmsModel, p: Plan, efficiency: Sequence[float] | FloatArray,
+            report_time: float, config: FaultResponseConfig) -> tuple[Plan, Decision]:
     """Answer an availability change at sim time ``report_time`` (s) with a continuation.
 
     Parameters

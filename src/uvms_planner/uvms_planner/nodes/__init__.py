@@ -1,0 +1,1 @@
+"""The ROS side of the planner beside its node: message conversion (``messages``)."""
