@@ -82,7 +82,7 @@ def test_nothing_is_planned_or_published_while_inactive(made):
     _state(svc, np.zeros(9))
     assert not made.planned and not port.published
     svc.activate()  # configured q0: planned at once, in a thread
-    ut.wait_for(lambda: port.published, 10.0, 'the initial plan')
+    ut.wait_for(lambda: port.published and not svc._busy, 10.0, 'the initial plan')
     assert made.planned[0][0] is None and made.planned[0][1] == 0.0
     svc.deactivate()
     assert not svc.replan(subscribed=True)[0]
