@@ -1,6 +1,6 @@
 """UVMS motion planner: unified dynamics-based motion planning (UDMP) and the CMP baseline.
 
-No ROS imports here (only ``planner_node`` touches ROS). Usage::
+No ROS imports here (only the ``*_node`` modules touch ROS). Usage::
 
     config = PlannerConfig.from_yaml("config/planner.yaml")
     p = plan(model, config)          # q0 defaults to config.initial_q

@@ -7,7 +7,7 @@ plan, the target path and the exact path (latched); ``deactivate`` stops publish
 re-planning; ``cleanup``/``shutdown`` release everything; ``autostart`` (default)
 configures and activates at start. ``~/replan`` plans from the measured state; a
 ``ros2 param set`` is validated and taken at the next replan. Messages:
-:mod:`uvms_planner.nodes.messages`. SIGINT/SIGTERM: exit 0 in every state.
+:mod:`uvms_planner.planner_messages_node`. SIGINT/SIGTERM: exit 0 in every state.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from uvms_msgs_py.shutdown import freeze_startup_heap, make_executor
 import uvms_planner as up
 from uvms_planner import parameters, replan, service
 from uvms_planner.config import parameter_specs
-from uvms_planner.nodes.messages import (  # noqa: F401 - the names bringup imports here
+from uvms_planner.planner_messages_node import (  # noqa: F401 - the names bringup imports here
     decision_diagnostics,
     exact_path_message,
     load_model,
@@ -44,7 +44,7 @@ from uvms_planner.nodes.messages import (  # noqa: F401 - the names bringup impo
     plan_messages,
     ROLE,
 )
-from uvms_planner.nodes.worker import ReplanWorker
+from uvms_planner.planner_worker_node import ReplanWorker
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 _CONFIG_ERRORS = (ValueError, ModelConfigError, paths.ConfigNotFoundError)  # Planner..Error

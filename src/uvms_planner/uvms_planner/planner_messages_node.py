@@ -1,5 +1,7 @@
 """The planner's messages: a plan as ``planner_node`` publishes it (ROS types, no node).
 
+A ROS-side helper of the node (``*_node.py``: may import ROS, as ``sim_streams_node``).
+
 Module-level, so that the in-process twin (``uvms_bringup``) publishes exactly the
 node's messages; ``planner_node`` re-exports these names.
 """

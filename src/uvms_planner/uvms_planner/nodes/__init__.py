@@ -1,1 +1,0 @@
-"""The ROS side of the planner beside its node: message conversion (``messages``)."""
