@@ -6,6 +6,7 @@ recorder_node:
   ros__parameters:
     use_sim_time: true  # time comes from /clock (uvms_sim/sim_node); stamps of messages
                         # without a header (markers) are this clock at reception
+    autostart: true     # configure and activate at start (false: wait for `ros2 lifecycle set`)
     output_dir: ''      # bag directory to create (must not exist); '' -> runs/record_<UTC time>
     topics: ['']        # [''] = every contract topic (uvms_msgs_py.names.TOPICS)
     flush_period_s: 1.0  # s (wall clock): chunk close + flush; the most a SIGKILL can lose

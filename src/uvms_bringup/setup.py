@@ -30,6 +30,9 @@ if SCENARIOS:
 CAMPAIGNS = sorted(glob(os.path.join(CONFIG_DIR, 'campaigns', '*.yaml')))
 if CAMPAIGNS:
     data_files.append((f'share/{PACKAGE}/config/campaigns', CAMPAIGNS))
+# `ros2 launch uvms_bringup uvms.launch.py` finds share/uvms_bringup/launch/uvms.launch.py.
+data_files.append((f'share/{PACKAGE}/launch', sorted(glob(os.path.join('launch',
+                                                                      '*.launch.py')))))
 # `uvms` on PATH after `source install/setup.bash` (colcon puts <prefix>/bin on PATH;
 # ros2 run executables live in lib/<pkg>, which is not on PATH).
 data_files.append(('bin', ['scripts/uvms']))

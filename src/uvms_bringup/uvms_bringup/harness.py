@@ -2,11 +2,14 @@
 
 Starts the recorder, simulator, planner and allocator as separate processes (the
 executables ``ros2 run`` starts, with params files written from the scenario) in a
-``ROS_DOMAIN_ID`` of their own, waits until the graph is complete (matched endpoints,
-never sleeps), plays the scenario's timeline through the real services at sim time,
-stops at the scenario's end and shuts every process down (SIGINT, then SIGKILL for any
-that hang). A node that dies or never comes up fails the run with its name; the
-recorder is still closed cleanly, so the bag up to that point stays readable.
+``ROS_DOMAIN_ID`` of their own, takes the managed nodes (``uvms_bringup.lifecycle``)
+through ``configure`` and ``activate`` with the standard lifecycle services (simulator,
+planner, allocator, recorder; a refused configure fails the run naming the node and
+why), waits until the graph is complete (discovered endpoints, the plan; never sleeps),
+plays the scenario's timeline through the real services at sim time, stops at the
+scenario's end and shuts every process down (SIGINT, then SIGKILL for any that hang).
+A node that dies or never comes up fails the run with its name; the recorder is still
+closed cleanly, so the bag up to that point stays readable.
 
 Supervision (:class:`Supervisor`, ``docs/robustness.md`` "Supervision"): from the start of
 the loop the harness also watches that every node still answers (its ``/diagnostics``
@@ -38,6 +41,7 @@ from typing import Any
 
 import yaml
 
+from uvms_bringup import lifecycle
 from uvms_bringup.domain import lease_domain
 from uvms_msgs_py import names
 from uvms_msgs_py.env import DISCOVERY_RANGE_DEFAULT, DISCOVERY_RANGE_VAR
@@ -171,7 +175,8 @@ class _HarnessNode:
     the loop's nodes and the recorder only.
     """
 
-    def __init__(self, domain_id: int, actuators: tuple[str, ...], clock: bool = True) -> None:
+    def __init__(self, domain_id: int, actuators: tuple[str, ...], clock: bool = True,
+                 managed: tuple[str, ...] = ()) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         import rclpy
         from rclpy.context import Context
@@ -239,6 +244,12 @@ class _HarnessNode:
         for node in (names.SIM_NODE, names.ALLOCATOR_NODE):
             name = f'/{node}/set_parameters'
             self._clients[name] = self.node.create_client(SetParameters, name)
+        from lifecycle_msgs.srv import ChangeState, GetState
+
+        for node in managed:  # the managed nodes' standard lifecycle services
+            for srv, name in ((ChangeState, lifecycle.change_state_service(node)),
+                              (GetState, lifecycle.get_state_service(node))):
+                self._clients[name] = self.node.create_client(srv, name)
         self.executor = make_executor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
@@ -570,6 +581,283 @@ def verdict(missed_deadlines: int | None, periods: int | None, lockstep: bool) -
     return f'MISSED DEADLINES: {missed_deadlines}{share} ({what})'
 
 
+@dataclass
+class _GraphRun:
+    """One graph run in progress: its processes, the harness's node, what it measured.
+
+    The steps of :func:`run_graph` share it: :func:`_start_nodes`, :func:`_bring_up`,
+    :func:`_run_lockstep` or :func:`_run_realtime`, :func:`_stop_nodes`,
+    :func:`_write_summary`.
+    """
+
+    run_dir: Path
+    params: Mapping[str, Mapping[str, Any]]
+    lockstep: bool
+    log: Callable[[str], None]
+    progress: Callable[[float, float], None] | None
+    sup: Supervisor
+    lease: Any = None
+    procs: dict[str, NodeProc] = field(default_factory=dict)
+    harness: _HarnessNode | None = None
+    wall0: float = field(default_factory=time.monotonic)
+    wall: float = 0.0
+    sim_end: float = 0.0
+    cpu0: dict[str, float | None] = field(default_factory=dict)
+    cpu1: dict[str, float | None] = field(default_factory=dict)
+    final_status: dict[str, dict[str, str]] = field(default_factory=dict)
+    exit_codes: dict[str, int] = field(default_factory=dict)
+    hung: list[str] = field(default_factory=list)
+    missed: int | None = None  # missed deadlines (run.json)
+
+    @property
+    def h(self) -> _HarnessNode:
+        assert self.harness is not None
+        return self.harness
+
+    def check(self) -> None:
+        """Raise :class:`RunError` if a node died, :class:`NodeHungError` if one hangs."""
+        for p in self.procs.values():
+            if not p.alive():
+                raise RunError(f'node {p.name} exited with status {p.proc.returncode} '
+                               f'during the run; last lines of {p.log_path}:\n{p.tail()}')
+        with self.h.watch.lock:
+            self.sup.check(time.monotonic())
+
+    def wait(self, predicate: Callable[[], Any], what: str,
+             timeout_s: float = GRAPH_TIMEOUT_S, poll_s: float = 0.01) -> Any:
+        """Poll ``predicate`` until it is true (its value), checking the nodes meanwhile."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self.check()
+            value = predicate()
+            if value:
+                return value
+            if time.monotonic() > deadline:
+                raise RunError(f'timed out after {timeout_s:.0f} s waiting for {what}')
+            time.sleep(poll_s)
+
+
+def _start_nodes(run: _GraphRun, efficiency_names: tuple[str, ...]) -> None:
+    """Start every node process (own session, params file, log) and the harness's node."""
+    run.lease = lease_domain()
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(run.lease.domain_id)
+    env.setdefault(DISCOVERY_RANGE_VAR, DISCOVERY_RANGE_DEFAULT)
+    env['PYTHONUNBUFFERED'] = '1'
+    planned = run.params.get('_run', {}).get('planned')
+    for package, node in NODES:
+        exe = resolve_executable(package, node)
+        params_file = run.run_dir / 'params' / f'{node}.yaml'
+        node_params = run.params[node]
+        if node == names.PLANNER_NODE and planned is not None:
+            # one plan per run: planner_node reads the plan node_parameters computed
+            from uvms_bringup import params as params_mod
+
+            node_params = params_mod.store_plan(run.run_dir / 'plan', node_params, planned[0])
+        write_params(params_file, node, node_params)
+        args = [str(exe), '--ros-args', '--params-file', str(params_file)]
+        log_path = run.run_dir / 'logs' / f'{node}.log'
+        with open(log_path, 'wb') as out:
+            proc = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL, stdout=out,
+                                    stderr=subprocess.STDOUT, start_new_session=True)
+        run.procs[node] = NodeProc(node, args, log_path, proc)
+    run.harness = _HarnessNode(run.lease.domain_id, efficiency_names,
+                               clock=not run.lockstep, managed=lifecycle.managed())
+    with run.h.watch.lock:
+        run.h.watch.supervisor = run.sup
+
+
+def _bring_up(run: _GraphRun, end_time_s: float | None) -> float:
+    """Bring the graph up: managed nodes through their lifecycle, the rest by waiting.
+
+    A managed node (:data:`uvms_bringup.lifecycle.LIFECYCLE_NODES`) is up when it answers
+    ``get_state`` and is active once ``activate`` succeeded; the others are waited for on
+    the graph. Then what no lifecycle says: every endpoint discovered (the recorder
+    subscribed to every topic), the plan on its topic, the allocator holding it. Returns
+    the run's end (sim time, s).
+    """
+    h, managed = run.h, lifecycle.managed()
+    for _pkg, node in NODES:
+        if node not in managed:
+            run.wait(lambda n=node: n in h.node_names(), f'node {node} to come up')
+    try:
+        lifecycle.bring_up(h, managed, run.check, run.log)
+    except lifecycle.LifecycleError as exc:
+        raise RunError(str(exc)) from None
+    for topic in names.TOPICS:
+        if topic.name == names.DIAGNOSTICS_TOPIC:
+            continue
+        run.wait(lambda t=topic: names.RECORDER_NODE in h.subscribers(t.name),
+                 f'{names.RECORDER_NODE} to subscribe to {topic.name}')
+        run.wait(lambda t=topic: t.publisher in h.publishers(t.name),
+                 f'{topic.publisher} to publish {topic.name}')
+    for topic_name, subs in REQUIRED_SUBSCRIBERS.items():
+        for sub in subs:
+            run.wait(lambda t=topic_name, s=sub: s in h.subscribers(t),
+                     f'{sub} to subscribe to {topic_name}')
+    plan_end = run.wait(lambda: h.watch.plan_end, 'the plan on '
+                        f'{names.REFERENCE_TRAJECTORY_TOPIC}', timeout_s=PLAN_TIMEOUT_S)
+    end = float(end_time_s if end_time_s is not None else plan_end)
+    run.wait(lambda: _allocator_has_plan(h.status(names.ALLOCATOR_NODE)),
+             f'{names.ALLOCATOR_NODE} to hold the plan')
+    return end
+
+
+def _event_player(run: _GraphRun, efficiency_names: tuple[str, ...]) -> Callable[[Any], None]:
+    """Return a function that applies one scenario event through the real services."""
+    efficiency = {'sim': [1.0] * len(efficiency_names),
+                  'allocator': [1.0] * len(efficiency_names)}
+
+    def apply(event: Any) -> None:
+        msg = _apply_event(run.h, event, efficiency, efficiency_names, run.check)
+        run.log(f'  {event.describe()}: {msg}')
+    return apply
+
+
+def _arm(run: _GraphRun, end: float) -> None:
+    """Start the loop's accounting now: supervision armed, the CPU counters read."""
+    run.log(f'graph complete in {time.monotonic() - run.wall0:.1f} s (domain '
+            f'{run.lease.domain_id}); running to t = {end:.3f} s')
+    run.wall0 = time.monotonic()
+    with run.h.watch.lock:  # supervision from here on (docs/robustness.md)
+        run.sup.arm(run.wall0)
+    run.cpu0 = _cpu_snapshot(run.procs)
+
+
+def _run_lockstep(run: _GraphRun, events: list[Any], end: float,
+                  apply: Callable[[Any], None]) -> None:
+    """Lockstep: the simulator pauses at each event time; the events play while it waits.
+
+    The first stop is t = 0 (the simulator pauses there before it publishes the first
+    state), the last the end; between stops the harness resumes it (``~/resume``). At
+    the end the recorder is waited for (:func:`_drain_recorder`) while the graph holds.
+    """
+    h, pending = run.h, sorted(events, key=lambda e: e.at)
+    stops = sorted({0.0, *[e.at for e in pending], end})
+    _arm(run, end)
+    for stop in stops:
+        run.wait(lambda s=stop: _at(paused_at(h.status(names.SIM_NODE)), s),
+                 f'{names.SIM_NODE} to pause at t = {stop:.3f} s', timeout_s=600.0,
+                 poll_s=0.002)
+        if run.progress:
+            run.progress(stop, end)
+        for event in [e for e in pending if _at(e.at, stop)]:
+            apply(event)
+        if stop >= end - 1e-9:
+            break
+        h.trigger(names.SIM_RESUME_SERVICE, run.check)
+        # Progress between stops comes from /clock.
+        nxt = _next(stops, stop)
+        while run.progress and not _at(paused_at(h.status(names.SIM_NODE)), nxt):
+            run.check()
+            run.progress(max(h.clock(), 0.0), end)
+            time.sleep(0.05)
+    run.sim_end = end
+    run.wall = time.monotonic() - run.wall0  # the run itself: the drain below is not in it
+    run.cpu1 = _cpu_snapshot(run.procs)
+    _drain_recorder(h, run.check, run.log)
+
+
+def _run_realtime(run: _GraphRun, events: list[Any], end: float,
+                  apply: Callable[[Any], None]) -> None:
+    """Real time: resume the simulator held at t = 0, play the events on ``/clock``.
+
+    With ``realtime.start_paused`` the simulator holds t = 0 until the harness resumes
+    it (the allocator holding the plan, so the plan's t = 0 is the run's). A managed
+    simulator holds it once ``activate`` succeeded; a plain one is waited for.
+    """
+    h, pending = run.h, sorted(events, key=lambda e: e.at)
+    _arm(run, end)
+    if run.params[names.SIM_NODE].get('realtime.start_paused', False):
+        if names.SIM_NODE not in lifecycle.managed():
+            run.wait(lambda: _at(paused_at(h.status(names.SIM_NODE)), 0.0),
+                     f'{names.SIM_NODE} to hold t = 0 (realtime.start_paused)')
+        h.trigger(names.SIM_RESUME_SERVICE, run.check)
+    run.log('real-time loop running from t = 0')
+    while h.clock() < end:
+        run.check()
+        now = h.clock()
+        while pending and pending[0].at <= now:
+            apply(pending.pop(0))
+        if run.progress:
+            run.progress(max(now, 0.0), end)
+        time.sleep(0.005)
+    run.sim_end = h.clock()
+    run.wall = time.monotonic() - run.wall0
+    run.cpu1 = _cpu_snapshot(run.procs)
+
+
+def _stop_nodes(run: _GraphRun, failure: BaseException | None) -> None:
+    """Stop every process: producers first, the recorder last (all at once on a failure).
+
+    A node that hangs (:class:`NodeHungError`) is killed at once, a hung recorder is
+    continued so that it closes its bag; ``run.hung`` lists the nodes killed.
+    """
+    if run.harness is not None:
+        with run.harness.watch.lock:  # every node's last /diagnostics, for the benchmark
+            run.final_status = {n: {'message': m, **v}
+                                for n, (m, v) in run.harness.watch.statuses.items()}
+    procs = run.procs
+    hung_node = failure.node if isinstance(failure, NodeHungError) else None
+    if hung_node in procs:
+        if hung_node == names.RECORDER_NODE:
+            # continued (a SIGSTOP) and stopped last as usual: its MCAP gets closed
+            procs[hung_node].signal(signal.SIGCONT)
+        else:  # it does not answer: waiting for its SIGINT would only cost time
+            procs[hung_node].signal(signal.SIGKILL)
+    # Data producers first, the recorder last, so it writes everything and closes; a
+    # failed run stops them all at once (the bag up to the failure is what counts).
+    first = (names.SIM_NODE, names.ALLOCATOR_NODE, names.PLANNER_NODE) + (
+        (names.RECORDER_NODE,) if failure is not None else ())
+    for name in first:
+        if name in procs:
+            procs[name].signal(signal.SIGINT)
+    if run.harness is not None:  # while the nodes shut down (it costs a second under load)
+        run.harness.close()
+    for name in (names.SIM_NODE, names.ALLOCATOR_NODE, names.PLANNER_NODE,
+                 names.RECORDER_NODE):
+        if name in procs:
+            rc, killed = procs[name].stop()
+            run.exit_codes[name] = rc
+            if killed or (name == hung_node and name != names.RECORDER_NODE):
+                run.hung.append(name)
+    if run.lease is not None:
+        run.lease.release()
+
+
+def _write_summary(run: _GraphRun, failure: BaseException | None) -> str:
+    """Write ``run.json`` (times, exit codes, CPU, statuses, supervision); return the verdict."""
+    sim_final = run.final_status.get(names.SIM_NODE, {})
+    missed = _int_value(sim_final, 'missed_deadlines')
+    if missed is None:
+        missed = run.sup.missed_deadlines
+    periods = _int_value(sim_final, 'periods_after_first_command')
+    run_verdict = verdict(missed, periods, run.lockstep)
+    wall, cpu0, cpu1 = run.wall, run.cpu0, run.cpu1
+    summary = {
+        'wall_time_s': wall,
+        'sim_time_s': run.sim_end,
+        'real_time_factor': run.sim_end / wall if wall > 0 else None,
+        'exit_codes': run.exit_codes,
+        # CPU seconds each process used in the loop (wall0 to the end; `harness`: this
+        # process, its spin thread included)
+        'loop_cpu_s': {n: (None if cpu0.get(n) is None or cpu1.get(n) is None
+                           else round(float(cpu1[n]) - float(cpu0[n]), 4))  # type: ignore[arg-type]
+                       for n in cpu1},
+        'final_status': run.final_status,
+        'hung_and_killed': run.hung,
+        'domain_id': None if run.lease is None else run.lease.domain_id,
+        'error': None if failure is None else str(failure),
+        'supervision': run.sup.summary(),
+        'missed_deadlines': missed,
+        'periods_after_first_command': periods,
+        'verdict': (run_verdict if failure is None else f'FAILED: {failure}'),
+    }
+    (run.run_dir / 'run.json').write_text(json.dumps(summary, indent=2))
+    run.missed = missed
+    return run_verdict
+
+
 def run_graph(
     run_dir: Path,
     params: Mapping[str, Mapping[str, Any]],
@@ -581,6 +869,10 @@ def run_graph(
     log: Callable[[str], None] = print,
 ) -> GraphRunResult:
     """Run the four-node graph once.
+
+    The steps: :func:`_start_nodes`, :func:`_bring_up` (the lifecycle of the managed
+    nodes, then the graph), :func:`_run_lockstep` or :func:`_run_realtime`,
+    :func:`_stop_nodes`, :func:`_write_summary`.
 
     Parameters
     ----------
@@ -602,209 +894,29 @@ def run_graph(
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / 'logs').mkdir(exist_ok=True)
-    lease = lease_domain()
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(lease.domain_id)
-    env.setdefault(DISCOVERY_RANGE_VAR, DISCOVERY_RANGE_DEFAULT)
-    env['PYTHONUNBUFFERED'] = '1'
-    procs: dict[str, NodeProc] = {}
-    harness: _HarnessNode | None = None
-    wall0 = time.monotonic()
-    sim_end = 0.0
-    cpu0: dict[str, float | None] = {}
-    cpu1: dict[str, float | None] = {}
-    final_status: dict[str, dict[str, str]] = {}
-    exit_codes: dict[str, int] = {}
+    run = _GraphRun(run_dir, params, lockstep, log, progress, _supervisor_for(params, lockstep))
     failure: BaseException | None = None
-    sup = _supervisor_for(params, lockstep)
     try:
-        planned = params.get('_run', {}).get('planned')
-        for package, node in NODES:
-            exe = resolve_executable(package, node)
-            params_file = run_dir / 'params' / f'{node}.yaml'
-            node_params = params[node]
-            if node == names.PLANNER_NODE and planned is not None:
-                # one plan per run: planner_node reads the plan node_parameters computed
-                from uvms_bringup import params as params_mod
-
-                node_params = params_mod.store_plan(run_dir / 'plan', node_params, planned[0])
-            write_params(params_file, node, node_params)
-            args = [str(exe), '--ros-args', '--params-file', str(params_file)]
-            log_path = run_dir / 'logs' / f'{node}.log'
-            with open(log_path, 'wb') as out:
-                proc = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL, stdout=out,
-                                        stderr=subprocess.STDOUT, start_new_session=True)
-            procs[node] = NodeProc(node, args, log_path, proc)
-        harness = _HarnessNode(lease.domain_id, efficiency_names, clock=not lockstep)
-        watch = harness.watch
-        with watch.lock:
-            watch.supervisor = sup
-
-        def check() -> None:
-            for p in procs.values():
-                if not p.alive():
-                    raise RunError(f'node {p.name} exited with status {p.proc.returncode} '
-                                   f'during the run; last lines of {p.log_path}:\n{p.tail()}')
-            with watch.lock:
-                sup.check(time.monotonic())
-
-        def wait(predicate: Callable[[], Any], what: str, timeout_s: float = GRAPH_TIMEOUT_S,
-                 poll_s: float = 0.01) -> Any:
-            deadline = time.monotonic() + timeout_s
-            while True:
-                check()
-                value = predicate()
-                if value:
-                    return value
-                if time.monotonic() > deadline:
-                    raise RunError(f'timed out after {timeout_s:.0f} s waiting for {what}')
-                time.sleep(poll_s)
-
-        h = harness
-        for _pkg, node in NODES:
-            wait(lambda n=node: n in h.node_names(), f'node {node} to come up')
-        for topic in names.TOPICS:
-            if topic.name == names.DIAGNOSTICS_TOPIC:
-                continue
-            wait(lambda t=topic: names.RECORDER_NODE in h.subscribers(t.name),
-                 f'{names.RECORDER_NODE} to subscribe to {topic.name}')
-            wait(lambda t=topic: t.publisher in h.publishers(t.name),
-                 f'{topic.publisher} to publish {topic.name}')
-        for topic_name, subs in REQUIRED_SUBSCRIBERS.items():
-            for sub in subs:
-                wait(lambda t=topic_name, s=sub: s in h.subscribers(t),
-                     f'{sub} to subscribe to {topic_name}')
-        plan_end = wait(lambda: h.watch.plan_end, 'the plan on '
-                        f'{names.REFERENCE_TRAJECTORY_TOPIC}', timeout_s=PLAN_TIMEOUT_S)
-        end = float(end_time_s if end_time_s is not None else plan_end)
-        wait(lambda: _allocator_has_plan(h.status(names.ALLOCATOR_NODE)),
-             f'{names.ALLOCATOR_NODE} to hold the plan')
-        efficiency = {'sim': [1.0] * len(efficiency_names),
-                      'allocator': [1.0] * len(efficiency_names)}
-        pending = sorted(events, key=lambda e: e.at)
-        stops = sorted({0.0, *[e.at for e in pending], end}) if lockstep else []
-        log(f'graph complete in {time.monotonic() - wall0:.1f} s (domain {lease.domain_id}); '
-            f'running to t = {end:.3f} s')
-        wall0 = time.monotonic()
-        with h.watch.lock:  # supervision from here on (docs/robustness.md)
-            sup.arm(wall0)
-        cpu0 = _cpu_snapshot(procs)
-
-        def apply(event: Any) -> None:
-            msg = _apply_event(h, event, efficiency, efficiency_names, check)
-            log(f'  {event.describe()}: {msg}')
-
-        if lockstep:
-            for stop in stops:
-                wait(lambda s=stop: _at(paused_at(h.status(names.SIM_NODE)), s),
-                     f'{names.SIM_NODE} to pause at t = {stop:.3f} s', timeout_s=600.0,
-                     poll_s=0.002)
-                if progress:
-                    progress(stop, end)
-                for event in [e for e in pending if _at(e.at, stop)]:
-                    apply(event)
-                if stop >= end - 1e-9:
-                    break
-                h.trigger(names.SIM_RESUME_SERVICE, check)
-                # Progress between stops comes from /clock.
-                nxt = _next(stops, stop)
-                while progress and not _at(paused_at(h.status(names.SIM_NODE)), nxt):
-                    check()
-                    progress(max(h.clock(), 0.0), end)
-                    time.sleep(0.05)
-            sim_end = end
-            wall = time.monotonic() - wall0  # the run itself: the drain below is not in it
-            cpu1 = _cpu_snapshot(procs)
-            _drain_recorder(h, check, log)
-        else:
-            if params[names.SIM_NODE].get('realtime.start_paused', False):
-                # the plan is held: sim time starts now, so the run starts at the plan's 0
-                wait(lambda: _at(paused_at(h.status(names.SIM_NODE)), 0.0),
-                     f'{names.SIM_NODE} to hold t = 0 (realtime.start_paused)')
-                h.trigger(names.SIM_RESUME_SERVICE, check)
-            log('real-time loop running from t = 0')
-            while h.clock() < end:
-                check()
-                now = h.clock()
-                while pending and pending[0].at <= now:
-                    apply(pending.pop(0))
-                if progress:
-                    progress(max(now, 0.0), end)
-                time.sleep(0.005)
-            sim_end = h.clock()
-            wall = time.monotonic() - wall0
-            cpu1 = _cpu_snapshot(procs)
+        _start_nodes(run, efficiency_names)
+        end = _bring_up(run, end_time_s)
+        step = _run_lockstep if lockstep else _run_realtime
+        step(run, events, end, _event_player(run, efficiency_names))
     except BaseException as exc:  # noqa: B036 - record, shut down, re-raise
         failure = exc
-        wall = time.monotonic() - wall0
-        sim_end = harness.clock() if harness is not None else 0.0
+        run.wall = time.monotonic() - run.wall0
+        run.sim_end = run.harness.clock() if run.harness is not None else 0.0
     finally:
-        if harness is not None:
-            with harness.watch.lock:  # every node's last /diagnostics, for the benchmark
-                final_status = {n: {'message': m, **v}
-                                for n, (m, v) in harness.watch.statuses.items()}
-        if isinstance(failure, NodeHungError) and failure.node in procs:
-            if failure.node == names.RECORDER_NODE:
-                # continued (a SIGSTOP) and stopped last as usual: its MCAP gets closed
-                procs[failure.node].signal(signal.SIGCONT)
-            else:  # it does not answer: waiting for its SIGINT would only cost time
-                procs[failure.node].signal(signal.SIGKILL)
-        # Data producers first, the recorder last, so it writes everything and closes; a
-        # failed run stops them all at once (the bag up to the failure is what counts).
-        first = (names.SIM_NODE, names.ALLOCATOR_NODE, names.PLANNER_NODE) + (
-            (names.RECORDER_NODE,) if failure is not None else ())
-        for name in first:
-            if name in procs:
-                procs[name].signal(signal.SIGINT)
-        if harness is not None:  # while the nodes shut down (it costs a second under load)
-            harness.close()
-        hung = []
-        for name in (names.SIM_NODE, names.ALLOCATOR_NODE, names.PLANNER_NODE,
-                     names.RECORDER_NODE):
-            if name in procs:
-                rc, killed = procs[name].stop()
-                exit_codes[name] = rc
-                if killed or (isinstance(failure, NodeHungError) and failure.node == name
-                              and name != names.RECORDER_NODE):
-                    hung.append(name)
-        lease.release()
-    sim_final = final_status.get(names.SIM_NODE, {})
-    missed = _int_value(sim_final, 'missed_deadlines')
-    if missed is None:
-        missed = sup.missed_deadlines
-    periods = _int_value(sim_final, 'periods_after_first_command')
-    run_verdict = verdict(missed, periods, lockstep)
-    summary = {
-        'wall_time_s': wall,
-        'sim_time_s': sim_end,
-        'real_time_factor': sim_end / wall if wall > 0 else None,
-        'exit_codes': exit_codes,
-        # CPU seconds each process used in the loop (wall0 to the end; `harness`: this
-        # process, its spin thread included)
-        'loop_cpu_s': {n: (None if cpu0.get(n) is None or cpu1.get(n) is None
-                           else round(float(cpu1[n]) - float(cpu0[n]), 4))  # type: ignore[arg-type]
-                       for n in cpu1},
-        'final_status': final_status,
-        'hung_and_killed': hung,
-        'domain_id': lease.domain_id,
-        'error': None if failure is None else str(failure),
-        'supervision': sup.summary(),
-        'missed_deadlines': missed,
-        'periods_after_first_command': periods,
-        'verdict': (run_verdict if failure is None else f'FAILED: {failure}'),
-    }
-    (run_dir / 'run.json').write_text(json.dumps(summary, indent=2))
+        _stop_nodes(run, failure)
+    run_verdict = _write_summary(run, failure)
     shutil.rmtree(run_dir / 'plan', ignore_errors=True)  # the plan for planner_node (43 MB)
     if failure is not None:
-        if isinstance(failure, RunError):
-            raise failure
         raise failure
-    bad = {n: rc for n, rc in exit_codes.items() if rc != 0}
-    if bad or hung:
-        details = '; '.join(f'{n} exit {rc}: {procs[n].tail(8)}' for n, rc in bad.items())
-        raise RunError(f'unclean shutdown (hung: {hung or "none"}): {details}')
-    return GraphRunResult(run_dir, run_dir / 'bag', wall, sim_end, exit_codes, missed,
-                          run_verdict)
+    bad = {n: rc for n, rc in run.exit_codes.items() if rc != 0}
+    if bad or run.hung:
+        details = '; '.join(f'{n} exit {rc}: {run.procs[n].tail(8)}' for n, rc in bad.items())
+        raise RunError(f'unclean shutdown (hung: {run.hung or "none"}): {details}')
+    return GraphRunResult(run_dir, run_dir / 'bag', run.wall, run.sim_end, run.exit_codes,
+                          run.missed, run_verdict)
 
 
 def _recorded_counts(status: tuple[str, dict[str, str]] | None) -> dict[str, str]:

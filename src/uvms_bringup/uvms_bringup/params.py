@@ -16,6 +16,7 @@ from typing import Any, Protocol
 
 import yaml
 
+from uvms_bringup.lifecycle import LIFECYCLE_NODES
 from uvms_bringup.scenario import deep_merge, Scenario, ScenarioError
 from uvms_msgs_py import names, paths
 from uvms_msgs_py.names import flatten_parameters
@@ -280,7 +281,7 @@ def _nodes(scenario: Scenario, method: str, run_dir: Path, revision: str,
            planner: dict[str, Any], stops: list[float], response: str = 'none'
            ) -> dict[str, Any]:
     del method
-    return {
+    out = {
         names.PLANNER_NODE: planner,
         names.ALLOCATOR_NODE: deep_merge(allocator_parameters(scenario, response),
                                          _flatten(scenario.overrides.get('allocator', {}))),
@@ -290,6 +291,9 @@ def _nodes(scenario: Scenario, method: str, run_dir: Path, revision: str,
                                                             run_dir, revision),
                                         _flatten(scenario.overrides.get('recorder', {}))),
     }
+    for node in LIFECYCLE_NODES:  # the harness drives their lifecycle (uvms_bringup.lifecycle)
+        out[node] = {**out[node], 'autostart': False}
+    return out
 
 
 def _plan(scenario: Scenario, planner: Mapping[str, Any]) -> tuple[Any, Any, Any]:

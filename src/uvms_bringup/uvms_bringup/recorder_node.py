@@ -1,219 +1,147 @@
-"""ROS node of the run recorder (``ros2 run uvms_bringup recorder_node``).
+"""ROS node of the run recorder (``ros2 run uvms_bringup recorder_node``), a managed node.
 
-Records every contract topic (:data:`uvms_msgs_py.names.TOPICS`) into a rosbag2 bag with
-MCAP storage (:class:`uvms_bringup.bag.BagWriter`): raw subscriptions (``raw=True``, the
-serialized bytes go to the bag undecoded); only ``/diagnostics`` (low rate) is decoded, to
-read the publishers' counts for the loss check.
+Lifecycle: ``configure`` validates the parameters (:mod:`uvms_bringup.recorder_parameters`;
+a bad one leaves the node unconfigured, the field in the log and on ``/diagnostics``) and
+opens the bag (:class:`uvms_bringup.recording.Recording`: the directory is created, every
+topic registered); ``activate`` subscribes and records; ``deactivate`` unsubscribes (the
+bag stays open, flushed); ``cleanup`` and ``shutdown`` close the bag (the loss check into
+its metadata). ``autostart`` (default true) configures and activates at start. SIGINT /
+SIGTERM end the node with status 0 in every state, the bag closed.
 
-Stamps in the bag: the message's own sim time (``header.stamp`` / ``Clock.clock``, read
-from the CDR bytes at a fixed offset) for every type that starts with a header or a time;
-the recorder's clock (sim time, ``use_sim_time``) at reception for the others
-(``visualization_msgs/MarkerArray``).
-
-QoS: streams reliable with a deep reader history (``history_depth``), so a slow callback
-never makes the middleware drop a sample; latched topics transient local; ``/clock`` best
-effort as its publisher (``/clock`` gaps are reported, not counted as losses: a best-effort
-keep-last-1 topic may drop ticks by design).
-
-Loss check (diagnostics, 1 Hz and at the end, also written into the bag's ``custom_data``):
-``recorded.<topic>`` (messages written), ``published.<topic>`` (the last count a publisher
-reported on ``/diagnostics`` under that key), ``grid_gaps.<topic>`` (missing control periods
-in the stamps of the control-grid streams, :func:`uvms_bringup.metrics.grid_gaps`).
+Raw subscriptions (``raw=True``: the serialized bytes go to the bag undecoded); only
+``/diagnostics`` (low rate) is decoded, for the publishers' counts. Stamps: the message's
+own sim time (``header.stamp`` / ``Clock.clock``, read from the CDR bytes) where the type
+starts with a header or a time, else the recorder's clock at reception (markers). QoS:
+streams reliable with a deep reader history (``history_depth``); latched topics transient
+local (subscribing at ``activate`` still gets the latest plan); ``/clock`` best effort
+unless ``clock_reliable``.
 """
 
 from __future__ import annotations
 
-from array import array
-from dataclasses import dataclass
-import datetime
-import os
-import subprocess
-import time
+import signal
+import sys
+import threading
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 
 from uvms_bringup import bag as bagmod
-from uvms_bringup.metrics import grid_gaps
-from uvms_msgs_py import diagnostics, names
+from uvms_bringup.recorder_parameters import (  # noqa: F401 - the config's public home
+    CONTRACT_TYPES,
+    PARAMETERS,
+    RecorderConfig,
+    RecorderConfigError,
+)
+from uvms_bringup.recording import git_revision, GRID_TOPICS, Recording  # noqa: F401
+from uvms_msgs_py import diagnostics, names, ros_parameters
 from uvms_msgs_py.env import apply_ros_env_defaults
+from uvms_msgs_py.shutdown import freeze_startup_heap, make_executor
 
 ROLE = 'records the contract topics of a run into a bag (rosbags, MCAP) for analysis'
-#: Streams published once per control period: their stamps must be on the control grid.
-GRID_TOPICS: frozenset[str] = frozenset(
-    t.name for t in names.TOPICS
-    if t.qos == 'QOS_STREAM' and t.name != names.VISUALIZATION_MARKERS_TOPIC
-)
 DRAIN_MAX = 256  # samples taken directly per callback (see RecorderNode._subscribe)
-CONTRACT_TYPES: dict[str, str] = {t.name: t.type for t in names.TOPICS}
 CONTRACT_QOS: dict[str, str] = {t.name: t.qos for t in names.TOPICS}
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
-class RecorderConfigError(ValueError):
-    """Invalid recorder configuration (the message names the field)."""
-
-
-@dataclass(frozen=True)
-class RecorderConfig:
-    """Validated parameters of the recorder (see ``config/recorder.yaml``)."""
-
-    output_dir: str
-    topics: tuple[str, ...]
-    metadata: dict[str, str]
-    flush_period_s: float
-    history_depth: int
-    control_period_s: float
-    clock_reliable: bool = False
-
-    @classmethod
-    def from_parameters(cls, params: dict[str, Any]) -> RecorderConfig:
-        """Build from parameter values; ``RecorderConfigError`` names a bad field."""
-        out = str(params.get('output_dir', '')).strip()
-        if not out:
-            stamp = datetime.datetime.now(datetime.UTC).strftime('%Y%m%d_%H%M%S')
-            out = os.path.join('runs', f'record_{stamp}')
-        if os.path.exists(out):
-            raise RecorderConfigError(f'output_dir: {out} exists already (a bag is never '
-                                      'overwritten)')
-        topics = tuple(params.get('topics') or ()) or tuple(CONTRACT_TYPES)
-        unknown = [t for t in topics if t not in CONTRACT_TYPES]
-        if unknown:
-            raise RecorderConfigError(f'topics: {unknown} are not contract topics '
-                                      f'(uvms_msgs_py.names.TOPICS)')
-        if len(set(topics)) != len(topics):
-            raise RecorderConfigError(f'topics: duplicates in {list(topics)}')
-        flush = float(params.get('flush_period_s', 1.0))
-        if not 0.01 <= flush <= 60.0:
-            raise RecorderConfigError(f'flush_period_s must be in [0.01, 60] s, got {flush}')
-        depth = int(params.get('history_depth', 10000))
-        if not 1 <= depth <= 1_000_000:
-            raise RecorderConfigError(f'history_depth must be in [1, 1e6], got {depth}')
-        period = float(params.get('control_period_s', 0.0))
-        if not 0.0 <= period <= 10.0:
-            raise RecorderConfigError(f'control_period_s must be in [0, 10] s, got {period}')
-        meta = {k: str(v) for k, v in (params.get('metadata') or {}).items()}
-        clock_reliable = params.get('clock_reliable', False)
-        if not isinstance(clock_reliable, bool):
-            raise RecorderConfigError(f'clock_reliable must be true or false, got '
-                                      f'{clock_reliable!r}')
-        return cls(out, topics, meta, flush, depth, period, clock_reliable)
-
-
-def git_revision(cwd: str | None = None) -> str:
-    """Return ``git describe --always --dirty`` of ``cwd``, or ``'unknown'``."""
-    try:
-        out = subprocess.run(['git', 'describe', '--always', '--dirty', '--abbrev=40'],
-                             cwd=cwd, capture_output=True, text=True, timeout=5, check=True)
-        return out.stdout.strip() or 'unknown'
-    except (OSError, subprocess.SubprocessError):
-        return 'unknown'
-
-
-class RecorderNode(Node):
+class RecorderNode(LifecycleNode):
     """Records the contract topics into a bag; reports counts and gaps on ``/diagnostics``."""
 
     def __init__(self) -> None:
         super().__init__(names.RECORDER_NODE)
-        self.config = RecorderConfig.from_parameters(self._declare())
+        # ROS refuses a value outside a declared range here (the caller exits with 2)
+        self.autostart = bool(ros_parameters.declare(self, PARAMETERS).get('autostart', True))
+        self.refusal = ''  # why configure failed
+        self.recording: Recording | None = None
+        self.config: RecorderConfig | None = None
+        self._subs: list[Any] = []
+        self._flush_timer: Any = None
+        self._stopping = False
         self.status = diagnostics.StatusReporter(self, ROLE)
-        meta = dict(self.config.metadata)
-        if not meta.get('git_revision'):
-            meta['git_revision'] = git_revision()
-        meta['stamps'] = ('header.stamp (sim time of the message) where the type starts with '
-                          'a header or time, else the recorder sim clock at reception')
-        self.writer = bagmod.BagWriter(self.config.output_dir, meta,
-                                       flush_period_s=self.config.flush_period_s)
-        self._stamps: dict[str, array[int]] = {}
-        self._published: dict[str, int] = {}
-        self._wall_start = time.monotonic()
-        self._subs = [self._subscribe(topic) for topic in self.config.topics]
-        self._closed = False
-        self.get_logger().info(
-            f'recording {len(self.config.topics)} topics into {self.config.output_dir}')
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._update_status, clock=self._steady)
         self._update_status()
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._status_timer = self.create_timer(1.0, self._update_status, clock=steady)
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Validate the parameters and open the bag (nothing recorded yet)."""
+        try:
+            self.config = RecorderConfig.from_parameters(
+                ros_parameters.values(self, PARAMETERS))
+            self.recording = Recording(self.config)
+        except (RecorderConfigError, OSError) as exc:
+            self.refusal = str(exc)
+            self.get_logger().error(f'configure refused: {exc}')
+            self._update_status()
+            return FAILURE
+        self.refusal = ''
+        self.get_logger().info(
+            f'bag open: {self.config.output_dir} ({len(self.config.topics)} topics)')
+        self._update_status()
+        return SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Subscribe to every configured topic: recording starts."""
+        assert self.config is not None
+        self._subs = [self._subscribe(topic) for topic in self.config.topics]
         # The writer flushes on writes; this timer flushes a pending chunk when the topics
         # fall silent (end of a run), so a SIGKILL then loses nothing.
         self._flush_timer = self.create_timer(self.config.flush_period_s, self._flush,
-                                              clock=steady)
+                                              clock=self._steady)
+        self.get_logger().info(f'recording into {self.config.output_dir}')
+        self._update_status()
+        return SUCCESS
 
-    # -- parameters
-    def _declare(self) -> dict[str, Any]:
-        ro = {'read_only': True}
-        p: dict[str, Any] = {}
-        p['output_dir'] = self.declare_parameter('output_dir', '', ParameterDescriptor(
-            description='bag directory to create (must not exist); empty: '
-                        'runs/record_<UTC time> in the working directory', **ro)).value
-        p['topics'] = self.declare_parameter('topics', [''], ParameterDescriptor(
-            description='contract topics to record; empty list or [""]: all of '
-                        'uvms_msgs_py.names.TOPICS', **ro)).value
-        p['topics'] = [t for t in p['topics'] if t]
-        p['flush_period_s'] = self.declare_parameter('flush_period_s', 1.0, ParameterDescriptor(
-            description='wall-clock period (s) of closing and flushing an MCAP chunk: the '
-                        'most a SIGKILL can lose',
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)],
-            **ro)).value
-        p['history_depth'] = self.declare_parameter('history_depth', 10000, ParameterDescriptor(
-            description='reader history depth (messages) of every subscription: deep, so '
-                        'the middleware keeps samples while a callback runs late',
-            integer_range=[IntegerRange(from_value=1, to_value=1_000_000)], **ro)).value
-        p['control_period_s'] = self.declare_parameter(
-            'control_period_s', 0.0, ParameterDescriptor(
-                description='control period (s) of the grid-continuity check; 0: inferred '
-                            'from the stamps (median positive step)',
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)],
-                **ro)).value
-        p['clock_reliable'] = self.declare_parameter(
-            'clock_reliable', False, ParameterDescriptor(
-                description='subscribe to /clock reliable: every tick of a reliable /clock '
-                            'publisher (uvms sim_node; uvms run sets it); false: best '
-                            'effort, which matches any /clock publisher (ROS convention) '
-                            'and counts its losses', **ro)).value
-        meta: dict[str, Any] = {}
-        for key, default, text in (
-            ('scenario', '', 'scenario name (stored in the bag custom_data)'),
-            ('method', '', 'planner method (udmp_partial, udmp_total, cmp)'),
-            ('seed', '', 'noise seed of the run'),
-            ('git_revision', '', 'git revision of the project; empty: git describe of cwd'),
-            ('events', '', 'scenario timeline as JSON, e.g. [{"at": 6.0, '
-                           '"inject_fault": "thruster_1"}]'),
-        ):
-            meta[key] = self.declare_parameter(
-                f'metadata.{key}', default,
-                ParameterDescriptor(description=text, dynamic_typing=True, **ro)).value
-        p['metadata'] = {k: v for k, v in meta.items() if v != ''}
-        return p
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Unsubscribe: recording stops, the bag stays open (flushed)."""
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        self._subs = []
+        if self._flush_timer is not None:
+            self.destroy_timer(self._flush_timer)
+            self._flush_timer = None
+        self._flush()
+        self._update_status()
+        return SUCCESS
 
-    # -- recording
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Close the bag (its loss check into the metadata): back to unconfigured."""
+        self.on_deactivate(state)
+        self.close()
+        self.recording = self.config = None
+        self._update_status()
+        return SUCCESS
+
+    on_shutdown = on_cleanup  # close the bag, from any state
+
+    # ------------------------------------------------------------------ recording
     def _subscribe(self, topic: str) -> Any:
+        assert self.recording is not None and self.config is not None
         msgtype = CONTRACT_TYPES[topic]
         cls = bagmod.message_class(msgtype)
-        self.writer.add_topic(topic, msgtype)
         kind = CONTRACT_QOS[topic]
-        depth = self.config.history_depth
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
-            depth=depth,
+            depth=self.config.history_depth,
             reliability=(ReliabilityPolicy.BEST_EFFORT
                          if kind == 'QOS_CLOCK' and not self.config.clock_reliable
                          else ReliabilityPolicy.RELIABLE),
             durability=(DurabilityPolicy.TRANSIENT_LOCAL if kind == 'QOS_LATCHED'
                         else DurabilityPolicy.VOLATILE),
         )
+        rec = self.recording
         stamped = bagmod.stamp_first(msgtype)
-        write = self.writer.write_raw
+        write = rec.writer.write_raw
         clock = self.get_clock()
-        stamps: array[int] | None = None
-        if topic in GRID_TOPICS and stamped:
-            stamps = self._stamps.setdefault(topic, array('q'))
+        stamps = rec.stamps(topic)
         is_diag = topic == names.DIAGNOSTICS_TOPIC
 
         def record(data: bytes) -> None:
@@ -224,10 +152,12 @@ class RecorderNode(Node):
                 stamps.append(stamp)
             write(topic, msgtype, stamp, data)
             if is_diag:
-                self._read_published(data)
+                msg = deserialize_message(data, DiagnosticArray)
+                for status in msg.status:
+                    rec.take_published((kv.key, kv.value) for kv in status.values)
 
         def callback(data: bytes) -> None:
-            if self._closed:
+            if rec.closed:
                 return
             record(data)
             # Drain the backlog here: rclpy's executor rebuilds its wait set (15
@@ -245,105 +175,73 @@ class RecorderNode(Node):
         sub = self.create_subscription(cls, topic, callback, qos, raw=True)
         return sub
 
-    def _read_published(self, data: bytes) -> None:
-        msg = deserialize_message(data, DiagnosticArray)
-        for status in msg.status:
-            for kv in status.values:
-                if kv.key.startswith('published.'):
-                    try:
-                        self._published[kv.key[len('published.'):]] = int(float(kv.value))
-                    except ValueError:
-                        continue
-
     def _flush(self) -> None:
-        if not self._closed:
-            self.writer.flush()
+        if self.recording is not None:
+            self.recording.flush()
 
-    # -- loss check and status
     def loss_check(self) -> dict[str, dict[str, int]]:
-        """Return ``{topic: {recorded, published?, grid_gaps?, repeats?, outliers?}}`` now."""
-        out: dict[str, dict[str, int]] = {}
-        period_ns = round(self.config.control_period_s * 1e9) or None
-        for topic in self.config.topics:
-            entry = {'recorded': self.writer.counts.get(topic, 0)}
-            if topic in self._published:
-                entry['published'] = self._published[topic]
-            if topic in self._stamps and len(self._stamps[topic]) > 1:
-                gaps = grid_gaps(self._stamps[topic], period_ns)
-                entry['grid_gaps'] = gaps.missing
-                entry['repeats'] = gaps.repeats
-                if gaps.outliers:  # stamps far out of sequence, recorded as they came
-                    entry['outliers'] = gaps.outliers
-            out[topic] = entry
-        return out
+        """Return the loss check of the open bag (empty when unconfigured)."""
+        return {} if self.recording is None else self.recording.loss_check()
 
     def _update_status(self) -> None:
-        if self._closed:
+        if self._stopping or not self.context.ok():
             return
-        check = self.loss_check()
-        values: dict[str, object] = {'bag': self.config.output_dir, 'recording': 'yes'}
-        problems = []
-        for topic, entry in check.items():
-            for key, value in entry.items():
-                values[f'{key}.{topic}'] = value
-            if entry.get('published', 0) > entry['recorded']:
-                problems.append(f'{topic}: {entry["published"] - entry["recorded"]} behind')
-            if entry.get('grid_gaps', 0) and topic != names.CLOCK_TOPIC:
-                problems.append(f'{topic}: {entry["grid_gaps"]} grid gaps')
-            if entry.get('outliers', 0):
-                problems.append(f'{topic}: {entry["outliers"]} stamps out of sequence')
-        # Streams no publisher reports a count for: their loss check is the grid alone.
-        values['no_published_count'] = ', '.join(
-            t for t, e in check.items() if t in GRID_TOPICS and 'published' not in e
-            and e['recorded'] > 0) or '-'
-        if problems:
-            # A count snapshot can lag by a message in flight; grid gaps are real losses.
-            self.status.set(diagnostics.WARN, 'recording; ' + '; '.join(problems), values)
-        else:
-            self.status.set(diagnostics.OK, 'recording', values)
+        rec = self.recording
+        if rec is None or rec.closed:  # unconfigured: why, if refused
+            self.status.set(diagnostics.ERROR if self.refusal else diagnostics.OK,
+                            f'unconfigured: {self.refusal}'.rstrip(': '), {})
+            return
+        warn, message, values = rec.status(recording=bool(self._subs))
+        self.status.set(diagnostics.WARN if warn else diagnostics.OK, message, values)
 
     def close(self) -> None:
         """Write the loss check into the metadata and close the bag (idempotent)."""
-        if self._closed:
+        rec = self.recording
+        if rec is None or rec.closed:
             return
-        self._closed = True
-        check = self.loss_check()
-        self.writer.update_metadata({
-            'recorder.loss_check': check,
-            'recorder.wall_time_s': round(time.monotonic() - self._wall_start, 6),
-        })
-        self.writer.close()
+        check = rec.close()
         lines = [f'{t}: {e}' for t, e in check.items()]
-        self.get_logger().info(f'bag closed: {self.config.output_dir}\n  ' + '\n  '.join(lines))
+        self.get_logger().info(f'bag closed: {rec.config.output_dir}\n  ' + '\n  '.join(lines))
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the node until shutdown (Ctrl-C, SIGINT/SIGTERM: the bag is closed, exit 0)."""
-    from uvms_msgs_py.shutdown import make_executor, StopSignal
-
+    """Run the node until SIGINT or SIGTERM (the bag is closed; exit 0 in every state)."""
     apply_ros_env_defaults()
-    stop = StopSignal()
-    stop.init(args)
-    node = None
+    stop = threading.Event()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda _signum, _frame: stop.set())
+    node: RecorderNode | None = None
     executor = make_executor()  # the EventsExecutor (uvms_msgs_py.shutdown)
+    code = 0
     try:
         node = RecorderNode()
         executor.add_node(node)
-        stop.spin(executor)
+        if node.autostart and node.trigger_configure() != SUCCESS:
+            print(f'recorder_node: invalid configuration: {node.refusal}', flush=True)
+            code = 2
+        elif node.autostart:
+            node.trigger_activate()
+        freeze_startup_heap()  # no full collection over the start-up heap in the loop
+        while not code and not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+    except InvalidParameterValueException as exc:
+        print(f'recorder_node: invalid configuration: {exc}', flush=True)
+        code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RecorderConfigError as exc:
-        print(f'recorder_node: invalid configuration: {exc}', flush=True)
-        raise SystemExit(2) from None
     finally:
-        # Signals during the close would leave a half-written summary: ignore them now.
-        stop.ignore()
+        for sig in (signal.SIGINT, signal.SIGTERM):  # a second signal must not cut the close
+            signal.signal(sig, signal.SIG_IGN)
         if node is not None:
             node.close()
+            node._stopping = True  # no publish from here on
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown()
+    if code:
+        sys.exit(code)
 
 
 if __name__ == '__main__':

@@ -49,8 +49,6 @@ _FROM_SCENARIO: dict[str, dict[str, str]] = {
 _MESSAGE = re.compile(r'^(?:(?:sim_node|allocator_node|planner_node|recorder_node)\.)?'
                       r'(?P<name>[A-Za-z_][\w.]*)(?P<index>\[\d+\])?(?::\s*|\s+)(?P<why>.*)$',
                       re.DOTALL)
-_RECORDER_KEYS = ('output_dir', 'topics', 'flush_period_s', 'history_depth',
-                  'control_period_s', 'clock_reliable')
 
 
 def scenario_field(scenario: Scenario, section: str, name: str, index: str = '') -> str:
@@ -139,34 +137,13 @@ def _sim(params: Mapping[str, Any]) -> None:
 
 
 def _recorder(params: Mapping[str, Any]) -> None:
-    from uvms_bringup.recorder_node import RecorderConfig, RecorderConfigError
+    from uvms_bringup.recorder_parameters import RecorderConfig
 
     flat = dict(params)
-    for key, value in flat.items():
-        if key in ('use_sim_time',) or key.startswith('metadata.'):
-            continue
-        if key not in _RECORDER_KEYS:
-            raise RecorderConfigError(f'{key}: unknown parameter (known: '
-                                      f'{", ".join(_RECORDER_KEYS)}, metadata.*)')
-        if key in ('flush_period_s', 'control_period_s') and (
-                isinstance(value, bool) or not isinstance(value, int | float)):
-            raise RecorderConfigError(f'{key}: must be a number (got {value!r})')
-        if key == 'clock_reliable' and not isinstance(value, bool):
-            raise RecorderConfigError(f'{key}: must be true or false (got {value!r})')
-        if key == 'history_depth' and (isinstance(value, bool) or not isinstance(value, int)):
-            raise RecorderConfigError(f'{key}: must be an integer (got {value!r})')
-        if key == 'topics' and (not isinstance(value, list)
-                                or not all(isinstance(t, str) for t in value)):
-            raise RecorderConfigError(f'{key}: must be a list of topic names (got {value!r})')
-        if key == 'output_dir' and not isinstance(value, str):
-            raise RecorderConfigError(f'{key}: must be a path (got {value!r})')
     # The run directory's old bag is removed just before the run: not an error here.
-    flat['output_dir'] = str(Path(str(flat.get('output_dir', 'bag'))) / '.not-yet-created')
-    metadata = {k.removeprefix('metadata.'): v for k, v in flat.items()
-                if k.startswith('metadata.')}
-    flat = {k: v for k, v in flat.items() if not k.startswith('metadata.')}
-    flat['metadata'] = metadata
-    RecorderConfig.from_parameters(flat)
+    if isinstance(flat.get('output_dir', 'bag'), str):
+        flat['output_dir'] = str(Path(str(flat.get('output_dir', 'bag'))) / '.not-yet-created')
+    RecorderConfig.from_parameters(flat)  # types, ranges, unknown keys: the node's table
 
 
 def check_node_parameters(scenario: Scenario, node_params: Mapping[str, Any]) -> None:
