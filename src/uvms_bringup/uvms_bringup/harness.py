@@ -228,33 +228,40 @@ class _HarnessNode:
                               history=QOS_DIAGNOSTICS.history, depth=1000)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS_TOPIC, on_diag,
                                       diag_qos)
-        # Every client the run needs, made before the executor thread starts: creating or
-        # destroying entities while another thread spins the node is not thread-safe in
-        # rclpy (a client destroyed during a call to a node that died crashed the process).
-        from rcl_interfaces.srv import SetParameters
-        from std_srvs.srv import SetBool, Trigger
-
-        self._clients: dict[str, Any] = {}
-        for actuator in actuators:
-            for name in (names.sim_fault_inject_service(actuator),
-                         names.allocator_fault_report_service(actuator)):
-                self._clients[name] = self.node.create_client(SetBool, name)
-        self._clients[names.SIM_RESUME_SERVICE] = self.node.create_client(
-            Trigger, names.SIM_RESUME_SERVICE)
-        for node in (names.SIM_NODE, names.ALLOCATOR_NODE):
-            name = f'/{node}/set_parameters'
-            self._clients[name] = self.node.create_client(SetParameters, name)
-        from lifecycle_msgs.srv import ChangeState, GetState
-
-        for node in managed:  # the managed nodes' standard lifecycle services
-            for srv, name in ((ChangeState, lifecycle.change_state_service(node)),
-                              (GetState, lifecycle.get_state_service(node))):
-                self._clients[name] = self.node.create_client(srv, name)
+        self._clients = self._make_clients(actuators, managed)
         self.executor = make_executor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
+
+    def _make_clients(self, actuators: tuple[str, ...], managed: tuple[str, ...]
+                      ) -> dict[str, Any]:
+        """Return every client the run needs, by service name.
+
+        Made before the executor thread starts: creating or destroying entities while
+        another thread spins the node is not thread-safe in rclpy (a client destroyed
+        during a call to a node that died crashed the process).
+        """
+        from lifecycle_msgs.srv import ChangeState, GetState
+        from rcl_interfaces.srv import SetParameters
+        from std_srvs.srv import SetBool, Trigger
+
+        clients: dict[str, Any] = {}
+        for actuator in actuators:
+            for name in (names.sim_fault_inject_service(actuator),
+                         names.allocator_fault_report_service(actuator)):
+                clients[name] = self.node.create_client(SetBool, name)
+        clients[names.SIM_RESUME_SERVICE] = self.node.create_client(
+            Trigger, names.SIM_RESUME_SERVICE)
+        for node in (names.SIM_NODE, names.ALLOCATOR_NODE):
+            name = f'/{node}/set_parameters'
+            clients[name] = self.node.create_client(SetParameters, name)
+        for node in managed:  # the managed nodes' standard lifecycle services
+            for srv, name in ((ChangeState, lifecycle.change_state_service(node)),
+                              (GetState, lifecycle.get_state_service(node))):
+                clients[name] = self.node.create_client(srv, name)
+        return clients
 
     def _spin(self) -> None:
         while not self._stop.is_set() and self.context.ok():
