@@ -6,6 +6,8 @@ SIGTERM end it with status 0 in every state. (``autostart`` true, the default, i
 test_recorder_node.py.)"""
 
 import signal
+import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import Transition
@@ -70,11 +72,30 @@ def test_managed_recorder_records_only_while_active(processes, probe, tmp_path):
 
     ut.wait_for(recorded, timeout_s=60, poll_s=0.05, what='five samples recorded',
                 on_timeout=processes.report)
-    assert _change(probe, Transition.TRANSITION_DEACTIVATE)
+    # deactivate while samples stream in: some are still queued for the subscriptions it
+    # destroys (the executor delivered one to a destroyed handle once: the node died)
+    stop = threading.Event()
+
+    def stream():
+        n = 2000
+        while not stop.is_set():
+            n += 1
+            send(n)  # back to back: samples are queued when deactivate runs
+
+    streamer = threading.Thread(target=stream, daemon=True)
+    streamer.start()
+    try:
+        time.sleep(0.5)
+        assert _change(probe, Transition.TRANSITION_DEACTIVATE)
+        time.sleep(0.5)
+    finally:
+        stop.set()
+        streamer.join(5)
+    assert rec.proc.poll() is None, rec.output()
     assert _state(probe) == 'inactive'
     ut.wait_for(lambda: pub.get_subscription_count() == 0, 30, 'recorder unsubscribed')
     ut.wait_for(lambda: 'inactive' in _status(diag), 30, 'status inactive')
-    for extra in range(1000, 1010):  # not recorded: nobody subscribed
+    for extra in range(1000, 1010):  # not recorded: nobody subscribed (stamps 1 s+)
         send(extra)
     assert _change(probe, Transition.TRANSITION_CLEANUP)
     assert _state(probe) == 'unconfigured'
@@ -82,7 +103,8 @@ def test_managed_recorder_records_only_while_active(processes, probe, tmp_path):
     assert 'Traceback' not in rec.output()
     with Reader(out) as reader:  # closed by cleanup: readable, the loss check inside
         stamps = [t for c, t, _ in reader.messages() if c.topic == names.ACTUATORS_APPLIED_TOPIC]
-        assert 5 <= len(stamps) <= k and max(stamps) < 1_000_000_000
+        assert len(stamps) >= 5  # none sent after the deactivation (1.000-1.009 s)
+        assert not [t for t in stamps if 1_000_000_000 <= t < 1_010_000_000]
     info = bagmod.bag_info(out)
     assert info.complete and 'recorder.loss_check' in info.custom_data
 

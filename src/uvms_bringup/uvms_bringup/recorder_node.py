@@ -62,7 +62,7 @@ class RecorderNode(LifecycleNode):
         self.refusal = ''  # why configure failed
         self.recording: Recording | None = None
         self.config: RecorderConfig | None = None
-        self._subs: list[Any] = []
+        self._subs: list[tuple[Any, threading.Event]] = []  # (subscription, live)
         self._flush_timer: Any = None
         self._stopping = False
         self.status = diagnostics.StatusReporter(self, ROLE)
@@ -102,7 +102,8 @@ class RecorderNode(LifecycleNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Unsubscribe: recording stops, the bag stays open (flushed)."""
-        for sub in self._subs:
+        for sub, live in self._subs:
+            live.clear()  # first: the executor may still deliver a sample taken before
             self.destroy_subscription(sub)
         self._subs = []
         if self._flush_timer is not None:
@@ -143,6 +144,8 @@ class RecorderNode(LifecycleNode):
         clock = self.get_clock()
         stamps = rec.stamps(topic)
         is_diag = topic == names.DIAGNOSTICS_TOPIC
+        live = threading.Event()
+        live.set()
 
         def record(data: bytes) -> None:
             stamp = bagmod.cdr_stamp_ns(data) if stamped else None
@@ -157,7 +160,7 @@ class RecorderNode(LifecycleNode):
                     rec.take_published((kv.key, kv.value) for kv in status.values)
 
         def callback(data: bytes) -> None:
-            if rec.closed:
+            if rec.closed or not live.is_set():  # deactivated: its handle is destroyed
                 return
             record(data)
             # Drain the backlog here: rclpy's executor rebuilds its wait set (15
@@ -173,7 +176,7 @@ class RecorderNode(LifecycleNode):
                 record(taken[0])
 
         sub = self.create_subscription(cls, topic, callback, qos, raw=True)
-        return sub
+        return sub, live
 
     def _flush(self) -> None:
         if self.recording is not None:
