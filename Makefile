@@ -86,8 +86,8 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
 	@# planner's (the allocator's step calls the model's evaluate; a lost cache-index entry
 	@# of a concurrent write costs a recompile later, never a wrong result)
 	$(IN_INSTALL) $(VPY) -c 'from uvms_model import UvmsModel; \
-	    from uvms_msgs_py.paths import model_config_path; from uvms_allocator import kernels; \
-	    kernels.warm_up(model=UvmsModel.from_yaml(model_config_path()))' & \
+	    from uvms_msgs_py.paths import model_config_path; from uvms_allocator import warmup; \
+	    warmup.warm_up(model=UvmsModel.from_yaml(model_config_path()))' & \
 	    alloc=$$!; \
 	  $(IN_INSTALL) $(VPY) -c 'from uvms_model import UvmsModel; \
 	    from uvms_msgs_py.paths import model_config_path; \

@@ -23,7 +23,8 @@ kernels against the references, closed forms and SciPy.
   :func:`priority_allocation`), the actuator inversion, :func:`saturated_mask`.
 
 ``cache=True``: compiled once per install into numba's cache, loaded in well under a
-second afterwards; ``Allocator`` calls :func:`warm_up` at construction. No ROS here.
+second afterwards; ``Allocator`` calls :func:`warm_up` at construction
+(``uvms_allocator.warmup`` warms the model-typed step too). No ROS here.
 Units: thrust N, joint torque N m; ``eta`` maps efforts to generalized accelerations
 (m/s^2, rad/s^2 per N or N m).
 """
@@ -1372,12 +1373,12 @@ def plan_sample(plan: Any, tau: float) -> Any:
     return quintic_eval(coef[lo], tau - times[lo])
 
 
-def warm_up(n: int = 9, p: int = 11, model: Any = None) -> None:
+def warm_up(n: int = 9, p: int = 11) -> None:
     """Call every kernel once (numba compiles them or loads them from its cache).
 
-    With a ``model`` (a :class:`uvms_model.UvmsModel`; ``make setup`` passes the installed
-    one) also :func:`control_step`, through an ``Allocator`` of it (its argument types
-    include the model's packed arrays); ``Allocator`` itself warms it at construction.
+    :func:`control_step` takes the model's packed arrays: it is warmed through an
+    ``Allocator`` (at its construction; ``uvms_allocator.warmup.warm_up(model=...)`` is
+    what ``make setup`` calls), not here, so this module imports nothing of the core.
     """
     rng = np.random.default_rng(0)
     eta = rng.standard_normal((n, p))
@@ -1402,9 +1403,3 @@ def warm_up(n: int = 9, p: int = 11, model: Any = None) -> None:
     actuator_output(xa, kind, ones_p)
     actuator_inverse(xa, 0.5 * ones_p, lo, hi, kind, 0.1 * ones_p, ones_p, 0.01, 10)
     saturated_mask(xa, lo, hi, 0.1 * ones_p)
-    if model is not None:
-        # Imported here: core imports this module (the step's types come from there).
-        from uvms_allocator.config import AllocatorConfig
-        from uvms_allocator.core import Allocator
-
-        Allocator(model, AllocatorConfig())

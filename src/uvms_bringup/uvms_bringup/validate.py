@@ -97,13 +97,12 @@ def as_scenario_error(scenario: Scenario, section: str, exc: Exception) -> Scena
 
 
 def _model(scenario: Scenario) -> Any:
-    from uvms_bringup.params import model_path
     from uvms_model import load_config
     from uvms_model.config import ModelConfigError
     from uvms_msgs_py import paths
 
     try:
-        return load_config(model_path(scenario.model))
+        return load_config(paths.resolve_config(scenario.model, 'uvms_model'))
     except (paths.ConfigNotFoundError, ModelConfigError, OSError) as exc:
         raise ScenarioError(f'scenario.model: {exc}') from None
 
