@@ -8,7 +8,7 @@ with SI units in the key names (definitions in :mod:`uvms_bringup.metrics` and
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 import json
 import math
 from pathlib import Path
@@ -244,18 +244,42 @@ def _attitude_metrics(run: Run) -> dict[str, Any]:
     return out
 
 
-def _actuator_metrics(run: Run, model: Any, band: float) -> dict[str, Any]:
+def _effort_limit_stats(run: Run, model: Any, violation_frac: float = 1e-9
+                        ) -> Iterator[tuple[str, list[str], mt.LimitStats]]:
+    """Yield ``(tag, names, stats)`` of the recorded command and applied efforts.
+
+    ``stats``: :func:`uvms_bringup.metrics.limit_stats` of the series' actuators the
+    model knows (``names``) against the model's limits.
+    """
     lo = dict(zip(model.actuator_names, model.actuator_min.tolist(), strict=True))
     hi = dict(zip(model.actuator_names, model.actuator_max.tolist(), strict=True))
-    actuators: dict[str, dict[str, Any]] = {}
-    violations = 0
     for series, tag in ((run.command, 'command'), (run.applied, 'applied')):
         if series is None or len(series) == 0:
             continue
         known = [n for n in series.names if n in lo]
         idx = [series.names.index(n) for n in known]
-        stats = mt.limit_stats(series.effort[:, idx], [lo[n] for n in known],
-                               [hi[n] for n in known])
+        yield tag, known, mt.limit_stats(series.effort[:, idx], [lo[n] for n in known],
+                                         [hi[n] for n in known],
+                                         violation_frac=violation_frac)
+
+
+def hard_limit_violations(run: Run, model: Any) -> int:
+    """Count the command and applied effort samples outside the model's limits or not finite.
+
+    The strict count (no rounding margin: ``violation_frac=0``) a fault campaign reports
+    per cell (``uvms_bringup.campaign_metrics``); ``compute_metrics``'s
+    ``limit_violations`` allows 1e-9 of the range.
+    """
+    return sum(int(stats.violations.sum())
+               for _, _, stats in _effort_limit_stats(run, model, violation_frac=0.0))
+
+
+def _actuator_metrics(run: Run, model: Any, band: float) -> dict[str, Any]:
+    lo = dict(zip(model.actuator_names, model.actuator_min.tolist(), strict=True))
+    hi = dict(zip(model.actuator_names, model.actuator_max.tolist(), strict=True))
+    actuators: dict[str, dict[str, Any]] = {}
+    violations = 0
+    for tag, known, stats in _effort_limit_stats(run, model):
         for k, name in enumerate(known):
             unit = 'N' if name.startswith('thruster') else 'Nm'
             entry = actuators.setdefault(name, {'limit_min': lo[name], 'limit_max': hi[name]})

@@ -417,23 +417,11 @@ _STATE_TOPICS = {
 }
 
 
-def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
-    """Read a run's bag into :class:`Run` (complete bags and bags of a killed recorder).
-
-    Parameters
-    ----------
-    path : str or Path
-        Bag directory.
-    topics : iterable of str, optional
-        Decode only these topics (default: every contract topic except the markers).
-    """
+def _decode(path: Path, wanted: set[str]
+            ) -> tuple[dict[str, list[tuple[float, Any]]], dict[str, list[float]]]:
+    """Return the decoded ``(stamp s, message)`` of the ``wanted`` topics, every stamp (s)."""
     from rclpy.serialization import deserialize_message
 
-    path = Path(path)
-    info = bagmod.bag_info(path)
-    wanted = (set(topics) if topics is not None
-              else ({t.name for t in names.TOPICS} | set(EXTRA_TOPICS))
-              - {names.VISUALIZATION_MARKERS_TOPIC})
     per_topic: dict[str, list[tuple[float, Any]]] = {}
     stamps: dict[str, list[float]] = {}
     classes: dict[str, Any] = {}
@@ -449,7 +437,42 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
                 continue  # a foreign type this environment cannot decode
         msg = deserialize_message(raw.data, cls)
         per_topic.setdefault(raw.topic, []).append((_stamp(msg, raw.stamp_ns), msg))
+    return per_topic, stamps
 
+
+def _wrench_series(pairs: list[tuple[float, Any]]) -> WrenchSeries | None:
+    if not pairs:
+        return None
+    wt, wm, wrep = _dedupe(pairs)
+    return WrenchSeries(np.array(wt), np.array(wm), wrep)
+
+
+def _diagnostics(pairs: list[tuple[float, Any]]) -> Diagnostics:
+    diag = Diagnostics()
+    for t, records in pairs:
+        for st in records:
+            level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, 'little')
+            diag.records.append(DiagnosticRecord(
+                t, st.name, level, st.message, {kv.key: kv.value for kv in st.values}))
+    return diag
+
+
+def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
+    """Read a run's bag into :class:`Run` (complete bags and bags of a killed recorder).
+
+    Parameters
+    ----------
+    path : str or Path
+        Bag directory.
+    topics : iterable of str, optional
+        Decode only these topics (default: every contract topic except the markers).
+    """
+    path = Path(path)
+    info = bagmod.bag_info(path)
+    wanted = (set(topics) if topics is not None
+              else ({t.name for t in names.TOPICS} | set(EXTRA_TOPICS))
+              - {names.VISUALIZATION_MARKERS_TOPIC})
+    per_topic, stamps = _decode(path, wanted)
     def get(topic: str) -> list[tuple[float, Any]]:
         return per_topic.get(topic, [])
 
@@ -462,21 +485,12 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
                                        get(names.REFERENCE_TASK_PATH_TOPIC), _task_path)]
     exact = [v for _, v in bad.decoded(EXACT_TASK_PATH_TOPIC, get(EXACT_TASK_PATH_TOPIC),
                                        _task_path)]
-    wrench_pairs = bad.decoded(names.WRENCH_TOPIC, get(names.WRENCH_TOPIC),
-                               convert.wrench_from_msg)
-    wrench = None
-    if wrench_pairs:
-        wt, wm, wrep = _dedupe(wrench_pairs)
-        wrench = WrenchSeries(np.array(wt), np.array(wm), wrep)
+    wrench = _wrench_series(bad.decoded(names.WRENCH_TOPIC, get(names.WRENCH_TOPIC),
+                                        convert.wrench_from_msg))
     clock = np.array(sorted(v for _, v in bad.decoded(names.CLOCK_TOPIC, get(names.CLOCK_TOPIC),
                                                        convert.clock_from_msg)))
-    diag = Diagnostics()
-    for t, records in bad.decoded(names.DIAGNOSTICS_TOPIC, get(names.DIAGNOSTICS_TOPIC),
-                                  lambda m: list(m.status)):
-        for st in records:
-            level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, 'little')
-            diag.records.append(DiagnosticRecord(
-                t, st.name, level, st.message, {kv.key: kv.value for kv in st.values}))
+    diag = _diagnostics(bad.decoded(names.DIAGNOSTICS_TOPIC, get(names.DIAGNOSTICS_TOPIC),
+                                    lambda m: list(m.status)))
     metadata = dict(info.custom_data)
     return Run(
         path=path,
