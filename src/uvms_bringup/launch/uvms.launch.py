@@ -43,7 +43,7 @@ NODES = (
     ('uvms_bringup', 'recorder_node', 'recorder.yaml'),
 )
 # The managed nodes: uvms_bringup.lifecycle.LIFECYCLE_NODES (a test keeps them equal).
-MANAGED = ('sim_node', 'recorder_node')
+MANAGED = ('sim_node', 'planner_node', 'allocator_node', 'recorder_node')
 # name: (default, choices or None, description)
 ARGUMENTS = {
     'timing_mode': ('realtime', ['realtime', 'lockstep'], "the simulator's timing mode"),

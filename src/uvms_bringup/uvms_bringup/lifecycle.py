@@ -28,7 +28,7 @@ from uvms_msgs_py import names
 BRING_UP_ORDER: tuple[str, ...] = (names.SIM_NODE, names.PLANNER_NODE, names.ALLOCATOR_NODE,
                                    names.RECORDER_NODE)
 #: The nodes that are managed nodes now (the harness drives exactly these).
-LIFECYCLE_NODES: frozenset[str] = frozenset({names.SIM_NODE, names.RECORDER_NODE})
+LIFECYCLE_NODES: frozenset[str] = frozenset(BRING_UP_ORDER)
 
 CONFIGURE_TIMEOUT_S = 600.0  # configure loads (on a fresh install compiles) numba kernels
 ACTIVATE_TIMEOUT_S = 60.0
