@@ -77,11 +77,17 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
 	@echo "== compiling the model, planner and allocator kernels into numba's cache (about 2 minutes after a kernel change)"
 	@# numba keys a cache on its own source file only, and the allocator's, the planner's and
 	@# the model's batch kernels compile the model's into theirs: a newer model kernel file
-	@# drops their caches.
-	@model_kernels="$$(ls install/uvms_model/lib/python*/site-packages/uvms_model/kernels.py)"; \
-	  find install/uvms_allocator install/uvms_planner \( -name '*.nbi' -o -name '*.nbc' \) \
-	    ! -newer "$$model_kernels" -delete; \
-	  find install/uvms_model -name 'batch_kernels*.nb[ic]' ! -newer "$$model_kernels" -delete
+	@# drops their caches. The model's actuators.py and angles.py are compiled into all of
+	@# them, the model's kernels included: a newer one drops those too.
+	@model="$$(ls -d install/uvms_model/lib/python*/site-packages/uvms_model)"; \
+	  for src in "$$model/kernels.py" "$$model/actuators.py" "$$model/angles.py"; do \
+	    find install/uvms_allocator install/uvms_planner \( -name '*.nbi' -o -name '*.nbc' \) \
+	      ! -newer "$$src" -delete; \
+	    find install/uvms_model -name 'batch_kernels*.nb[ic]' ! -newer "$$src" -delete; \
+	  done; \
+	  for src in "$$model/actuators.py" "$$model/angles.py"; do \
+	    find install/uvms_model -name 'kernels.*.nb[ic]' ! -newer "$$src" -delete; \
+	  done
 	@# two processes, one per core: the allocator's kernels beside the model's and then the
 	@# planner's (the allocator's step calls the model's evaluate; a lost cache-index entry
 	@# of a concurrent write costs a recompile later, never a wrong result)

@@ -44,9 +44,6 @@ REWRITTEN = {
 NOT_YET = {
     'uvms_bringup/uvms_bringup/plots.py::make_figures',
     'uvms_bringup/uvms_bringup/inprocess.py::run_in_process',
-    'uvms_bringup/uvms_bringup/scenario.py::scenario_from_dict',
-    'uvms_bringup/uvms_bringup/report.py::compute_metrics',
-    'uvms_bringup/uvms_bringup/summary.py::summary_main',
     'uvms_planner/uvms_planner/planner.py::plan',
     'uvms_planner/uvms_planner/planner.py::plan_once',
     'uvms_planner/uvms_planner/planner.py::Plan.summary',

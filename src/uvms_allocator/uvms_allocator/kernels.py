@@ -13,8 +13,9 @@ kernels against the references, closed forms and SciPy.
   level's optimum kept as an equality for the next (``docs/allocator.md``).
 - :func:`derivative_point`, :func:`law_rhs`: the third-order law (NOTES.md item 3,
   Eqs. 13, 17, 22) around the second model call, with integral action.
-- :func:`actuator_advance`, :func:`actuator_inverse`: the plant's actuator models
-  (first-order lag; Yoerger, Cooke & Slotine 1990), predicted and inverted over a period.
+- :func:`actuator_inverse`: the plant's actuator models (``uvms_model.actuators``:
+  first-order lag; Yoerger, Cooke & Slotine 1990; their period prediction
+  ``actuator_advance``, re-exported here) inverted over a period.
 - :func:`quintic_eval`, :func:`plan_sample`: the plan's quintic Hermite segments.
 - :func:`control_step`: the whole compiled step of ``Allocator`` (issue 17: one call per
   period): :func:`law_target` (the model's Eq. 13 terms from
@@ -39,6 +40,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uvms_model import kernels as mk
+from uvms_model.actuators import (  # the plant's actuator models (re-exported here)
+    actuator_advance,
+    ACTUATOR_FIRST_ORDER,
+    ACTUATOR_IDEAL,
+    actuator_output,
+    ACTUATOR_YOERGER,  # noqa: F401 - re-exported
+    yoerger_rk4,
+    yoerger_rk4_slope,
+)
+from uvms_model.angles import wrap_angle_jit
 
 FloatArray = NDArray[np.float64]
 
@@ -47,10 +58,6 @@ _jit = numba.njit(cache=True, nogil=True)
 # Inside the open range, H' is evaluated at least this fraction of the range away from a
 # limit: finite weights (a command on its limit gets 1/hbar ~ 1e-10, not 0/0).
 LIMIT_MARGIN = 1e-6
-# Actuator models (the plant's, uvms_model.kernels: same integers).
-ACTUATOR_IDEAL = 0  # output = command
-ACTUATOR_FIRST_ORDER = 1  # y' = (u - y) / tau
-ACTUATOR_YOERGER = 2  # Omega' = alpha (u / C_t - Omega |Omega|), y = C_t Omega |Omega|
 # Allocation modes of :func:`control_step` (``AllocatorStatus.mode``: MODE_NAMES).
 MODE_WEIGHTED, MODE_PRIORITY, MODE_BASELINE = 0, 1, 2
 MODE_NAMES = ('weighted', 'priority', 'baseline')
@@ -654,7 +661,7 @@ def law_rhs(eta: FloatArray, lam: FloatArray, eta_h: FloatArray, lam_h: FloatArr
     e = q_d - q
     for j in range(e.size):
         if angles[j]:
-            e[j] = (e[j] + np.pi) % (2.0 * np.pi) - np.pi
+            e[j] = wrap_angle_jit(e[j])
     e_sat = np.minimum(np.maximum(e, -e_max), e_max)
     s = qd_d - qd + (K3 / K2) * e_sat
     s = np.minimum(np.maximum(s, -v_max), v_max)
@@ -663,65 +670,16 @@ def law_rhs(eta: FloatArray, lam: FloatArray, eta_h: FloatArray, lam_h: FloatArr
 
 
 @_jit
-def _yoerger_rate(x: float, uc: float, alpha: float) -> float:
-    """``dOmega/dt = alpha (u / C_t - Omega |Omega|)`` with ``uc = u / C_t``."""
-    return alpha * (uc - x * abs(x))
-
-
-@_jit
-def _yoerger_rk4(x: float, uc: float, alpha: float, hs: float) -> float:
-    """Return the Yoerger state after one RK4 step of ``hs`` (s), ``uc = u / C_t`` held."""
-    k1 = _yoerger_rate(x, uc, alpha)
-    k2 = _yoerger_rate(x + 0.5 * hs * k1, uc, alpha)
-    k3 = _yoerger_rate(x + 0.5 * hs * k2, uc, alpha)
-    k4 = _yoerger_rate(x + hs * k3, uc, alpha)
-    return x + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-@_jit
-def _yoerger_rk4_slope(x: float, s: float, uc: float, alpha: float, du: float,
-                       hs: float) -> Any:
-    """One RK4 step of the state and its forward sensitivity ``s = dOmega/du``.
-
-    ``ds/dt = -2 alpha |Omega| s + du``, ``du = alpha / C_t``, ``uc = u / C_t``; returns
-    ``(x, s)`` after ``hs`` (s).
-    """
-    k1 = _yoerger_rate(x, uc, alpha)
-    d1 = du - 2.0 * alpha * abs(x) * s
-    x2, s2 = x + 0.5 * hs * k1, s + 0.5 * hs * d1
-    k2 = _yoerger_rate(x2, uc, alpha)
-    d2 = du - 2.0 * alpha * abs(x2) * s2
-    x3, s3 = x + 0.5 * hs * k2, s + 0.5 * hs * d2
-    k3 = _yoerger_rate(x3, uc, alpha)
-    d3 = du - 2.0 * alpha * abs(x3) * s3
-    x4, s4 = x + hs * k3, s + hs * d3
-    k4 = _yoerger_rate(x4, uc, alpha)
-    d4 = du - 2.0 * alpha * abs(x4) * s4
-    return (x + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4),
-            s + hs / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4))
-
-
-@_jit
-def _yoerger_advance(x: float, u: float, alpha: float, ct: float, hs: float,
-                     substeps: int) -> float:
-    """Return the Yoerger state after ``substeps`` RK4 steps of ``hs`` (s), ``u`` held."""
-    xi = x
-    uc = u / ct
-    for _ in range(substeps):
-        xi = _yoerger_rk4(xi, uc, alpha, hs)
-    return xi
-
-
-@_jit
 def _yoerger_periods(x: FloatArray, u: FloatArray, alpha: FloatArray, ct: FloatArray,
                      hs: float, substeps: int, sel: NDArray[np.int64], m: int,
                      slope: bool, y: FloatArray, dy: FloatArray) -> None:
     """Write the outputs ``y = C_t Omega |Omega|`` after the period of the ``sel[:m]``.
 
-    All selected thrusters in lockstep (:func:`_yoerger_rk4` per substep, the thrusters
-    innermost: independent chains the processor overlaps; each entry's arithmetic is
-    that of :func:`_yoerger_advance`). ``slope``: with the sensitivity
-    (:func:`_yoerger_rk4_slope`), ``dy = d y / d u``. Written at the entries' indices.
+    All selected thrusters in lockstep (``uvms_model.actuators.yoerger_rk4`` per substep,
+    the thrusters innermost: independent chains the processor overlaps; each entry's
+    arithmetic is that of ``uvms_model.actuators.yoerger_advance``). ``slope``: with the
+    sensitivity (``yoerger_rk4_slope``), ``dy = d y / d u``. Written at the entries'
+    indices.
     """
     xi, sv = np.empty(m), np.zeros(m)
     uc, al, du = np.empty(m), np.empty(m), np.empty(m)
@@ -731,11 +689,11 @@ def _yoerger_periods(x: FloatArray, u: FloatArray, alpha: FloatArray, ct: FloatA
     if slope:
         for _ in range(substeps):
             for a in range(m):
-                xi[a], sv[a] = _yoerger_rk4_slope(xi[a], sv[a], uc[a], al[a], du[a], hs)
+                xi[a], sv[a] = yoerger_rk4_slope(xi[a], sv[a], uc[a], al[a], du[a], hs)
     else:
         for _ in range(substeps):
             for a in range(m):
-                xi[a] = _yoerger_rk4(xi[a], uc[a], al[a], hs)
+                xi[a] = yoerger_rk4(xi[a], uc[a], al[a], hs)
     for a in range(m):
         b = sel[a]
         y[b] = ct[b] * xi[a] * abs(xi[a])
@@ -839,38 +797,6 @@ def _yoerger_inverse(x: FloatArray, target: FloatArray, lo: FloatArray, hi: Floa
                 m2 += 1
         m = m2
     return 0.5 * (a_lo + a_hi)
-
-
-@_jit
-def actuator_advance(x: FloatArray, u: FloatArray, kind: NDArray[np.int64],
-                     p1: FloatArray, p2: FloatArray, dt: float, substeps: int) -> FloatArray:
-    """Return the actuator states after ``dt`` (s) with the commands ``u`` held.
-
-    The plant's models (``uvms_model.kernels._actuator_rates``): ideal (the state is the
-    command), first order ``y' = (u - y) / tau`` (``p1 = tau``, s; exact exponential),
-    Yoerger, Cooke & Slotine (1990) ``Omega' = alpha (u / C_t - Omega |Omega|)``
-    (``p1 = alpha``, 1/rad; ``p2 = C_t``, N s^2/rad^2; ``substeps`` RK4 steps).
-    """
-    out = np.empty(x.size)
-    hs = dt / substeps
-    for i in range(x.size):
-        if kind[i] == ACTUATOR_FIRST_ORDER:
-            out[i] = u[i] + (x[i] - u[i]) * np.exp(-dt / p1[i])
-        elif kind[i] == ACTUATOR_YOERGER:
-            out[i] = _yoerger_advance(x[i], u[i], p1[i], p2[i], hs, substeps)
-        else:
-            out[i] = u[i]
-    return out
-
-
-@_jit
-def actuator_output(x: FloatArray, kind: NDArray[np.int64], p2: FloatArray) -> FloatArray:
-    """Return the effort each actuator state produces (N, N m; before the efficiency)."""
-    out = x.copy()
-    for i in range(x.size):
-        if kind[i] == ACTUATOR_YOERGER:
-            out[i] = p2[i] * x[i] * abs(x[i])
-    return out
 
 
 @_jit

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from uvms_allocator.kernels import plan_sample
+from uvms_model.angles import wrap_angle  # re-exported: the core wraps its errors with it
 
 FloatArray = NDArray[np.float64]
 Setpoint = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
@@ -173,8 +174,3 @@ class BlendSampler:
         qdd = o[2] + s2 * d0 + 2.0 * s1 * d1 + s * d2
         qddd = o[3] + s3 * d0 + 3.0 * s2 * d1 + 3.0 * s1 * d2 + s * d3
         return q, qd, qdd, qddd
-
-
-def wrap_angle(a: FloatArray) -> FloatArray:
-    """Wrap angles (rad) to ``[-pi, pi)``."""
-    return np.asarray((a + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)

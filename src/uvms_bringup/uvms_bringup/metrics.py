@@ -487,6 +487,7 @@ def settling_time(
 
 
 def wrap_angle(a: ArrayLike) -> FloatArray:
-    """Wrap angles (rad) to ``[-pi, pi)``."""
-    x = np.asarray(a, dtype=np.float64)
-    return (x + np.pi) % (2.0 * np.pi) - np.pi
+    """Wrap angles (rad) to ``[-pi, pi)`` (:func:`uvms_model.angles.wrap_angle`)."""
+    from uvms_model.angles import wrap_angle as wrap
+
+    return np.asarray(wrap(np.asarray(a, dtype=np.float64)), dtype=np.float64)

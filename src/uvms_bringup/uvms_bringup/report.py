@@ -374,23 +374,8 @@ def fault_recoveries(err: dict[str, Any] | None, faults: list[dict[str, Any]],
     return faults
 
 
-def compute_metrics(
-    run: Run,
-    model: Any = None,
-    *,
-    recovery_band_m: float = RECOVERY_BAND_M,
-    recovery_hold_s: float = RECOVERY_HOLD_S,
-    at_limit_band: float = AT_LIMIT_BAND,
-) -> dict[str, Any]:
-    """Return the metrics of one run (SI units in the key names; ``None`` = not available).
-
-    ``model`` (a :class:`uvms_model.UvmsModel`) gives the actuator limits, ``E`` and the
-    propeller diameters; the installed model config by default. ``recovery_band_m``: the
-    fixed band of the recovery time; ``at_limit_band``: an applied effort within this
-    fraction of its limit is at the limit. Recovery against a fault-free run needs the
-    other runs: :func:`compare_fault_free`.
-    """
-    model = load_model() if model is None else model
+def _run_identity(run: Run) -> dict[str, Any]:
+    """Return the run's labels, bag state and times (sim, wall, real-time factor)."""
     md = run.metadata
     out: dict[str, Any] = {
         'label': run.label,
@@ -414,7 +399,53 @@ def compute_metrics(
     out['sim_time_s'] = sim_time
     out['wall_time_s'] = wall
     out['real_time_factor'] = sim_time / wall if sim_time is not None and wall else None
+    return out
 
+
+def _vehicle_metrics(run: Run) -> dict[str, Any]:
+    """Travel, peak speed, acceleration and yaw rate of the vehicle (ground truth)."""
+    gt = run.ground_truth
+    out: dict[str, Any] = {}
+    if gt is not None and len(gt) > 0:
+        speed = np.linalg.norm(gt.nu[:, :3], axis=1)
+        out['vehicle_travel_m'] = mt.path_length(gt.eta[:, :3])
+        out['vehicle_peak_speed_m_s'] = mt.maximum(speed)
+        out['vehicle_peak_acceleration_m_s2'] = mt.peak_acceleration(gt.t, gt.eta, gt.nu)
+        out['vehicle_peak_yaw_rate_rad_s'] = mt.maximum(np.abs(gt.nu[:, 5]))
+    else:
+        out['vehicle_travel_m'] = out['vehicle_peak_speed_m_s'] = None
+        out['vehicle_peak_acceleration_m_s2'] = out['vehicle_peak_yaw_rate_rad_s'] = None
+    return out
+
+
+def _planner_infeasible(planner: dict[str, Any], model: Any) -> list[dict[str, Any]]:
+    """Return the plan's infeasible phases (the plan itself when it says it is infeasible)."""
+    infeasible = analysis.infeasibility(planner, model.actuator_names)
+    if not infeasible and str(planner.get('feasible', '')).lower() == 'false':
+        infeasible = [{'phase': 'plan', 'flagged_infeasible': True,
+                       'actuators': {str(planner.get('worst_actuator')):
+                                     planner.get('worst_demand')}}]
+    return infeasible
+
+
+def compute_metrics(
+    run: Run,
+    model: Any = None,
+    *,
+    recovery_band_m: float = RECOVERY_BAND_M,
+    recovery_hold_s: float = RECOVERY_HOLD_S,
+    at_limit_band: float = AT_LIMIT_BAND,
+) -> dict[str, Any]:
+    """Return the metrics of one run (SI units in the key names; ``None`` = not available).
+
+    ``model`` (a :class:`uvms_model.UvmsModel`) gives the actuator limits, ``E`` and the
+    propeller diameters; the installed model config by default. ``recovery_band_m``: the
+    fixed band of the recovery time; ``at_limit_band``: an applied effort within this
+    fraction of its limit is at the limit. Recovery against a fault-free run needs the
+    other runs: :func:`compare_fault_free`.
+    """
+    model = load_model() if model is None else model
+    out = _run_identity(run)
     faults = fault_events(run)
     fault_times = sorted({f['time_s'] for f in faults})
     t_first = fault_times[0] if fault_times else None
@@ -433,26 +464,13 @@ def compute_metrics(
     out['planner_path_deviation_max_m'] = None if dev is None else mt.maximum(dev['e'])
     out['planner_path_distance_max_m'] = None if dev is None else mt.maximum(dev['d'])
 
-    if gt is not None and len(gt) > 0:
-        speed = np.linalg.norm(gt.nu[:, :3], axis=1)
-        out['vehicle_travel_m'] = mt.path_length(gt.eta[:, :3])
-        out['vehicle_peak_speed_m_s'] = mt.maximum(speed)
-        out['vehicle_peak_acceleration_m_s2'] = mt.peak_acceleration(gt.t, gt.eta, gt.nu)
-        out['vehicle_peak_yaw_rate_rad_s'] = mt.maximum(np.abs(gt.nu[:, 5]))
-    else:
-        out['vehicle_travel_m'] = out['vehicle_peak_speed_m_s'] = None
-        out['vehicle_peak_acceleration_m_s2'] = out['vehicle_peak_yaw_rate_rad_s'] = None
+    out.update(_vehicle_metrics(run))
     out.update(_attitude_metrics(run))
     out.update(_actuator_metrics(run, model, at_limit_band))
     out.update(_energy_metrics(run, model))
     out['planner'] = planner_numbers(run)
     out['fault_response'] = fault_response(run)
-    out['planner_infeasible'] = analysis.infeasibility(out['planner'], model.actuator_names)
-    if not out['planner_infeasible'] and str(out['planner'].get('feasible', '')).lower() \
-            == 'false':
-        out['planner_infeasible'] = [{'phase': 'plan', 'flagged_infeasible': True,
-                                      'actuators': {str(out['planner'].get('worst_actuator')):
-                                                    out['planner'].get('worst_demand')}}]
+    out['planner_infeasible'] = _planner_infeasible(out['planner'], model)
     out.update(loss_metrics(run))
     # Recorded as they came but refused by the contract's decoder (skipped in every number).
     out['malformed_messages'] = sum(run.malformed.counts.values())

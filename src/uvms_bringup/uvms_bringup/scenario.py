@@ -239,6 +239,98 @@ def _events(raw: Any, actuators: tuple[str, ...] | None, grid_s: float) -> tuple
     return tuple(sorted(events, key=lambda e: e.at))
 
 
+def _scenario_mapping(data: Any) -> Mapping[str, Any]:
+    """Return the mapping under the file's one top-level key ``scenario`` (keys known)."""
+    if not isinstance(data, Mapping) or set(data) != {'scenario'}:
+        got = show(sorted(map(str, data))) if isinstance(data, Mapping) else \
+            type(data).__name__
+        raise _fail('scenario', f'the file must hold one top-level key `scenario`, got {got}')
+    s = data['scenario']
+    where = 'scenario'
+    if not isinstance(s, Mapping):
+        raise _fail(where, 'must be a mapping')
+    unknown = sorted(map(str, set(s) - _TOP_KEYS))
+    if unknown:
+        known = ', '.join(sorted(_TOP_KEYS))
+        raise _fail(f'{where}.{unknown[0]}', f'unknown field (known: {known})')
+    return s
+
+
+def _methods(s: Mapping[str, Any], where: str) -> list[str]:
+    """``scenario.methods``: one method or a non-empty list of them."""
+    methods_raw = s.get('methods', list(METHODS))
+    if isinstance(methods_raw, str):
+        methods_raw = [methods_raw]
+    if not isinstance(methods_raw, list) or not methods_raw or any(
+            m not in METHODS for m in methods_raw):
+        raise _fail(f'{where}.methods', f'must be a non-empty list of {", ".join(METHODS)}, '
+                    f'got {show(methods_raw)}')
+    return list(methods_raw)
+
+
+def _path(s: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """``scenario.path``: a preset or waypoints, with a period and harmonics."""
+    path = _mapping(s, 'path', where)
+    if not path:
+        raise _fail(f'{where}.path', 'is required (preset or waypoints, period_s, harmonics)')
+    if 'preset' not in path and 'waypoints' not in path:
+        raise _fail(f'{where}.path', 'needs `preset` or `waypoints`')
+    period = _number(path, 'period_s', f'{where}.path', low=0.0, low_open=True)
+    _int(path, 'harmonics', f'{where}.path', 30)
+    if 'size_m' in path:
+        _number(path, 'size_m', f'{where}.path', low=0.0, low_open=True)
+    del period
+    return path
+
+
+def _rates(rates: Mapping[str, Any], where: str) -> tuple[float, float]:
+    """``scenario.rates``: the control and plant rates (Hz), a whole ratio."""
+    control_hz = _number(rates, 'control_hz', f'{where}.rates', 100.0, low=10.0, high=2000.0)
+    plant_hz = _number(rates, 'plant_hz', f'{where}.rates', 1000.0, low=10.0, high=20000.0)
+    ratio = plant_hz / control_hz
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise _fail(f'{where}.rates', f'plant_hz / control_hz must be a whole number >= 1, '
+                    f'got {plant_hz} / {control_hz}')
+    return control_hz, plant_hz
+
+
+def _detection_delay(s: Mapping[str, Any], where: str) -> float | None:
+    """``scenario.fault_detection_delay_s``: seconds, or ``off`` (never reported)."""
+    delay_raw = s.get('fault_detection_delay_s', 0.0)
+    delay: float | None
+    if delay_raw == 'off':
+        delay = None
+    else:
+        delay = _number(s, 'fault_detection_delay_s', where, 0.0, low=0.0)
+    return delay
+
+
+def _initial_joints(joints: Any, where: str) -> tuple[float, ...] | None:
+    """``scenario.initial_joints``: finite joint angles (rad), or none."""
+    if joints is not None:
+        if not isinstance(joints, list) or not joints:
+            raise _fail(f'{where}.initial_joints', f'must be a list of joint angles (rad), '
+                        f'got {show(joints)}')
+        for i, v in enumerate(joints):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise _fail(f'{where}.initial_joints[{i}]', f'must be a finite angle (rad), '
+                            f'got {show(v)}')
+        return tuple(float(v) for v in joints)
+    return None
+
+
+def _responses(response_raw: Any, where: str) -> list[str]:
+    """``scenario.fault_response``: one response or a list of distinct ones."""
+    if isinstance(response_raw, str):
+        response_raw = [response_raw]
+    if not isinstance(response_raw, list) or not response_raw or any(
+            r not in RESPONSES for r in response_raw) or len(set(response_raw)) != len(
+            response_raw):
+        raise _fail(f'{where}.fault_response', f'must be one of {", ".join(RESPONSES)} or a '
+                    f'list of distinct ones, got {show(response_raw)}')
+    return list(response_raw)
+
+
 def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
                        actuators: tuple[str, ...] | None = None) -> Scenario:
     """Validate the content of a scenario file (the mapping under ``scenario:``).
@@ -254,73 +346,21 @@ def scenario_from_dict(data: Any, name: str, source: str = '<dict>',
     actuators : tuple of str, optional
         Known actuator names (from the model); events naming others are refused.
     """
-    if not isinstance(data, Mapping) or set(data) != {'scenario'}:
-        got = show(sorted(map(str, data))) if isinstance(data, Mapping) else \
-            type(data).__name__
-        raise _fail('scenario', f'the file must hold one top-level key `scenario`, got {got}')
-    s = data['scenario']
+    s = _scenario_mapping(data)
     where = 'scenario'
-    if not isinstance(s, Mapping):
-        raise _fail(where, 'must be a mapping')
-    unknown = sorted(map(str, set(s) - _TOP_KEYS))
-    if unknown:
-        known = ', '.join(sorted(_TOP_KEYS))
-        raise _fail(f'{where}.{unknown[0]}', f'unknown field (known: {known})')
-    methods_raw = s.get('methods', list(METHODS))
-    if isinstance(methods_raw, str):
-        methods_raw = [methods_raw]
-    if not isinstance(methods_raw, list) or not methods_raw or any(
-            m not in METHODS for m in methods_raw):
-        raise _fail(f'{where}.methods', f'must be a non-empty list of {", ".join(METHODS)}, '
-                    f'got {show(methods_raw)}')
-    path = _mapping(s, 'path', where)
-    if not path:
-        raise _fail(f'{where}.path', 'is required (preset or waypoints, period_s, harmonics)')
-    if 'preset' not in path and 'waypoints' not in path:
-        raise _fail(f'{where}.path', 'needs `preset` or `waypoints`')
-    period = _number(path, 'period_s', f'{where}.path', low=0.0, low_open=True)
-    _int(path, 'harmonics', f'{where}.path', 30)
-    if 'size_m' in path:
-        _number(path, 'size_m', f'{where}.path', low=0.0, low_open=True)
-    del period
+    methods_raw = _methods(s, where)
+    path = _path(s, where)
     noise = _mapping(s, 'noise', where)
     model_error = _mapping(s, 'model_error', where)
-    rates = _mapping(s, 'rates', where)
-    control_hz = _number(rates, 'control_hz', f'{where}.rates', 100.0, low=10.0, high=2000.0)
-    plant_hz = _number(rates, 'plant_hz', f'{where}.rates', 1000.0, low=10.0, high=20000.0)
-    ratio = plant_hz / control_hz
-    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise _fail(f'{where}.rates', f'plant_hz / control_hz must be a whole number >= 1, '
-                    f'got {plant_hz} / {control_hz}')
-    delay_raw = s.get('fault_detection_delay_s', 0.0)
-    delay: float | None
-    if delay_raw == 'off':
-        delay = None
-    else:
-        delay = _number(s, 'fault_detection_delay_s', where, 0.0, low=0.0)
+    control_hz, plant_hz = _rates(_mapping(s, 'rates', where), where)
+    delay = _detection_delay(s, where)
     events = _events(s.get('events'), actuators, 1.0 / control_hz)
-    joints = s.get('initial_joints')
-    if joints is not None:
-        if not isinstance(joints, list) or not joints:
-            raise _fail(f'{where}.initial_joints', f'must be a list of joint angles (rad), '
-                        f'got {show(joints)}')
-        for i, v in enumerate(joints):
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise _fail(f'{where}.initial_joints[{i}]', f'must be a finite angle (rad), '
-                            f'got {show(v)}')
-        joints = tuple(float(v) for v in joints)
+    joints = _initial_joints(s.get('initial_joints'), where)
     overrides = {sec: _mapping(s, sec, where) for sec in NODE_SECTIONS}
     model = s.get('model', 'uvms.yaml')
     if not isinstance(model, str) or not model:
         raise _fail(f'{where}.model', 'must be a model file name or path')
-    response_raw = s.get('fault_response', 'none')
-    if isinstance(response_raw, str):
-        response_raw = [response_raw]
-    if not isinstance(response_raw, list) or not response_raw or any(
-            r not in RESPONSES for r in response_raw) or len(set(response_raw)) != len(
-            response_raw):
-        raise _fail(f'{where}.fault_response', f'must be one of {", ".join(RESPONSES)} or a '
-                    f'list of distinct ones, got {show(response_raw)}')
+    response_raw = _responses(s.get('fault_response', 'none'), where)
     description = s.get('description', '')
     if not isinstance(description, str):
         raise _fail(f'{where}.description', 'must be a string')

@@ -133,6 +133,13 @@ def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str
                 md.append(f'![{fig.stem}]({rel})')
                 print(f'figure: {fig}')
             md.append('')
+    _write_outputs(nested, md, json_path, markdown)
+    return 0
+
+
+def _write_outputs(nested: dict[str, dict[str, Any]], md: list[str], json_path: str | None,
+                   markdown: str | None) -> None:
+    """Write the metrics JSON and the markdown report where asked."""
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         Path(json_path).write_text(json.dumps(nested, indent=2) + '\n', encoding='utf-8')
@@ -141,4 +148,3 @@ def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str
         Path(markdown).parent.mkdir(parents=True, exist_ok=True)
         Path(markdown).write_text('\n'.join(md) + '\n', encoding='utf-8')
         print(f'report: {markdown}')
-    return 0

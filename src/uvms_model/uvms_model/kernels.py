@@ -40,6 +40,14 @@ from typing import cast
 import numba
 import numpy as np
 
+from uvms_model.actuators import (  # the actuator models (re-exported: ACTUATOR_*)
+    ACTUATOR_FIRST_ORDER,
+    ACTUATOR_IDEAL,
+    ACTUATOR_YOERGER,  # noqa: F401 - re-exported
+    first_order_rate,
+    yoerger_rate,
+)
+
 # Term selection for the bias ``xi`` (bit mask): lets the planner and the tests take
 # ``C w``, ``D w`` and ``G`` apart without a second implementation.
 TERM_CORIOLIS = 1
@@ -1242,10 +1250,9 @@ def inverse_dynamics(q: np.ndarray, w: np.ndarray, wdot: np.ndarray, tree: np.nd
 
 
 # ---------------------------------------------------------------------- plant with actuators
-# Actuator models of :func:`plant_steps_into` (one integer per actuator).
-ACTUATOR_IDEAL = 0  # output = command
-ACTUATOR_FIRST_ORDER = 1  # x' = (u - x) / tau, output x
-ACTUATOR_YOERGER = 2  # Omega' = alpha (u / C_t - Omega |Omega|), output C_t Omega |Omega|
+# Actuator models of :func:`plant_steps_into` (one integer per actuator): the models are
+# uvms_model.actuators' (ACTUATOR_IDEAL, ACTUATOR_FIRST_ORDER, ACTUATOR_YOERGER, imported
+# above), inlined here with this module's floating-point flags.
 
 
 @_jit_inline
@@ -1257,6 +1264,10 @@ def _actuator_outputs(xa: np.ndarray, command: np.ndarray, kind: np.ndarray,
     The output is scaled by the efficiency (1 healthy, 0 failed) and clipped to the
     physical limits, so the applied effort never leaves them.
     """
+    # The effort of uvms_model.actuators.actuator_effort, written out here: called through
+    # that function (inlined) under this file's fastmath flags the plant's numbers moved
+    # in the last bits (LLVM contracts the product with the efficiency differently), so
+    # the plant keeps its own three lines, bit for bit as before (docs/model.md).
     for i in range(xa.shape[0]):
         kd = kind[i]
         if kd == ACTUATOR_IDEAL:
@@ -1274,19 +1285,18 @@ def _actuator_rates(xa: np.ndarray, command: np.ndarray, kind: np.ndarray, p1: n
                     p2: np.ndarray, out: np.ndarray) -> None:
     """Time derivative of the actuator states.
 
-    First order: ``x' = (u - x) / tau`` (``p1 = tau``, s). Yoerger, Cooke & Slotine
-    (1990), Eqs. 1-2, with the driver's input chosen so that the steady thrust equals
-    the command ``u``: ``Omega' = alpha (u / C_t - Omega |Omega|)`` (``p1 = alpha``,
-    1/rad; ``p2 = C_t``, N s^2/rad^2), thrust ``C_t Omega |Omega|``.
+    First order: :func:`uvms_model.actuators.first_order_rate` (``p1 = tau``, s).
+    Yoerger, Cooke & Slotine (1990): :func:`uvms_model.actuators.yoerger_rate`
+    (``p1 = alpha``, 1/rad; ``p2 = C_t``, N s^2/rad^2), thrust ``C_t Omega |Omega|``.
     """
     for i in range(xa.shape[0]):
         kd = kind[i]
         if kd == ACTUATOR_IDEAL:
             out[i] = 0.0
         elif kd == ACTUATOR_FIRST_ORDER:
-            out[i] = (command[i] - xa[i]) / p1[i]
+            out[i] = first_order_rate(xa[i], command[i], p1[i])
         else:
-            out[i] = p1[i] * (command[i] / p2[i] - xa[i] * abs(xa[i]))
+            out[i] = yoerger_rate(xa[i], command[i] / p2[i], p1[i])
 
 
 # Layout of the packed plant constants of :func:`plant_period` (``layout`` vector):

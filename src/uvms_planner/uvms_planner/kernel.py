@@ -15,6 +15,7 @@ import numba
 import numpy as np
 
 from uvms_model import kernels as mk
+from uvms_model.angles import wrap_angle_jit
 
 _jit = numba.njit(cache=True, nogil=True)
 # the model's drag-term mask as a typed value: a Python-int literal would make numba compile
@@ -23,11 +24,6 @@ _TERM_DRAG = cast(int, np.int64(mk.TERM_DRAG))  # cast for mypy: the kernel take
 
 POLICY_REASSIGN = 0
 POLICY_FILTER = 1
-
-
-@_jit
-def _wrap(a: float) -> float:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 @_jit
@@ -627,7 +623,7 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
         e = xt - x
         for i in range(m):
             if rows[i] >= 3:
-                e[i] = _wrap(e[i])
+                e[i] = wrap_angle_jit(e[i])
         corr = gains[G_KP] * e + gains[G_KD] * (vt - xd)
         if np.any(kappa > 0.0) and k % ints[I_DRAG_EVERY] == 0:
             grad = drag_gradient(q, qd, gains[G_POSITION_TIME], tree, axes, inertia,

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from uvms_model import UvmsModel
+from uvms_model.angles import wrap_angle
 from uvms_planner import kernel
 from uvms_planner.bands import BandSplit, derive_bands
 from uvms_planner.config import PlannerConfig, TASK_COORDINATES
@@ -538,7 +539,7 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     err = x_fk - x_target
     for i, c in enumerate(coords):
         if c not in ("x", "y", "z"):
-            err[:, i] = (err[:, i] + np.pi) % (2 * np.pi) - np.pi
+            err[:, i] = wrap_angle(err[:, i])
     worst = float(np.max(np.abs(err)))
     if not worst <= ADMISSIBLE_ERROR:
         raise PlanningError(
@@ -723,7 +724,7 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, timing: P
     dev = a.x_fk - a.x_ref
     for i, c in enumerate(coords):
         if c not in ("x", "y", "z"):
-            dev[:, i] = (dev[:, i] + np.pi) % (2 * np.pi) - np.pi
+            dev[:, i] = wrap_angle(dev[:, i])
     real = RealizabilityReport(
         config.realizability_policy if config.method != "cmp" else "none",
         bands.names, coords, np.sqrt(np.mean(a.unreal ** 2, axis=1)),

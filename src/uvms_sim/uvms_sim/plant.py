@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from uvms_model import kernels
+from uvms_model.actuators import actuator_parameters
 from uvms_model.model import RK4_TABLEAU, UvmsModel
 from uvms_sim.command import CommandCheck, CommandValidator
 from uvms_sim.config import SimConfig, SimConfigError
@@ -59,22 +59,14 @@ class Plant:
         self.config = config
         p = model.n_actuators
         nt = config.n_thrusters
-        kind = np.zeros(p, dtype=np.int64)
-        p1 = np.ones(p)
-        p2 = np.ones(p)
         thr = config.thrusters
-        if thr.model == 'yoerger':
-            kind[:nt] = kernels.ACTUATOR_YOERGER
-            p1[:nt] = thr.alpha
-            p2[:nt] = thr.thrust_coefficient
-        elif thr.model == 'first_order':
-            kind[:nt] = kernels.ACTUATOR_FIRST_ORDER
-            p1[:nt] = thr.time_constant_s
-        if config.joint_model == 'first_order':
-            kind[nt:] = kernels.ACTUATOR_FIRST_ORDER
-            p1[nt:] = config.joint_time_constant_s
+        act = actuator_parameters(
+            nt, p - nt, thr.model, config.joint_model, alpha=thr.alpha,
+            thrust_coefficient=thr.thrust_coefficient,
+            thruster_time_constant_s=thr.time_constant_s,
+            joint_time_constant_s=config.joint_time_constant_s, prefix='sim_node.')
         self._tableau = TABLEAUS[config.integrator]
-        self._stepper = model.actuated_stepper(kind, p1, p2, self._tableau)
+        self._stepper = model.actuated_stepper(act.kind, act.p1, act.p2, self._tableau)
         self._steps = config.steps_per_period
         self._period = config.control_period
         self._dt = config.plant_dt
