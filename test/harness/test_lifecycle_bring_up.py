@@ -15,13 +15,15 @@ from uvms_msgs_py import names
 class Peer:
     """Answers GetState / ChangeState like rclpy's lifecycle nodes; records the requests."""
 
-    def __init__(self, refuse: dict[str, str] | None = None) -> None:
-        self.state = {n: 'unconfigured' for n in lifecycle.BRING_UP_ORDER}
+    def __init__(self, refuse: dict[str, str] | None = None, lose: set[str] = frozenset()
+                 ) -> None:
+        self.lose = set(lose)  # nodes whose first ChangeState answer is lost
+        self.state = dict.fromkeys(lifecycle.BRING_UP_ORDER, 'unconfigured')
         self.refuse = refuse or {}
         self.requests: list[tuple[str, str]] = []
         self.statuses: dict[str, tuple[str, dict[str, str]]] = {}
 
-    def call(self, srv_type, name, request, timeout_s, check):
+    def call(self, srv_type, name, request, timeout_s, check, resend_s=None):
         node, service = name.strip('/').split('/')
         check()
         if srv_type is GetState:
@@ -35,6 +37,9 @@ class Peer:
             self.statuses[node] = (f'unconfigured: {self.refuse[node]}', {})
             return ChangeState.Response(success=False)
         self.state[node] = 'inactive' if label == 'configure' else 'active'
+        if node in self.lose:  # done, but the answer never arrives
+            self.lose.discard(node)
+            raise lifecycle.NoAnswerError(f'no answer from {name}')
         return ChangeState.Response(success=True)
 
     def status(self, node):
@@ -71,3 +76,10 @@ def test_a_node_not_started_unconfigured_is_refused():
     peer.state[names.SIM_NODE] = 'active'  # autostart was left on
     with pytest.raises(lifecycle.LifecycleError, match='sim_node is active, not unconfigured'):
         lifecycle.bring_up(peer, (names.SIM_NODE,), lambda: None)
+
+
+def test_a_lost_answer_is_resolved_by_the_state_without_repeating_the_transition():
+    peer = Peer(lose={names.SIM_NODE})
+    lifecycle.bring_up(peer, lifecycle.BRING_UP_ORDER, lambda: None, log=lambda _m: None)
+    assert peer.requests.count((names.SIM_NODE, 'configure')) == 1
+    assert set(peer.state.values()) == {'active'}

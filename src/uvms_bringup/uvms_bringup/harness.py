@@ -76,6 +76,10 @@ class RunError(RuntimeError):
     """The run failed; the message names the node or step."""
 
 
+class _NoAnswerError(RunError, lifecycle.NoAnswerError):
+    """A service was available but did not answer in time."""
+
+
 @dataclass
 class NodeProc:
     """One node process (own session) with its log file."""
@@ -303,7 +307,13 @@ class _HarnessNode:
 
     # --- services --------------------------------------------------------------------
     def call(self, srv_type: Any, name: str, request: Any, timeout_s: float,
-             check: Callable[[], None]) -> Any:
+             check: Callable[[], None], resend_s: float | None = None) -> Any:
+        """Call ``name`` and return the answer; ``resend_s``: send again while none came.
+
+        A request sent right after the service was discovered can lose its answer (the
+        server's reply writer not yet matched with this client's reader): for a request
+        that may be repeated (``GetState``), ``resend_s`` sends it again.
+        """
         del srv_type  # the client was made with its type at start-up
         client = self._clients[name]
         deadline = time.monotonic() + timeout_s
@@ -312,13 +322,17 @@ class _HarnessNode:
             if time.monotonic() > deadline:
                 raise RunError(f'service {name} not available after {timeout_s:.0f} s')
             time.sleep(0.01)
-        future = client.call_async(request)
-        while not future.done():
+        futures, sent = [client.call_async(request)], time.monotonic()
+        while not any(f.done() for f in futures):
             check()
-            if time.monotonic() > deadline:
-                raise RunError(f'no answer from {name} after {timeout_s:.0f} s')
+            now = time.monotonic()
+            if now > deadline:
+                raise _NoAnswerError(f'no answer from {name} after {timeout_s:.0f} s')
+            if resend_s is not None and now - sent > resend_s:
+                futures.append(client.call_async(request))
+                sent = now
             time.sleep(0.001)
-        return future.result()
+        return next(f for f in futures if f.done()).result()
 
     def set_bool(self, name: str, value: bool, check: Callable[[], None]) -> str:
         from std_srvs.srv import SetBool

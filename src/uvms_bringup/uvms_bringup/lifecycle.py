@@ -35,15 +35,24 @@ ACTIVATE_TIMEOUT_S = 60.0
 STATE_TIMEOUT_S = 60.0  # the node's services discovered (0.1-2.3 s) and answered
 
 
+ANSWER_S = 10.0  # no answer to a transition this long: ask the node's state (see transition)
+RESEND_S = 2.0  # GetState sent again while unanswered (a reply lost right after discovery)
+_GOAL = {'configure': ('unconfigured', 'inactive'), 'activate': ('inactive', 'active')}
+
+
 class LifecycleError(RuntimeError):
     """A managed node refused or failed a transition; the message names it and why."""
+
+
+class NoAnswerError(RuntimeError):
+    """A service was available but did not answer in time (``ServiceCaller.call``)."""
 
 
 class ServiceCaller(Protocol):
     """What :func:`bring_up` needs of the harness's node (``harness._HarnessNode``)."""
 
     def call(self, srv_type: Any, name: str, request: Any, timeout_s: float,
-             check: Callable[[], None]) -> Any: ...
+             check: Callable[[], None], resend_s: float | None = None) -> Any: ...
 
     def status(self, node: str) -> tuple[str, dict[str, str]] | None: ...
 
@@ -69,7 +78,8 @@ def get_state(h: ServiceCaller, node: str, check: Callable[[], None],
     """Return the label of ``node``'s present state (``unconfigured``, ``active``, ...)."""
     from lifecycle_msgs.srv import GetState
 
-    res = h.call(GetState, get_state_service(node), GetState.Request(), timeout_s, check)
+    res = h.call(GetState, get_state_service(node), GetState.Request(), timeout_s, check,
+                 resend_s=RESEND_S)
     return str(res.current_state.label)
 
 
@@ -101,7 +111,24 @@ def transition(h: ServiceCaller, node: str, label: str, check: Callable[[], None
 
     tid = getattr(Transition, f'TRANSITION_{label.upper()}')
     req = ChangeState.Request(transition=Transition(id=tid, label=label))
-    res = h.call(ChangeState, change_state_service(node), req, timeout_s, check)
+    start, goal = _GOAL[label]
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            res = h.call(ChangeState, change_state_service(node), req, ANSWER_S, check)
+            break
+        except NoAnswerError:
+            # The transition still runs (configure may load kernels for minutes) or its
+            # answer was lost: the node's state tells, once its callback has returned.
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise LifecycleError(f'node {node}: no answer to {label} after '
+                                     f'{timeout_s:.0f} s') from None
+            state = get_state(h, node, check, timeout_s=left)
+            if state == goal:
+                return
+            if state != start:
+                raise LifecycleError(f'node {node} is {state} after {label}') from None
     if not res.success:
         why = _refusal(h, node, check) if label == 'configure' else \
             f'now {get_state(h, node, check)}'
