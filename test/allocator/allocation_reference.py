@@ -227,10 +227,11 @@ def box_lsq(Q: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray,
 
 
 # --------------------------------------------------------------------------------------
-# The strict-priority allocation as the package computed it before issue 17's fourth
+# The box LSQ with equalities as the package computed it before issue 17's fourth
 # session (commit c2fe41f): the KKT system of each active-set iteration solved by an SVD
 # least squares (``np.linalg.lstsq``). The kernels now solve it by the range space
-# (Cholesky of the free Hessian and the Schur complement); this is their oracle.
+# (Cholesky of the free Hessian and the Schur complement). The strict priority built on
+# it is checked against SciPy and brute force instead (test_allocator_kernels.py).
 # --------------------------------------------------------------------------------------
 def box_lsq_equality(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray,
                      hi: FloatArray, x0: FloatArray, max_iter: int = 60) -> BoxLsqResult:
@@ -286,48 +287,3 @@ def box_lsq_equality(Q: FloatArray, g: FloatArray, C: FloatArray, lo: FloatArray
             return BoxLsqResult(x, it, True)
         active[j] = at_lo[j] = at_hi[j] = False
     return BoxLsqResult(x, max_iter, False)
-
-
-def lexicographic_reference(A: FloatArray, y: FloatArray, level: NDArray[np.int64],
-                            n_levels: int, reg: FloatArray, x_ref: FloatArray,
-                            lo: FloatArray, hi: FloatArray) -> FloatArray:
-    """Strict priority, level by level, each optimum kept as an equality (previous kernel)."""
-    x = np.minimum(np.maximum(x_ref, lo), hi)
-    C = np.zeros((0, A.shape[1]))
-    for k in range(n_levels):
-        rows = np.flatnonzero(level == k)
-        if rows.size == 0:
-            continue
-        Ak = A[rows]
-        Q = Ak.T @ Ak + np.diag(reg)
-        g = Ak.T @ y[rows] + reg * x_ref
-        if C.shape[0] == 0:
-            x = np.minimum(np.maximum(np.linalg.solve(Q, g), lo), hi)
-        x = box_lsq_equality(Q, g, C, lo, hi, x).x
-        C = np.vstack([C, Ak])
-    return x
-
-
-def priority_reference(eta_e: FloatArray, b: FloatArray, scale: FloatArray,
-                       half_range: FloatArray, regularization: float, hbar: FloatArray,
-                       F0: FloatArray, lo: FloatArray, hi: FloatArray, assist: FloatArray,
-                       level: NDArray[np.int64], nt: int, rounds: int) -> FloatArray:
-    """The previous ``kernels.priority_allocation`` (docs/allocator.md, strict priority)."""
-    A0 = eta_e * scale[:, None]
-    y0 = b * scale
-    p = A0.shape[1]
-    c = float(np.sum((A0 * A0).sum(axis=0) * half_range ** 2)) / p
-    reg = regularization * c * hbar / half_range ** 2
-    F = np.minimum(np.maximum(F0, lo), hi)
-    lo_b, hi_b = lo.copy(), hi.copy()
-    for _ in range(rounds):
-        Aj = A0[6:, nt:]
-        yj = y0[6:] - A0[6:, :nt] @ F[:nt]
-        Q = Aj.T @ Aj + np.diag(reg[nt:])
-        g = Aj.T @ yj + reg[nt:] * F[nt:]
-        xj0 = np.minimum(np.maximum(np.linalg.solve(Q, g), lo[nt:]), hi[nt:])
-        Fj = box_lsq_equality(Q, g, np.zeros((0, p - nt)), lo[nt:], hi[nt:], xj0).x
-        lo_b[nt:] = np.maximum(lo[nt:], Fj - assist)
-        hi_b[nt:] = np.minimum(hi[nt:], Fj + assist)
-        F = lexicographic_reference(A0, y0, level, 3, reg, F0, lo_b, hi_b)
-    return F

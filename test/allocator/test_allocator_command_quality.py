@@ -64,12 +64,12 @@ def test_command_metrics_definitions():
     u = np.array([0.0, 150.0, -150.0, 150.0, 150.0, 10.0, 10.0])[:, None]
     applied = np.array([0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])[:, None]
     m = command_metrics(t, u, t, applied, [400.0], lag_s=0.0)['actuator_0']
-    steps = np.abs(np.diff(u[:, 0]))
-    assert m['step_median_pct'] == pytest.approx(100 * np.median(steps) / 400)
+    # |changes| 150, 300, 300, 0, 140, 0: median 145 N = 36.25 % of 400 N
+    assert m['step_median_pct'] == pytest.approx(36.25)
     minutes = 0.06 / 60
     assert m['flips_per_min'] == pytest.approx(2 / minutes)  # + -> - -> +
     assert m['own_flips_per_min'] == pytest.approx(2 / minutes)  # applied never flips
-    assert m['tv_ratio'] == pytest.approx(steps.sum() / 1.0)
+    assert m['tv_ratio'] == pytest.approx(890.0 / 1.0)  # command TV 890 N, applied 1 N
     crossing = np.array([0.0, 1.0, -1.0, 1.0, 1.0, 1.0, 1.0])[:, None]
     m = command_metrics(t, u, t, crossing, [400.0], lag_s=0.0)['actuator_0']
     assert m['own_flips_per_min'] == 0.0

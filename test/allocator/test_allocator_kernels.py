@@ -2,7 +2,9 @@
 
 The references (``allocation_reference.py``, the implementation before the kernels) are
 themselves checked against closed forms and SciPy in ``test_allocator_core.py``; the
-actuator kernels are checked against the plant's own kernel (``uvms_model``).
+actuator kernels are checked against the plant's own kernel (``uvms_model``); the strict
+priority (``priority_allocation``) against SciPy level by level and brute force on small
+problems (issue 24 item 6), not against a transcription of itself.
 """
 
 from allocation_reference import (
@@ -10,7 +12,6 @@ from allocation_reference import (
     box_lsq_equality,
     fault_saturation_matrix,
     least_change_step,
-    priority_reference,
     saturation_gradient,
     saturation_weights,
     weighted_pinv,
@@ -18,7 +19,7 @@ from allocation_reference import (
 import allocator_support as s
 import numpy as np
 import pytest
-from scipy.optimize import lsq_linear
+from scipy.optimize import lsq_linear, minimize
 
 from uvms_allocator import Allocator, AllocatorConfig, kernels
 from uvms_model import kernels as model_kernels
@@ -310,93 +311,286 @@ def _priority_problems(monkeypatch, fault: bool) -> list[tuple]:
 SQUARE = s.clik_square(MODEL, Q0, 5.0, 10.0, dt=0.005, every=4)[:4]
 
 
-@pytest.mark.parametrize('fault', [False, True])
-def test_priority_allocation_equals_the_previous_formulation_in_closed_loop(monkeypatch,
-                                                                             fault):
-    """The range-space KKT solve against the SVD least squares it replaced (and SciPy).
 
-    Same efforts to 1e-6 N (measured: 1.5e-8 N worst) on the benchmark's saturated
-    closed loop, healthy and with thrusters 1 and 5 failed; inside the limits, failed
-    actuators exactly 0; the roll/pitch accelerations (the first level) those of SciPy's
-    BVLS optimum of the same regularized level, with the joints at their efforts.
-    """
-    problems = _priority_problems(monkeypatch, fault)
-    assert len(problems) >= 50  # the square saturates: the strict priority is exercised
-    released = 0
-    for prob in problems:
-        (eta_e, b, scale, half_range, regularization, hbar, F0, lo, hi, _, level, nt,
-         _) = prob
-        x = kernels.priority_allocation(*prob)
-        ref = priority_reference(*prob)
-        assert np.all(x >= lo) and np.all(x <= hi)
-        assert np.all(x[hi <= lo] == 0.0)
-        if _attitude_first(prob, x, ref):
-            released += 1
-            continue
-        assert np.max(np.abs(x - ref)) < 1e-6
-        # Level 0 (roll, pitch) of the last thruster solve, joints at their efforts: the
-        # same regularized problem by SciPy's BVLS.
-        A, y = eta_e * scale[:, None], b * scale
-        reg = regularization * np.sum((A * A).sum(axis=0) * half_range ** 2) / A.shape[1] \
-            * hbar / half_range ** 2
-        rp, t = np.flatnonzero(level == 0), np.flatnonzero(hi[:nt] > lo[:nt])
-        sq = np.sqrt(reg[t])
-        M = np.vstack([A[np.ix_(rp, t)], np.diag(sq)])
-        rhs = np.concatenate([y[rp] - A[rp, nt:] @ x[nt:], sq * F0[t]])
-        opt = lsq_linear(M, rhs, bounds=(lo[t], hi[t]), method='bvls', tol=1e-14)
-        k = rp.size  # the later level keeps A_rp x at the level's (unique) optimum
-        np.testing.assert_allclose(M[:k] @ x[t], M[:k] @ opt.x, rtol=0.0,
-                                   atol=1e-6 * (1.0 + np.abs(rhs[:k]).max()))
-    print('joints released for roll/pitch in', released, 'of', len(problems))
+SQUARE = s.clik_square(MODEL, Q0, 5.0, 10.0, dt=0.005, every=4)[:4]
 
 
-def _attitude_first(prob, x, ref):
-    """Whether the reference (joints held at their own torques) misses roll/pitch.
-
-    Then (issue 23 item 3) the joints give way: ``x``'s roll/pitch accelerations must be
-    those of SciPy's BVLS optimum of the same regularized level over the whole box (all
-    actuators free) and its residual below the reference's. Returns False when the
-    reference gives roll/pitch exactly (``x`` is then compared with it).
-    """
-    eta_e, b, scale, half_range, regularization, hbar, F0, lo, hi, _, level, _, _ = prob
+# ---------------------------------------------------------------- strict priority oracles
+def _regularization(prob):
+    """``(A, y, reg)``: the scaled rows and the weights of the least change (the docs'
+    ``mu c hbar_i / r_i^2``, ``c`` the mean of ``|A_i|^2 r_i^2``), from the problem."""
+    eta_e, b, scale, half_range, mu, hbar, *_ = prob
     A, y = eta_e * scale[:, None], b * scale
-    rp = np.flatnonzero(level == 0)
-    r_ref = np.linalg.norm(A[rp] @ ref - y[rp])
-    if r_ref <= 1e-9 * (1.0 + np.linalg.norm(y[rp])):
-        return False
-    reg = regularization * np.sum((A * A).sum(axis=0) * half_range ** 2) / A.shape[1] \
-        * hbar / half_range ** 2
-    t = np.flatnonzero(hi > lo)
-    sq = np.sqrt(reg[t])
-    M = np.vstack([A[np.ix_(rp, t)], np.diag(sq)])
-    rhs = np.concatenate([y[rp], sq * F0[t]])
-    opt = lsq_linear(M, rhs, bounds=(lo[t], hi[t]), method='bvls', tol=1e-14)
-    r_x = np.linalg.norm(A[rp] @ x - y[rp])
-    assert r_x <= r_ref + 1e-9 * (1.0 + np.linalg.norm(y[rp]))  # the kernel chose it
-    np.testing.assert_allclose(A[rp] @ x, A[np.ix_(rp, t)] @ opt.x, rtol=0.0,
-                               atol=1e-5 * (1.0 + np.abs(y[rp]).max()))  # cond ~1e12
-    return True
+    c = float(np.mean((A * A).sum(axis=0) * half_range ** 2))
+    return A, y, mu * c * hbar / half_range ** 2
 
 
-def test_priority_allocation_equals_the_previous_formulation_on_random_problems(monkeypatch):
-    """Random targets far beyond the limits, random faults and weights (seeded)."""
+def _levels(level):
+    """The documented strict priority's rows: roll/pitch, the joints' rows, x y z yaw."""
+    n = level.size
+    return [np.flatnonzero(level == 0), np.arange(6, n), np.flatnonzero(level == 2)]
+
+
+def lexicographic_scipy(A, y, levels, reg, x_ref, lo, hi):
+    """The lexicographic optimum by SciPy, level by level (no package code).
+
+    Level ``k`` minimizes ``||A_k x - y_k||^2 + sum reg_i (x_i - x_ref,i)^2`` on the box
+    with every earlier level's ``A_j x`` kept at its optimum within 1e-9 (relative):
+    level 0 by BVLS (``lsq_linear``), the later ones by SLSQP from the previous optimum.
+    Fixed variables (``lo == hi``) are substituted, the others scaled to [-1, 1].
+    Returns ``x`` and each level's residual ``||A_k x - y_k||``.
+    """
+    free = hi > lo
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    xf = np.where(free, mid, lo)
+
+    def full(z):
+        x = xf.copy()
+        x[free] = mid[free] + half[free] * z
+        return x
+
+    Af = A[:, free] * half[free]  # d(A x)/dz
+    sq = np.sqrt(reg[free]) * half[free]
+    zref = (x_ref[free] - mid[free]) / half[free]
+    nf = int(free.sum())
+    rows = levels[0]
+    M = np.vstack([Af[rows], np.diag(sq)])
+    rhs = np.concatenate([y[rows] - A[rows] @ full(np.zeros(nf)), sq * zref])
+    z = lsq_linear(M, rhs, bounds=(-np.ones(nf), np.ones(nf)), method='bvls',
+                   tol=1e-15).x
+    cons = []
+    for k in range(1, len(levels)):
+        prev = levels[k - 1]
+        nrm = np.linalg.norm(Af[prev], axis=1)[:, None] + 1e-300  # unit rows
+        c = A[prev] @ full(z) / nrm[:, 0]
+        tol = 1e-9 * (1.0 + np.abs(c).max())
+        Ap = Af[prev] / nrm
+        off = A[prev] @ full(np.zeros(nf)) / nrm[:, 0]
+        cons += [{'type': 'ineq', 'fun': lambda v, Ap=Ap, off=off, c=c, tol=tol:
+                  tol - (Ap @ v + off - c), 'jac': lambda v, Ap=Ap: -Ap},
+                 {'type': 'ineq', 'fun': lambda v, Ap=Ap, off=off, c=c, tol=tol:
+                  tol + (Ap @ v + off - c), 'jac': lambda v, Ap=Ap: Ap}]
+        rk = levels[k]
+        Ak, yk = Af[rk], y[rk] - A[rk] @ full(np.zeros(nf))
+
+        fs = 1.0 + float(np.sum(yk ** 2))  # SLSQP's ftol is absolute: scale to O(1)
+
+        def f(v, Ak=Ak, yk=yk, fs=fs):
+            return float(np.sum((Ak @ v - yk) ** 2) + np.sum((sq * (v - zref)) ** 2)) / fs
+
+        def jac(v, Ak=Ak, yk=yk, fs=fs):
+            return (2 * Ak.T @ (Ak @ v - yk) + 2 * sq * sq * (v - zref)) / fs
+
+        res = minimize(f, z, jac=jac, bounds=[(-1.0, 1.0)] * nf, method='SLSQP',
+                       constraints=cons, options={'ftol': 1e-15, 'maxiter': 2000})
+        # converged, or stopped at its precision (8: no descent left in the line search)
+        assert res.status in (0, 8), res.message
+        z = np.clip(res.x, -1.0, 1.0)
+        for con in cons:  # and feasible: every kept level within its band
+            assert np.all(con['fun'](z) >= -1e-7), con['fun'](z)
+        z = np.clip(z, -1.0, 1.0)
+    x = full(z)
+    return x, [float(np.linalg.norm(A[r] @ x - y[r])) for r in levels]
+
+
+def _priority_problems(monkeypatch, fault: bool) -> list[tuple]:
+    """The strict-priority problems of a closed loop on the infeasible L = 5 s square.
+
+    Every ``kernels.control_step`` call of 250 steps (model as plant), the law's target
+    and weights recomputed from its arguments, kept where the allocation is the strict
+    priority: the benchmark's inputs (``benchmarks/bench_allocator.py``).
+    """
+    calls = []
+    step = kernels.control_step
+
+    def record(*args):
+        calls.append(args)
+        return step(*args)
+
+    monkeypatch.setattr(kernels, 'control_step', record)
+    alloc = Allocator(MODEL, AllocatorConfig())
+    if fault:
+        alloc.report_fault('thruster_1', 0.0)
+        alloc.report_fault('thruster_5', 0.0)
+    alloc.set_trajectory(0.0, *SQUARE)
+    q, w = Q0.copy(), np.zeros(N)
+    T = alloc.config.period
+    for k in range(250):
+        q, w = MODEL.rk4_steps(q, w, alloc.step(k * T, q, w).command, T / 2, 2)
+    monkeypatch.undo()
+    problems = []
+    for (q, w, setpoint, plan, tau, F, z, _xa, _u, _adv, e_prev, fault_args, fresh, law,
+         _lim, alloc_args, _act, angles, T, h, act, mdl, *_) in calls:
+        if plan[0].size:
+            setpoint = kernels.plan_sample(plan, tau)
+        b, _, eta, M, B = kernels.law_target(q, w, setpoint, F, e_prev, fresh, z, law,
+                                             angles, T, h, act, mdl)
+        lo, hi, _, psi, e, baseline = fault_args
+        c, scale, tol, prio = alloc_args
+        eta_e = eta * e
+        _, _, mode, _, hbar, _ = kernels.allocate(eta_e, b, M, B, F, lo, hi, psi, c, scale,
+                                                  tol, baseline, prio)
+        if mode == kernels.MODE_PRIORITY:
+            half_range, regularization, assist, level, nt, rounds = prio
+            problems.append((eta_e, b, scale, half_range, regularization, hbar,
+                             np.minimum(np.maximum(F, lo), hi), lo, hi, assist, level, nt,
+                             rounds))
+    return problems
+
+
+def _random_problems(monkeypatch, count=40):
+    """Random targets far beyond the limits, random faults and weights (seeded), with the
+    allocator's own constant arguments."""
     rng = np.random.default_rng(11)
-    # The allocator's own constant arguments, from one of its closed-loop problems.
     _, _, scale, half_range, regularization, _, _, _, _, assist, level, nt, rounds = \
         _priority_problems(monkeypatch, False)[0]
     eta = MODEL.control_terms(Q0, np.zeros(N)).eta
     lo0, hi0 = Allocator(MODEL, AllocatorConfig()).limits()
-    for _ in range(40):
+    out = []
+    for _ in range(count):
         e = np.ones(P)
         e[rng.choice(nt, size=int(rng.integers(0, 3)), replace=False)] = 0.0
         lo, hi = np.where(e > 0, lo0, 0.0), np.where(e > 0, hi0, 0.0)
-        b = rng.normal(0.0, 3.0, N)
-        hbar = 1.0 + rng.exponential(2.0, P)
-        F0 = rng.uniform(lo, hi)
-        prob = (eta * e, b, scale, half_range, regularization, hbar, F0, lo, hi, assist,
-                level, nt, rounds)
+        out.append((eta * e, rng.normal(0.0, 3.0, N), scale, half_range, regularization,
+                    1.0 + rng.exponential(2.0, P), rng.uniform(lo, hi), lo, hi, assist,
+                    level, nt, rounds))
+    return out
+
+
+def _priority_gaps(problems):
+    """Check each kernel solve against SciPy's lexicographic optimum; return the gaps.
+
+    Guaranteed (asserted): inside the box, failed actuators exactly 0, roll/pitch (level
+    0) at least as good as the lexicographic optimum over the whole box (1e-7 of the
+    target, the tolerance of the oracle's kept equality), and no later level better than
+    the optimum allows (the oracle's own consistency). Not guaranteed (the thruster/joint
+    alternation is three rounds, not a solve to convergence, issue 24 item 3): the
+    joints' rows and x y z yaw at their optimum; their gaps are returned.
+    """
+    gaps = []
+    for prob in problems:
+        lo, hi, level = prob[7], prob[8], prob[10]
         x = kernels.priority_allocation(*prob)
-        ref = priority_reference(*prob)
-        if not _attitude_first(prob, x, ref):
-            assert np.max(np.abs(x - ref)) < 1e-6
-        assert np.all(x[e == 0] == 0.0)
+        assert np.all(x >= lo) and np.all(x <= hi)
+        assert np.all(x[hi <= lo] == 0.0)
+        A, y, reg = _regularization(prob)
+        levels = _levels(level)
+        opt, r_opt = lexicographic_scipy(A, y, levels, reg, prob[6], lo, hi)
+        r_x = [float(np.linalg.norm(A[r] @ x - y[r])) for r in levels]
+        ynorm = 1.0 + np.abs(y).max()
+        assert r_x[0] <= r_opt[0] + 1e-7 * ynorm, (r_x, r_opt)
+        if abs(r_x[0] - r_opt[0]) <= 1e-9 * ynorm:  # same level 0: level 1 no better
+            assert r_x[1] >= r_opt[1] - 1e-5 * ynorm, (r_x, r_opt)
+        gaps.append((r_x[1] - r_opt[1], r_x[2] - r_opt[2], r_opt[1], r_opt[2]))
+    return np.array(gaps)
+
+
+@pytest.mark.parametrize('fault', [False, True])
+def test_priority_allocation_against_scipy_in_closed_loop(monkeypatch, fault):
+    """The benchmark's saturated closed loop, healthy and with thrusters 1 and 5 failed:
+    roll/pitch at SciPy's lexicographic optimum; the later levels' gaps measured
+    (docs/allocator.md)."""
+    problems = _priority_problems(monkeypatch, fault)
+    assert len(problems) >= 50  # the square saturates: the strict priority is exercised
+    g = _priority_gaps(problems)
+    print('joints rows gap median/p95/max', np.percentile(g[:, 0], [50, 95, 100]),
+          'vehicle rows gap', np.percentile(g[:, 1], [50, 95, 100]),
+          'optimum joints/vehicle median', np.median(g[:, 2]), np.median(g[:, 3]))
+
+
+def test_priority_allocation_against_scipy_on_random_problems(monkeypatch):
+    """Random targets far beyond the limits, random faults and weights (seeded)."""
+    g = _priority_gaps(_random_problems(monkeypatch))
+    print('joints rows gap median/p95/max', np.percentile(g[:, 0], [50, 95, 100]),
+          'vehicle rows gap', np.percentile(g[:, 1], [50, 95, 100]))
+
+
+def _toy(rng):
+    """A 3-actuator strict-priority problem (2 thrusters, 1 joint; 6 + 1 rows)."""
+    eta = rng.normal(size=(7, 3))
+    lo, hi = -np.array([2.0, 1.0, 1.5]), np.array([2.0, 1.0, 1.5])
+    level = np.array([2, 2, 2, 0, 0, 2, -1], dtype=np.int64)
+    return (eta, rng.normal(0.0, 4.0, 7), np.ones(7), hi.copy(), 1e-9, np.ones(3),
+            np.zeros(3), lo, hi, np.zeros(1), level, 2, 3)
+
+
+def test_priority_allocation_roll_pitch_against_brute_force():
+    """3 actuators, every point of a 121^3 grid of the box: the kernel's roll/pitch
+    residual is never above the best grid point's (grid points are feasible, so the
+    grid minimum bounds the optimum from above) and within the grid's resolution of it."""
+    rng = np.random.default_rng(29)
+    axes = [np.linspace(-1.0, 1.0, 121)] * 3
+    Z = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, 3)
+    for _ in range(12):
+        prob = _toy(rng)
+        lo, hi = prob[7], prob[8]
+        x = kernels.priority_allocation(*prob)
+        A, y = prob[0], prob[1]
+        X = Z * hi
+        r_grid = np.linalg.norm(X @ A[3:5].T - y[3:5], axis=1)
+        r_x = np.linalg.norm(A[3:5] @ x - y[3:5])
+        h = float(np.linalg.norm(A[3:5], 2) * np.linalg.norm(hi) * (2 / 120))
+        assert np.all(x >= lo) and np.all(x <= hi)
+        assert r_x <= r_grid.min() + 1e-6, (r_x, r_grid.min())
+        assert r_x >= r_grid.min() - h
+
+
+def test_lexicographic_lsq_against_brute_force_on_the_level_0_plane():
+    """3 actuators, level 0 one row whose zero set (a plane) cuts the box: level 1 over
+    a 801^2 grid of the plane inside the box (exactly level-0 optimal points, so the
+    grid minimum bounds level 1's optimum from above, within its resolution below)."""
+    rng = np.random.default_rng(31)
+    lo, hi = -np.ones(3), np.ones(3)
+    checked = 0
+    for _ in range(30):
+        A = rng.normal(size=(2, 3))
+        y = np.array([rng.uniform(-0.5, 0.5) * np.abs(A[0]).sum(), rng.normal(0.0, 4.0)])
+        level = np.array([0, 1], dtype=np.int64)
+        x, _, conv = kernels.lexicographic_lsq(A, y, level, 2, np.full(3, 1e-10),
+                                               np.zeros(3), lo, hi, 60)
+        assert conv and np.all(x >= lo) and np.all(x <= hi)
+        a = A[0]
+        p0 = a * y[0] / (a @ a)  # the plane a.x = y0, an orthonormal basis of it
+        basis = np.linalg.svd(a[None, :])[2][1:]
+        s = np.linspace(-np.sqrt(3) - 1, np.sqrt(3) + 1, 801)
+        S = np.stack(np.meshgrid(s, s, indexing='ij'), axis=-1).reshape(-1, 2)
+        X = p0 + S @ basis
+        X = X[np.all(np.abs(X) <= 1.0, axis=1)]
+        if X.shape[0] < 100:
+            continue
+        r1 = np.abs(X @ A[1] - y[1])
+        spacing = s[1] - s[0]
+        assert abs(a @ x - y[0]) < 1e-6 * (1 + abs(y[0]))  # level 0 kept
+        got = abs(A[1] @ x - y[1])
+        assert got <= r1.min() + 1e-6, (got, r1.min())
+        assert got >= r1.min() - np.linalg.norm(A[1]) * spacing * 1.5
+        checked += 1
+    assert checked >= 15
+
+
+def test_lexicographic_lsq_against_brute_force_at_a_corner():
+    """2 actuators, level 0 beyond the box: its optimum (unique, on the boundary) is the
+    best point of a 2001^2 grid of the box, to the grid's spacing."""
+    rng = np.random.default_rng(37)
+    s = np.linspace(-1.0, 1.0, 2001)
+    X = np.stack(np.meshgrid(s, s, indexing='ij'), axis=-1).reshape(-1, 2)
+    for _ in range(20):
+        A = rng.normal(size=(2, 2))
+        y = A @ rng.uniform(1.5, 3.0, 2) * rng.choice([-1.0, 1.0], 2)  # outside the box
+        x, _, conv = kernels.lexicographic_lsq(A, y, np.array([0, 0], dtype=np.int64), 1,
+                                               np.full(2, 1e-10), np.zeros(2), -np.ones(2),
+                                               np.ones(2), 60)
+        r = np.linalg.norm(X @ A.T - y, axis=1)
+        best = X[np.argmin(r)]
+        assert conv and np.linalg.norm(A @ x - y) <= r.min() + 1e-9
+        assert np.abs(x - best).max() <= 2 * (s[1] - s[0]), (x, best)
+
+
+@pytest.mark.xfail(strict=True, reason='issue 24 item 3: the thruster/joint alternation is '
+                   'three rounds (PRIORITY_ROUNDS), not solved to convergence: the joints\' '
+                   'rows miss their lexicographic optimum by up to 2.7 (scaled) on these '
+                   'problems (docs/allocator.md)')
+def test_priority_allocation_joint_rows_at_the_lexicographic_optimum(monkeypatch):
+    """Level 1 (the joints' rows) at SciPy's lexicographic optimum, to 1e-5 (scaled)."""
+    g = _priority_gaps(_random_problems(monkeypatch))
+    assert np.abs(g[:, 0]).max() <= 1e-5, np.abs(g[:, 0]).max()

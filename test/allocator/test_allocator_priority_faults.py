@@ -98,13 +98,15 @@ def test_resend_after_a_fault_report_gives_the_failed_actuator_zero():
     alloc = Allocator(MODEL, AllocatorConfig())
     accel_plan(alloc, Q0, np.array([0.05, 0.03, 0, 0, 0, 0, 0, 0, 0]))
     first = alloc.step(0.0, Q0, np.zeros(N))
+    answered = first.command.copy()
     out = alloc.step(0.01, Q0, np.zeros(N))
     assert out.command[0] != 0.0
     alloc.report_fault('thruster_1', 0.0)
     again = alloc.step(0.01, Q0, np.zeros(N))  # the lockstep resend of the same stamp
     assert again.command[0] == 0.0 and again.demand[0] == 0.0
     np.testing.assert_array_equal(again.command[1:], out.command[1:])
-    assert first.command is not None
+    assert answered[0] != 0.0  # thruster_1 was commanded before the report ...
+    np.testing.assert_array_equal(first.command, answered)  # ... and that answer stands
 
 
 @pytest.mark.parametrize('efficiency', [1e-150, 1e-320, 5e-4])
