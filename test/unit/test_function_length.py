@@ -27,18 +27,6 @@ KERNELS = {
     'uvms_allocator/uvms_allocator/kernels.py::control_period',  # one compiled call/period
     'uvms_allocator/uvms_allocator/kernels.py::_yoerger_inverse',  # lockstep bisection
 }
-# Files other changes of issue 25 rewrite (the nodes, the harness, the parameter tables
-# and the planner's and allocator's config and core): listed until they land.
-REWRITTEN = {
-    'uvms_bringup/uvms_bringup/harness.py::run_graph',
-    'uvms_bringup/uvms_bringup/harness.py::_HarnessNode.__init__',
-    'uvms_planner/uvms_planner/config.py::_build',
-    'uvms_planner/uvms_planner/planner_node.py::main',
-    'uvms_allocator/uvms_allocator/core.py::Allocator.__init__',
-    'uvms_allocator/uvms_allocator/core.py::Allocator._control',
-    'uvms_allocator/uvms_allocator/config.py::_validate',
-    'uvms_allocator/uvms_allocator/allocator_node.py::AllocatorNode.__init__',
-}
 # Python functions not split yet (issue 25, left): each is one step of a pipeline that
 # reads top to bottom; to be split, not to grow.
 NOT_YET = {
@@ -51,7 +39,7 @@ NOT_YET = {
     'uvms_planner/uvms_planner/feasibility.py::minmax_bound',
     'uvms_model/uvms_model/model.py::UvmsModel._pack',
 }
-ALLOWED = KERNELS | REWRITTEN | NOT_YET
+ALLOWED = KERNELS | NOT_YET
 
 
 def long_functions(src: Path, limit: int = LIMIT) -> dict[str, int]:

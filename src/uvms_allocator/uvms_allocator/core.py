@@ -33,6 +33,7 @@ from uvms_allocator.trajectory import (
     wrap_angle,
 )
 from uvms_model import UvmsModel
+from uvms_model.actuators import actuator_parameters
 
 FloatArray = NDArray[np.float64]
 _T = TypeVar('_T')
@@ -365,33 +366,23 @@ class Allocator:
     @staticmethod
     def _actuator_models(config: AllocatorConfig, nt: int, nj: int
                          ) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
-        """Per-actuator model kind and parameters (``kernels.ACTUATOR_*``)."""
-        def per(name: str, values: tuple[float, ...], size: int) -> FloatArray:
-            if len(values) == 1:
-                return np.full(size, values[0])
-            if len(values) != size:
-                raise AllocatorConfigError(f'{name}: one value or {size} (got {len(values)})')
-            return np.array(values, dtype=np.float64)
+        """Per-actuator model kind and parameters (``kernels.ACTUATOR_*``).
 
-        p = nt + nj
-        kind = np.zeros(p, dtype=np.int64)
-        p1, p2 = np.ones(p), np.ones(p)
-        if config.compensate_actuators:
-            if config.thruster_model == 'yoerger':
-                kind[:nt] = kernels.ACTUATOR_YOERGER
-                p1[:nt] = per('actuator_dynamics.thrusters.yoerger.alpha',
-                              config.thruster_alpha, nt)
-                p2[:nt] = per('actuator_dynamics.thrusters.yoerger.thrust_coefficient',
-                              config.thruster_coefficient, nt)
-            elif config.thruster_model == 'first_order':
-                kind[:nt] = kernels.ACTUATOR_FIRST_ORDER
-                p1[:nt] = per('actuator_dynamics.thrusters.first_order.time_constant_s',
-                              config.thruster_time_constant, nt)
-            if config.joint_model == 'first_order':
-                kind[nt:] = kernels.ACTUATOR_FIRST_ORDER
-                p1[nt:] = per('actuator_dynamics.joints.time_constant_s',
-                              config.joint_time_constant, nj)
-        return kind, p1, p2
+        The one mapping of the model package (:func:`uvms_model.actuators.actuator_parameters`,
+        the simulator's plant uses it too); uncompensated actuators count as ideal.
+        """
+        if not config.compensate_actuators:
+            par = actuator_parameters(nt, nj, 'ideal', 'ideal')
+        else:
+            try:
+                par = actuator_parameters(
+                    nt, nj, config.thruster_model, config.joint_model,
+                    alpha=config.thruster_alpha, thrust_coefficient=config.thruster_coefficient,
+                    thruster_time_constant_s=config.thruster_time_constant,
+                    joint_time_constant_s=config.joint_time_constant)
+            except ValueError as exc:
+                raise AllocatorConfigError(str(exc)) from None
+        return par.kind, par.p1, par.p2
 
     # ------------------------------------------------------------------ inputs
     def set_trajectory(self, start_time: float, times: ArrayLike, q: ArrayLike,

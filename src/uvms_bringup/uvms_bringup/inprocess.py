@@ -111,15 +111,19 @@ def _exact_path(plan: Any) -> Any:
 
 
 def _planner_status(plan: Any, start: float) -> Any:
-    """Return the ``/diagnostics`` message of planner_node's status after ``plan``."""
+    """Return the ``/diagnostics`` message of planner_node's status after ``plan``.
+
+    The node's own status (``uvms_planner.service.plan_status``), so the report reads the
+    twin's feasibility and realizability numbers as it reads the graph's.
+    """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-    values = {'plan': 'published', **plan.summary()}
-    feasible = bool(plan.feasibility.feasible)
+    from uvms_planner.service import plan_status, WARN
+
+    level, message, values = plan_status(plan)
     status = DiagnosticStatus(
-        level=DiagnosticStatus.OK if feasible else DiagnosticStatus.WARN,
-        name='/' + names.PLANNER_NODE, hardware_id='uvms',
-        message=f'{plan.method}: ' + ('feasible' if feasible else 'INFEASIBLE'),
+        level=DiagnosticStatus.WARN if level == WARN else DiagnosticStatus.OK,
+        name='/' + names.PLANNER_NODE, hardware_id='uvms', message=message,
         values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
     msg = DiagnosticArray(status=[status])
     msg.header.stamp = convert.time_to_msg(start)
