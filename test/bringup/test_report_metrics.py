@@ -92,7 +92,8 @@ def oracle(bag):
     F = np.array([list(m.effort) for _, m in applied])
     command = np.array([list(m.effort) for _, m in d[names.ACTUATORS_COMMAND_TOPIC]])
     t_command = np.array([s for s, _ in d[names.ACTUATORS_COMMAND_TOPIC]])
-    return {'t_command': t_command, 't': t, 'p': p, 'pt': pt, 'pp': pp, 'pos_enu': pos_enu, 'R': R_enu_flu,
+    return {'t_command': t_command,
+            't': t, 'p': p, 'pt': pt, 'pp': pp, 'pos_enu': pos_enu, 'R': R_enu_flu,
             'v_flu': v_flu, 'w_flu': w_flu, 'jrate': jrate, 'F': F, 'command': command,
             'names': list(applied[0][1].name)}
 
