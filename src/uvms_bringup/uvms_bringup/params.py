@@ -16,6 +16,7 @@ from typing import Any, Protocol
 
 import yaml
 
+from uvms_bringup import validate
 from uvms_bringup.lifecycle import LIFECYCLE_NODES
 from uvms_bringup.scenario import deep_merge, Scenario, ScenarioError
 from uvms_msgs_py import names, paths
@@ -247,8 +248,6 @@ def node_parameters(scenario: Scenario, method: str, run_dir: Path,
     to validate the planner parameters before any node starts and to know the run's end
     (with ``time_scaling: auto`` the period is the planner's choice).
     """
-    from uvms_bringup import validate
-
     response = scenario.fault_response[0] if response is None else response
     planner = _planner_with_overrides(scenario, method, response)
     # Every node's parameters through its own config class before anything is planned
@@ -298,7 +297,6 @@ def _nodes(scenario: Scenario, method: str, run_dir: Path, revision: str,
 
 def _plan(scenario: Scenario, planner: Mapping[str, Any]) -> tuple[Any, Any, Any]:
     """:func:`build_planner`, a planner config error naming the scenario's field."""
-    from uvms_bringup import validate
     from uvms_planner import PlannerConfigError
 
     try:
@@ -487,13 +485,8 @@ def planner_config(params: Mapping[str, Any]) -> Any:
     import uvms_planner
 
     values = uvms_planner.PlannerConfig().to_parameters()
-    values.update({k: v for k, v in params.items() if k not in _NODE_ONLY_PLANNER_KEYS
-                   and not k.startswith('fault_response.')})  # the node's (replan.py)
+    values.update(validate.planner_core_parameters(params)[0])
     return uvms_planner.PlannerConfig.from_parameters(values)
-
-
-# planner_node parameters that are not the planner core's
-_NODE_ONLY_PLANNER_KEYS = ('use_sim_time', 'plan_cache_dir')
 
 
 def store_plan(folder: Path, params: Mapping[str, Any], plan: Any) -> dict[str, Any]:
@@ -536,8 +529,7 @@ def build_allocator(params: Mapping[str, Any]) -> tuple[Any, Any]:
 
     values = AllocatorConfig().parameters()
     values['actuator_names'] = list(names.actuator_names(names.PAPER_NUM_JOINTS))
-    values.update({k: v for k, v in params.items() if k != 'use_sim_time'
-                   and not k.startswith('fault_response.')})  # the node's, not the core's
+    values.update(validate.allocator_core_parameters(params))  # the node's own left out
     config = AllocatorConfig.from_parameters(values)
     model = UvmsModel.from_yaml(model_path(config.model_config))
     allocator = Allocator(model, config)

@@ -112,12 +112,13 @@ def end_before_planning(scenario: Scenario, method: str) -> float | None:
     """
     if scenario.time_scaling != 'none':
         return None
+    from uvms_bringup.validate import planner_core_parameters
     import uvms_planner
     from uvms_planner.planner import phase_timing
 
     values = uvms_planner.PlannerConfig().to_parameters()
-    values.update({k: v for k, v in params_mod._planner_with_overrides(scenario, method).items()
-                   if k != 'use_sim_time'})
+    values.update(planner_core_parameters(
+        params_mod._planner_with_overrides(scenario, method))[0])
     try:
         config = uvms_planner.PlannerConfig.from_parameters(values)
     except (ValueError, TypeError, KeyError):

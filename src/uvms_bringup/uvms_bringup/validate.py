@@ -105,13 +105,39 @@ def _model(scenario: Scenario) -> Any:
         raise ScenarioError(f'scenario.model: {exc}') from None
 
 
-def _planner(params: Mapping[str, Any]) -> None:
-    import uvms_planner
-    from uvms_planner.replan import FaultResponseConfig, split_parameters
+def planner_core_parameters(params: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split planner_node's parameters as the node does: ``(core, fault_response.*)``.
+
+    The node's own parameters (``uvms_planner.parameters.NODE_SPECS``: ``autostart``,
+    ``idle.*``, ``plan_cache_dir``) and ``use_sim_time`` are not the core's.
+    """
+    from uvms_planner.parameters import NODE_SPECS
+    from uvms_planner.replan import split_parameters
 
     core, response = split_parameters(params)
+    node_only = {'use_sim_time', *(spec.name for spec in NODE_SPECS)}
+    return {k: v for k, v in core.items() if k not in node_only}, response
+
+
+def allocator_core_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
+    """Return allocator_node's parameters that ``AllocatorConfig`` takes (as the node does).
+
+    The node's own (``uvms_allocator.parameters.NODE_KEYS``: ``autostart``,
+    ``deactivate_output``, ``fault_response.await_plan_s``) and ``use_sim_time`` are not.
+    """
+    from uvms_allocator.parameters import NODE_KEYS
+
+    return {k: v for k, v in params.items() if k != 'use_sim_time' and k not in NODE_KEYS
+            and not k.startswith('fault_response.')}
+
+
+def _planner(params: Mapping[str, Any]) -> None:
+    import uvms_planner
+    from uvms_planner.replan import FaultResponseConfig
+
+    core, response = planner_core_parameters(params)
     values = uvms_planner.PlannerConfig().to_parameters()
-    values.update({k: v for k, v in core.items() if k != 'use_sim_time'})
+    values.update(core)
     uvms_planner.PlannerConfig.from_parameters(values)
     FaultResponseConfig.from_parameters(response)
 
@@ -121,8 +147,7 @@ def _allocator(params: Mapping[str, Any]) -> None:
 
     values = AllocatorConfig().parameters()
     values['actuator_names'] = list(names.actuator_names(names.PAPER_NUM_JOINTS))
-    values.update({k: v for k, v in params.items() if k != 'use_sim_time'
-                   and not k.startswith('fault_response.')})  # allocator_node's own
+    values.update(allocator_core_parameters(params))
     AllocatorConfig.from_parameters(values)
 
 
