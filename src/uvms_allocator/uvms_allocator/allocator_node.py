@@ -13,9 +13,7 @@ the safe output (``deactivate_output``); ``cleanup``/``shutdown`` release it all
 from __future__ import annotations
 
 from collections.abc import Callable
-import signal
 import sys
-import threading
 import time
 from typing import Any
 
@@ -25,11 +23,8 @@ import numpy as np
 import rcl_interfaces.msg as rcl
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -39,8 +34,8 @@ from uvms_allocator.core import StepOutput
 from uvms_allocator.loop import AllocatorLoop, build, OUTPUTS
 from uvms_model import ModelConfigError, UvmsModel
 from uvms_msgs_py import convert, diagnostics, names, paths, qos, ros_parameters
-from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
+from uvms_msgs_py.managed import spin_managed
 from uvms_msgs_py.streams import StreamEncoders
 
 ROLE = (
@@ -258,42 +253,11 @@ class AllocatorNode(LifecycleNode):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node until SIGINT or SIGTERM; exit status 0 after a clean stop."""
-    from uvms_msgs_py.shutdown import make_executor
+    def release(node: AllocatorNode) -> None:
+        node._stopping = True  # no publish from here on
 
-    apply_ros_env_defaults()
-    stop = threading.Event()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda _signum, _frame: stop.set())
-    node: AllocatorNode | None = None
-    executor = make_executor()  # the EventsExecutor (uvms_msgs_py.shutdown)
-    code = 0
-    try:
-        node = AllocatorNode()
-        executor.add_node(node)
-        if node.autostart and node.trigger_configure() != SUCCESS:
-            print(f'allocator_node: invalid configuration: {node.refusal}', flush=True)
-            code = 1
-        elif node.autostart:
-            node.trigger_activate()
-        while not code and not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except InvalidParameterValueException as exc:
-        print(f'allocator_node: invalid configuration: {exc}', flush=True)
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):  # a second signal must not kill the stop
-            signal.signal(sig, signal.SIG_IGN)
-        if node is not None:
-            node._stopping = True  # no publish from here on
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
+    spin_managed('allocator_node', lambda _stop: AllocatorNode(), release, invalid_exit=1,
+                 args=args, out=sys.stdout)
 
 
 if __name__ == '__main__':

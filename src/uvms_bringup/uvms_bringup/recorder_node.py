@@ -19,20 +19,15 @@ unless ``clock_reliable``.
 
 from __future__ import annotations
 
-import signal
 import sys
 import threading
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 
 from uvms_bringup import bag as bagmod
 from uvms_bringup.recorder_parameters import (  # noqa: F401 - the config's public home
@@ -43,8 +38,7 @@ from uvms_bringup.recorder_parameters import (  # noqa: F401 - the config's publ
 )
 from uvms_bringup.recording import git_revision, GRID_TOPICS, Recording  # noqa: F401
 from uvms_msgs_py import diagnostics, names, ros_parameters
-from uvms_msgs_py.env import apply_ros_env_defaults
-from uvms_msgs_py.shutdown import freeze_startup_heap, make_executor
+from uvms_msgs_py.managed import spin_managed
 
 ROLE = 'records the contract topics of a run into a bag (rosbags, MCAP) for analysis'
 DRAIN_MAX = 256  # samples taken directly per callback (see RecorderNode._subscribe)
@@ -209,42 +203,12 @@ class RecorderNode(LifecycleNode):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node until SIGINT or SIGTERM (the bag is closed; exit 0 in every state)."""
-    apply_ros_env_defaults()
-    stop = threading.Event()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda _signum, _frame: stop.set())
-    node: RecorderNode | None = None
-    executor = make_executor()  # the EventsExecutor (uvms_msgs_py.shutdown)
-    code = 0
-    try:
-        node = RecorderNode()
-        executor.add_node(node)
-        if node.autostart and node.trigger_configure() != SUCCESS:
-            print(f'recorder_node: invalid configuration: {node.refusal}', flush=True)
-            code = 2
-        elif node.autostart:
-            node.trigger_activate()
-        freeze_startup_heap()  # no full collection over the start-up heap in the loop
-        while not code and not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except InvalidParameterValueException as exc:
-        print(f'recorder_node: invalid configuration: {exc}', flush=True)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):  # a second signal must not cut the close
-            signal.signal(sig, signal.SIG_IGN)
-        if node is not None:
-            node.close()
-            node._stopping = True  # no publish from here on
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
+    def release(node: RecorderNode) -> None:
+        node.close()
+        node._stopping = True  # no publish from here on
+
+    spin_managed('recorder_node', lambda _stop: RecorderNode(), release, invalid_exit=2,
+                 args=args, out=sys.stdout)
 
 
 if __name__ == '__main__':

@@ -4,7 +4,7 @@ rclpy's own signal handlers shut the context down from inside the signal, while 
 or the executor's wait set may still use it ("publisher's context is invalid",
 "failed to initialize wait set"), about once in a few stops under load. Here the handlers
 only set an event; the spin loop ends, the node is destroyed, and only then the context
-is shut down. Used by every node's ``main``.
+is shut down. Used by every node's ``main`` (:mod:`uvms_msgs_py.managed`).
 
 :func:`make_executor` gives every node the same executor: rclpy's ``EventsExecutor``
 (callbacks dispatched from the middleware's events in C++, no wait set rebuilt per
@@ -17,12 +17,7 @@ from __future__ import annotations
 
 import gc
 import os
-import signal
-import threading
 from typing import Any
-
-import rclpy
-from rclpy.signals import SignalHandlerOptions
 
 EXECUTOR_VAR = 'UVMS_EXECUTOR'
 EXECUTORS = ('events', 'single')
@@ -48,7 +43,7 @@ def make_executor(context: Any = None) -> Any:
     The ``EventsExecutor`` (rclpy >= 7.1.4, ``rclpy.experimental``) runs timers on any
     clock (steady and sim time), services, clients with done callbacks, parameter
     services and raw subscriptions, and its ``spin_once(timeout_sec)`` returns on time,
-    so :meth:`StopSignal.spin` stops it as it stops the others (``test/graph/
+    so :func:`uvms_msgs_py.managed.spin_managed` stops it as it stops the others (``test/graph/
     test_executor.py``). Where rclpy has no ``EventsExecutor`` the
     ``SingleThreadedExecutor`` is used.
     """
@@ -76,39 +71,3 @@ def freeze_startup_heap() -> None:
     """
     gc.collect()
     gc.freeze()
-
-
-class StopSignal:
-    """``init`` rclpy without its signal handlers and catch SIGINT/SIGTERM into an event."""
-
-    def __init__(self) -> None:
-        self.event = threading.Event()
-
-    def init(self, args: list[str] | None = None) -> None:
-        """``rclpy.init`` without rclpy's handlers, then install ours."""
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._handle)
-
-    def _handle(self, _signum: int, _frame: Any) -> None:
-        self.event.set()
-
-    @property
-    def requested(self) -> bool:
-        """Whether a stop was asked for."""
-        return self.event.is_set()
-
-    def spin(self, executor: Any) -> None:
-        """Spin ``executor`` until a stop is requested or the context ends.
-
-        The start-up heap is frozen first (:func:`freeze_startup_heap`).
-        """
-        freeze_startup_heap()
-        while not self.event.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-
-    @staticmethod
-    def ignore() -> None:
-        """Ignore further signals (while a bag or a node is being closed)."""
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -12,27 +12,21 @@ configures and activates at start. ``~/replan`` plans from the measured state; a
 
 from __future__ import annotations
 
-import signal
-import sys
 import threading
 from typing import Any
 
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from uvms_model import ModelConfigError
 from uvms_msgs_py import convert, diagnostics, names, paths, qos, ros_parameters
-from uvms_msgs_py.env import apply_ros_env_defaults
+from uvms_msgs_py.managed import spin_managed
 from uvms_msgs_py.parameter_spec import ParameterSpec
-from uvms_msgs_py.shutdown import freeze_startup_heap, make_executor
 import uvms_planner as up
 from uvms_planner import parameters, replan, service
 from uvms_planner.config import parameter_specs
@@ -225,49 +219,9 @@ class PlannerNode(LifecycleNode):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run until SIGINT or SIGTERM (exit 0); exit 1 on invalid config.
-
-    rclpy's handlers are off: the signals end the spin loop, the context is shut down after.
-    """
-    apply_ros_env_defaults()
-    stop = threading.Event()
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: unreadable arguments or file
-        print(f'planner_node: invalid arguments or parameter file: {exc}', file=sys.stderr)
-        sys.exit(1)
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda _signum, _frame: stop.set())
-    node: PlannerNode | None = None
-    executor = make_executor()  # the EventsExecutor (uvms_msgs_py.shutdown)
-    code = 0
-    try:
-        node = PlannerNode(stop)
-        executor.add_node(node)
-        if node.autostart and node.trigger_configure() != SUCCESS:
-            print(f'planner_node: invalid configuration: {node.refusal}', file=sys.stderr)
-            code = 1
-        elif node.autostart:
-            node.trigger_activate()
-        freeze_startup_heap()  # no full collection over the start-up heap in the loop
-        while not code and not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except (InvalidParameterValueException, ValueError) as exc:
-        print(f'planner_node: invalid configuration: {exc}', file=sys.stderr)
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):  # a second signal must not kill the stop
-            signal.signal(sig, signal.SIG_IGN)
-        if node is not None:
-            node.release()
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
+    """Run until SIGINT or SIGTERM (exit 0); exit 1 on invalid config or arguments."""
+    spin_managed('planner_node', PlannerNode, PlannerNode.release, invalid_exit=1, args=args,
+                 config_errors=(ValueError,))
 
 
 if __name__ == '__main__':

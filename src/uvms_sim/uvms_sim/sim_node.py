@@ -11,30 +11,23 @@ end the spin loop (exit 0 in every state) before the context is shut down.
 from __future__ import annotations
 
 from collections.abc import Callable
-import signal
-import sys
 import threading
 from typing import Any
 
 from builtin_interfaces.msg import Time
 import rcl_interfaces.msg as rcl
-import rclpy
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from uvms_model import ModelConfigError, UvmsModel
 from uvms_msgs_py import diagnostics, names, paths, ros_parameters
-from uvms_msgs_py.env import apply_ros_env_defaults
 from uvms_msgs_py.faults import FaultServices
+from uvms_msgs_py.managed import spin_managed
 from uvms_msgs_py.qos import QOS_STREAM
-from uvms_msgs_py.shutdown import freeze_startup_heap, make_executor
 from uvms_sim import parameters
 from uvms_sim.config import SimConfig, SimConfigError
 from uvms_sim.loop import SimLoop
@@ -232,43 +225,12 @@ class SimNode(LifecycleNode):
 
 def main(args: list[str] | None = None) -> None:
     """Run the node until SIGINT or SIGTERM; exit status 0 after a clean stop."""
-    apply_ros_env_defaults()
-    stop = threading.Event()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda _signum, _frame: stop.set())
-    node: SimNode | None = None
-    executor = make_executor()  # the EventsExecutor (uvms_msgs_py.shutdown)
-    code = 0
-    try:
-        node = SimNode()
-        executor.add_node(node)
-        if node.autostart and node.trigger_configure() != SUCCESS:
-            print(f'sim_node: invalid configuration: {node.refusal}', file=sys.stderr)
-            code = 2
-        elif node.autostart:
-            node.trigger_activate()
-        freeze_startup_heap()  # no full collection over the start-up heap in the loop
-        while not code and not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except InvalidParameterValueException as exc:
-        print(f'sim_node: invalid configuration: {exc}', file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):  # a second signal must not kill the stop
-            signal.signal(sig, signal.SIG_IGN)
-        if node is not None:
-            node._stopping = True  # no publish from here on
-            if node.streams is not None:
-                node.streams.enabled = False
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
+    def release(node: SimNode) -> None:
+        node._stopping = True  # no publish from here on
+        if node.streams is not None:
+            node.streams.enabled = False
+
+    spin_managed('sim_node', lambda _stop: SimNode(), release, invalid_exit=2, args=args)
 
 
 if __name__ == '__main__':
