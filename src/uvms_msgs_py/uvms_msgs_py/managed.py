@@ -39,6 +39,21 @@ class ManagedNode(Protocol):
     def destroy_node(self) -> Any: ...
 
 
+def _init(name: str, args: list[str] | None, out: TextIO, invalid_exit: int
+          ) -> threading.Event:
+    """``rclpy.init`` without rclpy's signal handlers; return the event ours set."""
+    apply_ros_env_defaults()
+    stop = threading.Event()
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: unreadable arguments or file
+        print(f'{name}: invalid arguments or parameter file: {exc}', file=out, flush=True)
+        sys.exit(invalid_exit)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda _signum, _frame: stop.set())
+    return stop
+
+
 def spin_managed(name: str, make_node: Callable[[threading.Event], ManagedNode],
                  release: Callable[[Any], None], *, invalid_exit: int,
                  args: list[str] | None = None,
@@ -65,15 +80,7 @@ def spin_managed(name: str, make_node: Callable[[threading.Event], ManagedNode],
         Where the configuration error is written (default ``sys.stderr``).
     """
     out = out if out is not None else sys.stderr
-    apply_ros_env_defaults()
-    stop = threading.Event()
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: unreadable arguments or file
-        print(f'{name}: invalid arguments or parameter file: {exc}', file=out, flush=True)
-        sys.exit(invalid_exit)
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda _signum, _frame: stop.set())
+    stop = _init(name, args, out, invalid_exit)
     node: ManagedNode | None = None
     executor = make_executor()  # the EventsExecutor (uvms_msgs_py.shutdown)
     code = 0
