@@ -386,8 +386,15 @@ def test_clock_reliable_records_every_tick_of_a_reliable_clock(processes, probe,
         clock.publish(Clock(clock=convert.time_to_msg(k * 1e-3)))
     ut.wait_for(lambda: int(recorder_values(diag).get(key, '0')) >= burst + 1, timeout_s=120,
                 what=f'{burst} ticks recorded', on_timeout=lambda: str(recorder_values(diag)))
-    # matching is decided at discovery, which the reliable writer's match has done
-    assert best_effort.get_subscription_count() == 0
+    # The recorder's own /clock reader is reliable, so a best-effort writer cannot match it
+    # (asked of the graph by node name: a count on the best-effort writer also counted a
+    # stale participant of an earlier test in the same domain on a loaded host).
+    readers = [i for i in probe.node.get_subscriptions_info_by_topic(names.CLOCK_TOPIC)
+               if i.node_name == names.RECORDER_NODE]
+    assert readers and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                           for i in readers), readers
+    assert best_effort.get_subscription_count() <= len(
+        probe.node.get_subscriptions_info_by_topic(names.CLOCK_TOPIC)) - len(readers)
     os.killpg(rec.proc.pid, signal.SIGINT)
     assert rec.proc.wait(30) == 0, rec.output()
     with Reader(out) as reader:

@@ -77,7 +77,7 @@ class LoopConfig:
     """The node's own parameters (``parameters.NODE``)."""
 
     await_plan_s: float = 0.0  # s wall; 0: never hold
-    deactivate_output: str = 'safe_output'  # or 'zero'
+    deactivate_output: str = 'zero'  # or 'safe_output'
     autostart: bool = True
 
     @classmethod

@@ -175,9 +175,10 @@ NODE: tuple[ParameterSpec, ...] = (
        "lockstep with the planner's fault response: the first state of a new availability "
        f'is answered only once a new plan arrived on {names.REFERENCE_TRAJECTORY_TOPIC}, '
        'or after this long (then with the plan held); 0: never wait (real time)'),
-    _S('deactivate_output', 'safe_output', STRING, '', None,
-       "what the deactivated (inactive) node commands: the core's safe output "
-       '(safe_output rule) or all zero', choices=DEACTIVATE_OUTPUTS),
+    _S('deactivate_output', 'zero', STRING, '', None,
+       'what the deactivated (inactive) node commands: all zero (thrusters off, the '
+       "operator's stop), or the core's safe output (safe_output rule: zero_rate holds the "
+       'effort, which drives the vehicle on)', choices=DEACTIVATE_OUTPUTS),
     _S('autostart', True, BOOL, '', None,
        'configure and activate at start (a managed node: false waits for the lifecycle '
        'transitions)'),
