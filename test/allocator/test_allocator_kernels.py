@@ -393,51 +393,6 @@ def lexicographic_scipy(A, y, levels, reg, x_ref, lo, hi):
     return x, [float(np.linalg.norm(A[r] @ x - y[r])) for r in levels]
 
 
-def _priority_problems(monkeypatch, fault: bool) -> list[tuple]:
-    """The strict-priority problems of a closed loop on the infeasible L = 5 s square.
-
-    Every ``kernels.control_step`` call of 250 steps (model as plant), the law's target
-    and weights recomputed from its arguments, kept where the allocation is the strict
-    priority: the benchmark's inputs (``benchmarks/bench_allocator.py``).
-    """
-    calls = []
-    step = kernels.control_step
-
-    def record(*args):
-        calls.append(args)
-        return step(*args)
-
-    monkeypatch.setattr(kernels, 'control_step', record)
-    alloc = Allocator(MODEL, AllocatorConfig())
-    if fault:
-        alloc.report_fault('thruster_1', 0.0)
-        alloc.report_fault('thruster_5', 0.0)
-    alloc.set_trajectory(0.0, *SQUARE)
-    q, w = Q0.copy(), np.zeros(N)
-    T = alloc.config.period
-    for k in range(250):
-        q, w = MODEL.rk4_steps(q, w, alloc.step(k * T, q, w).command, T / 2, 2)
-    monkeypatch.undo()
-    problems = []
-    for (q, w, setpoint, plan, tau, F, z, _xa, _u, _adv, e_prev, fault_args, fresh, law,
-         _lim, alloc_args, _act, angles, T, h, act, mdl, *_) in calls:
-        if plan[0].size:
-            setpoint = kernels.plan_sample(plan, tau)
-        b, _, eta, M, B = kernels.law_target(q, w, setpoint, F, e_prev, fresh, z, law,
-                                             angles, T, h, act, mdl)
-        lo, hi, _, psi, e, baseline = fault_args
-        c, scale, tol, prio = alloc_args
-        eta_e = eta * e
-        _, _, mode, _, hbar, _ = kernels.allocate(eta_e, b, M, B, F, lo, hi, psi, c, scale,
-                                                  tol, baseline, prio)
-        if mode == kernels.MODE_PRIORITY:
-            half_range, regularization, assist, level, nt, rounds = prio
-            problems.append((eta_e, b, scale, half_range, regularization, hbar,
-                             np.minimum(np.maximum(F, lo), hi), lo, hi, assist, level, nt,
-                             rounds))
-    return problems
-
-
 def _random_problems(monkeypatch, count=40):
     """Random targets far beyond the limits, random faults and weights (seeded), with the
     allocator's own constant arguments."""
