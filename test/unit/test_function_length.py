@@ -35,7 +35,6 @@ NOT_YET = {
     'uvms_planner/uvms_planner/planner.py::plan',
     'uvms_planner/uvms_planner/planner.py::plan_once',
     'uvms_planner/uvms_planner/planner.py::Plan.summary',
-    'uvms_planner/uvms_planner/replan.py::respond',
     'uvms_planner/uvms_planner/feasibility.py::minmax_bound',
     'uvms_model/uvms_model/model.py::UvmsModel._pack',
 }

@@ -402,6 +402,11 @@ def respond(model: UvmsModel, p: Plan, efficiency: Sequence[float] | FloatArray,
             report_time: float, config: FaultResponseConfig) -> tuple[Plan, Decision]:
     """Answer an availability change at sim time ``report_time`` (s) with a continuation.
 
+    The steps, in order: the splice (``delay_s`` after the report, on the plan's grid);
+    ``keep`` when the plan has ended; ``stop`` beyond redundancy; ``keep`` when the rest
+    is feasible as it is; else ``retime`` to the fastest feasible rate, or ``stop`` when
+    none down to ``min_rate`` is (:class:`_Response`).
+
     Parameters
     ----------
     model : UvmsModel
@@ -420,71 +425,114 @@ def respond(model: UvmsModel, p: Plan, efficiency: Sequence[float] | FloatArray,
     (Plan, Decision)
         The continuation (``p`` itself when nothing changes) and what was decided.
     """
-    wall0 = time.perf_counter()
-    e = np.asarray(efficiency, dtype=np.float64)
-    if e.shape != (model.n_actuators,) or not np.all(np.isfinite(e)):
-        raise ValueError(f"efficiency: {model.n_actuators} finite values expected, got "
-                         f"{e.tolist()}")
-    lost = lost_directions(model, e, config.rank_tolerance)
-    dt = float(p.times[1] - p.times[0])
-    k_s = max(0, int(math.ceil((report_time + config.delay_s - p.start_time) / dt - 1e-9)))
-    t_splice = p.start_time + k_s * dt
-    trials = 0
+    r = _Response.start(model, p, efficiency, report_time, config)
+    if r.k_s >= p.times.size - 1:
+        return r.decided("keep", "the plan has ended (at rest): nothing to re-plan", 1.0,
+                         0.0, p)
+    if r.lost:
+        return r.decided("stop", f"beyond redundancy: no working thruster produces "
+                         f"{', '.join(r.lost)}; controlled stop on the path over "
+                         f"{config.stop_s:g} s", 0.0, math.inf,
+                         warped_plan(p, r.k_s, 0.0, config.stop_s))
+    now = r.check_as_it_is()
+    if now.feasible:
+        return r.decided("keep", f"the rest is feasible with what is left (peak "
+                         f"{now.steady_peak:.2f} of the limits, reserve {r.limit:g})", 1.0,
+                         now.steady_peak, p)
+    return r.retime_or_stop(now)
 
-    def decided(action: str, reason: str, rate: float, peak: float, plan: Plan
+
+@dataclass
+class _Response:
+    """One call of :func:`respond`: its inputs, the splice, and the trials counted.
+
+    Every continuation evaluated (:meth:`check`) counts as one trial.
+    """
+
+    model: UvmsModel
+    p: Plan
+    e: FloatArray
+    report_time: float
+    config: FaultResponseConfig
+    wall0: float
+    lost: tuple[str, ...]
+    k_s: int  # index of the splice sample in ``p``
+    t_splice: float  # sim time of the splice (s)
+    trials: int = 0
+
+    @classmethod
+    def start(cls, model: UvmsModel, p: Plan, efficiency: Sequence[float] | FloatArray,
+              report_time: float, config: FaultResponseConfig) -> _Response:
+        """Validate ``efficiency``, find the lost directions and the splice sample."""
+        wall0 = time.perf_counter()
+        e = np.asarray(efficiency, dtype=np.float64)
+        if e.shape != (model.n_actuators,) or not np.all(np.isfinite(e)):
+            raise ValueError(f"efficiency: {model.n_actuators} finite values expected, got "
+                             f"{e.tolist()}")
+        lost = lost_directions(model, e, config.rank_tolerance)
+        dt = float(p.times[1] - p.times[0])
+        k_s = max(0, int(math.ceil((report_time + config.delay_s - p.start_time) / dt
+                                   - 1e-9)))
+        return cls(model, p, e, report_time, config, wall0, lost, k_s,
+                   p.start_time + k_s * dt)
+
+    @property
+    def t_s(self) -> float:
+        """Plan time of the splice (s)."""
+        return float(self.p.times[self.k_s])
+
+    @property
+    def limit(self) -> float:
+        """The plan's reserve (``time_scaling.limit_fraction``)."""
+        return self.p.config.limit_fraction
+
+    def decided(self, action: str, reason: str, rate: float, peak: float, plan: Plan
                 ) -> tuple[Plan, Decision]:
-        return plan, Decision(action, reason, float(report_time), float(t_splice),
-                              float(rate), tuple(float(v) for v in e), lost, float(peak),
-                              trials, time.perf_counter() - wall0)
+        """Return the continuation and its :class:`Decision` (wall time up to now)."""
+        return plan, Decision(action, reason, float(self.report_time), float(self.t_splice),
+                              float(rate), tuple(float(v) for v in self.e), self.lost,
+                              float(peak), self.trials, time.perf_counter() - self.wall0)
 
-    if k_s >= p.times.size - 1:
-        return decided("keep", "the plan has ended (at rest): nothing to re-plan", 1.0,
-                       0.0, p)
-    t_s = float(p.times[k_s])
-    limit = p.config.limit_fraction
-    if lost:
-        return decided("stop", f"beyond redundancy: no working thruster produces "
-                       f"{', '.join(lost)}; controlled stop on the path over "
-                       f"{config.stop_s:g} s", 0.0, math.inf,
-                       warped_plan(p, k_s, 0.0, config.stop_s))
-    # the rest as it is: the nominal model at the search rate first (cheap), the full check
-    # (ensemble, feasibility.rate_hz) only where that passes
-    now = _check(model, p, t_s, 1.0, config.ramp_s, e, ensemble=False,
-                 rate_hz=config.search_rate_hz)
-    trials = 1
-    if now.feasible:
-        now = _check(model, p, t_s, 1.0, config.ramp_s, e, ensemble=True)
-        trials += 1
-    if now.feasible:
-        return decided("keep", f"the rest is feasible with what is left (peak "
-                       f"{now.steady_peak:.2f} of the limits, reserve {limit:g})", 1.0,
-                       now.steady_peak, p)
+    def check(self, rate: float, ensemble: bool, search: bool = False) -> _Check:
+        """:func:`_check` of the continuation at ``rate`` (``search``: nominal, cheap)."""
+        self.trials += 1
+        return _check(self.model, self.p, self.t_s, rate, self.config.ramp_s, self.e,
+                      ensemble=ensemble,
+                      rate_hz=self.config.search_rate_hz if search else None)
 
-    def peak(r: float) -> float:
-        nonlocal trials
-        trials += 1
-        return _check(model, p, t_s, r, config.ramp_s, e, ensemble=False,
-                      rate_hz=config.search_rate_hz).steady_peak
+    def check_as_it_is(self) -> _Check:
+        """Check the rest at full speed: nominal at the search rate, then fully.
 
-    rate = _search_rate(peak, now.steady_peak, limit, config)
-    if rate is not None:  # found on the nominal model at the search rate: checked fully
-        trials += 1
-        final = _check(model, p, t_s, rate, config.ramp_s, e, ensemble=True)
-        while not final.feasible and rate * 0.97 >= config.min_rate:
-            rate *= 0.97
-            trials += 1
-            final = _check(model, p, t_s, rate, config.ramp_s, e, ensemble=True)
-        if final.feasible:
-            rate = on_grid(p, t_s, rate, config.ramp_s)[0]
-            return decided("retime", f"re-timed: phase rate 1 -> {rate:.3f} over "
-                           f"{config.ramp_s:g} s (peak {now.steady_peak:.2f} -> "
-                           f"{final.steady_peak:.2f} of the limits, reserve {limit:g}; "
-                           f"ramp peak {final.ramp_peak:.2f})", rate, final.steady_peak,
-                           warped_plan(p, k_s, rate, config.ramp_s))
-    return decided("stop", f"no phase rate down to {config.min_rate:g} keeps the rest "
-                   f"within {limit:g} of the limits (at 1: {now.steady_peak:.2f}); "
-                   f"controlled stop on the path over {config.stop_s:g} s", 0.0,
-                   now.steady_peak, warped_plan(p, k_s, 0.0, config.stop_s))
+        The nominal model at ``search_rate_hz`` first (cheap); the full check (ensemble,
+        ``feasibility.rate_hz``) only where that passes.
+        """
+        now = self.check(1.0, ensemble=False, search=True)
+        if now.feasible:
+            now = self.check(1.0, ensemble=True)
+        return now
+
+    def retime_or_stop(self, now: _Check) -> tuple[Plan, Decision]:
+        """``retime`` to the fastest feasible rate, else a ``stop`` (``now``: at rate 1)."""
+        cfg, limit = self.config, self.limit
+        rate = _search_rate(lambda r: self.check(r, ensemble=False, search=True).steady_peak,
+                            now.steady_peak, limit, cfg)
+        if rate is not None:  # found on the nominal model at the search rate: checked fully
+            final = self.check(rate, ensemble=True)
+            while not final.feasible and rate * 0.97 >= cfg.min_rate:
+                rate *= 0.97
+                final = self.check(rate, ensemble=True)
+            if final.feasible:
+                rate = on_grid(self.p, self.t_s, rate, cfg.ramp_s)[0]
+                return self.decided(
+                    "retime", f"re-timed: phase rate 1 -> {rate:.3f} over {cfg.ramp_s:g} s "
+                    f"(peak {now.steady_peak:.2f} -> {final.steady_peak:.2f} of the limits, "
+                    f"reserve {limit:g}; ramp peak {final.ramp_peak:.2f})", rate,
+                    final.steady_peak, warped_plan(self.p, self.k_s, rate, cfg.ramp_s))
+        return self.decided(
+            "stop", f"no phase rate down to {cfg.min_rate:g} keeps the rest within "
+            f"{limit:g} of the limits (at 1: {now.steady_peak:.2f}); controlled stop on the "
+            f"path over {cfg.stop_s:g} s", 0.0, now.steady_peak,
+            warped_plan(self.p, self.k_s, 0.0, cfg.stop_s))
 
 
 def _search_rate(peak: Any, peak_at_1: float, limit: float,
