@@ -219,6 +219,47 @@ def test_cell_metrics_take_the_reports_recovery(tmp_path: Path, monkeypatch):
             assert cell[key] == whole[key], key
 
 
+def test_cell_tilt_after_the_fault_is_the_reports(tmp_path: Path, monkeypatch):
+    """A cell's max |roll| and |pitch| after the first fault (deg), the report's number.
+
+    The synthetic bag's vehicle rolls to -0.3 rad before the fault at 2 s (not counted),
+    then to 0.2 rad (a sine bump) and pitches to -0.05 rad after it: the closed forms
+    are 0.2 rad and 0.05 rad, in degrees. The summary's tilt is the larger of the two
+    per cell, its median and max over cells, and the cells above 10 deg."""
+    monkeypatch.syspath_prepend(str(ut.REPO / 'test' / 'bringup'))
+    import closedform as cf
+
+    from uvms_bringup import report
+    from uvms_bringup.rundata import load_run
+
+    run = cf.at_rest()
+    t = run.t
+    pt = np.linspace(0.0, cf.DURATION_S, 101)
+    run.exact = run.task = (pt, np.zeros((pt.size, 3)))
+    run.eta[:, 3] = np.where(t < 1.5, -0.3 * np.sin(np.pi * t / 1.5), 0.0)
+    bump = (t >= 3.0) & (t <= 4.0)
+    run.eta[bump, 3] = 0.2 * np.sin(np.pi * (t[bump] - 3.0))
+    run.eta[t >= 2.0, 4] = -0.05
+    run.events = [{'at': 2.0, 'inject_fault': 'thruster_1'}]
+    cf.write_run(tmp_path / 'bag', run)
+    cell = campaign.cell_metrics(tmp_path / 'bag', 0.05, [], None, 0.02)
+    whole = report.compute_metrics(load_run(tmp_path / 'bag'))
+    roll_peak = 0.2 * np.sin(np.pi * (t[bump] - 3.0)).max()
+    assert cell['roll_after_fault_max_abs_deg'] == pytest.approx(np.degrees(roll_peak),
+                                                                 rel=1e-6)
+    assert cell['pitch_after_fault_max_abs_deg'] == pytest.approx(np.degrees(0.05), rel=1e-6)
+    assert whole['roll_after_fault_max_abs_rad'] == pytest.approx(roll_peak, rel=1e-6)
+    assert whole['pitch_after_fault_max_abs_rad'] == pytest.approx(0.05, rel=1e-6)
+    # the summary: tilt = max(roll, pitch) per cell; median, max, cells above 10 deg
+    cells = [{'fault_class': 'beyond_redundancy', 'method': 'cmp', 'status': 'ok',
+              'roll_after_fault_max_abs_deg': r, 'pitch_after_fault_max_abs_deg': p}
+             for r, p in ((1.0, 3.0), (12.0, 2.0), (0.5, 0.25), (None, None))]
+    row = campaign.aggregate(cells)[0]
+    assert row['tilt_after_fault_median_deg'] == pytest.approx(3.0)
+    assert row['tilt_after_fault_max_deg'] == pytest.approx(12.0)
+    assert row['tilt_above_limit'] == 1
+
+
 def test_cells_are_keyed_by_spec_base_scenario_and_code(tmp_path: Path, monkeypatch):
     """A resumed campaign reuses a finished cell only under the same key: a changed base
     scenario, campaign setting or installed code reruns it (the cell id stays)."""

@@ -1,7 +1,8 @@
 """The numbers of one campaign cell, read from its bag with the report's functions.
 
 :func:`cell_metrics` reads only :data:`CELL_TOPICS` and computes every number through
-``uvms_bringup.report`` (tracking error, faults, recovery, losses, limit violations):
+``uvms_bringup.report`` (tracking error, faults, recovery, tilt after the fault, losses,
+limit violations):
 the campaign has no metric of its own but :func:`failed_commands`, the largest command
 to an actuator after its failure was reported (:func:`reported_failures`, from the
 scenario's event timeline, which the bag does not hold).
@@ -19,16 +20,18 @@ from uvms_bringup.rundata import EXACT_TASK_PATH_TOPIC
 from uvms_msgs_py import names
 
 # The streams a cell's numbers need: ground-truth end effector against the exact path,
+# the vehicle's ground-truth attitude (tilt after the fault),
 # commands and applied efforts (limits, failed actuators), diagnostics (published counts
 # for the loss check; every topic's stamps are read without decoding).
-CELL_TOPICS = (names.GROUND_TRUTH_END_EFFECTOR_TOPIC, EXACT_TASK_PATH_TOPIC,
+CELL_TOPICS = (names.GROUND_TRUTH_END_EFFECTOR_TOPIC, names.GROUND_TRUTH_ODOMETRY_TOPIC,
+               EXACT_TASK_PATH_TOPIC,
                names.ACTUATORS_COMMAND_TOPIC, names.ACTUATORS_APPLIED_TOPIC,
                names.DIAGNOSTICS_TOPIC)
 
 
 def cell_metrics(bag: Path, band_m: float, events: Sequence[Any],
                  detection_delay_s: float | None, control_period_s: float) -> dict[str, Any]:
-    """Read a cell's bag: tracking error, recovery, limits, commands to failed actuators.
+    """Read a cell's bag: tracking error, recovery, tilt, limits, failed actuators' commands.
 
     ``events`` are the run's :class:`uvms_bringup.scenario.Event` timeline and
     ``detection_delay_s`` the simulator's fault-report delay (``None``: never reported),
@@ -53,6 +56,9 @@ def cell_metrics(bag: Path, band_m: float, events: Sequence[Any],
                 'ee_after_fault_max_error_m', 'ee_rms_path_distance_m'):
         out[key] = m[key]
     out['lost_messages'] = report.loss_metrics(run)['lost_messages']
+    # The report's tilt after the first fault (report.attitude_after_fault), in degrees.
+    for key, rad in report.attitude_after_fault(run, t_fault).items():
+        out[key.replace('_rad', '_deg')] = None if rad is None else float(np.degrees(rad))
     out['first_fault_s'] = t_fault
     report.fault_recoveries(err, faults, band_m, report.RECOVERY_HOLD_S)
     # the first fault's recovery (None: not recovered, or no fault, or no error)

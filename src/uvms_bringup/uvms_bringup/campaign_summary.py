@@ -20,9 +20,20 @@ from uvms_bringup.campaign_spec import CampaignSpec, FAULT_CLASSES
 
 SUMMARY_COLUMNS = ('cell_id', 'fault_class', 'case', 'method', 'seed', 'status',
                    'ee_rms_error_m', 'ee_after_fault_rms_error_m', 'ee_max_error_m',
-                   'recovery_time_s', 'limit_violations', 'failed_actuator_max_abs_command',
-                   'lost_messages', 'bag_readable', 'bag_complete', 'wall_time_s',
-                   'sim_time_s', 'reason')
+                   'recovery_time_s', 'roll_after_fault_max_abs_deg',
+                   'pitch_after_fault_max_abs_deg', 'limit_violations',
+                   'failed_actuator_max_abs_command', 'lost_messages', 'bag_readable',
+                   'bag_complete', 'wall_time_s', 'sim_time_s', 'reason')
+
+#: Tilt criterion of the summary (deg): issue 23's "0 cells above 10 deg tilt".
+TILT_LIMIT_DEG = 10.0
+
+
+def cell_tilt_deg(r: dict[str, Any]) -> float | None:
+    """Return a cell's tilt after the first fault, ``max(max |roll|, max |pitch|)`` (deg)."""
+    keys = ('roll_after_fault_max_abs_deg', 'pitch_after_fault_max_abs_deg')
+    v = [float(r[k]) for k in keys if r.get(k) is not None]
+    return max(v) if v else None
 
 
 def aggregate(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -42,6 +53,7 @@ def aggregate(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         rec = [r.get('recovery_time_s') for r in ok]
         rec_v = np.array([float(v) for v in rec if v is not None])
         failed_cmd = vals('failed_actuator_max_abs_command')
+        tilt = np.array([v for v in map(cell_tilt_deg, ok) if v is not None])
         rows.append({
             'fault_class': fc, 'method': method, 'cells': len(rs), 'crashed': len(rs) - len(ok),
             'after_fault_rms_error_median_m': float(np.median(err)) if err.size else None,
@@ -49,6 +61,9 @@ def aggregate(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             'recovery_median_s': float(np.median(rec_v)) if rec_v.size else None,
             'recovery_max_s': float(np.max(rec_v)) if rec_v.size else None,
             'not_recovered': sum(1 for v in rec if v is None),
+            'tilt_after_fault_median_deg': float(np.median(tilt)) if tilt.size else None,
+            'tilt_after_fault_max_deg': float(np.max(tilt)) if tilt.size else None,
+            'tilt_above_limit': int(np.count_nonzero(tilt > TILT_LIMIT_DEG)),
             'limit_violations': int(vals('limit_violations').sum()),
             'failed_actuator_max_abs_command': (float(np.max(failed_cmd)) if failed_cmd.size
                                                 else None),
@@ -91,18 +106,22 @@ def summary_markdown(spec: CampaignSpec, rows: Sequence[dict[str, Any]], done: i
              f'{", ".join(map(str, spec.seeds))}. Error: end-effector RMS after the first '
              f'fault (time-indexed, ground truth); recovery: time until the error first '
              f'enters {spec.recovery_band_m * 100:g} cm and stays there 1 s (the report\'s '
-             'definition, docs/report.md).', '',
+             'definition, docs/report.md); tilt: the vehicle\'s largest |roll| or |pitch| '
+             'after the first fault (ground truth).', '',
              '| fault class | method | cells | crashed | RMS error after fault, median / max '
-             '(cm) | recovery median / max (s) | not recovered | limit violations | '
+             '(cm) | recovery median / max (s) | not recovered | tilt after fault, median / '
+             f'max (deg) | cells above {TILT_LIMIT_DEG:g} deg | limit violations | '
              'max command to a failed actuator | unreadable bags | lost messages |',
-             '|---|---|---|---|---|---|---|---|---|---|---|']
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         lines.append(
             f"| {r['fault_class']} | {r['method']} | {r['cells']} | {r['crashed']} | "
             f"{_fmt(r['after_fault_rms_error_median_m'], 100)} / "
             f"{_fmt(r['after_fault_rms_error_max_m'], 100)} | "
             f"{_fmt(r['recovery_median_s'])} / {_fmt(r['recovery_max_s'])} | "
-            f"{r['not_recovered']} | {r['limit_violations']} | "
+            f"{r['not_recovered']} | {_fmt(r['tilt_after_fault_median_deg'])} / "
+            f"{_fmt(r['tilt_after_fault_max_deg'])} | {r['tilt_above_limit']} | "
+            f"{r['limit_violations']} | "
             f"{_fmt(r['failed_actuator_max_abs_command'])} | {r['unreadable_bags']} | "
             f"{r['lost_messages']} |")
     if figure:

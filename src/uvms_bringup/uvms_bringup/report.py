@@ -377,6 +377,26 @@ def ee_error_metrics(err: dict[str, Any] | None, t_first: float | None) -> dict[
     }
 
 
+ATTITUDE_AFTER_FAULT_KEYS = ('roll_after_fault_max_abs_rad', 'pitch_after_fault_max_abs_rad')
+
+
+def attitude_after_fault(run: Run, t_first: float | None) -> dict[str, float | None]:
+    """Largest ground-truth ``|roll|`` and ``|pitch|`` of the vehicle from ``t_first`` on (rad).
+
+    ``t_first``: the first fault's time (s); every key of
+    :data:`ATTITUDE_AFTER_FAULT_KEYS`, ``None`` without a fault or a ground truth. The
+    angles are wrapped to [-pi, pi) (ZYX Euler angles of ``/uvms/ground_truth/odometry``).
+    """
+    gt = run.ground_truth
+    if gt is None or t_first is None or len(gt) == 0:
+        return dict.fromkeys(ATTITUDE_AFTER_FAULT_KEYS)
+    after = gt.t >= t_first
+    if not after.any():
+        return dict.fromkeys(ATTITUDE_AFTER_FAULT_KEYS)
+    tilt = np.abs(mt.wrap_angle(gt.eta[after, 3:5]))
+    return {key: mt.maximum(tilt[:, k]) for k, key in enumerate(ATTITUDE_AFTER_FAULT_KEYS)}
+
+
 def fault_recoveries(err: dict[str, Any] | None, faults: list[dict[str, Any]],
                      band_m: float = RECOVERY_BAND_M,
                      hold_s: float = RECOVERY_HOLD_S) -> list[dict[str, Any]]:
@@ -496,6 +516,7 @@ def compute_metrics(
 
     out.update(_vehicle_metrics(run))
     out.update(_attitude_metrics(run))
+    out.update(attitude_after_fault(run, t_first))
     out.update(_actuator_metrics(run, model, at_limit_band))
     out.update(command_quality(run, model))
     out.update(_energy_metrics(run, model))
@@ -594,6 +615,8 @@ TABLE_ROWS: tuple[tuple[str, str], ...] = (
     ('plan_pitch_peak_rad', 'plan pitch peak (rad)'),
     ('roll_error_rms_rad', 'roll tracking error RMS (rad)'),
     ('pitch_error_rms_rad', 'pitch tracking error RMS (rad)'),
+    ('roll_after_fault_max_abs_rad', 'max |roll| after fault (rad)'),
+    ('pitch_after_fault_max_abs_rad', 'max |pitch| after fault (rad)'),
     ('vehicle_travel_m', 'vehicle travel (m)'),
     ('vehicle_peak_speed_m_s', 'vehicle peak speed (m/s)'),
     ('vehicle_peak_acceleration_m_s2', 'vehicle peak accel. (m/s^2)'),
