@@ -191,3 +191,50 @@ def test_status_levels_are_the_diagnostic_levels():
     assert values['state_stale'] == 'yes'
     loop.deactivate()
     assert loop.status(None)[1] == 'inactive (plan received)'
+
+
+def _closed_loop_with_pause(pause, output='zero', duration=10.0):
+    """The loop on the plant's kernel: a moving vehicle (x 0.3 m/s at most), the
+    allocator deactivated over ``pause = (t_off, t_on)`` (or never); returns the
+    coordinate errors |q - q_plan| (m, rad) per period and the outputs."""
+    loop, port, _ = make(LoopConfig(deactivate_output=output))
+    amplitude = np.r_[2.0, 0.5, 0.0, 0.0, 0.0, 0.3, 0.2, -0.2, 0.1]
+    times, Q, QD, QDD = s.smooth_joint_plan(Q0, duration + 1.0, amplitude, period=20.0,
+                                            dt=0.01)
+    loop.on_plan((0.0, list(MODEL.coordinate_names), times, Q, QD, QDD))
+    stepper = s.plant_stepper(MODEL)
+    q, w, xa = Q0.copy(), np.zeros(N), np.zeros(P)
+    eff = np.ones(P)
+    errors = []
+    for k in range(int(round(duration / T))):
+        t = k * T
+        if pause is not None and abs(t - pause[0]) < T / 2:
+            loop.deactivate()
+        if pause is not None and abs(t - pause[1]) < T / 2:
+            loop.activate()
+        loop.on_odometry(t, q[:6], w[:6])
+        loop.on_joints(t, list(MODEL.coordinate_names[6:]), q[6:], w[6:])
+        out = port.outs[-1]
+        assert out.t == t
+        errors.append(np.abs(q - Q[k]))
+        q, w, xa, _ = stepper(q, w, xa, out.command, T / 5, 5, eff)
+    return np.array(errors), port.outs
+
+
+@pytest.mark.parametrize('output', ['zero', 'safe_output'])
+def test_activate_after_a_short_pause_has_no_transient(output):
+    """Issue 26: deactivated for 0.1 s while the vehicle moves, then activated: from the
+    activation on, no coordinate's error exceeds by more than 1 cm (or 0.01 rad) the
+    larger of the undisturbed run's worst and its own at the activation (what the pause
+    let drift). The plant is the simulator's kernel. Re-entering from the
+    measured state at rest (the previous rule) brakes the vehicle first (the same
+    pause: several cm)."""
+    base, _ = _closed_loop_with_pause(None)
+    errors, outs = _closed_loop_with_pause((5.0, 5.1), output)
+    k_on = 510
+    assert all(o.status.safe_output for o in outs[500:k_on])
+    assert not any(o.status.safe_output for o in outs[k_on:])
+    excess = errors[k_on:].max(axis=0) - np.maximum(base[k_on:].max(axis=0), errors[k_on])
+    print('worst error after activation beyond the undisturbed run and the error at the '
+          'activation', excess.round(4))
+    assert np.all(excess <= 0.01)

@@ -26,6 +26,7 @@ from uvms_allocator.config import AllocatorConfig, AllocatorConfigError
 from uvms_allocator.trajectory import (
     BlendSampler,
     HoldSampler,
+    MotionSampler,
     PlanSampler,
     Sampler,
     Setpoint,
@@ -277,6 +278,7 @@ class Allocator:
         """Set the reference and the controller state to the start (no plan, at rest)."""
         self._ref: Sampler | None = None  # the tracked reference (a hold before a plan)
         self._pending: PlanSampler | None = None
+        self._resuming = False  # the pending plan re-enters after a pause (resume)
         self._planned = False  # a plan has been taken into the reference
         self._last: StepOutput | None = None
         self._last_eff: bytes = b''
@@ -637,13 +639,16 @@ class Allocator:
         """Re-enter the plan from the next measured state, as a new plan (a blend).
 
         After a pause of the tracking (the node deactivated) the plan has moved on; the
-        next step blends from the measured state at rest into it (:meth:`_reference`)
-        instead of jumping to it. Before the first plan: nothing to re-enter.
+        next step blends into it from the measured state moving at its measured rate
+        (:class:`~uvms_allocator.trajectory.MotionSampler`, :meth:`_reference`) instead
+        of jumping to it; within ``blend_tolerance`` of the plan in position and rate it
+        takes the plan at once. Before the first plan: nothing to re-enter.
         """
         plan = self._ref.new if isinstance(self._ref, BlendSampler) else self._ref
         if self._pending is None and self._planned and isinstance(plan, PlanSampler):
             self._pending = plan
             self._ref = None
+            self._resuming = True
 
     def _step(self, t: float, q: ArrayLike, w: ArrayLike, state_time: float | None,
               now: float | None, joint_names: Sequence[str] | None) -> StepOutput:
@@ -769,18 +774,26 @@ class Allocator:
         return tuple(self.actuator_names[i] for i in np.flatnonzero(sat))
 
     # ------------------------------------------------------------------ reference
-    def _reference(self, t: float, q: FloatArray) -> Setpoint:
+    def _reference(self, t: float, q: FloatArray, w: FloatArray) -> Setpoint:
         """Return the reference at ``t``; take a pending plan (blended in if needed).
 
         Before the first plan (``before_plan: hold``) the reference is the first
         measured state ``q`` at rest (:class:`HoldSampler`), kept until the plan, which
-        is blended in from it (:meth:`_blend_duration`).
+        is blended in from it (:meth:`_blend_duration`). A plan re-entered after a pause
+        (:meth:`resume`) is blended in from the measured state moving at its measured
+        rate ``qd = B(q) w`` (Eq. 11).
         """
         if self._pending is not None:
             new = self._pending
             self._pending = None
             self._planned = True
-            old = self._ref if self._ref is not None else HoldSampler(q)
+            if self._ref is not None:
+                old: Sampler = self._ref
+            elif self._resuming:
+                old = MotionSampler(q, self.model.velocity_transform(q) @ w, t)
+            else:
+                old = HoldSampler(q)
+            self._resuming = False
             duration = self._blend_duration(old.sample(t), new.sample(t))
             self.last_blend = None if duration == 0.0 else (t, duration)
             self._ref = new if duration == 0.0 else BlendSampler(old, new, t, duration,
@@ -848,7 +861,7 @@ class Allocator:
         the efficiency is cached (:meth:`_fault_terms`, :meth:`_fault_args`), the
         model's packed arrays are taken once.
         """
-        plan, tau, setpoint = self._reference_args(t, q)
+        plan, tau, setpoint = self._reference_args(t, q, w)
         key = self._fault_key()
         fc, tc = self._fault_args_cache, self._fault_cache
         fault = fc[1] if fc is not None and fc[0] == key else self._fault_args()
@@ -909,7 +922,7 @@ class Allocator:
                                     'wrench': buf[at['wrench']], 'status': status,
                                     'demand': buf[at['demand']]})
 
-    def _reference_args(self, t: float, q: FloatArray
+    def _reference_args(self, t: float, q: FloatArray, w: FloatArray
                         ) -> tuple[tuple[FloatArray, ...], float, Setpoint]:
         """Return ``(plan, tau, setpoint)``, the reference arguments of ``control_step``.
 
@@ -921,7 +934,7 @@ class Allocator:
         ref = self._ref
         if self._pending is None and type(ref) is PlanSampler:
             return ref.segments, t - ref.start_time, self._no_setpoint
-        return self._no_plan, 0.0, self._reference(t, q)
+        return self._no_plan, 0.0, self._reference(t, q, w)
 
     def _saturated_names(self, sat: FloatArray) -> tuple[str, ...]:
         """Names of the actuators at the indices ``sat`` (floats; cached per set)."""

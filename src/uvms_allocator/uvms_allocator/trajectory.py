@@ -125,6 +125,28 @@ class HoldSampler:
         return self.q.copy(), z, z.copy(), z.copy()
 
 
+class MotionSampler:
+    """The measured state ``q`` moving on at its measured rate ``qd`` from ``t0`` (s).
+
+    ``(q + qd (t - t0), qd, 0, 0)``: the origin of the blend back into the plan after a
+    pause of the tracking (``Allocator.resume``), so that the reference starts where the
+    vehicle and arm are *and as they move* (from :class:`HoldSampler`, at rest, the
+    reference would first brake a moving vehicle: 10 cm of transient after a 10 ms
+    deactivation on the feasible square, issue 26).
+    """
+
+    def __init__(self, q: ArrayLike, qd: ArrayLike, t0: float) -> None:
+        self.q = np.array(q, dtype=np.float64)
+        self.qd = np.array(qd, dtype=np.float64)
+        self.t0 = float(t0)
+        self.end_time = -np.inf
+
+    def sample(self, t: float) -> Setpoint:
+        """Return ``(q + qd (t - t0), qd, 0, 0)``."""
+        z = np.zeros_like(self.q)
+        return self.q + self.qd * (float(t) - self.t0), self.qd.copy(), z, z.copy()
+
+
 def smoothstep7(u: float) -> tuple[float, float, float, float]:
     """Septic smoothstep ``s(u) = 35u^4 - 84u^5 + 70u^6 - 20u^7`` and ``s', s'', s'''``.
 
