@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -385,3 +386,41 @@ def test_command_quality_against_the_decoded_commands(metrics, oracle, model):
         np.percentile(steps[:, worst], 99), abs=1e-9)
     rows = dict(report.table_rows([metrics]))
     assert any(title.startswith('commands: p99') for title in rows)
+
+
+@pytest.mark.slow  # matplotlib: a few s on a loaded 2-core machine
+def test_command_figure_draws_the_decoded_commands(bag, tmp_path, model, metrics, oracle,
+                                                   monkeypatch):
+    """``commands_<method>.png`` (issue 24: judge the commands, not only what they
+    produce): per actuator the bag's command and applied effort as decoded by the
+    oracle, each panel titled with the report's command-quality numbers of it."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    from matplotlib.figure import Figure
+
+    from uvms_bringup.plots_commands import command_figures
+
+    drawn: dict[str, Any] = {}
+    save = Figure.savefig
+
+    def capture(fig, path, *args, **kwargs):
+        drawn[Path(path).name] = (
+            [(np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float))
+             for ax in fig.axes for ln in ax.get_lines()],
+            [ax.get_title() for ax in fig.axes])
+        return save(fig, path, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, 'savefig', capture)
+    run = load_run(bag)
+    figs = command_figures([run], [metrics], tmp_path / 'figs', model)
+    assert len(figs) == 1 and figs[0].read_bytes()[:4] == b'\x89PNG'
+    lines, titles = drawn[figs[0].name]
+    for k, name in enumerate(oracle['names']):
+        u = oracle['command'][:, k]
+        assert any(y.shape == u.shape and np.array_equal(y, u) for _x, y in lines), name
+        assert any(y.shape == oracle['F'][:, k].shape and np.array_equal(y, oracle['F'][:, k])
+                   for _x, y in lines), name
+        q = metrics['command_quality'][name]
+        head = f"{name}: {q['step_median_pct']:.1f} / {q['step_p99_pct']:.1f} %"
+        assert any(title.startswith(head) for title in titles), (head, titles)

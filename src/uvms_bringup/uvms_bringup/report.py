@@ -791,8 +791,10 @@ def report_main(argv: list[str]) -> int:
         print(f'metrics: {args.json}')
     if args.plots:
         from uvms_bringup.plots import make_figures
+        from uvms_bringup.plots_commands import command_figures
 
-        for fig in make_figures(runs, results, args.plots, model):
+        for fig in [*make_figures(runs, results, args.plots, model),
+                    *command_figures(runs, results, args.plots, model)]:
             print(f'figure: {fig}')
     return 0
 

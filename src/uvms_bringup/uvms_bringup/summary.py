@@ -127,7 +127,11 @@ def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str
             from uvms_bringup.plots import make_figures
 
             out = Path(plots_dir) / scenario
-            figures = make_figures([run for _m, run, _r in items], results, out, model)
+            from uvms_bringup.plots_commands import command_figures
+
+            runs_ = [run for _m, run, _r in items]
+            figures = [*make_figures(runs_, results, out, model),
+                       *command_figures(runs_, results, out, model)]
             for fig in figures:
                 rel = fig.relative_to(Path(markdown).parent) if markdown else fig
                 md.append(f'![{fig.stem}]({rel})')
