@@ -30,8 +30,6 @@ KERNELS = {
 # Python functions not split yet (issue 25, left): each is one step of a pipeline that
 # reads top to bottom; to be split, not to grow.
 NOT_YET = {
-    'uvms_bringup/uvms_bringup/plots.py::make_figures',
-    'uvms_bringup/uvms_bringup/inprocess.py::run_in_process',
     'uvms_planner/uvms_planner/planner.py::plan',
     'uvms_planner/uvms_planner/planner.py::plan_once',
     'uvms_planner/uvms_planner/planner.py::Plan.summary',

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import json
 from pathlib import Path
 import time
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -142,6 +143,35 @@ def _write_block(frame: Any, recorder: Any, ee: np.ndarray, written: int) -> int
     return written + n
 
 
+@dataclass
+class _Bag:
+    """The twin's bag: its writer, the block recorder and the block frame of the loop."""
+
+    writer: Any
+    recorder: Any
+    frame: Any
+
+
+@dataclass
+class _Loop:
+    """The loop's state, kept where the ``finally`` of :func:`run_in_process` reads it.
+
+    ``ee`` (steps, 3): the ground-truth end-effector positions, world_ned (m), logged with
+    each written block; ``written``: the periods logged so far; ``answers``: the fault
+    responses' messages ``(topic, msg, stamp_ns)``, written to the bag at the end.
+    """
+
+    setup: Any
+    bag: _Bag | None
+    rate: float
+    steps: int
+    pending: list[Any]
+    ee: np.ndarray
+    answers: list[tuple[str, Any, int]] = field(default_factory=list)
+    written: int = 0
+    timer: StageTimer = field(default_factory=StageTimer)
+
+
 def run_in_process(
     run_dir: Path,
     params: Mapping[str, Mapping[str, Any]],
@@ -155,121 +185,27 @@ def run_in_process(
 
     Parameters are those of :func:`uvms_bringup.harness.run_graph`: ``params`` holds the
     ``ros__parameters`` of each node (the same dicts the graph's params files hold).
+    Steps: the cores built and the plan handed to the allocator (:func:`_set_up`), the
+    bag opened (:func:`_open_bag`), the periods (:func:`_run_periods`), the last block
+    and the bag closed (:func:`_finish`), ``run.json``.
     """
-    from uvms_bringup import cores, wire_kernels
+    from uvms_bringup import cores  # (and its compiled wire_kernels) before the clock
 
     t_setup = time.monotonic()
     run_dir.mkdir(parents=True, exist_ok=True)
-    setup = cores.build(params)
-    plan_msg = setup.trajectory_msg
-    _names, times, q_p, qd_p, qdd_p = convert.trajectory_from_msg(plan_msg)
-    start = convert.time_from_msg(plan_msg.header.stamp)
-    setup.allocator.set_trajectory(start, times, q_p, qd_p, qdd_p)
-    end = float(end_time_s if end_time_s is not None else start + times[-1])
-    rate = float(params[names.SIM_NODE]['control_rate_hz'])
-    steps = round(end * rate)
+    setup, start, end, rate, steps = _set_up(cores, params, end_time_s)
     pending = sorted(events, key=lambda e: e.at)
-
-    writer = None
-    recorder = None
-    frame = None
-    if write_bag:
-        from uvms_bringup.bag import BagWriter
-
-        writer = BagWriter(run_dir / 'bag', metadata={**metadata, 'mode': 'in_process'})
-        writer.write(names.REFERENCE_TRAJECTORY_TOPIC, plan_msg, _ns(start))
-        writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
-        writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
-                     _ns(start))
-        # the planner's status as planner_node reports its plan (the report reads the
-        # feasibility and realizability numbers from it)
-        writer.write(names.DIAGNOSTICS_TOPIC, _planner_status(setup.plan, start), _ns(start))
-        writer.write(names.ACTUATORS_AVAILABILITY_TOPIC, convert.availability_to_msg(
-            setup.actuator_names, setup.answered_efficiency, convert.time_to_msg(0.0)), 0)
-        # one block = BLOCK_S of sim time: encoded and written (and flushed) together
-        recorder = cores.StepRecorder(setup, block_periods=max(1, round(rate * BLOCK_S)))
-        frame = writer.frame(recorder.topics)
+    bag = _open_bag(cores, run_dir, metadata, setup, start, rate) if write_bag else None
     setup_time = time.monotonic() - t_setup
 
-    answers: list[tuple[str, Any, int]] = []  # messages of fault responses (bag, at the end)
-    ee = np.empty((steps, 3))
-    wire = np.empty(convert.ODOMETRY_WIRE_SIZE)  # the measured odometry's wire values
-    plant, allocator, model = setup.plant, setup.allocator, setup.plant_model
-    dt = 1.0 / rate
-    written = 0  # periods whose block is written (ee logged)
-    timer = StageTimer()
+    loop = _Loop(setup, bag, rate, steps, pending, np.empty((steps, 3)))
     wall0 = time.monotonic()  # the loop only, as the graph's wall time starts at t = 0
-    timer.restart()
+    loop.timer.restart()
     try:
-        # The graph's simulator pauses at the end before it publishes the state of t_end:
-        # states t_0 .. t_{steps-1}, each followed by its period.
-        for k in range(steps):
-            # the stamp of t_k at 1 ns, and its time in s as a node reads it back
-            # (convert.time_to_msg / time_from_msg without the message)
-            stamp_ns = convert.time_to_ns(k / rate)
-            sec, nsec = divmod(stamp_ns, 1_000_000_000)
-            t = sec + nsec * 1e-9
-            # 1. scenario events at t_k
-            while pending and abs(pending[0].at - t) < 1e-6:
-                cores.apply_event(setup, pending.pop(0))
-            # 2. health-monitor reports due at t_k
-            for actuator, efficiency in plant.due_fault_reports():
-                allocator.report_fault(actuator, efficiency)
-            # 2b. the allocator's new availability and the planner's answer to it
-            if not np.array_equal(allocator.efficiency, setup.answered_efficiency):
-                answers += [(topic, msg, stamp_ns) for topic, msg in
-                            cores.answer_availability(setup, t)]
-            timer.lap('other')
-            # 3. measure (noise drawn) and convert as the nodes do
-            q_m, w_m = plant.measure()
-            q_t, w_t = plant.true_state()
-            timer.lap('plant')
-            # Odometry on the wire and back (float64 fields hold the wire values exactly,
-            # so this is the allocator node's reading); joint states pass unchanged.
-            # (wire_kernels: convert.odometry_wire and odometry_from_wire compiled, bit
-            # for bit; the joints as measured, the vehicle as read back)
-            q_in, w_in = np.empty_like(q_m), np.empty_like(w_m)
-            wire_kernels.odometry_round_trip(q_m, w_m, wire, q_in, w_in)
-            odom_m = tuple(wire.tolist())
-            timer.lap('conversions')
-            # 4. the allocator's command for t_k (on the wire: float64, unchanged)
-            out = allocator.step(t, q_in, w_in)
-            timer.lap('allocator')
-            if frame is not None and recorder is not None:
-                # the end-effector poses (bag and ee log) are computed with the block
-                full = recorder.record(stamp_ns, odom_m, q_m, w_m, q_t, w_t,
-                                       plant.applied_efforts(), out)
-                timer.lap('conversions')
-                if full:  # the block's messages: encoded and written at once
-                    written = _write_block(frame, recorder, ee, written)
-                    timer.lap('bag')
-            else:
-                ee[k] = model.end_effector_pose(q_t)[0]
-                timer.lap('conversions')
-            if progress is not None and k % 50 == 0:
-                progress(t, end)
-            timer.lap('other')
-            # 5. integrate [t_k, t_k+1] with the command held
-            plant.advance(np.array(out.command, dtype=np.float64), dt)
-            timer.lap('plant')
+        _run_periods(loop, cores, end, progress)
     finally:
-        # The loop's wall time ends with its last message written, as the graph's ends at
-        # the final pause (the recorder closes its bag afterwards); the close is timed
-        # on its own (rosbags writes the summary and metadata.yaml: 0.1-0.3 s).
-        if frame is not None and recorder is not None and recorder.pending:
-            written = _write_block(frame, recorder, ee, written)  # the last, partial one
-            timer.lap('bag')
-        wall = time.monotonic() - wall0
-        close_s = 0.0
-        if writer is not None:
-            for topic, msg, ns in answers:
-                writer.write(topic, msg, ns)
-            t_close = time.monotonic()
-            writer.update_metadata({'wall_time_s': f'{wall:.6f}', 'sim_time_s': f'{end:.6f}',
-                                    'real_time_factor': f'{end / wall:.6f}'})
-            writer.close()
-            close_s = time.monotonic() - t_close
-    stage_us = timer.per_period_us(steps)
+        wall, close_s = _finish(loop, wall0, end)
+    stage_us = loop.timer.per_period_us(steps)
     (run_dir / 'run.json').write_text(json.dumps({
         'mode': 'in_process', 'wall_time_s': wall, 'sim_time_s': end, 'steps': steps,
         'real_time_factor': end / wall if wall > 0 else None, 'setup_time_s': setup_time,
@@ -277,5 +213,140 @@ def run_in_process(
         'fault_responses': [dict(d.summary()) for d in setup.decisions]}, indent=2))
     if progress is not None:
         progress(end, end)
-    return InProcessResult(run_dir, run_dir / 'bag', wall, end, steps, ee, setup_time,
+    return InProcessResult(run_dir, run_dir / 'bag', wall, end, steps, loop.ee, setup_time,
                            stage_us, close_s)
+
+
+def _set_up(cores: ModuleType, params: Mapping[str, Mapping[str, Any]],
+            end_time_s: float | None) -> tuple[Any, float, float, float, int]:
+    """Build the cores and hand the planned trajectory to the allocator.
+
+    Returns ``(setup, start, end, rate, steps)``: the :func:`uvms_bringup.cores.build`
+    setup, the plan's start and the run's end (sim time, s; the plan's end unless
+    ``end_time_s``), the control rate (Hz) and the number of periods. ``cores`` is
+    :mod:`uvms_bringup.cores` (imported by the caller before its setup clock starts).
+    """
+    setup = cores.build(params)
+    plan_msg = setup.trajectory_msg
+    _names, times, q_p, qd_p, qdd_p = convert.trajectory_from_msg(plan_msg)
+    start = convert.time_from_msg(plan_msg.header.stamp)
+    setup.allocator.set_trajectory(start, times, q_p, qd_p, qdd_p)
+    end = float(end_time_s if end_time_s is not None else start + times[-1])
+    rate = float(params[names.SIM_NODE]['control_rate_hz'])
+    return setup, start, end, rate, round(end * rate)
+
+
+def _open_bag(cores: ModuleType, run_dir: Path, metadata: Mapping[str, Any], setup: Any,
+              start: float, rate: float) -> _Bag:
+    """Open the bag and write what the graph's nodes publish before the first period."""
+    from uvms_bringup.bag import BagWriter
+
+    plan_msg = setup.trajectory_msg
+    writer = BagWriter(run_dir / 'bag', metadata={**metadata, 'mode': 'in_process'})
+    writer.write(names.REFERENCE_TRAJECTORY_TOPIC, plan_msg, _ns(start))
+    writer.write(names.REFERENCE_TASK_PATH_TOPIC, setup.task_path_msg, _ns(start))
+    writer.write(names.REFERENCE_EXACT_TASK_PATH_TOPIC, _exact_path(setup.plan),
+                 _ns(start))
+    # the planner's status as planner_node reports its plan (the report reads the
+    # feasibility and realizability numbers from it)
+    writer.write(names.DIAGNOSTICS_TOPIC, _planner_status(setup.plan, start), _ns(start))
+    writer.write(names.ACTUATORS_AVAILABILITY_TOPIC, convert.availability_to_msg(
+        setup.actuator_names, setup.answered_efficiency, convert.time_to_msg(0.0)), 0)
+    # one block = BLOCK_S of sim time: encoded and written (and flushed) together
+    recorder = cores.StepRecorder(setup, block_periods=max(1, round(rate * BLOCK_S)))
+    return _Bag(writer, recorder, writer.frame(recorder.topics))
+
+
+def _events_due(loop: _Loop, cores: ModuleType, t: float, stamp_ns: int) -> None:
+    """Apply what is due at ``t_k`` (steps 1-2b of a period, before the measurement).
+
+    The scenario's events at ``t``, the health monitor's reports due, and the planner's
+    answer to the allocator's new availability (its messages kept for the bag).
+    """
+    setup, pending = loop.setup, loop.pending
+    while pending and abs(pending[0].at - t) < 1e-6:
+        cores.apply_event(setup, pending.pop(0))
+    for actuator, efficiency in setup.plant.due_fault_reports():
+        setup.allocator.report_fault(actuator, efficiency)
+    if not np.array_equal(setup.allocator.efficiency, setup.answered_efficiency):
+        loop.answers += [(topic, msg, stamp_ns) for topic, msg in
+                         cores.answer_availability(setup, t)]
+
+
+def _run_periods(loop: _Loop, cores: ModuleType, end: float,
+                 progress: Callable[[float, float], None] | None) -> None:
+    """Step the periods ``t_0 .. t_{steps-1}`` in the lockstep graph's order."""
+    from uvms_bringup import wire_kernels
+
+    setup, rate, timer, ee = loop.setup, loop.rate, loop.timer, loop.ee
+    wire = np.empty(convert.ODOMETRY_WIRE_SIZE)  # the measured odometry's wire values
+    plant, allocator, model = setup.plant, setup.allocator, setup.plant_model
+    recorder, frame = (loop.bag.recorder, loop.bag.frame) if loop.bag else (None, None)
+    dt = 1.0 / rate
+    # The graph's simulator pauses at the end before it publishes the state of t_end:
+    # states t_0 .. t_{steps-1}, each followed by its period.
+    for k in range(loop.steps):
+        # the stamp of t_k at 1 ns, and its time in s as a node reads it back
+        # (convert.time_to_msg / time_from_msg without the message)
+        stamp_ns = convert.time_to_ns(k / rate)
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        t = sec + nsec * 1e-9
+        _events_due(loop, cores, t, stamp_ns)  # 1-2b. events, fault reports, the answer
+        timer.lap('other')
+        # 3. measure (noise drawn) and convert as the nodes do
+        q_m, w_m = plant.measure()
+        q_t, w_t = plant.true_state()
+        timer.lap('plant')
+        # Odometry on the wire and back (float64 fields hold the wire values exactly,
+        # so this is the allocator node's reading); joint states pass unchanged.
+        # (wire_kernels: convert.odometry_wire and odometry_from_wire compiled, bit
+        # for bit; the joints as measured, the vehicle as read back)
+        q_in, w_in = np.empty_like(q_m), np.empty_like(w_m)
+        wire_kernels.odometry_round_trip(q_m, w_m, wire, q_in, w_in)
+        odom_m = tuple(wire.tolist())
+        timer.lap('conversions')
+        # 4. the allocator's command for t_k (on the wire: float64, unchanged)
+        out = allocator.step(t, q_in, w_in)
+        timer.lap('allocator')
+        if frame is not None and recorder is not None:
+            # the end-effector poses (bag and ee log) are computed with the block
+            full = recorder.record(stamp_ns, odom_m, q_m, w_m, q_t, w_t,
+                                   plant.applied_efforts(), out)
+            timer.lap('conversions')
+            if full:  # the block's messages: encoded and written at once
+                loop.written = _write_block(frame, recorder, ee, loop.written)
+                timer.lap('bag')
+        else:
+            ee[k] = model.end_effector_pose(q_t)[0]
+            timer.lap('conversions')
+        if progress is not None and k % 50 == 0:
+            progress(t, end)
+        timer.lap('other')
+        # 5. integrate [t_k, t_k+1] with the command held
+        plant.advance(np.array(out.command, dtype=np.float64), dt)
+        timer.lap('plant')
+
+
+def _finish(loop: _Loop, wall0: float, end: float) -> tuple[float, float]:
+    """Write the last, partial block, the answers and close the bag (also after an error).
+
+    The loop's wall time ends with its last message written, as the graph's ends at the
+    final pause (the recorder closes its bag afterwards); the close is timed on its own
+    (rosbags writes the summary and metadata.yaml: 0.1-0.3 s). Returns
+    ``(wall_s, close_s)``.
+    """
+    bag = loop.bag
+    if bag is not None and bag.recorder.pending:
+        loop.written = _write_block(bag.frame, bag.recorder, loop.ee, loop.written)
+        loop.timer.lap('bag')
+    wall = time.monotonic() - wall0
+    close_s = 0.0
+    if bag is not None:
+        for topic, msg, ns in loop.answers:
+            bag.writer.write(topic, msg, ns)
+        t_close = time.monotonic()
+        bag.writer.update_metadata({'wall_time_s': f'{wall:.6f}', 'sim_time_s': f'{end:.6f}',
+                                    'real_time_factor': f'{end / wall:.6f}'})
+        bag.writer.close()
+        close_s = time.monotonic() - t_close
+    return wall, close_s

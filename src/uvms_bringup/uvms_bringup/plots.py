@@ -10,6 +10,7 @@ faults); actuator limits are dashed red lines. Series come from
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -82,13 +83,58 @@ def _figure_legend(fig: Any, axes: Any, height_in: float, top_in: float = 0.45) 
     return (len(labels) + ncol - 1) // ncol
 
 
+@dataclass
+class _Canvas:
+    """What every figure of one :func:`make_figures` call shares.
+
+    ``plt`` is ``matplotlib.pyplot`` (Agg), ``colors`` the property cycle (run ``i`` is
+    drawn in ``color(i)``), ``faults`` every run's faults, ``note`` the fault footer
+    (empty without faults); :meth:`save` writes a figure into ``out`` and appends its
+    path to ``written``.
+    """
+
+    plt: Any
+    out: Path
+    colors: list[str]
+    faults: list[dict[str, Any]]
+    note: str
+    written: list[Path] = field(default_factory=list)
+
+    def color(self, i: int) -> str:
+        """Colour of run ``i``."""
+        return self.colors[i % len(self.colors)]
+
+    def save(self, fig: Any, name: str, *, top_in: float = 0.55, legend_rows: int = 0) -> None:
+        """Lay out ``fig``, write it to ``out / name`` (110 dpi) and close it."""
+        # top_in: room above the panels (suptitle / legend anchor); each legend row 0.2 in
+        # plus 0.3 in for the panels' own titles.
+        # Margins in inches (fixed: tight_layout costs more than drawing these figures):
+        # x tick labels and label need ~0.55 in, the fault footer 0.25 in below them.
+        w, h = fig.get_size_inches()
+        bottom_in = 0.55 + (0.3 if self.note else 0.0)
+        if self.note:
+            fig.text(0.01, 0.08 / h, 'fault markers ' + self.note, fontsize=8, color='0.3')
+        above_in = top_in + (0.22 * legend_rows + 0.35 if legend_rows else 0.0)
+        fig.subplots_adjust(left=0.75 / w, right=1.0 - 0.2 / w, bottom=bottom_in / h,
+                            top=1.0 - above_in / h, hspace=0.45, wspace=0.3)
+        path = self.out / name
+        fig.savefig(path, dpi=110)
+        self.plt.close(fig)
+        self.written.append(path)
+
+
 def make_figures(
     runs: Sequence[Run],
     results: Sequence[dict[str, Any]],
     out_dir: str | Path,
     model: Any = None,
 ) -> list[Path]:
-    """Write the report figures (PNG) for the runs into ``out_dir``; return their paths."""
+    """Write the report figures (PNG) for the runs into ``out_dir``; return their paths.
+
+    In this order: Figure 3 (end-effector path), Figure 4 (task-space trajectories), the
+    end-effector error, Figure 5 (joint space), roll and pitch, Figure 6 (actuator
+    efforts), the saturation depth, Figure 7 (vehicle path, power, energy).
+    """
     import matplotlib
 
     matplotlib.use('Agg')
@@ -97,34 +143,27 @@ def make_figures(
     model = load_model() if model is None else model
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    colors = plt.rcParams['axes.prop_cycle'].by_key()['color']
     faults = _all_faults(results)
     _FAULTS[:] = faults
-    note = _fault_note(results)
-    written: list[Path] = []
+    canvas = _Canvas(plt, out, plt.rcParams['axes.prop_cycle'].by_key()['color'], faults,
+                     _fault_note(results))
+    _ee_path_figure(canvas, runs)
+    _task_trajectories_figure(canvas, runs)
+    _ee_error_figure(canvas, runs, results)
+    _joint_trajectories_figure(canvas, runs)
+    _attitude_figure(canvas, runs)
+    _actuator_forces_figure(canvas, runs, model)
+    _saturation_figure(canvas, results, model)
+    _vehicle_power_figure(canvas, runs, model)
+    return canvas.written
 
-    def save(fig: Any, name: str, *, top_in: float = 0.55, legend_rows: int = 0) -> None:
-        # top_in: room above the panels (suptitle / legend anchor); each legend row 0.2 in
-        # plus 0.3 in for the panels' own titles.
-        # Margins in inches (fixed: tight_layout costs more than drawing these figures):
-        # x tick labels and label need ~0.55 in, the fault footer 0.25 in below them.
-        w, h = fig.get_size_inches()
-        bottom_in = 0.55 + (0.3 if note else 0.0)
-        if note:
-            fig.text(0.01, 0.08 / h, 'fault markers ' + note, fontsize=8, color='0.3')
-        above_in = top_in + (0.22 * legend_rows + 0.35 if legend_rows else 0.0)
-        fig.subplots_adjust(left=0.75 / w, right=1.0 - 0.2 / w, bottom=bottom_in / h,
-                            top=1.0 - above_in / h, hspace=0.45, wspace=0.3)
-        path = out / name
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
 
-    # Figure 3: end-effector path in the horizontal plane (East right, North up).
-    fig, ax = plt.subplots(figsize=(7, 6.5))
+def _ee_path_figure(cv: _Canvas, runs: Sequence[Run]) -> None:
+    """Figure 3: end-effector path in the horizontal plane (East right, North up)."""
+    fig, ax = cv.plt.subplots(figsize=(7, 6.5))
     exact_drawn: list[np.ndarray] = []
     for i, run in enumerate(runs):
-        c = colors[i % len(colors)]
+        c = cv.color(i)
         ref = run.exact_path
         if ref is not None and not any(d.shape == ref.positions.shape
                                        and np.allclose(d, ref.positions) for d in exact_drawn):
@@ -144,12 +183,14 @@ def make_figures(
     ax.axis('equal')
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    save(fig, 'fig3_ee_path.png')
+    cv.save(fig, 'fig3_ee_path.png')
 
-    # Figure 4: task-space trajectories x, y, z (NED) against time.
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+
+def _task_trajectories_figure(cv: _Canvas, runs: Sequence[Run]) -> None:
+    """Figure 4: task-space trajectories x, y, z (NED) against time."""
+    fig, axes = cv.plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for i, run in enumerate(runs):
-        c = colors[i % len(colors)]
+        c = cv.color(i)
         for k, ax in enumerate(axes):
             if run.exact_path is not None:  # each plan's own timing of the exact path
                 ax.plot(run.exact_path.sim_times, run.exact_path.positions[:, k], '-',
@@ -164,19 +205,22 @@ def make_figures(
     for k, ax in enumerate(axes):
         ax.set_ylabel(f'{"xyz"[k]} (m, NED)')
         ax.grid(True, alpha=0.3)
-        _fault_lines(ax, faults)
+        _fault_lines(ax, cv.faults)
     fig.suptitle('End-effector task-space trajectories (dashed: planner target; wide: exact '
                  'path at that plan\'s timing)', y=0.99)
     rows_ = _figure_legend(fig, axes, 8)
     axes[-1].set_xlabel('sim time (s)')
-    save(fig, 'fig4_task_trajectories.png', top_in=0.45, legend_rows=rows_)
+    cv.save(fig, 'fig4_task_trajectories.png', top_in=0.45, legend_rows=rows_)
 
-    # Path error against time, all methods on one axis per panel, against one reference.
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+
+def _ee_error_figure(cv: _Canvas, runs: Sequence[Run],
+                     results: Sequence[dict[str, Any]]) -> None:
+    """Path error against time, all methods on one axis per panel, against one reference."""
+    fig, axes = cv.plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     ref_kind = 'exact task path'
     for i, run in enumerate(runs):
         err = ee_errors(run)
-        c = colors[i % len(colors)]
+        c = cv.color(i)
         if err is not None:
             if err['reference'].kind != 'exact':
                 ref_kind = "planner's own path (no exact path in a bag)"
@@ -186,7 +230,7 @@ def make_figures(
         if dev is not None:
             axes[2].plot(dev['t'], dev['e'], color=c, linewidth=1.0, label=run.label)
     band = next((r.get('recovery_band_m') for r in results if r.get('recovery_band_m')), None)
-    if band and faults:
+    if band and cv.faults:
         axes[0].axhline(band, color='0.5', linestyle='--', linewidth=0.8,
                         label=f'recovery band {100 * band:.3g} cm')
     axes[0].set_ylabel('|p - p_ref(t)| (m)')
@@ -200,54 +244,59 @@ def make_figures(
                      ha='center', va='center', color='0.4')
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        _fault_lines(ax, faults)
+        _fault_lines(ax, cv.faults)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8, loc='upper right')
     axes[-1].set_xlabel('sim time (s)')
-    save(fig, 'ee_error.png')
+    cv.save(fig, 'ee_error.png')
 
-    # Figure 5: joint-space (generalized coordinate) trajectories.
+
+def _joint_trajectories_figure(cv: _Canvas, runs: Sequence[Run]) -> None:
+    """Figure 5: joint-space (generalized coordinate) trajectories (none without a run)."""
     n_q = max((run.ground_truth.q.shape[1] for run in runs if run.ground_truth is not None),
               default=0)
-    if n_q:
-        cols = 3
-        rows = (n_q + cols - 1) // cols
-        height = 2.6 * rows + 0.8
-        fig, axes = plt.subplots(rows, cols, figsize=(12, height), sharex=True)
-        axes = np.atleast_1d(axes).ravel()
-        coord_names = names.coordinate_names(n_q - 6)
-        for i, run in enumerate(runs):
-            if run.ground_truth is None:
-                continue
-            c = colors[i % len(colors)]
-            q = run.ground_truth.q
-            for k in range(q.shape[1]):
-                axes[k].plot(run.ground_truth.t, q[:, k], color=c, linewidth=1.0,
-                             label=run.label if k == 0 else None)
-                if run.plan is not None and k < run.plan.q.shape[1]:
-                    axes[k].plot(run.plan.start_time + run.plan.times, run.plan.q[:, k], '--',
-                                 color=c, linewidth=0.8, alpha=0.7)
-        for k in range(n_q):
-            unit = _COORD_UNITS[k] if k < 6 else 'rad'
-            axes[k].set_title(f'{coord_names[k]} ({unit})', fontsize=9)
-            axes[k].grid(True, alpha=0.3)
-            _fault_lines(axes[k], faults, label=False)
-        for ax in axes[n_q:]:
-            ax.set_visible(False)
-        fig.suptitle('Joint-space trajectories q (ground truth solid, plan dashed; '
-                     'vehicle in world_ned / ZYX)', y=0.995)
-        rows_ = _figure_legend(fig, axes, height)
-        for ax in axes[max(0, n_q - cols):n_q]:
-            ax.set_xlabel('sim time (s)')
-        save(fig, 'fig5_joint_trajectories.png', top_in=0.45, legend_rows=rows_)
+    if not n_q:
+        return
+    cols = 3
+    rows = (n_q + cols - 1) // cols
+    height = 2.6 * rows + 0.8
+    fig, axes = cv.plt.subplots(rows, cols, figsize=(12, height), sharex=True)
+    axes = np.atleast_1d(axes).ravel()
+    coord_names = names.coordinate_names(n_q - 6)
+    for i, run in enumerate(runs):
+        if run.ground_truth is None:
+            continue
+        c = cv.color(i)
+        q = run.ground_truth.q
+        for k in range(q.shape[1]):
+            axes[k].plot(run.ground_truth.t, q[:, k], color=c, linewidth=1.0,
+                         label=run.label if k == 0 else None)
+            if run.plan is not None and k < run.plan.q.shape[1]:
+                axes[k].plot(run.plan.start_time + run.plan.times, run.plan.q[:, k], '--',
+                             color=c, linewidth=0.8, alpha=0.7)
+    for k in range(n_q):
+        unit = _COORD_UNITS[k] if k < 6 else 'rad'
+        axes[k].set_title(f'{coord_names[k]} ({unit})', fontsize=9)
+        axes[k].grid(True, alpha=0.3)
+        _fault_lines(axes[k], cv.faults, label=False)
+    for ax in axes[n_q:]:
+        ax.set_visible(False)
+    fig.suptitle('Joint-space trajectories q (ground truth solid, plan dashed; '
+                 'vehicle in world_ned / ZYX)', y=0.995)
+    rows_ = _figure_legend(fig, axes, height)
+    for ax in axes[max(0, n_q - cols):n_q]:
+        ax.set_xlabel('sim time (s)')
+    cv.save(fig, 'fig5_joint_trajectories.png', top_in=0.45, legend_rows=rows_)
 
-    # Roll and pitch: the plan's and the tracking error, separately (issue 15).
-    fig, axes = plt.subplots(2, 2, figsize=(12, 6.5), sharex=True)
+
+def _attitude_figure(cv: _Canvas, runs: Sequence[Run]) -> None:
+    """Roll and pitch: the plan's and the tracking error, separately (issue 15)."""
+    fig, axes = cv.plt.subplots(2, 2, figsize=(12, 6.5), sharex=True)
     for i, run in enumerate(runs):
         att = analysis.attitude_errors(run)
         if att is None:
             continue
-        c = colors[i % len(colors)]
+        c = cv.color(i)
         for k in range(2):
             axes[0, k].plot(att['t'], np.degrees(att['ref'][:, k]), '--', color=c,
                             linewidth=1.0)
@@ -260,17 +309,19 @@ def make_figures(
         axes[1, k].set_xlabel('sim time (s)')
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
-        _fault_lines(ax, faults, label=False)
+        _fault_lines(ax, cv.faults, label=False)
     fig.suptitle('Vehicle roll and pitch: planned and tracked', y=0.995)
     rows_ = _figure_legend(fig, axes, 6.5)
-    save(fig, 'attitude.png', top_in=0.45, legend_rows=rows_)
+    cv.save(fig, 'attitude.png', top_in=0.45, legend_rows=rows_)
 
-    # Figure 6: thruster and actuator forces / torques (applied) with limits and faults.
+
+def _actuator_forces_figure(cv: _Canvas, runs: Sequence[Run], model: Any) -> None:
+    """Figure 6: thruster and actuator forces / torques (applied) with limits and faults."""
     n_act = len(model.actuator_names)
     cols = 4
     rows = (n_act + cols - 1) // cols
     height = 2.6 * rows + 0.8
-    fig, axes = plt.subplots(rows, cols, figsize=(14, height), sharex=True)
+    fig, axes = cv.plt.subplots(rows, cols, figsize=(14, height), sharex=True)
     axes = np.atleast_1d(axes).ravel()
     for k, name in enumerate(model.actuator_names):
         ax = axes[k]
@@ -278,15 +329,15 @@ def make_figures(
             series = run.applied if run.applied is not None else run.command
             if series is None or name not in series.names:
                 continue
-            ax.plot(series.t, series.column(name), color=colors[i % len(colors)],
+            ax.plot(series.t, series.column(name), color=cv.color(i),
                     linewidth=0.9, label=run.label if k == 0 else None)
         ax.axhline(model.actuator_max[k], color='r', linestyle='--', linewidth=0.8)
         ax.axhline(model.actuator_min[k], color='r', linestyle='--', linewidth=0.8)
         unit = 'N' if name.startswith('thruster') else 'N m'
         ax.set_title(f'{name} ({unit})', fontsize=9)
         ax.grid(True, alpha=0.3)
-        own = [f for f in faults if f['actuator'] == name]
-        _fault_lines(ax, own or faults, label=bool(own))
+        own = [f for f in cv.faults if f['actuator'] == name]
+        _fault_lines(ax, own or cv.faults, label=bool(own))
     for ax in axes[n_act:]:
         ax.set_visible(False)
     fig.suptitle('Applied thruster forces and joint torques (red dashed: limits)', y=0.995)
@@ -294,15 +345,17 @@ def make_figures(
     rows_ = _figure_legend(fig, axes, height)
     for ax in axes[max(0, n_act - cols):n_act]:
         ax.set_xlabel('sim time (s)')
-    save(fig, 'fig6_actuator_forces.png', top_in=0.45, legend_rows=rows_)
+    cv.save(fig, 'fig6_actuator_forces.png', top_in=0.45, legend_rows=rows_)
 
-    # Saturation depth: peak demand / limit and time at a limit per actuator and run.
-    fig, axes = plt.subplots(2, 1, figsize=(11, 6.5), sharex=True)
-    x = np.arange(n_act)
+
+def _saturation_figure(cv: _Canvas, results: Sequence[dict[str, Any]], model: Any) -> None:
+    """Saturation depth: peak demand / limit and time at a limit per actuator and run."""
+    fig, axes = cv.plt.subplots(2, 1, figsize=(11, 6.5), sharex=True)
+    x = np.arange(len(model.actuator_names))
     width = 0.8 / max(len(results), 1)
     any_demand = False
     for i, r in enumerate(results):
-        c = colors[i % len(colors)]
+        c = cv.color(i)
         acts = r.get('actuators', {})
         peak = [acts.get(n, {}).get('peak_demand_ratio') for n in model.actuator_names]
         share = [acts.get(n, {}).get('share_applied_at_limit') for n in model.actuator_names]
@@ -328,12 +381,14 @@ def make_figures(
         ax.grid(True, axis='y', alpha=0.3)
     fig.suptitle('Actuator saturation per run', y=0.995)
     rows_ = _figure_legend(fig, axes, 6.5)
-    save(fig, 'saturation_depth.png', top_in=0.45, legend_rows=rows_)
+    cv.save(fig, 'saturation_depth.png', top_in=0.45, legend_rows=rows_)
 
-    # Figure 7: vehicle path (North-East), power and energy as paid.
-    fig, axes = plt.subplots(1, 3, figsize=(15, 5))
+
+def _vehicle_power_figure(cv: _Canvas, runs: Sequence[Run], model: Any) -> None:
+    """Figure 7: vehicle path (North-East), power and energy as paid."""
+    fig, axes = cv.plt.subplots(1, 3, figsize=(15, 5))
     for i, run in enumerate(runs):
-        c = colors[i % len(colors)]
+        c = cv.color(i)
         if run.ground_truth is not None:
             eta = run.ground_truth.eta
             axes[0].plot(eta[:, 1], eta[:, 0], color=c, linewidth=1.0, label=run.label)
@@ -357,7 +412,6 @@ def make_figures(
     for ax in axes:
         ax.grid(True, alpha=0.3)
     for ax in axes[1:]:
-        _fault_lines(ax, faults)
+        _fault_lines(ax, cv.faults)
     rows_ = _figure_legend(fig, axes[:1], 5, top_in=0.08)
-    save(fig, 'fig7_vehicle_path_power_energy.png', top_in=0.1, legend_rows=rows_)
-    return written
+    cv.save(fig, 'fig7_vehicle_path_power_energy.png', top_in=0.1, legend_rows=rows_)
