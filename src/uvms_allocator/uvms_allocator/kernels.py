@@ -16,7 +16,7 @@ kernels against the references, closed forms and SciPy.
 - :func:`actuator_inverse`: the plant's actuator models (``uvms_model.actuators``:
   first-order lag; Yoerger, Cooke & Slotine 1990; their period prediction
   ``actuator_advance``, re-exported here) inverted over a period.
-- :func:`quintic_eval`, :func:`plan_sample`: the plan's quintic Hermite segments.
+- :func:`plan_sample`: the plan's quintic Hermite segments (``uvms_model.hermite``).
 - :func:`control_step`: the whole compiled step of ``Allocator`` (issue 17: one call per
   period): :func:`law_target` (the model's Eq. 13 terms from
   ``uvms_model.kernels.evaluate`` on ``UvmsModel.kernel_arrays()``, twice),
@@ -50,6 +50,7 @@ from uvms_model.actuators import (  # the plant's actuator models (re-exported h
     yoerger_rk4_slope,
 )
 from uvms_model.angles import wrap_angle_jit
+from uvms_model.hermite import quintic_eval_jit as quintic_eval  # (re-exported)
 
 FloatArray = NDArray[np.float64]
 
@@ -1260,16 +1261,6 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: fl
         at = _pack(buf, at, eta_e[j])
     at = _pack(buf, at, fdot_new)
     return buf, mode, cond, finite, sat.size
-
-
-@_jit
-def quintic_eval(c: FloatArray, s: float) -> Any:
-    """Return ``(q, qd, qdd, qddd)`` of the quintic segment ``c`` (6, n) at ``s`` (s)."""
-    q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
-    qd = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
-    qdd = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
-    qddd = 6.0 * c[3] + s * (24.0 * c[4] + s * 60.0 * c[5])
-    return q, qd, qdd, qddd
 
 
 @_jit

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from uvms_allocator.kernels import plan_sample
 from uvms_model.angles import wrap_angle  # re-exported: the core wraps its errors with it
+from uvms_model.hermite import quintic_coefficients  # the one quintic Hermite
 
 FloatArray = NDArray[np.float64]
 Setpoint = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
@@ -32,22 +33,6 @@ class Sampler(Protocol):
     def sample(self, t: float) -> Setpoint:
         """Return the setpoint at sim time ``t`` (s)."""
         ...
-
-
-def quintic_coefficients(h: float | FloatArray, p0: FloatArray, v0: FloatArray, a0: FloatArray,
-                         p1: FloatArray, v1: FloatArray, a1: FloatArray) -> FloatArray:
-    """Coefficients ``c0..c5`` of the quintic Hermite segment on ``[0, h]``.
-
-    ``p(tau) = sum c_k tau^k`` with ``p, p', p''`` equal to ``(p0, v0, a0)`` at 0 and
-    ``(p1, v1, a1)`` at ``h`` (s). Returns shape ``(6, n)``; with ``h`` of shape
-    ``(S, 1)`` and the end values ``(S, n)``, all ``S`` segments: ``(6, S, n)``.
-    """
-    d = p1 - p0
-    c3 = (20.0 * d - (8.0 * v1 + 12.0 * v0) * h - (3.0 * a0 - a1) * h * h) / (2.0 * h ** 3)
-    c4 = (-30.0 * d + (14.0 * v1 + 16.0 * v0) * h + (3.0 * a0 - 2.0 * a1) * h * h) / (
-        2.0 * h ** 4)
-    c5 = (12.0 * d - 6.0 * (v1 + v0) * h - (a0 - a1) * h * h) / (2.0 * h ** 5)
-    return np.stack((p0, v0, 0.5 * a0, c3, c4, c5))
 
 
 class PlanSampler:
