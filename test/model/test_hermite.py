@@ -8,8 +8,12 @@ plain-numpy :func:`quintic_eval` for its compiled twin (bit for bit).
 import numba
 import numpy as np
 
-from uvms_model.hermite import quintic_coefficients, quintic_eval, quintic_eval_jit, \
-    quintic_hermite
+from uvms_model.hermite import (
+    quintic_coefficients,
+    quintic_eval,
+    quintic_eval_jit,
+    quintic_hermite,
+)
 
 
 def _quintic(rng: np.random.Generator, d: int) -> list[np.polynomial.Polynomial]:
