@@ -20,11 +20,19 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 import statistics
+import sys
 import time
 from typing import Any
 
-SCENARIO = (Path(__file__).resolve().parents[1] / 'config' / 'scenarios'
-            / 'paper_square_feasible.yaml')
+REPO = Path(__file__).resolve().parents[1]
+# The HiGHS baseline (the bound as it was solved before issue 23: HiGHS on the whole LP,
+# per sample) is the tests' oracle, one copy: ``uvms_testing.highs_minmax`` in the suite's
+# support folder, put on the path here as pytest's ``pythonpath`` puts it for the tests.
+if str(REPO / 'test' / 'support') not in sys.path:
+    sys.path.insert(0, str(REPO / 'test' / 'support'))
+from uvms_testing import highs_minmax  # noqa: E402 - after the path above
+
+SCENARIO = REPO / 'config' / 'scenarios' / 'paper_square_feasible.yaml'
 METHOD = 'udmp_partial'
 REPEATS = 3
 HIGHS_SAMPLES = 100
@@ -42,28 +50,6 @@ def _timed(fn: Any, repeats: int = REPEATS) -> tuple[float, list[float], Any]:
         out = fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times), times, out
-
-
-def _old_highs(E: Any, e: Any, lo: Any, hi: Any, tau: Any) -> Any:
-    """The bound as it was solved before issue 23: HiGHS on the whole LP, per sample."""
-    import numpy as np
-    from scipy.optimize import linprog
-
-    ee = E * e
-    dof, p = ee.shape
-    a_eq = np.hstack([ee, np.zeros((dof, 1))])
-    a_ub = np.vstack([np.hstack([np.eye(p), -hi[:, None]]),
-                      np.hstack([-np.eye(p), -np.abs(lo)[:, None]])])
-    c = np.zeros(p + 1)
-    c[-1] = 1.0
-    bounds = [(None, None) if e[i] > 0.0 else (0.0, 0.0) for i in range(p)] + [(0.0, None)]
-    t = np.full(tau.shape[0], np.inf)
-    for k in range(tau.shape[0]):
-        r = linprog(c, A_ub=a_ub, b_ub=np.zeros(2 * p), A_eq=a_eq, b_eq=tau[k],
-                    bounds=bounds, method='highs')
-        if r.status == 0:
-            t[k] = r.x[-1]
-    return t
 
 
 def _old_search(model: Any, config: Any) -> tuple[int, float]:
@@ -137,9 +123,9 @@ def run() -> list[dict[str, Any]]:
         med_c, _, (t_c, _) = _timed(lambda tau=tau, ph=ph: fz.minmax_bound(
             E, ph.efficiency, lo, hi, tau), 5)
         sub = tau[:: max(1, tau.shape[0] // HIGHS_SAMPLES)]
-        _old_highs(E, ph.efficiency, lo, hi, sub[:3])  # scipy/HiGHS first-call cost
+        highs_minmax(E, ph.efficiency, lo, hi, sub[:3])  # scipy/HiGHS first-call cost
         t_h0 = time.perf_counter()
-        t_h = _old_highs(E, ph.efficiency, lo, hi, sub)
+        t_h = highs_minmax(E, ph.efficiency, lo, hi, sub)
         t_h1 = time.perf_counter()
         t_cs, _ = fz.minmax_bound(E, ph.efficiency, lo, hi, sub)
         per_closed.append(med_c / max(1, tau.shape[0]))
