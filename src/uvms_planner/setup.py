@@ -10,7 +10,7 @@ PACKAGE = 'uvms_planner'
 # Files of the workspace's top-level config/ that this package installs into
 # share/uvms_planner/config/, so a node started by `ros2 run` finds its defaults without the
 # source tree. Patterns are globbed: a file that does not exist (yet) is skipped.
-CONFIG_PATTERNS: list[str] = ['planner*.yaml', 'uvms_lateral_arm.yaml']
+CONFIG_PATTERNS: list[str] = ['planner*.yaml']
 CONFIG_DIR = os.path.join('..', '..', 'config')
 CONFIG_FILES = sorted(
     {path for pattern in CONFIG_PATTERNS for path in glob(os.path.join(CONFIG_DIR, pattern))}

@@ -23,7 +23,7 @@ def paper_model() -> UvmsModel:
 
 @pytest.fixture(scope="session")
 def lateral_model() -> UvmsModel:
-    return UvmsModel.from_yaml(paths.package_config_path("uvms_planner", "uvms_lateral_arm.yaml"))
+    return UvmsModel.from_yaml(paths.model_file("uvms_lateral_arm.yaml"))
 
 
 @pytest.fixture(scope="session")

@@ -75,6 +75,23 @@ def test_model_config_installed_and_loadable():
     assert (model.dof, model.n_actuators) == (9, 11)
 
 
+@pytest.mark.parametrize('name', ['uvms.yaml', 'uvms_lateral_arm.yaml'])
+def test_one_model_file_rule_for_every_node(name):
+    """Issue 25: a bare ``model_config`` means the same model file for the planner, the
+    allocator and the tools (installed by ``uvms_model``); before, only the planner found
+    ``uvms_lateral_arm.yaml`` (its own share), the allocator refused to configure."""
+    from uvms_allocator import allocator_node
+    from uvms_bringup import analysis, params
+    from uvms_planner import planner_node
+
+    installed = INSTALL / 'uvms_model' / 'share' / 'uvms_model' / 'config' / name
+    assert paths.model_file(name) == installed == params.model_path(name)
+    assert installed.read_bytes() == (ut.REPO / 'config' / name).read_bytes()
+    models = [planner_node.load_model(name), allocator_node.load_model(name),
+              analysis.load_model(name)]
+    assert len({(m.dof, m.n_actuators, m.actuator_names) for m in models}) == 1
+
+
 def test_config_errors_are_explicit(tmp_path):
     with pytest.raises(paths.ConfigNotFoundError, match='not in the ament index'):
         paths.package_config_path('no_such_package', 'x.yaml')

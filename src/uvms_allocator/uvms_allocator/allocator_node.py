@@ -53,8 +53,9 @@ _CONFIG_ERRORS = (AllocatorConfigError, ModelConfigError, paths.ConfigNotFoundEr
                   ValueError)
 
 
-def _load_model(name: str) -> UvmsModel:
-    return UvmsModel.from_yaml(paths.resolve_config(name, 'uvms_model'))
+def load_model(name: str) -> UvmsModel:
+    """Load the allocator's model file (:func:`uvms_msgs_py.paths.model_file`)."""
+    return UvmsModel.from_yaml(paths.model_file(name))
 
 
 class AllocatorNode(LifecycleNode):
@@ -82,7 +83,7 @@ class AllocatorNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Validate the parameters, build the core, its publishers and services."""
         try:
-            loop = build(ros_parameters.values(self, PARAMETERS), _load_model)
+            loop = build(ros_parameters.values(self, PARAMETERS), load_model)
         except _CONFIG_ERRORS as exc:
             self.refusal = str(exc)
             self.get_logger().error(f'configure refused: {exc}')

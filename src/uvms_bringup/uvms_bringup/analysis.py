@@ -23,11 +23,16 @@ FloatArray = NDArray[np.float64]
 
 
 def load_model(path: str | Path | None = None) -> Any:
-    """Return the :class:`uvms_model.UvmsModel` of ``path`` (default: the installed config)."""
-    from uvms_model import UvmsModel
-    from uvms_msgs_py.paths import model_config_path
+    """Return the :class:`uvms_model.UvmsModel` of ``path`` (default: the installed config).
 
-    return UvmsModel.from_yaml(path if path is not None else model_config_path())
+    ``path`` as a node's ``model_config`` (:func:`uvms_msgs_py.paths.model_file`): a bare
+    name is a model ``uvms_model`` installs, anything else a path.
+    """
+    from uvms_model import UvmsModel
+    from uvms_msgs_py.paths import model_config_path, model_file
+
+    return UvmsModel.from_yaml(model_file(str(path)) if path is not None
+                               else model_config_path())
 
 
 # --- the one reference of a scenario ---------------------------------------------------------

@@ -31,9 +31,7 @@ _PATH_KEYS = {'period_s': 'path.period', 'harmonics': 'harmonics', 'preset': 'pa
 _flatten = flatten_parameters
 
 
-def model_path(value: str) -> Path:
-    """Resolve a model file: a path, or a name in ``share/uvms_model/config/``."""
-    return paths.resolve_config(value, 'uvms_model')
+model_path = paths.model_file  # a model file: a path, or a name uvms_model installs
 
 
 def model_actuators_for(scenario_file: Path) -> tuple[str, ...] | None:
@@ -498,12 +496,11 @@ def store_plan(folder: Path, params: Mapping[str, Any], plan: Any) -> dict[str, 
     initial state, ``start_time: -1``) is not stored and the parameters are unchanged.
     """
     from uvms_planner import plan_cache
-    from uvms_planner.planner_node import model_path as planner_model_path
 
     config = planner_config(params)
     if not plan_cache.cacheable(config):
         return dict(params)
-    key = plan_cache.plan_key(config, planner_model_path(config.model_config).read_bytes())
+    key = plan_cache.plan_key(config, model_path(config.model_config).read_bytes())
     plan_cache.store(folder, key, plan)
     return {**params, 'plan_cache_dir': str(folder)}
 

@@ -68,6 +68,16 @@ def model_config_path() -> Path:
     return package_config_path(MODEL_PACKAGE, MODEL_CONFIG_FILE)
 
 
+def model_file(value: str) -> Path:
+    """Resolve a ``model_config`` parameter value: the one rule of every node and tool.
+
+    A bare file name (``uvms.yaml``, ``uvms_lateral_arm.yaml``) is a model installed by
+    ``uvms_model`` (``share/uvms_model/config``); any other value is a path that must exist
+    (:func:`resolve_config`).
+    """
+    return resolve_config(value, MODEL_PACKAGE)
+
+
 def resolve_config(value: str, package: str) -> Path:
     """Resolve a config-file parameter value.
 

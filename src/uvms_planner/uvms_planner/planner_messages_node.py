@@ -8,8 +8,6 @@ node's messages; ``planner_node`` re-exports these names.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path as PathMsg
@@ -29,17 +27,9 @@ ROLE = (
 _XYZ = ('x', 'y', 'z')
 
 
-def model_path(value: str) -> Path:
-    """Resolve the planner's model file (``share/uvms_model/config/`` or ``uvms_planner``'s)."""
-    try:
-        return paths.resolve_config(value, 'uvms_model')
-    except paths.ConfigNotFoundError:
-        return paths.resolve_config(value, 'uvms_planner')
-
-
 def load_model(value: str) -> UvmsModel:
-    """Load the planner's model file (``share/uvms_model/config/`` or ``uvms_planner``'s)."""
-    return UvmsModel.from_yaml(model_path(value))
+    """Load the planner's model file (:func:`uvms_msgs_py.paths.model_file`)."""
+    return UvmsModel.from_yaml(paths.model_file(value))
 
 
 def _path(plan: Plan, model: UvmsModel, times: NDArray[np.float64], q: NDArray[np.float64],

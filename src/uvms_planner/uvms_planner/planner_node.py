@@ -34,7 +34,6 @@ from uvms_planner.planner_messages_node import (  # noqa: F401 - the names bring
     decision_diagnostics,
     exact_path_message,
     load_model,
-    model_path,
     plan_messages,
     ROLE,
 )
@@ -97,7 +96,7 @@ class PlannerNode(LifecycleNode):
         settings = service.NodeSettings.from_parameters(
             ros_parameters.values(self, parameters.NODE_SPECS))
         self.service = service.PlannerService(config, model, response, settings, self,
-                                              model_path)
+                                              paths.model_file)
         self._model = model
         self.refusal, self._closed = '', False
         self._make_entities()
