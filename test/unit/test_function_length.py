@@ -32,12 +32,7 @@ KERNELS = {
 NOT_YET = {
     'uvms_bringup/uvms_bringup/plots.py::make_figures',
     'uvms_bringup/uvms_bringup/inprocess.py::run_in_process',
-    'uvms_planner/uvms_planner/planner.py::plan',
-    'uvms_planner/uvms_planner/planner.py::plan_once',
-    'uvms_planner/uvms_planner/planner.py::Plan.summary',
     'uvms_planner/uvms_planner/replan.py::respond',
-    'uvms_planner/uvms_planner/feasibility.py::minmax_bound',
-    'uvms_model/uvms_model/model.py::UvmsModel._pack',
 }
 ALLOWED = KERNELS | NOT_YET
 

@@ -60,6 +60,72 @@ class EndEffectorKinematics:
     jdot_qdot: FloatArray  # (6,)
 
 
+def _body_arrays(cfg: ModelConfig) -> tuple[FloatArray, ...]:
+    """Return the per-body arrays of the kernels: vehicle (body 0), then the links.
+
+    Returns ``tree`` (nb, 4, 3) joint origins (rotation rows, then the offset, m),
+    ``axes`` (nb, 3), ``inertia`` (nb, 6, 6) rigid body plus added mass (Eq. 8's ``M``
+    per body; symmetrized), ``added`` (nb, 6, 6) its added-mass part, ``restoring``
+    (nb, 8) ``[W, r_g, B, r_b]`` (N, m), ``drag6`` (nb, 12) the hull's linear and quadratic
+    drag and ``strip`` (nb, nodes, 4) the links' strip-theory drag nodes.
+    """
+    env = cfg.environment
+    rho, g = env.water_density, env.gravity
+    links = cfg.links
+    nb = 1 + len(links)
+    nodes = max([lk.quadrature_nodes for lk in links], default=1)
+    tree = np.zeros((nb, 4, 3))
+    axes = np.zeros((nb, 3))
+    inertia = np.zeros((nb, 6, 6))
+    added = np.zeros((nb, 6, 6))  # the added-mass part of inertia (water current)
+    restoring = np.zeros((nb, 8))
+    drag6 = np.zeros((nb, 12))
+    strip = np.zeros((nb, nodes, 4))
+    tree[0, 0:3] = np.eye(3)
+    veh = cfg.vehicle
+    inertia[0] = hydro.rigid_body_inertia(veh.mass, veh.center_of_gravity, veh.inertia)
+    if cfg.added_mass_enabled:
+        added[0] = np.diag(veh.added_mass)
+        inertia[0] += added[0]
+    restoring[0] = [veh.mass * g, *veh.center_of_gravity,
+                    rho * veh.displaced_volume * g, *veh.center_of_buoyancy]
+    drag6[0, 0:6] = veh.linear_drag
+    drag6[0, 6:12] = veh.quadratic_drag
+    for b, lk in enumerate(links, start=1):
+        jt = lk.joint
+        tree[b, 0:3] = k.rotation_rpy(*jt.origin_rpy)
+        tree[b, 3] = jt.origin_xyz
+        axes[b] = jt.axis
+        inertia[b] = hydro.rigid_body_inertia(lk.mass, lk.center_of_gravity, lk.inertia)
+        if cfg.added_mass_enabled:
+            added[b] = hydro.cylinder_strip_added_mass(
+                lk.radius, lk.length, rho, lk.added_mass_coefficient)
+            inertia[b] += added[b]
+        restoring[b] = [lk.mass * g, *lk.center_of_gravity,
+                        rho * lk.displaced_volume * g, *lk.center_of_buoyancy]
+        strip[b, : lk.quadrature_nodes] = hydro.strip_drag_nodes(
+            lk.radius, lk.length, rho, lk.normal_drag_coefficient,
+            lk.axial_drag_coefficient, lk.quadrature_nodes, lk.linear_drag_coefficient)
+    # the kernels read only the upper triangles of the body inertias (kernels.crba)
+    if not np.allclose(inertia, inertia.transpose(0, 2, 1), rtol=1e-12, atol=0.0):
+        raise ValueError("body inertias must be symmetric (rigid body + added mass)")
+    inertia = 0.5 * (inertia + inertia.transpose(0, 2, 1))
+    return tree, axes, inertia, added, restoring, drag6, strip
+
+
+def _actuator_matrix(cfg: ModelConfig) -> FloatArray:
+    """Eq. 9's ``E`` (6+n, p): ``[d_i; r_i x d_i]`` per thruster, a unit torque per joint."""
+    n_joints = len(cfg.links)
+    act = np.zeros((6 + n_joints, len(cfg.thrusters) + n_joints))
+    for i, th in enumerate(cfg.thrusters):
+        d = np.asarray(th.direction)
+        act[0:3, i] = d
+        act[3:6, i] = np.cross(np.asarray(th.position), d)
+    for j in range(n_joints):
+        act[6 + j, len(cfg.thrusters) + j] = 1.0
+    return act
+
+
 class UvmsModel:
     """Kinematics and dynamics of a 6-dof vehicle carrying an n-link revolute arm.
 
@@ -80,61 +146,16 @@ class UvmsModel:
         return cls(load_config(path))
 
     def _pack(self) -> None:
+        """Pack the bodies, the end effector and the actuators into the kernels' arrays."""
         cfg = self.config
-        env = cfg.environment
-        rho, g = env.water_density, env.gravity
         links = cfg.links
-        nb = 1 + len(links)
         self.n_joints = len(links)
         self.dof = 6 + self.n_joints
-        nodes = max([lk.quadrature_nodes for lk in links], default=1)
-        tree = np.zeros((nb, 4, 3))
-        axes = np.zeros((nb, 3))
-        inertia = np.zeros((nb, 6, 6))
-        added = np.zeros((nb, 6, 6))  # the added-mass part of inertia (water current)
-        restoring = np.zeros((nb, 8))
-        drag6 = np.zeros((nb, 12))
-        strip = np.zeros((nb, nodes, 4))
-        tree[0, 0:3] = np.eye(3)
-        veh = cfg.vehicle
-        inertia[0] = hydro.rigid_body_inertia(veh.mass, veh.center_of_gravity, veh.inertia)
-        if cfg.added_mass_enabled:
-            added[0] = np.diag(veh.added_mass)
-            inertia[0] += added[0]
-        restoring[0] = [veh.mass * g, *veh.center_of_gravity,
-                        rho * veh.displaced_volume * g, *veh.center_of_buoyancy]
-        drag6[0, 0:6] = veh.linear_drag
-        drag6[0, 6:12] = veh.quadratic_drag
-        for b, lk in enumerate(links, start=1):
-            jt = lk.joint
-            tree[b, 0:3] = k.rotation_rpy(*jt.origin_rpy)
-            tree[b, 3] = jt.origin_xyz
-            axes[b] = jt.axis
-            inertia[b] = hydro.rigid_body_inertia(lk.mass, lk.center_of_gravity, lk.inertia)
-            if cfg.added_mass_enabled:
-                added[b] = hydro.cylinder_strip_added_mass(
-                    lk.radius, lk.length, rho, lk.added_mass_coefficient)
-                inertia[b] += added[b]
-            restoring[b] = [lk.mass * g, *lk.center_of_gravity,
-                            rho * lk.displaced_volume * g, *lk.center_of_buoyancy]
-            strip[b, : lk.quadrature_nodes] = hydro.strip_drag_nodes(
-                lk.radius, lk.length, rho, lk.normal_drag_coefficient,
-                lk.axial_drag_coefficient, lk.quadrature_nodes, lk.linear_drag_coefficient)
+        tree, axes, inertia, added, restoring, drag6, strip = _body_arrays(cfg)
         ee = np.zeros((4, 3))
         ee[0:3] = k.rotation_rpy(*cfg.end_effector_rpy)
         ee[3] = cfg.end_effector_xyz
-        p = len(cfg.thrusters) + self.n_joints
-        act = np.zeros((self.dof, p))
-        for i, th in enumerate(cfg.thrusters):
-            d = np.asarray(th.direction)
-            act[0:3, i] = d
-            act[3:6, i] = np.cross(np.asarray(th.position), d)
-        for j in range(self.n_joints):
-            act[6 + j, len(cfg.thrusters) + j] = 1.0
-        # the kernels read only the upper triangles of the body inertias (kernels.crba)
-        if not np.allclose(inertia, inertia.transpose(0, 2, 1), rtol=1e-12, atol=0.0):
-            raise ValueError("body inertias must be symmetric (rigid body + added mass)")
-        inertia = 0.5 * (inertia + inertia.transpose(0, 2, 1))
+        act = _actuator_matrix(cfg)
         self._tree, self._axes, self._inertia = tree, axes, inertia
         self._restoring, self._drag6, self._strip, self._ee = restoring, drag6, strip, ee
         self._gravity_dir = np.array([0.0, 0.0, 1.0])  # world_ned: gravity points down (+z)
@@ -146,7 +167,13 @@ class UvmsModel:
         for arr in (tree, axes, inertia, restoring, drag6, strip, ee, act, added,
                     self._gravity_dir, self._no_current):
             arr.setflags(write=False)
-        self.n_actuators = p
+        self._pack_names_and_limits()
+
+    def _pack_names_and_limits(self) -> None:
+        """Actuator, coordinate, velocity and body names; the actuators' limits (read-only)."""
+        cfg = self.config
+        links = cfg.links
+        self.n_actuators = len(cfg.thrusters) + self.n_joints
         self.actuator_names: tuple[str, ...] = tuple(
             [t.name for t in cfg.thrusters] + [lk.joint.name for lk in links])
         self.coordinate_names: tuple[str, ...] = VEHICLE_COORDINATES + tuple(

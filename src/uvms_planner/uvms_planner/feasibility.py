@@ -333,16 +333,9 @@ def minmax_bound(E: FloatArray, efficiency: FloatArray, lo: FloatArray, hi: Floa
     connected by nonzero entries, detected from ``E_eff``: for the paper's vehicle the
     horizontal thrusters on X, Y, N, the vertical ones on Z, K, M, one joint per joint
     row). The LP separates with them, ``t = max_b t_b``, and each block is solved by
-    the path its null-space dimension ``d`` allows:
-
-    - ``d = 0`` (as many independent working actuators as rows; a joint; a bracket or a
-      single thruster lost): the allocation is unique, ``F = E_b^+ tau_b``;
-    - ``d = 1`` (healthy thruster groups): ``F = F_p + alpha n`` and the min-max over
-      ``alpha`` is a one-dimensional convex piecewise-linear minimisation, solved exactly
-      by its breakpoints (:func:`_block_minmax_1d`), vectorised over the samples;
-    - ``d >= 2``, or a working actuator whose limits do not bracket 0, or
-      ``method="highs"``: scipy's HiGHS per sample on that block (the general path; also
-      the closed form's test oracle).
+    the path its null-space dimension ``d`` allows: in closed form for ``d <= 1``
+    (:func:`_closed_form_block`), else (or with ``method="highs"``) by scipy's HiGHS per
+    sample (the general path; also the closed form's test oracle).
 
     A block whose ``tau_b`` is out of the range of its working columns (least-squares
     residual above ``1e-9 max(1, |tau_b|)``), or a row no working actuator reaches with
@@ -372,43 +365,67 @@ def minmax_bound(E: FloatArray, efficiency: FloatArray, lo: FloatArray, hi: Floa
     ee = np.asarray(E, dtype=np.float64) * e
     tau = np.atleast_2d(np.asarray(tau, dtype=np.float64))
     K, p = tau.shape[0], ee.shape[1]
-    lo = np.asarray(lo, dtype=np.float64)
-    hi = np.asarray(hi, dtype=np.float64)
-    working = e > 0.0
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
     F = np.zeros((K, p))
     t = np.zeros(K)
     ok = np.ones(K, bool)
-    blocks, dead = _blocks(ee, working)
+    blocks, dead = _blocks(ee, e > 0.0)
     if dead.size:
         ok &= ~np.any(tau[:, dead] != 0.0, axis=1)
     for blk in blocks:
-        tb = tau[:, blk.rows]
-        lo_b, hi_b = lo[blk.cols], hi[blk.cols]
-        closed = (method != "highs" and blk.null.shape[1] <= 1 and np.all(hi_b > 0.0)
-                  and np.all(lo_b < 0.0) and bool(np.all(np.isfinite(lo_b)))
-                  and bool(np.all(np.isfinite(hi_b))))
-        if not closed:
-            t_b, f_b = _highs_block(blk.ee, lo_b, hi_b, tb)
-            ok &= np.isfinite(t_b)
-            F[:, blk.cols] = np.where(np.isfinite(t_b)[:, None], f_b, 0.0)
-            t = np.maximum(t, np.where(np.isfinite(t_b), t_b, 0.0))
-            continue
-        fp = tb @ blk.pinv.T  # (K, c) minimum-norm particular solution
-        res = np.linalg.norm(fp @ blk.ee.T - tb, axis=1)
-        ok &= res <= _RANGE_TOL * np.maximum(1.0, np.linalg.norm(tb, axis=1))
-        if blk.null.shape[1] == 1:
-            n = blk.null[:, 0]
-            t_b, alpha = _block_minmax_1d(fp, n, lo_b, hi_b)
-            f_b = fp + alpha[:, None] * n[None, :]
-        else:
-            f_b = fp
-            t_b = np.max(np.maximum(fp / hi_b, fp / lo_b), axis=1)
+        t_b, f_b, ok_b = _solve_block(blk, lo[blk.cols], hi[blk.cols], tau[:, blk.rows],
+                                      method)
+        ok &= ok_b
         F[:, blk.cols] = f_b
         t = np.maximum(t, t_b)
     t = np.where(ok, t, np.inf)
     dem = np.where(F >= 0.0, F / hi, F / lo)
     dem[~ok] = np.nan
     return t, dem
+
+
+def _solve_block(blk: _Block, lo: FloatArray, hi: FloatArray, tau: FloatArray, method: str
+                 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """One block's bound ``t`` (K,), allocation ``F`` (K, c) and feasibility (K,).
+
+    In closed form where it applies (and ``method`` is not ``highs``), else by HiGHS
+    (``t = 0``, ``F = 0`` where infeasible; the caller marks the sample).
+    """
+    if method != "highs" and _closed_form_applies(blk, lo, hi):
+        return _closed_form_block(blk, lo, hi, tau)
+    t_b, f_b = _highs_block(blk.ee, lo, hi, tau)
+    ok = np.isfinite(t_b)
+    return np.where(ok, t_b, 0.0), np.where(ok[:, None], f_b, 0.0), ok
+
+
+def _closed_form_applies(blk: _Block, lo: FloatArray, hi: FloatArray) -> bool:
+    """Whether :func:`_closed_form_block` solves the block: ``d <= 1``, ``lo < 0 < hi`` finite."""
+    return (blk.null.shape[1] <= 1 and bool(np.all(hi > 0.0)) and bool(np.all(lo < 0.0))
+            and bool(np.all(np.isfinite(lo))) and bool(np.all(np.isfinite(hi))))
+
+
+def _closed_form_block(blk: _Block, lo: FloatArray, hi: FloatArray, tau: FloatArray
+                       ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Solve the min-max LP of a block of null-space dimension 0 or 1, every sample.
+
+    - ``d = 0`` (as many independent working actuators as rows; a joint; a bracket or a
+      single thruster lost): the allocation is unique, ``F = F_p = E_b^+ tau_b``;
+    - ``d = 1`` (healthy thruster groups): ``F = F_p + alpha n`` and the min-max over
+      ``alpha`` is a one-dimensional convex piecewise-linear minimisation, solved exactly
+      by its breakpoints (:func:`_block_minmax_1d`), vectorised over the samples.
+
+    ``d >= 2``, or a working actuator whose limits do not bracket 0, goes to HiGHS
+    (:func:`_closed_form_applies`). Returns the bound ``t`` (K,), the allocation ``F``
+    (K, c) and whether ``tau_b`` is in the range of the block (K,).
+    """
+    fp = tau @ blk.pinv.T  # (K, c) minimum-norm particular solution
+    res = np.linalg.norm(fp @ blk.ee.T - tau, axis=1)
+    ok = res <= _RANGE_TOL * np.maximum(1.0, np.linalg.norm(tau, axis=1))
+    if blk.null.shape[1] == 1:
+        n = blk.null[:, 0]
+        t_b, alpha = _block_minmax_1d(fp, n, lo, hi)
+        return t_b, fp + alpha[:, None] * n[None, :], ok
+    return np.max(np.maximum(fp / hi, fp / lo), axis=1), fp, ok
 
 
 def _highs_block(ee: FloatArray, lo: FloatArray, hi: FloatArray, tau: FloatArray

@@ -219,8 +219,19 @@ class Plan:
                          for i in range(self.task_path.shape[1])], axis=-1)
 
     def summary(self) -> dict[str, float | str]:
-        """Headline numbers (diagnostics and bag reports read these keys; docs/planner.md)."""
-        out: dict[str, float | str] = {
+        """Headline numbers (diagnostics and bag reports read these keys; docs/planner.md).
+
+        In this order: the headline, the realizability per band and coordinate, the
+        deviation per coordinate, the feasibility per actuator and per phase.
+        """
+        out = self._headline()
+        out.update(self._realizability_summary())
+        out.update(self._feasibility_summary())
+        return out
+
+    def _headline(self) -> dict[str, float | str]:
+        """Return the headline numbers: period, bands, errors, feasibility, level."""
+        return {
             "method": self.method,
             "period_s": self.period,
             "requested_period_s": self.time_scaling.requested_period,
@@ -257,6 +268,10 @@ class Plan:
             "feasibility_availability": self.config.availability,
             "feasibility_bound_peak": _nanmax(self.feasibility.bound),
         }
+
+    def _realizability_summary(self) -> dict[str, float | str]:
+        """``realizability.<band>.*`` and ``deviation.<coordinate>.*`` of the summary."""
+        out: dict[str, float | str] = {}
         rep = self.realizability
         for j, band in enumerate(rep.band_names):
             for i, c in enumerate(rep.coordinates):
@@ -273,6 +288,11 @@ class Plan:
         for i, c in enumerate(rep.coordinates):
             out[f"deviation.{c}.rms"] = float(rep.deviation_rms[i])
             out[f"deviation.{c}.peak"] = float(rep.deviation_peak[i])
+        return out
+
+    def _feasibility_summary(self) -> dict[str, float | str]:
+        """``feasibility.<actuator>.*`` and ``feasibility.phase<k>.*`` of the summary."""
+        out: dict[str, float | str] = {}
         fe = self.feasibility
         for i, a in enumerate(fe.actuator_names):
             out[f"feasibility.{a}.peak_demand"] = float(fe.peak_fraction[i])
@@ -471,12 +491,14 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     """Plan at the configured period (no time scaling).
 
     ``bound``: evaluate the feasibility's min-max LP (default ``feasibility.bound_lp``).
+    Steps: the band split and the time grid, the path (Fourier fit, anchored at the
+    initial pose) and its band inputs, the kernel's integration, the admissibility
+    check, then the reports (:func:`_finish`).
     """
     q_init = _check_q0(model, config, q0)
     T = config.path_period
     rows = np.array([TASK_COORDINATES.index(c) for c in config.path_coordinates], np.int64)
     coords = config.path_coordinates
-    m = rows.size
     bands = derive_bands(config, tuple(model.coordinate_names), T)
     nb = bands.n_bands
     # a whole number of steps per period (dt = T / per, at most half a step off the
@@ -487,55 +509,89 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     f, corners = raw_path_function(config)
     kin = model.end_effector_kinematics(q_init)
     x0 = model.task_coordinates(q_init)[rows]
-    jr0 = kin.jacobian[rows]
     series = fit_fourier(f, T, config.harmonics)
     tr_peak_c, tr_rms_c, tr_peak, tr_rms = truncation_error(f, series)
-
-    if config.path_anchor == "start":
-        offset = x0 - series.evaluate(np.zeros(1))[0]
-    else:
-        offset = x0 - series.a0
-        for i, c in enumerate(coords):
-            if c in ("x", "y", "z"):
-                offset[i] += config.path_offset[("x", "y", "z").index(c)]
+    offset = _anchor_offset(config, series, x0)
     series = series.shifted(offset)
-    polygon: BlendedPolygon | None = None
+    inputs = _path_inputs(config, f, corners, series, offset, x0, timing, bands)
+    band_vel0 = inputs.band_vel[:, 0].copy()
+    # the whole plan's task arrays (the kernel reads the rows; the plan keeps them all)
+    idx = timing.index()
+    x_ref, v_ref, raw = inputs.x[idx], inputs.v[idx], inputs.raw[idx]
+    filter_mode = config.realizability_policy == "filter" and config.method != "cmp"
+    qdb0 = _initial_band_velocities(kin.jacobian[rows], band_vel0, bands.inverse_weights,
+                                    config, filter_mode)
+    kappa = bands.kappa if config.drag_enabled and config.method != "cmp" else np.zeros(nb)
+    out = _integrate(q_init, qdb0, timing, rows, (inputs.band_acc, inputs.band_vel, inputs.x,
+                                                  inputs.v, inputs.a),
+                     config, bands, kappa, filter_mode, model)
+    (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk, sigma, lam2,
+     damped_sq, damped_peak) = out
+    _check_admissible(x_fk, x_target, coords, sigma)
+    qddd = np.gradient(qdd, dt, axis=0)
+    damping = _DampingStats(sigma, np.sqrt(np.max(lam2, axis=1)), dt * np.sum(lam2 > 0, axis=1),
+                            np.sqrt(damped_sq / n), damped_peak)
+    arrays = _PlanArrays(t, x_ref, v_ref, raw, q, qd, qdd, qddd, band_qd, band_qdd, unreal,
+                         lost, x_target, x_fk, xd_fk)
+    return _finish(model, config, bands, timing, rows, coords, rows.size, nb, series,
+                   inputs.polygon, arrays, tr_peak, tr_rms, tr_peak_c, tr_rms_c, start_time,
+                   damping, config.bound_lp if bound is None else bound)
+
+
+def _anchor_offset(config: PlannerConfig, series: FourierPath, x0: FloatArray) -> FloatArray:
+    """Where the path-local series goes in the task space (``path.anchor``, m and rad).
+
+    ``start``: the series starts at the initial task pose ``x0``; ``center``: its mean
+    ``a0`` sits at ``x0`` plus ``path.offset`` (positions only).
+    """
+    if config.path_anchor == "start":
+        return x0 - series.evaluate(np.zeros(1))[0]
+    offset = x0 - series.a0
+    for i, c in enumerate(config.path_coordinates):
+        if c in ("x", "y", "z"):
+            offset[i] += config.path_offset[("x", "y", "z").index(c)]
+    return offset
+
+
+@dataclass(frozen=True)
+class _PathInputs:
+    """The kernel's path inputs over the rows of :meth:`PhaseTiming.index` (time-scaled)."""
+
+    x: FloatArray  # (L, m) target path (m, rad)
+    v: FloatArray  # (L, m) its velocity
+    a: FloatArray  # (L, m) its acceleration
+    band_vel: FloatArray  # (nb, L, m) each band's share of v
+    band_acc: FloatArray  # (nb, L, m) and of a
+    raw: FloatArray  # (L, m) the untruncated path, anchored
+    polygon: BlendedPolygon | None  # the CMP reference (None for UDMP)
+
+
+def _path_inputs(config: PlannerConfig, f: Callable[[FloatArray], FloatArray],
+                 corners: FloatArray, series: FourierPath, offset: FloatArray,
+                 x0: FloatArray, timing: PhaseTiming, bands: BandSplit) -> _PathInputs:
+    """Return the time-scaled path and band inputs: CMP polygon or the series bands."""
     ph, sd, sdd = timing.s, timing.sd, timing.sdd
     if config.method == "cmp":
         polygon = blended_polygon(f, config, corners)
         poly_off = offset if config.path_anchor == "center" else (
             x0 - polygon.evaluate(np.zeros(1))[0])
-        polygon = BlendedPolygon(T, polygon.times, polygon.vertices + poly_off, polygon.blend)
+        polygon = BlendedPolygon(polygon.period, polygon.times, polygon.vertices + poly_off,
+                                 polygon.blend)
         x1, v1, a1 = _time_scaled(polygon.evaluate(ph, 0), polygon.evaluate(ph, 1),
                                   polygon.evaluate(ph, 2), sd, sdd)
-        band_acc = a1[None].copy()
-        band_vel = v1[None].copy()
-        raw1 = f(ph) + poly_off
-    else:
-        xp0, xp1, xp2, bvs, bas = _series_and_bands(series, ph,
-                                                    [bands.mask(j) for j in range(nb)])
-        x1, v1, a1 = _time_scaled(xp0, xp1, xp2, sd, sdd)
-        band_vel = bvs * sd[None, :, None]
-        band_acc = bas * (sd * sd)[None, :, None] + bvs * sdd[None, :, None]
-        raw1 = f(ph) + offset
-    band_vel0 = band_vel[:, 0].copy()
-    # the whole plan's task arrays (the kernel reads the rows; the plan keeps them all)
-    idx = timing.index()
-    x_ref, v_ref, raw = x1[idx], v1[idx], raw1[idx]
-    filter_mode = config.realizability_policy == "filter" and config.method != "cmp"
-    qdb0 = _initial_band_velocities(jr0, band_vel0, bands.inverse_weights, config,
-                                    filter_mode)
-    kappa = bands.kappa if config.drag_enabled and config.method != "cmp" else np.zeros(nb)
-    try:
-        out = _integrate(q_init, qdb0, timing, rows, (band_acc, band_vel, x1, v1, a1),
-                         config, bands, kappa, filter_mode, model)
-    except ValueError as exc:  # the model refuses a non-finite state
-        raise PlanningError(
-            f"the reference diverged ({exc}): the configuration reached a kinematic "
-            "singularity of the allowed subsystems; try another initial_q, a longer "
-            "path.period or realizability.rank_tolerance") from exc
-    (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk, sigma, lam2,
-     damped_sq, damped_peak) = out
+        return _PathInputs(x1, v1, a1, v1[None].copy(), a1[None].copy(), f(ph) + poly_off,
+                           polygon)
+    xp0, xp1, xp2, bvs, bas = _series_and_bands(series, ph,
+                                                [bands.mask(j) for j in range(bands.n_bands)])
+    x1, v1, a1 = _time_scaled(xp0, xp1, xp2, sd, sdd)
+    band_vel = bvs * sd[None, :, None]
+    band_acc = bas * (sd * sd)[None, :, None] + bvs * sdd[None, :, None]
+    return _PathInputs(x1, v1, a1, band_vel, band_acc, f(ph) + offset, None)
+
+
+def _check_admissible(x_fk: FloatArray, x_target: FloatArray, coords: tuple[str, ...],
+                      sigma: FloatArray) -> None:
+    """Refuse a plan whose ``FK(q_d)`` left the task path by more than ADMISSIBLE_ERROR."""
     err = x_fk - x_target
     for i, c in enumerate(coords):
         if c not in ("x", "y", "z"):
@@ -548,14 +604,6 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
             f"{', '.join(f'{v:.3g}' for v in sigma.min(axis=1))}: a kinematic singularity "
             "of the allowed subsystems; check singularity.* (damping, avoidance), "
             "initial_q or path.period")
-    qddd = np.gradient(qdd, dt, axis=0)
-    damping = _DampingStats(sigma, np.sqrt(np.max(lam2, axis=1)), dt * np.sum(lam2 > 0, axis=1),
-                            np.sqrt(damped_sq / n), damped_peak)
-    arrays = _PlanArrays(t, x_ref, v_ref, raw, q, qd, qdd, qddd, band_qd, band_qdd, unreal,
-                         lost, x_target, x_fk, xd_fk)
-    return _finish(model, config, bands, timing, rows, coords, m, nb, series, polygon,
-                   arrays, tr_peak, tr_rms, tr_peak_c, tr_rms_c, start_time, damping,
-                   config.bound_lp if bound is None else bound)
 
 
 @dataclass(frozen=True)
@@ -635,7 +683,11 @@ def _series_and_bands(series: FourierPath, t: FloatArray, masks: list[NDArray[np
 def _integrate(q_init: FloatArray, qdb0: FloatArray, timing: PhaseTiming, rows: np.ndarray,
                inputs: tuple[FloatArray, ...], config: PlannerConfig, bands: BandSplit,
                kappa: FloatArray, filter_mode: bool, model: UvmsModel) -> tuple[FloatArray, ...]:
-    """Pack the kernel's parameters (``kernel.G_*``, ``kernel.I_*``) and integrate."""
+    """Pack the kernel's parameters (``kernel.G_*``, ``kernel.I_*``) and integrate.
+
+    Raises :class:`PlanningError` where the model refuses a non-finite state (the
+    reference diverged).
+    """
     wc = 2.0 * math.pi * config.clik_frequency
     we = 2.0 * math.pi * config.exchange_frequency
     gains = np.zeros(kernel.N_GAINS)
@@ -657,10 +709,16 @@ def _integrate(q_init: FloatArray, qdb0: FloatArray, timing: PhaseTiming, rows: 
     ints[kernel.I_POLICY] = kernel.POLICY_FILTER if filter_mode else kernel.POLICY_REASSIGN
     ints[kernel.I_N_IN:kernel.I_OFFSET + 1] = timing.ints()
     packed = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in inputs)
-    return tuple(kernel.integrate(q_init, qdb0, timing.dt, timing.n, rows, packed, gains, ints,
-                                  np.ascontiguousarray(bands.inverse_weights),
-                                  np.ascontiguousarray(kappa, dtype=np.float64),
-                                  q_init.copy(), model.kernel_arrays()))
+    try:
+        return tuple(kernel.integrate(q_init, qdb0, timing.dt, timing.n, rows, packed, gains,
+                                      ints, np.ascontiguousarray(bands.inverse_weights),
+                                      np.ascontiguousarray(kappa, dtype=np.float64),
+                                      q_init.copy(), model.kernel_arrays()))
+    except ValueError as exc:  # the model refuses a non-finite state
+        raise PlanningError(
+            f"the reference diverged ({exc}): the configuration reached a kinematic "
+            "singularity of the allowed subsystems; try another initial_q, a longer "
+            "path.period or realizability.rank_tolerance") from exc
 
 
 _ENSEMBLES: weakref.WeakKeyDictionary[UvmsModel, dict[tuple[float, int, int],
@@ -862,59 +920,82 @@ def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
     """
     if config.time_scaling == "none":
         return _level_check(plan_once(model, config, q0, start_time))
-    T0 = config.path_period
-    timed = bool(config.fault_times) and config.availability == "scheduled"
-    search = config if (config.periods == 1 or timed) else replace(config, periods=1)
-    trials: list[tuple[float, float, str]] = []
-    planned: dict[float, Plan] = {}
-    results: dict[float, tuple[float, bool]] = {}
-    count = [0]  # plans computed
+    return _auto_period(_PeriodSearch(model, config, q0, start_time))
 
-    def trial(scale: float) -> bool:
-        if scale not in results:
-            count[0] += 1
-            p = plan_once(model, search.with_period(T0 * scale), q0, start_time, bound=False)
-            trials.append((T0 * scale, p.feasibility.worst[1], p.feasibility.worst[0]))
-            results[scale] = (p.feasibility.worst[1], p.feasibility.feasible)
-            if search is config:
-                planned[scale] = p
-        return results[scale][1]
 
-    def final_at(scale: float) -> Plan:
+class _PeriodSearch:
+    """The trials of :func:`plan`'s period search and its final plan.
+
+    Trials plan one period unless a fault is scheduled (then the whole plan, kept for
+    the final plan), without the LP bound; ``trials`` lists (period, peak, worst
+    actuator) in the order planned, ``plans`` counts every plan computed.
+    """
+
+    def __init__(self, model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None,
+                 start_time: float | None) -> None:
+        self.model, self.config, self.q0, self.start_time = model, config, q0, start_time
+        self.T0 = config.path_period
+        timed = bool(config.fault_times) and config.availability == "scheduled"
+        self.search = config if (config.periods == 1 or timed) else replace(config, periods=1)
+        self.trials: list[tuple[float, float, str]] = []
+        self.planned: dict[float, Plan] = {}
+        self.results: dict[float, tuple[float, bool]] = {}
+        self.plans = 0
+
+    def trial(self, scale: float) -> bool:
+        """Whether the period ``scale T0`` is feasible (planned once per scale)."""
+        if scale not in self.results:
+            self.plans += 1
+            p = plan_once(self.model, self.search.with_period(self.T0 * scale), self.q0,
+                          self.start_time, bound=False)
+            self.trials.append((self.T0 * scale, p.feasibility.worst[1],
+                                p.feasibility.worst[0]))
+            self.results[scale] = (p.feasibility.worst[1], p.feasibility.feasible)
+            if self.search is self.config:
+                self.planned[scale] = p
+        return self.results[scale][1]
+
+    def final_at(self, scale: float) -> Plan:
         """Return the final plan: the trial's own when it is the whole plan (bound added)."""
-        p = planned.get(scale)
+        p = self.planned.get(scale)
         if p is None:
-            count[0] += 1
-            return plan_once(model, config.with_period(T0 * scale), q0, start_time)
-        return _evaluated(model, p, p.start_time, True) if config.bound_lp else p
+            self.plans += 1
+            return plan_once(self.model, self.config.with_period(self.T0 * scale), self.q0,
+                             self.start_time)
+        return _evaluated(self.model, p, p.start_time, True) if self.config.bound_lp else p
 
-    def report(p: Plan, scale: float, feasible: bool, reason: str) -> Plan:
+    def report(self, p: Plan, scale: float, feasible: bool, reason: str) -> Plan:
+        """``p`` with the search's time-scaling report, level-checked."""
         return _level_check(_with_scaling(p, TimeScalingReport(
-            "auto", T0, T0 * scale, tuple(trials), feasible, reason, config.scan_step,
-            count[0])))
+            "auto", self.T0, self.T0 * scale, tuple(self.trials), feasible, reason,
+            self.config.scan_step, self.plans)))
 
-    if trial(1.0):
-        final = final_at(1.0)
-        return report(final, 1.0, final.feasibility.feasible,
-                      f"the requested period is feasible (peak {trials[0][1]:.2f} of the "
-                      f"limit, {trials[0][2]})")
-    k, hi_k = _grid_bracket(config, trial, results)
+
+def _auto_period(sr: _PeriodSearch) -> Plan:
+    """Run the scan-and-bisect search of :func:`plan` (steps 1 and 2 of its docstring)."""
+    config, T0, trials = sr.config, sr.T0, sr.trials
+    if sr.trial(1.0):
+        final = sr.final_at(1.0)
+        return sr.report(final, 1.0, final.feasibility.feasible,
+                         f"the requested period is feasible (peak {trials[0][1]:.2f} of the "
+                         f"limit, {trials[0][2]})")
+    k, hi_k = _grid_bracket(config, sr.trial, sr.results)
     if hi_k is None:
         lo = _grid_scale(config, k)
-        final = final_at(lo)
-        return report(final, lo, False,
-                      f"no feasible period up to time_scaling.max_scale x {config.max_scale:g} "
-                      f"(grid of x{1 + config.scan_step:g} steps; peak "
-                      f"{final.feasibility.worst[1]:.2f}, {final.feasibility.worst[0]})")
+        final = sr.final_at(lo)
+        return sr.report(final, lo, False,
+                         f"no feasible period up to time_scaling.max_scale x "
+                         f"{config.max_scale:g} (grid of x{1 + config.scan_step:g} steps; peak "
+                         f"{final.feasibility.worst[1]:.2f}, {final.feasibility.worst[0]})")
     lo, hi = _grid_scale(config, k), _grid_scale(config, hi_k)
     while (hi - lo) / hi > config.scale_tolerance:
         mid = 0.5 * (lo + hi)
-        if trial(mid):
+        if sr.trial(mid):
             hi = mid
         else:
             lo = mid
-    final = final_at(hi)
-    if hi not in planned:
+    final = sr.final_at(hi)
+    if hi not in sr.planned:
         trials.append((T0 * hi, final.feasibility.worst[1], final.feasibility.worst[0]))
     reason = (f"shortest feasible period on a grid of x{1 + config.scan_step:g} steps "
               f"(grid point {k} infeasible, {hi_k} feasible, found by the demand model "
@@ -922,7 +1003,7 @@ def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
               f"(x{hi:.3f}); peak {final.feasibility.worst[1]:.2f} of the limit "
               f"({final.feasibility.worst[0]}) against {trials[0][1]:.2f} ({trials[0][2]}) "
               f"at {T0:g} s")
-    return report(final, hi, final.feasibility.feasible, reason)
+    return sr.report(final, hi, final.feasibility.feasible, reason)
 
 
 def _grid_scale(config: PlannerConfig, i: int) -> float:
