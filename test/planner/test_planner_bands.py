@@ -133,7 +133,10 @@ def test_rotation_length_is_validated(base_config, value):
 
 def _weighted_pinv(J, winv):
     sw = np.sqrt(winv)
-    ur, apinv = kernel.range_basis(np.ascontiguousarray(J * sw), 1e-3)
+    # damping off (threshold 0): the exact inverse and the range basis of the rank rule
+    ur, apinv, apinv_d, _, lam2 = kernel.damped_band_inverse(np.ascontiguousarray(J * sw),
+                                                             1e-3, 0.0, 0.0)
+    assert lam2 == 0.0 and np.array_equal(apinv, apinv_d)
     return sw[:, None] * apinv, ur
 
 

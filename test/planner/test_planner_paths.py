@@ -107,19 +107,33 @@ def test_cmp_polygon_blends_are_parabolic_and_continuous(base_config):
     np.testing.assert_allclose(x[mid, :2], f(np.array([1.25]))[0, :2], atol=1e-12)
 
 
-def test_series_and_band_shares_in_one_product_equal_evaluate(base_config):
-    from uvms_planner.planner import _series_and_bands
+def _harmonic_sum(series, t, order, mask):
+    """Oracle: sum of d^n/dt^n (a cos wt + b sin wt) = w^n (a cos + b sin)(wt + n pi/2)."""
+    out = np.zeros((t.size, series.a.shape[1]))
+    for r in range(1, series.harmonics + 1):
+        if not mask[r - 1]:
+            continue
+        w = 2.0 * np.pi * r / series.period
+        ph = w * t + order * np.pi / 2
+        out += w ** order * (np.cos(ph)[:, None] * series.a[r - 1]
+                             + np.sin(ph)[:, None] * series.b[r - 1])
+    return out
+
+
+def test_band_shares_in_one_product_equal_the_harmonic_sums(base_config):
     cfg = _cfg(base_config, **{"path.preset": "figure_eight"})
     f, _ = raw_path_function(cfg)
     series = fit_fourier(f, cfg.path_period, cfg.harmonics).shifted(np.array([0.3, -0.2, 0.1]))
     t = np.linspace(0.0, 2 * cfg.path_period, 777)
-    masks = [np.arange(1, 31) <= 2, (np.arange(1, 31) > 2) & (np.arange(1, 31) <= 9),
-             np.arange(1, 31) > 9]
-    x, xd, xdd, bv, ba = _series_and_bands(series, t, masks)
-    np.testing.assert_allclose(x, series.evaluate(t, 0), atol=1e-12)
-    np.testing.assert_allclose(xd, series.evaluate(t, 1), atol=1e-12)
-    np.testing.assert_allclose(xdd, series.evaluate(t, 2), atol=1e-12)
-    for j, mk in enumerate(masks):
-        np.testing.assert_allclose(bv[j], series.evaluate(t, 1, mk), atol=1e-12)
-        np.testing.assert_allclose(ba[j], series.evaluate(t, 2, mk), atol=1e-12)
-    np.testing.assert_allclose(bv.sum(axis=0), xd, atol=1e-12)
+    r = np.arange(1, 31)
+    masks = [r <= 2, (r > 2) & (r <= 9), r > 9]
+    blocks = [(o, None) for o in range(4)] + [(o, mk) for o in (1, 2, 3) for mk in masks]
+    out = series.evaluate_blocks(t, blocks)
+    for (order, mask), got in zip(blocks, out, strict=True):
+        ref = _harmonic_sum(series, t, order, np.ones(30, bool) if mask is None else mask)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * max(1.0, np.abs(ref).max()))
+    # the band shares add up to the whole series; evaluate() adds a0 to the position
+    for o in (1, 2, 3):
+        np.testing.assert_allclose(sum(out[4 + 3 * (o - 1) + j] for j in range(3)), out[o],
+                                   atol=1e-12 * np.abs(out[o]).max())
+    np.testing.assert_allclose(series.evaluate(t), out[0] + series.a0, atol=1e-15)

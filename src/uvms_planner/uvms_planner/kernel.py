@@ -128,24 +128,23 @@ def _jacobi_eig(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @_jit
-def range_basis(a: np.ndarray, rank_tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Orthonormal basis ``U_r`` of ``range(a)`` and ``a^+`` (rank by ``s_i > tol s_max``).
+def retained_rank(lam: np.ndarray, rank_tol: float) -> tuple[int, float]:
+    """Apply the rank rule: how many singular values a band matrix keeps, and the least.
 
-    From ``a a^T = U S^2 U^T``: ``a^+ = a^T U_r S_r^-2 U_r^T``.
+    ``lam`` are the eigenvalues of ``a a^T`` in descending order (:func:`_jacobi_eig`),
+    ``s_i = sqrt(max(lam_i, 0))``; ``s_i`` is retained when ``s_i > rank_tol s_max`` and
+    ``s_i > 1e-12`` (the retained ones are the first ``r``: ``s`` descends). Returns ``r``
+    and ``sigma_min = s_r`` (0 when ``r = 0``). Directions below it are lost exactly
+    (e.g. the planar arm's lateral one), reassigned or removed by the band chain.
     """
-    lam, u = _jacobi_eig(_gram(a))
     smax = np.sqrt(max(lam[0], 0.0))
     r = 0
     for i in range(lam.shape[0]):
         si = np.sqrt(max(lam[i], 0.0))
         if si > rank_tol * smax and si > 1e-12:
             r += 1
-    ur = np.ascontiguousarray(u[:, :r])
-    inv = np.zeros((r, r))
-    for i in range(r):
-        inv[i, i] = 1.0 / lam[i]
-    apinv = a.T @ (ur @ inv @ ur.T)
-    return ur, apinv
+    smin = np.sqrt(max(lam[r - 1], 0.0)) if r > 0 else 0.0
+    return r, smin
 
 
 @_jit
@@ -181,13 +180,7 @@ def _band_factors(a: np.ndarray, rank_tol: float, threshold: float, max_damping:
     g = _gram(a)
     lam, u = _jacobi_eig(g)
     m = g.shape[0]
-    smax = np.sqrt(max(lam[0], 0.0))
-    r = 0
-    for i in range(m):
-        si = np.sqrt(max(lam[i], 0.0))
-        if si > rank_tol * smax and si > 1e-12:
-            r += 1
-    smin = np.sqrt(max(lam[r - 1], 0.0)) if r > 0 else 0.0
+    r, smin = retained_rank(lam, rank_tol)
     lam2 = damping_schedule(smin, threshold, max_damping)
     pr = np.zeros((m, m))
     mi = np.zeros((m, m))
@@ -210,7 +203,7 @@ def damped_band_inverse(a: np.ndarray, rank_tol: float, threshold: float,
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """Range basis, exact and damped pseudoinverses of a band matrix ``a`` (m x k).
 
-    With ``a a^T = U S^2 U^T`` and the rank ``r`` of :func:`range_basis`
+    With ``a a^T = U S^2 U^T`` and the rank ``r`` of :func:`retained_rank`
     (``s_i > rank_tol s_max``, directions below it are lost exactly, e.g. the planar arm's
     lateral one):
 
@@ -239,15 +232,10 @@ def damped_band_inverse(a: np.ndarray, rank_tol: float, threshold: float,
 @_jit
 def _band_sigma_min(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_tol: float,
                     tree: np.ndarray, axes: np.ndarray, ee: np.ndarray) -> float:
+    """``sigma_min`` of the band matrix ``J(q) W^-1/2`` (:func:`retained_rank`)."""
     _, jr = task_kinematics(q, rows, tree, axes, ee)
     lam, _ = _jacobi_eig(_gram(jr * sw))
-    smax = np.sqrt(max(lam[0], 0.0))
-    smin = 0.0
-    for i in range(lam.shape[0]):
-        si = np.sqrt(max(lam[i], 0.0))
-        if si > rank_tol * smax and si > 1e-12:
-            smin = si
-    return smin
+    return retained_rank(lam, rank_tol)[1]
 
 
 @_jit
@@ -404,22 +392,33 @@ N_INTS = 7
 
 
 @_jit
-def input_index(k: int, ints: np.ndarray) -> int:
+def input_index(k: int, seg: np.ndarray) -> int:
     """Row of the path inputs that step ``k`` reads (lead-in, periodic, lead-out).
 
-    The inputs hold ``n_in`` lead-in samples, one period of ``per`` samples and the
-    lead-out (with the plan's last sample): step ``k < n_in`` reads row ``k``; the
-    periodic part (``n_periodic`` steps) reads row ``n_in + (k - n_in + offset) % per``,
-    ``offset`` = the path phase (in steps) where the lead-in ends; the rest reads the
-    lead-out rows in order. The inputs cost one period, whatever the plan's length.
+    ``seg = [n_in, per, n_periodic, offset]`` (``PhaseTiming.ints()``; in the kernel's
+    ``ints`` at ``I_N_IN..I_OFFSET``). The inputs hold ``n_in`` lead-in samples, one
+    period of ``per`` samples and the lead-out (with the plan's last sample): step
+    ``k < n_in`` reads row ``k``; the periodic part (``n_periodic`` steps) reads row
+    ``n_in + (k - n_in + offset) % per``, ``offset`` = the path phase (in steps) where the
+    lead-in ends; the rest reads the lead-out rows in order. The inputs cost one period,
+    whatever the plan's length.
     """
-    n_in = ints[I_N_IN]
+    n_in, per, n_periodic, offset = seg[0], seg[1], seg[2], seg[3]
     if k < n_in:
         return k
     kk = k - n_in
-    if kk < ints[I_N_PERIODIC]:
-        return n_in + (kk + ints[I_OFFSET]) % ints[I_PER]
-    return n_in + ints[I_PER] + kk - ints[I_N_PERIODIC]
+    if kk < n_periodic:
+        return n_in + (kk + offset) % per
+    return n_in + per + kk - n_periodic
+
+
+@_jit
+def input_indices(n: int, seg: np.ndarray) -> np.ndarray:
+    """:func:`input_index` of every step ``0..n-1`` (int64, ``n``)."""
+    out = np.empty(n, np.int64)
+    for k in range(n):
+        out[k] = input_index(k, seg)
+    return out
 
 
 @_jit
@@ -481,6 +480,56 @@ def null_space_acceleration(q: np.ndarray, qd_j: np.ndarray, q_rest: np.ndarray,
 
 
 @_jit
+def _band_step(jr: np.ndarray, winv_j: np.ndarray, gains: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                          np.ndarray, float, float]:
+    """Band ``j``'s matrix ``A = J W_j^-1/2`` and its factors, for both band chains.
+
+    Returns ``A``, ``W_j^-1/2`` (``sw``), ``P_r``, ``M``, ``M_d`` (:func:`_band_factors`),
+    the damped projector ``A A^# = G M_d`` (the part of a task vector the band
+    realizes; ``P_r`` undamped), ``sigma_min`` and ``lambda^2``.
+    """
+    sw = np.sqrt(winv_j)
+    a = jr * sw
+    g, _, pr, mi, md, _, smin, lam2 = _band_factors(
+        a, gains[G_RANK_TOL], gains[G_SING_THRESHOLD], gains[G_SING_MAX_DAMPING])
+    return a, sw, pr, mi, md, _mm(g, md), smin, lam2
+
+
+@_jit
+def damped_band_solution(a: np.ndarray, sw: np.ndarray, md: np.ndarray, v: np.ndarray
+                         ) -> np.ndarray:
+    """``J^#_Wj v = W_j^-1/2 A^# v``, ``A^# = A^T M_d`` (Eqs. 3 and 6 per band, damped).
+
+    A task velocity ``v`` gives the band's joint velocity (Eq. 3), a task acceleration
+    the range part of its joint acceleration (Eqs. 4, 24).
+    """
+    return sw * _mtv(a, _mv(md, v))
+
+
+@_jit
+def initial_band_velocities(jr: np.ndarray, band_vel: np.ndarray, winv: np.ndarray,
+                            gains: np.ndarray, policy: int) -> np.ndarray:
+    """Eq. 3 at the plan's first sample: ``qdot_j(0) = J^#_Wj xdot_j(0)`` per band.
+
+    The band chain of :func:`_band_chain` on velocities, fastest band first, with the
+    same factors (:func:`_band_step`): what a band cannot realize goes to the next slower
+    one (``reassign``) or is dropped (``filter``). ``jr`` (m, dof) is ``J`` at the initial
+    state, ``band_vel`` (nb, m) the bands' task velocities there (zero for a plan that
+    starts at rest: the lead-in). Returns (nb, dof).
+    """
+    nb, dof = winv.shape
+    out = np.zeros((nb, dof))
+    carry = np.zeros(jr.shape[0])
+    for j in range(nb - 1, -1, -1):
+        a, sw, _, _, md, proj, _, _ = _band_step(jr, winv[j], gains)
+        need = band_vel[j] + carry if policy == POLICY_REASSIGN else band_vel[j].copy()
+        carry = need - _mv(proj, need)
+        out[j] = damped_band_solution(a, sw, md, need)
+    return out
+
+
+@_jit
 def band_acceleration(a: np.ndarray, sw: np.ndarray, mi: np.ndarray, md: np.ndarray,
                       task_acc: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """Eq. 24 (Eq. 25 for the second band; any number of bands), with ``A = J W^-1/2``.
@@ -496,7 +545,7 @@ def band_acceleration(a: np.ndarray, sw: np.ndarray, mi: np.ndarray, md: np.ndar
     null-space term is multiplied by ``W^-1/2`` on both sides, so a frozen coordinate
     (zero inverse weight) is not moved by it either.
     """
-    qj = sw * _mtv(a, _mv(md, task_acc))
+    qj = damped_band_solution(a, sw, md, task_acc)
     phim = sw * phi
     return qj + sw * (phim - _mtv(a, _mv(mi, _mv(a, phim))))
 
@@ -535,13 +584,9 @@ def _band_chain(k: int, q: np.ndarray, jr: np.ndarray, jdot: np.ndarray, qdb: np
     carry_n, carry_c, removed = np.zeros(m), np.zeros(m), np.zeros(m)
     avoid = np.zeros(q.shape[0])
     for j in range(nb - 1, -1, -1):
-        sw = np.sqrt(winv[j])
-        a = jr * sw
-        g, _, pr, mi, md, _, smin, lam2 = _band_factors(
-            a, gains[G_RANK_TOL], gains[G_SING_THRESHOLD], gains[G_SING_MAX_DAMPING])
+        a, sw, pr, mi, md, proj, smin, lam2 = _band_step(jr, winv[j], gains)
         sigma_out[j, k] = smin
         lam2_out[j, k] = lam2
-        proj = _mm(g, md)  # a a^# = G M_d: the damped projector (P_r undamped)
         if j == nb - 1 and gains[G_AVOID_GAIN] > 0.0:
             avoid = _avoidance(q, smin, sw, rows, dt, gains, ints[I_AVOID_EVERY],
                                avoid_state, avoid_age, tree, axes, ee)
@@ -606,6 +651,7 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
     avoid_state = np.zeros((2, dof))
     avoid_age = np.zeros(1, np.int64) - 1
     filt = ints[I_POLICY] == POLICY_FILTER
+    seg = ints[I_N_IN:I_OFFSET + 1].copy()
     for k in range(n):
         qd = np.zeros(dof)
         for j in range(nb):
@@ -614,7 +660,7 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
         jdot = _jdot(k, q, qd, jr, j_prev1, j_prev2, dt, rows, tree, axes, ee)
         j_prev2, j_prev1 = j_prev1, jr
         xd = _mv(jr, qd)
-        r = input_index(k, ints)
+        r = input_index(k, seg)
         if not filt:
             xt[:] = x_ref[r]
             vt[:] = v_ref[r]

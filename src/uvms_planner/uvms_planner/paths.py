@@ -136,6 +136,46 @@ class FourierPath:
         ph = np.outer(np.asarray(t, dtype=np.float64), w)
         return np.cos(ph), np.sin(ph)
 
+    def derivative_coefficients(self, order: int,
+                                mask: Sequence[bool] | NDArray[np.bool_] | None = None
+                                ) -> tuple[FloatArray, FloatArray]:
+        """Coefficients ``(c_n, s_n)`` (p1, m) of the ``order``-th derivative of the series.
+
+        ``d^n/dt^n (a cos(w t) + b sin(w t)) = c_n cos(w t) + s_n sin(w t)``: a rotation by
+        ``n`` quarter turns scaled by ``w^n`` (``w = 2 pi r / 2L``, rad/s), i.e.
+        ``(c_n, s_n) = w^n (a, b), w^n (b, -a), w^n (-a, -b), w^n (-b, a)`` for
+        ``n mod 4 = 0, 1, 2, 3``. Rows of harmonics outside ``mask`` are zero.
+        """
+        sel = np.ones(self.harmonics, bool) if mask is None else np.asarray(mask, bool)
+        w = np.arange(1, self.harmonics + 1) * 2.0 * np.pi / self.period
+        wn = (w ** order)[:, None] * np.asarray(sel, np.float64)[:, None]
+        a, b = self.a, self.b
+        quarter = order % 4
+        if quarter == 0:
+            return a * wn, b * wn
+        if quarter == 1:
+            return b * wn, -a * wn
+        if quarter == 2:
+            return -a * wn, -b * wn
+        return -b * wn, a * wn
+
+    def evaluate_blocks(self, t: FloatArray,
+                        blocks: Sequence[tuple[int, Sequence[bool] | NDArray[np.bool_] | None]],
+                        basis: tuple[FloatArray, FloatArray] | None = None
+                        ) -> list[FloatArray]:
+        """Several derivatives of the series (``a0`` left out) at ``t`` in one product.
+
+        ``blocks`` lists ``(order, mask)`` (:meth:`derivative_coefficients`); the result
+        is ``[cos | sin] (N, 2 p1)`` times the stacked coefficient blocks, one ``(N, m)``
+        array per block (C-contiguous). ``basis`` is :meth:`basis` of the same ``t``.
+        """
+        c, s_ = self.basis(t) if basis is None else basis
+        coef = [self.derivative_coefficients(order, mask) for order, mask in blocks]
+        out = np.hstack([c, s_]) @ np.vstack([np.hstack([k[0] for k in coef]),
+                                              np.hstack([k[1] for k in coef])])
+        m = self.a.shape[1]
+        return [np.ascontiguousarray(out[:, i * m:(i + 1) * m]) for i in range(len(blocks))]
+
     def evaluate(self, t: FloatArray, order: int = 0,
                  mask: Sequence[bool] | NDArray[np.bool_] | None = None,
                  with_mean: bool = True,
@@ -143,24 +183,10 @@ class FourierPath:
         """Return the ``order``-th time derivative (0..3) of the series at times ``t``.
 
         ``mask`` selects harmonics (``mask[r-1]``); ``with_mean`` adds ``a0`` (order 0);
-        ``basis`` is :meth:`basis` of the same ``t``. Returns ``(N, m)``.
+        ``basis`` is :meth:`basis` of the same ``t``. Returns ``(N, m)``
+        (:meth:`evaluate_blocks` with one block).
         """
-        r = np.arange(1, self.harmonics + 1, dtype=np.float64)
-        sel = np.ones(self.harmonics, bool) if mask is None else np.asarray(mask, bool)
-        w = r[sel] * 2.0 * np.pi / self.period
-        a, b = self.a[sel], self.b[sel]
-        c_all, s_all = self.basis(t) if basis is None else basis
-        c, s = c_all[:, sel], s_all[:, sel]
-        # d^n/dt^n of (a cos + b sin): rotate by n quarter turns, scale by w^n
-        wn = w ** order
-        if order % 4 == 0:
-            out = c @ (a * wn[:, None]) + s @ (b * wn[:, None])
-        elif order % 4 == 1:
-            out = -s @ (a * wn[:, None]) + c @ (b * wn[:, None])
-        elif order % 4 == 2:
-            out = -c @ (a * wn[:, None]) - s @ (b * wn[:, None])
-        else:
-            out = s @ (a * wn[:, None]) - c @ (b * wn[:, None])
+        out = self.evaluate_blocks(t, [(order, mask)], basis)[0]
         if order == 0 and with_mean:
             out = out + self.a0
         return np.asarray(out, dtype=np.float64)

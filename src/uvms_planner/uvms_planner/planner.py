@@ -347,32 +347,6 @@ def _periodic_double_integral(acc: FloatArray, dt: float) -> FloatArray:
     return np.fft.irfft(c, n=n, axis=0)
 
 
-def _initial_band_velocities(jr: FloatArray, band_vel: FloatArray, winv: FloatArray,
-                             config: PlannerConfig, filter_mode: bool) -> FloatArray:
-    """Eq. 3 at the plan's first sample: ``qdot_j(0) = J^#_Wj xdot_j(0)`` per band.
-
-    Through the same (damped) band chain as the kernel (zero for a plan that starts at
-    rest: the lead-in).
-
-    ``J^#_Wj = W_j^-1/2 A_j^#``, ``A_j^#`` of :func:`kernel.damped_band_inverse`; what a
-    band cannot realize goes to the next slower one (``reassign``) or is dropped.
-    """
-    nb, dof = winv.shape
-    out = np.zeros((nb, dof))
-    carry = np.zeros(jr.shape[0])
-    for j in range(nb - 1, -1, -1):
-        sw = np.sqrt(winv[j])
-        a = np.ascontiguousarray(jr * sw)
-        _, _, apinv_d, _, _ = kernel.damped_band_inverse(
-            a, config.rank_tolerance, config.singularity_damping_threshold,
-            config.singularity_max_damping)
-        need = band_vel[j] + (0.0 if filter_mode else carry)
-        real = a @ (apinv_d @ need)
-        carry = need - real
-        out[j] = sw * (apinv_d @ need)
-    return out
-
-
 def _check_q0(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None) -> FloatArray:
     q = np.asarray(config.initial_q if q0 is None else q0, dtype=np.float64)
     if q.shape != (model.dof,):
@@ -433,17 +407,13 @@ class PhaseTiming:
         """Path phase where the lead-in ends, in steps (``n_in`` is even)."""
         return self.n_in // 2
 
-    def ints(self) -> FloatArray:
-        """Return the segment entries of the kernel's ``ints``."""
+    def ints(self) -> NDArray[np.int64]:
+        """Return the kernel's input segments ``[n_in, per, n_periodic, offset]`` (``ints``)."""
         return np.array([self.n_in, self.per, self.n_periodic, self.offset], np.int64)
 
     def index(self) -> NDArray[np.int64]:
-        """Input row of every plan step (vectorized :func:`kernel.input_index`)."""
-        k = np.arange(self.n)
-        kk = k - self.n_in
-        return np.where(k < self.n_in, k, np.where(
-            kk < self.n_periodic, self.n_in + (kk + self.offset) % self.per,
-            self.n_in + self.per + kk - self.n_periodic)).astype(np.int64)
+        """Input row of every plan step (:func:`kernel.input_index`, the kernel's own)."""
+        return kernel.input_indices(self.n, self.ints())
 
     def phase(self) -> FloatArray:
         """Path phase ``s`` at every plan step (s), unwrapped."""
@@ -519,12 +489,13 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     idx = timing.index()
     x_ref, v_ref, raw = inputs.x[idx], inputs.v[idx], inputs.raw[idx]
     filter_mode = config.realizability_policy == "filter" and config.method != "cmp"
-    qdb0 = _initial_band_velocities(kin.jacobian[rows], band_vel0, bands.inverse_weights,
-                                    config, filter_mode)
+    gains, ints = _kernel_parameters(config, timing, filter_mode)
+    qdb0 = kernel.initial_band_velocities(kin.jacobian[rows], band_vel0,
+                                          bands.inverse_weights, gains, ints[kernel.I_POLICY])
     kappa = bands.kappa if config.drag_enabled and config.method != "cmp" else np.zeros(nb)
     out = _integrate(q_init, qdb0, timing, rows, (inputs.band_acc, inputs.band_vel, inputs.x,
                                                   inputs.v, inputs.a),
-                     config, bands, kappa, filter_mode, model)
+                     gains, ints, bands, kappa, model)
     (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk, sigma, lam2,
      damped_sq, damped_peak) = out
     _check_admissible(x_fk, x_target, coords, sigma)
@@ -581,12 +552,27 @@ def _path_inputs(config: PlannerConfig, f: Callable[[FloatArray], FloatArray],
                                   polygon.evaluate(ph, 2), sd, sdd)
         return _PathInputs(x1, v1, a1, v1[None].copy(), a1[None].copy(), f(ph) + poly_off,
                            polygon)
-    xp0, xp1, xp2, bvs, bas = _series_and_bands(series, ph,
-                                                [bands.mask(j) for j in range(bands.n_bands)])
+    xp0, xp1, xp2, bvs, bas = _series_and_bands(series, ph, bands)
     x1, v1, a1 = _time_scaled(xp0, xp1, xp2, sd, sdd)
     band_vel = bvs * sd[None, :, None]
     band_acc = bas * (sd * sd)[None, :, None] + bvs * sdd[None, :, None]
     return _PathInputs(x1, v1, a1, band_vel, band_acc, f(ph) + offset, None)
+
+
+def _series_and_bands(series: FourierPath, t: FloatArray, bands: BandSplit
+                      ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Evaluate the series (Eq. 1) and each band's share (Eqs. 30-31) at ``t`` in one product.
+
+    Returns ``x, x', x''`` (N, m) of the whole series and ``x'_j, x''_j`` (nb, N, m) of
+    the harmonics in band ``j`` (:meth:`FourierPath.evaluate_blocks`).
+    """
+    nb = bands.n_bands
+    masks = [bands.mask(j) for j in range(nb)]
+    out = series.evaluate_blocks(t, [(0, None), (1, None), (2, None)]
+                                 + [(1, mk) for mk in masks] + [(2, mk) for mk in masks])
+    x = out[0] + series.a0
+    return (np.ascontiguousarray(x), out[1], out[2], np.stack(out[3:3 + nb]),
+            np.stack(out[3 + nb:]))
 
 
 def _check_admissible(x_fk: FloatArray, x_target: FloatArray, coords: tuple[str, ...],
@@ -634,60 +620,9 @@ class _DampingStats:
     max_abs: FloatArray  # (nb, m) and its peak
 
 
-def _series_and_bands(series: FourierPath, t: FloatArray, masks: list[NDArray[np.bool_]]
-                      ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Evaluate the series (Eq. 1) and each band's share of it at ``t`` in one product.
-
-    The shares are Eq. 5's decomposition ``f = f_11 + f_22`` (any number of bands, the
-    harmonics of :class:`BandSplit`), ``a0`` in the slowest band's position only.
-
-    Returns ``x, xdot, xddot`` (N, m) of the whole series and ``xdot_j, xddot_j``
-    (nb, N, m) of the harmonics in band ``j`` (``masks[j]`` over ``r = 1..p1``):
-    ``[cos | sin] (N, 2 p1)`` times one coefficient block per output, with
-    ``d/dt (a cos + b sin) = (b w) cos - (a w) sin`` and
-    ``d2/dt2 = -(a w^2) cos - (b w^2) sin``, ``w = 2 pi r / 2L`` (rad/s). Same values as
-    :meth:`FourierPath.evaluate` (tested against it), without its per-call
-    basis slicing.
-    """
-    c, s_ = series.basis(t)
-    w = np.arange(1, series.harmonics + 1) * 2.0 * np.pi / series.period
-    a, b = series.a, series.b
-    ones = np.ones(series.harmonics, bool)
-    blocks = [(0, ones), (1, ones), (2, ones)]
-    blocks += [(1, mk) for mk in masks] + [(2, mk) for mk in masks]
-    kc, ks = [], []
-    for order, mask in blocks:
-        sel = np.asarray(mask, np.float64)[:, None]
-        wn = (w ** order)[:, None] * sel
-        if order == 0:
-            kc.append(a * wn)
-            ks.append(b * wn)
-        elif order == 1:
-            kc.append(b * wn)
-            ks.append(-a * wn)
-        else:
-            kc.append(-a * wn)
-            ks.append(-b * wn)
-    out = np.hstack([c, s_]) @ np.vstack([np.hstack(kc), np.hstack(ks)])
-    m = a.shape[1]
-    nb = len(masks)
-    x = out[:, 0:m] + series.a0
-    xd = out[:, m:2 * m]
-    xdd = out[:, 2 * m:3 * m]
-    bv = np.stack([out[:, (3 + j) * m:(4 + j) * m] for j in range(nb)])
-    ba = np.stack([out[:, (3 + nb + j) * m:(4 + nb + j) * m] for j in range(nb)])
-    return (np.ascontiguousarray(x), np.ascontiguousarray(xd), np.ascontiguousarray(xdd),
-            np.ascontiguousarray(bv), np.ascontiguousarray(ba))
-
-
-def _integrate(q_init: FloatArray, qdb0: FloatArray, timing: PhaseTiming, rows: np.ndarray,
-               inputs: tuple[FloatArray, ...], config: PlannerConfig, bands: BandSplit,
-               kappa: FloatArray, filter_mode: bool, model: UvmsModel) -> tuple[FloatArray, ...]:
-    """Pack the kernel's parameters (``kernel.G_*``, ``kernel.I_*``) and integrate.
-
-    Raises :class:`PlanningError` where the model refuses a non-finite state (the
-    reference diverged).
-    """
+def _kernel_parameters(config: PlannerConfig, timing: PhaseTiming, filter_mode: bool
+                       ) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Pack the kernel's scalar parameters: ``gains`` (``kernel.G_*``), ``ints`` (``I_*``)."""
     wc = 2.0 * math.pi * config.clik_frequency
     we = 2.0 * math.pi * config.exchange_frequency
     gains = np.zeros(kernel.N_GAINS)
@@ -708,6 +643,17 @@ def _integrate(q_init: FloatArray, qdb0: FloatArray, timing: PhaseTiming, rows: 
                                                   / config.singularity_gradient_rate_hz)))
     ints[kernel.I_POLICY] = kernel.POLICY_FILTER if filter_mode else kernel.POLICY_REASSIGN
     ints[kernel.I_N_IN:kernel.I_OFFSET + 1] = timing.ints()
+    return gains, ints
+
+
+def _integrate(q_init: FloatArray, qdb0: FloatArray, timing: PhaseTiming, rows: np.ndarray,
+               inputs: tuple[FloatArray, ...], gains: FloatArray, ints: NDArray[np.int64],
+               bands: BandSplit, kappa: FloatArray, model: UvmsModel) -> tuple[FloatArray, ...]:
+    """Integrate the plan in the kernel (:func:`kernel.integrate`).
+
+    Raises :class:`PlanningError` where the model refuses a non-finite state (the
+    reference diverged).
+    """
     packed = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in inputs)
     try:
         return tuple(kernel.integrate(q_init, qdb0, timing.dt, timing.n, rows, packed, gains,
