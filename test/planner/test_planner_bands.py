@@ -13,7 +13,7 @@ from uvms_planner.bands import damping_weight, derive_bands
 def _geometry(model):
     """The kinematics arrays ``(tree, axes, ee)`` of the model's public kernel arrays."""
     arrays = model.kernel_arrays()
-    return arrays[0], arrays[1], arrays[6]
+    return arrays.tree, arrays.axes, arrays.ee
 
 
 def _cfg(base, **over):

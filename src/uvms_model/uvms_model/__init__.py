@@ -7,7 +7,7 @@ and its tests need no ROS graph. Conventions and equations: ``docs/model.md``.
 from uvms_model import kernels
 from uvms_model.config import config_from_dict, load_config, ModelConfig, ModelConfigError
 from uvms_model.kernels import TERM_ALL, TERM_CORIOLIS, TERM_DRAG, TERM_RESTORING
-from uvms_model.model import ControlTerms, EndEffectorKinematics, UvmsModel
+from uvms_model.model import ControlTerms, EndEffectorKinematics, KernelArrays, UvmsModel
 
 __all__ = [
     "TERM_ALL",
@@ -16,6 +16,7 @@ __all__ = [
     "TERM_RESTORING",
     "ControlTerms",
     "EndEffectorKinematics",
+    "KernelArrays",
     "ModelConfig",
     "ModelConfigError",
     "UvmsModel",

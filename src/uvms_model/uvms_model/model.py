@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -48,6 +49,27 @@ class ControlTerms:
     bias: FloatArray
     eta: FloatArray
     lambda_dot: FloatArray
+
+
+class KernelArrays(NamedTuple):
+    """The model's packed arrays, in the argument order of :mod:`uvms_model.kernels`.
+
+    What a package with its own compiled loop over the model passes on (the planner's
+    kernel, the allocator's step): read-only views, one compiled signature. A NamedTuple,
+    so numba takes it as a tuple; compiled code reads the fields by name
+    (``mdl.tree``) or unpacks it. ``nb`` = bodies (the vehicle, then the links).
+    """
+
+    tree: FloatArray  # (nb, 4, 3) joint frames: rotation to the parent (rows 0-2), origin (m)
+    axes: FloatArray  # (nb, 3) joint axes in the body frame (the vehicle's row unused)
+    inertia: FloatArray  # (nb, 6, 6) body inertias, rigid body plus added mass (kg, kg m^2)
+    restoring: FloatArray  # (nb, 8) [W (N), r_g (m), B (N), r_b (m)] per body
+    drag6: FloatArray  # (nb, 12) hull linear and quadratic drag (vehicle row)
+    strip: FloatArray  # (nb, nodes, 4) strip-theory drag nodes of the links
+    ee: FloatArray  # (4, 3) end-effector frame in the last link: rotation rows, origin (m)
+    gravity_dir: FloatArray  # (3,) direction of gravity in world_ned (+z)
+    added: FloatArray  # (nb, 6, 6) the added-mass part of ``inertia``
+    current: FloatArray  # (3,) water velocity in world_ned (m/s): still water (zeros)
 
 
 @dataclass(frozen=True)
@@ -189,17 +211,15 @@ class UvmsModel:
         self.actuator_min.setflags(write=False)  # limits of the model: not to be edited
         self.actuator_max.setflags(write=False)
 
-    def kernel_arrays(self) -> tuple[np.ndarray, ...]:
-        """Return the packed arrays the compiled kernels take (read-only views).
+    def kernel_arrays(self) -> KernelArrays:
+        """Return the packed arrays the compiled kernels take (read-only views, by name).
 
-        ``(tree, axes, inertia, restoring, drag6, strip, ee, gravity_dir, added,
-        current)``, in the argument order of :mod:`uvms_model.kernels` (e.g.
-        ``kernels.bias``, ``kernels.inverse_dynamics``): what a package with its own
-        compiled loop over the model (the planner's kernel) passes on. ``added`` is the
-        added-mass part of the body inertias; ``current`` is still water (zeros).
+        See :class:`KernelArrays`: the argument order of :mod:`uvms_model.kernels` (e.g.
+        ``kernels.bias``, ``kernels.inverse_dynamics``); ``current`` is still water.
         """
-        return (self._tree, self._axes, self._inertia, self._restoring, self._drag6,
-                self._strip, self._ee, self._gravity_dir, self._added, self._no_current)
+        return KernelArrays(self._tree, self._axes, self._inertia, self._restoring,
+                            self._drag6, self._strip, self._ee, self._gravity_dir,
+                            self._added, self._no_current)
 
     # ------------------------------------------------------------------ helpers
     def _vec(self, x: ArrayLike, size: int, name: str) -> FloatArray:

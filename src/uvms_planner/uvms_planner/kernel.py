@@ -14,6 +14,7 @@ from typing import cast
 import numba
 import numpy as np
 
+from uvms_model import KernelArrays
 from uvms_model import kernels as mk
 from uvms_model.angles import wrap_angle_jit
 
@@ -616,13 +617,14 @@ def _band_chain(k: int, q: np.ndarray, jr: np.ndarray, jdot: np.ndarray, qdb: np
 @_jit
 def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndarray,
               inputs: tuple, gains: np.ndarray, ints: np.ndarray, winv: np.ndarray,
-              kappa: np.ndarray, q_rest: np.ndarray, mdl: tuple) -> tuple:
+              kappa: np.ndarray, q_rest: np.ndarray, mdl: KernelArrays) -> tuple:
     """Integrate the band-wise joint accelerations of Eqs. 24-25 and sum them (Eq. 7).
 
     ``inputs = (band_acc, band_vel, x_ref, v_ref, a_ref)``: the bands' task accelerations
     and velocities (nb, L, m) and the target path, velocity and acceleration (L, m) over
     the rows of :func:`input_index` (lead-in, one period, lead-out). ``gains`` and
-    ``ints`` are packed as ``G_*`` and ``I_*``; ``mdl`` is ``UvmsModel.kernel_arrays()``.
+    ``ints`` are packed as ``G_*`` and ``I_*``; ``mdl`` is ``UvmsModel.kernel_arrays()``
+    (read by field name).
     Per step: the task kinematics, ``Jdot`` (:func:`_jdot`), the CLIK correction
     ``kp e + kd edot`` on the summed reference (drift), the drag gradient every
     ``drag_every`` steps, the band chain (:func:`_band_chain`), then a
@@ -635,7 +637,9 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
     x_target, x_fk, xd_fk : (n, m)
     sigma, lam2 : (nb, n); damped_sq, damped_peak : (nb, m)
     """
-    tree, axes, inertia, restoring, drag6, strip, ee, gdir, added, current = mdl
+    tree, axes, inertia, restoring = mdl.tree, mdl.axes, mdl.inertia, mdl.restoring
+    drag6, strip, ee, gdir = mdl.drag6, mdl.strip, mdl.ee, mdl.gravity_dir
+    added, current = mdl.added, mdl.current
     band_acc, band_vel, x_ref, v_ref, a_ref = inputs
     dof, nb, m = q0.shape[0], winv.shape[0], rows.shape[0]
     q_out, qd_out, qdd_out = np.empty((n, dof)), np.empty((n, dof)), np.empty((n, dof))
@@ -706,15 +710,14 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
 
 
 @_jit
-def generalized_forces(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, mdl: tuple
+def generalized_forces(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, mdl: KernelArrays
                        ) -> np.ndarray:
     """Inverse dynamics along samples ``(K, 6+n)`` of ``q, dq/dt, d2q/dt2`` (Eqs. 8, 11-12).
 
     ``w = B^-1 qdot`` (Eq. 11), ``wdot = B^-1 (qddot - Bdot w)`` (Eq. 12),
     ``tau = M wdot + xi`` (Eq. 8; N, N m, body frame for the vehicle), one compiled loop
-    over the samples; ``mdl`` is ``UvmsModel.kernel_arrays()``.
+    over the samples; ``mdl`` is ``UvmsModel.kernel_arrays()`` (read by field name).
     """
-    tree, axes, inertia, restoring, drag6, strip, ee, gdir, added, current = mdl
     k, dof = q.shape
     tau = np.empty((k, dof))
     for i in range(k):
@@ -723,6 +726,7 @@ def generalized_forces(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, mdl: tupl
         w = _mv(binv, qd[i])
         bdot = mk.velocity_transform_dot(qi, w)
         wdot = _mv(binv, qdd[i] - _mv(bdot, w))
-        tau[i] = mk.inverse_dynamics(qi, w, wdot, tree, axes, inertia, restoring, drag6,
-                                     strip, ee, gdir, added, current)
+        tau[i] = mk.inverse_dynamics(qi, w, wdot, mdl.tree, mdl.axes, mdl.inertia,
+                                     mdl.restoring, mdl.drag6, mdl.strip, mdl.ee,
+                                     mdl.gravity_dir, mdl.added, mdl.current)
     return tau
