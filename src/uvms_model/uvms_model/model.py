@@ -259,7 +259,7 @@ class UvmsModel:
         return k.velocity_transform_dot(self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"))
 
     def velocity_transform_inverse(self, q: ArrayLike) -> FloatArray:
-        """``B(q)^-1``, ``w = B^-1 qdot`` (singular at pitch = +-90 deg)."""
+        """``B(q)^-1`` of Eq. 11, ``w = B^-1 qdot`` (singular at pitch = +-90 deg)."""
         return k.velocity_transform_inverse(self._vec(q, self.dof, "q"))
 
     def link_poses(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -379,7 +379,7 @@ class UvmsModel:
 
     def rk4_step(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike,
                  dt: float, current: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
-        """One RK4 step of ``qdot = B w`` and Eq. 10 with ``F`` held over ``dt`` (s)."""
+        """One RK4 step of ``qdot = B w`` (Eq. 11) and Eq. 10 with ``F`` held over ``dt`` (s)."""
         return k.rk4_step(
             self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
             self._vec(forces, self.n_actuators, "forces"), float(dt), self._tree,
@@ -389,7 +389,7 @@ class UvmsModel:
     def rk4_steps(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike, dt: float,
                   steps: int, current: ArrayLike | None = None
                   ) -> tuple[FloatArray, FloatArray]:
-        """Take ``steps`` RK4 steps of ``dt`` with ``F`` held, in one kernel call."""
+        """Take ``steps`` RK4 steps of Eqs. 10-11 of ``dt`` with ``F`` held, in one kernel call."""
         if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
             raise ValueError(f"steps must be an integer >= 0 (got {steps!r})")
         return k.rk4_steps(

@@ -213,7 +213,8 @@ def allocate_min_norm(E: FloatArray, efficiency: FloatArray, tau: FloatArray
                       ) -> tuple[FloatArray, FloatArray]:
     """Allocate rows of ``tau`` (K, 6+n) by the allocator's rule inside the limits (Eqs. 14-15).
 
-    ``F = Gamma E_eff^T (E_eff Gamma E_eff^T)^+ tau``, ``E_eff = E diag(e)``,
+    ``F = Gamma E_eff^T (E_eff Gamma E_eff^T)^+ tau`` (Eq. 15 on ``tau = E F``, Eq. 9),
+    ``E_eff = E diag(e)``,
     ``Gamma = diag(psi)``, ``psi_i = 1`` if ``e_i > 0`` else 0. Returns the efforts
     ``(K, p)`` (N, N m: commands, before the efficiency) and the residual
     ``|E_eff F - tau|`` per sample (0 when the working actuators span ``tau``).
@@ -326,8 +327,8 @@ def minmax_bound(E: FloatArray, efficiency: FloatArray, lo: FloatArray, hi: Floa
                  tau: FloatArray, method: str = "auto") -> tuple[FloatArray, FloatArray]:
     """Per-sample min-max demand: no allocation needs less of its most loaded actuator.
 
-    The linear programme ``min t`` s.t. ``E_eff F = tau``, ``-t |lo_i| <= F_i <= t hi_i``,
-    failed actuators (``e_i = 0``) fixed at 0, for every row of ``tau`` (K, 6+n) (N, N m).
+    The LP ``min t`` s.t. ``E_eff F = tau`` (Eq. 9), ``-t |lo_i| <= F_i <= t hi_i``, failed
+    actuators (``e_i = 0``) fixed at 0, for every row of ``tau`` (K, 6+n) (N, N m).
 
     ``E_eff = E diag(e)`` separates into independent blocks (rows and working columns
     connected by nonzero entries, detected from ``E_eff``: for the paper's vehicle the
@@ -461,8 +462,9 @@ def generalized_forces(model: UvmsModel, q: FloatArray, qd: FloatArray,
                        qdd: FloatArray) -> FloatArray:
     """Inverse dynamics along samples ``(K, 6+n)`` of ``q, dq/dt, d2q/dt2``: ``tau`` (K, 6+n).
 
-    ``w = B^-1 qdot``, ``wdot = B^-1 (qddot - Bdot w)``, ``tau = M wdot + xi`` (Eq. 8),
-    in one compiled loop (:func:`uvms_planner.kernel.generalized_forces`).
+    ``w = B^-1 qdot`` (Eq. 11), ``wdot = B^-1 (qddot - Bdot w)`` (Eq. 12),
+    ``tau = M wdot + xi`` (Eq. 8), in one compiled loop
+    (:func:`uvms_planner.kernel.generalized_forces`).
     """
     return np.asarray(kernel.generalized_forces(
         np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(qd, dtype=np.float64),

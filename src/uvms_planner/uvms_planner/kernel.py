@@ -266,7 +266,7 @@ def singularity_gradient(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_t
 @_jit
 def task_kinematics(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.ndarray,
           ee: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Task coordinates ``x`` (rows ``rows`` of the model's task vector) and ``J = dx/dq``.
+    """Task coordinates ``x`` (rows ``rows`` of the model's task vector), ``J = dx/dq`` (Eq. 3).
 
     The same kinematics as ``uvms_model.kernels.end_effector_kinematics`` (its
     ``kinematics`` for the frames and its ``geometric_jacobian_into`` w.r.t. the

@@ -165,9 +165,11 @@ class FourierPath:
                         ) -> list[FloatArray]:
         """Several derivatives of the series (``a0`` left out) at ``t`` in one product.
 
-        ``blocks`` lists ``(order, mask)`` (:meth:`derivative_coefficients`); the result
-        is ``[cos | sin] (N, 2 p1)`` times the stacked coefficient blocks, one ``(N, m)``
-        array per block (C-contiguous). ``basis`` is :meth:`basis` of the same ``t``.
+        A masked block is a band's share of Eq. 2's sum: Eq. 5's ``f_11``, ``f_22``
+        (Eqs. 30-31 for the case study). ``blocks`` lists ``(order, mask)``
+        (:meth:`derivative_coefficients`); the result is ``[cos | sin] (N, 2 p1)`` times
+        the stacked coefficient blocks, one ``(N, m)`` array per block (C-contiguous).
+        ``basis`` is :meth:`basis` of the same ``t``.
         """
         c, s_ = self.basis(t) if basis is None else basis
         coef = [self.derivative_coefficients(order, mask) for order, mask in blocks]
@@ -180,7 +182,7 @@ class FourierPath:
                  mask: Sequence[bool] | NDArray[np.bool_] | None = None,
                  with_mean: bool = True,
                  basis: tuple[FloatArray, FloatArray] | None = None) -> FloatArray:
-        """Return the ``order``-th time derivative (0..3) of the series at times ``t``.
+        """Return the ``order``-th time derivative (0..3) of Eq. 1 (Eq. 29) at times ``t``.
 
         ``mask`` selects harmonics (``mask[r-1]``); ``with_mean`` adds ``a0`` (order 0);
         ``basis`` is :meth:`basis` of the same ``t``. Returns ``(N, m)``
@@ -198,7 +200,12 @@ class FourierPath:
 
 def fit_fourier(f: PathFunction, period: float, harmonics: int,
                 samples: int = FIT_SAMPLES) -> FourierPath:
-    """Fit Eq. 1 to a periodic path by the FFT of ``samples`` uniform samples per period."""
+    """Fit Eq. 1 to a periodic path by the FFT of ``samples`` uniform samples per period.
+
+    For the case study's square (Eqs. 26-28) this is Eq. 29, with the coefficients fitted
+    rather than the printed closed forms (NOTES.md item 1; the test checks the derived
+    ones).
+    """
     t: FloatArray = np.arange(samples, dtype=np.float64) * (period / samples)
     x = f(t)
     c = np.fft.rfft(x, axis=0) / samples

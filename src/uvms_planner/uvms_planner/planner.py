@@ -561,7 +561,7 @@ def _path_inputs(config: PlannerConfig, f: Callable[[FloatArray], FloatArray],
 
 def _series_and_bands(series: FourierPath, t: FloatArray, bands: BandSplit
                       ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Evaluate the series (Eq. 1) and each band's share (Eqs. 30-31) at ``t`` in one product.
+    """Evaluate the series (Eq. 1) and each band's share (Eqs. 5, 30-31) at ``t`` at once.
 
     Returns ``x, x', x''`` (N, m) of the whole series and ``x'_j, x''_j`` (nb, N, m) of
     the harmonics in band ``j`` (:meth:`FourierPath.evaluate_blocks`).
