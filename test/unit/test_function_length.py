@@ -30,12 +30,7 @@ KERNELS = {
 # Python functions not split yet (issue 25, left): each is one step of a pipeline that
 # reads top to bottom; to be split, not to grow.
 NOT_YET = {
-    'uvms_planner/uvms_planner/planner.py::plan',
-    'uvms_planner/uvms_planner/planner.py::plan_once',
-    'uvms_planner/uvms_planner/planner.py::Plan.summary',
     'uvms_planner/uvms_planner/replan.py::respond',
-    'uvms_planner/uvms_planner/feasibility.py::minmax_bound',
-    'uvms_model/uvms_model/model.py::UvmsModel._pack',
 }
 ALLOWED = KERNELS | NOT_YET
 
