@@ -27,17 +27,9 @@ KERNELS = {
     'uvms_allocator/uvms_allocator/kernels.py::control_period',  # one compiled call/period
     'uvms_allocator/uvms_allocator/kernels.py::_yoerger_inverse',  # lockstep bisection
 }
-# Python functions not split yet (issue 25, left): each is one step of a pipeline that
-# reads top to bottom; to be split, not to grow.
-NOT_YET = {
-    'uvms_bringup/uvms_bringup/plots.py::make_figures',
-    'uvms_bringup/uvms_bringup/inprocess.py::run_in_process',
-    'uvms_planner/uvms_planner/planner.py::plan',
-    'uvms_planner/uvms_planner/planner.py::plan_once',
-    'uvms_planner/uvms_planner/planner.py::Plan.summary',
-    'uvms_planner/uvms_planner/feasibility.py::minmax_bound',
-    'uvms_model/uvms_model/model.py::UvmsModel._pack',
-}
+# Python functions not split yet: none left (issue 25 split the last ones). A function
+# added here must be one step of a pipeline that reads top to bottom, to be split.
+NOT_YET: set[str] = set()
 ALLOWED = KERNELS | NOT_YET
 
 
