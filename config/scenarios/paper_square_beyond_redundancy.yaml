@@ -5,7 +5,10 @@
 # allocator's /uvms/actuators/availability. Each method runs twice: with the onboard
 # fault response (planner_node re-times the rest of the task from the plan's own state,
 # docs/planner.md "Fault response") and without it (`<method>_no_response`), so the
-# report puts them side by side. The stop ends the plan early: no extra time is needed.
+# report puts them side by side. The response is a controlled stop: its duration is
+# chosen (fault_response.stop_min_s..stop_s) so that the stop asks the least of the lost
+# sway+yaw direction (docs/fault_response.md). The stop ends the plan early: no extra
+# time is needed.
 # Schema: docs/scenarios.md.
 scenario:
   description: >

@@ -5,7 +5,8 @@
 # allocator's /uvms/actuators/availability. Each method runs twice: with the onboard
 # fault response (planner_node re-times the rest of the task from the plan's own state,
 # docs/planner.md "Fault response") and without it (`<method>_no_response`), so the
-# report puts them side by side. `extra_time_s` lets a re-timed (slower) rest finish.
+# report puts them side by side. `extra_time_s` lets a re-timed (slower) rest finish
+# (the error is scored only while the re-planned path lasts: a cut rest is unscored).
 # Schema: docs/scenarios.md.
 scenario:
   description: >
@@ -22,7 +23,9 @@ scenario:
   time_scaling: auto
   fault_foresight: none
   fault_response: [replan, none]
-  extra_time_s: 12.0
+  # the slowest re-timed rest (CMP at rate 0.58, fault_response.limit_scale 0.7) ends
+  # 24.2 s after the first plan's end (docs/fault_response.md)
+  extra_time_s: 25.0
   allocation: fault_saturation
   duration_periods: 1
   timing: lockstep

@@ -8,7 +8,12 @@
 - the re-timed remainder within the limits by the LP bound (scipy's HiGHS, no allocator
   code), and the plan at full speed beyond them;
 - lost wrench directions against the rank of the thruster matrix (numpy's matrix_rank);
-- a stop ends at rest on the path.
+- a stop ends at rest on the path;
+- beyond redundancy the stop's generalized forces stay in the working thrusters' range:
+  the part no bounded allocation reaches (scipy's lsq_linear on ``E diag(e)`` within the
+  limits, the forces by the plant kernel's inverse dynamics) is far below the longest
+  stop's;
+- a slower re-time after a loss (``limit_scale``) against the demand it was chosen for.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import lsq_linear
 import uvms_testing as ut
 
 from uvms_planner import replan
@@ -131,13 +137,58 @@ def test_beyond_redundancy_stops_at_rest_on_the_path(plan, paper_model):
     new, decision = replan.respond(paper_model, plan, e, t_report, cfg)
     assert decision.action == "stop" and decision.lost_directions
     assert "sway" in decision.lost_directions[0] and "yaw" in decision.lost_directions[0]
-    np.testing.assert_allclose(new.duration, decision.splice_time - plan.start_time + 4.0,
+    stop_s = decision.extra["stop_s"]
+    assert cfg.stop_min_s - 1e-3 <= stop_s <= cfg.stop_s + 1e-3
+    np.testing.assert_allclose(new.duration, decision.splice_time - plan.start_time + stop_s,
                                atol=1.5 * (plan.times[1] - plan.times[0]))
     np.testing.assert_allclose(new.qd[-1], 0.0, atol=1e-12)
     np.testing.assert_allclose(new.qdd[-1], 0.0, atol=1e-12)
-    # the pose where it stops is a pose of the old plan (on the path)
+    # the pose where it stops is a pose of the old plan (on the path): where the ramp of
+    # the phase rate from 1 to 0 over D leaves it, D / 2 after the splice (closed form)
+    t_s = decision.splice_time - plan.start_time
+    q_end = plan.sample(np.array([t_s + 0.5 * (new.duration - t_s)]))[0][0]
+    np.testing.assert_allclose(new.q[-1], q_end, atol=1e-6)
     d = np.abs(plan.q - new.q[-1]).max(axis=1)
-    assert d.min() <= 1e-6
+    assert d.min() <= np.abs(plan.qd).max() * (plan.times[1] - plan.times[0])
+
+
+def _unreachable_impulse(model, p, e, k_s, every=10):
+    """Integral (N s) of the part of ``p``'s forces after ``k_s`` no bounded allocation gives.
+
+    Oracle: the plant kernel's inverse dynamics (``w = B^-1 qdot``, ``wdot = B^-1 (qddot -
+    Bdot w)``, ``tau = M wdot + xi``) and scipy's bounded least squares over the working
+    actuators within their limits.
+    """
+    E = np.asarray(model.actuator_matrix()) * e
+    lo, hi = np.asarray(model.actuator_min, float), np.asarray(model.actuator_max, float)
+    lo, hi = np.where(e > 0, lo, -1e-12), np.where(e > 0, hi, 1e-12)
+    idx = np.arange(k_s, p.times.size, every)
+    res = []
+    for k in idx:
+        Binv = model.velocity_transform_inverse(p.q[k])
+        w = Binv @ p.qd[k]
+        wdot = Binv @ (p.qdd[k] - model.velocity_transform_dot(p.q[k], w) @ w)
+        tau = model.inverse_dynamics(p.q[k], w, wdot)
+        sol = lsq_linear(E, tau, bounds=(lo, hi), method="bvls")
+        res.append(np.linalg.norm(E @ sol.x - tau))
+    return float(np.trapezoid(res, p.times[idx]))
+
+
+def test_beyond_redundancy_stop_stays_in_the_working_thrusters_range(plan, paper_model):
+    e = _efficiency(paper_model, ["thruster_1", "thruster_5", "thruster_2"])
+    cfg = replan.FaultResponseConfig()
+    new, decision = replan.respond(paper_model, plan, e, plan.start_time + 0.4 * plan.duration,
+                                   cfg)
+    assert decision.action == "stop"
+    k_s = int(round((decision.splice_time - plan.start_time) / (plan.times[1] - plan.times[0])))
+    longest = replan.warped_plan(plan, k_s, 0.0, cfg.stop_s)
+    chosen = _unreachable_impulse(paper_model, new, e, k_s)
+    slow = _unreachable_impulse(paper_model, longest, e, k_s)
+    # the chosen stop asks for little the working thrusters cannot give, in their limits
+    # (what the longest stop on the path asks and the vehicle would drift by)
+    assert chosen <= 0.6 * slow, (chosen, slow, decision.reason)
+    np.testing.assert_allclose(chosen, decision.extra["stop_unreachable_impulse"],
+                               rtol=0.5, atol=5.0)
 
 
 @pytest.mark.parametrize("lost, expected", [

@@ -10,11 +10,15 @@ goes on, and returns the continuation:
 - ``retime``: within redundancy (every wrench direction of the vehicle can still be
   produced) but too fast for the remaining actuators: the path phase rate is ramped from
   1 to the fastest rate ``r < 1`` whose remainder is feasible, by the same phase-wise
-  check with the reserve the planner uses (:func:`uvms_planner.feasibility.feasibility`);
+  check the planner uses (:func:`uvms_planner.feasibility.feasibility`), with the larger
+  reserve ``limit_scale * time_scaling.limit_fraction``;
 - ``stop``: beyond redundancy (a wrench direction the task needs is gone) or no rate
   down to ``min_rate`` is feasible: a planned, controlled stop on the path (the phase
   rate ramped to 0, vehicle and arm to rest at the pose reached, the plan's level attitude
-  kept), reported.
+  kept), reported. Its duration, in ``[stop_min_s, stop_s]``, is the one whose stop asks
+  the least of what no working actuator produces (the lost direction), within the
+  limits (:func:`choose_stop`): a stop on the path that runs into the path's next sway and
+  yaw motion asks for a wrench that is gone, and the vehicle drifts by it.
 
 The continuation is a *time warp* of the published plan: ``q_new(t) = q(sigma(t))``
 with ``sigma(t) = t`` up to the splice time ``t_s``, then ``sigma' `` ramped by the
@@ -41,13 +45,18 @@ from numpy.typing import NDArray
 from uvms_model import UvmsModel
 from uvms_msgs_py.names import ACTUATORS_AVAILABILITY_TOPIC
 from uvms_msgs_py.parameter_spec import DOUBLE, ParameterSpec, Range, STRING
-from uvms_planner.feasibility import feasibility, Phase
+from uvms_planner.feasibility import allocate_min_norm, feasibility, Phase
 from uvms_planner.hermite import quintic_hermite
 from uvms_planner.planner import model_ensemble, Plan, ramp, ramp_integral, ramp_rate
 
 FloatArray = NDArray[np.float64]
 
 MODES = ("replan", "none")
+#: ratio of successive stop durations tried, from ``stop_s`` down (:func:`stop_candidates`)
+STOP_STEP = 0.75
+#: unreachable impulse (N s, N m s) within which two stops count as equal; the longer
+#: (gentler) is taken (1 N s is 0.5 mm/s of drift of the 2 t vehicle)
+STOP_IMPULSE_TOL = 1.0
 ACTIONS = ("keep", "retime", "stop")
 #: wrench directions of the vehicle (body FRD), in the order of the rows of ``E``
 WRENCH_DIRECTIONS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
@@ -72,7 +81,10 @@ class FaultResponseConfig:
     ramp_s : float
         Duration of the phase-rate ramp from 1 to the new rate (s).
     stop_s : float
-        Duration of the ramp to rest of a controlled stop (s).
+        Longest ramp to rest of a controlled stop (s).
+    stop_min_s : float
+        Shortest ramp to rest tried (s): the stop's duration is chosen in
+        ``[stop_min_s, stop_s]`` (:func:`stop_candidates`, :meth:`_Response.stop`).
     min_rate : float
         Slowest phase rate tried (-); below it the task is stopped.
     rate_tolerance : float
@@ -83,16 +95,22 @@ class FaultResponseConfig:
     rank_tolerance : float
         Singular value of the vehicle's thruster matrix (relative to the healthy one's
         largest) below which a wrench direction counts as lost (-).
+    limit_scale : float
+        A re-timed rest may use ``limit_scale * time_scaling.limit_fraction`` of the
+        actuator limits (-; 1: the plan's own reserve). A rest feasible as it is within the
+        plan's own reserve is kept.
     """
 
     mode: str = "replan"
     delay_s: float = 0.1
     ramp_s: float = 1.0
     stop_s: float = 6.0
+    stop_min_s: float = 0.5
     min_rate: float = 0.2
     rate_tolerance: float = 0.02
     search_rate_hz: float = 25.0
     rank_tolerance: float = 1e-6
+    limit_scale: float = 0.7
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any]) -> FaultResponseConfig:
@@ -125,9 +143,14 @@ class FaultResponseConfig:
                     f"fault_response.{name}: must be a number in [{lo:g}, {hi:g}] (got {v!r})")
         if self.min_rate <= 0.0:
             raise FaultResponseConfigError("fault_response.min_rate: must be > 0")
+        if self.limit_scale <= 0.0:
+            raise FaultResponseConfigError("fault_response.limit_scale: must be > 0")
         if self.ramp_s <= 0.0 or self.stop_s <= 0.0:
             raise FaultResponseConfigError(
                 "fault_response.ramp_s, fault_response.stop_s: must be > 0")
+        if not 0.0 < self.stop_min_s <= self.stop_s:
+            raise FaultResponseConfigError(
+                "fault_response.stop_min_s: must be in (0, fault_response.stop_s]")
 
 
 _FR = FaultResponseConfig()
@@ -142,7 +165,11 @@ FAULT_RESPONSE_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("fault_response.ramp_s", _FR.ramp_s, DOUBLE, "s",
                   Range(0.0, 600.0, lo_open=True), "phase-rate ramp of a re-timing"),
     ParameterSpec("fault_response.stop_s", _FR.stop_s, DOUBLE, "s",
-                  Range(0.0, 600.0, lo_open=True), "ramp to rest of a controlled stop"),
+                  Range(0.0, 600.0, lo_open=True), "longest ramp to rest of a controlled "
+                  "stop"),
+    ParameterSpec("fault_response.stop_min_s", _FR.stop_min_s, DOUBLE, "s",
+                  Range(0.0, 600.0, lo_open=True), "shortest ramp to rest of a controlled "
+                  "stop"),
     ParameterSpec("fault_response.min_rate", _FR.min_rate, DOUBLE, "-",
                   Range(0.0, 1.0, lo_open=True), "slowest phase rate tried before a stop"),
     ParameterSpec("fault_response.rate_tolerance", _FR.rate_tolerance, DOUBLE, "-",
@@ -152,6 +179,10 @@ FAULT_RESPONSE_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("fault_response.rank_tolerance", _FR.rank_tolerance, DOUBLE, "-",
                   Range(0.0, 1.0), "relative singular value below which a wrench direction "
                   "is lost"),
+    ParameterSpec("fault_response.limit_scale", _FR.limit_scale, DOUBLE, "-",
+                  Range(0.0, 1.0, lo_open=True), "a re-timed rest may use this times "
+                  "time_scaling.limit_fraction of the limits (a rest kept as it is: the "
+                  "plan's own reserve)"),
 )
 
 
@@ -180,6 +211,9 @@ class Decision:
         Continuations evaluated.
     wall_s : float
         Wall time of the decision (s).
+    extra : dict
+        Numbers of the decision for tests and tools (a stop: ``stop_s``, its duration;
+        ``stop_peak_demand``; ``stop_unreachable_impulse``, N s).
     """
 
     action: str
@@ -367,16 +401,19 @@ class _Check:
 
 
 def _check(model: UvmsModel, p: Plan, t_s: float, rate: float, ramp_s: float,
-           efficiency: FloatArray, ensemble: bool, rate_hz: float | None = None) -> _Check:
+           efficiency: FloatArray, ensemble: bool, rate_hz: float | None = None,
+           limit: float | None = None) -> _Check:
     """Check a continuation as the planner does (:func:`feasibility.feasibility`).
 
     The allocator's rule, the compensated lag and (``ensemble``) the model-error
     ensemble, at ``feasibility.rate_hz``, with ``efficiency`` from ``t_s`` on. The rest
-    after the ramp must keep within ``time_scaling.limit_fraction`` (the plan's reserve);
+    after the ramp must keep within ``limit`` (default ``time_scaling.limit_fraction``,
+    the plan's reserve);
     the ramp itself starts at the demand the fault left at full speed (whatever the new
     rate), so it is reported, not judged.
     """
     cfg = p.config
+    limit = cfg.limit_fraction if limit is None else limit
     rate, ramp_s, n_tail = on_grid(p, t_s, rate, ramp_s)
     end = t_s + n_tail * float(p.times[1] - p.times[0])
     t = np.arange(t_s, end, 1.0 / (rate_hz or cfg.feasibility_rate_hz))
@@ -386,7 +423,7 @@ def _check(model: UvmsModel, p: Plan, t_s: float, rate: float, ramp_s: float,
     tc[:6] = cfg.thruster_time_constant
     ens = model_ensemble(model, cfg.ensemble_size, cfg.ensemble_scale,
                          cfg.ensemble_seed) if ensemble else ()
-    rep = feasibility(model, t, q, qd, qdd, cfg.limit_fraction,
+    rep = feasibility(model, t, q, qd, qdd, limit,
                       [Phase("after the change", float(t[0]), float(t[-1]), efficiency)],
                       ens, tc, False)
     demand = rep.demand.max(axis=1)
@@ -395,7 +432,67 @@ def _check(model: UvmsModel, p: Plan, t_s: float, rate: float, ramp_s: float,
     steady = float(demand[~in_ramp].max(initial=0.0))
     if rep.phases[0].residual > 1e-6:
         steady = math.inf
-    return _Check(ramp_peak, steady, steady <= cfg.limit_fraction)
+    return _Check(ramp_peak, steady, steady <= limit)
+
+
+def stop_candidates(config: FaultResponseConfig) -> list[float]:
+    """Stop durations tried (s), longest first: ``stop_s``, ``STOP_STEP`` times it, ...
+
+    down to ``stop_min_s`` (always included).
+    """
+    out: list[float] = []
+    d = config.stop_s
+    while d > config.stop_min_s * (1.0 + 1e-9):
+        out.append(d)
+        d *= STOP_STEP
+    return [*out, config.stop_min_s]
+
+
+@dataclass(frozen=True)
+class StopCheck:
+    """What a stop of one duration asks of the actuators (:func:`_stop_check`)."""
+
+    duration: float  # ramp to rest (s), on the plan's grid
+    peak: float  # peak demand by the allocator's rule, working actuators (fraction, -)
+    impulse: float  # time integral of |the wrench no working actuator produces| (N s)
+
+
+def _stop_check(model: UvmsModel, p: Plan, t_s: float, duration: float,
+                efficiency: FloatArray) -> StopCheck:
+    """Demand and unreachable impulse of a stop over ``duration`` from plan time ``t_s``.
+
+    The stop's samples at ``feasibility.rate_hz`` (nominal model, the compensated lag):
+    the peak demand as the planner's check has it, and the integral over the stop of the
+    residual ``|E_eff F - tau|`` of the allocator's rule (:func:`allocate_min_norm`):
+    the part of the stop's generalized forces the working actuators cannot produce at
+    all (beyond redundancy: the lost direction), which becomes drift.
+    """
+    cfg = p.config
+    _, duration, n = on_grid(p, t_s, 0.0, duration)
+    end = t_s + n * float(p.times[1] - p.times[0])
+    t = np.arange(t_s, end, 1.0 / cfg.feasibility_rate_hz)
+    t = np.append(t, end) if t[-1] < end - 1e-9 else t
+    q, qd, qdd = _warped_samples(p, t_s, 0.0, duration, t)
+    tc = np.full(model.dof, cfg.joint_time_constant)
+    tc[:6] = cfg.thruster_time_constant
+    rep = feasibility(model, t, q, qd, qdd, cfg.limit_fraction,
+                      [Phase("stop", float(t[0]), float(t[-1]), efficiency)], (), tc, False)
+    _, res = allocate_min_norm(np.asarray(model.actuator_matrix()), efficiency, rep.tau)
+    impulse = float(np.sum(0.5 * (res[1:] + res[:-1]) * np.diff(t)))
+    return StopCheck(duration, float(rep.demand.max()), impulse)
+
+
+def choose_stop(checks: Sequence[StopCheck]) -> StopCheck:
+    """Return the stop to take: the least unreachable impulse within the limits.
+
+    Among the stops whose peak demand is within the limits (all of them when none is,
+    then the least demanding), the least unreachable impulse (what drifts); of those
+    within ``STOP_IMPULSE_TOL`` (plus 10 %) of it, the longest (the gentlest).
+    """
+    pool = [c for c in checks if c.peak <= 1.0] or [min(checks, key=lambda c: c.peak)]
+    best = min(c.impulse for c in pool)
+    near = [c for c in pool if c.impulse <= 1.1 * best + STOP_IMPULSE_TOL]
+    return max(near, key=lambda c: c.duration)
 
 
 def respond(model: UvmsModel, p: Plan, efficiency: Sequence[float] | FloatArray,
@@ -430,15 +527,13 @@ def respond(model: UvmsModel, p: Plan, efficiency: Sequence[float] | FloatArray,
         return r.decided("keep", "the plan has ended (at rest): nothing to re-plan", 1.0,
                          0.0, p)
     if r.lost:
-        return r.decided("stop", f"beyond redundancy: no working thruster produces "
-                         f"{', '.join(r.lost)}; controlled stop on the path over "
-                         f"{config.stop_s:g} s", 0.0, math.inf,
-                         warped_plan(p, r.k_s, 0.0, config.stop_s))
+        return r.stop(f"beyond redundancy: no working thruster produces "
+                      f"{', '.join(r.lost)}", math.inf)
     now = r.check_as_it_is()
     if now.feasible:
         return r.decided("keep", f"the rest is feasible with what is left (peak "
-                         f"{now.steady_peak:.2f} of the limits, reserve {r.limit:g})", 1.0,
-                         now.steady_peak, p)
+                         f"{now.steady_peak:.2f} of the limits, reserve "
+                         f"{p.config.limit_fraction:g})", 1.0, now.steady_peak, p)
     return r.retime_or_stop(now)
 
 
@@ -483,32 +578,41 @@ class _Response:
 
     @property
     def limit(self) -> float:
-        """The plan's reserve (``time_scaling.limit_fraction``)."""
-        return self.p.config.limit_fraction
+        """A re-timed rest's reserve: ``limit_scale * time_scaling.limit_fraction``."""
+        return self.config.limit_scale * self.p.config.limit_fraction
 
-    def decided(self, action: str, reason: str, rate: float, peak: float, plan: Plan
-                ) -> tuple[Plan, Decision]:
+    def decided(self, action: str, reason: str, rate: float, peak: float, plan: Plan,
+                extra: dict[str, float] | None = None) -> tuple[Plan, Decision]:
         """Return the continuation and its :class:`Decision` (wall time up to now)."""
         return plan, Decision(action, reason, float(self.report_time), float(self.t_splice),
                               float(rate), tuple(float(v) for v in self.e), self.lost,
-                              float(peak), self.trials, time.perf_counter() - self.wall0)
+                              float(peak), self.trials, time.perf_counter() - self.wall0,
+                              dict(extra or {}))
 
-    def check(self, rate: float, ensemble: bool, search: bool = False) -> _Check:
-        """:func:`_check` of the continuation at ``rate`` (``search``: nominal, cheap)."""
+    def check(self, rate: float, ensemble: bool, search: bool = False,
+              limit: float | None = None) -> _Check:
+        """:func:`_check` of the continuation at ``rate`` (``search``: nominal, cheap).
+
+        Within ``limit`` (default :attr:`limit`, the reserve of a re-timed rest).
+        """
         self.trials += 1
         return _check(self.model, self.p, self.t_s, rate, self.config.ramp_s, self.e,
                       ensemble=ensemble,
-                      rate_hz=self.config.search_rate_hz if search else None)
+                      rate_hz=self.config.search_rate_hz if search else None,
+                      limit=self.limit if limit is None else limit)
 
     def check_as_it_is(self) -> _Check:
         """Check the rest at full speed: nominal at the search rate, then fully.
 
         The nominal model at ``search_rate_hz`` first (cheap); the full check (ensemble,
-        ``feasibility.rate_hz``) only where that passes.
+        ``feasibility.rate_hz``) only where that passes. Within the plan's own reserve
+        (``time_scaling.limit_fraction``): a rest that needs no re-timing is kept; only a
+        re-timed one takes the larger reserve of ``limit_scale``.
         """
-        now = self.check(1.0, ensemble=False, search=True)
+        own = self.p.config.limit_fraction
+        now = self.check(1.0, ensemble=False, search=True, limit=own)
         if now.feasible:
-            now = self.check(1.0, ensemble=True)
+            now = self.check(1.0, ensemble=True, limit=own)
         return now
 
     def retime_or_stop(self, now: _Check) -> tuple[Plan, Decision]:
@@ -528,11 +632,24 @@ class _Response:
                     f"(peak {now.steady_peak:.2f} -> {final.steady_peak:.2f} of the limits, "
                     f"reserve {limit:g}; ramp peak {final.ramp_peak:.2f})", rate,
                     final.steady_peak, warped_plan(self.p, self.k_s, rate, cfg.ramp_s))
+        return self.stop(f"no phase rate down to {cfg.min_rate:g} keeps the rest within "
+                         f"{limit:g} of the limits (at 1: {now.steady_peak:.2f})",
+                         now.steady_peak)
+
+    def stop(self, why: str, peak: float) -> tuple[Plan, Decision]:
+        """Return a controlled stop on the path, its duration by :func:`choose_stop`."""
+        checks = [_stop_check(self.model, self.p, self.t_s, d, self.e)
+                  for d in stop_candidates(self.config)]
+        self.trials += len(checks)
+        c = choose_stop(checks)
+        longest = checks[0]
         return self.decided(
-            "stop", f"no phase rate down to {cfg.min_rate:g} keeps the rest within "
-            f"{limit:g} of the limits (at 1: {now.steady_peak:.2f}); controlled stop on the "
-            f"path over {cfg.stop_s:g} s", 0.0, now.steady_peak,
-            warped_plan(self.p, self.k_s, 0.0, cfg.stop_s))
+            "stop", f"{why}; controlled stop on the path over {c.duration:.2f} s (peak "
+            f"{c.peak:.2f} of the limits, unreachable impulse {c.impulse:.0f} N s; over "
+            f"{longest.duration:.2f} s: {longest.peak:.2f}, {longest.impulse:.0f} N s)", 0.0,
+            peak, warped_plan(self.p, self.k_s, 0.0, c.duration),
+            {"stop_s": c.duration, "stop_peak_demand": c.peak,
+             "stop_unreachable_impulse": c.impulse})
 
 
 def _search_rate(peak: Any, peak_at_1: float, limit: float,
