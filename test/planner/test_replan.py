@@ -128,6 +128,27 @@ def test_retimed_rest_is_within_the_limits_by_the_lp_bound(plan, paper_model):
     assert peak_new <= plan.config.limit_fraction + 1e-6
 
 
+def test_limit_scale_retimes_slower_within_the_larger_reserve(plan, paper_model):
+    e = _efficiency(paper_model, ["thruster_1", "thruster_5"])
+    t_report = plan.start_time + 0.4 * plan.duration
+    decisions = {}
+    for scale in (1.0, 0.7):
+        cfg = replan.FaultResponseConfig(limit_scale=scale)
+        decisions[scale] = replan.respond(paper_model, plan, e, t_report, cfg)
+    (new, d7), (_, d1) = decisions[0.7], decisions[1.0]
+    assert d7.action == d1.action == "retime", (d7.reason, d1.reason)
+    assert d7.rate < d1.rate
+    # the LP bound (HiGHS) of the rest after the ramp within 0.7 of the plan's reserve
+    E = np.asarray(paper_model.actuator_matrix())
+    lo, hi = np.asarray(paper_model.actuator_min), np.asarray(paper_model.actuator_max)
+    dt = new.times[1] - new.times[0]
+    k_r = int(math.ceil((d7.splice_time + 1.0 - plan.start_time) / dt))
+    idx = np.arange(k_r, new.times.size, 40)
+    tau = generalized_forces(paper_model, new.q[idx], new.qd[idx], new.qdd[idx])
+    peak = max(_lp_peak(E, e, lo, hi, t) for t in tau)
+    assert peak <= 0.7 * plan.config.limit_fraction + 1e-6
+
+
 def test_beyond_redundancy_stops_at_rest_on_the_path(plan, paper_model):
     e = _efficiency(paper_model, ["thruster_1", "thruster_5", "thruster_2"])
     E = np.asarray(paper_model.actuator_matrix())[:6, :paper_model.n_thrusters]
