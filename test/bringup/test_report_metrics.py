@@ -424,3 +424,32 @@ def test_command_figure_draws_the_decoded_commands(bag, tmp_path, model, metrics
         q = metrics['command_quality'][name]
         head = f"{name}: {q['step_median_pct']:.1f} / {q['step_p99_pct']:.1f} %"
         assert any(title.startswith(head) for title in titles), (head, titles)
+
+
+def test_reference_held_at_its_end():
+    # Closed form: linear between the poses, NaN before the start, the last pose after
+    # the end only with hold_end (a stop's end pose is where the vehicle must stay).
+    from uvms_bringup import metrics as mt
+    pt = np.array([1.0, 2.0, 3.0])
+    pp = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 2.0, 0.0]])
+    t = np.array([0.5, 1.5, 2.5, 3.0, 7.0])
+    pd, inside = mt.interpolate_path(pt, pp, t)
+    np.testing.assert_array_equal(inside, [False, True, True, True, False])
+    pd_h, inside_h = mt.interpolate_path(pt, pp, t, hold_end=True)
+    np.testing.assert_array_equal(inside_h, [False, True, True, True, True])
+    np.testing.assert_allclose(pd_h[1:], [[0.5, 0, 0], [1, 1, 0], [1, 2, 0], [1, 2, 0]])
+    assert np.all(np.isnan(pd_h[0])) and np.all(np.isnan(pd[4]))
+    np.testing.assert_array_equal(pd[1:4], pd_h[1:4])
+
+
+def test_speed_after_fault(bag, metrics, oracle):
+    # The synthetic run ends 4 s after its fault: nothing 15 s after it to judge.
+    assert oracle['t'][-1] < synthbag.FAULT_S + report.SETTLE_AFTER_FAULT_S
+    assert metrics['vehicle_speed_after_fault_settled_max_m_s'] is None
+    # From 2 s after the fault: the oracle's largest |v| there (frame-invariant norm).
+    got = report.speed_after_fault(load_run(bag), synthbag.FAULT_S, after_s=2.0)
+    late = oracle['t'] >= synthbag.FAULT_S + 2.0
+    speed = np.linalg.norm(oracle['v_flu'][late], axis=1).max()
+    assert got['vehicle_speed_after_fault_settled_max_m_s'] == pytest.approx(speed, rel=1e-9)
+    assert report.speed_after_fault(load_run(bag), None) == {
+        'vehicle_speed_after_fault_settled_max_m_s': None}

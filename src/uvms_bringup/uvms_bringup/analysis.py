@@ -64,14 +64,16 @@ def ee_errors(run: Run) -> dict[str, Any] | None:
     """Return ``t``, time-indexed error ``e``, geometric distance ``d``, ``p_d``, ``reference``.
 
     Against :func:`reference`: ``e(t) = |p(t) - p_ref(t)|`` with ``p_ref`` linear in time
-    between the reference's poses (NaN outside its span), ``d(t)`` the distance to the
-    reference's polyline.
+    between the reference's poses, NaN before its start and its last pose after its end
+    (what the allocator holds: a stop, or a re-timed rest that ends before the run, is
+    scored to the run's end, not only while its path lasts; issue 23), ``d(t)`` the
+    distance to the reference's polyline.
     """
     gt, ref = run.ground_truth, reference(run)
     if gt is None or ref is None or len(gt) == 0:
         return None
     path = ref.path
-    pd, inside = mt.interpolate_path(path.sim_times, path.positions, gt.t)
+    pd, inside = mt.interpolate_path(path.sim_times, path.positions, gt.t, hold_end=True)
     e = np.linalg.norm(gt.ee_position - pd, axis=1)  # NaN outside the path's span
     d = np.full(gt.t.size, np.nan)
     finite = np.all(np.isfinite(gt.ee_position), axis=1)

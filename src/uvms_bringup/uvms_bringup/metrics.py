@@ -119,17 +119,20 @@ def grid_gaps(stamps_ns: ArrayLike, period_ns: int | None = None,
 
 # --- end-effector path error --------------------------------------------------------------
 def interpolate_path(
-    path_t: ArrayLike, path_p: ArrayLike, t: ArrayLike
+    path_t: ArrayLike, path_p: ArrayLike, t: ArrayLike, hold_end: bool = False
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Return the desired positions ``p_d(t)`` (linear in time) and the mask of scored samples.
 
     ``path_t`` (M,) absolute sim times (s, non-decreasing), ``path_p`` (M, 3) positions;
-    samples outside ``[path_t[0], path_t[-1]]`` are masked out (NaN rows).
+    samples before ``path_t[0]`` are masked out (NaN rows), and so are those after
+    ``path_t[-1]`` unless ``hold_end``: then the path's last pose is their desired
+    position (the allocator holds a plan's last setpoint; a stop's end pose is where the
+    vehicle has to stay).
     """
     pt = np.asarray(path_t, dtype=np.float64)
     pp = np.asarray(path_p, dtype=np.float64).reshape(-1, 3)
     tt = np.asarray(t, dtype=np.float64)
-    inside = (tt >= pt[0] - 1e-9) & (tt <= pt[-1] + 1e-9)
+    inside = (tt >= pt[0] - 1e-9) & (hold_end | (tt <= pt[-1] + 1e-9))
     pd = np.full((tt.size, 3), np.nan)
     for k in range(3):
         pd[inside, k] = np.interp(tt[inside], pt, pp[:, k])

@@ -397,6 +397,28 @@ def attitude_after_fault(run: Run, t_first: float | None) -> dict[str, float | N
     return {key: mt.maximum(tilt[:, k]) for k, key in enumerate(ATTITUDE_AFTER_FAULT_KEYS)}
 
 
+# The controlled stop's criterion (issue 23): the vehicle slower than this long after.
+SETTLE_AFTER_FAULT_S = 15.0
+
+
+def speed_after_fault(run: Run, t_first: float | None,
+                      after_s: float = SETTLE_AFTER_FAULT_S) -> dict[str, float | None]:
+    """Largest vehicle speed ``|[u, v, w]|`` from ``after_s`` after the first fault on (m/s).
+
+    ``vehicle_speed_after_fault_settled_max_m_s``: ``None`` without a fault, a ground
+    truth, or samples that late (the run ended before ``t_first + after_s``). A
+    controlled stop has to bring it under 5 cm/s (docs/fault_response.md).
+    """
+    key = 'vehicle_speed_after_fault_settled_max_m_s'
+    gt = run.ground_truth
+    if gt is None or t_first is None or len(gt) == 0:
+        return {key: None}
+    late = gt.t >= t_first + after_s
+    if not late.any():
+        return {key: None}
+    return {key: mt.maximum(np.linalg.norm(gt.nu[late, :3], axis=1))}
+
+
 def fault_recoveries(err: dict[str, Any] | None, faults: list[dict[str, Any]],
                      band_m: float = RECOVERY_BAND_M,
                      hold_s: float = RECOVERY_HOLD_S) -> list[dict[str, Any]]:
@@ -517,6 +539,7 @@ def compute_metrics(
     out.update(_vehicle_metrics(run))
     out.update(_attitude_metrics(run))
     out.update(attitude_after_fault(run, t_first))
+    out.update(speed_after_fault(run, t_first))
     out.update(_actuator_metrics(run, model, at_limit_band))
     out.update(command_quality(run, model))
     out.update(_energy_metrics(run, model))
@@ -607,6 +630,7 @@ TABLE_ROWS: tuple[tuple[str, str], ...] = (
     ('ee_rms_error_m', 'EE error RMS (m)'),
     ('ee_max_error_m', 'EE error max (m)'),
     ('ee_after_fault_rms_error_m', 'EE error RMS after fault (m)'),
+    ('ee_after_fault_max_error_m', 'EE error max after fault (m)'),
     ('ee_rms_path_distance_m', 'EE distance to path RMS (m)'),
     ('ee_max_path_distance_m', 'EE distance to path max (m)'),
     ('planner_path_deviation_rms_m', "planner's target vs exact path RMS (m)"),
@@ -617,6 +641,8 @@ TABLE_ROWS: tuple[tuple[str, str], ...] = (
     ('pitch_error_rms_rad', 'pitch tracking error RMS (rad)'),
     ('roll_after_fault_max_abs_rad', 'max |roll| after fault (rad)'),
     ('pitch_after_fault_max_abs_rad', 'max |pitch| after fault (rad)'),
+    ('vehicle_speed_after_fault_settled_max_m_s',
+     'vehicle speed max from 15 s after the fault (m/s)'),
     ('vehicle_travel_m', 'vehicle travel (m)'),
     ('vehicle_peak_speed_m_s', 'vehicle peak speed (m/s)'),
     ('vehicle_peak_acceleration_m_s2', 'vehicle peak accel. (m/s^2)'),
