@@ -28,49 +28,71 @@ POLICY_FILTER = 1
 
 
 @_jit
-def _mv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Return ``a x`` for small matrices (loops: numba's BLAS call costs about 1 us)."""
+def _mv_into(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out = a x`` for small matrices (loops: numba's BLAS call costs about 1 us)."""
     p, r = a.shape
-    out = np.empty(p)
     for i in range(p):
         acc = 0.0
         for k in range(r):
             acc += a[i, k] * x[k]
         out[i] = acc
+
+
+@_jit
+def _mv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Return ``a x`` (:func:`_mv_into` into a new array)."""
+    out = np.empty(a.shape[0])
+    _mv_into(a, x, out)
     return out
 
 
 @_jit
-def _mtv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Return ``a^T x`` for small matrices."""
+def _mtv_into(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out = a^T x`` for small matrices."""
     p, r = a.shape
-    out = np.zeros(r)
+    for k in range(r):
+        out[k] = 0.0
     for i in range(p):
         xi = x[i]
         for k in range(r):
             out[k] += a[i, k] * xi
+
+
+@_jit
+def _mtv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Return ``a^T x`` (:func:`_mtv_into` into a new array)."""
+    out = np.empty(a.shape[1])
+    _mtv_into(a, x, out)
     return out
 
 
 @_jit
-def _mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Return ``a b`` for small matrices."""
+def _mm_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = a b`` for small matrices."""
     p, r = a.shape
     c = b.shape[1]
-    out = np.zeros((p, c))
+    for i in range(p):
+        for j in range(c):
+            out[i, j] = 0.0
     for i in range(p):
         for k in range(r):
             aik = a[i, k]
             for j in range(c):
                 out[i, j] += aik * b[k, j]
+
+
+@_jit
+def _mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return ``a b`` (:func:`_mm_into` into a new array)."""
+    out = np.empty((a.shape[0], b.shape[1]))
+    _mm_into(a, b, out)
     return out
 
 
 @_jit
-def _gram(a: np.ndarray) -> np.ndarray:
-    """Return ``a a^T`` for a small matrix."""
+def _gram_into(a: np.ndarray, g: np.ndarray) -> None:
+    """``g = a a^T`` for a small matrix."""
     p, r = a.shape
-    g = np.empty((p, p))
     for i in range(p):
         for j in range(i, p):
             acc = 0.0
@@ -78,19 +100,12 @@ def _gram(a: np.ndarray) -> np.ndarray:
                 acc += a[i, k] * a[j, k]
             g[i, j] = acc
             g[j, i] = acc
-    return g
 
 
 @_jit
-def _jacobi_eig(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues (descending) and eigenvectors of a small symmetric matrix (cyclic Jacobi).
-
-    numba's LAPACK SVD of a 3 x 9 matrix costs about 40 us per call (copies, workspace
-    queries); Jacobi sweeps on the m x m Gram matrix ``A A^T`` (m <= 6) take about 1 us.
-    """
-    m = g.shape[0]
-    a = g.copy()
-    v = np.eye(m)
+def _jacobi_sweeps(a: np.ndarray, v: np.ndarray) -> None:
+    """Cyclic Jacobi rotations on the symmetric ``a`` (in place), accumulated into ``v``."""
+    m = a.shape[0]
     for _ in range(30):
         off = 0.0
         for i in range(m):
@@ -121,11 +136,56 @@ def _jacobi_eig(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                     vkr = v[k, r]
                     v[k, p] = c * vkp - s * vkr
                     v[k, r] = s * vkp + c * vkr
-    lam = np.empty(m)
+
+
+@_jit
+def _jacobi_eig_into(g: np.ndarray, work: tuple) -> None:
+    """:func:`_jacobi_eig` of ``g`` into ``work = (lam, u, a, v, order, neg)``.
+
+    ``lam, u`` receive the result; the others are scratch. The order is that of
+    ``np.argsort(-lam)`` (numba's insertion sort below 16 entries: stable).
+    """
+    lam, u, a, v, order, neg = work
+    m = g.shape[0]
     for i in range(m):
-        lam[i] = a[i, i]
-    order = np.argsort(-lam)
-    return lam[order], v[:, order]
+        for j in range(m):
+            a[i, j] = g[i, j]
+            v[i, j] = 1.0 if i == j else 0.0
+    _jacobi_sweeps(a, v)
+    for i in range(m):
+        neg[i] = -a[i, i]
+        order[i] = i
+    for i in range(1, m):
+        k = order[i]
+        x = neg[k]
+        j = i
+        while j > 0 and x < neg[order[j - 1]]:
+            order[j] = order[j - 1]
+            j -= 1
+        order[j] = k
+    for i in range(m):
+        lam[i] = a[order[i], order[i]]
+        for p in range(m):
+            u[p, i] = v[p, order[i]]
+
+
+@_jit
+def _eig_work(m: int) -> tuple:
+    """Scratch of :func:`_jacobi_eig_into` for an ``m x m`` matrix."""
+    return (np.empty(m), np.empty((m, m)), np.empty((m, m)), np.empty((m, m)),
+            np.empty(m, np.int64), np.empty(m))
+
+
+@_jit
+def _jacobi_eig(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (descending) and eigenvectors of a small symmetric matrix (cyclic Jacobi).
+
+    numba's LAPACK SVD of a 3 x 9 matrix costs about 40 us per call (copies, workspace
+    queries); Jacobi sweeps on the m x m Gram matrix ``A A^T`` (m <= 6) take about 1 us.
+    """
+    work = _eig_work(g.shape[0])
+    _jacobi_eig_into(g, work)
+    return work[0], work[1]
 
 
 @_jit
@@ -168,6 +228,45 @@ def damping_schedule(sigma_min: float, threshold: float, max_damping: float) -> 
 
 
 @_jit
+def _factor_work(m: int) -> tuple:
+    """Scratch of :func:`_band_factors_into`: ``(g, pr, mi, md, proj, eig)`` (``m x m``)."""
+    return (np.empty((m, m)), np.empty((m, m)), np.empty((m, m)), np.empty((m, m)),
+            np.empty((m, m)), _eig_work(m))
+
+
+@_jit
+def _band_factors_into(a: np.ndarray, rank_tol: float, threshold: float, max_damping: float,
+                       fw: tuple) -> tuple[int, float, float]:
+    """:func:`_band_factors` into ``fw`` (:func:`_factor_work`); returns ``r, sigma_min, lambda^2``.
+
+    ``g, pr, mi, md`` of ``fw`` receive ``G, P_r, M, M_d`` and ``fw[5][:2]`` the eigenvalues and
+    eigenvectors (``proj`` is left to the caller).
+    """
+    g, pr, mi, md, _, ew = fw
+    _gram_into(a, g)
+    _jacobi_eig_into(g, ew)
+    lam, u = ew[0], ew[1]
+    m = g.shape[0]
+    r, smin = retained_rank(lam, rank_tol)
+    lam2 = damping_schedule(smin, threshold, max_damping)
+    for p in range(m):
+        for c in range(m):
+            pr[p, c] = 0.0
+            mi[p, c] = 0.0
+            md[p, c] = 0.0
+    for i in range(r):
+        wi = 1.0 / lam[i]
+        wd = 1.0 / (lam[i] + lam2)
+        for p in range(m):
+            for c in range(m):
+                uu = u[p, i] * u[c, i]
+                pr[p, c] += uu
+                mi[p, c] += uu * wi
+                md[p, c] += uu * wd
+    return r, smin, lam2
+
+
+@_jit
 def _band_factors(a: np.ndarray, rank_tol: float, threshold: float, max_damping: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int,
                              float, float]:
@@ -178,24 +277,9 @@ def _band_factors(a: np.ndarray, rank_tol: float, threshold: float, max_damping:
     ``sigma_min`` and ``lambda^2``: ``a^+ = a^T M``, ``a^# = a^T M_d``,
     ``a a^# = G M_d``.
     """
-    g = _gram(a)
-    lam, u = _jacobi_eig(g)
-    m = g.shape[0]
-    r, smin = retained_rank(lam, rank_tol)
-    lam2 = damping_schedule(smin, threshold, max_damping)
-    pr = np.zeros((m, m))
-    mi = np.zeros((m, m))
-    md = np.zeros((m, m))
-    for i in range(r):
-        wi = 1.0 / lam[i]
-        wd = 1.0 / (lam[i] + lam2)
-        for p in range(m):
-            for c in range(m):
-                uu = u[p, i] * u[c, i]
-                pr[p, c] += uu
-                mi[p, c] += uu * wi
-                md[p, c] += uu * wd
-    return g, u, pr, mi, md, r, smin, lam2
+    fw = _factor_work(a.shape[0])
+    r, smin, lam2 = _band_factors_into(a, rank_tol, threshold, max_damping, fw)
+    return fw[0], fw[5][1], fw[1], fw[2], fw[3], r, smin, lam2
 
 
 @_jit
@@ -231,12 +315,56 @@ def damped_band_inverse(a: np.ndarray, rank_tol: float, threshold: float,
 
 
 @_jit
+def _kin_work(nb: int, dof: int, m: int) -> tuple:
+    """Scratch of :func:`task_kinematics_into` for ``nb`` bodies, ``dof`` coordinates, ``m`` rows."""
+    return (np.empty((nb + 1, 4, 3)), np.empty((nb + 1, 3, 3)), np.empty((nb + 1, 3)),
+            np.empty((6, dof)), np.empty((3, 3)), np.empty(dof))
+
+
+@_jit
 def _band_sigma_min(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_tol: float,
-                    tree: np.ndarray, axes: np.ndarray, ee: np.ndarray) -> float:
-    """``sigma_min`` of the band matrix ``J(q) W^-1/2`` (:func:`retained_rank`)."""
-    _, jr = task_kinematics(q, rows, tree, axes, ee)
-    lam, _ = _jacobi_eig(_gram(jr * sw))
-    return retained_rank(lam, rank_tol)[1]
+                    tree: np.ndarray, axes: np.ndarray, ee: np.ndarray, sk: tuple) -> float:
+    """``sigma_min`` of the band matrix ``J(q) W^-1/2`` (:func:`retained_rank`).
+
+    ``sk = (kin work, x, jr, a, g, eig work)``: scratch.
+    """
+    kw, x, jr, a, g, ew = sk
+    task_kinematics_into(q, rows, tree, axes, ee, kw, x, jr)
+    for i in range(jr.shape[0]):
+        for c in range(jr.shape[1]):
+            a[i, c] = jr[i, c] * sw[c]
+    _gram_into(a, g)
+    _jacobi_eig_into(g, ew)
+    return retained_rank(ew[0], rank_tol)[1]
+
+
+@_jit
+def _sigma_work(nb: int, dof: int, m: int) -> tuple:
+    """Scratch of :func:`singularity_gradient_into`: ``(qq, sk)``."""
+    return (np.empty(dof), (_kin_work(nb, dof, m), np.empty(m), np.empty((m, dof)),
+                            np.empty((m, dof)), np.empty((m, m)), _eig_work(m)))
+
+
+@_jit
+def singularity_gradient_into(q: np.ndarray, rows: np.ndarray, sw: np.ndarray,
+                              rank_tol: float, tree: np.ndarray, axes: np.ndarray,
+                              ee: np.ndarray, g: np.ndarray, work: tuple) -> None:
+    """:func:`singularity_gradient` into ``g`` (``work``: :func:`_sigma_work`)."""
+    qq, sk = work
+    n = q.shape[0]
+    for i in range(n):
+        g[i] = 0.0
+        qq[i] = q[i]
+    step = 1e-6
+    for i in range(3, n):
+        if sw[i] == 0.0:
+            continue
+        qq[i] = q[i] + step
+        sp = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee, sk)
+        qq[i] = q[i] - step
+        sm = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee, sk)
+        qq[i] = q[i]
+        g[i] = (sp - sm) / (2.0 * step)
 
 
 @_jit
@@ -247,25 +375,15 @@ def singularity_gradient(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_t
     Only coordinates the band moves (``sw > 0``) and not the vehicle position (the task
     Jacobian does not depend on it) are differenced: 2 kinematics calls each.
     """
-    n = q.shape[0]
-    g = np.zeros(n)
-    qq = q.copy()
-    step = 1e-6
-    for i in range(3, n):
-        if sw[i] == 0.0:
-            continue
-        qq[i] = q[i] + step
-        sp = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee)
-        qq[i] = q[i] - step
-        sm = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee)
-        qq[i] = q[i]
-        g[i] = (sp - sm) / (2.0 * step)
+    g = np.empty(q.shape[0])
+    singularity_gradient_into(q, rows, sw, rank_tol, tree, axes, ee, g,
+                              _sigma_work(tree.shape[0], q.shape[0], rows.shape[0]))
     return g
 
 
 @_jit
 def task_kinematics(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.ndarray,
-          ee: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                    ee: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Task coordinates ``x`` (rows ``rows`` of the model's task vector), ``J = dx/dq`` (Eq. 3).
 
     The same kinematics as ``uvms_model.kernels.end_effector_kinematics`` (its
@@ -276,26 +394,31 @@ def task_kinematics(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.
     Equal to the model's to rounding (tested). Raises ``ValueError`` on a non-finite
     ``q`` (a diverged reference), as the model does.
     """
+    dof, m = q.shape[0], rows.shape[0]
+    x, jr = np.empty(m), np.empty((m, dof))
+    task_kinematics_into(q, rows, tree, axes, ee, _kin_work(tree.shape[0], dof, m), x, jr)
+    return x, jr
+
+
+@_jit
+def task_kinematics_into(q: np.ndarray, rows: np.ndarray, tree: np.ndarray,
+                         axes: np.ndarray, ee: np.ndarray, kw: tuple, x: np.ndarray,
+                         jr: np.ndarray) -> None:
+    """:func:`task_kinematics` into ``x, jr`` (``kw``: :func:`_kin_work`, scratch)."""
     dof = q.shape[0]
     for i in range(dof):
         if not np.isfinite(q[i]):
             raise ValueError("end_effector_kinematics: q and qdot must be finite")
+    xforms, rot_world, pos_world, jg, a, roww = kw
     nb = tree.shape[0]
-    xforms = np.empty((nb + 1, 4, 3))
-    rot_world = np.empty((nb + 1, 3, 3))
-    pos_world = np.empty((nb + 1, 3))
     mk.kinematics(q, tree, axes, ee, xforms, rot_world, pos_world)
     p_ee = pos_world[nb]
     r_ee = rot_world[nb]
     # geometric Jacobian in world_ned w.r.t. the quasi-velocities w (6 x dof)
-    jg = np.empty((6, dof))
     mk.geometric_jacobian_into(axes, rot_world, pos_world, jg)
     rpy = mk.rpy_from_rotation(r_ee)
     binv = mk.velocity_transform_inverse(q)
     m = rows.shape[0]
-    x = np.empty(m)
-    jr = np.zeros((m, dof))
-    a = np.zeros((3, 3))
     rot_rows = False
     for i in range(m):
         rot_rows = rot_rows or rows[i] >= 3
@@ -306,7 +429,6 @@ def task_kinematics(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.
             for j in range(3):
                 a[i, j] = t_ee[i, 0] * r_ee[j, 0] + t_ee[i, 1] * r_ee[j, 1] + \
                     t_ee[i, 2] * r_ee[j, 2]
-    roww = np.empty(dof)
     for i in range(m):
         r = rows[i]
         if r < 3:
@@ -323,7 +445,6 @@ def task_kinematics(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.
             for ll in range(dof):
                 acc += roww[ll] * binv[ll, c]
             jr[i, c] = acc
-    return x, jr
 
 
 @_jit
@@ -423,48 +544,59 @@ def input_indices(n: int, seg: np.ndarray) -> np.ndarray:
 
 
 @_jit
-def _jdot(k: int, q: np.ndarray, qd: np.ndarray, jr: np.ndarray, j_prev1: np.ndarray,
-          j_prev2: np.ndarray, dt: float, rows: np.ndarray, tree: np.ndarray,
-          axes: np.ndarray, ee: np.ndarray) -> np.ndarray:
-    """``Jdot`` along the plan: second-order backward difference of ``J`` (Eq. 4's term).
+def _jdot_start(q: np.ndarray, qd: np.ndarray, rows: np.ndarray, tree: np.ndarray,
+                axes: np.ndarray, ee: np.ndarray, out: np.ndarray) -> None:
+    """``Jdot`` of the first two steps: ``J`` differenced along ``qdot`` (two kinematics calls).
 
-    The first two steps difference along ``qdot`` instead (two kinematics calls).
+    From the third step on the kernel takes the second-order backward difference of
+    ``J`` along the plan (Eq. 4's term), ``(3 J_k - 4 J_k-1 + J_k-2) / (2 dt)``.
     """
-    if k >= 2:
-        return (3.0 * jr - 4.0 * j_prev1 + j_prev2) / (2.0 * dt)
     eps = 1e-6
     _, jp = task_kinematics(q + eps * qd, rows, tree, axes, ee)
     _, jm = task_kinematics(q - eps * qd, rows, tree, axes, ee)
-    return (jp - jm) / (2.0 * eps)
+    out[:, :] = (jp - jm) / (2.0 * eps)
 
 
 @_jit
 def _avoidance(q: np.ndarray, smin: float, sw: np.ndarray, rows: np.ndarray, dt: float,
                gains: np.ndarray, every: int, state: np.ndarray, age: np.ndarray,
-               tree: np.ndarray, axes: np.ndarray, ee: np.ndarray) -> np.ndarray:
-    """Singularity-avoidance null-space acceleration ``-dV/dq`` (docs/planner.md item 9).
+               mdl_kin: tuple, work: tuple, out: np.ndarray) -> None:
+    """Singularity-avoidance null-space acceleration ``-dV/dq`` into ``out`` (docs/planner.md item 9).
 
     ``V = k/2 (1 - s/s_a)_+^2`` on the fastest band's smallest retained singular value
     ``s``; ``ds/dq`` differenced every ``every`` steps while active and linearly
     extrapolated between (``state`` = [last gradient; its rate], ``age[0]`` = steps since,
-    -1 when inactive).
+    -1 when inactive). ``mdl_kin = (tree, axes, ee)``; ``work = (gradient, sigma work)``.
     """
+    tree, axes, ee = mdl_kin
+    gs, sgw = work
     dof = q.shape[0]
     s_a = gains[G_AVOID_THRESHOLD]
     if smin >= s_a:
         age[0] = -1
-        return np.zeros(dof)
+        out[:] = 0.0
+        return
     if age[0] < 0 or age[0] >= every:
-        gs = singularity_gradient(q, rows, sw, gains[G_RANK_TOL], tree, axes, ee)
-        if age[0] >= 0:
-            state[1] = (gs - state[0]) / (every * dt)
-        else:
-            state[1] = 0.0
-        state[0] = gs
+        singularity_gradient_into(q, rows, sw, gains[G_RANK_TOL], tree, axes, ee, gs, sgw)
+        for i in range(dof):
+            state[1, i] = (gs[i] - state[0, i]) / (every * dt) if age[0] >= 0 else 0.0
+            state[0, i] = gs[i]
         age[0] = 0
-    g_now = state[0] + (age[0] * dt) * state[1]
+    h = age[0] * dt
     age[0] += 1
-    return (gains[G_AVOID_GAIN] * (1.0 - smin / s_a) / s_a) * g_now
+    coef = gains[G_AVOID_GAIN] * (1.0 - smin / s_a) / s_a
+    for i in range(dof):
+        out[i] = coef * (state[0, i] + h * state[1, i])
+
+
+@_jit
+def null_space_acceleration_into(q: np.ndarray, qd_j: np.ndarray, q_rest: np.ndarray,
+                                 kappa_j: float, grad: np.ndarray, avoid: np.ndarray,
+                                 gains: np.ndarray, out: np.ndarray) -> None:
+    """:func:`null_space_acceleration` into ``out``."""
+    for i in range(q.shape[0]):
+        out[i] = (-kappa_j * grad[i] - gains[G_K_POST] * (q[i] - q_rest[i])
+                  - gains[G_D_POST] * qd_j[i] + avoid[i])
 
 
 @_jit
@@ -476,8 +608,22 @@ def null_space_acceleration(q: np.ndarray, qd_j: np.ndarray, q_rest: np.ndarray,
     ``phidd_j = -kappa_j grad p - k_post (q - q_rest) - d_post qdot_j - dV/dq``
     (1/s^2 units per coordinate; ``grad`` from :func:`drag_gradient`).
     """
-    return (-kappa_j * grad - gains[G_K_POST] * (q - q_rest) - gains[G_D_POST] * qd_j
-            + avoid)
+    out = np.empty(q.shape[0])
+    null_space_acceleration_into(q, qd_j, q_rest, kappa_j, grad, avoid, gains, out)
+    return out
+
+
+@_jit
+def _band_step_into(jr: np.ndarray, sw: np.ndarray, gains: np.ndarray, a: np.ndarray,
+                    fw: tuple) -> tuple[float, float]:
+    """:func:`_band_step` into ``a`` and ``fw`` (:func:`_factor_work`); returns ``sigma_min, lambda^2``."""
+    for i in range(jr.shape[0]):
+        for c in range(jr.shape[1]):
+            a[i, c] = jr[i, c] * sw[c]
+    _, smin, lam2 = _band_factors_into(
+        a, gains[G_RANK_TOL], gains[G_SING_THRESHOLD], gains[G_SING_MAX_DAMPING], fw)
+    _mm_into(fw[0], fw[3], fw[4])
+    return smin, lam2
 
 
 @_jit
@@ -491,10 +637,20 @@ def _band_step(jr: np.ndarray, winv_j: np.ndarray, gains: np.ndarray
     realizes; ``P_r`` undamped), ``sigma_min`` and ``lambda^2``.
     """
     sw = np.sqrt(winv_j)
-    a = jr * sw
-    g, _, pr, mi, md, _, smin, lam2 = _band_factors(
-        a, gains[G_RANK_TOL], gains[G_SING_THRESHOLD], gains[G_SING_MAX_DAMPING])
-    return a, sw, pr, mi, md, _mm(g, md), smin, lam2
+    a = np.empty(jr.shape)
+    fw = _factor_work(jr.shape[0])
+    smin, lam2 = _band_step_into(jr, sw, gains, a, fw)
+    return a, sw, fw[1], fw[2], fw[3], fw[4], smin, lam2
+
+
+@_jit
+def damped_band_solution_into(a: np.ndarray, sw: np.ndarray, md: np.ndarray, v: np.ndarray,
+                              out: np.ndarray, tm: np.ndarray, td: np.ndarray) -> None:
+    """:func:`damped_band_solution` into ``out`` (``tm`` (m,), ``td`` (dof,): scratch)."""
+    _mv_into(md, v, tm)
+    _mtv_into(a, tm, td)
+    for c in range(out.shape[0]):
+        out[c] = sw[c] * td[c]
 
 
 @_jit
@@ -505,7 +661,9 @@ def damped_band_solution(a: np.ndarray, sw: np.ndarray, md: np.ndarray, v: np.nd
     A task velocity ``v`` gives the band's joint velocity (Eq. 3), a task acceleration
     the range part of its joint acceleration (Eqs. 4, 24).
     """
-    return sw * _mtv(a, _mv(md, v))
+    out = np.empty(a.shape[1])
+    damped_band_solution_into(a, sw, md, v, out, np.empty(a.shape[0]), np.empty(a.shape[1]))
+    return out
 
 
 @_jit
@@ -531,6 +689,22 @@ def initial_band_velocities(jr: np.ndarray, band_vel: np.ndarray, winv: np.ndarr
 
 
 @_jit
+def band_acceleration_into(a: np.ndarray, sw: np.ndarray, mi: np.ndarray, md: np.ndarray,
+                           task_acc: np.ndarray, phi: np.ndarray, out: np.ndarray,
+                           scratch: tuple) -> None:
+    """:func:`band_acceleration` into ``out`` (``scratch``: two (m,) and two (dof,) arrays)."""
+    tm1, tm2, td1, td2 = scratch
+    damped_band_solution_into(a, sw, md, task_acc, out, tm1, td1)
+    for c in range(sw.shape[0]):
+        td2[c] = sw[c] * phi[c]
+    _mv_into(a, td2, tm1)
+    _mv_into(mi, tm1, tm2)
+    _mtv_into(a, tm2, td1)
+    for c in range(sw.shape[0]):
+        out[c] = out[c] + sw[c] * (td2[c] - td1[c])
+
+
+@_jit
 def band_acceleration(a: np.ndarray, sw: np.ndarray, mi: np.ndarray, md: np.ndarray,
                       task_acc: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """Eq. 24 (Eq. 25 for the second band; any number of bands), with ``A = J W^-1/2``.
@@ -546,71 +720,121 @@ def band_acceleration(a: np.ndarray, sw: np.ndarray, mi: np.ndarray, md: np.ndar
     null-space term is multiplied by ``W^-1/2`` on both sides, so a frozen coordinate
     (zero inverse weight) is not moved by it either.
     """
-    qj = damped_band_solution(a, sw, md, task_acc)
-    phim = sw * phi
-    return qj + sw * (phim - _mtv(a, _mv(mi, _mv(a, phim))))
+    m, dof = a.shape
+    out = np.empty(dof)
+    band_acceleration_into(a, sw, mi, md, task_acc, phi, out,
+                           (np.empty(m), np.empty(m), np.empty(dof), np.empty(dof)))
+    return out
 
 
 @_jit
 def _record_damping(lam2: float, pr: np.ndarray, need: np.ndarray, real: np.ndarray,
-                    damped_sq: np.ndarray, damped_peak: np.ndarray) -> None:
-    """Accumulate the task acceleration that damping withheld in one band."""
+                    damped_sq: np.ndarray, damped_peak: np.ndarray, tmp: np.ndarray) -> None:
+    """Accumulate the task acceleration that damping withheld in one band (``tmp``: scratch)."""
     if lam2 <= 0.0:
         return
-    withheld = _mv(pr, need) - real
+    _mv_into(pr, need, tmp)
     for i in range(need.shape[0]):
-        damped_sq[i] += withheld[i] * withheld[i]
-        damped_peak[i] = max(damped_peak[i], abs(withheld[i]))
+        withheld = tmp[i] - real[i]
+        damped_sq[i] += withheld * withheld
+        damped_peak[i] = max(damped_peak[i], abs(withheld))
+
+
+@_jit
+def _band_nominal(jr: np.ndarray, jdot: np.ndarray, qdb_j: np.ndarray, acc_j: np.ndarray,
+                  vel_j: np.ndarray, dvel_j: np.ndarray, dint_j: np.ndarray, pr: np.ndarray,
+                  gains: np.ndarray, policy: int, nominal: np.ndarray, tmp: np.ndarray
+                  ) -> None:
+    """Band ``j``'s task acceleration ``xdd_j - Jdot qdot_j - d_ex d_j - k_ex D_j`` (``nominal``).
+
+    Updates the band-share velocity error ``dvel_j = J qdot_j - xdot_j`` (with ``filter``,
+    only the realizable share ``P_r`` of it and of its integral ``dint_j`` feeds back).
+    """
+    m = nominal.shape[0]
+    _mv_into(jr, qdb_j, tmp)
+    for i in range(m):
+        dvel_j[i] = tmp[i] - vel_j[i]
+    if policy == POLICY_FILTER:  # only the realizable share feeds back
+        _mv_into(pr, dvel_j, tmp)
+        dvel_j[:] = tmp
+        _mv_into(pr, dint_j, tmp)
+        dint_j[:] = tmp
+    _mv_into(jdot, qdb_j, tmp)
+    for i in range(m):
+        nominal[i] = (acc_j[i] - tmp[i] - gains[G_D_EXCHANGE] * dvel_j[i]
+                      - gains[G_K_EXCHANGE] * dint_j[i])
+
+
+@_jit
+def _step_work(winv: np.ndarray, nbodies: int, m: int) -> tuple:
+    """Scratch of :func:`_band_chain`: ``(sw, a, factor work, m-vectors, dof-vectors, avoid work)``.
+
+    ``sw = sqrt(W_j^-1)`` per band (nb, dof), computed once per plan.
+    """
+    dof = winv.shape[1]
+    vm = (np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m),
+          np.empty(m), np.empty(m), np.empty(m), np.empty(m))
+    vd = (np.empty(dof), np.empty(dof), np.empty(dof), np.empty(dof))
+    return (np.sqrt(winv), np.empty((m, dof)), _factor_work(m), vm, vd,
+            (np.empty(dof), _sigma_work(nbodies, dof, m)))
 
 
 @_jit
 def _band_chain(k: int, q: np.ndarray, jr: np.ndarray, jdot: np.ndarray, qdb: np.ndarray,
                 corr: np.ndarray, grad: np.ndarray, band_acc_k: np.ndarray,
-                band_vel_k: np.ndarray, winv: np.ndarray, kappa: np.ndarray,
-                q_rest: np.ndarray, dint: np.ndarray, dvel: np.ndarray, qddb: np.ndarray,
-                gains: np.ndarray, ints: np.ndarray, dt: float, rows: np.ndarray,
-                avoid_state: np.ndarray, avoid_age: np.ndarray, out: tuple,
-                tree: np.ndarray, axes: np.ndarray, ee: np.ndarray) -> np.ndarray:
+                band_vel_k: np.ndarray, kappa: np.ndarray, q_rest: np.ndarray,
+                dint: np.ndarray, dvel: np.ndarray, qddb: np.ndarray, gains: np.ndarray,
+                ints: np.ndarray, dt: float, rows: np.ndarray, avoid_state: np.ndarray,
+                avoid_age: np.ndarray, out: tuple, mdl_kin: tuple, ws: tuple) -> np.ndarray:
     """One step of the bands, fastest first (Eqs. 6-7, 24-25); writes ``qddb``.
 
     Each band's task acceleration ``xdd_j - Jdot qdot_j`` minus the band-share feedback
     ``d_exchange d_j + k_exchange D_j`` (plus, with ``reassign``, what the faster bands
     could not realize) goes through :func:`band_acceleration`; the CLIK correction
     enters the fastest band and is always reassigned. Returns the task acceleration the
-    filter removed (``filter``; zero with ``reassign``).
+    filter removed (``filter``; zero with ``reassign``; a scratch array of ``ws``).
     """
     unreal, lost, sigma_out, lam2_out, damped_sq, damped_peak = out
-    nb, m = winv.shape[0], rows.shape[0]
+    sw_all, a, fw, vm, vd, avoid_work = ws
+    carry_n, carry_c, removed, nominal, need, real, cneed, t1, t2, t3 = vm
+    phi, avoid, td1, td2 = vd
+    _, pr, mi, md, proj, _ = fw
+    nb, m = sw_all.shape[0], rows.shape[0]
     policy = ints[I_POLICY]
-    carry_n, carry_c, removed = np.zeros(m), np.zeros(m), np.zeros(m)
-    avoid = np.zeros(q.shape[0])
+    carry_n[:] = 0.0
+    carry_c[:] = 0.0
+    removed[:] = 0.0
+    avoid[:] = 0.0
     for j in range(nb - 1, -1, -1):
-        a, sw, pr, mi, md, proj, smin, lam2 = _band_step(jr, winv[j], gains)
+        sw = sw_all[j]
+        smin, lam2 = _band_step_into(jr, sw, gains, a, fw)
         sigma_out[j, k] = smin
         lam2_out[j, k] = lam2
         if j == nb - 1 and gains[G_AVOID_GAIN] > 0.0:
-            avoid = _avoidance(q, smin, sw, rows, dt, gains, ints[I_AVOID_EVERY],
-                               avoid_state, avoid_age, tree, axes, ee)
-        dvel[j] = _mv(jr, qdb[j]) - band_vel_k[j]
-        if policy == POLICY_FILTER:  # only the realizable share feeds back
-            dvel[j] = _mv(pr, dvel[j])
-            dint[j] = _mv(pr, dint[j])
-        nominal = (band_acc_k[j] - _mv(jdot, qdb[j]) - gains[G_D_EXCHANGE] * dvel[j]
-                   - gains[G_K_EXCHANGE] * dint[j])
-        need = nominal + carry_n if policy == POLICY_REASSIGN else nominal
-        real = _mv(proj, need)
-        _record_damping(lam2, pr, need, real, damped_sq[j], damped_peak[j])
-        if policy == POLICY_REASSIGN:
-            carry_n = need - real
-            unreal[j, k] = carry_n
-        else:
-            unreal[j, k] = nominal - real
-            removed += nominal - real
-        cneed = carry_c + (corr if j == nb - 1 else np.zeros(m))
-        carry_c = cneed - _mv(proj, cneed)
-        phi = null_space_acceleration(q, qdb[j], q_rest, kappa[j], grad, avoid, gains)
-        qddb[j] = band_acceleration(a, sw, mi, md, need + cneed, phi)
-    lost[k] = carry_n + carry_c
+            _avoidance(q, smin, sw, rows, dt, gains, ints[I_AVOID_EVERY], avoid_state,
+                       avoid_age, mdl_kin, avoid_work, avoid)
+        _band_nominal(jr, jdot, qdb[j], band_acc_k[j], band_vel_k[j], dvel[j], dint[j], pr,
+                      gains, policy, nominal, t1)
+        for i in range(m):
+            need[i] = nominal[i] + carry_n[i] if policy == POLICY_REASSIGN else nominal[i]
+        _mv_into(proj, need, real)
+        _record_damping(lam2, pr, need, real, damped_sq[j], damped_peak[j], t1)
+        for i in range(m):
+            if policy == POLICY_REASSIGN:
+                carry_n[i] = need[i] - real[i]
+                unreal[j, k, i] = carry_n[i]
+            else:
+                unreal[j, k, i] = nominal[i] - real[i]
+                removed[i] += nominal[i] - real[i]
+            cneed[i] = carry_c[i] + (corr[i] if j == nb - 1 else 0.0)
+        _mv_into(proj, cneed, t1)
+        for i in range(m):
+            carry_c[i] = cneed[i] - t1[i]
+            t3[i] = need[i] + cneed[i]
+        null_space_acceleration_into(q, qdb[j], q_rest, kappa[j], grad, avoid, gains, phi)
+        band_acceleration_into(a, sw, mi, md, t3, phi, qddb[j], (t1, t2, td1, td2))
+    for i in range(m):
+        lost[k, i] = carry_n[i] + carry_c[i]
     return removed
 
 
@@ -625,10 +849,14 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
     the rows of :func:`input_index` (lead-in, one period, lead-out). ``gains`` and
     ``ints`` are packed as ``G_*`` and ``I_*``; ``mdl`` is ``UvmsModel.kernel_arrays()``
     (read by field name).
-    Per step: the task kinematics, ``Jdot`` (:func:`_jdot`), the CLIK correction
+    Per step: the task kinematics, ``Jdot`` (backward differences of ``J``,
+    :func:`_jdot_start` for the first two steps), the CLIK correction
     ``kp e + kd edot`` on the summed reference (drift), the drag gradient every
     ``drag_every`` steps, the band chain (:func:`_band_chain`), then a
     constant-acceleration step of ``q`` and of each band's ``qdot_j`` (docs/planner.md).
+    The step allocates nothing (scratch arrays made once, :func:`_step_work`); every
+    value is computed by the same operations in the same order as by the allocating
+    form it replaced (docs/planner.md, "Planning speed").
 
     Returns
     -------
@@ -651,39 +879,55 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
     xt, vt = x_ref[0].copy(), v_ref[0].copy()
     qddb, grad = np.zeros((nb, dof)), np.zeros(dof)
     dint, dvel = np.zeros((nb, m)), np.zeros((nb, m))
-    j_prev1, j_prev2 = np.zeros((m, dof)), np.zeros((m, dof))
+    jr, j_prev1, j_prev2 = np.zeros((m, dof)), np.zeros((m, dof)), np.zeros((m, dof))
     avoid_state = np.zeros((2, dof))
     avoid_age = np.zeros(1, np.int64) - 1
     filt = ints[I_POLICY] == POLICY_FILTER
     seg = ints[I_N_IN:I_OFFSET + 1].copy()
+    drag_on = np.any(kappa > 0.0)
+    mdl_kin = (tree, axes, ee)
+    ws = _step_work(winv, tree.shape[0], m)
+    kw = _kin_work(tree.shape[0], dof, m)
+    x, xd, corr, jdot = np.empty(m), np.empty(m), np.empty(m), np.empty((m, dof))
+    qd, qdd = np.empty(dof), np.empty(dof)
+    h2 = 0.5 * dt * dt
     for k in range(n):
-        qd = np.zeros(dof)
-        for j in range(nb):
-            qd += qdb[j]
-        x, jr = task_kinematics(q, rows, tree, axes, ee)
-        jdot = _jdot(k, q, qd, jr, j_prev1, j_prev2, dt, rows, tree, axes, ee)
-        j_prev2, j_prev1 = j_prev1, jr
-        xd = _mv(jr, qd)
+        for i in range(dof):
+            acc = 0.0
+            for j in range(nb):
+                acc += qdb[j, i]
+            qd[i] = acc
+        task_kinematics_into(q, rows, tree, axes, ee, kw, x, jr)
+        if k >= 2:
+            for i in range(m):
+                for c in range(dof):
+                    jdot[i, c] = (3.0 * jr[i, c] - 4.0 * j_prev1[i, c] + j_prev2[i, c]) / (
+                        2.0 * dt)
+        else:
+            _jdot_start(q, qd, rows, tree, axes, ee, jdot)
+        _mv_into(jr, qd, xd)
         r = input_index(k, seg)
         if not filt:
             xt[:] = x_ref[r]
             vt[:] = v_ref[r]
         elif k == 0:
             vt[:] = xd
-        e = xt - x
         for i in range(m):
+            e = xt[i] - x[i]
             if rows[i] >= 3:
-                e[i] = wrap_angle_jit(e[i])
-        corr = gains[G_KP] * e + gains[G_KD] * (vt - xd)
-        if np.any(kappa > 0.0) and k % ints[I_DRAG_EVERY] == 0:
+                e = wrap_angle_jit(e)
+            corr[i] = gains[G_KP] * e + gains[G_KD] * (vt[i] - xd[i])
+        if drag_on and k % ints[I_DRAG_EVERY] == 0:
             grad = drag_gradient(q, qd, gains[G_POSITION_TIME], tree, axes, inertia,
                                  restoring, drag6, strip, ee, gdir, added, current)
         removed = _band_chain(k, q, jr, jdot, qdb, corr, grad, band_acc[:, r], band_vel[:, r],
-                              winv, kappa, q_rest, dint, dvel, qddb, gains, ints, dt, rows,
-                              avoid_state, avoid_age, out, tree, axes, ee)
-        qdd = np.zeros(dof)
-        for j in range(nb):
-            qdd += qddb[j]
+                              kappa, q_rest, dint, dvel, qddb, gains, ints, dt, rows,
+                              avoid_state, avoid_age, out, mdl_kin, ws)
+        for i in range(dof):
+            acc = 0.0
+            for j in range(nb):
+                acc += qddb[j, i]
+            qdd[i] = acc
         q_out[k] = q
         qd_out[k] = qd
         qdd_out[k] = qdd
@@ -693,20 +937,26 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
         x_fk[k] = x
         xd_fk[k] = xd
         # constant acceleration over the step (consistent q, qd, qdd to O(dt^2))
-        q = q + dt * qd + 0.5 * dt * dt * qdd
+        for i in range(dof):
+            q[i] = q[i] + dt * qd[i] + h2 * qdd[i]
         for j in range(nb):
-            qdb[j] = qdb[j] + dt * qddb[j]
-            dint[j] = dint[j] + dt * dvel[j]
+            for i in range(dof):
+                qdb[j, i] = qdb[j, i] + dt * qddb[j, i]
+            for i in range(m):
+                dint[j, i] = dint[j, i] + dt * dvel[j, i]
         if filt:
             # the filtered target, leaked slowly back to the requested path (the double
             # integral of the removed part is not periodic; the leak sits below every band)
-            at = (a_ref[r] - removed - gains[G_D_EXCHANGE] * (vt - v_ref[r])
-                  - gains[G_K_EXCHANGE] * (xt - x_ref[r]))
-            xt = xt + dt * vt + 0.5 * dt * dt * at
-            vt = vt + dt * at
+            for i in range(m):
+                at = (a_ref[r, i] - removed[i] - gains[G_D_EXCHANGE] * (vt[i] - v_ref[r, i])
+                      - gains[G_K_EXCHANGE] * (xt[i] - x_ref[r, i]))
+                xt[i] = xt[i] + dt * vt[i] + h2 * at
+                vt[i] = vt[i] + dt * at
+        j_prev2, j_prev1, jr = j_prev1, jr, j_prev2
     unreal, lost, sigma_out, lam2_out, damped_sq, damped_peak = out
     return (q_out, qd_out, qdd_out, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk,
             sigma_out, lam2_out, damped_sq, damped_peak)
+
 
 
 @_jit
@@ -730,3 +980,4 @@ def generalized_forces(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, mdl: Kern
                                      mdl.restoring, mdl.drag6, mdl.strip, mdl.ee,
                                      mdl.gravity_dir, mdl.added, mdl.current)
     return tau
+
