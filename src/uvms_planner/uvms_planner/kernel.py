@@ -323,13 +323,14 @@ def _kin_work(nb: int, dof: int, m: int) -> tuple:
 
 @_jit
 def _band_sigma_min(q: np.ndarray, rows: np.ndarray, sw: np.ndarray, rank_tol: float,
-                    tree: np.ndarray, axes: np.ndarray, ee: np.ndarray, sk: tuple) -> float:
+                    tree: np.ndarray, axes: np.ndarray, ee: np.ndarray, sk: tuple,
+                    binv: np.ndarray) -> float:
     """``sigma_min`` of the band matrix ``J(q) W^-1/2`` (:func:`retained_rank`).
 
-    ``sk = (kin work, x, jr, a, g, eig work)``: scratch.
+    ``sk = (kin work, x, jr, a, g, eig work)``: scratch; ``binv = B(q)^-1``.
     """
     kw, x, jr, a, g, ew = sk
-    task_kinematics_into(q, rows, tree, axes, ee, kw, x, jr)
+    task_kinematics_into(q, rows, tree, axes, ee, kw, x, jr, binv)
     for i in range(jr.shape[0]):
         for c in range(jr.shape[1]):
             a[i, c] = jr[i, c] * sw[c]
@@ -356,13 +357,16 @@ def singularity_gradient_into(q: np.ndarray, rows: np.ndarray, sw: np.ndarray,
         g[i] = 0.0
         qq[i] = q[i]
     step = 1e-6
+    binv = mk.velocity_transform_inverse(q)  # of the joints' differences (B: attitude only)
     for i in range(3, n):
         if sw[i] == 0.0:
             continue
         qq[i] = q[i] + step
-        sp = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee, sk)
+        bp = binv if i >= 6 else mk.velocity_transform_inverse(qq)
+        sp = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee, sk, bp)
         qq[i] = q[i] - step
-        sm = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee, sk)
+        bm = binv if i >= 6 else mk.velocity_transform_inverse(qq)
+        sm = _band_sigma_min(qq, rows, sw, rank_tol, tree, axes, ee, sk, bm)
         qq[i] = q[i]
         g[i] = (sp - sm) / (2.0 * step)
 
@@ -396,15 +400,21 @@ def task_kinematics(q: np.ndarray, rows: np.ndarray, tree: np.ndarray, axes: np.
     """
     dof, m = q.shape[0], rows.shape[0]
     x, jr = np.empty(m), np.empty((m, dof))
-    task_kinematics_into(q, rows, tree, axes, ee, _kin_work(tree.shape[0], dof, m), x, jr)
+    task_kinematics_into(q, rows, tree, axes, ee, _kin_work(tree.shape[0], dof, m), x, jr,
+                         mk.velocity_transform_inverse(q))
     return x, jr
 
 
 @_jit
 def task_kinematics_into(q: np.ndarray, rows: np.ndarray, tree: np.ndarray,
                          axes: np.ndarray, ee: np.ndarray, kw: tuple, x: np.ndarray,
-                         jr: np.ndarray) -> None:
-    """:func:`task_kinematics` into ``x, jr`` (``kw``: :func:`_kin_work`, scratch)."""
+                         jr: np.ndarray, binv: np.ndarray) -> None:
+    """:func:`task_kinematics` into ``x, jr`` (``kw``: :func:`_kin_work`, scratch).
+
+    ``binv`` is ``B(q)^-1`` (``uvms_model.kernels.velocity_transform_inverse(q)``): it
+    depends on the vehicle's roll, pitch and yaw only, so a caller that moves the joints
+    alone (the singularity gradient) computes it once.
+    """
     dof = q.shape[0]
     for i in range(dof):
         if not np.isfinite(q[i]):
@@ -417,7 +427,6 @@ def task_kinematics_into(q: np.ndarray, rows: np.ndarray, tree: np.ndarray,
     # geometric Jacobian in world_ned w.r.t. the quasi-velocities w (6 x dof)
     mk.geometric_jacobian_into(axes, rot_world, pos_world, jg)
     rpy = mk.rpy_from_rotation(r_ee)
-    binv = mk.velocity_transform_inverse(q)
     m = rows.shape[0]
     rot_rows = False
     for i in range(m):
@@ -897,7 +906,8 @@ def integrate(q0: np.ndarray, qdb0: np.ndarray, dt: float, n: int, rows: np.ndar
             for j in range(nb):
                 acc += qdb[j, i]
             qd[i] = acc
-        task_kinematics_into(q, rows, tree, axes, ee, kw, x, jr)
+        task_kinematics_into(q, rows, tree, axes, ee, kw, x, jr,
+                             mk.velocity_transform_inverse(q))
         if k >= 2:
             for i in range(m):
                 for c in range(dof):
