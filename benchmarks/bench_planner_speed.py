@@ -9,15 +9,21 @@
 - a 40 s plan (the same scenario at the period that makes the plan 40 s long): the
   proxy of "a re-plan of a 40 s remainder";
 - ``auto_common`` over the scenario's three methods, re-check included (what ``uvms run``
-  plans before its loop).
+  plans before its loop);
+- the same plans with the integration kernel as it was before its step stopped
+  allocating (``planner_kernel_before`` in test/support, the tests' oracle: the same
+  plan bit for bit), alternated with the current kernel in the same process (A/B).
 
-Times are medians of ``REPEATS`` runs in this process after a warm-up plan; the
-2-core host is shared, so they are upper bounds of the unloaded numbers.
+Times are medians of ``REPEATS`` runs in this process after a warm-up plan (wall and
+process CPU time; the CPU time includes OpenBLAS's helper threads); the 2-core host is
+shared, so they are upper bounds of the unloaded numbers. The load average at the start
+and end is in the first row's note.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 import statistics
 import sys
@@ -30,6 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 # support folder, put on the path here as pytest's ``pythonpath`` puts it for the tests.
 if str(REPO / 'test' / 'support') not in sys.path:
     sys.path.insert(0, str(REPO / 'test' / 'support'))
+import planner_kernel_before  # noqa: E402 - the allocating kernel (test/support)
 from uvms_testing import highs_minmax  # noqa: E402 - after the path above
 
 SCENARIO = REPO / 'config' / 'scenarios' / 'paper_square_feasible.yaml'
@@ -50,6 +57,42 @@ def _timed(fn: Any, repeats: int = REPEATS) -> tuple[float, list[float], Any]:
         out = fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times), times, out
+
+
+def _ab(fn: Any, repeats: int = REPEATS) -> dict[str, tuple[list[float], list[float], Any]]:
+    """``fn()`` with the allocating kernel (``before``) and the current one, alternated.
+
+    Returns per kernel the wall times, the process CPU times and the last result.
+    """
+    from uvms_planner import kernel
+
+    current = kernel.integrate
+    out: dict[str, tuple[list[float], list[float], Any]] = {
+        'before': ([], [], None), 'after': ([], [], None)}
+    try:
+        for _ in range(repeats):
+            for which, integ in (('before', planner_kernel_before.integrate),
+                                 ('after', current)):
+                kernel.integrate = integ
+                c0, t0 = time.process_time(), time.perf_counter()
+                res = fn()
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+                out[which] = (out[which][0] + [wall], out[which][1] + [cpu], res)
+    finally:
+        kernel.integrate = current
+    return out
+
+
+def _ab_rows(name: str, res: dict[str, tuple[list[float], list[float], Any]], target: str
+             ) -> list[dict[str, Any]]:
+    rows = []
+    for which in ('before', 'after'):
+        wall, cpu, _ = res[which]
+        label = 'allocating kernel (before)' if which == 'before' else 'current kernel'
+        rows.append({'name': f'{name}, {label}', 'value': statistics.median(wall),
+                     'unit': 's', 'note': (target + '; ' if which == 'after' else '')
+                     + f'wall {_fmt(wall)}; CPU median {statistics.median(cpu):.2f} s'})
+    return rows
 
 
 def _old_search(model: Any, config: Any) -> tuple[int, float]:
@@ -93,6 +136,7 @@ def run() -> list[dict[str, Any]]:
     from uvms_planner import feasibility as fz
     from uvms_planner import planner_node
 
+    load0 = os.getloadavg()[0]
     sc = load_scenario(SCENARIO, pm.model_actuators_for(SCENARIO))
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
@@ -160,9 +204,21 @@ def run() -> list[dict[str, Any]]:
         rows.append({'name': f'{p4.duration:.1f} s plan (re-plan proxy), '
                      + ('with' if bound else 'without') + ' the LP bound', 'value': med4,
                      'unit': 's', 'note': 'target <= 0.3 s wall; ' + _fmt(all4)})
+    # A/B in this process: the allocating kernel (before) against the current one
+    rows += _ab_rows(f'A/B: Case I {p0.duration:.1f} s plan, no LP bound',
+                     _ab(lambda: up.plan_once(model, fixed, bound=False)), 'target <= 1 s')
+    rows += _ab_rows(f'A/B: Case I {p1.duration:.1f} s plan, with the LP bound',
+                     _ab(lambda: up.plan_once(model, fixed, bound=True)), 'target <= 1 s')
+    ab_auto = _ab(lambda: up.plan(model, auto_cfg))
+    rows += _ab_rows(f'A/B: Case I auto ({ab_auto["after"][2].time_scaling.plans} plans)',
+                     ab_auto, 'target <= 3 s')
+    rows += _ab_rows('A/B: 40.0 s plan (re-plan proxy), with the LP bound',
+                     _ab(lambda: up.plan_once(model, c40, bound=True)), 'target <= 0.3 s')
     rows.append({'name': 'paper_square_feasible auto_common (3 methods, re-check)',
                  'value': t_common, 'unit': 's',
                  'note': f'common period {common:.2f} s; one run, first in the process'})
+    rows[0]['note'] += (f'; load average {load0:.2f} at the start, '
+                        f'{os.getloadavg()[0]:.2f} at the end')
     return rows
 
 
