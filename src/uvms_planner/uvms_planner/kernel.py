@@ -237,10 +237,11 @@ def _factor_work(m: int) -> tuple:
 @_jit
 def _band_factors_into(a: np.ndarray, rank_tol: float, threshold: float, max_damping: float,
                        fw: tuple) -> tuple[int, float, float]:
-    """:func:`_band_factors` into ``fw`` (:func:`_factor_work`); returns ``r, sigma_min, lambda^2``.
+    """:func:`_band_factors` into ``fw`` (:func:`_factor_work`).
 
-    ``g, pr, mi, md`` of ``fw`` receive ``G, P_r, M, M_d`` and ``fw[5][:2]`` the eigenvalues and
-    eigenvectors (``proj`` is left to the caller).
+    Returns ``r, sigma_min, lambda^2``; ``g, pr, mi, md`` of ``fw`` receive ``G, P_r, M,
+    M_d`` and ``fw[5][:2]`` the eigenvalues and eigenvectors (``proj`` is left to the
+    caller).
     """
     g, pr, mi, md, _, ew = fw
     _gram_into(a, g)
@@ -316,7 +317,7 @@ def damped_band_inverse(a: np.ndarray, rank_tol: float, threshold: float,
 
 @_jit
 def _kin_work(nb: int, dof: int, m: int) -> tuple:
-    """Scratch of :func:`task_kinematics_into` for ``nb`` bodies, ``dof`` coordinates, ``m`` rows."""
+    """Scratch of :func:`task_kinematics_into` (``nb`` bodies, ``dof`` coordinates)."""
     return (np.empty((nb + 1, 4, 3)), np.empty((nb + 1, 3, 3)), np.empty((nb + 1, 3)),
             np.empty((6, dof)), np.empty((3, 3)), np.empty(dof))
 
@@ -570,7 +571,7 @@ def _jdot_start(q: np.ndarray, qd: np.ndarray, rows: np.ndarray, tree: np.ndarra
 def _avoidance(q: np.ndarray, smin: float, sw: np.ndarray, rows: np.ndarray, dt: float,
                gains: np.ndarray, every: int, state: np.ndarray, age: np.ndarray,
                mdl_kin: tuple, work: tuple, out: np.ndarray) -> None:
-    """Singularity-avoidance null-space acceleration ``-dV/dq`` into ``out`` (docs/planner.md item 9).
+    """Singularity-avoidance null-space acceleration ``-dV/dq`` into ``out`` (planner.md item 9).
 
     ``V = k/2 (1 - s/s_a)_+^2`` on the fastest band's smallest retained singular value
     ``s``; ``ds/dq`` differenced every ``every`` steps while active and linearly
@@ -625,7 +626,10 @@ def null_space_acceleration(q: np.ndarray, qd_j: np.ndarray, q_rest: np.ndarray,
 @_jit
 def _band_step_into(jr: np.ndarray, sw: np.ndarray, gains: np.ndarray, a: np.ndarray,
                     fw: tuple) -> tuple[float, float]:
-    """:func:`_band_step` into ``a`` and ``fw`` (:func:`_factor_work`); returns ``sigma_min, lambda^2``."""
+    """:func:`_band_step` into ``a`` and ``fw`` (:func:`_factor_work`).
+
+    Returns ``sigma_min, lambda^2``; ``fw[4]`` receives the damped projector ``G M_d``.
+    """
     for i in range(jr.shape[0]):
         for c in range(jr.shape[1]):
             a[i, c] = jr[i, c] * sw[c]
@@ -776,7 +780,7 @@ def _band_nominal(jr: np.ndarray, jdot: np.ndarray, qdb_j: np.ndarray, acc_j: np
 
 @_jit
 def _step_work(winv: np.ndarray, nbodies: int, m: int) -> tuple:
-    """Scratch of :func:`_band_chain`: ``(sw, a, factor work, m-vectors, dof-vectors, avoid work)``.
+    """Scratch of :func:`_band_chain`: ``(sw, a, factor work, m-, dof-vectors, avoid work)``.
 
     ``sw = sqrt(W_j^-1)`` per band (nb, dof), computed once per plan.
     """
