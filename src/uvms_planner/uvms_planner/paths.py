@@ -132,9 +132,24 @@ class FourierPath:
 
     def basis(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``cos`` and ``sin`` of every harmonic at ``t`` (N, p1), to reuse in :meth:`evaluate`."""
+        cs = self.stacked_basis(t)
+        p1 = self.harmonics
+        return cs[:, :p1], cs[:, p1:]
+
+    def stacked_basis(self, t: FloatArray) -> FloatArray:
+        """``[cos | sin]`` (N, 2 p1) of :meth:`basis`, written in place.
+
+        The same values as stacking the two (numpy's ``cos``/``sin`` of the same phases),
+        without the copy: for a plan's lead-in, period and lead-out (about 50 000 rows of
+        60 columns) the stacking cost as much as the sines (issue 23, item 4).
+        """
         w = np.arange(1, self.harmonics + 1) * 2.0 * np.pi / self.period
         ph = np.outer(np.asarray(t, dtype=np.float64), w)
-        return np.cos(ph), np.sin(ph)
+        p1 = self.harmonics
+        cs = np.empty((ph.shape[0], 2 * p1))
+        np.cos(ph, out=cs[:, :p1])
+        np.sin(ph, out=cs[:, p1:])
+        return cs
 
     def derivative_coefficients(self, order: int,
                                 mask: Sequence[bool] | NDArray[np.bool_] | None = None
@@ -171,10 +186,9 @@ class FourierPath:
         the stacked coefficient blocks, one ``(N, m)`` array per block (C-contiguous).
         ``basis`` is :meth:`basis` of the same ``t``.
         """
-        c, s_ = self.basis(t) if basis is None else basis
+        cs = self.stacked_basis(t) if basis is None else np.hstack(basis)
         coef = [self.derivative_coefficients(order, mask) for order, mask in blocks]
-        out = np.hstack([c, s_]) @ np.vstack([np.hstack([k[0] for k in coef]),
-                                              np.hstack([k[1] for k in coef])])
+        out = cs @ np.vstack([np.hstack([k[0] for k in coef]), np.hstack([k[1] for k in coef])])
         m = self.a.shape[1]
         return [np.ascontiguousarray(out[:, i * m:(i + 1) * m]) for i in range(len(blocks))]
 
