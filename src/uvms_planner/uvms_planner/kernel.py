@@ -19,6 +19,8 @@ from uvms_model import kernels as mk
 from uvms_model.angles import wrap_angle_jit
 
 _jit = numba.njit(cache=True, nogil=True)
+# the small matrix-vector helpers, inlined at numba's IR level into the step's functions
+_jit_inline = numba.njit(cache=True, nogil=True, inline="always")
 # the model's drag-term mask as a typed value: a Python-int literal would make numba compile
 # a separate specialization of the model's bias kernel (and of its RNEA) for it
 _TERM_DRAG = cast(int, np.int64(mk.TERM_DRAG))  # cast for mypy: the kernel takes an int
@@ -27,7 +29,7 @@ POLICY_REASSIGN = 0
 POLICY_FILTER = 1
 
 
-@_jit
+@_jit_inline
 def _mv_into(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """``out = a x`` for small matrices (loops: numba's BLAS call costs about 1 us)."""
     p, r = a.shape
@@ -46,7 +48,7 @@ def _mv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-@_jit
+@_jit_inline
 def _mtv_into(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """``out = a^T x`` for small matrices."""
     p, r = a.shape
@@ -66,7 +68,7 @@ def _mtv(a: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-@_jit
+@_jit_inline
 def _mm_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """``out = a b`` for small matrices."""
     p, r = a.shape
@@ -89,7 +91,7 @@ def _mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@_jit
+@_jit_inline
 def _gram_into(a: np.ndarray, g: np.ndarray) -> None:
     """``g = a a^T`` for a small matrix."""
     p, r = a.shape
