@@ -75,6 +75,71 @@ def test_command_metrics_definitions():
     assert m['own_flips_per_min'] == 0.0
 
 
+def test_a_swing_the_applied_thrust_follows_is_its_own_crossing():
+    """Issue 24 item 1: a command that swings + -> - -> + with the applied thrust
+    following each swing 3 periods later (a thrust that reverses and reverses back, the
+    command leading it) has no flip that is not the applied thrust's own; a command that
+    swings while the applied thrust stays positive has two. Before, the applied
+    thrust's side was read at the previous swing, before it had followed that one: the
+    second swing of the first series counted as chatter (1 of 2)."""
+    t = np.arange(40) * 0.01
+    u = np.full(40, 150.0)
+    u[10:20] = -150.0
+    applied = np.full(40, 20.0)
+    applied[13:23] = -20.0  # follows each swing of u 3 periods later
+    minutes = float(t[-1]) / 60.0
+    m = command_metrics(t, u[:, None], t, applied[:, None], [400.0], lag_s=0.05)
+    assert m['actuator_0']['flips_per_min'] == pytest.approx(2 / minutes)
+    assert m['actuator_0']['own_flips_per_min'] == 0.0
+    m = command_metrics(t, u[:, None], t, np.full((40, 1), 20.0), [400.0], lag_s=0.05)
+    assert m['actuator_0']['own_flips_per_min'] == pytest.approx(2 / minutes)
+    late = np.full(40, 20.0)
+    late[26:] = -20.0  # crosses only after the window of the first swing: chatter
+    m = command_metrics(t, u[:, None], t, late[:, None], [400.0], lag_s=0.05)
+    assert m['actuator_0']['own_flips_per_min'] == pytest.approx(2 / minutes)
+
+
+def _hold_loop(q_t, duration, jump=None, noise=None):
+    """Hold ``q_t`` (a constant plan) on the plant kernel; ``jump = (t, coordinate, d)``
+    moves the plant's coordinate by ``d`` at ``t`` (a position fix). Returns the
+    errors ``q - q_t``, the commands and the allocator."""
+    times, Z = np.array([0.0, 1000.0]), np.zeros((2, N))
+    alloc = Allocator(MODEL, AllocatorConfig())
+    alloc.set_trajectory(0.0, times, np.vstack([q_t, q_t]), Z, Z)
+    T = alloc.config.period
+    stepper = s.plant_stepper(MODEL)
+    q, w, xa, eff = q_t.copy(), np.zeros(N), np.zeros(P), np.ones(P)
+    errors, commands, applied = [], [], []
+    for k in range(int(round(duration / T)) + 1):
+        if jump is not None and k == int(round(jump[0] / T)):
+            q = q.copy()
+            q[jump[1]] += jump[2]
+        qm, wm = (q, w) if noise is None else noise(k, q, w)
+        out = alloc.step(k * T, qm, wm)
+        errors.append(q - q_t)
+        commands.append(out.command.copy())
+        q, w, xa, y = stepper(q, w, xa, out.command, T / 5, 5, eff)
+        applied.append(np.array(y, dtype=np.float64).copy())
+    return np.array(errors), np.array(commands), np.array(applied), alloc
+
+
+@pytest.mark.parametrize('coordinate', [0, 1, 2])
+@pytest.mark.parametrize('d', [2.0, 5.0, -5.0])
+def test_catch_up_after_a_large_step_overshoots_at_most_5_mm(coordinate, d):
+    """Issue 24 item 2: after the plant's x, y or z jumps by 2 or 5 m (a position fix),
+    the nested-saturation catch-up (the plant kernel, Yoerger thrusters) ends within
+    5 mm beyond the target, the error then within 1 cm (measured: 0.4-0.6 mm beyond).
+    Before, the integral built up during the catch-up (clamped at ``|K0 z| = K1
+    max_bias``) and its discharge overshot by 6.7 cm, whatever the step's size."""
+    q_t = s.rest_pose(MODEL)
+    e, _, _, _ = _hold_loop(q_t, 40.0, jump=(1.0, coordinate, d))
+    x = e[:, coordinate]
+    overshoot = float(np.max(-np.sign(d) * x))
+    print(f'coordinate {coordinate}, step {d} m: overshoot {100 * overshoot:.3f} cm')
+    assert overshoot <= 5e-3
+    assert np.abs(x[-200:]).max() <= 1e-2
+
+
 @pytest.fixture(scope='module')
 def saturated():
     """The literal L = 5 s square (several times the limits), faults of 1 and 5 at 6 s."""

@@ -298,8 +298,8 @@ def _priority_problems(monkeypatch, fault: bool) -> list[tuple]:
         lo, hi, _, psi, e, baseline = fault_args
         c, scale, tol, prio = alloc_args
         eta_e = eta * e
-        _, _, mode, _, hbar, _ = kernels.allocate(eta_e, b, M, B, F, lo, hi, psi, c, scale,
-                                                  tol, baseline, prio)
+        _, _, mode, _, hbar, _, _ = kernels.allocate(eta_e, b, M, B, F, lo, hi, psi, c,
+                                                     scale, tol, baseline, prio)
         if mode == kernels.MODE_PRIORITY:
             half_range, regularization, assist, level, nt, rounds = prio
             problems.append((eta_e, b, scale, half_range, regularization, hbar,
@@ -418,9 +418,9 @@ def _priority_gaps(problems):
     Guaranteed (asserted): inside the box, failed actuators exactly 0, roll/pitch (level
     0) at least as good as the lexicographic optimum over the whole box (1e-7 of the
     target, the tolerance of the oracle's kept equality), and no later level better than
-    the optimum allows (the oracle's own consistency). Not guaranteed (the thruster/joint
-    alternation is three rounds, not a solve to convergence, issue 24 item 3): the
-    joints' rows and x y z yaw at their optimum; their gaps are returned.
+    the optimum allows (the oracle's own consistency). The joints' rows' and x y z yaw's
+    gaps are returned (at their optimum where the kernel says converged:
+    :func:`test_priority_allocation_converged_steps_at_the_lexicographic_optimum`).
     """
     gaps = []
     for prob in problems:
@@ -541,11 +541,32 @@ def test_lexicographic_lsq_against_brute_force_at_a_corner():
         assert np.abs(x - best).max() <= 2 * (s[1] - s[0]), (x, best)
 
 
-@pytest.mark.xfail(strict=True, reason='issue 24 item 3: the thruster/joint alternation is '
-                   'three rounds (PRIORITY_ROUNDS), not solved to convergence: the joints\' '
-                   'rows miss their lexicographic optimum by up to 2.7 (scaled) on these '
-                   'problems (docs/allocator.md)')
-def test_priority_allocation_joint_rows_at_the_lexicographic_optimum(monkeypatch):
-    """Level 1 (the joints' rows) at SciPy's lexicographic optimum, to 1e-5 (scaled)."""
-    g = _priority_gaps(_random_problems(monkeypatch))
-    assert np.abs(g[:, 0]).max() <= 1e-5, np.abs(g[:, 0]).max()
+def _converged_gaps(problems):
+    """``(gaps, flags)``: :func:`_priority_gaps` of each problem and the kernel's
+    ``converged`` flag (``kernels.priority_solve``, what the status reports)."""
+    flags = [bool(kernels.priority_solve(*prob)[1]) for prob in problems]
+    return _priority_gaps(problems), np.array(flags)
+
+
+@pytest.mark.parametrize('source', ['random', 'closed_loop', 'closed_loop_faults'])
+def test_priority_allocation_converged_steps_at_the_lexicographic_optimum(monkeypatch,
+                                                                          source):
+    """Issue 24 item 3: every solve that ``priority_solve`` calls converged is at SciPy's
+    lexicographic optimum of the documented levels over the whole box: the joints' rows
+    within 1e-5 and x, y, z, yaw within 1e-4 (scaled rows, times 1 + max |y|; the
+    oracle keeps each earlier level within 1e-9 relative and SLSQP stops at 1e-15 of
+    its objective: the kernel's active-set solve is exact to rounding, measured gaps
+    below 1e-7). The ones it does not call converged are only flagged (none here).
+    Before, the three-round alternation alone missed the joints' rows' optimum by up to
+    2.7 (random) / 0.20 (closed loop) and dropped its flags."""
+    if source == 'random':
+        problems = _random_problems(monkeypatch)
+    else:
+        problems = _priority_problems(monkeypatch, source == 'closed_loop_faults')
+    g, conv = _converged_gaps(problems)
+    ynorm = np.array([1.0 + np.abs(prob[1] * prob[2]).max() for prob in problems])
+    print(f'{source}: {conv.sum()} of {conv.size} converged; joints rows gap max',
+          np.abs(g[:, 0]).max(), 'vehicle rows gap max', np.abs(g[:, 1]).max())
+    assert conv.sum() >= 0.9 * conv.size  # the solve is exercised, not flagged away
+    assert np.all(np.abs(g[conv, 0]) <= 1e-5 * ynorm[conv]), np.abs(g[conv, 0]).max()
+    assert np.all(g[conv, 1] <= 1e-4 * ynorm[conv]), g[conv, 1].max()

@@ -9,9 +9,15 @@ run's command and applied series. Definitions (``docs/allocator.md`` "Command qu
 - ``flips_per_min``: swings of the command from beyond ``+25 %`` of the limit to beyond
   ``-25 %`` (or back), counted with that hysteresis (a command that stays on one side
   counts nothing), per minute of the series; ``own_flips_per_min`` counts only those
-  across which the applied effort did not change sign too, from the previous swing to
-  ``lag_s`` (0.5 s) after this one (a swing that leads the applied effort's own zero
-  crossing is not chatter).
+  that the applied effort does not follow: a swing to the side ``s`` is the applied
+  effort's own zero crossing when, from the previous swing to ``lag_s`` (0.5 s, the
+  lead's longest time constant ``kernels.LEAD_TIME_CONSTANT_MAX``) after this one, the
+  applied effort is on the previous side ``-s`` and after that on ``s`` (it crossed
+  from the old side to the new one: a swing that leads the applied effort's own
+  crossing is not chatter). Before (issue 24 item 1) the applied effort's side was
+  read at the instant of the previous swing, before the applied effort had followed
+  that swing (it lags by 0.01-0.07 s, measured): every swing of a thrust that reverses
+  and reverses back was counted as chatter.
 - ``tv_ratio``: total variation of the command over that of the applied effort (the
   applied effort interpolated at the command times), both ``sum |x[k] - x[k-1]|``.
 """
@@ -31,9 +37,10 @@ def _flips(u: FloatArray, applied: FloatArray, level: float, window: int
            ) -> tuple[int, int]:
     """Return ``(flips, own)``: hysteresis sign swings beyond ``level`` (see module).
 
-    A swing is the applied effort's own when the applied effort takes the new side's
-    sign between the previous swing and ``window`` samples after this one (it lags the
-    command).
+    A swing to the side ``s`` is the applied effort's own when, between the previous
+    swing and ``window`` samples after this one, the applied effort is on the side
+    ``-s`` and later on ``s`` (it crossed zero the same way, lagging the command);
+    ``own`` counts the others.
     """
     side = 0
     side_at = -1
@@ -44,8 +51,9 @@ def _flips(u: FloatArray, applied: FloatArray, level: float, window: int
             continue
         if side != 0:
             flips += 1
-            a = applied[side_at:min(u.size, k + window + 1)]
-            if not (np.any(np.sign(a) == s) and np.sign(applied[side_at]) != s):
+            a = np.sign(applied[side_at:min(u.size, k + window + 1)])
+            old = np.flatnonzero(a == -s)
+            if not (old.size and np.any(a[old[0]:] == s)):
                 own += 1
         side, side_at = s, k
     return flips, own

@@ -58,6 +58,16 @@ SMOOTHSTEP_S1 = 2.1875
 LEVEL_ATTITUDE, LEVEL_JOINTS, LEVEL_VEHICLE = 0, 1, 2
 # Alternations of thrusters and joint motors in the priority allocation (the coupling).
 PRIORITY_ROUNDS = 3
+# Conditional integration (issue 24 item 2, docs/allocator.md "Integral action"): a
+# coordinate's integral runs only while its velocity error is within this fraction of
+# its velocity error limit (and its position error inside the position limit).
+INTEGRAL_VELOCITY_FRACTION = 1.0 / 6.0
+# While the mode dwell holds the strict priority on a target inside the limits, the
+# command is the lead of the smooth rate when the effort is inside by this fraction of
+# each range (issue 24 item 1; > 0.5: never, the one-period-ahead inverse). Never:
+# tried with 0, 0.05 and 0.1, it tilted the saturated square to 17-19 deg (5.3 deg
+# without; docs/allocator.md "Command quality").
+DWELL_LEAD_MARGIN = 1.0
 
 __all__ = ['Allocator', 'AllocatorStatus', 'StateCheck', 'StepOutput']
 
@@ -110,6 +120,11 @@ class AllocatorStatus:
     hbar : (p,) saturation weights of Eq. 20.
     effort : (p,) the law's effort for the end of the period (N, N m, before the
         efficiency): what the inverted actuator model makes the outputs reach.
+    converged : bool
+        The allocation is at its optimum: False only for a strict-priority step whose
+        lexicographic solve stopped at its iteration cap (the efforts are then the
+        best feasible point found, lexicographically no worse than the alternation's;
+        ``Allocator.non_converged_steps`` counts them; issue 24 item 3).
     """
 
     mode: str
@@ -123,6 +138,7 @@ class AllocatorStatus:
     hbar: FloatArray | None = None
     has_command: bool = True
     effort: FloatArray | None = None
+    converged: bool = True
 
 
 @dataclass(frozen=True)
@@ -296,6 +312,7 @@ class Allocator:
         self._F: FloatArray | None = None
         self._fdot = np.zeros(p)  # low-passed effort rate (the command's lead)
         self._prio_steps = 0  # strict-priority steps in a row (mode hysteresis)
+        self.non_converged_steps = 0  # strict-priority steps not at their optimum
         self._fresh = True  # next step starts bumplessly (first, or after zero_command)
         self.last_blend: tuple[float, float] | None = None  # (start, duration) or None
 
@@ -311,7 +328,8 @@ class Allocator:
         self._E_ro.setflags(write=False)  # as the model's own E (same compiled signature)
         self._mdl = model.kernel_arrays()
         self._law = tuple(f64(a) for a in (self._K1, self._K2, self._K3, self._K0,
-                                           self._e_max, self._v_max))
+                                           self._e_max, self._v_max,
+                                           INTEGRAL_VELOCITY_FRACTION * self._v_max))
         self._lim = (f64(self._z_max), f64(10.0 * self._range0),
                      f64(SATURATION_BAND * self._range0))
         prio = (f64(self._half_range), float(config.regularization), f64(self._assist),
@@ -325,7 +343,8 @@ class Allocator:
                                   config.joint_command_rate, nj)])
         self._act_model = (np.ascontiguousarray(self._kind, dtype=np.int64), f64(self._p1),
                            f64(self._p2), f64(self._lead), int(self._substeps),
-                           f64(rate * self._T), float(config.lead_filter_s))
+                           f64(rate * self._T), float(config.lead_filter_s),
+                           float(DWELL_LEAD_MARGIN))
         self._T = float(self._T)
         # The reference argument of control_step when it is not a PlanSampler's (no
         # segments: the setpoint given is tracked), and the setpoint given when it is.
@@ -862,7 +881,7 @@ class Allocator:
             self._fdot = np.zeros(self.p)
             self._prio_steps = 0
         advance = self._advance_args(t)
-        buf, mode_i, cond, finite, n_sat = \
+        buf, mode_i, cond, finite, n_sat, converged = \
             kernels.control_step(q, w, setpoint, plan, tau, self._F, self._z, self._xa,
                                  self._u, advance, self._e_applied, fault, self._fresh,
                                  self._law, self._lim, self._alloc_args, self._act_model,
@@ -885,10 +904,13 @@ class Allocator:
         self._prio_steps = self._prio_steps + 1 if mode_i == kernels.MODE_PRIORITY else 0
         self._e_applied = fault[4].copy()
         self._fresh = False
-        return self._output(t, buf, setpoint, mode_i, cond, n_sat, key, tc)
+        if not converged:
+            self.non_converged_steps += 1
+        return self._output(t, buf, setpoint, mode_i, cond, n_sat, key, tc, converged)
 
     def _output(self, t: float, buf: FloatArray, setpoint: Setpoint, mode_i: int,
-                cond: float, n_sat: int, key: bytes, tc: Any) -> StepOutput:
+                cond: float, n_sat: int, key: bytes, tc: Any,
+                converged: bool = True) -> StepOutput:
         """Return the step's output from the kernel's buffer (status: mode, saturation)."""
         at = self._layout
         _, _, _, psi, _, faults = tc[1] if tc is not None and tc[0] == key \
@@ -903,7 +925,7 @@ class Allocator:
             'faults': dict(faults), 'cond': float(cond), 'lost_directions': lost,
             'safe_output': False, 'reason': _holding_reason(saturated, lost) if holding else '',
             'waiting_for_plan': holding, 'hbar': buf[at['hbar']], 'has_command': True,
-            'effort': buf[at['effort']].copy()})
+            'effort': buf[at['effort']].copy(), 'converged': bool(converged)})
         return _frozen(StepOutput, {'t': t, 'command': buf[at['command']].copy(),
                                     'setpoint': setpoint,
                                     'wrench': buf[at['wrench']], 'status': status,

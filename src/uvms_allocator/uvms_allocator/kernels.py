@@ -647,14 +647,17 @@ def law_rhs(eta: FloatArray, lam: FloatArray, eta_h: FloatArray, lam_h: FloatArr
             q_d: FloatArray, qd_d: FloatArray, qdd_d: FloatArray, qddd_d: FloatArray,
             angles: NDArray[np.bool_], K1: FloatArray, K2: FloatArray, K3: FloatArray,
             K0: FloatArray, z: FloatArray, e_max: FloatArray,
-            v_max: FloatArray) -> Any:
+            v_max: FloatArray, v_int: FloatArray) -> Any:
     """Return ``(r, e_sat)`` of the third-order law (NOTES.md item 3, Eqs. 13/17).
 
     ``eta Fdot = r = qddd_d + K1 (qdd_d - qdd) + K2 sat(e' + K3/K2 sat(e)) + K0 z
     - (etadot F + lambda_ddot)``, ``etadot = (eta_h - eta) / h``, ``lambda_ddot =
     (lam_h - lam) / h``, ``e = q_d - q`` (angles wrapped to ``[-pi, pi)``), ``z`` the
     integral of ``sat(e)`` (integral action: a constant acceleration bias leaves no
-    constant error). Returns ``sat(e)`` too (what ``z`` integrates).
+    constant error). Returns the integrand too: ``e`` where the nested saturation is
+    inactive (``|e| <= e_max``) and the velocity error is within ``v_int``, 0 elsewhere
+    (conditional integration: no integral is built during a catch-up, whose discharge
+    overshot the target by 6.7 cm after a 2-5 m step; issue 24 item 2).
     """
     eta_dot = (eta_h - eta) / h
     lam_dd = (lam_h - lam) / h
@@ -666,7 +669,11 @@ def law_rhs(eta: FloatArray, lam: FloatArray, eta_h: FloatArray, lam_h: FloatArr
     s = qd_d - qd + (K3 / K2) * e_sat
     s = np.minimum(np.maximum(s, -v_max), v_max)
     v = qddd_d + K1 * (qdd_d - qdd) + K2 * s + K0 * z
-    return v - _matvec(eta_dot, F) - lam_dd, e_sat
+    e_int = e_sat.copy()
+    for j in range(e.size):
+        if abs(e[j]) > e_max[j] or abs(qd_d[j] - qd[j]) > v_int[j]:
+            e_int[j] = 0.0
+    return v - _matvec(eta_dot, F) - lam_dd, e_int
 
 
 @_jit
@@ -854,11 +861,11 @@ def law_target(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
     plan's acceleration less ``lambda_dot`` (bumpless). The model terms (Eq. 13) at
     ``(q, w)`` and at the difference point come from ``uvms_model.kernels.evaluate``
     (``mdl``: ``UvmsModel.kernel_arrays()``, ``act``: its ``E``); ``law`` is
-    ``(K1, K2, K3, K0, e_max, v_max)``.
+    ``(K1, K2, K3, K0, e_max, v_max, v_int)`` (``v_int``: :func:`law_rhs`).
     """
     tree, axes, inertia, restoring, drag6, strip, ee, gdir, added, current = mdl
     q_d, qd_d, qdd_d, qddd_d = setpoint
-    K1, K2, K3, K0, e_max, v_max = law
+    K1, K2, K3, K0, e_max, v_max, v_int = law
     M, xi, eta, lam = mk.evaluate(q, w, tree, axes, inertia, restoring, drag6, strip, ee,
                                   gdir, act, added, current)
     B = mk.velocity_transform(q)
@@ -867,7 +874,7 @@ def law_target(q: FloatArray, w: FloatArray, setpoint: Any, F: FloatArray,
     _, _, eta_h, lam_h = mk.evaluate(q_h, w_h, tree, axes, inertia, restoring, drag6,
                                      strip, ee, gdir, act, added, current)
     r, e_sat = law_rhs(eta_prev, lam, eta_h * e_prev, lam_h, h, F, q, qd, qdd, q_d, qd_d,
-                       qdd_d, qddd_d, angles, K1, K2, K3, K0, z, e_max, v_max)
+                       qdd_d, qddd_d, angles, K1, K2, K3, K0, z, e_max, v_max, v_int)
     if fresh:
         b = qdd_d - lam
     else:
@@ -943,14 +950,53 @@ def priority_allocation(eta_e: FloatArray, b: FloatArray, scale: FloatArray,
                         half_range: FloatArray, regularization: float, hbar: FloatArray,
                         F0: FloatArray, lo: FloatArray, hi: FloatArray, assist: FloatArray,
                         level: NDArray[np.int64], nt: int, rounds: int) -> FloatArray:
+    """The efforts of :func:`priority_solve` (its ``converged`` flag dropped)."""
+    F, _ = priority_solve(eta_e, b, scale, half_range, regularization, hbar, F0, lo, hi,
+                          assist, level, nt, rounds)
+    return F
+
+
+@_jit
+def _level_residuals(A0: FloatArray, y0: FloatArray, lev: NDArray[np.int64],
+                     F: FloatArray) -> FloatArray:
+    """``||A_k F - y_k||`` of the levels 0, 1, 2 of ``lev`` (scaled rows)."""
+    r = np.zeros(3)
+    for j in range(y0.size):
+        if 0 <= lev[j] < 3:
+            d = _dot(A0[j], F) - y0[j]
+            r[lev[j]] += d * d
+    return np.sqrt(r)
+
+
+@_jit
+def _lexicographically_better(ra: FloatArray, rb: FloatArray, tol: float) -> bool:
+    """Whether the level residuals ``ra`` beat ``rb``: the first that differs by more
+    than ``tol`` is smaller."""
+    for k in range(ra.size):
+        if ra[k] < rb[k] - tol:
+            return True
+        if ra[k] > rb[k] + tol:
+            return False
+    return False
+
+
+@_jit
+def priority_solve(eta_e: FloatArray, b: FloatArray, scale: FloatArray,
+                   half_range: FloatArray, regularization: float, hbar: FloatArray,
+                   F0: FloatArray, lo: FloatArray, hi: FloatArray, assist: FloatArray,
+                   level: NDArray[np.int64], nt: int, rounds: int) -> Any:
     """Strict-priority allocation of ``eta_e F = b`` within ``[lo, hi]`` (docs/allocator.md).
 
-    Rows scaled by ``scale`` (unit-free). Levels ``level`` (0 roll/pitch, 1 joints,
-    2 x, y, z, yaw; :func:`lexicographic_lsq`), the joints first by the joint motors
-    alone (:func:`joint_efforts`, with the thrusters' real coupling), the two alternated
-    ``rounds`` times (the last solve is the thrusters'); the joint motors stay within
-    ``assist`` of their own solve. The rest is the weighted least change
-    ``mu c sum hbar_i ((F_i - F0_i) / r_i)^2`` (``mu = regularization``).
+    Returns ``(F, converged)``: the lexicographic solve (:func:`lexicographic_lsq`) of
+    the documented levels over the whole box (roll/pitch, the joints' rows, x y z yaw;
+    each regularized by the weighted least change ``mu c sum hbar_i ((F_i - F0_i) /
+    r_i)^2``, ``mu = regularization``), rows scaled by ``scale`` (unit-free): at the
+    lexicographic optimum when it converged (issue 24 item 3). When it did not
+    (``converged`` False), the lexicographically better (level residuals in order) of its
+    last iterate and the thruster/joint alternation of before (the joints by the joint
+    motors alone, :func:`joint_efforts`, with the thrusters' real coupling, within
+    ``assist`` of their own solve, alternated ``rounds`` times; ``level``'s joint rows
+    at -1 when ``assist`` is 0).
     """
     n, p = eta_e.shape
     A0 = np.empty((n, p))
@@ -965,6 +1011,13 @@ def priority_allocation(eta_e: FloatArray, b: FloatArray, scale: FloatArray,
             col[i] += A0[j, i] * A0[j, i]
     c = _pairwise_sum(col * rr * rr) / p
     reg = regularization * c * hbar / (rr * rr)
+    lev = level.copy()
+    for j in range(n):
+        if j >= 6:
+            lev[j] = 1
+    Fa, _, conv = lexicographic_lsq(A0, y0, lev, 3, reg, F0, lo, hi, 60)
+    if conv:
+        return Fa, True
     F = np.minimum(np.maximum(F0, lo), hi)
     lo_b, hi_b = lo.copy(), hi.copy()
     for _ in range(rounds):
@@ -973,41 +1026,11 @@ def priority_allocation(eta_e: FloatArray, b: FloatArray, scale: FloatArray,
             lo_b[nt + a] = max(lo[nt + a], Fj[a] - assist[a])
             hi_b[nt + a] = min(hi[nt + a], Fj[a] + assist[a])
         F, _, _ = lexicographic_lsq(A0, y0, level, 3, reg, F0, lo_b, hi_b, 60)
-    # Attitude first (issue 23 item 3): if the thrusters cannot give roll and pitch with
-    # the joints at their own torques, the joints give up what roll and pitch need
-    # (roll/pitch, then the joints' rows, then x, y, z, yaw; lexicographic over all).
-    res = _attitude_residual(A0, y0, level, F)
-    if res > 1e-10 * (1.0 + _attitude_norm(y0, level)):
-        lev = level.copy()
-        for j in range(n):
-            if j >= 6 and lev[j] < 0:
-                lev[j] = 1
-        Fa, _, _ = lexicographic_lsq(A0, y0, lev, 3, reg, F0, lo, hi, 60)
-        if _attitude_residual(A0, y0, level, Fa) < res:
-            return Fa
-    return F
-
-
-@_jit
-def _attitude_residual(A0: FloatArray, y0: FloatArray, level: NDArray[np.int64],
-                       F: FloatArray) -> float:
-    """``||A_0 F - y_0||`` of the first level's rows (roll and pitch), scaled."""
-    s = 0.0
-    for j in range(y0.size):
-        if level[j] == 0:
-            r = _dot(A0[j], F) - y0[j]
-            s += r * r
-    return math.sqrt(s)
-
-
-@_jit
-def _attitude_norm(y0: FloatArray, level: NDArray[np.int64]) -> float:
-    """``||y_0||`` of the first level's rows."""
-    s = 0.0
-    for j in range(y0.size):
-        if level[j] == 0:
-            s += y0[j] * y0[j]
-    return math.sqrt(s)
+    tol = 1e-9 * (1.0 + _max_abs(y0))
+    if _lexicographically_better(_level_residuals(A0, y0, lev, Fa),
+                                 _level_residuals(A0, y0, lev, F), tol):
+        return Fa, False
+    return F, False
 
 
 @_jit
@@ -1028,14 +1051,15 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
              F: FloatArray, lo: FloatArray, hi: FloatArray, psi: FloatArray, c: FloatArray,
              scale: FloatArray, tolerance: float, baseline: FloatArray,
              prio: Any, prio_steps: int = 0) -> Any:
-    """Return ``(F, want, mode, inside, hbar, cond)``: the efforts for the target ``b``.
+    """Return ``(F, want, mode, inside, hbar, cond, converged)``: the efforts for ``b``.
 
     Eqs. 15 (``psi``), 19-20 (``hbar``) and 22-23 (``F = F_c + eta+_WF (b - eta_e F_c)``,
     :func:`weighted_terms`) or, with a ``baseline`` matrix (``pinv(E psi)``, ``(p, 6+n)``;
     empty: the weighted law), ``F = pinv(E psi) M B^-1 b`` clipped. Beyond the limits
     the weighted law gives way to :func:`priority_allocation` (``prio``: its
     ``(half_range, regularization, assist, level, nt, rounds)``). ``want`` is the
-    unclipped demand, ``inside`` whether it is within ``[lo, hi]``.
+    unclipped demand, ``inside`` whether it is within ``[lo, hi]``, ``converged``
+    whether the strict priority reached its lexicographic optimum (True otherwise).
 
     Mode hysteresis (issue 24 item 2): after ``prio_steps`` strict-priority steps in a
     row the weighted law is taken back only when there were at least ``MODE_DWELL`` of
@@ -1061,14 +1085,15 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
     keep = inside and not lost
     if keep and prio_steps > 0:
         keep = prio_steps >= MODE_DWELL and _inside(want, lo, hi, MODE_MARGIN)
+    converged = True
     if keep or mode == MODE_BASELINE:
         Fn = np.minimum(np.maximum(want, lo), hi)
     else:
         half_range, regularization, assist, level, nt, rounds = prio
-        Fn = priority_allocation(eta_e, b, scale, half_range, regularization, hbar, Fc, lo,
-                                 hi, assist, level, nt, rounds)
+        Fn, converged = priority_solve(eta_e, b, scale, half_range, regularization, hbar,
+                                       Fc, lo, hi, assist, level, nt, rounds)
         mode = MODE_PRIORITY
-    return Fn, want, mode, inside, hbar, cond
+    return Fn, want, mode, inside, hbar, cond, converged
 
 
 @_jit
@@ -1125,7 +1150,7 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
     hysteresis after ``prio_steps`` strict-priority steps in a row), then the command.
     ``fault = (lo, hi, failed, psi, e, baseline)``, ``lim = (z_max, wide, band)``,
     ``alloc = (c, scale, tolerance, prio)``, ``act_model = (kind, p1, p2, lead,
-    substeps, rate_step, filter_s)``.
+    substeps, rate_step, filter_s, lead_margin)``.
 
     The command (issue 24 item 1): with ``filter_s > 0`` the allocated effort plus the
     linear lead of its low-passed rate ``fdot`` (:func:`lead_command`; ``fdot`` the
@@ -1149,12 +1174,13 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
     allocation's demand is inside the limits, in every mode, and not under the strict
     priority), the body wrench ``E[:6] diag(e) u``, the indices of
     :func:`saturated_mask`, ``eta_e``, whether command and demand are finite, the
-    advanced actuator states, the reference tracked and the filtered effort rate.
+    advanced actuator states, the reference tracked, the filtered effort rate and
+    whether the strict priority reached its lexicographic optimum (:func:`allocate`).
     """
     lo, hi, failed, psi, e, baseline = fault
     z_max, wide, band = lim
     c, scale, tolerance, prio = alloc
-    kind, p1, p2, lead, substeps, rate_step, filter_s = act_model
+    kind, p1, p2, lead, substeps, rate_step, filter_s, lead_margin = act_model
     dt_adv, sub_adv = advance
     if dt_adv > 0.0:
         xa = actuator_advance(xa, u_prev, kind, p1, p2, dt_adv, sub_adv)
@@ -1163,8 +1189,8 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
     b, e_sat, eta, M, B = law_target(q, w, setpoint, F, e_prev, fresh, z, law, angles, T,
                                      h, act, mdl)
     eta_e = eta * e
-    Fa, want, mode, inside, hbar, cond = allocate(eta_e, b, M, B, F, lo, hi, psi, c, scale,
-                                                  tolerance, baseline, prio, prio_steps)
+    Fa, want, mode, inside, hbar, cond, converged = allocate(
+        eta_e, b, M, B, F, lo, hi, psi, c, scale, tolerance, baseline, prio, prio_steps)
     Fa[failed] = 0.0
     ulo = np.maximum(lo, np.maximum(Fa - lead, u_prev - rate_step))
     uhi = np.minimum(hi, np.minimum(Fa + lead, u_prev + rate_step))
@@ -1174,7 +1200,11 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
     g = T / (filter_s + T) if filter_s > 0.0 else 1.0
     fdot_new = np.zeros(F.size) if fresh else fdot + g * ((Fa - F) / T - fdot)
     fdot_new[failed] = 0.0
-    if filter_s > 0.0 and mode != MODE_PRIORITY:
+    if filter_s > 0.0 and (mode != MODE_PRIORITY or (
+            inside and _inside(Fa, lo, hi, lead_margin))):
+        # (also while the mode dwell holds the strict priority on a target the weighted
+        # law gives inside the limits and its effort is inside by lead_margin of each
+        # range: the effort is exact there and no actuator near a limit; issue 24 item 1)
         u = np.minimum(np.maximum(lead_command(xa, Fa, fdot_new, kind, p1, p2), ulo), uhi)
     else:  # beyond the limits the strict priority's effort is reached at once
         u = actuator_inverse(xa, Fa, ulo, uhi, kind, p1, p2, T, substeps)
@@ -1194,7 +1224,7 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
         math.isfinite(np.sum(Fn))
     return (u, demand, Fn, mode, hbar, cond, z_new, wrench,
             np.flatnonzero(saturated_mask(u, lo, hi, band)), eta_e, finite, xa, setpoint,
-            fdot_new)
+            fdot_new, converged)
 
 
 # Fields of control_step's packed output, in order, and their sizes (n coordinates,
@@ -1232,14 +1262,14 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: fl
                  prio_steps: int) -> Any:
     """Run the whole compiled step of ``Allocator``: :func:`control_period`, packed.
 
-    Returns ``(out, mode, cond, finite, n_saturated)``: ``out`` one new float64 array
+    Returns ``(out, mode, cond, finite, n_saturated, converged)``: ``out`` one new array
     holding the period's arrays in the order of :data:`STEP_FIELDS` (slices:
     :func:`step_layout`; ``saturated``: the first ``n_saturated`` entries are the
     indices of :func:`saturated_mask`), so that one array crosses back to Python
     instead of twelve (each boxed array costs about 0.5 us; issue 17).
     """
     (u, demand, Fn, mode, hbar, cond, z_new, wrench, sat, eta_e, finite, xa_new,
-     sp, fdot_new) = control_period(q, w, setpoint, plan, tau, F, z, xa, u_prev, advance,
+     sp, fdot_new, converged) = control_period(q, w, setpoint, plan, tau, F, z, xa, u_prev, advance,
                                     e_prev, fault, fresh, law, lim, alloc, act_model,
                                     angles, T, h, act, mdl, fdot, prio_steps)
     n, p = eta_e.shape
@@ -1259,7 +1289,7 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: fl
     for j in range(n):
         at = _pack(buf, at, eta_e[j])
     at = _pack(buf, at, fdot_new)
-    return buf, mode, cond, finite, sat.size
+    return buf, mode, cond, finite, sat.size, converged
 
 
 @_jit
@@ -1321,7 +1351,7 @@ def warm_up(n: int = 9, p: int = 11) -> None:
     derivative_point(eta, z, eye, z, eta.copy(), eye, np.zeros(p), z, z, 1e-3)
     att = np.zeros(n, dtype=np.bool_)
     law_rhs(eta, z, eta, z, 1e-3, np.zeros(p), z, z, z, z, z, z, z, att, ones_n, ones_n,
-            ones_n, ones_n, z.copy(), ones_n, ones_n)
+            ones_n, ones_n, z.copy(), ones_n, ones_n, ones_n)
     kind = np.full(p, ACTUATOR_YOERGER, dtype=np.int64)
     kind[0] = ACTUATOR_FIRST_ORDER
     kind[1] = ACTUATOR_IDEAL

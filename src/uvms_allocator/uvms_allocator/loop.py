@@ -318,6 +318,10 @@ class AllocatorLoop:
             'lost_directions': '; '.join(st.lost_directions) if st and st.lost_directions
             else 'none',
             'safe_output': st.reason if st and st.safe_output else 'no',
+            # issue 24 item 3: a strict-priority step whose lexicographic solve stopped at
+            # its iteration cap claims no optimum (the step's flag, and the count so far)
+            'allocation_converged': 'no' if st and not st.converged else 'yes',
+            'non_converged_steps': self.alloc.non_converged_steps,
             'loop_overruns': self.overruns,
             'refused_inputs': self.refused_inputs,
             'state_stale': 'yes' if self.stale else 'no',
