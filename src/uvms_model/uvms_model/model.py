@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -50,6 +51,27 @@ class ControlTerms:
     lambda_dot: FloatArray
 
 
+class KernelArrays(NamedTuple):
+    """The model's packed arrays, in the argument order of :mod:`uvms_model.kernels`.
+
+    What a package with its own compiled loop over the model passes on (the planner's
+    kernel, the allocator's step): read-only views, one compiled signature. A NamedTuple,
+    so numba takes it as a tuple; compiled code reads the fields by name
+    (``mdl.tree``) or unpacks it. ``nb`` = bodies (the vehicle, then the links).
+    """
+
+    tree: FloatArray  # (nb, 4, 3) joint frames: rotation to the parent (rows 0-2), origin (m)
+    axes: FloatArray  # (nb, 3) joint axes in the body frame (the vehicle's row unused)
+    inertia: FloatArray  # (nb, 6, 6) body inertias, rigid body plus added mass (kg, kg m^2)
+    restoring: FloatArray  # (nb, 8) [W (N), r_g (m), B (N), r_b (m)] per body
+    drag6: FloatArray  # (nb, 12) hull linear and quadratic drag (vehicle row)
+    strip: FloatArray  # (nb, nodes, 4) strip-theory drag nodes of the links
+    ee: FloatArray  # (4, 3) end-effector frame in the last link: rotation rows, origin (m)
+    gravity_dir: FloatArray  # (3,) direction of gravity in world_ned (+z)
+    added: FloatArray  # (nb, 6, 6) the added-mass part of ``inertia``
+    current: FloatArray  # (3,) water velocity in world_ned (m/s): still water (zeros)
+
+
 @dataclass(frozen=True)
 class EndEffectorKinematics:
     """End-effector pose (``world_ned``), ``J(q)`` and ``Jdot qdot`` for the task space."""
@@ -58,6 +80,72 @@ class EndEffectorKinematics:
     rotation: FloatArray  # (3, 3) end-effector frame -> world_ned
     jacobian: FloatArray  # (6, 6+n)
     jdot_qdot: FloatArray  # (6,)
+
+
+def _body_arrays(cfg: ModelConfig) -> tuple[FloatArray, ...]:
+    """Return the per-body arrays of the kernels: vehicle (body 0), then the links.
+
+    Returns ``tree`` (nb, 4, 3) joint origins (rotation rows, then the offset, m),
+    ``axes`` (nb, 3), ``inertia`` (nb, 6, 6) rigid body plus added mass (Eq. 8's ``M``
+    per body; symmetrized), ``added`` (nb, 6, 6) its added-mass part, ``restoring``
+    (nb, 8) ``[W, r_g, B, r_b]`` (N, m), ``drag6`` (nb, 12) the hull's linear and quadratic
+    drag and ``strip`` (nb, nodes, 4) the links' strip-theory drag nodes.
+    """
+    env = cfg.environment
+    rho, g = env.water_density, env.gravity
+    links = cfg.links
+    nb = 1 + len(links)
+    nodes = max([lk.quadrature_nodes for lk in links], default=1)
+    tree = np.zeros((nb, 4, 3))
+    axes = np.zeros((nb, 3))
+    inertia = np.zeros((nb, 6, 6))
+    added = np.zeros((nb, 6, 6))  # the added-mass part of inertia (water current)
+    restoring = np.zeros((nb, 8))
+    drag6 = np.zeros((nb, 12))
+    strip = np.zeros((nb, nodes, 4))
+    tree[0, 0:3] = np.eye(3)
+    veh = cfg.vehicle
+    inertia[0] = hydro.rigid_body_inertia(veh.mass, veh.center_of_gravity, veh.inertia)
+    if cfg.added_mass_enabled:
+        added[0] = np.diag(veh.added_mass)
+        inertia[0] += added[0]
+    restoring[0] = [veh.mass * g, *veh.center_of_gravity,
+                    rho * veh.displaced_volume * g, *veh.center_of_buoyancy]
+    drag6[0, 0:6] = veh.linear_drag
+    drag6[0, 6:12] = veh.quadratic_drag
+    for b, lk in enumerate(links, start=1):
+        jt = lk.joint
+        tree[b, 0:3] = k.rotation_rpy(*jt.origin_rpy)
+        tree[b, 3] = jt.origin_xyz
+        axes[b] = jt.axis
+        inertia[b] = hydro.rigid_body_inertia(lk.mass, lk.center_of_gravity, lk.inertia)
+        if cfg.added_mass_enabled:
+            added[b] = hydro.cylinder_strip_added_mass(
+                lk.radius, lk.length, rho, lk.added_mass_coefficient)
+            inertia[b] += added[b]
+        restoring[b] = [lk.mass * g, *lk.center_of_gravity,
+                        rho * lk.displaced_volume * g, *lk.center_of_buoyancy]
+        strip[b, : lk.quadrature_nodes] = hydro.strip_drag_nodes(
+            lk.radius, lk.length, rho, lk.normal_drag_coefficient,
+            lk.axial_drag_coefficient, lk.quadrature_nodes, lk.linear_drag_coefficient)
+    # the kernels read only the upper triangles of the body inertias (kernels.crba)
+    if not np.allclose(inertia, inertia.transpose(0, 2, 1), rtol=1e-12, atol=0.0):
+        raise ValueError("body inertias must be symmetric (rigid body + added mass)")
+    inertia = 0.5 * (inertia + inertia.transpose(0, 2, 1))
+    return tree, axes, inertia, added, restoring, drag6, strip
+
+
+def _actuator_matrix(cfg: ModelConfig) -> FloatArray:
+    """Eq. 9's ``E`` (6+n, p): ``[d_i; r_i x d_i]`` per thruster, a unit torque per joint."""
+    n_joints = len(cfg.links)
+    act = np.zeros((6 + n_joints, len(cfg.thrusters) + n_joints))
+    for i, th in enumerate(cfg.thrusters):
+        d = np.asarray(th.direction)
+        act[0:3, i] = d
+        act[3:6, i] = np.cross(np.asarray(th.position), d)
+    for j in range(n_joints):
+        act[6 + j, len(cfg.thrusters) + j] = 1.0
+    return act
 
 
 class UvmsModel:
@@ -80,61 +168,16 @@ class UvmsModel:
         return cls(load_config(path))
 
     def _pack(self) -> None:
+        """Pack the bodies, the end effector and the actuators into the kernels' arrays."""
         cfg = self.config
-        env = cfg.environment
-        rho, g = env.water_density, env.gravity
         links = cfg.links
-        nb = 1 + len(links)
         self.n_joints = len(links)
         self.dof = 6 + self.n_joints
-        nodes = max([lk.quadrature_nodes for lk in links], default=1)
-        tree = np.zeros((nb, 4, 3))
-        axes = np.zeros((nb, 3))
-        inertia = np.zeros((nb, 6, 6))
-        added = np.zeros((nb, 6, 6))  # the added-mass part of inertia (water current)
-        restoring = np.zeros((nb, 8))
-        drag6 = np.zeros((nb, 12))
-        strip = np.zeros((nb, nodes, 4))
-        tree[0, 0:3] = np.eye(3)
-        veh = cfg.vehicle
-        inertia[0] = hydro.rigid_body_inertia(veh.mass, veh.center_of_gravity, veh.inertia)
-        if cfg.added_mass_enabled:
-            added[0] = np.diag(veh.added_mass)
-            inertia[0] += added[0]
-        restoring[0] = [veh.mass * g, *veh.center_of_gravity,
-                        rho * veh.displaced_volume * g, *veh.center_of_buoyancy]
-        drag6[0, 0:6] = veh.linear_drag
-        drag6[0, 6:12] = veh.quadratic_drag
-        for b, lk in enumerate(links, start=1):
-            jt = lk.joint
-            tree[b, 0:3] = k.rotation_rpy(*jt.origin_rpy)
-            tree[b, 3] = jt.origin_xyz
-            axes[b] = jt.axis
-            inertia[b] = hydro.rigid_body_inertia(lk.mass, lk.center_of_gravity, lk.inertia)
-            if cfg.added_mass_enabled:
-                added[b] = hydro.cylinder_strip_added_mass(
-                    lk.radius, lk.length, rho, lk.added_mass_coefficient)
-                inertia[b] += added[b]
-            restoring[b] = [lk.mass * g, *lk.center_of_gravity,
-                            rho * lk.displaced_volume * g, *lk.center_of_buoyancy]
-            strip[b, : lk.quadrature_nodes] = hydro.strip_drag_nodes(
-                lk.radius, lk.length, rho, lk.normal_drag_coefficient,
-                lk.axial_drag_coefficient, lk.quadrature_nodes, lk.linear_drag_coefficient)
+        tree, axes, inertia, added, restoring, drag6, strip = _body_arrays(cfg)
         ee = np.zeros((4, 3))
         ee[0:3] = k.rotation_rpy(*cfg.end_effector_rpy)
         ee[3] = cfg.end_effector_xyz
-        p = len(cfg.thrusters) + self.n_joints
-        act = np.zeros((self.dof, p))
-        for i, th in enumerate(cfg.thrusters):
-            d = np.asarray(th.direction)
-            act[0:3, i] = d
-            act[3:6, i] = np.cross(np.asarray(th.position), d)
-        for j in range(self.n_joints):
-            act[6 + j, len(cfg.thrusters) + j] = 1.0
-        # the kernels read only the upper triangles of the body inertias (kernels.crba)
-        if not np.allclose(inertia, inertia.transpose(0, 2, 1), rtol=1e-12, atol=0.0):
-            raise ValueError("body inertias must be symmetric (rigid body + added mass)")
-        inertia = 0.5 * (inertia + inertia.transpose(0, 2, 1))
+        act = _actuator_matrix(cfg)
         self._tree, self._axes, self._inertia = tree, axes, inertia
         self._restoring, self._drag6, self._strip, self._ee = restoring, drag6, strip, ee
         self._gravity_dir = np.array([0.0, 0.0, 1.0])  # world_ned: gravity points down (+z)
@@ -146,7 +189,13 @@ class UvmsModel:
         for arr in (tree, axes, inertia, restoring, drag6, strip, ee, act, added,
                     self._gravity_dir, self._no_current):
             arr.setflags(write=False)
-        self.n_actuators = p
+        self._pack_names_and_limits()
+
+    def _pack_names_and_limits(self) -> None:
+        """Actuator, coordinate, velocity and body names; the actuators' limits (read-only)."""
+        cfg = self.config
+        links = cfg.links
+        self.n_actuators = len(cfg.thrusters) + self.n_joints
         self.actuator_names: tuple[str, ...] = tuple(
             [t.name for t in cfg.thrusters] + [lk.joint.name for lk in links])
         self.coordinate_names: tuple[str, ...] = VEHICLE_COORDINATES + tuple(
@@ -162,17 +211,15 @@ class UvmsModel:
         self.actuator_min.setflags(write=False)  # limits of the model: not to be edited
         self.actuator_max.setflags(write=False)
 
-    def kernel_arrays(self) -> tuple[np.ndarray, ...]:
-        """Return the packed arrays the compiled kernels take (read-only views).
+    def kernel_arrays(self) -> KernelArrays:
+        """Return the packed arrays the compiled kernels take (read-only views, by name).
 
-        ``(tree, axes, inertia, restoring, drag6, strip, ee, gravity_dir, added,
-        current)``, in the argument order of :mod:`uvms_model.kernels` (e.g.
-        ``kernels.bias``, ``kernels.inverse_dynamics``): what a package with its own
-        compiled loop over the model (the planner's kernel) passes on. ``added`` is the
-        added-mass part of the body inertias; ``current`` is still water (zeros).
+        See :class:`KernelArrays`: the argument order of :mod:`uvms_model.kernels` (e.g.
+        ``kernels.bias``, ``kernels.inverse_dynamics``); ``current`` is still water.
         """
-        return (self._tree, self._axes, self._inertia, self._restoring, self._drag6,
-                self._strip, self._ee, self._gravity_dir, self._added, self._no_current)
+        return KernelArrays(self._tree, self._axes, self._inertia, self._restoring,
+                            self._drag6, self._strip, self._ee, self._gravity_dir,
+                            self._added, self._no_current)
 
     # ------------------------------------------------------------------ helpers
     def _vec(self, x: ArrayLike, size: int, name: str) -> FloatArray:
@@ -212,7 +259,7 @@ class UvmsModel:
         return k.velocity_transform_dot(self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"))
 
     def velocity_transform_inverse(self, q: ArrayLike) -> FloatArray:
-        """``B(q)^-1``, ``w = B^-1 qdot`` (singular at pitch = +-90 deg)."""
+        """``B(q)^-1`` of Eq. 11, ``w = B^-1 qdot`` (singular at pitch = +-90 deg)."""
         return k.velocity_transform_inverse(self._vec(q, self.dof, "q"))
 
     def link_poses(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -332,7 +379,7 @@ class UvmsModel:
 
     def rk4_step(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike,
                  dt: float, current: ArrayLike | None = None) -> tuple[FloatArray, FloatArray]:
-        """One RK4 step of ``qdot = B w`` and Eq. 10 with ``F`` held over ``dt`` (s)."""
+        """One RK4 step of ``qdot = B w`` (Eq. 11) and Eq. 10 with ``F`` held over ``dt`` (s)."""
         return k.rk4_step(
             self._vec(q, self.dof, "q"), self._vec(w, self.dof, "w"),
             self._vec(forces, self.n_actuators, "forces"), float(dt), self._tree,
@@ -342,7 +389,7 @@ class UvmsModel:
     def rk4_steps(self, q: ArrayLike, w: ArrayLike, forces: ArrayLike, dt: float,
                   steps: int, current: ArrayLike | None = None
                   ) -> tuple[FloatArray, FloatArray]:
-        """Take ``steps`` RK4 steps of ``dt`` with ``F`` held, in one kernel call."""
+        """Take ``steps`` RK4 steps of Eqs. 10-11 of ``dt`` with ``F`` held, in one kernel call."""
         if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
             raise ValueError(f"steps must be an integer >= 0 (got {steps!r})")
         return k.rk4_steps(
