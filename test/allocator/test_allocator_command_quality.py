@@ -128,7 +128,7 @@ def _hold_loop(q_t, duration, jump=None, noise=None):
 def test_catch_up_after_a_large_step_overshoots_at_most_5_mm(coordinate, d):
     """Issue 24 item 2: after the plant's x, y or z jumps by 2 or 5 m (a position fix),
     the nested-saturation catch-up (the plant kernel, Yoerger thrusters) ends within
-    5 mm beyond the target, the error then within 1 cm (measured: 0.4-0.6 mm beyond).
+    5 mm beyond the target, the error then within 1 cm (measured: 3.5-3.6 mm beyond).
     Before, the integral built up during the catch-up (clamped at ``|K0 z| = K1
     max_bias``) and its discharge overshot by 6.7 cm, whatever the step's size."""
     q_t = s.rest_pose(MODEL)
@@ -265,7 +265,7 @@ def test_attitude_first_beyond_redundancy_against_scipy():
 
 def test_attitude_first_in_closed_loop_beyond_redundancy():
     """Thrusters 1, 2 and 5 fail (a direction of x, y, yaw lost) while the square is
-    followed: roll and pitch stay within 8 deg (measured 6.0 deg; the previous code 12.8
+    followed: roll and pitch stay within 8 deg (measured 6.4 deg; the previous code 12.8
     deg on this loop, mixing the weighted and priority modes; the twin's scenario 0.4
     deg, 16/24 deg before)."""
     q0 = s.rest_pose(MODEL)

@@ -565,8 +565,9 @@ def test_priority_allocation_converged_steps_at_the_lexicographic_optimum(monkey
         problems = _priority_problems(monkeypatch, source == 'closed_loop_faults')
     g, conv = _converged_gaps(problems)
     ynorm = np.array([1.0 + np.abs(prob[1] * prob[2]).max() for prob in problems])
-    print(f'{source}: {conv.sum()} of {conv.size} converged; joints rows gap max',
-          np.abs(g[:, 0]).max(), 'vehicle rows gap max', np.abs(g[:, 1]).max())
+    rel = g[:, :2] / ynorm[:, None]  # signed: > 0 the kernel above the optimum
+    print(f'{source}: {conv.sum()} of {conv.size} converged; relative gaps (joints rows,'
+          f' vehicle rows) min {rel.min(axis=0)} max {rel.max(axis=0)}')
     assert conv.sum() >= 0.9 * conv.size  # the solve is exercised, not flagged away
     assert np.all(np.abs(g[conv, 0]) <= 1e-5 * ynorm[conv]), np.abs(g[conv, 0]).max()
     assert np.all(g[conv, 1] <= 1e-4 * ynorm[conv]), g[conv, 1].max()

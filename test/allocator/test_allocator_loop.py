@@ -238,3 +238,39 @@ def test_activate_after_a_short_pause_has_no_transient(output):
     print('worst error after activation beyond the undisturbed run and the error at the '
           'activation', excess.round(4))
     assert np.all(excess <= 0.01)
+
+
+def test_status_reports_a_strict_priority_step_that_did_not_converge():
+    """Issue 24 item 3: ``/diagnostics`` says ``allocation_converged: no`` for a
+    strict-priority step whose lexicographic solve stopped at its iteration cap, and
+    ``non_converged_steps`` counts them: a real one, from the literal L = 5 s square
+    (beyond the limits, thrusters 1 and 5 failed at 6 s; measured: 1 of about 1080
+    strict-priority steps), counted here from the outputs' own flags."""
+    q0 = s.rest_pose(MODEL)
+    times, Q, QD, QDD, _ = s.clik_square(MODEL, q0, 5.0, 10.0, dt=0.005, every=4)
+    alloc = Allocator(MODEL, AllocatorConfig(model_error_scale=0.1, model_error_seed=7))
+    alloc.set_trajectory(0.0, times, Q, QD, QDD)
+
+    def fail(a, eff):
+        a.report_fault('thruster_1', 0.0)
+        a.report_fault('thruster_5', 0.0)
+        eff[[0, 4]] = 0.0
+
+    rng = np.random.default_rng(1)
+    sd_q = np.r_[np.full(3, 1e-3), np.full(3, np.radians(0.05)), np.full(N - 6, 1e-4)]
+    sd_w = np.r_[np.full(3, 1e-3), np.full(3, np.radians(0.05)), np.full(N - 6, 1e-3)]
+    log = s.run_loop(MODEL, alloc, q0, 12.0, events={600: fail}, keep_outputs=True,
+                     noise=lambda q, w: (q + sd_q * rng.standard_normal(N),
+                                         w + sd_w * rng.standard_normal(N)))
+    flags = [o.status.converged for o in log.outputs]
+    bad = [o for o in log.outputs if not o.status.converged]
+    assert bad, 'no non-converged step on this loop: the case is not exercised'
+    assert all(o.status.mode == 'priority' for o in bad)
+    loop = AllocatorLoop(alloc, LoopConfig(), monotonic=Steady())
+    loop.activate()
+    values = loop.status(bad[0])[2]
+    assert values['allocation_converged'] == 'no'
+    assert values['non_converged_steps'] == flags.count(False)
+    good = next(o for o in log.outputs if o.status.mode == 'priority' and o.status.converged)
+    assert loop.status(good)[2]['allocation_converged'] == 'yes'
+    assert loop.status(None)[2]['allocation_converged'] == 'yes'

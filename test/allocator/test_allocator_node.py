@@ -252,5 +252,9 @@ def test_node_survives_bad_odometry_future_stamps_and_stale_state(processes, pro
     ut.wait_for(lambda: any(kv.key == f'published.{names.ACTUATORS_DEMAND_TOPIC}'
                             for m in diag for s in m.status for kv in s.values),
                 what='published counts in diagnostics')
+    # issue 24 item 3: the strict priority's convergence is on /diagnostics
+    keys = {kv.key: kv.value for m in diag for s in m.status for kv in s.values}
+    assert keys.get('allocation_converged') in ('yes', 'no'), keys
+    assert keys.get('non_converged_steps', '').isdigit(), keys
     assert proc.alive(), processes.report()
     assert proc.stop() in (0, -2), proc.output()
