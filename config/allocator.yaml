@@ -46,6 +46,11 @@ allocator_node:
     # New plan: no blend if it starts at the held reference (within blend_tolerance);
     # else a C3 blend of at least blend_time, long enough to keep its peak acceleration
     # within blend_acceleration (docs/allocator.md).
+    # The plan the law tracks, through a centred box filter of this width (s): an
+    # acceleration step between two knots (CMP's corners) becomes a jerk of at most
+    # |da| / width instead of the quintic Hermite's impulse (1.875 |da| / 20 ms), which
+    # the third-order law fed forward (docs/allocator.md "Reference box filter"). 0: off.
+    reference_box_s: 0.04
     blend_time: 1.0           # s
     blend_tolerance: 0.02     # m, rad (and m/s, rad/s)
     # a quarter of what all actuators give per coordinate at the rest pose (sum |eta| F_max)

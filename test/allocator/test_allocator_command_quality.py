@@ -265,7 +265,8 @@ def test_attitude_first_beyond_redundancy_against_scipy():
 
 def test_attitude_first_in_closed_loop_beyond_redundancy():
     """Thrusters 1, 2 and 5 fail (a direction of x, y, yaw lost) while the square is
-    followed: roll and pitch stay within 8 deg (measured 6.4 deg; the previous code 12.8
+    followed: roll and pitch stay within 8 deg (measured 0.4 deg with the default
+    reference box filter, 6.4 deg with the plan unfiltered; the previous code 12.8
     deg on this loop, mixing the weighted and priority modes; the twin's scenario 0.4
     deg, 16/24 deg before)."""
     q0 = s.rest_pose(MODEL)

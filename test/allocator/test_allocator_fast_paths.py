@@ -275,8 +275,10 @@ def _closed_loop(cfg, first, second, steps=220):
 
 @pytest.mark.parametrize('case', ['inside', 'saturated', 'baseline'])
 def test_step_in_closed_loop_against_the_plant_and_the_hermite_oracle(case):
-    """Fast path = general path bit for bit; setpoints, limits, faults, refusals, tracking."""
-    cfg = AllocatorConfig(model_error_scale=0.1,
+    """Fast path = general path bit for bit; setpoints, limits, faults, refusals, tracking
+    (the plan unfiltered, ``reference_box_s: 0``: the setpoint is the Hermite oracle's;
+    the box filter's own oracle: ``test_allocator_reference_box.py``)."""
+    cfg = AllocatorConfig(model_error_scale=0.1, reference_box_s=0.0,
                           allocation='baseline' if case == 'baseline' else 'weighted')
     first = SQUARE if case == 'saturated' else SMOOTH
     outs, qs, resend = _closed_loop(cfg, first, REPLAN)

@@ -13,7 +13,9 @@ from uvms_msgs_py import paths
 MODEL = s.load_model()
 N, P = MODEL.dof, MODEL.n_actuators
 Q0 = s.rest_pose(MODEL)
-IDEAL = {'thruster_model': 'ideal', 'joint_model': 'ideal'}
+# ideal actuators; the plan unfiltered (reference_box_s: 0): these tests ask for an
+# acceleration at the plan's first instant, which the box filter would halve there
+IDEAL = {'thruster_model': 'ideal', 'joint_model': 'ideal', 'reference_box_s': 0.0}
 
 
 def accel_plan(alloc, q, qdd0, duration=2.0):

@@ -119,6 +119,10 @@ class AllocatorConfig:
         Time constant (s) of the low-pass filter of the effort rate whose linear lead the
         command carries (``u = F + tau fdot``); 0: the one-period-ahead inverse of the
         actuator model (the previous design, noise amplified near zero thrust).
+    reference_box_s : float
+        Width (s) of the centred box filter of a followed plan (the law's reference and
+        its derivatives: an acceleration step becomes a bounded jerk,
+        ``kernels.plan_box_sample``); 0: the plan itself.
     thruster_command_rate, joint_command_rate : tuple of float
         Command-rate limits (N/s, N m/s), one value or one per thruster / joint: no
         command changes by more than this times the period from the last one.
@@ -161,6 +165,7 @@ class AllocatorConfig:
     compensate_actuators: bool = _D('compensate_actuators')
     max_lead: float = _D('max_lead')
     lead_filter_s: float = _D('lead_filter_s')
+    reference_box_s: float = _D('reference_box_s')
     thruster_command_rate: tuple[float, ...] = _D('thruster_command_rate')
     joint_command_rate: tuple[float, ...] = _D('joint_command_rate')
     reported_efficiency: tuple[float, ...] = _D('reported_efficiency')
@@ -231,7 +236,8 @@ _TUPLE_FLOAT = {'k1', 'k2', 'k3', 'k0', 'saturation_c', 'reported_efficiency',
                 'joint_command_rate'}
 _FLOAT = {'control_rate_hz', 'rank_tolerance', 'regularization', 'blend_time',
           'max_state_age', 'model_error_scale', 'blend_tolerance', 'future_tolerance',
-          'state_timeout', 'min_efficiency', 'max_lead', 'lead_filter_s'}
+          'state_timeout', 'min_efficiency', 'max_lead', 'lead_filter_s',
+          'reference_box_s'}
 # One value for all or one per actuator of the group (as uvms_sim reads them).
 _SCALAR_OR_TUPLE = {'thruster_alpha', 'thruster_coefficient', 'thruster_time_constant',
                     'joint_time_constant', 'thruster_command_rate', 'joint_command_rate'}

@@ -333,7 +333,7 @@ class Allocator:
                                            self._e_max, self._v_max,
                                            INTEGRAL_VELOCITY_FRACTION * self._v_max))
         self._lim = (f64(self._z_max), f64(10.0 * self._range0),
-                     f64(SATURATION_BAND * self._range0))
+                     f64(SATURATION_BAND * self._range0), float(config.reference_box_s))
         prio = (f64(self._half_range), float(config.regularization), f64(self._assist),
                 np.ascontiguousarray(self._level, dtype=np.int64), int(nt), PRIORITY_ROUNDS)
         self._alloc_args = (f64(self._c), f64(self._scale), float(config.rank_tolerance),
@@ -438,7 +438,8 @@ class Allocator:
                 qa, qda, qdda = qa[:, order], qda[:, order], qdda[:, order]
             except IndexError as exc:
                 raise TrajectoryError(f'arrays do not match joint_names: {exc}') from None
-        self._pending = PlanSampler(start_time, times, qa, qda, qdda, self.n)
+        self._pending = PlanSampler(start_time, times, qa, qda, qdda, self.n,
+                                    self.config.reference_box_s)
 
     @property
     def has_plan(self) -> bool:

@@ -951,7 +951,7 @@ def priority_allocation(eta_e: FloatArray, b: FloatArray, scale: FloatArray,
                         half_range: FloatArray, regularization: float, hbar: FloatArray,
                         F0: FloatArray, lo: FloatArray, hi: FloatArray, assist: FloatArray,
                         level: NDArray[np.int64], nt: int, rounds: int) -> FloatArray:
-    """The efforts of :func:`priority_solve` (its ``converged`` flag dropped)."""
+    """Return the efforts of :func:`priority_solve` (its ``converged`` flag dropped)."""
     F, _ = priority_solve(eta_e, b, scale, half_range, regularization, hbar, F0, lo, hi,
                           assist, level, nt, rounds)
     return F
@@ -971,8 +971,10 @@ def _level_residuals(A0: FloatArray, y0: FloatArray, lev: NDArray[np.int64],
 
 @_jit
 def _lexicographically_better(ra: FloatArray, rb: FloatArray, tol: float) -> bool:
-    """Whether the level residuals ``ra`` beat ``rb``: the first that differs by more
-    than ``tol`` is smaller."""
+    """Return whether the level residuals ``ra`` beat ``rb``.
+
+    They do when the first level that differs by more than ``tol`` is smaller.
+    """
     for k in range(ra.size):
         if ra[k] < rb[k] - tol:
             return True
@@ -1149,7 +1151,8 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
     an empty ``plan[0]``: ``setpoint`` is the reference); :func:`law_target` (Eqs. 13,
     17, 23), :func:`allocate` (Eqs. 15, 19-23 or the strict priority, with the mode
     hysteresis after ``prio_steps`` strict-priority steps in a row), then the command.
-    ``fault = (lo, hi, failed, psi, e, baseline)``, ``lim = (z_max, wide, band)``,
+    ``fault = (lo, hi, failed, psi, e, baseline)``, ``lim = (z_max, wide, band,
+    box_s)`` (``box_s``: the plan's box filter, :func:`plan_box_sample`),
     ``alloc = (c, scale, tolerance, prio)``, ``act_model = (kind, p1, p2, lead,
     substeps, rate_step, filter_s, lead_margin)``.
 
@@ -1179,14 +1182,14 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
     whether the strict priority reached its lexicographic optimum (:func:`allocate`).
     """
     lo, hi, failed, psi, e, baseline = fault
-    z_max, wide, band = lim
+    z_max, wide, band, box_s = lim
     c, scale, tolerance, prio = alloc
     kind, p1, p2, lead, substeps, rate_step, filter_s, lead_margin = act_model
     dt_adv, sub_adv = advance
     if dt_adv > 0.0:
         xa = actuator_advance(xa, u_prev, kind, p1, p2, dt_adv, sub_adv)
     if plan[0].size > 0:
-        setpoint = plan_sample(plan, tau)
+        setpoint = plan_box_sample(plan, tau, box_s)
     b, e_sat, eta, M, B = law_target(q, w, setpoint, F, e_prev, fresh, z, law, angles, T,
                                      h, act, mdl)
     eta_e = eta * e
@@ -1270,9 +1273,9 @@ def control_step(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: fl
     instead of twelve (each boxed array costs about 0.5 us; issue 17).
     """
     (u, demand, Fn, mode, hbar, cond, z_new, wrench, sat, eta_e, finite, xa_new,
-     sp, fdot_new, converged) = control_period(q, w, setpoint, plan, tau, F, z, xa, u_prev, advance,
-                                    e_prev, fault, fresh, law, lim, alloc, act_model,
-                                    angles, T, h, act, mdl, fdot, prio_steps)
+     sp, fdot_new, converged) = control_period(
+        q, w, setpoint, plan, tau, F, z, xa, u_prev, advance, e_prev, fault, fresh, law,
+        lim, alloc, act_model, angles, T, h, act, mdl, fdot, prio_steps)
     n, p = eta_e.shape
     buf = np.empty(7 * p + 5 * n + 6 + n * p)
     at = _pack(buf, 0, u)
@@ -1320,6 +1323,30 @@ def plan_sample(plan: Any, tau: float) -> Any:
     return quintic_eval(coef[lo], tau - times[lo])
 
 
+@_jit
+def plan_box_sample(plan: Any, tau: float, width: float) -> Any:
+    """Return ``(q, qd, qdd, qddd)`` of the plan through a centred box filter of ``width`` s.
+
+    The law's reference (issue 24 item 1, docs/allocator.md "Reference box filter"): the
+    plan's mean over ``[tau - width/2, tau + width/2]`` and its exact derivatives,
+    ``qd = (q(tau+) - q(tau-)) / width``, ``qdd = (qd(tau+) - qd(tau-)) / width``,
+    ``qddd = (qdd(tau+) - qdd(tau-)) / width`` (:func:`plan_sample` at the window's ends),
+    the mean of ``q`` by Simpson's rule (its error ``width^4 q'''' / 2880``). An
+    acceleration step ``da`` of the plan between two knots becomes a jerk of at most
+    ``|da| / width`` instead of the quintic Hermite's ``1.875 |da| / h`` over the knot
+    interval ``h``. Centred (the plan is known ahead): no delay; the filtered plan
+    differs from the plan by ``width^2 / 24`` times its second derivative. ``width <=
+    0``: :func:`plan_sample`.
+    """
+    if width <= 0.0:
+        return plan_sample(plan, tau)
+    qa, qda, qdda, _ = plan_sample(plan, tau - 0.5 * width)
+    qc, _, _, _ = plan_sample(plan, tau)
+    qb, qdb, qddb, _ = plan_sample(plan, tau + 0.5 * width)
+    return ((qa + 4.0 * qc + qb) / 6.0, (qb - qa) / width, (qdb - qda) / width,
+            (qddb - qdda) / width)
+
+
 def warm_up(n: int = 9, p: int = 11) -> None:
     """Call every kernel once (numba compiles them or loads them from its cache).
 
@@ -1337,6 +1364,7 @@ def warm_up(n: int = 9, p: int = 11) -> None:
     lexicographic_lsq(eta, ones_n, level, 2, 1e-6 * ones_p, np.zeros(p), lo, hi, 60)
     quintic_eval(np.ones((6, n)), 0.5)
     plan_sample((np.arange(2.0), np.ones((1, 6, n)), ones_n, ones_n.copy()), 0.5)
+    plan_box_sample((np.arange(2.0), np.ones((1, 6, n)), ones_n, ones_n.copy()), 0.5, 0.04)
     eye = np.eye(n)
     z = np.zeros(n)
     derivative_point(eta, z, eye, z, eta.copy(), eye, np.zeros(p), z, z, 1e-3)

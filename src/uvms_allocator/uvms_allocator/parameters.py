@@ -137,6 +137,9 @@ _CORE: tuple[tuple[str, ParameterSpec], ...] = (
     ('lead_filter_s', _S('actuator_dynamics.lead_filter_s', 0.15, DOUBLE, 's',
                          Range(0.0, 10.0), 'low-pass time constant of the effort rate whose '
                          'lead the command carries; 0: one-period inverse')),
+    ('reference_box_s', _S('reference_box_s', 0.04, DOUBLE, 's', Range(0.0, 1.0),
+                           'width of the centred box filter of the plan the law tracks '
+                           '(bounds the feedforward jerk of an acceleration step); 0: off')),
     ('thruster_command_rate', _S('actuator_dynamics.thrusters.command_rate', [1.0e6],
                                  DOUBLE_OR_ARRAY, 'N/s', _POSITIVE,
                                  'thruster command-rate limit, one or per thruster')),

@@ -15,7 +15,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from uvms_allocator.kernels import plan_sample
+from uvms_allocator.kernels import plan_box_sample
 from uvms_model.angles import wrap_angle  # re-exported: the core wraps its errors with it
 from uvms_model.hermite import quintic_coefficients  # the one quintic Hermite
 
@@ -46,10 +46,14 @@ class PlanSampler:
         ``time_from_start`` of each point (s), strictly increasing, ``>= 0``.
     q, qd, qdd : array_like, shape (N, n)
         Generalized coordinates (m, rad), ``dq/dt``, ``d2q/dt2`` at the points.
+    box_s : float
+        Width (s) of the centred box filter :meth:`sample` applies
+        (:func:`kernels.plan_box_sample`; ``Allocator`` gives its ``reference_box_s``);
+        0: the quintic Hermite segments themselves.
     """
 
     def __init__(self, start_time: float, times: ArrayLike, q: ArrayLike, qd: ArrayLike,
-                 qdd: ArrayLike, n: int) -> None:
+                 qdd: ArrayLike, n: int, box_s: float = 0.0) -> None:
         t0 = float(start_time)
         if not np.isfinite(t0):
             raise TrajectoryError(f'start_time must be finite (got {start_time})')
@@ -70,6 +74,7 @@ class PlanSampler:
         if np.any(np.diff(tt) <= 0.0):
             raise TrajectoryError('times must be strictly increasing')
         self.n = n
+        self.box_s = float(box_s)
         self.start_time = t0
         self.times = tt
         self.q, self.qd, self.qdd = arrays
@@ -91,10 +96,11 @@ class PlanSampler:
 
         Before the first point the first pose, from the last point on the last pose
         (zero derivatives); between, the quintic Hermite segment
-        (:func:`kernels.plan_sample`, one compiled call; ``Allocator`` samples inside its
-        step's compiled call with the same function).
+        (:func:`kernels.plan_sample`, one compiled call), through the box filter of
+        ``box_s`` when it is positive (:func:`kernels.plan_box_sample`; ``Allocator``
+        samples inside its step's compiled call with the same function and width).
         """
-        return plan_sample(self.segments, float(t) - self.start_time)
+        return plan_box_sample(self.segments, float(t) - self.start_time, self.box_s)
 
 
 class HoldSampler:
