@@ -83,16 +83,19 @@ allocator_node:
           thrust_coefficient: [0.0162]   # N s^2/rad^2
         first_order:
           time_constant_s: [0.1]         # s
-        # Command-rate limit (N/s, one or per thruster). Source: none; no datasheet in
-        # this repository and the Yoerger model has no command-rate limit. Off by
-        # default (1e6): a binding limit (4000-40000 N/s tried) cost roll/pitch on the
-        # saturated square (20-44 deg) because the strict priority allocates in the
-        # limits' box, not in the rate-limited reach (docs/allocator.md, left open).
-        command_rate: [1000000.0]
+        # Command-rate limit (N/s, one or per thruster). Source: the thruster model (no
+        # datasheet in this repository): the fastest thrust change the Yoerger model
+        # itself makes within the limits F, y' = 2 alpha |Omega| (u - y) at |y| = F and
+        # u = -y: 4 alpha F^1.5 / sqrt(C_t) = 16090 N/s at 400 N, 5689 N/s at 200 N: a
+        # command that changes faster than the thrust ever can is not one the thrust
+        # follows (the chatter of issue 24; docs/allocator.md "Command-rate limit").
+        command_rate: [16090.0, 16090.0, 16090.0, 16090.0, 5689.0, 5689.0, 5689.0, 5689.0]
       joints:
         model: first_order    # first_order | ideal
         time_constant_s: [0.02]          # s, one or per joint
-        command_rate: [1000000.0]        # N m/s, one or per joint (off, as the thrusters')
+        # N m/s, one or per joint; source: the first-order model, 2 F / tau (the fastest
+        # output change within the limits F = 200, 100, 50 N m, tau 0.02 s)
+        command_rate: [20000.0, 10000.0, 5000.0]
     reported_efficiency: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
     model_error:
       scale: 0.0              # the paper's 10 %: 0.1 (controller model = perturbed(0.1, seed))

@@ -171,9 +171,12 @@ def test_saturation_without_a_mode_limit_cycle(saturated):
     assert jumps <= 0.01
     assert np.degrees(np.abs(log.q[:, 3:5])).max() < 10.0
     assert np.all(log.command >= LO - 1e-9) and np.all(log.command <= HI + 1e-9)
-    rate = np.r_[np.full(NT, alloc.config.thruster_command_rate[0]),
-                 np.full(P - NT, alloc.config.joint_command_rate[0])]
-    assert np.all(np.abs(np.diff(log.command, axis=0)) <= rate * alloc.config.period + 1e-9)
+    rate = np.r_[np.broadcast_to(alloc.config.thruster_command_rate, NT),
+                 np.broadcast_to(alloc.config.joint_command_rate, P - NT)]
+    assert np.all(rate < 1e5)  # the default rate limits bind
+    step = np.abs(np.diff(log.command, axis=0))
+    step[599, [0, 4]] = 0.0  # thrusters 1 and 5 fail at step 600: commanded 0 at once
+    assert np.all(step <= rate * alloc.config.period + 1e-9)
 
 
 def test_effort_is_what_the_actuators_produce(saturated):

@@ -244,14 +244,16 @@ def test_status_reports_a_strict_priority_step_that_did_not_converge():
     """Issue 24 item 3: ``/diagnostics`` says ``allocation_converged: no`` for a
     strict-priority step whose lexicographic solve stopped at its iteration cap, and
     ``non_converged_steps`` counts them: a real one, from the literal L = 5 s square
-    (beyond the limits, thrusters 1 and 5 failed at 6 s, the plan unfiltered:
-    ``reference_box_s: 0``; measured: 1 of 1077 strict-priority steps; none with the
-    default box filter, 650 strict-priority steps), counted here from the outputs' own
-    flags."""
+    (beyond the limits, thrusters 1 and 5 failed at 6 s, the plan unfiltered and no
+    command-rate limit: ``reference_box_s: 0``, rates 1e6; measured: 1 of 1077
+    strict-priority steps; none with the default box filter, 627 strict-priority
+    steps), counted here from the outputs' own flags."""
     q0 = s.rest_pose(MODEL)
     times, Q, QD, QDD, _ = s.clik_square(MODEL, q0, 5.0, 10.0, dt=0.005, every=4)
     alloc = Allocator(MODEL, AllocatorConfig(model_error_scale=0.1, model_error_seed=7,
-                                             reference_box_s=0.0))
+                                             reference_box_s=0.0,
+                                             thruster_command_rate=(1e6,),
+                                             joint_command_rate=(1e6,)))
     alloc.set_trajectory(0.0, times, Q, QD, QDD)
 
     def fail(a, eff):

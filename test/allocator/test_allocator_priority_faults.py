@@ -13,9 +13,11 @@ from uvms_msgs_py import paths
 MODEL = s.load_model()
 N, P = MODEL.dof, MODEL.n_actuators
 Q0 = s.rest_pose(MODEL)
-# ideal actuators; the plan unfiltered (reference_box_s: 0): these tests ask for an
-# acceleration at the plan's first instant, which the box filter would halve there
-IDEAL = {'thruster_model': 'ideal', 'joint_model': 'ideal', 'reference_box_s': 0.0}
+# ideal actuators, so no command-rate limit (the defaults are the Yoerger and first-order
+# models' fastest output change); the plan unfiltered (reference_box_s: 0): these tests
+# ask for an acceleration at the plan's first instant, which the box filter would halve
+IDEAL = {'thruster_model': 'ideal', 'joint_model': 'ideal', 'reference_box_s': 0.0,
+         'thruster_command_rate': (1e6,), 'joint_command_rate': (1e6,)}
 
 
 def accel_plan(alloc, q, qdd0, duration=2.0):

@@ -96,8 +96,9 @@ def test_an_acceleration_step_becomes_a_jerk_of_at_most_da_over_the_width(w):
 
 def _largest_steps(box_s):
     """Largest |command change| per period (% of the limit) per thruster and the x error
-    |x - x_plan| (m) on the plant kernel: x accelerates by 0.13 m/s^2 (a step between
-    two knots, as CMP's plan at the square's corners) and stops accelerating 3 s later."""
+    |x - x_plan| (m) on the plant kernel (no command-rate limit: the filter alone): x
+    accelerates by 0.13 m/s^2 (a step between two knots, as CMP's plan at the square's
+    corners) and stops accelerating 3 s later."""
     t = np.arange(0.0, 8.0 + H / 2, H)
     t_on, t_off, da = 1.0 + H / 2, 4.0 + H / 2, 0.13  # steps between knots
     s_on = np.clip(t - t_on, 0.0, None)
@@ -110,7 +111,9 @@ def _largest_steps(box_s):
     QD, QDD = np.zeros_like(Q), np.zeros_like(Q)
     Q[:, 0] += x
     QD[:, 0], QDD[:, 0] = v, a
-    alloc = Allocator(MODEL, AllocatorConfig(reference_box_s=box_s))
+    alloc = Allocator(MODEL, AllocatorConfig(reference_box_s=box_s,
+                                             thruster_command_rate=(1e6,),
+                                             joint_command_rate=(1e6,)))
     alloc.set_trajectory(0.0, t, Q, QD, QDD)
     log = s.run_loop(MODEL, alloc, q0, 6.0)
     steps = np.abs(np.diff(log.command[:, :8], axis=0)) / LIMIT[:8] * 100.0

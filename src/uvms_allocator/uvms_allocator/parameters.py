@@ -140,10 +140,15 @@ _CORE: tuple[tuple[str, ParameterSpec], ...] = (
     ('reference_box_s', _S('reference_box_s', 0.04, DOUBLE, 's', Range(0.0, 1.0),
                            'width of the centred box filter of the plan the law tracks '
                            '(bounds the feedforward jerk of an acceleration step); 0: off')),
-    ('thruster_command_rate', _S('actuator_dynamics.thrusters.command_rate', [1.0e6],
+    # The fastest output change the actuator models reach within the limits F (issue 24
+    # item 1, docs/allocator.md "Command-rate limit"): Yoerger 4 alpha F^1.5 / sqrt(C_t)
+    # (400 / 200 N), first order 2 F / tau (200 / 100 / 50 N m, tau 0.02 s).
+    ('thruster_command_rate', _S('actuator_dynamics.thrusters.command_rate',
+                                 [16090.0] * 4 + [5689.0] * 4,
                                  DOUBLE_OR_ARRAY, 'N/s', _POSITIVE,
                                  'thruster command-rate limit, one or per thruster')),
-    ('joint_command_rate', _S('actuator_dynamics.joints.command_rate', [1.0e6],
+    ('joint_command_rate', _S('actuator_dynamics.joints.command_rate',
+                              [20000.0, 10000.0, 5000.0],
                               DOUBLE_OR_ARRAY, 'N m/s', _POSITIVE,
                               'joint command-rate limit, one or per joint')),
     ('thruster_model', _S('actuator_dynamics.thrusters.model', 'yoerger', STRING, '', None,
