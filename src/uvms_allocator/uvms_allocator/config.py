@@ -207,7 +207,9 @@ class AllocatorConfig:
                 close = difflib.get_close_matches(name, cls.PARAMETERS, n=3)
                 hint = f'did you mean {", ".join(close)}?' if close else \
                     'the parameters are in config/allocator.yaml'
-                raise AllocatorConfigError(f'{name}: unknown parameter ({hint})')
+                shown = name if name.isprintable() else \
+                    name.encode('unicode_escape').decode('ascii')  # one line, always
+                raise AllocatorConfigError(f'{shown}: unknown parameter ({hint})')
             kwargs[cls.PARAMETERS[name]] = _convert(name, cls.PARAMETERS[name], value)
         return cls(**kwargs)
 
