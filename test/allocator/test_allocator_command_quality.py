@@ -272,9 +272,18 @@ def test_attitude_first_in_closed_loop_beyond_redundancy():
     reference box filter, 6.4 deg with the plan unfiltered; the previous code 12.8
     deg on this loop, mixing the weighted and priority modes; the twin's scenario 0.4
     deg, 16/24 deg before)."""
+    log = beyond_redundancy_loop(AllocatorConfig())
+    tilt = np.degrees(np.abs(log.q[:, 3:5])).max()
+    print('max roll/pitch', tilt, 'deg; modes after the fault', set(log.modes[300:]))
+    assert tilt < 8.0
+    assert set(log.modes[301:]) == {'priority'}  # a lost direction: strict priority
+
+
+def beyond_redundancy_loop(config):
+    """The square followed with noise; thrusters 1, 2 and 5 fail at step 300 (3 s)."""
     q0 = s.rest_pose(MODEL)
     times, Q, QD, QDD, _ = s.clik_square(MODEL, q0, 15.0, 20.0, dt=0.005, every=4)
-    alloc = Allocator(MODEL, AllocatorConfig())
+    alloc = Allocator(MODEL, config)
     alloc.set_trajectory(0.0, times, Q, QD, QDD)
 
     def fail(a, eff):
@@ -282,11 +291,31 @@ def test_attitude_first_in_closed_loop_beyond_redundancy():
             a.report_fault(i, 0.0)
         eff[[0, 1, 4]] = 0.0
 
-    log = s.run_loop(MODEL, alloc, q0, 16.0, events={300: fail}, noise=paper_noise(2))
-    tilt = np.degrees(np.abs(log.q[:, 3:5])).max()
-    print('max roll/pitch', tilt, 'deg; modes after the fault', set(log.modes[300:]))
-    assert tilt < 8.0
-    assert set(log.modes[301:]) == {'priority'}  # a lost direction: strict priority
+    return s.run_loop(MODEL, alloc, q0, 16.0, events={300: fail}, noise=paper_noise(2))
+
+
+def test_commands_beyond_redundancy_do_not_chatter():
+    """Beyond redundancy the strict priority is there for the lost direction, not for
+    the limits: the working thrusters' commands are the lead of the smooth rate
+    (``kernels.LOST_DIRECTION_LEAD_MARGIN``) while every effort is inside its range by
+    10 %: median |change| <= 2 % of the limit per period from 1 s after the fault
+    (measured 0.7-1.2 %; p99 5.9-10.1 %, and 28 % on thruster 8, the rate limit, where
+    this square's vertical effort comes within 10 % of a limit and the inverse is
+    used; the twin's stop scenario: median 1.2-1.8 %, p99 5-12 %). The one-period
+    inverse on the same loop (``lead_filter_s: 0``, what the strict priority commanded
+    before) chatters beyond that (median up to 11 %): the loop does excite it."""
+    def steps(log):
+        k = log.t >= log.t[300] + 1.0
+        m = command_metrics(log.t[k], log.command[k], log.t[k], log.command[k], LIMIT)
+        return np.array([[m[a]['step_median_pct'], m[a]['step_p99_pct']]
+                         for a in m])[[2, 3, 5, 6, 7]]  # the working thrusters
+
+    now = steps(beyond_redundancy_loop(AllocatorConfig()))
+    print('median / p99 % of the limit per working thruster', now.round(2).tolist())
+    assert now[:, 0].max() <= 2.0
+    old = steps(beyond_redundancy_loop(AllocatorConfig(lead_filter_s=0.0)))
+    print('one-period inverse', old.round(2).tolist())
+    assert old[:, 0].max() > 2.0
 
 
 # ---------------------------------------------------------------- issue 24 item 5
@@ -343,8 +372,13 @@ def test_holding_before_a_plan_reports_rank_loss_and_saturation():
     q0 = s.rest_pose(MODEL)
     w = np.zeros(N)
     w[2] = 2.0  # m/s heave: the vertical thrusters saturate to hold the state
-    out = alloc.step(0.0, q0, w)
-    out = alloc.step(0.01, q0, w)
-    assert out.status.waiting_for_plan
-    assert out.status.lost_directions and 'rank lost' in out.status.reason
+    # Beyond redundancy the command is the smooth lead while the efforts are inside by
+    # 10 % (kernels.LOST_DIRECTION_LEAD_MARGIN): the vertical thrusters reach their
+    # limits within a few periods, not in the first.
+    for k in range(50):
+        out = alloc.step(0.01 * k, q0, w)
+        assert out.status.waiting_for_plan
+        assert out.status.lost_directions and 'rank lost' in out.status.reason
+        if out.status.saturated:
+            break
     assert out.status.saturated and 'saturated: ' in out.status.reason

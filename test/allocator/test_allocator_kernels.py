@@ -298,7 +298,7 @@ def _priority_problems(monkeypatch, fault: bool) -> list[tuple]:
         lo, hi, _, psi, e, baseline = fault_args
         c, scale, tol, prio = alloc_args
         eta_e = eta * e
-        _, _, mode, _, hbar, _, _ = kernels.allocate(eta_e, b, M, B, F, lo, hi, psi, c,
+        _, _, mode, _, hbar, _, _, _ = kernels.allocate(eta_e, b, M, B, F, lo, hi, psi, c,
                                                      scale, tol, baseline, prio)
         if mode == kernels.MODE_PRIORITY:
             half_range, regularization, assist, level, nt, rounds = prio

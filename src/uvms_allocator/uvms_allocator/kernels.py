@@ -61,6 +61,11 @@ _jit = numba.njit(cache=True, nogil=True)
 LIMIT_MARGIN = 1e-6
 # Allocation modes of :func:`control_step` (``AllocatorStatus.mode``: MODE_NAMES).
 MODE_WEIGHTED, MODE_PRIORITY, MODE_BASELINE = 0, 1, 2
+# Under a strict priority that a lost wrench direction alone calls for (beyond
+# redundancy), the command is the lead of the smooth rate, not the one-period inverse,
+# while every effort is inside its range by this fraction (docs/allocator.md
+# "Command quality", beyond redundancy).
+LOST_DIRECTION_LEAD_MARGIN = 0.1
 MODE_NAMES = ('weighted', 'priority', 'baseline')
 # Back from the strict priority to the weighted law only with the demand this fraction
 # of each range inside the limits (hysteresis, issue 24 item 2).
@@ -1054,7 +1059,7 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
              F: FloatArray, lo: FloatArray, hi: FloatArray, psi: FloatArray, c: FloatArray,
              scale: FloatArray, tolerance: float, baseline: FloatArray,
              prio: Any, prio_steps: int = 0) -> Any:
-    """Return ``(F, want, mode, inside, hbar, cond, converged)``: the efforts for ``b``.
+    """Return ``(F, want, mode, inside, hbar, cond, converged, lost)``: the efforts for ``b``.
 
     Eqs. 15 (``psi``), 19-20 (``hbar``) and 22-23 (``F = F_c + eta+_WF (b - eta_e F_c)``,
     :func:`weighted_terms`) or, with a ``baseline`` matrix (``pinv(E psi)``, ``(p, 6+n)``;
@@ -1062,7 +1067,9 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
     the weighted law gives way to :func:`priority_allocation` (``prio``: its
     ``(half_range, regularization, assist, level, nt, rounds)``). ``want`` is the
     unclipped demand, ``inside`` whether it is within ``[lo, hi]``, ``converged``
-    whether the strict priority reached its lexicographic optimum (True otherwise).
+    whether the strict priority reached its lexicographic optimum (True otherwise),
+    ``lost`` whether a wrench direction is lost (the strict priority is then used
+    whatever the limits).
 
     Mode hysteresis (issue 24 item 2): after ``prio_steps`` strict-priority steps in a
     row the weighted law is taken back only when there were at least ``MODE_DWELL`` of
@@ -1096,7 +1103,7 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
         Fn, converged = priority_solve(eta_e, b, scale, half_range, regularization, hbar,
                                        Fc, lo, hi, assist, level, nt, rounds)
         mode = MODE_PRIORITY
-    return Fn, want, mode, inside, hbar, cond, converged
+    return Fn, want, mode, inside, hbar, cond, converged, lost
 
 
 @_jit
@@ -1193,7 +1200,7 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
     b, e_sat, eta, M, B = law_target(q, w, setpoint, F, e_prev, fresh, z, law, angles, T,
                                      h, act, mdl)
     eta_e = eta * e
-    Fa, want, mode, inside, hbar, cond, converged = allocate(
+    Fa, want, mode, inside, hbar, cond, converged, lost = allocate(
         eta_e, b, M, B, F, lo, hi, psi, c, scale, tolerance, baseline, prio, prio_steps)
     Fa[failed] = 0.0
     ulo = np.maximum(lo, np.maximum(Fa - lead, u_prev - rate_step))
@@ -1205,10 +1212,14 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
     fdot_new = np.zeros(F.size) if fresh else fdot + g * ((Fa - F) / T - fdot)
     fdot_new[failed] = 0.0
     if filter_s > 0.0 and (mode != MODE_PRIORITY or (
-            inside and _inside(Fa, lo, hi, lead_margin))):
+            inside and _inside(Fa, lo, hi, lead_margin)) or (
+            lost and _inside(Fa, lo, hi, LOST_DIRECTION_LEAD_MARGIN))):
         # (also while the mode dwell holds the strict priority on a target the weighted
         # law gives inside the limits and its effort is inside by lead_margin of each
-        # range: the effort is exact there and no actuator near a limit; issue 24 item 1)
+        # range: the effort is exact there and no actuator near a limit; issue 24 item 1;
+        # and where the strict priority is there only for a lost direction and every
+        # effort is inside by LOST_DIRECTION_LEAD_MARGIN: beyond redundancy the inverse
+        # turned the noise into +-100 N swings at tens of Hz on every thruster left)
         u = np.minimum(np.maximum(lead_command(xa, Fa, fdot_new, kind, p1, p2), ulo), uhi)
     else:  # beyond the limits the strict priority's effort is reached at once
         u = actuator_inverse(xa, Fa, ulo, uhi, kind, p1, p2, T, substeps)
