@@ -39,7 +39,7 @@ def _start(processes, *params):
 
 def _state(probe):
     return probe.call(GetState, f'/{names.ALLOCATOR_NODE}/get_state',
-                      GetState.Request()).current_state.label
+                      GetState.Request(), timeout_s=30.0, resend_s=2.0).current_state.label
 
 
 def _change(probe, transition):

@@ -28,7 +28,8 @@ KEY = f'recorded.{names.ACTUATORS_APPLIED_TOPIC}'
 
 
 def _state(probe):
-    return probe.call(GetState, f'/{NODE}/get_state', GetState.Request()).current_state.label
+    return probe.call(GetState, f'/{NODE}/get_state', GetState.Request(), timeout_s=30.0,
+                      resend_s=2.0).current_state.label
 
 
 def _change(probe, transition):

@@ -22,7 +22,7 @@ NODE = f'/{names.PLANNER_NODE}'
 
 def _state(probe):
     return probe.call(GetState, f'{NODE}/get_state', GetState.Request(),
-                      timeout_s=60.0).current_state.label
+                      timeout_s=60.0, resend_s=2.0).current_state.label
 
 
 def _change(probe, transition):

@@ -22,7 +22,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]
 
 def _state(probe):
     return probe.call(GetState, f'/{names.SIM_NODE}/get_state',
-                      GetState.Request()).current_state.label
+                      GetState.Request(), timeout_s=30.0, resend_s=2.0).current_state.label
 
 
 def _change(probe, transition):

@@ -247,14 +247,32 @@ class GraphProbe:
         """Wait until node ``/name`` is on the graph."""
         wait_for(lambda: f'/{name}' in self.node_names(), timeout_s, f'node /{name}')
 
-    def call(self, srv_type: Any, name: str, request: Any, timeout_s: float = 10.0) -> Any:
-        """Call a service (waiting for it first) and return the response."""
+    def call(self, srv_type: Any, name: str, request: Any, timeout_s: float = 10.0,
+             resend_s: float | None = None) -> Any:
+        """Call a service (waiting for it first) and return the response.
+
+        ``resend_s``: for a request that may be repeated (``GetState``), send it again
+        after that long without an answer: a server that has not yet matched a new
+        client's response reader drops the answer (a known DDS race, seen in CI), as
+        the harness's own lifecycle calls do.
+        """
         client = self.node.create_client(srv_type, name)
         try:
             assert client.wait_for_service(timeout_sec=GRAPH_TIMEOUT_S), f'no service {name}'
-            future = client.call_async(request)
-            wait_for(future.done, timeout_s, f'response of {name}')
-            return future.result()
+            deadline = time.monotonic() + timeout_s
+            while True:
+                future = client.call_async(request)
+                window = deadline - time.monotonic()
+                if resend_s is not None and window > resend_s:
+                    resend_at = time.monotonic() + resend_s
+                    while not future.done() and time.monotonic() < resend_at:
+                        time.sleep(0.02)
+                    if future.done():
+                        return future.result()
+                    client.remove_pending_request(future)
+                    continue
+                wait_for(future.done, max(window, 0.0), f'response of {name}')
+                return future.result()
         finally:
             self.node.destroy_client(client)
 

@@ -162,6 +162,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def interrupted_by_ctrl_c(exc: BaseException) -> bool:
+    """Whether ``exc`` is Ctrl-C or was raised while handling it.
+
+    A SIGINT that lands inside a compiled (numba) call comes back as a
+    ``SystemError`` whose context is the ``KeyboardInterrupt``.
+    """
+    seen: set[int] = set()
+    current: BaseException | None = exc
+    while current is not None and id(current) not in seen:
+        if isinstance(current, KeyboardInterrupt):
+            return True
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``uvms``; returns the exit code."""
     parser = build_parser()
@@ -171,7 +187,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         error = args.func(args)
-    except KeyboardInterrupt:  # Ctrl-C: a one-line answer, the shell's exit code for it
+    except (KeyboardInterrupt, Exception) as exc:  # Ctrl-C: one line, the shell's code
+        if not interrupted_by_ctrl_c(exc):
+            raise
         hint = ('; the finished cells are kept: run it again to resume'
                 if args.verb == 'campaign' else '')
         print(f'uvms {args.verb}: interrupted{hint}', file=sys.stderr)
