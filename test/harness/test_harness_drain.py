@@ -11,10 +11,17 @@ SIM = ('lockstep: paused at t = 10.0 s', {'published./uvms/state/odometry': '100
                                           'published./clock': '1000'})
 
 
+_DIAGNOSTICS = itertools.count(100)
+
+
 def rec(odometry: int, clock: int, command: int) -> tuple[str, dict[str, str]]:
+    # /diagnostics goes on at 1 Hz of the steady clock while the graph is paused: its
+    # count rises in every report and must not hold the drain
     return ('recording', {'recorded./uvms/state/odometry': str(odometry),
                           'recorded./clock': str(clock),
-                          'recorded./uvms/actuators/command': str(command), 'bag': 'x'})
+                          'recorded./uvms/actuators/command': str(command),
+                          f'recorded.{names.DIAGNOSTICS_TOPIC}': str(next(_DIAGNOSTICS)),
+                          'bag': 'x'})
 
 
 def test_recorder_has_published_compares_every_published_topic():
