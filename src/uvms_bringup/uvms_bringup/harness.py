@@ -941,9 +941,12 @@ def run_graph(
 
 
 def _recorded_counts(status: tuple[str, dict[str, str]] | None) -> dict[str, str]:
-    """The recorder's counts of the loop's topics: not ``/diagnostics``, which every node
-    publishes on the steady clock and so never settles while the graph is paused (each
-    run waited out the whole drain timeout for it)."""
+    """Return the recorder's counts of the loop's topics.
+
+    Not ``/diagnostics``: every node publishes it on the steady clock, so its count
+    never settles while the graph is paused (each run waited out the whole drain
+    timeout for it).
+    """
     skip = f'recorded.{names.DIAGNOSTICS_TOPIC}'
     return {} if status is None else {k: v for k, v in status[1].items()
                                       if k.startswith('recorded.') and k != skip}
