@@ -13,15 +13,19 @@
   the part no bounded allocation reaches (scipy's lsq_linear on ``E diag(e)`` within the
   limits, the forces by the plant kernel's inverse dynamics) is far below the longest
   stop's;
-- a slower re-time after a loss (``limit_scale``) against the demand it was chosen for.
+- a slower re-time after a loss (``limit_scale``) against the demand it was chosen for;
+- the compiled resampling of the continuation against the numpy one it replaced
+  (``replan_before``, test/support): the same continuation, bit for bit.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+import replan_before
 from scipy.optimize import lsq_linear
 import uvms_testing as ut
 
@@ -78,6 +82,25 @@ def test_splice_is_continuous_and_the_head_unchanged(plan, paper_model):
     dq_new = np.abs(new.qd[k_s + 1] - new.qd[k_s]).max()
     dq_old = np.abs(plan.qd[k_s + 1] - plan.qd[k_s]).max()
     assert dq_new <= 2.0 * dq_old + 1e-12
+
+
+@pytest.mark.parametrize("rate, ramp_s", [(0.6, 1.0), (0.25, 0.5), (1.0, 1.0), (0.0, 2.0)])
+def test_warped_plan_is_the_numpy_one_bit_for_bit(plan, rate, ramp_s):
+    k_s = plan.times.size // 3
+    new = replan.warped_plan(plan, k_s, rate, ramp_s)
+    old = replan_before.warped_plan(plan, k_s, rate, ramp_s)
+    if rate > 0.0:  # a continuation of a continuation (the arrays it made itself)
+        k2 = k_s + (new.times.size - k_s) // 2
+        new = replan.warped_plan(new, k2, 0.5, 1.0)
+        old = replan_before.warped_plan(old, k2, 0.5, 1.0)
+    arrays = [f.name for f in dataclasses.fields(old)
+              if isinstance(getattr(old, f.name), np.ndarray)]
+    assert {"q", "qddd", "band_qdd", "unrealized", "band_sigma", "path_phase"} <= set(arrays)
+    for name in arrays:
+        a, b = getattr(new, name), getattr(old, name)
+        assert a.shape == b.shape, name
+        assert a.tobytes() == b.tobytes(), name
+    assert new.lead_out == old.lead_out
 
 
 def test_continuation_is_the_same_path_slower(plan, paper_model):

@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 from uvms_model import UvmsModel
 from uvms_msgs_py.names import ACTUATORS_AVAILABILITY_TOPIC
 from uvms_msgs_py.parameter_spec import DOUBLE, ParameterSpec, Range, STRING
+from uvms_planner import resample
 from uvms_planner.feasibility import allocate_min_norm, feasibility, Phase
 from uvms_planner.hermite import quintic_hermite
 from uvms_planner.planner import model_ensemble, Plan, ramp, ramp_integral, ramp_rate
@@ -282,7 +283,9 @@ def warped_plan(p: Plan, splice_index: int, rate: float, ramp_s: float) -> Plan:
     (``rate > 0``), or ``ramp_s`` after the splice at rest (``rate = 0``: a stop). Chain
     rule: ``q' = q_p'(sigma) sigma'``, ``q'' = q_p'' sigma'^2 + q_p' sigma''``,
     ``q''' = q_p''' sigma'^3 + 3 q_p'' sigma' sigma'' + q_p' sigma'''``; task arrays
-    (positions) are resampled at ``sigma``, task velocities scaled by ``sigma'``.
+    (positions) are resampled at ``sigma``, task velocities scaled by ``sigma'``. The
+    resampling is compiled (:mod:`uvms_planner.resample`: the numpy expressions it
+    replaced, the same bits).
     """
     t_old = p.times
     dt = float(t_old[1] - t_old[0])
@@ -294,47 +297,73 @@ def warped_plan(p: Plan, splice_index: int, rate: float, ramp_s: float) -> Plan:
     sigma, sd, sdd, sddd = phase_warp(tail, t_s, rate, ramp_s)
     sigma = np.minimum(sigma, p.duration)
     sigma[-1] = p.duration if rate > 0.0 else sigma[-1]  # exactly p's last sample (at rest)
-    q_o, qd_o, qdd_o, qddd_o = p.sample(sigma)
-    sd_, sdd_, sddd_ = sd[:, None], sdd[:, None], sddd[:, None]
-    q_t = q_o
-    qd_t = qd_o * sd_
-    qdd_t = qdd_o * sd_ ** 2 + qd_o * sdd_
-    qddd_t = qddd_o * sd_ ** 3 + 3.0 * qdd_o * sd_ * sdd_ + qd_o * sddd_
+    head = k_s + 1
+    q, qd, qdd, qddd = _warped_joints(p, head, sigma, sd, sdd, sddd)
     # linear interpolation weights of sigma on the old grid, shared by every task array
     i = np.clip(np.searchsorted(t_old, sigma, side="right") - 1, 0, t_old.size - 2)
     w = (sigma - t_old[i]) / (t_old[i + 1] - t_old[i])
+    sd2 = sd ** 2
 
-    def cat(head: FloatArray, new: FloatArray) -> FloatArray:
-        return np.ascontiguousarray(np.concatenate([head[:k_s + 1], new]))
+    def at(a: FloatArray, fa: FloatArray | None = None, banded: bool = False,
+           b: FloatArray | None = None, fb: FloatArray | None = None) -> FloatArray:
+        return _resampled(a, head, i, w, fa, banded, b, fb)
 
-    def at(a: FloatArray) -> FloatArray:  # rows of ``a`` (over p.times) at sigma
-        ww = w.reshape((-1,) + (1,) * (a.ndim - 1))
-        return a[i] * (1.0 - ww) + a[i + 1] * ww
-
-    def at_bands(a: FloatArray) -> FloatArray:  # (nb, N, ...) arrays at sigma, all bands
-        ww = w.reshape((1, -1) + (1,) * (a.ndim - 2))
-        return a[:, i] * (1.0 - ww) + a[:, i + 1] * ww
-
-    def banded(a: FloatArray, new: FloatArray) -> FloatArray:
-        return np.ascontiguousarray(np.concatenate([a[:, :k_s + 1], new], axis=1))
-
-    sd_b, sdd_b = sd[None, :, None], sdd[None, :, None]
-    bqd = at_bands(p.band_qd)
-    band_qd = banded(p.band_qd, bqd * sd_b)
-    band_qdd = banded(p.band_qdd, at_bands(p.band_qdd) * sd_b ** 2 + bqd * sdd_b)
-    phase = None if p.path_phase is None else cat(p.path_phase, at(p.path_phase))
+    phase = None if p.path_phase is None else at(p.path_phase)
     return replace(
-        p, times=t_new, q=cat(p.q, q_t), qd=cat(p.qd, qd_t), qdd=cat(p.qdd, qdd_t),
-        qddd=cat(p.qddd, qddd_t), task_path=cat(p.task_path, at(p.task_path)),
-        requested_task_path=cat(p.requested_task_path, at(p.requested_task_path)),
-        raw_task_path=cat(p.raw_task_path, at(p.raw_task_path)),
-        task_fk=cat(p.task_fk, at(p.task_fk)),
-        task_velocity_fk=cat(p.task_velocity_fk, at(p.task_velocity_fk) * sd_),
-        task_velocity=cat(p.task_velocity, at(p.task_velocity) * sd_),
-        band_qd=band_qd, band_qdd=band_qdd,
-        unrealized=banded(p.unrealized, at_bands(p.unrealized) * sd_b ** 2),
-        band_sigma=banded(p.band_sigma, at_bands(p.band_sigma)),
+        p, times=t_new, q=q, qd=qd, qdd=qdd, qddd=qddd, task_path=at(p.task_path),
+        requested_task_path=at(p.requested_task_path), raw_task_path=at(p.raw_task_path),
+        task_fk=at(p.task_fk), task_velocity_fk=at(p.task_velocity_fk, sd),
+        task_velocity=at(p.task_velocity, sd), band_qd=at(p.band_qd, sd, True),
+        band_qdd=at(p.band_qdd, sd2, True, p.band_qd, sdd),
+        unrealized=at(p.unrealized, sd2, True), band_sigma=at(p.band_sigma, banded=True),
         path_phase=phase, lead_out=p.lead_out / rate if rate > 0.0 else ramp_s)
+
+
+def _warped_joints(p: Plan, head: int, sigma: FloatArray, sd: FloatArray, sdd: FloatArray,
+                   sddd: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``q, qd, qdd, qddd`` of the continuation: ``p``'s first ``head`` rows, then warped.
+
+    :meth:`Plan.sample` at ``sigma`` (quintic Hermite, the jerk linearly) and the chain
+    rule of :func:`warped_plan`, compiled (:func:`resample.hermite_warped_into`).
+    """
+    tt = np.clip(sigma, p.times[0], p.times[-1])
+    seg = np.clip(np.searchsorted(p.times, tt, side="right") - 1, 0, p.times.size - 2)
+    tj = np.clip(sigma, 0.0, p.duration)
+    jerk = np.stack([np.interp(tj, p.times, p.qddd[:, c]) for c in range(p.qddd.shape[1])],
+                    axis=-1)
+    f = np.ascontiguousarray(np.stack([sd, sd ** 2, sd ** 3, sdd, sddd]))
+    rows = head + sigma.size
+    out = tuple(np.empty((rows, p.q.shape[1])) for _ in range(4))
+    for o, a in zip(out, (p.q, p.qd, p.qdd, p.qddd), strict=True):
+        o[:head] = a[:head]
+    resample.hermite_warped_into(p.times, np.ascontiguousarray(p.q),
+                                 np.ascontiguousarray(p.qd), np.ascontiguousarray(p.qdd),
+                                 jerk, tt, seg, f, head, out)
+    return out[0], out[1], out[2], out[3]
+
+
+def _resampled(a: FloatArray, head: int, seg: NDArray[np.int64], w: FloatArray,
+               fa: FloatArray | None, banded: bool, b: FloatArray | None,
+               fb: FloatArray | None) -> FloatArray:
+    """``a``'s first ``head`` samples, then ``lerp(a) fa (+ lerp(b) fb)`` at ``seg, w``.
+
+    The sample axis is ``a``'s first (``banded``: its second, per band);
+    :func:`resample.lerp_into` per band.
+    """
+    lead = a.shape[0] if banded else 1
+    n_old = a.shape[1] if banded else a.shape[0]
+    a3 = np.ascontiguousarray(a).reshape((lead, n_old, -1))
+    b3 = None if b is None else np.ascontiguousarray(b).reshape((lead, n_old, -1))
+    ones = np.ones(seg.size)
+    none = np.empty((0, a3.shape[2]))
+    out = np.empty((lead, head + seg.size, a3.shape[2]))
+    for j in range(lead):
+        resample.lerp_into(a3[j], seg, w, ones if fa is None else fa,
+                           none if b3 is None else b3[j], ones if fb is None else fb, head,
+                           out[j])
+    shape = list(a.shape)
+    shape[1 if banded else 0] = head + seg.size
+    return out.reshape(shape)
 
 
 # --- availability --------------------------------------------------------------------------
