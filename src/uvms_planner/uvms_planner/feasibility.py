@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uvms_model import UvmsModel
-from uvms_planner import kernel
+from uvms_planner import blas, kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -508,7 +508,20 @@ def feasibility(model: UvmsModel, times: FloatArray, q: FloatArray, qd: FloatArr
     time_constants : (6+n,) first-order lag per row (s) compensated by the controller
     bound : evaluate the min-max bound per sample (:func:`minmax_bound`; closed form,
         a few microseconds per sample, for the paper's vehicle)
+
+    With one OpenBLAS thread (:func:`uvms_planner.blas.single_threaded`: the small
+    products of the allocator's rule, the same bits, without the threads' waits).
     """
+    with blas.single_threaded():
+        return _feasibility(model, times, q, qd, qdd, limit_fraction, phases, ensemble,
+                            time_constants, bound)
+
+
+def _feasibility(model: UvmsModel, times: FloatArray, q: FloatArray, qd: FloatArray,
+                 qdd: FloatArray, limit_fraction: float, phases: Sequence[Phase] | None,
+                 ensemble: Sequence[UvmsModel], time_constants: FloatArray | None,
+                 bound: bool) -> FeasibilityReport:
+    """:func:`feasibility` (with whatever BLAS threads are set)."""
     dt = float(times[1] - times[0]) if times.size > 1 else 0.0
     if phases is None:
         phases = [Phase("all healthy", 0.0, float(times[-1]) if times.size else 0.0,
