@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -97,6 +98,24 @@ def raw_path_function(config: PlannerConfig) -> tuple[PathFunction, FloatArray]:
     return f, corners
 
 
+@numba.njit(cache=True, nogil=True)
+def _gather_harmonics(c: FloatArray, s: FloatArray, out: FloatArray) -> None:
+    """``out[j] = [c[r j mod N] | s[r j mod N]]`` for ``r = 1..p1`` (``N = c.size``).
+
+    The index of harmonic ``r`` steps by ``r`` from row to row and wraps at ``N`` (integers:
+    no rounding); ``out`` is (N, 2 p1).
+    """
+    n, p1 = c.shape[0], out.shape[1] // 2
+    for r in range(1, p1 + 1):
+        m, step = 0, r % n
+        for j in range(n):
+            out[j, r - 1] = c[m]
+            out[j, p1 + r - 1] = s[m]
+            m += step
+            if m >= n:
+                m -= n
+
+
 @dataclass(frozen=True)
 class FourierPath:
     """Truncated Fourier series of a periodic task path (Eq. 1, truncated as Eq. 2).
@@ -151,6 +170,21 @@ class FourierPath:
         np.sin(ph, out=cs[:, p1:])
         return cs
 
+    def periodic_stacked_basis(self, per: int) -> FloatArray:
+        """:meth:`stacked_basis` at the ``per`` uniform phases ``t_j = j 2L / per`` of a period.
+
+        Harmonic ``r`` at sample ``j`` has the phase ``2 pi (r j mod per) / per``: the
+        product is reduced in integers and the ``per`` cosines and sines of one table of
+        phases serve every harmonic (``per`` evaluations instead of ``per p1``; issue 23,
+        item 4). Within a few ``1e-16`` of :meth:`stacked_basis` of the same ``t_j``, and
+        closer to the exact values (the direct form rounds ``t_j w_r`` first, an error of
+        up to ``1e-16 x 2 pi p1`` rad).
+        """
+        table = (2.0 * np.pi / per) * np.arange(per, dtype=np.float64)
+        cs = np.empty((per, 2 * self.harmonics))
+        _gather_harmonics(np.cos(table), np.sin(table), cs)
+        return cs
+
     def derivative_coefficients(self, order: int,
                                 mask: Sequence[bool] | NDArray[np.bool_] | None = None
                                 ) -> tuple[FloatArray, FloatArray]:
@@ -176,17 +210,20 @@ class FourierPath:
 
     def evaluate_blocks(self, t: FloatArray,
                         blocks: Sequence[tuple[int, Sequence[bool] | NDArray[np.bool_] | None]],
-                        basis: tuple[FloatArray, FloatArray] | None = None
-                        ) -> list[FloatArray]:
+                        basis: tuple[FloatArray, FloatArray] | None = None,
+                        stacked: FloatArray | None = None) -> list[FloatArray]:
         """Several derivatives of the series (``a0`` left out) at ``t`` in one product.
 
         A masked block is a band's share of Eq. 2's sum: Eq. 5's ``f_11``, ``f_22``
         (Eqs. 30-31 for the case study). ``blocks`` lists ``(order, mask)``
         (:meth:`derivative_coefficients`); the result is ``[cos | sin] (N, 2 p1)`` times
         the stacked coefficient blocks, one ``(N, m)`` array per block (C-contiguous).
-        ``basis`` is :meth:`basis` of the same ``t``.
+        ``basis`` is :meth:`basis` of the same ``t``, ``stacked`` its ``[cos | sin]``.
         """
-        cs = self.stacked_basis(t) if basis is None else np.hstack(basis)
+        if stacked is not None:
+            cs = stacked
+        else:
+            cs = self.stacked_basis(t) if basis is None else np.hstack(basis)
         coef = [self.derivative_coefficients(order, mask) for order, mask in blocks]
         out = cs @ np.vstack([np.hstack([k[0] for k in coef]), np.hstack([k[1] for k in coef])])
         m = self.a.shape[1]

@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from uvms_model import UvmsModel
 from uvms_model.angles import wrap_angle
-from uvms_planner import kernel
+from uvms_planner import blas, kernel
 from uvms_planner.bands import BandSplit, derive_bands
 from uvms_planner.config import PlannerConfig, TASK_COORDINATES
 from uvms_planner.feasibility import availability_phases, feasibility, FeasibilityReport
@@ -456,21 +456,47 @@ def _time_scaled(x: FloatArray, xs: FloatArray, xss: FloatArray, sd: FloatArray,
     return x, xs * sd[:, None], xss * (sd * sd)[:, None] + xs * sdd[:, None]
 
 
+@blas.single_threaded()
 def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
               start_time: float | None = None, bound: bool | None = None) -> Plan:
     """Plan at the configured period (no time scaling).
 
     ``bound``: evaluate the feasibility's min-max LP (default ``feasibility.bound_lp``).
-    Steps: the band split and the time grid, the path (Fourier fit, anchored at the
-    initial pose) and its band inputs, the kernel's integration, the admissibility
-    check, then the reports (:func:`_finish`).
+    Steps: the motion (:func:`_plan_core`: the band split and the time grid, the path
+    (Fourier fit, anchored at the initial pose) and its band inputs, the kernel's
+    integration, the admissibility check), then the reports (:func:`_complete`). With
+    one OpenBLAS thread (:func:`blas.single_threaded`; docs/planner.md, "Planning speed").
+    """
+    core = _plan_core(model, config, q0)
+    return _complete(model, config, core, start_time,
+                     config.bound_lp if bound is None else bound)
+
+
+@dataclass(frozen=True)
+class _Core:
+    """A plan's motion before its reports (:func:`_plan_core`), what :func:`_complete` reads."""
+
+    f: Callable[[FloatArray], FloatArray]  # the raw path
+    fitted: FourierPath  # its fit before the anchor offset (the truncation error's)
+    series: FourierPath  # anchored
+    bands: BandSplit
+    timing: PhaseTiming
+    rows: NDArray[np.int64]
+    polygon: BlendedPolygon | None
+    arrays: _PlanArrays
+    damping: _DampingStats
+
+
+def _plan_core(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None) -> _Core:
+    """Compute the motion of :func:`plan_once`: everything up to the admissibility check.
+
+    The period search's trials (:class:`_PeriodSearch`) check the feasibility of this
+    alone; the reports are made for the one plan kept (:func:`_complete`).
     """
     q_init = _check_q0(model, config, q0)
     T = config.path_period
     rows = np.array([TASK_COORDINATES.index(c) for c in config.path_coordinates], np.int64)
-    coords = config.path_coordinates
     bands = derive_bands(config, tuple(model.coordinate_names), T)
-    nb = bands.n_bands
     # a whole number of steps per period (dt = T / per, at most half a step off the
     # configured rate): the path inputs are computed over one period and reused
     timing = phase_timing(config, T)
@@ -479,10 +505,9 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     f, corners = raw_path_function(config)
     kin = model.end_effector_kinematics(q_init)
     x0 = model.task_coordinates(q_init)[rows]
-    series = fit_fourier(f, T, config.harmonics)
-    tr_peak_c, tr_rms_c, tr_peak, tr_rms = truncation_error(f, series)
-    offset = _anchor_offset(config, series, x0)
-    series = series.shifted(offset)
+    fitted = fit_fourier(f, T, config.harmonics)
+    offset = _anchor_offset(config, fitted, x0)
+    series = fitted.shifted(offset)
     inputs = _path_inputs(config, f, corners, series, offset, x0, timing, bands)
     band_vel0 = inputs.band_vel[:, 0].copy()
     # the whole plan's task arrays (the kernel reads the rows; the plan keeps them all)
@@ -492,21 +517,29 @@ def plan_once(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = No
     gains, ints = _kernel_parameters(config, timing, filter_mode)
     qdb0 = kernel.initial_band_velocities(kin.jacobian[rows], band_vel0,
                                           bands.inverse_weights, gains, ints[kernel.I_POLICY])
-    kappa = bands.kappa if config.drag_enabled and config.method != "cmp" else np.zeros(nb)
+    kappa = (bands.kappa if config.drag_enabled and config.method != "cmp"
+             else np.zeros(bands.n_bands))
     out = _integrate(q_init, qdb0, timing, rows, (inputs.band_acc, inputs.band_vel, inputs.x,
                                                   inputs.v, inputs.a),
                      gains, ints, bands, kappa, model)
     (q, qd, qdd, band_qd, band_qdd, unreal, lost, x_target, x_fk, xd_fk, sigma, lam2,
      damped_sq, damped_peak) = out
-    _check_admissible(x_fk, x_target, coords, sigma)
+    _check_admissible(x_fk, x_target, config.path_coordinates, sigma)
     qddd = np.gradient(qdd, dt, axis=0)
     damping = _DampingStats(sigma, np.sqrt(np.max(lam2, axis=1)), dt * np.sum(lam2 > 0, axis=1),
                             np.sqrt(damped_sq / n), damped_peak)
     arrays = _PlanArrays(t, x_ref, v_ref, raw, q, qd, qdd, qddd, band_qd, band_qdd, unreal,
                          lost, x_target, x_fk, xd_fk)
-    return _finish(model, config, bands, timing, rows, coords, rows.size, nb, series,
-                   inputs.polygon, arrays, tr_peak, tr_rms, tr_peak_c, tr_rms_c, start_time,
-                   damping, config.bound_lp if bound is None else bound)
+    return _Core(f, fitted, series, bands, timing, rows, inputs.polygon, arrays, damping)
+
+
+def _complete(model: UvmsModel, config: PlannerConfig, core: _Core, start_time: float | None,
+              bound: bool, feas: FeasibilityReport | None = None) -> Plan:
+    """Return the plan of ``core`` with its reports (``feas``: its feasibility, if known)."""
+    tr_peak_c, tr_rms_c, tr_peak, tr_rms = truncation_error(core.f, core.fitted)
+    return _finish(model, config, core.bands, core.timing, core.rows, config.path_coordinates,
+                   core.rows.size, core.bands.n_bands, core.series, core.polygon, core.arrays,
+                   tr_peak, tr_rms, tr_peak_c, tr_rms_c, start_time, core.damping, bound, feas)
 
 
 def _anchor_offset(config: PlannerConfig, series: FourierPath, x0: FloatArray) -> FloatArray:
@@ -552,24 +585,34 @@ def _path_inputs(config: PlannerConfig, f: Callable[[FloatArray], FloatArray],
                                   polygon.evaluate(ph, 2), sd, sdd)
         return _PathInputs(x1, v1, a1, v1[None].copy(), a1[None].copy(), f(ph) + poly_off,
                            polygon)
-    xp0, xp1, xp2, bvs, bas = _series_and_bands(series, ph, bands)
+    xp0, xp1, xp2, bvs, bas = _series_and_bands(series, ph, bands, timing)
     x1, v1, a1 = _time_scaled(xp0, xp1, xp2, sd, sdd)
     band_vel = bvs * sd[None, :, None]
     band_acc = bas * (sd * sd)[None, :, None] + bvs * sdd[None, :, None]
     return _PathInputs(x1, v1, a1, band_vel, band_acc, f(ph) + offset, None)
 
 
-def _series_and_bands(series: FourierPath, t: FloatArray, bands: BandSplit
+def _series_and_bands(series: FourierPath, t: FloatArray, bands: BandSplit,
+                      timing: PhaseTiming
                       ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """Evaluate the series (Eq. 1) and each band's share (Eqs. 5, 30-31) at ``t`` at once.
 
-    Returns ``x, x', x''`` (N, m) of the whole series and ``x'_j, x''_j`` (nb, N, m) of
-    the harmonics in band ``j`` (:meth:`FourierPath.evaluate_blocks`).
+    ``t`` are the path phases of ``timing``'s input rows: the period's rows (uniform,
+    ``j T / per``) take :meth:`FourierPath.periodic_stacked_basis`, the lead-in and
+    lead-out rows :meth:`FourierPath.stacked_basis`. Returns ``x, x', x''`` (N, m) of the
+    whole series and ``x'_j, x''_j`` (nb, N, m) of the harmonics in band ``j``
+    (:meth:`FourierPath.evaluate_blocks`).
     """
     nb = bands.n_bands
     masks = [bands.mask(j) for j in range(nb)]
+    a, b = timing.n_in, timing.n_in + timing.per
+    cs = np.empty((t.size, 2 * series.harmonics))
+    cs[:a] = series.stacked_basis(t[:a])
+    cs[a:b] = series.periodic_stacked_basis(timing.per)
+    cs[b:] = series.stacked_basis(t[b:])
     out = series.evaluate_blocks(t, [(0, None), (1, None), (2, None)]
-                                 + [(1, mk) for mk in masks] + [(2, mk) for mk in masks])
+                                 + [(1, mk) for mk in masks] + [(2, mk) for mk in masks],
+                                 stacked=cs)
     x = out[0] + series.a0
     return (np.ascontiguousarray(x), out[1], out[2], np.stack(out[3:3 + nb]),
             np.stack(out[3 + nb:]))
@@ -709,11 +752,31 @@ def plan_feasibility(model: UvmsModel, config: PlannerConfig, times: FloatArray,
                        bound)
 
 
+def _start(config: PlannerConfig, start_time: float | None) -> float:
+    """Sim time of a plan's first sample (s): ``start_time``, else ``config.start_time``.
+
+    ``start_time -1``: "when the plan is ready" (plan_when_ready places the schedule
+    from the clock and restamps the plan); a bare -1 here plans the availability from 0.
+    """
+    return max(0.0, config.start_time if start_time is None else float(start_time))
+
+
+def _sampled_feasibility(model: UvmsModel, config: PlannerConfig, timing: PhaseTiming,
+                         a: _PlanArrays, st: float, bound: bool) -> FeasibilityReport:
+    """:func:`plan_feasibility` of a plan's samples at ``feasibility.rate_hz`` (start ``st``)."""
+    stride = max(1, int(round(config.internal_rate_hz / config.feasibility_rate_hz)))
+    idx = np.arange(0, timing.n, stride)
+    if idx[-1] != timing.n - 1:
+        idx = np.append(idx, timing.n - 1)  # the plan's last sample (at rest) included
+    return plan_feasibility(model, config, a.t[idx], a.q[idx], a.qd[idx], a.qdd[idx], st,
+                            bound)
+
+
 def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, timing: PhaseTiming,
             rows: np.ndarray, coords: tuple[str, ...], m: int, nb: int, series: FourierPath,
             polygon: BlendedPolygon | None, a: _PlanArrays, tr_peak: float, tr_rms: float,
             tr_peak_c: FloatArray, tr_rms_c: FloatArray, start_time: float | None,
-            damping: _DampingStats, bound: bool) -> Plan:
+            damping: _DampingStats, bound: bool, feas: FeasibilityReport | None = None) -> Plan:
     T = config.path_period
     dt, per = timing.dt, timing.per
     end_periodic = timing.n_in + timing.n_periodic  # first lead-out step
@@ -736,15 +799,9 @@ def _finish(model: UvmsModel, config: PlannerConfig, bands: BandSplit, timing: P
         np.sqrt(np.mean(dev ** 2, axis=0)), np.max(np.abs(dev), axis=0),
         np.max(np.abs(a.lost), axis=0), np.min(damping.sigma, axis=1), damping.time,
         damping.peak, damping.rms, damping.max_abs)
-    # start_time -1: "when the plan is ready" (plan_when_ready places the schedule from
-    # the clock and restamps the plan); a bare -1 here plans the availability from 0
-    st = max(0.0, config.start_time if start_time is None else float(start_time))
-    stride = max(1, int(round(config.internal_rate_hz / config.feasibility_rate_hz)))
-    idx = np.arange(0, timing.n, stride)
-    if idx[-1] != timing.n - 1:
-        idx = np.append(idx, timing.n - 1)  # the plan's last sample (at rest) included
-    feas = plan_feasibility(model, config, a.t[idx], a.q[idx], a.qd[idx], a.qdd[idx], st,
-                            bound)
+    st = _start(config, start_time)
+    if feas is None:
+        feas = _sampled_feasibility(model, config, timing, a, st, bound)
     if config.periods >= 2:
         resid = float(np.max(np.abs(a.q[end_periodic] - a.q[end_periodic - per])))
     else:
@@ -834,6 +891,7 @@ def _level_check(p: Plan) -> Plan:
     return replace(p, level_warning=msg)
 
 
+@blas.single_threaded()
 def plan(model: UvmsModel, config: PlannerConfig, q0: ArrayLike | None = None,
          start_time: float | None = None) -> Plan:
     """Plan the configured path from ``q0`` (default ``config.initial_q``).
@@ -884,7 +942,7 @@ class _PeriodSearch:
         timed = bool(config.fault_times) and config.availability == "scheduled"
         self.search = config if (config.periods == 1 or timed) else replace(config, periods=1)
         self.trials: list[tuple[float, float, str]] = []
-        self.planned: dict[float, Plan] = {}
+        self.planned: dict[float, tuple[_Core, FeasibilityReport]] = {}
         self.results: dict[float, tuple[float, bool]] = {}
         self.plans = 0
 
@@ -892,23 +950,31 @@ class _PeriodSearch:
         """Whether the period ``scale T0`` is feasible (planned once per scale)."""
         if scale not in self.results:
             self.plans += 1
-            p = plan_once(self.model, self.search.with_period(self.T0 * scale), self.q0,
-                          self.start_time, bound=False)
-            self.trials.append((self.T0 * scale, p.feasibility.worst[1],
-                                p.feasibility.worst[0]))
-            self.results[scale] = (p.feasibility.worst[1], p.feasibility.feasible)
+            cfg = self.search.with_period(self.T0 * scale)
+            core = _plan_core(self.model, cfg, self.q0)
+            fe = _sampled_feasibility(self.model, cfg, core.timing, core.arrays,
+                                      _start(cfg, self.start_time), False)
+            self.trials.append((self.T0 * scale, fe.worst[1], fe.worst[0]))
+            self.results[scale] = (fe.worst[1], fe.feasible)
             if self.search is self.config:
-                self.planned[scale] = p
+                self.planned[scale] = (core, fe)
         return self.results[scale][1]
 
     def final_at(self, scale: float) -> Plan:
-        """Return the final plan: the trial's own when it is the whole plan (bound added)."""
-        p = self.planned.get(scale)
-        if p is None:
+        """Return the final plan: the trial's own when it is the whole plan (bound added).
+
+        A trial's motion gets its reports here (:func:`_complete`), with the trial's
+        feasibility report, or that report evaluated again with the LP bound.
+        """
+        got = self.planned.get(scale)
+        cfg = self.config.with_period(self.T0 * scale)
+        if got is None:
             self.plans += 1
-            return plan_once(self.model, self.config.with_period(self.T0 * scale), self.q0,
-                             self.start_time)
-        return _evaluated(self.model, p, p.start_time, True) if self.config.bound_lp else p
+            return plan_once(self.model, cfg, self.q0, self.start_time)
+        core, fe = got
+        if self.config.bound_lp:
+            return _complete(self.model, cfg, core, self.start_time, True)
+        return _complete(self.model, cfg, core, self.start_time, False, fe)
 
     def report(self, p: Plan, scale: float, feasible: bool, reason: str) -> Plan:
         """``p`` with the search's time-scaling report, level-checked."""
