@@ -12,7 +12,9 @@
   plans before its loop);
 - the same plans with the integration kernel as it was before its step stopped
   allocating (``planner_kernel_before`` in test/support, the tests' oracle: the same
-  plan bit for bit), alternated with the current kernel in the same process (A/B).
+  plan bit for bit), alternated with the current kernel in the same process (A/B);
+- ``auto`` with OpenBLAS's default thread count (before ``uvms_planner.blas``: every
+  product split over the cores) alternated with the planner's one thread (A/B).
 
 Times are medians of ``REPEATS`` runs in this process after a warm-up plan (wall and
 process CPU time; the CPU time includes OpenBLAS's helper threads); the 2-core host is
@@ -83,12 +85,37 @@ def _ab(fn: Any, repeats: int = REPEATS) -> dict[str, tuple[list[float], list[fl
     return out
 
 
-def _ab_rows(name: str, res: dict[str, tuple[list[float], list[float], Any]], target: str
+def _ab_blas(fn: Any, repeats: int = REPEATS) -> dict[str, tuple[list[float], list[float], Any]]:
+    """``fn()`` with OpenBLAS's default thread count (``before``) and with one, alternated.
+
+    ``before`` makes :func:`uvms_planner.blas.single_threaded` find no library (a no-op
+    block), as the planner was before it.
+    """
+    from uvms_planner import blas
+
+    libs = blas._Count.libs
+    out: dict[str, tuple[list[float], list[float], Any]] = {
+        'before': ([], [], None), 'after': ([], [], None)}
+    try:
+        for _ in range(repeats):
+            for which, found in (('before', []), ('after', libs)):
+                blas._Count.libs = found
+                c0, t0 = time.process_time(), time.perf_counter()
+                res = fn()
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+                out[which] = (out[which][0] + [wall], out[which][1] + [cpu], res)
+    finally:
+        blas._Count.libs = libs
+    return out
+
+
+def _ab_rows(name: str, res: dict[str, tuple[list[float], list[float], Any]], target: str,
+             labels: tuple[str, str] = ('allocating kernel (before)', 'current kernel')
              ) -> list[dict[str, Any]]:
     rows = []
     for which in ('before', 'after'):
         wall, cpu, _ = res[which]
-        label = 'allocating kernel (before)' if which == 'before' else 'current kernel'
+        label = labels[0] if which == 'before' else labels[1]
         rows.append({'name': f'{name}, {label}', 'value': statistics.median(wall),
                      'unit': 's', 'note': (target + '; ' if which == 'after' else '')
                      + f'wall {_fmt(wall)}; CPU median {statistics.median(cpu):.2f} s'})
@@ -214,6 +241,8 @@ def run() -> list[dict[str, Any]]:
                      ab_auto, 'target <= 3 s')
     rows += _ab_rows('A/B: 40.0 s plan (re-plan proxy), with the LP bound',
                      _ab(lambda: up.plan_once(model, c40, bound=True)), 'target <= 0.3 s')
+    rows += _ab_rows('A/B: Case I auto', _ab_blas(lambda: up.plan(model, auto_cfg)),
+                     'target <= 3 s', ('default BLAS threads (before)', 'one BLAS thread'))
     rows.append({'name': 'paper_square_feasible auto_common (3 methods, re-check)',
                  'value': t_common, 'unit': 's',
                  'note': f'common period {common:.2f} s; one run, first in the process'})

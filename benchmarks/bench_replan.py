@@ -6,13 +6,20 @@ internal rate, lead-in 0.15, lead-out 0.5 period: a 57 s plan), then times
 before the end, i.e. a re-plan of a 40 s remainder (a re-timing),
 and to the loss of 1, 5 and 2 (beyond redundancy: a stop). Minimum of repeats (other load
 only adds time); the decision and the number of continuations evaluated are noted.
-Target (issue 23): <= 0.3 s wall for the 40 s remainder.
+Target (issue 23): <= 0.3 s wall for the 40 s remainder. The re-timing is timed again
+with the continuation resampled in numpy as before :mod:`uvms_planner.resample`
+(``replan_before`` in test/support, the tests' oracle: the same continuation bit for bit),
+alternated with the compiled one (A/B).
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+import sys
 import time
 from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def run() -> list[dict[str, Any]]:
@@ -47,7 +54,37 @@ def run() -> list[dict[str, Any]]:
                             f'{decision.trials} continuations checked '
                             f'(plan {plan.duration:.1f} s at {plan.config.internal_rate_hz:g} '
                             'Hz; target <= 0.3 s)'})
+    out.append(_ab_warp(model, plan))
     return out
+
+
+def _ab_warp(model: Any, plan: Any) -> dict[str, Any]:
+    """The bracket re-timing with the numpy resampling (before), alternated with the compiled."""
+    import numpy as np
+
+    from uvms_planner import replan
+
+    if str(REPO / 'test' / 'support') not in sys.path:
+        sys.path.insert(0, str(REPO / 'test' / 'support'))
+    import replan_before
+
+    e = np.ones(model.n_actuators)
+    e[[0, 4]] = 0.0
+    t_report = plan.start_time + plan.duration - 40.0
+    current = replan.warped_plan
+    best = {'before': float('inf'), 'after': float('inf')}
+    try:
+        for _ in range(3):
+            for which, fn in (('before', replan_before.warped_plan), ('after', current)):
+                replan.warped_plan = fn
+                t0 = time.perf_counter()
+                replan.respond(model, plan, e, t_report, replan.FaultResponseConfig())
+                best[which] = min(best[which], time.perf_counter() - t0)
+    finally:
+        replan.warped_plan = current
+    return {'name': 'A/B: replan, 40 s remainder, bracket, numpy resampling (before)',
+            'value': best['before'], 'unit': 's',
+            'note': f'min of 3; alternated with the compiled resampling: {best["after"]:.3f} s'}
 
 
 if __name__ == '__main__':
