@@ -67,6 +67,9 @@ MODE_WEIGHTED, MODE_PRIORITY, MODE_BASELINE = 0, 1, 2
 # "Command quality", beyond redundancy).
 LOST_DIRECTION_LEAD_MARGIN = 0.1
 MODE_NAMES = ('weighted', 'priority', 'baseline')
+# det / trace^2 of the working actuators' roll-pitch Gram below this: rank below 2
+# (attitude_uncontrolled; a healthy pair of vertical thrusters off a diagonal gives 0.1-0.25)
+ATTITUDE_RANK_TOLERANCE = 1e-6
 # Back from the strict priority to the weighted law only with the demand this fraction
 # of each range inside the limits (hysteresis, issue 24 item 2).
 MODE_MARGIN = 0.05
@@ -1055,10 +1058,33 @@ def _inside(x: FloatArray, lo: FloatArray, hi: FloatArray, margin: float) -> boo
 
 
 @_jit
+def attitude_uncontrolled(act: FloatArray, e: FloatArray) -> bool:
+    """Whether the working actuators' own roll and pitch moments have rank below 2.
+
+    ``act`` is ``E`` (body wrench rows first), ``e`` the efficiencies: the rows
+    ``E[3:5] diag(e)``. Below rank 2 no working thruster set holds roll and pitch by
+    itself (three vertical thrusters lost, or two on a diagonal): the strict priority's
+    attitude level then held them only by pinning the other actuators through the
+    coupling (a surge or heave force tips the vehicle) and the vehicle drifted at
+    0.25-0.33 m/s with every horizontal thruster healthy. The hull's restoring moment
+    holds the attitude instead, and roll and pitch join the vehicle's level
+    (docs/allocator.md "Attitude the thrusters cannot hold").
+    """
+    g00 = g01 = g11 = 0.0
+    for i in range(e.size):
+        r, q = act[3, i] * e[i], act[4, i] * e[i]
+        g00 += r * r
+        g01 += r * q
+        g11 += q * q
+    tr = g00 + g11
+    return g00 * g11 - g01 * g01 <= ATTITUDE_RANK_TOLERANCE * tr * tr
+
+
+@_jit
 def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
              F: FloatArray, lo: FloatArray, hi: FloatArray, psi: FloatArray, c: FloatArray,
              scale: FloatArray, tolerance: float, baseline: FloatArray,
-             prio: Any, prio_steps: int = 0) -> Any:
+             prio: Any, prio_steps: int = 0, attitude_free: bool = False) -> Any:
     """Return ``(F, want, mode, inside, hbar, cond, converged, lost)``: the efforts for ``b``.
 
     Eqs. 15 (``psi``), 19-20 (``hbar``) and 22-23 (``F = F_c + eta+_WF (b - eta_e F_c)``,
@@ -1100,6 +1126,9 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
         Fn = np.minimum(np.maximum(want, lo), hi)
     else:
         half_range, regularization, assist, level, nt, rounds = prio
+        if attitude_free:  # roll and pitch join the vehicle's level (attitude_uncontrolled)
+            level = level.copy()
+            level[3] = level[4] = level[0]
         Fn, converged = priority_solve(eta_e, b, scale, half_range, regularization, hbar,
                                        Fc, lo, hi, assist, level, nt, rounds)
         mode = MODE_PRIORITY
@@ -1201,7 +1230,8 @@ def control_period(q: FloatArray, w: FloatArray, setpoint: Any, plan: Any, tau: 
                                      h, act, mdl)
     eta_e = eta * e
     Fa, want, mode, inside, hbar, cond, converged, lost = allocate(
-        eta_e, b, M, B, F, lo, hi, psi, c, scale, tolerance, baseline, prio, prio_steps)
+        eta_e, b, M, B, F, lo, hi, psi, c, scale, tolerance, baseline, prio, prio_steps,
+        attitude_uncontrolled(act, e))
     Fa[failed] = 0.0
     ulo = np.maximum(lo, np.maximum(Fa - lead, u_prev - rate_step))
     uhi = np.minimum(hi, np.minimum(Fa + lead, u_prev + rate_step))
