@@ -70,6 +70,11 @@ MODE_NAMES = ('weighted', 'priority', 'baseline')
 # det / trace^2 of the working actuators' roll-pitch Gram below this: rank below 2
 # (attitude_uncontrolled; a healthy pair of vertical thrusters off a diagonal gives 0.1-0.25)
 ATTITUDE_RANK_TOLERANCE = 1e-6
+# ... and their rows weigh this much more than the position's there: the restoring moment
+# alone let the one vertical thruster left tilt the vehicle 9-10 deg for depth (weight 1);
+# 3: tilt <= 3.7 deg, end effector 4.7-11.8 cm RMS after the fault; 10: 2.2-2.6 deg but
+# 18-29 cm (docs/allocator.md "Attitude the thrusters cannot hold")
+ATTITUDE_FREE_WEIGHT = 3.0
 # Back from the strict priority to the weighted law only with the demand this fraction
 # of each range inside the limits (hysteresis, issue 24 item 2).
 MODE_MARGIN = 0.05
@@ -1067,8 +1072,9 @@ def attitude_uncontrolled(act: FloatArray, e: FloatArray) -> bool:
     attitude level then held them only by pinning the other actuators through the
     coupling (a surge or heave force tips the vehicle) and the vehicle drifted at
     0.25-0.33 m/s with every horizontal thruster healthy. The hull's restoring moment
-    holds the attitude instead, and roll and pitch join the vehicle's level
-    (docs/allocator.md "Attitude the thrusters cannot hold").
+    holds the attitude instead, and roll and pitch join the vehicle's level, their rows
+    weighted by :data:`ATTITUDE_FREE_WEIGHT` (docs/allocator.md "Attitude the thrusters
+    cannot hold").
     """
     g00 = g01 = g11 = 0.0
     for i in range(e.size):
@@ -1126,10 +1132,14 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
         Fn = np.minimum(np.maximum(want, lo), hi)
     else:
         half_range, regularization, assist, level, nt, rounds = prio
+        pscale = scale
         if attitude_free:  # roll and pitch join the vehicle's level (attitude_uncontrolled)
             level = level.copy()
             level[3] = level[4] = level[0]
-        Fn, converged = priority_solve(eta_e, b, scale, half_range, regularization, hbar,
+            pscale = scale.copy()
+            pscale[3] *= ATTITUDE_FREE_WEIGHT
+            pscale[4] *= ATTITUDE_FREE_WEIGHT
+        Fn, converged = priority_solve(eta_e, b, pscale, half_range, regularization, hbar,
                                        Fc, lo, hi, assist, level, nt, rounds)
         mode = MODE_PRIORITY
     return Fn, want, mode, inside, hbar, cond, converged, lost
