@@ -1,10 +1,10 @@
 """Attitude the working thrusters cannot hold (issue 23 item 3, campaign finding).
 
-Where the working actuators' own roll and pitch moments have rank below 2 (three
-vertical thrusters lost, or the two left on a diagonal), the strict priority's attitude
-level could hold roll and pitch only by pinning the other thrusters through the
-coupling: the campaign's vehicle drifted at 0.25-0.33 m/s with every horizontal thruster
-healthy (3.3-4.4 m RMS after the fault). Roll and pitch then join the vehicle's level
+Where the working actuators' own heave, roll and pitch have rank below 3 (two or three
+of the four vertical thrusters lost), the strict priority's attitude level held roll and
+pitch exactly with what was left and by pinning the other thrusters through the
+coupling: the campaign's vehicle sank, rose or drifted at 0.23-0.33 m/s with every
+horizontal thruster healthy (3.3-5.7 m RMS after the fault). Roll and pitch then join the vehicle's level
 and the hull's restoring moment holds the attitude (``kernels.attitude_uncontrolled``).
 Oracles: numpy's matrix rank of the working columns; the plant kernel's closed loop.
 """
@@ -25,7 +25,7 @@ THRUSTERS = range(8)
 
 def _rank_lost(failed):
     working = [i for i in range(P) if i not in failed]
-    return np.linalg.matrix_rank(E[3:5, working], tol=1e-9) < 2
+    return np.linalg.matrix_rank(E[2:5, working], tol=1e-9) < 3
 
 
 @pytest.mark.parametrize('size', [0, 1, 2, 3, 4])
@@ -65,10 +65,11 @@ def _hover_loop(failed, duration=20.0):
     return q0, s.run_loop(MODEL, alloc, q0, duration, events={200: fail}, noise=noise)
 
 
-@pytest.mark.parametrize('failed', [(4, 5, 7), (1, 4, 7)], ids=['three_vertical', 'diagonal'])
+@pytest.mark.parametrize('failed', [(4, 5, 7), (1, 4, 7), (0, 4, 5)],
+                         ids=['three_vertical', 'diagonal', 'front_pair'])
 def test_the_vehicle_holds_its_place_when_the_attitude_is_left_to_the_hull(failed):
-    """Three vertical thrusters lost, or thruster 2 and the vertical pair 5/8: the pose
-    is held (horizontal within 5 cm, depth within 10 cm after the fault), roll and pitch
+    """Three vertical thrusters lost, or thruster 2 and the vertical pair 5/8, or thruster
+    1 and the front pair 5/6: the pose is held (horizontal within 5 cm, depth within 10 cm after the fault), roll and pitch
     within 10 deg by the restoring moment, and the vehicle comes to rest."""
     e = np.ones(P)
     e[list(failed)] = 0.0

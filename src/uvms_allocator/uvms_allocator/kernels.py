@@ -67,8 +67,8 @@ MODE_WEIGHTED, MODE_PRIORITY, MODE_BASELINE = 0, 1, 2
 # "Command quality", beyond redundancy).
 LOST_DIRECTION_LEAD_MARGIN = 0.1
 MODE_NAMES = ('weighted', 'priority', 'baseline')
-# det / trace^2 of the working actuators' roll-pitch Gram below this: rank below 2
-# (attitude_uncontrolled; a healthy pair of vertical thrusters off a diagonal gives 0.1-0.25)
+# det / trace^3 of the working actuators' heave-roll-pitch Gram (rows scaled by their
+# healthy norms) below this: rank below 3 (attitude_uncontrolled)
 ATTITUDE_RANK_TOLERANCE = 1e-6
 # ... and their rows weigh this much more than the position's there: the restoring moment
 # alone let the one vertical thruster left tilt the vehicle 9-10 deg for depth (weight 1);
@@ -1064,26 +1064,40 @@ def _inside(x: FloatArray, lo: FloatArray, hi: FloatArray, margin: float) -> boo
 
 @_jit
 def attitude_uncontrolled(act: FloatArray, e: FloatArray) -> bool:
-    """Whether the working actuators' own roll and pitch moments have rank below 2.
+    """Whether the working actuators' own heave, roll and pitch have rank below 3.
 
     ``act`` is ``E`` (body wrench rows first), ``e`` the efficiencies: the rows
-    ``E[3:5] diag(e)``. Below rank 2 no working thruster set holds roll and pitch by
-    itself (three vertical thrusters lost, or two on a diagonal): the strict priority's
-    attitude level then held them only by pinning the other actuators through the
-    coupling (a surge or heave force tips the vehicle) and the vehicle drifted at
-    0.25-0.33 m/s with every horizontal thruster healthy. The hull's restoring moment
-    holds the attitude instead, and roll and pitch join the vehicle's level, their rows
-    weighted by :data:`ATTITUDE_FREE_WEIGHT` (docs/allocator.md "Attitude the thrusters
-    cannot hold").
+    ``E[2:5] diag(e)``, each scaled by its healthy norm (N and N m made comparable).
+    Below rank 3 the working vertical thrusters cannot give heave, roll and pitch
+    independently (two of the four vertical thrusters lost, or three): the strict
+    priority's attitude level then held roll and pitch exactly with them and by pinning
+    the other actuators through the coupling (a surge or heave force tips the vehicle),
+    so no heave was left, or no surge: the vehicle sank, rose or drifted at 0.23-0.33
+    m/s with every horizontal thruster healthy (campaign, docs/allocator.md). The hull's
+    restoring moment holds the attitude instead within a few degrees, and roll and pitch
+    join the vehicle's level, their rows weighted by :data:`ATTITUDE_FREE_WEIGHT`
+    (docs/allocator.md "Attitude the thrusters cannot hold").
     """
-    g00 = g01 = g11 = 0.0
-    for i in range(e.size):
-        r, q = act[3, i] * e[i], act[4, i] * e[i]
-        g00 += r * r
-        g01 += r * q
-        g11 += q * q
-    tr = g00 + g11
-    return g00 * g11 - g01 * g01 <= ATTITUDE_RANK_TOLERANCE * tr * tr
+    G = np.zeros((3, 3))
+    for a in range(3):
+        norm = 0.0
+        for i in range(e.size):
+            norm += act[2 + a, i] * act[2 + a, i]
+        norm = math.sqrt(norm) if norm > 0.0 else 1.0
+        for b in range(a + 1):
+            nb = 0.0
+            for i in range(e.size):
+                nb += act[2 + b, i] * act[2 + b, i]
+            nb = math.sqrt(nb) if nb > 0.0 else 1.0
+            g = 0.0
+            for i in range(e.size):
+                g += act[2 + a, i] * act[2 + b, i] * e[i] * e[i]
+            G[a, b] = G[b, a] = g / (norm * nb)
+    tr = G[0, 0] + G[1, 1] + G[2, 2]
+    det = (G[0, 0] * (G[1, 1] * G[2, 2] - G[1, 2] * G[2, 1])
+           - G[0, 1] * (G[1, 0] * G[2, 2] - G[1, 2] * G[2, 0])
+           + G[0, 2] * (G[1, 0] * G[2, 1] - G[1, 1] * G[2, 0]))
+    return det <= ATTITUDE_RANK_TOLERANCE * tr * tr * tr
 
 
 @_jit
