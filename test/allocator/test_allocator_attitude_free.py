@@ -4,8 +4,9 @@ Where the working actuators' own heave, roll and pitch have rank below 3 (two or
 of the four vertical thrusters lost), the strict priority's attitude level held roll and
 pitch exactly with what was left and by pinning the other thrusters through the
 coupling: the campaign's vehicle sank, rose or drifted at 0.23-0.33 m/s with every
-horizontal thruster healthy (3.3-5.7 m RMS after the fault). Roll and pitch then join the vehicle's level
-and the hull's restoring moment holds the attitude (``kernels.attitude_uncontrolled``).
+horizontal thruster healthy (3.3-5.7 m RMS after the fault). Roll and pitch then join
+the vehicle's level and the hull's restoring moment holds the attitude
+(``kernels.attitude_uncontrolled``).
 Oracles: numpy's matrix rank of the working columns; the plant kernel's closed loop.
 """
 
@@ -69,8 +70,9 @@ def _hover_loop(failed, duration=20.0):
                          ids=['three_vertical', 'diagonal', 'front_pair'])
 def test_the_vehicle_holds_its_place_when_the_attitude_is_left_to_the_hull(failed):
     """Three vertical thrusters lost, or thruster 2 and the vertical pair 5/8, or thruster
-    1 and the front pair 5/6: the pose is held (horizontal within 5 cm, depth within 10 cm after the fault), roll and pitch
-    within 10 deg by the restoring moment, and the vehicle comes to rest."""
+    1 and the front pair 5/6: the pose is held (horizontal within 5 cm, depth within
+    10 cm after the fault), roll and pitch within 10 deg by the restoring moment, and
+    the vehicle comes to rest."""
     e = np.ones(P)
     e[list(failed)] = 0.0
     assert kernels.attitude_uncontrolled(E, e)
