@@ -155,10 +155,11 @@ def _figure(out: Path, rows: Sequence[dict[str, Any]], band_m: float) -> str | N
             ax.bar(x + (k - (len(methods) - 1) / 2) * width, mv, width, label=method,
                    yerr=np.vstack([np.zeros_like(mv), np.nan_to_num(tv - mv)]), capsize=3)
     axes[0].set_ylabel('end-effector RMS error after fault (cm)')
+    axes[0].set_yscale('log')  # millimetres within redundancy, metres beyond it
     axes[0].axhline(band_m * 100.0, color='k', lw=0.8, ls='--')
     axes[1].set_ylabel(f'recovery to {band_m * 100:g} cm (s)')
     for ax in axes:
-        ax.set_xticks(x, classes)
+        ax.set_xticks(x, [c.replace('_', '\n') for c in classes], fontsize=8)
         ax.set_xlabel('fault class (bar: median, whisker: max over cases and seeds)')
         ax.grid(axis='y', alpha=0.3)
     axes[0].legend(fontsize=8)
