@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from uvms_allocator import Allocator, AllocatorConfig, kernels
+from uvms_model import kernels as mk
 
 MODEL = s.load_model()
 N, P = MODEL.dof, MODEL.n_actuators
@@ -85,3 +86,46 @@ def test_the_vehicle_holds_its_place_when_the_attitude_is_left_to_the_hull(faile
     assert np.abs(err[:, 2]).max() <= 0.10
     assert np.degrees(np.abs(log.q[after, 3:5]).max()) <= 10.0
     assert np.linalg.norm(log.w[-1, :3]) <= 0.01  # m/s
+
+
+def _square_loop(failed):
+    """The test square with noise; ``failed`` lost at step 300 (3 s), the square goes on."""
+    q0 = s.rest_pose(MODEL)
+    times, Q, QD, QDD, _ = s.clik_square(MODEL, q0, 15.0, 20.0, dt=0.005, every=4)
+    alloc = Allocator(MODEL, AllocatorConfig())
+    alloc.set_trajectory(0.0, times, Q, QD, QDD)
+
+    def fail(a, eff):
+        for i in failed:
+            a.report_fault(i, 0.0)
+        eff[list(failed)] = 0.0
+
+    rng = np.random.default_rng(3)
+
+    def noise(q, w):
+        return q + 1e-3 * rng.standard_normal(N), w + 1e-3 * rng.standard_normal(N)
+
+    return s.run_loop(MODEL, alloc, q0, 16.0, events={300: fail}, noise=noise)
+
+
+@pytest.mark.parametrize('failed', [(0, 1, 4), (1, 3, 4)], ids=['1_2_5', '2_4_5'])
+def test_yaw_first_where_a_horizontal_direction_is_lost(failed):
+    """Beyond redundancy in the horizontal plane (sway or surge tied to yaw) the square the
+    allocator is still asked for cannot be followed; yaw weighs 3x in the vehicle's level
+    (``kernels.LOST_YAW_WEIGHT``), so the end effector, 3 m ahead, is not swung around:
+    yaw error at most 0.3 rad (measured 0.13 / 0.09 rad; weight 1: 1.08 / 1.25 rad), the
+    end effector at most 1 m RMS off the square's (measured 0.67 / 0.86 m; weight 1: 1.80
+    / 2.02 m), positions by the model's kinematics on the plant kernel's poses."""
+    log = _square_loop(failed)
+    k = log.t >= 3.0
+    yaw = np.abs(log.q[k, 5] - log.q_d[k, 5]).max()
+    mdl = MODEL.kernel_arrays()
+    zero = np.zeros(N)
+    err = [np.linalg.norm(mk.end_effector_kinematics(q, zero, mdl.tree, mdl.axes, mdl.ee)[0]
+                          - mk.end_effector_kinematics(qd, zero, mdl.tree, mdl.axes,
+                                                       mdl.ee)[0])
+           for q, qd in zip(log.q[k][::10], log.q_d[k][::10], strict=True)]
+    rms = float(np.sqrt(np.mean(np.square(err))))
+    print('yaw error max', yaw, 'EE RMS', rms)
+    assert yaw <= 0.3
+    assert rms <= 1.0

@@ -75,6 +75,12 @@ ATTITUDE_RANK_TOLERANCE = 1e-6
 # 3: tilt <= 3.7 deg, end effector 4.7-11.8 cm RMS after the fault; 10: 2.2-2.6 deg but
 # 18-29 cm (docs/allocator.md "Attitude the thrusters cannot hold")
 ATTITUDE_FREE_WEIGHT = 3.0
+# Under a lost direction the yaw row weighs this much more than x, y, z in the strict
+# priority's vehicle level: the lost direction ties yaw to surge or sway, and a yaw error
+# swings the end effector, 3 m ahead, around (1.9 rad with thrusters 2, 4, 5 lost);
+# paper_square_beyond_redundancy (twin) 10.6 / 14.4 / 4.6 -> 4.5 / 7.0 / 1.9 cm RMS after
+# the fault (docs/allocator.md "Yaw first where a direction is lost")
+LOST_YAW_WEIGHT = 3.0
 # Back from the strict priority to the weighted law only with the demand this fraction
 # of each range inside the limits (hysteresis, issue 24 item 2).
 MODE_MARGIN = 0.05
@@ -1147,10 +1153,13 @@ def allocate(eta_e: FloatArray, b: FloatArray, M: FloatArray, B: FloatArray,
     else:
         half_range, regularization, assist, level, nt, rounds = prio
         pscale = scale
+        if lost:  # yaw first among x, y, z, yaw (LOST_YAW_WEIGHT)
+            pscale = scale.copy()
+            pscale[5] *= LOST_YAW_WEIGHT
         if attitude_free:  # roll and pitch join the vehicle's level (attitude_uncontrolled)
             level = level.copy()
             level[3] = level[4] = level[0]
-            pscale = scale.copy()
+            pscale = pscale.copy()
             pscale[3] *= ATTITUDE_FREE_WEIGHT
             pscale[4] *= ATTITUDE_FREE_WEIGHT
         Fn, converged = priority_solve(eta_e, b, pscale, half_range, regularization, hbar,
