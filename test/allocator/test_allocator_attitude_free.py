@@ -46,13 +46,10 @@ def test_attitude_uncontrolled_is_the_rank_of_the_working_moments(size):
         assert seen == {True, False}  # both cases among the three-thruster sets
 
 
-def _hover_loop(failed, duration=20.0):
-    """Hold the rest pose with noise; ``failed`` thrusters lost at step 200 (2 s)."""
-    q0 = s.rest_pose(MODEL)
-    times = np.array([0.0, duration + 1.0])
-    Q = np.vstack([q0, q0])
+def _faulted_loop(q0, plan, failed, duration, at_step):
+    """Follow ``plan`` (times, Q, QD, QDD) with noise; ``failed`` lost at ``at_step``."""
     alloc = Allocator(MODEL, AllocatorConfig())
-    alloc.set_trajectory(0.0, times, Q, np.zeros((2, N)), np.zeros((2, N)))
+    alloc.set_trajectory(0.0, *plan)
 
     def fail(a, eff):
         for i in failed:
@@ -64,7 +61,15 @@ def _hover_loop(failed, duration=20.0):
     def noise(q, w):
         return q + 1e-3 * rng.standard_normal(N), w + 1e-3 * rng.standard_normal(N)
 
-    return q0, s.run_loop(MODEL, alloc, q0, duration, events={200: fail}, noise=noise)
+    return s.run_loop(MODEL, alloc, q0, duration, events={at_step: fail}, noise=noise)
+
+
+def _hover_loop(failed, duration=20.0):
+    """Hold the rest pose with noise; ``failed`` thrusters lost at step 200 (2 s)."""
+    q0 = s.rest_pose(MODEL)
+    plan = (np.array([0.0, duration + 1.0]), np.vstack([q0, q0]), np.zeros((2, N)),
+            np.zeros((2, N)))
+    return q0, _faulted_loop(q0, plan, failed, duration, 200)
 
 
 @pytest.mark.parametrize('failed', [(4, 5, 7), (1, 4, 7), (0, 4, 5)],
@@ -92,20 +97,7 @@ def _square_loop(failed):
     """The test square with noise; ``failed`` lost at step 300 (3 s), the square goes on."""
     q0 = s.rest_pose(MODEL)
     times, Q, QD, QDD, _ = s.clik_square(MODEL, q0, 15.0, 20.0, dt=0.005, every=4)
-    alloc = Allocator(MODEL, AllocatorConfig())
-    alloc.set_trajectory(0.0, times, Q, QD, QDD)
-
-    def fail(a, eff):
-        for i in failed:
-            a.report_fault(i, 0.0)
-        eff[list(failed)] = 0.0
-
-    rng = np.random.default_rng(3)
-
-    def noise(q, w):
-        return q + 1e-3 * rng.standard_normal(N), w + 1e-3 * rng.standard_normal(N)
-
-    return s.run_loop(MODEL, alloc, q0, 16.0, events={300: fail}, noise=noise)
+    return _faulted_loop(q0, (times, Q, QD, QDD), failed, 16.0, 300)
 
 
 @pytest.mark.parametrize('failed', [(0, 1, 4), (1, 3, 4)], ids=['1_2_5', '2_4_5'])

@@ -1084,21 +1084,20 @@ def attitude_uncontrolled(act: FloatArray, e: FloatArray) -> bool:
     join the vehicle's level, their rows weighted by :data:`ATTITUDE_FREE_WEIGHT`
     (docs/allocator.md "Attitude the thrusters cannot hold").
     """
+    p = e.size
+    norm = np.empty(3)
+    for a in range(3):
+        acc = 0.0
+        for i in range(p):
+            acc += act[2 + a, i] * act[2 + a, i]
+        norm[a] = math.sqrt(acc) if acc > 0.0 else 1.0
     G = np.zeros((3, 3))
     for a in range(3):
-        norm = 0.0
-        for i in range(e.size):
-            norm += act[2 + a, i] * act[2 + a, i]
-        norm = math.sqrt(norm) if norm > 0.0 else 1.0
         for b in range(a + 1):
-            nb = 0.0
-            for i in range(e.size):
-                nb += act[2 + b, i] * act[2 + b, i]
-            nb = math.sqrt(nb) if nb > 0.0 else 1.0
             g = 0.0
-            for i in range(e.size):
+            for i in range(p):
                 g += act[2 + a, i] * act[2 + b, i] * e[i] * e[i]
-            G[a, b] = G[b, a] = g / (norm * nb)
+            G[a, b] = G[b, a] = g / (norm[a] * norm[b])
     tr = G[0, 0] + G[1, 1] + G[2, 2]
     det = (G[0, 0] * (G[1, 1] * G[2, 2] - G[1, 2] * G[2, 1])
            - G[0, 1] * (G[1, 0] * G[2, 2] - G[1, 2] * G[2, 0])
