@@ -3,10 +3,11 @@
 Two in-process runs of the smoke scenario (noise on, a fault, a partial fault and a
 restore) must record the same messages on every topic but ``/diagnostics`` (whose
 statuses carry wall-clock figures such as the real-time factor), compared in canonical
-CDR: each message decoded and encoded again by rosbags. The raw bytes themselves are NOT
-reproducible: rclpy's serializer leaves the alignment padding of CDR (e.g. between the
-``name`` strings and the ``float64[]`` arrays of a JointState) uninitialized, so two
-identical messages can differ in those bytes (found by this test). The graph's own
+CDR: each message decoded and encoded again by rosbags (``uvms_bringup.bag_compare``).
+The raw bytes themselves are NOT reproducible: rclpy's serializer leaves the alignment
+padding of CDR (e.g. between the ``name`` strings and the ``float64[]`` arrays of a
+JointState) uninitialized, so two identical messages can differ in those bytes (found by
+this test). The graph's own
 determinism (two lockstep runs of ``sim_node``) is tested in ``test/sim``, and graph =
 in-process in ``test_harness_graph.py``.
 """
@@ -19,6 +20,7 @@ import subprocess
 import pytest
 import uvms_testing as ut
 
+from uvms_bringup.bag_compare import canonical_messages
 from uvms_msgs_py import names
 
 pytestmark = [pytest.mark.slow]
@@ -36,22 +38,10 @@ def _run(out: Path) -> Path:
     return out / 'smoke' / 'udmp_partial' / 'bag'
 
 
-def _messages(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
-    from rosbags.highlevel import AnyReader
-
-    out: dict[str, list[tuple[int, bytes]]] = {}
-    with AnyReader([bag]) as reader:
-        for conn, stamp, raw in reader.messages():
-            msg = reader.deserialize(raw, conn.msgtype)
-            canonical = bytes(reader.typestore.serialize_cdr(msg, conn.msgtype))
-            out.setdefault(conn.topic, []).append((stamp, canonical))
-    return out
-
-
 @pytest.mark.timeout(600)
 def test_same_seed_gives_identical_in_process_bags(tmp_path: Path):
-    first = _messages(_run(tmp_path / 'a'))
-    second = _messages(_run(tmp_path / 'b'))
+    first = canonical_messages(_run(tmp_path / 'a'))
+    second = canonical_messages(_run(tmp_path / 'b'))
     topics = set(first) - {names.DIAGNOSTICS_TOPIC}
     assert topics == set(second) - {names.DIAGNOSTICS_TOPIC}
     for topic in (names.ACTUATORS_COMMAND_TOPIC, names.GROUND_TRUTH_ODOMETRY_TOPIC,

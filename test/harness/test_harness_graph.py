@@ -100,11 +100,40 @@ def test_no_message_lost(runs):
 
 @pytest.mark.timeout(600)
 def test_graph_equals_in_process(runs):
+    from uvms_bringup import bag_compare
+
+    topics = bag_compare.compare_bags(runs['graph'] / 'bag', runs['inproc'] / 'bag')
+    by_name = {t.topic: t for t in topics}
+    # every contract topic but the two left out (wall-clock diagnostics, the graph's RViz
+    # markers) is in the comparison, with the run's 200 control periods where periodic
+    for topic in names.TOPICS:
+        if topic.name not in bag_compare.IGNORED_BY_DEFAULT:
+            assert topic.name in by_name, f'{topic.name} not compared'
+    assert by_name[names.ACTUATORS_COMMAND_TOPIC].count_a == 200
+    different = [t.line() for t in topics if not t.equal]
+    assert not different, f'graph and in-process differ: {different}'
+    # and the decoded numbers agree (an independent read: rclpy's deserializer)
     g = load_run(runs['graph'] / 'bag').ground_truth
     p = load_run(runs['inproc'] / 'bag').ground_truth
-    assert np.array_equal(np.round(g.t * 1e9), np.round(p.t * 1e9))
-    err = np.max(np.linalg.norm(g.ee_position - p.ee_position, axis=1))
-    assert err <= 1e-6, f'graph and in-process differ by {err:.3g} m'
+    assert np.array_equal(g.t, p.t) and np.array_equal(g.ee_position, p.ee_position)
+
+
+@pytest.mark.timeout(600)
+def test_bag_compare_finds_a_difference(runs, tmp_path: Path):
+    """``uvms bag compare``: equal bags exit 0; one changed command is found and exits 1."""
+    from uvms_bringup import bag, cli
+
+    assert cli.main(['bag', 'compare', str(runs['graph'] / 'bag'),
+                     str(runs['inproc'] / 'bag')]) == 0
+    changed = tmp_path / 'changed'
+    with bag.BagWriter(changed) as writer:  # the in-process bag with message 50 changed
+        _copy_with_one_command_changed(runs['inproc'] / 'bag', writer, index=50)
+    assert cli.main(['bag', 'compare', str(runs['inproc'] / 'bag'), str(changed)]) == 1
+    from uvms_bringup import bag_compare
+
+    topics = {t.topic: t for t in bag_compare.compare_bags(runs['inproc'] / 'bag', changed)}
+    assert topics[names.ACTUATORS_COMMAND_TOPIC].first_difference == 50
+    assert [t.topic for t in topics.values() if not t.equal] == [names.ACTUATORS_COMMAND_TOPIC]
 
 
 @pytest.mark.timeout(600)
@@ -245,3 +274,22 @@ def test_realtime_run_starts_at_the_plans_first_instant(tmp_path: Path):
     # one state a tick from there, whatever the wall-clock jitter (sim time per tick)
     np.testing.assert_allclose(np.diff(run.state.t), 0.01, atol=1e-9)
     assert run.state.t[-1] >= 2.0 - 0.01 - 1e-9
+
+
+def _copy_with_one_command_changed(source: Path, writer, index: int) -> None:
+    """Copy ``source`` into ``writer`` with the ``index``-th command's first effort + 1 N."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+
+    from uvms_bringup import bag
+
+    seen = 0
+    for raw in bag.iter_raw(source):
+        data = raw.data
+        if raw.topic == names.ACTUATORS_COMMAND_TOPIC:
+            if seen == index:
+                msg = deserialize_message(data, JointState)
+                msg.effort[0] += 1.0
+                data = serialize_message(msg)
+            seen += 1
+        writer.write_raw(raw.topic, raw.msgtype, raw.stamp_ns, data)

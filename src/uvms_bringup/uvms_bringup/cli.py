@@ -1,4 +1,4 @@
-"""The ``uvms`` command line: ``info``, ``run``, ``report``, ``campaign``, ``bag repair``.
+"""The ``uvms`` command line: ``info``, ``run``, ``report``, ``campaign``, ``bag repair|compare``.
 
 Each verb is a thin argparse shell over :mod:`uvms_bringup.api`; a verb returns ``None``
 on success or an error string, which ``main`` prints and turns into exit code 1.
@@ -88,6 +88,9 @@ def _add_run(p: argparse.ArgumentParser) -> None:
                    '(share/uvms_bringup/config/scenarios/<name>.yaml)')
     p.add_argument('--method', action='append', choices=['udmp_partial', 'udmp_total', 'cmp'],
                    help="planner method (repeatable); default: the scenario's methods")
+    p.add_argument('--fault-response', action='append', choices=['replan', 'none'],
+                   help="run only the scenario's fault_response entries named (repeatable); "
+                   'default: every entry')
     p.add_argument('--out', default='runs', help='output folder: <out>/<scenario>/<method>/ '
                    '(default: runs)')
     p.add_argument('--in-process', action='store_true',
@@ -113,20 +116,44 @@ def _add_report(p: argparse.ArgumentParser) -> None:
 def _bag(args: argparse.Namespace) -> str | None:
     from uvms_bringup import bag
 
-    if args.action != 'repair':
-        return f'unknown action {args.action!r}'
+    if args.action == 'compare':
+        return _bag_compare(args)
+    if len(args.dirs) != 1:
+        return f'repair takes one bag directory, got {len(args.dirs)}'
     try:
-        message = bag.repair_bag(args.dir)
+        message = bag.repair_bag(args.dirs[0])
     except (OSError, ValueError) as exc:
-        return f'{args.dir}: {exc}'
+        return f'{args.dirs[0]}: {exc}'
     print(message)
     return None
 
 
+def _bag_compare(args: argparse.Namespace) -> str | None:
+    from rosbags.highlevel import AnyReaderError
+
+    from uvms_bringup import bag_compare
+
+    if len(args.dirs) != 2:
+        return f'compare takes two bag directories, got {len(args.dirs)}'
+    ignore = [] if args.all_topics else [*bag_compare.IGNORED_BY_DEFAULT, *args.ignore]
+    try:
+        same, lines = bag_compare.compare_main(args.dirs[0], args.dirs[1], ignore)
+    except (OSError, ValueError, AnyReaderError) as exc:
+        return f'{" / ".join(args.dirs)}: cannot read: {exc}'
+    print('\n'.join(lines))
+    return None if same else 'the bags differ'
+
+
 def _add_bag(p: argparse.ArgumentParser) -> None:
-    p.add_argument('action', choices=['repair'], help='repair: write the metadata.yaml (and '
-                   'MCAP summary) of a bag whose recorder was killed, in place')
-    p.add_argument('dir', help='bag directory')
+    p.add_argument('action', choices=['repair', 'compare'], help='repair DIR: write the '
+                   'metadata.yaml (and MCAP summary) of a bag whose recorder was killed, in '
+                   'place; compare A B: the same messages topic by topic (stamps and '
+                   'canonical CDR)? exit 0 if so, 1 if not')
+    p.add_argument('dirs', nargs='+', metavar='dir', help='bag directory (two for compare)')
+    p.add_argument('--ignore', action='append', default=[], metavar='TOPIC',
+                   help='compare: leave this topic out too (repeatable)')
+    p.add_argument('--all-topics', action='store_true',
+                   help='compare: every topic, /diagnostics and the markers included')
 
 
 VERBS: dict[str, tuple[str, Callable[[argparse.Namespace], str | None]]] = {
@@ -136,8 +163,8 @@ VERBS: dict[str, tuple[str, Callable[[argparse.Namespace], str | None]]] = {
     'report': ('analyse bags into the numbers and figures of the paper (Sec. 3)', _report),
     'campaign': ('run a fault campaign (faults x seeds x methods) locally or on a Dask '
                  'cluster; resumable; summary CSV/JSON/markdown', _campaign),
-    'bag': ('bag tools: `uvms bag repair DIR` completes a bag whose recorder was killed',
-            _bag),
+    'bag': ('bag tools: `uvms bag repair DIR` completes a bag whose recorder was killed; '
+            '`uvms bag compare A B` says whether two bags hold the same messages', _bag),
 }
 ARGUMENTS: dict[str, Callable[[argparse.ArgumentParser], None]] = {
     'run': _add_run,

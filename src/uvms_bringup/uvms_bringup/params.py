@@ -223,15 +223,19 @@ def run_metadata(scenario: Scenario, method: str, revision: str) -> dict[str, An
     }
 
 
-def run_variants(scenario: Scenario, methods: Sequence[str]) -> list[tuple[str, str, str]]:
+def run_variants(scenario: Scenario, methods: Sequence[str],
+                 responses: Sequence[str] | None = None) -> list[tuple[str, str, str]]:
     """``(run name, method, fault response)`` of every run of ``methods``.
 
-    One run per method and ``fault_response`` entry; with more than one entry the runs
-    without a response are named ``<method>_no_response``.
+    One run per method and ``fault_response`` entry (only those in ``responses`` when
+    given); with more than one entry the runs without a response are named
+    ``<method>_no_response`` (also when ``responses`` selects only them).
     """
     out = []
     for method in methods:
         for response in scenario.fault_response:
+            if responses is not None and response not in responses:
+                continue
             name = method if (len(scenario.fault_response) == 1 or response == 'replan') \
                 else f'{method}_no_response'
             out.append((name, method, response))

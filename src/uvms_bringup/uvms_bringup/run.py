@@ -156,8 +156,12 @@ def refuse_late_events(scenario: Scenario, methods: Sequence[str]) -> None:
 
 def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_process: bool,
                  show_progress: bool = True, log: Callable[[str], None] = print,
-                 fail_on_missed_deadlines: bool = False) -> list[RunSummary]:
+                 fail_on_missed_deadlines: bool = False,
+                 responses: Sequence[str] | None = None) -> list[RunSummary]:
     """Run ``scenario`` once per method; return the summaries (raises on failure).
+
+    ``responses``: run only the scenario's ``fault_response`` entries named here
+    (default: every entry; ``uvms run --fault-response``).
 
     ``fail_on_missed_deadlines``: a graph run whose simulator counted a missed deadline
     (``run.json`` ``missed_deadlines``; real time: a period run on a stale command) raises
@@ -167,11 +171,15 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
 
     revision = git_revision()
     summaries = []
+    variants = params_mod.run_variants(scenario, methods, responses)
+    if not variants:
+        raise ScenarioError(f'{scenario.name}: fault_response {list(scenario.fault_response)} '
+                            f'has none of {list(responses or [])} (--fault-response)')
     refuse_late_events(scenario, methods)  # seconds of planning saved where it can
     # Every method's parameters are validated (and planned) before the first run starts.
     prepared = [(name, method, params_mod.node_parameters(
         scenario, method, out / scenario.name / name, revision, response))
-        for name, method, response in params_mod.run_variants(scenario, methods)]
+        for name, method, response in variants]
     for name, _method, node_params in prepared:
         run_dir = out / scenario.name / name
         metadata = params_mod.run_metadata(scenario, name, revision)
@@ -247,7 +255,8 @@ def run_cli(args: argparse.Namespace) -> str | None:
         summaries = run_scenario(scenario, methods, Path(args.out), args.in_process,
                                  show_progress=not args.no_progress and sys.stderr.isatty(),
                                  fail_on_missed_deadlines=getattr(
-                                     args, 'fail_on_missed_deadlines', False))
+                                     args, 'fail_on_missed_deadlines', False),
+                                 responses=getattr(args, 'fault_response', None))
     except (RunError, ScenarioError, ValueError) as exc:
         return str(exc)
     for s in summaries:
