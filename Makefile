@@ -43,7 +43,7 @@ MYPY_TARGETS := $(wildcard src/uvms_model/uvms_model src/uvms_planner/uvms_plann
 
 PYTEST_ARGS ?=
 
-.PHONY: help setup venv build lint test test-fast bench demo campaign lock clean distclean
+.PHONY: help setup venv build lint test test-fast bench demo demo-graph campaign lock clean distclean
 
 help:
 	@sed -n '2,5p' Makefile | sed 's/^# *//'
@@ -119,25 +119,50 @@ test-fast: setup
 bench: setup
 	$(IN_INSTALL) $(VPY) benchmarks/run.py
 
-# The paper's Section 3: the paper scenarios (literal, feasible, partial fault) x (UDMP Case I,
-# Case II, CMP) as ROS graphs
-# (lockstep), then the report: runs/demo/report.md, runs/demo/metrics.json, figures.
+# The paper's Section 3: the paper scenarios (literal, feasible, unforeseen fault, beyond
+# redundancy, partial fault) and the energy-sensitivity variants x (UDMP Case I, Case II,
+# CMP) -> runs/demo/: report.md, metrics.json, figures. The runs step the node cores in
+# process (the twin: bit for bit the graph's runs, topic by topic), DEMO_JOBS scenarios at
+# once; then one run goes through the real ROS graph (lockstep, four node processes: the
+# onboard re-plan of paper_square_unforeseen, UDMP Case I) and `uvms bag compare` checks it
+# against the twin's bag (runs/demo/graph_check.txt; a difference fails the demo).
+# `make demo-graph`: every run as a ROS graph (about 13 min). docs/scenarios.md "make demo".
 DEMO_OUT := runs/demo
-DEMO_SCENARIOS := config/scenarios/paper_square.yaml config/scenarios/paper_square_feasible.yaml \
-	config/scenarios/paper_square_unforeseen.yaml config/scenarios/paper_square_beyond_redundancy.yaml \
-	config/scenarios/paper_square_partial.yaml
-# The energy-sensitivity variants (issue 27, docs/report.md): in process (the twin, bit for
-# bit the graph's runs: test_harness_graph.py), seconds each.
-DEMO_TWIN_SCENARIOS := config/scenarios/paper_square_feasible_free.yaml \
+DEMO_JOBS ?= $(shell nproc)
+# longest first, so that the parallel runs end together
+DEMO_SCENARIOS := config/scenarios/paper_square_unforeseen.yaml \
+	config/scenarios/paper_square_beyond_redundancy.yaml \
+	config/scenarios/paper_square_feasible.yaml config/scenarios/paper_square_partial.yaml \
+	config/scenarios/paper_square_feasible_free.yaml config/scenarios/paper_square.yaml \
 	config/scenarios/paper_square_feasible_cmp_blend.yaml
+DEMO_GRAPH_SCENARIO := paper_square_unforeseen
+DEMO_GRAPH_METHOD := udmp_partial
+DEMO_REPORT = uvms report $(DEMO_OUT) --json $(DEMO_OUT)/metrics.json \
+	--plots $(DEMO_OUT)/figures --markdown $(DEMO_OUT)/report.md
 demo: setup
+	rm -rf $(DEMO_OUT) $(DEMO_OUT)_graph_check && mkdir -p $(DEMO_OUT)/logs
+	@echo "== $(words $(DEMO_SCENARIOS)) scenarios in process (the twin), $(DEMO_JOBS) at once"
+	@$(IN_INSTALL) printf '%s\n' $(DEMO_SCENARIOS) | xargs -P $(DEMO_JOBS) -I{} bash -c \
+	    'log=$(DEMO_OUT)/logs/$$(basename {} .yaml).log; \
+	     uvms run {} --in-process --no-progress --out $(DEMO_OUT) > $$log 2>&1 \
+	       || { cat $$log; echo "make demo: {} failed ($$log)"; exit 255; }'
+	@for s in $(DEMO_SCENARIOS); do grep -E '^== |simulated in' \
+	    $(DEMO_OUT)/logs/$$(basename $$s .yaml).log; done
+	@echo "== $(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD) through the ROS graph, against the twin"
+	@$(IN_INSTALL) uvms run $(DEMO_GRAPH_SCENARIO) --method $(DEMO_GRAPH_METHOD) \
+	    --fault-response replan --no-progress --out $(DEMO_OUT)_graph_check
+	@$(IN_INSTALL) uvms bag compare \
+	    $(DEMO_OUT)_graph_check/$(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD)/bag \
+	    $(DEMO_OUT)/$(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD)/bag \
+	    | tee $(DEMO_OUT)/graph_check.txt
+	$(IN_INSTALL) $(DEMO_REPORT)
+
+# Every run of `make demo` as a ROS graph (lockstep), one after the other -> runs/demo/.
+demo-graph: setup
 	rm -rf $(DEMO_OUT)
 	@for s in $(DEMO_SCENARIOS); do \
 	    $(IN_INSTALL) uvms run $$s --out $(DEMO_OUT) || exit 1; done
-	@for s in $(DEMO_TWIN_SCENARIOS); do \
-	    $(IN_INSTALL) uvms run $$s --in-process --out $(DEMO_OUT) || exit 1; done
-	$(IN_INSTALL) uvms report $(DEMO_OUT) --json $(DEMO_OUT)/metrics.json \
-	    --plots $(DEMO_OUT)/figures --markdown $(DEMO_OUT)/report.md
+	$(IN_INSTALL) $(DEMO_REPORT)
 
 # The fault campaign of issue 14 (docs/robustness.md): in-process cells on a Dask
 # LocalCluster of CAMPAIGN_JOBS workers; resumable (finished cells are kept).

@@ -76,6 +76,12 @@ def test_graph_equals_twin_with_a_replan(runs):
     assert err == 0.0, f'graph and in-process differ by {err:.3g} m'
     # the commands too, every period
     assert np.array_equal(g.command.effort, p.command.effort)
+    # and every recorded message, the continuation's plan and its stamp in the bag included
+    from uvms_bringup import bag_compare
+
+    topics = bag_compare.compare_bags(runs['graph'] / 'bag', runs['inproc'] / 'bag')
+    assert names.REFERENCE_TRAJECTORY_TOPIC in {t.topic for t in topics}
+    assert [t.line() for t in topics if not t.equal] == []
 
 
 @pytest.mark.timeout(900)

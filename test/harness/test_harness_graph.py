@@ -120,7 +120,10 @@ def test_graph_equals_in_process(runs):
 
 @pytest.mark.timeout(600)
 def test_bag_compare_finds_a_difference(runs, tmp_path: Path):
-    """``uvms bag compare``: equal bags exit 0; one changed command is found and exits 1."""
+    """``uvms bag compare``: equal bags exit 0; one changed command is found and exits 1.
+
+    A message repeated right after itself (a lockstep re-send) counts once.
+    """
     from uvms_bringup import bag, cli
 
     assert cli.main(['bag', 'compare', str(runs['graph'] / 'bag'),
@@ -134,6 +137,7 @@ def test_bag_compare_finds_a_difference(runs, tmp_path: Path):
     topics = {t.topic: t for t in bag_compare.compare_bags(runs['inproc'] / 'bag', changed)}
     assert topics[names.ACTUATORS_COMMAND_TOPIC].first_difference == 50
     assert [t.topic for t in topics.values() if not t.equal] == [names.ACTUATORS_COMMAND_TOPIC]
+    assert topics[names.CLOCK_TOPIC].repeats_b == 1 and topics[names.CLOCK_TOPIC].equal
 
 
 @pytest.mark.timeout(600)
@@ -277,14 +281,19 @@ def test_realtime_run_starts_at_the_plans_first_instant(tmp_path: Path):
 
 
 def _copy_with_one_command_changed(source: Path, writer, index: int) -> None:
-    """Copy ``source`` into ``writer`` with the ``index``-th command's first effort + 1 N."""
+    """Copy ``source`` into ``writer``: the ``index``-th command's first effort + 1 N, the
+    ``index``-th clock written twice."""
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
 
     from uvms_bringup import bag
 
-    seen = 0
+    seen = clocks = 0
     for raw in bag.iter_raw(source):
+        if raw.topic == names.CLOCK_TOPIC:
+            if clocks == index:
+                writer.write_raw(raw.topic, raw.msgtype, raw.stamp_ns, raw.data)
+            clocks += 1
         data = raw.data
         if raw.topic == names.ACTUATORS_COMMAND_TOPIC:
             if seen == index:

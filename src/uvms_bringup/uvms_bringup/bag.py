@@ -31,6 +31,7 @@ from uvms_bringup.bag_messages import (
     cdr_stamp_ns,
     contract_qos,
     empty_float64_arrays,
+    header_stamp_ns,
     message_class,
     msgtype_of,
     rosbags_qos,
@@ -48,6 +49,6 @@ from uvms_bringup.bag_writer import (
 )
 
 __all__ = ['METADATA_KEYS', 'SIDECAR', 'BagInfo', 'BagWriter', 'FrameWriter', 'RawMessage',
-           'bag_info', 'cdr_stamp_ns', 'contract_qos', 'empty_float64_arrays', 'iter_raw',
-           'message_class', 'msgtype_of', 'recover_bag', 'repair_bag', 'rosbags_qos',
+           'bag_info', 'cdr_stamp_ns', 'contract_qos', 'empty_float64_arrays', 'header_stamp_ns',
+           'iter_raw', 'message_class', 'msgtype_of', 'recover_bag', 'repair_bag', 'rosbags_qos',
            'stamp_first', 'typestore', 'update_metadata']

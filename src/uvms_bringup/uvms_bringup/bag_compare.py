@@ -3,9 +3,13 @@
 The graph and the in-process twin are meant to record the same run bit for bit
 (docs/architecture.md). This module says whether two bags do: topic by topic, the same
 number of messages, the same stamps and the same **canonical CDR** (each message decoded
-and encoded again by rosbags). Raw bytes are not compared: rclpy's serializer leaves the
-alignment padding of CDR uninitialized, so two identical messages can differ in those
-bytes (found by ``test/harness/test_determinism.py``).
+and encoded again by rosbags). A message that repeats the one before it on its topic
+(the same stamp and bytes) is counted once: the lockstep graph re-sends a state or a
+command while a peer has not answered it yet (the simulator while the planner re-plans
+at a fault report, docs/architecture.md), and the report reads a stamp once too. Raw
+bytes are not compared: rclpy's serializer leaves the alignment padding of CDR
+uninitialized, so two identical messages can differ in those bytes (found by
+``test/harness/test_determinism.py``).
 
 Two topics are left out by default, with their reason:
 
@@ -45,9 +49,11 @@ class TopicComparison:
     """One topic of two bags: message counts and the first message that differs."""
 
     topic: str
-    count_a: int
+    count_a: int  # messages, repeats counted once
     count_b: int
     first_difference: int | None  # index of the first differing message; None: equal
+    repeats_a: int = 0  # messages equal to the one before them (lockstep re-sends)
+    repeats_b: int = 0
 
     @property
     def equal(self) -> bool:
@@ -56,13 +62,21 @@ class TopicComparison:
 
     def line(self) -> str:
         """One line for the terminal: the topic, its counts and the verdict."""
+        repeats = (f' ({self.repeats_a} / {self.repeats_b} re-sent messages counted once)'
+                   if self.repeats_a or self.repeats_b else '')
         if self.equal:
-            return f'{self.topic}: {self.count_a} messages, identical'
-        if self.count_a != self.count_b and self.first_difference is None:
+            return f'{self.topic}: {self.count_a} messages, identical{repeats}'
+        if self.first_difference is None:
             return (f'{self.topic}: {self.count_a} against {self.count_b} messages '
-                    f'(the shorter is a prefix of the longer)')
+                    f'(the shorter is a prefix of the longer){repeats}')
         return (f'{self.topic}: {self.count_a} against {self.count_b} messages, first '
-                f'difference at message {self.first_difference}')
+                f'difference at message {self.first_difference}{repeats}')
+
+
+def without_repeats(messages: list[tuple[int, bytes]]) -> tuple[list[tuple[int, bytes]], int]:
+    """Drop each message equal to the one before it; return the rest and how many went."""
+    kept = [m for i, m in enumerate(messages) if i == 0 or m != messages[i - 1]]
+    return kept, len(messages) - len(kept)
 
 
 def _first_difference(a: list[tuple[int, bytes]], b: list[tuple[int, bytes]]) -> int | None:
@@ -75,9 +89,12 @@ def compare_bags(a: str | Path, b: str | Path,
     """Compare bags ``a`` and ``b`` on every topic of either, but ``ignore``, by name."""
     skip = set(ignore)
     first, second = canonical_messages(a), canonical_messages(b)
-    return [TopicComparison(topic, len(first.get(topic, [])), len(second.get(topic, [])),
-                            _first_difference(first.get(topic, []), second.get(topic, [])))
-            for topic in sorted((set(first) | set(second)) - skip)]
+    out = []
+    for topic in sorted((set(first) | set(second)) - skip):
+        x, rx = without_repeats(first.get(topic, []))
+        y, ry = without_repeats(second.get(topic, []))
+        out.append(TopicComparison(topic, len(x), len(y), _first_difference(x, y), rx, ry))
+    return out
 
 
 def compare_main(a: str | Path, b: str | Path, ignore: Iterable[str] = IGNORED_BY_DEFAULT,
@@ -94,4 +111,4 @@ def compare_main(a: str | Path, b: str | Path, ignore: Iterable[str] = IGNORED_B
 
 
 __all__ = ['IGNORED_BY_DEFAULT', 'TopicComparison', 'canonical_messages', 'compare_bags',
-           'compare_main']
+           'compare_main', 'without_repeats']

@@ -122,7 +122,8 @@ def empty_float64_arrays(msg: Any, prefix: str = '') -> list[str]:
     return found
 
 
-def _header_stamp_ns(msg: Any) -> int | None:
+def header_stamp_ns(msg: Any) -> int | None:
+    """Return an rclpy message's ``header.stamp`` (or ``Clock.clock``) in ns; None without."""
     stamp = getattr(getattr(msg, 'header', None), 'stamp', None)
     if stamp is None:
         stamp = getattr(msg, 'clock', None)

@@ -29,9 +29,9 @@ from uvms_bringup.bag_mcap import (
     STAMPS,
 )
 from uvms_bringup.bag_messages import (
-    _header_stamp_ns,
     contract_qos,
     empty_float64_arrays,
+    header_stamp_ns,
     msgtype_of,
     typestore,
 )
@@ -327,7 +327,7 @@ class BagWriter:
                 'back; NaN-fill as uvms_msgs_py.convert does)'
             )
         if stamp_ns is None:
-            stamp_ns = _header_stamp_ns(msg)
+            stamp_ns = header_stamp_ns(msg)
             if stamp_ns is None:
                 raise ValueError(f'{topic}: {msgtype_of(msg)} has no header stamp; give stamp_ns')
         self.write_raw(topic, msgtype_of(msg), stamp_ns, serialize_message(msg))

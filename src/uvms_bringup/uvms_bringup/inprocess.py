@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from uvms_bringup.bag_messages import header_stamp_ns
 from uvms_msgs_py import convert, names
 
 #: Stages of a control period in :class:`StageTimer` (the loop benchmark's split).
@@ -343,7 +344,10 @@ def _finish(loop: _Loop, wall0: float, end: float) -> tuple[float, float]:
     close_s = 0.0
     if bag is not None:
         for topic, msg, ns in loop.answers:
-            bag.writer.write(topic, msg, ns)
+            # at the message's own stamp, as the recorder stores it (bag.py "Timestamps"):
+            # a continuation's JointTrajectory keeps its plan's start (t = 0)
+            own = header_stamp_ns(msg)
+            bag.writer.write(topic, msg, ns if own is None else own)
         t_close = time.monotonic()
         bag.writer.update_metadata({'wall_time_s': f'{wall:.6f}', 'sim_time_s': f'{end:.6f}',
                                     'real_time_factor': f'{end / wall:.6f}'})
