@@ -122,10 +122,11 @@ bench: setup
 # The paper's Section 3: the paper scenarios (literal, feasible, unforeseen fault, beyond
 # redundancy, partial fault) and the energy-sensitivity variants x (UDMP Case I, Case II,
 # CMP) -> runs/demo/: report.md, metrics.json, figures. The runs step the node cores in
-# process (the twin: bit for bit the graph's runs, topic by topic), DEMO_JOBS scenarios at
-# once; then one run goes through the real ROS graph (lockstep, four node processes: the
-# onboard re-plan of paper_square_unforeseen, UDMP Case I) and `uvms bag compare` checks it
-# against the twin's bag (runs/demo/graph_check.txt; a difference fails the demo).
+# process (the twin: bit for bit the graph's runs, topic by topic) and, among them, one
+# run goes through the real ROS graph (lockstep, four node processes: the onboard re-plan
+# of paper_square_unforeseen, UDMP Case I), DEMO_JOBS jobs at once; `uvms bag compare`
+# then checks the graph's bag against the twin's (runs/demo/graph_check.txt; a difference
+# fails the demo).
 # `make demo-graph`: every run as a ROS graph (about 13 min). docs/scenarios.md "make demo".
 DEMO_OUT := runs/demo
 DEMO_JOBS ?= $(shell nproc)
@@ -139,18 +140,22 @@ DEMO_GRAPH_SCENARIO := paper_square_unforeseen
 DEMO_GRAPH_METHOD := udmp_partial
 DEMO_REPORT = uvms report $(DEMO_OUT) --json $(DEMO_OUT)/metrics.json \
 	--plots $(DEMO_OUT)/figures --markdown $(DEMO_OUT)/report.md
+# One job of the demo: `graph` (the graph check's run) or a scenario file (in process).
+DEMO_JOB = if [ "$$1" = graph ]; then log=$(DEMO_OUT)/logs/graph_check.log; \
+	  uvms run $(DEMO_GRAPH_SCENARIO) --method $(DEMO_GRAPH_METHOD) --fault-response replan \
+	    --no-progress --out $(DEMO_OUT)_graph_check > $$log 2>&1; \
+	else log=$(DEMO_OUT)/logs/$$(basename $$1 .yaml).log; \
+	  uvms run $$1 --in-process --no-progress --out $(DEMO_OUT) > $$log 2>&1; fi \
+	|| { cat $$log; echo "make demo: $$1 failed ($$log)"; exit 255; }
 demo: setup
 	rm -rf $(DEMO_OUT) $(DEMO_OUT)_graph_check && mkdir -p $(DEMO_OUT)/logs
-	@echo "== $(words $(DEMO_SCENARIOS)) scenarios in process (the twin), $(DEMO_JOBS) at once"
-	@$(IN_INSTALL) printf '%s\n' $(DEMO_SCENARIOS) | xargs -P $(DEMO_JOBS) -I{} bash -c \
-	    'log=$(DEMO_OUT)/logs/$$(basename {} .yaml).log; \
-	     uvms run {} --in-process --no-progress --out $(DEMO_OUT) > $$log 2>&1 \
-	       || { cat $$log; echo "make demo: {} failed ($$log)"; exit 255; }'
-	@for s in $(DEMO_SCENARIOS); do grep -E '^== |simulated in' \
+	@echo "== $(words $(DEMO_SCENARIOS)) scenarios in process (the twin) and" \
+	    "$(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD) as a ROS graph, $(DEMO_JOBS) at once"
+	@$(IN_INSTALL) printf '%s\n' graph $(DEMO_SCENARIOS) \
+	    | xargs -P $(DEMO_JOBS) -n 1 bash -c '$(DEMO_JOB)' demo_job
+	@for s in $(DEMO_SCENARIOS) graph_check; do grep -E '^== |simulated in' \
 	    $(DEMO_OUT)/logs/$$(basename $$s .yaml).log; done
-	@echo "== $(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD) through the ROS graph, against the twin"
-	@$(IN_INSTALL) uvms run $(DEMO_GRAPH_SCENARIO) --method $(DEMO_GRAPH_METHOD) \
-	    --fault-response replan --no-progress --out $(DEMO_OUT)_graph_check
+	@echo "== the graph's run against the twin's (uvms bag compare)"
 	@$(IN_INSTALL) uvms bag compare \
 	    $(DEMO_OUT)_graph_check/$(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD)/bag \
 	    $(DEMO_OUT)/$(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD)/bag \
