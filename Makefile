@@ -130,28 +130,33 @@ bench: setup
 # `make demo-graph`: every run as a ROS graph (about 13 min). docs/scenarios.md "make demo".
 DEMO_OUT := runs/demo
 DEMO_JOBS ?= $(shell nproc)
-# longest first, so that the parallel runs end together
+# longest first, so that the parallel jobs end together; the graph's run second (it is
+# the longest, beside the first), beyond redundancy after the unforeseen fault, whose
+# healthy plans it takes from the plan cache (the same planner parameters)
 DEMO_SCENARIOS := config/scenarios/paper_square_unforeseen.yaml \
 	config/scenarios/paper_square_beyond_redundancy.yaml \
 	config/scenarios/paper_square_feasible.yaml config/scenarios/paper_square_partial.yaml \
 	config/scenarios/paper_square_feasible_free.yaml config/scenarios/paper_square.yaml \
 	config/scenarios/paper_square_feasible_cmp_blend.yaml
+DEMO_JOBS_LIST := $(firstword $(DEMO_SCENARIOS)) graph $(wordlist 2,99,$(DEMO_SCENARIOS))
 DEMO_GRAPH_SCENARIO := paper_square_unforeseen
 DEMO_GRAPH_METHOD := udmp_partial
 DEMO_REPORT = uvms report $(DEMO_OUT) --json $(DEMO_OUT)/metrics.json \
 	--plots $(DEMO_OUT)/figures --markdown $(DEMO_OUT)/report.md
 # One job of the demo: `graph` (the graph check's run) or a scenario file (in process).
+# Every job keeps its plans in one cache: the same planner parameters are planned once.
 DEMO_JOB = if [ "$$1" = graph ]; then log=$(DEMO_OUT)/logs/graph_check.log; \
 	  uvms run $(DEMO_GRAPH_SCENARIO) --method $(DEMO_GRAPH_METHOD) --fault-response replan \
-	    --no-progress --out $(DEMO_OUT)_graph_check > $$log 2>&1; \
+	    --plan-cache $(DEMO_OUT)/plans --no-progress --out $(DEMO_OUT)_graph_check > $$log 2>&1; \
 	else log=$(DEMO_OUT)/logs/$$(basename $$1 .yaml).log; \
-	  uvms run $$1 --in-process --no-progress --out $(DEMO_OUT) > $$log 2>&1; fi \
+	  uvms run $$1 --in-process --plan-cache $(DEMO_OUT)/plans --no-progress \
+	    --out $(DEMO_OUT) > $$log 2>&1; fi \
 	|| { cat $$log; echo "make demo: $$1 failed ($$log)"; exit 255; }
 demo: setup
 	rm -rf $(DEMO_OUT) $(DEMO_OUT)_graph_check && mkdir -p $(DEMO_OUT)/logs
 	@echo "== $(words $(DEMO_SCENARIOS)) scenarios in process (the twin) and" \
 	    "$(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD) as a ROS graph, $(DEMO_JOBS) at once"
-	@$(IN_INSTALL) printf '%s\n' graph $(DEMO_SCENARIOS) \
+	@$(IN_INSTALL) printf '%s\n' $(DEMO_JOBS_LIST) \
 	    | xargs -P $(DEMO_JOBS) -n 1 bash -c '$(DEMO_JOB)' demo_job
 	@for s in $(DEMO_SCENARIOS) graph_check; do grep -E '^== |simulated in' \
 	    $(DEMO_OUT)/logs/$$(basename $$s .yaml).log; done

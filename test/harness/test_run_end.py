@@ -61,3 +61,24 @@ def test_auto_periods_are_not_known_before_planning():
     doc = _smoke(time_scaling='auto')
     s = scenario_from_dict(doc, 'smoke', str(SMOKE))
     assert run_mod.end_before_planning(s, 'udmp_partial') is None
+
+
+def test_plan_cache_plans_once_and_gives_the_same_run(tmp_path: Path, monkeypatch):
+    """``uvms run --plan-cache DIR``: the second run plans nothing and records the same bag."""
+    from uvms_bringup import bag_compare, cli
+
+    scenario = tmp_path / 'smoke.yaml'
+    scenario.write_text(yaml.safe_dump(_smoke()))
+    cache = tmp_path / 'plans'
+    args = ['run', str(scenario), '--in-process', '--no-progress', '--plan-cache', str(cache)]
+    assert cli.main([*args, '--out', str(tmp_path / 'a')]) == 0
+    assert list(cache.rglob('*.pickle')), 'no plan kept'
+
+    def planned(*_a, **_k):
+        raise AssertionError('planned again although the plan was kept')
+
+    monkeypatch.setattr(params, '_build_planner', planned)
+    assert cli.main([*args, '--out', str(tmp_path / 'b')]) == 0
+    topics = bag_compare.compare_bags(tmp_path / 'a' / 'smoke' / 'udmp_partial' / 'bag',
+                                      tmp_path / 'b' / 'smoke' / 'udmp_partial' / 'bag')
+    assert topics and [t.line() for t in topics if not t.equal] == []

@@ -88,6 +88,10 @@ def _add_run(p: argparse.ArgumentParser) -> None:
                    '(share/uvms_bringup/config/scenarios/<name>.yaml)')
     p.add_argument('--method', action='append', choices=['udmp_partial', 'udmp_total', 'cmp'],
                    help="planner method (repeatable); default: the scenario's methods")
+    p.add_argument('--plan-cache', metavar='DIR',
+                   help='keep the plans in DIR and take them from there (keyed by the planner '
+                   "parameters, the model file and the installed code): runs with the same "
+                   'planner parameters plan once, also across processes')
     p.add_argument('--fault-response', action='append', choices=['replan', 'none'],
                    help="run only the scenario's fault_response entries named (repeatable); "
                    'default: every entry')

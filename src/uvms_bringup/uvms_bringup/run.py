@@ -243,6 +243,7 @@ def _clear_bag(run_dir: Path) -> None:
 
 def run_cli(args: argparse.Namespace) -> str | None:
     """``uvms run``: returns an error string or None."""
+    from uvms_bringup.campaign_plans import plans_from
     from uvms_bringup.harness import RunError
 
     try:
@@ -251,12 +252,15 @@ def run_cli(args: argparse.Namespace) -> str | None:
     except ScenarioError as exc:
         return str(exc)
     methods = args.method or list(scenario.methods)
+    cache = getattr(args, 'plan_cache', None)
     try:
-        summaries = run_scenario(scenario, methods, Path(args.out), args.in_process,
-                                 show_progress=not args.no_progress and sys.stderr.isatty(),
-                                 fail_on_missed_deadlines=getattr(
-                                     args, 'fail_on_missed_deadlines', False),
-                                 responses=getattr(args, 'fault_response', None))
+        with plans_from(Path(cache) if cache else None):
+            summaries = run_scenario(scenario, methods, Path(args.out), args.in_process,
+                                     show_progress=not args.no_progress
+                                     and sys.stderr.isatty(),
+                                     fail_on_missed_deadlines=getattr(
+                                         args, 'fail_on_missed_deadlines', False),
+                                     responses=getattr(args, 'fault_response', None))
     except (RunError, ScenarioError, ValueError) as exc:
         return str(exc)
     for s in summaries:
