@@ -67,8 +67,16 @@ def ee_errors(run: Run) -> dict[str, Any] | None:
     between the reference's poses, NaN before its start and its last pose after its end
     (what the allocator holds: a stop, or a re-timed rest that ends before the run, is
     scored to the run's end, not only while its path lasts; issue 23), ``d(t)`` the
-    distance to the reference's polyline.
+    distance to the reference's polyline. Computed once per run (memoised in
+    ``run.derived``; the arrays are shared: read them, do not write into them).
     """
+    if 'ee_errors' not in run.derived:
+        run.derived['ee_errors'] = _ee_errors(run)
+    return run.derived['ee_errors']
+
+
+def _ee_errors(run: Run) -> dict[str, Any] | None:
+    """:func:`ee_errors`, computed."""
     gt, ref = run.ground_truth, reference(run)
     if gt is None or ref is None or len(gt) == 0:
         return None

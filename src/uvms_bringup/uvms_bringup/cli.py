@@ -57,9 +57,11 @@ def _report(args: argparse.Namespace) -> str | None:
         problem = report.check_definition_options(args)
         if problem:
             return problem
+        if args.jobs is not None and args.jobs < 1:
+            return f'--jobs must be >= 1, got {args.jobs}'
         rc = summary.summary_main(args.bags, args.json, args.plots, args.markdown,
                                   recovery_band_m=args.recovery_band,
-                                  at_limit_band=args.at_limit_band)
+                                  at_limit_band=args.at_limit_band, jobs=args.jobs)
     else:
         argv = [*args.bags, '--recovery-band', str(args.recovery_band),
                 '--at-limit-band', str(args.at_limit_band)]
@@ -105,6 +107,9 @@ def _add_report(p: argparse.ArgumentParser) -> None:
     p.add_argument('--json', help='write the numbers to this JSON file')
     p.add_argument('--plots', help='write PNG figures into this folder')
     p.add_argument('--markdown', help='write the tables (and figure links) as Markdown')
+    p.add_argument('--jobs', type=int, default=None, metavar='N',
+                   help='processes for a folder of runs (default: one per CPU; 1: in this '
+                   'process); the same numbers and figures whatever N')
     from uvms_bringup.report import add_definition_options
 
     add_definition_options(p)

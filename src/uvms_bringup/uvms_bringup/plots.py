@@ -9,7 +9,7 @@ faults); actuator limits are dashed red lines. Series come from
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -123,17 +123,25 @@ class _Canvas:
         self.written.append(path)
 
 
+#: The figures of :func:`make_figures`, in their order (the names ``only`` selects by).
+FIGURES = ('ee_path', 'task_trajectories', 'ee_error', 'joint_trajectories', 'attitude',
+           'actuator_forces', 'saturation', 'vehicle_power')
+
+
 def make_figures(
     runs: Sequence[Run],
     results: Sequence[dict[str, Any]],
     out_dir: str | Path,
     model: Any = None,
+    only: Collection[str] | None = None,
 ) -> list[Path]:
     """Write the report figures (PNG) for the runs into ``out_dir``; return their paths.
 
-    In this order: Figure 3 (end-effector path), Figure 4 (task-space trajectories), the
-    end-effector error, Figure 5 (joint space), roll and pitch, Figure 6 (actuator
-    efforts), the saturation depth, Figure 7 (vehicle path, power, energy).
+    In this order (:data:`FIGURES`): Figure 3 (end-effector path), Figure 4 (task-space
+    trajectories), the end-effector error, Figure 5 (joint space), roll and pitch,
+    Figure 6 (actuator efforts), the saturation depth, Figure 7 (vehicle path, power,
+    energy). ``only``: draw just these of :data:`FIGURES` (``uvms report --jobs`` draws
+    each in its own process; a figure is the same whichever draws it).
     """
     import matplotlib
 
@@ -147,14 +155,20 @@ def make_figures(
     _FAULTS[:] = faults
     canvas = _Canvas(plt, out, plt.rcParams['axes.prop_cycle'].by_key()['color'], faults,
                      _fault_note(results))
-    _ee_path_figure(canvas, runs)
-    _task_trajectories_figure(canvas, runs)
-    _ee_error_figure(canvas, runs, results)
-    _joint_trajectories_figure(canvas, runs)
-    _attitude_figure(canvas, runs)
-    _actuator_forces_figure(canvas, runs, model)
-    _saturation_figure(canvas, results, model)
-    _vehicle_power_figure(canvas, runs, model)
+    steps = (lambda: _ee_path_figure(canvas, runs),
+             lambda: _task_trajectories_figure(canvas, runs),
+             lambda: _ee_error_figure(canvas, runs, results),
+             lambda: _joint_trajectories_figure(canvas, runs),
+             lambda: _attitude_figure(canvas, runs),
+             lambda: _actuator_forces_figure(canvas, runs, model),
+             lambda: _saturation_figure(canvas, results, model),
+             lambda: _vehicle_power_figure(canvas, runs, model))
+    unknown = set(only or ()) - set(FIGURES)
+    if unknown:
+        raise ValueError(f'unknown figure(s) {sorted(unknown)}; known: {FIGURES}')
+    for name, step in zip(FIGURES, steps, strict=True):
+        if only is None or name in only:
+            step()
     return canvas.written
 
 

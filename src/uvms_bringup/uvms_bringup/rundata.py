@@ -234,6 +234,9 @@ class Run:
     exact_path: TaskPath | None = None  # the scenario's exact task path (None: old bag)
     demand: ActuatorSeries | None = None  # allocation demand before clipping (None: old bag)
     malformed: Malformed = field(default_factory=lambda: Malformed())  # skipped messages
+    # What the analysis derives from the run and reuses (``analysis.ee_errors``): computed
+    # once per run, whoever asks first (metrics, fault-free comparison, figures).
+    derived: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def control_period_s(self) -> float | None:

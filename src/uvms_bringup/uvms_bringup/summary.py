@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import json
+import os
 from pathlib import Path
 import sys
 from typing import Any
@@ -79,38 +80,134 @@ DEFINITIONS = (
     'samples within the at-limit band. Definitions, formulas and units: `docs/report.md`.')
 
 
-def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str | None,
-                 markdown: str | None, *, recovery_band_m: float | None = None,
-                 at_limit_band: float | None = None) -> int:
-    """Write the grouped report; return the exit code."""
+# What the worker processes of ``--jobs`` inherit (forked): the model, then the runs.
+_SHARED: dict[str, Any] = {}
+
+
+def default_jobs() -> int:
+    """Return the processes ``uvms report`` uses by default: one per CPU."""
+    return os.cpu_count() or 1
+
+
+def _analyse_bag(bag: Path, band: float, limit_band: float, plots_dir: str | None
+                 ) -> tuple[str, str, Any, dict[str, Any], list[Path]] | str:
+    """Load one bag, compute its metrics and draw its command figure (a worker's task).
+
+    Returns ``(scenario, method, run, metrics, command figures)``, or the message of a bag
+    that cannot be read.
+    """
     from uvms_bringup import report as rp
     from uvms_bringup.rundata import load_run
+
+    try:
+        run = load_run(bag)
+    except (OSError, ValueError, KeyError) as exc:
+        return f'uvms report: {bag}: cannot read the bag: {exc}'
+    scenario = run.metadata.get('scenario', bag.parent.parent.name or 'run')
+    method = run.metadata.get('method', bag.parent.name)
+    model = _SHARED['model']
+    res = rp.compute_metrics(run, model, recovery_band_m=band, at_limit_band=limit_band)
+    figures: list[Path] = []
+    if plots_dir:  # the command figure reads this run's numbers only (not the comparison)
+        from uvms_bringup.plots_commands import command_figures
+
+        figures = command_figures([run], [res], Path(plots_dir) / scenario, model)
+    return scenario, method, run, res, figures
+
+
+def _draw(scenario: str, figure: str) -> list[Path]:
+    """Draw one of :data:`plots.FIGURES` of one scenario (a worker's task)."""
+    from uvms_bringup.plots import make_figures
+
+    runs, results, out = _SHARED['groups'][scenario]
+    return make_figures(runs, results, out, _SHARED['model'], only=(figure,))
+
+
+def _map(fn: Any, tasks: Sequence[tuple[Any, ...]], jobs: int) -> list[Any]:
+    """``[fn(*task) for task in tasks]``, in order; in ``jobs`` forked processes if > 1.
+
+    Forked, so that the workers inherit :data:`_SHARED` (the model, the loaded runs) and
+    the imports instead of pickling or repeating them; each task's result comes back
+    pickled. The same functions on the same inputs: the same numbers either way.
+    """
+    jobs = min(jobs, len(tasks))
+    if jobs <= 1:
+        return [fn(*task) for task in tasks]
+    from concurrent.futures import ProcessPoolExecutor
+    import multiprocessing
+
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context('fork')) as pool:
+        return list(pool.map(fn, *zip(*tasks, strict=True)))
+
+
+def _scenario_figures(groups: dict[str, list[tuple[str, Any, dict[str, Any]]]],
+                      plots_dir: str, jobs: int) -> dict[str, list[Path]]:
+    """Draw every scenario's :func:`plots.make_figures`, one task per figure."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot  # noqa: F401  (imported once, before the workers fork)
+
+    from uvms_bringup.plots import FIGURES
+
+    _SHARED['groups'] = {
+        scenario: ([run for _m, run, _r in items], [r for _m, _run, r in items],
+                   Path(plots_dir) / scenario) for scenario, items in groups.items()}
+    tasks = [(scenario, figure) for scenario in groups for figure in FIGURES]
+    drawn = _map(_draw, tasks, jobs)
+    _SHARED.pop('groups')
+    out: dict[str, list[Path]] = {scenario: [] for scenario in groups}
+    for (scenario, _figure), paths in zip(tasks, drawn, strict=True):
+        out[scenario] += paths
+    return out
+
+
+def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str | None,
+                 markdown: str | None, *, recovery_band_m: float | None = None,
+                 at_limit_band: float | None = None, jobs: int | None = None) -> int:
+    """Write the grouped report; return the exit code.
+
+    ``jobs``: processes (default :func:`default_jobs`); each bag is loaded, scored and its
+    command figure drawn in one, then each scenario figure is drawn in one.
+    """
+    from uvms_bringup import report as rp
 
     bags = expand_bags(bags_args)
     if not bags:
         print(f'uvms report: no bags found in {", ".join(bags_args)}', file=sys.stderr)
         return 2
-    model = rp.load_model()
+    jobs = default_jobs() if jobs is None else jobs
+    _SHARED['model'] = rp.load_model()
     band = rp.RECOVERY_BAND_M if recovery_band_m is None else recovery_band_m
     limit_band = rp.AT_LIMIT_BAND if at_limit_band is None else at_limit_band
-    loaded: list[tuple[str, str, Any, dict[str, Any]]] = []
-    for bag in bags:
-        try:
-            run = load_run(bag)
-        except (OSError, ValueError, KeyError) as exc:
-            print(f'uvms report: {bag}: cannot read the bag: {exc}', file=sys.stderr)
-            return 2
-        scenario = run.metadata.get('scenario', bag.parent.parent.name or 'run')
-        method = run.metadata.get('method', bag.parent.name)
-        loaded.append((scenario, method, run, rp.compute_metrics(
-            run, model, recovery_band_m=band, at_limit_band=limit_band)))
+    analysed = _map(_analyse_bag, [(bag, band, limit_band, plots_dir) for bag in bags], jobs)
+    failed = next((a for a in analysed if isinstance(a, str)), None)
+    if failed is not None:
+        print(failed, file=sys.stderr)
+        return 2
     # The fault-free twin may be another scenario's run: compare across all bags.
-    rp.compare_fault_free([x[2] for x in loaded], [x[3] for x in loaded])
-    rp.warn_truncated([x[3] for x in loaded])
+    rp.compare_fault_free([x[2] for x in analysed], [x[3] for x in analysed])
+    rp.warn_truncated([x[3] for x in analysed])
     groups: dict[str, list[tuple[str, Any, dict[str, Any]]]] = {}
-    for scenario, method, run, res in loaded:
+    commands: dict[str, list[Path]] = {}
+    for scenario, method, run, res, figures in analysed:
         groups.setdefault(scenario, []).append((method, run, res))
-    nested: dict[str, dict[str, Any]] = {}
+        commands.setdefault(scenario, []).extend(figures)
+    figures = _scenario_figures(groups, plots_dir, jobs) if plots_dir else {}
+    md = _markdown(groups, {s: [*figures.get(s, []), *commands[s]] for s in groups}
+                   if plots_dir else {}, markdown)
+    nested = {scenario: dict(zip([m for m, _run, _r in items],
+                                 rp.to_json([r for _m, _run, r in items]).values(),
+                                 strict=True)) for scenario, items in groups.items()}
+    _write_outputs(nested, md, json_path, markdown)
+    return 0
+
+
+def _markdown(groups: dict[str, list[tuple[str, Any, dict[str, Any]]]],
+              figures: dict[str, list[Path]], markdown: str | None) -> list[str]:
+    """Print each scenario's table and figures; return the report's markdown lines."""
+    from uvms_bringup import report as rp
+
     md = ['# UVMS runs: the paper\'s Section 3', '',
           'Generated by `uvms report` from the bags alone (no re-simulation). Metric '
           'definitions: `docs/report.md`.', '', DEFINITIONS, '']
@@ -119,26 +216,15 @@ def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str
         labels = [m for m, _run, _r in items]
         print(f'\n== {scenario}')
         rp.print_table(results)
-        flat = rp.to_json(results)
-        nested[scenario] = dict(zip(labels, flat.values(), strict=True))
         md += [f'## {scenario}', '', _markdown_table(results, labels), '',
                *_notes(results, labels), '']
-        if plots_dir:
-            from uvms_bringup.plots import make_figures
-
-            out = Path(plots_dir) / scenario
-            from uvms_bringup.plots_commands import command_figures
-
-            runs_ = [run for _m, run, _r in items]
-            figures = [*make_figures(runs_, results, out, model),
-                       *command_figures(runs_, results, out, model)]
-            for fig in figures:
+        if scenario in figures:
+            for fig in figures[scenario]:
                 rel = fig.relative_to(Path(markdown).parent) if markdown else fig
                 md.append(f'![{fig.stem}]({rel})')
                 print(f'figure: {fig}')
             md.append('')
-    _write_outputs(nested, md, json_path, markdown)
-    return 0
+    return md
 
 
 def _write_outputs(nested: dict[str, dict[str, Any]], md: list[str], json_path: str | None,
