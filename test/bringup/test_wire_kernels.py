@@ -120,3 +120,20 @@ def test_odometry_wire_rows_edge_attitudes():
     want = np.array([convert.odometry_wire(e, v) for e, v in zip(eta, nu, strict=True)])
     assert got.view(np.uint64).tolist() == want.view(np.uint64).tolist()
     assert (want[:, 6] < 0.0).sum() == 0 and (want[:, 3:7] == 0.0).any()
+
+
+QUATERNION = st.lists(st.floats(-1.5, 1.5, allow_nan=False) | st.sampled_from([0.0, -0.0, 1.0]),
+                      min_size=4, max_size=4).filter(lambda q: math.fsum(x * x for x in q) > 1e-6)
+
+
+@settings(max_examples=3000, deadline=None)
+@given(st.lists(LINEAR, min_size=3, max_size=3), QUATERNION,
+       st.lists(LINEAR, min_size=6, max_size=6))
+def test_rows_from_wire_are_odometry_from_wire_bit_for_bit(position, quaternion, twist):
+    """``uvms report``'s block read of the odometry (non-unit quaternions included)."""
+    wire = np.array([position + quaternion + twist] * 2)
+    eta, nu = wire_kernels.odometry_from_wire_rows(wire)
+    want_eta, want_nu = convert.odometry_from_wire(wire[0].tolist())
+    for row in range(2):
+        assert eta[row].tobytes() == want_eta.tobytes(), (eta[row], want_eta)
+        assert nu[row].tobytes() == want_nu.tobytes(), (nu[row], want_nu)

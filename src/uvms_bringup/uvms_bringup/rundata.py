@@ -28,9 +28,9 @@ number dropped is in ``repeats``.
 
 from __future__ import annotations
 
-from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+import functools
 import json
 from pathlib import Path
 from typing import Any
@@ -40,9 +40,12 @@ from numpy.typing import NDArray
 import yaml
 
 from uvms_bringup import bag as bagmod
+from uvms_bringup import bag_columns
+from uvms_bringup.bag_columns import Block, Stream
 from uvms_msgs_py import convert, names
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 _NS = 1e-9
 #: The scenario's exact task path (the square itself at the plan's path phase; planner,
 #: latched ``nav_msgs/Path``): the one reference every method is scored against.
@@ -265,20 +268,12 @@ class Run:
 
 
 # --- decoding ------------------------------------------------------------------------------
-def _stamp(msg: Any, fallback_ns: int) -> float:
-    stamp = getattr(getattr(msg, 'header', None), 'stamp', None)
-    if stamp is None:
-        return fallback_ns * _NS
-    return convert.time_from_msg(stamp)
+def _first_of_each_stamp(block: Block) -> tuple[FloatArray, IntArray]:
+    """Return a block's distinct stamps, sorted, and where each one's first sample is.
 
-
-def _dedupe(pairs: list[tuple[float, Any]]) -> tuple[list[float], list[Any], int]:
-    """Sort by time, keep the first sample of each stamp; return times, values, repeats."""
-    seen: dict[float, Any] = {}
-    for t, v in pairs:
-        seen.setdefault(t, v)
-    times = sorted(seen)
-    return times, [seen[t] for t in times], len(pairs) - len(times)
+    A sample repeated with the same stamp is kept once: the first in bag order.
+    """
+    return np.unique(block.t, return_index=True)
 
 
 # A message the recorder stored but the contract's decoder refuses (wrong lengths, names,
@@ -306,68 +301,84 @@ class Malformed:
         return out
 
 
-def _common_names(pairs: list[tuple[float, Any]], attr: str) -> tuple[str, ...]:
-    """Return the name list most messages of a stream carry (one bad message cannot set it)."""
-    if not pairs:
-        return ()
-    counts = Counter(tuple(getattr(m, attr)) for _, m in pairs)
-    return counts.most_common(1)[0][0]
+def _rows(stream: Stream | None, bad: Malformed, fast: Callable[[Stream], Block] | Block,
+          decode: Callable[[Any], tuple[Any, ...]]) -> Block:
+    """Return the messages of a stream the contract's decoder accepts, in bag order.
+
+    ``fast`` (:mod:`uvms_bringup.bag_columns`: a decoder, or the block it read) reads the
+    messages of the stream's fixed layout at once; every other message is decoded by
+    rclpy and ``decode`` (the convert function: the values as a tuple), its refusals
+    counted in ``bad``. Both give the same values for a message (tested).
+    """
+    if stream is None or len(stream) == 0:
+        return Block.empty()
+    block = fast if isinstance(fast, Block) else fast(stream)
+    done = np.zeros(len(stream), dtype=bool)
+    done[block.index] = True
+    rest = [(stream.stamp(k), (k, stream.message(k))) for k in np.flatnonzero(~done).tolist()]
+    slow = bad.decoded(stream.topic, rest, lambda km: (km[0], decode(km[1])))
+    if not slow:
+        return block
+    index = np.array([k for _t, (k, _v) in slow], dtype=np.int64)
+    t = np.array([t for t, _kv in slow], dtype=np.float64)
+    columns = [np.array([v[j] for _t, (_k, v) in slow]) for j in range(len(slow[0][1][1]))]
+    if block.index.size:
+        index, t = np.concatenate([block.index, index]), np.concatenate([block.t, t])
+        columns = [np.concatenate([f, s]) for f, s in zip(block.values, columns, strict=True)]
+    order = np.argsort(index, kind='stable')
+    return Block(index[order], t[order], tuple(c[order] for c in columns))
 
 
-def _state_series(
-    odo: list[tuple[float, Any]], joints: list[tuple[float, Any]], ee: list[tuple[float, Any]],
-    topics: tuple[str, str, str], bad: Malformed,
-) -> StateSeries | None:
-    jnames = _common_names(joints, 'name')
+def _state_series(streams: tuple[Stream | None, Stream | None, Stream | None],
+                  bad: Malformed) -> StateSeries | None:
+    odo_s, joint_s, ee_s = streams
+    jnames, jfast = (bag_columns.joint_state(joint_s, (0, 1)) if joint_s
+                     else ((), Block.empty()))
 
     def joint_values(msg: Any) -> tuple[FloatArray, FloatArray]:
         _, jp_i, jv_i, _ = convert.joint_state_from_msg(msg, jnames)
         return jp_i, jv_i
 
-    odo = bad.decoded(topics[0], odo, convert.odometry_from_msg_checked)  # as nodes read it
-    joints = bad.decoded(topics[1], joints, joint_values)
-    ee = bad.decoded(topics[2], ee, convert.ee_pose_from_msg)
-    present = [s for s in (odo, joints, ee) if s]
+    blocks = (_rows(odo_s, bad, bag_columns.odometry,  # as nodes read it
+                    lambda m: convert.odometry_from_msg_checked(m)),
+              _rows(joint_s, bad, jfast, joint_values),
+              _rows(ee_s, bad, bag_columns.pose, convert.ee_pose_from_msg))
+    present = [k for k, b in enumerate(blocks) if b.t.size]
     if not present:
         return None
-    repeats = max(_dedupe(s)[2] for s in present)
-    maps = [dict(reversed(s)) for s in (odo, joints, ee)]  # first sample of each stamp wins
-    common = set.intersection(*(set(m) for m, s in zip(maps, (odo, joints, ee), strict=True)
-                                if s))
-    t = np.array(sorted(common), dtype=np.float64)
-    n = t.size
-    nj = len(jnames)
-    eta = np.full((n, 6), np.nan)
-    nu = np.full((n, 6), np.nan)
-    jp = np.full((n, nj), np.nan)
-    jv = np.full((n, nj), np.nan)
-    ep = np.full((n, 3), np.nan)
-    er = np.full((n, 3, 3), np.nan)
-    for i, ti in enumerate(t.tolist()):
-        if odo:
-            eta[i], nu[i] = maps[0][ti]
-        if joints:
-            jp[i], jv[i] = maps[1][ti]
-        if ee:
-            ep[i], er[i] = maps[2][ti]
-    return StateSeries(t, eta, nu, jnames, jp, jv, ep, er, repeats)
+    firsts = [_first_of_each_stamp(b) for b in blocks]
+    repeats = max(blocks[k].t.size - firsts[k][0].size for k in present)
+    t = functools.reduce(np.intersect1d, [firsts[k][0] for k in present])
+    n, nj = t.size, len(jnames)
+
+    def pick(k: int, j: int, shape: tuple[int, ...]) -> FloatArray:
+        if k not in present:
+            return np.full((n, *shape), np.nan)
+        stamps, first = firsts[k]
+        return np.array(blocks[k].values[j][first[np.searchsorted(stamps, t)]],
+                        dtype=np.float64).reshape(n, *shape)
+
+    return StateSeries(t, pick(0, 0, (6,)), pick(0, 1, (6,)), jnames, pick(1, 0, (nj,)),
+                       pick(1, 1, (nj,)), pick(2, 0, (3,)), pick(2, 1, (3, 3)), repeats)
 
 
-def _actuator_series(topic: str, pairs: list[tuple[float, Any]], bad: Malformed
-                     ) -> ActuatorSeries | None:
-    anames = _common_names(pairs, 'name')
-    pairs = bad.decoded(topic, pairs, lambda m: convert.actuators_from_msg(m, anames)[1])
-    if not pairs:
+def _actuator_series(stream: Stream | None, bad: Malformed) -> ActuatorSeries | None:
+    if stream is None or len(stream) == 0:
         return None
-    times, efforts, repeats = _dedupe(pairs)
-    effort = np.array(efforts)
-    return ActuatorSeries(np.array(times), anames, effort.reshape(len(times), len(anames)),
-                          repeats)
+    anames, fast = bag_columns.joint_state(stream, (2,))
+    block = _rows(stream, bad, fast, lambda m: (convert.actuators_from_msg(m, anames)[1],))
+    if not block.t.size:
+        return None
+    times, first = _first_of_each_stamp(block)
+    effort = block.values[0][first]
+    return ActuatorSeries(times, anames, effort.reshape(times.size, len(anames)),
+                          block.t.size - times.size)
 
 
-def _setpoint_series(topic: str, pairs: list[tuple[float, Any]], bad: Malformed
-                     ) -> SetpointSeries | None:
-    snames = _common_names(pairs, 'joint_names')
+def _setpoint_series(stream: Stream | None, bad: Malformed) -> SetpointSeries | None:
+    if stream is None or len(stream) == 0:
+        return None
+    snames, fast = bag_columns.setpoint(stream)
 
     def values(msg: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
         names_i, _, q, qd, qdd = convert.setpoint_from_msg(msg)
@@ -375,15 +386,13 @@ def _setpoint_series(topic: str, pairs: list[tuple[float, Any]], bad: Malformed
             raise ValueError(f'names {names_i} are not the stream\'s {list(snames)}')
         return q, qd, qdd
 
-    pairs = bad.decoded(topic, pairs, values)
-    if not pairs:
+    block = _rows(stream, bad, fast, values)
+    if not block.t.size:
         return None
-    times, rows, repeats = _dedupe(pairs)
+    times, first = _first_of_each_stamp(block)
     k = len(snames)
-    q = np.array([r[0] for r in rows]).reshape(-1, k)
-    qd = np.array([r[1] for r in rows]).reshape(-1, k)
-    qdd = np.array([r[2] for r in rows]).reshape(-1, k)
-    return SetpointSeries(np.array(times), snames, q, qd, qdd, repeats)
+    q, qd, qdd = (block.values[j][first].reshape(-1, k) for j in range(3))
+    return SetpointSeries(times, snames, q, qd, qdd, block.t.size - times.size)
 
 
 def _trajectory(msg: Any) -> Trajectory:
@@ -420,16 +429,13 @@ _STATE_TOPICS = {
 }
 
 
-def _decode(path: Path, wanted: set[str]
-            ) -> tuple[dict[str, list[tuple[float, Any]]], dict[str, list[float]]]:
-    """Return the decoded ``(stamp s, message)`` of the ``wanted`` topics, every stamp (s)."""
-    from rclpy.serialization import deserialize_message
-
-    per_topic: dict[str, list[tuple[float, Any]]] = {}
-    stamps: dict[str, list[float]] = {}
+def _decode(path: Path, wanted: set[str]) -> tuple[dict[str, Stream], dict[str, list[int]]]:
+    """Return the stored messages of the ``wanted`` topics and every message's stamp (ns)."""
+    streams: dict[str, Stream] = {}
+    stamps: dict[str, list[int]] = {}
     classes: dict[str, Any] = {}
     for raw in bagmod.iter_raw(path):
-        stamps.setdefault(raw.topic, []).append(raw.stamp_ns * _NS)
+        stamps.setdefault(raw.topic, []).append(raw.stamp_ns)
         if raw.topic not in wanted:
             continue
         cls = classes.get(raw.msgtype)
@@ -438,16 +444,18 @@ def _decode(path: Path, wanted: set[str]
                 cls = classes[raw.msgtype] = bagmod.message_class(raw.msgtype)
             except (ImportError, AttributeError, ValueError):
                 continue  # a foreign type this environment cannot decode
-        msg = deserialize_message(raw.data, cls)
-        per_topic.setdefault(raw.topic, []).append((_stamp(msg, raw.stamp_ns), msg))
-    return per_topic, stamps
+        stream = streams.get(raw.topic)
+        if stream is None:
+            stream = streams[raw.topic] = Stream(raw.topic, raw.msgtype, cls)
+        stream.append(raw.stamp_ns, raw.data, cls)
+    return streams, stamps
 
 
-def _wrench_series(pairs: list[tuple[float, Any]]) -> WrenchSeries | None:
-    if not pairs:
+def _wrench_series(block: Block) -> WrenchSeries | None:
+    if not block.t.size:
         return None
-    wt, wm, wrep = _dedupe(pairs)
-    return WrenchSeries(np.array(wt), np.array(wm), wrep)
+    times, first = _first_of_each_stamp(block)
+    return WrenchSeries(times, block.values[0][first].reshape(-1, 6), block.t.size - times.size)
 
 
 def _diagnostics(pairs: list[tuple[float, Any]]) -> Diagnostics:
@@ -475,25 +483,24 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
     wanted = (set(topics) if topics is not None
               else ({t.name for t in names.TOPICS} | set(EXTRA_TOPICS))
               - {names.VISUALIZATION_MARKERS_TOPIC})
-    per_topic, stamps = _decode(path, wanted)
-    def get(topic: str) -> list[tuple[float, Any]]:
-        return per_topic.get(topic, [])
+    streams, stamps = _decode(path, wanted)
+
+    def decoded(topic: str, decode: Callable[[Any], Any]) -> list[tuple[float, Any]]:
+        stream = streams.get(topic)  # the few messages of the latched topics, one by one
+        return bad.decoded(topic, stream.pairs() if stream else [], decode)
 
     bad = Malformed()
-    series = {key: _state_series(*(get(t) for t in tops), tops, bad)
+    series = {key: _state_series((streams.get(tops[0]), streams.get(tops[1]),
+                                  streams.get(tops[2])), bad)
               for key, tops in _STATE_TOPICS.items()}
-    plans = [v for _, v in bad.decoded(names.REFERENCE_TRAJECTORY_TOPIC,
-                                       get(names.REFERENCE_TRAJECTORY_TOPIC), _trajectory)]
-    paths = [v for _, v in bad.decoded(names.REFERENCE_TASK_PATH_TOPIC,
-                                       get(names.REFERENCE_TASK_PATH_TOPIC), _task_path)]
-    exact = [v for _, v in bad.decoded(EXACT_TASK_PATH_TOPIC, get(EXACT_TASK_PATH_TOPIC),
-                                       _task_path)]
-    wrench = _wrench_series(bad.decoded(names.WRENCH_TOPIC, get(names.WRENCH_TOPIC),
-                                        convert.wrench_from_msg))
-    clock = np.array(sorted(v for _, v in bad.decoded(names.CLOCK_TOPIC, get(names.CLOCK_TOPIC),
-                                                       convert.clock_from_msg)))
-    diag = _diagnostics(bad.decoded(names.DIAGNOSTICS_TOPIC, get(names.DIAGNOSTICS_TOPIC),
-                                    lambda m: list(m.status)))
+    plans = [v for _, v in decoded(names.REFERENCE_TRAJECTORY_TOPIC, _trajectory)]
+    paths = [v for _, v in decoded(names.REFERENCE_TASK_PATH_TOPIC, _task_path)]
+    exact = [v for _, v in decoded(EXACT_TASK_PATH_TOPIC, _task_path)]
+    wrench = _wrench_series(_rows(streams.get(names.WRENCH_TOPIC), bad, bag_columns.wrench,
+                                  lambda m: (convert.wrench_from_msg(m),)))
+    clock = _rows(streams.get(names.CLOCK_TOPIC), bad, bag_columns.clock,
+                  lambda m: (convert.clock_from_msg(m),))
+    diag = _diagnostics(decoded(names.DIAGNOSTICS_TOPIC, lambda m: list(m.status)))
     metadata = dict(info.custom_data)
     return Run(
         path=path,
@@ -502,22 +509,19 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
         events=parse_events(metadata.get('events')),
         ground_truth=series['ground_truth'],
         state=series['state'],
-        command=_actuator_series(names.ACTUATORS_COMMAND_TOPIC,
-                                 get(names.ACTUATORS_COMMAND_TOPIC), bad),
-        applied=_actuator_series(names.ACTUATORS_APPLIED_TOPIC,
-                                 get(names.ACTUATORS_APPLIED_TOPIC), bad),
-        setpoint=_setpoint_series(names.REFERENCE_SETPOINT_TOPIC,
-                                  get(names.REFERENCE_SETPOINT_TOPIC), bad),
+        command=_actuator_series(streams.get(names.ACTUATORS_COMMAND_TOPIC), bad),
+        applied=_actuator_series(streams.get(names.ACTUATORS_APPLIED_TOPIC), bad),
+        setpoint=_setpoint_series(streams.get(names.REFERENCE_SETPOINT_TOPIC), bad),
         wrench=wrench,
         plan=plans[-1] if plans else None,
         plans=plans,
         task_path=paths[-1] if paths else None,
         task_paths=paths,
-        clock=clock,
+        clock=np.sort(clock.values[0]) if clock.t.size else np.array([]),
         diagnostics=diag,
-        stamps={k: np.array(v) for k, v in stamps.items()},
+        stamps={k: np.array(v, dtype=np.int64) * _NS for k, v in stamps.items()},
         exact_path=exact[-1] if exact else None,
-        demand=_actuator_series(ACTUATORS_DEMAND_TOPIC, get(ACTUATORS_DEMAND_TOPIC), bad),
+        demand=_actuator_series(streams.get(ACTUATORS_DEMAND_TOPIC), bad),
         malformed=bad,
     )
 

@@ -98,23 +98,46 @@ def odometry_round_trip(q: np.ndarray, w: np.ndarray, wire: np.ndarray, q_in: np
     ``convert.odometry_from_wire(wire)`` (the joints pass unchanged, as on the wire).
     """
     _odometry_wire_into(q, w, wire)
-    qx, qy, qz, qw = wire[3], wire[4], wire[5], wire[6]
-    # odometry_from_wire: frames.pose_values_enu_to_ned and the FLU -> FRD negations
-    ux, uy, uz, uw = _canonical(qx, qy, qz, qw)
+    for i in range(q.shape[0]):
+        q_in[i] = q[i]
+        w_in[i] = w[i]
+    _odometry_from_wire_into(wire, q_in, w_in)
+
+
+@_jit
+def _odometry_from_wire_into(wire: np.ndarray, eta: np.ndarray, nu: np.ndarray) -> None:
+    """Write ``convert.odometry_from_wire(wire)`` into ``eta[:6]``, ``nu[:6]``.
+
+    ``frames.pose_values_enu_to_ned`` (``_canonical``, the two fixed rotations,
+    ``_canonical``, ``euler_from_quaternion``) and the FLU -> FRD negations.
+    """
+    ux, uy, uz, uw = _canonical(wire[3], wire[4], wire[5], wire[6])
     nx, ny, nz, nw = _fixed_frames(ux, uy, uz, uw)
     x, y, z, v = _canonical(nx, ny, nz, nw)
     s = 2.0 * (v * y - z * x)
     s = s if s < 1.0 else 1.0  # Python's min(1.0, s) and max(-1.0, .): the same choices
     s = s if s > -1.0 else -1.0
-    for i in range(q.shape[0]):
-        q_in[i] = q[i]
-        w_in[i] = w[i]
-    q_in[0], q_in[1], q_in[2] = wire[1], wire[0], -wire[2]
-    q_in[3] = math.atan2(2.0 * (v * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    q_in[4] = math.asin(s)
-    q_in[5] = math.atan2(2.0 * (v * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    w_in[0], w_in[1], w_in[2] = wire[7], -wire[8], -wire[9]
-    w_in[3], w_in[4], w_in[5] = wire[10], -wire[11], -wire[12]
+    eta[0], eta[1], eta[2] = wire[1], wire[0], -wire[2]
+    eta[3] = math.atan2(2.0 * (v * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    eta[4] = math.asin(s)
+    eta[5] = math.atan2(2.0 * (v * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    nu[0], nu[1], nu[2] = wire[7], -wire[8], -wire[9]
+    nu[3], nu[4], nu[5] = wire[10], -wire[11], -wire[12]
+
+
+@_jit
+def odometry_from_wire_rows(wire: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(eta, nu)`` (N, 6) each of N rows of odometry wire values (N, 13).
+
+    Row ``k`` is ``convert.odometry_from_wire(wire[k])`` bit for bit (``uvms report``
+    reads a bag's odometry a stream at a time). A row whose quaternion cannot be
+    normalized raises ``ValueError``, as the Python function does.
+    """
+    n = wire.shape[0]
+    eta, nu = np.empty((n, 6)), np.empty((n, 6))
+    for i in range(n):
+        _odometry_from_wire_into(wire[i], eta[i], nu[i])
+    return eta, nu
 
 
 def warm_up(dof: int = 9) -> None:
@@ -122,3 +145,4 @@ def warm_up(dof: int = 9) -> None:
     z = np.zeros(dof)
     odometry_round_trip(z, z.copy(), np.empty(13), np.empty(dof), np.empty(dof))
     odometry_wire_rows(np.zeros((1, 6)), np.zeros((1, 6)))
+    odometry_from_wire_rows(np.array([[0.0] * 6 + [1.0] + [0.0] * 6]))

@@ -54,13 +54,16 @@ class CdrLayout:
         self._sizes: list[int] = []
         self._kinds: list[str] = []  # 't' stamp, 'd' float64 values
         self._pos = 0  # offset after the encapsulation header (CDR alignment origin)
+        self._padding: list[int] = []  # offsets (after the header) of the padding bytes
 
     def _put(self, data: bytes) -> None:
         self._runs[-1] += data
         self._pos += len(data)
 
     def _align(self, n: int) -> None:
-        self._put(b'\x00' * ((-self._pos) % n))
+        pad = (-self._pos) % n
+        self._padding += range(self._pos, self._pos + pad)
+        self._put(b'\x00' * pad)
 
     def _slot(self, size: int, kind: str) -> None:
         self._sizes.append(size)
@@ -120,7 +123,8 @@ class CdrLayout:
         """Return the :class:`Encoder` of this layout."""
         runs = [bytes(r) for r in self._runs]
         runs[0] = _ENCAPSULATION + runs[0]
-        return Encoder(runs, tuple(self._sizes), tuple(self._kinds))
+        padding = tuple(len(_ENCAPSULATION) + k for k in self._padding)
+        return Encoder(runs, tuple(self._sizes), tuple(self._kinds), padding)
 
 
 class StampBlock:
@@ -158,8 +162,9 @@ class Encoder:
     """
 
     def __init__(self, runs: list[bytes], sizes: tuple[int, ...],
-                 kinds: tuple[str, ...] | None = None) -> None:
+                 kinds: tuple[str, ...] | None = None, padding: tuple[int, ...] = ()) -> None:
         self.sizes = sizes
+        self.padding = padding  # byte offsets of the alignment padding (any value on read)
         self.size = sum(len(r) for r in runs) + sum(sizes)
         # runs interleaved with placeholders for the slot values: [r0, -, r1, -, r2, ...]
         self._parts: list[bytes] = [b''] * (2 * len(runs) - 1)
@@ -251,7 +256,39 @@ class Encoder:
             col += size
         return out
 
+    def unpack_block(self, rows: NDArray[np.uint8]) -> tuple[
+            NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+        """Read ``N`` messages of this layout at once: the inverse of :meth:`pack_block`.
 
+        ``rows`` (N, :attr:`size`) ``uint8``, one message a row. Returns ``(match, sec,
+        nanosec, values)``: ``match`` (N,) whether the row has this layout's constant
+        bytes (frame ids, names, sequence lengths, the constant fields) wherever they are
+        not padding (a serializer may leave padding uninitialized: rclpy does); ``sec``,
+        ``nanosec`` (N,) the stamp slot; ``values`` (N, :attr:`n_values`) the float64 slot
+        values, their IEEE bits as stored. Rows that do not match carry no meaning.
+        """
+        if self._struct is None:
+            raise ValueError('unpack_block needs a layout of a stamp followed by float64 slots')
+        data = np.asarray(rows, dtype=np.uint8)
+        if data.ndim != 2 or data.shape[1] != self.size:
+            raise ValueError(f'rows must have shape (N, {self.size}), got {data.shape}')
+        if self._template is None:
+            self.pack_block([0], np.zeros((1, self.n_values)))  # builds the template
+        assert self._template is not None
+        constant = np.ones(self.size, dtype=bool)
+        constant[list(self.padding)] = False
+        for off, size in zip(self._offsets, self.sizes, strict=True):
+            constant[off:off + size] = False
+        match = np.all(data[:, constant] == self._template[constant], axis=1)
+        t0 = self._offsets[0]
+        stamp = np.ascontiguousarray(data[:, t0:t0 + 8]).view(_TIME_DTYPE)[:, 0]
+        columns = [data[:, off:off + size]
+                   for off, size in zip(self._offsets[1:], self.sizes[1:], strict=True)]
+        raw = (np.concatenate(columns, axis=1) if columns
+               else np.empty((len(data), 0), dtype=np.uint8))
+        values = np.ascontiguousarray(raw).view(_F8).reshape(len(data), self.n_values)
+        return (match, stamp['sec'].astype(np.int64), stamp['nanosec'].astype(np.int64),
+                values)
 
 
 def f64(*arrays: NDArray[np.float64] | Sequence[float]) -> bytes:

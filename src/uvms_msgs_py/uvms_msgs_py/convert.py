@@ -568,3 +568,18 @@ def odometry_from_msg_checked(msg: Odometry) -> tuple[FloatArray, FloatArray]:
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise ValueError(f'odometry: orientation quaternion has norm {norm:.6g}, not 1')
     return odometry_from_msg(msg)
+
+
+def odometry_wire_surely_accepted(values: ArrayLike) -> NDArray[np.bool_]:
+    """Rows of odometry wire values (N, 13) that :func:`odometry_from_msg_checked` accepts.
+
+    With a margin: every value finite and the quaternion's norm within half of
+    ``QUATERNION_NORM_TOLERANCE`` of 1, so that no rounding of the norm can change the
+    answer. The rows this leaves out (refused, or near the edge) are for
+    :func:`odometry_from_msg_checked` itself to decide (``uvms report``'s columnar read).
+    """
+    v = np.asarray(values, dtype=np.float64).reshape(-1, ODOMETRY_WIRE_SIZE)
+    with np.errstate(all='ignore'):
+        norm = np.linalg.norm(v[:, 3:7], axis=1)
+        return (np.all(np.isfinite(v), axis=1)
+                & (np.abs(norm - 1.0) < 0.5 * QUATERNION_NORM_TOLERANCE))

@@ -86,3 +86,40 @@ def ee_pose_wire_block(positions: FloatArray, rotations: FloatArray) -> FloatArr
     for k in np.flatnonzero((arg < 0.0) | (s == 0.0) | (norm == 0.0)):
         out[k] = frames.ee_pose_values_ned_to_enu(p[k], R[k])
     return out
+
+
+def ee_pose_from_wire_block(values: FloatArray) -> tuple[FloatArray, FloatArray,
+                                                          NDArray[np.bool_]]:
+    """Return ``(positions (N, 3), rotations (N, 3, 3), done (N,))`` of N pose wire rows.
+
+    ``values`` (N, 7): ``(px, py, pz, qx, qy, qz, qw)`` as a ``PoseStamped`` carries them.
+    Row ``k`` where ``done[k]`` is ``convert.ee_pose_from_msg`` of that pose bit for bit:
+    ``frames.enu_to_ned`` of the position; ``frames.rotation_from_quaternion`` (the norm
+    as ``np.linalg.norm`` sums a 4-vector: in order, then ``sqrt``; the same products) and
+    ``frames.rotation_enu_to_ned`` (``T_ENU_NED @ R``: the rows swapped and the third
+    negated, exactly, into a ``+0.0`` accumulator as the matrix product: ``+ 0.0``,
+    ``0.0 -``). Rows whose quaternion norm is not finite or below 1e-11 (the scalar path
+    raises below 1e-12) are not done: leave them to the scalar path (``done`` False,
+    their values meaningless).
+    """
+    v = np.asarray(values, dtype=np.float64)
+    n = len(v)
+    if v.shape != (n, 7):
+        raise ValueError(f'values must have shape (N, 7), got {v.shape}')
+    positions = np.empty((n, 3))
+    positions[:, 0], positions[:, 1], positions[:, 2] = v[:, 1], v[:, 0], -v[:, 2]
+    with np.errstate(all='ignore'):
+        norm = np.linalg.norm(v[:, 3:7], axis=1)
+        done = np.isfinite(norm) & (norm >= 1e-11)
+        q = v[:, 3:7] / np.where(done, norm, 1.0)[:, None]
+        x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+        r = np.empty((n, 3, 3))
+        # rotation_from_quaternion's rows, already in the order T_ENU_NED puts them
+        r[:, 1, 0], r[:, 1, 1], r[:, 1, 2] = (1 - 2 * (y * y + z * z), 2 * (x * y - z * w),
+                                              2 * (x * z + y * w))
+        r[:, 0, 0], r[:, 0, 1], r[:, 0, 2] = (2 * (x * y + z * w), 1 - 2 * (x * x + z * z),
+                                              2 * (y * z - x * w))
+        r20, r21, r22 = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+        r[:, :2] += 0.0
+        r[:, 2, 0], r[:, 2, 1], r[:, 2, 2] = 0.0 - r20, 0.0 - r21, 0.0 - r22
+    return positions, r, done
