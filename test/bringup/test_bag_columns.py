@@ -148,8 +148,32 @@ def test_unpack_ignores_padding_and_refuses_other_constants():
     rows[2, 20] ^= 0xFF  # a byte of a frame id
     match, sec, nsec, got = enc.unpack_block(rows)
     assert match.tolist() == [True, True, False]
-    assert (sec * 1_000_000_000 + nsec)[:2].tolist() == [0, 5]
+    assert (sec[:, 0] * 1_000_000_000 + nsec[:, 0])[:2].tolist() == [0, 5]
     assert got[:2].tobytes() == vals[:2].tobytes()  # NaN payload included
+
+
+def test_paths_read_fast_are_path_from_msg():
+    from nav_msgs.msg import Path
+
+    n = 257
+    R = np.stack([convert.ee_pose_from_msg(convert.ee_pose_to_msg(
+        np.zeros(3), np.eye(3), convert.time_to_msg(0.0)))[1]] * n)
+    R[5] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+    msg = convert.path_to_msg(np.arange(n) * 0.1, RNG.normal(size=(n, 3)), R,
+                              convert.time_to_msg(12.345678901))
+    data = serialize_message(msg)
+    start, times, positions, rotations = bag_columns.path(data)
+    back = deserialize_message(data, Path)
+    want = convert.path_from_msg(back)
+    assert start == convert.time_from_msg(back.header.stamp)
+    assert bits(times, positions, rotations) == bits(*want)
+    msg.poses[3].header.frame_id = 'elsewhere'  # another layout
+    assert bag_columns.path(serialize_message(msg)) is None
+    msg.poses[3].header.frame_id = msg.header.frame_id
+    msg.poses[4].pose.orientation.w = 0.0  # ee_pose_from_msg refuses a zero quaternion
+    msg.poses[4].pose.orientation.x = msg.poses[4].pose.orientation.y = 0.0
+    msg.poses[4].pose.orientation.z = 0.0
+    assert bag_columns.path(serialize_message(msg)) is None
 
 
 def _no_fast(stream, encoder):
@@ -169,6 +193,14 @@ def _arrays(run) -> dict[str, bytes]:
                 out[f'{key}.{f}'] = np.asarray(getattr(series, f)).tobytes()
         out[f'{key}.repeats'] = str(series.repeats).encode()
     out['clock'] = run.clock.tobytes()
+    for key in ('task_paths', 'plans'):
+        for k, item in enumerate(getattr(run, key)):
+            out[f'{key}[{k}]'] = repr(item.start_time).encode() + bits(
+                *(getattr(item, f) for f in type(item).__dataclass_fields__
+                  if f not in ('start_time', 'names')))
+    if run.exact_path is not None:
+        out['exact'] = bits(run.exact_path.times, run.exact_path.positions,
+                            run.exact_path.rotations)
     out.update({f'stamps{k}': v.tobytes() for k, v in run.stamps.items()})
     return out
 
@@ -182,6 +214,7 @@ def test_load_run_equals_its_per_message_path(tmp_path, monkeypatch, bad):
     synthbag.write_synthetic_bag(tmp_path / 'bag', extra=extra)
     fast = load_run(tmp_path / 'bag')
     monkeypatch.setattr(bag_columns, 'unpack', _no_fast)
+    monkeypatch.setattr(bag_columns, 'path', lambda data: None)
     slow = load_run(tmp_path / 'bag')
     assert _arrays(fast) == _arrays(slow)
     assert fast.malformed.counts == slow.malformed.counts

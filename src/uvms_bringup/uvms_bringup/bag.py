@@ -37,7 +37,7 @@ from uvms_bringup.bag_messages import (
     stamp_first,
     typestore,
 )
-from uvms_bringup.bag_reader import bag_info, BagInfo, iter_raw, RawMessage
+from uvms_bringup.bag_reader import bag_info, BagInfo, iter_raw, open_bag, RawMessage
 from uvms_bringup.bag_repair import recover_bag, repair_bag
 from uvms_bringup.bag_writer import (
     BagWriter,
@@ -49,5 +49,5 @@ from uvms_bringup.bag_writer import (
 
 __all__ = ['METADATA_KEYS', 'SIDECAR', 'BagInfo', 'BagWriter', 'FrameWriter', 'RawMessage',
            'bag_info', 'cdr_stamp_ns', 'contract_qos', 'empty_float64_arrays', 'iter_raw',
-           'message_class', 'msgtype_of', 'recover_bag', 'repair_bag', 'rosbags_qos',
+           'message_class', 'msgtype_of', 'open_bag', 'recover_bag', 'repair_bag', 'rosbags_qos',
            'stamp_first', 'typestore', 'update_metadata']

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+import struct
 from typing import Any
 
 import numpy as np
@@ -100,9 +101,12 @@ def unpack(stream: Stream, encoder: cdr.Encoder) -> tuple[IntArray, FloatArray, 
     rows = np.frombuffer(b''.join(stream.data[k] for k in sized.tolist()),
                          dtype=np.uint8).reshape(sized.size, encoder.size)
     match, sec, nanosec, values = encoder.unpack_block(rows)
-    # time_from_msg: sec + nanosec * 1e-9, the same float operations
-    t = sec[match].astype(np.float64) + nanosec[match].astype(np.float64) * 1e-9
-    return sized[match], t, values[match]
+    return sized[match], _seconds(sec[match, 0], nanosec[match, 0]), values[match]
+
+
+def _seconds(sec: IntArray, nanosec: IntArray) -> FloatArray:
+    """``convert.time_from_msg`` of stamps: ``sec + nanosec * 1e-9``, the same operations."""
+    return sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
 
 
 def _names(msg: Any, attr: str) -> tuple[str, ...]:
@@ -186,3 +190,44 @@ def clock(stream: Stream) -> Block:
     index, value, _ = unpack(stream, cdr.clock())
     t = np.array(stream.stamps_ns, dtype=np.int64)[index] * _NS  # no header: the bag stamp
     return Block(index, t, (value,))
+
+
+def path(data: bytes) -> tuple[float, FloatArray, FloatArray, FloatArray] | None:
+    """One ``nav_msgs/Path`` of the contract's layout: ``convert.path_from_msg``'s values.
+
+    Returns ``(start (s), times, positions, rotations)``: the header stamp and what
+    :func:`uvms_msgs_py.convert.path_from_msg` returns, bit for bit; ``None`` for a path
+    of another layout (each pose's frame id the path's, little-endian CDR) or with a pose
+    its per-message conversion may refuse (then the per-message path reads it).
+    """
+    if len(data) < 20 or data[:4] != b'\x00\x01\x00\x00':
+        return None
+    (length,) = struct.unpack_from('<I', data, 12)
+    if length == 0 or 16 + length > len(data):
+        return None
+    frame = bytes(data[16:16 + length - 1])
+    head = 8 + 4 + length  # after the header, relative to the CDR origin (offset 4)
+    at = 4 + head + (-head) % 4
+    if at + 4 > len(data):
+        return None
+    (count,) = struct.unpack_from('<I', data, at)
+    try:
+        encoder = _path_layout(frame.decode(), count)
+    except UnicodeDecodeError:
+        return None
+    if encoder.size != len(data):
+        return None
+    match, sec, nanosec, values = encoder.unpack_block(np.frombuffer(data, np.uint8)[None])
+    positions, rotations, done = wire_blocks.ee_pose_from_wire_block(values.reshape(-1, 7))
+    if not match[0] or not done.all():
+        return None
+    stamps = _seconds(sec[0], nanosec[0])
+    return float(stamps[0]), stamps[1:] - stamps[0], positions, rotations
+
+
+def _path_layout(frame: str, count: int) -> cdr.Encoder:
+    """``nav_msgs/Path`` of ``count`` poses, every frame id ``frame`` (``convert.path_to_msg``)."""
+    layout = cdr.CdrLayout().time().string(frame).uint32(count)
+    for _ in range(count):
+        layout.time().string(frame).doubles(7, False)
+    return layout.encoder()

@@ -9,6 +9,7 @@ complete record.
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 import struct
@@ -74,19 +75,20 @@ def _iter_stream(path: Path) -> Iterator[RawMessage]:
                 yield RawMessage(topic, msgtype, int(record.log_time), bytes(record.data))
 
 
-def bag_info(path: str | Path) -> BagInfo:
-    """Return :class:`BagInfo` of a bag (complete, or left by a killed writer)."""
-    path = Path(path)
-    if (path / 'metadata.yaml').is_file():
-        doc = yaml.safe_load((path / 'metadata.yaml').read_text(encoding='utf-8'))
-        meta = doc.get('rosbag2_bagfile_information', {})
-        info = BagInfo(path, storage=str(meta.get('storage_identifier', '')))
-        info.custom_data = {str(k): str(v) for k, v in (meta.get('custom_data') or {}).items()}
-        with Reader(path) as reader:
-            for conn in reader.connections:
-                info.topics[conn.topic] = conn.msgtype
-                info.counts[conn.topic] = info.counts.get(conn.topic, 0) + conn.msgcount
-        return info
+def _complete_info(path: Path, reader: Reader) -> BagInfo:
+    """:class:`BagInfo` of a bag with ``metadata.yaml``, its reader open."""
+    doc = yaml.safe_load((path / 'metadata.yaml').read_text(encoding='utf-8'))
+    meta = doc.get('rosbag2_bagfile_information', {})
+    info = BagInfo(path, storage=str(meta.get('storage_identifier', '')))
+    info.custom_data = {str(k): str(v) for k, v in (meta.get('custom_data') or {}).items()}
+    for conn in reader.connections:
+        info.topics[conn.topic] = conn.msgtype
+        info.counts[conn.topic] = info.counts.get(conn.topic, 0) + conn.msgcount
+    return info
+
+
+def _stream_info(path: Path) -> BagInfo:
+    """:class:`BagInfo` of a bag without ``metadata.yaml`` (read by streaming)."""
     info = BagInfo(path, complete=False)
     for msg in _iter_stream(path):
         info.topics.setdefault(msg.topic, msg.msgtype)
@@ -98,6 +100,37 @@ def bag_info(path: str | Path) -> BagInfo:
     return info
 
 
+def bag_info(path: str | Path) -> BagInfo:
+    """Return :class:`BagInfo` of a bag (complete, or left by a killed writer)."""
+    path = Path(path)
+    if (path / 'metadata.yaml').is_file():
+        with Reader(path) as reader:
+            return _complete_info(path, reader)
+    return _stream_info(path)
+
+
+def _reader_messages(reader: Reader, topics: set[str] | None) -> Iterator[RawMessage]:
+    conns = [c for c in reader.connections if topics is None or c.topic in topics]
+    for conn, stamp, data in reader.messages(connections=conns):
+        yield RawMessage(conn.topic, conn.msgtype, int(stamp), bytes(data))
+
+
+@contextmanager
+def open_bag(path: str | Path, topics: set[str] | None = None
+             ) -> Iterator[tuple[BagInfo, Iterator[RawMessage]]]:
+    """Open a bag once for :func:`bag_info` and :func:`iter_raw` alike.
+
+    ``with open_bag(path) as (info, messages)``: a complete bag's reader is opened once
+    (its ``metadata.yaml`` and MCAP summary read once), not once for each.
+    """
+    path = Path(path)
+    if (path / 'metadata.yaml').is_file():
+        with Reader(path) as reader:
+            yield _complete_info(path, reader), _reader_messages(reader, topics)
+        return
+    yield _stream_info(path), iter_raw(path, topics)
+
+
 def iter_raw(path: str | Path, topics: set[str] | None = None) -> Iterator[RawMessage]:
     """Yield the stored messages (in storage order) of a bag, optionally only ``topics``.
 
@@ -107,9 +140,7 @@ def iter_raw(path: str | Path, topics: set[str] | None = None) -> Iterator[RawMe
     path = Path(path)
     if (path / 'metadata.yaml').is_file():
         with Reader(path) as reader:
-            conns = [c for c in reader.connections if topics is None or c.topic in topics]
-            for conn, stamp, data in reader.messages(connections=conns):
-                yield RawMessage(conn.topic, conn.msgtype, int(stamp), bytes(data))
+            yield from _reader_messages(reader, topics)
         return
     for msg in _iter_stream(path):
         if topics is None or msg.topic in topics:

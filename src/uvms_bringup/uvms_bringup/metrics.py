@@ -139,29 +139,83 @@ def interpolate_path(
     return pd, inside
 
 
-def distance_to_polyline(points: ArrayLike, vertices: ArrayLike,
-                         block: int | None = None) -> FloatArray:
+def distance_to_polyline(points: ArrayLike, vertices: ArrayLike) -> FloatArray:
     """Return the distance (m) of each point (N, 3) to the polyline through ``vertices`` (M, 3).
 
-    ``block`` points at a time (default: about 1e6 point-segment pairs, tens of MB).
+    Per point and segment ``A -> A + D``: ``s = clip((P - A) . D / (D . D), 0, 1)`` (``s =
+    0`` for a zero-length segment), the distance that of ``R = (P - A) - s D``; the least
+    over the segments. Compiled (:func:`_polyline_distances`): segments in chunks of
+    :data:`_CHUNK`, a chunk whose bounding box is farther from the point than the nearest
+    segment found so far (by more than 1 nm, far beyond any rounding) is not evaluated,
+    which cannot change the least value. A NaN point or vertex gives NaN.
     """
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    V = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    P = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+    V = np.ascontiguousarray(np.asarray(vertices, dtype=np.float64).reshape(-1, 3))
     if V.shape[0] == 1:
         return np.linalg.norm(P - V[0], axis=1)
-    A = V[:-1]
-    D = V[1:] - A
-    dd = np.einsum('ij,ij->i', D, D)
-    dd_safe = np.where(dd > 0.0, dd, 1.0)
-    out = np.empty(P.shape[0])
-    if block is None:
-        block = max(1, 1_000_000 // max(A.shape[0], 1))
-    for i in range(0, P.shape[0], block):
-        X = P[i:i + block, None, :] - A[None, :, :]  # (b, M-1, 3)
-        s = np.clip(np.einsum('bmk,mk->bm', X, D) / dd_safe, 0.0, 1.0)
-        s = np.where(dd > 0.0, s, 0.0)
-        R = X - s[..., None] * D[None]
-        out[i:i + block] = np.sqrt(np.min(np.einsum('bmk,bmk->bm', R, R), axis=1))
+    return _polyline_distances(P, V, _CHUNK)
+
+
+_CHUNK = 32  # segments per bounding box of distance_to_polyline
+
+
+def _jit(fn):  # type: ignore[no-untyped-def]
+    import numba
+
+    return numba.njit(cache=True, nogil=True)(fn)  # strict IEEE: no fast-math
+
+
+@_jit
+def _segment_r2(P: FloatArray, V: FloatArray, i: int, j: int) -> float:
+    """Squared distance of point ``i`` to segment ``j`` (see :func:`distance_to_polyline`)."""
+    x0, x1, x2 = P[i, 0] - V[j, 0], P[i, 1] - V[j, 1], P[i, 2] - V[j, 2]
+    d0, d1, d2 = V[j + 1, 0] - V[j, 0], V[j + 1, 1] - V[j, 1], V[j + 1, 2] - V[j, 2]
+    # Dot products summed (first + third) + second: as numpy's einsum sums a 3-vector
+    # with two SIMD lanes, so the values are those of the earlier einsum implementation.
+    dd = (d0 * d0 + d2 * d2) + d1 * d1
+    s = 0.0
+    if dd > 0.0:
+        s = ((x0 * d0 + x2 * d2) + x1 * d1) / dd
+        s = 0.0 if s < 0.0 else s  # np.clip: NaN stays NaN
+        s = 1.0 if s > 1.0 else s
+    r0, r1, r2 = x0 - s * d0, x1 - s * d1, x2 - s * d2
+    return (r0 * r0 + r2 * r2) + r1 * r1
+
+
+@_jit
+def _polyline_distances(P: FloatArray, V: FloatArray, chunk: int) -> FloatArray:
+    """:func:`distance_to_polyline` of ``P`` (N, 3) to ``V`` (M >= 2, 3), compiled."""
+    n, m = P.shape[0], V.shape[0] - 1
+    nc = (m + chunk - 1) // chunk
+    lo, hi = np.empty((nc, 3)), np.empty((nc, 3))
+    for c in range(nc):
+        for k in range(3):
+            seg = V[c * chunk:min((c + 1) * chunk, m) + 1, k]
+            if np.all(np.isfinite(seg)):
+                lo[c, k], hi[c, k] = seg.min(), seg.max()
+            else:  # a NaN or infinite vertex: the chunk is always evaluated
+                lo[c, k], hi[c, k] = -np.inf, np.inf
+    out = np.empty(n)
+    start = 0  # the previous point's nearest chunk first: the bound prunes more
+    for i in range(n):
+        best, nan, first = np.inf, False, start
+        for step in range(nc):
+            c = (first + step) % nc
+            g = 0.0
+            for k in range(3):
+                below, above = lo[c, k] - P[i, k], P[i, k] - hi[c, k]
+                gap = below if below > above else above
+                if gap > 0.0:
+                    g += gap * gap
+            if best < np.inf and np.sqrt(g) > (np.sqrt(best) + 1e-9) * (1.0 + 1e-9):
+                continue
+            for j in range(c * chunk, min((c + 1) * chunk, m)):
+                r2 = _segment_r2(P, V, i, j)
+                if r2 != r2:
+                    nan = True
+                elif r2 < best:
+                    best, start = r2, c
+        out[i] = np.nan if nan else np.sqrt(best)
     return out
 
 

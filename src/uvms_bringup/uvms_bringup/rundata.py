@@ -405,6 +405,24 @@ def _task_path(msg: Any) -> TaskPath:
     return TaskPath(convert.time_from_msg(msg.header.stamp), times, positions, rotations)
 
 
+def _task_paths(stream: Stream | None, bad: Malformed) -> list[TaskPath]:
+    """Return every path of a stream in bag order.
+
+    Read as columns where it has the contract's layout (:func:`bag_columns.path`), else
+    by rclpy and :func:`_task_path` (refusals counted in ``bad``).
+    """
+    out: list[TaskPath] = []
+    for k in range(len(stream) if stream is not None else 0):
+        assert stream is not None
+        fast = None if k in stream.other_types else bag_columns.path(stream.data[k])
+        if fast is not None:
+            out.append(TaskPath(*fast))
+            continue
+        out += [v for _, v in bad.decoded(stream.topic, [(stream.stamp(k), stream.message(k))],
+                                          _task_path)]
+    return out
+
+
 def parse_events(text: str | None) -> list[dict[str, Any]]:
     """Parse the ``events`` custom-data entry (JSON or YAML list of mappings), sorted by ``at``."""
     if not text:
@@ -429,12 +447,13 @@ _STATE_TOPICS = {
 }
 
 
-def _decode(path: Path, wanted: set[str]) -> tuple[dict[str, Stream], dict[str, list[int]]]:
+def _decode(messages: Iterable[bagmod.RawMessage], wanted: set[str]
+            ) -> tuple[dict[str, Stream], dict[str, list[int]]]:
     """Return the stored messages of the ``wanted`` topics and every message's stamp (ns)."""
     streams: dict[str, Stream] = {}
     stamps: dict[str, list[int]] = {}
     classes: dict[str, Any] = {}
-    for raw in bagmod.iter_raw(path):
+    for raw in messages:
         stamps.setdefault(raw.topic, []).append(raw.stamp_ns)
         if raw.topic not in wanted:
             continue
@@ -479,11 +498,11 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
         Decode only these topics (default: every contract topic except the markers).
     """
     path = Path(path)
-    info = bagmod.bag_info(path)
     wanted = (set(topics) if topics is not None
               else ({t.name for t in names.TOPICS} | set(EXTRA_TOPICS))
               - {names.VISUALIZATION_MARKERS_TOPIC})
-    streams, stamps = _decode(path, wanted)
+    with bagmod.open_bag(path) as (info, messages):
+        streams, stamps = _decode(messages, wanted)
 
     def decoded(topic: str, decode: Callable[[Any], Any]) -> list[tuple[float, Any]]:
         stream = streams.get(topic)  # the few messages of the latched topics, one by one
@@ -494,8 +513,8 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
                                   streams.get(tops[2])), bad)
               for key, tops in _STATE_TOPICS.items()}
     plans = [v for _, v in decoded(names.REFERENCE_TRAJECTORY_TOPIC, _trajectory)]
-    paths = [v for _, v in decoded(names.REFERENCE_TASK_PATH_TOPIC, _task_path)]
-    exact = [v for _, v in decoded(EXACT_TASK_PATH_TOPIC, _task_path)]
+    paths = _task_paths(streams.get(names.REFERENCE_TASK_PATH_TOPIC), bad)
+    exact = _task_paths(streams.get(EXACT_TASK_PATH_TOPIC), bad)
     wrench = _wrench_series(_rows(streams.get(names.WRENCH_TOPIC), bad, bag_columns.wrench,
                                   lambda m: (convert.wrench_from_msg(m),)))
     clock = _rows(streams.get(names.CLOCK_TOPIC), bad, bag_columns.clock,

@@ -89,6 +89,16 @@ def default_jobs() -> int:
     return os.cpu_count() or 1
 
 
+def _warm_up() -> None:
+    """Load the compiled kernels the workers use (numba's cache) once, before they fork."""
+    import numpy as np
+
+    from uvms_bringup import metrics, wire_kernels
+
+    wire_kernels.odometry_from_wire_rows(np.array([[0.0] * 6 + [1.0] + [0.0] * 6]))
+    metrics.distance_to_polyline(np.zeros((1, 3)), np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]))
+
+
 def _analyse_bag(bag: Path, band: float, limit_band: float, plots_dir: str | None
                  ) -> tuple[str, str, Any, dict[str, Any], list[Path]] | str:
     """Load one bag, compute its metrics and draw its command figure (a worker's task).
@@ -178,6 +188,7 @@ def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str
         return 2
     jobs = default_jobs() if jobs is None else jobs
     _SHARED['model'] = rp.load_model()
+    _warm_up()
     band = rp.RECOVERY_BAND_M if recovery_band_m is None else recovery_band_m
     limit_band = rp.AT_LIMIT_BAND if at_limit_band is None else at_limit_band
     analysed = _map(_analyse_bag, [(bag, band, limit_band, plots_dir) for bag in bags], jobs)

@@ -18,6 +18,7 @@ the same functions the nodes' ``*_to_msg`` use.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import itertools
 from operator import itemgetter
 import struct
 
@@ -188,9 +189,10 @@ class Encoder:
                 i += count
             self._pick = itemgetter(*order)
         # pack_block(): each slot's byte offset in the message, the zero-slot template
-        self._offsets: tuple[int, ...] = tuple(
-            sum(len(r) for r in runs[:i + 1]) + sum(sizes[:i]) for i in range(len(sizes)))
+        ends = list(itertools.accumulate(len(r) + z for r, z in zip(runs, sizes, strict=False)))
+        self._offsets: tuple[int, ...] = tuple(e - z for e, z in zip(ends, sizes, strict=True))
         self._template: NDArray[np.uint8] | None = None
+        self._kinds = kinds
 
     def encode(self, *values: bytes) -> bytes:
         """Return the message of the slot values (bytes, in slot order, exact sizes)."""
@@ -241,12 +243,8 @@ class Encoder:
         vals = np.ascontiguousarray(values, dtype=_F8)
         if vals.shape != (n, self.n_values):
             raise ValueError(f'values must have shape ({n}, {self.n_values}), got {vals.shape}')
-        if self._template is None:
-            self._template = np.frombuffer(b''.join(
-                part if i % 2 == 0 else bytes(self.sizes[i // 2])
-                for i, part in enumerate(self._parts)), dtype=np.uint8)
         out = np.empty((n, self.size), dtype=np.uint8)
-        out[:] = self._template
+        out[:] = self.template()
         offsets = self._offsets
         out[:, offsets[0]:offsets[0] + 8] = block.time
         raw = vals.view(np.uint8).reshape(n, 8 * self.n_values)
@@ -256,6 +254,14 @@ class Encoder:
             col += size
         return out
 
+    def template(self) -> NDArray[np.uint8]:
+        """Return the message with every slot zero (``uint8``, :attr:`size` bytes)."""
+        if self._template is None:
+            self._template = np.frombuffer(b''.join(
+                part if i % 2 == 0 else bytes(self.sizes[i // 2])
+                for i, part in enumerate(self._parts)), dtype=np.uint8)
+        return self._template
+
     def unpack_block(self, rows: NDArray[np.uint8]) -> tuple[
             NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
         """Read ``N`` messages of this layout at once: the inverse of :meth:`pack_block`.
@@ -264,31 +270,29 @@ class Encoder:
         nanosec, values)``: ``match`` (N,) whether the row has this layout's constant
         bytes (frame ids, names, sequence lengths, the constant fields) wherever they are
         not padding (a serializer may leave padding uninitialized: rclpy does); ``sec``,
-        ``nanosec`` (N,) the stamp slot; ``values`` (N, :attr:`n_values`) the float64 slot
-        values, their IEEE bits as stored. Rows that do not match carry no meaning.
+        ``nanosec`` (N, T) the ``T`` time slots; ``values`` (N, V) the float64 slots'
+        values in slot order, their IEEE bits as stored. Rows that do not match carry no
+        meaning. Any layout of time and float64 slots (a stamp first, or not).
         """
-        if self._struct is None:
-            raise ValueError('unpack_block needs a layout of a stamp followed by float64 slots')
+        kinds = self._kinds
+        if kinds is None or not set(kinds) <= {'t', 'd'}:
+            raise ValueError('unpack_block needs a layout of time and float64 slots')
         data = np.asarray(rows, dtype=np.uint8)
         if data.ndim != 2 or data.shape[1] != self.size:
             raise ValueError(f'rows must have shape (N, {self.size}), got {data.shape}')
-        if self._template is None:
-            self.pack_block([0], np.zeros((1, self.n_values)))  # builds the template
-        assert self._template is not None
         constant = np.ones(self.size, dtype=bool)
         constant[list(self.padding)] = False
-        for off, size in zip(self._offsets, self.sizes, strict=True):
+        picks: dict[str, list[NDArray[np.int64]]] = {'t': [], 'd': []}
+        for off, size, kind in zip(self._offsets, self.sizes, kinds, strict=True):
             constant[off:off + size] = False
-        match = np.all(data[:, constant] == self._template[constant], axis=1)
-        t0 = self._offsets[0]
-        stamp = np.ascontiguousarray(data[:, t0:t0 + 8]).view(_TIME_DTYPE)[:, 0]
-        columns = [data[:, off:off + size]
-                   for off, size in zip(self._offsets[1:], self.sizes[1:], strict=True)]
-        raw = (np.concatenate(columns, axis=1) if columns
-               else np.empty((len(data), 0), dtype=np.uint8))
-        values = np.ascontiguousarray(raw).view(_F8).reshape(len(data), self.n_values)
+            picks[kind].append(np.arange(off, off + size))
+        match = np.all(data[:, constant] == self.template()[constant], axis=1)
+        n = len(data)
+        stamp = np.ascontiguousarray(data[:, np.concatenate(picks['t'] or [np.empty(0, int)])])
+        stamp = stamp.view(_TIME_DTYPE).reshape(n, -1)
+        raw = np.ascontiguousarray(data[:, np.concatenate(picks['d'] or [np.empty(0, int)])])
         return (match, stamp['sec'].astype(np.int64), stamp['nanosec'].astype(np.int64),
-                values)
+                raw.view(_F8).reshape(n, -1))
 
 
 def f64(*arrays: NDArray[np.float64] | Sequence[float]) -> bytes:
