@@ -76,8 +76,7 @@ def command_figure(run: Run, result: dict[str, Any], out_dir: Path, model: Any,
     lo_t, hi_t = centre - WINDOW_S / 2, centre + WINDOW_S / 2
     cols = 4
     rows = (len(names_) + cols - 1) // cols
-    fig, axes = plt.subplots(2 * rows, cols, figsize=(15, 2.1 * 2 * rows + 1.0))
-    axes = np.atleast_2d(axes)
+    fig, axes = _canvas(plt, rows, cols)
     for k, name in enumerate(names_):
         i = model.actuator_names.index(name)
         whole, zoom = axes[k // cols, k % cols], axes[rows + k // cols, k % cols]
@@ -108,8 +107,36 @@ def command_figure(run: Run, result: dict[str, Any], out_dir: Path, model: Any,
                         wspace=0.25)
     out = out_dir / f'commands_{_run_name(run)}.png'
     fig.savefig(out, dpi=100)
-    plt.close(fig)
+    _CANVASES[(rows, cols)] = (fig, axes)  # emptied and drawn into by the next run
     return out
+
+
+# The figure of the last command figure drawn (per panel grid), kept for the next: its
+# axes and their ticks are made once per process, not once per run (about a third of
+# the figure's time). Emptied, it is what plt.subplots gives (the same PNG bytes).
+_CANVASES: dict[tuple[int, int], tuple[Any, Any]] = {}
+
+
+def _canvas(plt: Any, rows: int, cols: int) -> tuple[Any, Any]:
+    """Return a figure of ``2 rows x cols`` panels: the kept one emptied, else a new one."""
+    kept = _CANVASES.pop((rows, cols), None)
+    if kept is None:
+        fig, axes = plt.subplots(2 * rows, cols, figsize=(15, 2.1 * 2 * rows + 1.0))
+        return fig, np.atleast_2d(axes)
+    from matplotlib.transforms import Bbox
+
+    fig, axes = kept
+    for ax in axes.ravel():
+        for artist in [*ax.lines, *ax.patches, *ax.texts, *ax.collections]:
+            artist.remove()
+        ax.set_visible(True)
+        ax.dataLim = Bbox.null()  # as a new Axes: no data, limits from the next plot
+        ax.ignore_existing_data_limits = True
+        ax.set_autoscale_on(True)
+        ax._request_autoscale_view()
+    for legend in list(fig.legends):
+        legend.remove()
+    return fig, axes
 
 
 def command_figures(runs: Sequence[Run], results: Sequence[dict[str, Any]],
