@@ -89,11 +89,17 @@ def default_jobs() -> int:
     return os.cpu_count() or 1
 
 
-def _warm_up() -> None:
-    """Load the compiled kernels the workers use (numba's cache) once, before they fork."""
+def _warm_up(plots: bool) -> None:
+    """Load what the workers use (numba's cached kernels, pyplot) once, before they fork."""
     import numpy as np
 
     from uvms_bringup import metrics, wire_kernels
+
+    if plots:
+        import matplotlib
+
+        matplotlib.use('Agg')
+        import matplotlib.pyplot  # noqa: F401
 
     wire_kernels.odometry_from_wire_rows(np.array([[0.0] * 6 + [1.0] + [0.0] * 6]))
     metrics.distance_to_polyline(np.zeros((1, 3)), np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]))
@@ -125,6 +131,11 @@ def _analyse_bag(bag: Path, band: float, limit_band: float, plots_dir: str | Non
     return scenario, method, run, res, figures
 
 
+def _bag_bytes(bag: Path) -> float:
+    """Size of a bag's files (bytes): the weight of its task."""
+    return float(sum(f.stat().st_size for f in bag.glob('*.mcap'))) if bag.is_dir() else 0.0
+
+
 def _draw(scenario: str, figure: str) -> list[Path]:
     """Draw one of :data:`plots.FIGURES` of one scenario (a worker's task)."""
     from uvms_bringup.plots import make_figures
@@ -133,12 +144,14 @@ def _draw(scenario: str, figure: str) -> list[Path]:
     return make_figures(runs, results, out, _SHARED['model'], only=(figure,))
 
 
-def _map(fn: Any, tasks: Sequence[tuple[Any, ...]], jobs: int) -> list[Any]:
+def _map(fn: Any, tasks: Sequence[tuple[Any, ...]], jobs: int,
+         weights: Sequence[float] | None = None) -> list[Any]:
     """``[fn(*task) for task in tasks]``, in order; in ``jobs`` forked processes if > 1.
 
     Forked, so that the workers inherit :data:`_SHARED` (the model, the loaded runs) and
     the imports instead of pickling or repeating them; each task's result comes back
-    pickled. The same functions on the same inputs: the same numbers either way.
+    pickled. The heaviest tasks (``weights``) are handed out first, so that the last ones
+    are short. The same functions on the same inputs: the same numbers either way.
     """
     jobs = min(jobs, len(tasks))
     if jobs <= 1:
@@ -146,25 +159,25 @@ def _map(fn: Any, tasks: Sequence[tuple[Any, ...]], jobs: int) -> list[Any]:
     from concurrent.futures import ProcessPoolExecutor
     import multiprocessing
 
+    order = sorted(range(len(tasks)), key=lambda i: -(weights[i] if weights else 0.0))
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context('fork')) as pool:
-        return list(pool.map(fn, *zip(*tasks, strict=True)))
+        done = list(pool.map(fn, *zip(*(tasks[i] for i in order), strict=True)))
+    out: list[Any] = [None] * len(tasks)
+    for i, result in zip(order, done, strict=True):
+        out[i] = result
+    return out
 
 
 def _scenario_figures(groups: dict[str, list[tuple[str, Any, dict[str, Any]]]],
                       plots_dir: str, jobs: int) -> dict[str, list[Path]]:
     """Draw every scenario's :func:`plots.make_figures`, one task per figure."""
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot  # noqa: F401  (imported once, before the workers fork)
-
     from uvms_bringup.plots import FIGURES
 
     _SHARED['groups'] = {
         scenario: ([run for _m, run, _r in items], [r for _m, _run, r in items],
                    Path(plots_dir) / scenario) for scenario, items in groups.items()}
     tasks = [(scenario, figure) for scenario in groups for figure in FIGURES]
-    drawn = _map(_draw, tasks, jobs)
+    drawn = _map(_draw, tasks, jobs, [len(groups[scenario]) for scenario, _f in tasks])
     _SHARED.pop('groups')
     out: dict[str, list[Path]] = {scenario: [] for scenario in groups}
     for (scenario, _figure), paths in zip(tasks, drawn, strict=True):
@@ -188,10 +201,11 @@ def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str
         return 2
     jobs = default_jobs() if jobs is None else jobs
     _SHARED['model'] = rp.load_model()
-    _warm_up()
+    _warm_up(bool(plots_dir))
     band = rp.RECOVERY_BAND_M if recovery_band_m is None else recovery_band_m
     limit_band = rp.AT_LIMIT_BAND if at_limit_band is None else at_limit_band
-    analysed = _map(_analyse_bag, [(bag, band, limit_band, plots_dir) for bag in bags], jobs)
+    analysed = _map(_analyse_bag, [(bag, band, limit_band, plots_dir) for bag in bags], jobs,
+                    [_bag_bytes(bag) for bag in bags])
     failed = next((a for a in analysed if isinstance(a, str)), None)
     if failed is not None:
         print(failed, file=sys.stderr)
