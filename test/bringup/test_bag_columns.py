@@ -220,3 +220,15 @@ def test_load_run_equals_its_per_message_path(tmp_path, monkeypatch, bad):
     assert fast.malformed.counts == slow.malformed.counts
     assert fast.malformed.reasons == slow.malformed.reasons
     assert bool(fast.malformed.counts) == bad
+
+
+def test_a_foreign_type_on_a_contract_topic_is_refused_message_by_message():
+    from uvms_bringup import rundata
+
+    poses = [convert.ee_pose_to_msg(np.zeros(3), np.eye(3), convert.time_to_msg(0.1 * k))
+             for k in range(4)]
+    bad = rundata.Malformed()
+    block = rundata._rows(stream_of(poses, PoseStamped, '/odo'), bad, bag_columns.odometry,
+                          lambda m: convert.odometry_from_msg_checked(m))
+    assert block.index.size == 0 and bad.counts == {'/odo': 4}
+    assert bag_columns.path(b'\x00\x01\x00\x00' + bytes(12) + b'\xff' * 8) is None  # garbage

@@ -211,6 +211,8 @@ def path(data: bytes) -> tuple[float, FloatArray, FloatArray, FloatArray] | None
     if at + 4 > len(data):
         return None
     (count,) = struct.unpack_from('<I', data, at)
+    if count * (8 + 4 + length + 56) > len(data):  # no room for that many poses
+        return None
     try:
         encoder = _path_layout(frame.decode(), count)
     except UnicodeDecodeError:

@@ -312,7 +312,10 @@ def _rows(stream: Stream | None, bad: Malformed, fast: Callable[[Stream], Block]
     """
     if stream is None or len(stream) == 0:
         return Block.empty()
-    block = fast if isinstance(fast, Block) else fast(stream)
+    try:
+        block = fast if isinstance(fast, Block) else fast(stream)
+    except _REFUSED:  # not the contract's type (a foreign bag): every message one by one
+        block = Block.empty()
     done = np.zeros(len(stream), dtype=bool)
     done[block.index] = True
     rest = [(stream.stamp(k), (k, stream.message(k))) for k in np.flatnonzero(~done).tolist()]
