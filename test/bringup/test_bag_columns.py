@@ -176,6 +176,24 @@ def test_paths_read_fast_are_path_from_msg():
     assert bag_columns.path(serialize_message(msg)) is None
 
 
+@pytest.mark.parametrize('effort', [False, True])
+def test_plans_read_fast_are_trajectory_from_msg(effort):
+    coords = names.coordinate_names(3)
+    n = 101
+    q, qd, qdd = RNG.normal(size=(3, n, 9))
+    msg = convert.trajectory_to_msg(coords, np.arange(n) * 0.05 + 1e-9, q, qd, qdd,
+                                    convert.time_to_msg(3.25),
+                                    RNG.normal(size=(n, 9)) if effort else None)
+    data = serialize_message(msg)
+    start, tnames, times, q1, qd1, qdd1 = bag_columns.trajectory(data)
+    back = deserialize_message(data, JointTrajectory)
+    want_names, *want = convert.trajectory_from_msg(back)
+    assert start == convert.time_from_msg(back.header.stamp) and tnames == want_names
+    assert bits(times, q1, qd1, qdd1) == bits(*want)
+    msg.points[7].velocities = [0.0] * 8  # a point of another length: another layout
+    assert bag_columns.trajectory(serialize_message(msg)) is None
+
+
 def _no_fast(stream, encoder):
     return np.empty(0, dtype=np.int64), np.empty(0), np.empty((0, encoder.n_values))
 
@@ -215,6 +233,7 @@ def test_load_run_equals_its_per_message_path(tmp_path, monkeypatch, bad):
     fast = load_run(tmp_path / 'bag')
     monkeypatch.setattr(bag_columns, 'unpack', _no_fast)
     monkeypatch.setattr(bag_columns, 'path', lambda data: None)
+    monkeypatch.setattr(bag_columns, 'trajectory', lambda data: None)
     slow = load_run(tmp_path / 'bag')
     assert _arrays(fast) == _arrays(slow)
     assert fast.malformed.counts == slow.malformed.counts

@@ -233,3 +233,63 @@ def _path_layout(frame: str, count: int) -> cdr.Encoder:
     for _ in range(count):
         layout.time().string(frame).doubles(7, False)
     return layout.encoder()
+
+
+def _cdr_strings(data: bytes, at: int, count: int) -> tuple[list[str], int] | None:
+    """Read ``count`` CDR strings from offset ``at`` (each 4-aligned from offset 4)."""
+    out = []
+    for _ in range(count):
+        at += (-(at - 4)) % 4
+        if at + 4 > len(data):
+            return None
+        (length,) = struct.unpack_from('<I', data, at)
+        if length == 0 or at + 4 + length > len(data):
+            return None
+        out.append(bytes(data[at + 4:at + 3 + length]).decode())
+        at += 4 + length
+    return out, at
+
+
+def trajectory(data: bytes) -> tuple[float, list[str], FloatArray, FloatArray, FloatArray,
+                                     FloatArray] | None:
+    """One ``JointTrajectory`` (the plan): its start and ``convert.trajectory_from_msg``.
+
+    Returns ``(start (s), names, times, q, qd, qdd)`` bit for bit, or ``None`` for
+    another layout (every point with as many positions, velocities, accelerations and
+    efforts as names) or little-endian CDR not found (the per-message path reads it).
+    """
+    if len(data) < 24 or data[:4] != b'\x00\x01\x00\x00':
+        return None
+    try:
+        head = _cdr_strings(data, 12, 1)
+        if head is None:
+            return None
+        (frame,), at = head
+        at += (-(at - 4)) % 4
+        (n_names,) = struct.unpack_from('<I', data, at)
+        named_ = _cdr_strings(data, at + 4, n_names) if 8 * n_names < len(data) else None
+        if named_ is None:
+            return None
+        names_, at = named_
+        at += (-(at - 4)) % 4
+        (count,) = struct.unpack_from('<I', data, at)
+    except (struct.error, UnicodeDecodeError):
+        return None
+    k = len(names_)
+    if count * (4 * (4 + 8 * k) + 8) > len(data):
+        return None
+    layout = cdr.CdrLayout().time().string(frame).strings(names_).uint32(count)
+    for _ in range(count):
+        for _field in range(4):  # positions, velocities, accelerations, effort
+            layout.doubles(k, True)
+        layout.time()  # time_from_start: a Duration, laid out as a Time
+    encoder = layout.encoder()
+    if encoder.size != len(data):
+        return None
+    match, sec, nanosec, values = encoder.unpack_block(np.frombuffer(data, np.uint8)[None])
+    if not match[0]:
+        return None
+    stamps = _seconds(sec[0], nanosec[0])
+    fields = values.reshape(count, 4, k)
+    return (float(stamps[0]), names_, stamps[1:], np.array(fields[:, 0]),
+            np.array(fields[:, 1]), np.array(fields[:, 2]))

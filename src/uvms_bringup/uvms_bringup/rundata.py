@@ -403,6 +403,21 @@ def _trajectory(msg: Any) -> Trajectory:
     return Trajectory(convert.time_from_msg(msg.header.stamp), times, tuple(tnames), q, qd, qdd)
 
 
+def _plans(stream: Stream | None, bad: Malformed) -> list[Trajectory]:
+    """Return every plan of a stream in bag order (:func:`bag_columns.trajectory` first)."""
+    out: list[Trajectory] = []
+    for k in range(len(stream) if stream is not None else 0):
+        assert stream is not None
+        fast = None if k in stream.other_types else bag_columns.trajectory(stream.data[k])
+        if fast is not None:
+            start, tnames, times, q, qd, qdd = fast
+            out.append(Trajectory(start, times, tuple(tnames), q, qd, qdd))
+            continue
+        out += [v for _, v in bad.decoded(stream.topic, [(stream.stamp(k), stream.message(k))],
+                                          _trajectory)]
+    return out
+
+
 def _task_path(msg: Any) -> TaskPath:
     times, positions, rotations = convert.path_from_msg(msg)
     return TaskPath(convert.time_from_msg(msg.header.stamp), times, positions, rotations)
@@ -515,7 +530,7 @@ def load_run(path: str | Path, topics: Iterable[str] | None = None) -> Run:
     series = {key: _state_series((streams.get(tops[0]), streams.get(tops[1]),
                                   streams.get(tops[2])), bad)
               for key, tops in _STATE_TOPICS.items()}
-    plans = [v for _, v in decoded(names.REFERENCE_TRAJECTORY_TOPIC, _trajectory)]
+    plans = _plans(streams.get(names.REFERENCE_TRAJECTORY_TOPIC), bad)
     paths = _task_paths(streams.get(names.REFERENCE_TASK_PATH_TOPIC), bad)
     exact = _task_paths(streams.get(EXACT_TASK_PATH_TOPIC), bad)
     wrench = _wrench_series(_rows(streams.get(names.WRENCH_TOPIC), bad, bag_columns.wrench,
