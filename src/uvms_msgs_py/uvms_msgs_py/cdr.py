@@ -18,6 +18,7 @@ the same functions the nodes' ``*_to_msg`` use.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import itertools
 from operator import itemgetter
 import struct
 
@@ -54,13 +55,16 @@ class CdrLayout:
         self._sizes: list[int] = []
         self._kinds: list[str] = []  # 't' stamp, 'd' float64 values
         self._pos = 0  # offset after the encapsulation header (CDR alignment origin)
+        self._padding: list[int] = []  # offsets (after the header) of the padding bytes
 
     def _put(self, data: bytes) -> None:
         self._runs[-1] += data
         self._pos += len(data)
 
     def _align(self, n: int) -> None:
-        self._put(b'\x00' * ((-self._pos) % n))
+        pad = (-self._pos) % n
+        self._padding += range(self._pos, self._pos + pad)
+        self._put(b'\x00' * pad)
 
     def _slot(self, size: int, kind: str) -> None:
         self._sizes.append(size)
@@ -120,7 +124,8 @@ class CdrLayout:
         """Return the :class:`Encoder` of this layout."""
         runs = [bytes(r) for r in self._runs]
         runs[0] = _ENCAPSULATION + runs[0]
-        return Encoder(runs, tuple(self._sizes), tuple(self._kinds))
+        padding = tuple(len(_ENCAPSULATION) + k for k in self._padding)
+        return Encoder(runs, tuple(self._sizes), tuple(self._kinds), padding)
 
 
 class StampBlock:
@@ -158,8 +163,9 @@ class Encoder:
     """
 
     def __init__(self, runs: list[bytes], sizes: tuple[int, ...],
-                 kinds: tuple[str, ...] | None = None) -> None:
+                 kinds: tuple[str, ...] | None = None, padding: tuple[int, ...] = ()) -> None:
         self.sizes = sizes
+        self.padding = padding  # byte offsets of the alignment padding (any value on read)
         self.size = sum(len(r) for r in runs) + sum(sizes)
         # runs interleaved with placeholders for the slot values: [r0, -, r1, -, r2, ...]
         self._parts: list[bytes] = [b''] * (2 * len(runs) - 1)
@@ -183,9 +189,10 @@ class Encoder:
                 i += count
             self._pick = itemgetter(*order)
         # pack_block(): each slot's byte offset in the message, the zero-slot template
-        self._offsets: tuple[int, ...] = tuple(
-            sum(len(r) for r in runs[:i + 1]) + sum(sizes[:i]) for i in range(len(sizes)))
+        ends = list(itertools.accumulate(len(r) + z for r, z in zip(runs, sizes, strict=False)))
+        self._offsets: tuple[int, ...] = tuple(e - z for e, z in zip(ends, sizes, strict=True))
         self._template: NDArray[np.uint8] | None = None
+        self._kinds = kinds
 
     def encode(self, *values: bytes) -> bytes:
         """Return the message of the slot values (bytes, in slot order, exact sizes)."""
@@ -236,12 +243,8 @@ class Encoder:
         vals = np.ascontiguousarray(values, dtype=_F8)
         if vals.shape != (n, self.n_values):
             raise ValueError(f'values must have shape ({n}, {self.n_values}), got {vals.shape}')
-        if self._template is None:
-            self._template = np.frombuffer(b''.join(
-                part if i % 2 == 0 else bytes(self.sizes[i // 2])
-                for i, part in enumerate(self._parts)), dtype=np.uint8)
         out = np.empty((n, self.size), dtype=np.uint8)
-        out[:] = self._template
+        out[:] = self.template()
         offsets = self._offsets
         out[:, offsets[0]:offsets[0] + 8] = block.time
         raw = vals.view(np.uint8).reshape(n, 8 * self.n_values)
@@ -251,7 +254,45 @@ class Encoder:
             col += size
         return out
 
+    def template(self) -> NDArray[np.uint8]:
+        """Return the message with every slot zero (``uint8``, :attr:`size` bytes)."""
+        if self._template is None:
+            self._template = np.frombuffer(b''.join(
+                part if i % 2 == 0 else bytes(self.sizes[i // 2])
+                for i, part in enumerate(self._parts)), dtype=np.uint8)
+        return self._template
 
+    def unpack_block(self, rows: NDArray[np.uint8]) -> tuple[
+            NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+        """Read ``N`` messages of this layout at once: the inverse of :meth:`pack_block`.
+
+        ``rows`` (N, :attr:`size`) ``uint8``, one message a row. Returns ``(match, sec,
+        nanosec, values)``: ``match`` (N,) whether the row has this layout's constant
+        bytes (frame ids, names, sequence lengths, the constant fields) wherever they are
+        not padding (a serializer may leave padding uninitialized: rclpy does); ``sec``,
+        ``nanosec`` (N, T) the ``T`` time slots; ``values`` (N, V) the float64 slots'
+        values in slot order, their IEEE bits as stored. Rows that do not match carry no
+        meaning. Any layout of time and float64 slots (a stamp first, or not).
+        """
+        kinds = self._kinds
+        if kinds is None or not set(kinds) <= {'t', 'd'}:
+            raise ValueError('unpack_block needs a layout of time and float64 slots')
+        data = np.asarray(rows, dtype=np.uint8)
+        if data.ndim != 2 or data.shape[1] != self.size:
+            raise ValueError(f'rows must have shape (N, {self.size}), got {data.shape}')
+        constant = np.ones(self.size, dtype=bool)
+        constant[list(self.padding)] = False
+        picks: dict[str, list[NDArray[np.int64]]] = {'t': [], 'd': []}
+        for off, size, kind in zip(self._offsets, self.sizes, kinds, strict=True):
+            constant[off:off + size] = False
+            picks[kind].append(np.arange(off, off + size))
+        match = np.all(data[:, constant] == self.template()[constant], axis=1)
+        n = len(data)
+        stamp = np.ascontiguousarray(data[:, np.concatenate(picks['t'] or [np.empty(0, int)])])
+        stamp = stamp.view(_TIME_DTYPE).reshape(n, -1)
+        raw = np.ascontiguousarray(data[:, np.concatenate(picks['d'] or [np.empty(0, int)])])
+        return (match, stamp['sec'].astype(np.int64), stamp['nanosec'].astype(np.int64),
+                raw.view(_F8).reshape(n, -1))
 
 
 def f64(*arrays: NDArray[np.float64] | Sequence[float]) -> bytes:
