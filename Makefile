@@ -99,7 +99,8 @@ $(BUILD_STAMP): $(VENV_STAMP) $(SRC_FILES)
 	    from uvms_msgs_py.paths import model_config_path; \
 	    model = UvmsModel.from_yaml(model_config_path()); model.warm_up(); \
 	    import uvms_planner; uvms_planner.warm_up(model); \
-	    from uvms_bringup import wire_kernels; wire_kernels.warm_up(model.dof)'; \
+	    from uvms_bringup import wire_kernels, summary; wire_kernels.warm_up(model.dof); \
+	    summary.warm_up(plots=False)'; \
 	  wait $$alloc
 	touch $@
 
@@ -152,20 +153,25 @@ DEMO_JOB = if [ "$$1" = graph ]; then log=$(DEMO_OUT)/logs/graph_check.log; \
 	  uvms run $$1 --in-process --plan-cache $(DEMO_OUT)/plans --no-progress \
 	    --out $(DEMO_OUT) > $$log 2>&1; fi \
 	|| { cat $$log; echo "make demo: $$1 failed ($$log)"; exit 255; }
+DEMO_SINCE = echo "   ($$(( $$(date +%s) - $$(cat $(DEMO_OUT)/logs/start) )) s since the start)"
 demo: setup
 	rm -rf $(DEMO_OUT) $(DEMO_OUT)_graph_check && mkdir -p $(DEMO_OUT)/logs
+	@date +%s > $(DEMO_OUT)/logs/start
 	@echo "== $(words $(DEMO_SCENARIOS)) scenarios in process (the twin) and" \
 	    "$(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD) as a ROS graph, $(DEMO_JOBS) at once"
 	@$(IN_INSTALL) printf '%s\n' $(DEMO_JOBS_LIST) \
 	    | xargs -P $(DEMO_JOBS) -n 1 bash -c '$(DEMO_JOB)' demo_job
 	@for s in $(DEMO_SCENARIOS) graph_check; do grep -E '^== |simulated in' \
 	    $(DEMO_OUT)/logs/$$(basename $$s .yaml).log; done
+	@$(DEMO_SINCE)
 	@echo "== the graph's run against the twin's (uvms bag compare)"
 	@$(IN_INSTALL) uvms bag compare \
 	    $(DEMO_OUT)_graph_check/$(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD)/bag \
 	    $(DEMO_OUT)/$(DEMO_GRAPH_SCENARIO)/$(DEMO_GRAPH_METHOD)/bag \
 	    | tee $(DEMO_OUT)/graph_check.txt
+	@$(DEMO_SINCE)
 	$(IN_INSTALL) $(DEMO_REPORT)
+	@$(DEMO_SINCE)
 
 # Every run of `make demo` as a ROS graph (lockstep), one after the other -> runs/demo/.
 demo-graph: setup

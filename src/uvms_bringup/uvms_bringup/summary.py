@@ -89,8 +89,12 @@ def default_jobs() -> int:
     return os.cpu_count() or 1
 
 
-def _warm_up(plots: bool) -> None:
-    """Load what the workers use (numba's cached kernels, pyplot) once, before they fork."""
+def warm_up(plots: bool) -> None:
+    """Load what the workers use (numba's cached kernels, pyplot) once, before they fork.
+
+    ``make setup`` calls it too (``plots=False``), so that the first report after a
+    setup compiles nothing.
+    """
     import numpy as np
 
     from uvms_bringup import metrics, wire_kernels
@@ -201,7 +205,7 @@ def summary_main(bags_args: Sequence[str], json_path: str | None, plots_dir: str
         return 2
     jobs = default_jobs() if jobs is None else jobs
     _SHARED['model'] = rp.load_model()
-    _warm_up(bool(plots_dir))
+    warm_up(bool(plots_dir))
     band = rp.RECOVERY_BAND_M if recovery_band_m is None else recovery_band_m
     limit_band = rp.AT_LIMIT_BAND if at_limit_band is None else at_limit_band
     analysed = _map(_analyse_bag, [(bag, band, limit_band, plots_dir) for bag in bags], jobs,
