@@ -25,23 +25,43 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from uvms_bringup.bag_reader import iter_raw, RawMessage
 from uvms_msgs_py import names
 
 #: Topics compared by default: every topic but these (see the module docstring).
 IGNORED_BY_DEFAULT = (names.DIAGNOSTICS_TOPIC, names.VISUALIZATION_MARKERS_TOPIC)
 
 
+def canonical(data: bytes, msgtype: str) -> bytes:
+    """Return the canonical CDR of one message: decoded and encoded again by rosbags."""
+    from uvms_bringup.bag_messages import typestore
+
+    store = typestore()
+    return bytes(store.serialize_cdr(store.deserialize_cdr(data, msgtype), msgtype))
+
+
 def canonical_messages(bag: str | Path) -> dict[str, list[tuple[int, bytes]]]:
     """Return ``topic -> [(stamp ns, canonical CDR bytes)]`` of every message in ``bag``."""
-    from rosbags.highlevel import AnyReader
+    return {topic: [(m.stamp_ns, canonical(m.data, m.msgtype)) for m in messages]
+            for topic, messages in _raw_messages(bag).items()}
 
-    out: dict[str, list[tuple[int, bytes]]] = {}
-    with AnyReader([Path(bag)]) as reader:
-        for conn, stamp, raw in reader.messages():
-            msg = reader.deserialize(raw, conn.msgtype)
-            canonical = bytes(reader.typestore.serialize_cdr(msg, conn.msgtype))
-            out.setdefault(conn.topic, []).append((stamp, canonical))
+
+def _raw_messages(bag: str | Path) -> dict[str, list[RawMessage]]:
+    out: dict[str, list[RawMessage]] = {}
+    for raw in iter_raw(bag):
+        out.setdefault(raw.topic, []).append(raw)
     return out
+
+
+def same_message(x: RawMessage, y: RawMessage) -> bool:
+    """Whether two stored messages are the same: stamp, type and canonical CDR.
+
+    Equal raw bytes are the same message; only differing bytes are decoded (most of a
+    graph's and a twin's bytes are equal: the padding differs only where rclpy left it).
+    """
+    if x.stamp_ns != y.stamp_ns or x.msgtype != y.msgtype:
+        return False
+    return x.data == y.data or canonical(x.data, x.msgtype) == canonical(y.data, y.msgtype)
 
 
 @dataclass(frozen=True)
@@ -73,22 +93,23 @@ class TopicComparison:
                 f'difference at message {self.first_difference}{repeats}')
 
 
-def without_repeats(messages: list[tuple[int, bytes]]) -> tuple[list[tuple[int, bytes]], int]:
-    """Drop each message equal to the one before it; return the rest and how many went."""
-    kept = [m for i, m in enumerate(messages) if i == 0 or m != messages[i - 1]]
+def without_repeats(messages: list[RawMessage]) -> tuple[list[RawMessage], int]:
+    """Drop each message that is the same as the one before it; return the rest, the count."""
+    kept = [m for i, m in enumerate(messages) if i == 0 or not same_message(m, messages[i - 1])]
     return kept, len(messages) - len(kept)
 
 
-def _first_difference(a: list[tuple[int, bytes]], b: list[tuple[int, bytes]]) -> int | None:
+def _first_difference(a: list[RawMessage], b: list[RawMessage]) -> int | None:
     # the counts are compared apart: a shorter topic is compared as a prefix
-    return next((i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y), None)
+    return next((i for i, (x, y) in enumerate(zip(a, b, strict=False))
+                 if not same_message(x, y)), None)
 
 
 def compare_bags(a: str | Path, b: str | Path,
                  ignore: Iterable[str] = IGNORED_BY_DEFAULT) -> list[TopicComparison]:
     """Compare bags ``a`` and ``b`` on every topic of either, but ``ignore``, by name."""
     skip = set(ignore)
-    first, second = canonical_messages(a), canonical_messages(b)
+    first, second = _raw_messages(a), _raw_messages(b)
     out = []
     for topic in sorted((set(first) | set(second)) - skip):
         x, rx = without_repeats(first.get(topic, []))
@@ -110,5 +131,5 @@ def compare_main(a: str | Path, b: str | Path, ignore: Iterable[str] = IGNORED_B
     return same, lines
 
 
-__all__ = ['IGNORED_BY_DEFAULT', 'TopicComparison', 'canonical_messages', 'compare_bags',
-           'compare_main', 'without_repeats']
+__all__ = ['IGNORED_BY_DEFAULT', 'TopicComparison', 'canonical', 'canonical_messages',
+           'compare_bags', 'compare_main', 'same_message', 'without_repeats']
