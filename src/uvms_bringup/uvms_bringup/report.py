@@ -471,6 +471,8 @@ def _run_identity(run: Run) -> dict[str, Any]:
     out['sim_time_s'] = sim_time
     out['wall_time_s'] = wall
     out['real_time_factor'] = sim_time / wall if sim_time is not None and wall else None
+    # how the run was stepped: in_process (the twin) or the graph's lockstep / realtime
+    out['run_mode'] = md.get('mode')
     return out
 
 
@@ -656,6 +658,7 @@ TABLE_ROWS: tuple[tuple[str, str], ...] = (
     ('mech_work_signed_J', 'mech. work F.v, signed (J)'),
     ('limit_violations', 'limit violations'),
     ('lost_messages', 'lost messages'),
+    ('run_mode', 'run (in_process: the twin; lockstep, realtime: ROS graph)'),
     ('sim_time_s', 'sim time (s)'),
     ('wall_time_s', 'wall time (s)'),
     ('real_time_factor', 'real-time factor (sim/wall)'),

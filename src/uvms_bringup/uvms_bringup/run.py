@@ -202,8 +202,10 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
                 params_mod.finish_bag_metadata(run_dir / 'bag', res.wall_time_s,
                                                res.sim_time_s)
         # the grid of the report's loss check (docs/report.md, "Lost messages")
+        # and how it was stepped (the report's run row): in_process, lockstep or realtime
         _add_bag_metadata(run_dir / 'bag', {'control_period_s': repr(scenario.control_period_s),
-                                            'verdict': getattr(res, 'verdict', '') or 'ok'})
+                                            'verdict': getattr(res, 'verdict', '') or 'ok',
+                                            'mode': mode})
         # in process the loop cannot miss a deadline: every command is computed in line
         missed = getattr(res, 'missed_deadlines', 0)
         verdict = getattr(res, 'verdict', '') or 'ok: no missed deadline'
