@@ -167,7 +167,7 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
     (``run.json`` ``missed_deadlines``; real time: a period run on a stale command) raises
     :class:`~uvms_bringup.harness.RunError` after its bag is finished.
     """
-    from uvms_bringup import harness, inprocess
+    from uvms_bringup import harness
 
     revision = git_revision()
     summaries = []
@@ -190,22 +190,8 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
         infeasible = _infeasibility_line(node_params)
         if infeasible:
             log(f'   {infeasible}')
-        _clear_bag(run_dir)
-        with progress_bar(show_progress, label) as update:
-            if in_process:
-                res: Any = inprocess.run_in_process(run_dir, node_params, list(scenario.events),
-                                                    end, metadata, update)
-            else:
-                res = harness.run_graph(run_dir, node_params, list(scenario.events), end,
-                                        params_mod.actuator_order(node_params),
-                                        scenario.timing == 'lockstep', update, log)
-                params_mod.finish_bag_metadata(run_dir / 'bag', res.wall_time_s,
-                                               res.sim_time_s)
-        # the grid of the report's loss check (docs/report.md, "Lost messages")
-        # and how it was stepped (the report's run row): in_process, lockstep or realtime
-        _add_bag_metadata(run_dir / 'bag', {'control_period_s': repr(scenario.control_period_s),
-                                            'verdict': getattr(res, 'verdict', '') or 'ok',
-                                            'mode': mode})
+        res = _execute(scenario, run_dir, node_params, (metadata, end, label, mode),
+                       show_progress, log)
         # in process the loop cannot miss a deadline: every command is computed in line
         missed = getattr(res, 'missed_deadlines', 0)
         verdict = getattr(res, 'verdict', '') or 'ok: no missed deadline'
@@ -218,6 +204,35 @@ def run_scenario(scenario: Scenario, methods: Sequence[str], out: Path, in_proce
                                    f'{run_dir / "run.json"})')
         summaries.append(summary)
     return summaries
+
+
+def _execute(scenario: Scenario, run_dir: Path, node_params: Any,
+             run: tuple[dict[str, Any], float, str, str], show_progress: bool,
+             log: Callable[[str], None]) -> Any:
+    """Run one prepared run in process or as a graph; return its result, the bag finished.
+
+    ``run``: the bag's metadata, the run's end (s), its label and mode (``in_process``,
+    ``lockstep`` or ``realtime``).
+    """
+    from uvms_bringup import harness, inprocess
+
+    metadata, end, label, mode = run
+    _clear_bag(run_dir)
+    with progress_bar(show_progress, label) as update:
+        if mode == 'in_process':
+            res: Any = inprocess.run_in_process(run_dir, node_params, list(scenario.events),
+                                                end, metadata, update)
+        else:
+            res = harness.run_graph(run_dir, node_params, list(scenario.events), end,
+                                    params_mod.actuator_order(node_params),
+                                    scenario.timing == 'lockstep', update, log)
+            params_mod.finish_bag_metadata(run_dir / 'bag', res.wall_time_s, res.sim_time_s)
+    # the grid of the report's loss check (docs/report.md, "Lost messages")
+    # and how it was stepped (the report's run row): in_process, lockstep or realtime
+    _add_bag_metadata(run_dir / 'bag', {'control_period_s': repr(scenario.control_period_s),
+                                        'verdict': getattr(res, 'verdict', '') or 'ok',
+                                        'mode': mode})
+    return res
 
 
 def _infeasibility_line(node_params: Any) -> str:
