@@ -73,9 +73,13 @@ def test_bad_measured_states_are_ignored_and_replans_are_answered(processes, pro
     bad_joints.append(short)
     for msg in bad_joints:
         joint_pub.publish(msg)
-    ut.wait_for(lambda: 'ignoring odometry' in proc.output()
-                and 'ignoring' in proc.output().split('ignoring odometry', 1)[1] + ' ',
-                what='the warnings', on_timeout=processes.report)
+    def both_warned() -> bool:
+        # a warning for each topic, in either order: the two subscriptions' callbacks run
+        # in the order the executor takes them (CI saw the joint states' first)
+        out = proc.output()
+        return 'ignoring odometry' in out and ('ignoring joint state' in out
+                                               or 'ignoring a non-finite joint state' in out)
+    ut.wait_for(both_warned, what='the warnings', on_timeout=processes.report)
     assert proc.alive(), processes.report()
     # repeated and concurrent replans: each answered; the plans start at the valid state
     count = len(traj)
