@@ -6,10 +6,11 @@ number of messages, the same stamps and the same **canonical CDR** (each message
 and encoded again by rosbags). A message that repeats the one before it on its topic
 (the same stamp and bytes) is counted once: the lockstep graph re-sends a state or a
 command while a peer has not answered it yet (the simulator while the planner re-plans
-at a fault report, docs/architecture.md), and the report reads a stamp once too. Raw
-bytes are not compared: rclpy's serializer leaves the alignment padding of CDR
-uninitialized, so two identical messages can differ in those bytes (found by
-``test/harness/test_determinism.py``).
+at a fault report, docs/architecture.md), and the report reads a stamp once too. Equal
+raw bytes are taken as equal; differing raw bytes are not a difference by themselves:
+rclpy's serializer leaves the alignment padding of CDR uninitialized, so two identical
+messages can differ in those bytes (found by ``test/harness/test_determinism.py``), and
+only those messages are decoded and compared in canonical CDR.
 
 Two topics are left out by default, with their reason:
 
